@@ -1,0 +1,40 @@
+cmake_minimum_required(VERSION 3.25)
+project(pthead VERSION 0.1.0 DESCRIPTION "Pan-tilt camera head daemon and calibrator" LANGUAGES CXX)
+
+set(CMAKE_CXX_STANDARD 20)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+  set(CMAKE_BUILD_TYPE RelWithDebInfo CACHE STRING "Build type" FORCE)
+endif()
+
+option(PTHEAD_WERROR "Treat warnings as errors in pthead's own code" ON)
+set(PTHEAD_SANITIZE "" CACHE STRING
+    "Comma-separated sanitizers for the whole build, e.g. address,undefined or thread")
+option(PTHEAD_BUILD_TESTS "Build the GoogleTest suite" ON)
+option(PTHEAD_BUILD_BENCH "Build the benchmarks under bench/" ON)
+
+set(CMAKE_RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/bin)
+
+list(APPEND CMAKE_MODULE_PATH ${CMAKE_SOURCE_DIR}/cmake)
+include(PtheadOptions)
+include(PtheadDependencies)
+include(GNUInstallDirs)
+
+# Modules, in dependency order: each depends only on those above it.
+add_subdirectory(base)      # Result/Error vocabulary, version
+add_subdirectory(calib)     # the calibration math, detection, file formats
+add_subdirectory(protocol)  # JSON-RPC 2.0 messages
+add_subdirectory(drivers)   # hardware interfaces and real drivers
+add_subdirectory(sim)       # simulated head implementing the driver interfaces
+add_subdirectory(daemon)    # ptheadd
+add_subdirectory(tools)     # ptheadctl, pthead-calibrate, pthead-synth
+
+if(PTHEAD_BUILD_TESTS)
+  enable_testing()
+  add_subdirectory(tests)
+endif()
+if(PTHEAD_BUILD_BENCH)
+  add_subdirectory(bench)
+endif()

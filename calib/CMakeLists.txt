@@ -1,0 +1,17 @@
+# pthead_calib: the calibration math (pure, seeded), chessboard detection and
+# the session/result file formats. Depends on nothing of ours but base.
+add_library(pthead_calib
+  src/camera_model.cc
+  src/closed_form.cc
+  src/detect.cc
+  src/files.cc
+  src/json_io.cc
+  src/problem.cc
+  src/rigid.cc
+  src/solver.cc)
+add_library(pthead::calib ALIAS pthead_calib)
+target_include_directories(pthead_calib PUBLIC include)
+target_link_libraries(pthead_calib
+  PUBLIC pthead::base Eigen3::Eigen opencv_core nlohmann_json::nlohmann_json
+  PRIVATE Ceres::ceres opencv_imgproc opencv_calib3d opencv_imgcodecs)
+pthead_warnings(pthead_calib)

@@ -1,0 +1,25 @@
+// Chessboard detection with the orientation rule of conventions.md.
+#pragma once
+
+#include <Eigen/Core>
+#include <opencv2/core.hpp>
+#include <vector>
+
+#include "pthead/result.h"
+
+namespace pthead::calib {
+
+// Finds the cols x rows inner corners of a chessboard in an 8- or 16-bit
+// grey or colour image, to sub-pixel accuracy (OpenCV's
+// findChessboardCornersSB with CALIB_CB_ACCURACY). Corners come in the
+// chart's order, i fastest: corner (0, 0) has a black square diagonally
+// outside it, and the board's x and y axes turn as the image's u and v do;
+// where that leaves a half turn open (cols + rows even), corner (0, 0) is
+// the candidate nearest the image's top-left corner.
+// Fails with kChartNotFound and the reason (not found, too blurred).
+Result<std::vector<Eigen::Vector2d>> DetectChessboard(const cv::Mat& image, int cols, int rows);
+
+// The image as 8-bit grey, whatever its depth and channels.
+cv::Mat ToGrey8(const cv::Mat& image);
+
+}  // namespace pthead::calib

@@ -1,0 +1,74 @@
+// The public file formats of ../shared/spec/files.md: capture sessions
+// (`session.json` in a folder) and calibration results (`calibration.json`).
+//
+// Readers reject what does not follow the format with an error naming the
+// file, the JSON path of the bad member and what was expected; they ignore
+// members they do not know. Writers write atomically (temporary file in the
+// same folder, fsync, rename).
+#pragma once
+
+#include <Eigen/Core>
+#include <filesystem>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "pthead/calib/problem.h"
+#include "pthead/calib/solver.h"
+#include "pthead/result.h"
+
+namespace pthead::calib {
+
+inline constexpr const char* kSessionFormat = "pthead-session/1";
+inline constexpr const char* kCalibrationFormat = "pthead-calibration/1";
+
+struct SessionView {
+  enum class PoseForm { kSteps, kDegrees, kRigid };
+  PoseForm pose_form = PoseForm::kSteps;
+  long pan_steps = 0, tilt_steps = 0;  // kSteps
+  double pan_deg = 0, tilt_deg = 0;    // kDegrees
+  Rigid base_from_robot;               // kRigid
+  std::string image;                   // relative to the session folder, or empty
+  std::vector<Eigen::Vector3d> world;  // measured points, if any
+  std::vector<Eigen::Vector2d> points;
+};
+
+struct Session {
+  std::string created;  // ISO 8601 UTC
+  Chart chart;
+  ImageSize image_size;
+  double step_deg = 0.0072;
+  std::vector<SessionView> views;
+};
+
+// The robot pose of a view per conventions.md, and whether it is exact.
+Rigid BaseFromRobot(const Session& session, const SessionView& view);
+
+Result<Session> ReadSession(const std::filesystem::path& session_json);
+Status WriteSession(const Session& session, const std::filesystem::path& session_json);
+
+// The solver's problem from a session: each view's `points`, or its chart
+// detected in its `image` (relative to `folder`).
+Result<Problem> BuildProblem(const Session& session, const std::filesystem::path& folder);
+
+// A calibration result, as calibration.json holds it.
+struct CalibrationFile {
+  std::string created;
+  ImageSize image_size;
+  Solution solution;
+  std::string session;  // the session folder it was solved from, if any
+};
+
+Status WriteCalibration(const CalibrationFile& result, const std::filesystem::path& file);
+Result<CalibrationFile> ReadCalibration(const std::filesystem::path& file);
+// The document itself, for the protocol (calibration.get).
+std::string CalibrationToJson(const CalibrationFile& result);
+
+// Now as ISO 8601 UTC with milliseconds: 2026-12-13T03:04:05.123Z.
+std::string NowIso8601();
+
+// Writes `contents` to `file` atomically: a temporary file in the same
+// folder, fsync, rename over the target, fsync of the folder.
+Status WriteFileAtomically(const std::filesystem::path& file, const std::string& contents);
+
+}  // namespace pthead::calib

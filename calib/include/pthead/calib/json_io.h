@@ -1,0 +1,48 @@
+// JSON readers and writers for the conventions' building blocks (rigid
+// transforms, intrinsics, charts), shared by the file formats and by the
+// daemon's config. Readers name the bad member by its JSON path.
+#pragma once
+
+#include <nlohmann/json.hpp>
+#include <string>
+#include <string_view>
+
+#include "pthead/calib/camera_model.h"
+#include "pthead/calib/problem.h"
+#include "pthead/calib/rigid.h"
+#include "pthead/result.h"
+
+namespace pthead::calib::json_io {
+
+// Each reader takes `where`, the file and JSON path of `j` ("cfg.json: $.sim"),
+// and fails with kParse: "<where>.<member>: expected ..., got ...".
+Error Invalid(std::string_view where, std::string_view expected, const nlohmann::json& got);
+
+Result<double> Number(const nlohmann::json& j, std::string_view where);
+Result<long> Integer(const nlohmann::json& j, std::string_view where);
+Result<std::string> String(const nlohmann::json& j, std::string_view where);
+// The member `key` of object `j`; kParse naming it when absent.
+Result<const nlohmann::json*> Member(const nlohmann::json& j, std::string_view key,
+                                     std::string_view where);
+Result<Eigen::Vector3d> Vector3(const nlohmann::json& j, std::string_view where);
+Result<Eigen::Vector2d> Vector2(const nlohmann::json& j, std::string_view where);
+// {"R": [[...]x3], "t": [x, y, z]}, R orthonormal with det +1.
+Result<Rigid> RigidFromJson(const nlohmann::json& j, std::string_view where);
+// {"ku", "kv", "u0", "v0", optional "skew", optional "distortion": [5]}.
+Result<Intrinsics> IntrinsicsFromJson(const nlohmann::json& j, std::string_view where);
+// {"type": "chessboard", "inner_corners": [c, r], "square_size_m": s} or
+// {"type": "points", "points": [[x, y, z], ...]}.
+Result<Chart> ChartFromJson(const nlohmann::json& j, std::string_view where);
+// [width, height], both positive.
+Result<ImageSize> ImageSizeFromJson(const nlohmann::json& j, std::string_view where);
+
+nlohmann::json ToJson(const Rigid& T);
+nlohmann::json ToJson(const Intrinsics& k);
+nlohmann::json ToJson(const Chart& chart);
+
+// Parses text as JSON, failing with kParse naming `file` and the position.
+Result<nlohmann::json> ParseText(const std::string& text, std::string_view file);
+// Reads and parses a file (kNotFound, kIo or kParse, each naming it).
+Result<nlohmann::json> ReadFile(const std::string& file);
+
+}  // namespace pthead::calib::json_io

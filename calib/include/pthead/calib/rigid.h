@@ -1,0 +1,45 @@
+// Rigid transforms and the pan-tilt kinematics of conventions.md.
+//
+// A Rigid named `<to>_from_<from>` maps a point's coordinates in frame
+// <from> to frame <to>: p_to = R * p_from + t. Compose right to left:
+// camera_from_world = camera_from_robot * robot_from_world.
+#pragma once
+
+#include <Eigen/Core>
+#include <Eigen/Geometry>
+
+namespace pthead::calib {
+
+struct Rigid {
+  Eigen::Matrix3d R = Eigen::Matrix3d::Identity();
+  Eigen::Vector3d t = Eigen::Vector3d::Zero();
+
+  static Rigid Identity() { return {}; }
+  Eigen::Vector3d operator*(const Eigen::Vector3d& p) const { return R * p + t; }
+  Rigid operator*(const Rigid& o) const { return {R * o.R, R * o.t + t}; }
+  [[nodiscard]] Rigid Inverse() const { return {R.transpose(), -(R.transpose() * t)}; }
+};
+
+// Right-handed elementary rotations (conventions.md), angles in radians.
+Eigen::Matrix3d RotationX(double angle_rad);
+Eigen::Matrix3d RotationY(double angle_rad);
+Eigen::Matrix3d RotationZ(double angle_rad);
+
+// Rotation vector (axis times angle, radians) to matrix and back.
+Eigen::Matrix3d RotationFromVector(const Eigen::Vector3d& rotation_vector);
+Eigen::Vector3d VectorFromRotation(const Eigen::Matrix3d& R);
+
+// Angle of a rotation in radians, in [0, pi].
+double RotationAngle(const Eigen::Matrix3d& R);
+
+// The nearest rotation (Frobenius norm) to an almost-orthonormal matrix.
+Eigen::Matrix3d NearestRotation(const Eigen::Matrix3d& M);
+
+// Ideal pan-tilt kinematics: base_from_robot = Ry(pan) * Rx(tilt).
+Rigid BaseFromRobot(double pan_rad, double tilt_rad);
+
+constexpr double kPi = 3.14159265358979323846;
+constexpr double DegToRad(double deg) { return deg * kPi / 180.0; }
+constexpr double RadToDeg(double rad) { return rad * 180.0 / kPi; }
+
+}  // namespace pthead::calib

@@ -1,0 +1,125 @@
+// The calibration solver: the initial estimate of closed_form.h refined
+// jointly over every view (paper section 5 and equation 8).
+//
+// Unknowns (paper equation 4): the intrinsics of the chosen CameraModel,
+// camera_from_robot (H_gc) and camera_from_world of view 0 (H_wc1), each
+// rigid transform as a rotation vector and a translation. View k is seen as
+//
+//   camera_k_from_world = camera_from_robot * robot_k_from_base
+//                         * base_from_robot_0 * robot_from_camera
+//                         * camera_0_from_world                  (eqs. 5-7)
+//
+// and the cost is the sum of squared pixel distances between measured and
+// projected chart points (equation 8, with the intrinsics the paper omits).
+#pragma once
+
+#include <Eigen/Core>
+#include <array>
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "pthead/calib/camera_model.h"
+#include "pthead/calib/problem.h"
+#include "pthead/calib/rigid.h"
+#include "pthead/result.h"
+
+namespace pthead::calib {
+
+enum class Method {
+  kLm,          // Levenberg-Marquardt (Ceres): the default
+  kEa,          // the paper's evolutionary algorithm (section 5)
+  kClosedForm,  // the initial estimate alone (section 4)
+};
+std::string_view ToString(Method method);
+std::optional<Method> ParseMethod(std::string_view name);
+
+// The paper's evolutionary algorithm. Mutation (equation 12) is
+//   p'(j) = p(j) + s(j) * N(0, lambda * f(p) / m)
+// with f / m the mean squared residual (px^2) and s(j) = (sum_i J_ij^2)^-1/2
+// at the initial estimate: the change of parameter j alone that moves the
+// sum of squared residuals by one px^2. As printed, N(0, lambda f) mixes
+// pixels with focal lengths and radians (see the paper's errata).
+struct EaOptions {
+  int population = 5;           // N, as the paper
+  double lambda = 0.6;          // the paper's perturbation scale
+  int stall_generations = 200;  // stop when the best cost has not improved for this long
+  int max_generations = 20000;
+  std::uint64_t seed = 1;
+};
+
+// Prior on general robot poses (View::pose_exact false): each view's pose is
+// corrected by a small rigid motion with these one-sigma sizes.
+struct PosePrior {
+  double rotation_deg = 0.1;
+  double translation_m = 0.002;
+};
+
+struct SolveOptions {
+  Method method = Method::kLm;
+  CameraModel model = CameraModel::kPinhole;
+  int max_iterations = 500;  // LM
+  EaOptions ea;
+  PosePrior pose_prior;
+  bool compute_stddev = true;
+
+  // False with a sentence in *error when an option is out of range.
+  bool IsValid(std::string* error) const;
+};
+
+struct Calibration {
+  Intrinsics intrinsics;
+  Rigid camera_from_robot;
+  Rigid camera_from_world;  // of view 0
+};
+
+// One-sigma uncertainties, from the Jacobian and the residuals. Rotations
+// are small angles about the axes of the transform's source frame (the
+// robot frame for camera_from_robot, the world frame for camera_from_world).
+struct Uncertainty {
+  std::array<double, kNumIntrinsics> intrinsics{};  // zero where not estimated
+  Eigen::Vector3d camera_from_robot_rotation_deg = Eigen::Vector3d::Zero();
+  Eigen::Vector3d camera_from_robot_translation_m = Eigen::Vector3d::Zero();
+  Eigen::Vector3d camera_from_world_rotation_deg = Eigen::Vector3d::Zero();
+  Eigen::Vector3d camera_from_world_translation_m = Eigen::Vector3d::Zero();
+};
+
+struct SolveReport {
+  std::string termination;  // the refinement's own words
+  int iterations = 0;       // LM iterations or EA generations
+  int cost_evaluations = 0;
+  double initial_rms_px = 0;
+  double rms_px = 0;
+  std::vector<double> per_view_rms_px;
+  double solve_time_s = 0;
+  std::vector<std::string> warnings;
+};
+
+struct Solution {
+  Method method = Method::kLm;
+  CameraModel model = CameraModel::kPinhole;
+  Calibration calibration;
+  Calibration initial;
+  Uncertainty stddev;
+  bool has_stddev = false;
+  // The robot poses the solution used: as given for exact poses, corrected
+  // within their prior for general ones.
+  std::vector<Rigid> base_from_robot;
+  SolveReport report;
+};
+
+// Solves a calibration problem: initial estimate, then the chosen refinement.
+Result<Solution> Solve(const Problem& problem, const SolveOptions& options);
+
+// Refines from a given start (used by Solve, and by tests that start at the
+// ground truth).
+Result<Solution> Refine(const Problem& problem, const Calibration& start,
+                        const SolveOptions& options);
+
+// Projections of every view's chart points through a calibration, and the
+// per-view camera_from_world it implies (equations 5 to 7).
+Rigid CameraFromWorld(const Calibration& calibration, const Problem& problem, size_t view);
+std::vector<double> PerViewRms(const Calibration& calibration, const Problem& problem);
+double Rms(const Calibration& calibration, const Problem& problem);
+
+}  // namespace pthead::calib

@@ -1,0 +1,205 @@
+#include "pthead/calib/detect.h"
+
+#include <Eigen/Dense>
+#include <algorithm>
+#include <array>
+#include <cmath>
+#include <limits>
+#include <opencv2/calib3d.hpp>
+#include <opencv2/imgproc.hpp>
+#include <optional>
+#include <sstream>
+
+namespace pthead::calib {
+namespace {
+
+// Mean grey level in a small disc around a point.
+double MeanAround(const cv::Mat& grey, const Eigen::Vector2d& c, double radius) {
+  const int r = std::max(1, static_cast<int>(radius));
+  double sum = 0;
+  int n = 0;
+  for (int dy = -r; dy <= r; ++dy) {
+    for (int dx = -r; dx <= r; ++dx) {
+      const int x = static_cast<int>(std::lround(c.x())) + dx;
+      const int y = static_cast<int>(std::lround(c.y())) + dy;
+      if (dx * dx + dy * dy > r * r || x < 0 || y < 0 || x >= grey.cols || y >= grey.rows) {
+        continue;
+      }
+      sum += grey.at<uint8_t>(y, x);
+      ++n;
+    }
+  }
+  return n > 0 ? sum / n : 0.0;
+}
+
+constexpr double kMinSharpness = 0.06;
+
+// Steepest edges relative to the contrast: about 0.4 for a sharp image,
+// falling as 1 / blur radius.
+double Sharpness(const cv::Mat& grey) {
+  cv::Mat gx, gy, mag;
+  cv::Sobel(grey, gx, CV_32F, 1, 0, 3, 1.0 / 8);
+  cv::Sobel(grey, gy, CV_32F, 0, 1, 3, 1.0 / 8);
+  cv::magnitude(gx, gy, mag);
+  std::vector<float> m(mag.begin<float>(), mag.end<float>());
+  std::vector<uint8_t> g(grey.begin<uint8_t>(), grey.end<uint8_t>());
+  if (m.empty()) return 0;
+  auto pct = [](auto& v, double q) {
+    auto it = v.begin() + static_cast<std::ptrdiff_t>(q * static_cast<double>(v.size() - 1));
+    std::nth_element(v.begin(), it, v.end());
+    return static_cast<double>(*it);
+  };
+  const double contrast = pct(g, 0.99) - pct(g, 0.01);
+  return contrast > 0 ? pct(m, 0.999) / contrast : 0.0;
+}
+
+// The saddle point of the smoothed image near `c`: a chessboard corner is
+// centrally symmetric, so after a symmetric blur it is a critical point of
+// the intensity. Fits I = a + bx + cy + dx^2 + exy + fy^2 on a 5x5 window,
+// recentred until it settles. Unbiased where OpenCV's refinements lock to
+// pixels by about 0.05 px.
+std::optional<Eigen::Vector2d> RefineSaddle(const cv::Mat& smooth, Eigen::Vector2d c) {
+  constexpr int kHalf = 2;
+  for (int it = 0; it < 10; ++it) {
+    const int cx = static_cast<int>(std::lround(c.x())), cy = static_cast<int>(std::lround(c.y()));
+    if (cx - kHalf < 0 || cy - kHalf < 0 || cx + kHalf >= smooth.cols ||
+        cy + kHalf >= smooth.rows) {
+      return std::nullopt;
+    }
+    Eigen::Matrix<double, 25, 6> A;
+    Eigen::Matrix<double, 25, 1> b;
+    int r = 0;
+    for (int dy = -kHalf; dy <= kHalf; ++dy) {
+      for (int dx = -kHalf; dx <= kHalf; ++dx, ++r) {
+        A.row(r) << 1, dx, dy, dx * dx, dx * dy, dy * dy;
+        b(r) = smooth.at<float>(cy + dy, cx + dx);
+      }
+    }
+    const Eigen::Matrix<double, 6, 1> p = A.colPivHouseholderQr().solve(b);
+    Eigen::Matrix2d H;
+    H << 2 * p(3), p(4), p(4), 2 * p(5);
+    if (H.determinant() >= 0) return std::nullopt;  // not a saddle
+    const Eigen::Vector2d next =
+        Eigen::Vector2d(cx, cy) - H.inverse() * Eigen::Vector2d(p(1), p(2));
+    const bool settled = (next - c).norm() < 1e-4;
+    c = next;
+    if (settled) return c;
+  }
+  return c;
+}
+
+}  // namespace
+
+cv::Mat ToGrey8(const cv::Mat& image) {
+  cv::Mat grey = image;
+  if (image.channels() == 3) cv::cvtColor(image, grey, cv::COLOR_BGR2GRAY);
+  if (image.channels() == 4) cv::cvtColor(image, grey, cv::COLOR_BGRA2GRAY);
+  if (grey.depth() == CV_8U) return grey;
+  cv::Mat out;
+  double lo = 0, hi = 0;
+  cv::minMaxLoc(grey, &lo, &hi);
+  const double scale = hi > lo ? 255.0 / (hi - lo) : 1.0;
+  grey.convertTo(out, CV_8U, scale, -lo * scale);
+  return out;
+}
+
+Result<std::vector<Eigen::Vector2d>> DetectChessboard(const cv::Mat& image, int cols, int rows) {
+  if (cols < 3 || rows < 3) {
+    return MakeError(ErrorCode::kInvalidArgument,
+                     "a chessboard needs at least 3x3 inner corners to be oriented");
+  }
+  if (image.empty()) return MakeError(ErrorCode::kInvalidArgument, "the image is empty");
+  const cv::Mat grey = ToGrey8(image);
+  std::vector<cv::Point2f> found;
+  const cv::Size pattern(cols, rows);
+  bool ok = cv::findChessboardCornersSB(grey, pattern, found,
+                                        cv::CALIB_CB_ACCURACY | cv::CALIB_CB_NORMALIZE_IMAGE);
+  if (!ok) {
+    ok = cv::findChessboardCornersSB(
+        grey, pattern, found,
+        cv::CALIB_CB_ACCURACY | cv::CALIB_CB_NORMALIZE_IMAGE | cv::CALIB_CB_EXHAUSTIVE);
+  }
+  // Corners in an image this soft are metres off in the calibration even where
+  // the detector still finds them.
+  const double sharpness = Sharpness(grey);
+  if (sharpness < kMinSharpness) {
+    std::ostringstream why;
+    why << "the image is too blurred for accurate corners (edge sharpness " << sharpness
+        << ", at least " << kMinSharpness << " needed; a sharp image has about 0.4): refocus, "
+        << "or wait for the head to settle";
+    return MakeError(ErrorCode::kChartNotFound, why.str());
+  }
+  if (!ok || found.size() != static_cast<size_t>(cols * rows)) {
+    std::ostringstream why;
+    why << "no " << cols << "x" << rows
+        << " chessboard found: check that the whole chart is in the image, evenly lit and "
+           "the inner-corner counts are right";
+    return MakeError(ErrorCode::kChartNotFound, why.str());
+  }
+
+  // The grid as found, g(i, j) with i fastest along a row of `cols`.
+  auto g = [&](int i, int j) {
+    const cv::Point2f& p = found[static_cast<size_t>(j * cols + i)];
+    return Eigen::Vector2d(p.x, p.y);
+  };
+  // Candidate orderings: the board's symmetries that keep its shape.
+  using Map = std::array<int, 6>;  // i' = a + b*i + c*j, j' = d + e*i + f*j
+  std::vector<Map> maps = {{0, 1, 0, 0, 0, 1},
+                           {cols - 1, -1, 0, 0, 0, 1},
+                           {0, 1, 0, rows - 1, 0, -1},
+                           {cols - 1, -1, 0, rows - 1, 0, -1}};
+  if (cols == rows) {
+    maps.insert(maps.end(), {{0, 0, 1, 0, 1, 0},
+                             {cols - 1, 0, -1, 0, 1, 0},
+                             {0, 0, 1, rows - 1, -1, 0},
+                             {cols - 1, 0, -1, rows - 1, -1, 0}});
+  }
+  double best_distance = std::numeric_limits<double>::infinity();
+  std::vector<Eigen::Vector2d> best;
+  for (const Map& m : maps) {
+    auto at = [&](int i, int j) {
+      return g(m[0] + m[1] * i + m[2] * j, m[3] + m[4] * i + m[5] * j);
+    };
+    const Eigen::Vector2d x_axis = at(cols - 1, 0) - at(0, 0);
+    const Eigen::Vector2d y_axis = at(0, rows - 1) - at(0, 0);
+    if (x_axis.x() * y_axis.y() - x_axis.y() * y_axis.x() <= 0) continue;  // mirrored
+    const double square = 0.5 * ((at(1, 0) - at(0, 0)).norm() + (at(0, 1) - at(0, 0)).norm());
+    const Eigen::Vector2d c00 = 0.25 * (at(0, 0) + at(1, 0) + at(0, 1) + at(1, 1));
+    const Eigen::Vector2d c10 = 0.25 * (at(1, 0) + at(2, 0) + at(1, 1) + at(2, 1));
+    // Square (0, 0) has the colour of the one diagonally outside corner (0, 0).
+    if (MeanAround(grey, c00, 0.25 * square) >= MeanAround(grey, c10, 0.25 * square)) continue;
+    const double distance = at(0, 0).norm();
+    if (distance < best_distance) {
+      best_distance = distance;
+      best.clear();
+      for (int j = 0; j < rows; ++j) {
+        for (int i = 0; i < cols; ++i) best.push_back(at(i, j));
+      }
+    }
+  }
+  if (best.empty()) {
+    return MakeError(ErrorCode::kChartNotFound,
+                     "the chessboard was found but its orientation could not be decided (the "
+                     "square colours are unclear)");
+  }
+  // Sub-pixel refinement: smooth over up to 3 px, a fraction of a square.
+  double square_px = std::numeric_limits<double>::infinity();
+  for (int j = 0; j < rows; ++j) {
+    for (int i = 0; i + 1 < cols; ++i) {
+      square_px = std::min(square_px, (best[static_cast<size_t>(j * cols + i + 1)] -
+                                       best[static_cast<size_t>(j * cols + i)])
+                                          .norm());
+    }
+  }
+  cv::Mat smooth;
+  // Refine on the full depth of a 16-bit grey image, else on the 8-bit grey.
+  (image.depth() == CV_16U && image.channels() == 1 ? image : grey).convertTo(smooth, CV_32F);
+  cv::GaussianBlur(smooth, smooth, cv::Size(), std::clamp(square_px / 8.0, 0.8, 3.0));
+  for (auto& corner : best) {
+    const auto refined = RefineSaddle(smooth, corner);
+    if (refined && (*refined - corner).norm() < 1.0) corner = *refined;
+  }
+  return best;
+}
+
+}  // namespace pthead::calib

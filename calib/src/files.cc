@@ -1,0 +1,451 @@
+#include "pthead/calib/files.h"
+
+#include <fcntl.h>
+#include <sys/stat.h>
+#include <unistd.h>
+
+#include <cerrno>
+#include <chrono>
+#include <cstring>
+#include <ctime>
+#include <opencv2/imgcodecs.hpp>
+
+#include "pthead/calib/detect.h"
+#include "pthead/calib/json_io.h"
+
+namespace pthead::calib {
+namespace fs = std::filesystem;
+using nlohmann::json;
+namespace {
+
+std::string At(const std::string& where, size_t i) { return where + "[" + std::to_string(i) + "]"; }
+
+Result<SessionView> ReadView(const json& j, const std::string& where) {
+  if (!j.is_object()) return json_io::Invalid(where, "an object", j);
+  SessionView v;
+  const bool steps = j.contains("pan_steps") || j.contains("tilt_steps");
+  const bool degrees = j.contains("pan_deg") || j.contains("tilt_deg");
+  const bool rigid = j.contains("base_from_robot");
+  if (int(steps) + int(degrees) + int(rigid) != 1) {
+    return MakeError(ErrorCode::kParse,
+                     where +
+                         ": expected exactly one pose: pan_steps/tilt_steps, pan_deg/tilt_deg "
+                         "or base_from_robot");
+  }
+  if (steps) {
+    v.pose_form = SessionView::PoseForm::kSteps;
+    for (auto [key, out] :
+         {std::pair{"pan_steps", &v.pan_steps}, std::pair{"tilt_steps", &v.tilt_steps}}) {
+      auto m = json_io::Member(j, key, where);
+      if (!m) return m.error();
+      auto n = json_io::Integer(**m, where + "." + key);
+      if (!n) return n.error();
+      *out = *n;
+    }
+  } else if (degrees) {
+    v.pose_form = SessionView::PoseForm::kDegrees;
+    for (auto [key, out] : {std::pair{"pan_deg", &v.pan_deg}, std::pair{"tilt_deg", &v.tilt_deg}}) {
+      auto m = json_io::Member(j, key, where);
+      if (!m) return m.error();
+      auto n = json_io::Number(**m, where + "." + key);
+      if (!n) return n.error();
+      *out = *n;
+    }
+  } else {
+    v.pose_form = SessionView::PoseForm::kRigid;
+    auto T = json_io::RigidFromJson(j["base_from_robot"], where + ".base_from_robot");
+    if (!T) return T.error();
+    v.base_from_robot = *T;
+  }
+  if (j.contains("image")) {
+    auto image = json_io::String(j["image"], where + ".image");
+    if (!image) return image.error();
+    if (image->empty() || fs::path(*image).is_absolute()) {
+      return json_io::Invalid(where + ".image", "a path relative to the session folder",
+                              j["image"]);
+    }
+    v.image = *image;
+  }
+  if (j.contains("points")) {
+    const std::string pw = where + ".points";
+    const json& p = j["points"];
+    auto world = json_io::Member(p, "world", pw);
+    if (!world) return world.error();
+    auto image = json_io::Member(p, "image", pw);
+    if (!image) return image.error();
+    if (!(*world)->is_array())
+      return json_io::Invalid(pw + ".world", "an array of [x, y, z]", **world);
+    if (!(*image)->is_array() || (*image)->size() != (*world)->size()) {
+      return json_io::Invalid(
+          pw + ".image",
+          "an array of [u, v] as long as world (" + std::to_string((*world)->size()) + ")",
+          **image);
+    }
+    for (size_t i = 0; i < (*world)->size(); ++i) {
+      auto w = json_io::Vector3((**world)[i], At(pw + ".world", i));
+      if (!w) return w.error();
+      auto u = json_io::Vector2((**image)[i], At(pw + ".image", i));
+      if (!u) return u.error();
+      v.world.push_back(*w);
+      v.points.push_back(*u);
+    }
+  }
+  if (v.image.empty() && !j.contains("points")) {
+    return MakeError(ErrorCode::kParse, where + ": expected an image or points (or both)");
+  }
+  return v;
+}
+
+json CalibrationDocument(const CalibrationFile& r) {
+  const Solution& s = r.solution;
+  json stddev = nullptr;
+  if (s.has_stddev) {
+    const auto& u = s.stddev;
+    stddev = {{"ku", u.intrinsics[kKu]},
+              {"kv", u.intrinsics[kKv]},
+              {"u0", u.intrinsics[kU0]},
+              {"v0", u.intrinsics[kV0]},
+              {"skew", u.intrinsics[kSkewIdx]},
+              {"distortion",
+               {u.intrinsics[kK1], u.intrinsics[kK2], u.intrinsics[kP1], u.intrinsics[kP2],
+                u.intrinsics[kK3]}},
+              {"camera_from_robot",
+               {{"rotation_deg",
+                 {u.camera_from_robot_rotation_deg.x(), u.camera_from_robot_rotation_deg.y(),
+                  u.camera_from_robot_rotation_deg.z()}},
+                {"translation_m",
+                 {u.camera_from_robot_translation_m.x(), u.camera_from_robot_translation_m.y(),
+                  u.camera_from_robot_translation_m.z()}}}},
+              {"camera_from_world",
+               {{"rotation_deg",
+                 {u.camera_from_world_rotation_deg.x(), u.camera_from_world_rotation_deg.y(),
+                  u.camera_from_world_rotation_deg.z()}},
+                {"translation_m",
+                 {u.camera_from_world_translation_m.x(), u.camera_from_world_translation_m.y(),
+                  u.camera_from_world_translation_m.z()}}}}};
+  }
+  json doc = {
+      {"format", kCalibrationFormat},
+      {"created", r.created},
+      {"image_size", {r.image_size.width, r.image_size.height}},
+      {"intrinsics", json_io::ToJson(s.calibration.intrinsics)},
+      {"camera_from_robot", json_io::ToJson(s.calibration.camera_from_robot)},
+      {"camera_from_world", json_io::ToJson(s.calibration.camera_from_world)},
+      {"rms_px", s.report.rms_px},
+      {"per_view_rms_px", s.report.per_view_rms_px},
+      {"stddev", stddev},
+      {"method", std::string(ToString(s.method))},
+      {"model", std::string(ToString(s.model))},
+      {"warnings", s.report.warnings},
+      {"initial",
+       {{"intrinsics", json_io::ToJson(s.initial.intrinsics)},
+        {"camera_from_robot", json_io::ToJson(s.initial.camera_from_robot)},
+        {"camera_from_world", json_io::ToJson(s.initial.camera_from_world)},
+        {"rms_px", s.report.initial_rms_px}}},
+      {"solver",
+       {{"termination", s.report.termination},
+        {"iterations", s.report.iterations},
+        {"cost_evaluations", s.report.cost_evaluations},
+        {"solve_time_s", s.report.solve_time_s}}},
+  };
+  if (!r.session.empty()) doc["session"] = r.session;
+  return doc;
+}
+
+}  // namespace
+
+Rigid BaseFromRobot(const Session& session, const SessionView& view) {
+  switch (view.pose_form) {
+    case SessionView::PoseForm::kSteps:
+      return BaseFromRobot(DegToRad(static_cast<double>(view.pan_steps) * session.step_deg),
+                           DegToRad(static_cast<double>(view.tilt_steps) * session.step_deg));
+    case SessionView::PoseForm::kDegrees:
+      return BaseFromRobot(DegToRad(view.pan_deg), DegToRad(view.tilt_deg));
+    case SessionView::PoseForm::kRigid:
+      return view.base_from_robot;
+  }
+  return view.base_from_robot;
+}
+
+Result<Session> ReadSession(const fs::path& session_json) {
+  const std::string file = session_json.string();
+  auto doc = json_io::ReadFile(file);
+  if (!doc) return doc.error();
+  const json& j = *doc;
+  const std::string root = file + ": $";
+  auto format = json_io::Member(j, "format", root);
+  if (!format) return format.error();
+  if (**format != kSessionFormat) {
+    return json_io::Invalid(root + ".format", std::string("\"") + kSessionFormat + "\"", **format);
+  }
+  Session s;
+  if (j.contains("created") && j["created"].is_string())
+    s.created = j["created"].get<std::string>();
+  auto chart = json_io::Member(j, "chart", root);
+  if (!chart) return chart.error();
+  auto c = json_io::ChartFromJson(**chart, root + ".chart");
+  if (!c) return c.error();
+  s.chart = *c;
+  auto size = json_io::Member(j, "image_size", root);
+  if (!size) return size.error();
+  auto sz = json_io::ImageSizeFromJson(**size, root + ".image_size");
+  if (!sz) return sz.error();
+  s.image_size = *sz;
+  if (j.contains("step_deg")) {
+    auto step = json_io::Number(j["step_deg"], root + ".step_deg");
+    if (!step) return step.error();
+    if (!(*step > 0))
+      return json_io::Invalid(root + ".step_deg", "a positive step size", j["step_deg"]);
+    s.step_deg = *step;
+  }
+  auto views = json_io::Member(j, "views", root);
+  if (!views) return views.error();
+  if (!(*views)->is_array() || (*views)->size() < 3) {
+    return json_io::Invalid(root + ".views", "an array of at least 3 views", **views);
+  }
+  for (size_t i = 0; i < (*views)->size(); ++i) {
+    auto v = ReadView((**views)[i], At(root + ".views", i));
+    if (!v) return v.error();
+    if (v->pose_form == SessionView::PoseForm::kSteps && !j.contains("step_deg")) {
+      return MakeError(ErrorCode::kParse, root + ".step_deg: missing (required by step positions)");
+    }
+    s.views.push_back(std::move(*v));
+  }
+  return s;
+}
+
+Status WriteSession(const Session& s, const fs::path& session_json) {
+  json views = json::array();
+  for (const auto& v : s.views) {
+    json jv = json::object();
+    switch (v.pose_form) {
+      case SessionView::PoseForm::kSteps:
+        jv["pan_steps"] = v.pan_steps;
+        jv["tilt_steps"] = v.tilt_steps;
+        break;
+      case SessionView::PoseForm::kDegrees:
+        jv["pan_deg"] = v.pan_deg;
+        jv["tilt_deg"] = v.tilt_deg;
+        break;
+      case SessionView::PoseForm::kRigid:
+        jv["base_from_robot"] = json_io::ToJson(v.base_from_robot);
+        break;
+    }
+    if (!v.image.empty()) jv["image"] = v.image;
+    if (!v.world.empty()) {
+      json w = json::array(), im = json::array();
+      for (size_t i = 0; i < v.world.size(); ++i) {
+        w.push_back({v.world[i].x(), v.world[i].y(), v.world[i].z()});
+        im.push_back({v.points[i].x(), v.points[i].y()});
+      }
+      jv["points"] = {{"world", w}, {"image", im}};
+    }
+    views.push_back(jv);
+  }
+  json doc = {{"format", kSessionFormat},
+              {"created", s.created.empty() ? NowIso8601() : s.created},
+              {"chart", json_io::ToJson(s.chart)},
+              {"image_size", {s.image_size.width, s.image_size.height}},
+              {"step_deg", s.step_deg},
+              {"views", views}};
+  return WriteFileAtomically(session_json, doc.dump(2) + "\n");
+}
+
+Result<Problem> BuildProblem(const Session& session, const fs::path& folder) {
+  Problem problem;
+  problem.image_size = session.image_size;
+  const auto chart_points = session.chart.WorldPoints();
+  for (size_t k = 0; k < session.views.size(); ++k) {
+    const SessionView& sv = session.views[k];
+    View v;
+    v.base_from_robot = BaseFromRobot(session, sv);
+    v.pose_exact = sv.pose_form != SessionView::PoseForm::kRigid;
+    const std::string name = "view " + std::to_string(k);
+    if (!sv.world.empty()) {
+      v.world = sv.world;
+      v.image = sv.points;
+    } else if (!sv.image.empty()) {
+      const fs::path path = folder / sv.image;
+      const std::string label = name + " (" + sv.image + ")";
+      if (session.chart.type != Chart::Type::kChessboard) {
+        return MakeError(ErrorCode::kInvalidArgument,
+                         label +
+                             ": a points chart cannot be detected in an image; give the "
+                             "view's measured points");
+      }
+      std::error_code ec;
+      if (!fs::exists(path, ec)) {
+        return MakeError(ErrorCode::kNotFound,
+                         label + ": image file " + path.string() + " not found");
+      }
+      const cv::Mat image = cv::imread(path.string(), cv::IMREAD_UNCHANGED | cv::IMREAD_ANYDEPTH);
+      if (image.empty()) {
+        return MakeError(ErrorCode::kParse,
+                         label + ": " + path.string() + " is not an image OpenCV can read");
+      }
+      if (image.cols != session.image_size.width || image.rows != session.image_size.height) {
+        return MakeError(ErrorCode::kInvalidArgument,
+                         label + ": the image is " + std::to_string(image.cols) + "x" +
+                             std::to_string(image.rows) + " but the session's image_size is " +
+                             std::to_string(session.image_size.width) + "x" +
+                             std::to_string(session.image_size.height));
+      }
+      auto corners = DetectChessboard(image, session.chart.cols, session.chart.rows);
+      if (!corners) return corners.error().With(label);
+      v.world = chart_points;
+      v.image = *corners;
+    }
+    problem.views.push_back(std::move(v));
+  }
+  return problem;
+}
+
+std::string CalibrationToJson(const CalibrationFile& result) {
+  return CalibrationDocument(result).dump(2) + "\n";
+}
+
+Status WriteCalibration(const CalibrationFile& result, const fs::path& file) {
+  return WriteFileAtomically(file, CalibrationToJson(result));
+}
+
+Result<CalibrationFile> ReadCalibration(const fs::path& path) {
+  const std::string file = path.string();
+  auto doc = json_io::ReadFile(file);
+  if (!doc) return doc.error();
+  const json& j = *doc;
+  const std::string root = file + ": $";
+  auto format = json_io::Member(j, "format", root);
+  if (!format) return format.error();
+  if (**format != kCalibrationFormat) {
+    return json_io::Invalid(root + ".format", std::string("\"") + kCalibrationFormat + "\"",
+                            **format);
+  }
+  CalibrationFile r;
+  if (j.contains("created") && j["created"].is_string())
+    r.created = j["created"].get<std::string>();
+  if (j.contains("session") && j["session"].is_string())
+    r.session = j["session"].get<std::string>();
+  auto size = json_io::Member(j, "image_size", root);
+  if (!size) return size.error();
+  auto sz = json_io::ImageSizeFromJson(**size, root + ".image_size");
+  if (!sz) return sz.error();
+  r.image_size = *sz;
+  Solution& s = r.solution;
+  auto intr = json_io::Member(j, "intrinsics", root);
+  if (!intr) return intr.error();
+  auto k = json_io::IntrinsicsFromJson(**intr, root + ".intrinsics");
+  if (!k) return k.error();
+  s.calibration.intrinsics = *k;
+  for (auto [key, out] : {std::pair{"camera_from_robot", &s.calibration.camera_from_robot},
+                          std::pair{"camera_from_world", &s.calibration.camera_from_world}}) {
+    auto m = json_io::Member(j, key, root);
+    if (!m) return m.error();
+    auto T = json_io::RigidFromJson(**m, root + "." + key);
+    if (!T) return T.error();
+    *out = *T;
+  }
+  auto rms = json_io::Member(j, "rms_px", root);
+  if (!rms) return rms.error();
+  auto rv = json_io::Number(**rms, root + ".rms_px");
+  if (!rv) return rv.error();
+  s.report.rms_px = *rv;
+  if (j.contains("per_view_rms_px") && j["per_view_rms_px"].is_array()) {
+    for (size_t i = 0; i < j["per_view_rms_px"].size(); ++i) {
+      auto v = json_io::Number(j["per_view_rms_px"][i], At(root + ".per_view_rms_px", i));
+      if (!v) return v.error();
+      s.report.per_view_rms_px.push_back(*v);
+    }
+  }
+  if (j.contains("method") && j["method"].is_string()) {
+    if (auto m = ParseMethod(j["method"].get<std::string>())) s.method = *m;
+  }
+  if (j.contains("model") && j["model"].is_string()) {
+    if (auto m = ParseCameraModel(j["model"].get<std::string>())) s.model = *m;
+  }
+  if (j.contains("warnings") && j["warnings"].is_array()) {
+    for (const auto& w : j["warnings"]) {
+      if (w.is_string()) s.report.warnings.push_back(w.get<std::string>());
+    }
+  }
+  if (j.contains("stddev") && j["stddev"].is_object()) {
+    const json& d = j["stddev"];
+    const std::string dw = root + ".stddev";
+    for (auto [key, idx] : {std::pair{"ku", kKu}, std::pair{"kv", kKv}, std::pair{"u0", kU0},
+                            std::pair{"v0", kV0}, std::pair{"skew", kSkewIdx}}) {
+      if (!d.contains(key)) continue;
+      auto v = json_io::Number(d[key], dw + "." + key);
+      if (!v) return v.error();
+      s.stddev.intrinsics[static_cast<size_t>(idx)] = *v;
+    }
+    if (d.contains("camera_from_robot")) {
+      const json& c = d["camera_from_robot"];
+      auto rot =
+          json_io::Vector3(c.value("rotation_deg", json()), dw + ".camera_from_robot.rotation_deg");
+      if (!rot) return rot.error();
+      auto tr = json_io::Vector3(c.value("translation_m", json()),
+                                 dw + ".camera_from_robot.translation_m");
+      if (!tr) return tr.error();
+      s.stddev.camera_from_robot_rotation_deg = *rot;
+      s.stddev.camera_from_robot_translation_m = *tr;
+    }
+    s.has_stddev = true;
+  }
+  return r;
+}
+
+std::string NowIso8601() {
+  const auto now = std::chrono::system_clock::now();
+  const auto ms =
+      std::chrono::duration_cast<std::chrono::milliseconds>(now.time_since_epoch()).count() % 1000;
+  const std::time_t t = std::chrono::system_clock::to_time_t(now);
+  std::tm tm{};
+  gmtime_r(&t, &tm);
+  char buf[40];
+  std::strftime(buf, sizeof buf, "%Y-%m-%dT%H:%M:%S", &tm);
+  char out[48];
+  std::snprintf(out, sizeof out, "%s.%03dZ", buf, static_cast<int>(ms));
+  return out;
+}
+
+Status WriteFileAtomically(const fs::path& file, const std::string& contents) {
+  auto fail = [&](const std::string& what) {
+    return MakeError(ErrorCode::kIo, "cannot write " + file.string() + ": " + what + " (" +
+                                         std::strerror(errno) + ")");
+  };
+  const fs::path dir = file.has_parent_path() ? file.parent_path() : fs::path(".");
+  std::string tmpl = (dir / ("." + file.filename().string() + ".XXXXXX")).string();
+  const int fd = mkstemp(tmpl.data());
+  if (fd < 0) return fail("cannot create a temporary file in " + dir.string());
+  size_t done = 0;
+  while (done < contents.size()) {
+    const ssize_t n = ::write(fd, contents.data() + done, contents.size() - done);
+    if (n < 0 && errno == EINTR) continue;
+    if (n <= 0) {
+      Error e = fail("write failed");
+      ::close(fd);
+      ::unlink(tmpl.c_str());
+      return e;
+    }
+    done += static_cast<size_t>(n);
+  }
+  if (::fchmod(fd, 0644) != 0 || ::fsync(fd) != 0) {
+    Error e = fail("fsync failed");
+    ::close(fd);
+    ::unlink(tmpl.c_str());
+    return e;
+  }
+  ::close(fd);
+  if (::rename(tmpl.c_str(), file.c_str()) != 0) {
+    Error e = fail("rename failed");
+    ::unlink(tmpl.c_str());
+    return e;
+  }
+  const int dfd = ::open(dir.c_str(), O_RDONLY | O_DIRECTORY | O_CLOEXEC);
+  if (dfd >= 0) {
+    ::fsync(dfd);
+    ::close(dfd);
+  }
+  return {};
+}
+
+}  // namespace pthead::calib

@@ -1,0 +1,273 @@
+#include "pthead/calib/json_io.h"
+
+#include <climits>
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+
+namespace pthead::calib::json_io {
+namespace {
+
+std::string Join(std::string_view where, std::string_view key) {
+  return std::string(where) + "." + std::string(key);
+}
+
+std::string Index(std::string_view where, size_t i) {
+  return std::string(where) + "[" + std::to_string(i) + "]";
+}
+
+std::string Describe(const nlohmann::json& j) {
+  switch (j.type()) {
+    case nlohmann::json::value_t::null:
+      return "null";
+    case nlohmann::json::value_t::boolean:
+      return "a boolean";
+    case nlohmann::json::value_t::string:
+      return "a string";
+    case nlohmann::json::value_t::array:
+      return "an array of " + std::to_string(j.size());
+    case nlohmann::json::value_t::object:
+      return "an object";
+    case nlohmann::json::value_t::discarded:
+      return "nothing";
+    default: {
+      std::string s = j.dump();
+      return s.size() > 24 ? s.substr(0, 24) + "..." : s;
+    }
+  }
+}
+
+}  // namespace
+
+Error Invalid(std::string_view where, std::string_view expected, const nlohmann::json& got) {
+  return MakeError(ErrorCode::kParse, std::string(where) + ": expected " + std::string(expected) +
+                                          ", got " + Describe(got));
+}
+
+Result<double> Number(const nlohmann::json& j, std::string_view where) {
+  if (!j.is_number()) return Invalid(where, "a number", j);
+  const double v = j.get<double>();
+  if (!std::isfinite(v)) return Invalid(where, "a finite number", j);
+  return v;
+}
+
+Result<long> Integer(const nlohmann::json& j, std::string_view where) {
+  if (j.is_number_integer()) {
+    if (j.is_number_unsigned() && j.get<unsigned long>() > static_cast<unsigned long>(LONG_MAX)) {
+      return Invalid(where, "an integer in range", j);
+    }
+    return j.get<long>();
+  }
+  return Invalid(where, "an integer", j);
+}
+
+Result<std::string> String(const nlohmann::json& j, std::string_view where) {
+  if (!j.is_string()) return Invalid(where, "a string", j);
+  return j.get<std::string>();
+}
+
+Result<const nlohmann::json*> Member(const nlohmann::json& j, std::string_view key,
+                                     std::string_view where) {
+  if (!j.is_object()) return Invalid(where, "an object", j);
+  auto it = j.find(std::string(key));
+  if (it == j.end()) {
+    return MakeError(ErrorCode::kParse, Join(where, key) + ": missing (required)");
+  }
+  return &*it;
+}
+
+namespace {
+template <int N>
+Result<Eigen::Matrix<double, N, 1>> Vec(const nlohmann::json& j, std::string_view where) {
+  if (!j.is_array() || j.size() != N) {
+    return Invalid(where, "an array of " + std::to_string(N) + " numbers", j);
+  }
+  Eigen::Matrix<double, N, 1> v;
+  for (size_t i = 0; i < static_cast<size_t>(N); ++i) {
+    auto x = Number(j[i], Index(where, i));
+    if (!x) return x.error();
+    v(static_cast<Eigen::Index>(i)) = *x;
+  }
+  return v;
+}
+}  // namespace
+
+Result<Eigen::Vector3d> Vector3(const nlohmann::json& j, std::string_view where) {
+  return Vec<3>(j, where);
+}
+
+Result<Eigen::Vector2d> Vector2(const nlohmann::json& j, std::string_view where) {
+  return Vec<2>(j, where);
+}
+
+Result<Rigid> RigidFromJson(const nlohmann::json& j, std::string_view where) {
+  auto R = Member(j, "R", where);
+  if (!R) return R.error();
+  const std::string rwhere = Join(where, "R");
+  if (!(*R)->is_array() || (*R)->size() != 3) return Invalid(rwhere, "3 rows of 3 numbers", **R);
+  Rigid T;
+  for (size_t r = 0; r < 3; ++r) {
+    auto row = Vector3((**R)[r], Index(rwhere, r));
+    if (!row) return row.error();
+    T.R.row(static_cast<Eigen::Index>(r)) = row->transpose();
+  }
+  if ((T.R * T.R.transpose() - Eigen::Matrix3d::Identity()).norm() > 1e-6 ||
+      T.R.determinant() < 0) {
+    return MakeError(ErrorCode::kParse,
+                     rwhere + ": expected a rotation matrix (orthonormal, determinant +1)");
+  }
+  auto t = Member(j, "t", where);
+  if (!t) return t.error();
+  auto tv = Vector3(**t, Join(where, "t"));
+  if (!tv) return tv.error();
+  T.t = *tv;
+  return T;
+}
+
+Result<Intrinsics> IntrinsicsFromJson(const nlohmann::json& j, std::string_view where) {
+  Intrinsics k;
+  const std::pair<const char*, double*> required[] = {
+      {"ku", &k.ku}, {"kv", &k.kv}, {"u0", &k.u0}, {"v0", &k.v0}};
+  for (const auto& [key, out] : required) {
+    auto m = Member(j, key, where);
+    if (!m) return m.error();
+    auto v = Number(**m, Join(where, key));
+    if (!v) return v.error();
+    *out = *v;
+  }
+  if (!(k.ku > 0) || !(k.kv > 0)) {
+    return MakeError(ErrorCode::kParse, Join(where, "ku") + ": ku and kv must be positive");
+  }
+  if (j.contains("skew")) {
+    auto v = Number(j["skew"], Join(where, "skew"));
+    if (!v) return v.error();
+    k.skew = *v;
+  }
+  if (j.contains("distortion")) {
+    const auto& d = j["distortion"];
+    const std::string dwhere = Join(where, "distortion");
+    if (!d.is_array() || d.size() != 5) return Invalid(dwhere, "[k1, k2, p1, p2, k3]", d);
+    for (size_t i = 0; i < 5; ++i) {
+      auto v = Number(d[i], Index(dwhere, i));
+      if (!v) return v.error();
+      k.distortion[i] = *v;
+    }
+  }
+  return k;
+}
+
+Result<Chart> ChartFromJson(const nlohmann::json& j, std::string_view where) {
+  auto type = Member(j, "type", where);
+  if (!type) return type.error();
+  auto name = String(**type, Join(where, "type"));
+  if (!name) return name.error();
+  Chart chart;
+  if (*name == "chessboard") {
+    chart.type = Chart::Type::kChessboard;
+    auto ic = Member(j, "inner_corners", where);
+    if (!ic) return ic.error();
+    const std::string iwhere = Join(where, "inner_corners");
+    if (!(*ic)->is_array() || (*ic)->size() != 2) return Invalid(iwhere, "[cols, rows]", **ic);
+    auto cols = Integer((**ic)[0], Index(iwhere, 0));
+    if (!cols) return cols.error();
+    auto rows = Integer((**ic)[1], Index(iwhere, 1));
+    if (!rows) return rows.error();
+    if (*cols < 3 || *rows < 3 || *cols > 1000 || *rows > 1000) {
+      return MakeError(ErrorCode::kParse, iwhere + ": expected 3 to 1000 inner corners each way");
+    }
+    chart.cols = static_cast<int>(*cols);
+    chart.rows = static_cast<int>(*rows);
+    auto s = Member(j, "square_size_m", where);
+    if (!s) return s.error();
+    auto size = Number(**s, Join(where, "square_size_m"));
+    if (!size) return size.error();
+    if (!(*size > 0)) {
+      return MakeError(ErrorCode::kParse,
+                       Join(where, "square_size_m") + ": expected a positive size in metres");
+    }
+    chart.square_size_m = *size;
+    return chart;
+  }
+  if (*name == "points") {
+    chart.type = Chart::Type::kPoints;
+    auto pts = Member(j, "points", where);
+    if (!pts) return pts.error();
+    const std::string pwhere = Join(where, "points");
+    if (!(*pts)->is_array() || (*pts)->size() < 7) {
+      return Invalid(pwhere, "an array of at least 7 [x, y, z] points", **pts);
+    }
+    for (size_t i = 0; i < (*pts)->size(); ++i) {
+      auto p = Vector3((**pts)[i], Index(pwhere, i));
+      if (!p) return p.error();
+      chart.points.push_back(*p);
+    }
+    return chart;
+  }
+  return Invalid(Join(where, "type"), "\"chessboard\" or \"points\"", **type);
+}
+
+Result<ImageSize> ImageSizeFromJson(const nlohmann::json& j, std::string_view where) {
+  if (!j.is_array() || j.size() != 2) return Invalid(where, "[width, height]", j);
+  auto w = Integer(j[0], Index(where, 0));
+  if (!w) return w.error();
+  auto h = Integer(j[1], Index(where, 1));
+  if (!h) return h.error();
+  if (*w < 16 || *h < 16 || *w > 65536 || *h > 65536) {
+    return MakeError(ErrorCode::kParse,
+                     std::string(where) + ": expected a width and height of 16 to 65536 pixels");
+  }
+  return ImageSize{static_cast<int>(*w), static_cast<int>(*h)};
+}
+
+nlohmann::json ToJson(const Rigid& T) {
+  nlohmann::json R = nlohmann::json::array();
+  for (int r = 0; r < 3; ++r) R.push_back({T.R(r, 0), T.R(r, 1), T.R(r, 2)});
+  return {{"R", R}, {"t", {T.t.x(), T.t.y(), T.t.z()}}};
+}
+
+nlohmann::json ToJson(const Intrinsics& k) {
+  return {{"ku", k.ku},
+          {"kv", k.kv},
+          {"u0", k.u0},
+          {"v0", k.v0},
+          {"skew", k.skew},
+          {"distortion", std::vector<double>(k.distortion.begin(), k.distortion.end())}};
+}
+
+nlohmann::json ToJson(const Chart& chart) {
+  if (chart.type == Chart::Type::kChessboard) {
+    return {{"type", "chessboard"},
+            {"inner_corners", {chart.cols, chart.rows}},
+            {"square_size_m", chart.square_size_m}};
+  }
+  nlohmann::json pts = nlohmann::json::array();
+  for (const auto& p : chart.points) pts.push_back({p.x(), p.y(), p.z()});
+  return {{"type", "points"}, {"points", pts}};
+}
+
+Result<nlohmann::json> ParseText(const std::string& text, std::string_view file) {
+  try {
+    return nlohmann::json::parse(text);
+  } catch (const nlohmann::json::parse_error& e) {
+    return MakeError(ErrorCode::kParse,
+                     std::string(file) + ": not valid JSON (" +
+                         std::string(e.what()).substr(std::string(e.what()).find(' ') + 1) + ")");
+  }
+}
+
+Result<nlohmann::json> ReadFile(const std::string& file) {
+  std::ifstream in(file, std::ios::binary);
+  if (!in) {
+    std::error_code ec;
+    if (!std::filesystem::exists(file, ec)) {
+      return MakeError(ErrorCode::kNotFound, file + ": no such file");
+    }
+    return MakeError(ErrorCode::kIo, file + ": cannot be read (check its permissions)");
+  }
+  std::stringstream ss;
+  ss << in.rdbuf();
+  return ParseText(ss.str(), file);
+}
+
+}  // namespace pthead::calib::json_io

@@ -1,0 +1,94 @@
+// Residuals of the joint refinement (paper equations 5 to 8), templated for
+// Ceres' automatic differentiation. Internal to pthead_calib; tests check
+// their Jacobians against numeric differentiation.
+#pragma once
+
+#include <ceres/rotation.h>
+
+#include <Eigen/Core>
+
+#include "pthead/calib/camera_model.h"
+#include "pthead/calib/rigid.h"
+
+namespace pthead::calib::internal {
+
+// out = R(b) p + t(b)
+template <typename T>
+void Apply(const T* b, const T* p, T* out) {
+  ceres::AngleAxisRotatePoint(b, p, out);
+  for (int i = 0; i < 3; ++i) out[i] += b[3 + i];
+}
+
+// out = R(b)^T (p - t(b))
+template <typename T>
+void ApplyInverse(const T* b, const T* p, T* out) {
+  const T q[3] = {p[0] - b[3], p[1] - b[4], p[2] - b[5]};
+  const T minus_r[3] = {-b[0], -b[1], -b[2]};
+  ceres::AngleAxisRotatePoint(minus_r, q, out);
+}
+
+template <typename T>
+void ApplyConstant(const Rigid& M, const T* p, T* out) {
+  for (int i = 0; i < 3; ++i) {
+    out[i] = T(M.R(i, 0)) * p[0] + T(M.R(i, 1)) * p[1] + T(M.R(i, 2)) * p[2] + T(M.t(i));
+  }
+}
+
+// View 0 (equation 5): the point through camera_0_from_world.
+struct View0Residual {
+  Eigen::Vector3d world;
+  Eigen::Vector2d observed;
+  double inv_sigma;
+
+  template <typename T>
+  bool operator()(const T* intrinsics, const T* camera0_from_world, T* residual) const {
+    const T pw[3] = {T(world.x()), T(world.y()), T(world.z())};
+    T pc[3], uv[2];
+    Apply(camera0_from_world, pw, pc);
+    ProjectPoint(intrinsics, pc, uv);
+    residual[0] = (uv[0] - observed.x()) * inv_sigma;
+    residual[1] = (uv[1] - observed.y()) * inv_sigma;
+    return true;
+  }
+};
+
+// View k > 0 (equations 6, 7): camera_k_from_world = X * D_k^-1 * M_k * D_0
+// * X^-1 * camera_0_from_world, where M_k = robot_k_from_base * base_from_robot_0
+// as measured and D are the pose corrections (zero for exact poses).
+struct ViewKResidual {
+  Eigen::Vector3d world;
+  Eigen::Vector2d observed;
+  Rigid robot_k_from_robot_0;
+  double inv_sigma;
+
+  template <typename T>
+  bool operator()(const T* intrinsics, const T* camera_from_robot, const T* camera0_from_world,
+                  const T* correction0, const T* correctionk, T* residual) const {
+    const T pw[3] = {T(world.x()), T(world.y()), T(world.z())};
+    T p1[3], p2[3], p3[3], p4[3], p5[3], p6[3], uv[2];
+    Apply(camera0_from_world, pw, p1);
+    ApplyInverse(camera_from_robot, p1, p2);
+    Apply(correction0, p2, p3);
+    ApplyConstant(robot_k_from_robot_0, p3, p4);
+    ApplyInverse(correctionk, p4, p5);
+    Apply(camera_from_robot, p5, p6);
+    ProjectPoint(intrinsics, p6, uv);
+    residual[0] = (uv[0] - observed.x()) * inv_sigma;
+    residual[1] = (uv[1] - observed.y()) * inv_sigma;
+    return true;
+  }
+};
+
+struct PosePriorResidual {
+  double inv_rotation_rad;
+  double inv_translation_m;
+
+  template <typename T>
+  bool operator()(const T* correction, T* residual) const {
+    for (int i = 0; i < 3; ++i) residual[i] = correction[i] * inv_rotation_rad;
+    for (int i = 3; i < 6; ++i) residual[i] = correction[i] * inv_translation_m;
+    return true;
+  }
+};
+
+}  // namespace pthead::calib::internal

@@ -1,0 +1,528 @@
+#include "pthead/calib/solver.h"
+
+#include <ceres/ceres.h>
+#include <ceres/rotation.h>
+
+#include <chrono>
+#include <cmath>
+#include <memory>
+#include <random>
+
+#include "pthead/calib/closed_form.h"
+#include "residuals.h"
+
+namespace pthead::calib {
+namespace {
+
+using internal::PosePriorResidual;
+using internal::View0Residual;
+using internal::ViewKResidual;
+
+using Block6 = std::array<double, 6>;  // rotation vector, translation
+
+Block6 ToBlock(const Rigid& T) {
+  const Eigen::Vector3d r = VectorFromRotation(T.R);
+  return {r.x(), r.y(), r.z(), T.t.x(), T.t.y(), T.t.z()};
+}
+
+Rigid FromBlock(const double* b) {
+  return {RotationFromVector(Eigen::Vector3d(b[0], b[1], b[2])), Eigen::Vector3d(b[3], b[4], b[5])};
+}
+
+// The Ceres problem of one calibration, over parameter blocks it owns.
+class CalibrationProblem {
+ public:
+  CalibrationProblem(const Problem& problem, const SolveOptions& options, const Calibration& start,
+                     double sigma_px)
+      : views_(problem.views.size()), corrections_(problem.views.size(), Block6{}) {
+    intrinsics_ = start.intrinsics.ToArray();
+    camera_from_robot_ = ToBlock(start.camera_from_robot);
+    camera0_from_world_ = ToBlock(start.camera_from_world);
+
+    const std::vector<int> free = FreeIntrinsics(options.model);
+    std::vector<int> constant;
+    for (int i = 0; i < kNumIntrinsics; ++i) {
+      if (std::find(free.begin(), free.end(), i) == free.end()) {
+        constant.push_back(i);
+        intrinsics_[static_cast<size_t>(i)] = 0.0;  // not estimated: zero
+      }
+    }
+    free_intrinsics_ = free;
+    model_ = options.model;
+    problem_.AddParameterBlock(intrinsics_.data(), kNumIntrinsics,
+                               new ceres::SubsetManifold(kNumIntrinsics, constant));
+    problem_.AddParameterBlock(camera_from_robot_.data(), 6);
+    problem_.AddParameterBlock(camera0_from_world_.data(), 6);
+    for (size_t k = 0; k < views_; ++k) {
+      problem_.AddParameterBlock(corrections_[k].data(), 6);
+      if (problem.views[k].pose_exact) {
+        problem_.SetParameterBlockConstant(corrections_[k].data());
+      } else {
+        inexact_.push_back(k);
+        problem_.AddResidualBlock(
+            new ceres::AutoDiffCostFunction<PosePriorResidual, 6, 6>(
+                new PosePriorResidual{1.0 / DegToRad(options.pose_prior.rotation_deg),
+                                      1.0 / options.pose_prior.translation_m}),
+            nullptr, corrections_[k].data());
+      }
+    }
+
+    const double inv_sigma = 1.0 / sigma_px;
+    const Rigid& base_from_robot_0 = problem.views[0].base_from_robot;
+    for (size_t k = 0; k < views_; ++k) {
+      const View& v = problem.views[k];
+      const Rigid robot_k_from_robot_0 = v.base_from_robot.Inverse() * base_from_robot_0;
+      for (size_t j = 0; j < v.world.size(); ++j) {
+        if (k == 0) {
+          problem_.AddResidualBlock(new ceres::AutoDiffCostFunction<View0Residual, 2, 10, 6>(
+                                        new View0Residual{v.world[j], v.image[j], inv_sigma}),
+                                    nullptr, intrinsics_.data(), camera0_from_world_.data());
+        } else {
+          problem_.AddResidualBlock(
+              new ceres::AutoDiffCostFunction<ViewKResidual, 2, 10, 6, 6, 6, 6>(
+                  new ViewKResidual{v.world[j], v.image[j], robot_k_from_robot_0, inv_sigma}),
+              nullptr, intrinsics_.data(), camera_from_robot_.data(), camera0_from_world_.data(),
+              corrections_[0].data(), corrections_[k].data());
+        }
+        ++num_points_;
+      }
+    }
+  }
+
+  ceres::Problem& problem() { return problem_; }
+  [[nodiscard]] size_t num_points() const { return num_points_; }
+  [[nodiscard]] const std::vector<size_t>& inexact_views() const { return inexact_; }
+  [[nodiscard]] int num_free_core() const { return static_cast<int>(free_intrinsics_.size()) + 12; }
+
+  [[nodiscard]] Calibration Current() const {
+    return {Intrinsics::FromArray(intrinsics_.data()), FromBlock(camera_from_robot_.data()),
+            FromBlock(camera0_from_world_.data())};
+  }
+
+  // The free parameters as one vector (for the EA): free intrinsics,
+  // camera_from_robot, camera_0_from_world, corrections of inexact views.
+  [[nodiscard]] Eigen::VectorXd FreeVector() const {
+    std::vector<double> x;
+    for (int i : free_intrinsics_) x.push_back(intrinsics_[static_cast<size_t>(i)]);
+    x.insert(x.end(), camera_from_robot_.begin(), camera_from_robot_.end());
+    x.insert(x.end(), camera0_from_world_.begin(), camera0_from_world_.end());
+    for (size_t k : inexact_) x.insert(x.end(), corrections_[k].begin(), corrections_[k].end());
+    return Eigen::Map<Eigen::VectorXd>(x.data(), static_cast<Eigen::Index>(x.size()));
+  }
+
+  void SetFreeVector(const Eigen::VectorXd& x) {
+    Eigen::Index n = 0;
+    for (int i : free_intrinsics_) intrinsics_[static_cast<size_t>(i)] = x(n++);
+    for (double& v : camera_from_robot_) v = x(n++);
+    for (double& v : camera0_from_world_) v = x(n++);
+    for (size_t k : inexact_) {
+      for (double& v : corrections_[k]) v = x(n++);
+    }
+  }
+
+  // Blocks in the order of FreeVector (tangent spaces match its layout).
+  std::vector<double*> FreeBlocks() {
+    std::vector<double*> blocks = {intrinsics_.data(), camera_from_robot_.data(),
+                                   camera0_from_world_.data()};
+    for (size_t k : inexact_) blocks.push_back(corrections_[k].data());
+    return blocks;
+  }
+
+  // Sum of squared residuals (Ceres' cost is half of it).
+  double SumOfSquares() {
+    double cost = 0;
+    ceres::Problem::EvaluateOptions eo;
+    problem_.Evaluate(eo, &cost, nullptr, nullptr, nullptr);
+    return 2.0 * cost;
+  }
+
+  // Column norms of the Jacobian at the current parameters, FreeVector order.
+  Eigen::VectorXd JacobianColumnNorms() {
+    ceres::Problem::EvaluateOptions eo;
+    eo.parameter_blocks = FreeBlocks();
+    ceres::CRSMatrix J;
+    problem_.Evaluate(eo, nullptr, nullptr, nullptr, &J);
+    Eigen::VectorXd sq = Eigen::VectorXd::Zero(J.num_cols);
+    for (size_t i = 0; i < J.values.size(); ++i) {
+      sq(J.cols[i]) += J.values[i] * J.values[i];
+    }
+    return sq.cwiseSqrt();
+  }
+
+  [[nodiscard]] CameraModel model() const { return model_; }
+
+  // The problem with each view's pose corrected: base_from_robot * D_k.
+  [[nodiscard]] Problem Corrected(const Problem& problem) const {
+    Problem out = problem;
+    for (size_t k : inexact_) {
+      out.views[k].base_from_robot =
+          out.views[k].base_from_robot * FromBlock(corrections_[k].data());
+    }
+    return out;
+  }
+  double* intrinsics() { return intrinsics_.data(); }
+  double* camera_from_robot() { return camera_from_robot_.data(); }
+  double* camera0_from_world() { return camera0_from_world_.data(); }
+
+ private:
+  size_t views_;
+  ceres::Problem problem_;
+  std::array<double, kNumIntrinsics> intrinsics_{};
+  Block6 camera_from_robot_{};
+  Block6 camera0_from_world_{};
+  std::vector<Block6> corrections_;
+  std::vector<int> free_intrinsics_;
+  std::vector<size_t> inexact_;
+  size_t num_points_ = 0;
+  CameraModel model_ = CameraModel::kPinhole;
+};
+
+struct RefineOutcome {
+  std::string termination;
+  int iterations = 0;
+  int evaluations = 0;
+};
+
+Result<RefineOutcome> RunLm(CalibrationProblem& cp, const SolveOptions& options) {
+  ceres::Solver::Options so;
+  so.linear_solver_type = ceres::DENSE_QR;
+  so.max_num_iterations = options.max_iterations;
+  // Tight enough that LM stops at the optimum to about 1e-9 relative: it
+  // ends when a step no longer changes the cost in double precision.
+  so.function_tolerance = 1e-16;
+  so.gradient_tolerance = 1e-20;
+  so.parameter_tolerance = 1e-15;
+  so.num_threads = 1;
+  so.logging_type = ceres::SILENT;
+  ceres::Solver::Summary summary;
+  ceres::Solve(so, &cp.problem(), &summary);
+  if (summary.termination_type == ceres::FAILURE ||
+      summary.termination_type == ceres::USER_FAILURE) {
+    return MakeError(ErrorCode::kNoConvergence, "Levenberg-Marquardt failed: " + summary.message);
+  }
+  if (summary.termination_type == ceres::NO_CONVERGENCE) {
+    return MakeError(ErrorCode::kNoConvergence,
+                     "Levenberg-Marquardt did not converge in " +
+                         std::to_string(options.max_iterations) +
+                         " iterations; check the chart points and the robot poses");
+  }
+  return RefineOutcome{summary.message, static_cast<int>(summary.iterations.size()) - 1,
+                       summary.num_residual_evaluations};
+}
+
+// Section 5: mutation (equation 12, scaled per parameter) and pairwise
+// selection over a population made by perturbing the initial solution.
+RefineOutcome RunEa(CalibrationProblem& cp, const EaOptions& ea) {
+  const double m = 2.0 * static_cast<double>(cp.num_points());
+  const Eigen::VectorXd norms = cp.JacobianColumnNorms();
+  Eigen::VectorXd scale(norms.size());
+  for (Eigen::Index j = 0; j < norms.size(); ++j) scale(j) = norms(j) > 0 ? 1.0 / norms(j) : 0.0;
+
+  std::mt19937_64 rng(ea.seed);
+  std::normal_distribution<double> gauss(0.0, 1.0);
+  int evaluations = 0;
+  auto cost = [&](const Eigen::VectorXd& x) {
+    cp.SetFreeVector(x);
+    ++evaluations;
+    return cp.SumOfSquares();
+  };
+  auto mutate = [&](const Eigen::VectorXd& x, double f) {
+    const double sd = std::sqrt(ea.lambda * f / m);
+    Eigen::VectorXd y = x;
+    for (Eigen::Index j = 0; j < y.size(); ++j) y(j) += scale(j) * sd * gauss(rng);
+    return y;
+  };
+
+  const auto n = static_cast<size_t>(ea.population);
+  std::vector<Eigen::VectorXd> pop(n);
+  std::vector<double> f(n);
+  pop[0] = cp.FreeVector();
+  f[0] = cost(pop[0]);
+  for (size_t i = 1; i < n; ++i) {
+    pop[i] = mutate(pop[0], f[0]);
+    f[i] = cost(pop[i]);
+  }
+  size_t best = static_cast<size_t>(std::min_element(f.begin(), f.end()) - f.begin());
+  double best_cost = f[best];
+  int stall = 0, generation = 0;
+  while (generation < ea.max_generations && stall < ea.stall_generations) {
+    ++generation;
+    for (size_t i = 0; i < n; ++i) {
+      Eigen::VectorXd child = mutate(pop[i], f[i]);
+      const double fc = cost(child);
+      if (fc < f[i]) {
+        pop[i] = std::move(child);
+        f[i] = fc;
+      }
+    }
+    best = static_cast<size_t>(std::min_element(f.begin(), f.end()) - f.begin());
+    if (f[best] < best_cost * (1.0 - 1e-12)) {
+      best_cost = f[best];
+      stall = 0;
+    } else {
+      ++stall;
+    }
+  }
+  cp.SetFreeVector(pop[best]);
+  std::string why =
+      stall >= ea.stall_generations
+          ? "best cost unchanged for " + std::to_string(ea.stall_generations) + " generations"
+          : "stopped after " + std::to_string(ea.max_generations) + " generations";
+  return {why, generation, evaluations};
+}
+
+// d/dr of Log(R(r_hat)^T R(r)) at r_hat: maps rotation-vector covariance to
+// small rotations about the source frame's axes.
+Eigen::Matrix3d LocalRotationJacobian(const double* block) {
+  const Eigen::Vector3d r(block[0], block[1], block[2]);
+  const Eigen::Matrix3d Rt = RotationFromVector(r).transpose();
+  Eigen::Matrix3d J;
+  const double h = 1e-7;
+  for (int i = 0; i < 3; ++i) {
+    Eigen::Vector3d dp = r, dm = r;
+    dp(i) += h;
+    dm(i) -= h;
+    J.col(i) = (VectorFromRotation(Rt * RotationFromVector(dp)) -
+                VectorFromRotation(Rt * RotationFromVector(dm))) /
+               (2 * h);
+  }
+  return J;
+}
+
+// One-sigma uncertainties from the Jacobian J at the solution:
+// covariance = variance_scale * (J^T J)^-1, computed with J's columns scaled
+// to unit norm so that focal lengths and distortion coefficients, which
+// differ by many orders of magnitude, do not make it look singular.
+Status ComputeUncertainty(CalibrationProblem& cp, double variance_scale, Uncertainty* out) {
+  ceres::Problem::EvaluateOptions eo;
+  eo.parameter_blocks = cp.FreeBlocks();
+  ceres::CRSMatrix crs;
+  cp.problem().Evaluate(eo, nullptr, nullptr, nullptr, &crs);
+  Eigen::MatrixXd J = Eigen::MatrixXd::Zero(crs.num_rows, crs.num_cols);
+  for (int r = 0; r < crs.num_rows; ++r) {
+    for (int k = crs.rows[static_cast<size_t>(r)]; k < crs.rows[static_cast<size_t>(r) + 1]; ++k) {
+      J(r, crs.cols[static_cast<size_t>(k)]) = crs.values[static_cast<size_t>(k)];
+    }
+  }
+  Eigen::VectorXd scale = J.colwise().norm().transpose();
+  for (Eigen::Index i = 0; i < scale.size(); ++i) scale(i) = scale(i) > 0 ? 1.0 / scale(i) : 1.0;
+  const Eigen::MatrixXd Js = J * scale.asDiagonal();
+  const Eigen::JacobiSVD<Eigen::MatrixXd> svd(Js, Eigen::ComputeThinV);
+  const Eigen::VectorXd sv = svd.singularValues();
+  if (sv.size() == 0 || sv(sv.size() - 1) < 1e-9 * sv(0)) {
+    return MakeError(ErrorCode::kDegenerate,
+                     "the parameters' covariance is singular: the data do not determine every "
+                     "parameter (more views, larger motions or a larger chart help)");
+  }
+  const Eigen::MatrixXd V = svd.matrixV();
+  const Eigen::MatrixXd cov = scale.asDiagonal() * V * sv.cwiseAbs2().cwiseInverse().asDiagonal() *
+                              V.transpose() * scale.asDiagonal() * variance_scale;
+
+  const std::vector<int> free = FreeIntrinsics(cp.model());
+  Eigen::Index n = 0;
+  for (int i : free) {
+    out->intrinsics[static_cast<size_t>(i)] = std::sqrt(cov(n, n));
+    ++n;
+  }
+  auto rigid = [&](Eigen::Index at, const double* block, Eigen::Vector3d* rot_deg,
+                   Eigen::Vector3d* t_m) {
+    const Eigen::Matrix3d Jr = LocalRotationJacobian(block);
+    const Eigen::Matrix3d cr = Jr * cov.block<3, 3>(at, at) * Jr.transpose();
+    for (int i = 0; i < 3; ++i) {
+      (*rot_deg)(i) = RadToDeg(std::sqrt(std::max(cr(i, i), 0.0)));
+      (*t_m)(i) = std::sqrt(cov(at + 3 + i, at + 3 + i));
+    }
+  };
+  rigid(n, cp.camera_from_robot(), &out->camera_from_robot_rotation_deg,
+        &out->camera_from_robot_translation_m);
+  rigid(n + 6, cp.camera0_from_world(), &out->camera_from_world_rotation_deg,
+        &out->camera_from_world_translation_m);
+  return {};
+}
+
+// RMS of view k when its camera_from_world is fitted alone with the
+// intrinsics held: what the joint RMS is compared with.
+double SingleViewRms(const Problem& problem, size_t k, const Intrinsics& intrinsics,
+                     const Rigid& guess) {
+  auto intr = intrinsics.ToArray();
+  Block6 pose = ToBlock(guess);
+  ceres::Problem p;
+  const View& v = problem.views[k];
+  for (size_t j = 0; j < v.world.size(); ++j) {
+    p.AddResidualBlock(new ceres::AutoDiffCostFunction<View0Residual, 2, 10, 6>(
+                           new View0Residual{v.world[j], v.image[j], 1.0}),
+                       nullptr, intr.data(), pose.data());
+  }
+  p.SetParameterBlockConstant(intr.data());
+  ceres::Solver::Options so;
+  so.linear_solver_type = ceres::DENSE_QR;
+  so.logging_type = ceres::SILENT;
+  ceres::Solver::Summary summary;
+  ceres::Solve(so, &p, &summary);
+  return std::sqrt(2.0 * summary.final_cost / static_cast<double>(v.world.size()));
+}
+
+}  // namespace
+
+std::string_view ToString(Method method) {
+  switch (method) {
+    case Method::kLm:
+      return "lm";
+    case Method::kEa:
+      return "ea";
+    case Method::kClosedForm:
+      return "closed-form";
+  }
+  return "lm";
+}
+
+std::optional<Method> ParseMethod(std::string_view name) {
+  for (auto m : {Method::kLm, Method::kEa, Method::kClosedForm}) {
+    if (name == ToString(m)) return m;
+  }
+  return std::nullopt;
+}
+
+bool SolveOptions::IsValid(std::string* error) const {
+  auto fail = [&](const std::string& why) {
+    if (error != nullptr) *error = why;
+    return false;
+  };
+  if (max_iterations < 1) return fail("max_iterations must be at least 1");
+  if (ea.population < 2) return fail("the EA's population must be at least 2");
+  if (!(ea.lambda > 0)) return fail("the EA's lambda must be positive");
+  if (ea.stall_generations < 1) return fail("the EA's stall_generations must be at least 1");
+  if (ea.max_generations < 1) return fail("the EA's max_generations must be at least 1");
+  if (!(pose_prior.rotation_deg > 0) || !(pose_prior.translation_m > 0)) {
+    return fail("the pose prior's sigmas must be positive");
+  }
+  return true;
+}
+
+Rigid CameraFromWorld(const Calibration& c, const Problem& problem, size_t view) {
+  const Rigid robot_k_from_robot_0 =
+      problem.views[view].base_from_robot.Inverse() * problem.views[0].base_from_robot;
+  return c.camera_from_robot * robot_k_from_robot_0 * c.camera_from_robot.Inverse() *
+         c.camera_from_world;
+}
+
+std::vector<double> PerViewRms(const Calibration& c, const Problem& problem) {
+  std::vector<double> out;
+  for (size_t k = 0; k < problem.views.size(); ++k) {
+    const Rigid T = CameraFromWorld(c, problem, k);
+    const View& v = problem.views[k];
+    double sum = 0;
+    for (size_t j = 0; j < v.world.size(); ++j) {
+      sum += (Project(c.intrinsics, T * v.world[j]) - v.image[j]).squaredNorm();
+    }
+    out.push_back(v.world.empty() ? 0.0 : std::sqrt(sum / static_cast<double>(v.world.size())));
+  }
+  return out;
+}
+
+double Rms(const Calibration& c, const Problem& problem) {
+  double sum = 0;
+  size_t n = 0;
+  const auto per_view = PerViewRms(c, problem);
+  for (size_t k = 0; k < per_view.size(); ++k) {
+    sum += per_view[k] * per_view[k] * static_cast<double>(problem.views[k].world.size());
+    n += problem.views[k].world.size();
+  }
+  return n == 0 ? 0.0 : std::sqrt(sum / static_cast<double>(n));
+}
+
+Result<Solution> Refine(const Problem& problem, const Calibration& start,
+                        const SolveOptions& options) {
+  std::string why;
+  if (!options.IsValid(&why)) return MakeError(ErrorCode::kInvalidArgument, why);
+  const auto t0 = std::chrono::steady_clock::now();
+
+  Solution s;
+  s.method = options.method;
+  s.model = options.model;
+  s.initial = start;
+  s.report.initial_rms_px = Rms(start, problem);
+
+  auto cp = std::make_unique<CalibrationProblem>(problem, options, start, 1.0);
+  RefineOutcome outcome{"closed-form estimate, not refined", 0, 0};
+  if (options.method == Method::kLm) {
+    auto lm = RunLm(*cp, options);
+    if (!lm) return lm.error();
+    outcome = *lm;
+  } else if (options.method == Method::kEa) {
+    outcome = RunEa(*cp, options.ea);
+  }
+
+  // Residual variance in px^2; with pose priors the pixels are reweighted by
+  // it and solved again, so that priors (in their own sigmas) and pixels are
+  // combined in the right proportion.
+  const double m = 2.0 * static_cast<double>(cp->num_points());
+  const double dof = std::max(1.0, m - cp->num_free_core());
+  double variance = cp->SumOfSquares() / dof;
+  double variance_scale = variance;
+  if (!cp->inexact_views().empty() && options.method != Method::kClosedForm) {
+    const double sigma_px = std::max(std::sqrt(variance), 1e-3);
+    cp = std::make_unique<CalibrationProblem>(problem, options, cp->Current(), sigma_px);
+    if (options.method == Method::kLm) {
+      auto lm = RunLm(*cp, options);
+      if (!lm) return lm.error();
+      outcome.iterations += lm->iterations;
+    }
+    variance_scale = 1.0;
+  }
+  s.calibration = cp->Current();
+  s.report.termination = outcome.termination;
+  s.report.iterations = outcome.iterations;
+  s.report.cost_evaluations = outcome.evaluations;
+  const Problem corrected = cp->Corrected(problem);
+  for (const auto& v : corrected.views) s.base_from_robot.push_back(v.base_from_robot);
+  s.report.per_view_rms_px = PerViewRms(s.calibration, corrected);
+  s.report.rms_px = Rms(s.calibration, corrected);
+
+  if (options.compute_stddev) {
+    if (auto st = ComputeUncertainty(*cp, variance_scale, &s.stddev); st) {
+      s.has_stddev = true;
+    } else {
+      s.report.warnings.push_back(st.error().message);
+    }
+  }
+
+  // Joint RMS far above what each view reaches alone: the robot poses do not
+  // agree with the images (a wrong pose convention, or inaccurate poses).
+  for (size_t k = 0; k < problem.views.size(); ++k) {
+    const double alone = SingleViewRms(problem, k, s.calibration.intrinsics,
+                                       CameraFromWorld(s.calibration, corrected, k));
+    const double joint = s.report.per_view_rms_px[k];
+    if (joint > 2.0 * alone + 0.5) {
+      s.report.warnings.push_back(
+          "view " + std::to_string(k) + ": RMS " + std::to_string(joint) +
+          " px in the joint solution but " + std::to_string(alone) +
+          " px when fitted alone; the robot poses disagree with the images (check the pose "
+          "convention, or give general poses a larger prior)");
+    }
+  }
+  if (s.calibration.intrinsics.ku <= 0 || s.calibration.intrinsics.kv <= 0) {
+    return MakeError(ErrorCode::kNoConvergence,
+                     "the solution has a non-positive focal length; the initial estimate was too "
+                     "far from the optimum");
+  }
+  s.report.solve_time_s =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  return s;
+}
+
+Result<Solution> Solve(const Problem& problem, const SolveOptions& options) {
+  const auto t0 = std::chrono::steady_clock::now();
+  auto initial = EstimateInitial(problem);
+  if (!initial) return initial.error();
+  Calibration start{initial->intrinsics, initial->camera_from_robot, initial->camera_from_world};
+  auto solution = Refine(problem, start, options);
+  if (!solution) return solution;
+  solution->report.warnings.insert(solution->report.warnings.begin(), initial->warnings.begin(),
+                                   initial->warnings.end());
+  solution->report.solve_time_s =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  return solution;
+}
+
+}  // namespace pthead::calib

@@ -1,0 +1,27 @@
+# Compiler settings shared by every pthead target.
+
+# Sanitizers apply to the whole build (third-party headers included) so that
+# instrumented and uninstrumented code never mix inside one binary.
+if(PTHEAD_SANITIZE)
+  string(REPLACE "," ";" _pthead_sanitizers "${PTHEAD_SANITIZE}")
+  foreach(_s IN LISTS _pthead_sanitizers)
+    if(NOT _s MATCHES "^(address|undefined|thread|leak)$")
+      message(FATAL_ERROR "PTHEAD_SANITIZE: unknown sanitizer '${_s}' "
+                          "(use address, undefined, thread or leak)")
+    endif()
+  endforeach()
+  add_compile_options(-fsanitize=${PTHEAD_SANITIZE} -fno-omit-frame-pointer
+                      -fno-sanitize-recover=all)
+  add_link_options(-fsanitize=${PTHEAD_SANITIZE})
+endif()
+
+# pthead_module(<target>) applies the project's warning policy to one of our
+# own targets (never to third-party code).
+function(pthead_warnings target)
+  target_compile_options(${target} PRIVATE
+    -Wall -Wextra -Wpedantic -Wshadow -Wconversion -Wsign-conversion
+    -Wnon-virtual-dtor -Wold-style-cast -Woverloaded-virtual)
+  if(PTHEAD_WERROR)
+    target_compile_options(${target} PRIVATE -Werror)
+  endif()
+endfunction()

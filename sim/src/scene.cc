@@ -1,0 +1,172 @@
+#include "pthead/sim/scene.h"
+
+#include <cmath>
+#include <opencv2/imgproc.hpp>
+#include <random>
+
+namespace pthead::sim {
+
+using calib::Rigid;
+
+Rigid Scene::CameraFromWorld(const Rigid& base_from_robot) const {
+  return camera_from_robot * base_from_robot.Inverse() * base_from_world;
+}
+
+calib::Problem ProjectViews(const Scene& scene, const std::vector<Rigid>& poses, double sigma_px,
+                            std::uint64_t seed, PointNoise noise) {
+  std::mt19937_64 rng(seed);
+  std::normal_distribution<double> gauss(0.0, 1.0);
+  std::uniform_real_distribution<double> uniform(0.0, 1.0);
+  calib::Problem problem;
+  problem.image_size = scene.image_size;
+  const auto world = scene.chart.WorldPoints();
+  for (const Rigid& pose : poses) {
+    calib::View v;
+    v.base_from_robot = pose;
+    const Rigid T = scene.CameraFromWorld(pose);
+    for (const auto& p : world) {
+      Eigen::Vector2d uv = calib::Project(scene.intrinsics, T * p);
+      if (noise == PointNoise::kGaussian) {
+        uv += sigma_px * Eigen::Vector2d(gauss(rng), gauss(rng));
+      } else {
+        uv += sigma_px * Eigen::Vector2d(uniform(rng), uniform(rng));
+      }
+      v.world.push_back(p);
+      v.image.push_back(uv);
+    }
+    problem.views.push_back(std::move(v));
+  }
+  return problem;
+}
+
+std::vector<Rigid> PaperSequence(double pan0_deg, double tilt0_deg, double motion_deg,
+                                 double step_deg) {
+  auto steps = [&](double deg) { return std::round(deg / step_deg) * step_deg; };
+  const double p0 = steps(pan0_deg), t0 = steps(tilt0_deg), m = steps(motion_deg);
+  auto pose = [](double pan, double tilt) {
+    return calib::BaseFromRobot(calib::DegToRad(pan), calib::DegToRad(tilt));
+  };
+  return {pose(p0, t0), pose(p0, t0 + m), pose(p0 + m, t0 + m)};
+}
+
+namespace {
+
+// Reflectance of the chart plane at (x, y) in the world frame, and an id of
+// the uniform region it lies in (equal ids: the same convex region).
+struct Chessboard {
+  int cols, rows, margin;
+  double s;
+  double black, white, background;
+
+  [[nodiscard]] long Region(double x, double y) const {
+    const double a = std::floor(x / s), b = std::floor(y / s);
+    if (a < -1 - margin || a > cols - 1 + margin || b < -1 - margin || b > rows - 1 + margin) {
+      return -1;  // background
+    }
+    if (a < -1 || a > cols - 1 || b < -1 || b > rows - 1) return -2;  // white margin
+    return static_cast<long>((a + 1) * (rows + 2) + (b + 1));
+  }
+  [[nodiscard]] double Value(double x, double y) const {
+    const double a = std::floor(x / s), b = std::floor(y / s);
+    const long r = Region(x, y);
+    if (r == -1) return background;
+    if (r == -2) return white;
+    // Square (-1, -1), diagonally outside inner corner (0, 0), is black.
+    return (static_cast<long>(a + b) % 2 == 0) ? black : white;
+  }
+};
+
+}  // namespace
+
+Result<cv::Mat> Render(const Scene& scene, const Rigid& camera_from_world, const RenderOptions& o) {
+  if (scene.chart.type != calib::Chart::Type::kChessboard) {
+    return MakeError(ErrorCode::kInvalidArgument, "the renderer draws chessboard charts only");
+  }
+  if (o.bit_depth != 8 && o.bit_depth != 16) {
+    return MakeError(ErrorCode::kInvalidArgument, "bit_depth must be 8 or 16");
+  }
+  const int w = scene.image_size.width, h = scene.image_size.height;
+  const Chessboard board{
+      scene.chart.cols, scene.chart.rows, o.margin_squares, scene.chart.square_size_m,
+      o.black,          o.white,          o.background};
+  // Normalised camera coordinates to chart-plane coordinates: the inverse of
+  // [r1 r2 t], the plane z = 0 seen by the camera.
+  Eigen::Matrix3d H;
+  H.col(0) = camera_from_world.R.col(0);
+  H.col(1) = camera_from_world.R.col(1);
+  H.col(2) = camera_from_world.t;
+  const Eigen::Matrix3d G = H.inverse();
+  const bool distorted = scene.intrinsics.distortion != std::array<double, 5>{};
+
+  // Plane coordinates of every pixel corner (pixel (i, j) spans i +- 0.5).
+  const int gw = w + 1, gh = h + 1;
+  std::vector<double> nx(static_cast<size_t>(gw * gh)), ny(nx.size());
+  for (int j = 0; j < gh; ++j) {
+    for (int i = 0; i < gw; ++i) {
+      const Eigen::Vector2d n = calib::Unproject(scene.intrinsics, {i - 0.5, j - 0.5});
+      nx[static_cast<size_t>(j * gw + i)] = n.x();
+      ny[static_cast<size_t>(j * gw + i)] = n.y();
+    }
+  }
+  auto to_plane = [&](double x, double y, double* px, double* py) {
+    const double X = G(0, 0) * x + G(0, 1) * y + G(0, 2);
+    const double Y = G(1, 0) * x + G(1, 1) * y + G(1, 2);
+    const double Z = G(2, 0) * x + G(2, 1) * y + G(2, 2);
+    if (Z <= 0) return false;  // behind the camera
+    *px = X / Z;
+    *py = Y / Z;
+    return true;
+  };
+  std::vector<long> region(nx.size());
+  std::vector<double> qx(nx.size()), qy(nx.size());
+  for (size_t k = 0; k < nx.size(); ++k) {
+    region[k] = to_plane(nx[k], ny[k], &qx[k], &qy[k]) ? board.Region(qx[k], qy[k]) : -1;
+  }
+
+  cv::Mat img(h, w, CV_64F);
+  const int n = std::max(1, o.supersampling);
+  for (int j = 0; j < h; ++j) {
+    for (int i = 0; i < w; ++i) {
+      const size_t c00 = static_cast<size_t>(j * gw + i), c10 = c00 + 1,
+                   c01 = c00 + static_cast<size_t>(gw), c11 = c01 + 1;
+      const long r = region[c00];
+      double value;
+      if (r == region[c10] && r == region[c01] && r == region[c11] && r != -1) {
+        value = board.Value(qx[c00], qy[c00]);  // the pixel lies in one convex region
+      } else if (r == -1 && region[c10] == -1 && region[c01] == -1 && region[c11] == -1 &&
+                 !distorted) {
+        value = o.background;
+      } else {
+        double sum = 0;
+        // An n-rooks lattice: n*n samples with n*n distinct x and y offsets,
+        // so that edges along the pixel grid are resolved to 1/n^2 too.
+        for (int b = 0; b < n; ++b) {
+          for (int a = 0; a < n; ++a) {
+            const double fx = (a + (b + 0.5) / n) / n;
+            const double fy = (b + (a + 0.5) / n) / n;
+            const double x = (1 - fy) * ((1 - fx) * nx[c00] + fx * nx[c10]) +
+                             fy * ((1 - fx) * nx[c01] + fx * nx[c11]);
+            const double y = (1 - fy) * ((1 - fx) * ny[c00] + fx * ny[c10]) +
+                             fy * ((1 - fx) * ny[c01] + fx * ny[c11]);
+            double px, py;
+            sum += to_plane(x, y, &px, &py) ? board.Value(px, py) : o.background;
+          }
+        }
+        value = sum / (n * n);
+      }
+      img.at<double>(j, i) = value;
+    }
+  }
+  if (o.blur_sigma_px > 0) cv::GaussianBlur(img, img, cv::Size(), o.blur_sigma_px);
+  if (o.noise_sigma > 0) {
+    std::mt19937_64 rng(o.seed);
+    std::normal_distribution<double> gauss(0.0, o.noise_sigma);
+    for (auto it = img.begin<double>(); it != img.end<double>(); ++it) *it += gauss(rng);
+  }
+  cv::Mat out;
+  const double full = o.bit_depth == 8 ? 255.0 : 65535.0;
+  img.convertTo(out, o.bit_depth == 8 ? CV_8U : CV_16U, full);
+  return out;
+}
+
+}  // namespace pthead::sim

@@ -1,0 +1,135 @@
+#include "pthead/calib/detect.h"
+
+#include <gtest/gtest.h>
+
+#include <opencv2/imgproc.hpp>
+
+#include "pthead/sim/scenarios.h"
+
+namespace pthead::calib {
+namespace {
+
+struct Rendered {
+  cv::Mat image;
+  std::vector<Eigen::Vector2d> truth;
+};
+
+Rendered RenderView(const sim::Scene& scene, const Rigid& base_from_robot,
+                    const sim::RenderOptions& o = {}) {
+  const Rigid T = scene.CameraFromWorld(base_from_robot);
+  auto img = sim::Render(scene, T, o);
+  EXPECT_TRUE(img.ok());
+  Rendered r{*img, {}};
+  for (const auto& p : scene.chart.WorldPoints())
+    r.truth.push_back(Project(scene.intrinsics, T * p));
+  return r;
+}
+
+double RmsError(const std::vector<Eigen::Vector2d>& a, const std::vector<Eigen::Vector2d>& b) {
+  double sum = 0;
+  for (size_t i = 0; i < a.size(); ++i) sum += (a[i] - b[i]).squaredNorm();
+  return std::sqrt(sum / static_cast<double>(a.size()));
+}
+
+// Target of issue 3: at most 0.05 px RMS on sharp synthetic images.
+TEST(Detect, CornersWithinFiveHundredthsOfAPixel) {
+  sim::Scene scene;
+  scene.chart.square_size_m = 0.05;  // a chart that fills more of the image
+  scene.base_from_world.t = Eigen::Vector3d(-0.2, -0.125, 1.0);
+  for (const Rigid& pose : sim::PaperSequence(0, 0, 5, 0.0072)) {
+    const Rendered r = RenderView(scene, pose);
+    auto found = DetectChessboard(r.image, 9, 6);
+    ASSERT_TRUE(found.ok()) << found.error().message;
+    ASSERT_EQ(found->size(), 54u);
+    EXPECT_LT(RmsError(*found, r.truth), 0.05);
+  }
+}
+
+TEST(Detect, SixteenBitAndColourImages) {
+  sim::Scene scene;
+  sim::RenderOptions o;
+  o.bit_depth = 16;
+  const Rendered r = RenderView(scene, Rigid::Identity(), o);
+  ASSERT_EQ(r.image.depth(), CV_16U);
+  auto found = DetectChessboard(r.image, 9, 6);
+  ASSERT_TRUE(found.ok()) << found.error().message;
+  EXPECT_LT(RmsError(*found, r.truth), 0.1);
+  cv::Mat colour;
+  cv::cvtColor(ToGrey8(r.image), colour, cv::COLOR_GRAY2BGR);
+  EXPECT_TRUE(DetectChessboard(colour, 9, 6).ok());
+}
+
+// conventions.md: odd cols + rows fixes the orientation by the black square
+// outside corner (0, 0), whichever way up the board hangs.
+TEST(Detect, OrientationFollowsTheChartNotTheImage) {
+  for (double roll_deg : {0.0, 90.0, 180.0, 270.0, 30.0}) {
+    sim::Scene scene;
+    scene.chart = {Chart::Type::kChessboard, 7, 4, 0.03, {}};
+    // Turn the board in its own plane about its centre.
+    const Eigen::Vector3d centre(3 * 0.03, 1.5 * 0.03, 0);
+    const Eigen::Matrix3d Rz = RotationZ(DegToRad(roll_deg));
+    scene.base_from_world = {Rz, Eigen::Vector3d(0, 0, 1.0) - Rz * centre};
+    const Rendered r = RenderView(scene, Rigid::Identity());
+    auto found = DetectChessboard(r.image, 7, 4);
+    ASSERT_TRUE(found.ok()) << roll_deg << ": " << found.error().message;
+    EXPECT_LT(RmsError(*found, r.truth), 0.1) << "roll " << roll_deg;
+  }
+}
+
+// Even cols + rows: a half turn looks the same, and corner (0, 0) is the
+// candidate nearest the image's top-left corner.
+TEST(Detect, EvenBoardsTakeTheCornerNearestTopLeft) {
+  for (double roll_deg : {0.0, 180.0}) {
+    sim::Scene scene;
+    scene.chart = {Chart::Type::kChessboard, 8, 6, 0.03, {}};
+    const Eigen::Vector3d centre(3.5 * 0.03, 2.5 * 0.03, 0);
+    const Eigen::Matrix3d Rz = RotationZ(DegToRad(roll_deg));
+    scene.base_from_world = {Rz, Eigen::Vector3d(0, 0, 1.0) - Rz * centre};
+    const Rendered r = RenderView(scene, Rigid::Identity());
+    auto found = DetectChessboard(r.image, 8, 6);
+    ASSERT_TRUE(found.ok()) << found.error().message;
+    EXPECT_LT((*found)[0].x(), (*found).back().x());
+    EXPECT_LT((*found)[0].y(), (*found).back().y());
+  }
+}
+
+TEST(Detect, SquareBoardsAreOrientedToo) {
+  for (double roll_deg : {0.0, 90.0, 180.0, 270.0}) {
+    sim::Scene scene;
+    scene.chart = {Chart::Type::kChessboard, 5, 5, 0.03, {}};
+    const Eigen::Vector3d centre(2 * 0.03, 2 * 0.03, 0);
+    const Eigen::Matrix3d Rz = RotationZ(DegToRad(roll_deg));
+    scene.base_from_world = {Rz, Eigen::Vector3d(0, 0, 0.8) - Rz * centre};
+    const Rendered r = RenderView(scene, Rigid::Identity());
+    auto found = DetectChessboard(r.image, 5, 5);
+    ASSERT_TRUE(found.ok()) << found.error().message;
+    // 5 + 5 is even: (0,0) and (4,4) are both candidates; the black-square
+    // rule still removes the 90 degree turns.
+    const bool as_truth = RmsError(*found, r.truth) < 0.1;
+    std::vector<Eigen::Vector2d> turned(r.truth.rbegin(), r.truth.rend());
+    EXPECT_TRUE(as_truth || RmsError(*found, turned) < 0.1) << roll_deg;
+  }
+}
+
+TEST(Detect, ReportsWhyTheChartWasNotFound) {
+  sim::Scene scene;
+  sim::RenderOptions blurred;
+  blurred.blur_sigma_px = 9;
+  auto r = DetectChessboard(RenderView(scene, Rigid::Identity(), blurred).image, 9, 6);
+  ASSERT_FALSE(r.ok());
+  EXPECT_EQ(r.error().code, ErrorCode::kChartNotFound);
+  EXPECT_NE(r.error().message.find("blurred"), std::string::npos) << r.error().message;
+
+  // Half the chart out of the image.
+  scene.base_from_world.t = Eigen::Vector3d(-0.5, -0.07, 1.0);
+  r = DetectChessboard(RenderView(scene, Rigid::Identity()).image, 9, 6);
+  ASSERT_FALSE(r.ok());
+  EXPECT_NE(r.error().message.find("whole chart is in the image"), std::string::npos);
+
+  const cv::Mat blank(480, 640, CV_8U, cv::Scalar(128));
+  EXPECT_FALSE(DetectChessboard(blank, 9, 6).ok());
+  EXPECT_EQ(DetectChessboard(blank, 2, 6).error().code, ErrorCode::kInvalidArgument);
+}
+
+}  // namespace
+}  // namespace pthead::calib

@@ -1,0 +1,182 @@
+#include "pthead/calib/files.h"
+
+#include <gtest/gtest.h>
+
+#include <fstream>
+#include <opencv2/imgcodecs.hpp>
+
+#include "pthead/calib/json_io.h"
+#include "pthead/sim/scenarios.h"
+
+namespace pthead::calib {
+namespace {
+
+namespace fs = std::filesystem;
+
+class Files : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    dir_ = fs::temp_directory_path() /
+           ("pthead-files-" + std::to_string(::getpid()) + "-" +
+            ::testing::UnitTest::GetInstance()->current_test_info()->name());
+    fs::remove_all(dir_);
+    fs::create_directories(dir_);
+  }
+  void TearDown() override { fs::remove_all(dir_); }
+  void Write(const std::string& name, const std::string& text) {
+    std::ofstream(dir_ / name) << text;
+  }
+  std::string ErrorOf(const std::string& text) {
+    Write("session.json", text);
+    auto s = ReadSession(dir_ / "session.json");
+    return s.ok() ? std::string("(read fine)") : s.error().message;
+  }
+  fs::path dir_;
+};
+
+const char* kGood = R"({
+  "format": "pthead-session/1",
+  "created": "2026-12-13T03:04:05.123Z",
+  "chart": {"type": "chessboard", "inner_corners": [9, 6], "square_size_m": 0.025},
+  "image_size": [1280, 960],
+  "step_deg": 0.0072,
+  "future_member": {"ignored": true},
+  "views": [
+    {"pan_steps": 0, "tilt_steps": 0, "image": "view-0.png"},
+    {"pan_deg": 0.0, "tilt_deg": 5.0, "image": "view-1.png"},
+    {"base_from_robot": {"R": [[1,0,0],[0,1,0],[0,0,1]], "t": [0, 0, 0.001]},
+     "points": {"world": [[0,0,0],[0.025,0,0]], "image": [[612.31, 401.77], [640.02, 402.10]]}}
+  ]
+})";
+
+TEST_F(Files, ReadsTheSpecExampleAndIgnoresUnknownMembers) {
+  Write("session.json", kGood);
+  auto s = ReadSession(dir_ / "session.json");
+  ASSERT_TRUE(s.ok()) << s.error().message;
+  EXPECT_EQ(s->chart.cols, 9);
+  EXPECT_EQ(s->image_size.width, 1280);
+  ASSERT_EQ(s->views.size(), 3u);
+  EXPECT_EQ(s->views[0].pose_form, SessionView::PoseForm::kSteps);
+  EXPECT_EQ(s->views[1].pose_form, SessionView::PoseForm::kDegrees);
+  EXPECT_EQ(s->views[2].pose_form, SessionView::PoseForm::kRigid);
+  EXPECT_EQ(s->views[2].points.size(), 2u);
+  EXPECT_NEAR(s->views[2].points[1].x(), 640.02, 1e-12);
+  // 694 steps is 4.9968 degrees: the angle is steps times step_deg.
+  SessionView v;
+  v.tilt_steps = 694;
+  EXPECT_TRUE(BaseFromRobot(*s, v).R.isApprox(RotationX(DegToRad(694 * 0.0072)), 1e-15));
+}
+
+TEST_F(Files, ErrorsNameTheFileThePathAndWhatWasExpected) {
+  const std::string f = (dir_ / "session.json").string();
+  EXPECT_EQ(ErrorOf("{"),
+            f + ": not valid JSON (" + ErrorOf("{").substr(ErrorOf("{").find('(') + 1));
+  std::string bad = kGood;
+  bad.replace(bad.find("\"tilt_steps\": 0,"), 16, "\"tilt_steps\": \"0\",");
+  EXPECT_EQ(ErrorOf(bad), f + ": $.views[0].tilt_steps: expected an integer, got a string");
+  bad = kGood;
+  bad.replace(bad.find("[9, 6]"), 6, "[9]");
+  EXPECT_EQ(ErrorOf(bad), f + ": $.chart.inner_corners: expected [cols, rows], got an array of 1");
+  bad = kGood;
+  bad.replace(bad.find("pthead-session/1"), 16, "pthead-session/9");
+  EXPECT_NE(ErrorOf(bad).find("$.format: expected \"pthead-session/1\""), std::string::npos);
+  bad = kGood;
+  bad.replace(bad.find("\"pan_deg\": 0.0, "), 16, "\"pan_steps\": 0, ");
+  EXPECT_NE(ErrorOf(bad).find("$.views[1]: expected exactly one pose"), std::string::npos);
+  bad = kGood;
+  bad.replace(bad.find("[[1,0,0]"), 8, "[[2,0,0]");
+  EXPECT_NE(ErrorOf(bad).find("$.views[2].base_from_robot.R: expected a rotation matrix"),
+            std::string::npos);
+  bad = kGood;
+  bad.replace(bad.find("\"image\": \"view-0.png\""), 21, "\"image\": \"/etc/passwd\"");
+  EXPECT_NE(ErrorOf(bad).find("$.views[0].image: expected a path relative"), std::string::npos);
+  EXPECT_NE(ErrorOf(R"({"format": "pthead-session/1"})").find("$.chart: missing"),
+            std::string::npos);
+  auto missing = ReadSession(dir_ / "nope.json");
+  ASSERT_FALSE(missing.ok());
+  EXPECT_EQ(missing.error().code, ErrorCode::kNotFound);
+}
+
+TEST_F(Files, SessionRoundTripsAndBuildsAProblemFromImages) {
+  const sim::Scenario sc = sim::PaperScenario();
+  Session s;
+  s.chart = sc.scene.chart;
+  s.image_size = sc.scene.image_size;
+  const long steps[3][2] = {{0, 0}, {0, 694}, {694, 694}};
+  for (int k = 0; k < 3; ++k) {
+    SessionView v;
+    v.pan_steps = steps[k][0];
+    v.tilt_steps = steps[k][1];
+    v.image = "view-" + std::to_string(k) + ".png";
+    auto img = sim::Render(sc.scene, sc.scene.CameraFromWorld(BaseFromRobot(s, v)), {});
+    ASSERT_TRUE(img.ok());
+    cv::imwrite((dir_ / v.image).string(), *img);
+    s.views.push_back(v);
+  }
+  ASSERT_TRUE(WriteSession(s, dir_ / "session.json").ok());
+  auto back = ReadSession(dir_ / "session.json");
+  ASSERT_TRUE(back.ok()) << back.error().message;
+  EXPECT_EQ(back->views[2].pan_steps, 694);
+  auto problem = BuildProblem(*back, dir_);
+  ASSERT_TRUE(problem.ok()) << problem.error().message;
+  ASSERT_EQ(problem->views[1].image.size(), 54u);
+  EXPECT_TRUE(problem->views[0].pose_exact);
+
+  // An image of the wrong size, and a missing one, name the view.
+  cv::imwrite((dir_ / "view-1.png").string(), cv::Mat(480, 640, CV_8U, cv::Scalar(0)));
+  auto wrong = BuildProblem(*back, dir_);
+  ASSERT_FALSE(wrong.ok());
+  EXPECT_EQ(wrong.error().message,
+            "view 1 (view-1.png): the image is 640x480 but the session's image_size is 1280x960");
+  fs::remove(dir_ / "view-2.png");
+  back->views[1].image = "view-0.png";
+  auto gone = BuildProblem(*back, dir_);
+  ASSERT_FALSE(gone.ok());
+  EXPECT_NE(gone.error().message.find("view 2 (view-2.png): image file"), std::string::npos);
+}
+
+TEST_F(Files, CalibrationRoundTrips) {
+  const sim::Scenario sc = sim::PaperScenario();
+  auto sol = Solve(sim::ProjectViews(sc.scene, sc.poses, 0.5, 3), SolveOptions{});
+  ASSERT_TRUE(sol.ok());
+  CalibrationFile out{NowIso8601(), sc.scene.image_size, *sol, "sessions/x"};
+  ASSERT_TRUE(WriteCalibration(out, dir_ / "calibration.json").ok());
+  auto in = ReadCalibration(dir_ / "calibration.json");
+  ASSERT_TRUE(in.ok()) << in.error().message;
+  EXPECT_EQ(in->solution.calibration.intrinsics.ku, sol->calibration.intrinsics.ku);
+  EXPECT_TRUE(in->solution.calibration.camera_from_robot.R.isApprox(
+      sol->calibration.camera_from_robot.R, 1e-15));
+  EXPECT_EQ(in->solution.report.per_view_rms_px, sol->report.per_view_rms_px);
+  EXPECT_EQ(in->solution.stddev.intrinsics[kKu], sol->stddev.intrinsics[kKu]);
+  EXPECT_EQ(in->session, "sessions/x");
+  EXPECT_EQ(in->created.size(), 24u);  // 2026-12-13T03:04:05.123Z
+
+  auto doc = json_io::ReadFile((dir_ / "calibration.json").string());
+  ASSERT_TRUE(doc.ok());
+  for (const char* key : {"format", "created", "image_size", "intrinsics", "camera_from_robot",
+                          "camera_from_world", "rms_px", "per_view_rms_px", "stddev", "method"}) {
+    EXPECT_TRUE(doc->contains(key)) << key;
+  }
+  EXPECT_EQ((*doc)["method"], "lm");
+  EXPECT_EQ((*doc)["intrinsics"]["distortion"].size(), 5u);
+  EXPECT_EQ((*doc)["stddev"]["camera_from_robot"]["rotation_deg"].size(), 3u);
+}
+
+TEST_F(Files, AtomicWriteLeavesNoTemporaryAndFailsClearly) {
+  ASSERT_TRUE(WriteFileAtomically(dir_ / "a.json", "one").ok());
+  ASSERT_TRUE(WriteFileAtomically(dir_ / "a.json", "two").ok());
+  std::ifstream in(dir_ / "a.json");
+  std::string text;
+  in >> text;
+  EXPECT_EQ(text, "two");
+  size_t files = 0;
+  for ([[maybe_unused]] const auto& e : fs::directory_iterator(dir_)) ++files;
+  EXPECT_EQ(files, 1u);
+  auto st = WriteFileAtomically(dir_ / "no-such-dir" / "a.json", "x");
+  ASSERT_FALSE(st.ok());
+  EXPECT_EQ(st.error().code, ErrorCode::kIo);
+  EXPECT_NE(st.error().message.find("no-such-dir"), std::string::npos);
+}
+
+}  // namespace
+}  // namespace pthead::calib

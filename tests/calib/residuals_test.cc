@@ -1,0 +1,69 @@
+// Jacobians of the refinement's residuals against numeric differentiation.
+#include "residuals.h"
+
+#include <ceres/ceres.h>
+#include <ceres/gradient_checker.h>
+#include <gtest/gtest.h>
+
+namespace pthead::calib::internal {
+namespace {
+
+TEST(Residuals, ViewKJacobianMatchesNumeric) {
+  const Rigid motion{RotationY(0.087) * RotationX(0.087), Eigen::Vector3d(0.001, -0.002, 0.003)};
+  ViewKResidual r{Eigen::Vector3d(0.05, 0.075, 0.0), Eigen::Vector2d(700.2, 520.9), motion, 1.0};
+  ceres::AutoDiffCostFunction<ViewKResidual, 2, 10, 6, 6, 6, 6> cost(new ViewKResidual(r));
+  double intr[10] = {1400, 1380, 640, 480, 0.5, -0.1, 0.03, 0.001, -0.002, 0.01};
+  double cfr[6] = {0.01, -0.2, 0.03, 0.0, 0.05, -0.03};
+  double c0fw[6] = {0.02, 0.01, -0.01, -0.1, -0.07, 1.0};
+  double d0[6] = {0.001, -0.002, 0.0005, 0.001, 0.0, -0.001};
+  double dk[6] = {-0.001, 0.001, 0.002, 0.0, 0.002, 0.001};
+  std::vector<const double*> params = {intr, cfr, c0fw, d0, dk};
+  ceres::NumericDiffOptions numeric;
+  const std::vector<const ceres::Manifold*>* no_manifolds = nullptr;
+  ceres::GradientChecker checker(&cost, no_manifolds, numeric);
+  ceres::GradientChecker::ProbeResults results;
+  EXPECT_TRUE(checker.Probe(params.data(), 1e-6, &results)) << results.error_log;
+}
+
+TEST(Residuals, View0AndPriorJacobiansMatchNumeric) {
+  View0Residual r{Eigen::Vector3d(0.35, 0.3, 0.0), Eigen::Vector2d(600.0, 470.0), 2.0};
+  ceres::AutoDiffCostFunction<View0Residual, 2, 10, 6> cost(new View0Residual(r));
+  double intr[10] = {1400, 1380, 640, 480, 0, -0.1, 0.03, 0, 0, 0};
+  double c0fw[6] = {0.2, -0.1, 0.05, -0.1, -0.07, 1.0};
+  std::vector<const double*> params = {intr, c0fw};
+  ceres::NumericDiffOptions numeric;
+  const std::vector<const ceres::Manifold*>* no_manifolds = nullptr;
+  ceres::GradientChecker checker(&cost, no_manifolds, numeric);
+  ceres::GradientChecker::ProbeResults results;
+  EXPECT_TRUE(checker.Probe(params.data(), 1e-6, &results)) << results.error_log;
+
+  ceres::AutoDiffCostFunction<PosePriorResidual, 6, 6> prior(new PosePriorResidual{100.0, 500.0});
+  double d[6] = {0.001, 0.002, -0.003, 0.001, 0.0, 0.002};
+  const double* pp[] = {d};
+  ceres::GradientChecker prior_checker(&prior, no_manifolds, numeric);
+  EXPECT_TRUE(prior_checker.Probe(pp, 1e-8, &results)) << results.error_log;
+}
+
+// The residual is the paper's equations (5)-(7) and (8): the point through
+// the chain of transforms, projected, minus the measurement.
+TEST(Residuals, ViewKIsTheChainOfEquationsSixAndSeven) {
+  const Rigid X{RotationY(0.1), Eigen::Vector3d(0.0, 0.05, -0.03)};
+  const Rigid C0{RotationX(0.05), Eigen::Vector3d(-0.1, -0.07, 1.0)};
+  const Rigid M{RotationY(0.087), Eigen::Vector3d::Zero()};
+  const Intrinsics k{1400, 1400, 640, 480, 0, {}};
+  const Eigen::Vector3d w(0.05, 0.1, 0.0);
+  const Eigen::Vector2d expected = Project(k, (X * M * X.Inverse() * C0) * w);
+  ViewKResidual r{w, expected, M, 1.0};
+  const auto intr = k.ToArray();
+  const Eigen::Vector3d xr = VectorFromRotation(X.R), cr = VectorFromRotation(C0.R);
+  const double cfr[6] = {xr.x(), xr.y(), xr.z(), X.t.x(), X.t.y(), X.t.z()};
+  const double c0fw[6] = {cr.x(), cr.y(), cr.z(), C0.t.x(), C0.t.y(), C0.t.z()};
+  const double zero[6] = {};
+  double res[2];
+  ASSERT_TRUE(r(intr.data(), cfr, c0fw, zero, zero, res));
+  EXPECT_NEAR(res[0], 0, 1e-9);
+  EXPECT_NEAR(res[1], 0, 1e-9);
+}
+
+}  // namespace
+}  // namespace pthead::calib::internal
