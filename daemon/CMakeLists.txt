@@ -1,1 +1,12 @@
-# filled in below
+# pthead_daemon: the daemon's own code (config, later the service); ptheadd.
+add_library(pthead_daemon src/config.cc)
+add_library(pthead::daemon ALIAS pthead_daemon)
+target_include_directories(pthead_daemon PUBLIC include)
+target_link_libraries(pthead_daemon PUBLIC pthead::calib pthead::sim pthead::drivers
+                                            pthead::protocol)
+pthead_warnings(pthead_daemon)
+
+add_executable(ptheadd src/main.cc)
+target_link_libraries(ptheadd PRIVATE pthead::daemon CLI11::CLI11)
+pthead_warnings(ptheadd)
+install(TARGETS ptheadd RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})

@@ -1,1 +1,7 @@
-# filled in below
+# pthead_drivers: the hardware interfaces (PanTiltUnit, Camera) and the real
+# drivers behind them. Depends on nothing of ours but base.
+add_library(pthead_drivers src/units.cc)
+add_library(pthead::drivers ALIAS pthead_drivers)
+target_include_directories(pthead_drivers PUBLIC include)
+target_link_libraries(pthead_drivers PUBLIC pthead::base opencv_core)
+pthead_warnings(pthead_drivers)

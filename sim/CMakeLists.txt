@@ -1,6 +1,7 @@
 # pthead_sim: the simulated head. Ground truth, projection and rendering of
 # the chart; it stands in for the hardware drivers.
 add_library(pthead_sim
+  src/config.cc
   src/scenarios.cc
   src/scene.cc)
 add_library(pthead::sim ALIAS pthead_sim)

@@ -9,8 +9,9 @@ function(pthead_test name)
   target_include_directories(${name} PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
   pthead_warnings(${name})
   set_target_properties(${name} PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/tests)
-  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60
-    PROPERTIES ENVIRONMENT "PTHEAD_BIN_DIR=${CMAKE_BINARY_DIR}/bin;PTHEAD_SOURCE_DIR=${CMAKE_SOURCE_DIR}")
+  target_compile_definitions(${name} PRIVATE PTHEAD_BIN_DIR="${CMAKE_BINARY_DIR}/bin"
+                                             PTHEAD_SOURCE_DIR="${CMAKE_SOURCE_DIR}")
+  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60)
 endfunction()
 
 pthead_test(calib_test
@@ -18,3 +19,9 @@ pthead_test(calib_test
           calib/solver_test.cc calib/residuals_test.cc calib/detect_test.cc calib/files_test.cc
   LIBS pthead::calib pthead::sim Ceres::ceres opencv_imgcodecs opencv_imgproc opencv_calib3d)
 target_include_directories(calib_test PRIVATE ${CMAKE_SOURCE_DIR}/calib/src)
+
+pthead_test(protocol_test SOURCES protocol/jsonrpc_test.cc LIBS pthead::protocol)
+pthead_test(drivers_test SOURCES drivers/units_test.cc LIBS pthead::drivers)
+pthead_test(daemon_test SOURCES daemon/config_test.cc LIBS pthead::daemon)
+pthead_test(tools_test SOURCES tools/cli_test.cc LIBS nlohmann_json::nlohmann_json)
+add_dependencies(tools_test ptheadd ptheadctl pthead-calibrate pthead-synth)

@@ -393,6 +393,7 @@ bool SolveOptions::IsValid(std::string* error) const {
   if (!(ea.lambda > 0)) return fail("the EA's lambda must be positive");
   if (ea.stall_generations < 1) return fail("the EA's stall_generations must be at least 1");
   if (ea.max_generations < 1) return fail("the EA's max_generations must be at least 1");
+  if (image_sigma_px < 0) return fail("image_sigma_px must not be negative");
   if (!(pose_prior.rotation_deg > 0) || !(pose_prior.translation_m > 0)) {
     return fail("the pose prior's sigmas must be positive");
   }
@@ -458,7 +459,9 @@ Result<Solution> Refine(const Problem& problem, const Calibration& start,
   // combined in the right proportion.
   const double m = 2.0 * static_cast<double>(cp->num_points());
   const double dof = std::max(1.0, m - cp->num_free_core());
-  double variance = cp->SumOfSquares() / dof;
+  const double variance = options.image_sigma_px > 0
+                              ? options.image_sigma_px * options.image_sigma_px
+                              : cp->SumOfSquares() / dof;
   double variance_scale = variance;
   if (!cp->inexact_views().empty() && options.method != Method::kClosedForm) {
     const double sigma_px = std::max(std::sqrt(variance), 1e-3);

@@ -62,6 +62,10 @@ struct SolveOptions {
   EaOptions ea;
   PosePrior pose_prior;
   bool compute_stddev = true;
+  // The measurement noise (px, one sigma on u and v) when it is known; 0
+  // estimates it from the residuals. With it the sigmas at the ground truth
+  // are the Cramer-Rao bound.
+  double image_sigma_px = 0;
 
   // False with a sentence in *error when an option is out of range.
   bool IsValid(std::string* error) const;

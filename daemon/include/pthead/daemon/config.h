@@ -1,0 +1,39 @@
+// The daemon's config file (docs/config.md): devices, chart, paths, logging
+// and the simulated head. A bad config stops start-up naming the key.
+#pragma once
+
+#include <optional>
+#include <string>
+
+#include "pthead/calib/problem.h"
+#include "pthead/result.h"
+#include "pthead/sim/config.h"
+
+namespace pthead::daemon {
+
+struct PanTiltConfig {
+  std::string driver = "sim";  // "sim" or "serial"
+  std::string device;          // serial: /dev/ttyUSB0
+  int baud = 9600;
+};
+
+struct CameraConfig {
+  std::string driver = "sim";  // "sim", "v4l2" or "aravis"
+  std::string device;          // v4l2: /dev/video0
+  std::string device_id;       // aravis: by id
+  std::string address;         // aravis: by address
+};
+
+struct Config {
+  std::string socket = "/run/pthead/ptheadd.sock";
+  std::string state_dir = "/var/lib/pthead";
+  std::string log_level = "info";
+  calib::Chart chart;
+  PanTiltConfig pan_tilt;
+  CameraConfig camera;
+  sim::SimConfig sim;
+};
+
+Result<Config> LoadConfig(const std::string& file);
+
+}  // namespace pthead::daemon

@@ -1,0 +1,101 @@
+#include "pthead/daemon/config.h"
+
+#include "pthead/calib/json_io.h"
+
+namespace pthead::daemon {
+
+namespace json_io = calib::json_io;
+using nlohmann::json;
+
+namespace {
+
+Status OptionalString(const json& j, const char* key, const std::string& where, std::string* out) {
+  if (!j.contains(key)) return {};
+  auto s = json_io::String(j[key], where + "." + key);
+  if (!s) return s.error();
+  *out = *s;
+  return {};
+}
+
+Status OneOf(const std::string& value, std::initializer_list<const char*> allowed,
+             const std::string& where) {
+  std::string list;
+  for (const char* a : allowed) {
+    if (value == a) return {};
+    list += (list.empty() ? "" : ", ") + std::string("\"") + a + "\"";
+  }
+  return MakeError(ErrorCode::kParse,
+                   where + ": expected one of " + list + ", got \"" + value + "\"");
+}
+
+}  // namespace
+
+Result<Config> LoadConfig(const std::string& file) {
+  auto doc = json_io::ReadFile(file);
+  if (!doc) return doc.error();
+  const json& j = *doc;
+  const std::string root = file + ": $";
+  if (!j.is_object()) return json_io::Invalid(root, "an object", j);
+  Config c;
+  for (auto [key, out] : {std::pair{"socket", &c.socket}, std::pair{"state_dir", &c.state_dir},
+                          std::pair{"log_level", &c.log_level}}) {
+    if (auto st = OptionalString(j, key, root, out); !st) return st.error();
+  }
+  if (auto st =
+          OneOf(c.log_level, {"trace", "debug", "info", "warn", "error"}, root + ".log_level");
+      !st) {
+    return st.error();
+  }
+  auto chart = json_io::Member(j, "chart", root);
+  if (!chart) return chart.error();
+  auto ch = json_io::ChartFromJson(**chart, root + ".chart");
+  if (!ch) return ch.error();
+  c.chart = *ch;
+
+  if (j.contains("pan_tilt")) {
+    const json& p = j["pan_tilt"];
+    const std::string w = root + ".pan_tilt";
+    if (!p.is_object()) return json_io::Invalid(w, "an object", p);
+    if (auto st = OptionalString(p, "driver", w, &c.pan_tilt.driver); !st) return st.error();
+    if (auto st = OneOf(c.pan_tilt.driver, {"sim", "serial"}, w + ".driver"); !st)
+      return st.error();
+    if (auto st = OptionalString(p, "device", w, &c.pan_tilt.device); !st) return st.error();
+    if (p.contains("baud")) {
+      auto b = json_io::Integer(p["baud"], w + ".baud");
+      if (!b) return b.error();
+      if (*b != 9600 && *b != 19200 && *b != 38400 && *b != 57600 && *b != 115200) {
+        return json_io::Invalid(w + ".baud", "9600, 19200, 38400, 57600 or 115200", p["baud"]);
+      }
+      c.pan_tilt.baud = static_cast<int>(*b);
+    }
+    if (c.pan_tilt.driver == "serial" && c.pan_tilt.device.empty()) {
+      return MakeError(ErrorCode::kParse, w + ".device: missing (required by the serial driver)");
+    }
+  }
+  if (j.contains("camera")) {
+    const json& cam = j["camera"];
+    const std::string w = root + ".camera";
+    if (!cam.is_object()) return json_io::Invalid(w, "an object", cam);
+    for (auto [key, out] :
+         {std::pair{"driver", &c.camera.driver}, std::pair{"device", &c.camera.device},
+          std::pair{"device_id", &c.camera.device_id}, std::pair{"address", &c.camera.address}}) {
+      if (auto st = OptionalString(cam, key, w, out); !st) return st.error();
+    }
+    if (auto st = OneOf(c.camera.driver, {"sim", "v4l2", "aravis"}, w + ".driver"); !st) {
+      return st.error();
+    }
+    if (c.camera.driver == "v4l2" && c.camera.device.empty()) {
+      return MakeError(ErrorCode::kParse, w + ".device: missing (required by the v4l2 driver)");
+    }
+    if (c.camera.driver == "aravis" && c.camera.device_id.empty() && c.camera.address.empty()) {
+      return MakeError(ErrorCode::kParse,
+                       w + ": an aravis camera needs \"device_id\" or \"address\"");
+    }
+  }
+  auto sim = sim::SimConfigFromJson(j, file);
+  if (!sim) return sim.error();
+  c.sim = *sim;
+  return c;
+}
+
+}  // namespace pthead::daemon

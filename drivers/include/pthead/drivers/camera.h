@@ -1,0 +1,40 @@
+// Camera: the one interface for a streaming camera (V4L2, Aravis, or the
+// simulated head's). Frames carry the time their exposure started, so that
+// a caller can ask for one exposed after the head settled.
+#pragma once
+
+#include <chrono>
+#include <cstdint>
+#include <opencv2/core.hpp>
+#include <string>
+
+#include "pthead/result.h"
+
+namespace pthead::drivers {
+
+struct Frame {
+  cv::Mat image;                       // CV_8UC1 or CV_16UC1 grey
+  std::int64_t exposure_start_ns = 0;  // CLOCK_MONOTONIC
+  std::uint64_t sequence = 0;          // counts frames since Start()
+};
+
+class Camera {
+ public:
+  Camera() = default;
+  virtual ~Camera() = default;
+  Camera(const Camera&) = delete;
+  Camera& operator=(const Camera&) = delete;
+
+  virtual Status Start() = 0;
+  virtual Status Stop() = 0;
+  // The first frame whose exposure started at or after `after_ns`
+  // (CLOCK_MONOTONIC), dropping older queued frames; kTimeout if none
+  // arrives within `timeout`.
+  virtual Result<Frame> FrameAfter(std::int64_t after_ns, std::chrono::milliseconds timeout) = 0;
+  [[nodiscard]] virtual std::string Describe() const = 0;
+};
+
+// CLOCK_MONOTONIC now, in nanoseconds: the clock of Frame timestamps.
+std::int64_t MonotonicNowNs();
+
+}  // namespace pthead::drivers

@@ -1,0 +1,61 @@
+// PanTiltUnit: the one interface for a pan-tilt head. A real driver (serial
+// FLIR/Directed Perception PTU) and the simulated head implement it; nothing
+// above drivers/ knows which it has.
+//
+// Positions are integer steps, as the unit counts them; degrees only at the
+// edges (StepsFromDegrees / DegreesFromSteps). Calls block for at most their
+// timeout and return an Error with a sentence for the user, never throw.
+#pragma once
+
+#include <chrono>
+#include <string>
+
+#include "pthead/result.h"
+
+namespace pthead::drivers {
+
+struct Steps {
+  long pan = 0;
+  long tilt = 0;
+  friend bool operator==(const Steps&, const Steps&) = default;
+};
+
+struct StepLimits {
+  long pan_min = 0, pan_max = 0, tilt_min = 0, tilt_max = 0;
+  [[nodiscard]] bool Contains(const Steps& s) const {
+    return s.pan >= pan_min && s.pan <= pan_max && s.tilt >= tilt_min && s.tilt <= tilt_max;
+  }
+};
+
+class PanTiltUnit {
+ public:
+  PanTiltUnit() = default;
+  virtual ~PanTiltUnit() = default;
+  PanTiltUnit(const PanTiltUnit&) = delete;
+  PanTiltUnit& operator=(const PanTiltUnit&) = delete;
+
+  // Opens the device and brings it to a known state (for the PTU: echo off,
+  // terse feedback), reading its resolution and limits.
+  virtual Status Open() = 0;
+  // The steps the unit has reached (not those it was asked for).
+  virtual Result<Steps> Position() = 0;
+  // Starts a move to absolute steps; kLimit if outside the unit's limits.
+  virtual Status MoveTo(const Steps& target) = 0;
+  // Waits until both axes have stopped; kTimeout after `timeout`.
+  virtual Status AwaitStopped(std::chrono::milliseconds timeout) = 0;
+  // Stops both axes at once. The safe-state path: it must work whatever
+  // else is going on, from any thread.
+  virtual Status Halt() = 0;
+  // Homes the unit (a reset for the PTU); slow.
+  virtual Status Home() = 0;
+  [[nodiscard]] virtual double StepDegrees() const = 0;
+  [[nodiscard]] virtual StepLimits Limits() const = 0;
+  // For logs and status: "serial /dev/ttyUSB0 (PTU-D46 v3.0)", "sim".
+  [[nodiscard]] virtual std::string Describe() const = 0;
+};
+
+// Whole steps nearest an angle: 5 degrees at 0.0072 is 694 steps (4.9968).
+long StepsFromDegrees(double degrees, double step_deg);
+double DegreesFromSteps(long steps, double step_deg);
+
+}  // namespace pthead::drivers

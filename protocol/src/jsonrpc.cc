@@ -1,0 +1,175 @@
+#include "pthead/protocol/jsonrpc.h"
+
+namespace pthead::protocol {
+namespace {
+
+using nlohmann::json;
+
+// Nesting depth of a JSON text, outside strings; stops counting past the
+// limit. Checked before parsing so that a hostile line cannot recurse deep.
+int Depth(std::string_view text) {
+  int depth = 0, deepest = 0;
+  bool in_string = false, escaped = false;
+  for (char c : text) {
+    if (in_string) {
+      if (escaped) {
+        escaped = false;
+      } else if (c == '\\') {
+        escaped = true;
+      } else if (c == '"') {
+        in_string = false;
+      }
+      continue;
+    }
+    if (c == '"') {
+      in_string = true;
+    } else if (c == '[' || c == '{') {
+      deepest = std::max(deepest, ++depth);
+      if (deepest > kMaxDepth) return deepest;
+    } else if (c == ']' || c == '}') {
+      --depth;
+    }
+  }
+  return deepest;
+}
+
+bool ValidId(const json& id) { return id.is_null() || id.is_string() || id.is_number(); }
+
+}  // namespace
+
+std::variant<Request, Rejection> ParseRequest(std::string_view line) {
+  if (line.size() > kMaxLineBytes) {
+    return Rejection{nullptr, {kInvalidRequest, "the request is longer than 1 MiB", nullptr}};
+  }
+  if (Depth(line) > kMaxDepth) {
+    return Rejection{nullptr,
+                     {kInvalidRequest, "the request nests deeper than 64 levels", nullptr}};
+  }
+  json doc = json::parse(line, nullptr, false);
+  if (doc.is_discarded()) {
+    return Rejection{nullptr,
+                     {kParseError, "parse error: the line is not valid JSON (UTF-8)", nullptr}};
+  }
+  if (doc.is_array()) {
+    return Rejection{
+        nullptr,
+        {kInvalidRequest, "batches are not supported: send one request per line", nullptr}};
+  }
+  if (!doc.is_object()) {
+    return Rejection{nullptr, {kInvalidRequest, "a request must be a JSON object", nullptr}};
+  }
+  json id = nullptr;
+  const bool has_id = doc.contains("id");
+  if (has_id) {
+    id = doc["id"];
+    if (!ValidId(id)) {
+      return Rejection{nullptr,
+                       {kInvalidRequest, "\"id\" must be a string, a number or null", nullptr}};
+    }
+  }
+  if (!doc.contains("jsonrpc") || doc["jsonrpc"] != "2.0") {
+    return Rejection{id, {kInvalidRequest, "\"jsonrpc\" must be \"2.0\"", nullptr}};
+  }
+  if (!doc.contains("method") || !doc["method"].is_string()) {
+    return Rejection{id, {kInvalidRequest, "\"method\" must be a string", nullptr}};
+  }
+  Request r;
+  r.id = id;
+  r.notification = !has_id;
+  r.method = doc["method"].get<std::string>();
+  if (doc.contains("params")) {
+    if (!doc["params"].is_object()) {
+      return Rejection{id,
+                       {kInvalidParams, "\"params\" must be an object of named members", nullptr}};
+    }
+    r.params = doc["params"];
+  }
+  return r;
+}
+
+std::string ResultLine(const json& id, const json& result) {
+  return json{{"jsonrpc", "2.0"}, {"id", id}, {"result", result}}.dump(
+      -1, ' ', false, json::error_handler_t::replace);
+}
+
+std::string ErrorLine(const json& id, const RpcError& error) {
+  json e = {{"code", error.code}, {"message", error.message}};
+  if (!error.data.is_null()) e["data"] = error.data;
+  return json{{"jsonrpc", "2.0"}, {"id", id}, {"error", e}}.dump(-1, ' ', false,
+                                                                 json::error_handler_t::replace);
+}
+
+std::string NotificationLine(std::string_view method, const json& params) {
+  return json{{"jsonrpc", "2.0"}, {"method", method}, {"params", params}}.dump(
+      -1, ' ', false, json::error_handler_t::replace);
+}
+
+std::string RequestLine(const json& id, std::string_view method, const json& params) {
+  return json{{"jsonrpc", "2.0"}, {"id", id}, {"method", method}, {"params", params}}.dump(
+      -1, ' ', false, json::error_handler_t::replace);
+}
+
+Result<Response> ParseResponse(std::string_view line) {
+  if (Depth(line) > kMaxDepth) {
+    return MakeError(ErrorCode::kParse, "the daemon's reply nests too deep");
+  }
+  json doc = json::parse(line, nullptr, false);
+  if (doc.is_discarded() || !doc.is_object() || doc.value("jsonrpc", "") != "2.0") {
+    return MakeError(ErrorCode::kParse, "the daemon's reply is not a JSON-RPC 2.0 message");
+  }
+  Response r;
+  if (doc.contains("method")) {
+    r.event = doc.value("params", json::object());
+    return r;
+  }
+  r.id = doc.value("id", json());
+  if (doc.contains("result")) {
+    r.result = doc["result"];
+  } else if (doc.contains("error") && doc["error"].is_object()) {
+    const json& e = doc["error"];
+    RpcError err;
+    err.code = e.value("code", static_cast<int>(kInternalError));
+    err.message = e.value("message", "");
+    err.data = e.value("data", json());
+    r.error = err;
+  } else {
+    return MakeError(ErrorCode::kParse, "the daemon's reply has neither a result nor an error");
+  }
+  return r;
+}
+
+int RpcCodeFor(ErrorCode code) {
+  switch (code) {
+    case ErrorCode::kInvalidArgument:
+      return kInvalidParams;
+    case ErrorCode::kNotFound:
+      return kNotFound;
+    case ErrorCode::kIo:
+      return kStorageError;
+    case ErrorCode::kParse:
+      return kInvalidParams;
+    case ErrorCode::kTimeout:
+      return kHardwareTimeout;
+    case ErrorCode::kDeviceGone:
+      return kDeviceGone;
+    case ErrorCode::kBusy:
+      return kBusy;
+    case ErrorCode::kLimit:
+      return kLimitExceeded;
+    case ErrorCode::kCamera:
+      return kCameraError;
+    case ErrorCode::kChartNotFound:
+      return kChartNotFound;
+    case ErrorCode::kDegenerate:
+      return kCalibrationFailed;
+    case ErrorCode::kNoConvergence:
+      return kCalibrationFailed;
+    case ErrorCode::kCancelled:
+      return kCancelled;
+    case ErrorCode::kInternal:
+      return kInternalError;
+  }
+  return kInternalError;
+}
+
+}  // namespace pthead::protocol

@@ -1,0 +1,21 @@
+// The simulated head's ground truth from the daemon's config file: the
+// "sim" member and the top-level "chart" (docs/config.md lists every key).
+#pragma once
+
+#include <nlohmann/json.hpp>
+#include <string_view>
+
+#include "pthead/result.h"
+#include "pthead/sim/scene.h"
+
+namespace pthead::sim {
+
+struct SimConfig {
+  Scene scene;
+  RenderOptions render;
+};
+
+// `where` names the file, for errors ("head.json: $.sim.intrinsics.ku: ...").
+Result<SimConfig> SimConfigFromJson(const nlohmann::json& config, std::string_view where);
+
+}  // namespace pthead::sim

@@ -1,0 +1,80 @@
+#include "pthead/daemon/config.h"
+
+#include <gtest/gtest.h>
+
+#include <filesystem>
+#include <fstream>
+
+namespace pthead::daemon {
+namespace {
+
+namespace fs = std::filesystem;
+
+class ConfigTest : public ::testing::Test {
+ protected:
+  std::string Write(const std::string& text) {
+    const fs::path p =
+        fs::temp_directory_path() / ("pthead-config-" + std::to_string(::getpid()) + ".json");
+    std::ofstream(p) << text;
+    return p.string();
+  }
+  std::string ErrorOf(const std::string& text) {
+    const std::string f = Write(text);
+    auto c = LoadConfig(f);
+    fs::remove(f);
+    return c.ok() ? "(valid)" : c.error().message.substr(f.size() + 2);
+  }
+};
+
+const char* kChart =
+    R"("chart": {"type": "chessboard", "inner_corners": [9, 6], "square_size_m": 0.025})";
+
+TEST_F(ConfigTest, TheShippedSimConfigIsValid) {
+  auto c = LoadConfig(std::string(PTHEAD_SOURCE_DIR) + "/config/sim-head.json");
+  ASSERT_TRUE(c.ok()) << c.error().message;
+  EXPECT_EQ(c->pan_tilt.driver, "sim");
+  EXPECT_EQ(c->sim.scene.intrinsics.ku, 1400);
+  EXPECT_EQ(c->sim.scene.base_from_world.t.z(), 1.0);
+  EXPECT_EQ(c->sim.render.supersampling, 8);
+}
+
+TEST_F(ConfigTest, DefaultsApplyAndDevicesAreChecked) {
+  auto f = Write(std::string("{") + kChart + "}");
+  auto c = LoadConfig(f);
+  fs::remove(f);
+  ASSERT_TRUE(c.ok());
+  EXPECT_EQ(c->socket, "/run/pthead/ptheadd.sock");
+  EXPECT_EQ(c->pan_tilt.baud, 9600);
+  EXPECT_EQ(ErrorOf(std::string("{") + kChart + R"(, "pan_tilt": {"driver": "serial"}})"),
+            "$.pan_tilt.device: missing (required by the serial driver)");
+  EXPECT_EQ(
+      ErrorOf(std::string("{") + kChart +
+              R"(, "pan_tilt": {"driver": "serial", "device": "/dev/ttyUSB0", "baud": 1234}})"),
+      "$.pan_tilt.baud: expected 9600, 19200, 38400, 57600 or 115200, got 1234");
+  EXPECT_EQ(ErrorOf(std::string("{") + kChart + R"(, "camera": {"driver": "aravis"}})"),
+            "$.camera: an aravis camera needs \"device_id\" or \"address\"");
+  EXPECT_EQ(ErrorOf(std::string("{") + kChart +
+                    R"(, "camera": {"driver": "aravis", "address": "127.0.0.1"}})"),
+            "(valid)");
+  EXPECT_EQ(ErrorOf(R"({"socket": 5})"), "$.socket: expected a string, got 5");
+  EXPECT_EQ(ErrorOf(R"({})"), "$.chart: missing (required)");
+  EXPECT_EQ(ErrorOf(std::string("{") + kChart + R"(, "log_level": "loud"})"),
+            "$.log_level: expected one of \"trace\", \"debug\", \"info\", \"warn\", \"error\", got "
+            "\"loud\"");
+}
+
+TEST_F(ConfigTest, SimKeysNameTheirPath) {
+  EXPECT_EQ(ErrorOf(std::string("{") + kChart +
+                    R"(, "sim": {"intrinsics": {"ku": 1400, "kv": 1400, "u0": 640}}})"),
+            "$.sim.intrinsics.v0: missing (required)");
+  EXPECT_EQ(ErrorOf(std::string("{") + kChart + R"(, "sim": {"render": {"bit_depth": 12}}})"),
+            "$.sim.render.bit_depth: expected 8 or 16, got 12");
+  EXPECT_EQ(
+      ErrorOf(
+          std::string("{") + kChart +
+          R"(, "sim": {"camera_from_robot": {"R": [[1,0,0],[0,1,0],[0,0,-1]], "t": [0,0,0]}}})"),
+      "$.sim.camera_from_robot.R: expected a rotation matrix (orthonormal, determinant +1)");
+}
+
+}  // namespace
+}  // namespace pthead::daemon

@@ -1,0 +1,91 @@
+#include "pthead/protocol/jsonrpc.h"
+
+#include <gtest/gtest.h>
+
+namespace pthead::protocol {
+namespace {
+
+using nlohmann::json;
+
+Rejection Rejected(std::string_view line) {
+  auto r = ParseRequest(line);
+  EXPECT_TRUE(std::holds_alternative<Rejection>(r)) << line;
+  return std::holds_alternative<Rejection>(r) ? std::get<Rejection>(r) : Rejection{};
+}
+
+TEST(JsonRpc, ParsesARequestWithNamedParams) {
+  auto r = ParseRequest(R"({"jsonrpc":"2.0","id":7,"method":"move","params":{"pan_deg":5}})");
+  ASSERT_TRUE(std::holds_alternative<Request>(r));
+  const Request& q = std::get<Request>(r);
+  EXPECT_EQ(q.id, 7);
+  EXPECT_FALSE(q.notification);
+  EXPECT_EQ(q.method, "move");
+  EXPECT_EQ(q.params["pan_deg"], 5);
+  auto n = ParseRequest(R"({"jsonrpc":"2.0","method":"stop"})");
+  ASSERT_TRUE(std::holds_alternative<Request>(n));
+  EXPECT_TRUE(std::get<Request>(n).notification);
+  EXPECT_TRUE(std::get<Request>(n).params.is_object());
+}
+
+TEST(JsonRpc, RejectsBadInputWithTheRightCodes) {
+  EXPECT_EQ(Rejected("{\"jsonrpc\":").error.code, kParseError);
+  EXPECT_EQ(Rejected("\xff\xfe").error.code, kParseError);
+  EXPECT_EQ(Rejected("{\"jsonrpc\":\"2.0\",\"id\":1,\"method\":\"a\xc3\"}").error.code,
+            kParseError);
+  EXPECT_EQ(Rejected("[]").error.code, kInvalidRequest);
+  EXPECT_EQ(Rejected(R"([{"jsonrpc":"2.0","id":1,"method":"status"}])").error.code,
+            kInvalidRequest);
+  EXPECT_EQ(Rejected("42").error.code, kInvalidRequest);
+  EXPECT_EQ(Rejected(R"({"id":1,"method":"status"})").error.code, kInvalidRequest);
+}
+
+TEST(JsonRpc, KeepsTheIdOfAnInvalidRequest) {
+  const Rejection r = Rejected(R"({"jsonrpc":"2.0","id":"abc","method":5})");
+  EXPECT_EQ(r.id, "abc");
+  EXPECT_EQ(r.error.code, kInvalidRequest);
+  const Rejection p = Rejected(R"({"jsonrpc":"2.0","id":3,"method":"move","params":[1,2]})");
+  EXPECT_EQ(p.id, 3);
+  EXPECT_EQ(p.error.code, kInvalidParams);
+  EXPECT_EQ(Rejected(R"({"jsonrpc":"2.0","id":{"x":1},"method":"status"})").id, nullptr);
+}
+
+TEST(JsonRpc, BoundsDepthAndLength) {
+  const std::string deep = std::string(100000, '[') + std::string(100000, ']');
+  EXPECT_EQ(Rejected(deep).error.code, kInvalidRequest);
+  // Brackets inside strings do not count.
+  const std::string quoted =
+      R"({"jsonrpc":"2.0","id":1,"method":")" + std::string(200, '[') + "\"}";
+  EXPECT_TRUE(std::holds_alternative<Request>(ParseRequest(quoted)));
+  const std::string huge(kMaxLineBytes + 1, ' ');
+  EXPECT_NE(Rejected(huge).error.message.find("1 MiB"), std::string::npos);
+}
+
+TEST(JsonRpc, RepliesRoundTrip) {
+  auto ok = ParseResponse(ResultLine(4, json{{"state", "idle"}}));
+  ASSERT_TRUE(ok.ok());
+  EXPECT_EQ(ok->id, 4);
+  EXPECT_EQ((*ok->result)["state"], "idle");
+  auto err = ParseResponse(ErrorLine("x", {kBusy, "a job is running", json{{"job", 2}}}));
+  ASSERT_TRUE(err.ok());
+  EXPECT_EQ(err->error->code, kBusy);
+  EXPECT_EQ(err->error->data["job"], 2);
+  auto ev = ParseResponse(NotificationLine("event", json{{"topic", "position"}}));
+  ASSERT_TRUE(ev.ok());
+  ASSERT_TRUE(ev->event.has_value());
+  EXPECT_EQ((*ev->event)["topic"], "position");
+  EXPECT_FALSE(ParseResponse("nonsense").ok());
+  // Invalid UTF-8 in a message is replaced, never thrown.
+  EXPECT_NO_THROW(ErrorLine(1, {kInvalidParams, "bad \xff byte", nullptr}));
+  EXPECT_EQ(json::parse(RequestLine(1, "status", json::object()))["method"], "status");
+}
+
+TEST(JsonRpc, MapsErrorCodes) {
+  EXPECT_EQ(RpcCodeFor(ErrorCode::kBusy), kBusy);
+  EXPECT_EQ(RpcCodeFor(ErrorCode::kLimit), kLimitExceeded);
+  EXPECT_EQ(RpcCodeFor(ErrorCode::kTimeout), kHardwareTimeout);
+  EXPECT_EQ(RpcCodeFor(ErrorCode::kChartNotFound), kChartNotFound);
+  EXPECT_EQ(RpcCodeFor(ErrorCode::kNoConvergence), kCalibrationFailed);
+}
+
+}  // namespace
+}  // namespace pthead::protocol

@@ -1,0 +1,136 @@
+// The command-line tools, run as a user runs them.
+#include <gtest/gtest.h>
+#include <sys/wait.h>
+
+#include <array>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <nlohmann/json.hpp>
+
+namespace {
+
+namespace fs = std::filesystem;
+
+struct Outcome {
+  int code = -1;
+  std::string out;  // stdout and stderr
+};
+
+Outcome Sh(const std::string& command) {
+  Outcome r;
+  FILE* p = ::popen((command + " 2>&1").c_str(), "r");
+  if (p == nullptr) return r;
+  std::array<char, 4096> buf{};
+  size_t n;
+  while ((n = std::fread(buf.data(), 1, buf.size(), p)) > 0) r.out.append(buf.data(), n);
+  const int status = ::pclose(p);
+  r.code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+  return r;
+}
+
+std::string Bin(const std::string& tool) { return std::string(PTHEAD_BIN_DIR) + "/" + tool; }
+
+std::string Config() { return std::string(PTHEAD_SOURCE_DIR) + "/config/sim-head.json"; }
+
+class Cli : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    dir_ = fs::temp_directory_path() /
+           ("pthead-cli-" + std::to_string(::getpid()) + "-" +
+            ::testing::UnitTest::GetInstance()->current_test_info()->name());
+    fs::remove_all(dir_);
+    fs::create_directories(dir_);
+  }
+  void TearDown() override { fs::remove_all(dir_); }
+  fs::path dir_;
+};
+
+TEST_F(Cli, EveryToolAnswersHelpAndVersionAndRejectsBadArguments) {
+  for (const char* tool : {"ptheadd", "ptheadctl", "pthead-calibrate", "pthead-synth"}) {
+    const Outcome help = Sh(Bin(tool) + " --help");
+    EXPECT_EQ(help.code, 0) << tool;
+    EXPECT_NE(help.out.find(tool), std::string::npos) << help.out;
+    const Outcome version = Sh(Bin(tool) + " --version");
+    EXPECT_EQ(version.code, 0) << tool;
+    EXPECT_NE(version.out.find("0.1.0"), std::string::npos) << version.out;
+    const Outcome bad = Sh(Bin(tool) + " --no-such-option");
+    EXPECT_EQ(bad.code, 2) << tool << ": " << bad.out;
+  }
+}
+
+TEST_F(Cli, SynthThenSolveRecoversTheGroundTruth) {
+  const fs::path s = dir_ / "session";
+  const Outcome synth = Sh(Bin("pthead-synth") + " --config " + Config() + " --out " + s.string());
+  ASSERT_EQ(synth.code, 0) << synth.out;
+  const Outcome solve = Sh(Bin("pthead-calibrate") + " solve " + s.string());
+  ASSERT_EQ(solve.code, 0) << solve.out;
+  EXPECT_NE(solve.out.find("RMS"), std::string::npos);
+  std::ifstream in(s / "calibration.json");
+  const auto result = nlohmann::json::parse(in);
+  EXPECT_EQ(result["format"], "pthead-calibration/1");
+  EXPECT_EQ(result["method"], "lm");
+  const double ku = result["intrinsics"]["ku"], sku = result["stddev"]["ku"];
+  EXPECT_LT(std::abs(ku - 1400.0), 4 * sku) << ku << " +- " << sku;
+  const double tz = result["camera_from_robot"]["t"][2];
+  const double stz = result["stddev"]["camera_from_robot"]["translation_m"][2];
+  EXPECT_LT(std::abs(tz - -0.03), 4 * stz) << tz << " +- " << stz;
+  EXPECT_LT(result["rms_px"].get<double>(), 0.1);
+
+  const Outcome ea = Sh(Bin("pthead-calibrate") + " solve " + s.string() +
+                        " --method ea --output " + (dir_ / "ea.json").string());
+  ASSERT_EQ(ea.code, 0) << ea.out;
+  EXPECT_TRUE(fs::exists(dir_ / "ea.json"));
+}
+
+TEST_F(Cli, DetectPrintsCornersOrTheReason) {
+  const fs::path s = dir_ / "session";
+  ASSERT_EQ(Sh(Bin("pthead-synth") + " --config " + Config() + " --out " + s.string()).code, 0);
+  const Outcome found = Sh(Bin("pthead-calibrate") + " detect " + (s / "view-0.png").string() +
+                           " --chart chessboard:9x6");
+  ASSERT_EQ(found.code, 0) << found.out;
+  const auto j = nlohmann::json::parse(found.out);
+  EXPECT_TRUE(j["found"].get<bool>());
+  EXPECT_EQ(j["points"].size(), 54u);
+  const Outcome missing = Sh(Bin("pthead-calibrate") + " detect " + (s / "view-0.png").string() +
+                             " --chart chessboard:7x4");
+  ASSERT_EQ(missing.code, 0);
+  EXPECT_FALSE(nlohmann::json::parse(missing.out)["found"].get<bool>());
+  const Outcome bad_chart =
+      Sh(Bin("pthead-calibrate") + " detect " + (s / "view-0.png").string() + " --chart board");
+  EXPECT_EQ(bad_chart.code, 1);
+  EXPECT_NE(bad_chart.out.find("chessboard:COLSxROWS"), std::string::npos);
+}
+
+TEST_F(Cli, SolveErrorsAreOneClearSentence) {
+  Outcome r = Sh(Bin("pthead-calibrate") + " solve " + (dir_ / "nothing").string());
+  EXPECT_EQ(r.code, 1);
+  EXPECT_NE(r.out.find("not a session folder"), std::string::npos) << r.out;
+  std::ofstream(dir_ / "session.json") << "{\"format\": \"pthead-session/1\"";
+  r = Sh(Bin("pthead-calibrate") + " solve " + dir_.string());
+  EXPECT_EQ(r.code, 1);
+  EXPECT_NE(r.out.find("session.json: not valid JSON"), std::string::npos) << r.out;
+  r = Sh(Bin("pthead-calibrate") + " solve " + dir_.string() + " --method newton");
+  EXPECT_EQ(r.code, 1);
+  EXPECT_NE(r.out.find("unknown --method 'newton'"), std::string::npos) << r.out;
+}
+
+TEST_F(Cli, CtlSaysWhenNoDaemonRuns) {
+  const Outcome r = Sh(Bin("ptheadctl") + " --socket " + (dir_ / "none.sock").string() + " status");
+  EXPECT_EQ(r.code, 3);
+  EXPECT_NE(r.out.find("is ptheadd running?"), std::string::npos) << r.out;
+}
+
+TEST_F(Cli, DaemonChecksItsConfig) {
+  Outcome r = Sh(Bin("ptheadd") + " --config " + Config() + " --check-config");
+  EXPECT_EQ(r.code, 0) << r.out;
+  std::ofstream(dir_ / "bad.json") << R"({"chart": {"type": "chessboard", "inner_corners": [9, 6],
+    "square_size_m": 0.025}, "camera": {"driver": "usb"}})";
+  r = Sh(Bin("ptheadd") + " --config " + (dir_ / "bad.json").string() + " --check-config");
+  EXPECT_EQ(r.code, 1);
+  EXPECT_NE(r.out.find("$.camera.driver: expected one of \"sim\", \"v4l2\", \"aravis\""),
+            std::string::npos)
+      << r.out;
+}
+
+}  // namespace

@@ -1,0 +1,168 @@
+// pthead-calibrate: the offline solver. Reads a capture session, solves the
+// calibration, writes calibration.json and prints a summary; or detects a
+// chessboard in one image.
+#include <CLI/CLI.hpp>
+#include <cstdio>
+#include <filesystem>
+#include <iostream>
+#include <nlohmann/json.hpp>
+#include <opencv2/imgcodecs.hpp>
+#include <regex>
+
+#include "pthead/calib/detect.h"
+#include "pthead/calib/files.h"
+#include "pthead/version.h"
+
+namespace fs = std::filesystem;
+using namespace pthead;
+
+namespace {
+
+constexpr int kExitError = 1;  // the input or the solve failed
+constexpr int kExitUsage = 2;  // bad command line
+
+int Fail(const std::string& message) {
+  std::cerr << "pthead-calibrate: " << message << "\n";
+  return kExitError;
+}
+
+void PrintSummary(const calib::Solution& s, size_t views, size_t points, const std::string& out) {
+  const auto& k = s.calibration.intrinsics;
+  const auto& u = s.stddev;
+  std::printf("solved %zu views, %zu points: method %s, model %s, %.3f s\n", views, points,
+              std::string(calib::ToString(s.method)).c_str(),
+              std::string(calib::ToString(s.model)).c_str(), s.report.solve_time_s);
+  std::printf("RMS %.3f px (per view", s.report.rms_px);
+  for (double r : s.report.per_view_rms_px) std::printf(" %.3f", r);
+  std::printf("); initial estimate %.3f px\n", s.report.initial_rms_px);
+  auto row = [&](const char* name, double v, double sd, const char* unit) {
+    if (s.has_stddev) {
+      std::printf("  %-6s %12.4f +- %.4f %s\n", name, v, sd, unit);
+    } else {
+      std::printf("  %-6s %12.4f %s\n", name, v, unit);
+    }
+  };
+  row("ku", k.ku, u.intrinsics[calib::kKu], "px");
+  row("kv", k.kv, u.intrinsics[calib::kKv], "px");
+  row("u0", k.u0, u.intrinsics[calib::kU0], "px");
+  row("v0", k.v0, u.intrinsics[calib::kV0], "px");
+  const auto free = calib::FreeIntrinsics(s.model);
+  const char* extra[] = {"", "", "", "", "skew", "k1", "k2", "p1", "p2", "k3"};
+  const double values[] = {0,
+                           0,
+                           0,
+                           0,
+                           k.skew,
+                           k.distortion[0],
+                           k.distortion[1],
+                           k.distortion[2],
+                           k.distortion[3],
+                           k.distortion[4]};
+  for (int i : free) {
+    if (i >= calib::kSkewIdx) row(extra[i], values[i], u.intrinsics[static_cast<size_t>(i)], "");
+  }
+  auto rigid = [&](const char* name, const calib::Rigid& T, const Eigen::Vector3d& sr,
+                   const Eigen::Vector3d& st) {
+    const Eigen::Vector3d r = calib::VectorFromRotation(T.R) * 180.0 / calib::kPi;
+    std::printf("  %s\n", name);
+    std::printf("    rotation vector (deg) %9.4f %9.4f %9.4f", r.x(), r.y(), r.z());
+    if (s.has_stddev) std::printf("   sigma %.4f %.4f %.4f", sr.x(), sr.y(), sr.z());
+    std::printf("\n    translation (m)       %9.5f %9.5f %9.5f", T.t.x(), T.t.y(), T.t.z());
+    if (s.has_stddev) std::printf("   sigma %.5f %.5f %.5f", st.x(), st.y(), st.z());
+    std::printf("\n");
+  };
+  rigid("camera_from_robot", s.calibration.camera_from_robot, u.camera_from_robot_rotation_deg,
+        u.camera_from_robot_translation_m);
+  rigid("camera_from_world (view 0)", s.calibration.camera_from_world,
+        u.camera_from_world_rotation_deg, u.camera_from_world_translation_m);
+  for (const auto& w : s.report.warnings) std::printf("warning: %s\n", w.c_str());
+  std::printf("wrote %s\n", out.c_str());
+}
+
+int Solve(const std::string& dir, const std::string& output, const std::string& method,
+          const std::string& model, std::uint64_t seed) {
+  calib::SolveOptions options;
+  auto m = calib::ParseMethod(method);
+  if (!m) return Fail("unknown --method '" + method + "' (use lm, ea or closed-form)");
+  auto cm = calib::ParseCameraModel(model);
+  if (!cm) return Fail("unknown --model '" + model + "' (use " + calib::CameraModelNames() + ")");
+  options.method = *m;
+  options.model = *cm;
+  options.ea.seed = seed;
+  const fs::path folder(dir);
+  if (!fs::is_directory(folder)) return Fail(dir + ": not a session folder");
+  auto session = calib::ReadSession(folder / "session.json");
+  if (!session) return Fail(session.error().message);
+  auto problem = calib::BuildProblem(*session, folder);
+  if (!problem) return Fail((folder / "session.json").string() + ": " + problem.error().message);
+  auto solution = calib::Solve(*problem, options);
+  if (!solution) return Fail("the calibration failed: " + solution.error().message);
+  const fs::path out = output.empty() ? folder / "calibration.json" : fs::path(output);
+  calib::CalibrationFile file{calib::NowIso8601(), session->image_size, *solution, dir};
+  if (auto st = calib::WriteCalibration(file, out); !st) return Fail(st.error().message);
+  size_t points = 0;
+  for (const auto& v : problem->views) points += v.world.size();
+  PrintSummary(*solution, problem->views.size(), points, out.string());
+  return 0;
+}
+
+int Detect(const std::string& image_path, const std::string& chart) {
+  static const std::regex form(R"(chessboard:(\d+)x(\d+))");
+  std::smatch m;
+  if (!std::regex_match(chart, m, form)) {
+    return Fail("--chart must be chessboard:COLSxROWS (inner corners), for example chessboard:9x6");
+  }
+  const int cols = std::stoi(m[1]), rows = std::stoi(m[2]);
+  if (!fs::exists(image_path)) return Fail(image_path + ": no such file");
+  const cv::Mat image = cv::imread(image_path, cv::IMREAD_UNCHANGED | cv::IMREAD_ANYDEPTH);
+  if (image.empty()) return Fail(image_path + ": not an image OpenCV can read");
+  auto corners = calib::DetectChessboard(image, cols, rows);
+  nlohmann::json out;
+  if (corners) {
+    out["found"] = true;
+    out["points"] = nlohmann::json::array();
+    for (const auto& c : *corners) out["points"].push_back({c.x(), c.y()});
+  } else if (corners.error().code == ErrorCode::kChartNotFound) {
+    out = {{"found", false}, {"reason", corners.error().message}};
+  } else {
+    return Fail(image_path + ": " + corners.error().message);
+  }
+  std::cout << out.dump() << "\n";
+  return 0;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  CLI::App app{
+      "pthead-calibrate: solves a pan-tilt camera calibration offline (Yang and "
+      "Illingworth, BMVC 1994)",
+      "pthead-calibrate"};
+  app.set_version_flag("--version", std::string("pthead-calibrate ") + kVersion);
+  app.require_subcommand(1);
+
+  std::string dir, output, method = "lm", model = "pinhole";
+  std::uint64_t seed = 1;
+  auto* solve = app.add_subcommand("solve", "Solve SESSION_DIR/session.json and write the result");
+  solve->add_option("SESSION_DIR", dir, "Capture session folder (holds session.json)")->required();
+  solve->add_option("-o,--output", output, "Result file (default SESSION_DIR/calibration.json)");
+  solve->add_option("--method", method, "Refinement: lm (default), ea or closed-form")
+      ->capture_default_str();
+  solve->add_option("--model", model, "Camera model: " + calib::CameraModelNames())
+      ->capture_default_str();
+  solve->add_option("--seed", seed, "Seed of the evolutionary algorithm")->capture_default_str();
+
+  std::string image, chart;
+  auto* detect = app.add_subcommand("detect", "Find a chessboard in an image; print JSON");
+  detect->add_option("IMAGE", image, "Image file (PNG or any format OpenCV reads)")->required();
+  detect->add_option("--chart", chart, "chessboard:COLSxROWS, the inner corners")->required();
+
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& e) {
+    const int code = app.exit(e);
+    return code == 0 ? 0 : kExitUsage;
+  }
+  if (*solve) return Solve(dir, output, method, model, seed);
+  return Detect(image, chart);
+}

@@ -1,0 +1,89 @@
+// pthead-synth: renders a capture session of the simulated head, from the
+// ground truth of a daemon config, for trying the solver without hardware.
+#include <CLI/CLI.hpp>
+#include <filesystem>
+#include <iostream>
+#include <opencv2/imgcodecs.hpp>
+
+#include "pthead/calib/files.h"
+#include "pthead/calib/json_io.h"
+#include "pthead/sim/config.h"
+#include "pthead/version.h"
+
+namespace fs = std::filesystem;
+using namespace pthead;
+
+int main(int argc, char** argv) {
+  CLI::App app{
+      "pthead-synth: renders the paper's three-view sequence (tilt, then pan) of the "
+      "simulated head into a capture session folder",
+      "pthead-synth"};
+  app.set_version_flag("--version", std::string("pthead-synth ") + kVersion);
+  std::string config, out;
+  double motion_deg = 5.0, pan0 = 0, tilt0 = 0, step_deg = 0.0072;
+  app.add_option("-c,--config", config, "Daemon config with the sim ground truth")->required();
+  app.add_option("-o,--out", out, "Session folder to create")->required();
+  app.add_option("--motion-deg", motion_deg, "Size of each motion")->capture_default_str();
+  app.add_option("--pan0", pan0, "Start pan (degrees)")->capture_default_str();
+  app.add_option("--tilt0", tilt0, "Start tilt (degrees)")->capture_default_str();
+  app.add_option("--step-deg", step_deg, "Step size of the unit")->capture_default_str();
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& e) {
+    const int code = app.exit(e);
+    return code == 0 ? 0 : 2;
+  }
+  auto fail = [](const std::string& m) {
+    std::cerr << "pthead-synth: " << m << "\n";
+    return 1;
+  };
+  auto doc = calib::json_io::ReadFile(config);
+  if (!doc) return fail(doc.error().message);
+  auto sim = sim::SimConfigFromJson(*doc, config);
+  if (!sim) return fail(sim.error().message);
+  std::error_code ec;
+  fs::create_directories(out, ec);
+  if (ec) return fail("cannot create " + out + ": " + ec.message());
+
+  calib::Session session;
+  session.chart = sim->scene.chart;
+  session.image_size = sim->scene.image_size;
+  session.step_deg = step_deg;
+  const long p0 = std::lround(pan0 / step_deg), t0 = std::lround(tilt0 / step_deg),
+             m = std::lround(motion_deg / step_deg);
+  const long steps[3][2] = {{p0, t0}, {p0, t0 + m}, {p0 + m, t0 + m}};
+  for (int k = 0; k < 3; ++k) {
+    calib::SessionView v;
+    v.pan_steps = steps[k][0];
+    v.tilt_steps = steps[k][1];
+    const calib::Rigid pose = calib::BaseFromRobot(session, v);
+    if (session.chart.type == calib::Chart::Type::kChessboard) {
+      v.image = "view-" + std::to_string(k) + ".png";
+      sim->render.seed = static_cast<std::uint64_t>(k + 1);
+      auto img = sim::Render(sim->scene, sim->scene.CameraFromWorld(pose), sim->render);
+      if (!img) return fail(img.error().message);
+      if (!cv::imwrite((fs::path(out) / v.image).string(), *img)) {
+        return fail("cannot write " + (fs::path(out) / v.image).string());
+      }
+    } else {
+      const auto p = sim::ProjectViews(sim->scene, {pose}, 0.5, static_cast<std::uint64_t>(k + 1));
+      v.world = p.views[0].world;
+      v.points = p.views[0].image;
+    }
+    session.views.push_back(v);
+  }
+  if (auto st = calib::WriteSession(session, fs::path(out) / "session.json"); !st) {
+    return fail(st.error().message);
+  }
+  const nlohmann::json truth = {
+      {"intrinsics", calib::json_io::ToJson(sim->scene.intrinsics)},
+      {"camera_from_robot", calib::json_io::ToJson(sim->scene.camera_from_robot)},
+      {"camera_from_world", calib::json_io::ToJson(sim->scene.CameraFromWorld(
+                                calib::BaseFromRobot(session, session.views[0])))}};
+  if (auto st = calib::WriteFileAtomically(fs::path(out) / "truth.json", truth.dump(2) + "\n");
+      !st) {
+    return fail(st.error().message);
+  }
+  std::cout << "wrote " << out << "/session.json (3 views) and truth.json\n";
+  return 0;
+}
