@@ -208,41 +208,56 @@ void WholePipeline() {
   (void)calib::WriteSession(session, dir / "session.json");
   const calib::Calibration truth = Truth(s);
 
+  // Each pipeline runs 5 times after a warm-up; the fastest run counts.
   Errors ours, theirs;
-  double detect_s = 0;
-  const double t_ours = Seconds([&] {
-    auto read = calib::ReadSession(dir / "session.json");
-    auto problem = calib::BuildProblem(*read, dir);
-    auto sol = calib::Solve(*problem, calib::SolveOptions{});
-    if (sol) ours.Add(sol->calibration, truth, 0);
-  });
-  calib::Problem cv_problem;
-  cv_problem.image_size = s.scene.image_size;
-  const double t_theirs = Seconds([&] {
-    const double t0 = Seconds([&] {
-      for (int k = 0; k < 3; ++k) {
-        const cv::Mat img = cv::imread((dir / session.views[static_cast<size_t>(k)].image).string(),
-                                       cv::IMREAD_GRAYSCALE);
-        std::vector<cv::Point2f> c;
-        cv::findChessboardCorners(img, cv::Size(9, 6), c,
-                                  cv::CALIB_CB_ADAPTIVE_THRESH | cv::CALIB_CB_NORMALIZE_IMAGE);
-        cv::cornerSubPix(
-            img, c, cv::Size(11, 11), cv::Size(-1, -1),
-            cv::TermCriteria(cv::TermCriteria::EPS + cv::TermCriteria::COUNT, 30, 0.001));
-        calib::View v;
-        v.base_from_robot = calib::BaseFromRobot(session, session.views[static_cast<size_t>(k)]);
-        v.world = s.scene.chart.WorldPoints();
-        for (const auto& p : c) v.image.emplace_back(p.x, p.y);
-        cv_problem.views.push_back(v);
-      }
+  double detect_s = 1e9, our_detect_s = 1e9, t_ours = 1e9, t_theirs = 1e9;
+  for (int rep = 0; rep < 6; ++rep) {
+    Errors o, t;
+    double our_detect = 0;
+    const double a = Seconds([&] {
+      auto read = calib::ReadSession(dir / "session.json");
+      Result<calib::Problem> problem = MakeError(ErrorCode::kInternal, "");
+      our_detect = Seconds([&] { problem = calib::BuildProblem(*read, dir); });
+      auto sol = calib::Solve(*problem, calib::SolveOptions{});
+      if (sol) o.Add(sol->calibration, truth, 0);
     });
-    detect_s = t0;
-    calib::Calibration c;
-    if (OpenCvPipeline(cv_problem, cv::CALIB_HAND_EYE_PARK, &c)) theirs.Add(c, truth, 0);
-  });
-  std::printf("\nwhole offline solve of a 3-view session of 1280x960 images (one run)\n");
-  std::printf("  pthead-calibrate solve (read, detect SB + saddle refinement, LM): %.0f ms\n",
-              1e3 * t_ours);
+    calib::Problem cv_problem;
+    cv_problem.image_size = s.scene.image_size;
+    double d = 0;
+    const double b = Seconds([&] {
+      d = Seconds([&] {
+        for (size_t k = 0; k < 3; ++k) {
+          const cv::Mat img =
+              cv::imread((dir / session.views[k].image).string(), cv::IMREAD_GRAYSCALE);
+          std::vector<cv::Point2f> c;
+          cv::findChessboardCorners(img, cv::Size(9, 6), c,
+                                    cv::CALIB_CB_ADAPTIVE_THRESH | cv::CALIB_CB_NORMALIZE_IMAGE);
+          cv::cornerSubPix(
+              img, c, cv::Size(11, 11), cv::Size(-1, -1),
+              cv::TermCriteria(cv::TermCriteria::EPS + cv::TermCriteria::COUNT, 30, 0.001));
+          calib::View v;
+          v.base_from_robot = calib::BaseFromRobot(session, session.views[k]);
+          v.world = s.scene.chart.WorldPoints();
+          for (const auto& p : c) v.image.emplace_back(p.x, p.y);
+          cv_problem.views.push_back(v);
+        }
+      });
+      calib::Calibration c;
+      if (OpenCvPipeline(cv_problem, cv::CALIB_HAND_EYE_PARK, &c)) t.Add(c, truth, 0);
+    });
+    if (rep == 0) continue;  // warm-up: first image decode, first allocations
+    ours = o;
+    theirs = t;
+    t_ours = std::min(t_ours, a);
+    t_theirs = std::min(t_theirs, b);
+    detect_s = std::min(detect_s, d);
+    our_detect_s = std::min(our_detect_s, our_detect);
+  }
+  std::printf("\nwhole offline solve of a 3-view session of 1280x960 images (best of 5)\n");
+  std::printf(
+      "  pthead-calibrate solve (read and detect + saddle refinement %.0f ms, LM, sigmas): "
+      "%.0f ms\n",
+      1e3 * our_detect_s, 1e3 * t_ours);
   std::printf(
       "  OpenCV (findChessboardCorners + cornerSubPix %.0f ms, calibrateCamera + PARK): %.0f ms\n",
       1e3 * detect_s, 1e3 * t_theirs);

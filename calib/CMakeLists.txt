@@ -13,5 +13,5 @@ add_library(pthead::calib ALIAS pthead_calib)
 target_include_directories(pthead_calib PUBLIC include)
 target_link_libraries(pthead_calib
   PUBLIC pthead::base Eigen3::Eigen opencv_core nlohmann_json::nlohmann_json
-  PRIVATE Ceres::ceres opencv_imgproc opencv_calib3d opencv_imgcodecs)
+  PRIVATE Ceres::ceres opencv_imgproc opencv_calib3d opencv_imgcodecs Threads::Threads)
 pthead_warnings(pthead_calib)

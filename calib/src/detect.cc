@@ -37,20 +37,32 @@ constexpr double kMinSharpness = 0.06;
 // Steepest edges relative to the contrast: about 0.4 for a sharp image,
 // falling as 1 / blur radius.
 double Sharpness(const cv::Mat& grey) {
+  if (grey.empty()) return 0;
   cv::Mat gx, gy, mag;
   cv::Sobel(grey, gx, CV_32F, 1, 0, 3, 1.0 / 8);
   cv::Sobel(grey, gy, CV_32F, 0, 1, 3, 1.0 / 8);
-  cv::magnitude(gx, gy, mag);
-  std::vector<float> m(mag.begin<float>(), mag.end<float>());
-  std::vector<uint8_t> g(grey.begin<uint8_t>(), grey.end<uint8_t>());
-  if (m.empty()) return 0;
-  auto pct = [](auto& v, double q) {
-    auto it = v.begin() + static_cast<std::ptrdiff_t>(q * static_cast<double>(v.size() - 1));
-    std::nth_element(v.begin(), it, v.end());
-    return static_cast<double>(*it);
+  cv::magnitude(gx, gy, mag);  // continuous, freshly allocated
+  auto* m = mag.ptr<float>();
+  const size_t n = mag.total();
+  std::nth_element(m, m + static_cast<std::ptrdiff_t>(0.999 * static_cast<double>(n - 1)), m + n);
+  const double steepest = m[static_cast<size_t>(0.999 * static_cast<double>(n - 1))];
+  // Contrast: the 1st to the 99th percentile of grey, from a histogram.
+  std::array<size_t, 256> hist{};
+  for (int r = 0; r < grey.rows; ++r) {
+    const uint8_t* row = grey.ptr<uint8_t>(r);
+    for (int c = 0; c < grey.cols; ++c) ++hist[row[c]];
+  }
+  auto percentile = [&](double q) {
+    const auto target = static_cast<size_t>(q * static_cast<double>(n));
+    size_t seen = 0;
+    for (size_t v = 0; v < hist.size(); ++v) {
+      seen += hist[v];
+      if (seen > target) return static_cast<double>(v);
+    }
+    return 255.0;
   };
-  const double contrast = pct(g, 0.99) - pct(g, 0.01);
-  return contrast > 0 ? pct(m, 0.999) / contrast : 0.0;
+  const double contrast = percentile(0.99) - percentile(0.01);
+  return contrast > 0 ? steepest / contrast : 0.0;
 }
 
 // The saddle point of the smoothed image near `c`: a chessboard corner is
@@ -88,6 +100,65 @@ std::optional<Eigen::Vector2d> RefineSaddle(const cv::Mat& smooth, Eigen::Vector
   return c;
 }
 
+// The number of dark convex quadrilaterals of about the same size (within a
+// factor of 3 of their median area), counted at half resolution: the black
+// squares of a chessboard in view. OpenCV's classic detector takes tens of
+// seconds to fail when the board's size differs from the pattern asked for;
+// this count tells in milliseconds whether the sizes can match.
+int CountDarkSquares(const cv::Mat& grey) {
+  cv::Mat half, mask;
+  cv::resize(grey, half, cv::Size(), 0.5, 0.5, cv::INTER_AREA);
+  cv::threshold(half, mask, 0, 255, cv::THRESH_BINARY_INV | cv::THRESH_OTSU);
+  cv::erode(mask, mask, cv::Mat());  // separates squares that touch at corners
+  std::vector<std::vector<cv::Point>> contours;
+  cv::findContours(mask, contours, cv::RETR_LIST, cv::CHAIN_APPROX_SIMPLE);
+  std::vector<double> areas;
+  std::vector<cv::Point> poly;
+  for (const auto& c : contours) {
+    if (c.size() < 4) continue;
+    cv::approxPolyDP(c, poly, 0.08 * cv::arcLength(c, true), true);
+    const double area = poly.size() == 4 && cv::isContourConvex(poly) ? cv::contourArea(poly) : 0;
+    if (area >= 9) areas.push_back(area);
+  }
+  if (areas.empty()) return 0;
+  std::vector<double> sorted = areas;
+  std::nth_element(sorted.begin(), sorted.begin() + static_cast<std::ptrdiff_t>(sorted.size() / 2),
+                   sorted.end());
+  const double median = sorted[sorted.size() / 2];
+  return static_cast<int>(std::count_if(
+      areas.begin(), areas.end(), [&](double a) { return a > median / 3 && a < median * 3; }));
+}
+
+Error TooBlurred(double sharpness) {
+  std::ostringstream why;
+  why << "the image is too blurred for accurate corners (edge sharpness " << sharpness
+      << ", at least " << kMinSharpness << " needed; a sharp image has about 0.4): refocus, "
+      << "or wait for the head to settle";
+  return MakeError(ErrorCode::kChartNotFound, why.str());
+}
+
+// Smooths a patch around one corner (never the whole image) and finds its
+// saddle point there.
+std::optional<Eigen::Vector2d> RefineCorner(const cv::Mat& source, const Eigen::Vector2d& c,
+                                            double sigma) {
+  const int reach = 5;  // the 5x5 fit plus how far it may move
+  const int r = reach + static_cast<int>(std::ceil(3 * sigma)) + 1;
+  const int cx = static_cast<int>(std::lround(c.x())), cy = static_cast<int>(std::lround(c.y()));
+  if (cx - r < 0 || cy - r < 0 || cx + r >= source.cols || cy + r >= source.rows) {
+    return std::nullopt;
+  }
+  cv::Mat patch;
+  source(cv::Rect(cx - r, cy - r, 2 * r + 1, 2 * r + 1)).convertTo(patch, CV_32F);
+  cv::GaussianBlur(patch, patch, cv::Size(), sigma);
+  const Eigen::Vector2d offset(cx - r, cy - r);
+  // Only the inner part, unaffected by the patch's border, may be used.
+  const cv::Mat inner = patch(cv::Rect(r - reach, r - reach, 2 * reach + 1, 2 * reach + 1));
+  const Eigen::Vector2d inner_offset = offset + Eigen::Vector2d(r - reach, r - reach);
+  auto s = RefineSaddle(inner, c - inner_offset);
+  if (!s) return std::nullopt;
+  return *s + inner_offset;
+}
+
 }  // namespace
 
 cv::Mat ToGrey8(const cv::Mat& image) {
@@ -112,29 +183,42 @@ Result<std::vector<Eigen::Vector2d>> DetectChessboard(const cv::Mat& image, int 
   const cv::Mat grey = ToGrey8(image);
   std::vector<cv::Point2f> found;
   const cv::Size pattern(cols, rows);
-  bool ok = cv::findChessboardCornersSB(grey, pattern, found,
-                                        cv::CALIB_CB_ACCURACY | cv::CALIB_CB_NORMALIZE_IMAGE);
-  if (!ok) {
-    ok = cv::findChessboardCornersSB(
-        grey, pattern, found,
-        cv::CALIB_CB_ACCURACY | cv::CALIB_CB_NORMALIZE_IMAGE | cv::CALIB_CB_EXHAUSTIVE);
-  }
-  // Corners in an image this soft are metres off in the calibration even where
-  // the detector still finds them.
-  const double sharpness = Sharpness(grey);
-  if (sharpness < kMinSharpness) {
-    std::ostringstream why;
-    why << "the image is too blurred for accurate corners (edge sharpness " << sharpness
-        << ", at least " << kMinSharpness << " needed; a sharp image has about 0.4): refocus, "
-        << "or wait for the head to settle";
-    return MakeError(ErrorCode::kChartNotFound, why.str());
+  // The classic detector finds the grid in milliseconds where the board is
+  // clean and of the asked size; the SB detector, which copes with harder
+  // images but takes up to a second, is the fallback.
+  // Either only places the grid: the corners are refined below.
+  // A board of cols x rows inner corners has (cols+1)(rows+1) squares, half
+  // of them black (rounded either way).
+  const int black_squares = (cols + 1) * (rows + 1) / 2;
+  bool ok = false;
+  if (std::abs(CountDarkSquares(grey) - black_squares) <= 1) {
+    ok = cv::findChessboardCorners(grey, pattern, found,
+                                   cv::CALIB_CB_ADAPTIVE_THRESH | cv::CALIB_CB_NORMALIZE_IMAGE);
   }
   if (!ok || found.size() != static_cast<size_t>(cols * rows)) {
+    // (CALIB_CB_EXHAUSTIVE finds little more and takes tens of seconds to
+    // say that an image holds no board.)
+    ok = cv::findChessboardCornersSB(grey, pattern, found,
+                                     cv::CALIB_CB_ACCURACY | cv::CALIB_CB_NORMALIZE_IMAGE);
+  }
+  if (!ok || found.size() != static_cast<size_t>(cols * rows)) {
+    if (const double sharpness = Sharpness(grey); sharpness < kMinSharpness) {
+      return TooBlurred(sharpness);
+    }
     std::ostringstream why;
     why << "no " << cols << "x" << rows
         << " chessboard found: check that the whole chart is in the image, evenly lit and "
            "the inner-corner counts are right";
     return MakeError(ErrorCode::kChartNotFound, why.str());
+  }
+  // Corners in an image this soft are far off even where a detector still
+  // finds the grid: judge the sharpness around the board itself.
+  const cv::Rect board = cv::boundingRect(found);
+  const int margin = std::max(board.width / cols, board.height / rows);
+  const cv::Rect roi = (board + cv::Size(2 * margin, 2 * margin) - cv::Point(margin, margin)) &
+                       cv::Rect(0, 0, grey.cols, grey.rows);
+  if (const double sharpness = Sharpness(grey(roi)); sharpness < kMinSharpness) {
+    return TooBlurred(sharpness);
   }
 
   // The grid as found, g(i, j) with i fastest along a row of `cols`.
@@ -182,7 +266,8 @@ Result<std::vector<Eigen::Vector2d>> DetectChessboard(const cv::Mat& image, int 
                      "the chessboard was found but its orientation could not be decided (the "
                      "square colours are unclear)");
   }
-  // Sub-pixel refinement: smooth over up to 3 px, a fraction of a square.
+  // Sub-pixel refinement: smooth over up to 3 px, a fraction of a square,
+  // on the full depth of a 16-bit grey image, else on the 8-bit grey.
   double square_px = std::numeric_limits<double>::infinity();
   for (int j = 0; j < rows; ++j) {
     for (int i = 0; i + 1 < cols; ++i) {
@@ -191,13 +276,11 @@ Result<std::vector<Eigen::Vector2d>> DetectChessboard(const cv::Mat& image, int 
                                           .norm());
     }
   }
-  cv::Mat smooth;
-  // Refine on the full depth of a 16-bit grey image, else on the 8-bit grey.
-  (image.depth() == CV_16U && image.channels() == 1 ? image : grey).convertTo(smooth, CV_32F);
-  cv::GaussianBlur(smooth, smooth, cv::Size(), std::clamp(square_px / 8.0, 0.8, 3.0));
+  const cv::Mat& source = image.depth() == CV_16U && image.channels() == 1 ? image : grey;
+  const double sigma = std::clamp(square_px / 8.0, 0.8, 3.0);
   for (auto& corner : best) {
-    const auto refined = RefineSaddle(smooth, corner);
-    if (refined && (*refined - corner).norm() < 1.0) corner = *refined;
+    const auto refined = RefineCorner(source, corner, sigma);
+    if (refined && (*refined - corner).norm() < 1.5) corner = *refined;
   }
   return best;
 }

@@ -8,7 +8,9 @@
 #include <chrono>
 #include <cstring>
 #include <ctime>
+#include <future>
 #include <opencv2/imgcodecs.hpp>
+#include <optional>
 
 #include "pthead/calib/detect.h"
 #include "pthead/calib/json_io.h"
@@ -251,52 +253,67 @@ Status WriteSession(const Session& s, const fs::path& session_json) {
   return WriteFileAtomically(session_json, doc.dump(2) + "\n");
 }
 
+namespace {
+
+// One view's points: its measured `points`, or its chart detected in its image.
+Result<View> BuildView(const Session& session, size_t k, const fs::path& folder) {
+  const SessionView& sv = session.views[k];
+  View v;
+  v.base_from_robot = BaseFromRobot(session, sv);
+  v.pose_exact = sv.pose_form != SessionView::PoseForm::kRigid;
+  if (!sv.world.empty()) {
+    v.world = sv.world;
+    v.image = sv.points;
+    return v;
+  }
+  const fs::path path = folder / sv.image;
+  const std::string label = "view " + std::to_string(k) + " (" + sv.image + ")";
+  if (session.chart.type != Chart::Type::kChessboard) {
+    return MakeError(ErrorCode::kInvalidArgument,
+                     label +
+                         ": a points chart cannot be detected in an image; give the "
+                         "view's measured points");
+  }
+  std::error_code ec;
+  if (!fs::exists(path, ec)) {
+    return MakeError(ErrorCode::kNotFound, label + ": image file " + path.string() + " not found");
+  }
+  const cv::Mat image = cv::imread(path.string(), cv::IMREAD_UNCHANGED | cv::IMREAD_ANYDEPTH);
+  if (image.empty()) {
+    return MakeError(ErrorCode::kParse,
+                     label + ": " + path.string() + " is not an image OpenCV can read");
+  }
+  if (image.cols != session.image_size.width || image.rows != session.image_size.height) {
+    return MakeError(ErrorCode::kInvalidArgument,
+                     label + ": the image is " + std::to_string(image.cols) + "x" +
+                         std::to_string(image.rows) + " but the session's image_size is " +
+                         std::to_string(session.image_size.width) + "x" +
+                         std::to_string(session.image_size.height));
+  }
+  auto corners = DetectChessboard(image, session.chart.cols, session.chart.rows);
+  if (!corners) return corners.error().With(label);
+  v.world = session.chart.WorldPoints();
+  v.image = *corners;
+  return v;
+}
+
+}  // namespace
+
 Result<Problem> BuildProblem(const Session& session, const fs::path& folder) {
+  // Views are independent: detect them on all cores.
+  std::vector<std::future<Result<View>>> views;
+  for (size_t k = 0; k < session.views.size(); ++k) {
+    views.push_back(std::async(std::launch::async, BuildView, std::cref(session), k, folder));
+  }
   Problem problem;
   problem.image_size = session.image_size;
-  const auto chart_points = session.chart.WorldPoints();
-  for (size_t k = 0; k < session.views.size(); ++k) {
-    const SessionView& sv = session.views[k];
-    View v;
-    v.base_from_robot = BaseFromRobot(session, sv);
-    v.pose_exact = sv.pose_form != SessionView::PoseForm::kRigid;
-    const std::string name = "view " + std::to_string(k);
-    if (!sv.world.empty()) {
-      v.world = sv.world;
-      v.image = sv.points;
-    } else if (!sv.image.empty()) {
-      const fs::path path = folder / sv.image;
-      const std::string label = name + " (" + sv.image + ")";
-      if (session.chart.type != Chart::Type::kChessboard) {
-        return MakeError(ErrorCode::kInvalidArgument,
-                         label +
-                             ": a points chart cannot be detected in an image; give the "
-                             "view's measured points");
-      }
-      std::error_code ec;
-      if (!fs::exists(path, ec)) {
-        return MakeError(ErrorCode::kNotFound,
-                         label + ": image file " + path.string() + " not found");
-      }
-      const cv::Mat image = cv::imread(path.string(), cv::IMREAD_UNCHANGED | cv::IMREAD_ANYDEPTH);
-      if (image.empty()) {
-        return MakeError(ErrorCode::kParse,
-                         label + ": " + path.string() + " is not an image OpenCV can read");
-      }
-      if (image.cols != session.image_size.width || image.rows != session.image_size.height) {
-        return MakeError(ErrorCode::kInvalidArgument,
-                         label + ": the image is " + std::to_string(image.cols) + "x" +
-                             std::to_string(image.rows) + " but the session's image_size is " +
-                             std::to_string(session.image_size.width) + "x" +
-                             std::to_string(session.image_size.height));
-      }
-      auto corners = DetectChessboard(image, session.chart.cols, session.chart.rows);
-      if (!corners) return corners.error().With(label);
-      v.world = chart_points;
-      v.image = *corners;
-    }
-    problem.views.push_back(std::move(v));
+  std::optional<Error> first_error;
+  for (auto& f : views) {
+    auto v = f.get();
+    if (!v && !first_error) first_error = v.error();
+    if (v) problem.views.push_back(std::move(*v));
   }
+  if (first_error) return *first_error;
   return problem;
 }
 

@@ -6,6 +6,7 @@
 #include <ceres/rotation.h>
 
 #include <Eigen/Core>
+#include <algorithm>
 
 #include "pthead/calib/camera_model.h"
 #include "pthead/calib/rigid.h"
@@ -61,16 +62,40 @@ struct ViewKResidual {
   Rigid robot_k_from_robot_0;
   double inv_sigma;
 
+  // General poses: with the corrections D_0 and D_k.
   template <typename T>
   bool operator()(const T* intrinsics, const T* camera_from_robot, const T* camera0_from_world,
                   const T* correction0, const T* correctionk, T* residual) const {
+    return Evaluate(intrinsics, camera_from_robot, camera0_from_world, correction0, correctionk,
+                    residual);
+  }
+  // Exact poses (both views' from pan/tilt steps): no corrections, fewer
+  // derivatives to carry.
+  template <typename T>
+  bool operator()(const T* intrinsics, const T* camera_from_robot, const T* camera0_from_world,
+                  T* residual) const {
+    return Evaluate<T>(intrinsics, camera_from_robot, camera0_from_world, nullptr, nullptr,
+                       residual);
+  }
+
+  template <typename T>
+  bool Evaluate(const T* intrinsics, const T* camera_from_robot, const T* camera0_from_world,
+                const T* correction0, const T* correctionk, T* residual) const {
     const T pw[3] = {T(world.x()), T(world.y()), T(world.z())};
     T p1[3], p2[3], p3[3], p4[3], p5[3], p6[3], uv[2];
     Apply(camera0_from_world, pw, p1);
     ApplyInverse(camera_from_robot, p1, p2);
-    Apply(correction0, p2, p3);
+    if (correction0 != nullptr) {
+      Apply(correction0, p2, p3);
+    } else {
+      std::copy(p2, p2 + 3, p3);
+    }
     ApplyConstant(robot_k_from_robot_0, p3, p4);
-    ApplyInverse(correctionk, p4, p5);
+    if (correctionk != nullptr) {
+      ApplyInverse(correctionk, p4, p5);
+    } else {
+      std::copy(p4, p4 + 3, p5);
+    }
     Apply(camera_from_robot, p5, p6);
     ProjectPoint(intrinsics, p6, uv);
     residual[0] = (uv[0] - observed.x()) * inv_sigma;

@@ -77,6 +77,11 @@ class CalibrationProblem {
           problem_.AddResidualBlock(new ceres::AutoDiffCostFunction<View0Residual, 2, 10, 6>(
                                         new View0Residual{v.world[j], v.image[j], inv_sigma}),
                                     nullptr, intrinsics_.data(), camera0_from_world_.data());
+        } else if (problem.views[0].pose_exact && v.pose_exact) {
+          problem_.AddResidualBlock(
+              new ceres::AutoDiffCostFunction<ViewKResidual, 2, 10, 6, 6>(
+                  new ViewKResidual{v.world[j], v.image[j], robot_k_from_robot_0, inv_sigma}),
+              nullptr, intrinsics_.data(), camera_from_robot_.data(), camera0_from_world_.data());
         } else {
           problem_.AddResidualBlock(
               new ceres::AutoDiffCostFunction<ViewKResidual, 2, 10, 6, 6, 6, 6>(
@@ -185,14 +190,14 @@ struct RefineOutcome {
 
 Result<RefineOutcome> RunLm(CalibrationProblem& cp, const SolveOptions& options) {
   ceres::Solver::Options so;
-  so.linear_solver_type = ceres::DENSE_QR;
+  so.linear_solver_type = ceres::DENSE_NORMAL_CHOLESKY;  // small, dense, well scaled
   so.max_num_iterations = options.max_iterations;
   // Tight enough that LM stops at the optimum to about 1e-9 relative: it
   // ends when a step no longer changes the cost in double precision.
   so.function_tolerance = 1e-16;
   so.gradient_tolerance = 1e-20;
   so.parameter_tolerance = 1e-15;
-  so.num_threads = 1;
+  so.num_threads = 2;  // Jacobians in parallel; the result does not depend on it
   so.logging_type = ceres::SILENT;
   ceres::Solver::Summary summary;
   ceres::Solve(so, &cp.problem(), &summary);
@@ -493,9 +498,10 @@ Result<Solution> Refine(const Problem& problem, const Calibration& start,
   // Joint RMS far above what each view reaches alone: the robot poses do not
   // agree with the images (a wrong pose convention, or inaccurate poses).
   for (size_t k = 0; k < problem.views.size(); ++k) {
+    const double joint = s.report.per_view_rms_px[k];
+    if (joint <= 0.5) continue;  // cannot exceed 2 * alone + 0.5: no need to fit it alone
     const double alone = SingleViewRms(problem, k, s.calibration.intrinsics,
                                        CameraFromWorld(s.calibration, corrected, k));
-    const double joint = s.report.per_view_rms_px[k];
     if (joint > 2.0 * alone + 0.5) {
       s.report.warnings.push_back(
           "view " + std::to_string(k) + ": RMS " + std::to_string(joint) +

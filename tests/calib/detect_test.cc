@@ -111,6 +111,19 @@ TEST(Detect, SquareBoardsAreOrientedToo) {
   }
 }
 
+// Wrong inner-corner counts, either way, are "not found" (and answered in
+// about a second: OpenCV's classic detector alone takes tens of seconds).
+TEST(Detect, WrongCountsAreNotFound) {
+  sim::Scene scene;
+  const cv::Mat image = RenderView(scene, Rigid::Identity()).image;
+  for (auto [cols, rows] : {std::pair{8, 6}, std::pair{10, 6}, std::pair{9, 5}}) {
+    auto r = DetectChessboard(image, cols, rows);
+    ASSERT_FALSE(r.ok()) << cols << "x" << rows;
+    EXPECT_EQ(r.error().code, ErrorCode::kChartNotFound);
+  }
+  EXPECT_TRUE(DetectChessboard(image, 6, 9).ok());  // the same board, read the other way
+}
+
 TEST(Detect, ReportsWhyTheChartWasNotFound) {
   sim::Scene scene;
   sim::RenderOptions blurred;
