@@ -2,12 +2,12 @@
 // calibration, writes calibration.json and prints a summary; or detects a
 // chessboard in one image.
 #include <CLI/CLI.hpp>
+#include <algorithm>
 #include <cstdio>
 #include <filesystem>
 #include <iostream>
 #include <nlohmann/json.hpp>
 #include <opencv2/imgcodecs.hpp>
-#include <regex>
 
 #include "pthead/calib/detect.h"
 #include "pthead/calib/files.h"
@@ -35,6 +35,9 @@ void PrintSummary(const calib::Solution& s, size_t views, size_t points, const s
   std::printf("RMS %.3f px (per view", s.report.rms_px);
   for (double r : s.report.per_view_rms_px) std::printf(" %.3f", r);
   std::printf("); initial estimate %.3f px\n", s.report.initial_rms_px);
+  std::printf("%s: %d %s, %s\n", std::string(calib::ToString(s.method)).c_str(),
+              s.report.iterations, s.method == calib::Method::kEa ? "generations" : "iterations",
+              s.report.termination.c_str());
   auto row = [&](const char* name, double v, double sd, const char* unit) {
     if (s.has_stddev) {
       std::printf("  %-6s %12.4f +- %.4f %s\n", name, v, sd, unit);
@@ -79,16 +82,27 @@ void PrintSummary(const calib::Solution& s, size_t views, size_t points, const s
   std::printf("wrote %s\n", out.c_str());
 }
 
-int Solve(const std::string& dir, const std::string& output, const std::string& method,
-          const std::string& model, std::uint64_t seed) {
+struct SolveArgs {
+  std::string dir, output, method = "lm", model = "pinhole";
+  std::uint64_t seed = 1;
+  calib::PosePrior pose_prior;
+};
+
+int Solve(const SolveArgs& args) {
+  const std::string& dir = args.dir;
+  const std::string& output = args.output;
+  const std::string& method = args.method;
+  const std::string& model = args.model;
   calib::SolveOptions options;
+  options.pose_prior = args.pose_prior;
   auto m = calib::ParseMethod(method);
   if (!m) return Fail("unknown --method '" + method + "' (use lm, ea or closed-form)");
   auto cm = calib::ParseCameraModel(model);
   if (!cm) return Fail("unknown --model '" + model + "' (use " + calib::CameraModelNames() + ")");
   options.method = *m;
   options.model = *cm;
-  options.ea.seed = seed;
+  options.ea.seed = args.seed;
+  if (std::string why; !options.IsValid(&why)) return Fail(why);
   const fs::path folder(dir);
   if (!fs::is_directory(folder)) return Fail(dir + ": not a session folder");
   auto session = calib::ReadSession(folder / "session.json");
@@ -106,13 +120,29 @@ int Solve(const std::string& dir, const std::string& output, const std::string& 
   return 0;
 }
 
+// "chessboard:9x6" -> 9, 6.
+bool ParseChessboard(const std::string& text, int* cols, int* rows) {
+  const std::string prefix = "chessboard:";
+  if (text.rfind(prefix, 0) != 0) return false;
+  const std::string dims = text.substr(prefix.size());
+  const size_t x = dims.find('x');
+  if (x == std::string::npos || x == 0 || x + 1 == dims.size()) return false;
+  auto digits = [](const std::string& d) {
+    return d.size() <= 4 &&
+           std::all_of(d.begin(), d.end(), [](char c) { return c >= '0' && c <= '9'; });
+  };
+  const std::string a = dims.substr(0, x), b = dims.substr(x + 1);
+  if (!digits(a) || !digits(b)) return false;
+  *cols = std::stoi(a);
+  *rows = std::stoi(b);
+  return true;
+}
+
 int Detect(const std::string& image_path, const std::string& chart) {
-  static const std::regex form(R"(chessboard:(\d+)x(\d+))");
-  std::smatch m;
-  if (!std::regex_match(chart, m, form)) {
+  int cols = 0, rows = 0;
+  if (!ParseChessboard(chart, &cols, &rows)) {
     return Fail("--chart must be chessboard:COLSxROWS (inner corners), for example chessboard:9x6");
   }
-  const int cols = std::stoi(m[1]), rows = std::stoi(m[2]);
   if (!fs::exists(image_path)) return Fail(image_path + ": no such file");
   const cv::Mat image = cv::imread(image_path, cv::IMREAD_UNCHANGED | cv::IMREAD_ANYDEPTH);
   if (image.empty()) return Fail(image_path + ": not an image OpenCV can read");
@@ -141,16 +171,24 @@ int main(int argc, char** argv) {
   app.set_version_flag("--version", std::string("pthead-calibrate ") + kVersion);
   app.require_subcommand(1);
 
-  std::string dir, output, method = "lm", model = "pinhole";
-  std::uint64_t seed = 1;
+  SolveArgs sa;
   auto* solve = app.add_subcommand("solve", "Solve SESSION_DIR/session.json and write the result");
-  solve->add_option("SESSION_DIR", dir, "Capture session folder (holds session.json)")->required();
-  solve->add_option("-o,--output", output, "Result file (default SESSION_DIR/calibration.json)");
-  solve->add_option("--method", method, "Refinement: lm (default), ea or closed-form")
+  solve->add_option("SESSION_DIR", sa.dir, "Capture session folder (holds session.json)")
+      ->required();
+  solve->add_option("-o,--output", sa.output, "Result file (default SESSION_DIR/calibration.json)");
+  solve->add_option("--method", sa.method, "Refinement: lm (default), ea or closed-form")
       ->capture_default_str();
-  solve->add_option("--model", model, "Camera model: " + calib::CameraModelNames())
+  solve->add_option("--model", sa.model, "Camera model: " + calib::CameraModelNames())
       ->capture_default_str();
-  solve->add_option("--seed", seed, "Seed of the evolutionary algorithm")->capture_default_str();
+  solve->add_option("--seed", sa.seed, "Seed of the evolutionary algorithm")->capture_default_str();
+  solve
+      ->add_option("--pose-prior-deg", sa.pose_prior.rotation_deg,
+                   "One-sigma rotation error of general (base_from_robot) poses")
+      ->capture_default_str();
+  solve
+      ->add_option("--pose-prior-m", sa.pose_prior.translation_m,
+                   "One-sigma translation error of general (base_from_robot) poses")
+      ->capture_default_str();
 
   std::string image, chart;
   auto* detect = app.add_subcommand("detect", "Find a chessboard in an image; print JSON");
@@ -163,6 +201,6 @@ int main(int argc, char** argv) {
     const int code = app.exit(e);
     return code == 0 ? 0 : kExitUsage;
   }
-  if (*solve) return Solve(dir, output, method, model, seed);
+  if (*solve) return Solve(sa);
   return Detect(image, chart);
 }

@@ -150,6 +150,9 @@ json CalibrationDocument(const CalibrationFile& r) {
         {"cost_evaluations", s.report.cost_evaluations},
         {"solve_time_s", s.report.solve_time_s}}},
   };
+  json poses = json::array();
+  for (const Rigid& T : s.base_from_robot) poses.push_back(json_io::ToJson(T));
+  doc["base_from_robot"] = poses;
   if (!r.session.empty()) doc["session"] = r.session;
   return doc;
 }

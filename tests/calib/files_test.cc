@@ -158,6 +158,8 @@ TEST_F(Files, CalibrationRoundTrips) {
     EXPECT_TRUE(doc->contains(key)) << key;
   }
   EXPECT_EQ((*doc)["method"], "lm");
+  ASSERT_EQ((*doc)["base_from_robot"].size(), 3u);
+  EXPECT_EQ((*doc)["base_from_robot"][0]["t"].size(), 3u);
   EXPECT_EQ((*doc)["intrinsics"]["distortion"].size(), 5u);
   EXPECT_EQ((*doc)["stddev"]["camera_from_robot"]["rotation_deg"].size(), 3u);
 }

@@ -110,6 +110,9 @@ TEST_F(Cli, SolveErrorsAreOneClearSentence) {
   r = Sh(Bin("pthead-calibrate") + " solve " + dir_.string());
   EXPECT_EQ(r.code, 1);
   EXPECT_NE(r.out.find("session.json: not valid JSON"), std::string::npos) << r.out;
+  r = Sh(Bin("pthead-calibrate") + " solve " + dir_.string() + " --pose-prior-deg -1");
+  EXPECT_EQ(r.code, 1);
+  EXPECT_NE(r.out.find("the pose prior's sigmas must be positive"), std::string::npos) << r.out;
   r = Sh(Bin("pthead-calibrate") + " solve " + dir_.string() + " --method newton");
   EXPECT_EQ(r.code, 1);
   EXPECT_NE(r.out.find("unknown --method 'newton'"), std::string::npos) << r.out;
