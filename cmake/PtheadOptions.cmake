@@ -13,6 +13,11 @@ if(PTHEAD_SANITIZE)
   add_compile_options(-fsanitize=${PTHEAD_SANITIZE} -fno-omit-frame-pointer
                       -fno-sanitize-recover=all)
   add_link_options(-fsanitize=${PTHEAD_SANITIZE})
+  # Under AddressSanitizer Eigen switches to its own aligned allocation, while
+  # Debian's (uninstrumented) Ceres allocates Eigen objects with malloc: keep
+  # the two in agreement, or objects crossing the boundary are freed wrongly.
+  # (glibc's malloc aligns to 16 bytes, all that Eigen's SSE code needs.)
+  add_compile_definitions(EIGEN_MALLOC_ALREADY_ALIGNED=1)
 endif()
 
 # pthead_module(<target>) applies the project's warning policy to one of our

@@ -78,12 +78,10 @@ struct Chessboard {
 
 }  // namespace
 
-Result<cv::Mat> Render(const Scene& scene, const Rigid& camera_from_world, const RenderOptions& o) {
+Result<cv::Mat> RenderReflectance(const Scene& scene, const Rigid& camera_from_world,
+                                  const RenderOptions& o) {
   if (scene.chart.type != calib::Chart::Type::kChessboard) {
     return MakeError(ErrorCode::kInvalidArgument, "the renderer draws chessboard charts only");
-  }
-  if (o.bit_depth != 8 && o.bit_depth != 16) {
-    return MakeError(ErrorCode::kInvalidArgument, "bit_depth must be 8 or 16");
   }
   const int w = scene.image_size.width, h = scene.image_size.height;
   const Chessboard board{
@@ -157,6 +155,14 @@ Result<cv::Mat> Render(const Scene& scene, const Rigid& camera_from_world, const
       img.at<double>(j, i) = value;
     }
   }
+  return img;
+}
+
+Result<cv::Mat> Expose(const cv::Mat& reflectance, const RenderOptions& o) {
+  if (o.bit_depth != 8 && o.bit_depth != 16) {
+    return MakeError(ErrorCode::kInvalidArgument, "bit_depth must be 8 or 16");
+  }
+  cv::Mat img = reflectance.clone();
   if (o.blur_sigma_px > 0) cv::GaussianBlur(img, img, cv::Size(), o.blur_sigma_px);
   if (o.noise_sigma > 0) {
     std::mt19937_64 rng(o.seed);
@@ -167,6 +173,15 @@ Result<cv::Mat> Render(const Scene& scene, const Rigid& camera_from_world, const
   const double full = o.bit_depth == 8 ? 255.0 : 65535.0;
   img.convertTo(out, o.bit_depth == 8 ? CV_8U : CV_16U, full);
   return out;
+}
+
+Result<cv::Mat> Render(const Scene& scene, const Rigid& camera_from_world, const RenderOptions& o) {
+  if (o.bit_depth != 8 && o.bit_depth != 16) {
+    return MakeError(ErrorCode::kInvalidArgument, "bit_depth must be 8 or 16");
+  }
+  auto reflectance = RenderReflectance(scene, camera_from_world, o);
+  if (!reflectance) return reflectance.error();
+  return Expose(*reflectance, o);
 }
 
 }  // namespace pthead::sim

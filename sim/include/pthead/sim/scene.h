@@ -53,8 +53,13 @@ struct RenderOptions {
   std::uint64_t seed = 1;
 };
 
-// Renders the chart as seen from camera_from_world, grey CV_8U or CV_16U.
+// Renders the chart as seen from camera_from_world, grey CV_8U or CV_16U:
+// RenderReflectance (the scene, CV_64F in [0, 1], supersampled) then Expose
+// (optical blur, sensor noise, quantisation).
 Result<cv::Mat> Render(const Scene& scene, const calib::Rigid& camera_from_world,
                        const RenderOptions& options);
+Result<cv::Mat> RenderReflectance(const Scene& scene, const calib::Rigid& camera_from_world,
+                                  const RenderOptions& options);
+Result<cv::Mat> Expose(const cv::Mat& reflectance, const RenderOptions& options);
 
 }  // namespace pthead::sim

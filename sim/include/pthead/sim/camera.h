@@ -1,0 +1,69 @@
+// The simulated camera: renders the chart from the simulated head's true
+// pose, and streams like a V4L2 camera. Frames are exposed at a fixed rate
+// into a small queue of buffers; while all buffers are full, new frames are
+// dropped, so the queue holds stale frames until they are taken. A frame
+// exposed while the head moves or rings is motion-blurred. Frames are
+// rendered lazily, when taken, for the interval they were exposed over.
+#pragma once
+
+#include <cstdint>
+#include <deque>
+#include <functional>
+#include <mutex>
+
+#include "pthead/drivers/camera.h"
+#include "pthead/sim/pan_tilt.h"
+#include "pthead/sim/scene.h"
+
+namespace pthead::sim {
+
+struct SimCameraConfig {
+  double fps = 30;
+  double exposure_ms = 10;
+  int buffers = 4;          // as V4L2's queue
+  int motion_samples = 6;   // poses averaged over an exposure during motion
+  double time_scale = 1.0;  // as the unit's: frame times shrink with it
+  // Faults.
+  int drop_every = 0;         // drop every n-th frame (0: none)
+  int stop_after_frames = 0;  // deliver this many frames, then none (0: never stop)
+};
+
+class SimCamera : public drivers::Camera {
+ public:
+  using Clock = std::function<std::int64_t()>;
+  using SleepUntil = std::function<void(std::int64_t ns)>;  // on the clock's time
+  // The head is borrowed and must outlive the camera. Tests pass a clock and
+  // a sleep that advances it.
+  SimCamera(SimCameraConfig config, Scene scene, RenderOptions render, const SimPanTiltUnit& head,
+            Clock clock = drivers::MonotonicNowNs, SleepUntil sleep_until = nullptr);
+
+  Status Start() override;
+  Status Stop() override;
+  Result<drivers::Frame> FrameAfter(std::int64_t after_ns,
+                                    std::chrono::milliseconds timeout) override;
+  // The next queued frame, however stale: what a naive caller gets.
+  Result<drivers::Frame> NextQueued(std::chrono::milliseconds timeout);
+  [[nodiscard]] std::string Describe() const override { return "simulated camera"; }
+
+ private:
+  [[nodiscard]] std::int64_t FrameStartNs(std::uint64_t index) const;
+  [[nodiscard]] std::int64_t ExposureNs() const;
+  void Capture(std::int64_t now);  // moves completed exposures into the queue
+  Result<drivers::Frame> Develop(std::uint64_t index) const;
+  Result<drivers::Frame> Take(std::int64_t after_ns, std::chrono::milliseconds timeout);
+
+  SimCameraConfig config_;
+  Scene scene_;
+  RenderOptions render_;
+  const SimPanTiltUnit& head_;
+  Clock clock_;
+  SleepUntil sleep_until_;
+  std::mutex mu_;
+  bool streaming_ = false;
+  std::int64_t start_ns_ = 0;
+  std::uint64_t next_index_ = 0;      // the next frame to be exposed
+  std::deque<std::uint64_t> queued_;  // exposed frames waiting in buffers
+  std::uint64_t delivered_ = 0;
+};
+
+}  // namespace pthead::sim

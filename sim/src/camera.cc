@@ -1,0 +1,129 @@
+#include "pthead/sim/camera.h"
+
+#include <cmath>
+#include <thread>
+
+namespace pthead::sim {
+
+SimCamera::SimCamera(SimCameraConfig config, Scene scene, RenderOptions render,
+                     const SimPanTiltUnit& head, Clock clock, SleepUntil sleep_until)
+    : config_(config),
+      scene_(std::move(scene)),
+      render_(render),
+      head_(head),
+      clock_(std::move(clock)),
+      sleep_until_(std::move(sleep_until)) {
+  if (!sleep_until_) {
+    sleep_until_ = [this](std::int64_t t) {
+      const std::int64_t now = clock_();
+      if (t > now) std::this_thread::sleep_for(std::chrono::nanoseconds(t - now));
+    };
+  }
+}
+
+std::int64_t SimCamera::FrameStartNs(std::uint64_t index) const {
+  return start_ns_ + static_cast<std::int64_t>(static_cast<double>(index) * 1e9 /
+                                               (config_.fps * config_.time_scale));
+}
+
+std::int64_t SimCamera::ExposureNs() const {
+  return static_cast<std::int64_t>(config_.exposure_ms * 1e6 / config_.time_scale);
+}
+
+Status SimCamera::Start() {
+  std::lock_guard lock(mu_);
+  if (streaming_) return {};
+  streaming_ = true;
+  start_ns_ = clock_();
+  next_index_ = 0;
+  queued_.clear();
+  delivered_ = 0;
+  return {};
+}
+
+Status SimCamera::Stop() {
+  std::lock_guard lock(mu_);
+  streaming_ = false;
+  queued_.clear();
+  return {};
+}
+
+void SimCamera::Capture(std::int64_t now) {
+  for (;;) {
+    const std::uint64_t k = next_index_;
+    if (FrameStartNs(k) + ExposureNs() > now) return;  // not yet read out
+    ++next_index_;
+    if (config_.drop_every > 0 && (k + 1) % static_cast<std::uint64_t>(config_.drop_every) == 0) {
+      continue;  // fault: the frame is lost
+    }
+    // No free buffer: the driver drops the new frame, keeping the stale ones.
+    if (queued_.size() < static_cast<size_t>(config_.buffers)) queued_.push_back(k);
+  }
+}
+
+Result<drivers::Frame> SimCamera::Develop(std::uint64_t index) const {
+  const std::int64_t t0 = FrameStartNs(index), t1 = t0 + ExposureNs();
+  // Sharp if the head was still through the exposure, else the mean of
+  // renders along the way.
+  const bool still = head_.SettledAt(t0);
+  const int n = still ? 1 : std::max(1, config_.motion_samples);
+  cv::Mat sum;
+  for (int i = 0; i < n; ++i) {
+    const std::int64_t t = n == 1 ? t0 : t0 + (t1 - t0) * i / (n - 1);
+    auto img =
+        RenderReflectance(scene_, scene_.CameraFromWorld(head_.TrueBaseFromRobot(t)), render_);
+    if (!img) return img.error();
+    if (sum.empty()) {
+      sum = *img;
+    } else {
+      sum += *img;
+    }
+  }
+  sum /= n;
+  RenderOptions exposure = render_;
+  exposure.seed = render_.seed + index;  // fresh sensor noise every frame
+  auto out = Expose(sum, exposure);
+  if (!out) return out.error();
+  return drivers::Frame{*out, t0, index};
+}
+
+Result<drivers::Frame> SimCamera::Take(std::int64_t after_ns, std::chrono::milliseconds timeout) {
+  const std::int64_t deadline = clock_() + static_cast<std::int64_t>(timeout.count()) * 1'000'000;
+  for (;;) {
+    std::int64_t wait_until;
+    {
+      std::lock_guard lock(mu_);
+      if (!streaming_) {
+        return MakeError(ErrorCode::kCamera, "the simulated camera is not streaming");
+      }
+      const std::int64_t now = clock_();
+      Capture(now);
+      while (!queued_.empty() && FrameStartNs(queued_.front()) < after_ns) queued_.pop_front();
+      const bool stopped = config_.stop_after_frames > 0 &&
+                           delivered_ >= static_cast<std::uint64_t>(config_.stop_after_frames);
+      if (!queued_.empty() && !stopped) {
+        const std::uint64_t k = queued_.front();
+        queued_.pop_front();
+        ++delivered_;
+        return Develop(k);
+      }
+      if (now >= deadline) {
+        return MakeError(ErrorCode::kTimeout, "the simulated camera delivered no frame within " +
+                                                  std::to_string(timeout.count()) + " ms");
+      }
+      wait_until = std::min(deadline, FrameStartNs(next_index_) + ExposureNs());
+    }
+    sleep_until_(wait_until);
+  }
+}
+
+Result<drivers::Frame> SimCamera::FrameAfter(std::int64_t after_ns,
+                                             std::chrono::milliseconds timeout) {
+  return Take(after_ns, timeout);
+}
+
+Result<drivers::Frame> SimCamera::NextQueued(std::chrono::milliseconds timeout) {
+  return Take(std::numeric_limits<std::int64_t>::min(), timeout);
+}
+
+}  // namespace pthead::sim

@@ -1,0 +1,249 @@
+// The simulated head: motion profiles, the unit's behaviour, and a camera
+// whose queue goes stale and whose frames blur while the head moves.
+#include <gtest/gtest.h>
+
+#include <atomic>
+#include <thread>
+
+#include "pthead/calib/detect.h"
+#include "pthead/sim/camera.h"
+#include "pthead/sim/pan_tilt.h"
+
+namespace pthead::sim {
+namespace {
+
+using calib::Rigid;
+using drivers::Steps;
+constexpr std::int64_t kSecond = 1'000'000'000;
+
+// A clock the test moves by hand.
+struct FakeClock {
+  std::shared_ptr<std::atomic<std::int64_t>> now =
+      std::make_shared<std::atomic<std::int64_t>>(kSecond);
+  void Advance(double seconds) { *now += static_cast<std::int64_t>(seconds * 1e9); }
+  [[nodiscard]] SimPanTiltUnit::Clock Fn() const {
+    return [n = now] { return n->load(); };
+  }
+  // A sleep that moves the clock instead of waiting.
+  [[nodiscard]] SimCamera::SleepUntil Sleep() const {
+    return [n = now](std::int64_t t) {
+      if (t > n->load()) n->store(t);
+    };
+  }
+};
+
+TEST(Motion, TrapezoidAndTriangleFollowTheProfile) {
+  const AxisProfile p{1000, 4000};  // cruise reached after 0.25 s and 125 steps
+  const AxisMove far(0, 1000, p);
+  EXPECT_NEAR(far.Duration(), 1000.0 / 1000 + 1000.0 / 4000, 1e-12);
+  EXPECT_NEAR(far.PositionAt(0.25), 125, 1e-9);
+  EXPECT_NEAR(far.PositionAt(0.5), 125 + 250, 1e-9);
+  EXPECT_NEAR(far.PositionAt(far.Duration()), 1000, 1e-12);
+  const AxisMove near(100, 0, p);  // triangular, backwards
+  EXPECT_NEAR(near.Duration(), 2 * std::sqrt(100.0 / 4000), 1e-12);
+  EXPECT_NEAR(near.PositionAt(near.Duration() / 2), 50, 1e-9);
+  // A halt at cruise decelerates over v^2 / 2a = 125 steps.
+  const AxisMove halt = far.HaltedAt(0.5);
+  EXPECT_NEAR(halt.to(), 375 + 125, 1e-9);
+  EXPECT_NEAR(halt.Duration(), 0.25, 1e-12);
+}
+
+TEST(SimPanTilt, MovesInStepsOnTheProfileAndReportsWhereItIs) {
+  FakeClock clock;
+  SimPanTiltConfig c;
+  c.pan = {1000, 4000};
+  c.tilt = {1000, 4000};
+  SimPanTiltUnit unit(c, clock.Fn());
+  ASSERT_TRUE(unit.Open().ok());
+  ASSERT_TRUE(unit.MoveTo({694, -694}).ok());
+  clock.Advance(0.25);
+  EXPECT_EQ(*unit.Position(), (Steps{125, -125}));
+  clock.Advance(10);
+  EXPECT_EQ(*unit.Position(), (Steps{694, -694}));
+  // The true pose is the kinematics of conventions.md at the steps reached.
+  EXPECT_TRUE(
+      unit.TrueBaseFromRobot(*clock.now)
+          .R.isApprox(
+              calib::BaseFromRobot(calib::DegToRad(694 * 0.0072), calib::DegToRad(-694 * 0.0072)).R,
+              1e-12));
+  auto beyond = unit.MoveTo({40000, 0});
+  ASSERT_FALSE(beyond.ok());
+  EXPECT_EQ(beyond.error().code, ErrorCode::kLimit);
+  EXPECT_NE(
+      beyond.error().message.find("pan 40000 steps is outside the unit's limits -25000 to 25000"),
+      std::string::npos)
+      << beyond.error().message;
+}
+
+TEST(SimPanTilt, HaltStopsShortOnAWholeStep) {
+  FakeClock clock;
+  SimPanTiltConfig c;
+  c.pan = {1000, 4000};
+  SimPanTiltUnit unit(c, clock.Fn());
+  ASSERT_TRUE(unit.Open().ok());
+  ASSERT_TRUE(unit.MoveTo({3000, 0}).ok());
+  clock.Advance(0.5);  // at 375 steps, cruising
+  ASSERT_TRUE(unit.Halt().ok());
+  clock.Advance(5);
+  EXPECT_EQ(unit.Position()->pan, 500);  // 375 + v^2 / 2a
+}
+
+TEST(SimPanTilt, RingsAfterAMoveUntilSettled) {
+  FakeClock clock;
+  SimPanTiltConfig c;
+  SimPanTiltUnit unit(c, clock.Fn());
+  ASSERT_TRUE(unit.Open().ok());
+  ASSERT_TRUE(unit.MoveTo({0, 694}).ok());
+  const std::int64_t end = unit.MoveEndNs();
+  EXPECT_FALSE(unit.SettledAt(end + 10'000'000));
+  EXPECT_TRUE(unit.SettledAt(end + static_cast<std::int64_t>(c.settle_ms * 1e6)));
+  const double ringing = calib::RadToDeg(
+      calib::RotationAngle(unit.TrueBaseFromRobot(end + 20'000'000).R.transpose() *
+                           calib::BaseFromRobot(0, calib::DegToRad(694 * 0.0072)).R));
+  EXPECT_GT(ringing, 0.001);
+  EXPECT_LT(ringing, c.settle_amplitude_deg);
+}
+
+TEST(SimPanTilt, ImperfectionsMoveTheTruthNotTheSteps) {
+  FakeClock clock;
+  SimPanTiltConfig c;
+  c.backlash_steps = 10;
+  c.tilt_axis_offset_m = Eigen::Vector3d(0, 0.01, 0.02);
+  c.axis_skew_deg = 0.5;
+  c.settle_ms = 0;
+  SimPanTiltUnit unit(c, clock.Fn());
+  ASSERT_TRUE(unit.Open().ok());
+  ASSERT_TRUE(unit.MoveTo({100, 694}).ok());
+  clock.Advance(10);
+  EXPECT_EQ(*unit.Position(), (Steps{100, 694}));
+  const Rigid truth = unit.TrueBaseFromRobot(*clock.now);
+  const Rigid ideal =
+      calib::BaseFromRobot(calib::DegToRad(100 * 0.0072), calib::DegToRad(694 * 0.0072));
+  EXPECT_GT(calib::RotationAngle(truth.R.transpose() * ideal.R), calib::DegToRad(0.01));
+  EXPECT_GT(truth.t.norm(), 1e-4);  // the offset tilt axis translates the stage
+}
+
+TEST(SimPanTilt, StallFaultStopsShortOfTheTarget) {
+  FakeClock clock;
+  SimPanTiltConfig c;
+  c.stall_fraction = 0.5;
+  SimPanTiltUnit unit(c, clock.Fn());
+  ASSERT_TRUE(unit.Open().ok());
+  ASSERT_TRUE(unit.MoveTo({1000, 0}).ok());
+  clock.Advance(10);
+  EXPECT_EQ(unit.Position()->pan, 500);
+}
+
+// On the real clock, sped up: AwaitStopped returns when the move is done,
+// and times out when asked to wait less.
+TEST(SimPanTilt, AwaitStoppedWaitsForTheMove) {
+  SimPanTiltConfig c;
+  c.time_scale = 20;  // a 1 s move takes 50 ms
+  c.pan = {1000, 1e9};
+  SimPanTiltUnit unit(c);
+  ASSERT_TRUE(unit.Open().ok());
+  ASSERT_TRUE(unit.MoveTo({1000, 0}).ok());
+  auto early = unit.AwaitStopped(std::chrono::milliseconds(5));
+  ASSERT_FALSE(early.ok());
+  EXPECT_EQ(early.error().code, ErrorCode::kTimeout);
+  ASSERT_TRUE(unit.AwaitStopped(std::chrono::milliseconds(5000)).ok());
+  EXPECT_EQ(unit.Position()->pan, 1000);
+  // A halt from another thread ends the wait early.
+  ASSERT_TRUE(unit.MoveTo({-3000, 0}).ok());
+  std::thread stopper([&] {
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+    (void)unit.Halt();
+  });
+  ASSERT_TRUE(unit.AwaitStopped(std::chrono::milliseconds(5000)).ok());
+  stopper.join();
+  EXPECT_GT(unit.Position()->pan, -3000);
+}
+
+class SimCameraTest : public ::testing::Test {
+ protected:
+  SimCameraTest() : unit_(UnitConfig(), clock_.Fn()) { EXPECT_TRUE(unit_.Open().ok()); }
+  static SimPanTiltConfig UnitConfig() {
+    SimPanTiltConfig c;
+    c.pan = {2000, 8000};
+    c.tilt = {2000, 8000};
+    return c;
+  }
+  std::vector<Eigen::Vector2d> Truth(const Scene& scene, std::int64_t t) const {
+    std::vector<Eigen::Vector2d> uv;
+    const Rigid T = scene.CameraFromWorld(unit_.TrueBaseFromRobot(t));
+    for (const auto& p : scene.chart.WorldPoints())
+      uv.push_back(calib::Project(scene.intrinsics, T * p));
+    return uv;
+  }
+  static double Rms(const std::vector<Eigen::Vector2d>& a, const std::vector<Eigen::Vector2d>& b) {
+    double s = 0;
+    for (size_t i = 0; i < a.size(); ++i) s += (a[i] - b[i]).squaredNorm();
+    return std::sqrt(s / static_cast<double>(a.size()));
+  }
+  FakeClock clock_;
+  SimPanTiltUnit unit_;
+};
+
+TEST_F(SimCameraTest, QueuedFramesGoStaleAndFrameAfterSkipsThem) {
+  Scene scene;
+  SimCameraConfig cc;
+  SimCamera camera(cc, scene, RenderOptions{}, unit_, clock_.Fn(), clock_.Sleep());
+  ASSERT_TRUE(camera.Start().ok());
+  clock_.Advance(0.5);  // 15 frames exposed; 4 buffers hold the first 4
+  ASSERT_TRUE(unit_.MoveTo({694, 0}).ok());
+  clock_.Advance(1.0);
+  const std::int64_t settled = unit_.MoveEndNs() + static_cast<std::int64_t>(150e6);
+  ASSERT_LT(settled, *clock_.now);
+
+  auto stale = camera.NextQueued(std::chrono::milliseconds(100));
+  ASSERT_TRUE(stale.ok()) << stale.error().message;
+  EXPECT_EQ(stale->sequence, 0u);  // exposed before the move, still first in the queue
+  auto fresh = camera.FrameAfter(settled, std::chrono::milliseconds(100));
+  ASSERT_TRUE(fresh.ok()) << fresh.error().message;
+  EXPECT_GE(fresh->exposure_start_ns, settled);
+  auto corners = calib::DetectChessboard(fresh->image, 9, 6);
+  ASSERT_TRUE(corners.ok()) << corners.error().message;
+  EXPECT_LT(Rms(*corners, Truth(scene, fresh->exposure_start_ns)), 0.05);
+}
+
+TEST_F(SimCameraTest, FramesExposedDuringAMoveAreBlurred) {
+  Scene scene;
+  SimCameraConfig cc;
+  cc.exposure_ms = 30;
+  SimCamera camera(cc, scene, RenderOptions{}, unit_, clock_.Fn(), clock_.Sleep());
+  ASSERT_TRUE(camera.Start().ok());
+  ASSERT_TRUE(unit_.MoveTo({-1500, 0}).ok());  // at 2000 steps/s: 14 degrees/s
+  const std::int64_t moving = *clock_.now + static_cast<std::int64_t>(0.3e9);
+  clock_.Advance(0.3);  // cruising; the next frame is exposed during the move
+  auto frame = camera.FrameAfter(moving, std::chrono::milliseconds(100));
+  ASSERT_TRUE(frame.ok());
+  auto corners = calib::DetectChessboard(frame->image, 9, 6);
+  // Smeared by about 0.4 degrees (10 px): blurred or far off.
+  if (corners.ok()) {
+    EXPECT_GT(Rms(*corners, Truth(scene, frame->exposure_start_ns)), 0.5);
+  }
+}
+
+TEST(SimCamera, FaultsDropFramesAndTimeOut) {
+  SimPanTiltUnit unit(SimPanTiltConfig{});
+  ASSERT_TRUE(unit.Open().ok());
+  SimCameraConfig cc;
+  cc.time_scale = 10;
+  cc.drop_every = 2;
+  cc.stop_after_frames = 2;
+  Scene scene;
+  RenderOptions ro;
+  SimCamera camera(cc, scene, ro, unit);
+  EXPECT_EQ(camera.FrameAfter(0, std::chrono::milliseconds(10)).error().code, ErrorCode::kCamera);
+  ASSERT_TRUE(camera.Start().ok());
+  auto a = camera.NextQueued(std::chrono::milliseconds(1000));
+  auto b = camera.NextQueued(std::chrono::milliseconds(1000));
+  ASSERT_TRUE(a.ok() && b.ok());
+  EXPECT_EQ(b->sequence - a->sequence, 2u);  // every second frame dropped
+  auto none = camera.NextQueued(std::chrono::milliseconds(50));
+  ASSERT_FALSE(none.ok());
+  EXPECT_EQ(none.error().code, ErrorCode::kTimeout);
+}
+
+}  // namespace
+}  // namespace pthead::sim
