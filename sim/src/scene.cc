@@ -95,17 +95,7 @@ Result<cv::Mat> RenderReflectance(const Scene& scene, const Rigid& camera_from_w
   H.col(2) = camera_from_world.t;
   const Eigen::Matrix3d G = H.inverse();
   const bool distorted = scene.intrinsics.distortion != std::array<double, 5>{};
-
-  // Plane coordinates of every pixel corner (pixel (i, j) spans i +- 0.5).
-  const int gw = w + 1, gh = h + 1;
-  std::vector<double> nx(static_cast<size_t>(gw * gh)), ny(nx.size());
-  for (int j = 0; j < gh; ++j) {
-    for (int i = 0; i < gw; ++i) {
-      const Eigen::Vector2d n = calib::Unproject(scene.intrinsics, {i - 0.5, j - 0.5});
-      nx[static_cast<size_t>(j * gw + i)] = n.x();
-      ny[static_cast<size_t>(j * gw + i)] = n.y();
-    }
-  }
+  const calib::Intrinsics& k = scene.intrinsics;
   auto to_plane = [&](double x, double y, double* px, double* py) {
     const double X = G(0, 0) * x + G(0, 1) * y + G(0, 2);
     const double Y = G(1, 0) * x + G(1, 1) * y + G(1, 2);
@@ -115,24 +105,52 @@ Result<cv::Mat> RenderReflectance(const Scene& scene, const Rigid& camera_from_w
     *py = Y / Z;
     return true;
   };
-  std::vector<long> region(nx.size());
-  std::vector<double> qx(nx.size()), qy(nx.size());
-  for (size_t k = 0; k < nx.size(); ++k) {
-    region[k] = to_plane(nx[k], ny[k], &qx[k], &qy[k]) ? board.Region(qx[k], qy[k]) : -1;
-  }
+
+  // Pixel corners, two rows at a time (pixel (i, j) spans i +- 0.5):
+  // normalised coordinates, chart-plane coordinates and region.
+  struct Corners {
+    std::vector<double> nx, ny, qx, qy;
+    std::vector<long> region;
+  };
+  const int gw = w + 1;
+  auto fill = [&](int j, Corners* c) {
+    c->nx.resize(static_cast<size_t>(gw));
+    c->ny.resize(c->nx.size());
+    c->qx.resize(c->nx.size());
+    c->qy.resize(c->nx.size());
+    c->region.resize(c->nx.size());
+    const double v = j - 0.5;
+    for (int i = 0; i < gw; ++i) {
+      const auto s = static_cast<size_t>(i);
+      if (distorted) {
+        const Eigen::Vector2d n = calib::Unproject(k, {i - 0.5, v});
+        c->nx[s] = n.x();
+        c->ny[s] = n.y();
+      } else {  // the affine inverse of equation (1), with skew
+        c->ny[s] = (v - k.v0) / k.kv;
+        c->nx[s] = (i - 0.5 - k.u0 - k.skew * c->ny[s]) / k.ku;
+      }
+      c->region[s] = to_plane(c->nx[s], c->ny[s], &c->qx[s], &c->qy[s])
+                         ? board.Region(c->qx[s], c->qy[s])
+                         : -1;
+    }
+  };
+  Corners top, bottom;
+  fill(0, &top);
 
   cv::Mat img(h, w, CV_64F);
   const int n = std::max(1, o.supersampling);
   for (int j = 0; j < h; ++j) {
+    fill(j + 1, &bottom);
+    double* row = img.ptr<double>(j);
     for (int i = 0; i < w; ++i) {
-      const size_t c00 = static_cast<size_t>(j * gw + i), c10 = c00 + 1,
-                   c01 = c00 + static_cast<size_t>(gw), c11 = c01 + 1;
-      const long r = region[c00];
+      const auto c0 = static_cast<size_t>(i), c1 = c0 + 1;
+      const long r = top.region[c0];
       double value;
-      if (r == region[c10] && r == region[c01] && r == region[c11] && r != -1) {
-        value = board.Value(qx[c00], qy[c00]);  // the pixel lies in one convex region
-      } else if (r == -1 && region[c10] == -1 && region[c01] == -1 && region[c11] == -1 &&
-                 !distorted) {
+      if (r == top.region[c1] && r == bottom.region[c0] && r == bottom.region[c1] && r != -1) {
+        value = board.Value(top.qx[c0], top.qy[c0]);  // the pixel lies in one convex region
+      } else if (r == -1 && top.region[c1] == -1 && bottom.region[c0] == -1 &&
+                 bottom.region[c1] == -1 && !distorted) {
         value = o.background;
       } else {
         double sum = 0;
@@ -142,18 +160,19 @@ Result<cv::Mat> RenderReflectance(const Scene& scene, const Rigid& camera_from_w
           for (int a = 0; a < n; ++a) {
             const double fx = (a + (b + 0.5) / n) / n;
             const double fy = (b + (a + 0.5) / n) / n;
-            const double x = (1 - fy) * ((1 - fx) * nx[c00] + fx * nx[c10]) +
-                             fy * ((1 - fx) * nx[c01] + fx * nx[c11]);
-            const double y = (1 - fy) * ((1 - fx) * ny[c00] + fx * ny[c10]) +
-                             fy * ((1 - fx) * ny[c01] + fx * ny[c11]);
+            const double x = (1 - fy) * ((1 - fx) * top.nx[c0] + fx * top.nx[c1]) +
+                             fy * ((1 - fx) * bottom.nx[c0] + fx * bottom.nx[c1]);
+            const double y = (1 - fy) * ((1 - fx) * top.ny[c0] + fx * top.ny[c1]) +
+                             fy * ((1 - fx) * bottom.ny[c0] + fx * bottom.ny[c1]);
             double px, py;
             sum += to_plane(x, y, &px, &py) ? board.Value(px, py) : o.background;
           }
         }
         value = sum / (n * n);
       }
-      img.at<double>(j, i) = value;
+      row[i] = value;
     }
+    std::swap(top, bottom);
   }
   return img;
 }
@@ -162,12 +181,14 @@ Result<cv::Mat> Expose(const cv::Mat& reflectance, const RenderOptions& o) {
   if (o.bit_depth != 8 && o.bit_depth != 16) {
     return MakeError(ErrorCode::kInvalidArgument, "bit_depth must be 8 or 16");
   }
-  cv::Mat img = reflectance.clone();
+  cv::Mat img;
+  reflectance.convertTo(img, CV_32F);
   if (o.blur_sigma_px > 0) cv::GaussianBlur(img, img, cv::Size(), o.blur_sigma_px);
   if (o.noise_sigma > 0) {
-    std::mt19937_64 rng(o.seed);
-    std::normal_distribution<double> gauss(0.0, o.noise_sigma);
-    for (auto it = img.begin<double>(); it != img.end<double>(); ++it) *it += gauss(rng);
+    cv::Mat noise(img.size(), CV_32F);
+    cv::RNG rng(o.seed);
+    rng.fill(noise, cv::RNG::NORMAL, 0.0, o.noise_sigma);
+    img += noise;
   }
   cv::Mat out;
   const double full = o.bit_depth == 8 ? 255.0 : 65535.0;
