@@ -24,5 +24,6 @@ pthead_test(protocol_test SOURCES protocol/jsonrpc_test.cc LIBS pthead::protocol
 pthead_test(drivers_test SOURCES drivers/units_test.cc LIBS pthead::drivers)
 pthead_test(daemon_test SOURCES daemon/config_test.cc LIBS pthead::daemon)
 pthead_test(tools_test SOURCES tools/cli_test.cc LIBS nlohmann_json::nlohmann_json)
-add_dependencies(tools_test ptheadd ptheadctl pthead-calibrate pthead-synth)
-pthead_test(sim_test SOURCES sim/scene_test.cc sim/head_test.cc LIBS pthead::sim)
+add_dependencies(tools_test ptheadd ptheadctl pthead-calibrate pthead-synth pthead-sim-ptu)
+pthead_test(sim_test SOURCES sim/scene_test.cc sim/head_test.cc sim/ptu_firmware_test.cc
+  LIBS pthead::sim)

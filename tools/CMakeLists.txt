@@ -12,3 +12,8 @@ target_link_libraries(pthead-synth PRIVATE pthead::sim CLI11::CLI11 opencv_imgco
 pthead_warnings(pthead-synth)
 
 install(TARGETS pthead-calibrate ptheadctl pthead-synth RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
+
+add_executable(pthead-sim-ptu pthead_sim_ptu.cc)
+target_link_libraries(pthead-sim-ptu PRIVATE pthead::sim CLI11::CLI11)
+pthead_warnings(pthead-sim-ptu)
+install(TARGETS pthead-sim-ptu RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})

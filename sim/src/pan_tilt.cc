@@ -141,6 +141,28 @@ std::int64_t SimPanTiltUnit::MoveEndNs() const {
   return EndNs(history_.back());
 }
 
+drivers::Steps SimPanTiltUnit::Target() const {
+  std::lock_guard lock(mu_);
+  const Segment& s = history_.back();
+  return {std::lround(s.pan.to()), std::lround(s.tilt.to())};
+}
+
+void SimPanTiltUnit::SetProfiles(const AxisProfile& pan, const AxisProfile& tilt) {
+  std::lock_guard lock(mu_);
+  config_.pan = pan;
+  config_.tilt = tilt;
+}
+
+AxisProfile SimPanTiltUnit::PanProfile() const {
+  std::lock_guard lock(mu_);
+  return config_.pan;
+}
+
+AxisProfile SimPanTiltUnit::TiltProfile() const {
+  std::lock_guard lock(mu_);
+  return config_.tilt;
+}
+
 bool SimPanTiltUnit::SettledAt(std::int64_t t_ns) const {
   std::lock_guard lock(mu_);
   const Segment& s = SegmentAt(t_ns);

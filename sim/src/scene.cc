@@ -1,6 +1,7 @@
 #include "pthead/sim/scene.h"
 
 #include <cmath>
+#include <opencv2/core/utility.hpp>
 #include <opencv2/imgproc.hpp>
 #include <random>
 
@@ -135,45 +136,47 @@ Result<cv::Mat> RenderReflectance(const Scene& scene, const Rigid& camera_from_w
                          : -1;
     }
   };
-  Corners top, bottom;
-  fill(0, &top);
-
   cv::Mat img(h, w, CV_64F);
   const int n = std::max(1, o.supersampling);
-  for (int j = 0; j < h; ++j) {
-    fill(j + 1, &bottom);
-    double* row = img.ptr<double>(j);
-    for (int i = 0; i < w; ++i) {
-      const auto c0 = static_cast<size_t>(i), c1 = c0 + 1;
-      const long r = top.region[c0];
-      double value;
-      if (r == top.region[c1] && r == bottom.region[c0] && r == bottom.region[c1] && r != -1) {
-        value = board.Value(top.qx[c0], top.qy[c0]);  // the pixel lies in one convex region
-      } else if (r == -1 && top.region[c1] == -1 && bottom.region[c0] == -1 &&
-                 bottom.region[c1] == -1 && !distorted) {
-        value = o.background;
-      } else {
-        double sum = 0;
-        // An n-rooks lattice: n*n samples with n*n distinct x and y offsets,
-        // so that edges along the pixel grid are resolved to 1/n^2 too.
-        for (int b = 0; b < n; ++b) {
-          for (int a = 0; a < n; ++a) {
-            const double fx = (a + (b + 0.5) / n) / n;
-            const double fy = (b + (a + 0.5) / n) / n;
-            const double x = (1 - fy) * ((1 - fx) * top.nx[c0] + fx * top.nx[c1]) +
-                             fy * ((1 - fx) * bottom.nx[c0] + fx * bottom.nx[c1]);
-            const double y = (1 - fy) * ((1 - fx) * top.ny[c0] + fx * top.ny[c1]) +
-                             fy * ((1 - fx) * bottom.ny[c0] + fx * bottom.ny[c1]);
-            double px, py;
-            sum += to_plane(x, y, &px, &py) ? board.Value(px, py) : o.background;
+  // Bands of rows in parallel; each carries its own two rows of corners.
+  cv::parallel_for_(cv::Range(0, h), [&](const cv::Range& rows) {
+    Corners top, bottom;
+    fill(rows.start, &top);
+    for (int j = rows.start; j < rows.end; ++j) {
+      fill(j + 1, &bottom);
+      double* row = img.ptr<double>(j);
+      for (int i = 0; i < w; ++i) {
+        const auto c0 = static_cast<size_t>(i), c1 = c0 + 1;
+        const long r = top.region[c0];
+        double value;
+        if (r == top.region[c1] && r == bottom.region[c0] && r == bottom.region[c1] && r != -1) {
+          value = board.Value(top.qx[c0], top.qy[c0]);  // the pixel lies in one convex region
+        } else if (r == -1 && top.region[c1] == -1 && bottom.region[c0] == -1 &&
+                   bottom.region[c1] == -1 && !distorted) {
+          value = o.background;
+        } else {
+          double sum = 0;
+          // An n-rooks lattice: n*n samples with n*n distinct x and y
+          // offsets, so that edges along the pixel grid resolve to 1/n^2 too.
+          for (int b = 0; b < n; ++b) {
+            for (int a = 0; a < n; ++a) {
+              const double fx = (a + (b + 0.5) / n) / n;
+              const double fy = (b + (a + 0.5) / n) / n;
+              const double x = (1 - fy) * ((1 - fx) * top.nx[c0] + fx * top.nx[c1]) +
+                               fy * ((1 - fx) * bottom.nx[c0] + fx * bottom.nx[c1]);
+              const double y = (1 - fy) * ((1 - fx) * top.ny[c0] + fx * top.ny[c1]) +
+                               fy * ((1 - fx) * bottom.ny[c0] + fx * bottom.ny[c1]);
+              double px, py;
+              sum += to_plane(x, y, &px, &py) ? board.Value(px, py) : o.background;
+            }
           }
+          value = sum / (n * n);
         }
-        value = sum / (n * n);
+        row[i] = value;
       }
-      row[i] = value;
+      std::swap(top, bottom);
     }
-    std::swap(top, bottom);
-  }
+  });
   return img;
 }
 

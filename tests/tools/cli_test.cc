@@ -47,7 +47,8 @@ class Cli : public ::testing::Test {
 };
 
 TEST_F(Cli, EveryToolAnswersHelpAndVersionAndRejectsBadArguments) {
-  for (const char* tool : {"ptheadd", "ptheadctl", "pthead-calibrate", "pthead-synth"}) {
+  for (const char* tool :
+       {"ptheadd", "ptheadctl", "pthead-calibrate", "pthead-synth", "pthead-sim-ptu"}) {
     const Outcome help = Sh(Bin(tool) + " --help");
     EXPECT_EQ(help.code, 0) << tool;
     EXPECT_NE(help.out.find(tool), std::string::npos) << help.out;
@@ -116,6 +117,16 @@ TEST_F(Cli, SolveErrorsAreOneClearSentence) {
   r = Sh(Bin("pthead-calibrate") + " solve " + dir_.string() + " --method newton");
   EXPECT_EQ(r.code, 1);
   EXPECT_NE(r.out.find("unknown --method 'newton'"), std::string::npos) << r.out;
+}
+
+// The simulated PTU serves until interrupted, and stops cleanly on SIGTERM.
+TEST_F(Cli, SimPtuServesUntilTerminated) {
+  const std::string link = (dir_ / "ptu").string();
+  const Outcome r = Sh("timeout --preserve-status -s TERM 1 " + Bin("pthead-sim-ptu") + " --link " + link);
+  EXPECT_EQ(r.code, 0) << r.out;
+  EXPECT_NE(r.out.find("serving a simulated PTU at " + link), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("stopped"), std::string::npos) << r.out;
+  EXPECT_FALSE(fs::exists(link));
 }
 
 TEST_F(Cli, CtlSaysWhenNoDaemonRuns) {

@@ -59,6 +59,13 @@ class SimPanTiltUnit : public drivers::PanTiltUnit {
   [[nodiscard]] bool SettledAt(std::int64_t t_ns) const;
   // When the current move ends (CLOCK_MONOTONIC ns).
   [[nodiscard]] std::int64_t MoveEndNs() const;
+  // Where the current move ends, in steps.
+  [[nodiscard]] drivers::Steps Target() const;
+  // New speed and acceleration for moves from now on.
+  void SetProfiles(const AxisProfile& pan, const AxisProfile& tilt);
+  [[nodiscard]] AxisProfile PanProfile() const;
+  [[nodiscard]] AxisProfile TiltProfile() const;
+  [[nodiscard]] std::int64_t Now() const { return clock_(); }
 
  private:
   struct Segment {

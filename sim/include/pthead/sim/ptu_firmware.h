@@ -1,0 +1,96 @@
+// A simulated FLIR / Directed Perception PTU firmware: the ASCII command
+// subset of docs/drivers.md, over a pseudo-terminal, with a simulated unit
+// behind it. A test fixture for the real serial driver (and `pthead-sim-ptu`
+// serves one on its own).
+//
+// As on the real unit, echo and verbose feedback are on at power-up.
+// Commands end with a space, CR or LF; replies end with CR LF: "*" or
+// "* value" on success, "! message" on error, asynchronous "!P" / "!T" when
+// an axis hits its limit with limits disabled, "!T!T!P!P*" after a reset.
+#pragma once
+
+#include <atomic>
+#include <cstdint>
+#include <memory>
+#include <random>
+#include <string>
+#include <string_view>
+#include <thread>
+
+#include "pthead/result.h"
+#include "pthead/sim/pan_tilt.h"
+
+namespace pthead::sim {
+
+struct FirmwareFaults {
+  int drop_every = 0;     // drop every n-th reply (0: none)
+  int corrupt_every = 0;  // garble every n-th reply
+  int delay_ms = 0;       // wait this long before every reply
+  int hang_up_after = 0;  // hang up after this many commands (0: never)
+};
+
+struct FirmwareConfig {
+  SimPanTiltConfig unit;  // its step_deg sets the reported resolution
+  double reset_s = 1.5;   // how long R (reset and home) takes, before time_scale
+  FirmwareFaults faults;
+};
+
+// The command interpreter, without I/O: bytes in, bytes out.
+class PtuFirmware {
+ public:
+  explicit PtuFirmware(FirmwareConfig config);
+  // Bytes from the host; the bytes the unit sends back (echo, replies).
+  // Blocks for A (await) and R (reset) as the unit does.
+  std::string Receive(std::string_view bytes);
+  // Asynchronous messages that became due ("!P\r\n" on a limit hit).
+  std::string Poll();
+  [[nodiscard]] int commands() const { return commands_; }
+  SimPanTiltUnit& unit() { return unit_; }
+
+ private:
+  std::string Execute(const std::string& command);
+  std::string Ok(const std::string& verbose, const std::string& terse) const;
+  std::string Position(char axis, bool absolute, const std::string& arg);
+
+  FirmwareConfig config_;
+  SimPanTiltUnit unit_;
+  std::string pending_;
+  bool echo_ = true, verbose_ = true, limits_enforced_ = true;
+  long speed_[2], accel_[2];
+  bool watch_limit_[2] = {false, false};
+  int commands_ = 0;
+};
+
+// The firmware served on a pseudo-terminal by a thread. device() is a stable
+// symlink to the pty's slave, so that a hang-up and replug keep the path.
+class PtyPtu {
+ public:
+  static Result<std::unique_ptr<PtyPtu>> Start(FirmwareConfig config, std::string link_path);
+  ~PtyPtu();
+  PtyPtu(const PtyPtu&) = delete;
+  PtyPtu& operator=(const PtyPtu&) = delete;
+
+  [[nodiscard]] const std::string& device() const { return link_; }
+  // The cable is pulled: the master closes and the link goes.
+  void HangUp();
+  // Plugged back in: a new pty, the link points to it. The unit keeps its state.
+  Status Replug();
+  PtuFirmware& firmware() { return firmware_; }
+
+ private:
+  PtyPtu(FirmwareConfig config, std::string link_path);
+  Status Open();
+  void Serve();
+  void StopThread();
+
+  PtuFirmware firmware_;
+  FirmwareFaults faults_;
+  std::string link_;
+  int master_ = -1;
+  std::atomic<bool> stop_{false};
+  std::thread thread_;
+  int replies_ = 0;
+  std::mt19937_64 rng_{1};
+};
+
+}  // namespace pthead::sim

@@ -1,0 +1,277 @@
+#include "pthead/sim/ptu_firmware.h"
+
+#include <fcntl.h>
+#include <poll.h>
+#include <pty.h>
+#include <termios.h>
+#include <unistd.h>
+
+#include <cctype>
+#include <cerrno>
+#include <cmath>
+#include <cstdio>
+#include <cstring>
+#include <filesystem>
+
+namespace pthead::sim {
+namespace {
+
+constexpr const char* kCrLf = "\r\n";
+constexpr const char* kVersion =
+    "Pan-Tilt Controller v3.0.4 (pthead simulation), (C)2010-2014 FLIR Commercial Systems, "
+    "Inc., All Rights Reserved";
+
+// The integer argument of a command, or nullopt when there is none; "bad"
+// when it does not parse.
+std::optional<long> Argument(const std::string& arg, bool* bad) {
+  *bad = false;
+  if (arg.empty()) return std::nullopt;
+  char* end = nullptr;
+  errno = 0;
+  const long v = std::strtol(arg.c_str(), &end, 10);
+  if (errno != 0 || end == arg.c_str() || *end != '\0') {
+    *bad = true;
+    return std::nullopt;
+  }
+  return v;
+}
+
+}  // namespace
+
+PtuFirmware::PtuFirmware(FirmwareConfig config) : config_(config), unit_(config.unit) {
+  (void)unit_.Open();
+  speed_[0] = std::lround(config.unit.pan.speed_steps_s);
+  speed_[1] = std::lround(config.unit.tilt.speed_steps_s);
+  accel_[0] = std::lround(config.unit.pan.accel_steps_s2);
+  accel_[1] = std::lround(config.unit.tilt.accel_steps_s2);
+}
+
+std::string PtuFirmware::Receive(std::string_view bytes) {
+  std::string out;
+  for (char c : bytes) {
+    if (echo_) out += c;
+    if (c == ' ' || c == '\r' || c == '\n') {
+      if (!pending_.empty()) {
+        out += Execute(pending_);
+        pending_.clear();
+      }
+    } else if (pending_.size() < 64) {
+      pending_ += static_cast<char>(std::toupper(static_cast<unsigned char>(c)));
+    }
+  }
+  return out;
+}
+
+std::string PtuFirmware::Poll() {
+  std::string out;
+  const bool settled = unit_.Now() >= unit_.MoveEndNs();
+  for (int axis = 0; axis < 2; ++axis) {
+    if (watch_limit_[axis] && settled) {
+      out += axis == 0 ? "!P" : "!T";
+      out += kCrLf;
+      watch_limit_[axis] = false;
+    }
+  }
+  return out;
+}
+
+std::string PtuFirmware::Ok(const std::string& verbose, const std::string& terse) const {
+  const std::string& text = verbose_ ? verbose : terse;
+  return (text.empty() ? std::string("*") : "* " + text) + kCrLf;
+}
+
+std::string PtuFirmware::Position(char axis, bool absolute, const std::string& arg) {
+  const bool pan = axis == 'P';
+  const char* name = pan ? "Pan" : "Tilt";
+  bool bad = false;
+  const auto value = Argument(arg, &bad);
+  if (bad) return std::string("! Illegal Command Argument") + kCrLf;
+  if (!value) {
+    const drivers::Steps now = *unit_.Position();
+    const long p = pan ? now.pan : now.tilt;
+    return Ok(std::string("Current ") + name + " position is " + std::to_string(p),
+              std::to_string(p));
+  }
+  drivers::Steps target = unit_.Target();
+  long& t = pan ? target.pan : target.tilt;
+  t = absolute ? *value : t + *value;
+  const auto& l = config_.unit.limits;
+  const long lo = pan ? l.pan_min : l.tilt_min, hi = pan ? l.pan_max : l.tilt_max;
+  if (t > hi || t < lo) {
+    if (limits_enforced_) {
+      return std::string("! ") + (t > hi ? "Maximum" : "Minimum") + " allowable " + name +
+             " position is " + std::to_string(t > hi ? hi : lo) + kCrLf;
+    }
+    t = std::clamp(t, lo, hi);  // it runs into the hard limit, and says so
+    watch_limit_[pan ? 0 : 1] = true;
+  }
+  if (auto st = unit_.MoveTo(target); !st) return "! " + st.error().message + kCrLf;
+  return Ok("", "");
+}
+
+std::string PtuFirmware::Execute(const std::string& command) {
+  ++commands_;
+  const std::string op = command.substr(0, std::min<size_t>(2, command.size()));
+  const std::string arg = command.size() > 2 ? command.substr(2) : "";
+  if (command == "FT") verbose_ = false;
+  if (command == "FV") verbose_ = true;
+  if (command == "ED") echo_ = false;
+  if (command == "EE") echo_ = true;
+  if (command == "LE") limits_enforced_ = true;
+  if (command == "LD") limits_enforced_ = false;
+  if (command == "FT" || command == "FV" || command == "ED" || command == "EE" || command == "LE" ||
+      command == "LD" || command == "CI") {
+    return Ok("", "");
+  }
+  if (command == "A") {
+    (void)unit_.AwaitStopped(std::chrono::milliseconds(600'000));
+    return Ok("", "");
+  }
+  if (command == "H" || command == "HP" || command == "HT") {
+    (void)unit_.Halt();
+    return Ok("", "");
+  }
+  if (command == "R") {
+    (void)unit_.Home();
+    std::this_thread::sleep_for(
+        std::chrono::duration<double>(config_.reset_s / config_.unit.time_scale));
+    return std::string("!T!T!P!P*") + kCrLf;
+  }
+  if (command == "V") return Ok(kVersion, kVersion);
+  if (command == "PR" || command == "TR") {
+    char buf[32];
+    std::snprintf(buf, sizeof buf, "%.6f", config_.unit.step_deg * 3600.0);
+    return Ok(std::string(command == "PR" ? "Pan" : "Tilt") + " resolution is " + buf +
+                  " seconds arc per position",
+              buf);
+  }
+  if (command == "PN" || command == "PX" || command == "TN" || command == "TX") {
+    const auto& l = config_.unit.limits;
+    const long v = command == "PN"   ? l.pan_min
+                   : command == "PX" ? l.pan_max
+                   : command == "TN" ? l.tilt_min
+                                     : l.tilt_max;
+    return Ok(std::string(command[1] == 'N' ? "Minimum " : "Maximum ") +
+                  (command[0] == 'P' ? "Pan" : "Tilt") + " position is " + std::to_string(v),
+              std::to_string(v));
+  }
+  if (op == "PP" || op == "TP") return Position(op[0], true, arg);
+  if (op == "PO" || op == "TO") return Position(op[0], false, arg);
+  if (op == "PS" || op == "TS" || op == "PA" || op == "TA") {
+    const int axis = op[0] == 'P' ? 0 : 1;
+    const bool speed = op[1] == 'S';
+    long& slot = speed ? speed_[axis] : accel_[axis];
+    bool bad = false;
+    const auto value = Argument(arg, &bad);
+    if (bad || (value && *value <= 0)) return std::string("! Illegal Command Argument") + kCrLf;
+    const char* name = axis == 0 ? "Pan" : "Tilt";
+    if (!value) {
+      return speed ? Ok(std::string("Target ") + name + " speed is " + std::to_string(slot) +
+                            " positions/sec",
+                        std::to_string(slot))
+                   : Ok(std::string(name) + " acceleration is " + std::to_string(slot) +
+                            " positions/sec^2",
+                        std::to_string(slot));
+    }
+    slot = *value;
+    unit_.SetProfiles({static_cast<double>(speed_[0]), static_cast<double>(accel_[0])},
+                      {static_cast<double>(speed_[1]), static_cast<double>(accel_[1])});
+    return Ok("", "");
+  }
+  return std::string("! Illegal Command") + kCrLf;
+}
+
+PtyPtu::PtyPtu(FirmwareConfig config, std::string link_path)
+    : firmware_(config), faults_(config.faults), link_(std::move(link_path)) {}
+
+Result<std::unique_ptr<PtyPtu>> PtyPtu::Start(FirmwareConfig config, std::string link_path) {
+  std::unique_ptr<PtyPtu> p(new PtyPtu(config, std::move(link_path)));
+  if (auto st = p->Open(); !st) return st.error();
+  return p;
+}
+
+Status PtyPtu::Open() {
+  int master = -1, slave = -1;
+  char name[128] = {};
+  if (::openpty(&master, &slave, name, nullptr, nullptr) != 0) {
+    return MakeError(ErrorCode::kIo, std::string("openpty failed: ") + std::strerror(errno));
+  }
+  // Raw on the unit's side: no line discipline between host and firmware.
+  termios t{};
+  ::tcgetattr(slave, &t);
+  ::cfmakeraw(&t);
+  ::tcsetattr(slave, TCSANOW, &t);
+  ::close(slave);
+  ::fcntl(master, F_SETFD, FD_CLOEXEC);
+  const std::string tmp = link_ + ".new";
+  ::unlink(tmp.c_str());
+  if (::symlink(name, tmp.c_str()) != 0 || ::rename(tmp.c_str(), link_.c_str()) != 0) {
+    ::close(master);
+    return MakeError(ErrorCode::kIo,
+                     "cannot link " + link_ + " to " + name + ": " + std::strerror(errno));
+  }
+  master_ = master;
+  stop_ = false;
+  thread_ = std::thread([this] { Serve(); });
+  return {};
+}
+
+void PtyPtu::Serve() {
+  while (!stop_) {
+    pollfd p{master_, POLLIN, 0};
+    const int ready = ::poll(&p, 1, 20);
+    std::string out = firmware_.Poll();
+    if (ready > 0 && (p.revents & POLLIN)) {
+      char buf[256];
+      const ssize_t n = ::read(master_, buf, sizeof buf);
+      if (n > 0) out += firmware_.Receive(std::string_view(buf, static_cast<size_t>(n)));
+    } else if (ready > 0) {
+      // No host has the slave open (POLLHUP): wait for one.
+      std::this_thread::sleep_for(std::chrono::milliseconds(10));
+    }
+    if (out.empty()) continue;
+    ++replies_;
+    if (faults_.delay_ms > 0)
+      std::this_thread::sleep_for(std::chrono::milliseconds(faults_.delay_ms));
+    if (faults_.drop_every > 0 && replies_ % faults_.drop_every == 0) continue;
+    if (faults_.corrupt_every > 0 && replies_ % faults_.corrupt_every == 0) {
+      for (char& c : out) {
+        if (c != '\r' && c != '\n') c = static_cast<char>(c ^ 0x5a);
+      }
+    }
+    size_t done = 0;
+    while (done < out.size()) {
+      const ssize_t n = ::write(master_, out.data() + done, out.size() - done);
+      if (n <= 0) break;
+      done += static_cast<size_t>(n);
+    }
+    if (faults_.hang_up_after > 0 && firmware_.commands() >= faults_.hang_up_after) {
+      faults_.hang_up_after = 0;
+      ::close(master_);  // the host sees the line drop mid-conversation
+      master_ = -1;
+      ::unlink(link_.c_str());
+      return;
+    }
+  }
+}
+
+void PtyPtu::StopThread() {
+  stop_ = true;
+  if (thread_.joinable()) thread_.join();
+}
+
+void PtyPtu::HangUp() {
+  StopThread();
+  if (master_ >= 0) ::close(master_);
+  master_ = -1;
+  ::unlink(link_.c_str());
+}
+
+Status PtyPtu::Replug() {
+  HangUp();
+  return Open();
+}
+
+PtyPtu::~PtyPtu() { HangUp(); }
+
+}  // namespace pthead::sim

@@ -1,0 +1,197 @@
+// The simulated PTU firmware: its command set, and served over a pty with
+// each fault.
+#include "pthead/sim/ptu_firmware.h"
+
+#include <fcntl.h>
+#include <gtest/gtest.h>
+#include <poll.h>
+#include <termios.h>
+#include <unistd.h>
+
+#include <filesystem>
+
+namespace pthead::sim {
+namespace {
+
+FirmwareConfig Fast() {
+  FirmwareConfig c;
+  c.unit.time_scale = 50;
+  c.unit.settle_ms = 0;
+  c.unit.limits = {-3090, 3090, -907, 1800};
+  c.reset_s = 1.0;
+  return c;
+}
+
+TEST(PtuFirmware, StartsWithEchoAndVerboseFeedback) {
+  PtuFirmware fw(Fast());
+  EXPECT_EQ(fw.Receive("PR "), "PR * Pan resolution is 25.920000 seconds arc per position\r\n");
+  EXPECT_EQ(fw.Receive("ED "), "ED *\r\n");  // the echo of ED itself still comes
+  EXPECT_EQ(fw.Receive("PP "), "* Current Pan position is 0\r\n");
+  EXPECT_EQ(fw.Receive("FT "), "*\r\n");
+  EXPECT_EQ(fw.Receive("TR "), "* 25.920000\r\n");
+  EXPECT_EQ(fw.Receive("EE "), "*\r\n");          // EE arrives while echo is still off
+  EXPECT_EQ(fw.Receive("PX "), "PX * 3090\r\n");  // echo back on, feedback still terse
+}
+
+TEST(PtuFirmware, AnswersTheCommandSubset) {
+  PtuFirmware fw(Fast());
+  ASSERT_EQ(fw.Receive("ED FT CI "), "ED *\r\n*\r\n*\r\n");
+  EXPECT_EQ(fw.Receive("PX "), "* 3090\r\n");
+  EXPECT_EQ(fw.Receive("PN "), "* -3090\r\n");
+  EXPECT_EQ(fw.Receive("TX "), "* 1800\r\n");
+  EXPECT_EQ(fw.Receive("TN "), "* -907\r\n");
+  EXPECT_EQ(fw.Receive("PS1500 PA6000 PS PA "), "*\r\n*\r\n* 1500\r\n* 6000\r\n");
+  EXPECT_EQ(fw.Receive("TP694 A TP "), "*\r\n*\r\n* 694\r\n");
+  EXPECT_EQ(fw.Receive("PO100\rPO-50\rA\rPP\r"), "*\r\n*\r\n*\r\n* 50\r\n");
+  EXPECT_EQ(fw.Receive("V ").substr(0, 24), "* Pan-Tilt Controller v3");
+  EXPECT_EQ(fw.Receive("XY "), "! Illegal Command\r\n");
+  EXPECT_EQ(fw.Receive("PPabc "), "! Illegal Command Argument\r\n");
+  EXPECT_EQ(fw.Receive("PS0 "), "! Illegal Command Argument\r\n");
+  EXPECT_EQ(fw.Receive("H "), "*\r\n");
+}
+
+TEST(PtuFirmware, LimitsInTheUnitsOwnWords) {
+  PtuFirmware fw(Fast());
+  ASSERT_EQ(fw.Receive("ED "), "ED *\r\n");
+  EXPECT_EQ(fw.Receive("PP4000 "), "! Maximum allowable Pan position is 3090\r\n");
+  EXPECT_EQ(fw.Receive("TP-1000 "), "! Minimum allowable Tilt position is -907\r\n");
+  // With limits disabled the axis runs into its hard limit and says so.
+  EXPECT_EQ(fw.Receive("LD PP4000 A "), "*\r\n*\r\n*\r\n");
+  EXPECT_EQ(fw.Poll(), "!P\r\n");
+  EXPECT_EQ(fw.Receive("PP "), "* Current Pan position is 3090\r\n");
+}
+
+TEST(PtuFirmware, ResetHomesAndAnnouncesIt) {
+  PtuFirmware fw(Fast());
+  ASSERT_EQ(fw.Receive("ED FT PP1000 A "), "ED *\r\n*\r\n*\r\n*\r\n");
+  EXPECT_EQ(fw.Receive("R "), "!T!T!P!P*\r\n");
+  EXPECT_EQ(fw.Receive("PP "), "* 0\r\n");
+}
+
+// The host's end of the line, as a serial driver opens it.
+class Host {
+ public:
+  explicit Host(const std::string& device) {
+    fd_ = ::open(device.c_str(), O_RDWR | O_NOCTTY | O_CLOEXEC);
+    if (fd_ >= 0) {
+      termios t{};
+      ::tcgetattr(fd_, &t);
+      ::cfmakeraw(&t);
+      ::cfsetspeed(&t, B9600);
+      ::tcsetattr(fd_, TCSANOW, &t);
+    }
+  }
+  ~Host() {
+    if (fd_ >= 0) ::close(fd_);
+  }
+  [[nodiscard]] bool ok() const { return fd_ >= 0; }
+  void Send(const std::string& s) const {
+    ASSERT_EQ(::write(fd_, s.data(), s.size()), static_cast<ssize_t>(s.size()));
+  }
+  // Reads until `lines` CR LF arrive or `timeout_ms` passes; "<EOF>" when the line dropped.
+  std::string Read(int lines, int timeout_ms) const {
+    std::string got;
+    for (int waited = 0; waited < timeout_ms;) {
+      int n = 0;
+      for (size_t p = 0; (p = got.find("\r\n", p)) != std::string::npos; p += 2) ++n;
+      if (n >= lines) break;
+      pollfd p{fd_, POLLIN, 0};
+      const int r = ::poll(&p, 1, 10);
+      waited += 10;
+      if (r > 0 && (p.revents & POLLIN)) {
+        char buf[256];
+        const ssize_t k = ::read(fd_, buf, sizeof buf);
+        if (k <= 0) return got + "<EOF>";
+        got.append(buf, static_cast<size_t>(k));
+      } else if (r > 0 && (p.revents & (POLLHUP | POLLERR))) {
+        return got + "<EOF>";
+      }
+    }
+    return got;
+  }
+
+ private:
+  int fd_ = -1;
+};
+
+class PtyPtuTest : public ::testing::Test {
+ protected:
+  std::string Link() const {
+    return (std::filesystem::temp_directory_path() /
+            ("pthead-ptu-" + std::to_string(::getpid()) + "-" +
+             ::testing::UnitTest::GetInstance()->current_test_info()->name()))
+        .string();
+  }
+};
+
+TEST_F(PtyPtuTest, ServesTheCommandSetOverAPty) {
+  auto ptu = PtyPtu::Start(Fast(), Link());
+  ASSERT_TRUE(ptu.ok()) << ptu.error().message;
+  Host host((*ptu)->device());
+  ASSERT_TRUE(host.ok());
+  host.Send("ED ");
+  EXPECT_EQ(host.Read(1, 1000), "ED *\r\n");
+  host.Send("FT PP694 TP-694 A PP TP ");
+  EXPECT_EQ(host.Read(6, 3000), "*\r\n*\r\n*\r\n*\r\n* 694\r\n* -694\r\n");
+}
+
+TEST_F(PtyPtuTest, FaultsDropGarbleDelayAndHangUp) {
+  FirmwareConfig c = Fast();
+  c.faults.drop_every = 2;
+  c.faults.corrupt_every = 3;
+  auto ptu = PtyPtu::Start(c, Link());
+  ASSERT_TRUE(ptu.ok());
+  Host host((*ptu)->device());
+  host.Send("ED ");
+  EXPECT_EQ(host.Read(1, 1000), "ED *\r\n");  // reply 1
+  host.Send("PN ");
+  EXPECT_EQ(host.Read(1, 200), "");  // reply 2: dropped
+  host.Send("PX ");
+  const std::string garbled = host.Read(1, 1000);  // reply 3: corrupted
+  ASSERT_FALSE(garbled.empty());
+  EXPECT_EQ(garbled.find("Maximum"), std::string::npos) << garbled;
+
+  FirmwareConfig slow = Fast();
+  slow.faults.delay_ms = 300;
+  auto late = PtyPtu::Start(slow, Link() + "-late");
+  ASSERT_TRUE(late.ok());
+  Host h2((*late)->device());
+  h2.Send("ED ");
+  EXPECT_EQ(h2.Read(1, 100), "");  // nothing yet: the unit answers 300 ms late
+  EXPECT_EQ(h2.Read(1, 1000), "ED *\r\n");
+
+  FirmwareConfig drop = Fast();
+  drop.faults.hang_up_after = 2;
+  auto gone = PtyPtu::Start(drop, Link() + "-gone");
+  ASSERT_TRUE(gone.ok());
+  Host h3((*gone)->device());
+  h3.Send("ED PP1000 ");
+  const std::string last = h3.Read(3, 1000);
+  EXPECT_NE(last.find("<EOF>"), std::string::npos) << last;
+  EXPECT_FALSE(std::filesystem::exists((*gone)->device()));
+}
+
+TEST_F(PtyPtuTest, HangsUpMidMoveAndComesBackAtTheSamePath) {
+  FirmwareConfig c = Fast();
+  c.unit.time_scale = 1;  // a slow move
+  auto ptu = PtyPtu::Start(c, Link());
+  ASSERT_TRUE(ptu.ok());
+  {
+    Host host((*ptu)->device());
+    host.Send("ED FT PP3000 ");
+    EXPECT_EQ(host.Read(3, 1000), "ED *\r\n*\r\n*\r\n");
+    std::this_thread::sleep_for(std::chrono::milliseconds(100));  // about 40 steps in
+    (*ptu)->HangUp();
+    EXPECT_NE(host.Read(1, 500).find("<EOF>"), std::string::npos);
+  }
+  ASSERT_TRUE((*ptu)->Replug().ok());
+  Host again((*ptu)->device());
+  ASSERT_TRUE(again.ok());
+  again.Send("H PP ");  // the unit kept moving while unplugged
+  const std::string reply = again.Read(2, 1000);
+  ASSERT_EQ(reply.substr(0, 3), "*\r\n");
+  EXPECT_GT(std::stol(reply.substr(5)), 0);
+}
+
+}  // namespace
+}  // namespace pthead::sim

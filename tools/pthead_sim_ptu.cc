@@ -1,0 +1,62 @@
+// pthead-sim-ptu: serves a simulated FLIR PTU on a pseudo-terminal until
+// interrupted, so that a serial driver (or a person with a terminal program)
+// can talk to it.
+#include <signal.h>
+
+#include <CLI/CLI.hpp>
+#include <filesystem>
+#include <iostream>
+
+#include "pthead/sim/ptu_firmware.h"
+#include "pthead/version.h"
+
+int main(int argc, char** argv) {
+  CLI::App app{
+      "pthead-sim-ptu: a simulated FLIR/Directed Perception pan-tilt unit on a "
+      "pseudo-terminal",
+      "pthead-sim-ptu"};
+  app.set_version_flag("--version", std::string("pthead-sim-ptu ") + pthead::kVersion);
+  std::string link = "/tmp/pthead-sim-ptu";
+  pthead::sim::FirmwareConfig c;
+  app.add_option("--link", link, "Path of the symlink to the pty (the device to open)")
+      ->capture_default_str();
+  app.add_option("--time-scale", c.unit.time_scale, "Run moves this many times faster")
+      ->capture_default_str();
+  app.add_option("--drop-every", c.faults.drop_every, "Drop every n-th reply (0: none)")
+      ->capture_default_str();
+  app.add_option("--corrupt-every", c.faults.corrupt_every, "Garble every n-th reply (0: none)")
+      ->capture_default_str();
+  app.add_option("--delay-ms", c.faults.delay_ms, "Delay every reply")->capture_default_str();
+  app.add_option("--hang-up-after", c.faults.hang_up_after,
+                 "Hang up after this many commands (0: never)")
+      ->capture_default_str();
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& e) {
+    const int code = app.exit(e);
+    return code == 0 ? 0 : 2;
+  }
+  if (!(c.unit.time_scale > 0)) {
+    std::cerr << "pthead-sim-ptu: --time-scale must be positive\n";
+    return 2;
+  }
+  // Block the stop signals before any thread starts, then wait for one.
+  sigset_t stop;
+  sigemptyset(&stop);
+  sigaddset(&stop, SIGINT);
+  sigaddset(&stop, SIGTERM);
+  pthread_sigmask(SIG_BLOCK, &stop, nullptr);
+  auto ptu = pthead::sim::PtyPtu::Start(c, link);
+  if (!ptu) {
+    std::cerr << "pthead-sim-ptu: " << ptu.error().message << "\n";
+    return 1;
+  }
+  std::error_code ec;
+  std::cout << "pthead-sim-ptu: serving a simulated PTU at " << link << " (-> "
+            << std::filesystem::read_symlink(link, ec).string() << "); Ctrl-C stops it"
+            << std::endl;
+  int sig = 0;
+  sigwait(&stop, &sig);
+  std::cout << "pthead-sim-ptu: stopped" << std::endl;
+  return 0;
+}
