@@ -14,8 +14,9 @@ void BM_RenderStill(benchmark::State& state) {
   sim::RenderOptions o;
   o.noise_sigma = 0.004;
   const auto T = scene.CameraFromWorld(calib::BaseFromRobot(0.02, 0.03));
+  sim::RenderBuffers buffers;  // as the simulated camera keeps them
   for (auto _ : state) {
-    auto img = sim::Render(scene, T, o);
+    auto img = sim::Render(scene, T, o, &buffers);
     benchmark::DoNotOptimize(img);
   }
 }
@@ -28,8 +29,9 @@ void BM_RenderLargeChart(benchmark::State& state) {
   scene.base_from_world.t = Eigen::Vector3d(-0.32, -0.2, 1.0);
   sim::RenderOptions o;
   const auto T = scene.CameraFromWorld(calib::Rigid::Identity());
+  sim::RenderBuffers buffers;
   for (auto _ : state) {
-    auto img = sim::Render(scene, T, o);
+    auto img = sim::Render(scene, T, o, &buffers);
     benchmark::DoNotOptimize(img);
   }
 }

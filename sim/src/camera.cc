@@ -61,28 +61,30 @@ void SimCamera::Capture(std::int64_t now) {
   }
 }
 
-Result<drivers::Frame> SimCamera::Develop(std::uint64_t index) const {
+Result<drivers::Frame> SimCamera::Develop(std::uint64_t index) {
   const std::int64_t t0 = FrameStartNs(index), t1 = t0 + ExposureNs();
   // Sharp if the head was still through the exposure, else the mean of
   // renders along the way.
   const bool still = head_.SettledAt(t0);
   const int n = still ? 1 : std::max(1, config_.motion_samples);
-  cv::Mat sum;
+  RenderBuffers& b = buffers_;
   for (int i = 0; i < n; ++i) {
     const std::int64_t t = n == 1 ? t0 : t0 + (t1 - t0) * i / (n - 1);
-    auto img =
-        RenderReflectance(scene_, scene_.CameraFromWorld(head_.TrueBaseFromRobot(t)), render_);
-    if (!img) return img.error();
-    if (sum.empty()) {
-      sum = *img;
+    if (auto st = RenderReflectance(scene_, scene_.CameraFromWorld(head_.TrueBaseFromRobot(t)),
+                                    render_, &b.reflectance);
+        !st) {
+      return st.error();
+    }
+    if (i == 0) {
+      b.reflectance.copyTo(b.sum);
     } else {
-      sum += *img;
+      b.sum += b.reflectance;
     }
   }
-  sum /= n;
+  if (n > 1) b.sum /= n;
   RenderOptions exposure = render_;
   exposure.seed = render_.seed + index;  // fresh sensor noise every frame
-  auto out = Expose(sum, exposure);
+  auto out = Expose(b.sum, exposure, &b);
   if (!out) return out.error();
   return drivers::Frame{*out, t0, index};
 }

@@ -79,8 +79,8 @@ struct Chessboard {
 
 }  // namespace
 
-Result<cv::Mat> RenderReflectance(const Scene& scene, const Rigid& camera_from_world,
-                                  const RenderOptions& o) {
+Status RenderReflectance(const Scene& scene, const Rigid& camera_from_world, const RenderOptions& o,
+                         cv::Mat* out) {
   if (scene.chart.type != calib::Chart::Type::kChessboard) {
     return MakeError(ErrorCode::kInvalidArgument, "the renderer draws chessboard charts only");
   }
@@ -136,7 +136,8 @@ Result<cv::Mat> RenderReflectance(const Scene& scene, const Rigid& camera_from_w
                          : -1;
     }
   };
-  cv::Mat img(h, w, CV_64F);
+  out->create(h, w, CV_32F);
+  cv::Mat& img = *out;
   const int n = std::max(1, o.supersampling);
   // Bands of rows in parallel; each carries its own two rows of corners.
   cv::parallel_for_(cv::Range(0, h), [&](const cv::Range& rows) {
@@ -144,7 +145,7 @@ Result<cv::Mat> RenderReflectance(const Scene& scene, const Rigid& camera_from_w
     fill(rows.start, &top);
     for (int j = rows.start; j < rows.end; ++j) {
       fill(j + 1, &bottom);
-      double* row = img.ptr<double>(j);
+      float* row = img.ptr<float>(j);
       for (int i = 0; i < w; ++i) {
         const auto c0 = static_cast<size_t>(i), c1 = c0 + 1;
         const long r = top.region[c0];
@@ -172,40 +173,48 @@ Result<cv::Mat> RenderReflectance(const Scene& scene, const Rigid& camera_from_w
           }
           value = sum / (n * n);
         }
-        row[i] = value;
+        row[i] = static_cast<float>(value);
       }
       std::swap(top, bottom);
     }
   });
-  return img;
+  return {};
 }
 
-Result<cv::Mat> Expose(const cv::Mat& reflectance, const RenderOptions& o) {
+Result<cv::Mat> Expose(const cv::Mat& reflectance, const RenderOptions& o, RenderBuffers* buffers) {
   if (o.bit_depth != 8 && o.bit_depth != 16) {
     return MakeError(ErrorCode::kInvalidArgument, "bit_depth must be 8 or 16");
   }
-  cv::Mat img;
-  reflectance.convertTo(img, CV_32F);
-  if (o.blur_sigma_px > 0) cv::GaussianBlur(img, img, cv::Size(), o.blur_sigma_px);
+  RenderBuffers local;
+  RenderBuffers& b = buffers != nullptr ? *buffers : local;
+  if (o.blur_sigma_px > 0) {
+    cv::GaussianBlur(reflectance, b.sensor, cv::Size(), o.blur_sigma_px);
+  } else {
+    reflectance.copyTo(b.sensor);
+  }
   if (o.noise_sigma > 0) {
-    cv::Mat noise(img.size(), CV_32F);
+    b.noise.create(b.sensor.size(), CV_32F);
     cv::RNG rng(o.seed);
-    rng.fill(noise, cv::RNG::NORMAL, 0.0, o.noise_sigma);
-    img += noise;
+    rng.fill(b.noise, cv::RNG::NORMAL, 0.0, o.noise_sigma);
+    b.sensor += b.noise;
   }
   cv::Mat out;
   const double full = o.bit_depth == 8 ? 255.0 : 65535.0;
-  img.convertTo(out, o.bit_depth == 8 ? CV_8U : CV_16U, full);
+  b.sensor.convertTo(out, o.bit_depth == 8 ? CV_8U : CV_16U, full);
   return out;
 }
 
-Result<cv::Mat> Render(const Scene& scene, const Rigid& camera_from_world, const RenderOptions& o) {
+Result<cv::Mat> Render(const Scene& scene, const Rigid& camera_from_world, const RenderOptions& o,
+                       RenderBuffers* buffers) {
   if (o.bit_depth != 8 && o.bit_depth != 16) {
     return MakeError(ErrorCode::kInvalidArgument, "bit_depth must be 8 or 16");
   }
-  auto reflectance = RenderReflectance(scene, camera_from_world, o);
-  if (!reflectance) return reflectance.error();
-  return Expose(*reflectance, o);
+  RenderBuffers local;
+  RenderBuffers& b = buffers != nullptr ? *buffers : local;
+  if (auto st = RenderReflectance(scene, camera_from_world, o, &b.reflectance); !st) {
+    return st.error();
+  }
+  return Expose(b.reflectance, o, &b);
 }
 
 }  // namespace pthead::sim

@@ -122,7 +122,8 @@ TEST_F(Cli, SolveErrorsAreOneClearSentence) {
 // The simulated PTU serves until interrupted, and stops cleanly on SIGTERM.
 TEST_F(Cli, SimPtuServesUntilTerminated) {
   const std::string link = (dir_ / "ptu").string();
-  const Outcome r = Sh("timeout --preserve-status -s TERM 1 " + Bin("pthead-sim-ptu") + " --link " + link);
+  const Outcome r =
+      Sh("timeout --preserve-status -s TERM 1 " + Bin("pthead-sim-ptu") + " --link " + link);
   EXPECT_EQ(r.code, 0) << r.out;
   EXPECT_NE(r.out.find("serving a simulated PTU at " + link), std::string::npos) << r.out;
   EXPECT_NE(r.out.find("stopped"), std::string::npos) << r.out;

@@ -48,8 +48,8 @@ class SimCamera : public drivers::Camera {
  private:
   [[nodiscard]] std::int64_t FrameStartNs(std::uint64_t index) const;
   [[nodiscard]] std::int64_t ExposureNs() const;
-  void Capture(std::int64_t now);  // moves completed exposures into the queue
-  Result<drivers::Frame> Develop(std::uint64_t index) const;
+  void Capture(std::int64_t now);                       // moves completed exposures into the queue
+  Result<drivers::Frame> Develop(std::uint64_t index);  // under mu_
   Result<drivers::Frame> Take(std::int64_t after_ns, std::chrono::milliseconds timeout);
 
   SimCameraConfig config_;
@@ -64,6 +64,7 @@ class SimCamera : public drivers::Camera {
   std::uint64_t next_index_ = 0;      // the next frame to be exposed
   std::deque<std::uint64_t> queued_;  // exposed frames waiting in buffers
   std::uint64_t delivered_ = 0;
+  RenderBuffers buffers_;
 };
 
 }  // namespace pthead::sim

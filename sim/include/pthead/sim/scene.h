@@ -53,13 +53,21 @@ struct RenderOptions {
   std::uint64_t seed = 1;
 };
 
+// Images kept from frame to frame: fresh multi-megabyte images cost more in
+// first-touch page faults than rendering into them does.
+struct RenderBuffers {
+  cv::Mat reflectance, sum, sensor, noise;
+};
+
 // Renders the chart as seen from camera_from_world, grey CV_8U or CV_16U:
-// RenderReflectance (the scene, CV_64F in [0, 1], supersampled) then Expose
-// (optical blur, sensor noise, quantisation).
+// RenderReflectance (the scene, CV_32F in [0, 1], supersampled) then Expose
+// (optical blur, sensor noise, quantisation). Buffers are optional.
 Result<cv::Mat> Render(const Scene& scene, const calib::Rigid& camera_from_world,
-                       const RenderOptions& options);
-Result<cv::Mat> RenderReflectance(const Scene& scene, const calib::Rigid& camera_from_world,
-                                  const RenderOptions& options);
-Result<cv::Mat> Expose(const cv::Mat& reflectance, const RenderOptions& options);
+                       const RenderOptions& options, RenderBuffers* buffers = nullptr);
+// Into *out (reallocated only when its size or type differs).
+Status RenderReflectance(const Scene& scene, const calib::Rigid& camera_from_world,
+                         const RenderOptions& options, cv::Mat* out);
+Result<cv::Mat> Expose(const cv::Mat& reflectance, const RenderOptions& options,
+                       RenderBuffers* buffers = nullptr);
 
 }  // namespace pthead::sim
