@@ -7,6 +7,8 @@
 #include <filesystem>
 #include <iostream>
 
+#include "pthead/calib/json_io.h"
+#include "pthead/sim/config.h"
 #include "pthead/sim/ptu_firmware.h"
 #include "pthead/version.h"
 
@@ -16,10 +18,13 @@ int main(int argc, char** argv) {
       "pseudo-terminal",
       "pthead-sim-ptu"};
   app.set_version_flag("--version", std::string("pthead-sim-ptu ") + pthead::kVersion);
-  std::string link = "/tmp/pthead-sim-ptu";
+  std::string link = "/tmp/pthead-sim-ptu", config_file;
   pthead::sim::FirmwareConfig c;
   app.add_option("--link", link, "Path of the symlink to the pty (the device to open)")
       ->capture_default_str();
+  app.add_option("-c,--config", config_file,
+                 "Take the unit and firmware from a daemon config's sim.pan_tilt and "
+                 "sim.firmware (the flags below override it)");
   app.add_option("--time-scale", c.unit.time_scale, "Run moves this many times faster")
       ->capture_default_str();
   app.add_option("--drop-every", c.faults.drop_every, "Drop every n-th reply (0: none)")
@@ -30,8 +35,23 @@ int main(int argc, char** argv) {
   app.add_option("--hang-up-after", c.faults.hang_up_after,
                  "Hang up after this many commands (0: never)")
       ->capture_default_str();
+  // Parse twice: first for --config, whose values the other flags override.
   try {
     app.parse(argc, argv);
+    if (!config_file.empty()) {
+      auto doc = pthead::calib::json_io::ReadFile(config_file);
+      if (!doc) {
+        std::cerr << "pthead-sim-ptu: " << doc.error().message << "\n";
+        return 1;
+      }
+      auto sim = pthead::sim::SimConfigFromJson(*doc, config_file);
+      if (!sim) {
+        std::cerr << "pthead-sim-ptu: " << sim.error().message << "\n";
+        return 1;
+      }
+      c = sim->firmware;
+      app.parse(argc, argv);
+    }
   } catch (const CLI::ParseError& e) {
     const int code = app.exit(e);
     return code == 0 ? 0 : 2;

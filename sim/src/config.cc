@@ -6,6 +6,125 @@ namespace pthead::sim {
 
 namespace json_io = calib::json_io;
 
+namespace {
+
+// Reads optional number `key` of object `j` into *out, within [lo, hi].
+Status Num(const nlohmann::json& j, const char* key, const std::string& where, double lo, double hi,
+           double* out) {
+  if (!j.contains(key)) return {};
+  auto v = json_io::Number(j[key], where + "." + key);
+  if (!v) return v.error();
+  if (*v < lo || *v > hi) {
+    return json_io::Invalid(where + "." + key,
+                            "a number from " + std::to_string(lo) + " to " + std::to_string(hi),
+                            j[key]);
+  }
+  *out = *v;
+  return {};
+}
+
+Status Int(const nlohmann::json& j, const char* key, const std::string& where, long lo, long hi,
+           int* out) {
+  if (!j.contains(key)) return {};
+  auto v = json_io::Integer(j[key], where + "." + key);
+  if (!v) return v.error();
+  if (*v < lo || *v > hi) {
+    return json_io::Invalid(where + "." + key,
+                            "an integer from " + std::to_string(lo) + " to " + std::to_string(hi),
+                            j[key]);
+  }
+  *out = static_cast<int>(*v);
+  return {};
+}
+
+Result<const nlohmann::json*> Object(const nlohmann::json& parent, const char* key,
+                                     const std::string& where) {
+  static const nlohmann::json kEmpty = nlohmann::json::object();
+  if (!parent.contains(key)) return &kEmpty;
+  if (!parent[key].is_object())
+    return json_io::Invalid(where + "." + key, "an object", parent[key]);
+  return &parent[key];
+}
+
+Status PanTiltFromJson(const nlohmann::json& j, const std::string& w, SimPanTiltConfig* c) {
+  for (auto [key, profile] : {std::pair{"pan", &c->pan}, std::pair{"tilt", &c->tilt}}) {
+    auto axis = Object(j, key, w);
+    if (!axis) return axis.error();
+    const std::string aw = w + "." + key;
+    if (auto st = Num(**axis, "speed_steps_s", aw, 1, 1e6, &profile->speed_steps_s); !st) return st;
+    if (auto st = Num(**axis, "accel_steps_s2", aw, 1, 1e8, &profile->accel_steps_s2); !st)
+      return st;
+  }
+  if (j.contains("limits")) {
+    const nlohmann::json& l = j["limits"];
+    const std::string lw = w + ".limits";
+    for (auto [key, lo, hi] : {std::tuple{"pan", &c->limits.pan_min, &c->limits.pan_max},
+                               std::tuple{"tilt", &c->limits.tilt_min, &c->limits.tilt_max}}) {
+      if (!l.is_object() || !l.contains(key)) continue;
+      const nlohmann::json& pair = l[key];
+      if (!pair.is_array() || pair.size() != 2 || !pair[0].is_number_integer() ||
+          !pair[1].is_number_integer() || pair[0].get<long>() > 0 || pair[1].get<long>() < 0) {
+        return json_io::Invalid(lw + "." + key, "[min, max] steps with min <= 0 <= max", pair);
+      }
+      *lo = pair[0].get<long>();
+      *hi = pair[1].get<long>();
+    }
+  }
+  struct NumKey {
+    const char* key;
+    double lo, hi;
+    double* out;
+  };
+  for (const NumKey& k :
+       {NumKey{"step_deg", 1e-5, 1.0, &c->step_deg}, NumKey{"settle_ms", 0, 10000, &c->settle_ms},
+        NumKey{"settle_amplitude_deg", 0, 5, &c->settle_amplitude_deg},
+        NumKey{"settle_frequency_hz", 0.1, 1000, &c->settle_frequency_hz},
+        NumKey{"backlash_steps", 0, 1000, &c->backlash_steps},
+        NumKey{"axis_skew_deg", -10, 10, &c->axis_skew_deg}}) {
+    if (auto st = Num(j, k.key, w, k.lo, k.hi, k.out); !st) return st;
+  }
+  if (j.contains("tilt_axis_offset_m")) {
+    auto v = json_io::Vector3(j["tilt_axis_offset_m"], w + ".tilt_axis_offset_m");
+    if (!v) return v.error();
+    c->tilt_axis_offset_m = *v;
+  }
+  auto faults = Object(j, "faults", w);
+  if (!faults) return faults.error();
+  return Num(**faults, "stall_fraction", w + ".faults", 0, 1, &c->stall_fraction);
+}
+
+Status CameraFromJson(const nlohmann::json& j, const std::string& w, SimCameraConfig* c) {
+  if (auto st = Num(j, "fps", w, 0.1, 1000, &c->fps); !st) return st;
+  if (auto st = Num(j, "exposure_ms", w, 0.01, 10000, &c->exposure_ms); !st) return st;
+  if (c->exposure_ms * 1e-3 > 1.0 / c->fps) {
+    return MakeError(ErrorCode::kParse,
+                     w + ".exposure_ms: an exposure cannot be longer than the frame period");
+  }
+  if (auto st = Int(j, "buffers", w, 1, 32, &c->buffers); !st) return st;
+  if (auto st = Int(j, "motion_samples", w, 1, 64, &c->motion_samples); !st) return st;
+  auto faults = Object(j, "faults", w);
+  if (!faults) return faults.error();
+  if (auto st = Int(**faults, "drop_every", w + ".faults", 0, 1000000, &c->drop_every); !st)
+    return st;
+  return Int(**faults, "stop_after_frames", w + ".faults", 0, 1000000000, &c->stop_after_frames);
+}
+
+Status FirmwareFromJson(const nlohmann::json& j, const std::string& w, FirmwareConfig* c) {
+  if (auto st = Num(j, "reset_s", w, 0, 600, &c->reset_s); !st) return st;
+  auto faults = Object(j, "faults", w);
+  if (!faults) return faults.error();
+  const std::string fw = w + ".faults";
+  for (auto [key, out] : {std::pair{"drop_every", &c->faults.drop_every},
+                          std::pair{"corrupt_every", &c->faults.corrupt_every},
+                          std::pair{"delay_ms", &c->faults.delay_ms},
+                          std::pair{"hang_up_after", &c->faults.hang_up_after}}) {
+    if (auto st = Int(**faults, key, fw, 0, 1000000, out); !st) return st;
+  }
+  return {};
+}
+
+}  // namespace
+
 Result<SimConfig> SimConfigFromJson(const nlohmann::json& config, std::string_view where) {
   const std::string root = std::string(where) + ": $";
   if (!config.is_object()) return json_io::Invalid(root, "an object", config);
@@ -67,6 +186,22 @@ Result<SimConfig> SimConfigFromJson(const nlohmann::json& config, std::string_vi
       return json_io::Invalid(rw + ".supersampling", "1 to 32", r["supersampling"]);
     }
   }
+  double time_scale = 1.0;
+  if (auto st = Num(sim, "time_scale", s, 0.01, 1000, &time_scale); !st) return st.error();
+  auto pan_tilt = Object(sim, "pan_tilt", s);
+  if (!pan_tilt) return pan_tilt.error();
+  if (auto st = PanTiltFromJson(**pan_tilt, s + ".pan_tilt", &out.pan_tilt); !st) return st.error();
+  auto camera = Object(sim, "camera", s);
+  if (!camera) return camera.error();
+  if (auto st = CameraFromJson(**camera, s + ".camera", &out.camera); !st) return st.error();
+  auto firmware = Object(sim, "firmware", s);
+  if (!firmware) return firmware.error();
+  if (auto st = FirmwareFromJson(**firmware, s + ".firmware", &out.firmware); !st) {
+    return st.error();
+  }
+  out.pan_tilt.time_scale = time_scale;
+  out.camera.time_scale = time_scale;
+  out.firmware.unit = out.pan_tilt;
   return out;
 }
 

@@ -76,5 +76,42 @@ TEST_F(ConfigTest, SimKeysNameTheirPath) {
       "$.sim.camera_from_robot.R: expected a rotation matrix (orthonormal, determinant +1)");
 }
 
+TEST_F(ConfigTest, SimulatedUnitCameraAndFirmwareKeys) {
+  const std::string f = Write(std::string("{") + kChart + R"(, "sim": {
+    "time_scale": 10,
+    "pan_tilt": {"step_deg": 0.0072, "pan": {"speed_steps_s": 1500, "accel_steps_s2": 5000},
+                 "limits": {"pan": [-3090, 3090], "tilt": [-907, 1800]}, "settle_ms": 200,
+                 "backlash_steps": 3, "tilt_axis_offset_m": [0, 0.01, 0], "axis_skew_deg": 0.2,
+                 "faults": {"stall_fraction": 0.9}},
+    "camera": {"fps": 25, "exposure_ms": 8, "buffers": 3, "motion_samples": 4,
+               "faults": {"drop_every": 7}},
+    "firmware": {"reset_s": 2, "faults": {"delay_ms": 50, "hang_up_after": 9}}}})");
+  auto c = LoadConfig(f);
+  fs::remove(f);
+  ASSERT_TRUE(c.ok()) << c.error().message;
+  const auto& s = c->sim;
+  EXPECT_EQ(s.pan_tilt.pan.speed_steps_s, 1500);
+  EXPECT_EQ(s.pan_tilt.tilt.speed_steps_s, 2000);  // default kept
+  EXPECT_EQ(s.pan_tilt.limits.tilt_max, 1800);
+  EXPECT_EQ(s.pan_tilt.time_scale, 10);
+  EXPECT_EQ(s.camera.time_scale, 10);
+  EXPECT_EQ(s.pan_tilt.backlash_steps, 3);
+  EXPECT_EQ(s.pan_tilt.stall_fraction, 0.9);
+  EXPECT_EQ(s.camera.buffers, 3);
+  EXPECT_EQ(s.camera.drop_every, 7);
+  EXPECT_EQ(s.firmware.faults.hang_up_after, 9);
+  EXPECT_EQ(s.firmware.unit.limits.pan_max, 3090);
+
+  EXPECT_EQ(ErrorOf(std::string("{") + kChart +
+                    R"(, "sim": {"camera": {"fps": 30, "exposure_ms": 40}}})"),
+            "$.sim.camera.exposure_ms: an exposure cannot be longer than the frame period");
+  EXPECT_EQ(ErrorOf(std::string("{") + kChart +
+                    R"(, "sim": {"pan_tilt": {"limits": {"pan": [10, 20]}}}})"),
+            "$.sim.pan_tilt.limits.pan: expected [min, max] steps with min <= 0 <= max, got an "
+            "array of 2");
+  EXPECT_EQ(ErrorOf(std::string("{") + kChart + R"(, "sim": {"camera": {"buffers": 0}}})"),
+            "$.sim.camera.buffers: expected an integer from 1 to 32, got 0");
+}
+
 }  // namespace
 }  // namespace pthead::daemon

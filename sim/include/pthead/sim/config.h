@@ -6,6 +6,9 @@
 #include <string_view>
 
 #include "pthead/result.h"
+#include "pthead/sim/camera.h"
+#include "pthead/sim/pan_tilt.h"
+#include "pthead/sim/ptu_firmware.h"
 #include "pthead/sim/scene.h"
 
 namespace pthead::sim {
@@ -13,6 +16,9 @@ namespace pthead::sim {
 struct SimConfig {
   Scene scene;
   RenderOptions render;
+  SimPanTiltConfig pan_tilt;
+  SimCameraConfig camera;
+  FirmwareConfig firmware;  // its unit is pan_tilt
 };
 
 // `where` names the file, for errors ("head.json: $.sim.intrinsics.ku: ...").
