@@ -161,7 +161,8 @@ Result<SimConfig> SimConfigFromJson(const nlohmann::json& config, std::string_vi
     if (!r.is_object()) return json_io::Invalid(rw, "an object", r);
     for (auto [key, target, lo, hi] :
          {std::tuple{"blur_sigma_px", &out.render.blur_sigma_px, 0.0, 20.0},
-          std::tuple{"noise_sigma", &out.render.noise_sigma, 0.0, 0.5}}) {
+          std::tuple{"noise_sigma", &out.render.noise_sigma, 0.0, 0.5},
+          std::tuple{"dot_radius_m", &out.render.dot_radius_m, 1e-4, 0.1}}) {
       if (!r.contains(key)) continue;
       auto v = json_io::Number(r[key], rw + "." + key);
       if (!v) return v.error();

@@ -79,10 +79,48 @@ struct Chessboard {
 
 }  // namespace
 
+namespace {
+
+// A points chart: each point a dark disc of dot_radius_m on a white chart,
+// drawn as the circle it projects to (supersampled).
+void RenderDots(const Scene& scene, const Rigid& camera_from_world, const RenderOptions& o,
+                cv::Mat* out) {
+  out->create(scene.image_size.height, scene.image_size.width, CV_32F);
+  out->setTo(o.white);
+  const int n = std::max(1, o.supersampling);
+  for (const auto& p : scene.chart.points) {
+    const Eigen::Vector3d pc = camera_from_world * p;
+    if (pc.z() <= 0) continue;
+    const Eigen::Vector2d c = calib::Project(scene.intrinsics, pc);
+    const double r = scene.intrinsics.ku * o.dot_radius_m / pc.z();
+    const int x0 = std::max(0, static_cast<int>(std::floor(c.x() - r - 1)));
+    const int x1 = std::min(out->cols - 1, static_cast<int>(std::ceil(c.x() + r + 1)));
+    const int y0 = std::max(0, static_cast<int>(std::floor(c.y() - r - 1)));
+    const int y1 = std::min(out->rows - 1, static_cast<int>(std::ceil(c.y() + r + 1)));
+    for (int y = y0; y <= y1; ++y) {
+      for (int x = x0; x <= x1; ++x) {
+        int inside = 0;
+        for (int b = 0; b < n; ++b) {
+          for (int a = 0; a < n; ++a) {
+            const double sx = x - 0.5 + (a + (b + 0.5) / n) / n - c.x();
+            const double sy = y - 0.5 + (b + (a + 0.5) / n) / n - c.y();
+            inside += sx * sx + sy * sy <= r * r ? 1 : 0;
+          }
+        }
+        float& v = out->at<float>(y, x);
+        v = std::min(v, static_cast<float>(o.white - (o.white - o.black) * inside / (n * n)));
+      }
+    }
+  }
+}
+
+}  // namespace
+
 Status RenderReflectance(const Scene& scene, const Rigid& camera_from_world, const RenderOptions& o,
                          cv::Mat* out) {
-  if (scene.chart.type != calib::Chart::Type::kChessboard) {
-    return MakeError(ErrorCode::kInvalidArgument, "the renderer draws chessboard charts only");
+  if (scene.chart.type == calib::Chart::Type::kPoints) {
+    RenderDots(scene, camera_from_world, o, out);
+    return {};
   }
   const int w = scene.image_size.width, h = scene.image_size.height;
   const Chessboard board{

@@ -79,10 +79,34 @@ TEST(Render, EdgesAreWhereTheChartProjects) {
   }
 }
 
+// A points chart (the two-wing chart) is drawn as dots centred on the
+// projections of its points.
+TEST(Render, PointsChartsAreDotsOnTheirPoints) {
+  const Scenario s = NonCoplanarScenario();
+  RenderOptions o;
+  o.blur_sigma_px = 0;
+  o.bit_depth = 16;
+  const Rigid T = s.scene.CameraFromWorld(s.poses[1]);
+  auto img = Render(s.scene, T, o);
+  ASSERT_TRUE(img.ok()) << img.error().message;
+  for (const auto& p : s.scene.chart.points) {
+    const Eigen::Vector2d c = calib::Project(s.scene.intrinsics, T * p);
+    double sum = 0, sx = 0, sy = 0;
+    for (int y = static_cast<int>(c.y()) - 6; y <= static_cast<int>(c.y()) + 6; ++y) {
+      for (int x = static_cast<int>(c.x()) - 6; x <= static_cast<int>(c.x()) + 6; ++x) {
+        const double dark = o.white - img->at<uint16_t>(y, x) / 65535.0;
+        sum += dark;
+        sx += dark * x;
+        sy += dark * y;
+      }
+    }
+    ASSERT_GT(sum, 1.0);
+    EXPECT_NEAR(sx / sum, c.x(), 0.05);
+    EXPECT_NEAR(sy / sum, c.y(), 0.05);
+  }
+}
+
 TEST(Render, RejectsWhatItCannotDraw) {
-  Scene scene;
-  scene.chart = TwoWingChart();
-  EXPECT_FALSE(Render(scene, Rigid::Identity(), {}).ok());
   Scene board;
   RenderOptions o;
   o.bit_depth = 12;

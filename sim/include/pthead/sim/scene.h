@@ -50,6 +50,7 @@ struct RenderOptions {
   int bit_depth = 8;                                  // 8 or 16
   double black = 0.1, white = 0.9, background = 0.5;  // reflectances
   int margin_squares = 1;                             // white border around the chessboard
+  double dot_radius_m = 0.003;                        // the dots of a points chart
   std::uint64_t seed = 1;
 };
 
@@ -59,7 +60,8 @@ struct RenderBuffers {
   cv::Mat reflectance, sum, sensor, noise;
 };
 
-// Renders the chart as seen from camera_from_world, grey CV_8U or CV_16U:
+// Renders the chart as seen from camera_from_world, grey CV_8U or CV_16U (a
+// chessboard, or a points chart as dark dots centred on its points):
 // RenderReflectance (the scene, CV_32F in [0, 1], supersampled) then Expose
 // (optical blur, sensor noise, quantisation). Buffers are optional.
 Result<cv::Mat> Render(const Scene& scene, const calib::Rigid& camera_from_world,
