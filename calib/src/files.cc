@@ -172,17 +172,29 @@ Rigid BaseFromRobot(const Session& session, const SessionView& view) {
   return view.base_from_robot;
 }
 
+namespace {
+
+// Reads a JSON document and checks its "format" member.
+Result<json> ReadDocument(const std::string& file, const char* expected_format) {
+  auto doc = json_io::ReadFile(file);
+  if (!doc) return doc.error();
+  const std::string root = file + ": $";
+  auto format = json_io::Member(*doc, "format", root);
+  if (!format) return format.error();
+  if (**format != expected_format) {
+    return json_io::Invalid(root + ".format", std::string("\"") + expected_format + "\"", **format);
+  }
+  return doc;
+}
+
+}  // namespace
+
 Result<Session> ReadSession(const fs::path& session_json) {
   const std::string file = session_json.string();
-  auto doc = json_io::ReadFile(file);
+  auto doc = ReadDocument(file, kSessionFormat);
   if (!doc) return doc.error();
   const json& j = *doc;
   const std::string root = file + ": $";
-  auto format = json_io::Member(j, "format", root);
-  if (!format) return format.error();
-  if (**format != kSessionFormat) {
-    return json_io::Invalid(root + ".format", std::string("\"") + kSessionFormat + "\"", **format);
-  }
   Session s;
   if (j.contains("created") && j["created"].is_string())
     s.created = j["created"].get<std::string>();
@@ -330,16 +342,10 @@ Status WriteCalibration(const CalibrationFile& result, const fs::path& file) {
 
 Result<CalibrationFile> ReadCalibration(const fs::path& path) {
   const std::string file = path.string();
-  auto doc = json_io::ReadFile(file);
+  auto doc = ReadDocument(file, kCalibrationFormat);
   if (!doc) return doc.error();
   const json& j = *doc;
   const std::string root = file + ": $";
-  auto format = json_io::Member(j, "format", root);
-  if (!format) return format.error();
-  if (**format != kCalibrationFormat) {
-    return json_io::Invalid(root + ".format", std::string("\"") + kCalibrationFormat + "\"",
-                            **format);
-  }
   CalibrationFile r;
   if (j.contains("created") && j["created"].is_string())
     r.created = j["created"].get<std::string>();
