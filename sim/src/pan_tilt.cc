@@ -1,7 +1,6 @@
 #include "pthead/sim/pan_tilt.h"
 
 #include <cmath>
-#include <thread>
 
 namespace pthead::sim {
 

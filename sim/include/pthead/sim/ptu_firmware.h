@@ -12,7 +12,6 @@
 #include <atomic>
 #include <cstdint>
 #include <memory>
-#include <random>
 #include <string>
 #include <string_view>
 #include <thread>
@@ -90,7 +89,6 @@ class PtyPtu {
   std::atomic<bool> stop_{false};
   std::thread thread_;
   int replies_ = 0;
-  std::mt19937_64 rng_{1};
 };
 
 }  // namespace pthead::sim
