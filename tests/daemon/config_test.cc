@@ -45,6 +45,9 @@ TEST_F(ConfigTest, DefaultsApplyAndDevicesAreChecked) {
   ASSERT_TRUE(c.ok());
   EXPECT_EQ(c->socket, "/run/pthead/ptheadd.sock");
   EXPECT_EQ(c->pan_tilt.baud, 9600);
+  EXPECT_EQ(c->pan_tilt.reply_timeout_ms, 1000);
+  EXPECT_EQ(ErrorOf(std::string("{") + kChart + R"(, "pan_tilt": {"reply_timeout_ms": 1}})"),
+            "$.pan_tilt.reply_timeout_ms: expected 10 to 60000 ms, got 1");
   EXPECT_EQ(ErrorOf(std::string("{") + kChart + R"(, "pan_tilt": {"driver": "serial"}})"),
             "$.pan_tilt.device: missing (required by the serial driver)");
   EXPECT_EQ(

@@ -15,6 +15,8 @@ struct PanTiltConfig {
   std::string driver = "sim";  // "sim" or "serial"
   std::string device;          // serial: /dev/ttyUSB0
   int baud = 9600;
+  int reply_timeout_ms = 1000;   // serial: how long a reply may take
+  int reset_timeout_ms = 60000;  // serial: how long R (reset and home) may take
 };
 
 struct CameraConfig {

@@ -1,0 +1,139 @@
+// The serial PTU driver, through its real libserial code path, against the
+// simulated firmware on a pseudo-terminal.
+#include "pthead/drivers/serial_ptu.h"
+
+#include <gtest/gtest.h>
+#include <unistd.h>
+
+#include <filesystem>
+#include <thread>
+
+#include "pthead/sim/ptu_firmware.h"
+
+namespace pthead::drivers {
+namespace {
+
+sim::FirmwareConfig Firmware() {
+  sim::FirmwareConfig c;
+  c.unit.time_scale = 20;
+  c.unit.settle_ms = 0;
+  c.unit.limits = {-3090, 3090, -907, 1800};
+  c.reset_s = 0.5;
+  return c;
+}
+
+class SerialPtuTest : public ::testing::Test {
+ protected:
+  std::string Link() const {
+    return (std::filesystem::temp_directory_path() /
+            ("pthead-serial-" + std::to_string(::getpid()) + "-" +
+             ::testing::UnitTest::GetInstance()->current_test_info()->name()))
+        .string();
+  }
+  static SerialPtuConfig Config(const std::string& device) {
+    SerialPtuConfig c;
+    c.device = device;
+    c.reply_timeout_ms = 500;
+    c.reset_timeout_ms = 5000;
+    return c;
+  }
+};
+
+TEST_F(SerialPtuTest, OpensTurnsEchoAndVerboseOffAndReadsTheUnit) {
+  auto ptu = sim::PtyPtu::Start(Firmware(), Link());
+  ASSERT_TRUE(ptu.ok()) << ptu.error().message;
+  SerialPtu unit(Config((*ptu)->device()));
+  ASSERT_TRUE(unit.Open().ok());
+  EXPECT_NEAR(unit.StepDegrees(), 0.0072, 1e-12);  // 25.92 arc-seconds
+  EXPECT_EQ(unit.Limits().pan_max, 3090);
+  EXPECT_EQ(unit.Limits().tilt_min, -907);
+  EXPECT_NE(unit.Describe().find("Pan-Tilt Controller"), std::string::npos) << unit.Describe();
+}
+
+TEST_F(SerialPtuTest, MovesAndReportsTheStepsReached) {
+  auto ptu = sim::PtyPtu::Start(Firmware(), Link());
+  ASSERT_TRUE(ptu.ok());
+  SerialPtu unit(Config((*ptu)->device()));
+  ASSERT_TRUE(unit.Open().ok());
+  ASSERT_TRUE(unit.MoveTo({694, 694}).ok());
+  ASSERT_TRUE(unit.AwaitStopped(std::chrono::milliseconds(5000)).ok());
+  EXPECT_EQ(*unit.Position(), (Steps{694, 694}));
+  ASSERT_TRUE(unit.Home().ok());
+  EXPECT_EQ(*unit.Position(), (Steps{0, 0}));
+}
+
+TEST_F(SerialPtuTest, LimitsComeBackInTheUnitsOwnWords) {
+  auto ptu = sim::PtyPtu::Start(Firmware(), Link());
+  ASSERT_TRUE(ptu.ok());
+  SerialPtu unit(Config((*ptu)->device()));
+  ASSERT_TRUE(unit.Open().ok());
+  const Status st = unit.MoveTo({4000, 0});
+  ASSERT_FALSE(st.ok());
+  EXPECT_EQ(st.error().code, ErrorCode::kLimit);
+  EXPECT_EQ(st.error().message, "the PTU refused PP4000: Maximum allowable Pan position is 3090");
+}
+
+TEST_F(SerialPtuTest, ATimeoutAndAGarbledReplyAreErrors) {
+  sim::FirmwareConfig slow = Firmware();
+  slow.faults.delay_ms = 800;
+  auto late = sim::PtyPtu::Start(slow, Link() + "-late");
+  ASSERT_TRUE(late.ok());
+  SerialPtu unit(Config((*late)->device()));
+  const Status st = unit.Open();
+  ASSERT_FALSE(st.ok());
+  EXPECT_EQ(st.error().code, ErrorCode::kTimeout);
+  EXPECT_NE(st.error().message.find("did not answer ED"), std::string::npos) << st.error().message;
+
+  sim::FirmwareConfig garbling = Firmware();
+  garbling.faults.corrupt_every = 4;  // ED, FT, CI answered; LE garbled
+  auto bad = sim::PtyPtu::Start(garbling, Link() + "-bad");
+  ASSERT_TRUE(bad.ok());
+  SerialPtu unit2(Config((*bad)->device()));
+  const Status st2 = unit2.Open();
+  ASSERT_FALSE(st2.ok());
+  EXPECT_EQ(st2.error().code, ErrorCode::kParse);
+  EXPECT_NE(st2.error().message.find("to LE: not a PTU reply"), std::string::npos)
+      << st2.error().message;
+}
+
+TEST_F(SerialPtuTest, AHangUpMidMoveIsAnErrorAndTheUnitIsReopened) {
+  sim::FirmwareConfig c = Firmware();
+  c.unit.time_scale = 1;
+  auto ptu = sim::PtyPtu::Start(c, Link());
+  ASSERT_TRUE(ptu.ok());
+  SerialPtu unit(Config((*ptu)->device()));
+  ASSERT_TRUE(unit.Open().ok());
+  ASSERT_TRUE(unit.MoveTo({3000, 0}).ok());
+  (*ptu)->HangUp();
+  auto gone = unit.Position();
+  ASSERT_FALSE(gone.ok());
+  EXPECT_EQ(gone.error().code, ErrorCode::kDeviceGone);
+  EXPECT_NE(gone.error().message.find("hung up"), std::string::npos) << gone.error().message;
+  EXPECT_EQ(unit.Position().error().code, ErrorCode::kDeviceGone);  // still unplugged
+  ASSERT_TRUE((*ptu)->Replug().ok());
+  auto back = unit.Position();
+  ASSERT_TRUE(back.ok()) << back.error().message;
+  EXPECT_TRUE(unit.Halt().ok());
+}
+
+TEST_F(SerialPtuTest, HaltFromAnotherThreadEndsAWait) {
+  sim::FirmwareConfig c = Firmware();
+  c.unit.time_scale = 1;  // a 1.5 s move
+  auto ptu = sim::PtyPtu::Start(c, Link());
+  ASSERT_TRUE(ptu.ok());
+  SerialPtu unit(Config((*ptu)->device()));
+  ASSERT_TRUE(unit.Open().ok());
+  ASSERT_TRUE(unit.MoveTo({3000, 0}).ok());
+  std::thread stopper([&] {
+    std::this_thread::sleep_for(std::chrono::milliseconds(200));
+    EXPECT_TRUE(unit.Halt().ok());
+  });
+  const auto t0 = std::chrono::steady_clock::now();
+  ASSERT_TRUE(unit.AwaitStopped(std::chrono::milliseconds(5000)).ok());
+  stopper.join();
+  EXPECT_LT(std::chrono::steady_clock::now() - t0, std::chrono::milliseconds(1200));
+  EXPECT_LT(unit.Position()->pan, 3000);
+}
+
+}  // namespace
+}  // namespace pthead::drivers
