@@ -67,6 +67,34 @@ Result<std::string> String(const nlohmann::json& j, std::string_view where) {
   return j.get<std::string>();
 }
 
+Status OptionalNumber(const nlohmann::json& j, std::string_view key, std::string_view where,
+                      double lo, double hi, double* out) {
+  if (!j.is_object() || !j.contains(std::string(key))) return {};
+  const nlohmann::json& m = j[std::string(key)];
+  auto v = Number(m, Join(where, key));
+  if (!v) return v.error();
+  if (*v < lo || *v > hi) {
+    return Invalid(Join(where, key),
+                   "a number from " + std::to_string(lo) + " to " + std::to_string(hi), m);
+  }
+  *out = *v;
+  return {};
+}
+
+Status OptionalInteger(const nlohmann::json& j, std::string_view key, std::string_view where,
+                       long lo, long hi, int* out) {
+  if (!j.is_object() || !j.contains(std::string(key))) return {};
+  const nlohmann::json& m = j[std::string(key)];
+  auto v = Integer(m, Join(where, key));
+  if (!v) return v.error();
+  if (*v < lo || *v > hi) {
+    return Invalid(Join(where, key),
+                   "an integer from " + std::to_string(lo) + " to " + std::to_string(hi), m);
+  }
+  *out = static_cast<int>(*v);
+  return {};
+}
+
 Result<const nlohmann::json*> Member(const nlohmann::json& j, std::string_view key,
                                      std::string_view where) {
   if (!j.is_object()) return Invalid(where, "an object", j);

@@ -68,16 +68,15 @@ Result<Config> LoadConfig(const std::string& file) {
       }
       c.pan_tilt.baud = static_cast<int>(*b);
     }
-    for (auto [key, out, hi] :
-         {std::tuple{"reply_timeout_ms", &c.pan_tilt.reply_timeout_ms, 60000L},
-          std::tuple{"reset_timeout_ms", &c.pan_tilt.reset_timeout_ms, 600000L}}) {
-      if (!p.contains(key)) continue;
-      auto v = json_io::Integer(p[key], w + "." + key);
-      if (!v) return v.error();
-      if (*v < 10 || *v > hi) {
-        return json_io::Invalid(w + "." + key, "10 to " + std::to_string(hi) + " ms", p[key]);
-      }
-      *out = static_cast<int>(*v);
+    if (auto st = json_io::OptionalInteger(p, "reply_timeout_ms", w, 10, 60000,
+                                           &c.pan_tilt.reply_timeout_ms);
+        !st) {
+      return st.error();
+    }
+    if (auto st = json_io::OptionalInteger(p, "reset_timeout_ms", w, 10, 600000,
+                                           &c.pan_tilt.reset_timeout_ms);
+        !st) {
+      return st.error();
     }
     if (c.pan_tilt.driver == "serial" && c.pan_tilt.device.empty()) {
       return MakeError(ErrorCode::kParse, w + ".device: missing (required by the serial driver)");

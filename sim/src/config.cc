@@ -8,35 +8,6 @@ namespace json_io = calib::json_io;
 
 namespace {
 
-// Reads optional number `key` of object `j` into *out, within [lo, hi].
-Status Num(const nlohmann::json& j, const char* key, const std::string& where, double lo, double hi,
-           double* out) {
-  if (!j.contains(key)) return {};
-  auto v = json_io::Number(j[key], where + "." + key);
-  if (!v) return v.error();
-  if (*v < lo || *v > hi) {
-    return json_io::Invalid(where + "." + key,
-                            "a number from " + std::to_string(lo) + " to " + std::to_string(hi),
-                            j[key]);
-  }
-  *out = *v;
-  return {};
-}
-
-Status Int(const nlohmann::json& j, const char* key, const std::string& where, long lo, long hi,
-           int* out) {
-  if (!j.contains(key)) return {};
-  auto v = json_io::Integer(j[key], where + "." + key);
-  if (!v) return v.error();
-  if (*v < lo || *v > hi) {
-    return json_io::Invalid(where + "." + key,
-                            "an integer from " + std::to_string(lo) + " to " + std::to_string(hi),
-                            j[key]);
-  }
-  *out = static_cast<int>(*v);
-  return {};
-}
-
 Result<const nlohmann::json*> Object(const nlohmann::json& parent, const char* key,
                                      const std::string& where) {
   static const nlohmann::json kEmpty = nlohmann::json::object();
@@ -51,8 +22,13 @@ Status PanTiltFromJson(const nlohmann::json& j, const std::string& w, SimPanTilt
     auto axis = Object(j, key, w);
     if (!axis) return axis.error();
     const std::string aw = w + "." + key;
-    if (auto st = Num(**axis, "speed_steps_s", aw, 1, 1e6, &profile->speed_steps_s); !st) return st;
-    if (auto st = Num(**axis, "accel_steps_s2", aw, 1, 1e8, &profile->accel_steps_s2); !st)
+    if (auto st =
+            json_io::OptionalNumber(**axis, "speed_steps_s", aw, 1, 1e6, &profile->speed_steps_s);
+        !st)
+      return st;
+    if (auto st =
+            json_io::OptionalNumber(**axis, "accel_steps_s2", aw, 1, 1e8, &profile->accel_steps_s2);
+        !st)
       return st;
   }
   if (j.contains("limits")) {
@@ -81,7 +57,7 @@ Status PanTiltFromJson(const nlohmann::json& j, const std::string& w, SimPanTilt
         NumKey{"settle_frequency_hz", 0.1, 1000, &c->settle_frequency_hz},
         NumKey{"backlash_steps", 0, 1000, &c->backlash_steps},
         NumKey{"axis_skew_deg", -10, 10, &c->axis_skew_deg}}) {
-    if (auto st = Num(j, k.key, w, k.lo, k.hi, k.out); !st) return st;
+    if (auto st = json_io::OptionalNumber(j, k.key, w, k.lo, k.hi, k.out); !st) return st;
   }
   if (j.contains("tilt_axis_offset_m")) {
     auto v = json_io::Vector3(j["tilt_axis_offset_m"], w + ".tilt_axis_offset_m");
@@ -90,27 +66,33 @@ Status PanTiltFromJson(const nlohmann::json& j, const std::string& w, SimPanTilt
   }
   auto faults = Object(j, "faults", w);
   if (!faults) return faults.error();
-  return Num(**faults, "stall_fraction", w + ".faults", 0, 1, &c->stall_fraction);
+  return json_io::OptionalNumber(**faults, "stall_fraction", w + ".faults", 0, 1,
+                                 &c->stall_fraction);
 }
 
 Status CameraFromJson(const nlohmann::json& j, const std::string& w, SimCameraConfig* c) {
-  if (auto st = Num(j, "fps", w, 0.1, 1000, &c->fps); !st) return st;
-  if (auto st = Num(j, "exposure_ms", w, 0.01, 10000, &c->exposure_ms); !st) return st;
+  if (auto st = json_io::OptionalNumber(j, "fps", w, 0.1, 1000, &c->fps); !st) return st;
+  if (auto st = json_io::OptionalNumber(j, "exposure_ms", w, 0.01, 10000, &c->exposure_ms); !st)
+    return st;
   if (c->exposure_ms * 1e-3 > 1.0 / c->fps) {
     return MakeError(ErrorCode::kParse,
                      w + ".exposure_ms: an exposure cannot be longer than the frame period");
   }
-  if (auto st = Int(j, "buffers", w, 1, 32, &c->buffers); !st) return st;
-  if (auto st = Int(j, "motion_samples", w, 1, 64, &c->motion_samples); !st) return st;
+  if (auto st = json_io::OptionalInteger(j, "buffers", w, 1, 32, &c->buffers); !st) return st;
+  if (auto st = json_io::OptionalInteger(j, "motion_samples", w, 1, 64, &c->motion_samples); !st)
+    return st;
   auto faults = Object(j, "faults", w);
   if (!faults) return faults.error();
-  if (auto st = Int(**faults, "drop_every", w + ".faults", 0, 1000000, &c->drop_every); !st)
+  if (auto st = json_io::OptionalInteger(**faults, "drop_every", w + ".faults", 0, 1000000,
+                                         &c->drop_every);
+      !st)
     return st;
-  return Int(**faults, "stop_after_frames", w + ".faults", 0, 1000000000, &c->stop_after_frames);
+  return json_io::OptionalInteger(**faults, "stop_after_frames", w + ".faults", 0, 1000000000,
+                                  &c->stop_after_frames);
 }
 
 Status FirmwareFromJson(const nlohmann::json& j, const std::string& w, FirmwareConfig* c) {
-  if (auto st = Num(j, "reset_s", w, 0, 600, &c->reset_s); !st) return st;
+  if (auto st = json_io::OptionalNumber(j, "reset_s", w, 0, 600, &c->reset_s); !st) return st;
   auto faults = Object(j, "faults", w);
   if (!faults) return faults.error();
   const std::string fw = w + ".faults";
@@ -118,7 +100,7 @@ Status FirmwareFromJson(const nlohmann::json& j, const std::string& w, FirmwareC
                           std::pair{"corrupt_every", &c->faults.corrupt_every},
                           std::pair{"delay_ms", &c->faults.delay_ms},
                           std::pair{"hang_up_after", &c->faults.hang_up_after}}) {
-    if (auto st = Int(**faults, key, fw, 0, 1000000, out); !st) return st;
+    if (auto st = json_io::OptionalInteger(**faults, key, fw, 0, 1000000, out); !st) return st;
   }
   return {};
 }
@@ -163,32 +145,23 @@ Result<SimConfig> SimConfigFromJson(const nlohmann::json& config, std::string_vi
          {std::tuple{"blur_sigma_px", &out.render.blur_sigma_px, 0.0, 20.0},
           std::tuple{"noise_sigma", &out.render.noise_sigma, 0.0, 0.5},
           std::tuple{"dot_radius_m", &out.render.dot_radius_m, 1e-4, 0.1}}) {
-      if (!r.contains(key)) continue;
-      auto v = json_io::Number(r[key], rw + "." + key);
-      if (!v) return v.error();
-      if (*v < lo || *v > hi) {
-        return json_io::Invalid(rw + "." + key,
-                                "a number from " + std::to_string(lo) + " to " + std::to_string(hi),
-                                r[key]);
-      }
-      *target = *v;
+      if (auto st = json_io::OptionalNumber(r, key, rw, lo, hi, target); !st) return st.error();
     }
-    for (auto [key, target] : {std::pair{"supersampling", &out.render.supersampling},
-                               std::pair{"bit_depth", &out.render.bit_depth}}) {
-      if (!r.contains(key)) continue;
-      auto v = json_io::Integer(r[key], rw + "." + key);
-      if (!v) return v.error();
-      *target = static_cast<int>(*v);
+    if (auto st =
+            json_io::OptionalInteger(r, "supersampling", rw, 1, 32, &out.render.supersampling);
+        !st) {
+      return st.error();
+    }
+    if (auto st = json_io::OptionalInteger(r, "bit_depth", rw, 8, 16, &out.render.bit_depth); !st) {
+      return st.error();
     }
     if (out.render.bit_depth != 8 && out.render.bit_depth != 16) {
       return json_io::Invalid(rw + ".bit_depth", "8 or 16", r["bit_depth"]);
     }
-    if (out.render.supersampling < 1 || out.render.supersampling > 32) {
-      return json_io::Invalid(rw + ".supersampling", "1 to 32", r["supersampling"]);
-    }
   }
   double time_scale = 1.0;
-  if (auto st = Num(sim, "time_scale", s, 0.01, 1000, &time_scale); !st) return st.error();
+  if (auto st = json_io::OptionalNumber(sim, "time_scale", s, 0.01, 1000, &time_scale); !st)
+    return st.error();
   auto pan_tilt = Object(sim, "pan_tilt", s);
   if (!pan_tilt) return pan_tilt.error();
   if (auto st = PanTiltFromJson(**pan_tilt, s + ".pan_tilt", &out.pan_tilt); !st) return st.error();

@@ -47,7 +47,7 @@ TEST_F(ConfigTest, DefaultsApplyAndDevicesAreChecked) {
   EXPECT_EQ(c->pan_tilt.baud, 9600);
   EXPECT_EQ(c->pan_tilt.reply_timeout_ms, 1000);
   EXPECT_EQ(ErrorOf(std::string("{") + kChart + R"(, "pan_tilt": {"reply_timeout_ms": 1}})"),
-            "$.pan_tilt.reply_timeout_ms: expected 10 to 60000 ms, got 1");
+            "$.pan_tilt.reply_timeout_ms: expected an integer from 10 to 60000, got 1");
   EXPECT_EQ(ErrorOf(std::string("{") + kChart + R"(, "pan_tilt": {"driver": "serial"}})"),
             "$.pan_tilt.device: missing (required by the serial driver)");
   EXPECT_EQ(

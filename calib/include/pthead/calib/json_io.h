@@ -21,6 +21,12 @@ Error Invalid(std::string_view where, std::string_view expected, const nlohmann:
 Result<double> Number(const nlohmann::json& j, std::string_view where);
 Result<long> Integer(const nlohmann::json& j, std::string_view where);
 Result<std::string> String(const nlohmann::json& j, std::string_view where);
+// Optional member `key` of object `j`, range-checked, into *out when present
+// (left as it is when absent): "<where>.<key>: expected a number from lo to hi".
+Status OptionalNumber(const nlohmann::json& j, std::string_view key, std::string_view where,
+                      double lo, double hi, double* out);
+Status OptionalInteger(const nlohmann::json& j, std::string_view key, std::string_view where,
+                       long lo, long hi, int* out);
 // The member `key` of object `j`; kParse naming it when absent.
 Result<const nlohmann::json*> Member(const nlohmann::json& j, std::string_view key,
                                      std::string_view where);
