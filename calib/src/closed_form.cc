@@ -24,15 +24,26 @@ Eigen::VectorXd ScaledLeastSquares(const Eigen::MatrixXd& A, const Eigen::Vector
   return xs.cwiseQuotient(scale);
 }
 
-// Ratio of the smallest to the largest spread of a point cloud: 0 for
-// coplanar points.
-double Flatness(const std::vector<Eigen::Vector3d>& points) {
+// The centroid of a point cloud and the eigen-decomposition of its scatter
+// matrix (eigenvalues ascending).
+struct PrincipalAxes {
+  Eigen::Vector3d mean;
+  Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> scatter;
+};
+
+PrincipalAxes Principal(const std::vector<Eigen::Vector3d>& points) {
   Eigen::Vector3d mean = Eigen::Vector3d::Zero();
   for (const auto& p : points) mean += p;
   mean /= static_cast<double>(points.size());
   Eigen::Matrix3d scatter = Eigen::Matrix3d::Zero();
   for (const auto& p : points) scatter += (p - mean) * (p - mean).transpose();
-  const Eigen::Vector3d ev = Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d>(scatter).eigenvalues();
+  return {mean, Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d>(scatter)};
+}
+
+// Ratio of the smallest to the largest spread of a point cloud: 0 for
+// coplanar points.
+double Flatness(const std::vector<Eigen::Vector3d>& points) {
+  const Eigen::Vector3d ev = Principal(points).scatter.eigenvalues();
   return ev(2) > 0 ? std::sqrt(std::max(ev(0), 0.0) / ev(2)) : 0.0;
 }
 
@@ -41,17 +52,12 @@ Rigid PlaneFromWorld(const std::vector<Eigen::Vector3d>& points) {
   bool on_z0 = std::all_of(points.begin(), points.end(),
                            [](const Eigen::Vector3d& p) { return std::abs(p.z()) < 1e-12; });
   if (on_z0) return Rigid::Identity();
-  Eigen::Vector3d mean = Eigen::Vector3d::Zero();
-  for (const auto& p : points) mean += p;
-  mean /= static_cast<double>(points.size());
-  Eigen::Matrix3d scatter = Eigen::Matrix3d::Zero();
-  for (const auto& p : points) scatter += (p - mean) * (p - mean).transpose();
-  const Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> es(scatter);
+  const PrincipalAxes axes = Principal(points);
   Eigen::Matrix3d world_R_plane;
-  world_R_plane.col(0) = es.eigenvectors().col(2);
-  world_R_plane.col(1) = es.eigenvectors().col(1);
+  world_R_plane.col(0) = axes.scatter.eigenvectors().col(2);
+  world_R_plane.col(1) = axes.scatter.eigenvectors().col(1);
   world_R_plane.col(2) = world_R_plane.col(0).cross(world_R_plane.col(1));
-  return Rigid{world_R_plane, mean}.Inverse();
+  return Rigid{world_R_plane, axes.mean}.Inverse();
 }
 
 Eigen::Vector3d UnitAxis(const Eigen::Matrix3d& R) {

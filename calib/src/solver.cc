@@ -426,15 +426,23 @@ std::vector<double> PerViewRms(const Calibration& c, const Problem& problem) {
   return out;
 }
 
-double Rms(const Calibration& c, const Problem& problem) {
+namespace {
+
+// The RMS over all points from each view's RMS, weighted by its points.
+double CombinedRms(const std::vector<double>& per_view, const Problem& problem) {
   double sum = 0;
   size_t n = 0;
-  const auto per_view = PerViewRms(c, problem);
   for (size_t k = 0; k < per_view.size(); ++k) {
     sum += per_view[k] * per_view[k] * static_cast<double>(problem.views[k].world.size());
     n += problem.views[k].world.size();
   }
   return n == 0 ? 0.0 : std::sqrt(sum / static_cast<double>(n));
+}
+
+}  // namespace
+
+double Rms(const Calibration& c, const Problem& problem) {
+  return CombinedRms(PerViewRms(c, problem), problem);
 }
 
 Result<Solution> Refine(const Problem& problem, const Calibration& start,
@@ -485,7 +493,7 @@ Result<Solution> Refine(const Problem& problem, const Calibration& start,
   const Problem corrected = cp->Corrected(problem);
   for (const auto& v : corrected.views) s.base_from_robot.push_back(v.base_from_robot);
   s.report.per_view_rms_px = PerViewRms(s.calibration, corrected);
-  s.report.rms_px = Rms(s.calibration, corrected);
+  s.report.rms_px = CombinedRms(s.report.per_view_rms_px, corrected);
 
   if (options.compute_stddev) {
     if (auto st = ComputeUncertainty(*cp, variance_scale, &s.stddev); st) {

@@ -117,6 +117,31 @@ TEST(InitialEstimate, PlanarPaperSequenceIsNearTheTruth) {
   EXPECT_LT(RotationError(est->camera_from_robot.R, s.scene.camera_from_robot.R), DegToRad(2));
 }
 
+// A coplanar points chart whose plane is not z = 0 takes the planar path in
+// a frame fitted to its plane: the estimate is the one of the same board at
+// z = 0, carried into the tilted frame.
+TEST(InitialEstimate, TiltedPlanarPointsChartUsesItsOwnPlane) {
+  const Scenario flat = sim::PaperScenario();
+  Scenario tilted = flat;
+  const Rigid world_from_board{RotationX(0.3) * RotationY(-0.2), Eigen::Vector3d(0.02, 0.01, 0.05)};
+  tilted.scene.chart.type = Chart::Type::kPoints;
+  for (const auto& p : flat.scene.chart.WorldPoints()) {
+    tilted.scene.chart.points.push_back(world_from_board * p);
+  }
+  tilted.scene.base_from_world = flat.scene.base_from_world * world_from_board.Inverse();
+  auto a = EstimateInitial(sim::ProjectViews(flat.scene, flat.poses, 0.0, 1));
+  auto b = EstimateInitial(sim::ProjectViews(tilted.scene, tilted.poses, 0.0, 1));
+  ASSERT_TRUE(a.ok() && b.ok());
+  // Equal to the homographies' precision in the two plane frames (the
+  // hand-eye rotation, from 5 degree motions, amplifies it); a wrong plane
+  // frame would be off by degrees and centimetres.
+  EXPECT_NEAR(b->intrinsics.ku, a->intrinsics.ku, 1e-3);
+  const Rigid expected = a->camera_from_world * world_from_board.Inverse();
+  EXPECT_LT(RotationError(b->camera_from_world.R, expected.R), 1e-6);
+  EXPECT_LT((b->camera_from_world.t - expected.t).norm(), 5e-6);
+  EXPECT_LT(RotationError(b->camera_from_robot.R, a->camera_from_robot.R), 1e-4);
+}
+
 TEST(InitialEstimate, NonCoplanarAveragesEquationNine) {
   const Scenario s = sim::NonCoplanarScenario();
   auto est = EstimateInitial(sim::ProjectViews(s.scene, s.poses, 0.0, 1));
