@@ -81,6 +81,13 @@ struct Chessboard {
 
 namespace {
 
+// Sample (a, b) of an n-rooks lattice over a pixel, as offsets in [0, 1):
+// n*n samples with n*n distinct x and y offsets, so that edges along the
+// pixel grid resolve to 1/n^2 too (a regular grid resolves them to 1/n).
+Eigen::Vector2d RooksSample(int a, int b, int n) {
+  return {(a + (b + 0.5) / n) / n, (b + (a + 0.5) / n) / n};
+}
+
 // A points chart: each point a dark disc of dot_radius_m on a white chart,
 // drawn as the circle it projects to (supersampled).
 void RenderDots(const Scene& scene, const Rigid& camera_from_world, const RenderOptions& o,
@@ -102,8 +109,9 @@ void RenderDots(const Scene& scene, const Rigid& camera_from_world, const Render
         int inside = 0;
         for (int b = 0; b < n; ++b) {
           for (int a = 0; a < n; ++a) {
-            const double sx = x - 0.5 + (a + (b + 0.5) / n) / n - c.x();
-            const double sy = y - 0.5 + (b + (a + 0.5) / n) / n - c.y();
+            const Eigen::Vector2d f = RooksSample(a, b, n);
+            const double sx = x - 0.5 + f.x() - c.x();
+            const double sy = y - 0.5 + f.y() - c.y();
             inside += sx * sx + sy * sy <= r * r ? 1 : 0;
           }
         }
@@ -195,12 +203,10 @@ Status RenderReflectance(const Scene& scene, const Rigid& camera_from_world, con
           value = o.background;
         } else {
           double sum = 0;
-          // An n-rooks lattice: n*n samples with n*n distinct x and y
-          // offsets, so that edges along the pixel grid resolve to 1/n^2 too.
           for (int b = 0; b < n; ++b) {
             for (int a = 0; a < n; ++a) {
-              const double fx = (a + (b + 0.5) / n) / n;
-              const double fy = (b + (a + 0.5) / n) / n;
+              const Eigen::Vector2d f = RooksSample(a, b, n);
+              const double fx = f.x(), fy = f.y();
               const double x = (1 - fy) * ((1 - fx) * top.nx[c0] + fx * top.nx[c1]) +
                                fy * ((1 - fx) * bottom.nx[c0] + fx * bottom.nx[c1]);
               const double y = (1 - fy) * ((1 - fx) * top.ny[c0] + fx * top.ny[c1]) +
