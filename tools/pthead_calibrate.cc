@@ -89,30 +89,28 @@ struct SolveArgs {
 };
 
 int Solve(const SolveArgs& args) {
-  const std::string& dir = args.dir;
-  const std::string& output = args.output;
-  const std::string& method = args.method;
-  const std::string& model = args.model;
   calib::SolveOptions options;
   options.pose_prior = args.pose_prior;
-  auto m = calib::ParseMethod(method);
-  if (!m) return Fail("unknown --method '" + method + "' (use lm, ea or closed-form)");
-  auto cm = calib::ParseCameraModel(model);
-  if (!cm) return Fail("unknown --model '" + model + "' (use " + calib::CameraModelNames() + ")");
+  auto m = calib::ParseMethod(args.method);
+  if (!m) return Fail("unknown --method '" + args.method + "' (use lm, ea or closed-form)");
+  auto cm = calib::ParseCameraModel(args.model);
+  if (!cm) {
+    return Fail("unknown --model '" + args.model + "' (use " + calib::CameraModelNames() + ")");
+  }
   options.method = *m;
   options.model = *cm;
   options.ea.seed = args.seed;
   if (std::string why; !options.IsValid(&why)) return Fail(why);
-  const fs::path folder(dir);
-  if (!fs::is_directory(folder)) return Fail(dir + ": not a session folder");
+  const fs::path folder(args.dir);
+  if (!fs::is_directory(folder)) return Fail(args.dir + ": not a session folder");
   auto session = calib::ReadSession(folder / "session.json");
   if (!session) return Fail(session.error().message);
   auto problem = calib::BuildProblem(*session, folder);
   if (!problem) return Fail((folder / "session.json").string() + ": " + problem.error().message);
   auto solution = calib::Solve(*problem, options);
   if (!solution) return Fail("the calibration failed: " + solution.error().message);
-  const fs::path out = output.empty() ? folder / "calibration.json" : fs::path(output);
-  calib::CalibrationFile file{calib::NowIso8601(), session->image_size, *solution, dir};
+  const fs::path out = args.output.empty() ? folder / "calibration.json" : fs::path(args.output);
+  calib::CalibrationFile file{calib::NowIso8601(), session->image_size, *solution, args.dir};
   if (auto st = calib::WriteCalibration(file, out); !st) return Fail(st.error().message);
   size_t points = 0;
   for (const auto& v : problem->views) points += v.world.size();
