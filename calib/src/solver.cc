@@ -34,7 +34,7 @@ class CalibrationProblem {
  public:
   CalibrationProblem(const Problem& problem, const SolveOptions& options, const Calibration& start,
                      double sigma_px)
-      : views_(problem.views.size()), corrections_(problem.views.size(), Block6{}) {
+      : corrections_(problem.views.size(), Block6{}) {
     intrinsics_ = start.intrinsics.ToArray();
     camera_from_robot_ = ToBlock(start.camera_from_robot);
     camera0_from_world_ = ToBlock(start.camera_from_world);
@@ -53,7 +53,7 @@ class CalibrationProblem {
                                new ceres::SubsetManifold(kNumIntrinsics, constant));
     problem_.AddParameterBlock(camera_from_robot_.data(), 6);
     problem_.AddParameterBlock(camera0_from_world_.data(), 6);
-    for (size_t k = 0; k < views_; ++k) {
+    for (size_t k = 0; k < problem.views.size(); ++k) {
       problem_.AddParameterBlock(corrections_[k].data(), 6);
       if (problem.views[k].pose_exact) {
         problem_.SetParameterBlockConstant(corrections_[k].data());
@@ -69,7 +69,7 @@ class CalibrationProblem {
 
     const double inv_sigma = 1.0 / sigma_px;
     const Rigid& base_from_robot_0 = problem.views[0].base_from_robot;
-    for (size_t k = 0; k < views_; ++k) {
+    for (size_t k = 0; k < problem.views.size(); ++k) {
       const View& v = problem.views[k];
       const Rigid robot_k_from_robot_0 = v.base_from_robot.Inverse() * base_from_robot_0;
       for (size_t j = 0; j < v.world.size(); ++j) {
@@ -170,7 +170,6 @@ class CalibrationProblem {
   double* camera0_from_world() { return camera0_from_world_.data(); }
 
  private:
-  size_t views_;
   ceres::Problem problem_;
   std::array<double, kNumIntrinsics> intrinsics_{};
   Block6 camera_from_robot_{};
