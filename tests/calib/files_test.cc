@@ -7,22 +7,15 @@
 
 #include "pthead/calib/json_io.h"
 #include "pthead/sim/scenarios.h"
+#include "test_support.h"
 
 namespace pthead::calib {
 namespace {
 
 namespace fs = std::filesystem;
 
-class Files : public ::testing::Test {
+class Files : public pthead::test::TempDirTest {
  protected:
-  void SetUp() override {
-    dir_ = fs::temp_directory_path() /
-           ("pthead-files-" + std::to_string(::getpid()) + "-" +
-            ::testing::UnitTest::GetInstance()->current_test_info()->name());
-    fs::remove_all(dir_);
-    fs::create_directories(dir_);
-  }
-  void TearDown() override { fs::remove_all(dir_); }
   void Write(const std::string& name, const std::string& text) {
     std::ofstream(dir_ / name) << text;
   }
@@ -31,7 +24,6 @@ class Files : public ::testing::Test {
     auto s = ReadSession(dir_ / "session.json");
     return s.ok() ? std::string("(read fine)") : s.error().message;
   }
-  fs::path dir_;
 };
 
 const char* kGood = R"({

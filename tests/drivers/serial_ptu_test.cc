@@ -3,12 +3,11 @@
 #include "pthead/drivers/serial_ptu.h"
 
 #include <gtest/gtest.h>
-#include <unistd.h>
 
-#include <filesystem>
 #include <thread>
 
 #include "pthead/sim/ptu_firmware.h"
+#include "test_support.h"
 
 namespace pthead::drivers {
 namespace {
@@ -24,12 +23,7 @@ sim::FirmwareConfig Firmware() {
 
 class SerialPtuTest : public ::testing::Test {
  protected:
-  std::string Link() const {
-    return (std::filesystem::temp_directory_path() /
-            ("pthead-serial-" + std::to_string(::getpid()) + "-" +
-             ::testing::UnitTest::GetInstance()->current_test_info()->name()))
-        .string();
-  }
+  static std::string Link() { return pthead::test::TestPath(".link").string(); }
   static SerialPtuConfig Config(const std::string& device) {
     SerialPtuConfig c;
     c.device = device;

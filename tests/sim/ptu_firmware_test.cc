@@ -9,6 +9,7 @@
 #include <unistd.h>
 
 #include <filesystem>
+#include "test_support.h"
 
 namespace pthead::sim {
 namespace {
@@ -116,12 +117,7 @@ class Host {
 
 class PtyPtuTest : public ::testing::Test {
  protected:
-  std::string Link() const {
-    return (std::filesystem::temp_directory_path() /
-            ("pthead-ptu-" + std::to_string(::getpid()) + "-" +
-             ::testing::UnitTest::GetInstance()->current_test_info()->name()))
-        .string();
-  }
+  static std::string Link() { return pthead::test::TestPath(".link").string(); }
 };
 
 TEST_F(PtyPtuTest, ServesTheCommandSetOverAPty) {

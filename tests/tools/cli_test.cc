@@ -7,6 +7,7 @@
 #include <filesystem>
 #include <fstream>
 #include <nlohmann/json.hpp>
+#include "test_support.h"
 
 namespace {
 
@@ -33,17 +34,8 @@ std::string Bin(const std::string& tool) { return std::string(PTHEAD_BIN_DIR) + 
 
 std::string Config() { return std::string(PTHEAD_SOURCE_DIR) + "/config/sim-head.json"; }
 
-class Cli : public ::testing::Test {
+class Cli : public pthead::test::TempDirTest {
  protected:
-  void SetUp() override {
-    dir_ = fs::temp_directory_path() /
-           ("pthead-cli-" + std::to_string(::getpid()) + "-" +
-            ::testing::UnitTest::GetInstance()->current_test_info()->name());
-    fs::remove_all(dir_);
-    fs::create_directories(dir_);
-  }
-  void TearDown() override { fs::remove_all(dir_); }
-  fs::path dir_;
 };
 
 TEST_F(Cli, EveryToolAnswersHelpAndVersionAndRejectsBadArguments) {

@@ -1,0 +1,34 @@
+// Helpers shared by the test suites.
+#pragma once
+
+#include <gtest/gtest.h>
+#include <unistd.h>
+
+#include <filesystem>
+#include <string>
+
+namespace pthead::test {
+
+// A path unique to the running test, in the system's temporary folder:
+// pthead-<pid>-<suite>.<test><suffix>. CTest runs binaries in parallel, so
+// the pid and the suite both count.
+inline std::filesystem::path TestPath(const std::string& suffix = "") {
+  const auto* info = ::testing::UnitTest::GetInstance()->current_test_info();
+  return std::filesystem::temp_directory_path() /
+         ("pthead-" + std::to_string(::getpid()) + "-" + info->test_suite_name() + "." +
+          info->name() + suffix);
+}
+
+// A fixture with a fresh folder for each test, removed when it ends.
+class TempDirTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    dir_ = TestPath();
+    std::filesystem::remove_all(dir_);
+    std::filesystem::create_directories(dir_);
+  }
+  void TearDown() override { std::filesystem::remove_all(dir_); }
+  std::filesystem::path dir_;
+};
+
+}  // namespace pthead::test
