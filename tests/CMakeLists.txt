@@ -22,7 +22,8 @@ target_include_directories(calib_test PRIVATE ${CMAKE_SOURCE_DIR}/calib/src)
 
 pthead_test(protocol_test SOURCES protocol/jsonrpc_test.cc LIBS pthead::protocol)
 pthead_test(drivers_test SOURCES drivers/units_test.cc drivers/serial_ptu_test.cc
-  LIBS pthead::drivers pthead::sim)
+  drivers/fake_v4l2.cc drivers/v4l2_camera_test.cc
+  LIBS pthead::drivers pthead::sim opencv_imgcodecs)
 pthead_test(daemon_test SOURCES daemon/config_test.cc LIBS pthead::daemon)
 pthead_test(tools_test SOURCES tools/cli_test.cc LIBS nlohmann_json::nlohmann_json)
 add_dependencies(tools_test ptheadd ptheadctl pthead-calibrate pthead-synth pthead-sim-ptu)

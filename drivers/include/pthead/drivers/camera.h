@@ -6,6 +6,7 @@
 #include <chrono>
 #include <cstdint>
 #include <opencv2/core.hpp>
+#include <optional>
 #include <string>
 
 #include "pthead/result.h"
@@ -15,7 +16,19 @@ namespace pthead::drivers {
 struct Frame {
   cv::Mat image;                       // CV_8UC1 or CV_16UC1 grey
   std::int64_t exposure_start_ns = 0;  // CLOCK_MONOTONIC
-  std::uint64_t sequence = 0;          // counts frames since Start()
+  std::uint64_t sequence = 0;  // the device's frame count since Start(), dropped frames included
+};
+
+// What a real driver negotiates with its device; unset members keep the
+// device's own setting.
+struct CameraSettings {
+  int width = 0;  // 0 with height 0: the device's current size
+  int height = 0;
+  double fps = 0;            // 0: the device's current rate
+  std::string pixel_format;  // empty: the best the device offers
+  std::optional<double> exposure_us;
+  std::optional<double> gain;
+  int buffers = 4;  // streaming buffers (V4L2) or the Aravis buffer pool
 };
 
 class Camera {

@@ -1,0 +1,93 @@
+// A V4L2 capture device (a USB camera, a frame grabber) streaming through
+// mmap buffers, delivered as 8- or 16-bit grey.
+//
+// Every system call goes through V4l2Io, so tests run this driver against an
+// in-process fake device (tests/drivers/fake_v4l2.h) with V4L2's semantics.
+#pragma once
+
+#include <poll.h>
+#include <sys/types.h>
+
+#include <cstdint>
+#include <memory>
+#include <mutex>
+#include <string>
+#include <vector>
+
+#include "pthead/drivers/camera.h"
+
+namespace pthead::drivers {
+
+// The seam around the system calls the driver makes. Each returns what the
+// system call would (-1 with errno set on failure).
+class V4l2Io {
+ public:
+  virtual ~V4l2Io() = default;
+  virtual int Open(const char* path, int flags) = 0;
+  virtual int Close(int fd) = 0;
+  virtual int Ioctl(int fd, unsigned long request, void* arg) = 0;
+  virtual void* Mmap(std::size_t length, int prot, int flags, int fd, off_t offset) = 0;
+  virtual int Munmap(void* address, std::size_t length) = 0;
+  virtual int Poll(pollfd* fds, nfds_t count, int timeout_ms) = 0;
+};
+
+// The real system calls.
+std::shared_ptr<V4l2Io> SystemV4l2Io();
+
+struct V4l2CameraConfig {
+  std::string device = "/dev/video0";
+  // pixel_format: "GREY", "Y16", "YUYV" or "MJPG"; empty picks the first of
+  // those the device offers, in that order (uncompressed grey first).
+  CameraSettings settings;
+};
+
+class V4l2Camera : public Camera {
+ public:
+  // Opens the device, checks it captures and streams, and negotiates format,
+  // size, frame rate, exposure and gain. Errors name the device and what it
+  // refused.
+  static Result<std::unique_ptr<V4l2Camera>> Open(V4l2CameraConfig config,
+                                                  std::shared_ptr<V4l2Io> io = SystemV4l2Io());
+  ~V4l2Camera() override;
+
+  Status Start() override;
+  Status Stop() override;
+  // Takes buffers as they fill, dropping (and requeueing) every one exposed
+  // before `after_ns`. When the device stamps the end of a frame, the
+  // exposure start is taken as that stamp less the exposure time and one
+  // frame period, so a frame is never taken as fresher than it is.
+  Result<Frame> FrameAfter(std::int64_t after_ns, std::chrono::milliseconds timeout) override;
+  [[nodiscard]] std::string Describe() const override;
+
+  [[nodiscard]] int Width() const { return width_; }
+  [[nodiscard]] int Height() const { return height_; }
+  [[nodiscard]] std::string PixelFormat() const;
+  [[nodiscard]] double Fps() const { return fps_; }
+
+ private:
+  struct Buffer {
+    void* data = nullptr;
+    std::size_t length = 0;
+  };
+  V4l2Camera(V4l2CameraConfig config, std::shared_ptr<V4l2Io> io, int fd);
+  int Xioctl(unsigned long request, void* arg);  // retries EINTR
+  Error Fail(ErrorCode code, const std::string& what, int err) const;
+  Status Negotiate();
+  Status SetControl(std::uint32_t id, std::int32_t value, const char* name);
+  Result<cv::Mat> Convert(const Buffer& buffer, std::size_t used) const;
+  void Unmap();
+
+  V4l2CameraConfig config_;
+  std::shared_ptr<V4l2Io> io_;
+  int fd_ = -1;
+  std::string card_;
+  std::uint32_t fourcc_ = 0;
+  int width_ = 0, height_ = 0, stride_ = 0;
+  double fps_ = 0;
+  double exposure_us_ = 0;  // 0: unknown
+  std::mutex mu_;
+  bool streaming_ = false;
+  std::vector<Buffer> buffers_;
+};
+
+}  // namespace pthead::drivers

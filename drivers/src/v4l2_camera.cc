@@ -1,0 +1,437 @@
+#include "pthead/drivers/v4l2_camera.h"
+
+#include <fcntl.h>
+#include <linux/videodev2.h>
+#include <sys/ioctl.h>
+#include <sys/mman.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <cerrno>
+#include <cmath>
+#include <cstring>
+#include <opencv2/imgcodecs.hpp>
+
+namespace pthead::drivers {
+namespace {
+
+class SystemIo : public V4l2Io {
+ public:
+  int Open(const char* path, int flags) override { return ::open(path, flags); }
+  int Close(int fd) override { return ::close(fd); }
+  int Ioctl(int fd, unsigned long request, void* arg) override { return ::ioctl(fd, request, arg); }
+  void* Mmap(std::size_t length, int prot, int flags, int fd, off_t offset) override {
+    return ::mmap(nullptr, length, prot, flags, fd, offset);
+  }
+  int Munmap(void* address, std::size_t length) override { return ::munmap(address, length); }
+  int Poll(pollfd* fds, nfds_t count, int timeout_ms) override {
+    return ::poll(fds, count, timeout_ms);
+  }
+};
+
+// The formats we take, best first: uncompressed grey, then what webcams
+// offer. Each is delivered as grey.
+constexpr std::uint32_t kPreferred[] = {V4L2_PIX_FMT_GREY, V4L2_PIX_FMT_Y16, V4L2_PIX_FMT_YUYV,
+                                        V4L2_PIX_FMT_MJPEG};
+
+std::string FourccName(std::uint32_t f) {
+  std::string s;
+  for (int i = 0; i < 4; ++i) {
+    const char c = static_cast<char>((f >> (8 * i)) & 0xff);
+    if (c != ' ' && c != '\0') s += c;
+  }
+  return s;
+}
+
+Result<std::uint32_t> FourccFromName(const std::string& name) {
+  for (std::uint32_t f : kPreferred) {
+    if (FourccName(f) == name) return f;
+  }
+  if (name == "MJPEG") return V4L2_PIX_FMT_MJPEG;
+  return MakeError(ErrorCode::kInvalidArgument,
+                   "pixel format \"" + name + "\" is not one pthead reads (GREY, Y16, YUYV, MJPG)");
+}
+
+bool IsV4l2Gone(int err) { return err == ENODEV || err == EIO || err == ENXIO; }
+
+}  // namespace
+
+std::shared_ptr<V4l2Io> SystemV4l2Io() { return std::make_shared<SystemIo>(); }
+
+V4l2Camera::V4l2Camera(V4l2CameraConfig config, std::shared_ptr<V4l2Io> io, int fd)
+    : config_(std::move(config)), io_(std::move(io)), fd_(fd) {}
+
+V4l2Camera::~V4l2Camera() {
+  (void)Stop();
+  if (fd_ >= 0) io_->Close(fd_);
+}
+
+Error V4l2Camera::Fail(ErrorCode code, const std::string& what, int err) const {
+  if (IsV4l2Gone(err)) code = ErrorCode::kDeviceGone;
+  std::string message = config_.device + ": " + what;
+  if (err != 0) message += " (" + std::string(std::strerror(err)) + ")";
+  if (code == ErrorCode::kDeviceGone) message += "; check that the camera is plugged in";
+  return MakeError(code, message);
+}
+
+int V4l2Camera::Xioctl(unsigned long request, void* arg) {
+  int r = 0;
+  do {
+    r = io_->Ioctl(fd_, request, arg);
+  } while (r < 0 && errno == EINTR);
+  return r;
+}
+
+Result<std::unique_ptr<V4l2Camera>> V4l2Camera::Open(V4l2CameraConfig config,
+                                                     std::shared_ptr<V4l2Io> io) {
+  if (config.settings.buffers < 2 || config.settings.buffers > 32) {
+    return MakeError(ErrorCode::kInvalidArgument, "camera buffers must be from 2 to 32");
+  }
+  const int fd = io->Open(config.device.c_str(), O_RDWR | O_NONBLOCK | O_CLOEXEC);
+  if (fd < 0) {
+    const int err = errno;
+    ErrorCode code = ErrorCode::kCamera;
+    std::string hint;
+    if (err == ENOENT) {
+      code = ErrorCode::kNotFound;
+      hint = "; is the camera plugged in, and is this its device?";
+    } else if (err == EACCES) {
+      hint = "; is the daemon's user in the video group?";
+    } else if (err == EBUSY) {
+      code = ErrorCode::kBusy;
+      hint = "; another program is using the camera";
+    }
+    return MakeError(code, config.device + ": cannot open (" + std::strerror(err) + ")" + hint);
+  }
+  std::unique_ptr<V4l2Camera> camera(new V4l2Camera(std::move(config), std::move(io), fd));
+  v4l2_capability cap{};
+  if (camera->Xioctl(VIDIOC_QUERYCAP, &cap) < 0) {
+    return camera->Fail(ErrorCode::kCamera, "is not a V4L2 device (VIDIOC_QUERYCAP failed)", errno);
+  }
+  const std::uint32_t caps =
+      (cap.capabilities & V4L2_CAP_DEVICE_CAPS) != 0 ? cap.device_caps : cap.capabilities;
+  camera->card_ = reinterpret_cast<const char*>(cap.card);
+  if ((caps & V4L2_CAP_VIDEO_CAPTURE) == 0) {
+    return camera->Fail(ErrorCode::kCamera, "does not capture video (no V4L2_CAP_VIDEO_CAPTURE)",
+                        0);
+  }
+  if ((caps & V4L2_CAP_STREAMING) == 0) {
+    return camera->Fail(ErrorCode::kCamera, "does not stream (no V4L2_CAP_STREAMING)", 0);
+  }
+  if (Status s = camera->Negotiate(); !s) return s.error();
+  return camera;
+}
+
+Status V4l2Camera::Negotiate() {
+  const CameraSettings& want = config_.settings;
+  // The formats the device offers.
+  std::vector<std::uint32_t> offered;
+  for (std::uint32_t i = 0;; ++i) {
+    v4l2_fmtdesc desc{};
+    desc.index = i;
+    desc.type = V4L2_BUF_TYPE_VIDEO_CAPTURE;
+    if (Xioctl(VIDIOC_ENUM_FMT, &desc) < 0) {
+      if (errno == EINVAL) break;  // the end of the list
+      return Fail(ErrorCode::kCamera, "cannot list its formats", errno);
+    }
+    offered.push_back(desc.pixelformat);
+  }
+  auto has = [&](std::uint32_t f) {
+    return std::find(offered.begin(), offered.end(), f) != offered.end();
+  };
+  std::string offered_names;
+  for (std::uint32_t f : offered)
+    offered_names += (offered_names.empty() ? "" : ", ") + FourccName(f);
+  if (!want.pixel_format.empty()) {
+    Result<std::uint32_t> f = FourccFromName(want.pixel_format);
+    if (!f) return f.error();
+    if (!has(*f)) {
+      return Fail(ErrorCode::kCamera,
+                  "does not offer " + want.pixel_format + " (it offers " + offered_names + ")", 0);
+    }
+    fourcc_ = *f;
+  } else {
+    for (std::uint32_t f : kPreferred) {
+      if (has(f)) {
+        fourcc_ = f;
+        break;
+      }
+    }
+    if (fourcc_ == 0) {
+      return Fail(ErrorCode::kCamera,
+                  "offers no format pthead reads (it offers " + offered_names +
+                      "; pthead reads GREY, Y16, YUYV, MJPG)",
+                  0);
+    }
+  }
+
+  v4l2_format fmt{};
+  fmt.type = V4L2_BUF_TYPE_VIDEO_CAPTURE;
+  if (Xioctl(VIDIOC_G_FMT, &fmt) < 0)
+    return Fail(ErrorCode::kCamera, "cannot read its format", errno);
+  fmt.fmt.pix.pixelformat = fourcc_;
+  if (want.width > 0 && want.height > 0) {
+    fmt.fmt.pix.width = static_cast<std::uint32_t>(want.width);
+    fmt.fmt.pix.height = static_cast<std::uint32_t>(want.height);
+  }
+  fmt.fmt.pix.field = V4L2_FIELD_NONE;
+  if (Xioctl(VIDIOC_S_FMT, &fmt) < 0) {
+    return Fail(errno == EBUSY ? ErrorCode::kBusy : ErrorCode::kCamera,
+                "refuses format " + FourccName(fourcc_), errno);
+  }
+  // S_FMT adjusts to what the device can do; calibration needs the size asked for.
+  if (fmt.fmt.pix.pixelformat != fourcc_) {
+    return Fail(ErrorCode::kCamera,
+                "answered " + FourccName(fmt.fmt.pix.pixelformat) + " to " + FourccName(fourcc_),
+                0);
+  }
+  width_ = static_cast<int>(fmt.fmt.pix.width);
+  height_ = static_cast<int>(fmt.fmt.pix.height);
+  stride_ = static_cast<int>(fmt.fmt.pix.bytesperline);
+  if (want.width > 0 && want.height > 0 && (width_ != want.width || height_ != want.height)) {
+    return Fail(ErrorCode::kCamera,
+                "cannot deliver " + std::to_string(want.width) + "x" + std::to_string(want.height) +
+                    " " + FourccName(fourcc_) + "; its nearest is " + std::to_string(width_) + "x" +
+                    std::to_string(height_),
+                0);
+  }
+  const int bytes_per_pixel = fourcc_ == V4L2_PIX_FMT_GREY ? 1 : 2;
+  if (fourcc_ != V4L2_PIX_FMT_MJPEG && stride_ < width_ * bytes_per_pixel) {
+    stride_ = width_ * bytes_per_pixel;
+  }
+
+  // Frame rate, where the device lets us choose it.
+  v4l2_streamparm parm{};
+  parm.type = V4L2_BUF_TYPE_VIDEO_CAPTURE;
+  if (Xioctl(VIDIOC_G_PARM, &parm) == 0) {
+    if (want.fps > 0) {
+      if ((parm.parm.capture.capability & V4L2_CAP_TIMEPERFRAME) == 0) {
+        return Fail(ErrorCode::kCamera, "does not let its frame rate be set", 0);
+      }
+      parm.parm.capture.timeperframe.numerator = 1000;
+      parm.parm.capture.timeperframe.denominator =
+          static_cast<std::uint32_t>(std::lround(want.fps * 1000));
+      if (Xioctl(VIDIOC_S_PARM, &parm) < 0) {
+        return Fail(ErrorCode::kCamera, "refuses frame rate " + std::to_string(want.fps), errno);
+      }
+    }
+    const v4l2_fract& t = parm.parm.capture.timeperframe;
+    if (t.numerator > 0) fps_ = static_cast<double>(t.denominator) / t.numerator;
+  }
+
+  if (want.exposure_us) {
+    // Manual exposure first, then its time in units of 100 us.
+    if (Status s = SetControl(V4L2_CID_EXPOSURE_AUTO, V4L2_EXPOSURE_MANUAL, "exposure mode"); !s) {
+      return s;
+    }
+    if (Status s = SetControl(V4L2_CID_EXPOSURE_ABSOLUTE,
+                              static_cast<std::int32_t>(std::lround(*want.exposure_us / 100.0)),
+                              "exposure");
+        !s) {
+      return s;
+    }
+    exposure_us_ = *want.exposure_us;
+  }
+  if (want.gain) {
+    if (Status s =
+            SetControl(V4L2_CID_GAIN, static_cast<std::int32_t>(std::lround(*want.gain)), "gain");
+        !s) {
+      return s;
+    }
+  }
+  return {};
+}
+
+Status V4l2Camera::SetControl(std::uint32_t id, std::int32_t value, const char* name) {
+  v4l2_queryctrl query{};
+  query.id = id;
+  if (Xioctl(VIDIOC_QUERYCTRL, &query) < 0 || (query.flags & V4L2_CTRL_FLAG_DISABLED) != 0) {
+    return Fail(ErrorCode::kCamera,
+                std::string("has no ") + name + " control; leave it out of the config", 0);
+  }
+  if (value < query.minimum || value > query.maximum) {
+    return Fail(ErrorCode::kCamera,
+                std::string(name) + " " + std::to_string(value) + " is outside its range " +
+                    std::to_string(query.minimum) + ".." + std::to_string(query.maximum),
+                0);
+  }
+  v4l2_control control{};
+  control.id = id;
+  control.value = value;
+  if (Xioctl(VIDIOC_S_CTRL, &control) < 0) {
+    return Fail(ErrorCode::kCamera, std::string("refuses ") + name + " " + std::to_string(value),
+                errno);
+  }
+  return {};
+}
+
+std::string V4l2Camera::PixelFormat() const { return FourccName(fourcc_); }
+
+std::string V4l2Camera::Describe() const {
+  char fps[32];
+  std::snprintf(fps, sizeof fps, "%.4g", fps_);
+  return "v4l2 " + config_.device + " (" + card_ + ") " + std::to_string(width_) + "x" +
+         std::to_string(height_) + " " + FourccName(fourcc_) + " " + fps + " fps";
+}
+
+void V4l2Camera::Unmap() {
+  for (Buffer& b : buffers_) {
+    if (b.data != nullptr) io_->Munmap(b.data, b.length);
+  }
+  buffers_.clear();
+}
+
+Status V4l2Camera::Start() {
+  std::lock_guard lock(mu_);
+  if (streaming_) return {};
+  v4l2_requestbuffers req{};
+  req.count = static_cast<std::uint32_t>(config_.settings.buffers);
+  req.type = V4L2_BUF_TYPE_VIDEO_CAPTURE;
+  req.memory = V4L2_MEMORY_MMAP;
+  if (Xioctl(VIDIOC_REQBUFS, &req) < 0) {
+    return Fail(errno == EBUSY ? ErrorCode::kBusy : ErrorCode::kCamera,
+                "cannot allocate streaming buffers", errno);
+  }
+  if (req.count < 2) {
+    return Fail(ErrorCode::kCamera, "gave " + std::to_string(req.count) + " buffer(s), need 2", 0);
+  }
+  for (std::uint32_t i = 0; i < req.count; ++i) {
+    v4l2_buffer buf{};
+    buf.type = V4L2_BUF_TYPE_VIDEO_CAPTURE;
+    buf.memory = V4L2_MEMORY_MMAP;
+    buf.index = i;
+    if (Xioctl(VIDIOC_QUERYBUF, &buf) < 0) {
+      const int err = errno;
+      Unmap();
+      return Fail(ErrorCode::kCamera, "cannot query buffer " + std::to_string(i), err);
+    }
+    void* data = io_->Mmap(buf.length, PROT_READ | PROT_WRITE, MAP_SHARED, fd_,
+                           static_cast<off_t>(buf.m.offset));
+    if (data == MAP_FAILED) {
+      const int err = errno;
+      Unmap();
+      return Fail(ErrorCode::kCamera, "cannot map buffer " + std::to_string(i), err);
+    }
+    buffers_.push_back({data, buf.length});
+    if (Xioctl(VIDIOC_QBUF, &buf) < 0) {
+      const int err = errno;
+      Unmap();
+      return Fail(ErrorCode::kCamera, "cannot queue buffer " + std::to_string(i), err);
+    }
+  }
+  v4l2_buf_type type = V4L2_BUF_TYPE_VIDEO_CAPTURE;
+  if (Xioctl(VIDIOC_STREAMON, &type) < 0) {
+    const int err = errno;
+    Unmap();
+    return Fail(ErrorCode::kCamera, "cannot start streaming", err);
+  }
+  streaming_ = true;
+  return {};
+}
+
+Status V4l2Camera::Stop() {
+  std::lock_guard lock(mu_);
+  if (!streaming_) return {};
+  streaming_ = false;
+  v4l2_buf_type type = V4L2_BUF_TYPE_VIDEO_CAPTURE;
+  const int r = Xioctl(VIDIOC_STREAMOFF, &type);
+  const int err = errno;
+  Unmap();
+  v4l2_requestbuffers req{};
+  req.type = V4L2_BUF_TYPE_VIDEO_CAPTURE;
+  req.memory = V4L2_MEMORY_MMAP;
+  (void)Xioctl(VIDIOC_REQBUFS, &req);  // count 0 frees them
+  if (r < 0) return Fail(ErrorCode::kCamera, "cannot stop streaming", err);
+  return {};
+}
+
+Result<cv::Mat> V4l2Camera::Convert(const Buffer& buffer, std::size_t used) const {
+  const auto* data = static_cast<const std::uint8_t*>(buffer.data);
+  const auto stride = static_cast<std::size_t>(stride_);
+  const auto rows = static_cast<std::size_t>(height_);
+  switch (fourcc_) {
+    case V4L2_PIX_FMT_GREY:
+    case V4L2_PIX_FMT_Y16:
+    case V4L2_PIX_FMT_YUYV: {
+      if (used < stride * rows) {
+        return Fail(ErrorCode::kCamera,
+                    "delivered a short frame (" + std::to_string(used) + " of " +
+                        std::to_string(stride * rows) + " bytes)",
+                    0);
+      }
+      if (fourcc_ == V4L2_PIX_FMT_GREY) {
+        return cv::Mat(height_, width_, CV_8UC1, const_cast<std::uint8_t*>(data), stride).clone();
+      }
+      if (fourcc_ == V4L2_PIX_FMT_Y16) {  // little-endian, as the host
+        return cv::Mat(height_, width_, CV_16UC1, const_cast<std::uint8_t*>(data), stride).clone();
+      }
+      cv::Mat grey(height_, width_, CV_8UC1);  // YUYV: the luma of each pixel
+      for (int y = 0; y < height_; ++y) {
+        const std::uint8_t* row = data + static_cast<std::size_t>(y) * stride;
+        auto* out = grey.ptr<std::uint8_t>(y);
+        for (int x = 0; x < width_; ++x) out[x] = row[2 * x];
+      }
+      return grey;
+    }
+    case V4L2_PIX_FMT_MJPEG: {
+      const cv::Mat encoded(1, static_cast<int>(used), CV_8UC1, const_cast<std::uint8_t*>(data));
+      cv::Mat grey = cv::imdecode(encoded, cv::IMREAD_GRAYSCALE);
+      if (grey.empty() || grey.cols != width_ || grey.rows != height_) {
+        return Fail(ErrorCode::kCamera, "delivered a JPEG frame that does not decode", 0);
+      }
+      return grey;
+    }
+    default:
+      break;
+  }
+  return Fail(ErrorCode::kInternal, "no conversion for " + FourccName(fourcc_), 0);
+}
+
+Result<Frame> V4l2Camera::FrameAfter(std::int64_t after_ns, std::chrono::milliseconds timeout) {
+  std::lock_guard lock(mu_);
+  if (!streaming_) return Fail(ErrorCode::kCamera, "is not streaming; call Start first", 0);
+  const std::int64_t deadline = MonotonicNowNs() + timeout.count() * 1'000'000;
+  const auto period_ns = fps_ > 0 ? static_cast<std::int64_t>(1e9 / fps_) : 0;
+  const auto exposure_ns = static_cast<std::int64_t>(exposure_us_ * 1000);
+  for (;;) {
+    v4l2_buffer buf{};
+    buf.type = V4L2_BUF_TYPE_VIDEO_CAPTURE;
+    buf.memory = V4L2_MEMORY_MMAP;
+    if (Xioctl(VIDIOC_DQBUF, &buf) < 0) {
+      if (errno != EAGAIN) return Fail(ErrorCode::kCamera, "cannot take a frame", errno);
+      const std::int64_t left_ns = deadline - MonotonicNowNs();
+      if (left_ns <= 0) {
+        return Fail(ErrorCode::kTimeout,
+                    "delivered no fresh frame within " + std::to_string(timeout.count()) + " ms",
+                    0);
+      }
+      pollfd pfd{fd_, POLLIN, 0};
+      const int r = io_->Poll(&pfd, 1, static_cast<int>((left_ns + 999'999) / 1'000'000));
+      if (r < 0 && errno != EINTR) return Fail(ErrorCode::kCamera, "poll failed", errno);
+      if (r > 0 && (pfd.revents & (POLLERR | POLLHUP | POLLNVAL)) != 0) {
+        return Fail(ErrorCode::kDeviceGone, "stopped answering", ENODEV);
+      }
+      continue;
+    }
+    const std::int64_t stamp = static_cast<std::int64_t>(buf.timestamp.tv_sec) * 1'000'000'000 +
+                               static_cast<std::int64_t>(buf.timestamp.tv_usec) * 1000;
+    const bool start_of_exposure =
+        (buf.flags & V4L2_BUF_FLAG_TSTAMP_SRC_MASK) == V4L2_BUF_FLAG_TSTAMP_SRC_SOE;
+    const std::int64_t start = start_of_exposure ? stamp : stamp - exposure_ns - period_ns;
+    Result<cv::Mat> image = [&]() -> Result<cv::Mat> {
+      if (buf.index >= buffers_.size()) {
+        return Fail(ErrorCode::kInternal, "returned unknown buffer " + std::to_string(buf.index),
+                    0);
+      }
+      if ((buf.flags & V4L2_BUF_FLAG_ERROR) != 0 || start < after_ns) return cv::Mat();
+      return Convert(buffers_[buf.index], buf.bytesused);
+    }();
+    if (Xioctl(VIDIOC_QBUF, &buf) < 0)
+      return Fail(ErrorCode::kCamera, "cannot requeue a buffer", errno);
+    if (!image) return image.error();
+    if (image->empty()) continue;  // stale or damaged: dropped
+    return Frame{std::move(*image), start, buf.sequence};
+  }
+}
+
+}  // namespace pthead::drivers

@@ -1,0 +1,86 @@
+// An in-process V4L2 capture device behind the driver's system-call seam,
+// with the kernel's semantics for what the driver uses: formats adjusted to
+// the nearest size, EINVAL at the end of lists and for unknown controls,
+// EBUSY for a second user, EAGAIN from a non-blocking DQBUF with nothing
+// done, a queue of buffers that fill at the frame rate and drop new frames
+// while all are full, ENODEV after an unplug.
+#pragma once
+
+#include <linux/videodev2.h>
+
+#include <cstdint>
+#include <map>
+#include <mutex>
+#include <utility>
+#include <vector>
+
+#include "pthead/drivers/v4l2_camera.h"
+
+namespace pthead::test {
+
+struct FakeV4l2Config {
+  std::vector<std::uint32_t> formats = {V4L2_PIX_FMT_YUYV, V4L2_PIX_FMT_GREY};
+  std::vector<std::pair<int, int>> sizes = {{320, 240}, {640, 480}};
+  double fps = 100;
+  bool start_of_exposure_stamps = false;  // else end of frame, as most UVC cameras
+  bool has_exposure = true;
+  bool has_gain = true;
+  bool capture = true;           // V4L2_CAP_VIDEO_CAPTURE
+  int stride_pad = 16;           // bytes after each row
+  int open_errno = 0;            // Open fails with this
+  int frames_then_unplug = -1;   // after this many frames, the device is gone
+  int frames_then_silence = -1;  // after this many frames, no more arrive
+};
+
+class FakeV4l2 : public drivers::V4l2Io {
+ public:
+  explicit FakeV4l2(FakeV4l2Config config);
+  ~FakeV4l2() override;
+
+  int Open(const char* path, int flags) override;
+  int Close(int fd) override;
+  int Ioctl(int fd, unsigned long request, void* arg) override;
+  void* Mmap(std::size_t length, int prot, int flags, int fd, off_t offset) override;
+  int Munmap(void* address, std::size_t length) override;
+  int Poll(pollfd* fds, nfds_t count, int timeout_ms) override;
+
+  // The grey level of pixel (x, y) in frame `sequence`, as every format encodes it.
+  static std::uint8_t Pattern(std::uint32_t sequence, int x, int y);
+
+  int OpenFds() const;
+  int Mapped() const;
+  std::int32_t Control(std::uint32_t id) const;
+  std::uint32_t FramesExposed() const;
+
+ private:
+  struct Buf {
+    std::vector<std::uint8_t> memory;
+    bool queued = false;  // owned by the device, waiting to be filled
+    bool done = false;    // filled, waiting for DQBUF
+    v4l2_buffer info{};
+  };
+  void Advance(std::int64_t now);  // fills buffers for frames exposed by now
+  [[nodiscard]] std::int64_t FrameReadyNs(std::uint32_t k) const;
+  void Fill(Buf& b, std::uint32_t k);
+  bool Gone() const;
+  std::size_t FrameBytes() const;
+  int Fail(int err);
+
+  FakeV4l2Config config_;
+  mutable std::mutex mu_;
+  std::map<int, int> fds_;  // fd -> flags
+  int next_fd_ = 100;
+  int owner_ = -1;  // the fd that holds the buffers
+  std::uint32_t fourcc_;
+  int width_, height_;
+  std::uint32_t fps_num_ = 1, fps_den_;
+  std::map<std::uint32_t, std::int32_t> controls_;
+  std::vector<Buf> bufs_;
+  std::vector<std::uint8_t*> mapped_;
+  bool streaming_ = false;
+  std::int64_t stream_start_ns_ = 0;
+  std::uint32_t next_frame_ = 0;  // frames exposed so far
+  std::uint32_t queue_order_ = 0;
+};
+
+}  // namespace pthead::test

@@ -1,0 +1,293 @@
+// The V4L2 driver through its real code path, against the in-process fake
+// device behind its system-call seam.
+#include "pthead/drivers/v4l2_camera.h"
+
+#include <gtest/gtest.h>
+
+#include <cerrno>
+#include <thread>
+
+#include "drivers/fake_v4l2.h"
+
+namespace pthead::drivers {
+namespace {
+
+using test::FakeV4l2;
+using test::FakeV4l2Config;
+using namespace std::chrono_literals;
+
+V4l2CameraConfig Settings(int width = 640, int height = 480, std::string format = "") {
+  V4l2CameraConfig c;
+  c.device = "/dev/video7";
+  c.settings.width = width;
+  c.settings.height = height;
+  c.settings.pixel_format = std::move(format);
+  return c;
+}
+
+std::unique_ptr<V4l2Camera> OpenOrDie(const std::shared_ptr<FakeV4l2>& fake,
+                                      V4l2CameraConfig config = Settings()) {
+  auto camera = V4l2Camera::Open(std::move(config), fake);
+  EXPECT_TRUE(camera.ok()) << camera.error().message;
+  return camera ? std::move(*camera) : nullptr;
+}
+
+TEST(V4l2Camera, PrefersUncompressedGreyAndTheAskedSize) {
+  auto fake = std::make_shared<FakeV4l2>(FakeV4l2Config{});  // offers YUYV first, then GREY
+  auto camera = OpenOrDie(fake);
+  ASSERT_TRUE(camera);
+  EXPECT_EQ(camera->PixelFormat(), "GREY");
+  EXPECT_EQ(camera->Width(), 640);
+  EXPECT_EQ(camera->Height(), 480);
+  EXPECT_EQ(camera->Fps(), 100);
+  EXPECT_EQ(camera->Describe(), "v4l2 /dev/video7 (Fake Camera) 640x480 GREY 100 fps");
+}
+
+TEST(V4l2Camera, KeepsTheDeviceSizeWhenNoneIsAsked) {
+  auto fake = std::make_shared<FakeV4l2>(FakeV4l2Config{});
+  auto camera = OpenOrDie(fake, Settings(0, 0));
+  ASSERT_TRUE(camera);
+  EXPECT_EQ(camera->Width(), 320);
+}
+
+struct FormatCase {
+  std::uint32_t fourcc;
+  const char* name;
+  int depth;
+  int tolerance;  // grey levels: JPEG is lossy
+};
+
+class V4l2Formats : public testing::TestWithParam<FormatCase> {};
+
+TEST_P(V4l2Formats, DeliversGrey) {
+  const FormatCase& c = GetParam();
+  FakeV4l2Config fc;
+  fc.formats = {c.fourcc};
+  auto fake = std::make_shared<FakeV4l2>(fc);
+  auto camera = OpenOrDie(fake, Settings(640, 480, c.name));
+  ASSERT_TRUE(camera);
+  ASSERT_TRUE(camera->Start().ok());
+  auto frame = camera->FrameAfter(0, 1s);
+  ASSERT_TRUE(frame.ok()) << frame.error().message;
+  ASSERT_EQ(frame->image.depth(), c.depth);
+  ASSERT_EQ(frame->image.size(), cv::Size(640, 480));
+  const auto seq = static_cast<std::uint32_t>(frame->sequence);
+  int worst = 0;
+  for (int y = 0; y < 480; y += 7) {
+    for (int x = 0; x < 640; x += 5) {
+      const int want = FakeV4l2::Pattern(seq, x, y);
+      const int got = c.depth == CV_16U ? frame->image.at<std::uint16_t>(y, x) / 257
+                                        : frame->image.at<std::uint8_t>(y, x);
+      worst = std::max(worst, std::abs(want - got));
+    }
+  }
+  EXPECT_LE(worst, c.tolerance);
+}
+
+INSTANTIATE_TEST_SUITE_P(All, V4l2Formats,
+                         testing::Values(FormatCase{V4L2_PIX_FMT_GREY, "GREY", CV_8U, 0},
+                                         FormatCase{V4L2_PIX_FMT_Y16, "Y16", CV_16U, 0},
+                                         FormatCase{V4L2_PIX_FMT_YUYV, "YUYV", CV_8U, 0},
+                                         FormatCase{V4L2_PIX_FMT_MJPEG, "MJPG", CV_8U, 40}),
+                         [](const auto& param_info) { return std::string(param_info.param.name); });
+
+TEST(V4l2Camera, NamesTheNearestSizeItCannotDeliver) {
+  auto fake = std::make_shared<FakeV4l2>(FakeV4l2Config{});
+  auto camera = V4l2Camera::Open(Settings(1280, 960), fake);
+  ASSERT_FALSE(camera.ok());
+  EXPECT_EQ(camera.error().code, ErrorCode::kCamera);
+  EXPECT_EQ(camera.error().message,
+            "/dev/video7: cannot deliver 1280x960 GREY; its nearest is 640x480");
+}
+
+TEST(V4l2Camera, ListsTheFormatsOfferedWhenTheAskedOneIsNot) {
+  auto fake = std::make_shared<FakeV4l2>(FakeV4l2Config{});
+  auto camera = V4l2Camera::Open(Settings(640, 480, "Y16"), fake);
+  ASSERT_FALSE(camera.ok());
+  EXPECT_EQ(camera.error().message, "/dev/video7: does not offer Y16 (it offers YUYV, GREY)");
+  auto unknown = V4l2Camera::Open(Settings(640, 480, "RGB3"), fake);
+  ASSERT_FALSE(unknown.ok());
+  EXPECT_EQ(unknown.error().code, ErrorCode::kInvalidArgument);
+}
+
+TEST(V4l2Camera, RefusesADeviceWithNoFormatItReads) {
+  FakeV4l2Config fc;
+  fc.formats = {V4L2_PIX_FMT_RGB24};
+  auto camera = V4l2Camera::Open(Settings(), std::make_shared<FakeV4l2>(fc));
+  ASSERT_FALSE(camera.ok());
+  EXPECT_NE(camera.error().message.find("offers no format pthead reads (it offers RGB3"),
+            std::string::npos)
+      << camera.error().message;
+}
+
+TEST(V4l2Camera, RefusesADeviceThatDoesNotCapture) {
+  FakeV4l2Config fc;
+  fc.capture = false;
+  auto camera = V4l2Camera::Open(Settings(), std::make_shared<FakeV4l2>(fc));
+  ASSERT_FALSE(camera.ok());
+  EXPECT_NE(camera.error().message.find("does not capture video"), std::string::npos);
+}
+
+TEST(V4l2Camera, SetsFrameRateExposureAndGain) {
+  auto fake = std::make_shared<FakeV4l2>(FakeV4l2Config{});
+  V4l2CameraConfig c = Settings();
+  c.settings.fps = 50;
+  c.settings.exposure_us = 2500;
+  c.settings.gain = 12;
+  auto camera = OpenOrDie(fake, c);
+  ASSERT_TRUE(camera);
+  EXPECT_EQ(camera->Fps(), 50);
+  EXPECT_EQ(fake->Control(V4L2_CID_EXPOSURE_AUTO), V4L2_EXPOSURE_MANUAL);
+  EXPECT_EQ(fake->Control(V4L2_CID_EXPOSURE_ABSOLUTE), 25);  // in 100 us
+  EXPECT_EQ(fake->Control(V4L2_CID_GAIN), 12);
+}
+
+TEST(V4l2Camera, ControlErrorsNameTheControl) {
+  FakeV4l2Config fc;
+  fc.has_gain = false;
+  V4l2CameraConfig c = Settings();
+  c.settings.gain = 3;
+  auto missing = V4l2Camera::Open(c, std::make_shared<FakeV4l2>(fc));
+  ASSERT_FALSE(missing.ok());
+  EXPECT_EQ(missing.error().message,
+            "/dev/video7: has no gain control; leave it out of the config");
+  V4l2CameraConfig far = Settings();
+  far.settings.exposure_us = 1e6;
+  auto range = V4l2Camera::Open(far, std::make_shared<FakeV4l2>(FakeV4l2Config{}));
+  ASSERT_FALSE(range.ok());
+  EXPECT_EQ(range.error().message, "/dev/video7: exposure 10000 is outside its range 1..5000");
+}
+
+TEST(V4l2Camera, DropsStaleQueuedFrames) {
+  for (bool soe : {false, true}) {
+    FakeV4l2Config fc;
+    fc.start_of_exposure_stamps = soe;
+    auto fake = std::make_shared<FakeV4l2>(fc);
+    auto camera = OpenOrDie(fake);
+    ASSERT_TRUE(camera);
+    ASSERT_TRUE(camera->Start().ok());
+    std::this_thread::sleep_for(120ms);  // ~12 frames: the 4 buffers hold frames 0..3, stale
+    const std::int64_t after = MonotonicNowNs();
+    auto frame = camera->FrameAfter(after, 1s);
+    ASSERT_TRUE(frame.ok()) << frame.error().message;
+    EXPECT_GE(frame->exposure_start_ns, after);
+    EXPECT_GT(frame->sequence, 4u) << "a queued stale frame was returned";
+    // Not much later than needed: within three frame periods (30 ms).
+    EXPECT_LT(MonotonicNowNs() - after, 60'000'000);
+  }
+}
+
+TEST(V4l2Camera, StreamsFramesInOrder) {
+  auto fake = std::make_shared<FakeV4l2>(FakeV4l2Config{});
+  auto camera = OpenOrDie(fake);
+  ASSERT_TRUE(camera);
+  ASSERT_TRUE(camera->Start().ok());
+  std::uint64_t last = 0;
+  std::int64_t last_start = 0;
+  for (int i = 0; i < 10; ++i) {
+    auto frame = camera->FrameAfter(0, 1s);
+    ASSERT_TRUE(frame.ok()) << frame.error().message;
+    if (i > 0) {
+      EXPECT_GT(frame->sequence, last);
+      EXPECT_GT(frame->exposure_start_ns, last_start);
+    }
+    last = frame->sequence;
+    last_start = frame->exposure_start_ns;
+  }
+}
+
+TEST(V4l2Camera, TimesOutWhenFramesStop) {
+  FakeV4l2Config fc;
+  fc.frames_then_silence = 2;
+  auto fake = std::make_shared<FakeV4l2>(fc);
+  auto camera = OpenOrDie(fake);
+  ASSERT_TRUE(camera);
+  ASSERT_TRUE(camera->Start().ok());
+  const std::int64_t t0 = MonotonicNowNs();
+  auto frame = camera->FrameAfter(t0 + 50'000'000, 200ms);
+  ASSERT_FALSE(frame.ok());
+  EXPECT_EQ(frame.error().code, ErrorCode::kTimeout);
+  EXPECT_EQ(frame.error().message, "/dev/video7: delivered no fresh frame within 200 ms");
+  const double waited_ms = static_cast<double>(MonotonicNowNs() - t0) / 1e6;
+  EXPECT_GE(waited_ms, 195);
+  EXPECT_LT(waited_ms, 400);
+}
+
+TEST(V4l2Camera, AnUnpluggedCameraIsDeviceGone) {
+  FakeV4l2Config fc;
+  fc.frames_then_unplug = 3;
+  auto fake = std::make_shared<FakeV4l2>(fc);
+  auto camera = OpenOrDie(fake);
+  ASSERT_TRUE(camera);
+  ASSERT_TRUE(camera->Start().ok());
+  auto frame = camera->FrameAfter(MonotonicNowNs() + 100'000'000, 1s);
+  ASSERT_FALSE(frame.ok());
+  EXPECT_EQ(frame.error().code, ErrorCode::kDeviceGone);
+  EXPECT_NE(frame.error().message.find("check that the camera is plugged in"), std::string::npos);
+  (void)camera->Stop();  // a gone device may refuse STREAMOFF; the buffers are released anyway
+  EXPECT_EQ(fake->Mapped(), 0);
+}
+
+TEST(V4l2Camera, OpenErrorsSayWhatToCheck) {
+  struct Case {
+    int err;
+    ErrorCode code;
+    const char* message;
+  };
+  for (const Case& c :
+       {Case{ENOENT, ErrorCode::kNotFound,
+             "/dev/video7: cannot open (No such file or directory); is the camera plugged in, and "
+             "is this its device?"},
+        Case{EACCES, ErrorCode::kCamera,
+             "/dev/video7: cannot open (Permission denied); is the daemon's user in the video "
+             "group?"},
+        Case{EBUSY, ErrorCode::kBusy,
+             "/dev/video7: cannot open (Device or resource busy); another program is using the "
+             "camera"}}) {
+    FakeV4l2Config fc;
+    fc.open_errno = c.err;
+    auto camera = V4l2Camera::Open(Settings(), std::make_shared<FakeV4l2>(fc));
+    ASSERT_FALSE(camera.ok());
+    EXPECT_EQ(camera.error().code, c.code);
+    EXPECT_EQ(camera.error().message, c.message);
+  }
+}
+
+TEST(V4l2Camera, ASecondUserIsBusy) {
+  auto fake = std::make_shared<FakeV4l2>(FakeV4l2Config{});
+  auto first = OpenOrDie(fake);
+  ASSERT_TRUE(first);
+  ASSERT_TRUE(first->Start().ok());
+  auto second = V4l2Camera::Open(Settings(), fake);
+  ASSERT_FALSE(second.ok());
+  EXPECT_EQ(second.error().code, ErrorCode::kBusy);
+  EXPECT_EQ(second.error().message, "/dev/video7: refuses format GREY (Device or resource busy)");
+}
+
+TEST(V4l2Camera, FrameBeforeStartIsAnError) {
+  auto fake = std::make_shared<FakeV4l2>(FakeV4l2Config{});
+  auto camera = OpenOrDie(fake);
+  ASSERT_TRUE(camera);
+  auto frame = camera->FrameAfter(0, 10ms);
+  ASSERT_FALSE(frame.ok());
+  EXPECT_EQ(frame.error().message, "/dev/video7: is not streaming; call Start first");
+}
+
+TEST(V4l2Camera, ReleasesBuffersAndDescriptor) {
+  auto fake = std::make_shared<FakeV4l2>(FakeV4l2Config{});
+  {
+    auto camera = OpenOrDie(fake);
+    ASSERT_TRUE(camera);
+    ASSERT_TRUE(camera->Start().ok());
+    EXPECT_EQ(fake->Mapped(), 4);
+    ASSERT_TRUE(camera->Stop().ok());
+    EXPECT_EQ(fake->Mapped(), 0);
+    ASSERT_TRUE(camera->Start().ok());  // and streams again
+    EXPECT_TRUE(camera->FrameAfter(0, 1s).ok());
+  }
+  EXPECT_EQ(fake->Mapped(), 0);
+  EXPECT_EQ(fake->OpenFds(), 0);
+}
+
+}  // namespace
+}  // namespace pthead::drivers
