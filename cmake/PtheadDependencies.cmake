@@ -36,6 +36,7 @@ pthead_find_package(nlohmann_json nlohmann-json3-dev 3.10)
 pthead_find_package(spdlog libspdlog-dev)
 pthead_find_package(CLI11 libcli11-dev)
 pthead_find_pkgconfig(LIBSERIAL libserial libserial-dev)
+pthead_find_pkgconfig(ARAVIS aravis-0.8 "libaravis-dev libusb-1.0-0-dev")
 
 if(PTHEAD_BUILD_TESTS)
   pthead_find_package(GTest libgtest-dev)

@@ -1,8 +1,10 @@
 # pthead_drivers: the hardware interfaces (PanTiltUnit, Camera) and the real
 # drivers behind them. Depends on nothing of ours but base.
-add_library(pthead_drivers src/serial_ptu.cc src/units.cc src/v4l2_camera.cc)
+add_library(pthead_drivers src/serial_ptu.cc src/units.cc src/v4l2_camera.cc
+                           src/aravis_camera.cc)
 add_library(pthead::drivers ALIAS pthead_drivers)
 target_include_directories(pthead_drivers PUBLIC include)
 target_link_libraries(pthead_drivers PUBLIC pthead::base opencv_core
-                                     PRIVATE PkgConfig::LIBSERIAL Threads::Threads util opencv_imgcodecs)
+                                     PRIVATE PkgConfig::LIBSERIAL PkgConfig::ARAVIS Threads::Threads util
+                                             opencv_imgcodecs)
 pthead_warnings(pthead_drivers)

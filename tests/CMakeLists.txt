@@ -1,9 +1,9 @@
 include(GoogleTest)
 
-# pthead_test(<name> SOURCES... LIBS...) builds one GoogleTest binary and
-# registers each of its tests with CTest.
+# pthead_test(<name> SOURCES... LIBS... [PROPERTIES...]) builds one GoogleTest binary and
+# registers each of its tests with CTest, with the CTest PROPERTIES given.
 function(pthead_test name)
-  cmake_parse_arguments(T "" "" "SOURCES;LIBS" ${ARGN})
+  cmake_parse_arguments(T "" "" "SOURCES;LIBS;PROPERTIES" ${ARGN})
   add_executable(${name} ${T_SOURCES})
   target_link_libraries(${name} PRIVATE ${T_LIBS} GTest::gtest GTest::gtest_main GTest::gmock)
   target_include_directories(${name} PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
@@ -11,7 +11,7 @@ function(pthead_test name)
   set_target_properties(${name} PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/tests)
   target_compile_definitions(${name} PRIVATE PTHEAD_BIN_DIR="${CMAKE_BINARY_DIR}/bin"
                                              PTHEAD_SOURCE_DIR="${CMAKE_SOURCE_DIR}")
-  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60)
+  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES ${T_PROPERTIES})
 endfunction()
 
 pthead_test(calib_test
@@ -24,8 +24,13 @@ pthead_test(protocol_test SOURCES protocol/jsonrpc_test.cc LIBS pthead::protocol
 pthead_test(drivers_test SOURCES drivers/units_test.cc drivers/serial_ptu_test.cc
   drivers/fake_v4l2.cc drivers/v4l2_camera_test.cc
   LIBS pthead::drivers pthead::sim opencv_imgcodecs)
-pthead_test(daemon_test SOURCES daemon/config_test.cc LIBS pthead::daemon)
+pthead_test(daemon_test SOURCES daemon/config_test.cc daemon/devices_test.cc LIBS pthead::daemon)
 pthead_test(tools_test SOURCES tools/cli_test.cc LIBS nlohmann_json::nlohmann_json)
 add_dependencies(tools_test ptheadd ptheadctl pthead-calibrate pthead-synth pthead-sim-ptu)
 pthead_test(sim_test SOURCES sim/scene_test.cc sim/head_test.cc sim/ptu_firmware_test.cc
   LIBS pthead::sim)
+# Aravis's fake GigE Vision camera on 127.0.0.1: one at a time holds the
+# GVCP port, so these tests never run in parallel with each other.
+pthead_test(aravis_test SOURCES drivers/aravis_camera_test.cc
+  LIBS pthead::drivers pthead::calib PkgConfig::ARAVIS opencv_imgproc
+  PROPERTIES RESOURCE_LOCK gvcp_port)

@@ -94,6 +94,30 @@ Result<Config> LoadConfig(const std::string& file) {
     if (auto st = OneOf(c.camera.driver, {"sim", "v4l2", "aravis"}, w + ".driver"); !st) {
       return st.error();
     }
+    drivers::CameraSettings& cs = c.camera.settings;
+    if (auto st = OptionalString(cam, "pixel_format", w, &cs.pixel_format); !st) return st.error();
+    for (auto [key, out, hi] :
+         {std::tuple{"width", &cs.width, 65535L}, std::tuple{"height", &cs.height, 65535L},
+          std::tuple{"buffers", &cs.buffers, 32L}}) {
+      if (auto st = json_io::OptionalInteger(cam, key, w,
+                                             std::string_view(key) == "buffers" ? 2 : 1, hi, out);
+          !st) {
+        return st.error();
+      }
+    }
+    if ((cs.width > 0) != (cs.height > 0)) {
+      return MakeError(ErrorCode::kParse, w + ": give both \"width\" and \"height\", or neither");
+    }
+    if (auto st = json_io::OptionalNumber(cam, "fps", w, 0.1, 1000, &cs.fps); !st)
+      return st.error();
+    for (auto [key, out, hi] :
+         {std::tuple{"exposure_us", &cs.exposure_us, 1e7}, std::tuple{"gain", &cs.gain, 1e4}}) {
+      if (cam.contains(key)) {
+        double v = 0;
+        if (auto st = json_io::OptionalNumber(cam, key, w, 0, hi, &v); !st) return st.error();
+        *out = v;
+      }
+    }
     if (c.camera.driver == "v4l2" && c.camera.device.empty()) {
       return MakeError(ErrorCode::kParse, w + ".device: missing (required by the v4l2 driver)");
     }
@@ -105,6 +129,17 @@ Result<Config> LoadConfig(const std::string& file) {
   auto sim = sim::SimConfigFromJson(j, file);
   if (!sim) return sim.error();
   c.sim = *sim;
+  if (j.contains("sim")) {
+    if (auto st = OptionalString(j["sim"], "serve_ptu", root + ".sim", &c.sim_serve_ptu); !st) {
+      return st.error();
+    }
+  }
+  if (c.camera.driver == "sim" && c.pan_tilt.driver == "serial" && c.sim_serve_ptu.empty()) {
+    return MakeError(ErrorCode::kParse,
+                     root +
+                         ".camera.driver: a simulated camera needs the simulated head: set "
+                         "pan_tilt.driver to \"sim\", or sim.serve_ptu to the serial device");
+  }
   return c;
 }
 

@@ -66,6 +66,36 @@ TEST_F(ConfigTest, DefaultsApplyAndDevicesAreChecked) {
             "\"loud\"");
 }
 
+TEST_F(ConfigTest, CameraSettingsAndDriverPairs) {
+  auto f = Write(std::string("{") + kChart +
+                 R"(, "camera": {"driver": "v4l2", "device": "/dev/video2", "width": 1280,
+                     "height": 960, "fps": 15, "pixel_format": "Y16", "exposure_us": 5000,
+                     "gain": 2, "buffers": 6}})");
+  auto c = LoadConfig(f);
+  fs::remove(f);
+  ASSERT_TRUE(c.ok()) << c.error().message;
+  const drivers::CameraSettings& s = c->camera.settings;
+  EXPECT_EQ(s.width, 1280);
+  EXPECT_EQ(s.height, 960);
+  EXPECT_EQ(s.fps, 15);
+  EXPECT_EQ(s.pixel_format, "Y16");
+  EXPECT_EQ(s.exposure_us, 5000);
+  EXPECT_EQ(s.gain, 2);
+  EXPECT_EQ(s.buffers, 6);
+  EXPECT_EQ(ErrorOf(std::string("{") + kChart + R"(, "camera": {"width": 640}})"),
+            "$.camera: give both \"width\" and \"height\", or neither");
+  EXPECT_EQ(ErrorOf(std::string("{") + kChart + R"(, "camera": {"buffers": 1}})"),
+            "$.camera.buffers: expected an integer from 2 to 32, got 1");
+  EXPECT_EQ(ErrorOf(std::string("{") + kChart +
+                    R"(, "pan_tilt": {"driver": "serial", "device": "/dev/ttyUSB0"}})"),
+            "$.camera.driver: a simulated camera needs the simulated head: set pan_tilt.driver to "
+            "\"sim\", or sim.serve_ptu to the serial device");
+  EXPECT_EQ(ErrorOf(std::string("{") + kChart +
+                    R"(, "pan_tilt": {"driver": "serial", "device": "/tmp/ptu"},
+                        "sim": {"serve_ptu": "/tmp/ptu"}})"),
+            "(valid)");
+}
+
 TEST_F(ConfigTest, SimKeysNameTheirPath) {
   EXPECT_EQ(ErrorOf(std::string("{") + kChart +
                     R"(, "sim": {"intrinsics": {"ku": 1400, "kv": 1400, "u0": 640}}})"),

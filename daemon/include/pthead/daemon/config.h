@@ -6,6 +6,7 @@
 #include <string>
 
 #include "pthead/calib/problem.h"
+#include "pthead/drivers/camera.h"
 #include "pthead/result.h"
 #include "pthead/sim/config.h"
 
@@ -20,10 +21,11 @@ struct PanTiltConfig {
 };
 
 struct CameraConfig {
-  std::string driver = "sim";  // "sim", "v4l2" or "aravis"
-  std::string device;          // v4l2: /dev/video0
-  std::string device_id;       // aravis: by id
-  std::string address;         // aravis: by address
+  std::string driver = "sim";        // "sim", "v4l2" or "aravis"
+  std::string device;                // v4l2: /dev/video0
+  std::string device_id;             // aravis: by id
+  std::string address;               // aravis: by address
+  drivers::CameraSettings settings;  // v4l2 and aravis
 };
 
 struct Config {
@@ -34,6 +36,10 @@ struct Config {
   PanTiltConfig pan_tilt;
   CameraConfig camera;
   sim::SimConfig sim;
+  // When set, the daemon serves the simulated PTU firmware on a pty linked
+  // here, for the serial driver to open (pan_tilt.device the same path); a
+  // simulated camera then sees that unit.
+  std::string sim_serve_ptu;
 };
 
 Result<Config> LoadConfig(const std::string& file);

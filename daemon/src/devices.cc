@@ -1,0 +1,56 @@
+#include "pthead/daemon/devices.h"
+
+#include "pthead/drivers/aravis_camera.h"
+#include "pthead/drivers/serial_ptu.h"
+#include "pthead/drivers/v4l2_camera.h"
+#include "pthead/sim/camera.h"
+
+namespace pthead::daemon {
+
+Result<std::unique_ptr<Devices>> Devices::Open(const Config& config) {
+  std::unique_ptr<Devices> d(new Devices());
+  const sim::SimPanTiltUnit* true_head = nullptr;  // what a simulated camera sees
+  if (config.pan_tilt.driver == "sim") {
+    auto unit = std::make_unique<sim::SimPanTiltUnit>(config.sim.pan_tilt);
+    true_head = unit.get();
+    d->pan_tilt_ = std::move(unit);
+  } else {
+    if (!config.sim_serve_ptu.empty()) {
+      sim::FirmwareConfig firmware = config.sim.firmware;
+      firmware.unit = config.sim.pan_tilt;
+      auto served = sim::PtyPtu::Start(firmware, config.sim_serve_ptu);
+      if (!served) return served.error().With("sim.serve_ptu");
+      d->firmware_ = std::move(*served);
+      true_head = &d->firmware_->firmware().unit();
+    }
+    drivers::SerialPtuConfig serial;
+    serial.device = config.pan_tilt.device;
+    serial.baud = config.pan_tilt.baud;
+    serial.reply_timeout_ms = config.pan_tilt.reply_timeout_ms;
+    serial.reset_timeout_ms = config.pan_tilt.reset_timeout_ms;
+    d->pan_tilt_ = std::make_unique<drivers::SerialPtu>(serial);
+  }
+  if (Status s = d->pan_tilt_->Open(); !s) return s.error();
+
+  const CameraConfig& cam = config.camera;
+  if (cam.driver == "sim") {
+    if (true_head == nullptr) {
+      return MakeError(ErrorCode::kInvalidArgument,
+                       "a simulated camera needs the simulated head (pan_tilt.driver \"sim\" or "
+                       "sim.serve_ptu)");
+    }
+    d->camera_ = std::make_unique<sim::SimCamera>(config.sim.camera, config.sim.scene,
+                                                  config.sim.render, *true_head);
+  } else if (cam.driver == "v4l2") {
+    auto v4l2 = drivers::V4l2Camera::Open({cam.device, cam.settings});
+    if (!v4l2) return v4l2.error();
+    d->camera_ = std::move(*v4l2);
+  } else {
+    auto aravis = drivers::AravisCamera::Open({cam.device_id, cam.address, cam.settings});
+    if (!aravis) return aravis.error();
+    d->camera_ = std::move(*aravis);
+  }
+  return d;
+}
+
+}  // namespace pthead::daemon
