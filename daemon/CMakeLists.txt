@@ -1,12 +1,14 @@
 # pthead_daemon: the daemon's own code (config, later the service); ptheadd.
-add_library(pthead_daemon src/config.cc src/devices.cc)
+add_library(pthead_daemon src/config.cc src/devices.cc src/store.cc src/head.cc
+                          src/sequencer.cc src/service.cc src/server.cc)
 add_library(pthead::daemon ALIAS pthead_daemon)
 target_include_directories(pthead_daemon PUBLIC include)
-target_link_libraries(pthead_daemon PUBLIC pthead::calib pthead::sim pthead::drivers
+target_link_libraries(pthead_daemon PUBLIC pthead::calib pthead::sim pthead::drivers spdlog::spdlog
+                                            pthead::asio
                                             pthead::protocol)
 pthead_warnings(pthead_daemon)
 
 add_executable(ptheadd src/main.cc)
-target_link_libraries(ptheadd PRIVATE pthead::daemon CLI11::CLI11)
+target_link_libraries(ptheadd PRIVATE pthead::daemon CLI11::CLI11 PkgConfig::SYSTEMD)
 pthead_warnings(ptheadd)
 install(TARGETS ptheadd RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})

@@ -34,3 +34,7 @@ pthead_test(sim_test SOURCES sim/scene_test.cc sim/head_test.cc sim/ptu_firmware
 pthead_test(aravis_test SOURCES drivers/aravis_camera_test.cc
   LIBS pthead::drivers pthead::calib PkgConfig::ARAVIS opencv_imgproc
   PROPERTIES RESOURCE_LOCK gvcp_port)
+# ptheadd end to end, on the simulated head.
+pthead_test(daemon_it_test SOURCES daemon/daemon_it_test.cc
+  LIBS pthead::protocol nlohmann_json::nlohmann_json)
+add_dependencies(daemon_it_test ptheadd)

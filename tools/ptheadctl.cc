@@ -1,12 +1,20 @@
 // ptheadctl: the command-line client of ptheadd's JSON-RPC socket.
+//
+// Exit codes: 0 done; 1 the daemon answered with an error (or the job
+// failed or was cancelled); 2 bad command line; 3 no daemon at the socket.
+#include <poll.h>
 #include <sys/socket.h>
 #include <sys/un.h>
 #include <unistd.h>
 
 #include <CLI/CLI.hpp>
 #include <cerrno>
+#include <chrono>
+#include <cmath>
 #include <cstring>
+#include <functional>
 #include <iostream>
+#include <optional>
 
 #include "pthead/protocol/jsonrpc.h"
 #include "pthead/version.h"
@@ -14,52 +22,157 @@
 namespace {
 
 using nlohmann::json;
+using pthead::protocol::Response;
 
-constexpr int kExitDaemonError = 1;  // the daemon answered with an error
-constexpr int kExitUsage = 2;        // bad command line
-constexpr int kExitNoDaemon = 3;     // no daemon at the socket
+constexpr int kExitDaemonError = 1;
+constexpr int kExitUsage = 2;
+constexpr int kExitNoDaemon = 3;
 
-struct Connection {
-  int fd = -1;
+// One connection to the daemon: requests, their replies, and events.
+class Connection {
+ public:
   ~Connection() {
-    if (fd >= 0) ::close(fd);
+    if (fd_ >= 0) ::close(fd_);
   }
-};
 
-// Sends one request and reads its reply; an error string on failure.
-std::string Call(const std::string& socket_path, const std::string& method, const json& params,
-                 pthead::protocol::Response* out) {
-  Connection c;
-  c.fd = ::socket(AF_UNIX, SOCK_STREAM | SOCK_CLOEXEC, 0);
-  sockaddr_un addr{};
-  addr.sun_family = AF_UNIX;
-  if (socket_path.size() >= sizeof addr.sun_path) return "the socket path is too long";
-  std::strncpy(addr.sun_path, socket_path.c_str(), sizeof addr.sun_path - 1);
-  if (::connect(c.fd, reinterpret_cast<sockaddr*>(&addr), sizeof addr) != 0) {
-    return "cannot connect to " + socket_path + ": " + std::strerror(errno) +
-           " (is ptheadd running? start it, or give its socket with --socket)";
+  // An error sentence, or empty.
+  std::string Open(const std::string& path) {
+    fd_ = ::socket(AF_UNIX, SOCK_STREAM | SOCK_CLOEXEC, 0);
+    sockaddr_un addr{};
+    addr.sun_family = AF_UNIX;
+    if (path.size() >= sizeof addr.sun_path) return "the socket path is too long";
+    std::strncpy(addr.sun_path, path.c_str(), sizeof addr.sun_path - 1);
+    if (::connect(fd_, reinterpret_cast<sockaddr*>(&addr), sizeof addr) != 0) {
+      return "cannot connect to " + path + ": " + std::strerror(errno) +
+             " (is ptheadd running? start it, or give its socket with --socket)";
+    }
+    return "";
   }
-  const std::string line = pthead::protocol::RequestLine(1, method, params) + "\n";
-  if (::send(c.fd, line.data(), line.size(), MSG_NOSIGNAL) != static_cast<ssize_t>(line.size())) {
-    return "cannot send to " + socket_path + ": " + std::strerror(errno);
-  }
-  std::string buffer;
-  char chunk[4096];
-  for (;;) {
-    const ssize_t n = ::recv(c.fd, chunk, sizeof chunk, 0);
-    if (n < 0 && errno == EINTR) continue;
-    if (n <= 0) return "the daemon closed the connection before answering";
-    buffer.append(chunk, static_cast<size_t>(n));
-    size_t nl;
-    while ((nl = buffer.find('\n')) != std::string::npos) {
-      auto r = pthead::protocol::ParseResponse(std::string_view(buffer).substr(0, nl));
-      buffer.erase(0, nl + 1);
-      if (!r) return r.error().message;
-      if (r->event) continue;  // notifications are not the reply
-      *out = *r;
-      return "";
+
+  // Sends a request and waits for its reply; events that arrive meanwhile
+  // go to `on_event`.
+  std::string Call(const std::string& method, const json& params, Response* out,
+                   const std::function<void(const json&)>& on_event = nullptr) {
+    const int id = next_id_++;
+    const std::string line = pthead::protocol::RequestLine(id, method, params) + "\n";
+    if (::send(fd_, line.data(), line.size(), MSG_NOSIGNAL) != static_cast<ssize_t>(line.size())) {
+      return std::string("cannot send to the daemon: ") + std::strerror(errno);
+    }
+    for (;;) {
+      Response r;
+      if (std::string err = Next(&r, -1); !err.empty()) return err;
+      if (r.event) {
+        if (on_event) on_event(*r.event);
+        continue;
+      }
+      if (r.id == id) {
+        *out = std::move(r);
+        return "";
+      }
     }
   }
+
+  // The next line from the daemon, within `timeout_ms` (-1: no limit);
+  // "timeout" when none came.
+  std::string Next(Response* out, int timeout_ms) {
+    const auto deadline = std::chrono::steady_clock::now() + std::chrono::milliseconds(timeout_ms);
+    for (;;) {
+      if (const size_t nl = buffer_.find('\n'); nl != std::string::npos) {
+        auto r = pthead::protocol::ParseResponse(std::string_view(buffer_).substr(0, nl));
+        buffer_.erase(0, nl + 1);
+        if (!r) return r.error().message;
+        *out = std::move(*r);
+        return "";
+      }
+      int wait = -1;
+      if (timeout_ms >= 0) {
+        wait = static_cast<int>(std::chrono::duration_cast<std::chrono::milliseconds>(
+                                    deadline - std::chrono::steady_clock::now())
+                                    .count());
+        if (wait <= 0) return "timeout";
+      }
+      pollfd pfd{fd_, POLLIN, 0};
+      const int ready = ::poll(&pfd, 1, wait);
+      if (ready < 0 && errno == EINTR) continue;
+      if (ready == 0) return "timeout";
+      char chunk[65536];
+      const ssize_t n = ::recv(fd_, chunk, sizeof chunk, 0);
+      if (n < 0 && errno == EINTR) continue;
+      if (n <= 0) return "the daemon closed the connection";
+      buffer_.append(chunk, static_cast<size_t>(n));
+    }
+  }
+
+ private:
+  int fd_ = -1;
+  int next_id_ = 1;
+  std::string buffer_;
+};
+
+std::string Degrees(const json& j, const char* deg, const char* steps) {
+  char text[96];
+  std::snprintf(text, sizeof text, "%.4f deg (%lld steps)", j.value(deg, 0.0), j.value(steps, 0LL));
+  return text;
+}
+
+void PrintStatus(const json& s) {
+  std::cout << "state:        " << s.value("state", "?") << "\n";
+  std::cout << "pan:          " << Degrees(s, "pan_deg", "pan_steps") << "\n";
+  std::cout << "tilt:         " << Degrees(s, "tilt_deg", "tilt_steps") << "\n";
+  std::cout << "moving:       " << (s.value("moving", false) ? "yes" : "no") << "\n";
+  std::cout << "pan-tilt:     " << s.value("pan_tilt", "?") << "\n";
+  std::cout << "camera:       " << s.value("camera", "?") << "\n";
+  const json& c = s["calibration"];
+  if (c.value("present", false)) {
+    std::cout << "calibration:  " << c["created"].get<std::string>() << ", rms "
+              << c["rms_px"].get<double>() << " px\n";
+  } else {
+    std::cout << "calibration:  none\n";
+  }
+  if (s["job"].is_object()) {
+    std::cout << "job:          " << s["job"]["job"] << " " << s["job"]["state"].get<std::string>()
+              << ": " << s["job"]["step"]["what"].get<std::string>() << "\n";
+  }
+  if (s.contains("fault") && s["fault"].is_string()) {
+    std::cout << "fault:        " << s["fault"].get<std::string>() << "\n";
+  }
+  std::cout << "version:      " << s.value("version", "?") << "\n";
+}
+
+void PrintCalibration(const json& c) {
+  const json& in = c["intrinsics"];
+  const json& sd = c["stddev"];
+  auto with_sigma = [&](const char* key) {
+    char text[96];
+    if (sd.is_object()) {
+      std::snprintf(text, sizeof text, "%.3f +- %.3f", in[key].get<double>(),
+                    sd[key].get<double>());
+    } else {
+      std::snprintf(text, sizeof text, "%.3f", in[key].get<double>());
+    }
+    return std::string(text);
+  };
+  std::cout << "created:      " << c.value("created", "") << " (" << c.value("method", "") << ", "
+            << c.value("model", "") << ")\n";
+  for (const char* k : {"ku", "kv", "u0", "v0"})
+    std::cout << k << ":           " << with_sigma(k) << " px\n";
+  std::cout << "camera_from_robot t: " << c["camera_from_robot"]["t"].dump() << " m\n";
+  std::cout << "camera_from_world t: " << c["camera_from_world"]["t"].dump() << " m\n";
+  std::cout << "rms:          " << c.value("rms_px", 0.0) << " px\n";
+  if (c.contains("session") && c["session"].is_string()) {
+    std::cout << "session:      " << c["session"].get<std::string>() << "\n";
+  }
+}
+
+// A one-line progress bar on stderr.
+void DrawProgress(const json& job) {
+  const double p = job.value("progress", 0.0);
+  const int width = 30;
+  const int filled = static_cast<int>(std::lround(p * width));
+  std::cerr << "\r[" << std::string(static_cast<size_t>(filled), '#')
+            << std::string(static_cast<size_t>(width - filled), ' ') << "] "
+            << static_cast<int>(std::lround(p * 100)) << "% "
+            << job["step"].value("what", std::string()) << "\x1b[K" << std::flush;
 }
 
 }  // namespace
@@ -67,42 +180,200 @@ std::string Call(const std::string& socket_path, const std::string& method, cons
 int main(int argc, char** argv) {
   CLI::App app{"ptheadctl: talks to ptheadd over its Unix socket (docs/protocol.md)", "ptheadctl"};
   app.set_version_flag("--version", std::string("ptheadctl ") + pthead::kVersion);
+  app.footer(
+      "Exit codes: 0 done, 1 the daemon answered an error (or the job failed), 2 bad command "
+      "line, 3 no daemon at the socket.");
   std::string socket = "/run/pthead/ptheadd.sock";
   bool raw = false;
   app.add_option("-s,--socket", socket, "The daemon's socket")->capture_default_str();
-  app.add_flag("--json", raw, "Print the raw JSON reply");
+  app.add_flag("--json", raw, "Print the raw JSON replies");
   app.require_subcommand(1);
-  auto* status = app.add_subcommand("status", "Show the head, the camera and the calibration");
-  std::string method, params_text = "{}";
+
+  app.add_subcommand("status", "Show the head, the camera, the calibration and the job");
+
+  auto* move = app.add_subcommand("move", "Move the head (degrees, or steps)");
+  std::optional<double> pan_deg, tilt_deg;
+  std::optional<long> pan_steps, tilt_steps;
+  bool relative = false, no_wait = false;
+  move->add_option("--pan", pan_deg, "Pan, degrees");
+  move->add_option("--tilt", tilt_deg, "Tilt, degrees");
+  move->add_option("--pan-steps", pan_steps, "Pan, steps")->excludes("--pan");
+  move->add_option("--tilt-steps", tilt_steps, "Tilt, steps")->excludes("--tilt");
+  move->add_flag("--relative", relative, "From where the head is");
+  move->add_flag("--no-wait", no_wait, "Return once the move has started");
+
+  app.add_subcommand("stop", "Halt both axes now, whatever else is going on");
+  app.add_subcommand("home", "Home the unit");
+
+  auto* capture = app.add_subcommand("capture", "Save a frame as PNG under the state folder");
+  std::string capture_path;
+  capture->add_option("--path", capture_path, "PNG path, relative to STATE_DIR/captures");
+
+  auto* calibrate = app.add_subcommand("calibrate", "Run a calibration (a job)");
+  std::string motions, method, model;
+  bool wait = false;
+  calibrate->add_option("--motions", motions,
+                        "Motions as JSON, e.g. '[{\"tilt_deg\": 5}, {\"pan_deg\": 5}]'");
+  calibrate->add_option("--method", method, "lm (default), ea or closed-form");
+  calibrate->add_option("--model", model, "pinhole (default), radial2, ...");
+  calibrate->add_flag("--wait", wait,
+                      "Wait for the job, with a progress bar, and print its result");
+
+  auto* calibration = app.add_subcommand("calibration", "The current calibration");
+  calibration->require_subcommand(1);
+  calibration->add_subcommand("show", "Print it");
+
+  auto* job = app.add_subcommand("job", "A calibration job");
+  job->require_subcommand(1);
+  int job_id = 0;
+  auto* job_get = job->add_subcommand("get", "Its state, progress and result");
+  job_get->add_option("ID", job_id, "Job number")->required();
+  auto* job_cancel = job->add_subcommand("cancel", "Cancel it (the head stops, then returns)");
+  job_cancel->add_option("ID", job_id, "Job number")->required();
+
+  auto* subscribe = app.add_subcommand("subscribe", "Print events as JSON lines");
+  std::vector<std::string> topics = {"position", "job", "log"};
+  int count = 0;
+  double seconds = 0;
+  subscribe->add_option("TOPICS", topics, "position, job, log")->capture_default_str();
+  subscribe->add_option("--count", count, "Stop after this many events");
+  subscribe->add_option("--seconds", seconds, "Stop after this long");
+
   auto* call = app.add_subcommand("call", "Call any method with JSON params");
-  call->add_option("METHOD", method, "Method name")->required();
+  std::string call_method, params_text = "{}";
+  call->add_option("METHOD", call_method, "Method name")->required();
   call->add_option("PARAMS", params_text, "Params as a JSON object")->capture_default_str();
+
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
     const int code = app.exit(e);
     return code == 0 ? 0 : kExitUsage;
   }
+
+  const std::string command = app.get_subcommands().front()->get_name();
+  std::string rpc = command;
   json params = json::object();
-  if (*status) method = "status";
-  if (*call) {
+  if (command == "move") {
+    if (!pan_deg && !tilt_deg && !pan_steps && !tilt_steps) {
+      std::cerr << "ptheadctl: move needs --pan, --tilt, --pan-steps or --tilt-steps\n";
+      return kExitUsage;
+    }
+    if (pan_deg) params["pan_deg"] = *pan_deg;
+    if (tilt_deg) params["tilt_deg"] = *tilt_deg;
+    if (pan_steps) params["pan_steps"] = *pan_steps;
+    if (tilt_steps) params["tilt_steps"] = *tilt_steps;
+    if (relative) params["relative"] = true;
+    if (no_wait) params["wait"] = false;
+  } else if (command == "capture") {
+    if (!capture_path.empty()) params["path"] = capture_path;
+  } else if (command == "calibrate") {
+    if (!motions.empty()) {
+      params["motions"] = json::parse(motions, nullptr, false);
+      if (params["motions"].is_discarded()) {
+        std::cerr << "ptheadctl: --motions must be JSON, for example '[{\"tilt_deg\": 5}]'\n";
+        return kExitUsage;
+      }
+    }
+    if (!method.empty()) params["method"] = method;
+    if (!model.empty()) params["model"] = model;
+  } else if (command == "calibration") {
+    rpc = "calibration.get";
+  } else if (command == "job") {
+    rpc = *job_get ? "job.get" : "job.cancel";
+    params["job"] = job_id;
+  } else if (command == "subscribe") {
+    params["topics"] = topics;
+  } else if (command == "call") {
+    rpc = call_method;
     params = json::parse(params_text, nullptr, false);
     if (params.is_discarded() || !params.is_object()) {
       std::cerr << "ptheadctl: PARAMS must be a JSON object, for example '{\"pan_deg\": 5}'\n";
       return kExitUsage;
     }
   }
-  pthead::protocol::Response reply;
-  if (const std::string err = Call(socket, method, params, &reply); !err.empty()) {
+
+  Connection connection;
+  if (std::string err = connection.Open(socket); !err.empty()) {
     std::cerr << "ptheadctl: " << err << "\n";
     return kExitNoDaemon;
   }
+  auto fail = [&](const std::string& err) {
+    std::cerr << "ptheadctl: " << err << "\n";
+    return kExitNoDaemon;
+  };
+  // calibrate --wait subscribes first, so that no event of its job is missed.
+  if (command == "calibrate" && wait) {
+    Response r;
+    if (std::string err = connection.Call("subscribe", {{"topics", {"job"}}}, &r); !err.empty()) {
+      return fail(err);
+    }
+  }
+  Response reply;
+  if (std::string err = connection.Call(rpc, params, &reply); !err.empty()) return fail(err);
   if (reply.error) {
-    std::cerr << "ptheadctl: " << method << " failed: " << reply.error->message << " (code "
+    if (raw) {
+      std::cout << pthead::protocol::ErrorLine(reply.id, *reply.error) << "\n";
+    }
+    std::cerr << "ptheadctl: " << rpc << " failed: " << reply.error->message << " (code "
               << reply.error->code << ")\n";
-    if (raw) std::cout << pthead::protocol::ErrorLine(reply.id, *reply.error) << "\n";
     return kExitDaemonError;
   }
-  std::cout << (raw ? reply.result->dump() : reply.result->dump(2)) << "\n";
+  const json& result = *reply.result;
+
+  if (command == "calibrate" && wait) {
+    const int id = result["job"].get<int>();
+    std::cerr << "job " << id << "\n";
+    for (;;) {
+      Response r;
+      if (std::string err = connection.Next(&r, -1); !err.empty()) return fail(err);
+      if (!r.event || (*r.event)["topic"] != "job" || (*r.event)["job"] != id) continue;
+      const json& e = *r.event;
+      if (!raw) DrawProgress(e);
+      const std::string state = e["state"].get<std::string>();
+      if (state == "done" || state == "failed" || state == "cancelled") {
+        if (!raw) std::cerr << "\n";
+        if (state == "done") {
+          if (raw) {
+            std::cout << e["result"].dump() << "\n";
+          } else {
+            PrintCalibration(e["result"]);
+          }
+          return 0;
+        }
+        std::cerr << "ptheadctl: job " << id << " " << state << ": "
+                  << e["error"]["message"].get<std::string>() << "\n";
+        return kExitDaemonError;
+      }
+    }
+  }
+  if (command == "subscribe") {
+    const auto end = std::chrono::steady_clock::now() +
+                     std::chrono::milliseconds(static_cast<long>(seconds * 1000));
+    for (int n = 0; count == 0 || n < count; ++n) {
+      int left = -1;
+      if (seconds > 0) {
+        left = static_cast<int>(std::chrono::duration_cast<std::chrono::milliseconds>(
+                                    end - std::chrono::steady_clock::now())
+                                    .count());
+        if (left <= 0) break;
+      }
+      Response r;
+      const std::string err = connection.Next(&r, left);
+      if (err == "timeout") break;
+      if (!err.empty()) return fail(err);
+      if (r.event) std::cout << r.event->dump() << std::endl;
+    }
+    return 0;
+  }
+  if (raw) {
+    std::cout << result.dump() << "\n";
+  } else if (command == "status") {
+    PrintStatus(result);
+  } else if (command == "calibration") {
+    PrintCalibration(result);
+  } else {
+    std::cout << result.dump(2) << "\n";
+  }
   return 0;
 }

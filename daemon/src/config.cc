@@ -1,6 +1,7 @@
 #include "pthead/daemon/config.h"
 
 #include "pthead/calib/json_io.h"
+#include "pthead/calib/solver.h"
 
 namespace pthead::daemon {
 
@@ -28,7 +29,48 @@ Status OneOf(const std::string& value, std::initializer_list<const char*> allowe
                    where + ": expected one of " + list + ", got \"" + value + "\"");
 }
 
+Status OptionalObject(const json& j, const char* key, const std::string& where) {
+  if (j.contains(key) && !j[key].is_object()) {
+    return json_io::Invalid(where + "." + key, "an object", j[key]);
+  }
+  return {};
+}
+
+Result<std::optional<std::array<double, 2>>> Range(const json& j, const char* key,
+                                                   const std::string& where) {
+  if (!j.contains(key)) return std::optional<std::array<double, 2>>();
+  const json& r = j[key];
+  const std::string w = where + "." + key;
+  if (!r.is_array() || r.size() != 2) return json_io::Invalid(w, "[min, max] in degrees", r);
+  auto lo = json_io::Number(r[0], w + "[0]");
+  if (!lo) return lo.error();
+  auto hi = json_io::Number(r[1], w + "[1]");
+  if (!hi) return hi.error();
+  if (!(*lo < *hi)) return json_io::Invalid(w, "min below max", r);
+  return std::optional<std::array<double, 2>>(std::array<double, 2>{*lo, *hi});
+}
+
 }  // namespace
+
+Result<std::vector<Motion>> MotionsFromJson(const json& j, const std::string& where) {
+  if (!j.is_array() || j.empty() || j.size() > 64) {
+    return json_io::Invalid(where, "an array of 1 to 64 motions", j);
+  }
+  std::vector<Motion> motions;
+  for (size_t k = 0; k < j.size(); ++k) {
+    const std::string w = where + "[" + std::to_string(k) + "]";
+    if (!j[k].is_object()) return json_io::Invalid(w, "an object like {\"pan_deg\": 5}", j[k]);
+    Motion m;
+    if (auto st = json_io::OptionalNumber(j[k], "pan_deg", w, -90, 90, &m.pan_deg); !st) {
+      return st.error();
+    }
+    if (auto st = json_io::OptionalNumber(j[k], "tilt_deg", w, -90, 90, &m.tilt_deg); !st) {
+      return st.error();
+    }
+    motions.push_back(m);
+  }
+  return motions;
+}
 
 Result<Config> LoadConfig(const std::string& file) {
   auto doc = json_io::ReadFile(file);
@@ -78,6 +120,23 @@ Result<Config> LoadConfig(const std::string& file) {
         !st) {
       return st.error();
     }
+    if (auto st = json_io::OptionalInteger(p, "move_timeout_ms", w, 100, 600000,
+                                           &c.pan_tilt.move_timeout_ms);
+        !st) {
+      return st.error();
+    }
+    for (auto [key, out, hi] : {std::tuple{"speed_deg_s", &c.pan_tilt.speed_deg_s, 360.0},
+                                std::tuple{"accel_deg_s2", &c.pan_tilt.accel_deg_s2, 3600.0}}) {
+      if (p.contains(key)) {
+        double v = 0;
+        if (auto st = json_io::OptionalNumber(p, key, w, 0.01, hi, &v); !st) return st.error();
+        *out = v;
+      }
+    }
+    if (c.pan_tilt.speed_deg_s.has_value() != c.pan_tilt.accel_deg_s2.has_value()) {
+      return MakeError(ErrorCode::kParse,
+                       w + ": give both \"speed_deg_s\" and \"accel_deg_s2\", or neither");
+    }
     if (c.pan_tilt.driver == "serial" && c.pan_tilt.device.empty()) {
       return MakeError(ErrorCode::kParse, w + ".device: missing (required by the serial driver)");
     }
@@ -124,6 +183,61 @@ Result<Config> LoadConfig(const std::string& file) {
     if (c.camera.driver == "aravis" && c.camera.device_id.empty() && c.camera.address.empty()) {
       return MakeError(ErrorCode::kParse,
                        w + ": an aravis camera needs \"device_id\" or \"address\"");
+    }
+  }
+  for (const char* key : {"limits", "sequence", "server"}) {
+    if (auto st = OptionalObject(j, key, root); !st) return st.error();
+  }
+  if (j.contains("limits")) {
+    const std::string w = root + ".limits";
+    auto pan = Range(j["limits"], "pan_deg", w);
+    if (!pan) return pan.error();
+    auto tilt = Range(j["limits"], "tilt_deg", w);
+    if (!tilt) return tilt.error();
+    c.limits = {*pan, *tilt};
+  }
+  if (j.contains("sequence")) {
+    const json& q = j["sequence"];
+    const std::string w = root + ".sequence";
+    if (q.contains("motions")) {
+      auto m = MotionsFromJson(q["motions"], w + ".motions");
+      if (!m) return m.error();
+      c.sequence.motions = *m;
+    }
+    if (auto st = json_io::OptionalInteger(q, "settle_ms", w, 0, 60000, &c.sequence.settle_ms);
+        !st) {
+      return st.error();
+    }
+    if (auto st = json_io::OptionalInteger(q, "frame_timeout_ms", w, 10, 60000,
+                                           &c.sequence.frame_timeout_ms);
+        !st) {
+      return st.error();
+    }
+    if (auto st = OptionalString(q, "method", w, &c.sequence.method); !st) return st.error();
+    if (!calib::ParseMethod(c.sequence.method)) {
+      return MakeError(ErrorCode::kParse, w +
+                                              ".method: expected \"lm\", \"ea\" or "
+                                              "\"closed-form\", got \"" +
+                                              c.sequence.method + "\"");
+    }
+    if (auto st = OptionalString(q, "model", w, &c.sequence.model); !st) return st.error();
+    if (!calib::ParseCameraModel(c.sequence.model)) {
+      return MakeError(ErrorCode::kParse, w + ".model: expected one of " +
+                                              calib::CameraModelNames() + ", got \"" +
+                                              c.sequence.model + "\"");
+    }
+  }
+  if (j.contains("server")) {
+    const json& sv = j["server"];
+    const std::string w = root + ".server";
+    if (auto st = json_io::OptionalInteger(sv, "max_clients", w, 1, 1024, &c.server.max_clients);
+        !st) {
+      return st.error();
+    }
+    if (auto st = json_io::OptionalInteger(sv, "max_queued_kib", w, 64, 1 << 20,
+                                           &c.server.max_queued_kib);
+        !st) {
+      return st.error();
     }
   }
   auto sim = sim::SimConfigFromJson(j, file);

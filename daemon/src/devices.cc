@@ -1,5 +1,7 @@
 #include "pthead/daemon/devices.h"
 
+#include <cmath>
+
 #include "pthead/drivers/aravis_camera.h"
 #include "pthead/drivers/serial_ptu.h"
 #include "pthead/drivers/v4l2_camera.h"
@@ -31,6 +33,14 @@ Result<std::unique_ptr<Devices>> Devices::Open(const Config& config) {
     d->pan_tilt_ = std::make_unique<drivers::SerialPtu>(serial);
   }
   if (Status s = d->pan_tilt_->Open(); !s) return s.error();
+  if (config.pan_tilt.speed_deg_s) {  // with accel_deg_s2: the config gives both or neither
+    const double step = d->pan_tilt_->StepDegrees();
+    const drivers::AxisSpeed speed{std::max(1L, std::lround(*config.pan_tilt.speed_deg_s / step)),
+                                   std::max(1L, std::lround(*config.pan_tilt.accel_deg_s2 / step))};
+    if (Status s = d->pan_tilt_->SetSpeeds(speed, speed); !s) {
+      return s.error().With("pan_tilt.speed_deg_s");
+    }
+  }
 
   const CameraConfig& cam = config.camera;
   if (cam.driver == "sim") {

@@ -277,6 +277,17 @@ Status SerialPtu::Halt() {
   return {};
 }
 
+Status SerialPtu::SetSpeeds(const AxisSpeed& pan, const AxisSpeed& tilt) {
+  std::lock_guard lock(mu_);
+  for (const auto& [op, value] :
+       {std::pair{"PS", pan.steps_per_s}, std::pair{"TS", tilt.steps_per_s},
+        std::pair{"PA", pan.steps_per_s2}, std::pair{"TA", tilt.steps_per_s2}}) {
+    auto r = Command(op + std::to_string(value), config_.reply_timeout_ms);
+    if (!r) return r.error();
+  }
+  return {};
+}
+
 Status SerialPtu::Home() {
   std::lock_guard lock(mu_);
   if (auto st = Connect(); !st) return st;

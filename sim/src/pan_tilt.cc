@@ -146,6 +146,18 @@ drivers::Steps SimPanTiltUnit::Target() const {
   return {std::lround(s.pan.to()), std::lround(s.tilt.to())};
 }
 
+Status SimPanTiltUnit::SetSpeeds(const drivers::AxisSpeed& pan, const drivers::AxisSpeed& tilt) {
+  for (const drivers::AxisSpeed& a : {pan, tilt}) {
+    if (a.steps_per_s <= 0 || a.steps_per_s2 <= 0) {
+      return MakeError(ErrorCode::kInvalidArgument,
+                       "the simulated unit needs a positive speed and acceleration");
+    }
+  }
+  SetProfiles({static_cast<double>(pan.steps_per_s), static_cast<double>(pan.steps_per_s2)},
+              {static_cast<double>(tilt.steps_per_s), static_cast<double>(tilt.steps_per_s2)});
+  return {};
+}
+
 void SimPanTiltUnit::SetProfiles(const AxisProfile& pan, const AxisProfile& tilt) {
   std::lock_guard lock(mu_);
   config_.pan = pan;

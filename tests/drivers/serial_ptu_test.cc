@@ -56,6 +56,22 @@ TEST_F(SerialPtuTest, MovesAndReportsTheStepsReached) {
   EXPECT_EQ(*unit.Position(), (Steps{0, 0}));
 }
 
+TEST_F(SerialPtuTest, SetsSpeedAndAccelerationPerAxis) {
+  auto ptu = sim::PtyPtu::Start(Firmware(), Link());
+  ASSERT_TRUE(ptu.ok());
+  SerialPtu unit(Config((*ptu)->device()));
+  ASSERT_TRUE(unit.Open().ok());
+  ASSERT_TRUE(unit.SetSpeeds({1500, 6000}, {1200, 5000}).ok());
+  const sim::SimPanTiltUnit& head = (*ptu)->firmware().unit();
+  EXPECT_EQ(head.PanProfile().speed_steps_s, 1500);
+  EXPECT_EQ(head.PanProfile().accel_steps_s2, 6000);
+  EXPECT_EQ(head.TiltProfile().speed_steps_s, 1200);
+  EXPECT_EQ(head.TiltProfile().accel_steps_s2, 5000);
+  const Status bad = unit.SetSpeeds({0, 6000}, {1200, 5000});
+  ASSERT_FALSE(bad.ok());
+  EXPECT_EQ(bad.error().message, "the PTU refused PS0: Illegal Command Argument");
+}
+
 TEST_F(SerialPtuTest, LimitsComeBackInTheUnitsOwnWords) {
   auto ptu = sim::PtyPtu::Start(Firmware(), Link());
   ASSERT_TRUE(ptu.ok());

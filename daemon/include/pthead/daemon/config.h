@@ -2,8 +2,11 @@
 // and the simulated head. A bad config stops start-up naming the key.
 #pragma once
 
+#include <array>
+#include <nlohmann/json.hpp>
 #include <optional>
 #include <string>
+#include <vector>
 
 #include "pthead/calib/problem.h"
 #include "pthead/drivers/camera.h"
@@ -18,6 +21,35 @@ struct PanTiltConfig {
   int baud = 9600;
   int reply_timeout_ms = 1000;   // serial: how long a reply may take
   int reset_timeout_ms = 60000;  // serial: how long R (reset and home) may take
+  int move_timeout_ms = 30000;   // how long a move may take to finish
+  // Applied to both axes at start-up when given; else the unit's own.
+  std::optional<double> speed_deg_s;
+  std::optional<double> accel_deg_s2;
+};
+
+// Software limits inside the unit's own, in degrees: [min, max].
+struct LimitsConfig {
+  std::optional<std::array<double, 2>> pan_deg;
+  std::optional<std::array<double, 2>> tilt_deg;
+};
+
+// One motion of a calibration sequence, relative to the view before it.
+struct Motion {
+  double pan_deg = 0;
+  double tilt_deg = 0;
+};
+
+struct SequenceConfig {
+  std::vector<Motion> motions = {{0, 5}, {5, 0}};  // the paper's: tilt 5, then pan 5 degrees
+  int settle_ms = 200;                             // after a move, before the frame
+  int frame_timeout_ms = 3000;
+  std::string method = "lm";
+  std::string model = "pinhole";
+};
+
+struct ServerConfig {
+  int max_clients = 64;
+  int max_queued_kib = 8192;  // output waiting for a slow client before it is dropped
 };
 
 struct CameraConfig {
@@ -35,6 +67,9 @@ struct Config {
   calib::Chart chart;
   PanTiltConfig pan_tilt;
   CameraConfig camera;
+  LimitsConfig limits;
+  SequenceConfig sequence;
+  ServerConfig server;
   sim::SimConfig sim;
   // When set, the daemon serves the simulated PTU firmware on a pty linked
   // here, for the serial driver to open (pan_tilt.device the same path); a
@@ -43,5 +78,9 @@ struct Config {
 };
 
 Result<Config> LoadConfig(const std::string& file);
+
+// A motion list: [{"tilt_deg": 5}, {"pan_deg": 5}], each member optional
+// (0), each motion within +-90 degrees. `where` names it in errors.
+Result<std::vector<Motion>> MotionsFromJson(const nlohmann::json& j, const std::string& where);
 
 }  // namespace pthead::daemon

@@ -27,6 +27,12 @@ struct StepLimits {
   }
 };
 
+// An axis's cruise speed and its acceleration (and deceleration).
+struct AxisSpeed {
+  long steps_per_s = 0;
+  long steps_per_s2 = 0;
+};
+
 class PanTiltUnit {
  public:
   PanTiltUnit() = default;
@@ -46,6 +52,8 @@ class PanTiltUnit {
   // Stops both axes at once. The safe-state path: it must work whatever
   // else is going on, from any thread.
   virtual Status Halt() = 0;
+  // Speed and acceleration for the moves that follow.
+  virtual Status SetSpeeds(const AxisSpeed& pan, const AxisSpeed& tilt) = 0;
   // Homes the unit (a reset for the PTU); slow.
   virtual Status Home() = 0;
   [[nodiscard]] virtual double StepDegrees() const = 0;

@@ -38,6 +38,8 @@ class SerialPtu : public PanTiltUnit {
   // stop short: the unit queues commands behind A, and Halt must not wait.
   Status AwaitStopped(std::chrono::milliseconds timeout) override;
   Status Halt() override;
+  // PS, TS (steps a second) and PA, TA (steps a second squared).
+  Status SetSpeeds(const AxisSpeed& pan, const AxisSpeed& tilt) override;
   Status Home() override;
   [[nodiscard]] double StepDegrees() const override;
   [[nodiscard]] StepLimits Limits() const override;

@@ -48,6 +48,7 @@ class SimPanTiltUnit : public drivers::PanTiltUnit {
   Status AwaitStopped(std::chrono::milliseconds timeout) override;
   Status Halt() override;
   Status Home() override;
+  Status SetSpeeds(const drivers::AxisSpeed& pan, const drivers::AxisSpeed& tilt) override;
   [[nodiscard]] double StepDegrees() const override { return config_.step_deg; }
   [[nodiscard]] drivers::StepLimits Limits() const override { return config_.limits; }
   [[nodiscard]] std::string Describe() const override { return "simulated pan-tilt unit"; }

@@ -1,0 +1,117 @@
+// The head as the daemon drives it: the devices, one motion at a time, the
+// software limits, a cached position kept fresh by a monitor thread (so that
+// `status` never waits on the hardware), and the one safe-state path, Stop.
+#pragma once
+
+#include <atomic>
+#include <condition_variable>
+#include <functional>
+#include <memory>
+#include <mutex>
+#include <string>
+#include <thread>
+
+#include "pthead/daemon/config.h"
+#include "pthead/daemon/devices.h"
+
+namespace pthead::daemon {
+
+struct HeadState {
+  drivers::Steps steps;
+  bool moving = false;
+  bool position_known = false;
+  std::string busy_with;  // empty when idle
+  std::string fault;      // the last device error the monitor saw, empty when fine
+};
+
+class Head;
+
+// The right to move the head (and use the camera) until destroyed.
+class Lease {
+ public:
+  Lease(Lease&& other) noexcept : head_(other.head_) { other.head_ = nullptr; }
+  Lease& operator=(Lease&&) = delete;
+  Lease(const Lease&) = delete;
+  ~Lease();
+
+ private:
+  friend class Head;
+  explicit Lease(Head* head) : head_(head) {}
+  Head* head_;
+};
+
+class Head {
+ public:
+  using PositionListener = std::function<void(const HeadState&)>;
+  // Starts the camera streaming and the position monitor.
+  static Result<std::unique_ptr<Head>> Start(std::unique_ptr<Devices> devices,
+                                             const Config& config);
+  ~Head();
+  Head(const Head&) = delete;
+  Head& operator=(const Head&) = delete;
+
+  // kBusy, naming what holds the head, unless it is free.
+  Result<Lease> Acquire(const std::string& what);
+  [[nodiscard]] HeadState State() const;
+  // Called from the monitor thread when the position or motion changes.
+  void OnPosition(PositionListener listener);
+
+  // Steps from degrees, and whether a target is inside the software and
+  // the unit's limits (kLimit naming the axis and the limit otherwise).
+  [[nodiscard]] double StepDeg() const { return step_deg_; }
+  [[nodiscard]] Status CheckLimits(const drivers::Steps& target) const;
+
+  // These need a Lease and block. A Stop during a move ends it with kCancelled.
+  Result<drivers::Steps> Move(const Lease& lease, const drivers::Steps& target, bool wait);
+  Result<drivers::Steps> AwaitStopped(const Lease& lease);
+  Result<drivers::Steps> Home(const Lease& lease);
+  Result<drivers::Frame> FrameAfter(const Lease& lease, std::int64_t after_ns,
+                                    std::chrono::milliseconds timeout);
+  Result<drivers::Steps> Position(const Lease& lease);
+
+  // The safe-state path: halts both axes now, from any thread, whoever holds
+  // the head. Operations under way end with kCancelled.
+  Status Stop();
+  // When the last move ended (the unit reported it done, or the monitor saw
+  // it stop), CLOCK_MONOTONIC ns; 0 before any.
+  [[nodiscard]] std::int64_t LastMotionEndNs() const { return last_motion_end_ns_.load(); }
+  // How many times Stop was called: operations compare it to notice one.
+  [[nodiscard]] std::uint64_t Stops() const { return stops_.load(); }
+
+  [[nodiscard]] std::string DescribeUnit() const { return unit_description_; }
+  [[nodiscard]] std::string DescribeCamera() const { return camera_description_; }
+
+ private:
+  friend class Lease;
+  Head(std::unique_ptr<Devices> devices, const Config& config);
+  void Release();
+  void Monitor();
+  void Poke();  // wakes the monitor now
+  void Publish(const drivers::Steps& steps, bool moving);
+  Status StoppedDuring(std::uint64_t stops_before, const drivers::Steps& at) const;
+
+  std::unique_ptr<Devices> devices_;
+  drivers::PanTiltUnit& unit_;
+  drivers::Camera& camera_;
+  const double step_deg_;
+  drivers::StepLimits limits_;  // the software limits within the unit's
+  const std::chrono::milliseconds move_timeout_;
+  std::string unit_description_, camera_description_;
+
+  mutable std::mutex mu_;
+  HeadState state_;
+  PositionListener listener_;
+  std::atomic<std::uint64_t> stops_{0};
+  std::atomic<bool> motion_{false};  // a move is under way: poll fast
+  std::atomic<std::int64_t> last_motion_end_ns_{0};
+  drivers::Steps motion_target_;  // under mu_
+  int still_ = 0;                 // under mu_: polls without a change during a move
+
+  std::mutex monitor_mu_;
+  std::condition_variable monitor_cv_;
+  bool quit_ = false;
+  bool poke_ = false;
+  std::thread monitor_;
+};
+
+}  // namespace pthead::daemon

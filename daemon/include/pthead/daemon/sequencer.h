@@ -1,0 +1,67 @@
+// The calibration sequencer: the paper's sequence (from where the head is,
+// tilt +5 degrees, then pan +5 degrees) or any motion list. For each view:
+// move, wait until the unit reports the move done and the settle time has
+// passed, take a frame exposed after that instant, record the steps reached,
+// and detect the chart (while the head moves on). Then solve, save the
+// session and the calibration, and return the head to where it started.
+//
+// A failure names the step and the reason; a failed or cancelled run leaves
+// the current calibration as it was, and the head stopped, then returned.
+#pragma once
+
+#include <atomic>
+#include <filesystem>
+#include <functional>
+#include <string>
+#include <vector>
+
+#include "pthead/calib/files.h"
+#include "pthead/calib/solver.h"
+#include "pthead/daemon/head.h"
+#include "pthead/daemon/store.h"
+
+namespace pthead::daemon {
+
+struct SequenceSpec {
+  std::vector<Motion> motions;
+  calib::SolveOptions solve;
+  int settle_ms = 200;
+  int frame_timeout_ms = 3000;
+};
+
+struct Progress {
+  int step = 0;      // 1-based: the step now under way
+  int steps = 0;     // of how many
+  std::string what;  // "moving to view 2 of 3"
+};
+
+struct SequenceResult {
+  calib::CalibrationFile calibration;
+  std::filesystem::path session;  // its folder
+  std::vector<drivers::Steps> reached;
+  double seconds = 0;  // the whole run, the return included
+};
+
+class Sequencer {
+ public:
+  using OnProgress = std::function<void(const Progress&)>;
+  Sequencer(Head& head, const Store& store, calib::Chart chart)
+      : head_(head), store_(store), chart_(std::move(chart)) {}
+
+  // Runs the whole sequence under `lease`. `cancel` is polled between and
+  // during steps; `shutting_down` skips the return to the start.
+  Result<SequenceResult> Run(const Lease& lease, const SequenceSpec& spec,
+                             const OnProgress& progress, const std::atomic<bool>& cancel,
+                             const std::atomic<bool>& shutting_down);
+
+ private:
+  Head& head_;
+  const Store& store_;
+  calib::Chart chart_;
+};
+
+// The steps of a run with `views` views: a capture for each, a move before
+// each but the first, the solve, the save and the return.
+int SequenceSteps(int views);
+
+}  // namespace pthead::daemon

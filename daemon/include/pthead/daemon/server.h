@@ -1,0 +1,48 @@
+// The Unix stream socket: one JSON-RPC object per line in each direction.
+// Lines are at most protocol::kMaxLineBytes (a longer one closes that
+// connection after an error reply); at most `max_clients` connections; each
+// client's unsent output is bounded, and a client that falls that far behind
+// (or never reads) is dropped, so that no client holds up the others.
+#pragma once
+
+#include <asio/io_context.hpp>
+#include <asio/local/stream_protocol.hpp>
+#include <memory>
+#include <set>
+#include <string>
+
+#include "pthead/daemon/config.h"
+#include "pthead/daemon/service.h"
+
+namespace pthead::daemon {
+
+class Connection;
+
+class Server {
+ public:
+  // Listens at `path` (a stale socket file is replaced; a live one is an
+  // error), or on `listen_fd` when systemd passed one (socket activation).
+  static Result<std::unique_ptr<Server>> Listen(asio::io_context& io, Service& service,
+                                                const ServerConfig& config, const std::string& path,
+                                                int listen_fd);
+  ~Server();
+  // Stops accepting and closes every connection.
+  void Close();
+  [[nodiscard]] size_t Clients() const { return connections_.size(); }
+
+ private:
+  friend class Connection;
+  Server(asio::io_context& io, Service& service, const ServerConfig& config);
+  void Accept();
+  void Remove(Connection* connection);
+
+  asio::io_context& io_;
+  Service& service_;
+  ServerConfig config_;
+  asio::local::stream_protocol::acceptor acceptor_;
+  std::string path_;  // removed on close when we created it
+  std::set<std::shared_ptr<Connection>> connections_;
+  bool closed_ = false;
+};
+
+}  // namespace pthead::daemon

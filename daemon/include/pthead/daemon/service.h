@@ -1,0 +1,128 @@
+// The daemon's methods (docs/protocol.md), independent of the transport:
+// a line in from a client, reply lines and events out through it.
+//
+// Threads: everything here runs on the IO thread (the asio io_context)
+// except the hardware work (move, home, capture, calibrate), which runs on
+// one worker thread and posts its replies back. `stop` never waits for the
+// worker: it halts the unit directly.
+#pragma once
+
+#include <sys/types.h>
+
+#include <asio/io_context.hpp>
+#include <atomic>
+#include <condition_variable>
+#include <deque>
+#include <functional>
+#include <map>
+#include <memory>
+#include <mutex>
+#include <nlohmann/json.hpp>
+#include <optional>
+#include <set>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "pthead/daemon/config.h"
+#include "pthead/daemon/head.h"
+#include "pthead/daemon/store.h"
+#include "pthead/protocol/jsonrpc.h"
+
+namespace pthead::daemon {
+
+// One connection as the service sees it.
+class Client {
+ public:
+  virtual ~Client() = default;
+  // Queues a line (without its newline) for the peer. IO thread only.
+  virtual void Send(std::string line) = 0;
+  std::set<std::string> topics;  // subscribed event topics
+  pid_t pid = 0;
+  uid_t uid = 0;
+  gid_t gid = 0;
+};
+
+class Service {
+ public:
+  Service(asio::io_context& io, Config config, std::unique_ptr<Head> head, Store store);
+  ~Service();
+  Service(const Service&) = delete;
+  Service& operator=(const Service&) = delete;
+
+  // Handles one request line; replies now or later through `client`.
+  void HandleLine(const std::shared_ptr<Client>& client, std::string_view line);
+  // A client connected or went away (for subscriptions and counts).
+  void Connected(const std::shared_ptr<Client>& client);
+  void Disconnected(const Client* client);
+  // Sends an event to every client subscribed to its topic. IO thread only.
+  void Publish(const std::string& topic, nlohmann::json event);
+  // Stops the motors and cancels the job, then waits for the worker.
+  void Shutdown();
+  // One line for systemd's STATUS=.
+  [[nodiscard]] std::string Summary() const;
+  [[nodiscard]] Head& head() { return *head_; }
+
+ private:
+  struct Job {
+    int id = 0;
+    std::string state = "queued";  // queued, running, done, failed, cancelled
+    std::string created;
+    int step = 0, steps = 0;
+    std::string what;
+    nlohmann::json result;  // on done
+    std::optional<protocol::RpcError> error;
+    std::atomic<bool> cancel{false};
+    std::atomic<bool> stay{false};  // stopped: do not return to the start
+  };
+  using Done = std::function<void(Result<nlohmann::json>)>;
+  using Handler = void (Service::*)(const nlohmann::json& params, const std::shared_ptr<Client>&,
+                                    Done done);
+
+  void GetStatus(const nlohmann::json& params, const std::shared_ptr<Client>&, Done done);
+  void Move(const nlohmann::json& params, const std::shared_ptr<Client>&, Done done);
+  void Stop(const nlohmann::json& params, const std::shared_ptr<Client>&, Done done);
+  void Home(const nlohmann::json& params, const std::shared_ptr<Client>&, Done done);
+  void Capture(const nlohmann::json& params, const std::shared_ptr<Client>&, Done done);
+  void Calibrate(const nlohmann::json& params, const std::shared_ptr<Client>&, Done done);
+  void JobGet(const nlohmann::json& params, const std::shared_ptr<Client>&, Done done);
+  void JobCancel(const nlohmann::json& params, const std::shared_ptr<Client>&, Done done);
+  void CalibrationGet(const nlohmann::json& params, const std::shared_ptr<Client>&, Done done);
+  void Subscribe(const nlohmann::json& params, const std::shared_ptr<Client>&, Done done);
+
+  // Runs `work` on the worker thread, then `done` with its result on the IO thread.
+  void OnWorker(std::function<Result<nlohmann::json>()> work, Done done);
+  void WorkerLoop();
+  nlohmann::json JobJson(const Job& job) const;  // under jobs_mu_
+  nlohmann::json PositionJson(const HeadState& state) const;
+  Result<std::shared_ptr<Job>> FindJob(const nlohmann::json& params);
+
+  asio::io_context& io_;
+  const Config config_;
+  std::unique_ptr<Head> head_;
+  const Store store_;
+  const std::map<std::string, Handler> handlers_;
+  std::vector<std::weak_ptr<Client>> clients_;  // IO thread only
+  std::atomic<bool> shutting_down_{false};
+
+  // The current calibration, as calibration.json holds it (null: none).
+  mutable std::mutex calibration_mu_;
+  nlohmann::json calibration_;
+
+  mutable std::mutex jobs_mu_;
+  std::map<int, std::shared_ptr<Job>> jobs_;  // the last few
+  int next_job_ = 1;
+  std::shared_ptr<Job> current_job_;
+
+  std::mutex work_mu_;
+  std::condition_variable work_cv_;
+  std::deque<std::function<void()>> work_;
+  bool work_quit_ = false;
+  std::thread worker_;
+};
+
+// The JSON-RPC error for an Error: its code, its message, and in `data` the
+// pthead error name ({"error": "limit"}).
+protocol::RpcError ToRpcError(const Error& error);
+
+}  // namespace pthead::daemon

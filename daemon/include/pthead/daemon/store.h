@@ -1,0 +1,44 @@
+// The daemon's state folder (docs/files.md): the current calibration and
+// every capture session, written atomically so that a restart, or a crash in
+// the middle of a write, finds the previous state whole.
+//
+//   STATE_DIR/calibration.json        the current calibration
+//   STATE_DIR/sessions/<time>/        one folder per calibration run:
+//                                     session.json, view-0.png, ...
+//   STATE_DIR/captures/               frames saved by `capture`
+#pragma once
+
+#include <filesystem>
+#include <opencv2/core.hpp>
+#include <string>
+
+#include "pthead/calib/files.h"
+#include "pthead/result.h"
+
+namespace pthead::daemon {
+
+class Store {
+ public:
+  // Creates the folders if needed and removes temporary files a crash left.
+  static Result<Store> Open(const std::filesystem::path& state_dir);
+
+  [[nodiscard]] const std::filesystem::path& dir() const { return dir_; }
+  [[nodiscard]] std::filesystem::path CalibrationPath() const { return dir_ / "calibration.json"; }
+  // kNotFound when there is none yet.
+  [[nodiscard]] Result<calib::CalibrationFile> Current() const;
+  [[nodiscard]] Status SaveCalibration(const calib::CalibrationFile& calibration) const;
+  // A new, empty session folder named by the time (unique).
+  [[nodiscard]] Result<std::filesystem::path> NewSession() const;
+  // A PNG written atomically.
+  [[nodiscard]] static Status SaveImage(const std::filesystem::path& file, const cv::Mat& image);
+  // Where a client's `capture` path points, confined to the state folder:
+  // relative paths are taken under captures/; ".." and symlinks that lead
+  // out are refused; the folders are created. Empty: a name from the time.
+  [[nodiscard]] Result<std::filesystem::path> CapturePath(const std::string& requested) const;
+
+ private:
+  explicit Store(std::filesystem::path dir) : dir_(std::move(dir)) {}
+  std::filesystem::path dir_;
+};
+
+}  // namespace pthead::daemon

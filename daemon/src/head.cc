@@ -1,0 +1,221 @@
+#include "pthead/daemon/head.h"
+
+#include <algorithm>
+#include <cmath>
+
+namespace pthead::daemon {
+
+using drivers::Steps;
+
+Lease::~Lease() {
+  if (head_ != nullptr) head_->Release();
+}
+
+Head::Head(std::unique_ptr<Devices> devices, const Config& config)
+    : devices_(std::move(devices)),
+      unit_(devices_->pan_tilt()),
+      camera_(devices_->camera()),
+      step_deg_(unit_.StepDegrees()),
+      limits_(unit_.Limits()),
+      move_timeout_(config.pan_tilt.move_timeout_ms),
+      unit_description_(unit_.Describe()),
+      camera_description_(camera_.Describe()) {
+  // The software limits narrow the unit's.
+  auto narrow = [&](const std::optional<std::array<double, 2>>& deg, long* lo, long* hi) {
+    if (!deg) return;
+    *lo = std::max(*lo, static_cast<long>(std::ceil((*deg)[0] / step_deg_ - 1e-9)));
+    *hi = std::min(*hi, static_cast<long>(std::floor((*deg)[1] / step_deg_ + 1e-9)));
+  };
+  narrow(config.limits.pan_deg, &limits_.pan_min, &limits_.pan_max);
+  narrow(config.limits.tilt_deg, &limits_.tilt_min, &limits_.tilt_max);
+}
+
+Result<std::unique_ptr<Head>> Head::Start(std::unique_ptr<Devices> devices, const Config& config) {
+  std::unique_ptr<Head> head(new Head(std::move(devices), config));
+  if (Status s = head->camera_.Start(); !s) return s.error();
+  auto at = head->unit_.Position();
+  if (!at) return at.error();
+  head->Publish(*at, false);
+  head->monitor_ = std::thread([h = head.get()] { h->Monitor(); });
+  return head;
+}
+
+Head::~Head() {
+  {
+    std::lock_guard lock(monitor_mu_);
+    quit_ = true;
+  }
+  monitor_cv_.notify_all();
+  if (monitor_.joinable()) monitor_.join();
+  (void)unit_.Halt();
+  (void)camera_.Stop();
+}
+
+Result<Lease> Head::Acquire(const std::string& what) {
+  std::lock_guard lock(mu_);
+  if (!state_.busy_with.empty()) {
+    return MakeError(ErrorCode::kBusy, "the head is busy with " + state_.busy_with +
+                                           "; wait for it to finish, or stop it");
+  }
+  state_.busy_with = what;
+  return Lease(this);
+}
+
+void Head::Release() {
+  std::lock_guard lock(mu_);
+  state_.busy_with.clear();
+}
+
+HeadState Head::State() const {
+  std::lock_guard lock(mu_);
+  return state_;
+}
+
+void Head::OnPosition(PositionListener listener) {
+  std::lock_guard lock(mu_);
+  listener_ = std::move(listener);
+}
+
+void Head::Publish(const Steps& steps, bool moving) {
+  PositionListener listener;
+  HeadState snapshot;
+  {
+    std::lock_guard lock(mu_);
+    const bool changed = !state_.position_known || steps != state_.steps || moving != state_.moving;
+    state_.steps = steps;
+    state_.moving = moving;
+    state_.position_known = true;
+    state_.fault.clear();
+    if (!changed) return;
+    listener = listener_;
+    snapshot = state_;
+  }
+  if (listener) listener(snapshot);
+}
+
+void Head::Monitor() {
+  std::unique_lock lock(monitor_mu_);
+  while (!quit_) {
+    // Fast while a move is under way, for smooth position events.
+    const auto period = motion_ ? std::chrono::milliseconds(50) : std::chrono::milliseconds(500);
+    monitor_cv_.wait_for(lock, period, [&] { return quit_ || poke_; });
+    if (quit_) break;
+    poke_ = false;
+    lock.unlock();
+    auto at = unit_.Position();
+    if (at) {
+      // A move nobody waits for (move with wait false) ends at its target,
+      // or where the position stops changing (halted, stalled).
+      if (motion_) {
+        std::lock_guard state_lock(mu_);
+        still_ = state_.position_known && *at == state_.steps ? still_ + 1 : 0;
+        if (*at == motion_target_ || still_ >= 4) {
+          motion_ = false;
+          last_motion_end_ns_ = drivers::MonotonicNowNs();
+        }
+      }
+      Publish(*at, motion_.load());
+    } else {
+      std::lock_guard state_lock(mu_);
+      state_.fault = at.error().message;
+    }
+    lock.lock();
+  }
+}
+
+Status Head::CheckLimits(const Steps& target) const {
+  auto check = [&](const char* axis, long value, long lo, long hi) -> Status {
+    if (value >= lo && value <= hi) return {};
+    char text[256];
+    std::snprintf(text, sizeof text,
+                  "%s %ld steps (%.3f deg) is outside the limits %ld..%ld steps (%.3f..%.3f deg)",
+                  axis, value, static_cast<double>(value) * step_deg_, lo, hi,
+                  static_cast<double>(lo) * step_deg_, static_cast<double>(hi) * step_deg_);
+    return MakeError(ErrorCode::kLimit, text);
+  };
+  if (Status s = check("pan", target.pan, limits_.pan_min, limits_.pan_max); !s) return s;
+  return check("tilt", target.tilt, limits_.tilt_min, limits_.tilt_max);
+}
+
+Status Head::StoppedDuring(std::uint64_t stops_before, const Steps& at) const {
+  if (stops_.load() == stops_before) return {};
+  return MakeError(ErrorCode::kCancelled, "stopped by a stop request at pan " +
+                                              std::to_string(at.pan) + ", tilt " +
+                                              std::to_string(at.tilt) + " steps");
+}
+
+Result<Steps> Head::Move(const Lease& lease, const Steps& target, bool wait) {
+  if (Status s = CheckLimits(target); !s) return s.error();
+  const std::uint64_t stops_before = stops_.load();
+  {
+    std::lock_guard lock(mu_);
+    motion_target_ = target;
+  }
+  motion_ = true;
+  Poke();
+  if (Status s = unit_.MoveTo(target); !s) {
+    motion_ = false;
+    return s.error();
+  }
+  if (!wait) return target;
+  auto at = AwaitStopped(lease);
+  if (!at) return at.error();
+  if (Status s = StoppedDuring(stops_before, *at); !s) return s.error();
+  return at;
+}
+
+Result<Steps> Head::AwaitStopped(const Lease& /*lease*/) {
+  const Status waited = unit_.AwaitStopped(move_timeout_);
+  motion_ = false;
+  last_motion_end_ns_ = drivers::MonotonicNowNs();
+  if (!waited) return waited.error();
+  auto at = unit_.Position();
+  if (!at) return at.error();
+  Publish(*at, false);
+  return at;
+}
+
+Result<Steps> Head::Home(const Lease& /*lease*/) {
+  const std::uint64_t stops_before = stops_.load();
+  motion_ = true;
+  Poke();
+  const Status homed = unit_.Home();
+  motion_ = false;
+  last_motion_end_ns_ = drivers::MonotonicNowNs();
+  if (!homed) return homed.error();
+  auto at = unit_.Position();
+  if (!at) return at.error();
+  Publish(*at, false);
+  if (Status s = StoppedDuring(stops_before, *at); !s) return s.error();
+  return at;
+}
+
+Result<drivers::Frame> Head::FrameAfter(const Lease& /*lease*/, std::int64_t after_ns,
+                                        std::chrono::milliseconds timeout) {
+  return camera_.FrameAfter(after_ns, timeout);
+}
+
+Result<Steps> Head::Position(const Lease& /*lease*/) {
+  auto at = unit_.Position();
+  if (at) Publish(*at, motion_.load());
+  return at;
+}
+
+void Head::Poke() {
+  {
+    std::lock_guard lock(monitor_mu_);
+    poke_ = true;
+  }
+  monitor_cv_.notify_all();
+}
+
+Status Head::Stop() {
+  ++stops_;
+  const Status halted = unit_.Halt();
+  motion_ = false;
+  last_motion_end_ns_ = drivers::MonotonicNowNs();
+  Poke();
+  return halted;
+}
+
+}  // namespace pthead::daemon

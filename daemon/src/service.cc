@@ -1,0 +1,585 @@
+#include "pthead/daemon/service.h"
+
+#include <spdlog/spdlog.h>
+
+#include <asio/post.hpp>
+#include <cmath>
+
+#include "pthead/calib/detect.h"
+#include "pthead/daemon/sequencer.h"
+#include "pthead/version.h"
+
+namespace pthead::daemon {
+
+using drivers::Steps;
+using nlohmann::json;
+
+namespace {
+
+constexpr size_t kJobsKept = 32;
+
+Error BadParams(const std::string& message) {
+  return MakeError(ErrorCode::kInvalidArgument, message);
+}
+
+// Refuses members a method does not know: a typo must not be ignored.
+Status OnlyKnown(const json& params, std::initializer_list<const char*> known) {
+  for (const auto& [key, value] : params.items()) {
+    bool ok = false;
+    for (const char* k : known) ok = ok || key == k;
+    if (!ok) {
+      std::string list;
+      for (const char* k : known) list += (list.empty() ? "" : ", ") + std::string(k);
+      return BadParams(
+          "unknown parameter \"" + key + "\"" +
+          (list.empty() ? std::string("; this method takes none") : "; this method takes " + list));
+    }
+  }
+  return {};
+}
+
+Result<std::optional<double>> OptNumber(const json& params, const char* key) {
+  if (!params.contains(key)) return std::optional<double>();
+  const json& v = params[key];
+  if (!v.is_number() || !std::isfinite(v.get<double>())) {
+    return BadParams(std::string(key) + " must be a finite number, got " + v.dump());
+  }
+  return std::optional<double>(v.get<double>());
+}
+
+Result<std::optional<long>> OptSteps(const json& params, const char* key) {
+  if (!params.contains(key)) return std::optional<long>();
+  const json& v = params[key];
+  if (!v.is_number_integer() || v.get<double>() > 1e9 || v.get<double>() < -1e9) {
+    return BadParams(std::string(key) + " must be an integer number of steps, got " + v.dump());
+  }
+  return std::optional<long>(v.get<long>());
+}
+
+Result<bool> OptBool(const json& params, const char* key, bool fallback) {
+  if (!params.contains(key)) return fallback;
+  if (!params[key].is_boolean()) {
+    return BadParams(std::string(key) + " must be true or false, got " + params[key].dump());
+  }
+  return params[key].get<bool>();
+}
+
+std::string StateFromBusy(const HeadState& s) {
+  if (s.busy_with.empty()) return s.fault.empty() ? "idle" : "fault";
+  if (s.busy_with.rfind("job", 0) == 0) return "calibrating";
+  if (s.busy_with == "move") return "moving";
+  if (s.busy_with == "home") return "homing";
+  return "capturing";
+}
+
+}  // namespace
+
+protocol::RpcError ToRpcError(const Error& error) {
+  return {protocol::RpcCodeFor(error.code), error.message,
+          json{{"error", std::string(ToString(error.code))}}};
+}
+
+Service::Service(asio::io_context& io, Config config, std::unique_ptr<Head> head, Store store)
+    : io_(io),
+      config_(std::move(config)),
+      head_(std::move(head)),
+      store_(std::move(store)),
+      handlers_{{"status", &Service::GetStatus},
+                {"move", &Service::Move},
+                {"stop", &Service::Stop},
+                {"home", &Service::Home},
+                {"capture", &Service::Capture},
+                {"calibrate", &Service::Calibrate},
+                {"job.get", &Service::JobGet},
+                {"job.cancel", &Service::JobCancel},
+                {"calibration.get", &Service::CalibrationGet},
+                {"subscribe", &Service::Subscribe}} {
+  if (auto current = store_.Current(); current) {
+    calibration_ = json::parse(calib::CalibrationToJson(*current));
+  } else if (current.error().code != ErrorCode::kNotFound) {
+    spdlog::warn("the current calibration cannot be read, starting without one: {}",
+                 current.error().message);
+  }
+  head_->OnPosition([this](const HeadState& state) {
+    asio::post(io_, [this, state] { Publish("position", PositionJson(state)); });
+  });
+  worker_ = std::thread([this] { WorkerLoop(); });
+}
+
+Service::~Service() {
+  head_->OnPosition(nullptr);
+  {
+    std::lock_guard lock(work_mu_);
+    work_quit_ = true;
+  }
+  work_cv_.notify_all();
+  if (worker_.joinable()) worker_.join();
+}
+
+void Service::Shutdown() {
+  shutting_down_ = true;
+  {
+    std::lock_guard lock(jobs_mu_);
+    if (current_job_) {
+      current_job_->stay = true;
+      current_job_->cancel = true;
+    }
+  }
+  if (Status s = head_->Stop(); !s) spdlog::warn("stopping the motors: {}", s.error().message);
+}
+
+void Service::WorkerLoop() {
+  std::unique_lock lock(work_mu_);
+  for (;;) {
+    work_cv_.wait(lock, [&] { return work_quit_ || !work_.empty(); });
+    if (work_.empty()) return;  // quit, with nothing left to do
+    auto task = std::move(work_.front());
+    work_.pop_front();
+    lock.unlock();
+    task();
+    lock.lock();
+  }
+}
+
+void Service::OnWorker(std::function<Result<json>()> work, Done done) {
+  {
+    std::lock_guard lock(work_mu_);
+    work_.push_back([this, work = std::move(work), done = std::move(done)]() mutable {
+      auto result = std::make_shared<Result<json>>(work());
+      asio::post(io_, [done = std::move(done), result] { done(std::move(*result)); });
+    });
+  }
+  work_cv_.notify_one();
+}
+
+void Service::Connected(const std::shared_ptr<Client>& client) { clients_.push_back(client); }
+
+void Service::Disconnected(const Client* client) {
+  std::erase_if(clients_, [&](const std::weak_ptr<Client>& w) {
+    auto c = w.lock();
+    return !c || c.get() == client;
+  });
+}
+
+void Service::Publish(const std::string& topic, json event) {
+  event["topic"] = topic;
+  std::string line;
+  for (const auto& w : clients_) {
+    auto c = w.lock();
+    if (!c || c->topics.count(topic) == 0) continue;
+    if (line.empty()) line = protocol::NotificationLine("event", event);
+    c->Send(line);
+  }
+}
+
+void Service::HandleLine(const std::shared_ptr<Client>& client, std::string_view line) {
+  auto parsed = protocol::ParseRequest(line);
+  if (auto* rejection = std::get_if<protocol::Rejection>(&parsed)) {
+    client->Send(protocol::ErrorLine(rejection->id, rejection->error));
+    return;
+  }
+  auto request = std::get<protocol::Request>(std::move(parsed));
+  auto it = handlers_.find(request.method);
+  if (it == handlers_.end()) {
+    if (!request.notification) {
+      std::string names;
+      for (const auto& [name, h] : handlers_) names += (names.empty() ? "" : ", ") + name;
+      client->Send(protocol::ErrorLine(
+          request.id,
+          {protocol::kMethodNotFound,
+           "unknown method \"" + request.method + "\"; the methods are " + names, nullptr}));
+    }
+    return;
+  }
+  spdlog::debug("pid {} uid {}: {}", client->pid, client->uid, request.method);
+  std::weak_ptr<Client> weak = client;
+  Done done = [weak, id = request.id, notification = request.notification](Result<json> r) {
+    auto c = weak.lock();
+    if (!c || notification) return;
+    c->Send(r ? protocol::ResultLine(id, *r) : protocol::ErrorLine(id, ToRpcError(r.error())));
+  };
+  (this->*(it->second))(request.params, client, std::move(done));
+}
+
+json Service::PositionJson(const HeadState& s) const {
+  const double step = head_->StepDeg();
+  return {{"pan_steps", s.steps.pan},
+          {"tilt_steps", s.steps.tilt},
+          {"pan_deg", drivers::DegreesFromSteps(s.steps.pan, step)},
+          {"tilt_deg", drivers::DegreesFromSteps(s.steps.tilt, step)},
+          {"moving", s.moving}};
+}
+
+json Service::JobJson(const Job& job) const {
+  json j = {{"job", job.id},
+            {"state", job.state},
+            {"created", job.created},
+            {"progress", job.steps == 0        ? 0.0
+                         : job.state == "done" ? 1.0
+                                               : static_cast<double>(job.step - 1) / job.steps},
+            {"step", {{"index", job.step}, {"of", job.steps}, {"what", job.what}}}};
+  if (job.state == "done") j["result"] = job.result;
+  if (job.error) {
+    j["error"] = {
+        {"code", job.error->code}, {"message", job.error->message}, {"data", job.error->data}};
+  }
+  return j;
+}
+
+void Service::GetStatus(const json& params, const std::shared_ptr<Client>&, Done done) {
+  if (Status s = OnlyKnown(params, {}); !s) return done(s.error());
+  const HeadState state = head_->State();
+  json j = PositionJson(state);
+  j["state"] = StateFromBusy(state);
+  j["busy_with"] = state.busy_with.empty() ? json(nullptr) : json(state.busy_with);
+  j["fault"] = state.fault.empty() ? json(nullptr) : json(state.fault);
+  j["pan_tilt"] = head_->DescribeUnit();
+  j["camera"] = head_->DescribeCamera();
+  {
+    std::lock_guard lock(calibration_mu_);
+    j["calibration"] = calibration_.is_null()
+                           ? json{{"present", false}, {"created", nullptr}, {"rms_px", nullptr}}
+                           : json{{"present", true},
+                                  {"created", calibration_["created"]},
+                                  {"rms_px", calibration_["rms_px"]},
+                                  {"session", calibration_.value("session", json(nullptr))}};
+  }
+  {
+    std::lock_guard lock(jobs_mu_);
+    j["job"] = current_job_ ? JobJson(*current_job_) : json(nullptr);
+  }
+  j["clients"] = clients_.size();
+  j["version"] = kVersion;
+  done(j);
+}
+
+void Service::Move(const json& params, const std::shared_ptr<Client>&, Done done) {
+  if (Status s =
+          OnlyKnown(params, {"pan_deg", "tilt_deg", "pan_steps", "tilt_steps", "relative", "wait"});
+      !s) {
+    return done(s.error());
+  }
+  auto pan_deg = OptNumber(params, "pan_deg");
+  auto tilt_deg = OptNumber(params, "tilt_deg");
+  auto pan_steps = OptSteps(params, "pan_steps");
+  auto tilt_steps = OptSteps(params, "tilt_steps");
+  auto relative = OptBool(params, "relative", false);
+  auto wait = OptBool(params, "wait", true);
+  for (const Error* e :
+       {pan_deg ? nullptr : &pan_deg.error(), tilt_deg ? nullptr : &tilt_deg.error(),
+        pan_steps ? nullptr : &pan_steps.error(), tilt_steps ? nullptr : &tilt_steps.error(),
+        relative ? nullptr : &relative.error(), wait ? nullptr : &wait.error()}) {
+    if (e != nullptr) return done(*e);
+  }
+  if ((*pan_deg && *pan_steps) || (*tilt_deg && *tilt_steps)) {
+    return done(BadParams("give each axis in degrees or in steps, not both"));
+  }
+  if (!*pan_deg && !*pan_steps && !*tilt_deg && !*tilt_steps) {
+    return done(BadParams("give pan_deg or pan_steps, tilt_deg or tilt_steps (or both axes)"));
+  }
+  for (const auto& d : {*pan_deg, *tilt_deg}) {
+    if (d && std::abs(*d) > 720) return done(BadParams("an angle beyond +-720 degrees is a typo"));
+  }
+  auto lease = head_->Acquire("move");
+  if (!lease) return done(lease.error());
+  const double step = head_->StepDeg();
+  auto axis = [step](const std::optional<double>& deg,
+                     const std::optional<long>& steps) -> std::optional<long> {
+    if (deg) return drivers::StepsFromDegrees(*deg, step);
+    return steps;
+  };
+  const std::optional<long> pan = axis(*pan_deg, *pan_steps);
+  const std::optional<long> tilt = axis(*tilt_deg, *tilt_steps);
+  auto shared = std::make_shared<Lease>(std::move(*lease));
+  // Without wait the reply goes at once, and the lease is held until the
+  // move ends: another move meanwhile is busy.
+  auto reply = std::make_shared<Done>(std::move(done));
+  OnWorker(
+      [this, shared, pan, tilt, rel = *relative, wait_for = *wait, reply]() -> Result<json> {
+        auto now = head_->Position(*shared);
+        if (!now) return now.error();
+        Steps target = *now;
+        if (pan) target.pan = rel ? now->pan + *pan : *pan;
+        if (tilt) target.tilt = rel ? now->tilt + *tilt : *tilt;
+        auto reached = head_->Move(*shared, target, wait_for);
+        if (!reached) return reached.error();
+        HeadState s = head_->State();
+        s.steps = *reached;
+        json j = PositionJson(s);
+        if (wait_for) return j;
+        j["moving"] = true;
+        j["target"] = true;
+        asio::post(io_, [answer = std::move(*reply), j] { answer(j); });
+        *reply = nullptr;  // answered; the worker's result goes nowhere
+        if (auto at = head_->AwaitStopped(*shared); !at) {
+          spdlog::warn("move to pan {} tilt {} steps: {}", target.pan, target.tilt,
+                       at.error().message);
+        }
+        return json(nullptr);
+      },
+      [reply](Result<json> r) {
+        if (*reply) (*reply)(std::move(r));
+      });
+}
+
+void Service::Stop(const json& params, const std::shared_ptr<Client>&, Done done) {
+  if (Status s = OnlyKnown(params, {}); !s) return done(s.error());
+  {
+    std::lock_guard lock(jobs_mu_);
+    if (current_job_) {
+      current_job_->stay = true;  // a stop means stay where halted
+      current_job_->cancel = true;
+    }
+  }
+  const ::pthead::Status halted = head_->Stop();
+  spdlog::info("stop requested: {}", halted ? "both axes halted" : halted.error().message);
+  if (!halted) return done(halted.error());
+  json j = PositionJson(head_->State());
+  j["stopped"] = true;
+  done(j);
+}
+
+void Service::Home(const json& params, const std::shared_ptr<Client>&, Done done) {
+  if (Status s = OnlyKnown(params, {}); !s) return done(s.error());
+  auto lease = head_->Acquire("home");
+  if (!lease) return done(lease.error());
+  auto shared = std::make_shared<Lease>(std::move(*lease));
+  OnWorker(
+      [this, shared]() -> Result<json> {
+        auto at = head_->Home(*shared);
+        if (!at) return at.error();
+        HeadState s = head_->State();
+        s.steps = *at;
+        return PositionJson(s);
+      },
+      std::move(done));
+}
+
+void Service::Capture(const json& params, const std::shared_ptr<Client>&, Done done) {
+  if (Status s = OnlyKnown(params, {"path"}); !s) return done(s.error());
+  std::string requested;
+  if (params.contains("path")) {
+    if (!params["path"].is_string()) return done(BadParams("path must be a string"));
+    requested = params["path"].get<std::string>();
+  }
+  auto path = store_.CapturePath(requested);
+  if (!path) return done(path.error());
+  auto lease = head_->Acquire("capture");
+  if (!lease) return done(lease.error());
+  auto shared = std::make_shared<Lease>(std::move(*lease));
+  OnWorker(
+      [this, shared, file = *path]() -> Result<json> {
+        auto frame =
+            head_->FrameAfter(*shared, drivers::MonotonicNowNs(),
+                              std::chrono::milliseconds(config_.sequence.frame_timeout_ms));
+        if (!frame) return frame.error();
+        if (Status s = Store::SaveImage(file, frame->image); !s) return s.error();
+        json j = {{"path", file.string()},
+                  {"width", frame->image.cols},
+                  {"height", frame->image.rows},
+                  {"bit_depth", frame->image.depth() == CV_16U ? 16 : 8},
+                  {"exposure_start_ns", frame->exposure_start_ns},
+                  {"timestamp", calib::NowIso8601()},
+                  {"chart_found", false}};
+        if (config_.chart.type == calib::Chart::Type::kChessboard) {
+          auto corners = calib::DetectChessboard(calib::ToGrey8(frame->image), config_.chart.cols,
+                                                 config_.chart.rows);
+          j["chart_found"] = corners.ok();
+          if (!corners) j["chart_reason"] = corners.error().message;
+        }
+        return j;
+      },
+      std::move(done));
+}
+
+void Service::Calibrate(const json& params, const std::shared_ptr<Client>&, Done done) {
+  if (Status s = OnlyKnown(params, {"motions", "method", "model", "settle_ms"}); !s) {
+    return done(s.error());
+  }
+  SequenceSpec spec;
+  spec.motions = config_.sequence.motions;
+  spec.settle_ms = config_.sequence.settle_ms;
+  spec.frame_timeout_ms = config_.sequence.frame_timeout_ms;
+  std::string method = config_.sequence.method, model = config_.sequence.model;
+  if (params.contains("motions")) {
+    auto m = MotionsFromJson(params["motions"], "motions");
+    if (!m) return done(BadParams(m.error().message));
+    spec.motions = *m;
+  }
+  for (auto [key, out] : {std::pair{"method", &method}, std::pair{"model", &model}}) {
+    if (!params.contains(key)) continue;
+    if (!params[key].is_string()) return done(BadParams(std::string(key) + " must be a string"));
+    *out = params[key].get<std::string>();
+  }
+  if (params.contains("settle_ms")) {
+    const json& v = params["settle_ms"];
+    if (!v.is_number_integer() || v.get<long>() < 0 || v.get<long>() > 60000) {
+      return done(BadParams("settle_ms must be an integer from 0 to 60000, got " + v.dump()));
+    }
+    spec.settle_ms = v.get<int>();
+  }
+  auto m = calib::ParseMethod(method);
+  if (!m)
+    return done(
+        BadParams("method must be \"lm\", \"ea\" or \"closed-form\", got \"" + method + "\""));
+  auto cm = calib::ParseCameraModel(model);
+  if (!cm) {
+    return done(
+        BadParams("model must be one of " + calib::CameraModelNames() + ", got \"" + model + "\""));
+  }
+  spec.solve.method = *m;
+  spec.solve.model = *cm;
+
+  std::shared_ptr<Job> job;
+  {
+    std::lock_guard lock(jobs_mu_);
+    job = std::make_shared<Job>();
+    job->id = next_job_;
+  }
+  auto lease = head_->Acquire("job " + std::to_string(job->id));
+  if (!lease) return done(lease.error());
+  {
+    std::lock_guard lock(jobs_mu_);
+    ++next_job_;
+    job->created = calib::NowIso8601();
+    job->steps = SequenceSteps(static_cast<int>(spec.motions.size()) + 1);
+    job->what = "queued";
+    jobs_[job->id] = job;
+    while (jobs_.size() > kJobsKept) jobs_.erase(jobs_.begin());
+    current_job_ = job;
+  }
+  spdlog::info("job {}: calibration with {} motions, method {}, model {}", job->id,
+               spec.motions.size(), method, model);
+  auto shared = std::make_shared<Lease>(std::move(*lease));
+  auto publish = [this, job] {
+    json j;
+    {
+      std::lock_guard lock(jobs_mu_);
+      j = JobJson(*job);
+    }
+    asio::post(io_, [this, j] { Publish("job", j); });
+  };
+  OnWorker(
+      [this, shared, job, spec, publish]() -> Result<json> {
+        {
+          std::lock_guard lock(jobs_mu_);
+          job->state = "running";
+        }
+        Sequencer sequencer(*head_, store_, config_.chart);
+        auto result = sequencer.Run(
+            *shared, spec,
+            [&](const Progress& p) {
+              {
+                std::lock_guard lock(jobs_mu_);
+                job->step = p.step;
+                job->what = p.what;
+              }
+              spdlog::info("job {}: step {} of {}: {}", job->id, p.step, p.steps, p.what);
+              publish();
+            },
+            job->cancel, job->stay);
+        {
+          std::lock_guard lock(jobs_mu_);
+          if (result) {
+            job->state = "done";
+            job->what = "done";
+            job->result = json::parse(calib::CalibrationToJson(result->calibration));
+            job->result["session_path"] = result->session.string();
+            job->result["seconds"] = result->seconds;
+          } else {
+            job->state = result.error().code == ErrorCode::kCancelled ? "cancelled" : "failed";
+            job->error = ToRpcError(result.error());
+          }
+          if (current_job_ == job) current_job_.reset();
+        }
+        if (result) {
+          std::lock_guard lock(calibration_mu_);
+          calibration_ = job->result;
+          calibration_.erase("session_path");
+          calibration_.erase("seconds");
+          spdlog::info("job {}: done in {:.2f} s, rms {:.3f} px, saved to {}", job->id,
+                       result->seconds, result->calibration.solution.report.rms_px,
+                       store_.CalibrationPath().string());
+        } else {
+          spdlog::warn("job {}: {}", job->id, result.error().message);
+        }
+        publish();
+        return json(nullptr);
+      },
+      [](Result<json>) {});
+  json j;
+  {
+    std::lock_guard lock(jobs_mu_);
+    j = {{"job", job->id}, {"state", job->state}};
+  }
+  done(j);
+}
+
+Result<std::shared_ptr<Service::Job>> Service::FindJob(const json& params) {
+  if (Status s = OnlyKnown(params, {"job"}); !s) return s.error();
+  if (!params.contains("job") || !params["job"].is_number_integer()) {
+    return BadParams("job must be the job's number, as calibrate returned it");
+  }
+  std::lock_guard lock(jobs_mu_);
+  auto it = jobs_.find(params["job"].get<int>());
+  if (it == jobs_.end()) {
+    return MakeError(ErrorCode::kNotFound, "there is no job " + params["job"].dump() +
+                                               " (the daemon keeps the last " +
+                                               std::to_string(kJobsKept) + ")");
+  }
+  return it->second;
+}
+
+void Service::JobGet(const json& params, const std::shared_ptr<Client>&, Done done) {
+  auto job = FindJob(params);
+  if (!job) return done(job.error());
+  std::lock_guard lock(jobs_mu_);
+  done(JobJson(**job));
+}
+
+void Service::JobCancel(const json& params, const std::shared_ptr<Client>&, Done done) {
+  auto job = FindJob(params);
+  if (!job) return done(job.error());
+  (*job)->cancel = true;
+  std::lock_guard lock(jobs_mu_);
+  const bool active = (*job)->state == "queued" || (*job)->state == "running";
+  done(json{{"job", (*job)->id}, {"state", (*job)->state}, {"cancelling", active}});
+}
+
+void Service::CalibrationGet(const json& params, const std::shared_ptr<Client>&, Done done) {
+  if (Status s = OnlyKnown(params, {}); !s) return done(s.error());
+  std::lock_guard lock(calibration_mu_);
+  if (calibration_.is_null()) {
+    return done(MakeError(ErrorCode::kNotFound,
+                          "there is no calibration yet: run one with `ptheadctl calibrate`"));
+  }
+  done(calibration_);
+}
+
+void Service::Subscribe(const json& params, const std::shared_ptr<Client>& client, Done done) {
+  if (Status s = OnlyKnown(params, {"topics"}); !s) return done(s.error());
+  const json& topics = params.contains("topics") ? params["topics"] : json();
+  if (!topics.is_array() || topics.empty()) {
+    return done(BadParams("topics must be a list of \"position\", \"job\" and \"log\""));
+  }
+  std::set<std::string> wanted;
+  for (const json& t : topics) {
+    if (!t.is_string() || (t != "position" && t != "job" && t != "log")) {
+      return done(BadParams("unknown topic " + t.dump() + "; the topics are position, job, log"));
+    }
+    wanted.insert(t.get<std::string>());
+  }
+  client->topics.insert(wanted.begin(), wanted.end());
+  done(json{{"topics", client->topics}});
+}
+
+std::string Service::Summary() const {
+  const HeadState s = head_->State();
+  std::string text = StateFromBusy(s) + ", pan " + std::to_string(s.steps.pan) + " tilt " +
+                     std::to_string(s.steps.tilt) + " steps";
+  std::lock_guard lock(calibration_mu_);
+  text += calibration_.is_null() ? ", not calibrated" : ", calibrated";
+  return text;
+}
+
+}  // namespace pthead::daemon

@@ -1,0 +1,123 @@
+#include "pthead/daemon/store.h"
+
+#include <cerrno>
+#include <cstring>
+#include <opencv2/imgcodecs.hpp>
+#include <system_error>
+
+namespace pthead::daemon {
+
+namespace fs = std::filesystem;
+
+namespace {
+
+Error IoError(const std::string& what, const std::error_code& ec) {
+  return MakeError(ErrorCode::kIo, what + " (" + ec.message() + ")");
+}
+
+// "2026-12-13T03:04:05.123Z" as a file name: no colons.
+std::string TimeName() {
+  std::string t = calib::NowIso8601();
+  for (char& c : t) {
+    if (c == ':') c = '-';
+  }
+  return t;
+}
+
+// Whether `p` (which exists, or whose parent exists) resolves inside `root`.
+bool Inside(const fs::path& root, const fs::path& p) {
+  std::error_code ec;
+  const fs::path real = fs::weakly_canonical(p, ec);
+  if (ec) return false;
+  auto r = root.begin();
+  auto q = real.begin();
+  for (; r != root.end(); ++r, ++q) {
+    if (q == real.end() || *r != *q) return false;
+  }
+  return true;
+}
+
+}  // namespace
+
+Result<Store> Store::Open(const fs::path& state_dir) {
+  std::error_code ec;
+  for (const char* sub : {"sessions", "captures"}) {
+    fs::create_directories(state_dir / sub, ec);
+    if (ec) return IoError("cannot create the state folder " + (state_dir / sub).string(), ec);
+  }
+  const fs::path real = fs::canonical(state_dir, ec);
+  if (ec) return IoError("cannot resolve the state folder " + state_dir.string(), ec);
+  // What a crash in the middle of WriteFileAtomically leaves: .name.XXXXXX
+  for (const fs::path& d : {real, real / "sessions"}) {
+    for (const auto& entry : fs::directory_iterator(d, ec)) {
+      const std::string name = entry.path().filename().string();
+      if (name.size() > 8 && name[0] == '.' && name[name.size() - 7] == '.') {
+        fs::remove(entry.path(), ec);
+      }
+    }
+  }
+  return Store(real);
+}
+
+Result<calib::CalibrationFile> Store::Current() const {
+  std::error_code ec;
+  if (!fs::exists(CalibrationPath(), ec)) {
+    return MakeError(ErrorCode::kNotFound,
+                     "there is no calibration yet: run one with `ptheadctl calibrate`");
+  }
+  return calib::ReadCalibration(CalibrationPath());
+}
+
+Status Store::SaveCalibration(const calib::CalibrationFile& calibration) const {
+  return calib::WriteCalibration(calibration, CalibrationPath());
+}
+
+Result<fs::path> Store::NewSession() const {
+  const std::string base = TimeName();
+  for (int k = 0; k < 100; ++k) {
+    const fs::path p = dir_ / "sessions" / (k == 0 ? base : base + "-" + std::to_string(k));
+    std::error_code ec;
+    if (fs::create_directories(p, ec)) return p;
+    if (ec) return IoError("cannot create a session folder in " + (dir_ / "sessions").string(), ec);
+  }
+  return MakeError(ErrorCode::kIo, "cannot find a free session folder name for " + base);
+}
+
+Status Store::SaveImage(const fs::path& file, const cv::Mat& image) {
+  std::vector<std::uint8_t> png;
+  try {
+    // Level 1: a third of the time of the default for 10% more bytes.
+    if (!cv::imencode(".png", image, png, {cv::IMWRITE_PNG_COMPRESSION, 1})) {
+      return MakeError(ErrorCode::kIo, "cannot encode " + file.string() + " as PNG");
+    }
+  } catch (const cv::Exception& e) {
+    return MakeError(ErrorCode::kIo, "cannot encode " + file.string() + " as PNG: " + e.what());
+  }
+  return calib::WriteFileAtomically(file, std::string(png.begin(), png.end()));
+}
+
+Result<fs::path> Store::CapturePath(const std::string& requested) const {
+  const fs::path captures = dir_ / "captures";
+  fs::path p =
+      requested.empty() ? captures / ("capture-" + TimeName() + ".png") : fs::path(requested);
+  if (p.is_relative()) p = captures / p;
+  p = p.lexically_normal();
+  auto refuse = [&](const std::string& why) {
+    return MakeError(ErrorCode::kInvalidArgument, "capture path \"" + requested + "\" " + why +
+                                                      "; give a path under " + dir_.string());
+  };
+  for (const auto& part : p) {
+    if (part == "..") return refuse("leaves the state folder");
+  }
+  if (p.extension() != ".png") return refuse("must end in .png");
+  if (!Inside(dir_, p)) return refuse("is outside the state folder");
+  std::error_code ec;
+  fs::create_directories(p.parent_path(), ec);
+  if (ec) return IoError("cannot create " + p.parent_path().string(), ec);
+  // Now that the folders exist, resolve symlinks along the whole path.
+  if (!Inside(dir_, p)) return refuse("leads out of the state folder through a symlink");
+  if (fs::is_symlink(fs::symlink_status(p, ec))) return refuse("is a symlink");
+  return p;
+}
+
+}  // namespace pthead::daemon
