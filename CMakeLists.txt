@@ -30,6 +30,7 @@ add_subdirectory(drivers)   # hardware interfaces and real drivers
 add_subdirectory(sim)       # simulated head implementing the driver interfaces
 add_subdirectory(daemon)    # ptheadd
 add_subdirectory(tools)     # ptheadctl, pthead-calibrate, pthead-synth
+add_subdirectory(systemd)   # units, sysusers, installed config
 
 if(PTHEAD_BUILD_TESTS)
   enable_testing()

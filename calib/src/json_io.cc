@@ -74,8 +74,9 @@ Status OptionalNumber(const nlohmann::json& j, std::string_view key, std::string
   auto v = Number(m, Join(where, key));
   if (!v) return v.error();
   if (*v < lo || *v > hi) {
-    return Invalid(Join(where, key),
-                   "a number from " + std::to_string(lo) + " to " + std::to_string(hi), m);
+    return Invalid(
+        Join(where, key),
+        "a number from " + nlohmann::json(lo).dump() + " to " + nlohmann::json(hi).dump(), m);
   }
   *out = *v;
   return {};

@@ -146,6 +146,7 @@ void Service::OnWorker(std::function<Result<json>()> work, Done done) {
     std::lock_guard lock(work_mu_);
     work_.push_back([this, work = std::move(work), done = std::move(done)]() mutable {
       auto result = std::make_shared<Result<json>>(work());
+      work = nullptr;  // releases what it held (a Lease) before the client hears back
       asio::post(io_, [done = std::move(done), result] { done(std::move(*result)); });
     });
   }
@@ -460,7 +461,7 @@ void Service::Calibrate(const json& params, const std::shared_ptr<Client>&, Done
     asio::post(io_, [this, j] { Publish("job", j); });
   };
   OnWorker(
-      [this, shared, job, spec, publish]() -> Result<json> {
+      [this, shared, job, spec, publish]() mutable -> Result<json> {
         {
           std::lock_guard lock(jobs_mu_);
           job->state = "running";
@@ -503,6 +504,7 @@ void Service::Calibrate(const json& params, const std::shared_ptr<Client>&, Done
         } else {
           spdlog::warn("job {}: {}", job->id, result.error().message);
         }
+        shared.reset();  // the head is free before anyone hears the job ended
         publish();
         return json(nullptr);
       },

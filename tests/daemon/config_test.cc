@@ -38,6 +38,33 @@ TEST_F(ConfigTest, TheShippedSimConfigIsValid) {
   EXPECT_EQ(c->sim.render.supersampling, 8);
 }
 
+TEST_F(ConfigTest, TheInstalledHardwareConfigIsValid) {
+  auto c = LoadConfig(std::string(PTHEAD_SOURCE_DIR) + "/config/ptheadd.json");
+  ASSERT_TRUE(c.ok()) << c.error().message;
+  EXPECT_EQ(c->pan_tilt.driver, "serial");
+  EXPECT_EQ(c->pan_tilt.device, "/dev/ttyUSB0");
+  EXPECT_EQ(c->camera.driver, "v4l2");
+  EXPECT_EQ(c->sequence.settle_ms, 500);
+  ASSERT_TRUE(c->limits.tilt_deg.has_value());
+  EXPECT_EQ((*c->limits.tilt_deg)[1], 30);
+}
+
+TEST_F(ConfigTest, SequenceLimitsAndServerKeys) {
+  EXPECT_EQ(ErrorOf(std::string("{") + kChart + R"(, "limits": {"pan_deg": [10, -10]}})"),
+            "$.limits.pan_deg: expected min below max, got an array of 2");
+  EXPECT_EQ(ErrorOf(std::string("{") + kChart + R"(, "sequence": {"motions": []}})"),
+            "$.sequence.motions: expected an array of 1 to 64 motions, got an array of 0");
+  EXPECT_EQ(
+      ErrorOf(std::string("{") + kChart + R"(, "sequence": {"motions": [{"pan_deg": 100}]}})"),
+      "$.sequence.motions[0].pan_deg: expected a number from -90.0 to 90.0, got 100");
+  EXPECT_EQ(ErrorOf(std::string("{") + kChart + R"(, "sequence": {"method": "newton"}})"),
+            "$.sequence.method: expected \"lm\", \"ea\" or \"closed-form\", got \"newton\"");
+  EXPECT_EQ(ErrorOf(std::string("{") + kChart + R"(, "server": {"max_clients": 0}})"),
+            "$.server.max_clients: expected an integer from 1 to 1024, got 0");
+  EXPECT_EQ(ErrorOf(std::string("{") + kChart + R"(, "pan_tilt": {"speed_deg_s": 10}})"),
+            "$.pan_tilt: give both \"speed_deg_s\" and \"accel_deg_s2\", or neither");
+}
+
 TEST_F(ConfigTest, DefaultsApplyAndDevicesAreChecked) {
   auto f = Write(std::string("{") + kChart + "}");
   auto c = LoadConfig(f);

@@ -1,0 +1,22 @@
+# The systemd units, sysusers file and example config, installed by
+# `cmake --install`. A second copy whose ExecStart is the build's ptheadd
+# lets tests/systemd check the units with systemd-analyze.
+function(pthead_configure_units out_dir bindir sysconfdir)
+  set(CMAKE_INSTALL_FULL_BINDIR ${bindir})
+  set(CMAKE_INSTALL_FULL_SYSCONFDIR ${sysconfdir})
+  configure_file(ptheadd.service.in ${out_dir}/ptheadd.service @ONLY)
+  configure_file(ptheadd.socket.in ${out_dir}/ptheadd.socket @ONLY)
+endfunction()
+
+pthead_configure_units(${CMAKE_CURRENT_BINARY_DIR}/install ${CMAKE_INSTALL_FULL_BINDIR}
+                       ${CMAKE_INSTALL_FULL_SYSCONFDIR})
+pthead_configure_units(${CMAKE_CURRENT_BINARY_DIR}/test ${CMAKE_BINARY_DIR}/bin
+                       ${CMAKE_INSTALL_FULL_SYSCONFDIR})
+
+set(PTHEAD_SYSTEMD_UNIT_DIR lib/systemd/system CACHE STRING "Where the units go, under the prefix")
+install(FILES ${CMAKE_CURRENT_BINARY_DIR}/install/ptheadd.service
+              ${CMAKE_CURRENT_BINARY_DIR}/install/ptheadd.socket
+        DESTINATION ${PTHEAD_SYSTEMD_UNIT_DIR})
+install(FILES pthead.sysusers DESTINATION lib/sysusers.d RENAME pthead.conf)
+install(FILES ${CMAKE_SOURCE_DIR}/config/ptheadd.json DESTINATION ${CMAKE_INSTALL_SYSCONFDIR}/pthead)
+install(FILES ${CMAKE_SOURCE_DIR}/config/sim-head.json DESTINATION ${CMAKE_INSTALL_DATADIR}/pthead)

@@ -1,0 +1,53 @@
+// The systemd units as configured for this build: systemd-analyze verify
+// prints nothing for them (it exits 0 even on errors, so its output is what
+// counts), and the service's offline security exposure is 2.5 or better.
+#include <gtest/gtest.h>
+#include <sys/wait.h>
+
+#include <array>
+#include <cstdio>
+#include <regex>
+#include <string>
+
+namespace {
+
+struct Outcome {
+  int code = -1;
+  std::string out;
+};
+
+Outcome Sh(const std::string& command) {
+  Outcome r;
+  FILE* p = ::popen((command + " 2>&1").c_str(), "r");
+  if (p == nullptr) return r;
+  std::array<char, 4096> buf{};
+  size_t n;
+  while ((n = std::fread(buf.data(), 1, buf.size(), p)) > 0) r.out.append(buf.data(), n);
+  const int status = ::pclose(p);
+  r.code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+  return r;
+}
+
+const std::string kUnits = PTHEAD_UNIT_DIR;
+
+TEST(SystemdUnits, VerifyPrintsNothing) {
+  const Outcome r =
+      Sh("cd " + kUnits +
+         " && SYSTEMD_LOG_COLOR=0 systemd-analyze verify ./ptheadd.socket ./ptheadd.service");
+  EXPECT_EQ(r.out, "");
+  EXPECT_EQ(r.code, 0);
+}
+
+TEST(SystemdUnits, ServiceExposureIsAtMostTwoAndAHalf) {
+  const Outcome r =
+      Sh("cd " + kUnits + " && systemd-analyze security --offline=yes ./ptheadd.service");
+  std::smatch m;
+  ASSERT_TRUE(std::regex_search(
+      r.out, m, std::regex("Overall exposure level for ptheadd.service: ([0-9.]+)")))
+      << r.out;
+  const double level = std::stod(m[1]);
+  EXPECT_LE(level, 2.5) << r.out;
+  RecordProperty("exposure", m[1].str());
+}
+
+}  // namespace
