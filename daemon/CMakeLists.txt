@@ -1,6 +1,6 @@
 # pthead_daemon: the daemon's own code (config, later the service); ptheadd.
 add_library(pthead_daemon src/config.cc src/devices.cc src/store.cc src/head.cc
-                          src/sequencer.cc src/service.cc src/server.cc)
+                          src/sequencer.cc src/service.cc src/server.cc src/threads.cc)
 add_library(pthead::daemon ALIAS pthead_daemon)
 target_include_directories(pthead_daemon PUBLIC include)
 target_link_libraries(pthead_daemon PUBLIC pthead::calib pthead::sim pthead::drivers spdlog::spdlog

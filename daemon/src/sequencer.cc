@@ -4,6 +4,7 @@
 #include <thread>
 
 #include "pthead/calib/detect.h"
+#include "pthead/daemon/threads.h"
 
 namespace pthead::daemon {
 
@@ -121,6 +122,7 @@ Result<SequenceResult> Sequencer::Run(const Lease& lease, const SequenceSpec& sp
     images.push_back(frame->image);
     // Detect while the head moves on.
     detections.push_back(std::async(std::launch::async, [img = frame->image, c = chart_] {
+      LowerThisThreadsPriority();
       return calib::DetectChessboard(calib::ToGrey8(img), c.cols, c.rows);
     }));
   }

@@ -7,6 +7,7 @@
 
 #include "pthead/calib/detect.h"
 #include "pthead/daemon/sequencer.h"
+#include "pthead/daemon/threads.h"
 #include "pthead/version.h"
 
 namespace pthead::daemon {
@@ -129,6 +130,7 @@ void Service::Shutdown() {
 }
 
 void Service::WorkerLoop() {
+  LowerThisThreadsPriority();
   std::unique_lock lock(work_mu_);
   for (;;) {
     work_cv_.wait(lock, [&] { return work_quit_ || !work_.empty(); });

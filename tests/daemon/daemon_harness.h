@@ -1,5 +1,6 @@
 // Starts ptheadd on the simulated head in a temporary folder and talks to it
-// over its socket, as outside tools do.
+// over its socket, as outside tools do. Used by the integration tests and by
+// bench/daemon_bench, so it reports problems as values, not test failures.
 #pragma once
 
 #include <signal.h>
@@ -8,7 +9,6 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
-#include <gtest/gtest.h>
 #include <poll.h>
 #include <chrono>
 #include <filesystem>
@@ -19,7 +19,6 @@
 #include <vector>
 
 #include "pthead/protocol/jsonrpc.h"
-#include "test_support.h"
 
 namespace pthead::test {
 
@@ -97,20 +96,6 @@ class RpcClient {
     }
   }
 
-  // The result of a call that must succeed.
-  json Result(const std::string& method, const json& params = json::object()) {
-    json r = Call(method, params);
-    EXPECT_TRUE(r.contains("result")) << method << " " << params.dump() << ": " << r.dump();
-    return r.value("result", json());
-  }
-
-  // The error code of a call that must fail.
-  int ErrorCode(const std::string& method, const json& params = json::object()) {
-    json r = Call(method, params);
-    EXPECT_TRUE(r.contains("error")) << method << ": " << r.dump();
-    return r.contains("error") ? r["error"]["code"].get<int>() : 0;
-  }
-
   // The next event on `topic` that satisfies `pred`, within `timeout`.
   std::optional<json> WaitEvent(const std::string& topic,
                                 const std::function<bool(const json&)>& pred,
@@ -141,12 +126,18 @@ class RpcClient {
   std::vector<json> events_, seen_;
 };
 
-// The simulated head's config, fast: moves and frames 4 times real time.
-inline json FastSimConfig(const std::filesystem::path& dir) {
-  std::ifstream in(std::string(PTHEAD_SOURCE_DIR) + "/config/sim-head.json");
+// The shipped simulated head's config, in `dir`.
+inline json SimConfig(const std::filesystem::path& dir, const std::string& source_dir) {
+  std::ifstream in(source_dir + "/config/sim-head.json");
   json c = json::parse(in);
   c["socket"] = (dir / "ptheadd.sock").string();
   c["state_dir"] = (dir / "state").string();
+  return c;
+}
+
+// The simulated head's config, fast: moves and frames 4 times real time.
+inline json FastSimConfig(const std::filesystem::path& dir, const std::string& source_dir) {
+  json c = SimConfig(dir, source_dir);
   c["log_level"] = "debug";
   c["sim"]["time_scale"] = 4;
   // A realistic sensor noise (2% of full scale), so that noise rather than
@@ -159,39 +150,40 @@ inline json FastSimConfig(const std::filesystem::path& dir) {
 // A ptheadd process on a config; stopped with SIGTERM at the end.
 class Daemon {
  public:
-  Daemon(const std::filesystem::path& dir, const json& config) : dir_(dir) {
+  Daemon(const std::filesystem::path& dir, const json& config, std::string binary)
+      : dir_(dir), binary_(std::move(binary)) {
     config_path_ = (dir / "config.json").string();
     std::ofstream(config_path_) << config.dump(2);
     socket_ = config["socket"].get<std::string>();
-    Start();
+    error_ = Start();
   }
   ~Daemon() {
     if (pid_ > 0) (void)Terminate();
   }
 
-  void Start() {
+  // Empty when it serves; else what went wrong, with its log.
+  std::string Start() {
     log_ = (dir_ / ("ptheadd-" + std::to_string(starts_++) + ".log")).string();
     pid_ = ::fork();
     if (pid_ == 0) {
-      const std::string bin = std::string(PTHEAD_BIN_DIR) + "/ptheadd";
       std::freopen(log_.c_str(), "w", stderr);
-      ::execl(bin.c_str(), bin.c_str(), "--config", config_path_.c_str(), nullptr);
+      ::execl(binary_.c_str(), binary_.c_str(), "--config", config_path_.c_str(), nullptr);
       ::_exit(127);
     }
     // Ready when the socket answers.
     for (int i = 0; i < 200; ++i) {
       RpcClient probe(socket_);
-      if (probe.connected()) return;
+      if (probe.connected()) return "";
       int status = 0;
       if (::waitpid(pid_, &status, WNOHANG) == pid_) {
         pid_ = -1;
-        ADD_FAILURE() << "ptheadd exited at start-up: " << Log();
-        return;
+        return "ptheadd exited at start-up: " + Log();
       }
       std::this_thread::sleep_for(std::chrono::milliseconds(25));
     }
-    ADD_FAILURE() << "ptheadd did not start serving: " << Log();
+    return "ptheadd did not start serving: " + Log();
   }
+  [[nodiscard]] const std::string& error() const { return error_; }
 
   // SIGTERM, then the exit status (-1 if it did not exit within 15 s).
   int Terminate() { return Signal(SIGTERM); }
@@ -220,7 +212,8 @@ class Daemon {
 
  private:
   std::filesystem::path dir_;
-  std::string config_path_, socket_, log_;
+  std::string binary_;
+  std::string config_path_, socket_, log_, error_;
   pid_t pid_ = -1;
   int starts_ = 0;
 };

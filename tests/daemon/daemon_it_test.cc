@@ -6,6 +6,7 @@
 #include <filesystem>
 
 #include "daemon/daemon_harness.h"
+#include "test_support.h"
 
 namespace pthead::test {
 namespace {
@@ -13,13 +14,36 @@ namespace {
 namespace fs = std::filesystem;
 using namespace std::chrono_literals;
 
+// The result of a call that must succeed.
+json Result(RpcClient& client, const std::string& method, const json& params = json::object()) {
+  json r = client.Call(method, params);
+  EXPECT_TRUE(r.contains("result")) << method << " " << params.dump() << ": " << r.dump();
+  return r.value("result", json());
+}
+
+// The error code of a call that must fail.
+int ErrorCode(RpcClient& client, const std::string& method, const json& params = json::object()) {
+  json r = client.Call(method, params);
+  EXPECT_TRUE(r.contains("error")) << method << ": " << r.dump();
+  return r.contains("error") ? r["error"]["code"].get<int>() : 0;
+}
+
+// ptheadd from this build, on a config; the test fails if it does not serve.
+class TestDaemon : public Daemon {
+ public:
+  TestDaemon(const std::filesystem::path& dir, const json& config)
+      : Daemon(dir, config, std::string(PTHEAD_BIN_DIR) + "/ptheadd") {
+    EXPECT_EQ(error(), "");
+  }
+};
+
 class DaemonTest : public TempDirTest {
  protected:
-  json Config() { return FastSimConfig(dir_); }
+  json Config() { return FastSimConfig(dir_, PTHEAD_SOURCE_DIR); }
 
   // Runs a calibration on `client` (subscribed to jobs) and returns its last event.
   static json RunJob(RpcClient& client, const json& params = json::object()) {
-    json started = client.Result("calibrate", params);
+    json started = Result(client, "calibrate", params);
     const int id = started.value("job", 0);
     auto end = client.WaitEvent("job", [&](const json& e) {
       return e["job"] == id &&
@@ -54,19 +78,19 @@ class DaemonTest : public TempDirTest {
 };
 
 TEST_F(DaemonTest, CalibratesTheSimulatedHeadToItsGroundTruth) {
-  Daemon daemon(dir_, Config());
+  TestDaemon daemon(dir_, Config());
   RpcClient client(daemon.socket());
   ASSERT_TRUE(client.connected());
-  json status = client.Result("status");
+  json status = Result(client, "status");
   EXPECT_EQ(status["state"], "idle");
   EXPECT_EQ(status["calibration"]["present"], false);
   for (const char* key : {"state", "pan_steps", "tilt_steps", "pan_deg", "tilt_deg", "moving",
                           "camera", "calibration", "job", "version"}) {
     EXPECT_TRUE(status.contains(key)) << key;
   }
-  EXPECT_EQ(client.ErrorCode("calibration.get"), protocol::kNotFound);
+  EXPECT_EQ(ErrorCode(client, "calibration.get"), protocol::kNotFound);
 
-  client.Result("subscribe", {{"topics", {"job", "position"}}});
+  Result(client, "subscribe", {{"topics", {"job", "position"}}});
   const json end = RunJob(client);
   ASSERT_EQ(end["state"], "done") << end.dump(2) << daemon.Log();
   ExpectGroundTruth(end["result"]);
@@ -90,9 +114,9 @@ TEST_F(DaemonTest, CalibratesTheSimulatedHeadToItsGroundTruth) {
   for (int k = 0; k < 3; ++k)
     EXPECT_TRUE(fs::exists(session / ("view-" + std::to_string(k) + ".png")));
   EXPECT_TRUE(fs::exists(dir_ / "state" / "calibration.json"));
-  const json current = client.Result("calibration.get");
+  const json current = Result(client, "calibration.get");
   EXPECT_EQ(current["created"], end["result"]["created"]);
-  status = client.Result("status");
+  status = Result(client, "status");
   EXPECT_EQ(status["pan_steps"], 0);
   EXPECT_EQ(status["tilt_steps"], 0);
   EXPECT_EQ(status["calibration"]["present"], true);
@@ -101,12 +125,12 @@ TEST_F(DaemonTest, CalibratesTheSimulatedHeadToItsGroundTruth) {
 }
 
 TEST_F(DaemonTest, MovesInDegreesOrStepsAndRefusesLimits) {
-  Daemon daemon(dir_, Config());
+  TestDaemon daemon(dir_, Config());
   RpcClient client(daemon.socket());
-  json r = client.Result("move", {{"pan_deg", 5}, {"tilt_deg", -2}});
+  json r = Result(client, "move", {{"pan_deg", 5}, {"tilt_deg", -2}});
   EXPECT_EQ(r["pan_steps"], 694);
   EXPECT_EQ(r["tilt_steps"], -278);
-  r = client.Result("move", {{"pan_steps", 100}, {"relative", true}});
+  r = Result(client, "move", {{"pan_steps", 100}, {"relative", true}});
   EXPECT_EQ(r["pan_steps"], 794);
   EXPECT_EQ(r["tilt_steps"], -278);
   json limit = client.Call("move", {{"pan_deg", 200}});
@@ -115,29 +139,29 @@ TEST_F(DaemonTest, MovesInDegreesOrStepsAndRefusesLimits) {
   EXPECT_NE(limit["error"]["message"].get<std::string>().find("outside the limits"),
             std::string::npos);
   EXPECT_EQ(limit["error"]["data"]["error"], "limit");
-  r = client.Result("home");
+  r = Result(client, "home");
   EXPECT_EQ(r["pan_steps"], 0);
-  r = client.Result("move", {{"tilt_deg", 1}, {"wait", false}});
+  r = Result(client, "move", {{"tilt_deg", 1}, {"wait", false}});
   EXPECT_EQ(r["moving"], true);
   std::this_thread::sleep_for(500ms);
-  EXPECT_EQ(client.Result("status")["tilt_steps"], 139);
+  EXPECT_EQ(Result(client, "status")["tilt_steps"], 139);
 }
 
 TEST_F(DaemonTest, BusyWhileAJobRunsAndStopAlwaysWorks) {
-  Daemon daemon(dir_, Config());
+  TestDaemon daemon(dir_, Config());
   RpcClient client(daemon.socket());
   RpcClient other(daemon.socket());
-  client.Result("subscribe", {{"topics", {"job"}}});
-  const json started = client.Result("calibrate");
+  Result(client, "subscribe", {{"topics", {"job"}}});
+  const json started = Result(client, "calibrate");
   const int id = started["job"];
   ASSERT_TRUE(client.WaitEvent("job", [&](const json& e) {
     return e["step"]["what"].get<std::string>().rfind("moving to view 2", 0) == 0;
   }));
-  EXPECT_EQ(other.ErrorCode("move", {{"pan_deg", 1}}), protocol::kBusy);
-  EXPECT_EQ(other.ErrorCode("calibrate"), protocol::kBusy);
-  EXPECT_EQ(other.ErrorCode("capture"), protocol::kBusy);
-  EXPECT_EQ(other.Result("status")["state"], "calibrating");
-  const json stopped = other.Result("stop");
+  EXPECT_EQ(ErrorCode(other, "move", {{"pan_deg", 1}}), protocol::kBusy);
+  EXPECT_EQ(ErrorCode(other, "calibrate"), protocol::kBusy);
+  EXPECT_EQ(ErrorCode(other, "capture"), protocol::kBusy);
+  EXPECT_EQ(Result(other, "status")["state"], "calibrating");
+  const json stopped = Result(other, "stop");
   EXPECT_EQ(stopped["stopped"], true);
   auto end = client.WaitEvent(
       "job", [&](const json& e) { return e["state"] == "cancelled"; }, 10s);
@@ -145,59 +169,59 @@ TEST_F(DaemonTest, BusyWhileAJobRunsAndStopAlwaysWorks) {
   EXPECT_EQ((*end)["error"]["code"], protocol::kCancelled);
   // Stopped means stopped: the head stays where it halted, short of view 2.
   std::this_thread::sleep_for(300ms);
-  const json status = other.Result("status");
+  const json status = Result(other, "status");
   EXPECT_EQ(status["moving"], false);
   EXPECT_EQ(status["state"], "idle");
   EXPECT_LT(status["tilt_steps"].get<int>(), 694);
-  EXPECT_EQ(other.Result("job.get", {{"job", id}})["state"], "cancelled");
-  EXPECT_EQ(other.ErrorCode("calibration.get"), protocol::kNotFound);
+  EXPECT_EQ(Result(other, "job.get", {{"job", id}})["state"], "cancelled");
+  EXPECT_EQ(ErrorCode(other, "calibration.get"), protocol::kNotFound);
 }
 
 TEST_F(DaemonTest, CancelStopsThenReturnsAndKeepsTheCalibration) {
-  Daemon daemon(dir_, Config());
+  TestDaemon daemon(dir_, Config());
   RpcClient client(daemon.socket());
-  client.Result("subscribe", {{"topics", {"job"}}});
+  Result(client, "subscribe", {{"topics", {"job"}}});
   ASSERT_EQ(RunJob(client)["state"], "done");
-  const std::string created = client.Result("calibration.get")["created"];
-  client.Result("move", {{"pan_deg", -3}, {"tilt_deg", 1}});
-  const json started = client.Result("calibrate");
+  const std::string created = Result(client, "calibration.get")["created"];
+  Result(client, "move", {{"pan_deg", -3}, {"tilt_deg", 1}});
+  const json started = Result(client, "calibrate");
   ASSERT_TRUE(client.WaitEvent("job", [&](const json& e) {
     return e["job"] == started["job"] &&
            e["step"]["what"].get<std::string>().rfind("moving to view 3", 0) == 0;
   }));
-  const json cancel = client.Result("job.cancel", {{"job", started["job"]}});
+  const json cancel = Result(client, "job.cancel", {{"job", started["job"]}});
   EXPECT_EQ(cancel["cancelling"], true);
   auto end = client.WaitEvent("job", [&](const json& e) { return e["state"] == "cancelled"; });
   ASSERT_TRUE(end.has_value());
   EXPECT_NE((*end)["error"]["message"].get<std::string>().find("cancelled"), std::string::npos);
-  const json status = client.Result("status");
+  const json status = Result(client, "status");
   EXPECT_EQ(status["pan_steps"], -417);  // back where it started
   EXPECT_EQ(status["tilt_steps"], 139);
-  EXPECT_EQ(client.Result("calibration.get")["created"], created);  // unchanged
+  EXPECT_EQ(Result(client, "calibration.get")["created"], created);  // unchanged
 }
 
 TEST_F(DaemonTest, ARestartKeepsTheCalibration) {
   json config = Config();
   std::string created;
   {
-    Daemon daemon(dir_, config);
+    TestDaemon daemon(dir_, config);
     RpcClient client(daemon.socket());
-    client.Result("subscribe", {{"topics", {"job"}}});
+    Result(client, "subscribe", {{"topics", {"job"}}});
     ASSERT_EQ(RunJob(client)["state"], "done");
-    created = client.Result("calibration.get")["created"];
+    created = Result(client, "calibration.get")["created"];
     EXPECT_EQ(daemon.Terminate(), 0);
   }
-  Daemon again(dir_, config);
+  TestDaemon again(dir_, config);
   RpcClient client(again.socket());
-  EXPECT_EQ(client.Result("calibration.get")["created"], created);
-  EXPECT_EQ(client.Result("status")["calibration"]["present"], true);
+  EXPECT_EQ(Result(client, "calibration.get")["created"], created);
+  EXPECT_EQ(Result(client, "status")["calibration"]["present"], true);
 }
 
 TEST_F(DaemonTest, EveryErrorCode) {
   json config = Config();
   config["sim"]["camera"]["faults"] = {{"stop_after_frames", 4}};  // two runs of two views
   config["sequence"]["frame_timeout_ms"] = 500;
-  Daemon daemon(dir_, config);
+  TestDaemon daemon(dir_, config);
   RpcClient client(daemon.socket());
   auto raw = [&](const std::string& line) {
     client.SendRaw(line + "\n");
@@ -207,29 +231,29 @@ TEST_F(DaemonTest, EveryErrorCode) {
   EXPECT_EQ(raw("{\"jsonrpc\": \"2.0\", \"method\": ")["error"]["code"], protocol::kParseError);
   EXPECT_EQ(raw("{\"jsonrpc\": \"1.0\", \"id\": 1, \"method\": \"status\"}")["error"]["code"],
             protocol::kInvalidRequest);
-  EXPECT_EQ(client.ErrorCode("no.such.method"), protocol::kMethodNotFound);
-  EXPECT_EQ(client.ErrorCode("move", {{"pan_deg", "five"}}), protocol::kInvalidParams);
-  EXPECT_EQ(client.ErrorCode("move", {{"pan_deg", 1}, {"speed", 3}}), protocol::kInvalidParams);
-  EXPECT_EQ(client.ErrorCode("move", {{"pan_deg", 400}}), protocol::kLimitExceeded);
-  EXPECT_EQ(client.ErrorCode("job.get", {{"job", 99}}), protocol::kNotFound);
-  EXPECT_EQ(client.ErrorCode("capture", {{"path", "../../etc/x.png"}}), protocol::kInvalidParams);
+  EXPECT_EQ(ErrorCode(client, "no.such.method"), protocol::kMethodNotFound);
+  EXPECT_EQ(ErrorCode(client, "move", {{"pan_deg", "five"}}), protocol::kInvalidParams);
+  EXPECT_EQ(ErrorCode(client, "move", {{"pan_deg", 1}, {"speed", 3}}), protocol::kInvalidParams);
+  EXPECT_EQ(ErrorCode(client, "move", {{"pan_deg", 400}}), protocol::kLimitExceeded);
+  EXPECT_EQ(ErrorCode(client, "job.get", {{"job", 99}}), protocol::kNotFound);
+  EXPECT_EQ(ErrorCode(client, "capture", {{"path", "../../etc/x.png"}}), protocol::kInvalidParams);
   // The chart out of view in the second view.
-  client.Result("subscribe", {{"topics", {"job"}}});
+  Result(client, "subscribe", {{"topics", {"job"}}});
   json failed = RunJob(client, {{"motions", {{{"pan_deg", 60}}}}});
   EXPECT_EQ(failed["state"], "failed");
   EXPECT_EQ(failed["error"]["code"], protocol::kChartNotFound) << failed.dump();
   EXPECT_NE(failed["error"]["message"].get<std::string>().find("view 2 of 2"), std::string::npos);
-  EXPECT_EQ(client.Result("status")["pan_steps"], 0);  // returned
+  EXPECT_EQ(Result(client, "status")["pan_steps"], 0);  // returned
   // No motion at all: the data cannot determine the calibration.
   json degenerate = RunJob(client, {{"motions", {{{"pan_deg", 0}}}}, {"method", "closed-form"}});
   EXPECT_EQ(degenerate["state"], "failed");
   EXPECT_EQ(degenerate["error"]["code"], protocol::kCalibrationFailed) << degenerate.dump();
   // The camera has delivered its frames: it times out now.
-  EXPECT_EQ(client.ErrorCode("capture"), protocol::kHardwareTimeout);
+  EXPECT_EQ(ErrorCode(client, "capture"), protocol::kHardwareTimeout);
   // Busy: a move while another runs.
   RpcClient other(daemon.socket());
-  client.Result("move", {{"pan_deg", 20}, {"wait", false}});
-  EXPECT_EQ(other.ErrorCode("home"), protocol::kBusy);
+  Result(client, "move", {{"pan_deg", 20}, {"wait", false}});
+  EXPECT_EQ(ErrorCode(other, "home"), protocol::kBusy);
 }
 
 TEST_F(DaemonTest, TheSerialDriverOnTheSimulatedFirmware) {
@@ -237,15 +261,15 @@ TEST_F(DaemonTest, TheSerialDriverOnTheSimulatedFirmware) {
   const std::string link = (dir_ / "ptu").string();
   config["pan_tilt"] = {{"driver", "serial"}, {"device", link}, {"reply_timeout_ms", 2000}};
   config["sim"]["serve_ptu"] = link;
-  Daemon daemon(dir_, config);
+  TestDaemon daemon(dir_, config);
   RpcClient client(daemon.socket());
-  const json status = client.Result("status");
+  const json status = Result(client, "status");
   EXPECT_NE(status["pan_tilt"].get<std::string>().find("serial PTU on " + link), std::string::npos);
-  client.Result("subscribe", {{"topics", {"job"}}});
+  Result(client, "subscribe", {{"topics", {"job"}}});
   const json end = RunJob(client);
   ASSERT_EQ(end["state"], "done") << end.dump(2) << daemon.Log();
   ExpectGroundTruth(end["result"]);
-  EXPECT_EQ(client.Result("status")["pan_steps"], 0);
+  EXPECT_EQ(Result(client, "status")["pan_steps"], 0);
 }
 
 TEST_F(DaemonTest, AnUnpluggedUnitIsDeviceGoneAndStatusStillAnswers) {
@@ -254,11 +278,11 @@ TEST_F(DaemonTest, AnUnpluggedUnitIsDeviceGoneAndStatusStillAnswers) {
   config["pan_tilt"] = {{"driver", "serial"}, {"device", link}, {"reply_timeout_ms", 300}};
   config["sim"]["serve_ptu"] = link;
   config["sim"]["firmware"] = {{"faults", {{"hang_up_after", 20}}}};  // a few polls after start
-  Daemon daemon(dir_, config);
+  TestDaemon daemon(dir_, config);
   RpcClient client(daemon.socket());
   json status;
   for (int i = 0; i < 50; ++i) {
-    status = client.Result("status");
+    status = Result(client, "status");
     if (status["fault"].is_string()) break;
     std::this_thread::sleep_for(100ms);
   }
@@ -266,11 +290,11 @@ TEST_F(DaemonTest, AnUnpluggedUnitIsDeviceGoneAndStatusStillAnswers) {
   const json moved = client.Call("move", {{"pan_deg", 1}});
   ASSERT_TRUE(moved.contains("error")) << moved.dump();
   EXPECT_EQ(moved["error"]["code"], protocol::kDeviceGone) << moved.dump();
-  EXPECT_EQ(client.Result("status")["version"], "0.1.0");
+  EXPECT_EQ(Result(client, "status")["version"], "0.1.0");
 }
 
 TEST_F(DaemonTest, AnOversizedLineClosesOnlyItsConnection) {
-  Daemon daemon(dir_, Config());
+  TestDaemon daemon(dir_, Config());
   RpcClient bad(daemon.socket());
   RpcClient good(daemon.socket());
   std::string huge =
@@ -281,14 +305,14 @@ TEST_F(DaemonTest, AnOversizedLineClosesOnlyItsConnection) {
   ASSERT_TRUE(reply.has_value());
   EXPECT_EQ(json::parse(*reply)["error"]["code"], protocol::kInvalidRequest);
   EXPECT_FALSE(bad.ReadLine(2s).has_value());  // closed
-  EXPECT_EQ(good.Result("status")["state"], "idle");
+  EXPECT_EQ(Result(good, "status")["state"], "idle");
 }
 
 TEST_F(DaemonTest, SigtermDuringAJobHaltsAndExitsCleanly) {
-  Daemon daemon(dir_, Config());
+  TestDaemon daemon(dir_, Config());
   RpcClient client(daemon.socket());
-  client.Result("subscribe", {{"topics", {"job"}}});
-  client.Result("calibrate");
+  Result(client, "subscribe", {{"topics", {"job"}}});
+  Result(client, "calibrate");
   ASSERT_TRUE(client.WaitEvent("job", [&](const json& e) {
     return e["step"]["what"].get<std::string>().rfind("moving to view 2", 0) == 0;
   }));

@@ -1,0 +1,146 @@
+// daemon_bench: ptheadd on the simulated head at real speed (no time
+// scaling). Prints
+//  - a whole calibration's time against its physical minimum: the moves at
+//    the configured speed and acceleration, the settle times, one frame
+//    period per view (target: at most 1.3 times, plus the solve);
+//  - `status` latency with 32 clients connected, idle and during a
+//    calibration (target: 99th percentile within 1 ms).
+#include <algorithm>
+#include <atomic>
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <thread>
+#include <vector>
+
+#include "daemon/daemon_harness.h"
+
+namespace {
+
+using pthead::test::Daemon;
+using pthead::test::json;
+using pthead::test::RpcClient;
+namespace fs = std::filesystem;
+using Clock = std::chrono::steady_clock;
+
+// A trapezoidal (or triangular) move of `steps` at speed v and acceleration a.
+double MoveSeconds(double steps, double v, double a) {
+  if (steps <= 0) return 0;
+  if (steps < v * v / a) return 2 * std::sqrt(steps / a);
+  return steps / v + v / a;
+}
+
+struct Latency {
+  double p50_us = 0, p99_us = 0, max_us = 0, per_s = 0;
+  size_t n = 0;
+};
+
+// `clients` connections each calling status for `seconds`, at `rate_hz`
+// each (0: back to back, as fast as the machine allows).
+Latency StatusLatency(const std::string& socket, int clients, double seconds, double rate_hz) {
+  std::vector<std::unique_ptr<RpcClient>> conns;
+  for (int i = 0; i < clients; ++i) conns.push_back(std::make_unique<RpcClient>(socket));
+  std::vector<std::vector<double>> samples(static_cast<size_t>(clients));
+  std::vector<std::thread> threads;
+  const auto end = Clock::now() + std::chrono::duration<double>(seconds);
+  for (int i = 0; i < clients; ++i) {
+    threads.emplace_back([&, i] {
+      RpcClient& c = *conns[static_cast<size_t>(i)];
+      // Spread the clients' calls over the period.
+      auto next =
+          Clock::now() + std::chrono::microseconds(
+                             rate_hz > 0 ? static_cast<long>(1e6 / rate_hz * i / clients) : 0);
+      while (Clock::now() < end) {
+        if (rate_hz > 0) {
+          std::this_thread::sleep_until(next);
+          next += std::chrono::microseconds(static_cast<long>(1e6 / rate_hz));
+        }
+        const auto t0 = Clock::now();
+        const json r = c.Call("status");
+        if (!r.contains("result")) break;
+        samples[static_cast<size_t>(i)].push_back(
+            std::chrono::duration<double, std::micro>(Clock::now() - t0).count());
+      }
+    });
+  }
+  for (auto& t : threads) t.join();
+  std::vector<double> all;
+  for (auto& s : samples) all.insert(all.end(), s.begin(), s.end());
+  std::sort(all.begin(), all.end());
+  Latency l;
+  l.n = all.size();
+  if (all.empty()) return l;
+  l.p50_us = all[all.size() / 2];
+  l.p99_us = all[std::min(all.size() - 1, all.size() * 99 / 100)];
+  l.max_us = all.back();
+  l.per_s = static_cast<double>(all.size()) / seconds;
+  return l;
+}
+
+void PrintLatency(const char* what, const Latency& l) {
+  std::printf("  %-30s %7zu replies, %8.0f/s, p50 %6.0f us, p99 %6.0f us, max %6.0f us\n", what,
+              l.n, l.per_s, l.p50_us, l.p99_us, l.max_us);
+}
+
+}  // namespace
+
+int main() {
+  const fs::path dir =
+      fs::temp_directory_path() / ("pthead-daemon-bench-" + std::to_string(::getpid()));
+  fs::create_directories(dir);
+  json config = pthead::test::SimConfig(dir, PTHEAD_SOURCE_DIR);
+  config["log_level"] = "warn";
+  Daemon daemon(dir, config, std::string(PTHEAD_BIN_DIR) + "/ptheadd");
+  if (!daemon.error().empty()) {
+    std::fprintf(stderr, "daemon_bench: %s\n", daemon.error().c_str());
+    return 1;
+  }
+  RpcClient client(daemon.socket());
+  client.Call("subscribe", {{"topics", {"job"}}});
+
+  // The physical minimum of the default sequence from (0, 0): tilt 5, pan 5
+  // (694 steps each), the return (both axes at once), a settle after each
+  // move to a view, one frame period per view.
+  const double v = 2000, a = 8000, step_deg = 0.0072, settle_s = 0.2, frame_s = 1.0 / 30;
+  const double move = MoveSeconds(std::lround(5 / step_deg), v, a);
+  const double minimum = 3 * move + 2 * settle_s + 3 * frame_s;
+  std::printf("daemon_bench: simulated head at real speed (%.0f steps/s, %.0f steps/s^2)\n", v, a);
+  std::printf("calibration (paper's sequence, 3 views):\n");
+  std::printf("  physical minimum %.3f s (3 moves of %.3f s, 2 settles of %.1f s, 3 frames)\n",
+              minimum, move, settle_s);
+  for (int run = 0; run < 3; ++run) {
+    const auto t0 = Clock::now();
+    const json started = client.Call("calibrate");
+    const int id = started["result"]["job"];
+    auto end = client.WaitEvent("job", [&](const json& e) {
+      return e["job"] == id && (e["state"] == "done" || e["state"] == "failed");
+    });
+    const double wall = std::chrono::duration<double>(Clock::now() - t0).count();
+    if (!end || (*end)["state"] != "done") {
+      std::printf("  run %d failed: %s\n", run + 1, end ? end->dump().c_str() : "no end event");
+      return 1;
+    }
+    const double solve = (*end)["result"]["solver"]["solve_time_s"].get<double>();
+    std::printf("  run %d: %.3f s wall, solve %.3f s: %.2f x the minimum (+ solve), rms %.3f px\n",
+                run + 1, wall, solve, (wall - solve) / minimum,
+                (*end)["result"]["rms_px"].get<double>());
+  }
+
+  std::printf("status with 32 clients connected:\n");
+  PrintLatency("idle, each at 20 Hz", StatusLatency(daemon.socket(), 32, 3.0, 20));
+  PrintLatency("idle, back to back", StatusLatency(daemon.socket(), 32, 2.0, 0));
+  std::atomic<bool> done{false};
+  std::thread job([&] {
+    RpcClient c(daemon.socket());
+    c.Call("subscribe", {{"topics", {"job"}}});
+    const int id = c.Call("calibrate")["result"]["job"];
+    c.WaitEvent("job", [&](const json& e) { return e["job"] == id && e["state"] != "running"; });
+    done = true;
+  });
+  std::this_thread::sleep_for(std::chrono::milliseconds(100));
+  PrintLatency("calibrating, each at 20 Hz", StatusLatency(daemon.socket(), 32, 2.0, 20));
+  job.join();
+  const int code = daemon.Terminate();
+  fs::remove_all(dir);
+  return code;
+}
