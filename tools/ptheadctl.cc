@@ -164,9 +164,14 @@ void PrintCalibration(const json& c) {
   }
 }
 
-// A one-line progress bar on stderr.
+// A one-line progress bar on a terminal; a line a step otherwise.
 void DrawProgress(const json& job) {
   const double p = job.value("progress", 0.0);
+  if (::isatty(STDERR_FILENO) == 0) {
+    std::cerr << static_cast<int>(std::lround(p * 100)) << "% "
+              << job["step"].value("what", std::string()) << "\n";
+    return;
+  }
   const int width = 30;
   const int filled = static_cast<int>(std::lround(p * width));
   std::cerr << "\r[" << std::string(static_cast<size_t>(filled), '#')
@@ -332,7 +337,7 @@ int main(int argc, char** argv) {
       if (!raw) DrawProgress(e);
       const std::string state = e["state"].get<std::string>();
       if (state == "done" || state == "failed" || state == "cancelled") {
-        if (!raw) std::cerr << "\n";
+        if (!raw && ::isatty(STDERR_FILENO) != 0) std::cerr << "\n";
         if (state == "done") {
           if (raw) {
             std::cout << e["result"].dump() << "\n";

@@ -3,6 +3,7 @@
 #include <spdlog/spdlog.h>
 
 #include <asio/post.hpp>
+#include <asio/steady_timer.hpp>
 #include <cmath>
 
 #include "pthead/calib/detect.h"
@@ -337,9 +338,23 @@ void Service::Stop(const json& params, const std::shared_ptr<Client>&, Done done
   const ::pthead::Status halted = head_->Stop();
   spdlog::info("stop requested: {}", halted ? "both axes halted" : halted.error().message);
   if (!halted) return done(halted.error());
-  json j = PositionJson(head_->State());
-  j["stopped"] = true;
-  done(j);
+  // Reply once whatever held the head has let go (a move's wait, a job's
+  // last step), so that the next request finds it free; at most 2 s.
+  ReplyWhenFree(std::make_shared<StopWait>(
+      StopWait{asio::steady_timer(io_), std::chrono::steady_clock::now() + std::chrono::seconds(2),
+               std::move(done)}));
+}
+
+void Service::ReplyWhenFree(const std::shared_ptr<StopWait>& wait) {
+  const HeadState state = head_->State();
+  if (state.busy_with.empty() || std::chrono::steady_clock::now() > wait->deadline) {
+    json j = PositionJson(state);
+    j["stopped"] = true;
+    wait->done(j);
+    return;
+  }
+  wait->timer.expires_after(std::chrono::milliseconds(2));
+  wait->timer.async_wait([this, wait](const asio::error_code&) { ReplyWhenFree(wait); });
 }
 
 void Service::Home(const json& params, const std::shared_ptr<Client>&, Done done) {

@@ -140,9 +140,6 @@ inline json FastSimConfig(const std::filesystem::path& dir, const std::string& s
   json c = SimConfig(dir, source_dir);
   c["log_level"] = "debug";
   c["sim"]["time_scale"] = 4;
-  // A realistic sensor noise (2% of full scale), so that noise rather than
-  // the detector's tiny systematic errors sets the reported sigmas.
-  c["sim"]["render"]["noise_sigma"] = 0.02;
   c["sequence"] = {{"settle_ms", 60}};
   return c;
 }

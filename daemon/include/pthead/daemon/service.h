@@ -10,6 +10,7 @@
 #include <sys/types.h>
 
 #include <asio/io_context.hpp>
+#include <asio/steady_timer.hpp>
 #include <atomic>
 #include <condition_variable>
 #include <deque>
@@ -90,6 +91,12 @@ class Service {
   void CalibrationGet(const nlohmann::json& params, const std::shared_ptr<Client>&, Done done);
   void Subscribe(const nlohmann::json& params, const std::shared_ptr<Client>&, Done done);
 
+  struct StopWait {
+    asio::steady_timer timer;
+    std::chrono::steady_clock::time_point deadline;
+    Done done;
+  };
+  void ReplyWhenFree(const std::shared_ptr<StopWait>& wait);
   // Runs `work` on the worker thread, then `done` with its result on the IO thread.
   void OnWorker(std::function<Result<nlohmann::json>()> work, Done done);
   void WorkerLoop();
