@@ -25,7 +25,7 @@ pthead_test(drivers_test SOURCES drivers/units_test.cc drivers/serial_ptu_test.c
   drivers/fake_v4l2.cc drivers/v4l2_camera_test.cc
   LIBS pthead::drivers pthead::sim opencv_imgcodecs)
 pthead_test(daemon_test SOURCES daemon/config_test.cc daemon/devices_test.cc LIBS pthead::daemon)
-pthead_test(tools_test SOURCES tools/cli_test.cc LIBS nlohmann_json::nlohmann_json)
+pthead_test(tools_test SOURCES tools/cli_test.cc LIBS pthead::protocol nlohmann_json::nlohmann_json)
 add_dependencies(tools_test ptheadd ptheadctl pthead-calibrate pthead-synth pthead-sim-ptu)
 pthead_test(sim_test SOURCES sim/scene_test.cc sim/head_test.cc sim/ptu_firmware_test.cc
   LIBS pthead::sim)

@@ -308,6 +308,49 @@ TEST_F(DaemonTest, AnOversizedLineClosesOnlyItsConnection) {
   EXPECT_EQ(Result(good, "status")["state"], "idle");
 }
 
+TEST_F(DaemonTest, AtMostMaxClients) {
+  json config = Config();
+  config["server"] = {{"max_clients", 2}};
+  TestDaemon daemon(dir_, config);
+  auto first = std::make_unique<RpcClient>(daemon.socket());
+  RpcClient second(daemon.socket());
+  EXPECT_EQ(Result(second, "status")["clients"], 2);  // second's request follows its accept
+  RpcClient third(daemon.socket());
+  auto refused = third.ReadLine(5s);
+  ASSERT_TRUE(refused.has_value());
+  EXPECT_EQ(json::parse(*refused)["error"]["code"], protocol::kBusy);
+  EXPECT_FALSE(third.ReadLine(2s).has_value());  // closed
+  first.reset();
+  std::this_thread::sleep_for(200ms);
+  RpcClient fourth(daemon.socket());
+  EXPECT_EQ(Result(fourth, "status")["state"], "idle");
+  EXPECT_EQ(Result(second, "status")["clients"], 2);
+}
+
+TEST_F(DaemonTest, AClientThatNeverReadsIsDroppedAndOthersAreServed) {
+  json config = Config();
+  config["server"] = {{"max_queued_kib", 64}};
+  TestDaemon daemon(dir_, config);
+  RpcClient deaf(daemon.socket());
+  RpcClient other(daemon.socket());
+  // 20000 status requests, about 8 MB of replies, none of them read.
+  std::string burst;
+  for (int i = 0; i < 20000; ++i) {
+    burst += protocol::RequestLine(i, "status", json::object()) + "\n";
+  }
+  std::thread sender([&] { deaf.SendRaw(burst); });
+  const auto t0 = std::chrono::steady_clock::now();
+  EXPECT_EQ(Result(other, "status")["state"], "idle");
+  EXPECT_LT(std::chrono::steady_clock::now() - t0, 2s);
+  sender.join();
+  // The daemon gave up on it: reading now finds the end after what was queued.
+  bool closed = false;
+  for (int i = 0; i < 100000 && !closed; ++i) closed = !deaf.ReadLine(5s).has_value();
+  EXPECT_TRUE(closed);
+  EXPECT_NE(daemon.Log().find("reads too slowly"), std::string::npos);
+  EXPECT_EQ(Result(other, "status")["clients"], 1);
+}
+
 TEST_F(DaemonTest, SigtermDuringAJobHaltsAndExitsCleanly) {
   TestDaemon daemon(dir_, Config());
   RpcClient client(daemon.socket());

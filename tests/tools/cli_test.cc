@@ -7,6 +7,7 @@
 #include <filesystem>
 #include <fstream>
 #include <nlohmann/json.hpp>
+#include "daemon/daemon_harness.h"
 #include "test_support.h"
 
 namespace {
@@ -126,6 +127,52 @@ TEST_F(Cli, CtlSaysWhenNoDaemonRuns) {
   const Outcome r = Sh(Bin("ptheadctl") + " --socket " + (dir_ / "none.sock").string() + " status");
   EXPECT_EQ(r.code, 3);
   EXPECT_NE(r.out.find("is ptheadd running?"), std::string::npos) << r.out;
+}
+
+// ptheadctl against a running daemon: each subcommand, its output and exit code.
+TEST_F(Cli, CtlDrivesTheDaemon) {
+  nlohmann::json config = pthead::test::FastSimConfig(dir_, PTHEAD_SOURCE_DIR);
+  pthead::test::Daemon daemon(dir_, config, Bin("ptheadd"));
+  ASSERT_EQ(daemon.error(), "");
+  const std::string ctl = Bin("ptheadctl") + " --socket " + daemon.socket() + " ";
+  Outcome r = Sh(ctl + "status");
+  EXPECT_EQ(r.code, 0) << r.out;
+  EXPECT_NE(r.out.find("state:        idle"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("calibration:  none"), std::string::npos) << r.out;
+  r = Sh(ctl + "--json move --pan 5 --tilt 0");
+  EXPECT_EQ(r.code, 0) << r.out;
+  EXPECT_EQ(nlohmann::json::parse(r.out)["pan_steps"], 694);
+  r = Sh(ctl + "move --pan 500");
+  EXPECT_EQ(r.code, 1) << r.out;
+  EXPECT_NE(r.out.find("(code -32001)"), std::string::npos) << r.out;
+  r = Sh(ctl + "move");
+  EXPECT_EQ(r.code, 2) << r.out;
+  r = Sh(ctl + "calibration show");
+  EXPECT_EQ(r.code, 1) << r.out;
+  EXPECT_NE(r.out.find("there is no calibration yet"), std::string::npos) << r.out;
+  r = Sh(ctl + "calibrate --wait");
+  EXPECT_EQ(r.code, 0) << r.out;
+  EXPECT_NE(r.out.find("100% done"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("ku:"), std::string::npos) << r.out;
+  r = Sh(ctl + "--json calibration show");
+  EXPECT_EQ(r.code, 0) << r.out;
+  EXPECT_EQ(nlohmann::json::parse(r.out)["format"], "pthead-calibration/1");
+  r = Sh(ctl + "--json job get 1");
+  EXPECT_EQ(nlohmann::json::parse(r.out)["state"], "done");
+  r = Sh(ctl + "calibrate --wait --motions '[{\"pan_deg\": 60}]'");
+  EXPECT_EQ(r.code, 1) << r.out;
+  EXPECT_NE(r.out.find("job 2 failed: chart not found in view 2 of 2"), std::string::npos) << r.out;
+  r = Sh(ctl + "subscribe position --seconds 1 & sleep 0.3; " + ctl + "move --pan 1; wait");
+  EXPECT_EQ(r.code, 0) << r.out;
+  EXPECT_NE(r.out.find("\"topic\":\"position\""), std::string::npos) << r.out;
+  r = Sh(ctl + "--json capture --path ctl.png");
+  EXPECT_EQ(r.code, 0) << r.out;
+  EXPECT_TRUE(fs::exists(dir_ / "state" / "captures" / "ctl.png"));
+  r = Sh(ctl + "home");
+  EXPECT_EQ(r.code, 0) << r.out;
+  r = Sh(ctl + "stop");
+  EXPECT_EQ(r.code, 0) << r.out;
+  EXPECT_EQ(daemon.Terminate(), 0);
 }
 
 TEST_F(Cli, DaemonChecksItsConfig) {
