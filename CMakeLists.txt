@@ -14,6 +14,7 @@ set(PTHEAD_SANITIZE "" CACHE STRING
     "Comma-separated sanitizers for the whole build, e.g. address,undefined or thread")
 option(PTHEAD_BUILD_TESTS "Build the GoogleTest suite" ON)
 option(PTHEAD_BUILD_BENCH "Build the benchmarks under bench/" ON)
+option(PTHEAD_FUZZ "Build the libFuzzer targets under fuzz/ (clang only)" OFF)
 
 set(CMAKE_RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/bin)
 
@@ -35,6 +36,9 @@ add_subdirectory(systemd)   # units, sysusers, installed config
 if(PTHEAD_BUILD_TESTS)
   enable_testing()
   add_subdirectory(tests)
+endif()
+if(PTHEAD_FUZZ)
+  add_subdirectory(fuzz)
 endif()
 if(PTHEAD_BUILD_BENCH)
   add_subdirectory(bench)

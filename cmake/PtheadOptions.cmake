@@ -2,6 +2,15 @@
 
 # Sanitizers apply to the whole build (third-party headers included) so that
 # instrumented and uninstrumented code never mix inside one binary.
+if(PTHEAD_FUZZ)
+  if(NOT CMAKE_CXX_COMPILER_ID STREQUAL "Clang")
+    message(FATAL_ERROR "PTHEAD_FUZZ needs clang (libFuzzer): configure with "
+                        "CC=clang CXX=clang++ (Debian packages clang, libclang-rt-14-dev)")
+  endif()
+  # Coverage for libFuzzer in all of our code; fuzz/ links the driver.
+  add_compile_options(-fsanitize=fuzzer-no-link)
+endif()
+
 if(PTHEAD_SANITIZE)
   string(REPLACE "," ";" _pthead_sanitizers "${PTHEAD_SANITIZE}")
   foreach(_s IN LISTS _pthead_sanitizers)
@@ -13,6 +22,11 @@ if(PTHEAD_SANITIZE)
   add_compile_options(-fsanitize=${PTHEAD_SANITIZE} -fno-omit-frame-pointer
                       -fno-sanitize-recover=all)
   add_link_options(-fsanitize=${PTHEAD_SANITIZE})
+  if("thread" IN_LIST _pthead_sanitizers AND CMAKE_CXX_COMPILER_ID STREQUAL "GNU")
+    # GCC warns that TSan does not model atomic_thread_fence, which asio's
+    # handler allocator uses; the warning is about asio, not our code.
+    add_compile_options(-Wno-tsan)
+  endif()
   # Under AddressSanitizer Eigen switches to its own aligned allocation, while
   # Debian's (uninstrumented) Ceres allocates Eigen objects with malloc: keep
   # the two in agreement, or objects crossing the boundary are freed wrongly.

@@ -11,7 +11,7 @@ function(pthead_test name)
   set_target_properties(${name} PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/tests)
   target_compile_definitions(${name} PRIVATE PTHEAD_BIN_DIR="${CMAKE_BINARY_DIR}/bin"
                                              PTHEAD_SOURCE_DIR="${CMAKE_SOURCE_DIR}")
-  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES ${T_PROPERTIES})
+  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES LABELS ${name} ${T_PROPERTIES})
 endfunction()
 
 pthead_test(calib_test
@@ -22,7 +22,7 @@ target_include_directories(calib_test PRIVATE ${CMAKE_SOURCE_DIR}/calib/src)
 
 pthead_test(protocol_test SOURCES protocol/jsonrpc_test.cc LIBS pthead::protocol)
 pthead_test(drivers_test SOURCES drivers/units_test.cc drivers/serial_ptu_test.cc
-  drivers/fake_v4l2.cc drivers/v4l2_camera_test.cc
+  drivers/fake_v4l2.cc drivers/v4l2_camera_test.cc drivers/ptu_reply_test.cc
   LIBS pthead::drivers pthead::sim opencv_imgcodecs)
 pthead_test(daemon_test SOURCES daemon/config_test.cc daemon/devices_test.cc LIBS pthead::daemon)
 pthead_test(tools_test SOURCES tools/cli_test.cc LIBS pthead::protocol nlohmann_json::nlohmann_json)

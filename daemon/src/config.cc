@@ -239,6 +239,10 @@ Result<Config> LoadConfig(const std::string& file) {
         !st) {
       return st.error();
     }
+    for (auto [key, out] : {std::pair{"socket_group", &c.server.socket_group},
+                            std::pair{"readonly_group", &c.server.readonly_group}}) {
+      if (auto st = OptionalString(sv, key, w, out); !st) return st.error();
+    }
   }
   auto sim = sim::SimConfigFromJson(j, file);
   if (!sim) return sim.error();

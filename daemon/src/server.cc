@@ -1,13 +1,16 @@
 #include "pthead/daemon/server.h"
 
+#include <grp.h>
 #include <sys/socket.h>
 #include <sys/stat.h>
 #include <unistd.h>
 
 #include <spdlog/spdlog.h>
+#include <algorithm>
 #include <asio/read_until.hpp>
 #include <asio/streambuf.hpp>
 #include <asio/write.hpp>
+#include <cstring>
 #include <deque>
 #include <filesystem>
 
@@ -15,16 +18,44 @@ namespace pthead::daemon {
 
 using asio::local::stream_protocol;
 
+namespace {
+
+Result<gid_t> GroupId(const std::string& name, const std::string& key) {
+  group g{};
+  group* found = nullptr;
+  std::vector<char> buffer(16384);
+  if (::getgrnam_r(name.c_str(), &g, buffer.data(), buffer.size(), &found) != 0 ||
+      found == nullptr) {
+    return MakeError(ErrorCode::kNotFound,
+                     key + ": there is no group \"" + name + "\" on this system");
+  }
+  return found->gr_gid;
+}
+
+}  // namespace
+
 class Connection : public Client, public std::enable_shared_from_this<Connection> {
  public:
   Connection(Server& server, stream_protocol::socket socket)
       : server_(server), socket_(std::move(socket)), in_(protocol::kMaxLineBytes + 1) {
+    const int fd = socket_.native_handle();
     ucred cred{};
     socklen_t length = sizeof cred;
-    if (::getsockopt(socket_.native_handle(), SOL_SOCKET, SO_PEERCRED, &cred, &length) == 0) {
+    if (::getsockopt(fd, SOL_SOCKET, SO_PEERCRED, &cred, &length) == 0) {
       pid = cred.pid;
       uid = cred.uid;
       gid = cred.gid;
+    }
+    if (server_.readonly_gid_ && uid != 0 && uid != ::geteuid()) {
+      std::vector<gid_t> groups(64);
+      socklen_t bytes = static_cast<socklen_t>(groups.size() * sizeof(gid_t));
+      if (::getsockopt(fd, SOL_SOCKET, SO_PEERGROUPS, groups.data(), &bytes) == 0) {
+        groups.resize(bytes / sizeof(gid_t));
+      } else {
+        groups.clear();
+      }
+      groups.push_back(gid);
+      read_only = std::find(groups.begin(), groups.end(), *server_.readonly_gid_) != groups.end();
     }
   }
 
@@ -135,6 +166,11 @@ Result<std::unique_ptr<Server>> Server::Listen(asio::io_context& io, Service& se
                                                const ServerConfig& config, const std::string& path,
                                                int listen_fd) {
   std::unique_ptr<Server> server(new Server(io, service, config));
+  if (!config.readonly_group.empty()) {
+    auto gid = GroupId(config.readonly_group, "server.readonly_group");
+    if (!gid) return gid.error();
+    server->readonly_gid_ = *gid;
+  }
   asio::error_code ec;
   if (listen_fd >= 0) {
     server->acceptor_.assign(stream_protocol(), listen_fd, ec);
@@ -162,6 +198,14 @@ Result<std::unique_ptr<Server>> Server::Listen(asio::io_context& io, Service& se
     const mode_t old = ::umask(0117);  // the socket file is created 0660
     if (!ec) server->acceptor_.bind(stream_protocol::endpoint(path), ec);
     ::umask(old);
+    if (!ec && !config.socket_group.empty()) {
+      auto gid = GroupId(config.socket_group, "server.socket_group");
+      if (!gid) return gid.error();
+      if (::chown(path.c_str(), static_cast<uid_t>(-1), *gid) != 0) {
+        return MakeError(ErrorCode::kIo, "cannot give " + path + " to group " +
+                                             config.socket_group + ": " + std::strerror(errno));
+      }
+    }
     if (!ec) server->acceptor_.listen(asio::socket_base::max_listen_connections, ec);
     if (ec) return MakeError(ErrorCode::kIo, "cannot listen on " + path + ": " + ec.message());
     server->path_ = path;

@@ -148,7 +148,14 @@ void Service::OnWorker(std::function<Result<json>()> work, Done done) {
   {
     std::lock_guard lock(work_mu_);
     work_.push_back([this, work = std::move(work), done = std::move(done)]() mutable {
-      auto result = std::make_shared<Result<json>>(work());
+      auto result = std::make_shared<Result<json>>(MakeError(ErrorCode::kInternal, ""));
+      try {
+        *result = work();
+      } catch (const std::exception& e) {
+        spdlog::error("hardware work failed inside the daemon: {}", e.what());
+        *result = MakeError(ErrorCode::kInternal, std::string("failed inside the daemon (") +
+                                                      e.what() + "); please report it");
+      }
       work = nullptr;  // releases what it held (a Lease) before the client hears back
       asio::post(io_, [done = std::move(done), result] { done(std::move(*result)); });
     });
@@ -196,13 +203,34 @@ void Service::HandleLine(const std::shared_ptr<Client>& client, std::string_view
     return;
   }
   spdlog::debug("pid {} uid {}: {}", client->pid, client->uid, request.method);
+  static const std::set<std::string> kReadOnly = {"status", "calibration.get", "job.get",
+                                                  "subscribe"};
+  if (client->read_only && kReadOnly.count(request.method) == 0) {
+    spdlog::warn("refused {} to pid {} uid {}: read-only group", request.method, client->pid,
+                 client->uid);
+    if (!request.notification) {
+      client->Send(protocol::ErrorLine(
+          request.id, {protocol::kForbidden,
+                       "forbidden: your group (" + config_.server.readonly_group +
+                           ") may only call status, calibration.get, job.get and subscribe",
+                       json{{"error", "forbidden"}}}));
+    }
+    return;
+  }
   std::weak_ptr<Client> weak = client;
   Done done = [weak, id = request.id, notification = request.notification](Result<json> r) {
     auto c = weak.lock();
     if (!c || notification) return;
     c->Send(r ? protocol::ResultLine(id, *r) : protocol::ErrorLine(id, ToRpcError(r.error())));
   };
-  (this->*(it->second))(request.params, client, std::move(done));
+  // A bug must cost one request, never the daemon.
+  try {
+    (this->*(it->second))(request.params, client, done);
+  } catch (const std::exception& e) {
+    spdlog::error("{} failed inside the daemon: {}", request.method, e.what());
+    done(MakeError(ErrorCode::kInternal, request.method + " failed inside the daemon (" + e.what() +
+                                             "); please report it"));
+  }
 }
 
 json Service::PositionJson(const HeadState& s) const {

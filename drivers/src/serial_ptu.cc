@@ -1,5 +1,7 @@
 #include "pthead/drivers/serial_ptu.h"
 
+#include "pthead/drivers/ptu_reply.h"
+
 #include <pty.h>
 #include <unistd.h>
 
@@ -28,13 +30,6 @@ Result<LibSerial::BaudRate> Baud(int baud) {
   return MakeError(ErrorCode::kInvalidArgument,
                    "baud " + std::to_string(baud) +
                        " is not one the PTU speaks (9600, 19200, 38400, 57600, 115200)");
-}
-
-std::string Trim(std::string s) {
-  while (!s.empty() && (s.back() == '\r' || s.back() == '\n' || s.back() == ' ')) s.pop_back();
-  size_t start = 0;
-  while (start < s.size() && s[start] == ' ') ++start;
-  return s.substr(start);
 }
 
 }  // namespace
@@ -121,7 +116,7 @@ Status SerialPtu::Connect() {
           deadline - std::chrono::steady_clock::now());
       if (left.count() <= 0) throw LibSerial::ReadTimeout("no reply to ED");
       port_->ReadLine(line, '\n', static_cast<size_t>(left.count()));
-      if (Trim(line).find('*') != std::string::npos) break;
+      if (TrimPtu(line).find('*') != std::string::npos) break;
     }
   } catch (const LibSerial::ReadTimeout&) {
     Abandon();
@@ -164,7 +159,7 @@ Result<std::string> SerialPtu::Command(const std::string& command, int timeout_m
     port_->Write(command + " ");
     for (;;) {
       port_->ReadLine(line, '\n', static_cast<size_t>(timeout_ms));
-      line = Trim(line);
+      line = TrimPtu(line);
       // Asynchronous limit hits arrive on their own lines.
       if (line == "!P" || line == "!T") continue;
       break;
@@ -179,31 +174,17 @@ Result<std::string> SerialPtu::Command(const std::string& command, int timeout_m
                                                  command + " (" + e.what() +
                                                  "); it is reopened on the next command");
   }
-  if (line.rfind("*", 0) == 0) return Trim(line.substr(1));
-  if (line.rfind("!", 0) == 0) {
-    const std::string words = Trim(line.substr(1));
-    HaltQuietly();
-    const bool limit = words.find("allowable") != std::string::npos;
-    return MakeError(limit ? ErrorCode::kLimit : ErrorCode::kInvalidArgument,
-                     "the PTU refused " + command + ": " + words);
-  }
-  HaltQuietly();
-  return MakeError(ErrorCode::kParse,
-                   "the PTU answered '" + line + "' to " + command + ": not a PTU reply");
+  auto reply = ParsePtuReply(command, line);
+  if (!reply) HaltQuietly();
+  return reply;
 }
 
 Result<long> SerialPtu::Query(const std::string& command) {
   auto r = Command(command, config_.reply_timeout_ms);
   if (!r) return r.error();
-  try {
-    size_t used = 0;
-    const long v = std::stol(*r, &used);
-    if (used == r->size()) return v;
-  } catch (const std::exception&) {
-  }
-  HaltQuietly();
-  return MakeError(ErrorCode::kParse,
-                   "the PTU answered '" + *r + "' to " + command + ": expected a number");
+  auto v = ParsePtuNumber(command, *r);
+  if (!v) HaltQuietly();
+  return v;
 }
 
 void SerialPtu::HaltQuietly() {
@@ -303,7 +284,7 @@ Status SerialPtu::Home() {
     return MakeError(ErrorCode::kDeviceGone,
                      "the PTU at " + config_.device + " hung up during R (" + e.what() + ")");
   }
-  line = Trim(line);
+  line = TrimPtu(line);
   if (line.empty() || line.back() != '*') {
     return MakeError(ErrorCode::kParse,
                      "the PTU answered '" + line + "' to R: expected !T!T!P!P* when homed");

@@ -45,10 +45,15 @@ std::variant<Request, Rejection> ParseRequest(std::string_view line) {
     return Rejection{nullptr,
                      {kInvalidRequest, "the request nests deeper than 64 levels", nullptr}};
   }
-  json doc = json::parse(line, nullptr, false);
-  if (doc.is_discarded()) {
-    return Rejection{nullptr,
-                     {kParseError, "parse error: the line is not valid JSON (UTF-8)", nullptr}};
+  json doc;
+  try {
+    doc = json::parse(line);
+  } catch (const json::exception& e) {  // parse_error, and out_of_range for 1e400
+    // nlohmann's own words name the byte and what was expected there.
+    std::string why = e.what();
+    if (const size_t at = why.find("] "); at != std::string::npos) why = why.substr(at + 2);
+    return Rejection{
+        nullptr, {kParseError, "parse error: the line is not valid JSON (UTF-8): " + why, nullptr}};
   }
   if (doc.is_array()) {
     return Rejection{

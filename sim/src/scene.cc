@@ -5,7 +5,25 @@
 #include <opencv2/imgproc.hpp>
 #include <random>
 
+#if defined(__SANITIZE_THREAD__)
+#define PTHEAD_TSAN 1
+#elif defined(__has_feature)
+#if __has_feature(thread_sanitizer)
+#define PTHEAD_TSAN 1
+#endif
+#endif
+
 namespace pthead::sim {
+
+#ifdef PTHEAD_TSAN
+// OpenCV's parallel_for_ runs on Debian's TBB, which is not instrumented:
+// ThreadSanitizer cannot see its synchronisation and reports races inside
+// it. Under TSan, OpenCV runs every function on the calling thread.
+[[maybe_unused]] static const bool kOpenCvSerial = [] {
+  cv::setNumThreads(0);
+  return true;
+}();
+#endif
 
 using calib::Rigid;
 

@@ -4,6 +4,7 @@
 #pragma once
 
 #include <signal.h>
+#include <sys/prctl.h>
 #include <sys/socket.h>
 #include <sys/un.h>
 #include <sys/wait.h>
@@ -76,7 +77,8 @@ class RpcClient {
   }
 
   // Sends a request and returns its reply (the whole object); events that
-  // arrive meanwhile are kept for Event().
+  // arrive meanwhile are kept for WaitEvent(). A reply with another id than
+  // the request's counts in out_of_order().
   json Call(const std::string& method, const json& params = json::object(),
             std::chrono::milliseconds timeout = std::chrono::seconds(60)) {
     const int id = next_id_++;
@@ -88,13 +90,18 @@ class RpcClient {
       auto line = ReadLine(left);
       if (!line) return json();
       json j = json::parse(*line, nullptr, false);
+      if (!j.is_object()) continue;
       if (j.contains("method")) {
         events_.push_back(j["params"]);
         continue;
       }
-      if (j.value("id", -1) == id) return j;
+      if (j["id"] == id) return j;
+      ++out_of_order_;
     }
   }
+  [[nodiscard]] int out_of_order() const { return out_of_order_; }
+  // Forgets the events kept so far (a long-running client keeps memory flat).
+  void DropEvents() { events_.clear(); }
 
   // The next event on `topic` that satisfies `pred`, within `timeout`.
   std::optional<json> WaitEvent(const std::string& topic,
@@ -113,7 +120,7 @@ class RpcClient {
       auto line = ReadLine(left);
       if (!line) return std::nullopt;
       json j = json::parse(*line, nullptr, false);
-      if (j.contains("method")) events_.push_back(j["params"]);
+      if (j.is_object() && j.contains("method")) events_.push_back(j["params"]);
     }
   }
   const std::vector<json>& seen() const { return seen_; }
@@ -122,6 +129,7 @@ class RpcClient {
   int fd_ = -1;
   bool connected_ = false;
   int next_id_ = 1;
+  int out_of_order_ = 0;
   std::string buffer_;
   std::vector<json> events_, seen_;
 };
@@ -163,7 +171,10 @@ class Daemon {
     log_ = (dir_ / ("ptheadd-" + std::to_string(starts_++) + ".log")).string();
     pid_ = ::fork();
     if (pid_ == 0) {
+      // Dies with the test, and holds none of its pipes.
+      ::prctl(PR_SET_PDEATHSIG, SIGKILL);
       std::freopen(log_.c_str(), "w", stderr);
+      std::freopen("/dev/null", "w", stdout);
       ::execl(binary_.c_str(), binary_.c_str(), "--config", config_path_.c_str(), nullptr);
       ::_exit(127);
     }
@@ -202,6 +213,15 @@ class Daemon {
   }
 
   [[nodiscard]] const std::string& socket() const { return socket_; }
+  [[nodiscard]] pid_t pid() const { return pid_; }
+  // The process's peak resident memory (VmHWM), in KiB; 0 if unknown.
+  [[nodiscard]] long PeakRssKib() const {
+    std::ifstream in("/proc/" + std::to_string(pid_) + "/status");
+    for (std::string line; std::getline(in, line);) {
+      if (line.rfind("VmHWM:", 0) == 0) return std::stol(line.substr(6));
+    }
+    return 0;
+  }
   [[nodiscard]] std::string Log() const {
     std::ifstream in(log_);
     return std::string(std::istreambuf_iterator<char>(in), {});

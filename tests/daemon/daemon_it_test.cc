@@ -2,6 +2,11 @@
 // driven over its socket.
 #include <gtest/gtest.h>
 
+#include <grp.h>
+#include <sys/stat.h>
+
+#include <algorithm>
+#include <atomic>
 #include <cmath>
 #include <filesystem>
 
@@ -308,6 +313,124 @@ TEST_F(DaemonTest, AnOversizedLineClosesOnlyItsConnection) {
   EXPECT_EQ(Result(good, "status")["state"], "idle");
 }
 
+TEST_F(DaemonTest, BadInputGetsTheRightErrorAndTheDaemonServesOthers) {
+  TestDaemon daemon(dir_, Config());
+  RpcClient bad(daemon.socket());
+  RpcClient good(daemon.socket());
+  auto reply = [&](const std::string& line) {
+    bad.SendRaw(line + "\n");
+    auto r = bad.ReadLine(5s);
+    return r ? json::parse(*r, nullptr, false) : json("no reply");
+  };
+  struct Case {
+    std::string name, line;
+    int code;
+  };
+  std::string deep =
+      "{\"jsonrpc\": \"2.0\", \"id\": 9, \"method\": \"status\", \"params\": {\"x\": ";
+  deep += std::string(10000, '[') + std::string(10000, ']') + "}}";
+  const std::vector<Case> cases = {
+      {"invalid UTF-8",
+       "{\"jsonrpc\": \"2.0\", \"id\": 1, \"method\": \"st\xff\xfe"
+       "atus\"}",
+       protocol::kParseError},
+      {"truncated", "{\"jsonrpc\": \"2.0\", \"id\": 2, \"meth", protocol::kParseError},
+      {"deep nesting", deep, protocol::kInvalidRequest},
+      // Beyond a double: not a number JSON can carry here.
+      {"huge number",
+       R"({"jsonrpc": "2.0", "id": 3, "method": "move", "params": {"pan_deg": 1e400}})",
+       protocol::kParseError},
+      {"huge integer",
+       R"({"jsonrpc": "2.0", "id": 4, "method": "move", "params": {"pan_steps": 123456789012345678901234567890}})",
+       protocol::kInvalidParams},
+      {"NaN", R"({"jsonrpc": "2.0", "id": 5, "method": "move", "params": {"pan_deg": NaN}})",
+       protocol::kParseError},
+      {"Infinity",
+       R"({"jsonrpc": "2.0", "id": 6, "method": "move", "params": {"tilt_deg": -Infinity}})",
+       protocol::kParseError},
+      {"wrong type", R"({"jsonrpc": "2.0", "id": 7, "method": "job.get", "params": {"job": "1"}})",
+       protocol::kInvalidParams},
+      {"wrong type of params", R"({"jsonrpc": "2.0", "id": 8, "method": "status", "params": [1]})",
+       protocol::kInvalidParams},
+      {"unknown member",
+       R"({"jsonrpc": "2.0", "id": 10, "method": "home", "params": {"now": true}})",
+       protocol::kInvalidParams},
+      {"batch", R"([{"jsonrpc": "2.0", "id": 11, "method": "status"}])", protocol::kInvalidRequest},
+      {"empty line", "", protocol::kParseError},
+      {"not an object", "42", protocol::kInvalidRequest},
+      {"no version", R"({"id": 12, "method": "status"})", protocol::kInvalidRequest},
+      {"method not a string", R"({"jsonrpc": "2.0", "id": 13, "method": 7})",
+       protocol::kInvalidRequest},
+  };
+  for (const Case& c : cases) {
+    const json r = reply(c.line);
+    ASSERT_TRUE(r.is_object()) << c.name << ": " << r.dump();
+    EXPECT_EQ(r["error"]["code"], c.code) << c.name << ": " << r.dump();
+    EXPECT_FALSE(r["error"]["message"].get<std::string>().empty()) << c.name;
+    EXPECT_EQ(Result(good, "status")["state"], "idle") << "after " << c.name;
+  }
+  // The connection that sent all this still works.
+  EXPECT_EQ(Result(bad, "status")["state"], "idle");
+}
+
+// 64 clients calling status and subscribed to every topic while a
+// calibration runs: no reply lost or out of order, memory bounded, the
+// calibration as good as alone. Prints the figures.
+TEST_F(DaemonTest, SixtyFourClientsDuringACalibration) {
+  json config = Config();
+  config["server"] = {{"max_clients", 65}};  // the 64 and the one that runs the job
+  TestDaemon daemon(dir_, config);
+  RpcClient runner(daemon.socket());
+  Result(runner, "subscribe", {{"topics", {"job"}}});
+  const long rss_before = daemon.PeakRssKib();
+  constexpr int kClients = 64;
+  std::atomic<bool> stop{false};
+  std::vector<std::vector<double>> latency(kClients);
+  std::vector<int> lost(kClients, 0), disorder(kClients, 0), events(kClients, 0);
+  std::vector<std::thread> threads;
+  for (int i = 0; i < kClients; ++i) {
+    threads.emplace_back([&, i] {
+      RpcClient c(daemon.socket());
+      c.Call("subscribe", {{"topics", {"position", "job", "log"}}});
+      while (!stop) {
+        const auto t0 = std::chrono::steady_clock::now();
+        const json r = c.Call("status", json::object(), 10s);
+        if (!r.contains("result")) ++lost[static_cast<size_t>(i)];
+        latency[static_cast<size_t>(i)].push_back(
+            std::chrono::duration<double, std::micro>(std::chrono::steady_clock::now() - t0)
+                .count());
+        std::this_thread::sleep_for(10ms);
+      }
+      disorder[static_cast<size_t>(i)] = c.out_of_order();
+    });
+  }
+  const auto t0 = std::chrono::steady_clock::now();
+  const json end = RunJob(runner);
+  const double job_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  stop = true;
+  for (auto& t : threads) t.join();
+  ASSERT_EQ(end["state"], "done") << end.dump();
+  ExpectGroundTruth(end["result"]);
+  std::vector<double> all;
+  for (const auto& l : latency) all.insert(all.end(), l.begin(), l.end());
+  std::sort(all.begin(), all.end());
+  ASSERT_FALSE(all.empty());
+  int lost_total = 0, disorder_total = 0;
+  for (int i = 0; i < kClients; ++i) {
+    lost_total += lost[static_cast<size_t>(i)];
+    disorder_total += disorder[static_cast<size_t>(i)];
+  }
+  EXPECT_EQ(lost_total, 0);
+  EXPECT_EQ(disorder_total, 0);
+  const long rss = daemon.PeakRssKib();
+  EXPECT_LT(rss, 1024 * 1024) << "peak memory " << rss << " KiB";
+  std::printf(
+      "64 clients during a %.2f s calibration: %zu status replies (%.0f/s), latency p50 %.0f us, "
+      "p99 %.0f us, max %.0f us; daemon peak memory %ld KiB (%ld before)\n",
+      job_s, all.size(), static_cast<double>(all.size()) / job_s, all[all.size() / 2],
+      all[all.size() * 99 / 100], all.back(), rss, rss_before);
+}
+
 TEST_F(DaemonTest, AtMostMaxClients) {
   json config = Config();
   config["server"] = {{"max_clients", 2}};
@@ -349,6 +472,74 @@ TEST_F(DaemonTest, AClientThatNeverReadsIsDroppedAndOthersAreServed) {
   EXPECT_TRUE(closed);
   EXPECT_NE(daemon.Log().find("reads too slowly"), std::string::npos);
   EXPECT_EQ(Result(other, "status")["clients"], 1);
+}
+
+// What a peer with other credentials gets: the code of each call (0 for a
+// result), or -1 when it cannot connect. Forks a child that drops to `uid`
+// with `groups`; needs root.
+std::vector<int> CallsAs(const std::string& socket, uid_t uid, std::vector<gid_t> groups,
+                         const std::vector<std::string>& methods) {
+  int fds[2];
+  if (::pipe(fds) != 0) return {};
+  const pid_t child = ::fork();
+  if (child == 0) {
+    ::close(fds[0]);
+    std::vector<int> codes;
+    if (::setgroups(groups.size(), groups.data()) == 0 && ::setgid(groups.front()) == 0 &&
+        ::setuid(uid) == 0) {
+      RpcClient c(socket);
+      for (const std::string& m : methods) {
+        if (!c.connected()) {
+          codes.push_back(-1);
+          continue;
+        }
+        const json r = c.Call(m, m == "move" ? json{{"pan_deg", 1}} : json::object(), 5s);
+        codes.push_back(r.contains("error") ? r["error"]["code"].get<int>() : 0);
+      }
+    }
+    const std::string out = json(codes).dump();
+    (void)!::write(fds[1], out.data(), out.size());
+    ::_exit(0);
+  }
+  ::close(fds[1]);
+  std::string out;
+  char buf[256];
+  ssize_t n;
+  while ((n = ::read(fds[0], buf, sizeof buf)) > 0) out.append(buf, static_cast<size_t>(n));
+  ::close(fds[0]);
+  ::waitpid(child, nullptr, 0);
+  json j = json::parse(out, nullptr, false);
+  return j.is_array() ? j.get<std::vector<int>>() : std::vector<int>{};
+}
+
+TEST_F(DaemonTest, TheSocketsGroupAndTheReadOnlyGroup) {
+  if (::geteuid() != 0) GTEST_SKIP() << "needs root to act as other users";
+  json config = Config();
+  config["server"] = {{"socket_group", "dialout"}, {"readonly_group", "video"}};
+  TestDaemon daemon(dir_, config);
+  struct stat st {};
+  ASSERT_EQ(::stat(daemon.socket().c_str(), &st), 0);
+  EXPECT_EQ(st.st_mode & 0777, 0660u);
+  EXPECT_EQ(st.st_gid, 20u);  // dialout
+  const uid_t nobody = 65534;
+  const std::vector<std::string> methods = {
+      "status", "calibration.get", "subscribe", "move", "home", "stop"};
+  // In the socket's group: everything (calibration.get: none yet; subscribe
+  // without topics: bad params).
+  EXPECT_EQ(CallsAs(daemon.socket(), nobody, {20}, methods),
+            (std::vector<int>{0, protocol::kNotFound, protocol::kInvalidParams, 0, 0, 0}));
+  // Also in the read-only group: reading only.
+  std::vector<std::string> writes = methods;
+  writes.push_back("calibrate");
+  writes.push_back("capture");
+  EXPECT_EQ(CallsAs(daemon.socket(), nobody, {20, 44}, writes),
+            (std::vector<int>{0, protocol::kNotFound, protocol::kInvalidParams,
+                              protocol::kForbidden, protocol::kForbidden, protocol::kForbidden,
+                              protocol::kForbidden, protocol::kForbidden}));
+  // In neither: the socket's mode keeps it out.
+  EXPECT_EQ(CallsAs(daemon.socket(), nobody, {65534}, {"status"}), (std::vector<int>{-1}));
+  EXPECT_NE(daemon.Log().find("client connected: pid"), std::string::npos);
+  EXPECT_NE(daemon.Log().find("uid 65534"), std::string::npos);
 }
 
 TEST_F(DaemonTest, SigtermDuringAJobHaltsAndExitsCleanly) {

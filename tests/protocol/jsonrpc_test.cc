@@ -37,6 +37,14 @@ TEST(JsonRpc, RejectsBadInputWithTheRightCodes) {
             kInvalidRequest);
   EXPECT_EQ(Rejected("42").error.code, kInvalidRequest);
   EXPECT_EQ(Rejected(R"({"id":1,"method":"status"})").error.code, kInvalidRequest);
+  // A number beyond a double: nlohmann throws out_of_range, not parse_error.
+  const Rejection overflow =
+      Rejected(R"({"jsonrpc":"2.0","id":1,"method":"m","params":{"x":1e400}})");
+  EXPECT_EQ(overflow.error.code, kParseError);
+  EXPECT_NE(overflow.error.message.find("number overflow"), std::string::npos)
+      << overflow.error.message;
+  EXPECT_EQ(Rejected("").error.code, kParseError);
+  EXPECT_EQ(Rejected("NaN").error.code, kParseError);
 }
 
 TEST(JsonRpc, KeepsTheIdOfAnInvalidRequest) {

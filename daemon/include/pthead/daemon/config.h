@@ -50,6 +50,12 @@ struct SequenceConfig {
 struct ServerConfig {
   int max_clients = 64;
   int max_queued_kib = 8192;  // output waiting for a slow client before it is dropped
+  // The socket's group (mode 0660): its members may connect. Empty: the
+  // daemon's own group. Under socket activation systemd sets it instead.
+  std::string socket_group;
+  // Members of this group (other than root and the daemon's own user) may
+  // only read: status, calibration.get, job.get, subscribe. Empty: none.
+  std::string readonly_group;
 };
 
 struct CameraConfig {

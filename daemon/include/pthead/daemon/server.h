@@ -5,9 +5,12 @@
 // (or never reads) is dropped, so that no client holds up the others.
 #pragma once
 
+#include <sys/types.h>
 #include <asio/io_context.hpp>
 #include <asio/local/stream_protocol.hpp>
+
 #include <memory>
+#include <optional>
 #include <set>
 #include <string>
 
@@ -41,6 +44,7 @@ class Server {
   ServerConfig config_;
   asio::local::stream_protocol::acceptor acceptor_;
   std::string path_;  // removed on close when we created it
+  std::optional<gid_t> readonly_gid_;
   std::set<std::shared_ptr<Connection>> connections_;
   bool closed_ = false;
 };

@@ -42,6 +42,7 @@ class Client {
   pid_t pid = 0;
   uid_t uid = 0;
   gid_t gid = 0;
+  bool read_only = false;  // in server.readonly_group: may only read
 };
 
 class Service {

@@ -1,0 +1,35 @@
+#include "pthead/drivers/ptu_reply.h"
+
+#include <charconv>
+
+namespace pthead::drivers {
+
+std::string TrimPtu(std::string s) {
+  while (!s.empty() && (s.back() == '\r' || s.back() == '\n' || s.back() == ' ')) s.pop_back();
+  size_t start = 0;
+  while (start < s.size() && s[start] == ' ') ++start;
+  return s.substr(start);
+}
+
+Result<std::string> ParsePtuReply(const std::string& command, const std::string& line) {
+  if (line.rfind('*', 0) == 0) return TrimPtu(line.substr(1));
+  if (line.rfind('!', 0) == 0) {
+    const std::string words = TrimPtu(line.substr(1));
+    const bool limit = words.find("allowable") != std::string::npos;
+    return MakeError(limit ? ErrorCode::kLimit : ErrorCode::kInvalidArgument,
+                     "the PTU refused " + command + ": " + words);
+  }
+  return MakeError(ErrorCode::kParse,
+                   "the PTU answered '" + line + "' to " + command + ": not a PTU reply");
+}
+
+Result<long> ParsePtuNumber(const std::string& command, const std::string& value) {
+  long v = 0;
+  const char* end = value.data() + value.size();
+  const auto [ptr, ec] = std::from_chars(value.data(), end, v);
+  if (!value.empty() && ec == std::errc() && ptr == end) return v;
+  return MakeError(ErrorCode::kParse,
+                   "the PTU answered '" + value + "' to " + command + ": expected a number");
+}
+
+}  // namespace pthead::drivers
