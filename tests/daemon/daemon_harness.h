@@ -155,8 +155,10 @@ inline json FastSimConfig(const std::filesystem::path& dir, const std::string& s
 // A ptheadd process on a config; stopped with SIGTERM at the end.
 class Daemon {
  public:
-  Daemon(const std::filesystem::path& dir, const json& config, std::string binary)
-      : dir_(dir), binary_(std::move(binary)) {
+  // `wrapper` runs it through another program (systemd-socket-activate -l PATH).
+  Daemon(const std::filesystem::path& dir, const json& config, std::string binary,
+         std::vector<std::string> wrapper = {})
+      : dir_(dir), binary_(std::move(binary)), wrapper_(std::move(wrapper)) {
     config_path_ = (dir / "config.json").string();
     std::ofstream(config_path_) << config.dump(2);
     socket_ = config["socket"].get<std::string>();
@@ -175,7 +177,12 @@ class Daemon {
       ::prctl(PR_SET_PDEATHSIG, SIGKILL);
       std::freopen(log_.c_str(), "w", stderr);
       std::freopen("/dev/null", "w", stdout);
-      ::execl(binary_.c_str(), binary_.c_str(), "--config", config_path_.c_str(), nullptr);
+      std::vector<std::string> args = wrapper_;
+      args.insert(args.end(), {binary_, "--config", config_path_});
+      std::vector<char*> argv;
+      for (std::string& a : args) argv.push_back(a.data());
+      argv.push_back(nullptr);
+      ::execvp(argv[0], argv.data());
       ::_exit(127);
     }
     // Ready when the socket answers.
@@ -230,6 +237,7 @@ class Daemon {
  private:
   std::filesystem::path dir_;
   std::string binary_;
+  std::vector<std::string> wrapper_;
   std::string config_path_, socket_, log_, error_;
   pid_t pid_ = -1;
   int starts_ = 0;

@@ -4,11 +4,15 @@
 
 #include <grp.h>
 #include <sys/stat.h>
+#include <sys/un.h>
+
+#include <cstring>
 
 #include <algorithm>
 #include <atomic>
 #include <cmath>
 #include <filesystem>
+#include <fstream>
 
 #include "daemon/daemon_harness.h"
 #include "test_support.h"
@@ -431,6 +435,58 @@ TEST_F(DaemonTest, SixtyFourClientsDuringACalibration) {
       all[all.size() * 99 / 100], all.back(), rss, rss_before);
 }
 
+TEST_F(DaemonTest, KillNineDuringARunLeavesTheCalibrationWhole) {
+  json config = Config();
+  std::string first;
+  auto daemon = std::make_unique<TestDaemon>(dir_, config);
+  {
+    RpcClient client(daemon->socket());
+    Result(client, "subscribe", {{"topics", {"job"}}});
+    ASSERT_EQ(RunJob(client)["state"], "done");
+    first = Result(client, "calibration.get")["created"];
+  }
+  // Kill it at different moments of the run's last steps, where it writes.
+  for (int delay_ms : {0, 20, 60, 120}) {
+    {
+      RpcClient client(daemon->socket());
+      Result(client, "subscribe", {{"topics", {"job"}}});
+      Result(client, "calibrate");
+      ASSERT_TRUE(client.WaitEvent("job", [](const json& e) {
+        return e["step"]["what"].get<std::string>().rfind("saving", 0) == 0;
+      }));
+      std::this_thread::sleep_for(std::chrono::milliseconds(delay_ms));
+      EXPECT_EQ(daemon->Signal(SIGKILL), 128 + SIGKILL);
+    }
+    daemon = std::make_unique<TestDaemon>(dir_, config);
+    RpcClient client(daemon->socket());
+    const json current = client.Call("calibration.get");
+    ASSERT_TRUE(current.contains("result"))
+        << "after kill -9 at +" << delay_ms << " ms: " << current.dump();
+    EXPECT_EQ(current["result"]["format"], "pthead-calibration/1");
+    EXPECT_GE(current["result"]["created"].get<std::string>(), first);
+    for (const auto& entry : fs::directory_iterator(dir_ / "state")) {
+      EXPECT_NE(entry.path().filename().string()[0], '.')
+          << "a temporary file survived: " << entry.path();
+    }
+  }
+}
+
+TEST_F(DaemonTest, AStorageFailureFailsTheJobAndKeepsTheCalibration) {
+  TestDaemon daemon(dir_, Config());
+  RpcClient client(daemon.socket());
+  Result(client, "subscribe", {{"topics", {"job"}}});
+  ASSERT_EQ(RunJob(client)["state"], "done");
+  const std::string created = Result(client, "calibration.get")["created"];
+  // The sessions folder is gone, and a file stands in its way.
+  fs::remove_all(dir_ / "state" / "sessions");
+  std::ofstream(dir_ / "state" / "sessions") << "in the way";
+  const json failed = RunJob(client);
+  EXPECT_EQ(failed["state"], "failed");
+  EXPECT_EQ(failed["error"]["code"], protocol::kStorageError) << failed.dump();
+  EXPECT_EQ(Result(client, "calibration.get")["created"], created);
+  EXPECT_EQ(Result(client, "status")["pan_steps"], 0);  // returned
+}
+
 TEST_F(DaemonTest, AtMostMaxClients) {
   json config = Config();
   config["server"] = {{"max_clients", 2}};
@@ -540,6 +596,44 @@ TEST_F(DaemonTest, TheSocketsGroupAndTheReadOnlyGroup) {
   EXPECT_EQ(CallsAs(daemon.socket(), nobody, {65534}, {"status"}), (std::vector<int>{-1}));
   EXPECT_NE(daemon.Log().find("client connected: pid"), std::string::npos);
   EXPECT_NE(daemon.Log().find("uid 65534"), std::string::npos);
+}
+
+// systemd's side: a notify socket of our own, a watchdog, and socket
+// activation through systemd-socket-activate.
+TEST_F(DaemonTest, TellsSystemdAndTakesItsSocket) {
+  const std::string notify = (dir_ / "notify").string();
+  const int fd = ::socket(AF_UNIX, SOCK_DGRAM | SOCK_CLOEXEC, 0);
+  sockaddr_un addr{};
+  addr.sun_family = AF_UNIX;
+  std::strncpy(addr.sun_path, notify.c_str(), sizeof addr.sun_path - 1);
+  ASSERT_EQ(::bind(fd, reinterpret_cast<sockaddr*>(&addr), sizeof addr), 0);
+  json config = Config();
+  const std::string activated = (dir_ / "activated.sock").string();
+  config["socket"] = activated;
+  auto daemon = std::make_unique<Daemon>(
+      dir_, config, std::string(PTHEAD_BIN_DIR) + "/ptheadd",
+      // It passes on only the environment it is told to.
+      std::vector<std::string>{"systemd-socket-activate", "-l", activated, "-E",
+                               "NOTIFY_SOCKET=" + notify, "-E", "WATCHDOG_USEC=200000"});
+  ASSERT_EQ(daemon->error(), "");  // it answered on the socket systemd-socket-activate made
+  RpcClient client(activated);
+  EXPECT_EQ(Result(client, "status")["state"], "idle");
+  std::this_thread::sleep_for(500ms);  // a few watchdog periods
+  EXPECT_EQ(daemon->Terminate(), 0);
+  std::string all;
+  char buf[4096];
+  for (;;) {
+    const ssize_t n = ::recv(fd, buf, sizeof buf, MSG_DONTWAIT);
+    if (n <= 0) break;
+    all.append(buf, static_cast<size_t>(n));
+    all += '\n';
+  }
+  ::close(fd);
+  EXPECT_NE(all.find("READY=1"), std::string::npos) << all;
+  EXPECT_NE(all.find("STATUS=idle, pan 0 tilt 0 steps, not calibrated"), std::string::npos) << all;
+  EXPECT_NE(all.find("WATCHDOG=1"), std::string::npos) << all;
+  EXPECT_NE(all.find("STOPPING=1"), std::string::npos) << all;
+  EXPECT_NE(daemon->Log().find("serving on the socket systemd passed"), std::string::npos);
 }
 
 TEST_F(DaemonTest, SigtermDuringAJobHaltsAndExitsCleanly) {
