@@ -156,6 +156,9 @@ Result<std::string> SerialPtu::Command(const std::string& command, int timeout_m
   if (auto st = Connect(); !st) return st.error();
   std::string line;
   try {
+    // A reply that came after its command timed out must not pass for this
+    // command's: start from an empty input queue.
+    port_->FlushInputBuffer();
     port_->Write(command + " ");
     for (;;) {
       port_->ReadLine(line, '\n', static_cast<size_t>(timeout_ms));

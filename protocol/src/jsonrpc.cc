@@ -118,24 +118,36 @@ Result<Response> ParseResponse(std::string_view line) {
   if (Depth(line) > kMaxDepth) {
     return MakeError(ErrorCode::kParse, "the daemon's reply nests too deep");
   }
-  json doc = json::parse(line, nullptr, false);
-  if (doc.is_discarded() || !doc.is_object() || doc.value("jsonrpc", "") != "2.0") {
+  // parse() without exceptions still throws out_of_range on 1e400; and
+  // value() throws when a member has another type than its default.
+  json doc;
+  try {
+    doc = json::parse(line, nullptr, false);
+  } catch (const json::exception&) {
+    doc = json::value_t::discarded;
+  }
+  if (doc.is_discarded() || !doc.is_object() || !doc.contains("jsonrpc") ||
+      doc["jsonrpc"] != "2.0") {
     return MakeError(ErrorCode::kParse, "the daemon's reply is not a JSON-RPC 2.0 message");
   }
   Response r;
   if (doc.contains("method")) {
-    r.event = doc.value("params", json::object());
+    r.event = doc.contains("params") ? doc["params"] : json::object();
     return r;
   }
-  r.id = doc.value("id", json());
+  r.id = doc.contains("id") ? doc["id"] : json();
   if (doc.contains("result")) {
     r.result = doc["result"];
   } else if (doc.contains("error") && doc["error"].is_object()) {
     const json& e = doc["error"];
     RpcError err;
-    err.code = e.value("code", static_cast<int>(kInternalError));
-    err.message = e.value("message", "");
-    err.data = e.value("data", json());
+    err.code = e.contains("code") && e["code"].is_number_integer()
+                   ? e["code"].get<int>()
+                   : static_cast<int>(kInternalError);
+    err.message = e.contains("message") && e["message"].is_string()
+                      ? e["message"].get<std::string>()
+                      : std::string();
+    err.data = e.contains("data") ? e["data"] : json();
     r.error = err;
   } else {
     return MakeError(ErrorCode::kParse, "the daemon's reply has neither a result nor an error");

@@ -13,6 +13,7 @@
 #include <cmath>
 #include <filesystem>
 #include <fstream>
+#include <iostream>
 
 #include "daemon/daemon_harness.h"
 #include "test_support.h"
@@ -43,6 +44,14 @@ class TestDaemon : public Daemon {
   TestDaemon(const std::filesystem::path& dir, const json& config)
       : Daemon(dir, config, std::string(PTHEAD_BIN_DIR) + "/ptheadd") {
     EXPECT_EQ(error(), "");
+  }
+  // A failed test shows the end of the daemon's log (its folder goes).
+  ~TestDaemon() {
+    if (!::testing::Test::HasFailure()) return;
+    (void)Terminate();
+    const std::string log = Log();
+    std::cout << "--- the end of ptheadd's log:\n"
+              << log.substr(log.size() > 6000 ? log.size() - 6000 : 0) << "\n";
   }
 };
 

@@ -68,6 +68,21 @@ TEST(JsonRpc, BoundsDepthAndLength) {
   EXPECT_NE(Rejected(huge).error.message.find("1 MiB"), std::string::npos);
 }
 
+TEST(JsonRpc, ResponsesOfTheWrongShapeAreErrorsNotExceptions) {
+  // Found by fuzz_jsonrpc: value() threw on a "jsonrpc" that is a number.
+  for (const char* line : {R"({"jsonrpc": 5, "method": "stop"})",
+                           R"({"jsonrpc": "2.0", "id": 1, "error": {"code": "x", "message": 3}})",
+                           R"({"jsonrpc": "2.0", "id": 1e400, "result": 1})", "[1]", ""}) {
+    auto r = ParseResponse(line);
+    if (r.ok()) {
+      EXPECT_TRUE(r->error.has_value()) << line;
+      EXPECT_EQ(r->error->code, kInternalError) << line;
+    } else {
+      EXPECT_EQ(r.error().code, ErrorCode::kParse) << line;
+    }
+  }
+}
+
 TEST(JsonRpc, RepliesRoundTrip) {
   auto ok = ParseResponse(ResultLine(4, json{{"state", "idle"}}));
   ASSERT_TRUE(ok.ok());
