@@ -6,7 +6,6 @@
 
 #include <array>
 #include <cstdio>
-#include <regex>
 #include <string>
 
 namespace {
@@ -41,13 +40,13 @@ TEST(SystemdUnits, VerifyPrintsNothing) {
 TEST(SystemdUnits, ServiceExposureIsAtMostTwoAndAHalf) {
   const Outcome r =
       Sh("cd " + kUnits + " && systemd-analyze security --offline=yes ./ptheadd.service");
-  std::smatch m;
-  ASSERT_TRUE(std::regex_search(
-      r.out, m, std::regex("Overall exposure level for ptheadd.service: ([0-9.]+)")))
-      << r.out;
-  const double level = std::stod(m[1]);
+  // (No std::regex: GCC 12 warns inside it under AddressSanitizer.)
+  const std::string label = "Overall exposure level for ptheadd.service: ";
+  const size_t at = r.out.find(label);
+  ASSERT_NE(at, std::string::npos) << r.out;
+  const double level = std::stod(r.out.substr(at + label.size()));
   EXPECT_LE(level, 2.5) << r.out;
-  RecordProperty("exposure", m[1].str());
+  RecordProperty("exposure", std::to_string(level));
 }
 
 }  // namespace
