@@ -2,30 +2,15 @@
 // prints nothing for them (it exits 0 even on errors, so its output is what
 // counts), and the service's offline security exposure is 2.5 or better.
 #include <gtest/gtest.h>
-#include <sys/wait.h>
 
-#include <array>
-#include <cstdio>
 #include <string>
+
+#include "test_support.h"
 
 namespace {
 
-struct Outcome {
-  int code = -1;
-  std::string out;
-};
-
-Outcome Sh(const std::string& command) {
-  Outcome r;
-  FILE* p = ::popen((command + " 2>&1").c_str(), "r");
-  if (p == nullptr) return r;
-  std::array<char, 4096> buf{};
-  size_t n;
-  while ((n = std::fread(buf.data(), 1, buf.size(), p)) > 0) r.out.append(buf.data(), n);
-  const int status = ::pclose(p);
-  r.code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
-  return r;
-}
+using pthead::test::Outcome;
+using pthead::test::Sh;
 
 const std::string kUnits = PTHEAD_UNIT_DIR;
 
