@@ -54,5 +54,9 @@ endif()
 add_library(pthead_asio INTERFACE)
 add_library(pthead::asio ALIAS pthead_asio)
 target_include_directories(pthead_asio SYSTEM INTERFACE ${ASIO_INCLUDE_DIR})
-target_compile_definitions(pthead_asio INTERFACE ASIO_STANDALONE ASIO_NO_DEPRECATED)
+# Under AddressSanitizer asio 1.22 frees some handler memory it took with
+# aligned_alloc through operator delete (alloc-dealloc-mismatch): have it use
+# operator new and delete throughout.
+target_compile_definitions(pthead_asio INTERFACE ASIO_STANDALONE ASIO_NO_DEPRECATED
+                                                 ASIO_DISABLE_STD_ALIGNED_ALLOC)
 target_link_libraries(pthead_asio INTERFACE Threads::Threads)
