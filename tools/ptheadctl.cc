@@ -164,6 +164,16 @@ void PrintCalibration(const json& c) {
   }
 }
 
+// JSON text, or a discarded value: parse() without exceptions still throws
+// out_of_range on numbers like 1e400.
+json ParseOrDiscard(const std::string& text) {
+  try {
+    return json::parse(text, nullptr, false);
+  } catch (const json::exception&) {
+    return json(json::value_t::discarded);
+  }
+}
+
 // A one-line progress bar on a terminal; a line a step otherwise.
 void DrawProgress(const json& job) {
   const double p = job.value("progress", 0.0);
@@ -274,7 +284,7 @@ int main(int argc, char** argv) {
     if (!capture_path.empty()) params["path"] = capture_path;
   } else if (command == "calibrate") {
     if (!motions.empty()) {
-      params["motions"] = json::parse(motions, nullptr, false);
+      params["motions"] = ParseOrDiscard(motions);
       if (params["motions"].is_discarded()) {
         std::cerr << "ptheadctl: --motions must be JSON, for example '[{\"tilt_deg\": 5}]'\n";
         return kExitUsage;
@@ -291,7 +301,7 @@ int main(int argc, char** argv) {
     params["topics"] = topics;
   } else if (command == "call") {
     rpc = call_method;
-    params = json::parse(params_text, nullptr, false);
+    params = ParseOrDiscard(params_text);
     if (params.is_discarded() || !params.is_object()) {
       std::cerr << "ptheadctl: PARAMS must be a JSON object, for example '{\"pan_deg\": 5}'\n";
       return kExitUsage;

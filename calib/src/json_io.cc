@@ -278,7 +278,7 @@ nlohmann::json ToJson(const Chart& chart) {
 Result<nlohmann::json> ParseText(const std::string& text, std::string_view file) {
   try {
     return nlohmann::json::parse(text);
-  } catch (const nlohmann::json::parse_error& e) {
+  } catch (const nlohmann::json::exception& e) {  // parse_error, and out_of_range for 1e400
     return MakeError(ErrorCode::kParse,
                      std::string(file) + ": not valid JSON (" +
                          std::string(e.what()).substr(std::string(e.what()).find(' ') + 1) + ")");

@@ -63,6 +63,9 @@ TEST_F(Files, ErrorsNameTheFileThePathAndWhatWasExpected) {
   const std::string f = (dir_ / "session.json").string();
   EXPECT_EQ(ErrorOf("{"),
             f + ": not valid JSON (" + ErrorOf("{").substr(ErrorOf("{").find('(') + 1));
+  // A number beyond a double (found by fuzz_config): an error, not a crash.
+  EXPECT_NE(ErrorOf(R"({"format": "pthead-session/1", "step_deg": 1e400})").find("number overflow"),
+            std::string::npos);
   std::string bad = kGood;
   bad.replace(bad.find("\"tilt_steps\": 0,"), 16, "\"tilt_steps\": \"0\",");
   EXPECT_EQ(ErrorOf(bad), f + ": $.views[0].tilt_steps: expected an integer, got a string");
