@@ -113,7 +113,6 @@ Result<SequenceResult> Sequencer::Run(const Lease& lease, const SequenceSpec& sp
     auto reached = head_.Position(lease);
     if (!reached) return finish(reached.error().With("reading the position at " + view));
     if (k == 0) session.image_size = {frame->image.cols, frame->image.rows};
-    out.reached.push_back(*reached);
     calib::SessionView sv;
     sv.pan_steps = reached->pan;
     sv.tilt_steps = reached->tilt;

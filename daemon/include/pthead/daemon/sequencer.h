@@ -38,8 +38,7 @@ struct Progress {
 struct SequenceResult {
   calib::CalibrationFile calibration;
   std::filesystem::path session;  // its folder
-  std::vector<drivers::Steps> reached;
-  double seconds = 0;  // the whole run, the return included
+  double seconds = 0;             // the whole run, the return included
 };
 
 class Sequencer {
