@@ -30,8 +30,15 @@ std::int64_t SimCamera::ExposureNs() const {
   return static_cast<std::int64_t>(config_.exposure_ms * 1e6 / config_.time_scale);
 }
 
+Error SimCamera::Unplugged() const {
+  return MakeError(ErrorCode::kDeviceGone, "the simulated camera was unplugged after " +
+                                               std::to_string(config_.unplug_after_frames) +
+                                               " frames");
+}
+
 Status SimCamera::Start() {
   std::lock_guard lock(mu_);
+  if (unplugged_) return Unplugged();
   if (streaming_) return {};
   streaming_ = true;
   start_ns_ = clock_();
@@ -95,6 +102,7 @@ Result<drivers::Frame> SimCamera::Take(std::int64_t after_ns, std::chrono::milli
     std::int64_t wait_until;
     {
       std::lock_guard lock(mu_);
+      if (unplugged_) return Unplugged();
       if (!streaming_) {
         return MakeError(ErrorCode::kCamera, "the simulated camera is not streaming");
       }
@@ -107,6 +115,8 @@ Result<drivers::Frame> SimCamera::Take(std::int64_t after_ns, std::chrono::milli
         const std::uint64_t k = queued_.front();
         queued_.pop_front();
         ++delivered_;
+        unplugged_ = config_.unplug_after_frames > 0 &&
+                     delivered_ >= static_cast<std::uint64_t>(config_.unplug_after_frames);
         return Develop(k);
       }
       if (now >= deadline) {

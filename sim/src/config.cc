@@ -87,8 +87,12 @@ Status CameraFromJson(const nlohmann::json& j, const std::string& w, SimCameraCo
                                          &c->drop_every);
       !st)
     return st;
-  return json_io::OptionalInteger(**faults, "stop_after_frames", w + ".faults", 0, 1000000000,
-                                  &c->stop_after_frames);
+  if (auto st = json_io::OptionalInteger(**faults, "stop_after_frames", w + ".faults", 0,
+                                         1000000000, &c->stop_after_frames);
+      !st)
+    return st;
+  return json_io::OptionalInteger(**faults, "unplug_after_frames", w + ".faults", 0, 1000000000,
+                                  &c->unplug_after_frames);
 }
 
 Status FirmwareFromJson(const nlohmann::json& j, const std::string& w, FirmwareConfig* c) {
@@ -99,7 +103,8 @@ Status FirmwareFromJson(const nlohmann::json& j, const std::string& w, FirmwareC
   for (auto [key, out] : {std::pair{"drop_every", &c->faults.drop_every},
                           std::pair{"corrupt_every", &c->faults.corrupt_every},
                           std::pair{"delay_ms", &c->faults.delay_ms},
-                          std::pair{"hang_up_after", &c->faults.hang_up_after}}) {
+                          std::pair{"hang_up_after", &c->faults.hang_up_after},
+                          std::pair{"replug_after_ms", &c->faults.replug_after_ms}}) {
     if (auto st = json_io::OptionalInteger(**faults, key, fw, 0, 1000000, out); !st) return st;
   }
   return {};

@@ -191,6 +191,13 @@ Result<std::unique_ptr<PtyPtu>> PtyPtu::Start(FirmwareConfig config, std::string
 }
 
 Status PtyPtu::Open() {
+  if (Status s = OpenPty(); !s) return s;
+  stop_ = false;
+  thread_ = std::thread([this] { Serve(); });
+  return {};
+}
+
+Status PtyPtu::OpenPty() {
   int master = -1, slave = -1;
   char name[128] = {};
   if (::openpty(&master, &slave, name, nullptr, nullptr) != 0) {
@@ -211,8 +218,6 @@ Status PtyPtu::Open() {
                      "cannot link " + link_ + " to " + name + ": " + std::strerror(errno));
   }
   master_ = master;
-  stop_ = false;
-  thread_ = std::thread([this] { Serve(); });
   return {};
 }
 
@@ -250,7 +255,13 @@ void PtyPtu::Serve() {
       ::close(master_);  // the host sees the line drop mid-conversation
       master_ = -1;
       ::unlink(link_.c_str());
-      return;
+      if (faults_.replug_after_ms <= 0) return;
+      const auto back =
+          std::chrono::steady_clock::now() + std::chrono::milliseconds(faults_.replug_after_ms);
+      while (!stop_ && std::chrono::steady_clock::now() < back) {
+        std::this_thread::sleep_for(std::chrono::milliseconds(10));
+      }
+      if (stop_ || !OpenPty()) return;
     }
   }
 }

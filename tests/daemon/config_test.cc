@@ -144,8 +144,9 @@ TEST_F(ConfigTest, SimulatedUnitCameraAndFirmwareKeys) {
                  "backlash_steps": 3, "tilt_axis_offset_m": [0, 0.01, 0], "axis_skew_deg": 0.2,
                  "faults": {"stall_fraction": 0.9}},
     "camera": {"fps": 25, "exposure_ms": 8, "buffers": 3, "motion_samples": 4,
-               "faults": {"drop_every": 7}},
-    "firmware": {"reset_s": 2, "faults": {"delay_ms": 50, "hang_up_after": 9}}}})");
+               "faults": {"drop_every": 7, "unplug_after_frames": 40}},
+    "firmware": {"reset_s": 2,
+                 "faults": {"delay_ms": 50, "hang_up_after": 9, "replug_after_ms": 300}}}})");
   auto c = LoadConfig(f);
   fs::remove(f);
   ASSERT_TRUE(c.ok()) << c.error().message;
@@ -159,7 +160,9 @@ TEST_F(ConfigTest, SimulatedUnitCameraAndFirmwareKeys) {
   EXPECT_EQ(s.pan_tilt.stall_fraction, 0.9);
   EXPECT_EQ(s.camera.buffers, 3);
   EXPECT_EQ(s.camera.drop_every, 7);
+  EXPECT_EQ(s.camera.unplug_after_frames, 40);
   EXPECT_EQ(s.firmware.faults.hang_up_after, 9);
+  EXPECT_EQ(s.firmware.faults.replug_after_ms, 300);
   EXPECT_EQ(s.firmware.unit.limits.pan_max, 3090);
 
   EXPECT_EQ(ErrorOf(std::string("{") + kChart +

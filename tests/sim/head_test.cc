@@ -245,5 +245,26 @@ TEST(SimCamera, FaultsDropFramesAndTimeOut) {
   EXPECT_EQ(none.error().code, ErrorCode::kTimeout);
 }
 
+TEST(SimCamera, AnUnpluggedCameraStaysGone) {
+  SimPanTiltUnit unit(SimPanTiltConfig{});
+  ASSERT_TRUE(unit.Open().ok());
+  SimCameraConfig cc;
+  cc.time_scale = 10;
+  cc.unplug_after_frames = 2;
+  SimCamera camera(cc, Scene{}, RenderOptions{}, unit);
+  ASSERT_TRUE(camera.Start().ok());
+  ASSERT_TRUE(camera.NextQueued(std::chrono::milliseconds(1000)).ok());
+  ASSERT_TRUE(camera.NextQueued(std::chrono::milliseconds(1000)).ok());
+  auto gone = camera.NextQueued(std::chrono::milliseconds(1000));
+  ASSERT_FALSE(gone.ok());
+  EXPECT_EQ(gone.error().code, ErrorCode::kDeviceGone);
+  EXPECT_NE(gone.error().message.find("unplugged after 2 frames"), std::string::npos);
+  // Restarting the stream does not bring it back.
+  ASSERT_TRUE(camera.Stop().ok());
+  EXPECT_EQ(camera.Start().error().code, ErrorCode::kDeviceGone);
+  EXPECT_EQ(camera.FrameAfter(0, std::chrono::milliseconds(10)).error().code,
+            ErrorCode::kDeviceGone);
+}
+
 }  // namespace
 }  // namespace pthead::sim

@@ -189,5 +189,28 @@ TEST_F(PtyPtuTest, HangsUpMidMoveAndComesBackAtTheSamePath) {
   EXPECT_GT(std::stol(reply.substr(5)), 0);
 }
 
+TEST_F(PtyPtuTest, AFaultyCableComesBackByItself) {
+  FirmwareConfig c = Fast();
+  c.faults.hang_up_after = 2;
+  c.faults.replug_after_ms = 200;
+  auto ptu = PtyPtu::Start(c, Link());
+  ASSERT_TRUE(ptu.ok());
+  {
+    Host host((*ptu)->device());
+    host.Send("ED PP1000 ");
+    EXPECT_NE(host.Read(3, 1000).find("<EOF>"), std::string::npos);
+  }
+  EXPECT_FALSE(std::filesystem::exists((*ptu)->device()));
+  for (int i = 0; i < 100 && !std::filesystem::exists((*ptu)->device()); ++i) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  }
+  Host again((*ptu)->device());
+  ASSERT_TRUE(again.ok());
+  again.Send("FT PP ");
+  const std::string reply = again.Read(2, 1000);
+  ASSERT_EQ(reply.substr(0, 5), "*\r\n* ") << reply;  // the unit kept its state: moving to 1000
+  EXPECT_GT(std::stol(reply.substr(5)), 0);
+}
+
 }  // namespace
 }  // namespace pthead::sim

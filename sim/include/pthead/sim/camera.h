@@ -24,8 +24,9 @@ struct SimCameraConfig {
   int motion_samples = 6;   // poses averaged over an exposure during motion
   double time_scale = 1.0;  // as the unit's: frame times shrink with it
   // Faults.
-  int drop_every = 0;         // drop every n-th frame (0: none)
-  int stop_after_frames = 0;  // deliver this many frames, then none (0: never stop)
+  int drop_every = 0;           // drop every n-th frame (0: none)
+  int stop_after_frames = 0;    // deliver this many frames, then none (0: never stop)
+  int unplug_after_frames = 0;  // deliver this many frames, then kDeviceGone (0: never)
 };
 
 class SimCamera : public drivers::Camera {
@@ -50,6 +51,7 @@ class SimCamera : public drivers::Camera {
   [[nodiscard]] std::int64_t ExposureNs() const;
   void Capture(std::int64_t now);                       // moves completed exposures into the queue
   Result<drivers::Frame> Develop(std::uint64_t index);  // under mu_
+  [[nodiscard]] Error Unplugged() const;
   Result<drivers::Frame> Take(std::int64_t after_ns, std::chrono::milliseconds timeout);
 
   SimCameraConfig config_;
@@ -64,6 +66,7 @@ class SimCamera : public drivers::Camera {
   std::uint64_t next_index_ = 0;      // the next frame to be exposed
   std::deque<std::uint64_t> queued_;  // exposed frames waiting in buffers
   std::uint64_t delivered_ = 0;
+  bool unplugged_ = false;  // the unplug fault struck: gone for good
   RenderBuffers buffers_;
 };
 

@@ -22,10 +22,11 @@
 namespace pthead::sim {
 
 struct FirmwareFaults {
-  int drop_every = 0;     // drop every n-th reply (0: none)
-  int corrupt_every = 0;  // garble every n-th reply
-  int delay_ms = 0;       // wait this long before every reply
-  int hang_up_after = 0;  // hang up after this many commands (0: never)
+  int drop_every = 0;       // drop every n-th reply (0: none)
+  int corrupt_every = 0;    // garble every n-th reply
+  int delay_ms = 0;         // wait this long before every reply
+  int hang_up_after = 0;    // hang up after this many commands (0: never)
+  int replug_after_ms = 0;  // then come back on a new pty this much later (0: stay gone)
 };
 
 struct FirmwareConfig {
@@ -78,7 +79,8 @@ class PtyPtu {
 
  private:
   PtyPtu(FirmwareConfig config, std::string link_path);
-  Status Open();
+  Status Open();     // a pty, the link to it, and the thread that serves it
+  Status OpenPty();  // a pty and the link to it
   void Serve();
   void StopThread();
 
