@@ -2,6 +2,7 @@
 
 #include "pthead/drivers/ptu_reply.h"
 
+#include <poll.h>
 #include <pty.h>
 #include <unistd.h>
 
@@ -57,6 +58,11 @@ double SerialPtu::StepDegrees() const {
 StepLimits SerialPtu::Limits() const {
   std::lock_guard lock(mu_);
   return limits_;
+}
+
+bool SerialPtu::LineDropped() const {
+  pollfd p{port_->GetFileDescriptor(), POLLIN, 0};
+  return ::poll(&p, 1, 0) > 0 && (p.revents & (POLLHUP | POLLERR | POLLNVAL)) != 0;
 }
 
 void SerialPtu::Abandon() {
@@ -168,6 +174,13 @@ Result<std::string> SerialPtu::Command(const std::string& command, int timeout_m
       break;
     }
   } catch (const LibSerial::ReadTimeout&) {
+    // libserial reads a line that dropped as a silent one: ask the line.
+    if (LineDropped()) {
+      Abandon();
+      return MakeError(ErrorCode::kDeviceGone,
+                       "the PTU at " + config_.device + " hung up during " + command +
+                           " (the line dropped); it is reopened on the next command");
+    }
     HaltQuietly();
     return MakeError(ErrorCode::kTimeout, "the PTU did not answer " + command + " within " +
                                               std::to_string(timeout_ms) + " ms");

@@ -83,7 +83,18 @@ TEST_F(SerialPtuTest, LimitsComeBackInTheUnitsOwnWords) {
   EXPECT_EQ(st.error().message, "the PTU refused PP4000: Maximum allowable Pan position is 3090");
 }
 
-TEST_F(SerialPtuTest, ATimeoutAndAGarbledReplyAreErrors) {
+TEST_F(SerialPtuTest, ADroppedALateAndAGarbledReplyAreErrors) {
+  sim::FirmwareConfig dropping = Firmware();
+  dropping.faults.drop_every = 3;  // ED, FT answered; CI's reply lost
+  auto lossy = sim::PtyPtu::Start(dropping, Link() + "-lossy");
+  ASSERT_TRUE(lossy.ok());
+  SerialPtu unit0(Config((*lossy)->device()));
+  const Status st0 = unit0.Open();
+  ASSERT_FALSE(st0.ok());
+  EXPECT_EQ(st0.error().code, ErrorCode::kTimeout);
+  EXPECT_NE(st0.error().message.find("did not answer CI"), std::string::npos)
+      << st0.error().message;
+
   sim::FirmwareConfig slow = Firmware();
   slow.faults.delay_ms = 800;
   auto late = sim::PtyPtu::Start(slow, Link() + "-late");

@@ -50,9 +50,10 @@ class SerialPtu : public PanTiltUnit {
   // kTimeout or kDeviceGone otherwise. Needs mu_.
   Result<std::string> Command(const std::string& command, int timeout_ms);
   Result<long> Query(const std::string& command);
-  Status Connect();    // needs mu_
-  void Abandon();      // needs mu_: drop a port whose line is gone
-  void HaltQuietly();  // needs mu_
+  Status Connect();                        // needs mu_
+  [[nodiscard]] bool LineDropped() const;  // needs mu_: the line hung up (POLLHUP)
+  void Abandon();                          // needs mu_: drop a port whose line is gone
+  void HaltQuietly();                      // needs mu_
 
   SerialPtuConfig config_;
   mutable std::mutex mu_;
