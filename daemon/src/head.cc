@@ -1,5 +1,7 @@
 #include "pthead/daemon/head.h"
 
+#include <spdlog/spdlog.h>
+
 #include <algorithm>
 #include <cmath>
 
@@ -47,7 +49,15 @@ Head::~Head() {
   }
   monitor_cv_.notify_all();
   if (monitor_.joinable()) monitor_.join();
-  (void)unit_.Halt();
+  // The head is left at rest: halted, and the unit's word that it stopped.
+  const Status halted = unit_.Halt();
+  const Status stopped = halted ? unit_.AwaitStopped(std::chrono::seconds(5)) : halted;
+  const auto at = stopped ? unit_.Position() : Result<drivers::Steps>(stopped.error());
+  if (at) {
+    spdlog::info("the motors are halted at pan {} tilt {} steps", at->pan, at->tilt);
+  } else {
+    spdlog::warn("the motors may not have halted: {}", at.error().message);
+  }
   (void)camera_.Stop();
 }
 

@@ -154,15 +154,8 @@ Result<SequenceResult> Sequencer::Run(const Lease& lease, const SequenceSpec& sp
 
   report("saving the session");
   if (cancel) return finish(cancelled("saving"));
-  auto folder = store_.NewSession();
+  auto folder = store_.SaveSession(session, images);
   if (!folder) return finish(folder.error());
-  for (int k = 0; k < views; ++k) {
-    const fs::path image = *folder / session.views[static_cast<size_t>(k)].image;
-    if (Status s = Store::SaveImage(image, images[static_cast<size_t>(k)]); !s)
-      return finish(s.error());
-  }
-  if (Status s = calib::WriteSession(session, *folder / "session.json"); !s)
-    return finish(s.error());
   out.session = *folder;
 
   // The calibration becomes current only once the whole run has succeeded.

@@ -83,6 +83,23 @@ Result<fs::path> Store::NewSession() const {
   return MakeError(ErrorCode::kIo, "cannot find a free session folder name for " + base);
 }
 
+Result<fs::path> Store::SaveSession(const calib::Session& session,
+                                    const std::vector<cv::Mat>& images) const {
+  auto folder = NewSession();
+  if (!folder) return folder.error();
+  Status saved;
+  for (size_t k = 0; k < session.views.size() && saved; ++k) {
+    saved = SaveImage(*folder / session.views[k].image, images.at(k));
+  }
+  if (saved) saved = calib::WriteSession(session, *folder / "session.json");
+  if (!saved) {
+    std::error_code ec;
+    fs::remove_all(*folder, ec);
+    return saved.error();
+  }
+  return *folder;
+}
+
 Status Store::SaveImage(const fs::path& file, const cv::Mat& image) {
   std::vector<std::uint8_t> png;
   try {

@@ -11,6 +11,7 @@
 #include <filesystem>
 #include <opencv2/core.hpp>
 #include <string>
+#include <vector>
 
 #include "pthead/calib/files.h"
 #include "pthead/result.h"
@@ -27,8 +28,11 @@ class Store {
   // kNotFound when there is none yet.
   [[nodiscard]] Result<calib::CalibrationFile> Current() const;
   [[nodiscard]] Status SaveCalibration(const calib::CalibrationFile& calibration) const;
-  // A new, empty session folder named by the time (unique).
-  [[nodiscard]] Result<std::filesystem::path> NewSession() const;
+  // The session, with views[k].image written from images[k] and its
+  // session.json, in a new folder named by the time; returns the folder. A
+  // failure (a full or read-only disk) leaves no part of it behind.
+  [[nodiscard]] Result<std::filesystem::path> SaveSession(const calib::Session& session,
+                                                          const std::vector<cv::Mat>& images) const;
   // A PNG written atomically.
   [[nodiscard]] static Status SaveImage(const std::filesystem::path& file, const cv::Mat& image);
   // Where a client's `capture` path points, confined to the state folder:
@@ -38,6 +42,8 @@ class Store {
 
  private:
   explicit Store(std::filesystem::path dir) : dir_(std::move(dir)) {}
+  // A new, empty session folder named by the time (unique).
+  [[nodiscard]] Result<std::filesystem::path> NewSession() const;
   std::filesystem::path dir_;
 };
 
