@@ -2,7 +2,10 @@
 // driven over its socket.
 #include <gtest/gtest.h>
 
+#include <fcntl.h>
 #include <grp.h>
+#include <sched.h>
+#include <sys/mount.h>
 #include <sys/stat.h>
 #include <sys/un.h>
 
@@ -37,6 +40,51 @@ int ErrorCode(RpcClient& client, const std::string& method, const json& params =
   EXPECT_TRUE(r.contains("error")) << method << ": " << r.dump();
   return r.contains("error") ? r["error"]["code"].get<int>() : 0;
 }
+
+// A small tmpfs at `dir`, in a mount namespace of this test's own that the
+// daemons it starts share: a disk that can fill up or turn read-only.
+class SmallDisk {
+ public:
+  SmallDisk(fs::path dir, int mib)
+      : dir_(std::move(dir)), options_("size=" + std::to_string(mib) + "m") {
+    fs::create_directories(dir_);
+    if (::unshare(CLONE_NEWNS) != 0 ||
+        ::mount(nullptr, "/", nullptr, MS_REC | MS_PRIVATE, nullptr) != 0 ||
+        ::mount("tmpfs", dir_.c_str(), "tmpfs", 0, options_.c_str()) != 0) {
+      why_not_ = std::string("cannot mount a tmpfs in a mount namespace (") + std::strerror(errno) +
+                 "): this test needs CAP_SYS_ADMIN";
+      return;
+    }
+    mounted_ = true;
+  }
+  ~SmallDisk() {
+    if (mounted_) ::umount2(dir_.c_str(), MNT_DETACH);
+  }
+  [[nodiscard]] const std::string& why_not() const { return why_not_; }
+
+  // Fills it to the last byte with the file `filler`.
+  void Fill() const {
+    const int fd =
+        ::open((dir_ / "filler").c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
+    ASSERT_GE(fd, 0);
+    const std::string chunk(1 << 20, 'x');
+    for (size_t size = chunk.size(); size > 0; size /= 2) {
+      while (::write(fd, chunk.data(), size) == static_cast<ssize_t>(size)) {
+      }
+    }
+    ::close(fd);
+  }
+  void Unfill() const { fs::remove(dir_ / "filler"); }
+  [[nodiscard]] bool ReadOnly(bool read_only) const {
+    const unsigned long flags = MS_REMOUNT | (read_only ? MS_RDONLY : 0);
+    return ::mount("tmpfs", dir_.c_str(), "tmpfs", flags, options_.c_str()) == 0;
+  }
+
+ private:
+  fs::path dir_;
+  std::string options_, why_not_;
+  bool mounted_ = false;
+};
 
 // ptheadd from this build, on a config; the test fails if it does not serve.
 class TestDaemon : public Daemon {
@@ -309,6 +357,35 @@ TEST_F(DaemonTest, AnUnpluggedUnitIsDeviceGoneAndStatusStillAnswers) {
   ASSERT_TRUE(moved.contains("error")) << moved.dump();
   EXPECT_EQ(moved["error"]["code"], protocol::kDeviceGone) << moved.dump();
   EXPECT_EQ(Result(client, "status")["version"], "0.1.0");
+}
+
+TEST_F(DaemonTest, TheUnitHangsUpInTheMiddleOfAMoveAndComesBack) {
+  json config = Config();
+  const std::string link = (dir_ / "ptu").string();
+  config["pan_tilt"] = {{"driver", "serial"}, {"device", link}, {"reply_timeout_ms", 300}};
+  config["sim"]["serve_ptu"] = link;
+  // The move polls about 140 commands a second; it takes 1.6 s.
+  config["sim"]["firmware"] = {{"faults", {{"hang_up_after", 80}, {"replug_after_ms", 500}}}};
+  TestDaemon daemon(dir_, config);
+  RpcClient client(daemon.socket());
+  const json moved = client.Call("move", {{"pan_steps", 12500}});
+  ASSERT_TRUE(moved.contains("error")) << moved.dump();
+  EXPECT_EQ(moved["error"]["code"], protocol::kDeviceGone) << moved.dump();
+  // "hung up during PP", or "cannot open" if the monitor saw the hang-up first.
+  EXPECT_NE(moved["error"]["message"].get<std::string>().find("the PTU at " + link),
+            std::string::npos)
+      << moved.dump();
+  EXPECT_EQ(Result(client, "status")["version"], "0.1.0");
+  // Plugged back in: the daemon finds it again, where it was.
+  json status;
+  for (int i = 0; i < 100; ++i) {
+    status = Result(client, "status");
+    if (status["state"] == "idle") break;
+    std::this_thread::sleep_for(100ms);
+  }
+  EXPECT_EQ(status["state"], "idle") << status.dump();
+  const json back = Result(client, "move", {{"pan_steps", 0}});
+  EXPECT_EQ(back["pan_steps"], 0) << back.dump();
 }
 
 TEST_F(DaemonTest, AnOversizedLineClosesOnlyItsConnection) {
@@ -658,6 +735,168 @@ TEST_F(DaemonTest, SigtermDuringAJobHaltsAndExitsCleanly) {
   EXPECT_LT(std::chrono::steady_clock::now() - t0, 5s);
   EXPECT_FALSE(fs::exists(dir_ / "state" / "calibration.json"));
   EXPECT_FALSE(fs::exists(dir_ / "ptheadd.sock"));
+}
+
+// No file that a failed save began is left: no temporary, no partial session.
+void ExpectNoLeftovers(const fs::path& state, size_t sessions) {
+  for (const auto& entry : fs::recursive_directory_iterator(state)) {
+    EXPECT_NE(entry.path().filename().string()[0], '.') << "a temporary survived: " << entry.path();
+  }
+  size_t n = 0;
+  for (const auto& session : fs::directory_iterator(state / "sessions")) {
+    EXPECT_TRUE(fs::exists(session.path() / "session.json"))
+        << "a partial session: " << session.path();
+    ++n;
+  }
+  EXPECT_EQ(n, sessions);
+}
+
+TEST_F(DaemonTest, AFullOrReadOnlyDiskFailsTheJobAndKeepsTheCalibration) {
+  const fs::path state = dir_ / "state";
+  SmallDisk disk(state, 32);
+  if (!disk.why_not().empty()) GTEST_SKIP() << disk.why_not();
+  json config = Config();
+  auto daemon = std::make_unique<TestDaemon>(dir_, config);
+  std::string created;
+  {
+    RpcClient client(daemon->socket());
+    Result(client, "subscribe", {{"topics", {"job"}}});
+    ASSERT_EQ(RunJob(client)["state"], "done");
+    created = Result(client, "calibration.get")["created"];
+
+    // Full: the job fails at saving, with the system's words, and the head returns.
+    disk.Fill();
+    json failed = RunJob(client);
+    EXPECT_EQ(failed["state"], "failed");
+    EXPECT_EQ(failed["error"]["code"], protocol::kStorageError) << failed.dump();
+    EXPECT_NE(failed["error"]["message"].get<std::string>().find("No space left on device"),
+              std::string::npos)
+        << failed.dump();
+    EXPECT_EQ(Result(client, "calibration.get")["created"], created);
+    EXPECT_EQ(Result(client, "status")["pan_steps"], 0);
+    EXPECT_EQ(ErrorCode(client, "capture", {{"path", "full.png"}}), protocol::kStorageError);
+    ExpectNoLeftovers(state, 1);
+    // Room again: it works again.
+    disk.Unfill();
+    ASSERT_EQ(RunJob(client)["state"], "done");
+    created = Result(client, "calibration.get")["created"];
+
+    // Read-only.
+    ASSERT_TRUE(disk.ReadOnly(true)) << std::strerror(errno);
+    failed = RunJob(client);
+    EXPECT_EQ(failed["state"], "failed");
+    EXPECT_EQ(failed["error"]["code"], protocol::kStorageError) << failed.dump();
+    EXPECT_NE(failed["error"]["message"].get<std::string>().find("Read-only file system"),
+              std::string::npos)
+        << failed.dump();
+    EXPECT_EQ(Result(client, "calibration.get")["created"], created);
+    EXPECT_EQ(Result(client, "status")["pan_steps"], 0);
+  }
+  // It starts on a read-only disk too, with the calibration it had.
+  EXPECT_EQ(daemon->Terminate(), 0);
+  daemon = std::make_unique<TestDaemon>(dir_, config);
+  RpcClient client(daemon->socket());
+  EXPECT_EQ(Result(client, "calibration.get")["created"], created);
+  EXPECT_EQ(ErrorCode(client, "capture"), protocol::kStorageError);
+  ASSERT_TRUE(disk.ReadOnly(false)) << std::strerror(errno);
+  ExpectNoLeftovers(state, 2);
+}
+
+TEST_F(DaemonTest, DroppedFramesDoNotHurtTheCalibration) {
+  json config = Config();
+  config["sim"]["camera"]["faults"] = {{"drop_every", 2}};
+  TestDaemon daemon(dir_, config);
+  RpcClient client(daemon.socket());
+  Result(client, "subscribe", {{"topics", {"job"}}});
+  const json end = RunJob(client);
+  ASSERT_EQ(end["state"], "done") << end.dump();
+  EXPECT_LT(end["result"]["rms_px"].get<double>(), 0.1);
+  ExpectGroundTruth(end["result"]);
+}
+
+TEST_F(DaemonTest, AnUnpluggedCameraIsDeviceGoneAndStatusStillAnswers) {
+  json config = Config();
+  config["sim"]["camera"]["faults"] = {{"unplug_after_frames", 1}};  // view 1 only
+  TestDaemon daemon(dir_, config);
+  RpcClient client(daemon.socket());
+  Result(client, "subscribe", {{"topics", {"job"}}});
+  const json failed = RunJob(client);
+  EXPECT_EQ(failed["state"], "failed");
+  EXPECT_EQ(failed["error"]["code"], protocol::kDeviceGone) << failed.dump();
+  const std::string message = failed["error"]["message"];
+  EXPECT_NE(message.find("capturing view 2"), std::string::npos) << message;
+  EXPECT_NE(message.find("unplugged"), std::string::npos) << message;
+  const json status = Result(client, "status");
+  EXPECT_EQ(status["pan_steps"], 0);  // returned
+  EXPECT_EQ(status["tilt_steps"], 0);
+  EXPECT_EQ(ErrorCode(client, "capture"), protocol::kDeviceGone);
+  EXPECT_FALSE(fs::exists(dir_ / "state" / "calibration.json"));
+}
+
+TEST_F(DaemonTest, AClientThatLeavesInTheMiddleOfAJobDoesNotStopIt) {
+  TestDaemon daemon(dir_, Config());
+  int job = 0;
+  {
+    RpcClient leaving(daemon.socket());
+    Result(leaving, "subscribe", {{"topics", {"job", "position", "log"}}});
+    job = Result(leaving, "calibrate")["job"];
+    ASSERT_TRUE(leaving.WaitEvent("job", [](const json& e) {
+      return e["step"]["what"].get<std::string>().rfind("moving to view 2", 0) == 0;
+    }));
+  }  // gone, with events on their way to it
+  RpcClient other(daemon.socket());
+  json state;
+  for (int i = 0; i < 300; ++i) {
+    state = Result(other, "job.get", {{"job", job}});
+    if (state["state"] != "running") break;
+    std::this_thread::sleep_for(50ms);
+  }
+  EXPECT_EQ(state["state"], "done") << state.dump();
+  EXPECT_TRUE(Result(other, "calibration.get")["format"] == "pthead-calibration/1");
+  EXPECT_EQ(Result(other, "status")["state"], "idle");
+}
+
+TEST_F(DaemonTest, SigtermDuringAMoveHaltsTheMotorsAndExitsCleanly) {
+  TestDaemon daemon(dir_, Config());
+  RpcClient client(daemon.socket());
+  Result(client, "subscribe", {{"topics", {"position"}}});
+  // 12 500 steps: about 1.6 s at four times the unit's speed.
+  Result(client, "move", {{"pan_steps", 12500}, {"wait", false}});
+  ASSERT_TRUE(client.WaitEvent("position", [](const json& e) {
+    return e["moving"] == true && e["pan_steps"].get<long>() > 500;
+  }));
+  const auto t0 = std::chrono::steady_clock::now();
+  EXPECT_EQ(daemon.Terminate(), 0);
+  EXPECT_LT(std::chrono::steady_clock::now() - t0, 5s);
+  const std::string log = daemon.Log();
+  const size_t at = log.find("the motors are halted at pan ");
+  ASSERT_NE(at, std::string::npos) << log;
+  const long pan = std::stol(log.substr(at + std::strlen("the motors are halted at pan ")));
+  EXPECT_GT(pan, 500);
+  EXPECT_LT(pan, 12500);  // halted short of the target
+  EXPECT_FALSE(fs::exists(dir_ / "ptheadd.sock"));
+}
+
+TEST_F(DaemonTest, CapturePathsStayInTheStateFolder) {
+  TestDaemon daemon(dir_, Config());
+  RpcClient client(daemon.socket());
+  const fs::path outside = dir_ / "outside";
+  fs::create_directories(outside);
+  const fs::path captures = dir_ / "state" / "captures";
+  fs::create_directory_symlink(outside, captures / "out");
+  fs::create_symlink(outside / "x.png", captures / "link.png");
+  for (const std::string& path : std::vector<std::string>{
+           "out/x.png", "link.png", "../../outside/x.png", (outside / "x.png").string(), "x.txt"}) {
+    const json r = client.Call("capture", {{"path", path}});
+    ASSERT_TRUE(r.contains("error")) << path << ": " << r.dump();
+    EXPECT_EQ(r["error"]["code"], protocol::kInvalidParams) << path;
+  }
+  EXPECT_TRUE(fs::is_empty(outside));
+  // Inside, through a symlink that stays inside, is fine.
+  fs::create_directory_symlink(captures / "real", captures / "alias");
+  fs::create_directories(captures / "real");
+  const json saved = Result(client, "capture", {{"path", "alias/y.png"}});
+  EXPECT_TRUE(fs::exists(captures / "real" / "y.png")) << saved.dump();
 }
 
 }  // namespace
