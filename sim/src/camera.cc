@@ -68,6 +68,24 @@ void SimCamera::Capture(std::int64_t now) {
   }
 }
 
+// Fresh sensor noise in every frame. A frame of the head at rest draws it
+// from the pose and the number of frames developed there before, not from
+// its index in the stream (which depends on timing): the same sequence of
+// captures then sees the same images in every run, so that a test against
+// the ground truth is repeatable.
+std::uint64_t SimCamera::NoiseSeed(std::uint64_t index, bool still) {
+  if (!still) return render_.seed + index;
+  const drivers::Steps at = head_.StepsAt(FrameStartNs(index));
+  const std::uint64_t n = still_frames_[{at.pan, at.tilt}]++;
+  // splitmix64's finaliser over the pose and the count.
+  std::uint64_t z = render_.seed ^ (static_cast<std::uint64_t>(at.pan) * 0x9e3779b97f4a7c15ULL) ^
+                    (static_cast<std::uint64_t>(at.tilt) * 0xc2b2ae3d27d4eb4fULL) ^
+                    (n * 0x165667b19e3779f9ULL);
+  z = (z ^ (z >> 30)) * 0xbf58476d1ce4e5b9ULL;
+  z = (z ^ (z >> 27)) * 0x94d049bb133111ebULL;
+  return z ^ (z >> 31);
+}
+
 Result<drivers::Frame> SimCamera::Develop(std::uint64_t index) {
   const std::int64_t t0 = FrameStartNs(index), t1 = t0 + ExposureNs();
   // Sharp if the head was still through the exposure, else the mean of
@@ -90,7 +108,7 @@ Result<drivers::Frame> SimCamera::Develop(std::uint64_t index) {
   }
   if (n > 1) b.sum /= n;
   RenderOptions exposure = render_;
-  exposure.seed = render_.seed + index;  // fresh sensor noise every frame
+  exposure.seed = NoiseSeed(index, still);
   auto out = Expose(b.sum, exposure, &b);
   if (!out) return out.error();
   return drivers::Frame{*out, t0, index};

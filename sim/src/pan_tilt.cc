@@ -40,12 +40,13 @@ Status SimPanTiltUnit::Open() {
   return {};
 }
 
-Result<drivers::Steps> SimPanTiltUnit::Position() {
+Result<drivers::Steps> SimPanTiltUnit::Position() { return StepsAt(clock_()); }
+
+drivers::Steps SimPanTiltUnit::StepsAt(std::int64_t t_ns) const {
   std::lock_guard lock(mu_);
-  const std::int64_t now = clock_();
-  const Segment& s = SegmentAt(now);
-  return drivers::Steps{std::lround(s.pan.PositionAt(Seconds(s.start_ns, now))),
-                        std::lround(s.tilt.PositionAt(Seconds(s.start_ns, now)))};
+  const Segment& s = SegmentAt(t_ns);
+  const double t = Seconds(s.start_ns, t_ns);
+  return {std::lround(s.pan.PositionAt(t)), std::lround(s.tilt.PositionAt(t))};
 }
 
 void SimPanTiltUnit::StartSegment(std::int64_t now, double pan_to, double tilt_to) {

@@ -206,6 +206,28 @@ TEST_F(SimCameraTest, QueuedFramesGoStaleAndFrameAfterSkipsThem) {
   EXPECT_LT(Rms(*corners, Truth(scene, fresh->exposure_start_ns)), 0.05);
 }
 
+TEST_F(SimCameraTest, NoiseIsFreshInEveryFrameAndRepeatsFromRunToRun) {
+  SimCameraConfig cc;
+  RenderOptions noisy;
+  noisy.noise_sigma = 0.05;
+  SimCamera first(cc, Scene{}, noisy, unit_, clock_.Fn(), clock_.Sleep());
+  ASSERT_TRUE(first.Start().ok());
+  clock_.Advance(0.2);
+  auto a = first.FrameAfter(*clock_.now, std::chrono::milliseconds(100));
+  auto b = first.FrameAfter(*clock_.now, std::chrono::milliseconds(100));
+  ASSERT_TRUE(a.ok() && b.ok());
+  EXPECT_GT(cv::norm(a->image, b->image, cv::NORM_L1), 0) << "the same noise twice";
+  // Another run, started at another time: its first frame here is the same.
+  clock_.Advance(0.77);
+  SimCamera second(cc, Scene{}, noisy, unit_, clock_.Fn(), clock_.Sleep());
+  ASSERT_TRUE(second.Start().ok());
+  clock_.Advance(0.35);
+  auto c = second.FrameAfter(*clock_.now, std::chrono::milliseconds(100));
+  ASSERT_TRUE(c.ok());
+  EXPECT_NE(c->sequence, a->sequence);
+  EXPECT_EQ(cv::norm(a->image, c->image, cv::NORM_L1), 0);
+}
+
 TEST_F(SimCameraTest, FramesExposedDuringAMoveAreBlurred) {
   Scene scene;
   SimCameraConfig cc;

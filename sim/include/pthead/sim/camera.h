@@ -9,6 +9,7 @@
 #include <cstdint>
 #include <deque>
 #include <functional>
+#include <map>
 #include <mutex>
 
 #include "pthead/drivers/camera.h"
@@ -52,6 +53,7 @@ class SimCamera : public drivers::Camera {
   void Capture(std::int64_t now);                       // moves completed exposures into the queue
   Result<drivers::Frame> Develop(std::uint64_t index);  // under mu_
   [[nodiscard]] Error Unplugged() const;
+  std::uint64_t NoiseSeed(std::uint64_t index, bool still);  // under mu_
   Result<drivers::Frame> Take(std::int64_t after_ns, std::chrono::milliseconds timeout);
 
   SimCameraConfig config_;
@@ -67,6 +69,7 @@ class SimCamera : public drivers::Camera {
   std::deque<std::uint64_t> queued_;  // exposed frames waiting in buffers
   std::uint64_t delivered_ = 0;
   bool unplugged_ = false;  // the unplug fault struck: gone for good
+  std::map<std::pair<long, long>, std::uint64_t> still_frames_;  // taken at each pose, still
   RenderBuffers buffers_;
 };
 

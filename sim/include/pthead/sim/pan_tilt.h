@@ -56,6 +56,8 @@ class SimPanTiltUnit : public drivers::PanTiltUnit {
   // Ground truth at a CLOCK_MONOTONIC time not older than the last few
   // moves: the true base_from_robot (with vibration and imperfections).
   [[nodiscard]] calib::Rigid TrueBaseFromRobot(std::int64_t t_ns) const;
+  // The steps the unit would report at that time.
+  [[nodiscard]] drivers::Steps StepsAt(std::int64_t t_ns) const;
   // Whether the axes move (or still ring after a move) at that time.
   [[nodiscard]] bool SettledAt(std::int64_t t_ns) const;
   // When the current move ends (CLOCK_MONOTONIC ns).
