@@ -1,5 +1,7 @@
 #include "pthead/sim/config.h"
 
+#include <tuple>
+
 #include "pthead/calib/json_io.h"
 
 namespace pthead::sim {
@@ -83,16 +85,14 @@ Status CameraFromJson(const nlohmann::json& j, const std::string& w, SimCameraCo
     return st;
   auto faults = Object(j, "faults", w);
   if (!faults) return faults.error();
-  if (auto st = json_io::OptionalInteger(**faults, "drop_every", w + ".faults", 0, 1000000,
-                                         &c->drop_every);
-      !st)
-    return st;
-  if (auto st = json_io::OptionalInteger(**faults, "stop_after_frames", w + ".faults", 0,
-                                         1000000000, &c->stop_after_frames);
-      !st)
-    return st;
-  return json_io::OptionalInteger(**faults, "unplug_after_frames", w + ".faults", 0, 1000000000,
-                                  &c->unplug_after_frames);
+  for (auto [key, max, out] :
+       {std::tuple{"drop_every", 1000000, &c->drop_every},
+        std::tuple{"stop_after_frames", 1000000000, &c->stop_after_frames},
+        std::tuple{"unplug_after_frames", 1000000000, &c->unplug_after_frames}}) {
+    if (auto st = json_io::OptionalInteger(**faults, key, w + ".faults", 0, max, out); !st)
+      return st;
+  }
+  return {};
 }
 
 Status FirmwareFromJson(const nlohmann::json& j, const std::string& w, FirmwareConfig* c) {
