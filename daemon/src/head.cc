@@ -174,28 +174,26 @@ Result<Steps> Head::Move(const Lease& lease, const Steps& target, bool wait) {
   return at;
 }
 
-Result<Steps> Head::AwaitStopped(const Lease& /*lease*/) {
-  const Status waited = unit_.AwaitStopped(move_timeout_);
+Result<Steps> Head::MotionEnded(const Status& how) {
   motion_ = false;
   last_motion_end_ns_ = drivers::MonotonicNowNs();
-  if (!waited) return waited.error();
+  if (!how) return how.error();
   auto at = unit_.Position();
   if (!at) return at.error();
   Publish(*at, false);
   return at;
 }
 
+Result<Steps> Head::AwaitStopped(const Lease& /*lease*/) {
+  return MotionEnded(unit_.AwaitStopped(move_timeout_));
+}
+
 Result<Steps> Head::Home(const Lease& /*lease*/) {
   const std::uint64_t stops_before = stops_.load();
   motion_ = true;
   Poke();
-  const Status homed = unit_.Home();
-  motion_ = false;
-  last_motion_end_ns_ = drivers::MonotonicNowNs();
-  if (!homed) return homed.error();
-  auto at = unit_.Position();
+  auto at = MotionEnded(unit_.Home());
   if (!at) return at.error();
-  Publish(*at, false);
   if (Status s = StoppedDuring(stops_before, *at); !s) return s.error();
   return at;
 }

@@ -88,6 +88,8 @@ class Head {
   void Monitor();
   void Poke();  // wakes the monitor now
   void Publish(const drivers::Steps& steps, bool moving);
+  // A motion is over, as `how` says: its end noted, the position read and published.
+  Result<drivers::Steps> MotionEnded(const Status& how);
   Status StoppedDuring(std::uint64_t stops_before, const drivers::Steps& at) const;
 
   std::unique_ptr<Devices> devices_;
