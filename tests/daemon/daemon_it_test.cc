@@ -364,11 +364,11 @@ TEST_F(DaemonTest, TheUnitHangsUpInTheMiddleOfAMoveAndComesBack) {
   const std::string link = (dir_ / "ptu").string();
   config["pan_tilt"] = {{"driver", "serial"}, {"device", link}, {"reply_timeout_ms", 300}};
   config["sim"]["serve_ptu"] = link;
-  // The move polls about 140 commands a second; it takes 1.6 s.
+  // The move polls about 140 commands a second; it takes 3.1 s.
   config["sim"]["firmware"] = {{"faults", {{"hang_up_after", 80}, {"replug_after_ms", 500}}}};
   TestDaemon daemon(dir_, config);
   RpcClient client(daemon.socket());
-  const json moved = client.Call("move", {{"pan_steps", 12500}});
+  const json moved = client.Call("move", {{"pan_steps", 24000}});
   ASSERT_TRUE(moved.contains("error")) << moved.dump();
   EXPECT_EQ(moved["error"]["code"], protocol::kDeviceGone) << moved.dump();
   // "hung up during PP", or "cannot open" if the monitor saw the hang-up first.
@@ -376,16 +376,19 @@ TEST_F(DaemonTest, TheUnitHangsUpInTheMiddleOfAMoveAndComesBack) {
             std::string::npos)
       << moved.dump();
   EXPECT_EQ(Result(client, "status")["version"], "0.1.0");
-  // Plugged back in: the daemon finds it again, where it was.
-  json status;
+  // Until it is plugged back in, moves are device gone; then the daemon
+  // finds it again, where it was, and moves it.
+  json back;
   for (int i = 0; i < 100; ++i) {
-    status = Result(client, "status");
-    if (status["state"] == "idle") break;
+    back = client.Call("move", {{"pan_steps", 0}});
+    if (!back.contains("error")) break;
+    EXPECT_EQ(back["error"]["code"], protocol::kDeviceGone) << back.dump();
+    EXPECT_EQ(Result(client, "status")["version"], "0.1.0");
     std::this_thread::sleep_for(100ms);
   }
-  EXPECT_EQ(status["state"], "idle") << status.dump();
-  const json back = Result(client, "move", {{"pan_steps", 0}});
-  EXPECT_EQ(back["pan_steps"], 0) << back.dump();
+  ASSERT_TRUE(back.contains("result")) << back.dump();
+  EXPECT_EQ(back["result"]["pan_steps"], 0) << back.dump();
+  EXPECT_EQ(Result(client, "status")["state"], "idle");
 }
 
 TEST_F(DaemonTest, AnOversizedLineClosesOnlyItsConnection) {
