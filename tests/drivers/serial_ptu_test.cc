@@ -84,37 +84,24 @@ TEST_F(SerialPtuTest, LimitsComeBackInTheUnitsOwnWords) {
 }
 
 TEST_F(SerialPtuTest, ADroppedALateAndAGarbledReplyAreErrors) {
-  sim::FirmwareConfig dropping = Firmware();
-  dropping.faults.drop_every = 3;  // ED, FT answered; CI's reply lost
-  auto lossy = sim::PtyPtu::Start(dropping, Link() + "-lossy");
-  ASSERT_TRUE(lossy.ok());
-  SerialPtu unit0(Config((*lossy)->device()));
-  const Status st0 = unit0.Open();
-  ASSERT_FALSE(st0.ok());
-  EXPECT_EQ(st0.error().code, ErrorCode::kTimeout);
-  EXPECT_NE(st0.error().message.find("did not answer CI"), std::string::npos)
-      << st0.error().message;
-
-  sim::FirmwareConfig slow = Firmware();
-  slow.faults.delay_ms = 800;
-  auto late = sim::PtyPtu::Start(slow, Link() + "-late");
-  ASSERT_TRUE(late.ok());
-  SerialPtu unit(Config((*late)->device()));
-  const Status st = unit.Open();
-  ASSERT_FALSE(st.ok());
-  EXPECT_EQ(st.error().code, ErrorCode::kTimeout);
-  EXPECT_NE(st.error().message.find("did not answer ED"), std::string::npos) << st.error().message;
-
-  sim::FirmwareConfig garbling = Firmware();
-  garbling.faults.corrupt_every = 4;  // ED, FT, CI answered; LE garbled
-  auto bad = sim::PtyPtu::Start(garbling, Link() + "-bad");
-  ASSERT_TRUE(bad.ok());
-  SerialPtu unit2(Config((*bad)->device()));
-  const Status st2 = unit2.Open();
-  ASSERT_FALSE(st2.ok());
-  EXPECT_EQ(st2.error().code, ErrorCode::kParse);
-  EXPECT_NE(st2.error().message.find("to LE: not a PTU reply"), std::string::npos)
-      << st2.error().message;
+  // Opening a unit with `faults` fails with `code`, the message saying `words`.
+  auto expect_open_fails = [](sim::FirmwareFaults faults, const std::string& suffix, ErrorCode code,
+                              const std::string& words) {
+    sim::FirmwareConfig c = Firmware();
+    c.faults = faults;
+    auto ptu = sim::PtyPtu::Start(c, Link() + suffix);
+    ASSERT_TRUE(ptu.ok());
+    SerialPtu unit(Config((*ptu)->device()));
+    const Status st = unit.Open();
+    ASSERT_FALSE(st.ok()) << suffix;
+    EXPECT_EQ(st.error().code, code) << st.error().message;
+    EXPECT_NE(st.error().message.find(words), std::string::npos) << st.error().message;
+  };
+  // ED, FT answered; CI's reply lost.
+  expect_open_fails({.drop_every = 3}, "-lossy", ErrorCode::kTimeout, "did not answer CI");
+  expect_open_fails({.delay_ms = 800}, "-late", ErrorCode::kTimeout, "did not answer ED");
+  // ED, FT, CI answered; LE garbled.
+  expect_open_fails({.corrupt_every = 4}, "-bad", ErrorCode::kParse, "to LE: not a PTU reply");
 }
 
 TEST_F(SerialPtuTest, AHangUpMidMoveIsAnErrorAndTheUnitIsReopened) {
