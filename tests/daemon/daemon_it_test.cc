@@ -106,6 +106,14 @@ class TestDaemon : public Daemon {
 class DaemonTest : public TempDirTest {
  protected:
   json Config() { return FastSimConfig(dir_, PTHEAD_SOURCE_DIR); }
+  // The serial driver on the simulated firmware the daemon serves at `link`.
+  json SerialConfig(const std::string& link, int reply_timeout_ms) {
+    json c = Config();
+    c["pan_tilt"] = {
+        {"driver", "serial"}, {"device", link}, {"reply_timeout_ms", reply_timeout_ms}};
+    c["sim"]["serve_ptu"] = link;
+    return c;
+  }
 
   // Runs a calibration on `client` (subscribed to jobs) and returns its last event.
   static json RunJob(RpcClient& client, const json& params = json::object()) {
@@ -323,10 +331,8 @@ TEST_F(DaemonTest, EveryErrorCode) {
 }
 
 TEST_F(DaemonTest, TheSerialDriverOnTheSimulatedFirmware) {
-  json config = Config();
   const std::string link = (dir_ / "ptu").string();
-  config["pan_tilt"] = {{"driver", "serial"}, {"device", link}, {"reply_timeout_ms", 2000}};
-  config["sim"]["serve_ptu"] = link;
+  json config = SerialConfig(link, 2000);
   TestDaemon daemon(dir_, config);
   RpcClient client(daemon.socket());
   const json status = Result(client, "status");
@@ -339,10 +345,8 @@ TEST_F(DaemonTest, TheSerialDriverOnTheSimulatedFirmware) {
 }
 
 TEST_F(DaemonTest, AnUnpluggedUnitIsDeviceGoneAndStatusStillAnswers) {
-  json config = Config();
   const std::string link = (dir_ / "ptu").string();
-  config["pan_tilt"] = {{"driver", "serial"}, {"device", link}, {"reply_timeout_ms", 300}};
-  config["sim"]["serve_ptu"] = link;
+  json config = SerialConfig(link, 300);
   config["sim"]["firmware"] = {{"faults", {{"hang_up_after", 20}}}};  // a few polls after start
   TestDaemon daemon(dir_, config);
   RpcClient client(daemon.socket());
@@ -360,10 +364,8 @@ TEST_F(DaemonTest, AnUnpluggedUnitIsDeviceGoneAndStatusStillAnswers) {
 }
 
 TEST_F(DaemonTest, TheUnitHangsUpInTheMiddleOfAMoveAndComesBack) {
-  json config = Config();
   const std::string link = (dir_ / "ptu").string();
-  config["pan_tilt"] = {{"driver", "serial"}, {"device", link}, {"reply_timeout_ms", 300}};
-  config["sim"]["serve_ptu"] = link;
+  json config = SerialConfig(link, 300);
   // The move polls about 140 commands a second; it takes 3.1 s.
   config["sim"]["firmware"] = {{"faults", {{"hang_up_after", 80}, {"replug_after_ms", 500}}}};
   TestDaemon daemon(dir_, config);
@@ -766,17 +768,21 @@ TEST_F(DaemonTest, AFullOrReadOnlyDiskFailsTheJobAndKeepsTheCalibration) {
     Result(client, "subscribe", {{"topics", {"job"}}});
     ASSERT_EQ(RunJob(client)["state"], "done");
     created = Result(client, "calibration.get")["created"];
+    // The job fails at saving, with the system's words; the calibration
+    // stays current and the head returns.
+    auto expect_storage_failure = [&](const std::string& words) {
+      const json failed = RunJob(client);
+      EXPECT_EQ(failed["state"], "failed");
+      EXPECT_EQ(failed["error"]["code"], protocol::kStorageError) << failed.dump();
+      EXPECT_NE(failed["error"]["message"].get<std::string>().find(words), std::string::npos)
+          << failed.dump();
+      EXPECT_EQ(Result(client, "calibration.get")["created"], created);
+      EXPECT_EQ(Result(client, "status")["pan_steps"], 0);
+    };
 
-    // Full: the job fails at saving, with the system's words, and the head returns.
+    // Full.
     disk.Fill();
-    json failed = RunJob(client);
-    EXPECT_EQ(failed["state"], "failed");
-    EXPECT_EQ(failed["error"]["code"], protocol::kStorageError) << failed.dump();
-    EXPECT_NE(failed["error"]["message"].get<std::string>().find("No space left on device"),
-              std::string::npos)
-        << failed.dump();
-    EXPECT_EQ(Result(client, "calibration.get")["created"], created);
-    EXPECT_EQ(Result(client, "status")["pan_steps"], 0);
+    expect_storage_failure("No space left on device");
     EXPECT_EQ(ErrorCode(client, "capture", {{"path", "full.png"}}), protocol::kStorageError);
     ExpectNoLeftovers(state, 1);
     // Room again: it works again.
@@ -786,14 +792,7 @@ TEST_F(DaemonTest, AFullOrReadOnlyDiskFailsTheJobAndKeepsTheCalibration) {
 
     // Read-only.
     ASSERT_TRUE(disk.ReadOnly(true)) << std::strerror(errno);
-    failed = RunJob(client);
-    EXPECT_EQ(failed["state"], "failed");
-    EXPECT_EQ(failed["error"]["code"], protocol::kStorageError) << failed.dump();
-    EXPECT_NE(failed["error"]["message"].get<std::string>().find("Read-only file system"),
-              std::string::npos)
-        << failed.dump();
-    EXPECT_EQ(Result(client, "calibration.get")["created"], created);
-    EXPECT_EQ(Result(client, "status")["pan_steps"], 0);
+    expect_storage_failure("Read-only file system");
   }
   // It starts on a read-only disk too, with the calibration it had.
   EXPECT_EQ(daemon->Terminate(), 0);
