@@ -10,6 +10,7 @@
 #include <cstring>
 #include <opencv2/imgproc.hpp>
 #include <thread>
+#include <utility>
 
 namespace pthead::drivers {
 namespace {
@@ -169,6 +170,7 @@ Result<cv::Mat> GreyFromGenicam(std::uint32_t format, const void* data, std::siz
 struct AravisCamera::Handles {
   ArvCamera* camera = nullptr;
   ArvStream* stream = nullptr;
+  ArvBuffer* kept = nullptr;  // free running: the newest frame, out of the pool (kept_mu_)
   gulong lost_handler = 0;
   ~Handles() {
     if (stream != nullptr) g_object_unref(stream);
@@ -413,13 +415,49 @@ Status AravisCamera::Start() {
     return failed("cannot start acquisition");
   }
   streaming_ = true;
+  if (!software_trigger_) {
+    {
+      std::lock_guard kept_lock(kept_mu_);
+      draining_ = true;
+    }
+    drain_ = std::thread([this] { Drain(); });
+  }
   return {};
+}
+
+// Free running, the stream is emptied as frames arrive: each good frame
+// replaces the one kept, which goes back to the pool, so the pool always has
+// free buffers and the camera never holds frames back.
+void AravisCamera::Drain() {
+  std::unique_lock lock(kept_mu_);
+  while (draining_) {
+    lock.unlock();
+    ArvBuffer* buffer = arv_stream_timeout_pop_buffer(h_->stream, 50'000);  // us
+    lock.lock();
+    if (buffer == nullptr) continue;
+    if (arv_buffer_get_status(buffer) != ARV_BUFFER_STATUS_SUCCESS) {
+      arv_stream_push_buffer(h_->stream, buffer);  // damaged: back to the pool
+      continue;
+    }
+    if (h_->kept != nullptr) arv_stream_push_buffer(h_->stream, h_->kept);
+    h_->kept = buffer;
+    kept_cv_.notify_all();
+  }
 }
 
 Status AravisCamera::Stop() {
   std::lock_guard lock(mu_);
   if (!streaming_) return {};
   streaming_ = false;
+  if (drain_.joinable()) {
+    {
+      std::lock_guard kept_lock(kept_mu_);
+      draining_ = false;
+    }
+    drain_.join();
+    if (h_->kept != nullptr) arv_stream_push_buffer(h_->stream, h_->kept);
+    h_->kept = nullptr;
+  }
   GError* error = nullptr;
   // A gone camera would make each command wait out its GVCP retries.
   if (!lost_) arv_camera_stop_acquisition(h_->camera, &error);
@@ -487,12 +525,21 @@ Result<Frame> AravisCamera::FrameAfter(std::int64_t after_ns, std::chrono::milli
   if (software_trigger_) {
     if (Status s = trigger(); !s) return s.error();
   }
+  // The next buffer: from the stream when triggered; free running, the
+  // newest the drain kept, taken out of its hands.
+  auto next = [&](std::int64_t left_ns) -> ArvBuffer* {
+    if (software_trigger_) {
+      return arv_stream_timeout_pop_buffer(h_->stream, static_cast<guint64>(left_ns / 1000));
+    }
+    std::unique_lock kept_lock(kept_mu_);
+    kept_cv_.wait_for(kept_lock, std::chrono::nanoseconds(left_ns),
+                      [&] { return h_->kept != nullptr; });
+    return std::exchange(h_->kept, nullptr);
+  };
   for (;;) {
     if (lost_) return gone();
     const std::int64_t left_ns = deadline - MonotonicNowNs();
-    ArvBuffer* buffer = left_ns > 0 ? arv_stream_timeout_pop_buffer(
-                                          h_->stream, static_cast<guint64>(left_ns / 1000))
-                                    : nullptr;
+    ArvBuffer* buffer = left_ns > 0 ? next(left_ns) : nullptr;
     if (buffer == nullptr) {
       if (MonotonicNowNs() < deadline) continue;
       if (!answers()) return gone();  // silent: slow, or gone?

@@ -139,6 +139,30 @@ TEST_F(AravisCameraTest, DropsStaleFramesFromThePool) {
   EXPECT_GT(next->sequence, frame->sequence);
 }
 
+// Free running, the stream is drained as frames arrive: the pool is never
+// full (no underruns, so a USB3 Vision camera never holds frames back), and
+// the frame kept is the newest, not the oldest queued.
+TEST_F(AravisCameraTest, FreeRunningDrainsTheStreamAndKeepsTheNewestFrame) {
+  AravisCameraConfig c = Config();
+  c.trigger = "free";
+  auto camera = AravisCamera::Open(c);
+  ASSERT_TRUE(camera.ok()) << camera.error().message;
+  ASSERT_TRUE((*camera)->Start().ok());
+  std::this_thread::sleep_for(600ms);  // 30 frames at 50 fps into 4 buffers
+  const std::int64_t asked = MonotonicNowNs();
+  auto frame = (*camera)->FrameAfter(0, 2s);
+  ASSERT_TRUE(frame.ok()) << frame.error().message;
+  // The oldest queued frame would be 600 ms old; the newest is one frame
+  // period, the exposure and a packet's trip (22 ms and a little) old.
+  EXPECT_GT(frame->exposure_start_ns, asked - 150'000'000)
+      << "a frame " << static_cast<double>(asked - frame->exposure_start_ns) / 1e6 << " ms old";
+  // A timeout's message carries the stream's statistics: no underruns.
+  auto none = (*camera)->FrameAfter(MonotonicNowNs() + 10'000'000'000, 100ms);
+  ASSERT_FALSE(none.ok());
+  EXPECT_NE(none.error().message.find(" 0 lost for want of a free buffer"), std::string::npos)
+      << none.error().message;
+}
+
 TEST_F(AravisCameraTest, SettingErrorsNameTheSetting) {
   AravisCameraConfig c = Config();
   c.settings.exposure_us = 1e9;

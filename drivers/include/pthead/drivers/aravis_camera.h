@@ -6,7 +6,10 @@
 // trigger (camera.trigger "software", the default where the camera has one)
 // each frame is exposed on the driver's command, after the settle: a USB3
 // Vision stream that held a frame back while its buffers were full can then
-// not pass it off as fresh. Free running, frames are dropped by their stamp.
+// not pass it off as fresh. Free running, a thread drains the stream as
+// frames arrive and keeps only the newest, so the pool is never full (a
+// USB3 Vision stream with no free buffer stops its transfers and delivers
+// held frames later, freshly stamped); frames are then taken by their stamp.
 //
 // By address, the camera is opened directly (GVCP to that address only, no
 // discovery). By device id, Aravis looks the camera up, which for GigE Vision
@@ -14,10 +17,12 @@
 #pragma once
 
 #include <atomic>
+#include <condition_variable>
 #include <cstdint>
 #include <memory>
 #include <mutex>
 #include <string>
+#include <thread>
 
 #include "pthead/drivers/camera.h"
 
@@ -49,9 +54,9 @@ class AravisCamera : public Camera {
   Status Stop() override;
   // With a software trigger: returns what is queued to the pool, waits for
   // `after_ns`, triggers, and takes the first frame that arrives after the
-  // trigger, exposed no earlier than it. Free running: pops filled buffers,
-  // returning stale ones to the pool; the exposure start is the host's
-  // arrival time less the exposure time, one frame period and
+  // trigger, exposed no earlier than it. Free running: waits for the newest
+  // frame the drain kept to be fresh enough; its exposure start is the
+  // host's arrival time less the exposure time, one frame period and
   // camera.latency_ms, so a frame is never taken as fresher than it is.
   // On a timeout the camera is probed: one that no longer answers is
   // kDeviceGone; the message counts the stream's failures and underruns.
@@ -72,6 +77,7 @@ class AravisCamera : public Camera {
   Status ConfigureTrigger();
   [[nodiscard]] std::string Statistics() const;
   [[nodiscard]] std::string Name() const;
+  void Drain();  // the free-running drain thread
 
   AravisCameraConfig config_;
   std::unique_ptr<Handles> h_;
@@ -84,6 +90,13 @@ class AravisCamera : public Camera {
   std::uint32_t pixel_format_ = 0;
   bool software_trigger_ = false;
   bool streaming_ = false;
+
+  // Free running: the drain thread and the one buffer it holds back
+  // (Handles::kept).
+  std::thread drain_;
+  std::mutex kept_mu_;
+  std::condition_variable kept_cv_;
+  bool draining_ = false;  // under kept_mu_
 };
 
 }  // namespace pthead::drivers
