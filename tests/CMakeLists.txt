@@ -24,7 +24,8 @@ pthead_test(protocol_test SOURCES protocol/jsonrpc_test.cc LIBS pthead::protocol
 pthead_test(drivers_test SOURCES drivers/units_test.cc drivers/serial_ptu_test.cc
   drivers/fake_v4l2.cc drivers/v4l2_camera_test.cc drivers/ptu_reply_test.cc
   LIBS pthead::drivers pthead::sim opencv_imgcodecs)
-pthead_test(daemon_test SOURCES daemon/config_test.cc daemon/devices_test.cc LIBS pthead::daemon)
+pthead_test(daemon_test SOURCES daemon/config_test.cc daemon/devices_test.cc daemon/head_test.cc
+  drivers/fake_v4l2.cc LIBS pthead::daemon)
 pthead_test(tools_test SOURCES tools/cli_test.cc LIBS pthead::protocol nlohmann_json::nlohmann_json)
 add_dependencies(tools_test ptheadd ptheadctl pthead-calibrate pthead-synth pthead-sim-ptu)
 pthead_test(sim_test SOURCES sim/scene_test.cc sim/head_test.cc sim/ptu_firmware_test.cc
@@ -32,7 +33,7 @@ pthead_test(sim_test SOURCES sim/scene_test.cc sim/head_test.cc sim/ptu_firmware
 # Aravis's fake GigE Vision camera on 127.0.0.1: one at a time holds the
 # GVCP port, so these tests never run in parallel with each other.
 pthead_test(aravis_test SOURCES drivers/aravis_camera_test.cc
-  LIBS pthead::drivers pthead::calib PkgConfig::ARAVIS opencv_imgproc
+  LIBS pthead::drivers pthead::calib pthead::daemon PkgConfig::ARAVIS opencv_imgproc
   PROPERTIES RESOURCE_LOCK gvcp_port)
 # ptheadd end to end, on the simulated head.
 pthead_test(daemon_it_test SOURCES daemon/daemon_it_test.cc

@@ -136,6 +136,13 @@ void PrintStatus(const json& s) {
   if (s.contains("fault") && s["fault"].is_string()) {
     std::cout << "fault:        " << s["fault"].get<std::string>() << "\n";
   }
+  if (s.contains("gone") && s["gone"].is_array() && !s["gone"].empty()) {
+    std::string gone;
+    for (const json& device : s["gone"]) {
+      gone += (gone.empty() ? "" : ", ") + device.get<std::string>();
+    }
+    std::cout << "gone:         " << gone << " (reopened when back)\n";
+  }
   std::cout << "version:      " << s.value("version", "?") << "\n";
 }
 

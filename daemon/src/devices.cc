@@ -9,7 +9,8 @@
 
 namespace pthead::daemon {
 
-Result<std::unique_ptr<Devices>> Devices::Open(const Config& config) {
+Result<std::unique_ptr<Devices>> Devices::Open(const Config& config,
+                                               std::shared_ptr<drivers::V4l2Io> v4l2) {
   std::unique_ptr<Devices> d(new Devices());
   const sim::SimPanTiltUnit* true_head = nullptr;  // what a simulated camera sees
   if (config.pan_tilt.driver == "sim") {
@@ -55,18 +56,31 @@ Result<std::unique_ptr<Devices>> Devices::Open(const Config& config) {
                        "a simulated camera needs the simulated head (pan_tilt.driver \"sim\" or "
                        "sim.serve_ptu)");
     }
-    d->camera_ = std::make_unique<sim::SimCamera>(config.sim.camera, config.sim.scene,
-                                                  config.sim.render, *true_head);
+    // Every camera opened shares the cable that the unplug fault pulls.
+    d->open_camera_ = [sim = config.sim, true_head, cable = std::make_shared<sim::CameraCable>()]()
+        -> Result<std::unique_ptr<drivers::Camera>> {
+      return std::unique_ptr<drivers::Camera>(std::make_unique<sim::SimCamera>(
+          sim.camera, sim.scene, sim.render, *true_head, drivers::MonotonicNowNs, nullptr, cable));
+    };
   } else if (cam.driver == "v4l2") {
-    auto v4l2 = drivers::V4l2Camera::Open({cam.device, cam.settings});
-    if (!v4l2) return v4l2.error();
-    d->camera_ = std::move(*v4l2);
+    d->open_camera_ = [v4l2_config = drivers::V4l2CameraConfig{cam.device, cam.settings},
+                       io = std::move(v4l2)]() -> Result<std::unique_ptr<drivers::Camera>> {
+      auto camera = drivers::V4l2Camera::Open(v4l2_config, io);
+      if (!camera) return camera.error();
+      return std::unique_ptr<drivers::Camera>(std::move(*camera));
+    };
   } else {
-    auto aravis =
-        drivers::AravisCamera::Open({cam.device_id, cam.address, cam.settings, cam.trigger});
-    if (!aravis) return aravis.error();
-    d->camera_ = std::move(*aravis);
+    d->open_camera_ = [aravis_config = drivers::AravisCameraConfig{
+                           cam.device_id, cam.address, cam.settings,
+                           cam.trigger}]() -> Result<std::unique_ptr<drivers::Camera>> {
+      auto camera = drivers::AravisCamera::Open(aravis_config);
+      if (!camera) return camera.error();
+      return std::unique_ptr<drivers::Camera>(std::move(*camera));
+    };
   }
+  auto camera = d->open_camera_();
+  if (!camera) return camera.error();
+  d->camera_ = std::move(*camera);
   return d;
 }
 

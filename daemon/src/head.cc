@@ -16,12 +16,11 @@ Lease::~Lease() {
 Head::Head(std::unique_ptr<Devices> devices, const Config& config)
     : devices_(std::move(devices)),
       unit_(devices_->pan_tilt()),
-      camera_(devices_->camera()),
       step_(unit_.Resolution()),
       software_limits_(config.limits),
       move_timeout_(config.pan_tilt.move_timeout_ms),
       unit_description_(unit_.Describe()),
-      camera_description_(camera_.Describe()),
+      camera_description_(devices_->camera()->Describe()),
       limits_(NarrowLimits(unit_.Limits())) {}
 
 drivers::StepLimits Head::NarrowLimits(drivers::StepLimits l) const {
@@ -43,11 +42,12 @@ Steps Head::StepsFromDegrees(double pan_deg, double tilt_deg) const {
 
 Result<std::unique_ptr<Head>> Head::Start(std::unique_ptr<Devices> devices, const Config& config) {
   std::unique_ptr<Head> head(new Head(std::move(devices), config));
-  if (Status s = head->camera_.Start(); !s) return s.error();
+  if (Status s = head->devices_->camera()->Start(); !s) return s.error();
   auto at = head->unit_.Position();
   if (!at) return at.error();
   head->Publish(*at, false);
   head->monitor_ = std::thread([h = head.get()] { h->Monitor(); });
+  head->keeper_ = std::thread([h = head.get()] { h->KeepCamera(); });
   return head;
 }
 
@@ -58,6 +58,12 @@ Head::~Head() {
   }
   monitor_cv_.notify_all();
   if (monitor_.joinable()) monitor_.join();
+  {
+    std::lock_guard lock(camera_mu_);
+    keeper_quit_ = true;
+  }
+  keeper_cv_.notify_all();
+  if (keeper_.joinable()) keeper_.join();
   // The head is left at rest: halted, and the unit's word that it stopped.
   const Status halted = unit_.Halt();
   const Status stopped = halted ? unit_.AwaitStopped(std::chrono::seconds(5)) : halted;
@@ -67,7 +73,7 @@ Head::~Head() {
   } else {
     spdlog::warn("the motors may not have halted: {}", at.error().message);
   }
-  (void)camera_.Stop();
+  if (drivers::Camera* camera = devices_->camera()) (void)camera->Stop();
 }
 
 Result<Lease> Head::Acquire(const std::string& what) {
@@ -105,6 +111,7 @@ void Head::Publish(const Steps& steps, bool moving) {
     state_.moving = moving;
     state_.position_known = true;
     state_.fault.clear();
+    state_.unit_gone = false;
     if (!changed) return;
     listener = listener_;
     snapshot = state_;
@@ -137,6 +144,7 @@ void Head::Monitor() {
     } else {
       std::lock_guard state_lock(mu_);
       state_.fault = at.error().message;
+      state_.unit_gone = at.error().code == ErrorCode::kDeviceGone;
     }
     lock.lock();
   }
@@ -220,7 +228,64 @@ Result<Steps> Head::Home(const Lease& /*lease*/) {
 
 Result<drivers::Frame> Head::FrameAfter(const Lease& /*lease*/, std::int64_t after_ns,
                                         std::chrono::milliseconds timeout) {
-  return camera_.FrameAfter(after_ns, timeout);
+  std::lock_guard lock(camera_mu_);
+  drivers::Camera* camera = devices_->camera();
+  if (camera == nullptr) {
+    std::lock_guard state_lock(mu_);
+    return MakeError(ErrorCode::kDeviceGone,
+                     "the camera is gone (" + state_.camera_gone +
+                         "); pthead opens it again as soon as it is back: check its cable");
+  }
+  auto frame = camera->FrameAfter(after_ns, timeout);
+  if (!frame && frame.error().code == ErrorCode::kDeviceGone) CameraGone(frame.error().message);
+  return frame;
+}
+
+void Head::CameraGone(const std::string& why) {
+  spdlog::warn("the camera went away: {}", why);
+  {
+    std::lock_guard state_lock(mu_);
+    state_.camera_gone = why;
+  }
+  keeper_cv_.notify_all();
+}
+
+void Head::KeepCamera() {
+  std::unique_lock lock(camera_mu_);
+  for (;;) {
+    keeper_cv_.wait(lock, [&] { return keeper_quit_ || !State().camera_gone.empty(); });
+    if (keeper_quit_) return;
+    // Closed at once, so that the device is free for its return (a V4L2
+    // node held open keeps its number), and outside the lock: closing a
+    // camera that went away can take Aravis seconds.
+    std::unique_ptr<drivers::Camera> old = devices_->TakeCamera();
+    lock.unlock();
+    old.reset();
+    for (;;) {
+      auto camera = devices_->OpenCamera();
+      const Status started = camera ? (*camera)->Start() : Status(camera.error());
+      if (!started && camera) camera->reset();  // closed outside the lock too
+      lock.lock();
+      if (keeper_quit_) return;
+      if (started) {
+        const std::string description = (*camera)->Describe();
+        devices_->SetCamera(std::move(*camera));
+        std::lock_guard state_lock(mu_);
+        spdlog::info("the camera is back: {}", description);
+        state_.camera_gone.clear();
+        camera_description_ = description;
+        break;
+      }
+      // Not back yet: try again in a second (a failed open is quick).
+      if (keeper_cv_.wait_for(lock, std::chrono::seconds(1), [&] { return keeper_quit_; })) return;
+      lock.unlock();
+    }
+  }
+}
+
+std::string Head::DescribeCamera() const {
+  std::lock_guard lock(mu_);
+  return camera_description_;
 }
 
 Result<Steps> Head::Position(const Lease& /*lease*/) {

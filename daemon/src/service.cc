@@ -67,7 +67,7 @@ Result<bool> OptBool(const json& params, const char* key, bool fallback) {
 }
 
 std::string StateFromBusy(const HeadState& s) {
-  if (s.busy_with.empty()) return s.fault.empty() ? "idle" : "fault";
+  if (s.busy_with.empty()) return s.fault.empty() && s.camera_gone.empty() ? "idle" : "fault";
   if (s.busy_with.rfind("job", 0) == 0) return "calibrating";
   if (s.busy_with == "move") return "moving";
   if (s.busy_with == "home") return "homing";
@@ -264,7 +264,12 @@ void Service::GetStatus(const json& params, const std::shared_ptr<Client>&, Done
   json j = PositionJson(state);
   j["state"] = StateFromBusy(state);
   j["busy_with"] = state.busy_with.empty() ? json(nullptr) : json(state.busy_with);
-  j["fault"] = state.fault.empty() ? json(nullptr) : json(state.fault);
+  j["fault"] = !state.fault.empty()         ? json(state.fault)
+               : !state.camera_gone.empty() ? json("the camera is gone: " + state.camera_gone)
+                                            : json(nullptr);
+  j["gone"] = json::array();
+  if (state.unit_gone) j["gone"].push_back("pan_tilt");
+  if (!state.camera_gone.empty()) j["gone"].push_back("camera");
   j["pan_tilt"] = head_->DescribeUnit();
   j["camera"] = head_->DescribeCamera();
   {

@@ -1,18 +1,38 @@
 #include "pthead/sim/camera.h"
 
 #include <cmath>
+#include <limits>
 #include <thread>
 
 namespace pthead::sim {
 
+void CameraCable::Unplug(std::int64_t now_ns, int replug_after_ms) {
+  std::lock_guard lock(mu_);
+  struck_ = true;
+  back_ns_ = replug_after_ms > 0 ? now_ns + std::int64_t{replug_after_ms} * 1'000'000
+                                 : std::numeric_limits<std::int64_t>::max();
+}
+
+bool CameraCable::Out(std::int64_t now_ns) const {
+  std::lock_guard lock(mu_);
+  return struck_ && now_ns < back_ns_;
+}
+
+bool CameraCable::Struck() const {
+  std::lock_guard lock(mu_);
+  return struck_;
+}
+
 SimCamera::SimCamera(SimCameraConfig config, Scene scene, RenderOptions render,
-                     const SimPanTiltUnit& head, Clock clock, SleepUntil sleep_until)
+                     const SimPanTiltUnit& head, Clock clock, SleepUntil sleep_until,
+                     std::shared_ptr<CameraCable> cable)
     : config_(config),
       scene_(std::move(scene)),
       render_(render),
       head_(head),
       clock_(std::move(clock)),
-      sleep_until_(std::move(sleep_until)) {
+      sleep_until_(std::move(sleep_until)),
+      cable_(cable ? std::move(cable) : std::make_shared<CameraCable>()) {
   if (!sleep_until_) {
     sleep_until_ = [this](std::int64_t t) {
       const std::int64_t now = clock_();
@@ -39,6 +59,9 @@ Error SimCamera::Unplugged() const {
 Status SimCamera::Start() {
   std::lock_guard lock(mu_);
   if (unplugged_) return Unplugged();
+  if (cable_->Out(clock_())) {
+    return MakeError(ErrorCode::kDeviceGone, "the simulated camera is not plugged in");
+  }
   if (streaming_) return {};
   streaming_ = true;
   start_ns_ = clock_();
@@ -120,6 +143,7 @@ Result<drivers::Frame> SimCamera::Take(std::int64_t after_ns, std::chrono::milli
     std::int64_t wait_until;
     {
       std::lock_guard lock(mu_);
+      if (!unplugged_ && streaming_ && cable_->Out(clock_())) unplugged_ = true;
       if (unplugged_) return Unplugged();
       if (!streaming_) {
         return MakeError(ErrorCode::kCamera, "the simulated camera is not streaming");
@@ -133,8 +157,11 @@ Result<drivers::Frame> SimCamera::Take(std::int64_t after_ns, std::chrono::milli
         const std::uint64_t k = queued_.front();
         queued_.pop_front();
         ++delivered_;
-        unplugged_ = config_.unplug_after_frames > 0 &&
-                     delivered_ >= static_cast<std::uint64_t>(config_.unplug_after_frames);
+        if (config_.unplug_after_frames > 0 && !cable_->Struck() &&
+            delivered_ >= static_cast<std::uint64_t>(config_.unplug_after_frames)) {
+          cable_->Unplug(now, config_.replug_after_ms);
+          unplugged_ = true;  // after this frame
+        }
         return Develop(k);
       }
       if (now >= deadline) {

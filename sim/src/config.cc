@@ -95,7 +95,8 @@ Status CameraFromJson(const nlohmann::json& j, const std::string& w, SimCameraCo
   for (auto [key, max, out] :
        {std::tuple{"drop_every", 1000000, &c->drop_every},
         std::tuple{"stop_after_frames", 1000000000, &c->stop_after_frames},
-        std::tuple{"unplug_after_frames", 1000000000, &c->unplug_after_frames}}) {
+        std::tuple{"unplug_after_frames", 1000000000, &c->unplug_after_frames},
+        std::tuple{"replug_after_ms", 1000000, &c->replug_after_ms}}) {
     if (auto st = json_io::OptionalInteger(**faults, key, w + ".faults", 0, max, out); !st)
       return st;
   }

@@ -419,6 +419,7 @@ TEST_F(DaemonTest, AnUnpluggedUnitIsDeviceGoneAndStatusStillAnswers) {
     std::this_thread::sleep_for(100ms);
   }
   EXPECT_EQ(status["state"], "fault") << status.dump();
+  EXPECT_EQ(status["gone"], json::array({"pan_tilt"})) << status.dump();
   const json moved = client.Call("move", {{"pan_deg", 1}});
   ASSERT_TRUE(moved.contains("error")) << moved.dump();
   EXPECT_EQ(moved["error"]["code"], protocol::kDeviceGone) << moved.dump();
@@ -893,8 +894,35 @@ TEST_F(DaemonTest, AnUnpluggedCameraIsDeviceGoneAndStatusStillAnswers) {
   const json status = Result(client, "status");
   EXPECT_EQ(status["pan_steps"], 0);  // returned
   EXPECT_EQ(status["tilt_steps"], 0);
+  EXPECT_EQ(status["state"], "fault") << status.dump();
+  EXPECT_EQ(status["gone"], json::array({"camera"})) << status.dump();
+  EXPECT_NE(status["fault"].get<std::string>().find("the camera is gone: "), std::string::npos)
+      << status.dump();
   EXPECT_EQ(ErrorCode(client, "capture"), protocol::kDeviceGone);
   EXPECT_FALSE(fs::exists(dir_ / "state" / "calibration.json"));
+}
+
+TEST_F(DaemonTest, ACameraPluggedBackInIsOpenedAgainAndCalibrates) {
+  json config = Config();
+  config["sim"]["camera"]["faults"] = {{"unplug_after_frames", 1}, {"replug_after_ms", 1500}};
+  TestDaemon daemon(dir_, config);
+  RpcClient client(daemon.socket());
+  Result(client, "subscribe", {{"topics", {"job"}}});
+  const json failed = RunJob(client);
+  EXPECT_EQ(failed["error"]["code"], protocol::kDeviceGone) << failed.dump();
+  EXPECT_EQ(Result(client, "status")["gone"], json::array({"camera"}));
+  json status;
+  for (int i = 0; i < 50; ++i) {
+    status = Result(client, "status");
+    if (status["gone"].empty()) break;
+    std::this_thread::sleep_for(100ms);
+  }
+  ASSERT_TRUE(status["gone"].empty()) << status.dump();
+  EXPECT_EQ(status["state"], "idle") << status.dump();
+  EXPECT_TRUE(status["fault"].is_null()) << status.dump();
+  const json end = RunJob(client);
+  ASSERT_EQ(end["state"], "done") << end.dump();
+  ExpectGroundTruth(end["result"]);
 }
 
 TEST_F(DaemonTest, AClientThatLeavesInTheMiddleOfAJobDoesNotStopIt) {

@@ -27,8 +27,8 @@ TEST_F(DevicesTest, SimulatedUnitAndCamera) {
   ASSERT_TRUE(d.pan_tilt().MoveTo({300, -200}).ok());
   ASSERT_TRUE(d.pan_tilt().AwaitStopped(5s).ok());
   EXPECT_EQ(*d.pan_tilt().Position(), (drivers::Steps{300, -200}));
-  ASSERT_TRUE(d.camera().Start().ok());
-  auto frame = d.camera().FrameAfter(drivers::MonotonicNowNs(), 2s);
+  ASSERT_TRUE(d.camera()->Start().ok());
+  auto frame = d.camera()->FrameAfter(drivers::MonotonicNowNs(), 2s);
   ASSERT_TRUE(frame.ok()) << frame.error().message;
   EXPECT_EQ(frame->image.size(), cv::Size(1280, 960));
 }
@@ -48,7 +48,7 @@ TEST_F(DevicesTest, SerialDriverOnTheServedFirmwareWithASimulatedCamera) {
   ASSERT_TRUE(d.pan_tilt().MoveTo({694, 0}).ok());
   ASSERT_TRUE(d.pan_tilt().AwaitStopped(10s).ok());
   EXPECT_EQ(*d.pan_tilt().Position(), (drivers::Steps{694, 0}));
-  EXPECT_EQ(d.camera().Describe(), "simulated camera");
+  EXPECT_EQ(d.camera()->Describe(), "simulated camera");
 }
 
 TEST_F(DevicesTest, AMissingCameraNamesTheDevice) {

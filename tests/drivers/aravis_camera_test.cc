@@ -13,6 +13,7 @@
 #include <thread>
 
 #include "pthead/calib/detect.h"
+#include "pthead/daemon/head.h"
 
 namespace pthead::drivers {
 namespace {
@@ -211,6 +212,39 @@ TEST_F(AravisCameraTest, ACameraThatGoesAwayIsDeviceGone) {
   EXPECT_LT(t1 - t0, 5'000'000'000) << "the probe must not hang";
   EXPECT_TRUE((*camera)->Stop().ok());  // and stopping a gone camera is fine
   // Closing it takes Aravis about 7.5 s more: it waits out its GVCP retries.
+}
+
+// The daemon's head reopens a camera that went away, once it answers again.
+TEST_F(AravisCameraTest, TheHeadOpensACameraThatWentAwayAgainWhenItIsBack) {
+  auto loaded = daemon::LoadConfig(std::string(PTHEAD_SOURCE_DIR) + "/config/sim-head.json");
+  ASSERT_TRUE(loaded.ok()) << loaded.error().message;
+  daemon::Config config = *loaded;
+  config.camera.driver = "aravis";
+  config.camera.address = "127.0.0.1";
+  config.camera.settings = Config().settings;
+  auto devices = daemon::Devices::Open(config);
+  ASSERT_TRUE(devices.ok()) << devices.error().message;
+  auto head = daemon::Head::Start(std::move(*devices), config);
+  ASSERT_TRUE(head.ok()) << head.error().message;
+  auto lease = (*head)->Acquire("test");
+  ASSERT_TRUE(lease.ok());
+  ASSERT_TRUE((*head)->FrameAfter(*lease, MonotonicNowNs(), 2s).ok());
+  StopFake();
+  auto gone = (*head)->FrameAfter(*lease, MonotonicNowNs(), 500ms);
+  ASSERT_FALSE(gone.ok());
+  EXPECT_EQ(gone.error().code, ErrorCode::kDeviceGone) << gone.error().message;
+  EXPECT_NE((*head)->State().camera_gone.find("stopped answering"), std::string::npos);
+  const std::int64_t t0 = MonotonicNowNs();
+  StartFake();
+  while ((*head)->State().camera_gone.size() > 0 && MonotonicNowNs() - t0 < 30'000'000'000) {
+    std::this_thread::sleep_for(50ms);
+  }
+  ASSERT_TRUE((*head)->State().camera_gone.empty()) << "not reopened within 30 s";
+  std::printf("reopened %.1f s after the camera came back\n",
+              static_cast<double>(MonotonicNowNs() - t0) / 1e9);
+  auto back = (*head)->FrameAfter(*lease, MonotonicNowNs(), 2s);
+  ASSERT_TRUE(back.ok()) << back.error().message;
+  EXPECT_EQ(back->image.size(), cv::Size(640, 480));
 }
 
 TEST(AravisCamera, NoCameraAtTheAddressIsNotFound) {

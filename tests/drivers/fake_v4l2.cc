@@ -69,9 +69,22 @@ bool FakeV4l2::ExposureControl(std::uint32_t id) const {
   return id == (config_.exposure_absolute ? V4L2_CID_EXPOSURE_ABSOLUTE : V4L2_CID_EXPOSURE);
 }
 
-bool FakeV4l2::Gone() const {
-  return config_.frames_then_unplug >= 0 &&
-         next_frame_ >= static_cast<std::uint32_t>(config_.frames_then_unplug);
+bool FakeV4l2::Unplugged() const {
+  return unplugged_ || (config_.frames_then_unplug >= 0 &&
+                        next_frame_ >= static_cast<std::uint32_t>(config_.frames_then_unplug));
+}
+
+bool FakeV4l2::Dead(int fd) const { return Unplugged() || fds_.at(fd).generation != generation_; }
+
+void FakeV4l2::Replug() {
+  std::lock_guard lock(mu_);
+  unplugged_ = false;
+  config_.frames_then_unplug = -1;
+  ++generation_;
+  streaming_ = false;
+  owner_ = -1;
+  bufs_.clear();
+  next_frame_ = 0;
 }
 
 std::size_t FakeV4l2::FrameBytes() const {
@@ -82,8 +95,12 @@ std::size_t FakeV4l2::FrameBytes() const {
 int FakeV4l2::Open(const char* /*path*/, int flags) {
   std::lock_guard lock(mu_);
   if (config_.open_errno != 0) return Fail(config_.open_errno);
+  // Out, or back under another number while the old device is held open.
+  const bool held = std::any_of(fds_.begin(), fds_.end(),
+                                [&](const auto& f) { return f.second.generation != generation_; });
+  if (Unplugged() || held) return Fail(ENOENT);
   const int fd = next_fd_++;
-  fds_[fd] = flags;
+  fds_[fd] = {flags, generation_};
   return fd;
 }
 
@@ -170,7 +187,7 @@ void FakeV4l2::Fill(Buf& b, std::uint32_t k) {
 
 void FakeV4l2::Advance(std::int64_t now) {
   if (!streaming_) return;
-  while (FrameReadyNs(next_frame_) <= now && !Gone()) {
+  while (FrameReadyNs(next_frame_) <= now && !Unplugged()) {
     if (config_.frames_then_silence >= 0 &&
         next_frame_ >= static_cast<std::uint32_t>(config_.frames_then_silence)) {
       return;
@@ -193,7 +210,7 @@ int FakeV4l2::Ioctl(int fd, unsigned long request, void* arg) {
   std::lock_guard lock(mu_);
   if (fds_.count(fd) == 0) return Fail(EBADF);
   Advance(drivers::MonotonicNowNs());
-  if (Gone() && request != VIDIOC_STREAMOFF && request != VIDIOC_REQBUFS) return Fail(ENODEV);
+  if (Dead(fd) && request != VIDIOC_STREAMOFF && request != VIDIOC_REQBUFS) return Fail(ENODEV);
   const bool other_owner = owner_ >= 0 && owner_ != fd;
   switch (request) {
     case VIDIOC_QUERYCAP: {
@@ -350,7 +367,7 @@ int FakeV4l2::Ioctl(int fd, unsigned long request, void* arg) {
         if (it->done && (done == bufs_.end() || it->info.sequence < done->info.sequence)) done = it;
       }
       if (done == bufs_.end()) {
-        if ((fds_[fd] & O_NONBLOCK) != 0) return Fail(EAGAIN);
+        if ((fds_[fd].flags & O_NONBLOCK) != 0) return Fail(EAGAIN);
         return Fail(EINVAL);  // blocking reads are not modelled: the driver never blocks
       }
       done->done = false;
@@ -409,7 +426,8 @@ int FakeV4l2::Poll(pollfd* fds, nfds_t count, int timeout_ms) {
       const std::int64_t now = drivers::MonotonicNowNs();
       Advance(now);
       fds[0].revents = 0;
-      if (Gone()) {
+      if (fds_.count(fds[0].fd) == 0) return Fail(EBADF);
+      if (Dead(fds[0].fd)) {
         fds[0].revents = POLLERR;
         return 1;
       }

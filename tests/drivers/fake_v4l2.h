@@ -3,7 +3,10 @@
 // the nearest size, EINVAL at the end of lists and for unknown controls,
 // EBUSY for a second user, EAGAIN from a non-blocking DQBUF with nothing
 // done, a queue of buffers that fill at the frame rate and drop new frames
-// while all are full, ENODEV after an unplug. UVC mode plays the kernel's
+// while all are full, ENODEV after an unplug on every descriptor opened
+// before it, and a node that comes back after a replug only once they are
+// all closed (v4l2-dev.c frees a node's number at its last release; until
+// then the camera would come back under another number). UVC mode plays the kernel's
 // uvcvideo: start-of-exposure flagged buffers stamped when the frame's first
 // packet arrives (uvc_queue.c, uvc_video.c), on the realtime clock if asked.
 #pragma once
@@ -57,6 +60,9 @@ class FakeV4l2 : public drivers::V4l2Io {
   // The grey level of pixel (x, y) in frame `sequence`, as every format encodes it.
   static std::uint8_t Pattern(std::uint32_t sequence, int x, int y);
 
+  // The camera is plugged back in: a new device, its frame count from 0.
+  void Replug();
+
   int OpenFds() const;
   int Mapped() const;
   std::int32_t Control(std::uint32_t id) const;
@@ -74,14 +80,21 @@ class FakeV4l2 : public drivers::V4l2Io {
   void Advance(std::int64_t now);  // fills buffers for frames exposed by now
   [[nodiscard]] std::int64_t FrameReadyNs(std::uint32_t k) const;
   void Fill(Buf& b, std::uint32_t k);
-  bool Gone() const;
+  [[nodiscard]] bool Unplugged() const;   // the device is out now
+  [[nodiscard]] bool Dead(int fd) const;  // `fd` was opened on a device now gone
   [[nodiscard]] bool ExposureControl(std::uint32_t id) const;
   std::size_t FrameBytes() const;
   int Fail(int err);
 
   FakeV4l2Config config_;
   mutable std::mutex mu_;
-  std::map<int, int> fds_;  // fd -> flags
+  struct Fd {
+    int flags = 0;
+    int generation = 0;  // the plug-in it was opened on
+  };
+  std::map<int, Fd> fds_;
+  bool unplugged_ = false;  // frames_then_unplug struck
+  int generation_ = 0;      // replugs so far
   int next_fd_ = 100;
   int owner_ = -1;  // the fd that holds the buffers
   std::uint32_t fourcc_;

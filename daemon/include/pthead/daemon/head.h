@@ -1,6 +1,8 @@
 // The head as the daemon drives it: the devices, one motion at a time, the
 // software limits, a cached position kept fresh by a monitor thread (so that
 // `status` never waits on the hardware), and the one safe-state path, Stop.
+// A camera that goes away is closed and, by a keeper thread, opened again
+// (and streaming) as soon as it is back; meanwhile frames are kDeviceGone.
 #pragma once
 
 #include <atomic>
@@ -20,8 +22,10 @@ struct HeadState {
   drivers::Steps steps;
   bool moving = false;
   bool position_known = false;
-  std::string busy_with;  // empty when idle
-  std::string fault;      // the last device error the monitor saw, empty when fine
+  std::string busy_with;    // empty when idle
+  std::string fault;        // the unit's last error the monitor saw, empty when fine
+  bool unit_gone = false;   // that error said the unit went away
+  std::string camera_gone;  // why the camera went away, empty while it is there
 };
 
 class Head;
@@ -81,7 +85,7 @@ class Head {
   [[nodiscard]] std::uint64_t Stops() const { return stops_.load(); }
 
   [[nodiscard]] std::string DescribeUnit() const { return unit_description_; }
-  [[nodiscard]] std::string DescribeCamera() const { return camera_description_; }
+  [[nodiscard]] std::string DescribeCamera() const;
 
  private:
   friend class Lease;
@@ -93,20 +97,23 @@ class Head {
   // A motion is over, as `how` says: its end noted, the position read and published.
   Result<drivers::Steps> MotionEnded(const Status& how);
   Status StoppedDuring(std::uint64_t stops_before, const drivers::Steps& at) const;
+  // The camera went away (`why`): close it and have the keeper reopen it.
+  void CameraGone(const std::string& why);  // needs camera_mu_
+  void KeepCamera();                        // the keeper thread
 
   // The software limits within the unit's (which a reset may change).
   [[nodiscard]] drivers::StepLimits NarrowLimits(drivers::StepLimits unit) const;
 
   std::unique_ptr<Devices> devices_;
   drivers::PanTiltUnit& unit_;
-  drivers::Camera& camera_;
   const drivers::StepSize step_;
   const LimitsConfig software_limits_;
   const std::chrono::milliseconds move_timeout_;
-  std::string unit_description_, camera_description_;
+  const std::string unit_description_;
 
   mutable std::mutex mu_;
-  drivers::StepLimits limits_;  // under mu_
+  std::string camera_description_;  // under mu_: a reopened camera describes itself anew
+  drivers::StepLimits limits_;      // under mu_
   HeadState state_;
   PositionListener listener_;
   std::atomic<std::uint64_t> stops_{0};
@@ -120,6 +127,12 @@ class Head {
   bool quit_ = false;
   bool poke_ = false;
   std::thread monitor_;
+
+  // The camera (devices_->camera(), null while gone) is used under camera_mu_.
+  std::mutex camera_mu_;
+  std::condition_variable keeper_cv_;  // the camera went away, or keeper_quit_
+  bool keeper_quit_ = false;           // under camera_mu_
+  std::thread keeper_;
 };
 
 }  // namespace pthead::daemon

@@ -10,6 +10,7 @@
 #include <deque>
 #include <functional>
 #include <map>
+#include <memory>
 #include <mutex>
 
 #include "pthead/drivers/camera.h"
@@ -28,6 +29,23 @@ struct SimCameraConfig {
   int drop_every = 0;           // drop every n-th frame (0: none)
   int stop_after_frames = 0;    // deliver this many frames, then none (0: never stop)
   int unplug_after_frames = 0;  // deliver this many frames, then kDeviceGone (0: never)
+  int replug_after_ms = 0;      // after the unplug, plugged back this much later (0: never)
+};
+
+// Whether the simulated camera is plugged in. The cameras opened one after
+// another on it (the daemon reopens a camera that went away) share it, as
+// they would a USB port: the unplug fault strikes once, and a camera opened
+// while it is out fails to start until the replug.
+class CameraCable {
+ public:
+  void Unplug(std::int64_t now_ns, int replug_after_ms);
+  [[nodiscard]] bool Out(std::int64_t now_ns) const;
+  [[nodiscard]] bool Struck() const;  // the unplug fault has struck
+
+ private:
+  mutable std::mutex mu_;
+  bool struck_ = false;
+  std::int64_t back_ns_ = 0;  // plugged back in at; INT64_MAX: never
 };
 
 class SimCamera : public drivers::Camera {
@@ -35,9 +53,10 @@ class SimCamera : public drivers::Camera {
   using Clock = std::function<std::int64_t()>;
   using SleepUntil = std::function<void(std::int64_t ns)>;  // on the clock's time
   // The head is borrowed and must outlive the camera. Tests pass a clock and
-  // a sleep that advances it.
+  // a sleep that advances it. Without a cable, the camera has its own.
   SimCamera(SimCameraConfig config, Scene scene, RenderOptions render, const SimPanTiltUnit& head,
-            Clock clock = drivers::MonotonicNowNs, SleepUntil sleep_until = nullptr);
+            Clock clock = drivers::MonotonicNowNs, SleepUntil sleep_until = nullptr,
+            std::shared_ptr<CameraCable> cable = nullptr);
 
   Status Start() override;
   Status Stop() override;
@@ -68,7 +87,8 @@ class SimCamera : public drivers::Camera {
   std::uint64_t next_index_ = 0;      // the next frame to be exposed
   std::deque<std::uint64_t> queued_;  // exposed frames waiting in buffers
   std::uint64_t delivered_ = 0;
-  bool unplugged_ = false;  // the unplug fault struck: gone for good
+  std::shared_ptr<CameraCable> cable_;
+  bool unplugged_ = false;  // this camera saw its cable pulled: gone for good
   std::map<std::pair<long, long>, std::uint64_t> still_frames_;  // taken at each pose, still
   RenderBuffers buffers_;
 };

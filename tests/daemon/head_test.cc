@@ -1,0 +1,80 @@
+// The head as the daemon drives it, over the simulated unit and the real
+// V4L2 driver on the fake device: a camera that goes away is closed, status
+// says so, and it is opened again (and streams) once it is back.
+#include "pthead/daemon/head.h"
+
+#include <gtest/gtest.h>
+
+#include <thread>
+
+#include "drivers/fake_v4l2.h"
+
+namespace pthead::daemon {
+namespace {
+
+using namespace std::chrono_literals;
+
+Config V4l2Head() {
+  auto c = LoadConfig(std::string(PTHEAD_SOURCE_DIR) + "/config/sim-head.json");
+  EXPECT_TRUE(c.ok()) << c.error().message;
+  Config config = *c;
+  config.camera.driver = "v4l2";
+  config.camera.device = "/dev/video7";
+  config.camera.settings.width = 640;
+  config.camera.settings.height = 480;
+  return config;
+}
+
+// Waits up to `limit` for `done`; whether it came.
+template <typename F>
+bool Within(std::chrono::milliseconds limit, F done) {
+  const auto end = std::chrono::steady_clock::now() + limit;
+  while (!done()) {
+    if (std::chrono::steady_clock::now() > end) return false;
+    std::this_thread::sleep_for(10ms);
+  }
+  return true;
+}
+
+TEST(Head, AV4l2CameraThatGoesAwayIsClosedAndOpenedAgainWhenItIsBack) {
+  test::FakeV4l2Config fc;
+  fc.frames_then_unplug = 5;
+  auto fake = std::make_shared<test::FakeV4l2>(fc);
+  const Config config = V4l2Head();
+  auto devices = Devices::Open(config, fake);
+  ASSERT_TRUE(devices.ok()) << devices.error().message;
+  auto head = Head::Start(std::move(*devices), config);
+  ASSERT_TRUE(head.ok()) << head.error().message;
+  auto lease = (*head)->Acquire("test");
+  ASSERT_TRUE(lease.ok());
+  ASSERT_TRUE((*head)->FrameAfter(*lease, drivers::MonotonicNowNs(), 1s).ok());
+  EXPECT_TRUE((*head)->State().camera_gone.empty());
+
+  auto gone = (*head)->FrameAfter(*lease, drivers::MonotonicNowNs() + 100'000'000, 1s);
+  ASSERT_FALSE(gone.ok());
+  EXPECT_EQ(gone.error().code, ErrorCode::kDeviceGone) << gone.error().message;
+  const std::string why = (*head)->State().camera_gone;
+  EXPECT_NE(why.find("/dev/video7"), std::string::npos) << why;
+  // Closed at once: a node held open would come back under another number.
+  EXPECT_TRUE(Within(1s, [&] { return fake->OpenFds() == 0; }));
+  EXPECT_EQ(fake->Mapped(), 0);
+  auto still_gone = (*head)->FrameAfter(*lease, 0, 1s);
+  ASSERT_FALSE(still_gone.ok());
+  EXPECT_EQ(still_gone.error().code, ErrorCode::kDeviceGone);
+  EXPECT_NE(still_gone.error().message.find("the camera is gone (" + why + ")"), std::string::npos)
+      << still_gone.error().message;
+  // Out for a while: the keeper's tries fail, and it stays gone.
+  std::this_thread::sleep_for(1500ms);
+  EXPECT_EQ((*head)->State().camera_gone, why);
+
+  fake->Replug();
+  ASSERT_TRUE(Within(3s, [&] { return (*head)->State().camera_gone.empty(); }));
+  EXPECT_EQ(fake->OpenFds(), 1);
+  auto back = (*head)->FrameAfter(*lease, drivers::MonotonicNowNs(), 1s);
+  ASSERT_TRUE(back.ok()) << back.error().message;
+  EXPECT_EQ(back->image.size(), cv::Size(640, 480));
+  EXPECT_EQ((*head)->DescribeCamera(), "v4l2 /dev/video7 (Fake Camera) 640x480 GREY 100 fps");
+}
+
+}  // namespace
+}  // namespace pthead::daemon
