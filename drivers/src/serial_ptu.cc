@@ -415,7 +415,9 @@ Result<Steps> SerialPtu::Position() {
 Status SerialPtu::MoveTo(const Steps& target) {
   std::lock_guard lock(mu_);
   if (auto st = Connect(); !st) return st;
-  Drain(0);
+  // A lost synchrony reported since the last command fails the move; after
+  // a timeout, the line is drained until quiet, as Command would.
+  Drain(suspect_ ? config_.reply_timeout_ms : 0);
   if (Status s = Faulted(); !s) return s;
   halts_at_move_ = halts_.load();
   target_ = target;

@@ -275,6 +275,23 @@ TEST_F(SerialPtuTest, ALateReplyIsNotTakenForTheNextCommandsAnswer) {
   EXPECT_EQ(*next, (Steps{100, 200}));
 }
 
+TEST_F(SerialPtuTest, ALateReplyIsNotTakenForAMovesAnswer) {
+  auto ptu = sim::PtyPtu::Start(Firmware(), Link());
+  ASSERT_TRUE(ptu.ok());
+  SerialPtu unit(Config((*ptu)->device()));
+  ASSERT_TRUE(unit.Open().ok());
+  (*ptu)->DelayNextReply(700);  // PP's "* 0" comes after its 500 ms
+  ASSERT_EQ(unit.Position().error().code, ErrorCode::kTimeout);
+  // PP5000 must not read "* 0" as its answer, and so miss its refusal.
+  const Status moved = unit.MoveTo({5000, 0});
+  ASSERT_FALSE(moved.ok());
+  EXPECT_EQ(moved.error().code, ErrorCode::kLimit) << moved.error().message;
+  EXPECT_NE(moved.error().message.find("PP5000"), std::string::npos) << moved.error().message;
+  auto at = unit.Position();
+  ASSERT_TRUE(at.ok()) << at.error().message;
+  EXPECT_EQ(*at, (Steps{0, 0}));
+}
+
 TEST_F(SerialPtuTest, AStaleReplyDoesNotEndTheWaitForAReset) {
   auto ptu = sim::PtyPtu::Start(Firmware(), Link());
   ASSERT_TRUE(ptu.ok());
