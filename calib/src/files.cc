@@ -354,6 +354,74 @@ Status WriteCalibration(const CalibrationFile& result, const fs::path& file) {
   return WriteFileAtomically(file, CalibrationToJson(result));
 }
 
+namespace {
+
+// An optional array of numbers at j[key].
+Status NumberList(const json& j, const char* key, const std::string& where,
+                  std::vector<double>* out) {
+  if (!j.contains(key)) return {};
+  const std::string w = where + "." + key;
+  if (!j[key].is_array()) return json_io::Invalid(w, "an array of numbers", j[key]);
+  for (size_t i = 0; i < j[key].size(); ++i) {
+    auto v = json_io::Number(j[key][i], At(w, i));
+    if (!v) return v.error();
+    out->push_back(*v);
+  }
+  return {};
+}
+
+// A rotation_deg / translation_m pair of sigmas, as CalibrationDocument writes it.
+Status RigidSigmasFromJson(const json& j, const std::string& where, Eigen::Vector3d* rotation_deg,
+                           Eigen::Vector3d* translation_m) {
+  if (!j.is_object()) return json_io::Invalid(where, "an object", j);
+  auto rot = json_io::Vector3(j.value("rotation_deg", json()), where + ".rotation_deg");
+  if (!rot) return rot.error();
+  auto tr = json_io::Vector3(j.value("translation_m", json()), where + ".translation_m");
+  if (!tr) return tr.error();
+  *rotation_deg = *rot;
+  *translation_m = *tr;
+  return {};
+}
+
+Status StddevFromJson(const json& d, const std::string& dw, Uncertainty* u) {
+  if (!d.is_object()) return json_io::Invalid(dw, "an object", d);
+  for (auto [key, idx] : {std::pair{"ku", kKu}, std::pair{"kv", kKv}, std::pair{"u0", kU0},
+                          std::pair{"v0", kV0}, std::pair{"skew", kSkewIdx}}) {
+    if (!d.contains(key)) continue;
+    auto v = json_io::Number(d[key], dw + "." + key);
+    if (!v) return v.error();
+    u->intrinsics[static_cast<size_t>(idx)] = *v;
+  }
+  std::vector<double> distortion;
+  if (auto st = NumberList(d, "distortion", dw, &distortion); !st) return st;
+  if (!distortion.empty()) {
+    const int order[] = {kK1, kK2, kP1, kP2, kK3};
+    if (distortion.size() != 5) {
+      return json_io::Invalid(dw + ".distortion", "5 numbers (k1 k2 p1 p2 k3)", d["distortion"]);
+    }
+    for (size_t i = 0; i < 5; ++i) u->intrinsics[static_cast<size_t>(order[i])] = distortion[i];
+  }
+  if (d.contains("camera_from_robot")) {
+    if (auto st = RigidSigmasFromJson(d["camera_from_robot"], dw + ".camera_from_robot",
+                                      &u->camera_from_robot_rotation_deg,
+                                      &u->camera_from_robot_translation_m);
+        !st) {
+      return st;
+    }
+  }
+  if (d.contains("camera_from_world")) {
+    if (auto st = RigidSigmasFromJson(d["camera_from_world"], dw + ".camera_from_world",
+                                      &u->camera_from_world_rotation_deg,
+                                      &u->camera_from_world_translation_m);
+        !st) {
+      return st;
+    }
+  }
+  return {};
+}
+
+}  // namespace
+
 Result<CalibrationFile> ReadCalibration(const fs::path& path) {
   const std::string file = path.string();
   auto doc = ReadDocument(file, kCalibrationFormat);
@@ -389,46 +457,86 @@ Result<CalibrationFile> ReadCalibration(const fs::path& path) {
   auto rv = json_io::Number(**rms, root + ".rms_px");
   if (!rv) return rv.error();
   s.report.rms_px = *rv;
-  if (j.contains("per_view_rms_px") && j["per_view_rms_px"].is_array()) {
-    for (size_t i = 0; i < j["per_view_rms_px"].size(); ++i) {
-      auto v = json_io::Number(j["per_view_rms_px"][i], At(root + ".per_view_rms_px", i));
-      if (!v) return v.error();
-      s.report.per_view_rms_px.push_back(*v);
+  // Members pthead writes beyond the spec's are optional to a reader (an
+  // outside tool may leave them out), but read back whole where present:
+  // a restart never changes what calibration.get returns.
+  if (auto st = NumberList(j, "per_view_rms_px", root, &s.report.per_view_rms_px); !st)
+    return st.error();
+  if (j.contains("method")) {
+    auto m = json_io::String(j["method"], root + ".method");
+    if (!m) return m.error();
+    auto parsed = ParseMethod(*m);
+    if (!parsed) return json_io::Invalid(root + ".method", "lm, ea or closed-form", j["method"]);
+    s.method = *parsed;
+  }
+  if (j.contains("model")) {
+    auto m = json_io::String(j["model"], root + ".model");
+    if (!m) return m.error();
+    auto parsed = ParseCameraModel(*m);
+    if (!parsed) return json_io::Invalid(root + ".model", CameraModelNames(), j["model"]);
+    s.model = *parsed;
+  }
+  if (j.contains("warnings")) {
+    const std::string w = root + ".warnings";
+    if (!j["warnings"].is_array()) return json_io::Invalid(w, "an array of strings", j["warnings"]);
+    for (size_t i = 0; i < j["warnings"].size(); ++i) {
+      auto text = json_io::String(j["warnings"][i], At(w, i));
+      if (!text) return text.error();
+      s.report.warnings.push_back(*text);
     }
   }
-  if (j.contains("method") && j["method"].is_string()) {
-    if (auto m = ParseMethod(j["method"].get<std::string>())) s.method = *m;
-  }
-  if (j.contains("model") && j["model"].is_string()) {
-    if (auto m = ParseCameraModel(j["model"].get<std::string>())) s.model = *m;
-  }
-  if (j.contains("warnings") && j["warnings"].is_array()) {
-    for (const auto& w : j["warnings"]) {
-      if (w.is_string()) s.report.warnings.push_back(w.get<std::string>());
-    }
-  }
-  if (j.contains("stddev") && j["stddev"].is_object()) {
-    const json& d = j["stddev"];
-    const std::string dw = root + ".stddev";
-    for (auto [key, idx] : {std::pair{"ku", kKu}, std::pair{"kv", kKv}, std::pair{"u0", kU0},
-                            std::pair{"v0", kV0}, std::pair{"skew", kSkewIdx}}) {
-      if (!d.contains(key)) continue;
-      auto v = json_io::Number(d[key], dw + "." + key);
-      if (!v) return v.error();
-      s.stddev.intrinsics[static_cast<size_t>(idx)] = *v;
-    }
-    if (d.contains("camera_from_robot")) {
-      const json& c = d["camera_from_robot"];
-      auto rot =
-          json_io::Vector3(c.value("rotation_deg", json()), dw + ".camera_from_robot.rotation_deg");
-      if (!rot) return rot.error();
-      auto tr = json_io::Vector3(c.value("translation_m", json()),
-                                 dw + ".camera_from_robot.translation_m");
-      if (!tr) return tr.error();
-      s.stddev.camera_from_robot_rotation_deg = *rot;
-      s.stddev.camera_from_robot_translation_m = *tr;
-    }
+  if (j.contains("stddev") && !j["stddev"].is_null()) {
+    if (auto st = StddevFromJson(j["stddev"], root + ".stddev", &s.stddev); !st) return st.error();
     s.has_stddev = true;
+  }
+  if (j.contains("initial")) {
+    const json& in = j["initial"];
+    const std::string w = root + ".initial";
+    if (!in.is_object()) return json_io::Invalid(w, "an object", in);
+    auto k0 = json_io::Member(in, "intrinsics", w);
+    if (!k0) return k0.error();
+    auto intrinsics = json_io::IntrinsicsFromJson(**k0, w + ".intrinsics");
+    if (!intrinsics) return intrinsics.error();
+    s.initial.intrinsics = *intrinsics;
+    for (auto [key, out] : {std::pair{"camera_from_robot", &s.initial.camera_from_robot},
+                            std::pair{"camera_from_world", &s.initial.camera_from_world}}) {
+      auto m = json_io::Member(in, key, w);
+      if (!m) return m.error();
+      auto T = json_io::RigidFromJson(**m, w + "." + key);
+      if (!T) return T.error();
+      *out = *T;
+    }
+    if (auto st = json_io::OptionalNumber(in, "rms_px", w, 0, 1e12, &s.report.initial_rms_px); !st)
+      return st.error();
+  }
+  if (j.contains("solver")) {
+    const json& sv = j["solver"];
+    const std::string w = root + ".solver";
+    if (!sv.is_object()) return json_io::Invalid(w, "an object", sv);
+    if (sv.contains("termination")) {
+      auto t = json_io::String(sv["termination"], w + ".termination");
+      if (!t) return t.error();
+      s.report.termination = *t;
+    }
+    for (auto [key, out] : {std::pair{"iterations", &s.report.iterations},
+                            std::pair{"cost_evaluations", &s.report.cost_evaluations}}) {
+      if (auto st = json_io::OptionalInteger(sv, key, w, 0, 1'000'000'000, out); !st)
+        return st.error();
+    }
+    if (auto st = json_io::OptionalNumber(sv, "solve_time_s", w, 0, 1e9, &s.report.solve_time_s);
+        !st)
+      return st.error();
+  }
+  if (j.contains("base_from_robot")) {
+    const std::string w = root + ".base_from_robot";
+    if (!j["base_from_robot"].is_array()) {
+      return json_io::Invalid(w, "an array of transforms", j["base_from_robot"]);
+    }
+    for (size_t i = 0; i < j["base_from_robot"].size(); ++i) {
+      auto T = json_io::RigidFromJson(j["base_from_robot"][i], At(w, i));
+      if (!T) return T.error();
+      s.base_from_robot.push_back(*T);
+    }
   }
   return r;
 }

@@ -178,6 +178,15 @@ TEST_F(Files, CalibrationRoundTrips) {
                           "camera_from_world", "rms_px", "per_view_rms_px", "stddev", "method"}) {
     EXPECT_TRUE(doc->contains(key)) << key;
   }
+  // Read back whole: every member the writer wrote, as it wrote it.
+  const auto back = nlohmann::json::parse(CalibrationToJson(*in));
+  for (const auto& [key, value] : doc->items()) {
+    EXPECT_EQ(back.value(key, nlohmann::json()), value) << key;
+  }
+  EXPECT_EQ(back.size(), doc->size());
+  EXPECT_NE((*doc)["stddev"]["camera_from_world"]["translation_m"][2], 0.0);
+  EXPECT_NE((*doc)["initial"]["rms_px"], 0.0);
+  EXPECT_GT((*doc)["solver"]["iterations"], 0);
   EXPECT_EQ((*doc)["method"], "lm");
   ASSERT_EQ((*doc)["base_from_robot"].size(), 3u);
   EXPECT_EQ((*doc)["base_from_robot"][0]["t"].size(), 3u);
