@@ -222,7 +222,11 @@ TEST_F(DaemonTest, MovesInDegreesOrStepsAndRefusesLimits) {
 }
 
 TEST_F(DaemonTest, BusyWhileAJobRunsAndStopAlwaysWorks) {
-  TestDaemon daemon(dir_, Config());
+  json config = Config();
+  // Real time: the move to view 2 (5 degrees) outlasts the requests below
+  // on a loaded machine, so that the stop finds it under way.
+  config["sim"]["time_scale"] = 1;
+  TestDaemon daemon(dir_, config);
   RpcClient client(daemon.socket());
   RpcClient other(daemon.socket());
   Result(client, "subscribe", {{"topics", {"job"}}});
@@ -276,18 +280,27 @@ TEST_F(DaemonTest, CancelStopsThenReturnsAndKeepsTheCalibration) {
 
 TEST_F(DaemonTest, ARestartKeepsTheCalibration) {
   json config = Config();
-  std::string created;
+  json before;
   {
     TestDaemon daemon(dir_, config);
     RpcClient client(daemon.socket());
     Result(client, "subscribe", {{"topics", {"job"}}});
     ASSERT_EQ(RunJob(client)["state"], "done");
-    created = Result(client, "calibration.get")["created"];
+    before = Result(client, "calibration.get");
     EXPECT_EQ(daemon.Terminate(), 0);
   }
+  std::ifstream in(dir_ / "state" / "calibration.json");
+  const json file = json::parse(in);
   TestDaemon again(dir_, config);
   RpcClient client(again.socket());
-  EXPECT_EQ(Result(client, "calibration.get")["created"], created);
+  const json after = Result(client, "calibration.get");
+  // Whole documents, member by member: the file, and what was served before.
+  for (const auto& [key, value] : file.items()) {
+    EXPECT_EQ(after.value(key, json()), value) << key;
+    EXPECT_EQ(before.value(key, json()), value) << key;
+  }
+  EXPECT_EQ(after.size(), file.size()) << after.dump();
+  EXPECT_EQ(before.size(), file.size()) << before.dump();
   EXPECT_EQ(Result(client, "status")["calibration"]["present"], true);
 }
 
