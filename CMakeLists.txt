@@ -9,7 +9,7 @@ if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
   set(CMAKE_BUILD_TYPE RelWithDebInfo CACHE STRING "Build type" FORCE)
 endif()
 
-option(PTHEAD_WERROR "Treat warnings as errors in pthead's own code" ON)
+option(PTHEAD_WERROR "Treat warnings as errors in pthead's own code (scripts/test and CI turn it on)" OFF)
 set(PTHEAD_SANITIZE "" CACHE STRING
     "Comma-separated sanitizers for the whole build, e.g. address,undefined or thread")
 option(PTHEAD_BUILD_TESTS "Build the GoogleTest suite" ON)

@@ -40,6 +40,11 @@ function(pthead_warnings target)
   target_compile_options(${target} PRIVATE
     -Wall -Wextra -Wpedantic -Wshadow -Wconversion -Wsign-conversion
     -Wnon-virtual-dtor -Wold-style-cast -Woverloaded-virtual)
+  # GCC 12 at -O3 (Release) warns falsely inside libstdc++ on
+  # operator+(const char*, std::string&&) (GCC bug 105651).
+  if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU" AND CMAKE_CXX_COMPILER_VERSION VERSION_LESS 13)
+    target_compile_options(${target} PRIVATE $<$<CONFIG:Release>:-Wno-restrict>)
+  endif()
   if(PTHEAD_WERROR)
     target_compile_options(${target} PRIVATE -Werror)
   endif()
