@@ -99,8 +99,13 @@ Service::Service(asio::io_context& io, Config config, std::unique_ptr<Head> head
   if (auto current = store_.Current(); current) {
     calibration_ = json::parse(calib::CalibrationToJson(*current));
   } else if (current.error().code != ErrorCode::kNotFound) {
-    spdlog::warn("the current calibration cannot be read, starting without one: {}",
-                 current.error().message);
+    // Kept, not overwritten by the next calibration: someone may want it.
+    auto aside = store_.SetAsideCalibration();
+    calibration_set_aside_ =
+        (aside ? "moved to " + aside->string() : "left in place (" + aside.error().message + ")") +
+        ": " + current.error().message;
+    spdlog::warn("the current calibration cannot be read, starting without one; it was {}",
+                 calibration_set_aside_);
   }
   head_->OnPosition([this](const HeadState& state) {
     asio::post(io_, [this, state] { Publish("position", PositionJson(state)); });
@@ -280,6 +285,8 @@ void Service::GetStatus(const json& params, const std::shared_ptr<Client>&, Done
                                   {"created", calibration_["created"]},
                                   {"rms_px", calibration_["rms_px"]},
                                   {"session", calibration_.value("session", json(nullptr))}};
+    j["calibration"]["set_aside"] =
+        calibration_set_aside_.empty() ? json(nullptr) : json(calibration_set_aside_);
   }
   {
     std::lock_guard lock(jobs_mu_);

@@ -68,6 +68,14 @@ Result<calib::CalibrationFile> Store::Current() const {
   return calib::ReadCalibration(CalibrationPath());
 }
 
+Result<fs::path> Store::SetAsideCalibration() const {
+  const fs::path aside = dir_ / ("calibration.json.corrupt-" + TimeName());
+  std::error_code ec;
+  fs::rename(CalibrationPath(), aside, ec);
+  if (ec) return IoError("cannot move " + CalibrationPath().string() + " aside", ec);
+  return aside;
+}
+
 Status Store::SaveCalibration(const calib::CalibrationFile& calibration) const {
   return calib::WriteCalibration(calibration, CalibrationPath());
 }

@@ -304,6 +304,34 @@ TEST_F(DaemonTest, ARestartKeepsTheCalibration) {
   EXPECT_EQ(Result(client, "status")["calibration"]["present"], true);
 }
 
+TEST_F(DaemonTest, ACorruptCalibrationIsSetAsideAndNamed) {
+  const std::string bad[] = {R"({"format": "pthead-calibration/1", "image_size": [12)", "[1,2]",
+                             R"({"format": "pthead-calibration/1", "image_size": "big"})"};
+  for (const std::string& text : bad) {
+    fs::remove_all(dir_ / "state");
+    fs::create_directories(dir_ / "state");
+    std::ofstream(dir_ / "state" / "calibration.json") << text;
+    TestDaemon daemon(dir_, Config());
+    RpcClient client(daemon.socket());
+    const json c = Result(client, "status")["calibration"];
+    EXPECT_EQ(c["present"], false) << text;
+    ASSERT_TRUE(c["set_aside"].is_string()) << c.dump();
+    const std::string said = c["set_aside"];
+    EXPECT_NE(said.find("moved to " + (dir_ / "state").string() + "/calibration.json.corrupt-"),
+              std::string::npos)
+        << said;
+    EXPECT_FALSE(fs::exists(dir_ / "state" / "calibration.json"));
+    int kept = 0;
+    for (const auto& e : fs::directory_iterator(dir_ / "state")) {
+      if (e.path().filename().string().rfind("calibration.json.corrupt-", 0) != 0) continue;
+      std::ifstream in(e.path());
+      EXPECT_EQ(std::string(std::istreambuf_iterator<char>(in), {}), text);
+      ++kept;
+    }
+    EXPECT_EQ(kept, 1) << text;
+  }
+}
+
 TEST_F(DaemonTest, EveryErrorCode) {
   json config = Config();
   config["sim"]["camera"]["faults"] = {{"stop_after_frames", 4}};  // two runs of two views

@@ -116,6 +116,8 @@ class Service {
   // The current calibration, as calibration.json holds it (null: none).
   mutable std::mutex calibration_mu_;
   nlohmann::json calibration_;
+  // A calibration.json found unreadable at start-up: where it was moved and why.
+  std::string calibration_set_aside_;
 
   mutable std::mutex jobs_mu_;
   std::map<int, std::shared_ptr<Job>> jobs_;  // the last few

@@ -28,6 +28,10 @@ class Store {
   // kNotFound when there is none yet.
   [[nodiscard]] Result<calib::CalibrationFile> Current() const;
   [[nodiscard]] Status SaveCalibration(const calib::CalibrationFile& calibration) const;
+  // Moves a calibration.json that cannot be read aside, to
+  // calibration.json.corrupt-<time>, so that the next calibration does not
+  // overwrite it; returns where it went.
+  [[nodiscard]] Result<std::filesystem::path> SetAsideCalibration() const;
   // The session, with views[k].image written from images[k] and its
   // session.json, in a new folder named by the time; returns the folder. A
   // failure (a full or read-only disk) leaves no part of it behind.
