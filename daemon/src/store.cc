@@ -1,8 +1,10 @@
 #include "pthead/daemon/store.h"
 
+#include <spdlog/spdlog.h>
 #include <cerrno>
 #include <cstring>
 #include <opencv2/imgcodecs.hpp>
+#include <string_view>
 #include <system_error>
 
 namespace pthead::daemon {
@@ -10,6 +12,8 @@ namespace pthead::daemon {
 namespace fs = std::filesystem;
 
 namespace {
+
+constexpr std::string_view kPartial = ".partial";
 
 Error IoError(const std::string& what, const std::error_code& ec) {
   return MakeError(ErrorCode::kIo, what + " (" + ec.message() + ")");
@@ -47,12 +51,21 @@ Result<Store> Store::Open(const fs::path& state_dir) {
   }
   const fs::path real = fs::canonical(state_dir, ec);
   if (ec) return IoError("cannot resolve the state folder " + state_dir.string(), ec);
-  // What a crash in the middle of WriteFileAtomically leaves: .name.XXXXXX
-  for (const fs::path& d : {real, real / "sessions"}) {
+  // What a crash in the middle of WriteFileAtomically leaves: .name.XXXXXX;
+  // in the middle of SaveSession: a .<time>.partial folder, and the empty
+  // folder reserving its name.
+  for (const fs::path& d : {real, real / "sessions", real / "captures"}) {
     for (const auto& entry : fs::directory_iterator(d, ec)) {
       const std::string name = entry.path().filename().string();
-      if (name.size() > 8 && name[0] == '.' && name[name.size() - 7] == '.') {
-        fs::remove(entry.path(), ec);
+      const bool temporary = name.size() > 8 && name[0] == '.' && name[name.size() - 7] == '.';
+      const bool partial =
+          d == real / "sessions" && name[0] == '.' && name.size() > kPartial.size() &&
+          name.compare(name.size() - kPartial.size(), kPartial.size(), kPartial) == 0;
+      const bool reservation =
+          d == real / "sessions" && entry.is_directory(ec) && fs::is_empty(entry.path(), ec);
+      if (temporary || partial || reservation) {
+        spdlog::info("removing {}, left by a write that did not finish", entry.path().string());
+        fs::remove_all(entry.path(), ec);
       }
     }
   }
@@ -93,16 +106,27 @@ Result<fs::path> Store::NewSession() const {
 
 Result<fs::path> Store::SaveSession(const calib::Session& session,
                                     const std::vector<cv::Mat>& images) const {
+  // Reserved under its name, written whole in a hidden folder beside it,
+  // then renamed over the empty reservation: a kill in the middle leaves an
+  // empty reservation and a .partial folder, both removed at start-up.
   auto folder = NewSession();
   if (!folder) return folder.error();
-  Status saved;
+  const fs::path partial =
+      folder->parent_path() / ("." + folder->filename().string() + std::string(kPartial));
+  std::error_code ec;
+  fs::create_directory(partial, ec);
+  Status saved = ec ? Status(IoError("cannot create " + partial.string(), ec)) : Status();
   for (size_t k = 0; k < session.views.size() && saved; ++k) {
-    saved = SaveImage(*folder / session.views[k].image, images.at(k));
+    saved = SaveImage(partial / session.views[k].image, images.at(k));
   }
-  if (saved) saved = calib::WriteSession(session, *folder / "session.json");
+  if (saved) saved = calib::WriteSession(session, partial / "session.json");
+  if (saved) {
+    fs::rename(partial, *folder, ec);  // over the empty reservation
+    if (ec) saved = IoError("cannot rename " + partial.string() + " to " + folder->string(), ec);
+  }
   if (!saved) {
-    std::error_code ec;
-    fs::remove_all(*folder, ec);
+    fs::remove_all(partial, ec);
+    fs::remove(*folder, ec);
     return saved.error();
   }
   return *folder;

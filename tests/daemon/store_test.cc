@@ -1,0 +1,65 @@
+// The state folder: what a kill in the middle of a write leaves is removed
+// at start-up, and a session appears whole or not at all.
+#include "pthead/daemon/store.h"
+
+#include <gtest/gtest.h>
+
+#include <fstream>
+
+#include "test_support.h"
+
+namespace pthead::daemon {
+namespace {
+
+namespace fs = std::filesystem;
+
+class StoreTest : public test::TempDirTest {};
+
+TEST_F(StoreTest, OpeningRemovesWhatAnUnfinishedWriteLeft) {
+  const fs::path sessions = dir_ / "sessions";
+  fs::create_directories(sessions / "2026-12-16T07-00-00.000Z");  // an empty reservation
+  fs::create_directories(sessions / ".2026-12-16T07-00-00.000Z.partial");
+  std::ofstream(sessions / ".2026-12-16T07-00-00.000Z.partial" / ".view-0.png.Ab12Cd") << "x";
+  fs::create_directories(sessions / "2026-12-15T07-00-00.000Z");  // a whole one
+  std::ofstream(sessions / "2026-12-15T07-00-00.000Z" / "session.json") << "{}";
+  fs::create_directories(dir_ / "captures");
+  std::ofstream(dir_ / "captures" / ".shot.png.Xy34Zw") << "x";
+  std::ofstream(dir_ / "captures" / "shot.png") << "x";
+  std::ofstream(dir_ / ".calibration.json.Qw56Er") << "x";
+
+  auto store = Store::Open(dir_);
+  ASSERT_TRUE(store.ok()) << store.error().message;
+  std::vector<std::string> left;
+  for (const auto& e : fs::recursive_directory_iterator(dir_)) {
+    left.push_back(fs::relative(e.path(), dir_).string());
+  }
+  std::sort(left.begin(), left.end());
+  EXPECT_EQ(left, (std::vector<std::string>{"captures", "captures/shot.png", "sessions",
+                                            "sessions/2026-12-15T07-00-00.000Z",
+                                            "sessions/2026-12-15T07-00-00.000Z/session.json"}));
+}
+
+TEST_F(StoreTest, ASessionIsWrittenWhole) {
+  auto store = Store::Open(dir_);
+  ASSERT_TRUE(store.ok()) << store.error().message;
+  calib::Session session;
+  session.image_size = {8, 6};
+  session.views.resize(2);
+  session.views[0].image = "view-0.png";
+  session.views[1].image = "view-1.png";
+  const std::vector<cv::Mat> images(2, cv::Mat(6, 8, CV_8UC1, cv::Scalar(7)));
+  auto folder = store->SaveSession(session, images);
+  ASSERT_TRUE(folder.ok()) << folder.error().message;
+  std::vector<std::string> names;
+  for (const auto& e : fs::directory_iterator(dir_ / "sessions")) {
+    names.push_back(e.path().filename().string());
+  }
+  ASSERT_EQ(names.size(), 1u);  // no .partial folder left beside it
+  EXPECT_EQ(names[0], folder->filename().string());
+  for (const char* f : {"session.json", "view-0.png", "view-1.png"}) {
+    EXPECT_TRUE(fs::exists(*folder / f)) << f;
+  }
+}
+
+}  // namespace
+}  // namespace pthead::daemon
