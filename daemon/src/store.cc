@@ -1,6 +1,10 @@
 #include "pthead/daemon/store.h"
 
+#include <fcntl.h>
 #include <spdlog/spdlog.h>
+#include <sys/file.h>
+#include <unistd.h>
+
 #include <cerrno>
 #include <cstring>
 #include <opencv2/imgcodecs.hpp>
@@ -43,6 +47,64 @@ bool Inside(const fs::path& root, const fs::path& p) {
 
 }  // namespace
 
+// The state folder's lock: an flock on STATE_DIR/ptheadd.lock, which holds
+// the pid of the daemon that has it. The kernel drops it when the process
+// ends, however it ends.
+class Store::Lock {
+ public:
+  static Result<std::shared_ptr<const Lock>> Take(const fs::path& dir) {
+    const fs::path file = dir / "ptheadd.lock";
+    // Held open read-only: a descriptor open for writing would keep the disk
+    // from being remounted read-only, and the daemon starts on such a disk.
+    int fd = ::open(file.c_str(), O_RDONLY | O_CREAT | O_CLOEXEC, 0644);
+    if (fd < 0 && errno == EROFS) fd = ::open(file.c_str(), O_RDONLY | O_CLOEXEC);
+    if (fd < 0 && errno == ENOENT) {
+      // A read-only folder that never had a lock: nothing to write, nothing to guard.
+      spdlog::warn("cannot create {} on a read-only disk: the state folder is not locked",
+                   file.string());
+      return std::shared_ptr<const Lock>();
+    }
+    if (fd < 0) {
+      return MakeError(ErrorCode::kIo,
+                       "cannot open " + file.string() + " (" + std::strerror(errno) + ")");
+    }
+    if (::flock(fd, LOCK_EX | LOCK_NB) != 0) {
+      const int err = errno;
+      char pid[32] = {};
+      const ssize_t n = ::pread(fd, pid, sizeof pid - 1, 0);
+      ::close(fd);
+      if (err != EWOULDBLOCK) {
+        return MakeError(ErrorCode::kIo,
+                         "cannot lock " + file.string() + " (" + std::strerror(err) + ")");
+      }
+      std::string holder = n > 0 ? std::string(pid, static_cast<size_t>(n)) : "";
+      holder.erase(holder.find_last_not_of(" \n") + 1);
+      return MakeError(ErrorCode::kBusy, "the state folder " + dir.string() +
+                                             " is in use by another ptheadd" +
+                                             (holder.empty() ? "" : " (pid " + holder + ")") +
+                                             "; stop it first, or give this one its own state_dir");
+    }
+    // Our pid, for a second daemon to name; on a read-only disk the lock
+    // holds all the same, without it.
+    const int out = ::open(file.c_str(), O_WRONLY | O_TRUNC | O_CLOEXEC);
+    if (out >= 0) {
+      const std::string me = std::to_string(::getpid()) + "\n";
+      if (::write(out, me.data(), me.size()) < 0) {
+        spdlog::warn("cannot write the pid into {}", file.string());
+      }
+      ::close(out);
+    }
+    return std::shared_ptr<const Lock>(new Lock(fd));
+  }
+  ~Lock() { ::close(fd_); }
+  Lock(const Lock&) = delete;
+  Lock& operator=(const Lock&) = delete;
+
+ private:
+  explicit Lock(int fd) : fd_(fd) {}
+  int fd_;
+};
+
 Result<Store> Store::Open(const fs::path& state_dir) {
   std::error_code ec;
   for (const char* sub : {"sessions", "captures"}) {
@@ -51,6 +113,10 @@ Result<Store> Store::Open(const fs::path& state_dir) {
   }
   const fs::path real = fs::canonical(state_dir, ec);
   if (ec) return IoError("cannot resolve the state folder " + state_dir.string(), ec);
+  // Before anything is cleaned: what looks unfinished may be another
+  // daemon's write in progress.
+  auto lock = Lock::Take(real);
+  if (!lock) return lock.error();
   // What a crash in the middle of WriteFileAtomically leaves: .name.XXXXXX;
   // in the middle of SaveSession: a .<time>.partial folder, and the empty
   // folder reserving its name.
@@ -69,7 +135,7 @@ Result<Store> Store::Open(const fs::path& state_dir) {
       }
     }
   }
-  return Store(real);
+  return Store(real, std::move(*lock));
 }
 
 Result<calib::CalibrationFile> Store::Current() const {

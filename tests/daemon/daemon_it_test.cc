@@ -304,6 +304,21 @@ TEST_F(DaemonTest, ARestartKeepsTheCalibration) {
   EXPECT_EQ(Result(client, "status")["calibration"]["present"], true);
 }
 
+TEST_F(DaemonTest, ASecondDaemonOnTheStateFolderIsRefused) {
+  TestDaemon daemon(dir_, Config());
+  json other = Config();
+  other["socket"] = (dir_ / "other.sock").string();
+  fs::create_directories(dir_ / "other");
+  test::Daemon second(dir_ / "other", other, std::string(PTHEAD_BIN_DIR) + "/ptheadd");
+  EXPECT_NE(second.error().find("ptheadd exited at start-up"), std::string::npos) << second.error();
+  EXPECT_NE(second.error().find("is in use by another ptheadd (pid " +
+                                std::to_string(daemon.pid()) + ")"),
+            std::string::npos)
+      << second.error();
+  RpcClient client(daemon.socket());
+  EXPECT_EQ(Result(client, "status")["state"], "idle");
+}
+
 TEST_F(DaemonTest, ACorruptCalibrationIsSetAsideAndNamed) {
   const std::string bad[] = {R"({"format": "pthead-calibration/1", "image_size": [12)", "[1,2]",
                              R"({"format": "pthead-calibration/1", "image_size": "big"})"};

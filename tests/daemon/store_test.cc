@@ -4,7 +4,10 @@
 
 #include <gtest/gtest.h>
 
+#include <unistd.h>
+
 #include <fstream>
+#include <optional>
 
 #include "test_support.h"
 
@@ -34,9 +37,23 @@ TEST_F(StoreTest, OpeningRemovesWhatAnUnfinishedWriteLeft) {
     left.push_back(fs::relative(e.path(), dir_).string());
   }
   std::sort(left.begin(), left.end());
-  EXPECT_EQ(left, (std::vector<std::string>{"captures", "captures/shot.png", "sessions",
-                                            "sessions/2026-12-15T07-00-00.000Z",
+  EXPECT_EQ(left, (std::vector<std::string>{"captures", "captures/shot.png", "ptheadd.lock",
+                                            "sessions", "sessions/2026-12-15T07-00-00.000Z",
                                             "sessions/2026-12-15T07-00-00.000Z/session.json"}));
+}
+
+TEST_F(StoreTest, TheFolderIsLockedWhileAStoreHoldsIt) {
+  std::optional<Result<Store>> first(Store::Open(dir_));
+  ASSERT_TRUE(first->ok()) << first->error().message;
+  auto second = Store::Open(dir_);
+  ASSERT_FALSE(second.ok());
+  EXPECT_EQ(second.error().code, ErrorCode::kBusy);
+  EXPECT_EQ(second.error().message, "the state folder " + fs::canonical(dir_).string() +
+                                        " is in use by another ptheadd (pid " +
+                                        std::to_string(::getpid()) +
+                                        "); stop it first, or give this one its own state_dir");
+  first.reset();  // released with the last copy
+  EXPECT_TRUE(Store::Open(dir_).ok());
 }
 
 TEST_F(StoreTest, ASessionIsWrittenWhole) {

@@ -9,6 +9,7 @@
 #pragma once
 
 #include <filesystem>
+#include <memory>
 #include <opencv2/core.hpp>
 #include <string>
 #include <vector>
@@ -20,7 +21,10 @@ namespace pthead::daemon {
 
 class Store {
  public:
-  // Creates the folders if needed and removes temporary files a crash left.
+  // Takes the folder's lock (STATE_DIR/ptheadd.lock, flock'ed and holding
+  // the pid: kBusy naming the other daemon's pid when it is taken), creates
+  // the folders if needed and removes what an unfinished write left. The
+  // lock is held while any copy of the Store lives.
   static Result<Store> Open(const std::filesystem::path& state_dir);
 
   [[nodiscard]] const std::filesystem::path& dir() const { return dir_; }
@@ -45,10 +49,13 @@ class Store {
   [[nodiscard]] Result<std::filesystem::path> CapturePath(const std::string& requested) const;
 
  private:
-  explicit Store(std::filesystem::path dir) : dir_(std::move(dir)) {}
+  class Lock;
+  Store(std::filesystem::path dir, std::shared_ptr<const Lock> lock)
+      : dir_(std::move(dir)), lock_(std::move(lock)) {}
   // A new, empty session folder named by the time (unique).
   [[nodiscard]] Result<std::filesystem::path> NewSession() const;
   std::filesystem::path dir_;
+  std::shared_ptr<const Lock> lock_;
 };
 
 }  // namespace pthead::daemon
