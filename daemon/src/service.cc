@@ -96,6 +96,7 @@ Service::Service(asio::io_context& io, Config config, std::unique_ptr<Head> head
                 {"job.cancel", &Service::JobCancel},
                 {"calibration.get", &Service::CalibrationGet},
                 {"subscribe", &Service::Subscribe}} {
+  next_job_ = store_.LastJob() + 1;  // numbers go on across restarts
   if (auto current = store_.Current(); current) {
     calibration_ = json::parse(calib::CalibrationToJson(*current));
   } else if (current.error().code != ErrorCode::kNotFound) {
@@ -498,6 +499,10 @@ void Service::Calibrate(const json& params, const std::shared_ptr<Client>&, Done
   }
   auto lease = head_->Acquire("job " + std::to_string(job->id));
   if (!lease) return done(lease.error());
+  if (Status saved = store_.SaveLastJob(job->id); !saved) {
+    spdlog::warn("job {}: its number may be given again after a restart: {}", job->id,
+                 saved.error().message);
+  }
   {
     std::lock_guard lock(jobs_mu_);
     ++next_job_;

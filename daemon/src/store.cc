@@ -7,6 +7,8 @@
 
 #include <cerrno>
 #include <cstring>
+#include <fstream>
+#include <limits>
 #include <opencv2/imgcodecs.hpp>
 #include <string_view>
 #include <system_error>
@@ -145,6 +147,17 @@ Result<calib::CalibrationFile> Store::Current() const {
                      "there is no calibration yet: run one with `ptheadctl calibrate`");
   }
   return calib::ReadCalibration(CalibrationPath());
+}
+
+int Store::LastJob() const {
+  std::ifstream in(dir_ / "last_job");
+  long n = 0;
+  if (!(in >> n) || n < 0 || n > std::numeric_limits<int>::max() / 2) return 0;
+  return static_cast<int>(n);
+}
+
+Status Store::SaveLastJob(int job) const {
+  return calib::WriteFileAtomically(dir_ / "last_job", std::to_string(job) + "\n");
 }
 
 Result<fs::path> Store::SetAsideCalibration() const {

@@ -289,6 +289,10 @@ TEST_F(DaemonTest, ARestartKeepsTheCalibration) {
     before = Result(client, "calibration.get");
     EXPECT_EQ(daemon.Terminate(), 0);
   }
+  std::ifstream last(dir_ / "state" / "last_job");
+  int first_job = 0;
+  last >> first_job;
+  EXPECT_EQ(first_job, 1);
   std::ifstream in(dir_ / "state" / "calibration.json");
   const json file = json::parse(in);
   TestDaemon again(dir_, config);
@@ -302,6 +306,10 @@ TEST_F(DaemonTest, ARestartKeepsTheCalibration) {
   EXPECT_EQ(after.size(), file.size()) << after.dump();
   EXPECT_EQ(before.size(), file.size()) << before.dump();
   EXPECT_EQ(Result(client, "status")["calibration"]["present"], true);
+  // Job numbers go on: job 1 is not a new job's.
+  EXPECT_EQ(ErrorCode(client, "job.get", {{"job", 1}}), protocol::kNotFound);
+  Result(client, "subscribe", {{"topics", {"job"}}});
+  EXPECT_EQ(RunJob(client)["job"], 2);
 }
 
 TEST_F(DaemonTest, ASecondDaemonOnTheStateFolderIsRefused) {

@@ -6,6 +6,8 @@
 //   STATE_DIR/sessions/<time>/        one folder per calibration run:
 //                                     session.json, view-0.png, ...
 //   STATE_DIR/captures/               frames saved by `capture`
+//   STATE_DIR/last_job                the number of the last job started
+//   STATE_DIR/ptheadd.lock            the folder's lock
 #pragma once
 
 #include <filesystem>
@@ -32,6 +34,10 @@ class Store {
   // kNotFound when there is none yet.
   [[nodiscard]] Result<calib::CalibrationFile> Current() const;
   [[nodiscard]] Status SaveCalibration(const calib::CalibrationFile& calibration) const;
+  // The number of the last job started (STATE_DIR/last_job), so that job
+  // numbers go on across restarts; 0 when none is stored or it cannot be read.
+  [[nodiscard]] int LastJob() const;
+  [[nodiscard]] Status SaveLastJob(int job) const;
   // Moves a calibration.json that cannot be read aside, to
   // calibration.json.corrupt-<time>, so that the next calibration does not
   // overwrite it; returns where it went.
