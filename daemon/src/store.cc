@@ -226,24 +226,30 @@ Status Store::SaveImage(const fs::path& file, const cv::Mat& image) {
 
 Result<fs::path> Store::CapturePath(const std::string& requested) const {
   const fs::path captures = dir_ / "captures";
+  auto refuse = [&](const std::string& why) {
+    const std::string shown = requested.size() > 80 ? requested.substr(0, 80) + "..." : requested;
+    return MakeError(ErrorCode::kInvalidArgument, "capture path \"" + shown + "\" " + why +
+                                                      "; give a path under " + captures.string());
+  };
+  if (requested.find('\0') != std::string::npos) return refuse("holds a NUL character");
+  if (requested.size() > 1024) return refuse("is too long (at most 1024 bytes)");
   fs::path p =
       requested.empty() ? captures / ("capture-" + TimeName() + ".png") : fs::path(requested);
+  for (const auto& part : p) {
+    if (part == "..") return refuse("has a \"..\"");
+    if (part.string().size() > 255) return refuse("has a name too long (at most 255 bytes)");
+  }
   if (p.is_relative()) p = captures / p;
   p = p.lexically_normal();
-  auto refuse = [&](const std::string& why) {
-    return MakeError(ErrorCode::kInvalidArgument, "capture path \"" + requested + "\" " + why +
-                                                      "; give a path under " + dir_.string());
-  };
-  for (const auto& part : p) {
-    if (part == "..") return refuse("leaves the state folder");
-  }
   if (p.extension() != ".png") return refuse("must end in .png");
-  if (!Inside(dir_, p)) return refuse("is outside the state folder");
+  // Only captures/: a session's images, the calibration and the lock are
+  // never a capture's to overwrite.
+  if (!Inside(captures, p)) return refuse("is outside the captures folder");
   std::error_code ec;
   fs::create_directories(p.parent_path(), ec);
   if (ec) return IoError("cannot create " + p.parent_path().string(), ec);
   // Now that the folders exist, resolve symlinks along the whole path.
-  if (!Inside(dir_, p)) return refuse("leads out of the state folder through a symlink");
+  if (!Inside(captures, p)) return refuse("leads out of the captures folder through a symlink");
   if (fs::is_symlink(fs::symlink_status(p, ec))) return refuse("is a symlink");
   return p;
 }

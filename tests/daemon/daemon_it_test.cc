@@ -1033,7 +1033,7 @@ TEST_F(DaemonTest, SigtermDuringAMoveHaltsTheMotorsAndExitsCleanly) {
   EXPECT_FALSE(fs::exists(dir_ / "ptheadd.sock"));
 }
 
-TEST_F(DaemonTest, CapturePathsStayInTheStateFolder) {
+TEST_F(DaemonTest, CapturePathsStayInTheCapturesFolder) {
   TestDaemon daemon(dir_, Config());
   RpcClient client(daemon.socket());
   const fs::path outside = dir_ / "outside";
@@ -1041,13 +1041,28 @@ TEST_F(DaemonTest, CapturePathsStayInTheStateFolder) {
   const fs::path captures = dir_ / "state" / "captures";
   fs::create_directory_symlink(outside, captures / "out");
   fs::create_symlink(outside / "x.png", captures / "link.png");
+  // A session's images and the state folder's own files are not a capture's.
+  fs::create_directories(dir_ / "state" / "sessions" / "s1");
+  std::ofstream(dir_ / "state" / "sessions" / "s1" / "view-0.png") << "mine";
+  const std::string long_name(300, 'a');
   for (const std::string& path : std::vector<std::string>{
-           "out/x.png", "link.png", "../../outside/x.png", (outside / "x.png").string(), "x.txt"}) {
+           "out/x.png", "link.png", "../../outside/x.png", (outside / "x.png").string(), "x.txt",
+           "../x.png", "a/../../x.png",
+           (dir_ / "state" / "sessions" / "s1" / "view-0.png").string(),
+           (dir_ / "state" / "y.png").string(), long_name + ".png", std::string("a\0b.png", 7)}) {
     const json r = client.Call("capture", {{"path", path}});
     ASSERT_TRUE(r.contains("error")) << path << ": " << r.dump();
-    EXPECT_EQ(r["error"]["code"], protocol::kInvalidParams) << path;
+    EXPECT_EQ(r["error"]["code"], protocol::kInvalidParams) << path << ": " << r.dump();
   }
   EXPECT_TRUE(fs::is_empty(outside));
+  EXPECT_FALSE(fs::exists(dir_ / "state" / "x.png"));
+  EXPECT_FALSE(fs::exists(dir_ / "state" / "y.png"));
+  std::ifstream kept(dir_ / "state" / "sessions" / "s1" / "view-0.png");
+  EXPECT_EQ(std::string(std::istreambuf_iterator<char>(kept), {}), "mine");
+  EXPECT_NE(client.Call("capture", {{"path", long_name + ".png"}})["error"]["message"]
+                .get<std::string>()
+                .find("too long"),
+            std::string::npos);
   // Inside, through a symlink that stays inside, is fine.
   fs::create_directory_symlink(captures / "real", captures / "alias");
   fs::create_directories(captures / "real");

@@ -49,9 +49,10 @@ class Store {
                                                           const std::vector<cv::Mat>& images) const;
   // A PNG written atomically.
   [[nodiscard]] static Status SaveImage(const std::filesystem::path& file, const cv::Mat& image);
-  // Where a client's `capture` path points, confined to the state folder:
-  // relative paths are taken under captures/; ".." and symlinks that lead
-  // out are refused; the folders are created. Empty: a name from the time.
+  // Where a client's `capture` path points, confined to captures/: relative
+  // paths are taken under it, absolute ones must lie in it; "..", symlinks
+  // that lead out, NULs and names too long are refused (kInvalidArgument);
+  // the folders are created. Empty: a name from the time.
   [[nodiscard]] Result<std::filesystem::path> CapturePath(const std::string& requested) const;
 
  private:
