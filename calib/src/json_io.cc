@@ -1,5 +1,9 @@
 #include "pthead/calib/json_io.h"
 
+#include <vector>
+
+#include <algorithm>
+
 #include <climits>
 #include <cmath>
 #include <filesystem>
@@ -43,6 +47,52 @@ std::string Describe(const nlohmann::json& j) {
 Error Invalid(std::string_view where, std::string_view expected, const nlohmann::json& got) {
   return MakeError(ErrorCode::kParse, std::string(where) + ": expected " + std::string(expected) +
                                           ", got " + Describe(got));
+}
+
+std::string Nearest(std::string_view name, std::initializer_list<std::string_view> known) {
+  // Levenshtein distance, one row at a time.
+  auto distance = [](std::string_view a, std::string_view b) {
+    std::vector<size_t> row(b.size() + 1);
+    for (size_t j = 0; j <= b.size(); ++j) row[j] = j;
+    for (size_t i = 1; i <= a.size(); ++i) {
+      size_t diagonal = row[0];
+      row[0] = i;
+      for (size_t j = 1; j <= b.size(); ++j) {
+        const size_t up = row[j];
+        row[j] = std::min({row[j] + 1, row[j - 1] + 1, diagonal + (a[i - 1] == b[j - 1] ? 0 : 1)});
+        diagonal = up;
+      }
+    }
+    return row[b.size()];
+  };
+  std::string best;
+  size_t best_distance = std::max<size_t>(2, name.size() / 3) + 1;  // near: a third of it, or 2
+  for (std::string_view k : known) {
+    const size_t d = distance(name, k);
+    const bool prefix =
+        k.size() > name.size() ? k.substr(0, name.size()) == name : name.substr(0, k.size()) == k;
+    if (d < best_distance || (prefix && best.empty())) {
+      best = std::string(k);
+      best_distance = d;
+    }
+  }
+  return best;
+}
+
+Status OnlyKnownMembers(const nlohmann::json& j, std::string_view where,
+                        std::initializer_list<std::string_view> known) {
+  if (!j.is_object()) return {};
+  for (const auto& [key, value] : j.items()) {
+    if (std::find(known.begin(), known.end(), key) != known.end()) continue;
+    const std::string nearest = Nearest(key, known);
+    std::string list;
+    for (std::string_view k : known) list += (list.empty() ? "" : ", ") + std::string(k);
+    return MakeError(ErrorCode::kParse,
+                     std::string(where) + "." + key + ": unknown member" +
+                         (nearest.empty() ? "" : "; did you mean " + nearest + "?") +
+                         " (known: " + list + ")");
+  }
+  return {};
 }
 
 Result<double> Number(const nlohmann::json& j, std::string_view where) {

@@ -53,19 +53,26 @@ Result<std::optional<std::array<double, 2>>> Range(const json& j, const char* ke
 }  // namespace
 
 Result<std::vector<Motion>> MotionsFromJson(const json& j, const std::string& where) {
-  if (!j.is_array() || j.empty() || j.size() > 64) {
-    return json_io::Invalid(where, "an array of 1 to 64 motions", j);
+  // The paper's method needs two motions about different axes at least.
+  if (!j.is_array() || j.size() < 2 || j.size() > 64) {
+    return json_io::Invalid(where, "an array of 2 to 64 motions", j);
   }
   std::vector<Motion> motions;
   for (size_t k = 0; k < j.size(); ++k) {
     const std::string w = where + "[" + std::to_string(k) + "]";
     if (!j[k].is_object()) return json_io::Invalid(w, "an object like {\"pan_deg\": 5}", j[k]);
+    if (auto st = json_io::OnlyKnownMembers(j[k], w, {"pan_deg", "tilt_deg"}); !st) {
+      return st.error();
+    }
     Motion m;
     if (auto st = json_io::OptionalNumber(j[k], "pan_deg", w, -90, 90, &m.pan_deg); !st) {
       return st.error();
     }
     if (auto st = json_io::OptionalNumber(j[k], "tilt_deg", w, -90, 90, &m.tilt_deg); !st) {
       return st.error();
+    }
+    if (m.pan_deg == 0 && m.tilt_deg == 0) {
+      return json_io::Invalid(w, "a motion: pan_deg or tilt_deg not 0", j[k]);
     }
     motions.push_back(m);
   }

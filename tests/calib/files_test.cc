@@ -104,6 +104,11 @@ TEST_F(Files, ErrorsNameTheFileThePathAndWhatWasExpected) {
   bad = kGood;
   bad.replace(bad.find("\"pan_deg\": 0.0, "), 16, "\"pan_steps\": 0, ");
   EXPECT_NE(ErrorOf(bad).find("$.views[1]: expected exactly one pose"), std::string::npos);
+  bad = kGood;  // a misspelt member would leave its axis at 0
+  bad.replace(bad.find("\"tilt_steps\": 0,"), 16, "\"til_steps\": 9,");
+  EXPECT_EQ(ErrorOf(bad), f + ": $.views[0].til_steps: unknown member; did you mean tilt_steps? "
+                              "(known: pan_steps, tilt_steps, pan_deg, tilt_deg, base_from_robot, "
+                              "image, points)");
   bad = kGood;
   bad.replace(bad.find("[[1,0,0]"), 8, "[[2,0,0]");
   EXPECT_NE(ErrorOf(bad).find("$.views[2].base_from_robot.R: expected a rotation matrix"),

@@ -53,10 +53,19 @@ TEST_F(ConfigTest, SequenceLimitsAndServerKeys) {
   EXPECT_EQ(ErrorOf(std::string("{") + kChart + R"(, "limits": {"pan_deg": [10, -10]}})"),
             "$.limits.pan_deg: expected min below max, got an array of 2");
   EXPECT_EQ(ErrorOf(std::string("{") + kChart + R"(, "sequence": {"motions": []}})"),
-            "$.sequence.motions: expected an array of 1 to 64 motions, got an array of 0");
+            "$.sequence.motions: expected an array of 2 to 64 motions, got an array of 0");
+  EXPECT_EQ(ErrorOf(std::string("{") + kChart + R"(, "sequence": {"motions": [{"tilt_deg": 5}]}})"),
+            "$.sequence.motions: expected an array of 2 to 64 motions, got an array of 1");
+  EXPECT_EQ(ErrorOf(std::string("{") + kChart +
+                    R"(, "sequence": {"motions": [{"pan_deg": 100}, {"tilt_deg": 5}]}})"),
+            "$.sequence.motions[0].pan_deg: expected a number from -90.0 to 90.0, got 100");
+  EXPECT_EQ(ErrorOf(std::string("{") + kChart +
+                    R"(, "sequence": {"motions": [{"tilt_deg": 5}, {"tlt_deg": 5}]}})"),
+            "$.sequence.motions[1].tlt_deg: unknown member; did you mean tilt_deg? (known: "
+            "pan_deg, tilt_deg)");
   EXPECT_EQ(
-      ErrorOf(std::string("{") + kChart + R"(, "sequence": {"motions": [{"pan_deg": 100}]}})"),
-      "$.sequence.motions[0].pan_deg: expected a number from -90.0 to 90.0, got 100");
+      ErrorOf(std::string("{") + kChart + R"(, "sequence": {"motions": [{"tilt_deg": 5}, {}]}})"),
+      "$.sequence.motions[1]: expected a motion: pan_deg or tilt_deg not 0, got an object");
   EXPECT_EQ(ErrorOf(std::string("{") + kChart + R"(, "sequence": {"method": "newton"}})"),
             "$.sequence.method: expected \"lm\", \"ea\" or \"closed-form\", got \"newton\"");
   EXPECT_EQ(ErrorOf(std::string("{") + kChart + R"(, "server": {"max_clients": 0}})"),

@@ -312,6 +312,27 @@ TEST_F(DaemonTest, ARestartKeepsTheCalibration) {
   EXPECT_EQ(RunJob(client)["job"], 2);
 }
 
+TEST_F(DaemonTest, CalibrateRefusesMotionsThatCannotCalibrateBeforeMoving) {
+  TestDaemon daemon(dir_, Config());
+  RpcClient client(daemon.socket());
+  const std::pair<json, std::string> cases[] = {
+      {json::array({{{"roll_deg", 5}}, {{"tilt_deg", 5}}}),
+       "motions[0].roll_deg: unknown member (known: pan_deg, tilt_deg)"},
+      {json::array({json::object(), {{"tilt_deg", 5}}}), "motions[0]: expected a motion"},
+      {json::array({{{"pan_deg", 5}}}), "motions: expected an array of 2 to 64 motions"},
+      {json::array({{{"tlt_deg", 5}}, {{"pan_deg", 5}}}), "did you mean tilt_deg?"}};
+  for (const auto& [motions, words] : cases) {
+    const json r = client.Call("calibrate", {{"motions", motions}});
+    ASSERT_TRUE(r.contains("error")) << r.dump();
+    EXPECT_EQ(r["error"]["code"], protocol::kInvalidParams) << r.dump();
+    EXPECT_NE(r["error"]["message"].get<std::string>().find(words), std::string::npos) << r.dump();
+  }
+  const json status = Result(client, "status");
+  EXPECT_TRUE(status["job"].is_null()) << status.dump();
+  EXPECT_EQ(status["pan_steps"], 0);
+  EXPECT_EQ(status["tilt_steps"], 0);
+}
+
 TEST_F(DaemonTest, ASecondDaemonOnTheStateFolderIsRefused) {
   TestDaemon daemon(dir_, Config());
   json other = Config();
@@ -357,7 +378,7 @@ TEST_F(DaemonTest, ACorruptCalibrationIsSetAsideAndNamed) {
 
 TEST_F(DaemonTest, EveryErrorCode) {
   json config = Config();
-  config["sim"]["camera"]["faults"] = {{"stop_after_frames", 4}};  // two runs of two views
+  config["sim"]["camera"]["faults"] = {{"stop_after_frames", 6}};  // two runs of three views
   config["sequence"]["frame_timeout_ms"] = 500;
   TestDaemon daemon(dir_, config);
   RpcClient client(daemon.socket());
@@ -377,13 +398,14 @@ TEST_F(DaemonTest, EveryErrorCode) {
   EXPECT_EQ(ErrorCode(client, "capture", {{"path", "../../etc/x.png"}}), protocol::kInvalidParams);
   // The chart out of view in the second view.
   Result(client, "subscribe", {{"topics", {"job"}}});
-  json failed = RunJob(client, {{"motions", {{{"pan_deg", 60}}}}});
+  json failed = RunJob(client, {{"motions", {{{"pan_deg", 60}}, {{"tilt_deg", 5}}}}});
   EXPECT_EQ(failed["state"], "failed");
   EXPECT_EQ(failed["error"]["code"], protocol::kChartNotFound) << failed.dump();
-  EXPECT_NE(failed["error"]["message"].get<std::string>().find("view 2 of 2"), std::string::npos);
+  EXPECT_NE(failed["error"]["message"].get<std::string>().find("view 2 of 3"), std::string::npos);
   EXPECT_EQ(Result(client, "status")["pan_steps"], 0);  // returned
-  // No motion at all: the data cannot determine the calibration.
-  json degenerate = RunJob(client, {{"motions", {{{"pan_deg", 0}}}}, {"method", "closed-form"}});
+  // Both motions about one axis: the data cannot determine the calibration.
+  json degenerate = RunJob(
+      client, {{"motions", {{{"pan_deg", 2}}, {{"pan_deg", 4}}}}, {"method", "closed-form"}});
   EXPECT_EQ(degenerate["state"], "failed");
   EXPECT_EQ(degenerate["error"]["code"], protocol::kCalibrationFailed) << degenerate.dump();
   // The camera has delivered its frames: it times out now.

@@ -145,9 +145,9 @@ TEST_F(Cli, CtlDrivesTheDaemon) {
   EXPECT_EQ(nlohmann::json::parse(r.out)["format"], "pthead-calibration/1");
   r = Sh(ctl + "--json job get 1");
   EXPECT_EQ(nlohmann::json::parse(r.out)["state"], "done");
-  r = Sh(ctl + "calibrate --wait --motions '[{\"pan_deg\": 60}]'");
+  r = Sh(ctl + "calibrate --wait --motions '[{\"pan_deg\": 60}, {\"tilt_deg\": 5}]'");
   EXPECT_EQ(r.code, 1) << r.out;
-  EXPECT_NE(r.out.find("job 2 failed: chart not found in view 2 of 2"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("job 2 failed: chart not found in view 2 of 3"), std::string::npos) << r.out;
   r = Sh(ctl + "subscribe position --seconds 1 & sleep 0.3; " + ctl + "move --pan 1; wait");
   EXPECT_EQ(r.code, 0) << r.out;
   EXPECT_NE(r.out.find("\"topic\":\"position\""), std::string::npos) << r.out;

@@ -3,6 +3,7 @@
 // daemon's config. Readers name the bad member by its JSON path.
 #pragma once
 
+#include <initializer_list>
 #include <nlohmann/json.hpp>
 #include <string>
 #include <string_view>
@@ -17,6 +18,13 @@ namespace pthead::calib::json_io {
 // Each reader takes `where`, the file and JSON path of `j` ("cfg.json: $.sim"),
 // and fails with kParse: "<where>.<member>: expected ..., got ...".
 Error Invalid(std::string_view where, std::string_view expected, const nlohmann::json& got);
+// kParse for the first member of object `j` not in `known`, naming it, its
+// path and the nearest known name: "<where>.tlt_deg: unknown member; did
+// you mean tilt_deg?".
+Status OnlyKnownMembers(const nlohmann::json& j, std::string_view where,
+                        std::initializer_list<std::string_view> known);
+// The name in `known` nearest to `name` (edit distance), or empty if none is near.
+std::string Nearest(std::string_view name, std::initializer_list<std::string_view> known);
 
 Result<double> Number(const nlohmann::json& j, std::string_view where);
 Result<long> Integer(const nlohmann::json& j, std::string_view where);
