@@ -33,6 +33,10 @@ double MeanAround(const cv::Mat& grey, const Eigen::Vector2d& c, double radius) 
 }
 
 constexpr double kMinSharpness = 0.06;
+// Grey levels of spread (the standard deviation, 8-bit) below which an
+// image is flat: a chart in view spreads over tens of levels, the sensor
+// noise of a flat image over one or two.
+constexpr double kMinContrast = 4;
 
 // Steepest edges relative to the contrast: about 0.4 for a sharp image,
 // falling as 1 / blur radius.
@@ -181,6 +185,18 @@ Result<std::vector<Eigen::Vector2d>> DetectChessboard(const cv::Mat& image, int 
   }
   if (image.empty()) return MakeError(ErrorCode::kInvalidArgument, "the image is empty");
   const cv::Mat grey = ToGrey8(image);
+  // A flat image (a lens cap, a dark room, a wall) holds no chart: say so,
+  // rather than blame focus on edges that are not there.
+  cv::Scalar mean, spread;
+  cv::meanStdDev(grey, mean, spread);
+  if (spread[0] < kMinContrast) {
+    std::ostringstream why;
+    why.precision(2);
+    why << "no chart in view: the image is nearly uniform (grey " << std::fixed << mean[0] << " +- "
+        << spread[0] << "); check the lens cap, the lighting and that the chart is "
+        << "in front of the camera";
+    return MakeError(ErrorCode::kChartNotFound, why.str());
+  }
   std::vector<cv::Point2f> found;
   const cv::Size pattern(cols, rows);
   // The classic detector finds the grid in milliseconds where the board is

@@ -139,8 +139,21 @@ TEST(Detect, ReportsWhyTheChartWasNotFound) {
   ASSERT_FALSE(r.ok());
   EXPECT_NE(r.error().message.find("whole chart is in the image"), std::string::npos);
 
+  // A flat grey image, with a sensor's noise: no chart, not "blurred".
+  cv::Mat flat(480, 640, CV_8U, cv::Scalar(128));
+  cv::Mat noise(flat.size(), CV_8S);
+  cv::randn(noise, 0, 1.5);
+  cv::add(flat, noise, flat, cv::noArray(), CV_8U);
+  for (const cv::Mat& image : {cv::Mat(480, 640, CV_8U, cv::Scalar(128)), flat}) {
+    auto none = DetectChessboard(image, 9, 6);
+    ASSERT_FALSE(none.ok());
+    EXPECT_EQ(none.error().code, ErrorCode::kChartNotFound);
+    EXPECT_NE(none.error().message.find("no chart in view: the image is nearly uniform (grey 128"),
+              std::string::npos)
+        << none.error().message;
+    EXPECT_EQ(none.error().message.find("blurred"), std::string::npos) << none.error().message;
+  }
   const cv::Mat blank(480, 640, CV_8U, cv::Scalar(128));
-  EXPECT_FALSE(DetectChessboard(blank, 9, 6).ok());
   EXPECT_EQ(DetectChessboard(blank, 2, 6).error().code, ErrorCode::kInvalidArgument);
 }
 
