@@ -35,6 +35,63 @@ int Depth(std::string_view text) {
 
 bool ValidId(const json& id) { return id.is_null() || id.is_string() || id.is_number(); }
 
+// The text of the top-level member "id" when it is a number, as written:
+// a SAX pass over the (already parsed, so valid) line, which hands each
+// number over with its own text.
+class IdText : public json::json_sax_t {
+ public:
+  std::string text;
+  bool null() override { return Value(); }
+  bool boolean(bool) override { return Value(); }
+  // Integers within 64 bits come back exactly; beyond, and fractions, are floats.
+  bool number_integer(number_integer_t) override { return Value(); }
+  bool number_unsigned(number_unsigned_t) override { return Value(); }
+  bool number_float(number_float_t, const string_t& s) override { return Number(s); }
+  bool string(string_t&) override { return Value(); }
+  bool binary(binary_t&) override { return Value(); }
+  bool start_object(std::size_t) override { return Open(); }
+  bool end_object() override { return Close(); }
+  bool start_array(std::size_t) override { return Open(); }
+  bool end_array() override { return Close(); }
+  bool key(string_t& k) override {
+    id_next_ = depth_ == 1 && k == "id";
+    return true;
+  }
+  bool parse_error(std::size_t, const std::string&, const json::exception&) override {
+    return false;
+  }
+
+ private:
+  bool Number(const string_t& s) {
+    if (id_next_) text = s;
+    return Value();
+  }
+  bool Value() {
+    id_next_ = false;
+    return true;
+  }
+  bool Open() {
+    ++depth_;
+    return Value();
+  }
+  bool Close() {
+    --depth_;
+    return true;
+  }
+  int depth_ = 0;
+  bool id_next_ = false;
+};
+
+// The request's id with the text to echo.
+RequestId IdOf(const json& id, std::string_view line) {
+  if (!id.is_number()) return RequestId(id);
+  IdText sax;
+  (void)json::sax_parse(line, &sax);
+  return sax.text.empty() ? RequestId(id) : RequestId(id, sax.text);
+}
+
+std::string Dump(const json& j) { return j.dump(-1, ' ', false, json::error_handler_t::replace); }
+
 }  // namespace
 
 std::variant<Request, Rejection> ParseRequest(std::string_view line) {
@@ -63,11 +120,11 @@ std::variant<Request, Rejection> ParseRequest(std::string_view line) {
   if (!doc.is_object()) {
     return Rejection{nullptr, {kInvalidRequest, "a request must be a JSON object", nullptr}};
   }
-  json id = nullptr;
+  RequestId id;
   const bool has_id = doc.contains("id");
   if (has_id) {
-    id = doc["id"];
-    if (!ValidId(id)) {
+    id = IdOf(doc["id"], line);
+    if (!ValidId(id.value())) {
       return Rejection{nullptr,
                        {kInvalidRequest, "\"id\" must be a string, a number or null", nullptr}};
     }
@@ -92,16 +149,15 @@ std::variant<Request, Rejection> ParseRequest(std::string_view line) {
   return r;
 }
 
-std::string ResultLine(const json& id, const json& result) {
-  return json{{"jsonrpc", "2.0"}, {"id", id}, {"result", result}}.dump(
-      -1, ' ', false, json::error_handler_t::replace);
+// Written out rather than dumped whole, so that the id goes back as its text.
+std::string ResultLine(const RequestId& id, const json& result) {
+  return R"({"jsonrpc":"2.0","id":)" + id.text() + R"(,"result":)" + Dump(result) + "}";
 }
 
-std::string ErrorLine(const json& id, const RpcError& error) {
+std::string ErrorLine(const RequestId& id, const RpcError& error) {
   json e = {{"code", error.code}, {"message", error.message}};
   if (!error.data.is_null()) e["data"] = error.data;
-  return json{{"jsonrpc", "2.0"}, {"id", id}, {"error", e}}.dump(-1, ' ', false,
-                                                                 json::error_handler_t::replace);
+  return R"({"jsonrpc":"2.0","id":)" + id.text() + R"(,"error":)" + Dump(e) + "}";
 }
 
 std::string NotificationLine(std::string_view method, const json& params) {

@@ -13,11 +13,28 @@ Rejection Rejected(std::string_view line) {
   return std::holds_alternative<Rejection>(r) ? std::get<Rejection>(r) : Rejection{};
 }
 
+TEST(JsonRpc, IdsAreEchoedExactlyAsSent) {
+  for (const std::string id : {"18446744073709551616", "1.50", "1e2", "7", "-9223372036854775808",
+                               "18446744073709551615", R"("abc")", "null"}) {
+    auto r = ParseRequest(R"({"jsonrpc":"2.0","id":)" + id + R"(,"method":"status"})");
+    ASSERT_TRUE(std::holds_alternative<Request>(r)) << id;
+    const RequestId& echoed = std::get<Request>(r).id;
+    const std::string reply = ResultLine(echoed, json{{"ok", true}});
+    EXPECT_EQ(reply, R"({"jsonrpc":"2.0","id":)" + id + R"(,"result":{"ok":true}})");
+    EXPECT_EQ(ErrorLine(echoed, {kBusy, "busy", nullptr}),
+              R"({"jsonrpc":"2.0","id":)" + id + R"(,"error":{"code":-32000,"message":"busy"}})");
+  }
+  // A rejected request keeps its id exactly too.
+  auto bad = ParseRequest(R"({"jsonrpc":"1.0","id":1.50,"method":"status"})");
+  ASSERT_TRUE(std::holds_alternative<Rejection>(bad));
+  EXPECT_EQ(std::get<Rejection>(bad).id.text(), "1.50");
+}
+
 TEST(JsonRpc, ParsesARequestWithNamedParams) {
   auto r = ParseRequest(R"({"jsonrpc":"2.0","id":7,"method":"move","params":{"pan_deg":5}})");
   ASSERT_TRUE(std::holds_alternative<Request>(r));
   const Request& q = std::get<Request>(r);
-  EXPECT_EQ(q.id, 7);
+  EXPECT_EQ(q.id.value(), 7);
   EXPECT_FALSE(q.notification);
   EXPECT_EQ(q.method, "move");
   EXPECT_EQ(q.params["pan_deg"], 5);
@@ -49,12 +66,12 @@ TEST(JsonRpc, RejectsBadInputWithTheRightCodes) {
 
 TEST(JsonRpc, KeepsTheIdOfAnInvalidRequest) {
   const Rejection r = Rejected(R"({"jsonrpc":"2.0","id":"abc","method":5})");
-  EXPECT_EQ(r.id, "abc");
+  EXPECT_EQ(r.id.value(), "abc");
   EXPECT_EQ(r.error.code, kInvalidRequest);
   const Rejection p = Rejected(R"({"jsonrpc":"2.0","id":3,"method":"move","params":[1,2]})");
-  EXPECT_EQ(p.id, 3);
+  EXPECT_EQ(p.id.value(), 3);
   EXPECT_EQ(p.error.code, kInvalidParams);
-  EXPECT_EQ(Rejected(R"({"jsonrpc":"2.0","id":{"x":1},"method":"status"})").id, nullptr);
+  EXPECT_EQ(Rejected(R"({"jsonrpc":"2.0","id":{"x":1},"method":"status"})").id.value(), nullptr);
 }
 
 TEST(JsonRpc, BoundsDepthAndLength) {
@@ -84,11 +101,11 @@ TEST(JsonRpc, ResponsesOfTheWrongShapeAreErrorsNotExceptions) {
 }
 
 TEST(JsonRpc, RepliesRoundTrip) {
-  auto ok = ParseResponse(ResultLine(4, json{{"state", "idle"}}));
+  auto ok = ParseResponse(ResultLine(json(4), json{{"state", "idle"}}));
   ASSERT_TRUE(ok.ok());
   EXPECT_EQ(ok->id, 4);
   EXPECT_EQ((*ok->result)["state"], "idle");
-  auto err = ParseResponse(ErrorLine("x", {kBusy, "a job is running", json{{"job", 2}}}));
+  auto err = ParseResponse(ErrorLine(json("x"), {kBusy, "a job is running", json{{"job", 2}}}));
   ASSERT_TRUE(err.ok());
   EXPECT_EQ(err->error->code, kBusy);
   EXPECT_EQ(err->error->data["job"], 2);
@@ -98,7 +115,7 @@ TEST(JsonRpc, RepliesRoundTrip) {
   EXPECT_EQ((*ev->event)["topic"], "position");
   EXPECT_FALSE(ParseResponse("nonsense").ok());
   // Invalid UTF-8 in a message is replaced, never thrown.
-  EXPECT_NO_THROW(ErrorLine(1, {kInvalidParams, "bad \xff byte", nullptr}));
+  EXPECT_NO_THROW(ErrorLine(json(1), {kInvalidParams, "bad \xff byte", nullptr}));
   EXPECT_EQ(json::parse(RequestLine(1, "status", json::object()))["method"], "status");
 }
 

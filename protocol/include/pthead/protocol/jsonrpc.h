@@ -46,8 +46,27 @@ struct RpcError {
   nlohmann::json data;  // null when there is nothing more to say
 };
 
+// A request's id, echoed in the reply exactly as the peer wrote it: a
+// number is kept as its text too (18446744073709551616 or 1.50 would not
+// survive a round trip through a double).
+class RequestId {
+ public:
+  RequestId() = default;           // null
+  RequestId(std::nullptr_t) {}     // NOLINT: null
+  RequestId(nlohmann::json value)  // NOLINT: a string, an integer or null, as written
+      : value_(std::move(value)), text_(value_.dump()) {}
+  RequestId(nlohmann::json value, std::string text)
+      : value_(std::move(value)), text_(std::move(text)) {}
+  [[nodiscard]] const nlohmann::json& value() const { return value_; }
+  [[nodiscard]] const std::string& text() const { return text_; }  // JSON text
+
+ private:
+  nlohmann::json value_;
+  std::string text_ = "null";
+};
+
 struct Request {
-  nlohmann::json id;  // null for a notification
+  RequestId id;  // null for a notification
   bool notification = false;
   std::string method;
   nlohmann::json params = nlohmann::json::object();  // always an object
@@ -55,14 +74,14 @@ struct Request {
 
 // A request, or the error reply to send (with the request's id if known).
 struct Rejection {
-  nlohmann::json id;
+  RequestId id;
   RpcError error;
 };
 std::variant<Request, Rejection> ParseRequest(std::string_view line);
 
 // The reply lines (no trailing newline).
-std::string ResultLine(const nlohmann::json& id, const nlohmann::json& result);
-std::string ErrorLine(const nlohmann::json& id, const RpcError& error);
+std::string ResultLine(const RequestId& id, const nlohmann::json& result);
+std::string ErrorLine(const RequestId& id, const RpcError& error);
 std::string NotificationLine(std::string_view method, const nlohmann::json& params);
 std::string RequestLine(const nlohmann::json& id, std::string_view method,
                         const nlohmann::json& params);
