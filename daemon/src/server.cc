@@ -227,7 +227,7 @@ void Server::Accept() {
             nullptr,
             {protocol::kBusy,
              "too many clients (" + std::to_string(config_.max_clients) + "); try again later",
-             nullptr}));
+             nlohmann::json{{"error", ToString(ErrorCode::kBusy)}}}));
         c->CloseAfterWrites();
       } else {
         spdlog::info("client connected: pid {} uid {} gid {}", c->pid, c->uid, c->gid);

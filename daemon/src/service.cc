@@ -52,8 +52,12 @@ Result<std::optional<double>> OptNumber(const json& params, const char* key) {
 Result<std::optional<long>> OptSteps(const json& params, const char* key) {
   if (!params.contains(key)) return std::optional<long>();
   const json& v = params[key];
-  if (!v.is_number_integer() || v.get<double>() > 1e9 || v.get<double>() < -1e9) {
+  if (!v.is_number_integer()) {
     return BadParams(std::string(key) + " must be an integer number of steps, got " + v.dump());
+  }
+  if (v.get<double>() > 1e9 || v.get<double>() < -1e9) {
+    return BadParams(std::string(key) + " " + v.dump() +
+                     " is out of range (-1000000000 to 1000000000 steps)");
   }
   return std::optional<long>(v.get<long>());
 }

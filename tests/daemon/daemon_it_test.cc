@@ -333,6 +333,17 @@ TEST_F(DaemonTest, CalibrateRefusesMotionsThatCannotCalibrateBeforeMoving) {
   EXPECT_EQ(status["tilt_steps"], 0);
 }
 
+TEST_F(DaemonTest, StepsOutOfRangeSaySo) {
+  TestDaemon daemon(dir_, Config());
+  RpcClient client(daemon.socket());
+  const json r = client.Call("move", {{"pan_steps", 2147483648LL}});
+  EXPECT_EQ(r["error"]["code"], protocol::kInvalidParams) << r.dump();
+  EXPECT_EQ(r["error"]["message"],
+            "pan_steps 2147483648 is out of range (-1000000000 to 1000000000 steps)");
+  const json half = client.Call("move", {{"tilt_steps", 1.5}});
+  EXPECT_EQ(half["error"]["message"], "tilt_steps must be an integer number of steps, got 1.5");
+}
+
 TEST_F(DaemonTest, ASecondDaemonOnTheStateFolderIsRefused) {
   TestDaemon daemon(dir_, Config());
   json other = Config();
@@ -738,6 +749,7 @@ TEST_F(DaemonTest, AtMostMaxClients) {
   auto refused = third.ReadLine(5s);
   ASSERT_TRUE(refused.has_value());
   EXPECT_EQ(json::parse(*refused)["error"]["code"], protocol::kBusy);
+  EXPECT_EQ(json::parse(*refused)["error"]["data"]["error"], "busy") << *refused;
   EXPECT_FALSE(third.ReadLine(2s).has_value());  // closed
   first.reset();
   std::this_thread::sleep_for(200ms);
