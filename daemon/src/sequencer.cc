@@ -30,7 +30,7 @@ Status SleepUnlessCancelled(int ms, const std::atomic<bool>& cancel) {
 
 Result<SequenceResult> Sequencer::Run(const Lease& lease, const SequenceSpec& spec,
                                       const OnProgress& progress, const std::atomic<bool>& cancel,
-                                      const std::atomic<bool>& shutting_down) {
+                                      const std::atomic<bool>& stay) {
   const auto t0 = std::chrono::steady_clock::now();
   if (chart_.type != calib::Chart::Type::kChessboard) {
     return MakeError(ErrorCode::kInvalidArgument,
@@ -71,7 +71,7 @@ Result<SequenceResult> Sequencer::Run(const Lease& lease, const SequenceSpec& sp
     for (auto& d : detections) {
       if (d.valid()) d.wait();
     }
-    if (!shutting_down) {
+    if (!stay) {
       auto back = head_.Move(lease, *start, true);
       if (!back)
         return error.With("and returning to the start failed too (" + back.error().message + ")");

@@ -129,7 +129,6 @@ Service::~Service() {
 }
 
 void Service::Shutdown() {
-  shutting_down_ = true;
   {
     std::lock_guard lock(jobs_mu_);
     if (current_job_) {

@@ -57,7 +57,9 @@ class Head {
   // kBusy, naming what holds the head, unless it is free.
   Result<Lease> Acquire(const std::string& what);
   [[nodiscard]] HeadState State() const;
-  // Called from the monitor thread when the position or motion changes.
+  // `listener` is called when the position or motion changes: on the
+  // monitor thread, and on whichever thread (the worker, for a job) runs a
+  // Move, Home or Position that sees the change. It must not block.
   void OnPosition(PositionListener listener);
 
   // Degrees a step on each axis, and whether a target is inside the

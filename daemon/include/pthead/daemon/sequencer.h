@@ -47,11 +47,12 @@ class Sequencer {
   Sequencer(Head& head, const Store& store, calib::Chart chart)
       : head_(head), store_(store), chart_(std::move(chart)) {}
 
-  // Runs the whole sequence under `lease`. `cancel` is polled between and
-  // during steps; `shutting_down` skips the return to the start.
+  // Runs the whole sequence under `lease`, on the service's worker thread.
+  // `cancel` is polled between and during steps; `stay` (a stop, or the
+  // daemon shutting down) skips the return to the start after a failure.
   Result<SequenceResult> Run(const Lease& lease, const SequenceSpec& spec,
                              const OnProgress& progress, const std::atomic<bool>& cancel,
-                             const std::atomic<bool>& shutting_down);
+                             const std::atomic<bool>& stay);
 
  private:
   Head& head_;

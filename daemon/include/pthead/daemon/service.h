@@ -59,7 +59,8 @@ class Service {
   void Disconnected(const Client* client);
   // Sends an event to every client subscribed to its topic. IO thread only.
   void Publish(const std::string& topic, nlohmann::json event);
-  // Stops the motors and cancels the job, then waits for the worker.
+  // Stops the motors and cancels the job (which then stays where it
+  // halted); returns at once. The destructor waits for the worker. IO thread.
   void Shutdown();
   // One line for systemd's STATUS=.
   [[nodiscard]] std::string Summary() const;
@@ -111,7 +112,6 @@ class Service {
   const Store store_;
   const std::map<std::string, Handler> handlers_;
   std::vector<std::weak_ptr<Client>> clients_;  // IO thread only
-  std::atomic<bool> shutting_down_{false};
 
   // The current calibration, as calibration.json holds it (null: none).
   mutable std::mutex calibration_mu_;
