@@ -390,6 +390,25 @@ Status RigidSigmasFromJson(const json& j, const std::string& where, Eigen::Vecto
   return {};
 }
 
+// The intrinsics, camera_from_robot and camera_from_world members of `j`:
+// the solution's, or the initial estimate's.
+Status CalibrationFromJson(const json& j, const std::string& where, Calibration* c) {
+  auto intrinsics = json_io::Member(j, "intrinsics", where);
+  if (!intrinsics) return intrinsics.error();
+  auto k = json_io::IntrinsicsFromJson(**intrinsics, where + ".intrinsics");
+  if (!k) return k.error();
+  c->intrinsics = *k;
+  for (auto [key, out] : {std::pair{"camera_from_robot", &c->camera_from_robot},
+                          std::pair{"camera_from_world", &c->camera_from_world}}) {
+    auto m = json_io::Member(j, key, where);
+    if (!m) return m.error();
+    auto T = json_io::RigidFromJson(**m, where + "." + key);
+    if (!T) return T.error();
+    *out = *T;
+  }
+  return {};
+}
+
 Status StddevFromJson(const json& d, const std::string& dw, Uncertainty* u) {
   if (!d.is_object()) return json_io::Invalid(dw, "an object", d);
   for (auto [key, idx] : {std::pair{"ku", kKu}, std::pair{"kv", kKv}, std::pair{"u0", kU0},
@@ -446,19 +465,7 @@ Result<CalibrationFile> ReadCalibration(const fs::path& path) {
   if (!sz) return sz.error();
   r.image_size = *sz;
   Solution& s = r.solution;
-  auto intr = json_io::Member(j, "intrinsics", root);
-  if (!intr) return intr.error();
-  auto k = json_io::IntrinsicsFromJson(**intr, root + ".intrinsics");
-  if (!k) return k.error();
-  s.calibration.intrinsics = *k;
-  for (auto [key, out] : {std::pair{"camera_from_robot", &s.calibration.camera_from_robot},
-                          std::pair{"camera_from_world", &s.calibration.camera_from_world}}) {
-    auto m = json_io::Member(j, key, root);
-    if (!m) return m.error();
-    auto T = json_io::RigidFromJson(**m, root + "." + key);
-    if (!T) return T.error();
-    *out = *T;
-  }
+  if (auto st = CalibrationFromJson(j, root, &s.calibration); !st) return st.error();
   auto rms = json_io::Member(j, "rms_px", root);
   if (!rms) return rms.error();
   auto rv = json_io::Number(**rms, root + ".rms_px");
@@ -500,19 +507,7 @@ Result<CalibrationFile> ReadCalibration(const fs::path& path) {
     const json& in = j["initial"];
     const std::string w = root + ".initial";
     if (!in.is_object()) return json_io::Invalid(w, "an object", in);
-    auto k0 = json_io::Member(in, "intrinsics", w);
-    if (!k0) return k0.error();
-    auto intrinsics = json_io::IntrinsicsFromJson(**k0, w + ".intrinsics");
-    if (!intrinsics) return intrinsics.error();
-    s.initial.intrinsics = *intrinsics;
-    for (auto [key, out] : {std::pair{"camera_from_robot", &s.initial.camera_from_robot},
-                            std::pair{"camera_from_world", &s.initial.camera_from_world}}) {
-      auto m = json_io::Member(in, key, w);
-      if (!m) return m.error();
-      auto T = json_io::RigidFromJson(**m, w + "." + key);
-      if (!T) return T.error();
-      *out = *T;
-    }
+    if (auto st = CalibrationFromJson(in, w, &s.initial); !st) return st.error();
     if (auto st = json_io::OptionalNumber(in, "rms_px", w, 0, 1e12, &s.report.initial_rms_px); !st)
       return st.error();
   }
