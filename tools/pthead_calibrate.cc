@@ -26,6 +26,12 @@ int Fail(const std::string& message) {
   return kExitError;
 }
 
+// A value on the command line that cannot be used: exit 2, as CLI11's own.
+int Usage(const std::string& message) {
+  std::cerr << "pthead-calibrate: " << message << "\nRun with --help for more information.\n";
+  return kExitUsage;
+}
+
 void PrintSummary(const calib::Solution& s, size_t views, size_t points, const std::string& out) {
   const auto& k = s.calibration.intrinsics;
   const auto& u = s.stddev;
@@ -92,15 +98,15 @@ int Solve(const SolveArgs& args) {
   calib::SolveOptions options;
   options.pose_prior = args.pose_prior;
   auto m = calib::ParseMethod(args.method);
-  if (!m) return Fail("unknown --method '" + args.method + "' (use lm, ea or closed-form)");
+  if (!m) return Usage("unknown --method '" + args.method + "' (use lm, ea or closed-form)");
   auto cm = calib::ParseCameraModel(args.model);
   if (!cm) {
-    return Fail("unknown --model '" + args.model + "' (use " + calib::CameraModelNames() + ")");
+    return Usage("unknown --model '" + args.model + "' (use " + calib::CameraModelNames() + ")");
   }
   options.method = *m;
   options.model = *cm;
   options.ea.seed = args.seed;
-  if (std::string why; !options.IsValid(&why)) return Fail(why);
+  if (std::string why; !options.IsValid(&why)) return Usage(why);
   const fs::path folder(args.dir);
   if (!fs::is_directory(folder)) return Fail(args.dir + ": not a session folder");
   auto session = calib::ReadSession(folder / "session.json");
@@ -139,7 +145,8 @@ bool ParseChessboard(const std::string& text, int* cols, int* rows) {
 int Detect(const std::string& image_path, const std::string& chart) {
   int cols = 0, rows = 0;
   if (!ParseChessboard(chart, &cols, &rows)) {
-    return Fail("--chart must be chessboard:COLSxROWS (inner corners), for example chessboard:9x6");
+    return Usage(
+        "--chart must be chessboard:COLSxROWS (inner corners), for example chessboard:9x6");
   }
   if (!fs::exists(image_path)) return Fail(image_path + ": no such file");
   const cv::Mat image = cv::imread(image_path, cv::IMREAD_UNCHANGED | cv::IMREAD_ANYDEPTH);

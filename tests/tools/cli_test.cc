@@ -78,8 +78,11 @@ TEST_F(Cli, DetectPrintsCornersOrTheReason) {
   EXPECT_FALSE(nlohmann::json::parse(missing.out)["found"].get<bool>());
   const Outcome bad_chart =
       Sh(Bin("pthead-calibrate") + " detect " + (s / "view-0.png").string() + " --chart board");
-  EXPECT_EQ(bad_chart.code, 1);
+  EXPECT_EQ(bad_chart.code, 2);  // a bad command line, as docs/cli.md says
   EXPECT_NE(bad_chart.out.find("chessboard:COLSxROWS"), std::string::npos);
+  const Outcome circles = Sh(Bin("pthead-calibrate") + " detect " + (s / "view-0.png").string() +
+                             " --chart circles:9x6");
+  EXPECT_EQ(circles.code, 2) << circles.out;
 }
 
 TEST_F(Cli, SolveErrorsAreOneClearSentence) {
@@ -90,11 +93,16 @@ TEST_F(Cli, SolveErrorsAreOneClearSentence) {
   r = Sh(Bin("pthead-calibrate") + " solve " + dir_.string());
   EXPECT_EQ(r.code, 1);
   EXPECT_NE(r.out.find("session.json: not valid JSON"), std::string::npos) << r.out;
+  for (const char* bad : {" --method foo", " --model foo"}) {
+    r = Sh(Bin("pthead-calibrate") + " solve " + dir_.string() + bad);
+    EXPECT_EQ(r.code, 2) << bad << ": " << r.out;
+    EXPECT_NE(r.out.find("unknown --m"), std::string::npos) << r.out;
+  }
   r = Sh(Bin("pthead-calibrate") + " solve " + dir_.string() + " --pose-prior-deg -1");
-  EXPECT_EQ(r.code, 1);
+  EXPECT_EQ(r.code, 2);
   EXPECT_NE(r.out.find("the pose prior's sigmas must be positive"), std::string::npos) << r.out;
   r = Sh(Bin("pthead-calibrate") + " solve " + dir_.string() + " --method newton");
-  EXPECT_EQ(r.code, 1);
+  EXPECT_EQ(r.code, 2);
   EXPECT_NE(r.out.find("unknown --method 'newton'"), std::string::npos) << r.out;
 }
 
