@@ -10,6 +10,7 @@
 #include <cerrno>
 #include <cmath>
 #include <cstring>
+#include <ctime>
 #include <opencv2/imgcodecs.hpp>
 
 namespace pthead::drivers {
@@ -449,11 +450,19 @@ std::int64_t V4l2Camera::ExposureStart(const v4l2_buffer& buf, std::int64_t expo
   std::int64_t stamp = static_cast<std::int64_t>(buf.timestamp.tv_sec) * 1'000'000'000 +
                        static_cast<std::int64_t>(buf.timestamp.tv_usec) * 1000;
   // A stamp on another clock (uvcvideo loaded with clock=realtime still says
-  // MONOTONIC) is in the future or before boot: stamp the frame as dequeued.
+  // MONOTONIC) is in the future or before boot. One on the wall clock of the
+  // last 10 s is converted; any other, the frame is stamped as dequeued
+  // (which a slow wake-up makes later than the truth).
   const bool monotonic =
       (buf.flags & V4L2_BUF_FLAG_TIMESTAMP_MASK) == V4L2_BUF_FLAG_TIMESTAMP_MONOTONIC &&
       stamp > 0 && stamp <= now + 1'000'000;
-  if (!monotonic) stamp = now;
+  if (!monotonic) {
+    timespec real{};
+    clock_gettime(CLOCK_REALTIME, &real);
+    const std::int64_t real_now = std::int64_t{real.tv_sec} * 1'000'000'000 + real.tv_nsec;
+    const bool wall_clock = stamp <= real_now + 1'000'000 && stamp >= real_now - 10'000'000'000;
+    stamp = wall_clock ? stamp - (real_now - now) : now;
+  }
   // Only a trusted start-of-exposure stamp is taken at its word: uvcvideo
   // flags SOE but stamps the first packet's arrival (uvc_video.c).
   const bool soe = (buf.flags & V4L2_BUF_FLAG_TSTAMP_SRC_MASK) == V4L2_BUF_FLAG_TSTAMP_SRC_SOE;

@@ -59,8 +59,9 @@ class V4l2Camera : public Camera {
   // does not decode). Only a start-of-exposure stamp from a driver that
   // means it is taken at its word (less camera.latency_ms); any other
   // stamp, uvcvideo's included, is taken as that stamp less the exposure,
-  // one frame period and camera.latency_ms, and a stamp on another clock as
-  // the moment of dequeueing: a frame is never taken as fresher than it is.
+  // one frame period and camera.latency_ms; a stamp on the wall clock is
+  // converted, one on no clock known is the moment of dequeueing. A frame is
+  // never taken as fresher than it is.
   Result<Frame> FrameAfter(std::int64_t after_ns, std::chrono::milliseconds timeout) override;
   [[nodiscard]] std::string Describe() const override;
 
