@@ -37,9 +37,7 @@ bool Within(std::chrono::milliseconds limit, F done) {
 }
 
 TEST(Head, AV4l2CameraThatGoesAwayIsClosedAndOpenedAgainWhenItIsBack) {
-  test::FakeV4l2Config fc;
-  fc.frames_then_unplug = 5;
-  auto fake = std::make_shared<test::FakeV4l2>(fc);
+  auto fake = std::make_shared<test::FakeV4l2>(test::FakeV4l2Config{});
   const Config config = V4l2Head();
   auto devices = Devices::Open(config, fake);
   ASSERT_TRUE(devices.ok()) << devices.error().message;
@@ -50,7 +48,8 @@ TEST(Head, AV4l2CameraThatGoesAwayIsClosedAndOpenedAgainWhenItIsBack) {
   ASSERT_TRUE((*head)->FrameAfter(*lease, drivers::MonotonicNowNs(), 1s).ok());
   EXPECT_TRUE((*head)->State().camera_gone.empty());
 
-  auto gone = (*head)->FrameAfter(*lease, drivers::MonotonicNowNs() + 100'000'000, 1s);
+  fake->Unplug();
+  auto gone = (*head)->FrameAfter(*lease, drivers::MonotonicNowNs(), 1s);
   ASSERT_FALSE(gone.ok());
   EXPECT_EQ(gone.error().code, ErrorCode::kDeviceGone) << gone.error().message;
   const std::string why = (*head)->State().camera_gone;

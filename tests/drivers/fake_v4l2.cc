@@ -76,6 +76,11 @@ bool FakeV4l2::Unplugged() const {
 
 bool FakeV4l2::Dead(int fd) const { return Unplugged() || fds_.at(fd).generation != generation_; }
 
+void FakeV4l2::Unplug() {
+  std::lock_guard lock(mu_);
+  unplugged_ = true;
+}
+
 void FakeV4l2::Replug() {
   std::lock_guard lock(mu_);
   unplugged_ = false;

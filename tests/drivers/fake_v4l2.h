@@ -60,7 +60,10 @@ class FakeV4l2 : public drivers::V4l2Io {
   // The grey level of pixel (x, y) in frame `sequence`, as every format encodes it.
   static std::uint8_t Pattern(std::uint32_t sequence, int x, int y);
 
-  // The camera is plugged back in: a new device, its frame count from 0.
+  // The cable is pulled now (as frames_then_unplug does, but at a moment
+  // the test chooses); Replug plugs the camera back in: a new device, its
+  // frame count from 0.
+  void Unplug();
   void Replug();
 
   int OpenFds() const;
@@ -93,7 +96,7 @@ class FakeV4l2 : public drivers::V4l2Io {
     int generation = 0;  // the plug-in it was opened on
   };
   std::map<int, Fd> fds_;
-  bool unplugged_ = false;  // frames_then_unplug struck
+  bool unplugged_ = false;  // Unplug(), or frames_then_unplug struck
   int generation_ = 0;      // replugs so far
   int next_fd_ = 100;
   int owner_ = -1;  // the fd that holds the buffers
