@@ -25,7 +25,7 @@ pthead_test(drivers_test SOURCES drivers/units_test.cc drivers/serial_ptu_test.c
   drivers/fake_v4l2.cc drivers/v4l2_camera_test.cc drivers/ptu_reply_test.cc
   LIBS pthead::drivers pthead::sim opencv_imgcodecs)
 pthead_test(daemon_test SOURCES daemon/config_test.cc daemon/devices_test.cc daemon/head_test.cc
-  daemon/store_test.cc
+  daemon/service_test.cc daemon/store_test.cc
   drivers/fake_v4l2.cc LIBS pthead::daemon)
 pthead_test(tools_test SOURCES tools/cli_test.cc LIBS pthead::protocol nlohmann_json::nlohmann_json)
 add_dependencies(tools_test ptheadd ptheadctl pthead-calibrate pthead-synth pthead-sim-ptu)

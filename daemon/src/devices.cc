@@ -11,20 +11,21 @@ namespace pthead::daemon {
 
 Result<std::unique_ptr<Devices>> Devices::Open(const Config& config,
                                                std::shared_ptr<drivers::V4l2Io> v4l2) {
-  std::unique_ptr<Devices> d(new Devices());
+  std::unique_ptr<sim::PtyPtu> served_ptu;
+  std::unique_ptr<drivers::PanTiltUnit> unit;
   const sim::SimPanTiltUnit* true_head = nullptr;  // what a simulated camera sees
   if (config.pan_tilt.driver == "sim") {
-    auto unit = std::make_unique<sim::SimPanTiltUnit>(config.sim.pan_tilt);
-    true_head = unit.get();
-    d->pan_tilt_ = std::move(unit);
+    auto sim_unit = std::make_unique<sim::SimPanTiltUnit>(config.sim.pan_tilt);
+    true_head = sim_unit.get();
+    unit = std::move(sim_unit);
   } else {
     if (!config.sim_serve_ptu.empty()) {
       sim::FirmwareConfig firmware = config.sim.firmware;
       firmware.unit = config.sim.pan_tilt;
       auto served = sim::PtyPtu::Start(firmware, config.sim_serve_ptu);
       if (!served) return served.error().With("sim.serve_ptu");
-      d->firmware_ = std::move(*served);
-      true_head = &d->firmware_->firmware().unit();
+      served_ptu = std::move(*served);
+      true_head = &served_ptu->firmware().unit();
     }
     drivers::SerialPtuConfig serial;
     serial.device = config.pan_tilt.device;
@@ -33,9 +34,9 @@ Result<std::unique_ptr<Devices>> Devices::Open(const Config& config,
     serial.reply_timeout_ms = config.pan_tilt.reply_timeout_ms;
     serial.profile_timeout_ms = config.pan_tilt.profile_timeout_ms;
     serial.reset_timeout_ms = config.pan_tilt.reset_timeout_ms;
-    d->pan_tilt_ = std::make_unique<drivers::SerialPtu>(serial);
+    unit = std::make_unique<drivers::SerialPtu>(serial);
   }
-  if (Status s = d->pan_tilt_->Open(); !s) return s.error();
+  if (Status s = unit->Open(); !s) return s.error();
   if (config.pan_tilt.speed_deg_s) {  // with accel_deg_s2: the config gives both or neither
     // The same angular speed on both axes, in each axis's own steps.
     auto speed = [&](double step_deg) {
@@ -43,13 +44,14 @@ Result<std::unique_ptr<Devices>> Devices::Open(const Config& config,
           std::max(1L, std::lround(*config.pan_tilt.speed_deg_s / step_deg)),
           std::max(1L, std::lround(*config.pan_tilt.accel_deg_s2 / step_deg))};
     };
-    const drivers::StepSize step = d->pan_tilt_->Resolution();
-    if (Status s = d->pan_tilt_->SetSpeeds(speed(step.pan_deg), speed(step.tilt_deg)); !s) {
+    const drivers::StepSize step = unit->Resolution();
+    if (Status s = unit->SetSpeeds(speed(step.pan_deg), speed(step.tilt_deg)); !s) {
       return s.error().With("pan_tilt.speed_deg_s");
     }
   }
 
   const CameraConfig& cam = config.camera;
+  CameraOpener open_camera;
   if (cam.driver == "sim") {
     if (true_head == nullptr) {
       return MakeError(ErrorCode::kInvalidArgument,
@@ -57,27 +59,37 @@ Result<std::unique_ptr<Devices>> Devices::Open(const Config& config,
                        "sim.serve_ptu)");
     }
     // Every camera opened shares the cable that the unplug fault pulls.
-    d->open_camera_ = [sim = config.sim, true_head, cable = std::make_shared<sim::CameraCable>()]()
+    open_camera = [sim = config.sim, true_head, cable = std::make_shared<sim::CameraCable>()]()
         -> Result<std::unique_ptr<drivers::Camera>> {
       return std::unique_ptr<drivers::Camera>(std::make_unique<sim::SimCamera>(
           sim.camera, sim.scene, sim.render, *true_head, drivers::MonotonicNowNs, nullptr, cable));
     };
   } else if (cam.driver == "v4l2") {
-    d->open_camera_ = [v4l2_config = drivers::V4l2CameraConfig{cam.device, cam.settings},
-                       io = std::move(v4l2)]() -> Result<std::unique_ptr<drivers::Camera>> {
+    open_camera = [v4l2_config = drivers::V4l2CameraConfig{cam.device, cam.settings},
+                   io = std::move(v4l2)]() -> Result<std::unique_ptr<drivers::Camera>> {
       auto camera = drivers::V4l2Camera::Open(v4l2_config, io);
       if (!camera) return camera.error();
       return std::unique_ptr<drivers::Camera>(std::move(*camera));
     };
   } else {
-    d->open_camera_ = [aravis_config = drivers::AravisCameraConfig{
-                           cam.device_id, cam.address, cam.settings,
-                           cam.trigger}]() -> Result<std::unique_ptr<drivers::Camera>> {
+    open_camera = [aravis_config = drivers::AravisCameraConfig{
+                       cam.device_id, cam.address, cam.settings,
+                       cam.trigger}]() -> Result<std::unique_ptr<drivers::Camera>> {
       auto camera = drivers::AravisCamera::Open(aravis_config);
       if (!camera) return camera.error();
       return std::unique_ptr<drivers::Camera>(std::move(*camera));
     };
   }
+  auto d = Of(std::move(unit), std::move(open_camera));
+  if (d) (*d)->firmware_ = std::move(served_ptu);
+  return d;
+}
+
+Result<std::unique_ptr<Devices>> Devices::Of(std::unique_ptr<drivers::PanTiltUnit> unit,
+                                             CameraOpener open_camera) {
+  std::unique_ptr<Devices> d(new Devices());
+  d->pan_tilt_ = std::move(unit);
+  d->open_camera_ = std::move(open_camera);
   auto camera = d->open_camera_();
   if (!camera) return camera.error();
   d->camera_ = std::move(*camera);

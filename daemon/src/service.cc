@@ -5,6 +5,7 @@
 #include <asio/post.hpp>
 #include <asio/steady_timer.hpp>
 #include <cmath>
+#include <utility>
 
 #include "pthead/calib/detect.h"
 #include "pthead/daemon/sequencer.h"
@@ -116,6 +117,7 @@ Service::Service(asio::io_context& io, Config config, std::unique_ptr<Head> head
     asio::post(io_, [this, state] { Publish("position", PositionJson(state)); });
   });
   worker_ = std::thread([this] { WorkerLoop(); });
+  halter_ = std::thread([this] { HalterLoop(); });
 }
 
 Service::~Service() {
@@ -126,6 +128,12 @@ Service::~Service() {
   }
   work_cv_.notify_all();
   if (worker_.joinable()) worker_.join();
+  {
+    std::lock_guard lock(halt_mu_);
+    halt_quit_ = true;
+  }
+  halt_cv_.notify_all();
+  if (halter_.joinable()) halter_.join();
 }
 
 void Service::Shutdown() {
@@ -136,7 +144,33 @@ void Service::Shutdown() {
       current_job_->cancel = true;
     }
   }
-  if (Status s = head_->Stop(); !s) spdlog::warn("stopping the motors: {}", s.error().message);
+  Halt([](const Status& s) {
+    if (!s) spdlog::warn("stopping the motors: {}", s.error().message);
+  });
+}
+
+void Service::Halt(std::function<void(const Status&)> halted) {
+  {
+    std::lock_guard lock(halt_mu_);
+    halt_waiters_.push_back(std::move(halted));
+  }
+  halt_cv_.notify_one();
+}
+
+void Service::HalterLoop() {
+  std::unique_lock lock(halt_mu_);
+  for (;;) {
+    halt_cv_.wait(lock, [&] { return halt_quit_ || !halt_waiters_.empty(); });
+    if (halt_waiters_.empty()) return;  // quit, with no halt owed
+    auto waiters = std::move(halt_waiters_);
+    halt_waiters_.clear();
+    lock.unlock();
+    const Status halted = head_->Stop();
+    for (auto& waiter : waiters) {
+      asio::post(io_, [waiter = std::move(waiter), halted] { waiter(halted); });
+    }
+    lock.lock();
+  }
 }
 
 void Service::WorkerLoop() {
@@ -379,15 +413,30 @@ void Service::Stop(const json& params, const std::shared_ptr<Client>&, Done done
       current_job_->cancel = true;
     }
   }
-  const ::pthead::Status halted = head_->Stop();
-  spdlog::info("stop requested: {}", halted ? "both axes halted" : halted.error().message);
-  if (!halted) return done(halted.error());
-  // Reply once whatever held the head has let go (a move's wait, a job's
-  // last step), so that the next request finds it free; at most 0.8 s (a
-  // reset the unit finishes first may hold it longer: the reply says so).
-  ReplyWhenFree(std::make_shared<StopWait>(StopWait{
-      asio::steady_timer(io_), std::chrono::steady_clock::now() + std::chrono::milliseconds(800),
-      std::move(done)}));
+  // Reply once the halt went through and whatever held the head has let go
+  // (a move's wait, a job's last step), so that the next request finds it
+  // free; at most 0.8 s (a reset the unit finishes first may hold it
+  // longer: the reply says so). A halt that has not gone through within a
+  // second is an error: the motors may still be moving.
+  auto wait = std::make_shared<StopWait>(
+      StopWait{asio::steady_timer(io_), asio::steady_timer(io_),
+               std::chrono::steady_clock::now() + std::chrono::milliseconds(800), std::move(done)});
+  wait->halt_wait.expires_after(std::chrono::seconds(1));
+  wait->halt_wait.async_wait([wait](const asio::error_code& ec) {
+    if (ec || !wait->done) return;
+    spdlog::error("stop: the halt has not gone through to the pan-tilt unit within 1 s");
+    std::exchange(wait->done, nullptr)(MakeError(
+        ErrorCode::kTimeout,
+        "the halt has not gone through to the pan-tilt unit within 1 s: the motors may still be "
+        "moving; if they are, cut their power"));
+  });
+  Halt([this, wait](const ::pthead::Status& halted) {
+    spdlog::info("stop requested: {}", halted ? "both axes halted" : halted.error().message);
+    if (!wait->done) return;  // answered already: the halt came too late
+    wait->halt_wait.cancel();
+    if (!halted) return std::exchange(wait->done, nullptr)(halted.error());
+    ReplyWhenFree(wait);
+  });
 }
 
 void Service::ReplyWhenFree(const std::shared_ptr<StopWait>& wait) {
@@ -396,7 +445,7 @@ void Service::ReplyWhenFree(const std::shared_ptr<StopWait>& wait) {
     json j = PositionJson(state);
     j["stopped"] = true;
     if (!state.busy_with.empty()) j["busy_with"] = state.busy_with;
-    wait->done(j);
+    std::exchange(wait->done, nullptr)(j);
     return;
   }
   wait->timer.expires_after(std::chrono::milliseconds(2));

@@ -27,6 +27,11 @@ class Devices {
   // V4L2 device behind `v4l2`.
   static Result<std::unique_ptr<Devices>> Open(
       const Config& config, std::shared_ptr<drivers::V4l2Io> v4l2 = drivers::SystemV4l2Io());
+  using CameraOpener = std::function<Result<std::unique_ptr<drivers::Camera>>()>;
+  // A unit already open, and how to open the camera: what Open ends with,
+  // and how tests put devices of their own under the head.
+  static Result<std::unique_ptr<Devices>> Of(std::unique_ptr<drivers::PanTiltUnit> unit,
+                                             CameraOpener open_camera);
 
   drivers::PanTiltUnit& pan_tilt() { return *pan_tilt_; }
   // The camera, or null after TakeCamera until SetCamera.
@@ -45,7 +50,7 @@ class Devices {
   // Destroyed bottom up: the camera borrows the simulated unit.
   std::unique_ptr<sim::PtyPtu> firmware_;
   std::unique_ptr<drivers::PanTiltUnit> pan_tilt_;
-  std::function<Result<std::unique_ptr<drivers::Camera>>()> open_camera_;
+  CameraOpener open_camera_;
   std::unique_ptr<drivers::Camera> camera_;
 };
 

@@ -1,10 +1,11 @@
 // The daemon's methods (docs/protocol.md), independent of the transport:
 // a line in from a client, reply lines and events out through it.
 //
-// Threads: everything here runs on the IO thread (the asio io_context)
-// except the hardware work (move, home, capture, calibrate), which runs on
-// one worker thread and posts its replies back. `stop` never waits for the
-// worker: it halts the unit directly.
+// Threads: everything here runs on the IO thread (the asio io_context),
+// which never waits for the hardware. The hardware work (move, home,
+// capture, calibrate) runs on one worker thread, and halts (stop, Shutdown)
+// on a halter thread of their own, so that a stop never queues behind the
+// worker; both post their replies back.
 #pragma once
 
 #include <sys/types.h>
@@ -94,11 +95,16 @@ class Service {
   void Subscribe(const nlohmann::json& params, const std::shared_ptr<Client>&, Done done);
 
   struct StopWait {
-    asio::steady_timer timer;
+    asio::steady_timer timer;      // polls until the head is free
+    asio::steady_timer halt_wait;  // gives up on a halt that does not go through
     std::chrono::steady_clock::time_point deadline;
-    Done done;
+    Done done;  // null once answered
   };
   void ReplyWhenFree(const std::shared_ptr<StopWait>& wait);
+  // Halts the head on the halter thread, then `halted` with the outcome on
+  // the IO thread. Halts asked for while one is under way share the next.
+  void Halt(std::function<void(const Status&)> halted);
+  void HalterLoop();
   // Runs `work` on the worker thread, then `done` with its result on the IO thread.
   void OnWorker(std::function<Result<nlohmann::json>()> work, Done done);
   void WorkerLoop();
@@ -129,6 +135,12 @@ class Service {
   std::deque<std::function<void()>> work_;
   bool work_quit_ = false;
   std::thread worker_;
+
+  std::mutex halt_mu_;
+  std::condition_variable halt_cv_;
+  std::vector<std::function<void(const Status&)>> halt_waiters_;  // under halt_mu_
+  bool halt_quit_ = false;                                        // under halt_mu_
+  std::thread halter_;
 };
 
 // The JSON-RPC error for an Error: its code, its message, and in `data` the
