@@ -244,6 +244,21 @@ Result<Config> LoadConfig(const std::string& file) {
         !st) {
       return st.error();
     }
+    if (auto st = json_io::OptionalInteger(sv, "max_clients_per_user", w, 1, 1024,
+                                           &c.server.max_clients_per_user);
+        !st) {
+      return st.error();
+    }
+    if (auto st = json_io::OptionalInteger(sv, "reserved_clients", w, 0, c.server.max_clients - 1,
+                                           &c.server.reserved_clients);
+        !st) {
+      return st.error();
+    }
+    if (auto st = json_io::OptionalInteger(sv, "line_timeout_ms", w, 100, 600000,
+                                           &c.server.line_timeout_ms);
+        !st) {
+      return st.error();
+    }
     for (auto [key, out] : {std::pair{"socket_group", &c.server.socket_group},
                             std::pair{"readonly_group", &c.server.readonly_group}}) {
       if (auto st = OptionalString(sv, key, w, out); !st) return st.error();

@@ -7,8 +7,8 @@
 
 #include <spdlog/spdlog.h>
 #include <algorithm>
-#include <asio/read_until.hpp>
-#include <asio/streambuf.hpp>
+#include <array>
+#include <asio/steady_timer.hpp>
 #include <asio/write.hpp>
 #include <cstring>
 #include <deque>
@@ -37,7 +37,7 @@ Result<gid_t> GroupId(const std::string& name, const std::string& key) {
 class Connection : public Client, public std::enable_shared_from_this<Connection> {
  public:
   Connection(Server& server, stream_protocol::socket socket)
-      : server_(server), socket_(std::move(socket)), in_(protocol::kMaxLineBytes + 1) {
+      : server_(server), socket_(std::move(socket)), line_timer_(socket_.get_executor()) {
     const int fd = socket_.native_handle();
     ucred cred{};
     socklen_t length = sizeof cred;
@@ -59,7 +59,17 @@ class Connection : public Client, public std::enable_shared_from_this<Connection
     }
   }
 
+  // Serves the connection's requests.
   void Start() { Read(); }
+
+  // A connection over a limit (`why`): its first line is served if it is a
+  // `stop` (the safe state is never locked out) and refused with `why`
+  // otherwise, or when none comes within a second; then it is closed.
+  void StartRefused(std::string why) {
+    refused_ = std::move(why);
+    ArmLineTimer();
+    Read();
+  }
 
   void Send(std::string line) override {
     if (closing_) return;
@@ -73,6 +83,7 @@ class Connection : public Client, public std::enable_shared_from_this<Connection
     }
     queued_ += line.size();
     out_.push_back(std::move(line));
+    if (!refused_.empty()) close_after_writes_ = true;  // its one answer
     if (!writing_) Write();
   }
 
@@ -86,6 +97,7 @@ class Connection : public Client, public std::enable_shared_from_this<Connection
     if (closing_) return;
     closing_ = true;
     asio::error_code ec;
+    line_timer_.cancel();
     socket_.shutdown(stream_protocol::socket::shutdown_both, ec);
     socket_.close(ec);
     server_.Remove(this);
@@ -93,34 +105,100 @@ class Connection : public Client, public std::enable_shared_from_this<Connection
 
  private:
   void Read() {
-    asio::async_read_until(
-        socket_, in_, '\n',
+    socket_.async_read_some(
+        asio::buffer(chunk_),
         [self = shared_from_this()](const asio::error_code& ec, size_t n) { self->OnRead(ec, n); });
   }
 
   void OnRead(const asio::error_code& ec, size_t n) {
     if (closing_) return;
-    if (ec == asio::error::not_found) {  // the buffer filled without a newline
-      spdlog::warn("client pid {} uid {} sent a line over {} bytes: closing it", pid, uid,
-                   protocol::kMaxLineBytes);
-      Send(protocol::ErrorLine(nullptr,
-                               {protocol::kInvalidRequest,
-                                "line longer than " + std::to_string(protocol::kMaxLineBytes) +
-                                    " bytes; the connection is closed",
-                                nullptr}));
-      CloseAfterWrites();
-      return;
-    }
     if (ec) {  // end of file, or the peer went away
       Close();
       return;
     }
-    std::string line(asio::buffers_begin(in_.data()),
-                     asio::buffers_begin(in_.data()) + static_cast<std::ptrdiff_t>(n) - 1);
-    in_.consume(n);
-    if (!line.empty() && line.back() == '\r') line.pop_back();
-    server_.service_.HandleLine(shared_from_this(), line);
-    if (!closing_) Read();
+    const bool was_empty = pending_.empty();
+    pending_.append(chunk_.data(), n);
+    size_t begin = 0;
+    for (size_t nl; (nl = pending_.find('\n', begin)) != std::string::npos; begin = nl + 1) {
+      if (nl - begin > protocol::kMaxLineBytes) return TooLong();
+      std::string_view line(pending_.data() + begin, nl - begin);
+      if (!line.empty() && line.back() == '\r') line.remove_suffix(1);
+      Handle(line);
+      if (closing_ || close_after_writes_ || heard_) return;
+    }
+    pending_.erase(0, begin);
+    if (pending_.size() > protocol::kMaxLineBytes) return TooLong();
+    // A line begun must be finished in time: a client sending a byte now
+    // and then must not hold its slot for good.
+    if (!refused_.empty()) {
+      // Its one second runs from the connection.
+    } else if (pending_.empty()) {
+      ++line_epoch_;
+      line_timer_.cancel();
+    } else if (was_empty || begin > 0) {
+      ArmLineTimer();
+    }
+    Read();
+  }
+
+  void ArmLineTimer() {
+    ++line_epoch_;
+    line_timer_.expires_after(LineTimeout());
+    line_timer_.async_wait([self = shared_from_this(), epoch = line_epoch_](
+                               const asio::error_code& e) { self->OnLineTimeout(e, epoch); });
+  }
+
+  [[nodiscard]] std::chrono::milliseconds LineTimeout() const {
+    return refused_.empty() ? std::chrono::milliseconds(server_.config_.line_timeout_ms)
+                            : std::chrono::milliseconds(1000);
+  }
+
+  void OnLineTimeout(const asio::error_code& ec, std::uint64_t epoch) {
+    if (ec || closing_ || epoch != line_epoch_) return;
+    if (!refused_.empty()) return Refuse(nullptr);  // said nothing: refused without a hearing
+    if (pending_.empty()) return;
+    spdlog::warn("client pid {} uid {} left a line unfinished for {} ms: closing it", pid, uid,
+                 LineTimeout().count());
+    Send(protocol::ErrorLine(
+        nullptr, {protocol::kInvalidRequest,
+                  "the request line was not finished within " +
+                      std::to_string(LineTimeout().count()) + " ms; the connection is closed",
+                  nullptr}));
+    CloseAfterWrites();
+  }
+
+  void Handle(std::string_view line) {
+    if (refused_.empty()) return server_.service_.HandleLine(shared_from_this(), line);
+    heard_ = true;  // one line only: nothing more is read
+    ++line_epoch_;
+    auto parsed = protocol::ParseRequest(line);
+    if (const auto* request = std::get_if<protocol::Request>(&parsed);
+        request != nullptr && request->method == "stop" && !request->notification) {
+      spdlog::info("serving a stop from client pid {} uid {} over the limit ({})", pid, uid,
+                   refused_);
+      return server_.service_.HandleLine(shared_from_this(), line);
+    }
+    const protocol::RequestId id = std::holds_alternative<protocol::Request>(parsed)
+                                       ? std::get<protocol::Request>(parsed).id
+                                       : std::get<protocol::Rejection>(parsed).id;
+    Refuse(id);
+  }
+
+  void Refuse(const protocol::RequestId& id) {
+    Send(protocol::ErrorLine(
+        id, {protocol::kBusy, refused_, nlohmann::json{{"error", ToString(ErrorCode::kBusy)}}}));
+    CloseAfterWrites();
+  }
+
+  void TooLong() {
+    spdlog::warn("client pid {} uid {} sent a line over {} bytes: closing it", pid, uid,
+                 protocol::kMaxLineBytes);
+    Send(protocol::ErrorLine(nullptr,
+                             {protocol::kInvalidRequest,
+                              "line longer than " + std::to_string(protocol::kMaxLineBytes) +
+                                  " bytes; the connection is closed",
+                              nullptr}));
+    CloseAfterWrites();
   }
 
   void Write() {
@@ -149,7 +227,12 @@ class Connection : public Client, public std::enable_shared_from_this<Connection
 
   Server& server_;
   stream_protocol::socket socket_;
-  asio::streambuf in_;
+  std::array<char, 65536> chunk_{};
+  std::string pending_;  // received, not yet a whole line
+  asio::steady_timer line_timer_;
+  std::uint64_t line_epoch_ = 0;  // which begun line the timer is for
+  std::string refused_;           // why it is over a limit; empty when served
+  bool heard_ = false;            // over a limit, and its one line read
   std::deque<std::string> out_;
   size_t queued_ = 0;
   bool writing_ = false;
@@ -214,21 +297,46 @@ Result<std::unique_ptr<Server>> Server::Listen(asio::io_context& io, Service& se
   return server;
 }
 
+std::string Server::OverLimit(const Connection& c) const {
+  const ServerConfig& k = config_;
+  const auto mine =
+      static_cast<size_t>(std::count_if(connections_.begin(), connections_.end(),
+                                        [&](const auto& other) { return other->uid == c.uid; }));
+  if (connections_.size() >= static_cast<size_t>(k.max_clients)) {
+    return "too many clients (" + std::to_string(k.max_clients) + "); try again later";
+  }
+  if (c.uid != 0 && mine >= static_cast<size_t>(k.max_clients_per_user)) {
+    return "too many clients from uid " + std::to_string(c.uid) + " (" +
+           std::to_string(k.max_clients_per_user) +
+           ", server.max_clients_per_user); close some of them and try again";
+  }
+  if (c.read_only &&
+      connections_.size() >= static_cast<size_t>(k.max_clients - k.reserved_clients)) {
+    return "too many clients (" + std::to_string(connections_.size()) + "; the last " +
+           std::to_string(k.reserved_clients) +
+           " places are kept for clients that may move the head); try again later";
+  }
+  return "";
+}
+
 void Server::Accept() {
   acceptor_.async_accept([this](const asio::error_code& ec, stream_protocol::socket socket) {
     if (closed_) return;
     if (!ec) {
       auto c = std::make_shared<Connection>(*this, std::move(socket));
-      if (connections_.size() >= static_cast<size_t>(config_.max_clients)) {
-        spdlog::warn("refusing client pid {} uid {}: {} clients already", c->pid, c->uid,
-                     connections_.size());
-        connections_.insert(c);
-        c->Send(protocol::ErrorLine(
-            nullptr,
-            {protocol::kBusy,
-             "too many clients (" + std::to_string(config_.max_clients) + "); try again later",
-             nlohmann::json{{"error", ToString(ErrorCode::kBusy)}}}));
-        c->CloseAfterWrites();
+      if (std::string why = OverLimit(*c); !why.empty()) {
+        spdlog::warn("client pid {} uid {} over a limit: {}", c->pid, c->uid, why);
+        refused_.insert(c);
+        // A few of these at a time, each for at most a second: beyond
+        // that, refused without a hearing.
+        if (refused_.size() > kRefusedHeard) {
+          c->Send(protocol::ErrorLine(
+              nullptr,
+              {protocol::kBusy, why, nlohmann::json{{"error", ToString(ErrorCode::kBusy)}}}));
+          c->CloseAfterWrites();
+        } else {
+          c->StartRefused(std::move(why));
+        }
       } else {
         spdlog::info("client connected: pid {} uid {} gid {}", c->pid, c->uid, c->gid);
         connections_.insert(c);
@@ -244,12 +352,14 @@ void Server::Accept() {
 
 void Server::Remove(Connection* connection) {
   service_.Disconnected(connection);
-  for (auto it = connections_.begin(); it != connections_.end(); ++it) {
-    if (it->get() == connection) {
-      // Keep it alive until its pending handlers have run.
-      asio::post(io_, [keep = *it] {});
-      connections_.erase(it);
-      break;
+  for (auto* set : {&connections_, &refused_}) {
+    for (auto it = set->begin(); it != set->end(); ++it) {
+      if (it->get() == connection) {
+        // Keep it alive until its pending handlers have run.
+        asio::post(io_, [keep = *it] {});
+        set->erase(it);
+        return;
+      }
     }
   }
 }
@@ -260,6 +370,7 @@ void Server::Close() {
   asio::error_code ec;
   acceptor_.close(ec);
   while (!connections_.empty()) (*connections_.begin())->Close();
+  while (!refused_.empty()) (*refused_.begin())->Close();
   if (!path_.empty()) {
     std::error_code fec;
     std::filesystem::remove(path_, fec);

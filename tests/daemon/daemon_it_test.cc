@@ -850,6 +850,132 @@ TEST_F(DaemonTest, TheSocketsGroupAndTheReadOnlyGroup) {
   EXPECT_NE(daemon.Log().find("uid 65534"), std::string::npos);
 }
 
+// `n` connections held by a child that drops to `uid` with `groups`: each
+// sends `method` and gets its code (0 for a result, -1 for no answer or no
+// connection); they stay open until the object goes. Needs root.
+class HeldAs {
+ public:
+  HeldAs(const std::string& socket, uid_t uid, std::vector<gid_t> groups, int n,
+         const std::string& method = "status") {
+    int out[2], hold[2];
+    if (::pipe(out) != 0 || ::pipe(hold) != 0) return;
+    child_ = ::fork();
+    if (child_ == 0) {
+      ::close(out[0]);
+      ::close(hold[1]);
+      std::vector<int> codes;
+      std::vector<std::unique_ptr<RpcClient>> clients;
+      if (::setgroups(groups.size(), groups.data()) == 0 && ::setgid(groups.front()) == 0 &&
+          ::setuid(uid) == 0) {
+        for (int i = 0; i < n; ++i) {
+          clients.push_back(std::make_unique<RpcClient>(socket));
+          const json r = clients.back()->Call(method, json::object(), 3s);
+          codes.push_back(r.contains("error")    ? r["error"]["code"].get<int>()
+                          : r.contains("result") ? 0
+                                                 : -1);
+        }
+      }
+      const std::string text = json(codes).dump() + "\n";
+      (void)!::write(out[1], text.data(), text.size());
+      char byte;
+      (void)!::read(hold[0], &byte, 1);  // until the parent lets go
+      ::_exit(0);
+    }
+    ::close(out[1]);
+    ::close(hold[0]);
+    release_ = hold[1];
+    std::string text;
+    char buf[256];
+    ssize_t got;
+    while (text.find('\n') == std::string::npos && (got = ::read(out[0], buf, sizeof buf)) > 0) {
+      text.append(buf, static_cast<size_t>(got));
+    }
+    ::close(out[0]);
+    json j = json::parse(text, nullptr, false);
+    if (j.is_array()) codes_ = j.get<std::vector<int>>();
+  }
+  ~HeldAs() {
+    if (release_ >= 0) ::close(release_);
+    if (child_ > 0) ::waitpid(child_, nullptr, 0);
+  }
+  HeldAs(const HeldAs&) = delete;
+  HeldAs& operator=(const HeldAs&) = delete;
+  [[nodiscard]] const std::vector<int>& codes() const { return codes_; }
+
+ private:
+  pid_t child_ = -1;
+  int release_ = -1;
+  std::vector<int> codes_;
+};
+
+TEST_F(DaemonTest, ReadOnlyUsersCannotLockOthersOutAndAStopAlwaysGetsThrough) {
+  if (::geteuid() != 0) GTEST_SKIP() << "needs root to act as other users";
+  json config = Config();
+  config["server"] = {{"socket_group", "dialout"},
+                      {"readonly_group", "video"},
+                      {"max_clients", 6},
+                      {"max_clients_per_user", 3},
+                      {"reserved_clients", 2}};
+  TestDaemon daemon(dir_, config);
+  constexpr int kBusy = protocol::kBusy;
+  // One read-only user: three at most.
+  HeldAs first(daemon.socket(), 65534, {20, 44}, 5);
+  EXPECT_EQ(first.codes(), (std::vector<int>{0, 0, 0, kBusy, kBusy}));
+  EXPECT_NE(daemon.Log().find("too many clients from uid 65534 (3, server.max_clients_per_user)"),
+            std::string::npos);
+  // Read-only users together: four of six; the last two are kept.
+  HeldAs second(daemon.socket(), 65533, {20, 44}, 3);
+  EXPECT_EQ(second.codes(), (std::vector<int>{0, kBusy, kBusy}));
+  EXPECT_NE(daemon.Log().find("the last 2 places are kept for clients that may move the head"),
+            std::string::npos);
+  // Which a writer and root still get.
+  HeldAs writer(daemon.socket(), 65532, {20}, 1);
+  EXPECT_EQ(writer.codes(), (std::vector<int>{0}));
+  RpcClient root(daemon.socket());
+  EXPECT_EQ(Result(root, "status")["clients"], 6);
+  // Full: a request is refused with its own id and the reason, then closed...
+  RpcClient over(daemon.socket());
+  const json refused = over.Call("status", json::object(), 5s);
+  EXPECT_EQ(refused["id"], 1) << refused.dump();
+  EXPECT_EQ(refused["error"]["code"], kBusy);
+  EXPECT_EQ(refused["error"]["message"], "too many clients (6); try again later");
+  EXPECT_EQ(refused["error"]["data"]["error"], "busy");
+  EXPECT_FALSE(over.ReadLine(2s).has_value());
+  // ...but a stop is served, to whoever may stop the head.
+  RpcClient stopper(daemon.socket());
+  const json stopped = stopper.Call("stop", json::object(), 5s);
+  EXPECT_EQ(stopped["result"]["stopped"], true) << stopped.dump();
+  HeldAs read_only_stop(daemon.socket(), 65531, {20, 44}, 1, "stop");
+  EXPECT_EQ(read_only_stop.codes(), (std::vector<int>{protocol::kForbidden}));
+  EXPECT_EQ(Result(root, "status")["clients"], 6);
+}
+
+TEST_F(DaemonTest, AHalfSentLineIsClosedAfterTheLineTimeout) {
+  json config = Config();
+  config["server"] = {{"line_timeout_ms", 500}};
+  TestDaemon daemon(dir_, config);
+  RpcClient idle(daemon.socket());  // idle between lines: kept
+  RpcClient slow(daemon.socket());
+  const auto t0 = std::chrono::steady_clock::now();
+  std::string line = R"({"jsonrpc": "2.0", "id": 1, "method": "status"})";
+  std::optional<std::string> answer;
+  for (size_t i = 0; i < line.size() && !answer; ++i) {  // a byte every 50 ms
+    slow.SendRaw(line.substr(i, 1));
+    answer = slow.ReadLine(50ms);
+  }
+  ASSERT_TRUE(answer.has_value()) << "the half-sent line was kept for 2.4 s";
+  const auto waited = std::chrono::steady_clock::now() - t0;
+  EXPECT_GE(waited, 450ms);
+  EXPECT_LT(waited, 1500ms);
+  const json error = json::parse(*answer);
+  EXPECT_EQ(error["error"]["code"], protocol::kInvalidRequest);
+  EXPECT_EQ(error["error"]["message"],
+            "the request line was not finished within 500 ms; the connection is closed");
+  EXPECT_FALSE(slow.ReadLine(2s).has_value());  // closed
+  std::this_thread::sleep_for(600ms);
+  EXPECT_EQ(Result(idle, "status")["clients"], 1);
+}
+
 // systemd's side: a notify socket of our own, a watchdog, and socket
 // activation through systemd-socket-activate.
 TEST_F(DaemonTest, TellsSystemdAndTakesItsSocket) {

@@ -51,7 +51,10 @@ struct SequenceConfig {
 
 struct ServerConfig {
   int max_clients = 64;
-  int max_queued_kib = 8192;  // output waiting for a slow client before it is dropped
+  int max_clients_per_user = 16;  // root excepted
+  int reserved_clients = 8;       // of max_clients, kept from the read-only group
+  int line_timeout_ms = 10000;    // to finish a request line once begun
+  int max_queued_kib = 8192;      // output waiting for a slow client before it is dropped
   // The socket's group (mode 0660): its members may connect. Empty: the
   // daemon's own group. Under socket activation systemd sets it instead.
   std::string socket_group;
