@@ -6,6 +6,7 @@
 #include <opencv2/imgcodecs.hpp>
 #include <optional>
 
+#include "cli_checks.h"
 #include "pthead/calib/files.h"
 #include "pthead/calib/json_io.h"
 #include "pthead/sim/config.h"
@@ -25,14 +26,20 @@ int main(int argc, char** argv) {
   std::optional<double> step_deg, tilt_step_deg;
   app.add_option("-c,--config", config, "Daemon config with the sim ground truth")->required();
   app.add_option("-o,--out", out, "Session folder to create")->required();
-  app.add_option("--motion-deg", motion_deg, "Size of each motion")->capture_default_str();
-  app.add_option("--pan0", pan0, "Start pan (degrees)")->capture_default_str();
-  app.add_option("--tilt0", tilt0, "Start tilt (degrees)")->capture_default_str();
+  app.add_option("--motion-deg", motion_deg, "Size of each motion")
+      ->capture_default_str()
+      ->check(tools::kFinite & CLI::Range(-90.0, 90.0));
+  app.add_option("--pan0", pan0, "Start pan (degrees)")
+      ->capture_default_str()
+      ->check(tools::kFinite & CLI::Range(-180.0, 180.0));
+  app.add_option("--tilt0", tilt0, "Start tilt (degrees)")
+      ->capture_default_str()
+      ->check(tools::kFinite & CLI::Range(-90.0, 90.0));
   app.add_option("--step-deg", step_deg,
                  "Degrees a step on both axes (default: the config's sim.pan_tilt)")
-      ->check(CLI::PositiveNumber);
+      ->check(tools::kPositive);
   app.add_option("--tilt-step-deg", tilt_step_deg, "Degrees a step on the tilt axis")
-      ->check(CLI::PositiveNumber);
+      ->check(tools::kPositive);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {

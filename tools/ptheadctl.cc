@@ -1,7 +1,8 @@
 // ptheadctl: the command-line client of ptheadd's JSON-RPC socket.
 //
 // Exit codes: 0 done; 1 the daemon answered with an error (or the job
-// failed or was cancelled); 2 bad command line; 3 no daemon at the socket.
+// failed or was cancelled); 2 bad command line; 3 no daemon at the socket
+// (or it did not answer in time).
 #include <poll.h>
 #include <sys/socket.h>
 #include <sys/un.h>
@@ -12,10 +13,10 @@
 #include <chrono>
 #include <cmath>
 #include <cstring>
-#include <functional>
 #include <iostream>
 #include <optional>
 
+#include "cli_checks.h"
 #include "pthead/protocol/jsonrpc.h"
 #include "pthead/version.h"
 
@@ -23,6 +24,8 @@ namespace {
 
 using nlohmann::json;
 using pthead::protocol::Response;
+using pthead::tools::kFinite;
+using pthead::tools::kPositive;
 
 constexpr int kExitDaemonError = 1;
 constexpr int kExitUsage = 2;
@@ -43,29 +46,41 @@ class Connection {
     if (path.size() >= sizeof addr.sun_path) return "the socket path is too long";
     std::strncpy(addr.sun_path, path.c_str(), sizeof addr.sun_path - 1);
     if (::connect(fd_, reinterpret_cast<sockaddr*>(&addr), sizeof addr) != 0) {
+      if (errno == EACCES || errno == EPERM) {
+        return "cannot connect to " + path + ": " + std::strerror(errno) +
+               " (this user may not use ptheadd's socket: join the socket's group, see `ls -l " +
+               path + "` and server.socket_group)";
+      }
       return "cannot connect to " + path + ": " + std::strerror(errno) +
              " (is ptheadd running? start it, or give its socket with --socket)";
     }
     return "";
   }
 
-  // Sends a request and waits for its reply; events that arrive meanwhile
-  // go to `on_event`.
-  std::string Call(const std::string& method, const json& params, Response* out,
-                   const std::function<void(const json&)>& on_event = nullptr) {
+  // Sends a request and waits up to `timeout_ms` (-1: no limit) for its
+  // reply, or for an error the daemon sent without an id (it refused the
+  // connection or could not read the line).
+  std::string Call(const std::string& method, const json& params, Response* out, int timeout_ms) {
     const int id = next_id_++;
     const std::string line = pthead::protocol::RequestLine(id, method, params) + "\n";
     if (::send(fd_, line.data(), line.size(), MSG_NOSIGNAL) != static_cast<ssize_t>(line.size())) {
+      // A refusal may be waiting to be read.
+      if (Response r; Next(&r, 0).empty() && r.error && r.id.is_null()) {
+        *out = std::move(r);
+        return "";
+      }
       return std::string("cannot send to the daemon: ") + std::strerror(errno);
     }
     for (;;) {
       Response r;
-      if (std::string err = Next(&r, -1); !err.empty()) return err;
-      if (r.event) {
-        if (on_event) on_event(*r.event);
-        continue;
+      if (std::string err = Next(&r, timeout_ms); !err.empty()) {
+        if (err != "timeout") return err;
+        return "ptheadd did not answer " + method + " within " + std::to_string(timeout_ms / 1000) +
+               " s (is it stopped or stuck? see `systemctl status ptheadd`; --timeout waits "
+               "longer)";
       }
-      if (r.id == id) {
+      if (r.event) continue;
+      if (r.id == id || (r.error && r.id.is_null())) {
         *out = std::move(r);
         return "";
       }
@@ -113,6 +128,38 @@ std::string Degrees(const json& j, const char* deg, const char* steps) {
   char text[96];
   std::snprintf(text, sizeof text, "%.4f deg (%lld steps)", j.value(deg, 0.0), j.value(steps, 0LL));
   return text;
+}
+
+// "pan 4.9968 deg (694 steps), tilt 0.0000 deg (0 steps)"
+std::string Where(const json& j) {
+  return "pan " + Degrees(j, "pan_deg", "pan_steps") + ", tilt " +
+         Degrees(j, "tilt_deg", "tilt_steps");
+}
+
+// One line for what move, stop, home, capture and calibrate did.
+std::string Summary(const std::string& command, const json& r) {
+  if (command == "move") return (r.value("target", false) ? "moving to " : "at ") + Where(r);
+  if (command == "home") return "homed: at " + Where(r);
+  if (command == "stop") {
+    return "stopped at " + Where(r) +
+           (r.contains("busy_with")
+                ? " (the head is still busy with " + r["busy_with"].get<std::string>() + ")"
+                : "");
+  }
+  if (command == "capture") {
+    std::string line = "saved " + r.value("path", "") + " (" + std::to_string(r.value("width", 0)) +
+                       "x" + std::to_string(r.value("height", 0)) + ", " +
+                       std::to_string(r.value("bit_depth", 8)) + "-bit); ";
+    if (r.value("chart_found", false)) return line + "the chart is in view";
+    return line + "no chart found" +
+           (r.contains("chart_reason") ? ": " + r["chart_reason"].get<std::string>() : "");
+  }
+  if (command == "calibrate") {
+    const std::string id = r["job"].dump();
+    return "job " + id + " " + r.value("state", "") + "; follow it with `ptheadctl job get " + id +
+           "`";
+  }
+  return r.dump(2);
 }
 
 void PrintStatus(const json& s) {
@@ -207,9 +254,13 @@ int main(int argc, char** argv) {
       "line, 3 no daemon at the socket.");
   std::string socket = "/run/pthead/ptheadd.sock";
   bool raw = false;
+  std::optional<double> timeout_s;
   app.add_option("-s,--socket", socket, "The daemon's socket")->capture_default_str();
   app.add_flag("--json", raw, "Print the raw JSON replies");
-  app.require_subcommand(1);
+  app.add_option("--timeout", timeout_s,
+                 "Seconds to wait for each answer from the daemon (default 30; 120 for move, "
+                 "home, capture, call and each step of calibrate --wait); 0 waits for ever")
+      ->check(kFinite & CLI::Range(0.0, 86400.0));
 
   app.add_subcommand("status", "Show the head, the camera, the calibration and the job");
 
@@ -217,8 +268,8 @@ int main(int argc, char** argv) {
   std::optional<double> pan_deg, tilt_deg;
   std::optional<long> pan_steps, tilt_steps;
   bool relative = false, no_wait = false;
-  move->add_option("--pan", pan_deg, "Pan, degrees");
-  move->add_option("--tilt", tilt_deg, "Tilt, degrees");
+  move->add_option("--pan", pan_deg, "Pan, degrees")->check(kFinite);
+  move->add_option("--tilt", tilt_deg, "Tilt, degrees")->check(kFinite);
   move->add_option("--pan-steps", pan_steps, "Pan, steps")->excludes("--pan");
   move->add_option("--tilt-steps", tilt_steps, "Tilt, steps")->excludes("--tilt");
   move->add_flag("--relative", relative, "From where the head is");
@@ -258,22 +309,45 @@ int main(int argc, char** argv) {
   int count = 0;
   double seconds = 0;
   subscribe->add_option("TOPICS", topics, "position, job, log")->capture_default_str();
-  subscribe->add_option("--count", count, "Stop after this many events");
-  subscribe->add_option("--seconds", seconds, "Stop after this long");
+  subscribe->add_option("--count", count, "Stop after this many events")->check(kPositive);
+  subscribe->add_option("--seconds", seconds, "Stop after this long")->check(kPositive);
 
   auto* call = app.add_subcommand("call", "Call any method with JSON params");
   std::string call_method, params_text = "{}";
   call->add_option("METHOD", call_method, "Method name")->required();
   call->add_option("PARAMS", params_text, "Params as a JSON object")->capture_default_str();
 
+  app.allow_extras();  // an unknown command is named below, with the list
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
     const int code = app.exit(e);
     return code == 0 ? 0 : kExitUsage;
   }
+  if (app.get_subcommands().empty() || !app.remaining().empty()) {
+    std::string names;
+    for (const CLI::App* sub : app.get_subcommands({})) {
+      names += (names.empty() ? "" : ", ") + sub->get_name();
+    }
+    if (app.remaining().empty()) {
+      std::cerr << "ptheadctl: a command is needed; the commands are " << names
+                << " (see --help)\n";
+    } else if (app.get_subcommands().empty()) {
+      std::cerr << "ptheadctl: unknown command \"" << app.remaining().front()
+                << "\"; the commands are " << names << " (see --help)\n";
+    } else {
+      std::cerr << "ptheadctl: unexpected \"" << app.remaining().front() << "\" after "
+                << app.get_subcommands().front()->get_name() << " (see --help)\n";
+    }
+    return kExitUsage;
+  }
 
   const std::string command = app.get_subcommands().front()->get_name();
+  const bool slow = command == "move" || command == "home" || command == "capture" ||
+                    command == "call" || (command == "calibrate" && wait);
+  // In ms for poll(): -1 waits for ever.
+  const int timeout_ms = timeout_s ? (*timeout_s == 0 ? -1 : static_cast<int>(*timeout_s * 1000))
+                                   : (slow ? 120'000 : 30'000);
   std::string rpc = command;
   json params = json::object();
   if (command == "move") {
@@ -327,12 +401,20 @@ int main(int argc, char** argv) {
   // calibrate --wait subscribes first, so that no event of its job is missed.
   if (command == "calibrate" && wait) {
     Response r;
-    if (std::string err = connection.Call("subscribe", {{"topics", {"job"}}}, &r); !err.empty()) {
+    if (std::string err = connection.Call("subscribe", {{"topics", {"job"}}}, &r, timeout_ms);
+        !err.empty()) {
       return fail(err);
+    }
+    if (r.error) {
+      std::cerr << "ptheadctl: subscribe failed: " << r.error->message << " (code " << r.error->code
+                << ")\n";
+      return kExitDaemonError;
     }
   }
   Response reply;
-  if (std::string err = connection.Call(rpc, params, &reply); !err.empty()) return fail(err);
+  if (std::string err = connection.Call(rpc, params, &reply, timeout_ms); !err.empty()) {
+    return fail(err);
+  }
   if (reply.error) {
     if (raw) {
       std::cout << pthead::protocol::ErrorLine(reply.id, *reply.error) << "\n";
@@ -348,7 +430,12 @@ int main(int argc, char** argv) {
     std::cerr << "job " << id << "\n";
     for (;;) {
       Response r;
-      if (std::string err = connection.Next(&r, -1); !err.empty()) return fail(err);
+      if (std::string err = connection.Next(&r, timeout_ms); !err.empty()) {
+        return fail(err == "timeout" ? "ptheadd sent no word of job " + std::to_string(id) +
+                                           " for " + std::to_string(timeout_ms / 1000) +
+                                           " s (is it stopped or stuck? --timeout waits longer)"
+                                     : err);
+      }
       if (!r.event || (*r.event)["topic"] != "job" || (*r.event)["job"] != id) continue;
       const json& e = *r.event;
       if (!raw) DrawProgress(e);
@@ -395,7 +482,7 @@ int main(int argc, char** argv) {
   } else if (command == "calibration") {
     PrintCalibration(result);
   } else {
-    std::cout << result.dump(2) << "\n";
+    std::cout << Summary(command, result) << "\n";
   }
   return 0;
 }

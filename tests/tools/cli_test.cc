@@ -39,6 +39,16 @@ TEST_F(Cli, EveryToolAnswersHelpAndVersionAndRejectsBadArguments) {
   }
 }
 
+TEST_F(Cli, SynthRefusesNumbersThatAreNot) {
+  for (const char* bad : {"--motion-deg nan", "--motion-deg inf", "--pan0 1e400", "--step-deg nan",
+                          "--tilt-step-deg -1"}) {
+    const Outcome r = Sh(Bin("pthead-synth") + " --config " + Config() + " --out " +
+                         (dir_ / "s").string() + " " + bad);
+    EXPECT_EQ(r.code, 2) << bad << ": " << r.out;
+    EXPECT_FALSE(fs::exists(dir_ / "s")) << bad;
+  }
+}
+
 TEST_F(Cli, SynthThenSolveRecoversTheGroundTruth) {
   const fs::path s = dir_ / "session";
   const Outcome synth = Sh(Bin("pthead-synth") + " --config " + Config() + " --out " + s.string());
@@ -162,10 +172,71 @@ TEST_F(Cli, CtlDrivesTheDaemon) {
   r = Sh(ctl + "--json capture --path ctl.png");
   EXPECT_EQ(r.code, 0) << r.out;
   EXPECT_TRUE(fs::exists(dir_ / "state" / "captures" / "ctl.png"));
+  // Without --json, a sentence each.
+  r = Sh(ctl + "move --pan 2 --tilt 0");
+  EXPECT_EQ(r.code, 0) << r.out;
+  EXPECT_EQ(r.out, "at pan 2.0016 deg (278 steps), tilt 0.0000 deg (0 steps)\n");
+  r = Sh(ctl + "capture --path ctl2.png");
+  EXPECT_EQ(r.code, 0) << r.out;
+  EXPECT_EQ(r.out, "saved " + (dir_ / "state" / "captures" / "ctl2.png").string() +
+                       " (1280x960, 8-bit); the chart is in view\n");
   r = Sh(ctl + "home");
   EXPECT_EQ(r.code, 0) << r.out;
+  EXPECT_EQ(r.out, "homed: at pan 0.0000 deg (0 steps), tilt 0.0000 deg (0 steps)\n");
   r = Sh(ctl + "stop");
   EXPECT_EQ(r.code, 0) << r.out;
+  EXPECT_EQ(r.out, "stopped at pan 0.0000 deg (0 steps), tilt 0.0000 deg (0 steps)\n");
+  EXPECT_EQ(daemon.Terminate(), 0);
+}
+
+// What ptheadctl refuses itself (exit 2), and what it says when the daemon
+// refuses it, cannot be reached, or does not answer.
+TEST_F(Cli, CtlRefusesBadCommandsAndSaysWhyTheDaemonDidNotServeIt) {
+  const std::string ctl = Bin("ptheadctl") + " --socket " + (dir_ / "none.sock").string() + " ";
+  Outcome r = Sh(ctl + "nosuch");
+  EXPECT_EQ(r.code, 2);
+  EXPECT_NE(r.out.find("unknown command \"nosuch\"; the commands are status, move, stop, home"),
+            std::string::npos)
+      << r.out;
+  for (const char* bad : {"move --pan nan", "move --tilt inf", "move --pan 1e400",
+                          "subscribe --count 0", "subscribe --seconds -1", "--timeout -1 status"}) {
+    r = Sh(ctl + bad);
+    EXPECT_EQ(r.code, 2) << bad << ": " << r.out;
+  }
+
+  nlohmann::json config = pthead::test::FastSimConfig(dir_, PTHEAD_SOURCE_DIR);
+  config["server"] = {{"max_clients", 1}};
+  pthead::test::Daemon daemon(dir_, config, Bin("ptheadd"));
+  ASSERT_EQ(daemon.error(), "");
+  const std::string live = Bin("ptheadctl") + " --socket " + daemon.socket() + " ";
+  {
+    pthead::test::RpcClient holder(daemon.socket());
+    ASSERT_TRUE(holder.Call("status").contains("result"));
+    r = Sh(live + "status");
+    EXPECT_EQ(r.code, 1) << r.out;
+    EXPECT_NE(r.out.find("status failed: too many clients (1); try again later (code -32000)"),
+              std::string::npos)
+        << r.out;
+    r = Sh(live + "stop");  // a stop always gets through
+    EXPECT_EQ(r.code, 0) << r.out;
+  }
+  if (::geteuid() == 0) {
+    ::chmod(daemon.socket().c_str(), 0600);
+    r = Sh("su nobody -s /bin/sh -c '" + live + "status'");
+    EXPECT_EQ(r.code, 3) << r.out;
+    EXPECT_NE(r.out.find("Permission denied (this user may not use ptheadd's socket"),
+              std::string::npos)
+        << r.out;
+    ::chmod(daemon.socket().c_str(), 0660);
+  }
+  ASSERT_EQ(::kill(daemon.pid(), SIGSTOP), 0);
+  const auto t0 = std::chrono::steady_clock::now();
+  r = Sh(live + "--timeout 1 status");
+  const auto waited = std::chrono::steady_clock::now() - t0;
+  ::kill(daemon.pid(), SIGCONT);
+  EXPECT_EQ(r.code, 3) << r.out;
+  EXPECT_NE(r.out.find("ptheadd did not answer status within 1 s"), std::string::npos) << r.out;
+  EXPECT_LT(waited, std::chrono::seconds(5));
   EXPECT_EQ(daemon.Terminate(), 0);
 }
 
