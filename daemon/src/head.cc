@@ -76,19 +76,33 @@ Head::~Head() {
   if (drivers::Camera* camera = devices_->camera()) (void)camera->Stop();
 }
 
-Result<Lease> Head::Acquire(const std::string& what) {
+std::string ToString(const Holder& holder) {
+  switch (holder.activity) {
+    case Activity::kMove:
+      return "move";
+    case Activity::kHome:
+      return "home";
+    case Activity::kCapture:
+      return "capture";
+    case Activity::kJob:
+      return "job " + std::to_string(holder.job);
+  }
+  return "?";
+}
+
+Result<Lease> Head::Acquire(Holder what) {
   std::lock_guard lock(mu_);
-  if (!state_.busy_with.empty()) {
-    return MakeError(ErrorCode::kBusy, "the head is busy with " + state_.busy_with +
+  if (state_.busy) {
+    return MakeError(ErrorCode::kBusy, "the head is busy with " + ToString(*state_.busy) +
                                            "; wait for it to finish, or stop it");
   }
-  state_.busy_with = what;
+  state_.busy = what;
   return Lease(this);
 }
 
 void Head::Release() {
   std::lock_guard lock(mu_);
-  state_.busy_with.clear();
+  state_.busy.reset();
 }
 
 HeadState Head::State() const {

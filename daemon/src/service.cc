@@ -71,15 +71,41 @@ Result<bool> OptBool(const json& params, const char* key, bool fallback) {
   return params[key].get<bool>();
 }
 
-std::string StateFromBusy(const HeadState& s) {
-  if (s.busy_with.empty()) return s.fault.empty() && s.camera_gone.empty() ? "idle" : "fault";
-  if (s.busy_with.rfind("job", 0) == 0) return "calibrating";
-  if (s.busy_with == "move") return "moving";
-  if (s.busy_with == "home") return "homing";
-  return "capturing";
+// The `state` of status: what holds the head, else whether a device is at fault.
+const char* StateOf(const HeadState& s) {
+  if (!s.busy) return s.fault.empty() && s.camera_gone.empty() ? "idle" : "fault";
+  switch (s.busy->activity) {
+    case Activity::kMove:
+      return "moving";
+    case Activity::kHome:
+      return "homing";
+    case Activity::kCapture:
+      return "capturing";
+    case Activity::kJob:
+      return "calibrating";
+  }
+  return "?";
 }
 
+json BusyWith(const HeadState& s) { return s.busy ? json(ToString(*s.busy)) : json(nullptr); }
+
 }  // namespace
+
+const char* Service::ToString(JobState state) {
+  switch (state) {
+    case JobState::kQueued:
+      return "queued";
+    case JobState::kRunning:
+      return "running";
+    case JobState::kDone:
+      return "done";
+    case JobState::kFailed:
+      return "failed";
+    case JobState::kCancelled:
+      return "cancelled";
+  }
+  return "?";
+}
 
 protocol::RpcError ToRpcError(const Error& error) {
   return {protocol::RpcCodeFor(error.code), error.message,
@@ -286,14 +312,15 @@ json Service::PositionJson(const HeadState& s) const {
 }
 
 json Service::JobJson(const Job& job) const {
-  json j = {{"job", job.id},
-            {"state", job.state},
-            {"created", job.created},
-            {"progress", job.steps == 0        ? 0.0
-                         : job.state == "done" ? 1.0
-                                               : static_cast<double>(job.step - 1) / job.steps},
-            {"step", {{"index", job.step}, {"of", job.steps}, {"what", job.what}}}};
-  if (job.state == "done") j["result"] = job.result;
+  json j = {
+      {"job", job.id},
+      {"state", ToString(job.state)},
+      {"created", job.created},
+      {"progress", job.steps == 0                 ? 0.0
+                   : job.state == JobState::kDone ? 1.0
+                                                  : static_cast<double>(job.step - 1) / job.steps},
+      {"step", {{"index", job.step}, {"of", job.steps}, {"what", job.what}}}};
+  if (job.state == JobState::kDone) j["result"] = job.result;
   if (job.error) {
     j["error"] = {
         {"code", job.error->code}, {"message", job.error->message}, {"data", job.error->data}};
@@ -305,8 +332,8 @@ void Service::GetStatus(const json& params, const std::shared_ptr<Client>&, Done
   if (Status s = OnlyKnown(params, {}); !s) return done(s.error());
   const HeadState state = head_->State();
   json j = PositionJson(state);
-  j["state"] = StateFromBusy(state);
-  j["busy_with"] = state.busy_with.empty() ? json(nullptr) : json(state.busy_with);
+  j["state"] = StateOf(state);
+  j["busy_with"] = BusyWith(state);
   j["fault"] = !state.fault.empty()         ? json(state.fault)
                : !state.camera_gone.empty() ? json("the camera is gone: " + state.camera_gone)
                                             : json(nullptr);
@@ -362,7 +389,7 @@ void Service::Move(const json& params, const std::shared_ptr<Client>&, Done done
   for (const auto& d : {*pan_deg, *tilt_deg}) {
     if (d && std::abs(*d) > 720) return done(BadParams("an angle beyond +-720 degrees is a typo"));
   }
-  auto lease = head_->Acquire("move");
+  auto lease = head_->Acquire({Activity::kMove});
   if (!lease) return done(lease.error());
   const drivers::StepSize step = head_->Resolution();
   auto axis = [](const std::optional<double>& deg, const std::optional<long>& steps,
@@ -441,10 +468,10 @@ void Service::Stop(const json& params, const std::shared_ptr<Client>&, Done done
 
 void Service::ReplyWhenFree(const std::shared_ptr<StopWait>& wait) {
   const HeadState state = head_->State();
-  if (state.busy_with.empty() || std::chrono::steady_clock::now() > wait->deadline) {
+  if (!state.busy || std::chrono::steady_clock::now() > wait->deadline) {
     json j = PositionJson(state);
     j["stopped"] = true;
-    if (!state.busy_with.empty()) j["busy_with"] = state.busy_with;
+    if (state.busy) j["busy_with"] = BusyWith(state);
     std::exchange(wait->done, nullptr)(j);
     return;
   }
@@ -454,7 +481,7 @@ void Service::ReplyWhenFree(const std::shared_ptr<StopWait>& wait) {
 
 void Service::Home(const json& params, const std::shared_ptr<Client>&, Done done) {
   if (Status s = OnlyKnown(params, {}); !s) return done(s.error());
-  auto lease = head_->Acquire("home");
+  auto lease = head_->Acquire({Activity::kHome});
   if (!lease) return done(lease.error());
   auto shared = std::make_shared<Lease>(std::move(*lease));
   OnWorker(
@@ -477,7 +504,7 @@ void Service::Capture(const json& params, const std::shared_ptr<Client>&, Done d
   }
   auto path = store_.CapturePath(requested);
   if (!path) return done(path.error());
-  auto lease = head_->Acquire("capture");
+  auto lease = head_->Acquire({Activity::kCapture});
   if (!lease) return done(lease.error());
   auto shared = std::make_shared<Lease>(std::move(*lease));
   OnWorker(
@@ -549,7 +576,7 @@ void Service::Calibrate(const json& params, const std::shared_ptr<Client>&, Done
     job = std::make_shared<Job>();
     job->id = next_job_;
   }
-  auto lease = head_->Acquire("job " + std::to_string(job->id));
+  auto lease = head_->Acquire({Activity::kJob, job->id});
   if (!lease) return done(lease.error());
   if (Status saved = store_.SaveLastJob(job->id); !saved) {
     spdlog::warn("job {}: its number may be given again after a restart: {}", job->id,
@@ -580,7 +607,7 @@ void Service::Calibrate(const json& params, const std::shared_ptr<Client>&, Done
       [this, shared, job, spec, publish]() mutable -> Result<json> {
         {
           std::lock_guard lock(jobs_mu_);
-          job->state = "running";
+          job->state = JobState::kRunning;
         }
         Sequencer sequencer(*head_, store_, config_.chart);
         auto result = sequencer.Run(
@@ -598,13 +625,14 @@ void Service::Calibrate(const json& params, const std::shared_ptr<Client>&, Done
         {
           std::lock_guard lock(jobs_mu_);
           if (result) {
-            job->state = "done";
+            job->state = JobState::kDone;
             job->what = "done";
             job->result = json::parse(calib::CalibrationToJson(result->calibration));
             job->result["session_path"] = result->session.string();
             job->result["seconds"] = result->seconds;
           } else {
-            job->state = result.error().code == ErrorCode::kCancelled ? "cancelled" : "failed";
+            job->state = result.error().code == ErrorCode::kCancelled ? JobState::kCancelled
+                                                                      : JobState::kFailed;
             job->error = ToRpcError(result.error());
           }
           if (current_job_ == job) current_job_.reset();
@@ -628,7 +656,7 @@ void Service::Calibrate(const json& params, const std::shared_ptr<Client>&, Done
   json j;
   {
     std::lock_guard lock(jobs_mu_);
-    j = {{"job", job->id}, {"state", job->state}};
+    j = {{"job", job->id}, {"state", ToString(job->state)}};
   }
   done(j);
 }
@@ -660,8 +688,8 @@ void Service::JobCancel(const json& params, const std::shared_ptr<Client>&, Done
   if (!job) return done(job.error());
   (*job)->cancel = true;
   std::lock_guard lock(jobs_mu_);
-  const bool active = (*job)->state == "queued" || (*job)->state == "running";
-  done(json{{"job", (*job)->id}, {"state", (*job)->state}, {"cancelling", active}});
+  const bool active = (*job)->state == JobState::kQueued || (*job)->state == JobState::kRunning;
+  done(json{{"job", (*job)->id}, {"state", ToString((*job)->state)}, {"cancelling", active}});
 }
 
 void Service::CalibrationGet(const json& params, const std::shared_ptr<Client>&, Done done) {
@@ -693,7 +721,7 @@ void Service::Subscribe(const json& params, const std::shared_ptr<Client>& clien
 
 std::string Service::Summary() const {
   const HeadState s = head_->State();
-  std::string text = StateFromBusy(s) + ", pan " + std::to_string(s.steps.pan) + " tilt " +
+  std::string text = std::string(StateOf(s)) + ", pan " + std::to_string(s.steps.pan) + " tilt " +
                      std::to_string(s.steps.tilt) + " steps";
   std::lock_guard lock(calibration_mu_);
   text += calibration_.is_null() ? ", not calibrated" : ", calibrated";

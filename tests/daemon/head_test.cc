@@ -43,7 +43,7 @@ TEST(Head, AV4l2CameraThatGoesAwayIsClosedAndOpenedAgainWhenItIsBack) {
   ASSERT_TRUE(devices.ok()) << devices.error().message;
   auto head = Head::Start(std::move(*devices), config);
   ASSERT_TRUE(head.ok()) << head.error().message;
-  auto lease = (*head)->Acquire("test");
+  auto lease = (*head)->Acquire({Activity::kCapture});
   ASSERT_TRUE(lease.ok());
   ASSERT_TRUE((*head)->FrameAfter(*lease, drivers::MonotonicNowNs(), 1s).ok());
   EXPECT_TRUE((*head)->State().camera_gone.empty());

@@ -176,8 +176,8 @@ class ServiceTest : public ::testing::Test {
     return id;
   }
 
-  // `status` answers, within 100 ms each time, `busy_with` as expected.
-  void StatusAnswersAtOnce(const json& busy_with) {
+  // `status` answers, within 100 ms each time, `busy_with` and `state` as expected.
+  void StatusAnswersAtOnce(const json& busy_with, const std::string& state) {
     for (int i = 0; i < 10; ++i) {
       const auto start = std::chrono::steady_clock::now();
       const auto reply = client_->Reply(Send("status"), 100ms);
@@ -185,6 +185,7 @@ class ServiceTest : public ::testing::Test {
           << "status did not answer within 100 ms while a hardware call hangs";
       EXPECT_LT(std::chrono::steady_clock::now() - start, 100ms);
       EXPECT_EQ((*reply)["result"]["busy_with"], busy_with);
+      EXPECT_EQ((*reply)["result"]["state"], state);
     }
   }
 
@@ -201,21 +202,21 @@ class ServiceTest : public ::testing::Test {
 TEST_F(ServiceTest, StatusAnswersWhileTheMonitorsPositionHangs) {
   gate_.Hold();
   ASSERT_TRUE(gate_.SomeoneWaits(2s));  // the monitor polls every 0.5 s
-  StatusAnswersAtOnce(nullptr);
+  StatusAnswersAtOnce(nullptr, "idle");
 }
 
 TEST_F(ServiceTest, StatusAnswersWhileAResetHangsAndAStopCannotHalt) {
   gate_.Hold();
   const int home = Send("home");
   ASSERT_TRUE(gate_.SomeoneWaits(1s));
-  StatusAnswersAtOnce("home");
+  StatusAnswersAtOnce("home", "homing");
   const auto busy = client_->Reply(Send("move", {{"pan_deg", 1}}), 100ms);
   ASSERT_TRUE(busy.has_value());
   EXPECT_EQ((*busy)["error"]["data"]["error"], "busy");
 
   // The halt hangs too: stop says so after a second, and meanwhile nobody waits.
   const int stop = Send("stop");
-  StatusAnswersAtOnce("home");
+  StatusAnswersAtOnce("home", "homing");
   const auto stopped = client_->Reply(stop, 3s);
   ASSERT_TRUE(stopped.has_value());
   EXPECT_EQ((*stopped)["error"]["data"]["error"], "timeout");
@@ -236,7 +237,7 @@ TEST_F(ServiceTest, StatusAnswersWhileAMoveHangs) {
   gate_.Hold();
   const int move = Send("move", {{"pan_deg", 1}});
   ASSERT_TRUE(gate_.SomeoneWaits(1s));
-  StatusAnswersAtOnce("move");
+  StatusAnswersAtOnce("move", "moving");
   gate_.Release();
   ASSERT_TRUE(client_->Reply(move, 3s).has_value());
 }
@@ -245,7 +246,7 @@ TEST_F(ServiceTest, StatusAnswersWhileAFrameHangs) {
   gate_.Hold();
   const int capture = Send("capture");
   ASSERT_TRUE(gate_.SomeoneWaits(1s));
-  StatusAnswersAtOnce("capture");
+  StatusAnswersAtOnce("capture", "capturing");
   gate_.Release();
   const auto captured = client_->Reply(capture, 3s);
   ASSERT_TRUE(captured.has_value());

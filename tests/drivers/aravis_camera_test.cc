@@ -226,7 +226,7 @@ TEST_F(AravisCameraTest, TheHeadOpensACameraThatWentAwayAgainWhenItIsBack) {
   ASSERT_TRUE(devices.ok()) << devices.error().message;
   auto head = daemon::Head::Start(std::move(*devices), config);
   ASSERT_TRUE(head.ok()) << head.error().message;
-  auto lease = (*head)->Acquire("test");
+  auto lease = (*head)->Acquire({daemon::Activity::kCapture});
   ASSERT_TRUE(lease.ok());
   ASSERT_TRUE((*head)->FrameAfter(*lease, MonotonicNowNs(), 2s).ok());
   StopFake();

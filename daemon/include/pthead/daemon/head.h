@@ -10,6 +10,7 @@
 #include <functional>
 #include <memory>
 #include <mutex>
+#include <optional>
 #include <string>
 #include <thread>
 
@@ -18,14 +19,23 @@
 
 namespace pthead::daemon {
 
+// What holds the head (a Lease): one motion, a reset, a capture or a job.
+enum class Activity { kMove, kHome, kCapture, kJob };
+struct Holder {
+  Activity activity = Activity::kMove;
+  int job = 0;  // kJob: its number
+};
+// "move", "home", "capture", "job 3": for messages and `busy_with`.
+std::string ToString(const Holder& holder);
+
 struct HeadState {
   drivers::Steps steps;
   bool moving = false;
   bool position_known = false;
-  std::string busy_with;    // empty when idle
-  std::string fault;        // the unit's last error the monitor saw, empty when fine
-  bool unit_gone = false;   // that error said the unit went away
-  std::string camera_gone;  // why the camera went away, empty while it is there
+  std::optional<Holder> busy;  // empty when idle
+  std::string fault;           // the unit's last error the monitor saw, empty when fine
+  bool unit_gone = false;      // that error said the unit went away
+  std::string camera_gone;     // why the camera went away, empty while it is there
 };
 
 class Head;
@@ -55,7 +65,7 @@ class Head {
   Head& operator=(const Head&) = delete;
 
   // kBusy, naming what holds the head, unless it is free.
-  Result<Lease> Acquire(const std::string& what);
+  Result<Lease> Acquire(Holder what);
   [[nodiscard]] HeadState State() const;
   // `listener` is called when the position or motion changes: on the
   // monitor thread, and on whichever thread (the worker, for a job) runs a

@@ -68,9 +68,11 @@ class Service {
   [[nodiscard]] Head& head() { return *head_; }
 
  private:
+  enum class JobState { kQueued, kRunning, kDone, kFailed, kCancelled };
+  static const char* ToString(JobState state);
   struct Job {
     int id = 0;
-    std::string state = "queued";  // queued, running, done, failed, cancelled
+    JobState state = JobState::kQueued;
     std::string created;
     int step = 0, steps = 0;
     std::string what;
