@@ -5,6 +5,7 @@ add_library(pthead_calib
   src/closed_form.cc
   src/detect.cc
   src/files.cc
+  src/image_file.cc
   src/json_io.cc
   src/problem.cc
   src/rigid.cc

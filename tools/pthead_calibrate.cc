@@ -7,7 +7,6 @@
 #include <filesystem>
 #include <iostream>
 #include <nlohmann/json.hpp>
-#include <opencv2/imgcodecs.hpp>
 
 #include "pthead/calib/detect.h"
 #include "pthead/calib/files.h"
@@ -92,6 +91,7 @@ struct SolveArgs {
   std::string dir, output, method = "lm", model = "pinhole";
   std::uint64_t seed = 1;
   calib::PosePrior pose_prior;
+  std::int64_t max_image_pixels = calib::kMaxImagePixels;
 };
 
 int Solve(const SolveArgs& args) {
@@ -111,7 +111,7 @@ int Solve(const SolveArgs& args) {
   if (!fs::is_directory(folder)) return Fail(args.dir + ": not a session folder");
   auto session = calib::ReadSession(folder / "session.json");
   if (!session) return Fail(session.error().message);
-  auto problem = calib::BuildProblem(*session, folder);
+  auto problem = calib::BuildProblem(*session, folder, args.max_image_pixels);
   if (!problem) return Fail((folder / "session.json").string() + ": " + problem.error().message);
   auto solution = calib::Solve(*problem, options);
   if (!solution) return Fail("the calibration failed: " + solution.error().message);
@@ -142,16 +142,16 @@ bool ParseChessboard(const std::string& text, int* cols, int* rows) {
   return true;
 }
 
-int Detect(const std::string& image_path, const std::string& chart) {
+int Detect(const std::string& image_path, const std::string& chart, std::int64_t max_pixels) {
   int cols = 0, rows = 0;
   if (!ParseChessboard(chart, &cols, &rows)) {
     return Usage(
         "--chart must be chessboard:COLSxROWS (inner corners), for example chessboard:9x6");
   }
   if (!fs::exists(image_path)) return Fail(image_path + ": no such file");
-  const cv::Mat image = cv::imread(image_path, cv::IMREAD_UNCHANGED | cv::IMREAD_ANYDEPTH);
-  if (image.empty()) return Fail(image_path + ": not an image OpenCV can read");
-  auto corners = calib::DetectChessboard(image, cols, rows);
+  auto image = calib::ReadImage(image_path, max_pixels);
+  if (!image) return Fail(image.error().message);
+  auto corners = calib::DetectChessboard(*image, cols, rows);
   nlohmann::json out;
   if (corners) {
     out["found"] = true;
@@ -166,9 +166,7 @@ int Detect(const std::string& image_path, const std::string& chart) {
   return 0;
 }
 
-}  // namespace
-
-int main(int argc, char** argv) {
+int Run(int argc, char** argv) {
   CLI::App app{
       "pthead-calibrate: solves a pan-tilt camera calibration offline (Yang and "
       "Illingworth, BMVC 1994)",
@@ -197,8 +195,14 @@ int main(int argc, char** argv) {
 
   std::string image, chart;
   auto* detect = app.add_subcommand("detect", "Find a chessboard in an image; print JSON");
-  detect->add_option("IMAGE", image, "Image file (PNG or any format OpenCV reads)")->required();
+  detect->add_option("IMAGE", image, "Image file: PNG, JPEG, PNM or BMP")->required();
   detect->add_option("--chart", chart, "chessboard:COLSxROWS, the inner corners")->required();
+  for (CLI::App* sub : {solve, detect}) {
+    sub->add_option("--max-image-pixels", sa.max_image_pixels,
+                    "Refuse an image whose header claims more pixels than this")
+        ->capture_default_str()
+        ->check(CLI::Range(std::int64_t{1}, std::int64_t{1} << 31));
+  }
 
   try {
     app.parse(argc, argv);
@@ -207,5 +211,16 @@ int main(int argc, char** argv) {
     return code == 0 ? 0 : kExitUsage;
   }
   if (*solve) return Solve(sa);
-  return Detect(image, chart);
+  return Detect(image, chart, sa.max_image_pixels);
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  // What a bug throws ends in a sentence and exit 1, never in an abort.
+  try {
+    return Run(argc, argv);
+  } catch (const std::exception& e) {
+    return Fail(std::string("failed inside pthead-calibrate (") + e.what() + "); please report it");
+  }
 }

@@ -12,7 +12,9 @@
 #include "pthead/sim/ptu_firmware.h"
 #include "pthead/version.h"
 
-int main(int argc, char** argv) {
+namespace {
+
+int Run(int argc, char** argv) {
   CLI::App app{
       "pthead-sim-ptu: a simulated FLIR/Directed Perception pan-tilt unit on a "
       "pseudo-terminal",
@@ -79,4 +81,17 @@ int main(int argc, char** argv) {
   sigwait(&stop, &sig);
   std::cout << "pthead-sim-ptu: stopped" << std::endl;
   return 0;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  // What a bug throws ends in a sentence and exit 1, never in an abort.
+  try {
+    return Run(argc, argv);
+  } catch (const std::exception& e) {
+    std::cerr << "pthead-sim-ptu: failed inside pthead-sim-ptu (" << e.what()
+              << "); please report it\n";
+    return 1;
+  }
 }

@@ -15,7 +15,9 @@
 namespace fs = std::filesystem;
 using namespace pthead;
 
-int main(int argc, char** argv) {
+namespace {
+
+int Run(int argc, char** argv) {
   CLI::App app{
       "pthead-synth: renders the paper's three-view sequence (tilt, then pan) of the "
       "simulated head into a capture session folder",
@@ -102,4 +104,17 @@ int main(int argc, char** argv) {
   }
   std::cout << "wrote " << out << "/session.json (3 views) and truth.json\n";
   return 0;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  // What a bug throws ends in a sentence and exit 1, never in an abort.
+  try {
+    return Run(argc, argv);
+  } catch (const std::exception& e) {
+    std::cerr << "pthead-synth: failed inside pthead-synth (" << e.what()
+              << "); please report it\n";
+    return 1;
+  }
 }

@@ -244,9 +244,7 @@ void DrawProgress(const json& job) {
             << job["step"].value("what", std::string()) << "\x1b[K" << std::flush;
 }
 
-}  // namespace
-
-int main(int argc, char** argv) {
+int Run(int argc, char** argv) {
   CLI::App app{"ptheadctl: talks to ptheadd over its Unix socket (docs/protocol.md)", "ptheadctl"};
   app.set_version_flag("--version", std::string("ptheadctl ") + pthead::kVersion);
   app.footer(
@@ -485,4 +483,16 @@ int main(int argc, char** argv) {
     std::cout << Summary(command, result) << "\n";
   }
   return 0;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  // What a bug throws ends in a sentence and exit 1, never in an abort.
+  try {
+    return Run(argc, argv);
+  } catch (const std::exception& e) {
+    std::cerr << "ptheadctl: failed inside ptheadctl (" << e.what() << "); please report it\n";
+    return 1;
+  }
 }

@@ -33,6 +33,12 @@ double MeanAround(const cv::Mat& grey, const Eigen::Vector2d& c, double radius) 
 }
 
 constexpr double kMinSharpness = 0.06;
+// The grid is placed on a copy of at most this many pixels: OpenCV's
+// detectors take time and memory that grow fast with the image (on
+// 6000x6000 pixels of noise, 51 s and 7.2 GB), and a chart big enough to
+// fill a larger image is placed as well on the copy. The corners are then
+// refined on the full image.
+constexpr double kPlacePixels = 2.2e6;
 // Grey levels of spread (the standard deviation, 8-bit) below which an
 // image is flat: a chart in view spreads over tens of levels, the sensor
 // noise of a flat image over one or two.
@@ -185,10 +191,17 @@ Result<std::vector<Eigen::Vector2d>> DetectChessboard(const cv::Mat& image, int 
   }
   if (image.empty()) return MakeError(ErrorCode::kInvalidArgument, "the image is empty");
   const cv::Mat grey = ToGrey8(image);
+  // Where the grid is placed, and its scale to the full image.
+  cv::Mat place = grey;
+  double scale = 1.0;
+  if (static_cast<double>(grey.total()) > kPlacePixels) {
+    scale = std::sqrt(kPlacePixels / static_cast<double>(grey.total()));
+    cv::resize(grey, place, cv::Size(), scale, scale, cv::INTER_AREA);
+  }
   // A flat image (a lens cap, a dark room, a wall) holds no chart: say so,
   // rather than blame focus on edges that are not there.
   cv::Scalar mean, spread;
-  cv::meanStdDev(grey, mean, spread);
+  cv::meanStdDev(place, mean, spread);
   if (spread[0] < kMinContrast) {
     std::ostringstream why;
     why.precision(2);
@@ -207,18 +220,18 @@ Result<std::vector<Eigen::Vector2d>> DetectChessboard(const cv::Mat& image, int 
   // of them black (rounded either way).
   const int black_squares = (cols + 1) * (rows + 1) / 2;
   bool ok = false;
-  if (std::abs(CountDarkSquares(grey) - black_squares) <= 1) {
-    ok = cv::findChessboardCorners(grey, pattern, found,
+  if (std::abs(CountDarkSquares(place) - black_squares) <= 1) {
+    ok = cv::findChessboardCorners(place, pattern, found,
                                    cv::CALIB_CB_ADAPTIVE_THRESH | cv::CALIB_CB_NORMALIZE_IMAGE);
   }
   if (!ok || found.size() != static_cast<size_t>(cols * rows)) {
     // (CALIB_CB_EXHAUSTIVE finds little more and takes tens of seconds to
     // say that an image holds no board.)
-    ok = cv::findChessboardCornersSB(grey, pattern, found,
+    ok = cv::findChessboardCornersSB(place, pattern, found,
                                      cv::CALIB_CB_ACCURACY | cv::CALIB_CB_NORMALIZE_IMAGE);
   }
   if (!ok || found.size() != static_cast<size_t>(cols * rows)) {
-    if (const double sharpness = Sharpness(grey); sharpness < kMinSharpness) {
+    if (const double sharpness = Sharpness(place); sharpness < kMinSharpness) {
       return TooBlurred(sharpness);
     }
     std::ostringstream why;
@@ -232,9 +245,14 @@ Result<std::vector<Eigen::Vector2d>> DetectChessboard(const cv::Mat& image, int 
   const cv::Rect board = cv::boundingRect(found);
   const int margin = std::max(board.width / cols, board.height / rows);
   const cv::Rect roi = (board + cv::Size(2 * margin, 2 * margin) - cv::Point(margin, margin)) &
-                       cv::Rect(0, 0, grey.cols, grey.rows);
-  if (const double sharpness = Sharpness(grey(roi)); sharpness < kMinSharpness) {
+                       cv::Rect(0, 0, place.cols, place.rows);
+  if (const double sharpness = Sharpness(place(roi)); sharpness < kMinSharpness) {
     return TooBlurred(sharpness);
+  }
+  // Back to full-image pixels (pixel centres at integers in both).
+  for (cv::Point2f& p : found) {
+    p = cv::Point2f(static_cast<float>((p.x + 0.5) / scale - 0.5),
+                    static_cast<float>((p.y + 0.5) / scale - 0.5));
   }
 
   // The grid as found, g(i, j) with i fastest along a row of `cols`.
@@ -296,7 +314,7 @@ Result<std::vector<Eigen::Vector2d>> DetectChessboard(const cv::Mat& image, int 
   const double sigma = std::clamp(square_px / 8.0, 0.8, 3.0);
   for (auto& corner : best) {
     const auto refined = RefineCorner(source, corner, sigma);
-    if (refined && (*refined - corner).norm() < 1.5) corner = *refined;
+    if (refined && (*refined - corner).norm() < 1.5 / scale) corner = *refined;
   }
   return best;
 }

@@ -292,7 +292,8 @@ Status WriteSession(const Session& s, const fs::path& session_json) {
 namespace {
 
 // One view's points: its measured `points`, or its chart detected in its image.
-Result<View> BuildView(const Session& session, size_t k, const fs::path& folder) {
+Result<View> BuildView(const Session& session, size_t k, const fs::path& folder,
+                       std::int64_t max_image_pixels) {
   const SessionView& sv = session.views[k];
   View v;
   v.base_from_robot = BaseFromRobot(session, sv);
@@ -314,11 +315,9 @@ Result<View> BuildView(const Session& session, size_t k, const fs::path& folder)
   if (!fs::exists(path, ec)) {
     return MakeError(ErrorCode::kNotFound, label + ": image file " + path.string() + " not found");
   }
-  const cv::Mat image = cv::imread(path.string(), cv::IMREAD_UNCHANGED | cv::IMREAD_ANYDEPTH);
-  if (image.empty()) {
-    return MakeError(ErrorCode::kParse,
-                     label + ": " + path.string() + " is not an image OpenCV can read");
-  }
+  auto read = ReadImage(path, max_image_pixels);
+  if (!read) return read.error().With(label);
+  const cv::Mat& image = *read;
   if (image.cols != session.image_size.width || image.rows != session.image_size.height) {
     return MakeError(ErrorCode::kInvalidArgument,
                      label + ": the image is " + std::to_string(image.cols) + "x" +
@@ -335,11 +334,13 @@ Result<View> BuildView(const Session& session, size_t k, const fs::path& folder)
 
 }  // namespace
 
-Result<Problem> BuildProblem(const Session& session, const fs::path& folder) {
+Result<Problem> BuildProblem(const Session& session, const fs::path& folder,
+                             std::int64_t max_image_pixels) {
   // Views are independent: detect them on all cores.
   std::vector<std::future<Result<View>>> views;
   for (size_t k = 0; k < session.views.size(); ++k) {
-    views.push_back(std::async(std::launch::async, BuildView, std::cref(session), k, folder));
+    views.push_back(
+        std::async(std::launch::async, BuildView, std::cref(session), k, folder, max_image_pixels));
   }
   Problem problem;
   problem.image_size = session.image_size;

@@ -168,6 +168,11 @@ Result<Config> LoadConfig(const std::string& file) {
         return st.error();
       }
     }
+    int max_pixels = static_cast<int>(cs.max_pixels);
+    if (auto st = json_io::OptionalInteger(cam, "max_pixels", w, 1, INT32_MAX, &max_pixels); !st) {
+      return st.error();
+    }
+    cs.max_pixels = max_pixels;
     if ((cs.width > 0) != (cs.height > 0)) {
       return MakeError(ErrorCode::kParse, w + ": give both \"width\" and \"height\", or neither");
     }

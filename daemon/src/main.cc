@@ -160,5 +160,13 @@ int main(int argc, char** argv) {
   spdlog::set_default_logger(logger);
   std::signal(SIGPIPE, SIG_IGN);
   spdlog::info("ptheadd {} starting with {}", pthead::kVersion, config_file);
-  return Run(std::move(*config));
+  // A bug that throws out of a request costs only that request (Service);
+  // one that throws out of the start or the loop ends the daemon with a
+  // sentence, the motors halted by the head's destructor, never an abort.
+  try {
+    return Run(std::move(*config));
+  } catch (const std::exception& e) {
+    spdlog::critical("failed inside ptheadd ({}); please report it", e.what());
+    return 1;
+  }
 }

@@ -289,6 +289,9 @@ Status AravisCamera::Configure() {
   gint x = 0, y = 0;
   arv_camera_get_region(cam, &x, &y, &width_, &height_, &error);
   if (error != nullptr) return failed("cannot read its region");
+  if (const std::string why = TooManyPixels(width_, height_, want); !why.empty()) {
+    return MakeError(ErrorCode::kCamera, Name() + ": " + why);
+  }
   if (want.width > 0 && (width_ != want.width || height_ != want.height)) {
     return MakeError(ErrorCode::kCamera, Name() + ": cannot deliver " + std::to_string(want.width) +
                                              "x" + std::to_string(want.height) + "; it gives " +

@@ -1,5 +1,7 @@
 #include "pthead/drivers/v4l2_camera.h"
 
+#include "pthead/image_header.h"
+
 #include <fcntl.h>
 #include <linux/videodev2.h>
 #include <sys/ioctl.h>
@@ -204,6 +206,9 @@ Status V4l2Camera::Negotiate() {
   width_ = static_cast<int>(fmt.fmt.pix.width);
   height_ = static_cast<int>(fmt.fmt.pix.height);
   stride_ = static_cast<int>(fmt.fmt.pix.bytesperline);
+  if (const std::string why = TooManyPixels(width_, height_, want); !why.empty()) {
+    return Fail(ErrorCode::kCamera, why, 0);
+  }
   if (want.width > 0 && want.height > 0 && (width_ != want.width || height_ != want.height)) {
     return Fail(ErrorCode::kCamera,
                 "cannot deliver " + std::to_string(want.width) + "x" + std::to_string(want.height) +
@@ -431,8 +436,27 @@ Result<cv::Mat> V4l2Camera::Convert(const Buffer& buffer, std::size_t used) cons
       return grey;
     }
     case V4L2_PIX_FMT_MJPEG: {
-      const cv::Mat encoded(1, static_cast<int>(used), CV_8UC1, const_cast<std::uint8_t*>(data));
-      cv::Mat grey = cv::imdecode(encoded, cv::IMREAD_GRAYSCALE);
+      // Its header is checked first: a frame claiming another size is not
+      // decoded (it could claim any).
+      const auto size = ImageSizeFromHeader(
+          std::string_view(reinterpret_cast<const char*>(data), static_cast<std::size_t>(used)));
+      if (!size || *size != PixelSize{width_, height_}) {
+        return Fail(
+            ErrorCode::kCamera,
+            "delivered a JPEG frame that " +
+                (size ? "claims " + std::to_string(size->width) + "x" +
+                            std::to_string(size->height) + " pixels, not the " +
+                            std::to_string(width_) + "x" + std::to_string(height_) + " negotiated"
+                      : "does not decode (" + size.error().message + ")"),
+            0);
+      }
+      cv::Mat grey;
+      try {
+        const cv::Mat encoded(1, static_cast<int>(used), CV_8UC1, const_cast<std::uint8_t*>(data));
+        grey = cv::imdecode(encoded, cv::IMREAD_GRAYSCALE);
+      } catch (const cv::Exception&) {
+        grey.release();
+      }
       if (grey.empty() || grey.cols != width_ || grey.rows != height_) {
         return Fail(ErrorCode::kCamera, "delivered a JPEG frame that does not decode", 0);
       }
@@ -477,6 +501,7 @@ Result<Frame> V4l2Camera::FrameAfter(std::int64_t after_ns, std::chrono::millise
   const auto period_ns = fps_ > 0 ? static_cast<std::int64_t>(1e9 / fps_) : 0;
   const std::int64_t exposure_ns = ExposureNs();
   int undecodable = 0;
+  std::string why_undecodable;  // the last one's
   for (;;) {
     v4l2_buffer buf{};
     buf.type = V4L2_BUF_TYPE_VIDEO_CAPTURE;
@@ -488,7 +513,8 @@ Result<Frame> V4l2Camera::FrameAfter(std::int64_t after_ns, std::chrono::millise
         return Fail(ErrorCode::kTimeout,
                     "delivered no fresh frame within " + std::to_string(timeout.count()) + " ms" +
                         (undecodable > 0 ? " (" + std::to_string(undecodable) +
-                                               " frames did not decode: a bad USB link?)"
+                                               " frames did not decode, the last: " +
+                                               why_undecodable + "; a bad USB link?)"
                                          : ""),
                     0);
       }
@@ -513,6 +539,7 @@ Result<Frame> V4l2Camera::FrameAfter(std::int64_t after_ns, std::chrono::millise
       return Fail(ErrorCode::kCamera, "cannot requeue a buffer", errno);
     if (!image && fourcc_ == V4L2_PIX_FMT_MJPEG && image.error().code == ErrorCode::kCamera) {
       ++undecodable;  // a corrupt JPEG is dropped as a damaged buffer is
+      why_undecodable = image.error().message;
       continue;
     }
     if (!image) return image.error();

@@ -45,6 +45,21 @@ TEST(Detect, CornersWithinFiveHundredthsOfAPixel) {
   }
 }
 
+// A big sensor: the grid is placed on a reduced copy (bounded time and
+// memory), the corners refined on the full image as accurately as on a
+// small one.
+TEST(Detect, ABigImageIsAsAccurate) {
+  sim::Scene scene;
+  scene.image_size = {4800, 3600};  // 17 Mpx, the small scene's 1280x960 times 3.75
+  scene.intrinsics = {5250, 5250, 2400, 1800, 0, {}};
+  scene.chart.square_size_m = 0.05;
+  scene.base_from_world.t = Eigen::Vector3d(-0.2, -0.125, 1.0);
+  const Rendered r = RenderView(scene, Rigid::Identity());
+  auto found = DetectChessboard(r.image, 9, 6);
+  ASSERT_TRUE(found.ok()) << found.error().message;
+  EXPECT_LT(RmsError(*found, r.truth), 0.05);
+}
+
 TEST(Detect, SixteenBitAndColourImages) {
   sim::Scene scene;
   sim::RenderOptions o;

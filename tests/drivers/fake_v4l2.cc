@@ -160,6 +160,17 @@ void FakeV4l2::Fill(Buf& b, std::uint32_t k) {
         (k + 1) % static_cast<std::uint32_t>(config_.corrupt_jpeg_every) == 0) {
       jpeg.erase(jpeg.begin(), jpeg.begin() + 64);  // its first packet lost on the bus
     }
+    if (config_.jpeg_claims_side > 0) {  // a hostile device: the frame header lies
+      for (size_t i = 0; i + 8 < jpeg.size(); ++i) {
+        if (jpeg[i] == 0xff && jpeg[i + 1] == 0xc0) {  // SOF0: length, precision, height, width
+          for (size_t at : {i + 5, i + 7}) {
+            jpeg[at] = static_cast<std::uint8_t>(config_.jpeg_claims_side >> 8);
+            jpeg[at + 1] = static_cast<std::uint8_t>(config_.jpeg_claims_side & 0xff);
+          }
+          break;
+        }
+      }
+    }
     std::copy(jpeg.begin(), jpeg.end(), b.memory.begin());
     b.info.bytesused = static_cast<std::uint32_t>(jpeg.size());
   } else {

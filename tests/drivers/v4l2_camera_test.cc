@@ -341,6 +341,31 @@ TEST(V4l2Camera, AFrameThatDoesNotDecodeIsDroppedAndTheWaitGoesOn) {
   EXPECT_NE(none.error().message.find("did not decode"), std::string::npos) << none.error().message;
 }
 
+TEST(V4l2Camera, ASizeAboveMaxPixelsIsRefused) {
+  auto fake = std::make_shared<FakeV4l2>(FakeV4l2Config{});
+  V4l2CameraConfig config = Settings();
+  config.settings.max_pixels = 100'000;
+  auto camera = V4l2Camera::Open(config, fake);
+  ASSERT_FALSE(camera.ok());
+  EXPECT_EQ(camera.error().message,
+            "/dev/video7: delivers 640x480 pixels, more than camera.max_pixels (100000); ask for a "
+            "smaller size (camera.width, camera.height) or raise the limit");
+}
+
+TEST(V4l2Camera, AJpegFrameClaimingAnotherSizeIsNotDecoded) {
+  FakeV4l2Config fc;
+  fc.formats = {V4L2_PIX_FMT_MJPEG};
+  fc.jpeg_claims_side = 40000;
+  auto camera = OpenOrDie(std::make_shared<FakeV4l2>(fc));
+  ASSERT_TRUE(camera);
+  ASSERT_TRUE(camera->Start().ok());
+  auto none = camera->FrameAfter(0, 200ms);
+  ASSERT_FALSE(none.ok());
+  EXPECT_NE(none.error().message.find("claims 40000x40000 pixels, not the 640x480 negotiated"),
+            std::string::npos)
+      << none.error().message;
+}
+
 TEST(V4l2Camera, ReadsUyvyAndTenAndTwelveBitGrey) {
   for (auto [fourcc, name] :
        {std::pair{V4L2_PIX_FMT_UYVY, "UYVY"}, std::pair{V4L2_PIX_FMT_Y10, "Y10"},

@@ -93,6 +93,26 @@ TEST_F(Cli, DetectPrintsCornersOrTheReason) {
   const Outcome circles = Sh(Bin("pthead-calibrate") + " detect " + (s / "view-0.png").string() +
                              " --chart circles:9x6");
   EXPECT_EQ(circles.code, 2) << circles.out;
+  // A limit of one's own; then a 74-byte PNG that claims 40000x40000 pixels,
+  // as a view of a session too: a sentence and exit 1, never an abort.
+  const Outcome small = Sh(Bin("pthead-calibrate") + " detect " + (s / "view-0.png").string() +
+                           " --chart chessboard:9x6 --max-image-pixels 1000000");
+  EXPECT_EQ(small.code, 1) << small.out;
+  EXPECT_NE(small.out.find("1280x960 pixels, more than the 1000000 allowed"), std::string::npos)
+      << small.out;
+  const std::string bomb = Sh("printf '\\211PNG\\r\\n\\032\\n\\0\\0\\0\\rIHDR\\0\\0\\234\\100"
+                              "\\0\\0\\234\\100\\010\\0\\0\\0\\0' > " +
+                              (s / "view-1.png").string())
+                               .out;
+  ASSERT_EQ(fs::file_size(s / "view-1.png"), 29u) << bomb;
+  for (const std::string& command :
+       {" detect " + (s / "view-1.png").string() + " --chart chessboard:9x6",
+        " solve " + s.string()}) {
+    const Outcome r = Sh(Bin("pthead-calibrate") + command);
+    EXPECT_EQ(r.code, 1) << command << ": " << r.out;
+    EXPECT_NE(r.out.find("40000x40000 pixels, more than the 40000000 allowed"), std::string::npos)
+        << r.out;
+  }
 }
 
 TEST_F(Cli, SolveErrorsAreOneClearSentence) {

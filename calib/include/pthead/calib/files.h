@@ -13,6 +13,7 @@
 #include <string>
 #include <vector>
 
+#include "pthead/calib/image_file.h"
 #include "pthead/calib/problem.h"
 #include "pthead/calib/solver.h"
 #include "pthead/result.h"
@@ -51,8 +52,10 @@ Result<Session> ReadSession(const std::filesystem::path& session_json);
 Status WriteSession(const Session& session, const std::filesystem::path& session_json);
 
 // The solver's problem from a session: each view's `points`, or its chart
-// detected in its `image` (relative to `folder`).
-Result<Problem> BuildProblem(const Session& session, const std::filesystem::path& folder);
+// detected in its `image` (relative to `folder`, at most `max_image_pixels`
+// by its header).
+Result<Problem> BuildProblem(const Session& session, const std::filesystem::path& folder,
+                             std::int64_t max_image_pixels = kMaxImagePixels);
 
 // A calibration result, as calibration.json holds it.
 struct CalibrationFile {

@@ -29,10 +29,21 @@ struct CameraSettings {
   std::optional<double> exposure_us;
   std::optional<double> gain;
   int buffers = 4;  // streaming buffers (V4L2) or the Aravis buffer pool
+  // A size negotiated above this many pixels is refused: every frame, and
+  // what detection takes, grows with it.
+  std::int64_t max_pixels = 40'000'000;
   // How much later than the driver's reckoning a frame may be stamped;
   // unset: 100 ms for uvcvideo (UVC stamps are 35 to 150 ms late), else 0.
   std::optional<double> latency_ms;
 };
+
+// Why a negotiated size is refused (more than settings.max_pixels), or empty.
+inline std::string TooManyPixels(int width, int height, const CameraSettings& settings) {
+  if (static_cast<std::int64_t>(width) * height <= settings.max_pixels) return "";
+  return "delivers " + std::to_string(width) + "x" + std::to_string(height) +
+         " pixels, more than camera.max_pixels (" + std::to_string(settings.max_pixels) +
+         "); ask for a smaller size (camera.width, camera.height) or raise the limit";
+}
 
 class Camera {
  public:

@@ -1,0 +1,63 @@
+#include "pthead/calib/image_file.h"
+
+#include <fstream>
+#include <iterator>
+#include <opencv2/imgcodecs.hpp>
+#include <string>
+
+#include "pthead/image_header.h"
+
+namespace pthead::calib {
+
+Result<cv::Mat> ReadImage(const std::filesystem::path& path, std::int64_t max_pixels) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) return MakeError(ErrorCode::kNotFound, path.string() + ": cannot open it");
+  // The whole file: a JPEG's frame header may follow large metadata, and
+  // the decoder reads it all anyway. Its size is bounded before reading.
+  std::error_code ec;
+  const auto bytes = std::filesystem::file_size(path, ec);
+  // No encoding takes more than a few bytes a pixel (16-bit RGBA BMP: 8).
+  if (ec || bytes > static_cast<std::uintmax_t>(max_pixels) * 8 + 65536) {
+    return MakeError(
+        ErrorCode::kInvalidArgument,
+        path.string() + ": " +
+            (ec ? "cannot tell its size (" + ec.message() + ")"
+                : std::to_string(bytes) + " bytes, too large for an image of at most " +
+                      std::to_string(max_pixels) + " pixels"));
+  }
+  const std::string data((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  auto size = pthead::ImageSizeFromHeader(data);
+  if (!size) return size.error().With(path.string());
+  const std::int64_t pixels = static_cast<std::int64_t>(size->width) * size->height;
+  if (size->width <= 0 || size->height <= 0) {
+    return MakeError(ErrorCode::kParse, path.string() + ": its header says it is " +
+                                            std::to_string(size->width) + "x" +
+                                            std::to_string(size->height) + " pixels");
+  }
+  if (pixels > max_pixels) {
+    return MakeError(ErrorCode::kInvalidArgument,
+                     path.string() + ": " + std::to_string(size->width) + "x" +
+                         std::to_string(size->height) + " pixels, more than the " +
+                         std::to_string(max_pixels) +
+                         " allowed (a damaged or hostile file, or raise the limit)");
+  }
+  try {
+    const cv::Mat encoded(1, static_cast<int>(data.size()), CV_8UC1,
+                          const_cast<char*>(data.data()));  // read only
+    cv::Mat image = cv::imdecode(encoded, cv::IMREAD_UNCHANGED | cv::IMREAD_ANYDEPTH);
+    if (image.empty()) {
+      return MakeError(ErrorCode::kParse, path.string() + ": cannot decode it (a damaged image?)");
+    }
+    if (image.cols != size->width || image.rows != size->height) {
+      return MakeError(ErrorCode::kParse,
+                       path.string() + ": decoded as " + std::to_string(image.cols) + "x" +
+                           std::to_string(image.rows) + ", its header says " +
+                           std::to_string(size->width) + "x" + std::to_string(size->height));
+    }
+    return image;
+  } catch (const cv::Exception& e) {
+    return MakeError(ErrorCode::kParse, path.string() + ": cannot decode it (" + e.what() + ")");
+  }
+}
+
+}  // namespace pthead::calib
