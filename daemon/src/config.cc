@@ -29,13 +29,6 @@ Status OneOf(const std::string& value, std::initializer_list<const char*> allowe
                    where + ": expected one of " + list + ", got \"" + value + "\"");
 }
 
-Status OptionalObject(const json& j, const char* key, const std::string& where) {
-  if (j.contains(key) && !j[key].is_object()) {
-    return json_io::Invalid(where + "." + key, "an object", j[key]);
-  }
-  return {};
-}
-
 Result<std::optional<std::array<double, 2>>> Range(const json& j, const char* key,
                                                    const std::string& where) {
   if (!j.contains(key)) return std::optional<std::array<double, 2>>();
@@ -79,12 +72,217 @@ Result<std::vector<Motion>> MotionsFromJson(const json& j, const std::string& wh
   return motions;
 }
 
+namespace {
+
+// One reader a section, each refusing members it does not know.
+
+Status ReadPanTilt(const json& p, const std::string& w, PanTiltConfig* c) {
+  if (auto st = json_io::OnlyKnownMembers(
+          p, w,
+          {"driver", "device", "baud", "unit_id", "reply_timeout_ms", "profile_timeout_ms",
+           "reset_timeout_ms", "move_timeout_ms", "speed_deg_s", "accel_deg_s2"});
+      !st) {
+    return st;
+  }
+  if (auto st = OptionalString(p, "driver", w, &c->driver); !st) return st.error();
+  if (auto st = OneOf(c->driver, {"sim", "serial"}, w + ".driver"); !st) return st.error();
+  if (auto st = OptionalString(p, "device", w, &c->serial.device); !st) return st.error();
+  if (p.contains("baud")) {
+    auto b = json_io::Integer(p["baud"], w + ".baud");
+    if (!b) return b.error();
+    if (*b != 9600 && *b != 19200 && *b != 38400 && *b != 57600 && *b != 115200) {
+      return json_io::Invalid(w + ".baud", "9600, 19200, 38400, 57600 or 115200", p["baud"]);
+    }
+    c->serial.baud = static_cast<int>(*b);
+  }
+  for (auto [key, lo, hi, out] :
+       {std::tuple{"unit_id", 0, 127, &c->serial.unit_id},
+        std::tuple{"reply_timeout_ms", 10, 60000, &c->serial.reply_timeout_ms},
+        std::tuple{"profile_timeout_ms", 10, 600000, &c->serial.profile_timeout_ms},
+        std::tuple{"reset_timeout_ms", 10, 600000, &c->serial.reset_timeout_ms},
+        std::tuple{"move_timeout_ms", 100, 600000, &c->move_timeout_ms}}) {
+    if (auto st = json_io::OptionalInteger(p, key, w, lo, hi, out); !st) return st.error();
+  }
+  for (auto [key, out, hi] : {std::tuple{"speed_deg_s", &c->speed_deg_s, 360.0},
+                              std::tuple{"accel_deg_s2", &c->accel_deg_s2, 3600.0}}) {
+    if (p.contains(key)) {
+      double v = 0;
+      if (auto st = json_io::OptionalNumber(p, key, w, 0.01, hi, &v); !st) return st.error();
+      *out = v;
+    }
+  }
+  if (c->speed_deg_s.has_value() != c->accel_deg_s2.has_value()) {
+    return MakeError(ErrorCode::kParse,
+                     w + ": give both \"speed_deg_s\" and \"accel_deg_s2\", or neither");
+  }
+  if (c->driver == "serial" && c->serial.device.empty()) {
+    return MakeError(ErrorCode::kParse, w + ".device: missing (required by the serial driver)");
+  }
+  return {};
+}
+
+Status ReadCamera(const json& cam, const std::string& w, CameraConfig* c) {
+  if (auto st = json_io::OnlyKnownMembers(
+          cam, w,
+          {"driver", "device", "device_id", "address", "trigger", "pixel_format", "width", "height",
+           "buffers", "max_pixels", "fps", "exposure_us", "gain", "latency_ms"});
+      !st) {
+    return st;
+  }
+  for (auto [key, out] : {std::pair{"driver", &c->driver}, std::pair{"device", &c->device},
+                          std::pair{"device_id", &c->device_id}, std::pair{"address", &c->address},
+                          std::pair{"trigger", &c->trigger}}) {
+    if (auto st = OptionalString(cam, key, w, out); !st) return st.error();
+  }
+  if (auto st = OneOf(c->driver, {"sim", "v4l2", "aravis"}, w + ".driver"); !st) {
+    return st.error();
+  }
+  if (auto st = OneOf(c->trigger, {"auto", "software", "free"}, w + ".trigger"); !st) {
+    return st.error();
+  }
+  drivers::CameraSettings& cs = c->settings;
+  if (auto st = OptionalString(cam, "pixel_format", w, &cs.pixel_format); !st) return st.error();
+  for (auto [key, out, hi] :
+       {std::tuple{"width", &cs.width, 65535L}, std::tuple{"height", &cs.height, 65535L},
+        std::tuple{"buffers", &cs.buffers, 32L}}) {
+    if (auto st = json_io::OptionalInteger(cam, key, w, std::string_view(key) == "buffers" ? 2 : 1,
+                                           hi, out);
+        !st) {
+      return st.error();
+    }
+  }
+  int max_pixels = static_cast<int>(cs.max_pixels);
+  if (auto st = json_io::OptionalInteger(cam, "max_pixels", w, 1, INT32_MAX, &max_pixels); !st) {
+    return st.error();
+  }
+  cs.max_pixels = max_pixels;
+  if ((cs.width > 0) != (cs.height > 0)) {
+    return MakeError(ErrorCode::kParse, w + ": give both \"width\" and \"height\", or neither");
+  }
+  if (auto st = json_io::OptionalNumber(cam, "fps", w, 0.1, 1000, &cs.fps); !st) return st.error();
+  for (auto [key, out, hi] :
+       {std::tuple{"exposure_us", &cs.exposure_us, 1e7}, std::tuple{"gain", &cs.gain, 1e4},
+        std::tuple{"latency_ms", &cs.latency_ms, 1e4}}) {
+    if (cam.contains(key)) {
+      double v = 0;
+      if (auto st = json_io::OptionalNumber(cam, key, w, 0, hi, &v); !st) return st.error();
+      *out = v;
+    }
+  }
+  if (c->driver == "v4l2" && c->device.empty()) {
+    return MakeError(ErrorCode::kParse, w + ".device: missing (required by the v4l2 driver)");
+  }
+  if (c->driver == "aravis" && c->device_id.empty() && c->address.empty()) {
+    return MakeError(ErrorCode::kParse,
+                     w + ": an aravis camera needs \"device_id\" or \"address\"");
+  }
+  return {};
+}
+
+Status ReadLimits(const json& l, const std::string& w, LimitsConfig* c) {
+  if (auto st = json_io::OnlyKnownMembers(l, w, {"pan_deg", "tilt_deg"}); !st) return st;
+  auto pan = Range(l, "pan_deg", w);
+  if (!pan) return pan.error();
+  auto tilt = Range(l, "tilt_deg", w);
+  if (!tilt) return tilt.error();
+  *c = {*pan, *tilt};
+  return {};
+}
+
+Status ReadSequence(const json& q, const std::string& w, SequenceConfig* c) {
+  if (auto st = json_io::OnlyKnownMembers(
+          q, w, {"motions", "settle_ms", "frame_timeout_ms", "method", "model"});
+      !st) {
+    return st;
+  }
+  if (q.contains("motions")) {
+    auto m = MotionsFromJson(q["motions"], w + ".motions");
+    if (!m) return m.error();
+    c->motions = *m;
+  }
+  if (auto st = json_io::OptionalInteger(q, "settle_ms", w, 0, 60000, &c->settle_ms); !st) {
+    return st.error();
+  }
+  if (auto st = json_io::OptionalInteger(q, "frame_timeout_ms", w, 10, 60000, &c->frame_timeout_ms);
+      !st) {
+    return st.error();
+  }
+  if (auto st = OptionalString(q, "method", w, &c->method); !st) return st.error();
+  if (!calib::ParseMethod(c->method)) {
+    return MakeError(ErrorCode::kParse, w +
+                                            ".method: expected \"lm\", \"ea\" or "
+                                            "\"closed-form\", got \"" +
+                                            c->method + "\"");
+  }
+  if (auto st = OptionalString(q, "model", w, &c->model); !st) return st.error();
+  if (!calib::ParseCameraModel(c->model)) {
+    return MakeError(ErrorCode::kParse, w + ".model: expected one of " + calib::CameraModelNames() +
+                                            ", got \"" + c->model + "\"");
+  }
+  return {};
+}
+
+Status ReadServer(const json& sv, const std::string& w, ServerConfig* c) {
+  if (auto st = json_io::OnlyKnownMembers(
+          sv, w,
+          {"max_clients", "max_clients_per_user", "reserved_clients", "line_timeout_ms",
+           "max_queued_kib", "socket_group", "readonly_group"});
+      !st) {
+    return st;
+  }
+  if (auto st = json_io::OptionalInteger(sv, "max_clients", w, 1, 1024, &c->max_clients); !st) {
+    return st.error();
+  }
+  if (auto st = json_io::OptionalInteger(sv, "max_queued_kib", w, 64, 1 << 20, &c->max_queued_kib);
+      !st) {
+    return st.error();
+  }
+  if (auto st = json_io::OptionalInteger(sv, "max_clients_per_user", w, 1, 1024,
+                                         &c->max_clients_per_user);
+      !st) {
+    return st.error();
+  }
+  if (auto st = json_io::OptionalInteger(sv, "reserved_clients", w, 0, c->max_clients - 1,
+                                         &c->reserved_clients);
+      !st) {
+    return st.error();
+  }
+  if (auto st =
+          json_io::OptionalInteger(sv, "line_timeout_ms", w, 100, 600000, &c->line_timeout_ms);
+      !st) {
+    return st.error();
+  }
+  for (auto [key, out] : {std::pair{"socket_group", &c->socket_group},
+                          std::pair{"readonly_group", &c->readonly_group}}) {
+    if (auto st = OptionalString(sv, key, w, out); !st) return st.error();
+  }
+  return {};
+}
+
+// Section `key` of `j`, when present, read by `read` into *out.
+template <typename T>
+Status Section(const json& j, const char* key, const std::string& root,
+               Status (*read)(const json&, const std::string&, T*), T* out) {
+  if (!j.contains(key)) return {};
+  const std::string w = root + "." + key;
+  if (!j[key].is_object()) return json_io::Invalid(w, "an object", j[key]);
+  return read(j[key], w, out);
+}
+
+}  // namespace
+
 Result<Config> LoadConfig(const std::string& file) {
   auto doc = json_io::ReadFile(file);
   if (!doc) return doc.error();
   const json& j = *doc;
   const std::string root = file + ": $";
   if (!j.is_object()) return json_io::Invalid(root, "an object", j);
+  if (auto st = json_io::OnlyKnownMembers(j, root,
+                                          {"socket", "state_dir", "log_level", "chart", "pan_tilt",
+                                           "camera", "limits", "sequence", "server", "sim"});
+      !st) {
+    return st.error();
+  }
   Config c;
   for (auto [key, out] : {std::pair{"socket", &c.socket}, std::pair{"state_dir", &c.state_dir},
                           std::pair{"log_level", &c.log_level}}) {
@@ -97,177 +295,20 @@ Result<Config> LoadConfig(const std::string& file) {
   }
   auto chart = json_io::Member(j, "chart", root);
   if (!chart) return chart.error();
+  if (auto st = json_io::OnlyKnownMembers(**chart, root + ".chart",
+                                          {"type", "inner_corners", "square_size_m", "points"});
+      !st) {
+    return st.error();
+  }
   auto ch = json_io::ChartFromJson(**chart, root + ".chart");
   if (!ch) return ch.error();
   c.chart = *ch;
-
-  if (j.contains("pan_tilt")) {
-    const json& p = j["pan_tilt"];
-    const std::string w = root + ".pan_tilt";
-    if (!p.is_object()) return json_io::Invalid(w, "an object", p);
-    if (auto st = OptionalString(p, "driver", w, &c.pan_tilt.driver); !st) return st.error();
-    if (auto st = OneOf(c.pan_tilt.driver, {"sim", "serial"}, w + ".driver"); !st)
-      return st.error();
-    if (auto st = OptionalString(p, "device", w, &c.pan_tilt.device); !st) return st.error();
-    if (p.contains("baud")) {
-      auto b = json_io::Integer(p["baud"], w + ".baud");
-      if (!b) return b.error();
-      if (*b != 9600 && *b != 19200 && *b != 38400 && *b != 57600 && *b != 115200) {
-        return json_io::Invalid(w + ".baud", "9600, 19200, 38400, 57600 or 115200", p["baud"]);
-      }
-      c.pan_tilt.baud = static_cast<int>(*b);
-    }
-    for (auto [key, lo, hi, out] :
-         {std::tuple{"unit_id", 0, 127, &c.pan_tilt.unit_id},
-          std::tuple{"reply_timeout_ms", 10, 60000, &c.pan_tilt.reply_timeout_ms},
-          std::tuple{"profile_timeout_ms", 10, 600000, &c.pan_tilt.profile_timeout_ms},
-          std::tuple{"reset_timeout_ms", 10, 600000, &c.pan_tilt.reset_timeout_ms},
-          std::tuple{"move_timeout_ms", 100, 600000, &c.pan_tilt.move_timeout_ms}}) {
-      if (auto st = json_io::OptionalInteger(p, key, w, lo, hi, out); !st) return st.error();
-    }
-    for (auto [key, out, hi] : {std::tuple{"speed_deg_s", &c.pan_tilt.speed_deg_s, 360.0},
-                                std::tuple{"accel_deg_s2", &c.pan_tilt.accel_deg_s2, 3600.0}}) {
-      if (p.contains(key)) {
-        double v = 0;
-        if (auto st = json_io::OptionalNumber(p, key, w, 0.01, hi, &v); !st) return st.error();
-        *out = v;
-      }
-    }
-    if (c.pan_tilt.speed_deg_s.has_value() != c.pan_tilt.accel_deg_s2.has_value()) {
-      return MakeError(ErrorCode::kParse,
-                       w + ": give both \"speed_deg_s\" and \"accel_deg_s2\", or neither");
-    }
-    if (c.pan_tilt.driver == "serial" && c.pan_tilt.device.empty()) {
-      return MakeError(ErrorCode::kParse, w + ".device: missing (required by the serial driver)");
-    }
-  }
-  if (j.contains("camera")) {
-    const json& cam = j["camera"];
-    const std::string w = root + ".camera";
-    if (!cam.is_object()) return json_io::Invalid(w, "an object", cam);
-    for (auto [key, out] :
-         {std::pair{"driver", &c.camera.driver}, std::pair{"device", &c.camera.device},
-          std::pair{"device_id", &c.camera.device_id}, std::pair{"address", &c.camera.address},
-          std::pair{"trigger", &c.camera.trigger}}) {
-      if (auto st = OptionalString(cam, key, w, out); !st) return st.error();
-    }
-    if (auto st = OneOf(c.camera.driver, {"sim", "v4l2", "aravis"}, w + ".driver"); !st) {
-      return st.error();
-    }
-    if (auto st = OneOf(c.camera.trigger, {"auto", "software", "free"}, w + ".trigger"); !st) {
-      return st.error();
-    }
-    drivers::CameraSettings& cs = c.camera.settings;
-    if (auto st = OptionalString(cam, "pixel_format", w, &cs.pixel_format); !st) return st.error();
-    for (auto [key, out, hi] :
-         {std::tuple{"width", &cs.width, 65535L}, std::tuple{"height", &cs.height, 65535L},
-          std::tuple{"buffers", &cs.buffers, 32L}}) {
-      if (auto st = json_io::OptionalInteger(cam, key, w,
-                                             std::string_view(key) == "buffers" ? 2 : 1, hi, out);
-          !st) {
-        return st.error();
-      }
-    }
-    int max_pixels = static_cast<int>(cs.max_pixels);
-    if (auto st = json_io::OptionalInteger(cam, "max_pixels", w, 1, INT32_MAX, &max_pixels); !st) {
-      return st.error();
-    }
-    cs.max_pixels = max_pixels;
-    if ((cs.width > 0) != (cs.height > 0)) {
-      return MakeError(ErrorCode::kParse, w + ": give both \"width\" and \"height\", or neither");
-    }
-    if (auto st = json_io::OptionalNumber(cam, "fps", w, 0.1, 1000, &cs.fps); !st)
-      return st.error();
-    for (auto [key, out, hi] :
-         {std::tuple{"exposure_us", &cs.exposure_us, 1e7}, std::tuple{"gain", &cs.gain, 1e4},
-          std::tuple{"latency_ms", &cs.latency_ms, 1e4}}) {
-      if (cam.contains(key)) {
-        double v = 0;
-        if (auto st = json_io::OptionalNumber(cam, key, w, 0, hi, &v); !st) return st.error();
-        *out = v;
-      }
-    }
-    if (c.camera.driver == "v4l2" && c.camera.device.empty()) {
-      return MakeError(ErrorCode::kParse, w + ".device: missing (required by the v4l2 driver)");
-    }
-    if (c.camera.driver == "aravis" && c.camera.device_id.empty() && c.camera.address.empty()) {
-      return MakeError(ErrorCode::kParse,
-                       w + ": an aravis camera needs \"device_id\" or \"address\"");
-    }
-  }
-  for (const char* key : {"limits", "sequence", "server"}) {
-    if (auto st = OptionalObject(j, key, root); !st) return st.error();
-  }
-  if (j.contains("limits")) {
-    const std::string w = root + ".limits";
-    auto pan = Range(j["limits"], "pan_deg", w);
-    if (!pan) return pan.error();
-    auto tilt = Range(j["limits"], "tilt_deg", w);
-    if (!tilt) return tilt.error();
-    c.limits = {*pan, *tilt};
-  }
-  if (j.contains("sequence")) {
-    const json& q = j["sequence"];
-    const std::string w = root + ".sequence";
-    if (q.contains("motions")) {
-      auto m = MotionsFromJson(q["motions"], w + ".motions");
-      if (!m) return m.error();
-      c.sequence.motions = *m;
-    }
-    if (auto st = json_io::OptionalInteger(q, "settle_ms", w, 0, 60000, &c.sequence.settle_ms);
-        !st) {
-      return st.error();
-    }
-    if (auto st = json_io::OptionalInteger(q, "frame_timeout_ms", w, 10, 60000,
-                                           &c.sequence.frame_timeout_ms);
-        !st) {
-      return st.error();
-    }
-    if (auto st = OptionalString(q, "method", w, &c.sequence.method); !st) return st.error();
-    if (!calib::ParseMethod(c.sequence.method)) {
-      return MakeError(ErrorCode::kParse, w +
-                                              ".method: expected \"lm\", \"ea\" or "
-                                              "\"closed-form\", got \"" +
-                                              c.sequence.method + "\"");
-    }
-    if (auto st = OptionalString(q, "model", w, &c.sequence.model); !st) return st.error();
-    if (!calib::ParseCameraModel(c.sequence.model)) {
-      return MakeError(ErrorCode::kParse, w + ".model: expected one of " +
-                                              calib::CameraModelNames() + ", got \"" +
-                                              c.sequence.model + "\"");
-    }
-  }
-  if (j.contains("server")) {
-    const json& sv = j["server"];
-    const std::string w = root + ".server";
-    if (auto st = json_io::OptionalInteger(sv, "max_clients", w, 1, 1024, &c.server.max_clients);
-        !st) {
-      return st.error();
-    }
-    if (auto st = json_io::OptionalInteger(sv, "max_queued_kib", w, 64, 1 << 20,
-                                           &c.server.max_queued_kib);
-        !st) {
-      return st.error();
-    }
-    if (auto st = json_io::OptionalInteger(sv, "max_clients_per_user", w, 1, 1024,
-                                           &c.server.max_clients_per_user);
-        !st) {
-      return st.error();
-    }
-    if (auto st = json_io::OptionalInteger(sv, "reserved_clients", w, 0, c.server.max_clients - 1,
-                                           &c.server.reserved_clients);
-        !st) {
-      return st.error();
-    }
-    if (auto st = json_io::OptionalInteger(sv, "line_timeout_ms", w, 100, 600000,
-                                           &c.server.line_timeout_ms);
-        !st) {
-      return st.error();
-    }
-    for (auto [key, out] : {std::pair{"socket_group", &c.server.socket_group},
-                            std::pair{"readonly_group", &c.server.readonly_group}}) {
-      if (auto st = OptionalString(sv, key, w, out); !st) return st.error();
-    }
+  for (const Status& st : {Section(j, "pan_tilt", root, ReadPanTilt, &c.pan_tilt),
+                           Section(j, "camera", root, ReadCamera, &c.camera),
+                           Section(j, "limits", root, ReadLimits, &c.limits),
+                           Section(j, "sequence", root, ReadSequence, &c.sequence),
+                           Section(j, "server", root, ReadServer, &c.server)}) {
+    if (!st) return st.error();
   }
   auto sim = sim::SimConfigFromJson(j, file);
   if (!sim) return sim.error();

@@ -27,14 +27,7 @@ Result<std::unique_ptr<Devices>> Devices::Open(const Config& config,
       served_ptu = std::move(*served);
       true_head = &served_ptu->firmware().unit();
     }
-    drivers::SerialPtuConfig serial;
-    serial.device = config.pan_tilt.device;
-    serial.baud = config.pan_tilt.baud;
-    serial.unit_id = config.pan_tilt.unit_id;
-    serial.reply_timeout_ms = config.pan_tilt.reply_timeout_ms;
-    serial.profile_timeout_ms = config.pan_tilt.profile_timeout_ms;
-    serial.reset_timeout_ms = config.pan_tilt.reset_timeout_ms;
-    unit = std::make_unique<drivers::SerialPtu>(serial);
+    unit = std::make_unique<drivers::SerialPtu>(config.pan_tilt.serial);
   }
   if (Status s = unit->Open(); !s) return s.error();
   if (config.pan_tilt.speed_deg_s) {  // with accel_deg_s2: the config gives both or neither

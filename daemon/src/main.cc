@@ -141,6 +141,11 @@ int main(int argc, char** argv) {
     return 1;
   }
   if (check) {
+    // What start-up checks before it opens a device.
+    if (pthead::Status groups = pthead::daemon::CheckGroups(config->server); !groups) {
+      std::cerr << "ptheadd: " << config_file << ": " << groups.error().message << "\n";
+      return 1;
+    }
     std::cout << "ptheadd: " << config_file << " is valid (pan_tilt " << config->pan_tilt.driver
               << ", camera " << config->camera.driver << ", chart " << config->chart.Describe()
               << ")\n";

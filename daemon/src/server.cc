@@ -34,6 +34,15 @@ Result<gid_t> GroupId(const std::string& name, const std::string& key) {
 
 }  // namespace
 
+Status CheckGroups(const ServerConfig& config) {
+  for (auto [name, key] : {std::pair{&config.socket_group, "server.socket_group"},
+                           std::pair{&config.readonly_group, "server.readonly_group"}}) {
+    if (name->empty()) continue;
+    if (auto gid = GroupId(*name, key); !gid) return gid.error();
+  }
+  return {};
+}
+
 class Connection : public Client, public std::enable_shared_from_this<Connection> {
  public:
   Connection(Server& server, stream_protocol::socket socket)

@@ -536,10 +536,7 @@ void Service::Calibrate(const json& params, const std::shared_ptr<Client>&, Done
   if (Status s = OnlyKnown(params, {"motions", "method", "model", "settle_ms"}); !s) {
     return done(s.error());
   }
-  SequenceSpec spec;
-  spec.motions = config_.sequence.motions;
-  spec.settle_ms = config_.sequence.settle_ms;
-  spec.frame_timeout_ms = config_.sequence.frame_timeout_ms;
+  SequenceSpec spec(config_.sequence);
   std::string method = config_.sequence.method, model = config_.sequence.model;
   if (params.contains("motions")) {
     auto m = MotionsFromJson(params["motions"], "motions");

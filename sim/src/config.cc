@@ -10,18 +10,24 @@ namespace json_io = calib::json_io;
 
 namespace {
 
+// Member `key` of `parent`, an object of `known` members only (a typo must
+// not silently keep a default); an empty one when absent.
 Result<const nlohmann::json*> Object(const nlohmann::json& parent, const char* key,
-                                     const std::string& where) {
+                                     const std::string& where,
+                                     std::initializer_list<std::string_view> known) {
   static const nlohmann::json kEmpty = nlohmann::json::object();
   if (!parent.contains(key)) return &kEmpty;
   if (!parent[key].is_object())
     return json_io::Invalid(where + "." + key, "an object", parent[key]);
+  if (auto st = json_io::OnlyKnownMembers(parent[key], where + "." + key, known); !st) {
+    return st.error();
+  }
   return &parent[key];
 }
 
 Status PanTiltFromJson(const nlohmann::json& j, const std::string& w, SimPanTiltConfig* c) {
   for (auto [key, profile] : {std::pair{"pan", &c->pan}, std::pair{"tilt", &c->tilt}}) {
-    auto axis = Object(j, key, w);
+    auto axis = Object(j, key, w, {"speed_steps_s", "accel_steps_s2"});
     if (!axis) return axis.error();
     const std::string aw = w + "." + key;
     if (auto st =
@@ -33,12 +39,14 @@ Status PanTiltFromJson(const nlohmann::json& j, const std::string& w, SimPanTilt
         !st)
       return st;
   }
-  if (j.contains("limits")) {
-    const nlohmann::json& l = j["limits"];
+  {
+    auto limits = Object(j, "limits", w, {"pan", "tilt"});
+    if (!limits) return limits.error();
+    const nlohmann::json& l = **limits;
     const std::string lw = w + ".limits";
     for (auto [key, lo, hi] : {std::tuple{"pan", &c->limits.pan_min, &c->limits.pan_max},
                                std::tuple{"tilt", &c->limits.tilt_min, &c->limits.tilt_max}}) {
-      if (!l.is_object() || !l.contains(key)) continue;
+      if (!l.contains(key)) continue;
       const nlohmann::json& pair = l[key];
       if (!pair.is_array() || pair.size() != 2 || !pair[0].is_number_integer() ||
           !pair[1].is_number_integer() || pair[0].get<long>() > 0 || pair[1].get<long>() < 0) {
@@ -73,7 +81,7 @@ Status PanTiltFromJson(const nlohmann::json& j, const std::string& w, SimPanTilt
     if (!v) return v.error();
     c->tilt_axis_offset_m = *v;
   }
-  auto faults = Object(j, "faults", w);
+  auto faults = Object(j, "faults", w, {"stall_fraction"});
   if (!faults) return faults.error();
   return json_io::OptionalNumber(**faults, "stall_fraction", w + ".faults", 0, 1,
                                  &c->stall_fraction);
@@ -90,7 +98,9 @@ Status CameraFromJson(const nlohmann::json& j, const std::string& w, SimCameraCo
   if (auto st = json_io::OptionalInteger(j, "buffers", w, 1, 32, &c->buffers); !st) return st;
   if (auto st = json_io::OptionalInteger(j, "motion_samples", w, 1, 64, &c->motion_samples); !st)
     return st;
-  auto faults = Object(j, "faults", w);
+  auto faults =
+      Object(j, "faults", w,
+             {"drop_every", "stop_after_frames", "unplug_after_frames", "replug_after_ms"});
   if (!faults) return faults.error();
   for (auto [key, max, out] :
        {std::tuple{"drop_every", 1000000, &c->drop_every},
@@ -116,7 +126,10 @@ Status FirmwareFromJson(const nlohmann::json& j, const std::string& w, FirmwareC
       return json_io::Invalid(w + ".start_slaved", "true or false", j["start_slaved"]);
     c->start_slaved = j["start_slaved"].get<bool>();
   }
-  auto faults = Object(j, "faults", w);
+  auto faults =
+      Object(j, "faults", w,
+             {"drop_every", "corrupt_every", "delay_ms", "hang_up_after", "replug_after_ms",
+              "delay_reply", "lose_sync_at_move", "reset_narrows_steps", "pending"});
   if (!faults) return faults.error();
   const std::string fw = w + ".faults";
   for (auto [key, out] : {std::pair{"drop_every", &c->faults.drop_every},
@@ -152,15 +165,23 @@ Result<SimConfig> SimConfigFromJson(const nlohmann::json& config, std::string_vi
     out.scene.chart = *chart;
   }
   if (!config.contains("sim")) return out;
-  const nlohmann::json& sim = config["sim"];
+  auto sim_object = Object(config, "sim", root,
+                           {"image_size", "intrinsics", "camera_from_robot", "base_from_world",
+                            "render", "time_scale", "pan_tilt", "camera", "firmware", "serve_ptu"});
+  if (!sim_object) return sim_object.error();
+  const nlohmann::json& sim = **sim_object;
   const std::string s = root + ".sim";
-  if (!sim.is_object()) return json_io::Invalid(s, "an object", sim);
   if (sim.contains("image_size")) {
     auto size = json_io::ImageSizeFromJson(sim["image_size"], s + ".image_size");
     if (!size) return size.error();
     out.scene.image_size = *size;
   }
   if (sim.contains("intrinsics")) {
+    if (auto st = json_io::OnlyKnownMembers(sim["intrinsics"], s + ".intrinsics",
+                                            {"ku", "kv", "u0", "v0", "skew", "distortion"});
+        !st) {
+      return st.error();
+    }
     auto k = json_io::IntrinsicsFromJson(sim["intrinsics"], s + ".intrinsics");
     if (!k) return k.error();
     out.scene.intrinsics = *k;
@@ -168,14 +189,20 @@ Result<SimConfig> SimConfigFromJson(const nlohmann::json& config, std::string_vi
   for (auto [key, target] : {std::pair{"camera_from_robot", &out.scene.camera_from_robot},
                              std::pair{"base_from_world", &out.scene.base_from_world}}) {
     if (!sim.contains(key)) continue;
+    if (auto st = json_io::OnlyKnownMembers(sim[key], s + "." + key, {"R", "t"}); !st) {
+      return st.error();
+    }
     auto T = json_io::RigidFromJson(sim[key], s + "." + key);
     if (!T) return T.error();
     *target = *T;
   }
   if (sim.contains("render")) {
-    const nlohmann::json& r = sim["render"];
+    auto render =
+        Object(sim, "render", s,
+               {"blur_sigma_px", "noise_sigma", "dot_radius_m", "supersampling", "bit_depth"});
+    if (!render) return render.error();
+    const nlohmann::json& r = **render;
     const std::string rw = s + ".render";
-    if (!r.is_object()) return json_io::Invalid(rw, "an object", r);
     for (auto [key, target, lo, hi] :
          {std::tuple{"blur_sigma_px", &out.render.blur_sigma_px, 0.0, 20.0},
           std::tuple{"noise_sigma", &out.render.noise_sigma, 0.0, 0.5},
@@ -197,13 +224,19 @@ Result<SimConfig> SimConfigFromJson(const nlohmann::json& config, std::string_vi
   double time_scale = 1.0;
   if (auto st = json_io::OptionalNumber(sim, "time_scale", s, 0.01, 1000, &time_scale); !st)
     return st.error();
-  auto pan_tilt = Object(sim, "pan_tilt", s);
+  auto pan_tilt = Object(sim, "pan_tilt", s,
+                         {"pan", "tilt", "limits", "settle_ms", "settle_amplitude_deg",
+                          "settle_frequency_hz", "backlash_steps", "axis_skew_deg", "step_deg",
+                          "pan_step_deg", "tilt_step_deg", "tilt_axis_offset_m", "faults"});
   if (!pan_tilt) return pan_tilt.error();
   if (auto st = PanTiltFromJson(**pan_tilt, s + ".pan_tilt", &out.pan_tilt); !st) return st.error();
-  auto camera = Object(sim, "camera", s);
+  auto camera =
+      Object(sim, "camera", s, {"fps", "exposure_ms", "buffers", "motion_samples", "faults"});
   if (!camera) return camera.error();
   if (auto st = CameraFromJson(**camera, s + ".camera", &out.camera); !st) return st.error();
-  auto firmware = Object(sim, "firmware", s);
+  auto firmware =
+      Object(sim, "firmware", s,
+             {"reset_s", "power_up_ms", "unit_id", "profile_change_ms", "start_slaved", "faults"});
   if (!firmware) return firmware.error();
   if (auto st = FirmwareFromJson(**firmware, s + ".firmware", &out.firmware); !st) {
     return st.error();

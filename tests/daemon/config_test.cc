@@ -42,7 +42,7 @@ TEST_F(ConfigTest, TheInstalledHardwareConfigIsValid) {
   auto c = LoadConfig(std::string(PTHEAD_SOURCE_DIR) + "/config/ptheadd.json");
   ASSERT_TRUE(c.ok()) << c.error().message;
   EXPECT_EQ(c->pan_tilt.driver, "serial");
-  EXPECT_EQ(c->pan_tilt.device, "/dev/ttyUSB0");
+  EXPECT_EQ(c->pan_tilt.serial.device, "/dev/ttyUSB0");
   EXPECT_EQ(c->camera.driver, "v4l2");
   EXPECT_EQ(c->sequence.settle_ms, 500);
   ASSERT_TRUE(c->limits.tilt_deg.has_value());
@@ -74,14 +74,47 @@ TEST_F(ConfigTest, SequenceLimitsAndServerKeys) {
             "$.pan_tilt: give both \"speed_deg_s\" and \"accel_deg_s2\", or neither");
 }
 
+// A typo at any level is refused naming the key, where it is and the
+// nearest known name, rather than silently keeping a default.
+TEST_F(ConfigTest, UnknownKeysAreRefusedWithTheNearestName) {
+  const std::string c = std::string("{") + kChart;
+  const std::pair<std::string, std::string> cases[] = {
+      {c + R"(, "sockett": "/tmp/s"})", "$.sockett: unknown member; did you mean socket?"},
+      {c + R"(, "sequense": {}})", "$.sequense: unknown member; did you mean sequence?"},
+      {c + R"(, "pan_tilt": {"baudrate": 9600}})",
+       "$.pan_tilt.baudrate: unknown member; did you mean baud?"},
+      {c + R"(, "camera": {"exposure": 100}})",
+       "$.camera.exposure: unknown member; did you mean exposure_us?"},
+      {c + R"(, "server": {"max_client": 3}})",
+       "$.server.max_client: unknown member; did you mean max_clients?"},
+      {c + R"(, "limits": {"pan": [-10, 10]}})", "$.limits.pan: unknown member"},
+      {c + R"(, "sim": {"intrinsic": {}}})",
+       "$.sim.intrinsic: unknown member; did you mean intrinsics?"},
+      {c + R"(, "sim": {"intrinsics": {"ku": 1, "kv": 1, "u0": 1, "v0": 1, "skw": 0}}})",
+       "$.sim.intrinsics.skw: unknown member; did you mean skew?"},
+      {c + R"(, "sim": {"pan_tilt": {"faults": {"stall": 0.5}}}})",
+       "$.sim.pan_tilt.faults.stall: unknown member"},
+      {c + R"(, "sim": {"camera": {"fsp": 10}}})",
+       "$.sim.camera.fsp: unknown member; did you mean fps?"},
+      {R"({"chart": {"type": "chessboard", "inner_corners": [9, 6], "square_size_m": 0.025,
+           "square_size": 0.03}})",
+       "$.chart.square_size: unknown member; did you mean square_size_m?"},
+  };
+  for (const auto& [text, error] : cases) {
+    const std::string got = ErrorOf(text);
+    EXPECT_EQ(got.substr(0, error.size()), error) << text << "\n" << got;
+    EXPECT_NE(got.find("(known: "), std::string::npos) << got;
+  }
+}
+
 TEST_F(ConfigTest, DefaultsApplyAndDevicesAreChecked) {
   auto f = Write(std::string("{") + kChart + "}");
   auto c = LoadConfig(f);
   fs::remove(f);
   ASSERT_TRUE(c.ok());
   EXPECT_EQ(c->socket, "/run/pthead/ptheadd.sock");
-  EXPECT_EQ(c->pan_tilt.baud, 9600);
-  EXPECT_EQ(c->pan_tilt.reply_timeout_ms, 1000);
+  EXPECT_EQ(c->pan_tilt.serial.baud, 9600);
+  EXPECT_EQ(c->pan_tilt.serial.reply_timeout_ms, 1000);
   EXPECT_EQ(ErrorOf(std::string("{") + kChart + R"(, "pan_tilt": {"reply_timeout_ms": 1}})"),
             "$.pan_tilt.reply_timeout_ms: expected an integer from 10 to 60000, got 1");
   EXPECT_EQ(ErrorOf(std::string("{") + kChart + R"(, "pan_tilt": {"driver": "serial"}})"),

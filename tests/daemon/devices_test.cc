@@ -37,7 +37,7 @@ TEST_F(DevicesTest, SerialDriverOnTheServedFirmwareWithASimulatedCamera) {
   Config config = SimHead();
   const std::string link = (dir_ / "ptu").string();
   config.pan_tilt.driver = "serial";
-  config.pan_tilt.device = link;
+  config.pan_tilt.serial.device = link;
   config.sim_serve_ptu = link;
   auto devices = Devices::Open(config);
   ASSERT_TRUE(devices.ok()) << devices.error().message;
@@ -67,12 +67,12 @@ TEST_F(DevicesTest, AMissingCameraNamesTheDevice) {
 TEST_F(DevicesTest, AMissingSerialUnitNamesTheDevice) {
   Config config = SimHead();
   config.pan_tilt.driver = "serial";
-  config.pan_tilt.device = (dir_ / "ttyUSB9").string();
+  config.pan_tilt.serial.device = (dir_ / "ttyUSB9").string();
   config.camera.driver = "v4l2";
   config.camera.device = "/dev/null";
   auto devices = Devices::Open(config);
   ASSERT_FALSE(devices.ok());
-  EXPECT_NE(devices.error().message.find(config.pan_tilt.device), std::string::npos)
+  EXPECT_NE(devices.error().message.find(config.pan_tilt.serial.device), std::string::npos)
       << devices.error().message;
 }
 

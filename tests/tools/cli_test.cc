@@ -270,6 +270,14 @@ TEST_F(Cli, DaemonChecksItsConfig) {
   EXPECT_NE(r.out.find("$.camera.driver: expected one of \"sim\", \"v4l2\", \"aravis\""),
             std::string::npos)
       << r.out;
+  // What start-up would refuse, --check-config refuses too.
+  std::ofstream(dir_ / "group.json") << R"({"chart": {"type": "chessboard", "inner_corners": [9, 6],
+    "square_size_m": 0.025}, "server": {"readonly_group": "no-such-group-here"}})";
+  r = Sh(Bin("ptheadd") + " --config " + (dir_ / "group.json").string() + " --check-config");
+  EXPECT_EQ(r.code, 1) << r.out;
+  EXPECT_NE(r.out.find("server.readonly_group: there is no group \"no-such-group-here\""),
+            std::string::npos)
+      << r.out;
 }
 
 }  // namespace

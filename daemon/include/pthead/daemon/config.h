@@ -10,20 +10,16 @@
 
 #include "pthead/calib/problem.h"
 #include "pthead/drivers/camera.h"
+#include "pthead/drivers/serial_ptu.h"
 #include "pthead/result.h"
 #include "pthead/sim/config.h"
 
 namespace pthead::daemon {
 
 struct PanTiltConfig {
-  std::string driver = "sim";  // "sim" or "serial"
-  std::string device;          // serial: /dev/ttyUSB0
-  int baud = 9600;
-  int unit_id = 0;                 // serial: the unit's network id (0: a lone unit)
-  int reply_timeout_ms = 1000;     // serial: how long a reply may take
-  int profile_timeout_ms = 10000;  // serial: how long PS TS PA TA may take
-  int reset_timeout_ms = 60000;    // serial: how long R (reset and home) may take
-  int move_timeout_ms = 30000;     // how long a move may take to finish
+  std::string driver = "sim";       // "sim" or "serial"
+  drivers::SerialPtuConfig serial;  // device, baud, unit_id and timeouts, with their defaults
+  int move_timeout_ms = 30000;      // how long a move may take to finish
   // Applied to both axes at start-up when given; else the unit's own.
   std::optional<double> speed_deg_s;
   std::optional<double> accel_deg_s2;

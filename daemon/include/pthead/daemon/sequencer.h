@@ -22,11 +22,17 @@
 
 namespace pthead::daemon {
 
+// A run: the config's sequence (SequenceConfig, where the defaults are),
+// as a calibrate request may change it.
 struct SequenceSpec {
+  explicit SequenceSpec(const SequenceConfig& config)
+      : motions(config.motions),
+        settle_ms(config.settle_ms),
+        frame_timeout_ms(config.frame_timeout_ms) {}
   std::vector<Motion> motions;
+  int settle_ms;
+  int frame_timeout_ms;
   calib::SolveOptions solve;
-  int settle_ms = 200;
-  int frame_timeout_ms = 3000;
 };
 
 struct Progress {

@@ -26,6 +26,10 @@ namespace pthead::daemon {
 
 class Connection;
 
+// kNotFound naming the key when server.socket_group or server.readonly_group
+// names no group on this system (what Listen would refuse).
+Status CheckGroups(const ServerConfig& config);
+
 class Server {
  public:
   // Listens at `path` (a stale socket file is replaced; a live one is an
@@ -40,6 +44,10 @@ class Server {
 
  private:
   friend class Connection;
+
+  // kNotFound naming the key when server.socket_group or server.readonly_group
+  // names no group on this system (what Listen would refuse).
+  Status CheckGroups(const ServerConfig& config);
   Server(asio::io_context& io, Service& service, const ServerConfig& config);
   void Accept();
   void Remove(Connection* connection);
