@@ -438,6 +438,40 @@ double CombinedRms(const std::vector<double>& per_view, const Problem& problem) 
   return n == 0 ? 0.0 : std::sqrt(sum / static_cast<double>(n));
 }
 
+// The RMS of a least-squares fit from `start`, the views' poses as
+// `problem` has them (exact, or corrected within `options.pose_prior`).
+Result<double> FittedRms(const Problem& problem, const Calibration& start,
+                         const SolveOptions& options) {
+  CalibrationProblem cp(problem, options, start, 1.0);
+  if (auto lm = RunLm(cp, options); !lm) return lm.error();
+  return CombinedRms(PerViewRms(cp.Current(), cp.Corrected(problem)), problem);
+}
+
+// Exact (pan-tilt) poses that disagree with the images: the fit with the
+// poses as given against one with each view's pose free (a prior too loose
+// to hold it). Where the model fits both reach the image noise; a wrong
+// step size or pose convention shows as the first well above the second.
+std::optional<std::string> ExactPoseMisfit(const Problem& problem, const Solution& s,
+                                           const SolveOptions& options) {
+  SolveOptions lm = options;
+  lm.method = Method::kLm;
+  auto as_given = options.method == Method::kLm ? Result<double>(s.report.rms_px)
+                                                : FittedRms(problem, s.calibration, lm);
+  Problem free = problem;
+  for (auto& v : free.views) v.pose_exact = false;
+  lm.pose_prior = {10.0, 0.1};
+  auto freed = FittedRms(free, s.calibration, lm);
+  if (!as_given || !freed || *as_given <= 2.0 * *freed + 0.02) return std::nullopt;
+  char text[512];
+  std::snprintf(text, sizeof text,
+                "the pan-tilt poses disagree with the images: RMS %.3f px with the poses as "
+                "given, %.3f px with each view's pose free; check the step size (step_deg, "
+                "pan_step_deg, tilt_step_deg: the unit's resolution) and the pose convention "
+                "(docs/conventions.md)",
+                *as_given, *freed);
+  return std::string(text);
+}
+
 }  // namespace
 
 double Rms(const Calibration& c, const Problem& problem) {
@@ -504,7 +538,10 @@ Result<Solution> Refine(const Problem& problem, const Calibration& start,
 
   // Joint RMS far above what each view reaches alone: the robot poses do not
   // agree with the images (a wrong pose convention, or inaccurate poses).
-  for (size_t k = 0; k < problem.views.size(); ++k) {
+  const size_t warned_before = s.report.warnings.size();
+  // (Not for a closed-form estimate: unrefined, it fits each view worse
+  // than the view fits alone whatever the poses.)
+  for (size_t k = 0; k < problem.views.size() && options.method != Method::kClosedForm; ++k) {
     const double joint = s.report.per_view_rms_px[k];
     if (joint <= 0.5) continue;  // cannot exceed 2 * alone + 0.5: no need to fit it alone
     const double alone = SingleViewRms(problem, k, s.calibration.intrinsics,
@@ -513,9 +550,24 @@ Result<Solution> Refine(const Problem& problem, const Calibration& start,
       s.report.warnings.push_back(
           "view " + std::to_string(k) + ": RMS " + std::to_string(joint) +
           " px in the joint solution but " + std::to_string(alone) +
-          " px when fitted alone; the robot poses disagree with the images (check the pose "
-          "convention, or give general poses a larger prior)");
+          " px when fitted alone; the robot poses disagree with the images (" +
+          (problem.views[k].pose_exact
+               ? "check the step size and the pose convention)"
+               : "check the pose convention, or give general poses a larger prior)"));
     }
+  }
+  if (cp->inexact_views().empty()) {
+    if (auto misfit = ExactPoseMisfit(problem, s, options)) s.report.warnings.push_back(*misfit);
+  }
+  if (options.image_sigma_px > 0 && s.report.rms_px > 3 * options.image_sigma_px) {
+    s.report.warnings.push_back("RMS " + std::to_string(s.report.rms_px) +
+                                " px, far above the image noise given (image_sigma_px " +
+                                std::to_string(options.image_sigma_px) +
+                                "): the model does not fit these views");
+  }
+  if (s.report.warnings.size() > warned_before && s.has_stddev) {
+    s.report.warnings.push_back(
+        "the sigmas assume a model that fits: with the misfit above they understate the errors");
   }
   if (s.calibration.intrinsics.ku <= 0 || s.calibration.intrinsics.kv <= 0) {
     return MakeError(ErrorCode::kNoConvergence,

@@ -242,5 +242,50 @@ TEST(PosePrior, WarnsWhenPosesContradictTheImages) {
   EXPECT_TRUE(warned);
 }
 
+// Pan-tilt poses read with a doubled step (step_deg twice the unit's):
+// every motion is taken for twice what it was. Each method warns, naming
+// the step size, and says its sigmas assume a model that fits.
+TEST(PosePrior, WarnsWhenPanTiltPosesAreWrongByTheirStep) {
+  const Scenario s = sim::PaperScenario();
+  constexpr double kNoise = 0.05;  // about what the detector reaches on sharp images
+  Problem p = sim::ProjectViews(s.scene, s.poses, kNoise, 78);
+  const std::vector<Rigid> doubled = sim::PaperSequence(0, 0, 10, 0.0072);
+  for (size_t k = 0; k < p.views.size(); ++k) p.views[k].base_from_robot = doubled[k];
+  for (Method method : {Method::kLm, Method::kEa, Method::kClosedForm}) {
+    SolveOptions options;
+    options.method = method;
+    auto sol = Solve(p, options);
+    ASSERT_TRUE(sol.ok()) << sol.error().message;
+    std::string all;
+    for (const auto& w : sol->report.warnings) all += w + "\n";
+    EXPECT_NE(all.find("disagree"), std::string::npos)
+        << ToString(method) << ": RMS " << sol->report.rms_px << " px, warnings:\n"
+        << all;
+    EXPECT_NE(all.find("step size"), std::string::npos) << all;
+    EXPECT_NE(all.find("the sigmas assume a model that fits"), std::string::npos) << all;
+  }
+  SolveOptions known_noise;
+  known_noise.image_sigma_px = kNoise * std::sqrt(2.0);
+  auto noisy = Solve(p, known_noise);
+  ASSERT_TRUE(noisy.ok());
+  std::string all;
+  for (const auto& w : noisy->report.warnings) all += w + "\n";
+  EXPECT_NE(all.find("far above the image noise given (image_sigma_px 0.07"), std::string::npos)
+      << all;
+  // The same views with their true poses: no such warning, from any method
+  // (a closed-form estimate, unrefined, fits each view worse than alone).
+  Problem right = sim::ProjectViews(s.scene, s.poses, kNoise, 78);
+  for (Method method : {Method::kLm, Method::kEa, Method::kClosedForm}) {
+    SolveOptions options;
+    options.method = method;
+    auto sol = Solve(right, options);
+    ASSERT_TRUE(sol.ok());
+    for (const auto& w : sol->report.warnings) {
+      EXPECT_EQ(w.find("disagree"), std::string::npos) << ToString(method) << ": " << w;
+      EXPECT_EQ(w.find("pose convention"), std::string::npos) << ToString(method) << ": " << w;
+    }
+  }
+}
+
 }  // namespace
 }  // namespace pthead::calib
