@@ -20,6 +20,10 @@
 
 namespace pthead::daemon {
 
+// Threads: Open and Of on main at start-up; pan_tilt() for the head's
+// threads (the unit is safe to share: see PanTiltUnit); camera(),
+// TakeCamera and SetCamera under the head's camera lock; OpenCamera on the
+// head's keeper thread.
 class Devices {
  public:
   // Opens both devices (the unit: Open(); the camera: negotiated, not yet

@@ -54,6 +54,17 @@ class Lease {
   Head* head_;
 };
 
+// Threads (who calls what):
+//   main thread:   Start, the destructor.
+//   IO thread:     Acquire, OnPosition, and the readers below.
+//   any thread:    State, Resolution, StepsFromDegrees, CheckLimits,
+//                  LastMotionEndNs, Stops, DescribeUnit, DescribeCamera:
+//                  they never wait for the hardware.
+//   worker thread: Move, AwaitStopped, Home, FrameAfter, Position, each
+//                  holding the Lease; they block on the hardware.
+//   halter thread: Stop (any thread may; the service uses its halter).
+//   its own:       the monitor thread (polls the position, calls the
+//                  listener) and the keeper thread (reopens a camera).
 class Head {
  public:
   using PositionListener = std::function<void(const HeadState&)>;

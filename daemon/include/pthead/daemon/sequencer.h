@@ -47,6 +47,8 @@ struct SequenceResult {
   double seconds = 0;             // the whole run, the return included
 };
 
+// Threads: made and run on the service's worker thread; `progress` is
+// called on it too. `cancel` and `stay` are set from the IO thread.
 class Sequencer {
  public:
   using OnProgress = std::function<void(const Progress&)>;

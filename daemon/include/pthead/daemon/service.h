@@ -46,6 +46,9 @@ class Client {
   bool read_only = false;  // in server.readonly_group: may only read
 };
 
+// Threads: HandleLine, Connected, Disconnected, Publish, Shutdown and
+// Summary on the IO thread; the constructor and destructor on main (the
+// destructor joins the worker and the halter); head() on main at start-up.
 class Service {
  public:
   Service(asio::io_context& io, Config config, std::unique_ptr<Head> head, Store store);

@@ -21,6 +21,10 @@
 
 namespace pthead::daemon {
 
+// Threads: every method is const and may be called from any thread at
+// once (the IO thread: Current, LastJob, SaveLastJob, CapturePath; the
+// worker: SaveSession, SaveCalibration, SaveImage); what they share is the
+// file system, and each write is atomic. Open runs at start-up, on main.
 class Store {
  public:
   // Takes the folder's lock (STATE_DIR/ptheadd.lock, flock'ed and holding

@@ -45,6 +45,10 @@ inline std::string TooManyPixels(int width, int height, const CameraSettings& se
          "); ask for a smaller size (camera.width, camera.height) or raise the limit";
 }
 
+// Threads: Start, Stop and FrameAfter are called one at a time (the head
+// holds its camera lock around them), from the head's worker or keeper
+// thread; Describe from any thread. A driver's own threads (Aravis's
+// free-running drain) stay inside it.
 class Camera {
  public:
   Camera() = default;

@@ -41,6 +41,9 @@ struct AxisSpeed {
   long steps_per_s2 = 0;
 };
 
+// Threads: every method may be called from any thread, at once: the head's
+// worker, monitor and halter threads share a unit. A driver serialises its
+// commands itself; Halt never waits for them.
 class PanTiltUnit {
  public:
   PanTiltUnit() = default;
