@@ -1,12 +1,14 @@
-// Checks for the tools' numeric options that CLI11's own let through: a
-// double option takes "nan", "inf" and "1e400", and CLI::PositiveNumber
-// passes NaN.
+// What the command-line tools share: checks for numeric options that
+// CLI11's own let through (a double option takes "nan", "inf" and "1e400",
+// and CLI::PositiveNumber passes NaN), and a main that never aborts.
 #pragma once
 
 #include <CLI/CLI.hpp>
 #include <cerrno>
 #include <cmath>
 #include <cstdlib>
+#include <exception>
+#include <iostream>
 #include <string>
 
 namespace pthead::tools {
@@ -30,5 +32,16 @@ inline const CLI::Validator kPositive(
       return v > 0 && std::isfinite(v) ? "" : "must be a number above 0, got " + text;
     },
     "POSITIVE");
+
+// Runs a tool's `run`: what a bug throws ends in a sentence and exit 1,
+// never in an abort.
+inline int RunGuarded(const char* tool, int (*run)(int, char**), int argc, char** argv) {
+  try {
+    return run(argc, argv);
+  } catch (const std::exception& e) {
+    std::cerr << tool << ": failed inside " << tool << " (" << e.what() << "); please report it\n";
+    return 1;
+  }
+}
 
 }  // namespace pthead::tools

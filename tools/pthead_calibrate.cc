@@ -8,6 +8,7 @@
 #include <iostream>
 #include <nlohmann/json.hpp>
 
+#include "cli_checks.h"
 #include "pthead/calib/detect.h"
 #include "pthead/calib/files.h"
 #include "pthead/version.h"
@@ -217,10 +218,5 @@ int Run(int argc, char** argv) {
 }  // namespace
 
 int main(int argc, char** argv) {
-  // What a bug throws ends in a sentence and exit 1, never in an abort.
-  try {
-    return Run(argc, argv);
-  } catch (const std::exception& e) {
-    return Fail(std::string("failed inside pthead-calibrate (") + e.what() + "); please report it");
-  }
+  return pthead::tools::RunGuarded("pthead-calibrate", Run, argc, argv);
 }

@@ -7,6 +7,7 @@
 #include <filesystem>
 #include <iostream>
 
+#include "cli_checks.h"
 #include "pthead/calib/json_io.h"
 #include "pthead/sim/config.h"
 #include "pthead/sim/ptu_firmware.h"
@@ -86,12 +87,5 @@ int Run(int argc, char** argv) {
 }  // namespace
 
 int main(int argc, char** argv) {
-  // What a bug throws ends in a sentence and exit 1, never in an abort.
-  try {
-    return Run(argc, argv);
-  } catch (const std::exception& e) {
-    std::cerr << "pthead-sim-ptu: failed inside pthead-sim-ptu (" << e.what()
-              << "); please report it\n";
-    return 1;
-  }
+  return pthead::tools::RunGuarded("pthead-sim-ptu", Run, argc, argv);
 }

@@ -109,12 +109,5 @@ int Run(int argc, char** argv) {
 }  // namespace
 
 int main(int argc, char** argv) {
-  // What a bug throws ends in a sentence and exit 1, never in an abort.
-  try {
-    return Run(argc, argv);
-  } catch (const std::exception& e) {
-    std::cerr << "pthead-synth: failed inside pthead-synth (" << e.what()
-              << "); please report it\n";
-    return 1;
-  }
+  return pthead::tools::RunGuarded("pthead-synth", Run, argc, argv);
 }

@@ -487,12 +487,4 @@ int Run(int argc, char** argv) {
 
 }  // namespace
 
-int main(int argc, char** argv) {
-  // What a bug throws ends in a sentence and exit 1, never in an abort.
-  try {
-    return Run(argc, argv);
-  } catch (const std::exception& e) {
-    std::cerr << "ptheadctl: failed inside ptheadctl (" << e.what() << "); please report it\n";
-    return 1;
-  }
-}
+int main(int argc, char** argv) { return pthead::tools::RunGuarded("ptheadctl", Run, argc, argv); }
