@@ -104,7 +104,7 @@ class Connection {
         wait = static_cast<int>(std::chrono::duration_cast<std::chrono::milliseconds>(
                                     deadline - std::chrono::steady_clock::now())
                                     .count());
-        if (wait <= 0) return "timeout";
+        if (wait < 0) return "timeout";  // 0: one look at what has come
       }
       pollfd pfd{fd_, POLLIN, 0};
       const int ready = ::poll(&pfd, 1, wait);
