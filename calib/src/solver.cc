@@ -556,7 +556,7 @@ Result<Solution> Refine(const Problem& problem, const Calibration& start,
                : "check the pose convention, or give general poses a larger prior)"));
     }
   }
-  if (cp->inexact_views().empty()) {
+  if (options.check_pose_fit && cp->inexact_views().empty()) {
     if (auto misfit = ExactPoseMisfit(problem, s, options)) s.report.warnings.push_back(*misfit);
   }
   if (options.image_sigma_px > 0 && s.report.rms_px > 3 * options.image_sigma_px) {

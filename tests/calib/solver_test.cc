@@ -164,9 +164,11 @@ TEST(Uncertainty, MatchesMonteCarloSpread) {
   const Calibration truth = Truth(s);
   constexpr int kRuns = 200;
   std::vector<std::array<double, 10>> err(kRuns), sigma(kRuns);
+  SolveOptions options;
+  options.check_pose_fit = false;  // the spread is what is measured here
   for (int r = 0; r < kRuns; ++r) {
-    auto sol = Solve(sim::ProjectViews(s.scene, s.poses, 0.5, 1000 + static_cast<uint64_t>(r)),
-                     SolveOptions{});
+    auto sol =
+        Solve(sim::ProjectViews(s.scene, s.poses, 0.5, 1000 + static_cast<uint64_t>(r)), options);
     ASSERT_TRUE(sol.ok());
     ASSERT_TRUE(sol->has_stddev);
     const auto& c = sol->calibration;

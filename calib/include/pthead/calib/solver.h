@@ -62,6 +62,10 @@ struct SolveOptions {
   EaOptions ea;
   PosePrior pose_prior;
   bool compute_stddev = true;
+  // With exact (pan-tilt) poses, a second fit with each view's pose free,
+  // to warn when the poses disagree with the images (docs/calibration.md).
+  // It costs a fit (two for ea and closed-form).
+  bool check_pose_fit = true;
   // The measurement noise (px, one sigma on u and v) when it is known; 0
   // estimates it from the residuals. With it the sigmas at the ground truth
   // are the Cramer-Rao bound.
