@@ -38,7 +38,8 @@ struct World {
     auto head = Head::Start(std::move(*devices), config);
     if (!head) std::abort();
     service = std::make_unique<Service>(io, config, std::move(*head), std::move(*store));
-    auto held = service->head().Acquire("fuzzing");
+    // Held for the run, as by a capture: the fuzzed requests never move the head.
+    auto held = service->head().Acquire({Activity::kCapture});
     if (!held) std::abort();
     lease.emplace(std::move(*held));
     service->Connected(client);
