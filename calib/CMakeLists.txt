@@ -7,6 +7,7 @@ add_library(pthead_calib
   src/files.cc
   src/image_file.cc
   src/json_io.cc
+  src/kinematics.cc
   src/problem.cc
   src/rigid.cc
   src/solver.cc)

@@ -84,12 +84,21 @@ void PrintSummary(const calib::Solution& s, size_t views, size_t points, const s
         u.camera_from_robot_translation_m);
   rigid("camera_from_world (view 0)", s.calibration.camera_from_world,
         u.camera_from_world_rotation_deg, u.camera_from_world_translation_m);
+  const calib::Kinematics& kin = s.calibration.kinematics;
+  if (kin.model == calib::KinematicsModel::kAxes) {
+    std::printf("  kinematics axes\n");
+    row("skew", calib::RadToDeg(kin.axis_skew_rad), u.axis_skew_deg, "deg (tilt axis)");
+    row("offset", kin.axis_offset_m, u.axis_offset_m, "m (tilt axis from pan axis)");
+  } else {
+    std::printf("  kinematics ideal\n");
+  }
   for (const auto& w : s.report.warnings) std::printf("warning: %s\n", w.c_str());
   std::printf("wrote %s\n", out.c_str());
 }
 
 struct SolveArgs {
   std::string dir, output, method = "lm", model = "pinhole";
+  std::string kinematics;  // empty: the solver's default
   std::uint64_t seed = 1;
   calib::PosePrior pose_prior;
   std::int64_t max_image_pixels = calib::kMaxImagePixels;
@@ -103,6 +112,11 @@ int Solve(const SolveArgs& args) {
   auto cm = calib::ParseCameraModel(args.model);
   if (!cm) {
     return Usage("unknown --model '" + args.model + "' (use " + calib::CameraModelNames() + ")");
+  }
+  if (!args.kinematics.empty()) {
+    auto k = calib::ParseKinematicsModel(args.kinematics);
+    if (!k) return Usage("unknown --kinematics '" + args.kinematics + "' (use axes or ideal)");
+    options.kinematics = *k;
   }
   options.method = *m;
   options.model = *cm;
@@ -184,6 +198,9 @@ int Run(int argc, char** argv) {
       ->capture_default_str();
   solve->add_option("--model", sa.model, "Camera model: " + calib::CameraModelNames())
       ->capture_default_str();
+  solve->add_option("--kinematics", sa.kinematics,
+                    "Pan-tilt kinematics: ideal (the paper's; default, with a warning where the "
+                    "views say otherwise) or axes (the tilt axis' skew and offset estimated)");
   solve->add_option("--seed", sa.seed, "Seed of the evolutionary algorithm")->capture_default_str();
   solve
       ->add_option("--pose-prior-deg", sa.pose_prior.rotation_deg,

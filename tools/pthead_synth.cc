@@ -10,6 +10,7 @@
 #include "pthead/calib/files.h"
 #include "pthead/calib/json_io.h"
 #include "pthead/sim/config.h"
+#include "pthead/sim/scenarios.h"
 #include "pthead/version.h"
 
 namespace fs = std::filesystem;
@@ -70,21 +71,29 @@ int Run(int argc, char** argv) {
              mp = std::lround(motion_deg / session.pan_step_deg),
              mt = std::lround(motion_deg / session.tilt_step_deg);
   const long steps[3][2] = {{p0, t0}, {p0, t0 + mt}, {p0 + mp, t0 + mt}};
-  for (int k = 0; k < 3; ++k) {
+  std::vector<calib::PanTilt> angles;
+  for (const auto& st : steps) {
+    angles.push_back({calib::DegToRad(static_cast<double>(st[0]) * session.pan_step_deg),
+                      calib::DegToRad(static_cast<double>(st[1]) * session.tilt_step_deg)});
+  }
+  // The head as sim.pan_tilt builds it (its axis_skew_deg and
+  // tilt_axis_offset_m), in the frames of the axes kinematics.
+  const sim::Scenario truth = sim::PanTiltScenario("synth", sim->scene, sim->pan_tilt, angles);
+  for (size_t k = 0; k < 3; ++k) {
     calib::SessionView v;
     v.pan_steps = steps[k][0];
     v.tilt_steps = steps[k][1];
-    const calib::Rigid pose = calib::BaseFromRobot(session, v);
+    const calib::Rigid camera_from_world = truth.scene.CameraFromWorld(truth.poses[k]);
     if (session.chart.type == calib::Chart::Type::kChessboard) {
       v.image = "view-" + std::to_string(k) + ".png";
-      sim->render.seed = static_cast<std::uint64_t>(k + 1);
-      auto img = sim::Render(sim->scene, sim->scene.CameraFromWorld(pose), sim->render);
+      sim->render.seed = k + 1;
+      auto img = sim::Render(truth.scene, camera_from_world, sim->render);
       if (!img) return fail(img.error().message);
       if (!cv::imwrite((fs::path(out) / v.image).string(), *img)) {
         return fail("cannot write " + (fs::path(out) / v.image).string());
       }
     } else {
-      const auto p = sim::ProjectViews(sim->scene, {pose}, 0.5, static_cast<std::uint64_t>(k + 1));
+      const auto p = sim::ProjectViews(truth.scene, {truth.poses[k]}, 0.5, k + 1);
       v.world = p.views[0].world;
       v.points = p.views[0].image;
     }
@@ -93,12 +102,13 @@ int Run(int argc, char** argv) {
   if (auto st = calib::WriteSession(session, fs::path(out) / "session.json"); !st) {
     return fail(st.error().message);
   }
-  const nlohmann::json truth = {
-      {"intrinsics", calib::json_io::ToJson(sim->scene.intrinsics)},
-      {"camera_from_robot", calib::json_io::ToJson(sim->scene.camera_from_robot)},
-      {"camera_from_world", calib::json_io::ToJson(sim->scene.CameraFromWorld(
-                                calib::BaseFromRobot(session, session.views[0])))}};
-  if (auto st = calib::WriteFileAtomically(fs::path(out) / "truth.json", truth.dump(2) + "\n");
+  const calib::Calibration t = sim::TruthOf(truth);
+  const nlohmann::json truth_doc = {
+      {"intrinsics", calib::json_io::ToJson(t.intrinsics)},
+      {"camera_from_robot", calib::json_io::ToJson(t.camera_from_robot)},
+      {"camera_from_world", calib::json_io::ToJson(t.camera_from_world)},
+      {"kinematics", calib::json_io::ToJson(t.kinematics)}};
+  if (auto st = calib::WriteFileAtomically(fs::path(out) / "truth.json", truth_doc.dump(2) + "\n");
       !st) {
     return fail(st.error().message);
   }

@@ -13,8 +13,10 @@
 #include <chrono>
 #include <cmath>
 #include <cstring>
+#include <iomanip>
 #include <iostream>
 #include <optional>
+#include <sstream>
 
 #include "cli_checks.h"
 #include "pthead/protocol/jsonrpc.h"
@@ -212,6 +214,20 @@ void PrintCalibration(const json& c) {
     std::cout << k << ":           " << with_sigma(k) << " px\n";
   std::cout << "camera_from_robot t: " << c["camera_from_robot"]["t"].dump() << " m\n";
   std::cout << "camera_from_world t: " << c["camera_from_world"]["t"].dump() << " m\n";
+  const json k = c.value("kinematics", json::object());
+  if (k.value("model", "") == "axes") {
+    const json ks = sd.is_object() ? sd.value("kinematics", json::object()) : json::object();
+    auto value = [&](const char* key, int digits) {
+      std::ostringstream o;
+      o << std::fixed << std::setprecision(digits) << k.value(key, 0.0);
+      if (ks.contains(key)) o << " +- " << ks[key].get<double>();
+      return o.str();
+    };
+    std::cout << "kinematics:   axes, tilt axis skew " << value("axis_skew_deg", 4)
+              << " deg, offset " << value("axis_offset_m", 5) << " m\n";
+  } else {
+    std::cout << "kinematics:   ideal\n";
+  }
   std::cout << "rms:          " << c.value("rms_px", 0.0) << " px\n";
   if (c.contains("session") && c["session"].is_string()) {
     std::cout << "session:      " << c["session"].get<std::string>() << "\n";
@@ -281,12 +297,15 @@ int Run(int argc, char** argv) {
   capture->add_option("--path", capture_path, "PNG path, relative to STATE_DIR/captures");
 
   auto* calibrate = app.add_subcommand("calibrate", "Run a calibration (a job)");
-  std::string motions, method, model;
+  std::string motions, method, model, kinematics;
   bool wait = false;
   calibrate->add_option("--motions", motions,
                         "Motions as JSON, e.g. '[{\"tilt_deg\": 5}, {\"pan_deg\": 5}]'");
   calibrate->add_option("--method", method, "lm (default), ea or closed-form");
   calibrate->add_option("--model", model, "pinhole (default), radial2, ...");
+  calibrate->add_option("--kinematics", kinematics,
+                        "ideal (the config's default) or axes (the tilt axis' skew and offset "
+                        "estimated too)");
   calibrate->add_flag("--wait", wait,
                       "Wait for the job, with a progress bar, and print its result");
 
@@ -371,6 +390,7 @@ int Run(int argc, char** argv) {
     }
     if (!method.empty()) params["method"] = method;
     if (!model.empty()) params["model"] = model;
+    if (!kinematics.empty()) params["kinematics"] = kinematics;
   } else if (command == "calibration") {
     rpc = "calibration.get";
   } else if (command == "job") {

@@ -132,6 +132,10 @@ json CalibrationDocument(const CalibrationFile& r) {
                 {"translation_m",
                  {u.camera_from_world_translation_m.x(), u.camera_from_world_translation_m.y(),
                   u.camera_from_world_translation_m.z()}}}}};
+    if (s.calibration.kinematics.model == KinematicsModel::kAxes) {
+      stddev["kinematics"] = {{"axis_skew_deg", u.axis_skew_deg},
+                              {"axis_offset_m", u.axis_offset_m}};
+    }
   }
   json doc = {
       {"format", kCalibrationFormat},
@@ -140,6 +144,7 @@ json CalibrationDocument(const CalibrationFile& r) {
       {"intrinsics", json_io::ToJson(s.calibration.intrinsics)},
       {"camera_from_robot", json_io::ToJson(s.calibration.camera_from_robot)},
       {"camera_from_world", json_io::ToJson(s.calibration.camera_from_world)},
+      {"kinematics", json_io::ToJson(s.calibration.kinematics)},
       {"rms_px", s.report.rms_px},
       {"per_view_rms_px", s.report.per_view_rms_px},
       {"stddev", stddev},
@@ -166,17 +171,22 @@ json CalibrationDocument(const CalibrationFile& r) {
 
 }  // namespace
 
-Rigid BaseFromRobot(const Session& session, const SessionView& view) {
+std::optional<PanTilt> PanTiltOf(const Session& session, const SessionView& view) {
   switch (view.pose_form) {
     case SessionView::PoseForm::kSteps:
-      return BaseFromRobot(DegToRad(static_cast<double>(view.pan_steps) * session.pan_step_deg),
-                           DegToRad(static_cast<double>(view.tilt_steps) * session.tilt_step_deg));
+      return PanTilt{DegToRad(static_cast<double>(view.pan_steps) * session.pan_step_deg),
+                     DegToRad(static_cast<double>(view.tilt_steps) * session.tilt_step_deg)};
     case SessionView::PoseForm::kDegrees:
-      return BaseFromRobot(DegToRad(view.pan_deg), DegToRad(view.tilt_deg));
+      return PanTilt{DegToRad(view.pan_deg), DegToRad(view.tilt_deg)};
     case SessionView::PoseForm::kRigid:
-      return view.base_from_robot;
+      return std::nullopt;
   }
-  return view.base_from_robot;
+  return std::nullopt;
+}
+
+Rigid BaseFromRobot(const Session& session, const SessionView& view) {
+  const auto angles = PanTiltOf(session, view);
+  return angles ? BaseFromRobot(angles->pan_rad, angles->tilt_rad) : view.base_from_robot;
 }
 
 namespace {
@@ -297,7 +307,8 @@ Result<View> BuildView(const Session& session, size_t k, const fs::path& folder,
   const SessionView& sv = session.views[k];
   View v;
   v.base_from_robot = BaseFromRobot(session, sv);
-  v.pose_exact = sv.pose_form != SessionView::PoseForm::kRigid;
+  v.pan_tilt = PanTiltOf(session, sv);
+  v.pose_exact = v.pan_tilt.has_value();
   if (!sv.world.empty()) {
     v.world = sv.world;
     v.image = sv.points;
@@ -444,6 +455,15 @@ Status StddevFromJson(const json& d, const std::string& dw, Uncertainty* u) {
       return st;
     }
   }
+  if (d.contains("kinematics")) {
+    const json& k = d["kinematics"];
+    const std::string kw = dw + ".kinematics";
+    if (!k.is_object()) return json_io::Invalid(kw, "an object", k);
+    for (auto [key, out] : {std::pair{"axis_skew_deg", &u->axis_skew_deg},
+                            std::pair{"axis_offset_m", &u->axis_offset_m}}) {
+      if (auto st = json_io::OptionalNumber(k, key, kw, 0, 1e9, out); !st) return st;
+    }
+  }
   return {};
 }
 
@@ -467,6 +487,11 @@ Result<CalibrationFile> ReadCalibration(const fs::path& path) {
   r.image_size = *sz;
   Solution& s = r.solution;
   if (auto st = CalibrationFromJson(j, root, &s.calibration); !st) return st.error();
+  if (j.contains("kinematics")) {  // absent: the ideal kinematics, as before the axes model
+    auto k = json_io::KinematicsFromJson(j["kinematics"], root + ".kinematics");
+    if (!k) return k.error();
+    s.calibration.kinematics = *k;
+  }
   auto rms = json_io::Member(j, "rms_px", root);
   if (!rms) return rms.error();
   auto rv = json_io::Number(**rms, root + ".rms_px");

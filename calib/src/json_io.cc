@@ -1,14 +1,13 @@
 #include "pthead/calib/json_io.h"
 
-#include <vector>
-
 #include <algorithm>
-
 #include <climits>
 #include <cmath>
 #include <filesystem>
 #include <fstream>
 #include <sstream>
+#include <tuple>
+#include <vector>
 
 namespace pthead::calib::json_io {
 namespace {
@@ -204,6 +203,26 @@ Result<Rigid> RigidFromJson(const nlohmann::json& j, std::string_view where) {
   return T;
 }
 
+Result<Kinematics> KinematicsFromJson(const nlohmann::json& j, std::string_view where) {
+  if (!j.is_object()) return Invalid(where, "an object", j);
+  auto m = Member(j, "model", where);
+  if (!m) return m.error();
+  auto name = String(**m, Join(where, "model"));
+  if (!name) return name.error();
+  auto model = ParseKinematicsModel(*name);
+  if (!model) return Invalid(Join(where, "model"), "\"ideal\" or \"axes\"", **m);
+  Kinematics k{*model, 0, 0};
+  if (k.model == KinematicsModel::kIdeal) return k;
+  double skew_deg = 0;
+  for (auto [key, lo, hi, out] : {std::tuple{"axis_skew_deg", -45.0, 45.0, &skew_deg},
+                                  std::tuple{"axis_offset_m", -10.0, 10.0, &k.axis_offset_m}}) {
+    if (auto present = Member(j, key, where); !present) return present.error();
+    if (auto st = OptionalNumber(j, key, where, lo, hi, out); !st) return st.error();
+  }
+  k.axis_skew_rad = DegToRad(skew_deg);
+  return k;
+}
+
 Result<Intrinsics> IntrinsicsFromJson(const nlohmann::json& j, std::string_view where) {
   Intrinsics k;
   const std::pair<const char*, double*> required[] = {
@@ -312,6 +331,13 @@ nlohmann::json ToJson(const Intrinsics& k) {
           {"v0", k.v0},
           {"skew", k.skew},
           {"distortion", std::vector<double>(k.distortion.begin(), k.distortion.end())}};
+}
+
+nlohmann::json ToJson(const Kinematics& k) {
+  if (k.model == KinematicsModel::kIdeal) return {{"model", "ideal"}};
+  return {{"model", "axes"},
+          {"axis_skew_deg", RadToDeg(k.axis_skew_rad)},
+          {"axis_offset_m", k.axis_offset_m}};
 }
 
 nlohmann::json ToJson(const Chart& chart) {

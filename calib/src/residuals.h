@@ -9,6 +9,7 @@
 #include <algorithm>
 
 #include "pthead/calib/camera_model.h"
+#include "pthead/calib/kinematics.h"
 #include "pthead/calib/rigid.h"
 
 namespace pthead::calib::internal {
@@ -98,6 +99,66 @@ struct ViewKResidual {
     }
     Apply(camera_from_robot, p5, p6);
     ProjectPoint(intrinsics, p6, uv);
+    residual[0] = (uv[0] - observed.x()) * inv_sigma;
+    residual[1] = (uv[1] - observed.y()) * inv_sigma;
+    return true;
+  }
+};
+
+// The `axes` kinematics (conventions.md) on a point: out = R(a, angle) p
+// about the unit axis a = [cos skew, sin skew, 0] through d = [0, 0, offset]
+// (Rodrigues' formula on p - d).
+template <typename T>
+void RotateAboutTiltAxis(const T* kinematics, double angle, const T* p, T* out) {
+  using std::cos, std::sin;
+  const T a[3] = {cos(kinematics[0]), sin(kinematics[0]), T(0)};
+  const T q[3] = {p[0], p[1], p[2] - kinematics[1]};
+  const T dot = a[0] * q[0] + a[1] * q[1];
+  const T cross[3] = {a[1] * q[2], -a[0] * q[2], a[0] * q[1] - a[1] * q[0]};
+  const double c = std::cos(angle), s = std::sin(angle);
+  for (int i = 0; i < 3; ++i) out[i] = q[i] * c + cross[i] * s + a[i] * dot * (1 - c);
+  out[2] += kinematics[1];
+}
+
+// out = Ry(angle) p
+template <typename T>
+void RotateAboutPanAxis(double angle, const T* p, T* out) {
+  const double c = std::cos(angle), s = std::sin(angle);
+  out[0] = c * p[0] + s * p[2];
+  out[1] = p[1];
+  out[2] = -s * p[0] + c * p[2];
+}
+
+// out = robot_k_from_base(k) * base_from_robot(0) * p under the `axes`
+// kinematics, parameter block {axis_skew_rad, axis_offset_m}.
+template <typename T>
+void RobotKFromRobot0(const T* kinematics, const PanTilt& view0, const PanTilt& viewk, const T* p,
+                      T* out) {
+  T a[3], b[3], c[3];
+  RotateAboutTiltAxis(kinematics, view0.tilt_rad, p, a);
+  RotateAboutPanAxis(view0.pan_rad, a, b);  // base frame
+  RotateAboutPanAxis(-viewk.pan_rad, b, c);
+  RotateAboutTiltAxis(kinematics, -viewk.tilt_rad, c, out);
+}
+
+// View k > 0 under the `axes` kinematics (equations 6, 7 with robot_k_from
+// robot_0 a function of the skew and offset): exact poses only.
+struct ViewKAxesResidual {
+  Eigen::Vector3d world;
+  Eigen::Vector2d observed;
+  PanTilt view0, viewk;
+  double inv_sigma;
+
+  template <typename T>
+  bool operator()(const T* intrinsics, const T* camera_from_robot, const T* camera0_from_world,
+                  const T* kinematics, T* residual) const {
+    const T pw[3] = {T(world.x()), T(world.y()), T(world.z())};
+    T p1[3], p2[3], p3[3], p4[3], uv[2];
+    Apply(camera0_from_world, pw, p1);
+    ApplyInverse(camera_from_robot, p1, p2);
+    RobotKFromRobot0(kinematics, view0, viewk, p2, p3);
+    Apply(camera_from_robot, p3, p4);
+    ProjectPoint(intrinsics, p4, uv);
     residual[0] = (uv[0] - observed.x()) * inv_sigma;
     residual[1] = (uv[1] - observed.y()) * inv_sigma;
     return true;

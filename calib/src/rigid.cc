@@ -48,8 +48,4 @@ Eigen::Matrix3d NearestRotation(const Eigen::Matrix3d& M) {
   return svd.matrixU() * D * svd.matrixV().transpose();
 }
 
-Rigid BaseFromRobot(double pan_rad, double tilt_rad) {
-  return {RotationY(pan_rad) * RotationX(tilt_rad), Eigen::Vector3d::Zero()};
-}
-
 }  // namespace pthead::calib

@@ -16,6 +16,7 @@ namespace {
 
 using internal::PosePriorResidual;
 using internal::View0Residual;
+using internal::ViewKAxesResidual;
 using internal::ViewKResidual;
 
 using Block6 = std::array<double, 6>;  // rotation vector, translation
@@ -34,10 +35,14 @@ class CalibrationProblem {
  public:
   CalibrationProblem(const Problem& problem, const SolveOptions& options, const Calibration& start,
                      double sigma_px)
-      : corrections_(problem.views.size(), Block6{}) {
+      : corrections_(problem.views.size(), Block6{}),
+        axes_(options.kinematics == KinematicsModel::kAxes) {
     intrinsics_ = start.intrinsics.ToArray();
     camera_from_robot_ = ToBlock(start.camera_from_robot);
     camera0_from_world_ = ToBlock(start.camera_from_world);
+    if (axes_ && start.kinematics.model == KinematicsModel::kAxes) {
+      kinematics_ = {start.kinematics.axis_skew_rad, start.kinematics.axis_offset_m};
+    }
 
     const std::vector<int> free = FreeIntrinsics(options.model);
     std::vector<int> constant;
@@ -53,6 +58,7 @@ class CalibrationProblem {
                                new ceres::SubsetManifold(kNumIntrinsics, constant));
     problem_.AddParameterBlock(camera_from_robot_.data(), 6);
     problem_.AddParameterBlock(camera0_from_world_.data(), 6);
+    if (axes_) problem_.AddParameterBlock(kinematics_.data(), 2);
     for (size_t k = 0; k < problem.views.size(); ++k) {
       problem_.AddParameterBlock(corrections_[k].data(), 6);
       if (problem.views[k].pose_exact) {
@@ -77,6 +83,13 @@ class CalibrationProblem {
           problem_.AddResidualBlock(new ceres::AutoDiffCostFunction<View0Residual, 2, 10, 6>(
                                         new View0Residual{v.world[j], v.image[j], inv_sigma}),
                                     nullptr, intrinsics_.data(), camera0_from_world_.data());
+        } else if (axes_) {  // every view has its angles (Refine checks)
+          problem_.AddResidualBlock(
+              new ceres::AutoDiffCostFunction<ViewKAxesResidual, 2, 10, 6, 6, 2>(
+                  new ViewKAxesResidual{v.world[j], v.image[j], *problem.views[0].pan_tilt,
+                                        *v.pan_tilt, inv_sigma}),
+              nullptr, intrinsics_.data(), camera_from_robot_.data(), camera0_from_world_.data(),
+              kinematics_.data());
         } else if (problem.views[0].pose_exact && v.pose_exact) {
           problem_.AddResidualBlock(
               new ceres::AutoDiffCostFunction<ViewKResidual, 2, 10, 6, 6>(
@@ -97,20 +110,28 @@ class CalibrationProblem {
   ceres::Problem& problem() { return problem_; }
   [[nodiscard]] size_t num_points() const { return num_points_; }
   [[nodiscard]] const std::vector<size_t>& inexact_views() const { return inexact_; }
-  [[nodiscard]] int num_free_core() const { return static_cast<int>(free_intrinsics_.size()) + 12; }
+  [[nodiscard]] int num_free_core() const {
+    return static_cast<int>(free_intrinsics_.size()) + 12 + (axes_ ? 2 : 0);
+  }
 
   [[nodiscard]] Calibration Current() const {
-    return {Intrinsics::FromArray(intrinsics_.data()), FromBlock(camera_from_robot_.data()),
-            FromBlock(camera0_from_world_.data())};
+    Calibration c{Intrinsics::FromArray(intrinsics_.data()),
+                  FromBlock(camera_from_robot_.data()),
+                  FromBlock(camera0_from_world_.data()),
+                  {}};
+    if (axes_) c.kinematics = {KinematicsModel::kAxes, kinematics_[0], kinematics_[1]};
+    return c;
   }
 
   // The free parameters as one vector (for the EA): free intrinsics,
-  // camera_from_robot, camera_0_from_world, corrections of inexact views.
+  // camera_from_robot, camera_0_from_world, the kinematics' skew and offset
+  // (axes), corrections of inexact views.
   [[nodiscard]] Eigen::VectorXd FreeVector() const {
     std::vector<double> x;
     for (int i : free_intrinsics_) x.push_back(intrinsics_[static_cast<size_t>(i)]);
     x.insert(x.end(), camera_from_robot_.begin(), camera_from_robot_.end());
     x.insert(x.end(), camera0_from_world_.begin(), camera0_from_world_.end());
+    if (axes_) x.insert(x.end(), kinematics_.begin(), kinematics_.end());
     for (size_t k : inexact_) x.insert(x.end(), corrections_[k].begin(), corrections_[k].end());
     return Eigen::Map<Eigen::VectorXd>(x.data(), static_cast<Eigen::Index>(x.size()));
   }
@@ -120,6 +141,9 @@ class CalibrationProblem {
     for (int i : free_intrinsics_) intrinsics_[static_cast<size_t>(i)] = x(n++);
     for (double& v : camera_from_robot_) v = x(n++);
     for (double& v : camera0_from_world_) v = x(n++);
+    if (axes_) {
+      for (double& v : kinematics_) v = x(n++);
+    }
     for (size_t k : inexact_) {
       for (double& v : corrections_[k]) v = x(n++);
     }
@@ -129,6 +153,7 @@ class CalibrationProblem {
   std::vector<double*> FreeBlocks() {
     std::vector<double*> blocks = {intrinsics_.data(), camera_from_robot_.data(),
                                    camera0_from_world_.data()};
+    if (axes_) blocks.push_back(kinematics_.data());
     for (size_t k : inexact_) blocks.push_back(corrections_[k].data());
     return blocks;
   }
@@ -156,9 +181,14 @@ class CalibrationProblem {
 
   [[nodiscard]] CameraModel model() const { return model_; }
 
-  // The problem with each view's pose corrected: base_from_robot * D_k.
+  // The problem with each view's pose as the solution has it: by the `axes`
+  // kinematics, or corrected (base_from_robot * D_k) for general poses.
   [[nodiscard]] Problem Corrected(const Problem& problem) const {
     Problem out = problem;
+    if (axes_) {
+      const Kinematics k = Current().kinematics;
+      for (auto& v : out.views) v.base_from_robot = BaseFromRobot(*v.pan_tilt, k);
+    }
     for (size_t k : inexact_) {
       out.views[k].base_from_robot =
           out.views[k].base_from_robot * FromBlock(corrections_[k].data());
@@ -168,6 +198,7 @@ class CalibrationProblem {
   double* intrinsics() { return intrinsics_.data(); }
   double* camera_from_robot() { return camera_from_robot_.data(); }
   double* camera0_from_world() { return camera0_from_world_.data(); }
+  [[nodiscard]] bool axes() const { return axes_; }
 
  private:
   ceres::Problem problem_;
@@ -175,6 +206,8 @@ class CalibrationProblem {
   Block6 camera_from_robot_{};
   Block6 camera0_from_world_{};
   std::vector<Block6> corrections_;
+  std::array<double, 2> kinematics_{};  // axis_skew_rad, axis_offset_m
+  bool axes_ = false;
   std::vector<int> free_intrinsics_;
   std::vector<size_t> inexact_;
   size_t num_points_ = 0;
@@ -341,6 +374,10 @@ Status ComputeUncertainty(CalibrationProblem& cp, double variance_scale, Uncerta
         &out->camera_from_robot_translation_m);
   rigid(n + 6, cp.camera0_from_world(), &out->camera_from_world_rotation_deg,
         &out->camera_from_world_translation_m);
+  if (cp.axes()) {
+    out->axis_skew_deg = RadToDeg(std::sqrt(cov(n + 12, n + 12)));
+    out->axis_offset_m = std::sqrt(cov(n + 13, n + 13));
+  }
   return {};
 }
 
@@ -404,10 +441,18 @@ bool SolveOptions::IsValid(std::string* error) const {
   return true;
 }
 
+Rigid RobotKFromRobot0(const Calibration& c, const Problem& problem, size_t view) {
+  const View& v0 = problem.views[0];
+  const View& vk = problem.views[view];
+  if (c.kinematics.model == KinematicsModel::kAxes && v0.pan_tilt && vk.pan_tilt) {
+    return BaseFromRobot(*vk.pan_tilt, c.kinematics).Inverse() *
+           BaseFromRobot(*v0.pan_tilt, c.kinematics);
+  }
+  return vk.base_from_robot.Inverse() * v0.base_from_robot;
+}
+
 Rigid CameraFromWorld(const Calibration& c, const Problem& problem, size_t view) {
-  const Rigid robot_k_from_robot_0 =
-      problem.views[view].base_from_robot.Inverse() * problem.views[0].base_from_robot;
-  return c.camera_from_robot * robot_k_from_robot_0 * c.camera_from_robot.Inverse() *
+  return c.camera_from_robot * RobotKFromRobot0(c, problem, view) * c.camera_from_robot.Inverse() *
          c.camera_from_world;
 }
 
@@ -438,37 +483,85 @@ double CombinedRms(const std::vector<double>& per_view, const Problem& problem) 
   return n == 0 ? 0.0 : std::sqrt(sum / static_cast<double>(n));
 }
 
-// The RMS of a least-squares fit from `start`, the views' poses as
-// `problem` has them (exact, or corrected within `options.pose_prior`).
-Result<double> FittedRms(const Problem& problem, const Calibration& start,
-                         const SolveOptions& options) {
+// A least-squares fit from `start`, the views' poses as `problem` has them
+// (exact, or corrected within `options.pose_prior`): its RMS and solution.
+struct Fit {
+  double rms_px = 0;
+  Calibration calibration;
+};
+Result<Fit> FitFrom(const Problem& problem, const Calibration& start, const SolveOptions& options) {
   CalibrationProblem cp(problem, options, start, 1.0);
   if (auto lm = RunLm(cp, options); !lm) return lm.error();
-  return CombinedRms(PerViewRms(cp.Current(), cp.Corrected(problem)), problem);
+  return Fit{CombinedRms(PerViewRms(cp.Current(), cp.Corrected(problem)), problem), cp.Current()};
 }
 
 // Exact (pan-tilt) poses that disagree with the images: the fit with the
 // poses as given against one with each view's pose free (a prior too loose
-// to hold it). Where the model fits both reach the image noise; a wrong
-// step size or pose convention shows as the first well above the second.
-std::optional<std::string> ExactPoseMisfit(const Problem& problem, const Solution& s,
-                                           const SolveOptions& options) {
+// to hold it). Where the model fits, both reach the image noise (their
+// ratio is within a few percent of 1); a misfit shows as the first at 1.5
+// times the second or more. Under the ideal kinematics the same views are
+// also solved with the axes kinematics: where that fits, or where its skew
+// or offset is more than 4 sigmas from zero, the axes are not ideal (a real
+// head's); otherwise a misfit is a wrong step size or pose convention.
+std::optional<std::string> PoseFitWarning(const Problem& problem, const Solution& s,
+                                          const SolveOptions& options) {
   SolveOptions lm = options;
   lm.method = Method::kLm;
-  auto as_given = options.method == Method::kLm ? Result<double>(s.report.rms_px)
-                                                : FittedRms(problem, s.calibration, lm);
+  lm.kinematics = s.calibration.kinematics.model;
+  double as_given = s.report.rms_px;
+  if (options.method != Method::kLm) {
+    auto fit = FitFrom(problem, s.calibration, lm);
+    if (!fit) return std::nullopt;
+    as_given = fit->rms_px;
+  }
   Problem free = problem;
   for (auto& v : free.views) v.pose_exact = false;
-  lm.pose_prior = {10.0, 0.1};
-  auto freed = FittedRms(free, s.calibration, lm);
-  if (!as_given || !freed || *as_given <= 2.0 * *freed + 0.02) return std::nullopt;
-  char text[512];
+  SolveOptions loose = lm;
+  loose.pose_prior = {10.0, 0.1};
+  loose.kinematics = KinematicsModel::kIdeal;
+  Calibration start = s.calibration;
+  start.kinematics = {};
+  auto freed = FitFrom(free, start, loose);
+  if (!freed) return std::nullopt;
+  const auto fits = [&](double rms) { return rms <= 1.5 * freed->rms_px + 0.005; };
+  char text[768];
+
+  if (s.calibration.kinematics.model == KinematicsModel::kIdeal &&
+      std::all_of(problem.views.begin(), problem.views.end(),
+                  [](const View& v) { return v.pan_tilt.has_value(); })) {
+    SolveOptions ao = lm;
+    ao.kinematics = KinematicsModel::kAxes;
+    ao.check_pose_fit = false;
+    ao.compute_stddev = true;
+    start = s.calibration;
+    start.kinematics = {KinematicsModel::kAxes, 0, 0};
+    auto axes = Refine(problem, start, ao);
+    if (axes && axes->has_stddev) {
+      const Kinematics& k = axes->calibration.kinematics;
+      const Uncertainty& u = axes->stddev;
+      const bool significant = std::abs(RadToDeg(k.axis_skew_rad)) > 4 * u.axis_skew_deg ||
+                               std::abs(k.axis_offset_m) > 4 * u.axis_offset_m;
+      if (fits(axes->report.rms_px) && (significant || !fits(as_given))) {
+        std::snprintf(
+            text, sizeof text,
+            "the pan-tilt axes are not ideal: with the axes kinematics the tilt axis is skewed "
+            "%.4f +- %.4f deg and passes %.2f +- %.2f mm from the pan axis (RMS %.3f px, against "
+            "%.3f px with the ideal kinematics), and ku is %.1f px, not %.1f; solve with the axes "
+            "kinematics (kinematics \"axes\", docs/calibration.md)",
+            RadToDeg(k.axis_skew_rad), u.axis_skew_deg, k.axis_offset_m * 1000,
+            u.axis_offset_m * 1000, axes->report.rms_px, as_given, axes->calibration.intrinsics.ku,
+            s.calibration.intrinsics.ku);
+        return std::string(text);
+      }
+    }
+  }
+  if (fits(as_given)) return std::nullopt;
   std::snprintf(text, sizeof text,
                 "the pan-tilt poses disagree with the images: RMS %.3f px with the poses as "
                 "given, %.3f px with each view's pose free; check the step size (step_deg, "
                 "pan_step_deg, tilt_step_deg: the unit's resolution) and the pose convention "
                 "(docs/conventions.md)",
-                *as_given, *freed);
+                as_given, freed->rms_px);
   return std::string(text);
 }
 
@@ -482,6 +575,17 @@ Result<Solution> Refine(const Problem& problem, const Calibration& start,
                         const SolveOptions& options) {
   std::string why;
   if (!options.IsValid(&why)) return MakeError(ErrorCode::kInvalidArgument, why);
+  if (options.kinematics == KinematicsModel::kAxes) {
+    for (size_t k = 0; k < problem.views.size(); ++k) {
+      if (!problem.views[k].pan_tilt) {
+        return MakeError(ErrorCode::kInvalidArgument,
+                         "view " + std::to_string(k) +
+                             " has a general robot pose, not pan-tilt angles: the axes "
+                             "kinematics needs the angles of every view; solve with the ideal "
+                             "kinematics (--kinematics ideal)");
+      }
+    }
+  }
   const auto t0 = std::chrono::steady_clock::now();
 
   Solution s;
@@ -557,7 +661,7 @@ Result<Solution> Refine(const Problem& problem, const Calibration& start,
     }
   }
   if (options.check_pose_fit && cp->inexact_views().empty()) {
-    if (auto misfit = ExactPoseMisfit(problem, s, options)) s.report.warnings.push_back(*misfit);
+    if (auto misfit = PoseFitWarning(problem, s, options)) s.report.warnings.push_back(*misfit);
   }
   if (options.image_sigma_px > 0 && s.report.rms_px > 3 * options.image_sigma_px) {
     s.report.warnings.push_back("RMS " + std::to_string(s.report.rms_px) +
@@ -583,7 +687,13 @@ Result<Solution> Solve(const Problem& problem, const SolveOptions& options) {
   const auto t0 = std::chrono::steady_clock::now();
   auto initial = EstimateInitial(problem);
   if (!initial) return initial.error();
-  Calibration start{initial->intrinsics, initial->camera_from_robot, initial->camera_from_world};
+  // The closed form is the paper's (ideal axes); with the axes kinematics the
+  // skew and offset start at zero: LM from there lands where it lands from
+  // their true values, in as few iterations (bench/axes_bench).
+  const Calibration start{initial->intrinsics,
+                          initial->camera_from_robot,
+                          initial->camera_from_world,
+                          {options.kinematics, 0, 0}};
   auto solution = Refine(problem, start, options);
   if (!solution) return solution;
   solution->report.warnings.insert(solution->report.warnings.begin(), initial->warnings.begin(),

@@ -222,6 +222,19 @@ Status ReadSequence(const json& q, const std::string& w, SequenceConfig* c) {
   return {};
 }
 
+Status ReadCalibration(const json& k, const std::string& w, CalibrationConfig* c) {
+  if (auto st = json_io::OnlyKnownMembers(k, w, {"kinematics"}); !st) return st;
+  std::string name(calib::ToString(c->kinematics));
+  if (auto st = OptionalString(k, "kinematics", w, &name); !st) return st.error();
+  auto model = calib::ParseKinematicsModel(name);
+  if (!model) {
+    return MakeError(ErrorCode::kParse,
+                     w + ".kinematics: expected \"axes\" or \"ideal\", got \"" + name + "\"");
+  }
+  c->kinematics = *model;
+  return {};
+}
+
 Status ReadServer(const json& sv, const std::string& w, ServerConfig* c) {
   if (auto st = json_io::OnlyKnownMembers(
           sv, w,
@@ -277,9 +290,10 @@ Result<Config> LoadConfig(const std::string& file) {
   const json& j = *doc;
   const std::string root = file + ": $";
   if (!j.is_object()) return json_io::Invalid(root, "an object", j);
-  if (auto st = json_io::OnlyKnownMembers(j, root,
-                                          {"socket", "state_dir", "log_level", "chart", "pan_tilt",
-                                           "camera", "limits", "sequence", "server", "sim"});
+  if (auto st = json_io::OnlyKnownMembers(
+          j, root,
+          {"socket", "state_dir", "log_level", "chart", "pan_tilt", "camera", "limits", "sequence",
+           "calibration", "server", "sim"});
       !st) {
     return st.error();
   }
@@ -307,6 +321,7 @@ Result<Config> LoadConfig(const std::string& file) {
                            Section(j, "camera", root, ReadCamera, &c.camera),
                            Section(j, "limits", root, ReadLimits, &c.limits),
                            Section(j, "sequence", root, ReadSequence, &c.sequence),
+                           Section(j, "calibration", root, ReadCalibration, &c.calibration),
                            Section(j, "server", root, ReadServer, &c.server)}) {
     if (!st) return st.error();
   }

@@ -533,17 +533,19 @@ void Service::Capture(const json& params, const std::shared_ptr<Client>&, Done d
 }
 
 void Service::Calibrate(const json& params, const std::shared_ptr<Client>&, Done done) {
-  if (Status s = OnlyKnown(params, {"motions", "method", "model", "settle_ms"}); !s) {
+  if (Status s = OnlyKnown(params, {"motions", "method", "model", "kinematics", "settle_ms"}); !s) {
     return done(s.error());
   }
   SequenceSpec spec(config_.sequence);
   std::string method = config_.sequence.method, model = config_.sequence.model;
+  std::string kinematics(calib::ToString(config_.calibration.kinematics));
   if (params.contains("motions")) {
     auto m = MotionsFromJson(params["motions"], "motions");
     if (!m) return done(BadParams(m.error().message));
     spec.motions = *m;
   }
-  for (auto [key, out] : {std::pair{"method", &method}, std::pair{"model", &model}}) {
+  for (auto [key, out] : {std::pair{"method", &method}, std::pair{"model", &model},
+                          std::pair{"kinematics", &kinematics}}) {
     if (!params.contains(key)) continue;
     if (!params[key].is_string()) return done(BadParams(std::string(key) + " must be a string"));
     *out = params[key].get<std::string>();
@@ -564,8 +566,13 @@ void Service::Calibrate(const json& params, const std::shared_ptr<Client>&, Done
     return done(
         BadParams("model must be one of " + calib::CameraModelNames() + ", got \"" + model + "\""));
   }
+  auto km = calib::ParseKinematicsModel(kinematics);
+  if (!km) {
+    return done(BadParams("kinematics must be \"axes\" or \"ideal\", got \"" + kinematics + "\""));
+  }
   spec.solve.method = *m;
   spec.solve.model = *cm;
+  spec.solve.kinematics = *km;
 
   std::shared_ptr<Job> job;
   {
@@ -589,8 +596,8 @@ void Service::Calibrate(const json& params, const std::shared_ptr<Client>&, Done
     while (jobs_.size() > kJobsKept) jobs_.erase(jobs_.begin());
     current_job_ = job;
   }
-  spdlog::info("job {}: calibration with {} motions, method {}, model {}", job->id,
-               spec.motions.size(), method, model);
+  spdlog::info("job {}: calibration with {} motions, method {}, model {}, kinematics {}", job->id,
+               spec.motions.size(), method, model, kinematics);
   auto shared = std::make_shared<Lease>(std::move(*lease));
   auto publish = [this, job] {
     json j;

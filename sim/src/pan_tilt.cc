@@ -212,13 +212,27 @@ Rigid SimPanTiltUnit::TrueBaseFromRobot(std::int64_t t_ns) const {
     if (s.pan.Duration() > 0) pan_deg += ring;
     if (s.tilt.Duration() > 0) tilt_deg += ring;
   }
+  return sim::TrueBaseFromRobot(config_, pan_deg, tilt_deg);
+}
+
+Rigid TrueBaseFromRobot(const SimPanTiltConfig& c, double pan_deg, double tilt_deg) {
   const Eigen::Vector3d axis =
-      (calib::RotationZ(DegToRad(config_.axis_skew_deg)) * Eigen::Vector3d::UnitX()).normalized();
+      calib::RotationZ(DegToRad(c.axis_skew_deg)) * Eigen::Vector3d::UnitX();
   const Rigid tilt{Eigen::AngleAxisd(DegToRad(tilt_deg), axis).toRotationMatrix(),
                    Eigen::Vector3d::Zero()};
-  const Rigid offset{Eigen::Matrix3d::Identity(), config_.tilt_axis_offset_m};
+  const Rigid offset{Eigen::Matrix3d::Identity(), c.tilt_axis_offset_m};
   const Rigid pan{calib::RotationY(DegToRad(pan_deg)), Eigen::Vector3d::Zero()};
   return pan * offset * tilt * offset.Inverse();
+}
+
+ModelAxes ModelAxesOf(const SimPanTiltConfig& c) {
+  // offset = [x, y, z] = beta * a + alpha * y_axis + z * z_axis with a the
+  // tilt axis [cos s, sin s, 0]: the part along a is no motion at all, and
+  // the part along the pan axis commutes with the pan.
+  const double s = DegToRad(c.axis_skew_deg);
+  const Eigen::Vector3d& d = c.tilt_axis_offset_m;
+  const double alpha = d.y() - d.x() * std::tan(s);
+  return {{calib::KinematicsModel::kAxes, s, d.z()}, Eigen::Vector3d(0, alpha, 0)};
 }
 
 }  // namespace pthead::sim

@@ -4,15 +4,46 @@
 
 namespace pthead::sim {
 
-Scenario PaperScenario() { return {"paper", Scene{}, PaperSequence(0, 0, 5, 0.0072)}; }
+Scenario PanTiltScenario(std::string name, Scene scene, const SimPanTiltConfig& head,
+                         const std::vector<calib::PanTilt>& angles) {
+  const ModelAxes axes = ModelAxesOf(head);
+  const calib::Rigid shift{Eigen::Matrix3d::Identity(), axes.shift};
+  scene.camera_from_robot = scene.camera_from_robot * shift;
+  scene.base_from_world = shift.Inverse() * scene.base_from_world;
+  Scenario s{std::move(name), scene, {}, angles, axes.kinematics};
+  for (const auto& a : angles) s.poses.push_back(calib::BaseFromRobot(a, axes.kinematics));
+  return s;
+}
 
-Scenario SixViewScenario() {
-  Scenario s{"six-view", Scene{}, {}};
+calib::Calibration TruthOf(const Scenario& s) {
+  return {s.scene.intrinsics, s.scene.camera_from_robot, s.scene.CameraFromWorld(s.poses[0]),
+          s.kinematics};
+}
+
+calib::Problem Observe(const Scenario& s, double sigma_px, std::uint64_t seed) {
+  calib::Problem p = ProjectViews(s.scene, s.poses, sigma_px, seed);
+  for (size_t k = 0; k < p.views.size() && k < s.angles.size(); ++k) {
+    p.views[k].pan_tilt = s.angles[k];
+    p.views[k].base_from_robot = calib::BaseFromRobot(s.angles[k].pan_rad, s.angles[k].tilt_rad);
+  }
+  return p;
+}
+
+Scenario PaperScenario() {
+  return PanTiltScenario("paper", Scene{}, SimPanTiltConfig{}, PaperAngles(0, 0, 5, 0.0072));
+}
+
+std::vector<calib::PanTilt> SixViewAngles() {
+  std::vector<calib::PanTilt> angles;
   for (auto [pan, tilt] :
        std::vector<std::pair<double, double>>{{0, 0}, {0, 8}, {8, 8}, {8, 0}, {-8, 0}, {-8, -8}}) {
-    s.poses.push_back(calib::BaseFromRobot(calib::DegToRad(pan), calib::DegToRad(tilt)));
+    angles.push_back({calib::DegToRad(pan), calib::DegToRad(tilt)});
   }
-  return s;
+  return angles;
+}
+
+Scenario SixViewScenario() {
+  return PanTiltScenario("six-view", Scene{}, SimPanTiltConfig{}, SixViewAngles());
 }
 
 calib::Chart TwoWingChart() {
@@ -29,10 +60,10 @@ calib::Chart TwoWingChart() {
 }
 
 Scenario NonCoplanarScenario() {
-  Scenario s{"non-coplanar", Scene{}, PaperSequence(0, 0, 5, 0.0072)};
-  s.scene.chart = TwoWingChart();
-  s.scene.base_from_world.t = Eigen::Vector3d(0.0, -0.05, 1.0);
-  return s;
+  Scene scene;
+  scene.chart = TwoWingChart();
+  scene.base_from_world.t = Eigen::Vector3d(0.0, -0.05, 1.0);
+  return PanTiltScenario("non-coplanar", scene, SimPanTiltConfig{}, PaperAngles(0, 0, 5, 0.0072));
 }
 
 }  // namespace pthead::sim

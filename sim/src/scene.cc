@@ -58,14 +58,20 @@ calib::Problem ProjectViews(const Scene& scene, const std::vector<Rigid>& poses,
   return problem;
 }
 
+std::vector<calib::PanTilt> PaperAngles(double pan0_deg, double tilt0_deg, double motion_deg,
+                                        double step_deg) {
+  auto steps = [&](double deg) { return calib::DegToRad(std::round(deg / step_deg) * step_deg); };
+  const double p0 = steps(pan0_deg), t0 = steps(tilt0_deg), m = steps(motion_deg);
+  return {{p0, t0}, {p0, t0 + m}, {p0 + m, t0 + m}};
+}
+
 std::vector<Rigid> PaperSequence(double pan0_deg, double tilt0_deg, double motion_deg,
                                  double step_deg) {
-  auto steps = [&](double deg) { return std::round(deg / step_deg) * step_deg; };
-  const double p0 = steps(pan0_deg), t0 = steps(tilt0_deg), m = steps(motion_deg);
-  auto pose = [](double pan, double tilt) {
-    return calib::BaseFromRobot(calib::DegToRad(pan), calib::DegToRad(tilt));
-  };
-  return {pose(p0, t0), pose(p0, t0 + m), pose(p0 + m, t0 + m)};
+  std::vector<Rigid> poses;
+  for (const auto& a : PaperAngles(pan0_deg, tilt0_deg, motion_deg, step_deg)) {
+    poses.push_back(calib::BaseFromRobot(a.pan_rad, a.tilt_rad));
+  }
+  return poses;
 }
 
 namespace {

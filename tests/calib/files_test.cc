@@ -148,6 +148,8 @@ TEST_F(Files, SessionRoundTripsAndBuildsAProblemFromImages) {
   ASSERT_TRUE(problem.ok()) << problem.error().message;
   ASSERT_EQ(problem->views[1].image.size(), 54u);
   EXPECT_TRUE(problem->views[0].pose_exact);
+  ASSERT_TRUE(problem->views[2].pan_tilt.has_value());  // for the axes kinematics
+  EXPECT_DOUBLE_EQ(problem->views[2].pan_tilt->tilt_rad, DegToRad(694 * 0.0072));
 
   // An image of the wrong size, and a missing one, name the view.
   cv::imwrite((dir_ / "view-1.png").string(), cv::Mat(480, 640, CV_8U, cv::Scalar(0)));
@@ -208,9 +210,16 @@ TEST_F(Files, AnImageClaimingTooManyPixelsIsRefusedBeforeDecoding) {
 }
 
 TEST_F(Files, CalibrationRoundTrips) {
-  const sim::Scenario sc = sim::PaperScenario();
-  auto sol = Solve(sim::ProjectViews(sc.scene, sc.poses, 0.5, 3), SolveOptions{});
+  sim::SimPanTiltConfig head;
+  head.axis_skew_deg = 0.2;
+  head.tilt_axis_offset_m = Eigen::Vector3d(0, 0, 0.01);
+  const sim::Scenario sc =
+      sim::PanTiltScenario("skewed", sim::Scene{}, head, sim::PaperAngles(0, 0, 5, 0.0072));
+  SolveOptions axes;
+  axes.kinematics = KinematicsModel::kAxes;
+  auto sol = Solve(sim::Observe(sc, 0.5, 3), axes);
   ASSERT_TRUE(sol.ok());
+  ASSERT_EQ(sol->calibration.kinematics.model, KinematicsModel::kAxes);
   CalibrationFile out{NowIso8601(), sc.scene.image_size, *sol, "sessions/x"};
   ASSERT_TRUE(WriteCalibration(out, dir_ / "calibration.json").ok());
   auto in = ReadCalibration(dir_ / "calibration.json");
@@ -243,6 +252,36 @@ TEST_F(Files, CalibrationRoundTrips) {
   EXPECT_EQ((*doc)["base_from_robot"][0]["t"].size(), 3u);
   EXPECT_EQ((*doc)["intrinsics"]["distortion"].size(), 5u);
   EXPECT_EQ((*doc)["stddev"]["camera_from_robot"]["rotation_deg"].size(), 3u);
+  // The kinematics as conventions.md writes them.
+  EXPECT_EQ((*doc)["kinematics"]["model"], "axes");
+  EXPECT_DOUBLE_EQ((*doc)["kinematics"]["axis_skew_deg"].get<double>(),
+                   RadToDeg(sol->calibration.kinematics.axis_skew_rad));
+  EXPECT_EQ((*doc)["kinematics"]["axis_offset_m"], sol->calibration.kinematics.axis_offset_m);
+  EXPECT_EQ((*doc)["stddev"]["kinematics"]["axis_skew_deg"], sol->stddev.axis_skew_deg);
+  EXPECT_GT((*doc)["stddev"]["kinematics"]["axis_offset_m"], 0.0);
+  EXPECT_EQ(in->solution.calibration.kinematics.model, KinematicsModel::kAxes);
+
+  // Without kinematics (an outside tool's file, or one from before the axes
+  // model): the ideal kinematics. A bad one names its path.
+  nlohmann::json old = *doc;
+  old.erase("kinematics");
+  std::ofstream(dir_ / "old.json") << old.dump();
+  auto ideal = ReadCalibration(dir_ / "old.json");
+  ASSERT_TRUE(ideal.ok()) << ideal.error().message;
+  EXPECT_EQ(ideal->solution.calibration.kinematics.model, KinematicsModel::kIdeal);
+  old["kinematics"] = {{"model", "axes"}, {"axis_skew_deg", 0.1}};
+  std::ofstream(dir_ / "bad.json") << old.dump();
+  auto bad = ReadCalibration(dir_ / "bad.json");
+  ASSERT_FALSE(bad.ok());
+  EXPECT_NE(bad.error().message.find("$.kinematics.axis_offset_m: missing"), std::string::npos)
+      << bad.error().message;
+  old["kinematics"] = {{"model", "wobbly"}};
+  std::ofstream(dir_ / "bad.json") << old.dump();
+  bad = ReadCalibration(dir_ / "bad.json");
+  ASSERT_FALSE(bad.ok());
+  EXPECT_NE(bad.error().message.find("$.kinematics.model: expected \"ideal\" or \"axes\""),
+            std::string::npos)
+      << bad.error().message;
 }
 
 TEST_F(Files, AtomicWriteLeavesNoTemporaryAndFailsClearly) {

@@ -8,6 +8,17 @@
 namespace pthead::calib::internal {
 namespace {
 
+// Ceres' automatic derivatives of `cost` at `params` against numeric ones.
+void ExpectJacobianMatchesNumeric(const ceres::CostFunction& cost,
+                                  const std::vector<const double*>& params,
+                                  double tolerance = 1e-6) {
+  ceres::NumericDiffOptions numeric;
+  const std::vector<const ceres::Manifold*>* no_manifolds = nullptr;
+  ceres::GradientChecker checker(&cost, no_manifolds, numeric);
+  ceres::GradientChecker::ProbeResults results;
+  EXPECT_TRUE(checker.Probe(params.data(), tolerance, &results)) << results.error_log;
+}
+
 TEST(Residuals, ViewKJacobianMatchesNumeric) {
   const Rigid motion{RotationY(0.087) * RotationX(0.087), Eigen::Vector3d(0.001, -0.002, 0.003)};
   ViewKResidual r{Eigen::Vector3d(0.05, 0.075, 0.0), Eigen::Vector2d(700.2, 520.9), motion, 1.0};
@@ -18,11 +29,32 @@ TEST(Residuals, ViewKJacobianMatchesNumeric) {
   double d0[6] = {0.001, -0.002, 0.0005, 0.001, 0.0, -0.001};
   double dk[6] = {-0.001, 0.001, 0.002, 0.0, 0.002, 0.001};
   std::vector<const double*> params = {intr, cfr, c0fw, d0, dk};
-  ceres::NumericDiffOptions numeric;
-  const std::vector<const ceres::Manifold*>* no_manifolds = nullptr;
-  ceres::GradientChecker checker(&cost, no_manifolds, numeric);
-  ceres::GradientChecker::ProbeResults results;
-  EXPECT_TRUE(checker.Probe(params.data(), 1e-6, &results)) << results.error_log;
+  ExpectJacobianMatchesNumeric(cost, params);
+}
+
+TEST(Residuals, ViewKAxesJacobianMatchesNumeric) {
+  ViewKAxesResidual r{Eigen::Vector3d(0.05, 0.075, 0.0), Eigen::Vector2d(700.2, 520.9),
+                      PanTilt{0.02, -0.05}, PanTilt{0.11, 0.04}, 1.0};
+  ceres::AutoDiffCostFunction<ViewKAxesResidual, 2, 10, 6, 6, 2> cost(new ViewKAxesResidual(r));
+  double intr[10] = {1400, 1380, 640, 480, 0.5, -0.1, 0.03, 0.001, -0.002, 0.01};
+  double cfr[6] = {0.01, -0.2, 0.03, 0.0, 0.05, -0.03};
+  double c0fw[6] = {0.02, 0.01, -0.01, -0.1, -0.07, 1.0};
+  double kinematics[2] = {0.005, 0.012};
+  std::vector<const double*> params = {intr, cfr, c0fw, kinematics};
+  ExpectJacobianMatchesNumeric(cost, params);
+}
+
+// The templated chain is conventions.md's axes kinematics, as
+// BaseFromRobot(angles, kinematics) composes it.
+TEST(Residuals, RobotKFromRobot0IsTheAxesKinematics) {
+  const Kinematics k{KinematicsModel::kAxes, DegToRad(0.7), 0.03};
+  const PanTilt a0{0.1, -0.2}, ak{-0.3, 0.25};
+  const Eigen::Vector3d p(0.2, -0.1, 0.4);
+  const Eigen::Vector3d expected = BaseFromRobot(ak, k).Inverse() * BaseFromRobot(a0, k) * p;
+  const double kin[2] = {k.axis_skew_rad, k.axis_offset_m};
+  double out[3];
+  RobotKFromRobot0(kin, a0, ak, p.data(), out);
+  EXPECT_NEAR((Eigen::Vector3d(out[0], out[1], out[2]) - expected).norm(), 0, 1e-14);
 }
 
 TEST(Residuals, View0AndPriorJacobiansMatchNumeric) {
@@ -31,17 +63,11 @@ TEST(Residuals, View0AndPriorJacobiansMatchNumeric) {
   double intr[10] = {1400, 1380, 640, 480, 0, -0.1, 0.03, 0, 0, 0};
   double c0fw[6] = {0.2, -0.1, 0.05, -0.1, -0.07, 1.0};
   std::vector<const double*> params = {intr, c0fw};
-  ceres::NumericDiffOptions numeric;
-  const std::vector<const ceres::Manifold*>* no_manifolds = nullptr;
-  ceres::GradientChecker checker(&cost, no_manifolds, numeric);
-  ceres::GradientChecker::ProbeResults results;
-  EXPECT_TRUE(checker.Probe(params.data(), 1e-6, &results)) << results.error_log;
+  ExpectJacobianMatchesNumeric(cost, params);
 
   ceres::AutoDiffCostFunction<PosePriorResidual, 6, 6> prior(new PosePriorResidual{100.0, 500.0});
   double d[6] = {0.001, 0.002, -0.003, 0.001, 0.0, 0.002};
-  const double* pp[] = {d};
-  ceres::GradientChecker prior_checker(&prior, no_manifolds, numeric);
-  EXPECT_TRUE(prior_checker.Probe(pp, 1e-8, &results)) << results.error_log;
+  ExpectJacobianMatchesNumeric(prior, {d}, 1e-8);
 }
 
 // The residual is the paper's equations (5)-(7) and (8): the point through

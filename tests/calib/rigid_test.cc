@@ -4,6 +4,8 @@
 
 #include <random>
 
+#include "pthead/calib/kinematics.h"
+
 namespace pthead::calib {
 namespace {
 

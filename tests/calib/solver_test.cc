@@ -5,16 +5,13 @@
 #include <cmath>
 #include <random>
 
+#include "pthead/calib/detect.h"
 #include "pthead/sim/scenarios.h"
 
 namespace pthead::calib {
 namespace {
 
 using sim::Scenario;
-
-Calibration Truth(const Scenario& s) {
-  return {s.scene.intrinsics, s.scene.camera_from_robot, s.scene.CameraFromWorld(s.poses[0])};
-}
 
 // |a - b| <= rel * max(|b|, floor): "equal to 1e-6 relative", with a floor
 // for parameters whose value is near zero.
@@ -77,7 +74,7 @@ TEST(Lm, ReachesTheOptimumFromTheClosedFormStart) {
     o.model = c.model;
     auto from_closed_form = Solve(p, o);
     ASSERT_TRUE(from_closed_form.ok()) << from_closed_form.error().message;
-    auto from_truth = Refine(p, Truth(c.scenario), o);
+    auto from_truth = Refine(p, sim::TruthOf(c.scenario), o);
     ASSERT_TRUE(from_truth.ok()) << from_truth.error().message;
     ExpectSameOptimum(from_closed_form->calibration, from_truth->calibration, 1e-6);
     // RMS is per point: sqrt(2) sigma for sigma on u and v.
@@ -93,7 +90,7 @@ TEST(Lm, RecoversTheTruthWithoutNoise) {
     o.model = c.model;
     auto s = Solve(p, o);
     ASSERT_TRUE(s.ok()) << s.error().message;
-    ExpectSameOptimum(s->calibration, Truth(c.scenario), 1e-6);
+    ExpectSameOptimum(s->calibration, sim::TruthOf(c.scenario), 1e-6);
     EXPECT_LT(s->report.rms_px, 1e-6);
   }
 }
@@ -157,55 +154,75 @@ TEST(Options, AreValidated) {
   EXPECT_FALSE(ParseMethod("gauss-newton").has_value());
 }
 
-// The reported sigmas are honest: over 200 seeded runs the spread of the
-// estimates is within 20% of the mean reported sigma.
-TEST(Uncertainty, MatchesMonteCarloSpread) {
-  const Scenario s = sim::SixViewScenario();
-  const Calibration truth = Truth(s);
-  constexpr int kRuns = 200;
-  std::vector<std::array<double, 10>> err(kRuns), sigma(kRuns);
-  SolveOptions options;
-  options.check_pose_fit = false;  // the spread is what is measured here
-  for (int r = 0; r < kRuns; ++r) {
-    auto sol =
-        Solve(sim::ProjectViews(s.scene, s.poses, 0.5, 1000 + static_cast<uint64_t>(r)), options);
-    ASSERT_TRUE(sol.ok());
-    ASSERT_TRUE(sol->has_stddev);
-    const auto& c = sol->calibration;
-    const Eigen::Vector3d drot =
-        VectorFromRotation(truth.camera_from_robot.R.transpose() * c.camera_from_robot.R);
-    err[static_cast<size_t>(r)] = {c.intrinsics.ku,           c.intrinsics.kv,
-                                   c.intrinsics.u0,           c.intrinsics.v0,
-                                   RadToDeg(drot.x()),        RadToDeg(drot.y()),
-                                   RadToDeg(drot.z()),        c.camera_from_robot.t.x(),
-                                   c.camera_from_robot.t.y(), c.camera_from_robot.t.z()};
-    const auto& u = sol->stddev;
-    sigma[static_cast<size_t>(r)] = {u.intrinsics[kKu],
-                                     u.intrinsics[kKv],
-                                     u.intrinsics[kU0],
-                                     u.intrinsics[kV0],
-                                     u.camera_from_robot_rotation_deg.x(),
-                                     u.camera_from_robot_rotation_deg.y(),
-                                     u.camera_from_robot_rotation_deg.z(),
-                                     u.camera_from_robot_translation_m.x(),
-                                     u.camera_from_robot_translation_m.y(),
-                                     u.camera_from_robot_translation_m.z()};
+// Each estimate and its reported sigma, in the same order: the intrinsics,
+// camera_from_robot (small rotations about the robot's axes, degrees, and
+// translation), camera_from_world (the same about the world's), and with the
+// axes kinematics the skew (degrees) and offset.
+struct Estimates {
+  std::vector<double> value, sigma;
+  std::vector<std::string> names;
+};
+Estimates EstimatesOf(const Solution& sol, const Calibration& truth) {
+  const auto& c = sol.calibration;
+  const auto& u = sol.stddev;
+  Estimates e;
+  auto add = [&](const std::string& name, double v, double sd) {
+    e.names.push_back(name);
+    e.value.push_back(v);
+    e.sigma.push_back(sd);
+  };
+  add("ku", c.intrinsics.ku, u.intrinsics[kKu]);
+  add("kv", c.intrinsics.kv, u.intrinsics[kKv]);
+  add("u0", c.intrinsics.u0, u.intrinsics[kU0]);
+  add("v0", c.intrinsics.v0, u.intrinsics[kV0]);
+  auto rigid = [&](const std::string& name, const Rigid& est, const Rigid& tru,
+                   const Eigen::Vector3d& sr, const Eigen::Vector3d& st) {
+    const Eigen::Vector3d drot = VectorFromRotation(tru.R.transpose() * est.R);
+    for (int i = 0; i < 3; ++i) add(name + " rot " + "xyz"[i], RadToDeg(drot(i)), sr(i));
+    for (int i = 0; i < 3; ++i) add(name + " t " + "xyz"[i], est.t(i), st(i));
+  };
+  rigid("camera_from_robot", c.camera_from_robot, truth.camera_from_robot,
+        u.camera_from_robot_rotation_deg, u.camera_from_robot_translation_m);
+  rigid("camera_from_world", c.camera_from_world, truth.camera_from_world,
+        u.camera_from_world_rotation_deg, u.camera_from_world_translation_m);
+  if (c.kinematics.model == KinematicsModel::kAxes) {
+    add("axis skew", RadToDeg(c.kinematics.axis_skew_rad), u.axis_skew_deg);
+    add("axis offset", c.kinematics.axis_offset_m, u.axis_offset_m);
   }
-  const char* names[] = {"ku", "kv", "u0", "v0", "rot x", "rot y", "rot z", "t x", "t y", "t z"};
-  for (size_t i = 0; i < 10; ++i) {
+  return e;
+}
+
+// The reported sigmas are honest: over `runs` seeded runs the spread of
+// each estimate is within 20% of its mean reported sigma.
+void ExpectSigmasMatchTheSpread(const Scenario& s, double noise_px, const SolveOptions& options,
+                                int runs) {
+  const Calibration truth = sim::TruthOf(s);
+  std::vector<Estimates> all;
+  for (int r = 0; r < runs; ++r) {
+    auto sol = Solve(sim::Observe(s, noise_px, 1000 + static_cast<uint64_t>(r)), options);
+    ASSERT_TRUE(sol.ok()) << sol.error().message;
+    ASSERT_TRUE(sol->has_stddev);
+    all.push_back(EstimatesOf(*sol, truth));
+  }
+  for (size_t i = 0; i < all[0].value.size(); ++i) {
     double mean = 0, mean_sigma = 0;
-    for (int r = 0; r < kRuns; ++r) {
-      mean += err[static_cast<size_t>(r)][i] / kRuns;
-      mean_sigma += sigma[static_cast<size_t>(r)][i] / kRuns;
+    for (const auto& e : all) {
+      mean += e.value[i] / runs;
+      mean_sigma += e.sigma[i] / runs;
     }
     double var = 0;
-    for (int r = 0; r < kRuns; ++r) {
-      var += std::pow(err[static_cast<size_t>(r)][i] - mean, 2) / (kRuns - 1);
-    }
+    for (const auto& e : all) var += std::pow(e.value[i] - mean, 2) / (runs - 1);
     const double ratio = std::sqrt(var) / mean_sigma;
-    EXPECT_GT(ratio, 0.8) << names[i];
-    EXPECT_LT(ratio, 1.2) << names[i];
+    EXPECT_GT(ratio, 0.8) << all[0].names[i];
+    EXPECT_LT(ratio, 1.2) << all[0].names[i];
   }
+}
+
+TEST(Uncertainty, MatchesMonteCarloSpread) {
+  SolveOptions options;
+  options.kinematics = KinematicsModel::kIdeal;
+  options.check_pose_fit = false;  // the spread is what is measured here
+  ExpectSigmasMatchTheSpread(sim::SixViewScenario(), 0.5, options, 200);
 }
 
 // General robot poses are off by tenths of a degree and millimetres: a prior
@@ -287,6 +304,136 @@ TEST(PosePrior, WarnsWhenPanTiltPosesAreWrongByTheirStep) {
       EXPECT_EQ(w.find("pose convention"), std::string::npos) << ToString(method) << ": " << w;
     }
   }
+}
+
+// A head built to a tolerance (issue 14's third row): the tilt axis turned
+// 0.3 degrees towards the pan axis and passing 10 mm from it (the 20 mm along
+// the pan axis changes no image).
+sim::SimPanTiltConfig SkewedHead() {
+  sim::SimPanTiltConfig c;
+  c.axis_skew_deg = 0.3;
+  c.tilt_axis_offset_m = Eigen::Vector3d(0, 0.02, 0.01);
+  return c;
+}
+
+TEST(Axes, RecoversTheSkewAndOffsetExactlyWithoutNoise) {
+  for (const auto& angles : {sim::PaperAngles(0, 0, 5, 0.0072), sim::SixViewAngles()}) {
+    const Scenario s = sim::PanTiltScenario("skewed", sim::Scene{}, SkewedHead(), angles);
+    const Calibration truth = sim::TruthOf(s);
+    EXPECT_NEAR(RadToDeg(truth.kinematics.axis_skew_rad), 0.3, 1e-12);
+    EXPECT_NEAR(truth.kinematics.axis_offset_m, 0.01, 1e-12);
+    for (Method method : {Method::kLm, Method::kEa}) {
+      SCOPED_TRACE(std::to_string(angles.size()) + " views, " + std::string(ToString(method)));
+      SolveOptions o;
+      o.kinematics = KinematicsModel::kAxes;
+      o.method = method;
+      auto sol = Solve(sim::Observe(s, 0.0, 1), o);
+      ASSERT_TRUE(sol.ok()) << sol.error().message;
+      EXPECT_EQ(sol->calibration.kinematics.model, KinematicsModel::kAxes);
+      if (method == Method::kLm) {
+        ExpectSameOptimum(sol->calibration, truth, 1e-6);
+        EXPECT_NEAR(sol->calibration.kinematics.axis_skew_rad, truth.kinematics.axis_skew_rad,
+                    1e-9);
+        EXPECT_NEAR(sol->calibration.kinematics.axis_offset_m, 0.01, 1e-8);
+        EXPECT_LT(sol->report.rms_px, 1e-6);
+      } else {  // the EA searches the skew and offset too: far better than zero
+        EXPECT_NEAR(RadToDeg(sol->calibration.kinematics.axis_skew_rad), 0.3, 0.03);
+        EXPECT_LT(sol->report.rms_px, 0.1 * sol->report.initial_rms_px);
+      }
+      EXPECT_TRUE(sol->report.warnings.empty()) << sol->report.warnings.front();
+    }
+  }
+}
+
+TEST(Axes, SigmasMatchTheMonteCarloSpreadOnTheSkewedHead) {
+  SolveOptions options;
+  options.kinematics = KinematicsModel::kAxes;
+  options.check_pose_fit = false;
+  ExpectSigmasMatchTheSpread(
+      sim::PanTiltScenario("skewed", sim::Scene{}, SkewedHead(), sim::PaperAngles(0, 0, 5, 0.0072)),
+      0.025, options, 200);
+}
+
+// Issue 14's table on rendered and detected images of the paper's sequence:
+// with the axes kinematics ku and the hand-eye translation are within 3
+// reported sigmas of the truth, and the skew and offset within 3 sigmas of
+// the head's; with the ideal kinematics the imperfect heads are far off and
+// the solver says why.
+TEST(Axes, TheIssueTableWithTheAxesModel) {
+  sim::SimPanTiltConfig tenth;
+  tenth.axis_skew_deg = 0.1;
+  for (const auto& head : {sim::SimPanTiltConfig{}, tenth, SkewedHead()}) {
+    SCOPED_TRACE("skew " + std::to_string(head.axis_skew_deg));
+    const Scenario s =
+        sim::PanTiltScenario("head", sim::Scene{}, head, sim::PaperAngles(0, 0, 5, 0.0072));
+    const Calibration truth = sim::TruthOf(s);
+    sim::RenderOptions ro;
+    ro.noise_sigma = 0.02;  // config/sim-head.json
+    Problem p;
+    p.image_size = s.scene.image_size;
+    for (size_t k = 0; k < s.poses.size(); ++k) {
+      ro.seed = 10 + k;
+      auto img = sim::Render(s.scene, s.scene.CameraFromWorld(s.poses[k]), ro);
+      ASSERT_TRUE(img.ok());
+      auto corners = DetectChessboard(*img, 9, 6);
+      ASSERT_TRUE(corners.ok()) << corners.error().message;
+      View v;
+      v.pan_tilt = s.angles[k];
+      v.base_from_robot = BaseFromRobot(s.angles[k].pan_rad, s.angles[k].tilt_rad);
+      v.world = s.scene.chart.WorldPoints();
+      v.image = *corners;
+      p.views.push_back(v);
+    }
+    SolveOptions with_axes;
+    with_axes.kinematics = KinematicsModel::kAxes;
+    auto axes = Solve(p, with_axes);
+    ASSERT_TRUE(axes.ok()) << axes.error().message;
+    const auto& c = axes->calibration;
+    const auto& u = axes->stddev;
+    EXPECT_LT(axes->report.rms_px, 0.04);
+    EXPECT_TRUE(axes->report.warnings.empty()) << axes->report.warnings.front();
+    EXPECT_LT(std::abs(c.intrinsics.ku - truth.intrinsics.ku), 3 * u.intrinsics[kKu]);
+    for (int i = 0; i < 3; ++i) {
+      EXPECT_LT(std::abs(c.camera_from_robot.t(i) - truth.camera_from_robot.t(i)),
+                3 * u.camera_from_robot_translation_m(i))
+          << "t " << i;
+    }
+    EXPECT_LT(std::abs(RadToDeg(c.kinematics.axis_skew_rad - truth.kinematics.axis_skew_rad)),
+              3 * u.axis_skew_deg);
+    EXPECT_LT(std::abs(c.kinematics.axis_offset_m - truth.kinematics.axis_offset_m),
+              3 * u.axis_offset_m);
+
+    auto paper = Solve(p, SolveOptions{});  // the default: the ideal kinematics
+    ASSERT_TRUE(paper.ok());
+    std::string all;
+    for (const auto& w : paper->report.warnings) all += w + "\n";
+    if (head.axis_skew_deg == 0) {
+      EXPECT_TRUE(all.empty()) << all;
+    } else {
+      EXPECT_GT(std::abs(paper->calibration.intrinsics.ku - truth.intrinsics.ku),
+                5 * paper->stddev.intrinsics[kKu]);
+      EXPECT_NE(all.find("the pan-tilt axes are not ideal"), std::string::npos) << all;
+      EXPECT_NE(all.find("axes kinematics"), std::string::npos) << all;
+    }
+  }
+}
+
+TEST(Axes, NeedsTheAnglesOfEveryView) {
+  const Scenario s = sim::PaperScenario();
+  Problem p = sim::Observe(s, 0.1, 3);
+  EXPECT_EQ(SolveOptions{}.kinematics, KinematicsModel::kIdeal);
+  p.views[1].pan_tilt.reset();  // a general pose
+  ASSERT_TRUE(Solve(p, SolveOptions{}).ok());
+  SolveOptions axes;
+  axes.kinematics = KinematicsModel::kAxes;
+  auto sol = Solve(p, axes);
+  ASSERT_FALSE(sol.ok());
+  EXPECT_EQ(sol.error().code, ErrorCode::kInvalidArgument);
+  EXPECT_NE(sol.error().message.find("view 1 has a general robot pose"), std::string::npos)
+      << sol.error().message;
+  EXPECT_EQ(ParseKinematicsModel("axes"), KinematicsModel::kAxes);
+  EXPECT_EQ(ParseKinematicsModel("ideal"), KinematicsModel::kIdeal);
+  EXPECT_FALSE(ParseKinematicsModel("real").has_value());
 }
 
 }  // namespace

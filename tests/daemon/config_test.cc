@@ -68,6 +68,8 @@ TEST_F(ConfigTest, SequenceLimitsAndServerKeys) {
       "$.sequence.motions[1]: expected a motion: pan_deg or tilt_deg not 0, got an object");
   EXPECT_EQ(ErrorOf(std::string("{") + kChart + R"(, "sequence": {"method": "newton"}})"),
             "$.sequence.method: expected \"lm\", \"ea\" or \"closed-form\", got \"newton\"");
+  EXPECT_EQ(ErrorOf(std::string("{") + kChart + R"(, "calibration": {"kinematics": "real"}})"),
+            "$.calibration.kinematics: expected \"axes\" or \"ideal\", got \"real\"");
   EXPECT_EQ(ErrorOf(std::string("{") + kChart + R"(, "server": {"max_clients": 0}})"),
             "$.server.max_clients: expected an integer from 1 to 1024, got 0");
   EXPECT_EQ(ErrorOf(std::string("{") + kChart + R"(, "pan_tilt": {"speed_deg_s": 10}})"),
@@ -88,6 +90,8 @@ TEST_F(ConfigTest, UnknownKeysAreRefusedWithTheNearestName) {
       {c + R"(, "server": {"max_client": 3}})",
        "$.server.max_client: unknown member; did you mean max_clients?"},
       {c + R"(, "limits": {"pan": [-10, 10]}})", "$.limits.pan: unknown member"},
+      {c + R"(, "calibration": {"kinematic": "axes"}})",
+       "$.calibration.kinematic: unknown member; did you mean kinematics?"},
       {c + R"(, "sim": {"intrinsic": {}}})",
        "$.sim.intrinsic: unknown member; did you mean intrinsics?"},
       {c + R"(, "sim": {"intrinsics": {"ku": 1, "kv": 1, "u0": 1, "v0": 1, "skw": 0}}})",
@@ -115,6 +119,12 @@ TEST_F(ConfigTest, DefaultsApplyAndDevicesAreChecked) {
   EXPECT_EQ(c->socket, "/run/pthead/ptheadd.sock");
   EXPECT_EQ(c->pan_tilt.serial.baud, 9600);
   EXPECT_EQ(c->pan_tilt.serial.reply_timeout_ms, 1000);
+  EXPECT_EQ(c->calibration.kinematics, calib::KinematicsModel::kIdeal);
+  auto g = Write(std::string("{") + kChart + R"(, "calibration": {"kinematics": "axes"}})");
+  auto axes = LoadConfig(g);
+  fs::remove(g);
+  ASSERT_TRUE(axes.ok()) << axes.error().message;
+  EXPECT_EQ(axes->calibration.kinematics, calib::KinematicsModel::kAxes);
   EXPECT_EQ(ErrorOf(std::string("{") + kChart + R"(, "pan_tilt": {"reply_timeout_ms": 1}})"),
             "$.pan_tilt.reply_timeout_ms: expected an integer from 10 to 60000, got 1");
   EXPECT_EQ(ErrorOf(std::string("{") + kChart + R"(, "pan_tilt": {"driver": "serial"}})"),

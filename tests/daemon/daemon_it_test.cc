@@ -12,6 +12,7 @@
 #include <cstring>
 
 #include <algorithm>
+#include <array>
 #include <atomic>
 #include <cmath>
 #include <filesystem>
@@ -135,18 +136,19 @@ class DaemonTest : public TempDirTest {
         << what << ": " << estimate << " vs truth " << truth << " (sigma " << sigma << ")";
   }
 
-  static void ExpectGroundTruth(const json& c) {
+  // The sim's truth (config/sim-head.json); `truth_t` is camera_from_robot's
+  // translation in the frames of the calibration's kinematics.
+  static void ExpectGroundTruth(const json& c, std::array<double, 3> truth_t = {0.0, 0.05, -0.03}) {
     const json& in = c["intrinsics"];
     const json& sd = c["stddev"];
     ExpectWithin3Sigma("ku", in["ku"], 1400, sd["ku"]);
     ExpectWithin3Sigma("kv", in["kv"], 1400, sd["kv"]);
     ExpectWithin3Sigma("u0", in["u0"], 640, sd["u0"]);
     ExpectWithin3Sigma("v0", in["v0"], 480, sd["v0"]);
-    const double truth_t[3] = {0.0, 0.05, -0.03};
-    for (int i = 0; i < 3; ++i) {
+    for (size_t i = 0; i < 3; ++i) {
       ExpectWithin3Sigma("camera_from_robot t[" + std::to_string(i) + "]",
-                         c["camera_from_robot"]["t"][static_cast<size_t>(i)], truth_t[i],
-                         sd["camera_from_robot"]["translation_m"][static_cast<size_t>(i)]);
+                         c["camera_from_robot"]["t"][i], truth_t[i],
+                         sd["camera_from_robot"]["translation_m"][i]);
     }
   }
 };
@@ -196,6 +198,41 @@ TEST_F(DaemonTest, CalibratesTheSimulatedHeadToItsGroundTruth) {
   EXPECT_EQ(status["calibration"]["present"], true);
   EXPECT_EQ(status["job"], nullptr);
   EXPECT_EQ(daemon.Terminate(), 0);
+}
+
+// A head built to a tolerance (issue 14): the tilt axis skewed 0.3 degrees
+// and passing 10 mm from the pan axis, 20 mm along it (which no image shows:
+// in the axes model's frames the camera sits 20 mm further along y). The
+// default, ideal, kinematics says the axes are not ideal; the axes
+// kinematics finds the skew and offset.
+TEST_F(DaemonTest, CalibratesAHeadBuiltToATolerance) {
+  json config = Config();
+  config["sim"]["pan_tilt"] = {{"axis_skew_deg", 0.3}, {"tilt_axis_offset_m", {0, 0.02, 0.01}}};
+  TestDaemon daemon(dir_, config);
+  RpcClient client(daemon.socket());
+  Result(client, "subscribe", {{"topics", {"job"}}});
+  const json ideal = RunJob(client);
+  ASSERT_EQ(ideal["state"], "done") << ideal.dump(2);
+  EXPECT_EQ(ideal["result"]["kinematics"]["model"], "ideal");
+  EXPECT_NE(ideal["result"]["warnings"].dump().find("the pan-tilt axes are not ideal"),
+            std::string::npos)
+      << ideal["result"]["warnings"].dump();
+
+  const json end = RunJob(client, {{"kinematics", "axes"}});
+  ASSERT_EQ(end["state"], "done") << end.dump(2) << daemon.Log();
+  const json& c = end["result"];
+  ExpectGroundTruth(c, {0.0, 0.07, -0.03});
+  ASSERT_EQ(c["kinematics"]["model"], "axes") << c.dump();
+  ExpectWithin3Sigma("axis_skew_deg", c["kinematics"]["axis_skew_deg"], 0.3,
+                     c["stddev"]["kinematics"]["axis_skew_deg"]);
+  ExpectWithin3Sigma("axis_offset_m", c["kinematics"]["axis_offset_m"], 0.01,
+                     c["stddev"]["kinematics"]["axis_offset_m"]);
+  EXPECT_TRUE(c["warnings"].empty()) << c["warnings"].dump();
+  EXPECT_EQ(Result(client, "calibration.get")["kinematics"], c["kinematics"]);
+  const json bad = client.Call("calibrate", {{"kinematics", "real"}});
+  EXPECT_EQ(bad["error"]["code"], protocol::kInvalidParams) << bad.dump();
+  EXPECT_NE(bad["error"]["message"].get<std::string>().find("\"axes\" or \"ideal\""),
+            std::string::npos);
 }
 
 TEST_F(DaemonTest, MovesInDegreesOrStepsAndRefusesLimits) {

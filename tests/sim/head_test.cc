@@ -3,11 +3,13 @@
 #include <gtest/gtest.h>
 
 #include <atomic>
+#include <random>
 #include <thread>
 
 #include "pthead/calib/detect.h"
 #include "pthead/sim/camera.h"
 #include "pthead/sim/pan_tilt.h"
+#include "pthead/sim/scene.h"
 
 namespace pthead::sim {
 namespace {
@@ -121,6 +123,73 @@ TEST(SimPanTilt, ImperfectionsMoveTheTruthNotTheSteps) {
       calib::BaseFromRobot(calib::DegToRad(100 * 0.0072), calib::DegToRad(694 * 0.0072));
   EXPECT_GT(calib::RotationAngle(truth.R.transpose() * ideal.R), calib::DegToRad(0.01));
   EXPECT_GT(truth.t.norm(), 1e-4);  // the offset tilt axis translates the stage
+}
+
+// The sim's axes are conventions.md's `axes` model: with any offset (a
+// 3-vector) and skew, the unit's truth is the model's kinematics with the
+// component of the offset along the axes' common perpendicular, its frames
+// moved along the pan axis by ModelAxesOf's shift.
+TEST(SimPanTilt, AxesAreTheConventionsModelUpToAShiftAlongThePanAxis) {
+  std::mt19937_64 rng(3);
+  std::uniform_real_distribution<double> u(-1.0, 1.0);
+  for (int trial = 0; trial < 20; ++trial) {
+    SimPanTiltConfig c;
+    c.axis_skew_deg = 2 * u(rng);
+    c.tilt_axis_offset_m = 0.05 * Eigen::Vector3d(u(rng), u(rng), u(rng));
+    const ModelAxes m = ModelAxesOf(c);
+    EXPECT_EQ(m.kinematics.model, calib::KinematicsModel::kAxes);
+    EXPECT_DOUBLE_EQ(m.kinematics.axis_offset_m, c.tilt_axis_offset_m.z());
+    EXPECT_DOUBLE_EQ(calib::RadToDeg(m.kinematics.axis_skew_rad), c.axis_skew_deg);
+    EXPECT_EQ(m.shift.x(), 0);
+    EXPECT_EQ(m.shift.z(), 0);
+    const Rigid shift{Eigen::Matrix3d::Identity(), m.shift};
+    const double pan = 60 * u(rng), tilt = 40 * u(rng);
+    const Rigid sim = TrueBaseFromRobot(c, pan, tilt);
+    const Rigid model =
+        shift * calib::BaseFromRobot({calib::DegToRad(pan), calib::DegToRad(tilt)}, m.kinematics) *
+        shift.Inverse();
+    EXPECT_LT((sim.R - model.R).norm(), 1e-14);
+    EXPECT_LT((sim.t - model.t).norm(), 1e-15);
+  }
+}
+
+// An offset of the tilt axis along itself, or along the pan axis, changes no
+// image: the projections of the chart are those of an ideal head (with its
+// frames moved along the pan axis, for the second) at every pose.
+TEST(SimPanTilt, AnOffsetAlongThePanOrTiltAxisChangesNoImage) {
+  const Scene scene;
+  SimPanTiltConfig along_tilt;
+  along_tilt.axis_skew_deg = 0.4;
+  along_tilt.tilt_axis_offset_m =
+      0.03 * (calib::RotationZ(calib::DegToRad(0.4)) * Eigen::Vector3d::UnitX());
+  SimPanTiltConfig skewed_only;
+  skewed_only.axis_skew_deg = 0.4;
+  SimPanTiltConfig along_pan;
+  along_pan.tilt_axis_offset_m = Eigen::Vector3d(0, 0.02, 0);
+  Scene moved = scene;  // the frames moved 20 mm along the pan axis
+  const Rigid d{Eigen::Matrix3d::Identity(), Eigen::Vector3d(0, 0.02, 0)};
+  moved.camera_from_robot = scene.camera_from_robot * d;
+  moved.base_from_world = d.Inverse() * scene.base_from_world;
+  const std::pair<double, double> poses[] = {{0, 0}, {0, 5}, {5, 5}, {-7, 3}, {12, -9}};
+  for (auto [pan, tilt] : poses) {
+    auto image = [&](const Scene& sc, const SimPanTiltConfig& c) {
+      return ProjectViews(sc, {TrueBaseFromRobot(c, pan, tilt)}, 0.0, 1).views[0].image;
+    };
+    const auto a = image(scene, along_tilt), b = image(scene, skewed_only);
+    const auto e = image(scene, along_pan), f = image(moved, SimPanTiltConfig{});
+    double tilt_diff = 0, pan_diff = 0, unmoved_diff = 0;
+    const auto g = image(scene, SimPanTiltConfig{});
+    for (size_t j = 0; j < a.size(); ++j) {
+      tilt_diff = std::max(tilt_diff, (a[j] - b[j]).norm());
+      pan_diff = std::max(pan_diff, (e[j] - f[j]).norm());
+      unmoved_diff = std::max(unmoved_diff, (e[j] - g[j]).norm());
+    }
+    EXPECT_LT(tilt_diff, 1e-9) << pan << ", " << tilt;
+    EXPECT_LT(pan_diff, 1e-9) << pan << ", " << tilt;
+    if (tilt != 0) {
+      EXPECT_GT(unmoved_diff, 0.1) << "the offset does move the stage";
+    }
+  }
 }
 
 TEST(SimPanTilt, StallFaultStopsShortOfTheTarget) {

@@ -73,6 +73,55 @@ TEST_F(Cli, SynthThenSolveRecoversTheGroundTruth) {
   EXPECT_TRUE(fs::exists(dir_ / "ea.json"));
 }
 
+// pthead-synth renders the head its config's sim.pan_tilt builds, and
+// writes the truth in the frames of the axes kinematics; pthead-calibrate
+// says the axes are not ideal, and with --kinematics axes finds them.
+TEST_F(Cli, SynthOfAHeadBuiltToAToleranceAndTheKinematicsOption) {
+  std::ifstream shipped(Config());
+  nlohmann::json config = nlohmann::json::parse(shipped);
+  config["sim"]["pan_tilt"] = {{"axis_skew_deg", 0.3}, {"tilt_axis_offset_m", {0, 0.02, 0.01}}};
+  const fs::path file = dir_ / "skewed.json";
+  std::ofstream(file) << config.dump();
+  const fs::path s = dir_ / "session";
+  const Outcome synth =
+      Sh(Bin("pthead-synth") + " --config " + file.string() + " --out " + s.string());
+  ASSERT_EQ(synth.code, 0) << synth.out;
+  std::ifstream truth_in(s / "truth.json");
+  const auto truth = nlohmann::json::parse(truth_in);
+  EXPECT_EQ(truth["kinematics"]["model"], "axes");
+  EXPECT_NEAR(truth["kinematics"]["axis_skew_deg"].get<double>(), 0.3, 1e-12);
+  EXPECT_NEAR(truth["kinematics"]["axis_offset_m"].get<double>(), 0.01, 1e-12);
+  EXPECT_NEAR(truth["camera_from_robot"]["t"][1].get<double>(), 0.07, 1e-12);  // 0.05 + 0.02
+
+  const Outcome solve = Sh(Bin("pthead-calibrate") + " solve " + s.string() + " --kinematics axes");
+  ASSERT_EQ(solve.code, 0) << solve.out;
+  EXPECT_NE(solve.out.find("kinematics axes"), std::string::npos) << solve.out;
+  EXPECT_EQ(solve.out.find("warning"), std::string::npos) << solve.out;
+  std::ifstream in(s / "calibration.json");
+  const auto result = nlohmann::json::parse(in);
+  // 4 sigmas, as above: on three rendered views the detector's systematic
+  // error adds a bias of up to 2 sigmas (bench/axes_bench, docs/calibration.md).
+  for (const char* key : {"axis_skew_deg", "axis_offset_m"}) {
+    const double v = result["kinematics"][key], t = truth["kinematics"][key];
+    const double sd = result["stddev"]["kinematics"][key];
+    EXPECT_LT(std::abs(v - t), 4 * sd) << key << ": " << v << " +- " << sd << " vs " << t;
+  }
+  const double ty = result["camera_from_robot"]["t"][1];
+  const double sty = result["stddev"]["camera_from_robot"]["translation_m"][1];
+  EXPECT_LT(std::abs(ty - 0.07), 4 * sty) << ty << " +- " << sty;
+
+  const Outcome ideal = Sh(Bin("pthead-calibrate") + " solve " + s.string() + " --output " +
+                           (dir_ / "ideal.json").string());
+  ASSERT_EQ(ideal.code, 0) << ideal.out;
+  EXPECT_NE(ideal.out.find("kinematics ideal"), std::string::npos) << ideal.out;
+  EXPECT_NE(ideal.out.find("warning: the pan-tilt axes are not ideal"), std::string::npos)
+      << ideal.out;
+  const Outcome bad = Sh(Bin("pthead-calibrate") + " solve " + s.string() + " --kinematics real");
+  EXPECT_EQ(bad.code, 2) << bad.out;
+  EXPECT_NE(bad.out.find("unknown --kinematics 'real' (use axes or ideal)"), std::string::npos)
+      << bad.out;
+}
+
 TEST_F(Cli, DetectPrintsCornersOrTheReason) {
   const fs::path s = dir_ / "session";
   ASSERT_EQ(Sh(Bin("pthead-synth") + " --config " + Config() + " --out " + s.string()).code, 0);

@@ -45,8 +45,12 @@ struct Session {
   std::vector<SessionView> views;
 };
 
-// The robot pose of a view per conventions.md, and whether it is exact.
+// The robot pose of a view per conventions.md's ideal kinematics (or as
+// given, for a general robot).
 Rigid BaseFromRobot(const Session& session, const SessionView& view);
+// The angles of a pan-tilt view (steps times the axis' resolution, or
+// degrees); none for a general robot pose.
+std::optional<PanTilt> PanTiltOf(const Session& session, const SessionView& view);
 
 Result<Session> ReadSession(const std::filesystem::path& session_json);
 Status WriteSession(const Session& session, const std::filesystem::path& session_json);

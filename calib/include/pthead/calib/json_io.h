@@ -9,6 +9,7 @@
 #include <string_view>
 
 #include "pthead/calib/camera_model.h"
+#include "pthead/calib/kinematics.h"
 #include "pthead/calib/problem.h"
 #include "pthead/calib/rigid.h"
 #include "pthead/result.h"
@@ -47,12 +48,16 @@ Result<Intrinsics> IntrinsicsFromJson(const nlohmann::json& j, std::string_view 
 // {"type": "chessboard", "inner_corners": [c, r], "square_size_m": s} or
 // {"type": "points", "points": [[x, y, z], ...]}.
 Result<Chart> ChartFromJson(const nlohmann::json& j, std::string_view where);
+// {"model": "ideal"} or {"model": "axes", "axis_skew_deg": s, "axis_offset_m": d}
+// (conventions.md).
+Result<Kinematics> KinematicsFromJson(const nlohmann::json& j, std::string_view where);
 // [width, height], both positive.
 Result<ImageSize> ImageSizeFromJson(const nlohmann::json& j, std::string_view where);
 
 nlohmann::json ToJson(const Rigid& T);
 nlohmann::json ToJson(const Intrinsics& k);
 nlohmann::json ToJson(const Chart& chart);
+nlohmann::json ToJson(const Kinematics& kinematics);
 
 // Parses text as JSON, failing with kParse naming `file` and the position.
 Result<nlohmann::json> ParseText(const std::string& text, std::string_view file);

@@ -3,9 +3,11 @@
 #pragma once
 
 #include <Eigen/Core>
+#include <optional>
 #include <string>
 #include <vector>
 
+#include "pthead/calib/kinematics.h"
 #include "pthead/calib/rigid.h"
 
 namespace pthead::calib {
@@ -32,7 +34,12 @@ struct ImageSize {
 };
 
 struct View {
+  // The pose by the ideal kinematics (for a pan-tilt unit) or as given (for
+  // a general robot).
   Rigid base_from_robot;
+  // The angles it came from, for a pan-tilt unit: the `axes` kinematics
+  // needs them.
+  std::optional<PanTilt> pan_tilt;
   // True when the pose comes from the unit's integer steps, exact to the
   // step; false for a general robot pose, which gets a prior (SolveOptions).
   bool pose_exact = true;

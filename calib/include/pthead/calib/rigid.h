@@ -1,4 +1,4 @@
-// Rigid transforms and the pan-tilt kinematics of conventions.md.
+// Rigid transforms (conventions.md); the pan-tilt kinematics are in kinematics.h.
 //
 // A Rigid named `<to>_from_<from>` maps a point's coordinates in frame
 // <from> to frame <to>: p_to = R * p_from + t. Compose right to left:
@@ -34,9 +34,6 @@ double RotationAngle(const Eigen::Matrix3d& R);
 
 // The nearest rotation (Frobenius norm) to an almost-orthonormal matrix.
 Eigen::Matrix3d NearestRotation(const Eigen::Matrix3d& M);
-
-// Ideal pan-tilt kinematics: base_from_robot = Ry(pan) * Rx(tilt).
-Rigid BaseFromRobot(double pan_rad, double tilt_rad);
 
 constexpr double kPi = 3.14159265358979323846;
 constexpr double DegToRad(double deg) { return deg * kPi / 180.0; }

@@ -3,7 +3,8 @@
 //
 // Unknowns (paper equation 4): the intrinsics of the chosen CameraModel,
 // camera_from_robot (H_gc) and camera_from_world of view 0 (H_wc1), each
-// rigid transform as a rotation vector and a translation. View k is seen as
+// rigid transform as a rotation vector and a translation, and with the
+// `axes` kinematics the tilt axis' skew and offset. View k is seen as
 //
 //   camera_k_from_world = camera_from_robot * robot_k_from_base
 //                         * base_from_robot_0 * robot_from_camera
@@ -20,6 +21,7 @@
 #include <vector>
 
 #include "pthead/calib/camera_model.h"
+#include "pthead/calib/kinematics.h"
 #include "pthead/calib/problem.h"
 #include "pthead/calib/rigid.h"
 #include "pthead/result.h"
@@ -58,6 +60,10 @@ struct PosePrior {
 struct SolveOptions {
   Method method = Method::kLm;
   CameraModel model = CameraModel::kPinhole;
+  // The pan-tilt kinematics (kinematics.h). `axes` needs every view's
+  // pan-tilt angles. With `ideal` and pan-tilt views, check_pose_fit also
+  // fits `axes` and warns when the axes are measurably not ideal.
+  KinematicsModel kinematics = KinematicsModel::kIdeal;
   int max_iterations = 500;  // LM
   EaOptions ea;
   PosePrior pose_prior;
@@ -79,6 +85,7 @@ struct Calibration {
   Intrinsics intrinsics;
   Rigid camera_from_robot;
   Rigid camera_from_world;  // of view 0
+  Kinematics kinematics;    // the model, and its skew and offset for `axes`
 };
 
 // One-sigma uncertainties, from the Jacobian and the residuals. Rotations
@@ -90,6 +97,8 @@ struct Uncertainty {
   Eigen::Vector3d camera_from_robot_translation_m = Eigen::Vector3d::Zero();
   Eigen::Vector3d camera_from_world_rotation_deg = Eigen::Vector3d::Zero();
   Eigen::Vector3d camera_from_world_translation_m = Eigen::Vector3d::Zero();
+  double axis_skew_deg = 0;  // `axes` kinematics only
+  double axis_offset_m = 0;
 };
 
 struct SolveReport {
@@ -125,7 +134,9 @@ Result<Solution> Refine(const Problem& problem, const Calibration& start,
                         const SolveOptions& options);
 
 // Projections of every view's chart points through a calibration, and the
-// per-view camera_from_world it implies (equations 5 to 7).
+// per-view camera_from_world it implies (equations 5 to 7), with the
+// calibration's kinematics.
+Rigid RobotKFromRobot0(const Calibration& calibration, const Problem& problem, size_t view);
 Rigid CameraFromWorld(const Calibration& calibration, const Problem& problem, size_t view);
 std::vector<double> PerViewRms(const Calibration& calibration, const Problem& problem);
 double Rms(const Calibration& calibration, const Problem& problem);

@@ -8,6 +8,7 @@
 #include <string>
 #include <vector>
 
+#include "pthead/calib/kinematics.h"
 #include "pthead/calib/problem.h"
 #include "pthead/drivers/camera.h"
 #include "pthead/drivers/serial_ptu.h"
@@ -45,6 +46,14 @@ struct SequenceConfig {
   std::string model = "pinhole";
 };
 
+// How the solver models the head.
+struct CalibrationConfig {
+  // "ideal": the paper's perpendicular, crossing axes (the solver warns when
+  // the views say otherwise); "axes": the tilt axis' skew and offset
+  // estimated too (conventions.md, docs/calibration.md).
+  calib::KinematicsModel kinematics = calib::KinematicsModel::kIdeal;
+};
+
 struct ServerConfig {
   int max_clients = 64;
   int max_clients_per_user = 16;  // root excepted
@@ -77,6 +86,7 @@ struct Config {
   CameraConfig camera;
   LimitsConfig limits;
   SequenceConfig sequence;
+  CalibrationConfig calibration;
   ServerConfig server;
   sim::SimConfig sim;
   // When set, the daemon serves the simulated PTU firmware on a pty linked

@@ -13,7 +13,7 @@
 #include <functional>
 #include <mutex>
 
-#include "pthead/calib/rigid.h"
+#include "pthead/calib/kinematics.h"
 #include "pthead/drivers/camera.h"
 #include "pthead/drivers/pan_tilt_unit.h"
 #include "pthead/sim/motion.h"
@@ -36,6 +36,26 @@ struct SimPanTiltConfig {
   // Faults.
   double stall_fraction = 0;  // 0.9: every move stops at 90% of its way
 };
+
+// The simulated unit's true base_from_robot at these angles (no vibration):
+//   Ry(pan) * T(offset) * R(a, tilt) * T(-offset),  a = Rz(axis_skew) * x
+// with the whole 3-vector tilt_axis_offset_m.
+calib::Rigid TrueBaseFromRobot(const SimPanTiltConfig& config, double pan_deg, double tilt_deg);
+
+// The simulated axes as conventions.md's `axes` model has them. The model
+// keeps only the offset's component along the axes' common perpendicular
+// (z): the rest (along the tilt axis, or the pan axis) changes no image and
+// moves the origin of the base and robot frames along the pan axis by
+// `shift`:
+//   TrueBaseFromRobot(config, pan, tilt)
+//       = T(shift) * calib::BaseFromRobot({pan, tilt}, kinematics) * T(-shift)
+// so the model's camera_from_robot is the sim's times T(shift), and its
+// base_from_world T(-shift) times the sim's.
+struct ModelAxes {
+  calib::Kinematics kinematics;  // model kAxes
+  Eigen::Vector3d shift = Eigen::Vector3d::Zero();
+};
+ModelAxes ModelAxesOf(const SimPanTiltConfig& config);
 
 class SimPanTiltUnit : public drivers::PanTiltUnit {
  public:

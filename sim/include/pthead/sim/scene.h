@@ -8,8 +8,8 @@
 #include <vector>
 
 #include "pthead/calib/camera_model.h"
+#include "pthead/calib/kinematics.h"
 #include "pthead/calib/problem.h"
-#include "pthead/calib/rigid.h"
 #include "pthead/result.h"
 
 namespace pthead::sim {
@@ -39,7 +39,10 @@ calib::Problem ProjectViews(const Scene& scene, const std::vector<calib::Rigid>&
                             PointNoise noise = PointNoise::kGaussian);
 
 // The paper's sequence from (pan0, tilt0): tilt +motion, then pan +motion,
-// each rounded to whole steps (conventions.md).
+// each rounded to whole steps (conventions.md): the angles, and the ideal
+// kinematics' poses at them.
+std::vector<calib::PanTilt> PaperAngles(double pan0_deg, double tilt0_deg, double motion_deg,
+                                        double step_deg);
 std::vector<calib::Rigid> PaperSequence(double pan0_deg, double tilt0_deg, double motion_deg,
                                         double step_deg);
 
