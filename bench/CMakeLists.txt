@@ -18,3 +18,8 @@ target_compile_definitions(daemon_bench PRIVATE PTHEAD_BIN_DIR="${CMAKE_BINARY_D
 add_dependencies(daemon_bench ptheadd)
 pthead_warnings(daemon_bench)
 set_target_properties(daemon_bench PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/bench)
+
+add_executable(axes_bench axes_bench.cc)
+target_link_libraries(axes_bench PRIVATE pthead::calib pthead::sim)
+pthead_warnings(axes_bench)
+set_target_properties(axes_bench PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/bench)

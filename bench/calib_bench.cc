@@ -59,10 +59,6 @@ struct Errors {
   }
 };
 
-calib::Calibration Truth(const sim::Scenario& s) {
-  return {s.scene.intrinsics, s.scene.camera_from_robot, s.scene.CameraFromWorld(s.poses[0])};
-}
-
 // OpenCV's pipeline as a user would run it: calibrateCamera (pinhole, no
 // distortion) then calibrateHandEye with the robot's poses.
 bool OpenCvPipeline(const calib::Problem& p, int handeye_method, calib::Calibration* out) {
@@ -135,7 +131,7 @@ void Scenario(const sim::Scenario& s, int runs, int ea_runs, double sigma) {
               s.name.c_str(), s.poses.size(), s.scene.chart.WorldPoints().size(), sigma, runs);
   std::printf("  %-22s %9s %9s %11s %10s %10s\n", "RMS error of", "f (px)", "pp (px)",
               "X rot (deg)", "X t (mm)", "time (ms)");
-  const calib::Calibration truth = Truth(s);
+  const calib::Calibration truth = sim::TruthOf(s);
   calib::SolveOptions bound_options;
   bound_options.image_sigma_px = sigma;
   auto crb = calib::Refine(sim::ProjectViews(s.scene, s.poses, 0.0, 1), truth, bound_options);
@@ -206,7 +202,7 @@ void WholePipeline() {
     session.views.push_back(v);
   }
   (void)calib::WriteSession(session, dir / "session.json");
-  const calib::Calibration truth = Truth(s);
+  const calib::Calibration truth = sim::TruthOf(s);
 
   // Each pipeline runs 5 times after a warm-up; the fastest run counts.
   Errors ours, theirs;
