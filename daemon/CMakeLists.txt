@@ -1,4 +1,5 @@
-# pthead_daemon: the daemon's own code (config, later the service); ptheadd.
+# pthead_daemon: the daemon's own code (config, devices, head, sequencer,
+# service, server); ptheadd.
 add_library(pthead_daemon src/config.cc src/devices.cc src/store.cc src/head.cc
                           src/sequencer.cc src/service.cc src/server.cc src/threads.cc)
 add_library(pthead::daemon ALIAS pthead_daemon)

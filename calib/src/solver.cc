@@ -577,7 +577,7 @@ Result<Solution> Refine(const Problem& problem, const Calibration& start,
   if (!options.IsValid(&why)) return MakeError(ErrorCode::kInvalidArgument, why);
   if (options.kinematics == KinematicsModel::kAxes) {
     for (size_t k = 0; k < problem.views.size(); ++k) {
-      if (!problem.views[k].pan_tilt) {
+      if (!problem.views[k].pan_tilt || !problem.views[k].pose_exact) {
         return MakeError(ErrorCode::kInvalidArgument,
                          "view " + std::to_string(k) +
                              " has a general robot pose, not pan-tilt angles: the axes "
