@@ -4,6 +4,7 @@ add_library(pthead_calib
   src/camera_model.cc
   src/closed_form.cc
   src/detect.cc
+  src/exports.cc
   src/files.cc
   src/image_file.cc
   src/json_io.cc
@@ -16,5 +17,5 @@ add_library(pthead::calib ALIAS pthead_calib)
 target_include_directories(pthead_calib PUBLIC include)
 target_link_libraries(pthead_calib
   PUBLIC pthead::base Eigen3::Eigen opencv_core nlohmann_json::nlohmann_json
-  PRIVATE Ceres::ceres opencv_imgproc opencv_calib3d opencv_imgcodecs Threads::Threads)
+  PRIVATE Ceres::ceres yaml-cpp opencv_imgproc opencv_calib3d opencv_imgcodecs Threads::Threads)
 pthead_warnings(pthead_calib)

@@ -35,6 +35,7 @@ pthead_find_package(OpenCV libopencv-dev COMPONENTS core imgproc imgcodecs calib
 pthead_find_package(nlohmann_json nlohmann-json3-dev 3.10)
 pthead_find_package(spdlog libspdlog-dev)
 pthead_find_package(CLI11 libcli11-dev)
+pthead_find_package(yaml-cpp libyaml-cpp-dev)
 pthead_find_pkgconfig(LIBSERIAL libserial libserial-dev)
 pthead_find_pkgconfig(SYSTEMD libsystemd libsystemd-dev)
 pthead_find_pkgconfig(ARAVIS aravis-0.8 "libaravis-dev libusb-1.0-0-dev")

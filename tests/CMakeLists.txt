@@ -11,14 +11,28 @@ function(pthead_test name)
   set_target_properties(${name} PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/tests)
   target_compile_definitions(${name} PRIVATE PTHEAD_BIN_DIR="${CMAKE_BINARY_DIR}/bin"
                                              PTHEAD_SOURCE_DIR="${CMAKE_SOURCE_DIR}")
-  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES LABELS ${name} ${T_PROPERTIES})
+  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60
+    PROPERTIES LABELS ${name} ${_pthead_test_environment} ${T_PROPERTIES})
 endfunction()
+
+# Up to GCC 13 the sanitizer runtime's __tls_get_addr interceptor takes a
+# dynamic TLS block at offset 16 of a page for one with glibc 2.19's header
+# and reads a bogus range from it; LeakSanitizer's tracer then dies with
+# signal 11 at exit, after the test passed, in whichever binary's layout
+# happens to put a block there (google/sanitizers#1322; Mudlet fixed the same
+# crash the same way). Not intercepting it loses only the leak check of
+# memory held solely in other libraries' dynamic TLS.
+set(_pthead_test_environment)
+if(PTHEAD_SANITIZE MATCHES "address")
+  set(_pthead_test_environment ENVIRONMENT ASAN_OPTIONS=intercept_tls_get_addr=0)
+endif()
 
 pthead_test(calib_test
   SOURCES calib/rigid_test.cc calib/camera_model_test.cc calib/closed_form_test.cc
           calib/solver_test.cc calib/residuals_test.cc calib/detect_test.cc calib/files_test.cc
-          calib/pointing_test.cc
-  LIBS pthead::calib pthead::sim Ceres::ceres opencv_imgcodecs opencv_imgproc opencv_calib3d)
+          calib/pointing_test.cc calib/exports_test.cc
+  LIBS pthead::calib pthead::sim Ceres::ceres yaml-cpp opencv_imgcodecs opencv_imgproc
+       opencv_calib3d)
 target_include_directories(calib_test PRIVATE ${CMAKE_SOURCE_DIR}/calib/src)
 
 pthead_test(protocol_test SOURCES protocol/jsonrpc_test.cc LIBS pthead::protocol)
@@ -39,7 +53,7 @@ pthead_test(aravis_test SOURCES drivers/aravis_camera_test.cc
   PROPERTIES RESOURCE_LOCK gvcp_port)
 # ptheadd end to end, on the simulated head.
 pthead_test(daemon_it_test SOURCES daemon/daemon_it_test.cc
-  LIBS pthead::protocol nlohmann_json::nlohmann_json)
+  LIBS pthead::protocol pthead::calib nlohmann_json::nlohmann_json)
 add_dependencies(daemon_it_test ptheadd)
 # The systemd units, checked with systemd-analyze.
 pthead_test(systemd_test SOURCES systemd/units_test.cc LIBS)

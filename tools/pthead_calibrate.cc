@@ -1,6 +1,6 @@
 // pthead-calibrate: the offline solver. Reads a capture session, solves the
-// calibration, writes calibration.json and prints a summary; or detects a
-// chessboard in one image.
+// calibration, writes calibration.json and prints a summary; exports a
+// calibration to other stacks' formats; or detects a chessboard in one image.
 #include <CLI/CLI.hpp>
 #include <algorithm>
 #include <cstdio>
@@ -10,6 +10,7 @@
 
 #include "cli_checks.h"
 #include "pthead/calib/detect.h"
+#include "pthead/calib/exports.h"
 #include "pthead/calib/files.h"
 #include "pthead/version.h"
 
@@ -139,6 +140,30 @@ int Solve(const SolveArgs& args) {
   return 0;
 }
 
+struct ExportArgs {
+  std::string calibration, format, output;
+  calib::ExportOptions names;
+};
+
+int ExportTo(const ExportArgs& args) {
+  auto format = calib::ParseExportFormat(args.format);
+  if (!format) {
+    return Usage("unknown --format '" + args.format + "' (use " + calib::ExportFormatNames() + ")");
+  }
+  auto file = calib::ReadCalibration(args.calibration);
+  if (!file) return Fail(file.error().message);
+  auto text = calib::Export(*file, *format, args.names);
+  if (!text) return Usage(text.error().message);
+  if (args.output.empty()) {
+    std::cout << *text;
+    return 0;
+  }
+  if (auto st = calib::WriteFileAtomically(args.output, *text); !st)
+    return Fail(st.error().message);
+  std::cout << "wrote " << args.output << " (" << calib::ToString(*format) << ")\n";
+  return 0;
+}
+
 // "chessboard:9x6" -> 9, 6.
 bool ParseChessboard(const std::string& text, int* cols, int* rows) {
   const std::string prefix = "chessboard:";
@@ -211,6 +236,23 @@ int Run(int argc, char** argv) {
                    "One-sigma translation error of general (base_from_robot) poses")
       ->capture_default_str();
 
+  ExportArgs ea;
+  auto* exporter = app.add_subcommand(
+      "export", "Write a calibration in a format other stacks read: opencv, ros or tf");
+  exporter->add_option("CALIBRATION", ea.calibration, "calibration.json")->required();
+  exporter
+      ->add_option("--format", ea.format,
+                   "opencv (cv::FileStorage YAML), ros (camera_info YAML) or tf "
+                   "(static_transform_publisher and a URDF joint)")
+      ->required();
+  exporter->add_option("-o,--output", ea.output, "File to write (default: standard output)");
+  exporter->add_option("--camera-name", ea.names.camera_name, "ros: camera_name")
+      ->capture_default_str();
+  exporter->add_option("--parent-frame", ea.names.parent_frame, "tf: the robot frame's name")
+      ->capture_default_str();
+  exporter->add_option("--child-frame", ea.names.child_frame, "tf: the camera optical frame's name")
+      ->capture_default_str();
+
   std::string image, chart;
   auto* detect = app.add_subcommand("detect", "Find a chessboard in an image; print JSON");
   detect->add_option("IMAGE", image, "Image file: PNG, JPEG, PNM or BMP")->required();
@@ -229,6 +271,7 @@ int Run(int argc, char** argv) {
     return code == 0 ? 0 : kExitUsage;
   }
   if (*solve) return Solve(sa);
+  if (*exporter) return ExportTo(ea);
   return Detect(image, chart, sa.max_image_pixels);
 }
 

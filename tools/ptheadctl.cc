@@ -12,11 +12,18 @@
 #include <cerrno>
 #include <chrono>
 #include <cmath>
+#include <cstdio>
 #include <cstring>
+#include <fstream>
+#include <functional>
 #include <iomanip>
 #include <iostream>
+#include <map>
+#include <memory>
 #include <optional>
 #include <sstream>
+#include <string>
+#include <vector>
 
 #include "cli_checks.h"
 #include "pthead/protocol/jsonrpc.h"
@@ -138,32 +145,6 @@ std::string Where(const json& j) {
          Degrees(j, "tilt_deg", "tilt_steps");
 }
 
-// One line for what move, stop, home, capture and calibrate did.
-std::string Summary(const std::string& command, const json& r) {
-  if (command == "move") return (r.value("target", false) ? "moving to " : "at ") + Where(r);
-  if (command == "home") return "homed: at " + Where(r);
-  if (command == "stop") {
-    return "stopped at " + Where(r) +
-           (r.contains("busy_with")
-                ? " (the head is still busy with " + r["busy_with"].get<std::string>() + ")"
-                : "");
-  }
-  if (command == "capture") {
-    std::string line = "saved " + r.value("path", "") + " (" + std::to_string(r.value("width", 0)) +
-                       "x" + std::to_string(r.value("height", 0)) + ", " +
-                       std::to_string(r.value("bit_depth", 8)) + "-bit); ";
-    if (r.value("chart_found", false)) return line + "the chart is in view";
-    return line + "no chart found" +
-           (r.contains("chart_reason") ? ": " + r["chart_reason"].get<std::string>() : "");
-  }
-  if (command == "calibrate") {
-    const std::string id = r["job"].dump();
-    return "job " + id + " " + r.value("state", "") + "; follow it with `ptheadctl job get " + id +
-           "`";
-  }
-  return r.dump(2);
-}
-
 void PrintStatus(const json& s) {
   std::cout << "state:        " << s.value("state", "?") << "\n";
   std::cout << "pan:          " << Degrees(s, "pan_deg", "pan_steps") << "\n";
@@ -260,6 +241,408 @@ void DrawProgress(const json& job) {
             << job["step"].value("what", std::string()) << "\x1b[K" << std::flush;
 }
 
+// What every subcommand talks to the daemon through: the connection (opened
+// on first use) and the global options.
+class Session {
+ public:
+  Session(std::string socket, bool raw, std::optional<double> timeout_s)
+      : socket_(std::move(socket)), raw_(raw), timeout_s_(timeout_s) {}
+
+  [[nodiscard]] bool raw() const { return raw_; }
+  // In ms for poll(): -1 waits for ever. Slow methods (the hardware's) get
+  // 120 s by default, the rest 30 s.
+  [[nodiscard]] int TimeoutMs(bool slow) const {
+    if (timeout_s_) return *timeout_s_ == 0 ? -1 : static_cast<int>(*timeout_s_ * 1000);
+    return slow ? 120'000 : 30'000;
+  }
+
+  // The method's result; or nullopt, having said why, with *exit the code.
+  std::optional<json> Call(const std::string& method, const json& params, bool slow, int* exit) {
+    if (!open_) {
+      if (std::string err = connection_.Open(socket_); !err.empty()) {
+        *exit = NoDaemon(err);
+        return std::nullopt;
+      }
+      open_ = true;
+    }
+    Response reply;
+    if (std::string err = connection_.Call(method, params, &reply, TimeoutMs(slow)); !err.empty()) {
+      *exit = NoDaemon(err);
+      return std::nullopt;
+    }
+    if (reply.error) {
+      if (raw_) std::cout << pthead::protocol::ErrorLine(reply.id, *reply.error) << "\n";
+      std::cerr << "ptheadctl: " << method << " failed: " << reply.error->message << " (code "
+                << reply.error->code << ")\n";
+      *exit = kExitDaemonError;
+      return std::nullopt;
+    }
+    return *reply.result;
+  }
+
+  // Calls the method and prints its result with `print` (the JSON with --json).
+  int CallAndPrint(const std::string& method, const json& params, bool slow,
+                   const std::function<void(const json&)>& print) {
+    int exit = 0;
+    auto result = Call(method, params, slow, &exit);
+    if (!result) return exit;
+    if (raw_) {
+      std::cout << result->dump() << "\n";
+    } else {
+      print(*result);
+    }
+    return 0;
+  }
+
+  // The next event within `timeout_ms`; "timeout" or an error sentence otherwise.
+  std::string NextEvent(json* event, int timeout_ms) {
+    for (;;) {
+      Response r;
+      if (std::string err = connection_.Next(&r, timeout_ms); !err.empty()) return err;
+      if (r.event) {
+        *event = *r.event;
+        return "";
+      }
+    }
+  }
+
+  static int NoDaemon(const std::string& err) {
+    std::cerr << "ptheadctl: " << err << "\n";
+    return kExitNoDaemon;
+  }
+  static int Usage(const std::string& err) {
+    std::cerr << "ptheadctl: " << err << "\n";
+    return kExitUsage;
+  }
+
+ private:
+  std::string socket_;
+  bool raw_;
+  std::optional<double> timeout_s_;
+  Connection connection_;
+  bool open_ = false;
+};
+
+// Each subcommand's handler, by the CLI11 subcommand it runs for. A handler
+// owns its options (shared with the parser) and runs once they are parsed.
+using Handler = std::function<int(Session&)>;
+using Handlers = std::map<const CLI::App*, Handler>;
+
+void PrintLine(const std::string& line) { std::cout << line << "\n"; }
+
+void AddStatus(CLI::App& app, Handlers& handlers) {
+  auto* sub =
+      app.add_subcommand("status", "Show the head, the camera, the calibration and the job");
+  handlers[sub] = [](Session& s) {
+    return s.CallAndPrint("status", json::object(), false, PrintStatus);
+  };
+}
+
+void AddMove(CLI::App& app, Handlers& handlers) {
+  auto* sub = app.add_subcommand("move", "Move the head (degrees, or steps)");
+  struct Options {
+    std::optional<double> pan_deg, tilt_deg;
+    std::optional<long> pan_steps, tilt_steps;
+    bool relative = false, no_wait = false;
+  };
+  auto o = std::make_shared<Options>();
+  sub->add_option("--pan", o->pan_deg, "Pan, degrees")->check(kFinite);
+  sub->add_option("--tilt", o->tilt_deg, "Tilt, degrees")->check(kFinite);
+  sub->add_option("--pan-steps", o->pan_steps, "Pan, steps")->excludes("--pan");
+  sub->add_option("--tilt-steps", o->tilt_steps, "Tilt, steps")->excludes("--tilt");
+  sub->add_flag("--relative", o->relative, "From where the head is");
+  sub->add_flag("--no-wait", o->no_wait, "Return once the move has started");
+  handlers[sub] = [o](Session& s) {
+    if (!o->pan_deg && !o->tilt_deg && !o->pan_steps && !o->tilt_steps) {
+      return Session::Usage("move needs --pan, --tilt, --pan-steps or --tilt-steps");
+    }
+    json params = json::object();
+    if (o->pan_deg) params["pan_deg"] = *o->pan_deg;
+    if (o->tilt_deg) params["tilt_deg"] = *o->tilt_deg;
+    if (o->pan_steps) params["pan_steps"] = *o->pan_steps;
+    if (o->tilt_steps) params["tilt_steps"] = *o->tilt_steps;
+    if (o->relative) params["relative"] = true;
+    if (o->no_wait) params["wait"] = false;
+    return s.CallAndPrint("move", params, true, [](const json& r) {
+      PrintLine((r.value("target", false) ? "moving to " : "at ") + Where(r));
+    });
+  };
+}
+
+void AddStopAndHome(CLI::App& app, Handlers& handlers) {
+  auto* stop = app.add_subcommand("stop", "Halt both axes now, whatever else is going on");
+  handlers[stop] = [](Session& s) {
+    return s.CallAndPrint("stop", json::object(), false, [](const json& r) {
+      PrintLine("stopped at " + Where(r) +
+                (r.contains("busy_with")
+                     ? " (the head is still busy with " + r["busy_with"].get<std::string>() + ")"
+                     : ""));
+    });
+  };
+  auto* home = app.add_subcommand("home", "Home the unit");
+  handlers[home] = [](Session& s) {
+    return s.CallAndPrint("home", json::object(), true,
+                          [](const json& r) { PrintLine("homed: at " + Where(r)); });
+  };
+}
+
+void AddCapture(CLI::App& app, Handlers& handlers) {
+  auto* sub = app.add_subcommand("capture", "Save a frame as PNG under the state folder");
+  auto path = std::make_shared<std::string>();
+  sub->add_option("--path", *path, "PNG path, relative to STATE_DIR/captures");
+  handlers[sub] = [path](Session& s) {
+    json params = json::object();
+    if (!path->empty()) params["path"] = *path;
+    return s.CallAndPrint("capture", params, true, [](const json& r) {
+      std::string line = "saved " + r.value("path", "") + " (" +
+                         std::to_string(r.value("width", 0)) + "x" +
+                         std::to_string(r.value("height", 0)) + ", " +
+                         std::to_string(r.value("bit_depth", 8)) + "-bit); ";
+      if (r.value("chart_found", false)) return PrintLine(line + "the chart is in view");
+      PrintLine(line + "no chart found" +
+                (r.contains("chart_reason") ? ": " + r["chart_reason"].get<std::string>() : ""));
+    });
+  };
+}
+
+// Follows job `id` (subscribed to jobs) to its end, with a progress bar;
+// prints its result with `print`.
+int FollowJob(Session& s, int id, const std::function<void(const json&)>& print) {
+  std::cerr << "job " << id << "\n";
+  const int timeout_ms = s.TimeoutMs(true);
+  for (;;) {
+    json e;
+    if (std::string err = s.NextEvent(&e, timeout_ms); !err.empty()) {
+      return Session::NoDaemon(err == "timeout"
+                                   ? "ptheadd sent no word of job " + std::to_string(id) + " for " +
+                                         std::to_string(timeout_ms / 1000) +
+                                         " s (is it stopped or stuck? --timeout waits longer)"
+                                   : err);
+    }
+    if (e["topic"] != "job" || e["job"] != id) continue;
+    if (!s.raw()) DrawProgress(e);
+    const std::string state = e["state"].get<std::string>();
+    if (state != "done" && state != "failed" && state != "cancelled") continue;
+    if (!s.raw() && ::isatty(STDERR_FILENO) != 0) std::cerr << "\n";
+    if (state == "done") {
+      if (s.raw()) {
+        std::cout << e["result"].dump() << "\n";
+      } else {
+        print(e["result"]);
+      }
+      return 0;
+    }
+    std::cerr << "ptheadctl: job " << id << " " << state << ": "
+              << e["error"]["message"].get<std::string>() << "\n";
+    return kExitDaemonError;
+  }
+}
+
+void AddCalibrate(CLI::App& app, Handlers& handlers) {
+  auto* sub = app.add_subcommand("calibrate", "Run a calibration (a job)");
+  struct Options {
+    std::string motions, method, model, kinematics;
+    bool wait = false;
+  };
+  auto o = std::make_shared<Options>();
+  sub->add_option("--motions", o->motions,
+                  "Motions as JSON, e.g. '[{\"tilt_deg\": 5}, {\"pan_deg\": 5}]'");
+  sub->add_option("--method", o->method, "lm (default), ea or closed-form");
+  sub->add_option("--model", o->model, "pinhole (default), radial2, ...");
+  sub->add_option("--kinematics", o->kinematics,
+                  "ideal (the config's default) or axes (the tilt axis' skew and offset "
+                  "estimated too)");
+  sub->add_flag("--wait", o->wait, "Wait for the job, with a progress bar, and print its result");
+  handlers[sub] = [o](Session& s) {
+    json params = json::object();
+    if (!o->motions.empty()) {
+      params["motions"] = ParseOrDiscard(o->motions);
+      if (params["motions"].is_discarded()) {
+        return Session::Usage("--motions must be JSON, for example '[{\"tilt_deg\": 5}]'");
+      }
+    }
+    if (!o->method.empty()) params["method"] = o->method;
+    if (!o->model.empty()) params["model"] = o->model;
+    if (!o->kinematics.empty()) params["kinematics"] = o->kinematics;
+    int exit = 0;
+    if (o->wait) {  // subscribe first, so that no event of the job is missed
+      if (!s.Call("subscribe", {{"topics", {"job"}}}, false, &exit)) return exit;
+    }
+    auto started = s.Call("calibrate", params, o->wait, &exit);
+    if (!started) return exit;
+    const int id = (*started)["job"].get<int>();
+    if (o->wait) return FollowJob(s, id, PrintCalibration);
+    if (s.raw()) {
+      std::cout << started->dump() << "\n";
+    } else {
+      PrintLine("job " + std::to_string(id) + " " + started->value("state", "") +
+                "; follow it with `ptheadctl job get " + std::to_string(id) + "`");
+    }
+    return 0;
+  };
+}
+
+void AddPoint(CLI::App& app, Handlers& handlers) {
+  auto* sub = app.add_subcommand(
+      "point",
+      "Aim the head so that a point is imaged at the principal point (needs a calibration)");
+  struct Options {
+    std::vector<double> pixel, world;
+    std::optional<double> depth_m;
+  };
+  auto o = std::make_shared<Options>();
+  auto* pixel =
+      sub->add_option("--pixel", o->pixel, "U V: a pixel of the image the camera sees now")
+          ->expected(2)
+          ->check(kFinite);
+  sub->add_option("--world", o->world, "X Y Z: a point of the calibration's world frame, metres")
+      ->expected(3)
+      ->check(kFinite)
+      ->excludes(pixel);
+  sub->add_option("--depth", o->depth_m,
+                  "With --pixel: metres along the optical axis (default: where the pixel's ray "
+                  "meets the chart's plane)")
+      ->check(kPositive)
+      ->needs(pixel);
+  handlers[sub] = [o](Session& s) {
+    json params = json::object();
+    if (!o->pixel.empty()) params["pixel"] = o->pixel;
+    if (!o->world.empty()) params["world"] = o->world;
+    if (o->depth_m) params["depth_m"] = *o->depth_m;
+    if (params.empty()) return Session::Usage("point needs --pixel U V or --world X Y Z");
+    return s.CallAndPrint("point", params, true, [](const json& r) {
+      std::ostringstream line;
+      line << std::fixed << std::setprecision(2) << "at " << Where(r["position"])
+           << "; the point is predicted at (" << r["predicted_pixel"][0].get<double>() << ", "
+           << r["predicted_pixel"][1].get<double>() << ") px";
+      if (r["predicted_error_px"].is_number()) {
+        line << std::setprecision(3) << " +- " << r["predicted_error_px"].get<double>() << " px";
+      }
+      PrintLine(line.str());
+    });
+  };
+}
+
+void AddCalibration(CLI::App& app, Handlers& handlers) {
+  auto* sub = app.add_subcommand("calibration", "The current calibration");
+  sub->require_subcommand(1);
+  auto* show = sub->add_subcommand("show", "Print it");
+  handlers[show] = [](Session& s) {
+    return s.CallAndPrint("calibration.get", json::object(), false, PrintCalibration);
+  };
+  auto* exporter =
+      sub->add_subcommand("export", "Write it in a format other stacks read: opencv, ros or tf");
+  struct Options {
+    std::string format, output, camera_name, parent_frame, child_frame;
+  };
+  auto o = std::make_shared<Options>();
+  exporter
+      ->add_option("--format", o->format,
+                   "opencv (cv::FileStorage YAML), ros (camera_info YAML) or tf "
+                   "(static_transform_publisher and a URDF joint)")
+      ->required();
+  exporter->add_option("-o,--output", o->output, "File to write (default: standard output)");
+  exporter->add_option("--camera-name", o->camera_name, "ros: camera_name (default pthead)");
+  exporter->add_option("--parent-frame", o->parent_frame,
+                       "tf: the robot frame's name (default pthead_robot)");
+  exporter->add_option("--child-frame", o->child_frame,
+                       "tf: the camera optical frame's name (default pthead_camera_optical)");
+  handlers[exporter] = [o](Session& s) {
+    json params = {{"format", o->format}};
+    if (!o->camera_name.empty()) params["camera_name"] = o->camera_name;
+    if (!o->parent_frame.empty()) params["parent_frame"] = o->parent_frame;
+    if (!o->child_frame.empty()) params["child_frame"] = o->child_frame;
+    int exit = 0;
+    auto r = s.Call("calibration.export", params, false, &exit);
+    if (!r) return exit;
+    const std::string text = r->value("text", "");
+    if (o->output.empty()) {
+      std::cout << text;
+      return 0;
+    }
+    // Whole or not at all: a temporary file beside it, renamed over it.
+    const std::string tmp = o->output + ".tmp";
+    {
+      std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
+      out << text;
+      out.close();
+      if (!out || std::rename(tmp.c_str(), o->output.c_str()) != 0) {
+        std::remove(tmp.c_str());
+        std::cerr << "ptheadctl: cannot write " << o->output << ": " << std::strerror(errno)
+                  << "\n";
+        return kExitDaemonError;
+      }
+    }
+    PrintLine("wrote " + o->output + " (" + r->value("format", "") + ")");
+    return 0;
+  };
+}
+
+void AddJob(CLI::App& app, Handlers& handlers) {
+  auto* sub = app.add_subcommand("job", "A calibration job");
+  sub->require_subcommand(1);
+  for (const char* verb : {"get", "cancel"}) {
+    const bool get = std::string(verb) == "get";
+    auto* v = sub->add_subcommand(
+        verb, get ? "Its state, progress and result" : "Cancel it (the head stops, then returns)");
+    auto id = std::make_shared<int>(0);
+    v->add_option("ID", *id, "Job number")->required();
+    handlers[v] = [id, get](Session& s) {
+      return s.CallAndPrint(get ? "job.get" : "job.cancel", {{"job", *id}}, false,
+                            [](const json& r) { PrintLine(r.dump(2)); });
+    };
+  }
+}
+
+void AddSubscribe(CLI::App& app, Handlers& handlers) {
+  auto* sub = app.add_subcommand("subscribe", "Print events as JSON lines");
+  struct Options {
+    std::vector<std::string> topics = {"position", "job", "log"};
+    int count = 0;
+    double seconds = 0;
+  };
+  auto o = std::make_shared<Options>();
+  sub->add_option("TOPICS", o->topics, "position, job, log")->capture_default_str();
+  sub->add_option("--count", o->count, "Stop after this many events")->check(kPositive);
+  sub->add_option("--seconds", o->seconds, "Stop after this long")->check(kPositive);
+  handlers[sub] = [o](Session& s) {
+    int exit = 0;
+    if (!s.Call("subscribe", {{"topics", o->topics}}, false, &exit)) return exit;
+    const auto end = std::chrono::steady_clock::now() +
+                     std::chrono::milliseconds(static_cast<long>(o->seconds * 1000));
+    for (int n = 0; o->count == 0 || n < o->count; ++n) {
+      int left = -1;
+      if (o->seconds > 0) {
+        left = static_cast<int>(std::chrono::duration_cast<std::chrono::milliseconds>(
+                                    end - std::chrono::steady_clock::now())
+                                    .count());
+        if (left <= 0) break;
+      }
+      json e;
+      const std::string err = s.NextEvent(&e, left);
+      if (err == "timeout") break;
+      if (!err.empty()) return Session::NoDaemon(err);
+      std::cout << e.dump() << std::endl;
+    }
+    return 0;
+  };
+}
+
+void AddCall(CLI::App& app, Handlers& handlers) {
+  auto* sub = app.add_subcommand("call", "Call any method with JSON params");
+  auto method = std::make_shared<std::string>();
+  auto params_text = std::make_shared<std::string>("{}");
+  sub->add_option("METHOD", *method, "Method name")->required();
+  sub->add_option("PARAMS", *params_text, "Params as a JSON object")->capture_default_str();
+  handlers[sub] = [method, params_text](Session& s) {
+    const json params = ParseOrDiscard(*params_text);
+    if (params.is_discarded() || !params.is_object()) {
+      return Session::Usage("PARAMS must be a JSON object, for example '{\"pan_deg\": 5}'");
+    }
+    return s.CallAndPrint(*method, params, true, [](const json& r) { PrintLine(r.dump(2)); });
+  };
+}
+
 int Run(int argc, char** argv) {
   CLI::App app{"ptheadctl: talks to ptheadd over its Unix socket (docs/protocol.md)", "ptheadctl"};
   app.set_version_flag("--version", std::string("ptheadctl ") + pthead::kVersion);
@@ -273,66 +656,21 @@ int Run(int argc, char** argv) {
   app.add_flag("--json", raw, "Print the raw JSON replies");
   app.add_option("--timeout", timeout_s,
                  "Seconds to wait for each answer from the daemon (default 30; 120 for move, "
-                 "home, capture, call and each step of calibrate --wait); 0 waits for ever")
+                 "home, capture, point, call and each step of calibrate --wait); 0 waits for "
+                 "ever")
       ->check(kFinite & CLI::Range(0.0, 86400.0));
 
-  app.add_subcommand("status", "Show the head, the camera, the calibration and the job");
-
-  auto* move = app.add_subcommand("move", "Move the head (degrees, or steps)");
-  std::optional<double> pan_deg, tilt_deg;
-  std::optional<long> pan_steps, tilt_steps;
-  bool relative = false, no_wait = false;
-  move->add_option("--pan", pan_deg, "Pan, degrees")->check(kFinite);
-  move->add_option("--tilt", tilt_deg, "Tilt, degrees")->check(kFinite);
-  move->add_option("--pan-steps", pan_steps, "Pan, steps")->excludes("--pan");
-  move->add_option("--tilt-steps", tilt_steps, "Tilt, steps")->excludes("--tilt");
-  move->add_flag("--relative", relative, "From where the head is");
-  move->add_flag("--no-wait", no_wait, "Return once the move has started");
-
-  app.add_subcommand("stop", "Halt both axes now, whatever else is going on");
-  app.add_subcommand("home", "Home the unit");
-
-  auto* capture = app.add_subcommand("capture", "Save a frame as PNG under the state folder");
-  std::string capture_path;
-  capture->add_option("--path", capture_path, "PNG path, relative to STATE_DIR/captures");
-
-  auto* calibrate = app.add_subcommand("calibrate", "Run a calibration (a job)");
-  std::string motions, method, model, kinematics;
-  bool wait = false;
-  calibrate->add_option("--motions", motions,
-                        "Motions as JSON, e.g. '[{\"tilt_deg\": 5}, {\"pan_deg\": 5}]'");
-  calibrate->add_option("--method", method, "lm (default), ea or closed-form");
-  calibrate->add_option("--model", model, "pinhole (default), radial2, ...");
-  calibrate->add_option("--kinematics", kinematics,
-                        "ideal (the config's default) or axes (the tilt axis' skew and offset "
-                        "estimated too)");
-  calibrate->add_flag("--wait", wait,
-                      "Wait for the job, with a progress bar, and print its result");
-
-  auto* calibration = app.add_subcommand("calibration", "The current calibration");
-  calibration->require_subcommand(1);
-  calibration->add_subcommand("show", "Print it");
-
-  auto* job = app.add_subcommand("job", "A calibration job");
-  job->require_subcommand(1);
-  int job_id = 0;
-  auto* job_get = job->add_subcommand("get", "Its state, progress and result");
-  job_get->add_option("ID", job_id, "Job number")->required();
-  auto* job_cancel = job->add_subcommand("cancel", "Cancel it (the head stops, then returns)");
-  job_cancel->add_option("ID", job_id, "Job number")->required();
-
-  auto* subscribe = app.add_subcommand("subscribe", "Print events as JSON lines");
-  std::vector<std::string> topics = {"position", "job", "log"};
-  int count = 0;
-  double seconds = 0;
-  subscribe->add_option("TOPICS", topics, "position, job, log")->capture_default_str();
-  subscribe->add_option("--count", count, "Stop after this many events")->check(kPositive);
-  subscribe->add_option("--seconds", seconds, "Stop after this long")->check(kPositive);
-
-  auto* call = app.add_subcommand("call", "Call any method with JSON params");
-  std::string call_method, params_text = "{}";
-  call->add_option("METHOD", call_method, "Method name")->required();
-  call->add_option("PARAMS", params_text, "Params as a JSON object")->capture_default_str();
+  Handlers handlers;
+  AddStatus(app, handlers);
+  AddMove(app, handlers);
+  AddStopAndHome(app, handlers);
+  AddCapture(app, handlers);
+  AddCalibrate(app, handlers);
+  AddPoint(app, handlers);
+  AddCalibration(app, handlers);
+  AddJob(app, handlers);
+  AddSubscribe(app, handlers);
+  AddCall(app, handlers);
 
   app.allow_extras();  // an unknown command is named below, with the list
   try {
@@ -347,162 +685,20 @@ int Run(int argc, char** argv) {
       names += (names.empty() ? "" : ", ") + sub->get_name();
     }
     if (app.remaining().empty()) {
-      std::cerr << "ptheadctl: a command is needed; the commands are " << names
-                << " (see --help)\n";
-    } else if (app.get_subcommands().empty()) {
-      std::cerr << "ptheadctl: unknown command \"" << app.remaining().front()
-                << "\"; the commands are " << names << " (see --help)\n";
-    } else {
-      std::cerr << "ptheadctl: unexpected \"" << app.remaining().front() << "\" after "
-                << app.get_subcommands().front()->get_name() << " (see --help)\n";
+      return Session::Usage("a command is needed; the commands are " + names + " (see --help)");
     }
-    return kExitUsage;
-  }
-
-  const std::string command = app.get_subcommands().front()->get_name();
-  const bool slow = command == "move" || command == "home" || command == "capture" ||
-                    command == "call" || (command == "calibrate" && wait);
-  // In ms for poll(): -1 waits for ever.
-  const int timeout_ms = timeout_s ? (*timeout_s == 0 ? -1 : static_cast<int>(*timeout_s * 1000))
-                                   : (slow ? 120'000 : 30'000);
-  std::string rpc = command;
-  json params = json::object();
-  if (command == "move") {
-    if (!pan_deg && !tilt_deg && !pan_steps && !tilt_steps) {
-      std::cerr << "ptheadctl: move needs --pan, --tilt, --pan-steps or --tilt-steps\n";
-      return kExitUsage;
+    if (app.get_subcommands().empty()) {
+      return Session::Usage("unknown command \"" + app.remaining().front() +
+                            "\"; the commands are " + names + " (see --help)");
     }
-    if (pan_deg) params["pan_deg"] = *pan_deg;
-    if (tilt_deg) params["tilt_deg"] = *tilt_deg;
-    if (pan_steps) params["pan_steps"] = *pan_steps;
-    if (tilt_steps) params["tilt_steps"] = *tilt_steps;
-    if (relative) params["relative"] = true;
-    if (no_wait) params["wait"] = false;
-  } else if (command == "capture") {
-    if (!capture_path.empty()) params["path"] = capture_path;
-  } else if (command == "calibrate") {
-    if (!motions.empty()) {
-      params["motions"] = ParseOrDiscard(motions);
-      if (params["motions"].is_discarded()) {
-        std::cerr << "ptheadctl: --motions must be JSON, for example '[{\"tilt_deg\": 5}]'\n";
-        return kExitUsage;
-      }
-    }
-    if (!method.empty()) params["method"] = method;
-    if (!model.empty()) params["model"] = model;
-    if (!kinematics.empty()) params["kinematics"] = kinematics;
-  } else if (command == "calibration") {
-    rpc = "calibration.get";
-  } else if (command == "job") {
-    rpc = *job_get ? "job.get" : "job.cancel";
-    params["job"] = job_id;
-  } else if (command == "subscribe") {
-    params["topics"] = topics;
-  } else if (command == "call") {
-    rpc = call_method;
-    params = ParseOrDiscard(params_text);
-    if (params.is_discarded() || !params.is_object()) {
-      std::cerr << "ptheadctl: PARAMS must be a JSON object, for example '{\"pan_deg\": 5}'\n";
-      return kExitUsage;
-    }
+    return Session::Usage("unexpected \"" + app.remaining().front() + "\" after " +
+                          app.get_subcommands().front()->get_name() + " (see --help)");
   }
-
-  Connection connection;
-  if (std::string err = connection.Open(socket); !err.empty()) {
-    std::cerr << "ptheadctl: " << err << "\n";
-    return kExitNoDaemon;
-  }
-  auto fail = [&](const std::string& err) {
-    std::cerr << "ptheadctl: " << err << "\n";
-    return kExitNoDaemon;
-  };
-  // calibrate --wait subscribes first, so that no event of its job is missed.
-  if (command == "calibrate" && wait) {
-    Response r;
-    if (std::string err = connection.Call("subscribe", {{"topics", {"job"}}}, &r, timeout_ms);
-        !err.empty()) {
-      return fail(err);
-    }
-    if (r.error) {
-      std::cerr << "ptheadctl: subscribe failed: " << r.error->message << " (code " << r.error->code
-                << ")\n";
-      return kExitDaemonError;
-    }
-  }
-  Response reply;
-  if (std::string err = connection.Call(rpc, params, &reply, timeout_ms); !err.empty()) {
-    return fail(err);
-  }
-  if (reply.error) {
-    if (raw) {
-      std::cout << pthead::protocol::ErrorLine(reply.id, *reply.error) << "\n";
-    }
-    std::cerr << "ptheadctl: " << rpc << " failed: " << reply.error->message << " (code "
-              << reply.error->code << ")\n";
-    return kExitDaemonError;
-  }
-  const json& result = *reply.result;
-
-  if (command == "calibrate" && wait) {
-    const int id = result["job"].get<int>();
-    std::cerr << "job " << id << "\n";
-    for (;;) {
-      Response r;
-      if (std::string err = connection.Next(&r, timeout_ms); !err.empty()) {
-        return fail(err == "timeout" ? "ptheadd sent no word of job " + std::to_string(id) +
-                                           " for " + std::to_string(timeout_ms / 1000) +
-                                           " s (is it stopped or stuck? --timeout waits longer)"
-                                     : err);
-      }
-      if (!r.event || (*r.event)["topic"] != "job" || (*r.event)["job"] != id) continue;
-      const json& e = *r.event;
-      if (!raw) DrawProgress(e);
-      const std::string state = e["state"].get<std::string>();
-      if (state == "done" || state == "failed" || state == "cancelled") {
-        if (!raw && ::isatty(STDERR_FILENO) != 0) std::cerr << "\n";
-        if (state == "done") {
-          if (raw) {
-            std::cout << e["result"].dump() << "\n";
-          } else {
-            PrintCalibration(e["result"]);
-          }
-          return 0;
-        }
-        std::cerr << "ptheadctl: job " << id << " " << state << ": "
-                  << e["error"]["message"].get<std::string>() << "\n";
-        return kExitDaemonError;
-      }
-    }
-  }
-  if (command == "subscribe") {
-    const auto end = std::chrono::steady_clock::now() +
-                     std::chrono::milliseconds(static_cast<long>(seconds * 1000));
-    for (int n = 0; count == 0 || n < count; ++n) {
-      int left = -1;
-      if (seconds > 0) {
-        left = static_cast<int>(std::chrono::duration_cast<std::chrono::milliseconds>(
-                                    end - std::chrono::steady_clock::now())
-                                    .count());
-        if (left <= 0) break;
-      }
-      Response r;
-      const std::string err = connection.Next(&r, left);
-      if (err == "timeout") break;
-      if (!err.empty()) return fail(err);
-      if (r.event) std::cout << r.event->dump() << std::endl;
-    }
-    return 0;
-  }
-  if (raw) {
-    std::cout << result.dump() << "\n";
-  } else if (command == "status") {
-    PrintStatus(result);
-  } else if (command == "calibration") {
-    PrintCalibration(result);
-  } else {
-    std::cout << Summary(command, result) << "\n";
-  }
-  return 0;
+  // The deepest subcommand given (calibration show, job get) has the handler.
+  const CLI::App* chosen = app.get_subcommands().front();
+  while (!chosen->get_subcommands().empty()) chosen = chosen->get_subcommands().front();
+  Session session(socket, raw, timeout_s);
+  return handlers.at(chosen)(session);
 }
 
 }  // namespace

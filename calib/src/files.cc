@@ -4,8 +4,10 @@
 #include <sys/stat.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <cerrno>
 #include <chrono>
+#include <cmath>
 #include <cstring>
 #include <ctime>
 #include <future>
@@ -137,6 +139,17 @@ json CalibrationDocument(const CalibrationFile& r) {
                               {"axis_offset_m", u.axis_offset_m}};
     }
   }
+  json covariance = nullptr;
+  if (s.has_stddev && !s.stddev.covariance.empty()) {
+    const Covariance& c = s.stddev.covariance;
+    json rows = json::array();
+    for (Eigen::Index i = 0; i < c.matrix.rows(); ++i) {
+      json row = json::array();
+      for (Eigen::Index k = 0; k < c.matrix.cols(); ++k) row.push_back(c.matrix(i, k));
+      rows.push_back(row);
+    }
+    covariance = {{"parameters", c.parameters}, {"matrix", rows}};
+  }
   json doc = {
       {"format", kCalibrationFormat},
       {"created", r.created},
@@ -162,9 +175,15 @@ json CalibrationDocument(const CalibrationFile& r) {
         {"cost_evaluations", s.report.cost_evaluations},
         {"solve_time_s", s.report.solve_time_s}}},
   };
+  doc["covariance"] = covariance;
   json poses = json::array();
   for (const Rigid& T : s.base_from_robot) poses.push_back(json_io::ToJson(T));
   doc["base_from_robot"] = poses;
+  json angles = json::array();
+  for (const auto& a : s.pan_tilt) {
+    angles.push_back(a ? json{RadToDeg(a->pan_rad), RadToDeg(a->tilt_rad)} : json(nullptr));
+  }
+  doc["pan_tilt_deg"] = angles;
   if (!r.session.empty()) doc["session"] = r.session;
   return doc;
 }
@@ -467,14 +486,69 @@ Status StddevFromJson(const json& d, const std::string& dw, Uncertainty* u) {
   return {};
 }
 
+// {"parameters": [names], "matrix": [[...]]}: known, distinct names and a
+// symmetric matrix of their size with a non-negative diagonal.
+Result<Covariance> CovarianceFromJson(const json& j, const std::string& where) {
+  if (!j.is_object()) return json_io::Invalid(where, "an object", j);
+  Covariance c;
+  const std::vector<std::string>& known = CovarianceParameterNames();
+  auto names = json_io::Member(j, "parameters", where);
+  if (!names) return names.error();
+  const std::string nw = where + ".parameters";
+  if (!(*names)->is_array()) return json_io::Invalid(nw, "an array of parameter names", **names);
+  for (size_t i = 0; i < (*names)->size(); ++i) {
+    auto name = json_io::String((**names)[i], At(nw, i));
+    if (!name) return name.error();
+    if (std::find(known.begin(), known.end(), *name) == known.end() ||
+        std::find(c.parameters.begin(), c.parameters.end(), *name) != c.parameters.end()) {
+      return json_io::Invalid(At(nw, i), "a parameter name of docs/files.md, once", (**names)[i]);
+    }
+    c.parameters.push_back(*name);
+  }
+  auto matrix = json_io::Member(j, "matrix", where);
+  if (!matrix) return matrix.error();
+  const std::string mw = where + ".matrix";
+  const auto n = static_cast<Eigen::Index>(c.parameters.size());
+  const std::string shape = std::to_string(n) + " rows of " + std::to_string(n) + " numbers";
+  if (!(*matrix)->is_array() || (*matrix)->size() != c.parameters.size()) {
+    return json_io::Invalid(mw, shape, **matrix);
+  }
+  c.matrix.resize(n, n);
+  for (Eigen::Index r = 0; r < n; ++r) {
+    const json& row = (**matrix)[static_cast<size_t>(r)];
+    const std::string rw = At(mw, static_cast<size_t>(r));
+    if (!row.is_array() || row.size() != c.parameters.size()) {
+      return json_io::Invalid(rw, shape, row);
+    }
+    for (Eigen::Index k = 0; k < n; ++k) {
+      auto v = json_io::Number(row[static_cast<size_t>(k)], At(rw, static_cast<size_t>(k)));
+      if (!v) return v.error();
+      c.matrix(r, k) = *v;
+    }
+  }
+  for (Eigen::Index r = 0; r < n; ++r) {
+    if (c.matrix(r, r) < 0) return json_io::Invalid(mw, "a non-negative diagonal", **matrix);
+    for (Eigen::Index k = 0; k < r; ++k) {
+      if (std::abs(c.matrix(r, k) - c.matrix(k, r)) >
+          1e-9 * std::sqrt(c.matrix(r, r) * c.matrix(k, k)) + 1e-300) {
+        return json_io::Invalid(mw, "a symmetric matrix", **matrix);
+      }
+    }
+  }
+  return c;
+}
+
 }  // namespace
 
 Result<CalibrationFile> ReadCalibration(const fs::path& path) {
   const std::string file = path.string();
   auto doc = ReadDocument(file, kCalibrationFormat);
   if (!doc) return doc.error();
-  const json& j = *doc;
-  const std::string root = file + ": $";
+  return CalibrationFromDocument(*doc, file);
+}
+
+Result<CalibrationFile> CalibrationFromDocument(const json& j, std::string_view file) {
+  const std::string root = std::string(file) + ": $";
   CalibrationFile r;
   if (j.contains("created") && j["created"].is_string())
     r.created = j["created"].get<std::string>();
@@ -565,6 +639,27 @@ Result<CalibrationFile> ReadCalibration(const fs::path& path) {
       if (!T) return T.error();
       s.base_from_robot.push_back(*T);
     }
+  }
+  if (j.contains("pan_tilt_deg")) {
+    const std::string w = root + ".pan_tilt_deg";
+    if (!j["pan_tilt_deg"].is_array()) {
+      return json_io::Invalid(w, "an array of [pan, tilt] or null", j["pan_tilt_deg"]);
+    }
+    for (size_t i = 0; i < j["pan_tilt_deg"].size(); ++i) {
+      const json& a = j["pan_tilt_deg"][i];
+      if (a.is_null()) {
+        s.pan_tilt.emplace_back();
+        continue;
+      }
+      auto v = json_io::Vector2(a, At(w, i));
+      if (!v) return v.error();
+      s.pan_tilt.push_back(PanTilt{DegToRad(v->x()), DegToRad(v->y())});
+    }
+  }
+  if (j.contains("covariance") && !j["covariance"].is_null()) {
+    auto c = CovarianceFromJson(j["covariance"], root + ".covariance");
+    if (!c) return c.error();
+    s.stddev.covariance = std::move(*c);
   }
   return r;
 }

@@ -1,6 +1,7 @@
 #include "pthead/calib/pointing.h"
 
 #include <Eigen/Dense>
+#include <algorithm>
 #include <cmath>
 
 namespace pthead::calib {
@@ -9,18 +10,48 @@ Rigid BaseFromCamera(const Calibration& c, const PanTilt& angles) {
   return BaseFromRobot(angles, c.kinematics) * c.camera_from_robot.Inverse();
 }
 
-Result<Eigen::Vector3d> BasePointFromPixel(const Calibration& c, const PanTilt& angles,
-                                           const Eigen::Vector2d& pixel, double depth_m) {
-  if (!(depth_m > 0) || !std::isfinite(depth_m)) {
-    return MakeError(ErrorCode::kInvalidArgument, "the depth must be a positive number of metres");
-  }
-  const Eigen::Vector2d n = Unproject(c.intrinsics, pixel);
-  return BaseFromCamera(c, angles) * Eigen::Vector3d(n.x() * depth_m, n.y() * depth_m, depth_m);
+PointingModel PointingModelOf(const Solution& s) {
+  PointingModel m;
+  m.calibration = s.calibration;
+  if (s.has_stddev) m.covariance = s.stddev.covariance;
+  if (!s.pan_tilt.empty()) m.view0 = s.pan_tilt[0];
+  if (!s.base_from_robot.empty()) m.base_from_robot_0 = s.base_from_robot[0];
+  return m;
 }
 
-Eigen::Vector3d BasePointFromWorld(const Calibration& c, const Rigid& base_from_robot_0,
-                                   const Eigen::Vector3d& world) {
-  return base_from_robot_0 * c.camera_from_robot.Inverse() * c.camera_from_world * world;
+Rigid BaseFromWorld(const PointingModel& m, const Calibration& c) {
+  const Rigid base_from_robot_0 =
+      m.view0 ? BaseFromRobot(*m.view0, c.kinematics) : m.base_from_robot_0;
+  return base_from_robot_0 * c.camera_from_robot.Inverse() * c.camera_from_world;
+}
+
+Result<Eigen::Vector3d> TargetInBase(const PointingModel& m, const Calibration& c,
+                                     const Target& target, const PanTilt& now) {
+  if (target.world) return BaseFromWorld(m, c) * *target.world;
+  if (!target.pixel) {
+    return MakeError(ErrorCode::kInvalidArgument, "give a pixel or a world point to point at");
+  }
+  const Eigen::Vector2d n = Unproject(c.intrinsics, *target.pixel);
+  const Eigen::Vector3d ray(n.x(), n.y(), 1.0);  // in the camera frame, z = 1
+  const Rigid base_from_camera = BaseFromCamera(c, now);
+  if (target.depth_m) {
+    if (!(*target.depth_m > 0) || !std::isfinite(*target.depth_m)) {
+      return MakeError(ErrorCode::kInvalidArgument,
+                       "the depth must be a positive number of metres");
+    }
+    return base_from_camera * (ray * *target.depth_m);
+  }
+  // The chart's plane (world z = 0) in the camera frame: normal . x = d.
+  const Rigid camera_from_world = base_from_camera.Inverse() * BaseFromWorld(m, c);
+  const Eigen::Vector3d normal = camera_from_world.R.col(2);
+  const double along = normal.dot(ray);
+  const double depth = along == 0 ? -1 : normal.dot(camera_from_world.t) / along;
+  if (!(depth > 0) || !std::isfinite(depth)) {
+    return MakeError(ErrorCode::kInvalidArgument,
+                     "this pixel's ray does not meet the chart's plane in front of the camera; "
+                     "give its depth_m");
+  }
+  return base_from_camera * (ray * depth);
 }
 
 namespace {
@@ -63,6 +94,34 @@ Result<PanTilt> AimAt(const Calibration& c, const Eigen::Vector3d& base_point) {
     a += delta;
   }
   return unreachable();
+}
+
+Result<Prediction> Predict(const PointingModel& m, const Target& target, const PanTilt& now,
+                           const PanTilt& at) {
+  auto pixel_of = [&](const Calibration& c) -> Result<Eigen::Vector2d> {
+    auto p = TargetInBase(m, c, target, now);
+    if (!p) return p.error();
+    return Project(c.intrinsics, BaseFromCamera(c, at).Inverse() * *p);
+  };
+  auto pixel = pixel_of(m.calibration);
+  if (!pixel) return pixel.error();
+  Prediction out{*pixel, std::nan("")};
+  if (m.covariance.empty()) return out;
+  const Covariance& cov = m.covariance;
+  const auto n = static_cast<Eigen::Index>(cov.parameters.size());
+  Eigen::MatrixXd J(2, n);
+  for (Eigen::Index i = 0; i < n; ++i) {
+    // A thousandth of a sigma: well inside where the pixel is linear.
+    const double h = 1e-3 * std::max(std::sqrt(cov.matrix(i, i)), 1e-12);
+    Eigen::VectorXd d = Eigen::VectorXd::Zero(n);
+    d(i) = h;
+    auto plus = pixel_of(Perturbed(m.calibration, cov.parameters, d));
+    auto minus = pixel_of(Perturbed(m.calibration, cov.parameters, -d));
+    if (!plus || !minus) return out;  // at the edge of the chart's plane: no error to give
+    J.col(i) = (*plus - *minus) / (2 * h);
+  }
+  out.error_px = std::sqrt(std::max((J * cov.matrix * J.transpose()).trace(), 0.0));
+  return out;
 }
 
 }  // namespace pthead::calib

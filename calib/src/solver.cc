@@ -3,6 +3,7 @@
 #include <ceres/ceres.h>
 #include <ceres/rotation.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <memory>
@@ -370,6 +371,19 @@ Status ComputeUncertainty(CalibrationProblem& cp, double variance_scale, Uncerta
       (*t_m)(i) = std::sqrt(cov(at + 3 + i, at + 3 + i));
     }
   };
+  // The covariance in local coordinates: rotation vectors mapped to small
+  // rotations, the corrections of general poses left out.
+  const Eigen::Index core = n + 12 + (cp.axes() ? 2 : 0);
+  Eigen::MatrixXd to_local = Eigen::MatrixXd::Identity(core, core);
+  to_local.block<3, 3>(n, n) = LocalRotationJacobian(cp.camera_from_robot());
+  to_local.block<3, 3>(n + 6, n + 6) = LocalRotationJacobian(cp.camera0_from_world());
+  out->covariance.matrix = to_local * cov.topLeftCorner(core, core) * to_local.transpose();
+  const std::vector<std::string>& names = CovarianceParameterNames();
+  out->covariance.parameters.clear();
+  for (int i : free) out->covariance.parameters.push_back(names[static_cast<size_t>(i)]);
+  for (size_t i = kNumIntrinsics; i < kNumIntrinsics + 12 + (cp.axes() ? 2 : 0); ++i) {
+    out->covariance.parameters.push_back(names[i]);
+  }
   rigid(n, cp.camera_from_robot(), &out->camera_from_robot_rotation_deg,
         &out->camera_from_robot_translation_m);
   rigid(n + 6, cp.camera0_from_world(), &out->camera_from_world_rotation_deg,
@@ -404,6 +418,51 @@ double SingleViewRms(const Problem& problem, size_t k, const Intrinsics& intrins
 }
 
 }  // namespace
+
+const std::vector<std::string>& CovarianceParameterNames() {
+  static const std::vector<std::string> names = [] {
+    std::vector<std::string> v = {"ku", "kv", "u0", "v0", "skew", "k1", "k2", "p1", "p2", "k3"};
+    for (const char* t : {"camera_from_robot", "camera_from_world"}) {
+      for (const char* m : {"rx", "ry", "rz", "tx", "ty", "tz"})
+        v.push_back(std::string(t) + "." + m);
+    }
+    v.emplace_back("axis_skew");
+    v.emplace_back("axis_offset");
+    return v;
+  }();
+  return names;
+}
+
+Calibration Perturbed(const Calibration& c, const std::vector<std::string>& parameters,
+                      const Eigen::VectorXd& delta) {
+  const std::vector<std::string>& names = CovarianceParameterNames();
+  auto intrinsics = c.intrinsics.ToArray();
+  Eigen::Vector3d rotation[2] = {Eigen::Vector3d::Zero(), Eigen::Vector3d::Zero()};
+  Eigen::Vector3d translation[2] = {Eigen::Vector3d::Zero(), Eigen::Vector3d::Zero()};
+  Calibration out = c;
+  for (size_t i = 0; i < parameters.size(); ++i) {
+    const auto at =
+        static_cast<size_t>(std::find(names.begin(), names.end(), parameters[i]) - names.begin());
+    const double d = delta(static_cast<Eigen::Index>(i));
+    if (at < kNumIntrinsics) {
+      intrinsics[at] += d;
+    } else if (at < kNumIntrinsics + 12) {
+      const size_t r = at - kNumIntrinsics;  // transform r / 6, member r % 6
+      (r % 6 < 3 ? rotation : translation)[r / 6](static_cast<Eigen::Index>(r % 3)) += d;
+    } else if (at == kNumIntrinsics + 12) {
+      out.kinematics.axis_skew_rad += d;
+    } else if (at == kNumIntrinsics + 13) {
+      out.kinematics.axis_offset_m += d;
+    }
+  }
+  out.intrinsics = Intrinsics::FromArray(intrinsics.data());
+  Rigid* transforms[2] = {&out.camera_from_robot, &out.camera_from_world};
+  for (int k = 0; k < 2; ++k) {
+    transforms[k]->R = transforms[k]->R * RotationFromVector(rotation[k]);
+    transforms[k]->t += translation[k];
+  }
+  return out;
+}
 
 std::string_view ToString(Method method) {
   switch (method) {
@@ -629,6 +688,7 @@ Result<Solution> Refine(const Problem& problem, const Calibration& start,
   s.report.cost_evaluations = outcome.evaluations;
   const Problem corrected = cp->Corrected(problem);
   for (const auto& v : corrected.views) s.base_from_robot.push_back(v.base_from_robot);
+  for (const auto& v : problem.views) s.pan_tilt.push_back(v.pan_tilt);
   s.report.per_view_rms_px = PerViewRms(s.calibration, corrected);
   s.report.rms_px = CombinedRms(s.report.per_view_rms_px, corrected);
 

@@ -8,6 +8,9 @@
 #include <utility>
 
 #include "pthead/calib/detect.h"
+#include "pthead/calib/exports.h"
+#include "pthead/calib/files.h"
+#include "pthead/calib/pointing.h"
 #include "pthead/daemon/sequencer.h"
 #include "pthead/daemon/threads.h"
 #include "pthead/version.h"
@@ -71,6 +74,21 @@ Result<bool> OptBool(const json& params, const char* key, bool fallback) {
   return params[key].get<bool>();
 }
 
+// A list of `n` finite numbers, each within +-`bound`, at params[key].
+Result<Eigen::VectorXd> Numbers(const json& params, const char* key, size_t n, double bound,
+                                const char* what) {
+  const json& v = params[key];
+  bool ok = v.is_array() && v.size() == n;
+  Eigen::VectorXd out(static_cast<Eigen::Index>(n));
+  for (size_t i = 0; ok && i < n; ++i) {
+    ok = v[i].is_number() && std::isfinite(v[i].get<double>()) &&
+         std::abs(v[i].get<double>()) <= bound;
+    if (ok) out(static_cast<Eigen::Index>(i)) = v[i].get<double>();
+  }
+  if (!ok) return BadParams(std::string(key) + " must be " + what + ", got " + v.dump());
+  return out;
+}
+
 // The `state` of status: what holds the head, else whether a device is at fault.
 const char* StateOf(const HeadState& s) {
   if (!s.busy) return s.fault.empty() && s.camera_gone.empty() ? "idle" : "fault";
@@ -123,9 +141,11 @@ Service::Service(asio::io_context& io, Config config, std::unique_ptr<Head> head
                 {"home", &Service::Home},
                 {"capture", &Service::Capture},
                 {"calibrate", &Service::Calibrate},
+                {"point", &Service::Point},
                 {"job.get", &Service::JobGet},
                 {"job.cancel", &Service::JobCancel},
                 {"calibration.get", &Service::CalibrationGet},
+                {"calibration.export", &Service::CalibrationExport},
                 {"subscribe", &Service::Subscribe}} {
   next_job_ = store_.LastJob() + 1;  // numbers go on across restarts
   if (auto current = store_.Current(); current) {
@@ -272,8 +292,8 @@ void Service::HandleLine(const std::shared_ptr<Client>& client, std::string_view
     return;
   }
   spdlog::debug("pid {} uid {}: {}", client->pid, client->uid, request.method);
-  static const std::set<std::string> kReadOnly = {"status", "calibration.get", "job.get",
-                                                  "subscribe"};
+  static const std::set<std::string> kReadOnly = {"status", "calibration.get", "calibration.export",
+                                                  "job.get", "subscribe"};
   if (client->read_only && kReadOnly.count(request.method) == 0) {
     spdlog::warn("refused {} to pid {} uid {}: read-only group", request.method, client->pid,
                  client->uid);
@@ -696,6 +716,85 @@ void Service::JobCancel(const json& params, const std::shared_ptr<Client>&, Done
   done(json{{"job", (*job)->id}, {"state", ToString((*job)->state)}, {"cancelling", active}});
 }
 
+Result<calib::CalibrationFile> Service::CurrentCalibration(const std::string& purpose) const {
+  json doc;
+  {
+    std::lock_guard lock(calibration_mu_);
+    doc = calibration_;
+  }
+  if (doc.is_null()) {
+    return MakeError(ErrorCode::kNotFound, "there is no calibration " + purpose +
+                                               " yet: run one with `ptheadctl calibrate`");
+  }
+  return calib::CalibrationFromDocument(doc, store_.CalibrationPath().string());
+}
+
+void Service::Point(const json& params, const std::shared_ptr<Client>&, Done done) {
+  if (Status s = OnlyKnown(params, {"pixel", "depth_m", "world"}); !s) return done(s.error());
+  if (params.contains("pixel") == params.contains("world")) {
+    return done(BadParams(
+        "give either pixel [u, v] (seen from where the head is) or world [x, y, z] (metres, in "
+        "the calibration's world frame)"));
+  }
+  calib::Target target;
+  if (params.contains("pixel")) {
+    auto pixel = Numbers(params, "pixel", 2, 1e6, "[u, v], two finite numbers of pixels");
+    if (!pixel) return done(pixel.error());
+    target.pixel = Eigen::Vector2d((*pixel)(0), (*pixel)(1));
+    auto depth = OptNumber(params, "depth_m");
+    if (!depth) return done(depth.error());
+    if (*depth && !(**depth > 0 && **depth < 1e6)) {
+      return done(BadParams("depth_m must be a positive number of metres, along the optical axis"));
+    }
+    target.depth_m = *depth;
+  } else {
+    if (params.contains("depth_m")) return done(BadParams("depth_m goes with pixel, not world"));
+    auto world = Numbers(params, "world", 3, 1e6, "[x, y, z], three finite numbers of metres");
+    if (!world) return done(world.error());
+    target.world = Eigen::Vector3d((*world)(0), (*world)(1), (*world)(2));
+  }
+  auto calibration = CurrentCalibration("to point with");
+  if (!calibration) return done(calibration.error());
+  auto lease = head_->Acquire({Activity::kMove});
+  if (!lease) return done(lease.error());
+  auto shared = std::make_shared<Lease>(std::move(*lease));
+  OnWorker(
+      [this, shared, target,
+       model = calib::PointingModelOf(calibration->solution)]() -> Result<json> {
+        const drivers::StepSize step = head_->Resolution();
+        auto angles = [&](const Steps& s) {
+          return calib::PanTilt{calib::DegToRad(drivers::DegreesFromSteps(s.pan, step.pan_deg)),
+                                calib::DegToRad(drivers::DegreesFromSteps(s.tilt, step.tilt_deg))};
+        };
+        auto now = head_->Position(*shared);
+        if (!now) return now.error();
+        const calib::PanTilt here = angles(*now);
+        auto point = calib::TargetInBase(model, model.calibration, target, here);
+        if (!point) return point.error();
+        auto aim = calib::AimAt(model.calibration, *point);
+        if (!aim) return aim.error();
+        auto reached = head_->Move(
+            *shared,
+            head_->StepsFromDegrees(calib::RadToDeg(aim->pan_rad), calib::RadToDeg(aim->tilt_rad)),
+            true);
+        if (!reached) return reached.error();
+        // Reply once the head has settled, as a calibration's views wait: the
+        // caller then looks at the point.
+        std::this_thread::sleep_for(std::chrono::milliseconds(config_.sequence.settle_ms));
+        auto predicted = calib::Predict(model, target, here, angles(*reached));
+        if (!predicted) return predicted.error();
+        HeadState s = head_->State();
+        s.steps = *reached;
+        return json{
+            {"position", PositionJson(s)},
+            {"predicted_pixel", {predicted->pixel.x(), predicted->pixel.y()}},
+            {"predicted_error_px",
+             std::isfinite(predicted->error_px) ? json(predicted->error_px) : json(nullptr)},
+            {"target_base_m", {point->x(), point->y(), point->z()}}};
+      },
+      std::move(done));
+}
+
 void Service::CalibrationGet(const json& params, const std::shared_ptr<Client>&, Done done) {
   if (Status s = OnlyKnown(params, {}); !s) return done(s.error());
   std::lock_guard lock(calibration_mu_);
@@ -704,6 +803,32 @@ void Service::CalibrationGet(const json& params, const std::shared_ptr<Client>&,
                           "there is no calibration yet: run one with `ptheadctl calibrate`"));
   }
   done(calibration_);
+}
+
+void Service::CalibrationExport(const json& params, const std::shared_ptr<Client>&, Done done) {
+  if (Status s = OnlyKnown(params, {"format", "camera_name", "parent_frame", "child_frame"}); !s) {
+    return done(s.error());
+  }
+  const json format = params.value("format", json());
+  const auto parsed =
+      format.is_string() ? calib::ParseExportFormat(format.get<std::string>()) : std::nullopt;
+  if (!parsed) {
+    return done(
+        BadParams("format must be " + calib::ExportFormatNames() + ", got " + format.dump()));
+  }
+  calib::ExportOptions names;
+  for (auto [key, out] : {std::pair{"camera_name", &names.camera_name},
+                          std::pair{"parent_frame", &names.parent_frame},
+                          std::pair{"child_frame", &names.child_frame}}) {
+    if (!params.contains(key)) continue;
+    if (!params[key].is_string()) return done(BadParams(std::string(key) + " must be a string"));
+    *out = params[key].get<std::string>();
+  }
+  auto calibration = CurrentCalibration("to export");
+  if (!calibration) return done(calibration.error());
+  auto text = calib::Export(*calibration, *parsed, names);
+  if (!text) return done(text.error());
+  done(json{{"format", std::string(calib::ToString(*parsed))}, {"text", *text}});
 }
 
 void Service::Subscribe(const json& params, const std::shared_ptr<Client>& client, Done done) {

@@ -260,6 +260,34 @@ TEST_F(Files, CalibrationRoundTrips) {
   EXPECT_EQ((*doc)["stddev"]["kinematics"]["axis_skew_deg"], sol->stddev.axis_skew_deg);
   EXPECT_GT((*doc)["stddev"]["kinematics"]["axis_offset_m"], 0.0);
   EXPECT_EQ(in->solution.calibration.kinematics.model, KinematicsModel::kAxes);
+  // The covariance the sigmas come from, named, and each view's angles.
+  const Covariance& cov = in->solution.stddev.covariance;
+  ASSERT_EQ(cov.parameters.size(), 18u);  // ku kv u0 v0, two transforms, skew and offset
+  EXPECT_EQ(cov.parameters[0], "ku");
+  EXPECT_EQ(cov.parameters[6], "camera_from_robot.rz");
+  EXPECT_EQ(cov.parameters[17], "axis_offset");
+  EXPECT_EQ(cov.matrix, sol->stddev.covariance.matrix);
+  EXPECT_NEAR(std::sqrt(cov.matrix(0, 0)), sol->stddev.intrinsics[kKu], 1e-9);
+  EXPECT_NEAR(RadToDeg(std::sqrt(cov.matrix(6, 6))), sol->stddev.camera_from_robot_rotation_deg.z(),
+              1e-9);
+  EXPECT_NEAR(std::sqrt(cov.matrix(15, 15)), sol->stddev.camera_from_world_translation_m.z(),
+              1e-12);
+  EXPECT_NEAR(RadToDeg(std::sqrt(cov.matrix(16, 16))), sol->stddev.axis_skew_deg, 1e-12);
+  ASSERT_EQ(in->solution.pan_tilt.size(), 3u);
+  ASSERT_TRUE(in->solution.pan_tilt[2].has_value());
+  EXPECT_NEAR(in->solution.pan_tilt[2]->pan_rad, sc.angles[2].pan_rad, 1e-15);
+  for (const char* bad_cov : {R"({"parameters": ["ku", "ku"], "matrix": [[1, 0], [0, 1]]})",
+                              R"({"parameters": ["kx"], "matrix": [[1]]})",
+                              R"({"parameters": ["ku", "kv"], "matrix": [[1, 0.5], [0, 1]]})",
+                              R"({"parameters": ["ku"], "matrix": [[-1]]})",
+                              R"({"parameters": ["ku", "kv"], "matrix": [[1, 0]]})"}) {
+    nlohmann::json broken = *doc;
+    broken["covariance"] = nlohmann::json::parse(bad_cov);
+    std::ofstream(dir_ / "bad.json") << broken.dump();
+    auto r = ReadCalibration(dir_ / "bad.json");
+    ASSERT_FALSE(r.ok()) << bad_cov;
+    EXPECT_NE(r.error().message.find("$.covariance."), std::string::npos) << r.error().message;
+  }
 
   // Without kinematics (an outside tool's file, or one from before the axes
   // model): the ideal kinematics. A bad one names its path.

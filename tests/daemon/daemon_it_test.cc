@@ -20,6 +20,9 @@
 #include <iostream>
 
 #include "daemon/daemon_harness.h"
+#include "pthead/calib/detect.h"
+#include "pthead/calib/image_file.h"
+#include "pthead/calib/problem.h"
 #include "test_support.h"
 
 namespace pthead::test {
@@ -233,6 +236,79 @@ TEST_F(DaemonTest, CalibratesAHeadBuiltToATolerance) {
   EXPECT_EQ(bad["error"]["code"], protocol::kInvalidParams) << bad.dump();
   EXPECT_NE(bad["error"]["message"].get<std::string>().find("\"axes\" or \"ideal\""),
             std::string::npos);
+}
+
+// Pointing and exports (issue 15): after `point` at a chart corner seen off-centre, by
+// its pixel and by its world point, a fresh frame images that corner where
+// predicted, within 3 sigmas, and within 1 px of the principal point. The
+// sigma is the calibration's (predicted_error_px) with the detector's own
+// noise (about rms_px) in each detection compared: the corner found after,
+// and for a pixel target the corner found before.
+TEST_F(DaemonTest, PointsAtAChartCornerByItsPixelOrItsWorldPoint) {
+  TestDaemon daemon(dir_, Config());
+  RpcClient client(daemon.socket());
+  EXPECT_EQ(ErrorCode(client, "point", {{"pixel", {100, 100}}}), protocol::kNotFound);
+  EXPECT_EQ(ErrorCode(client, "calibration.export", {{"format", "ros"}}), protocol::kNotFound);
+  Result(client, "subscribe", {{"topics", {"job"}}});
+  const json end = RunJob(client);
+  ASSERT_EQ(end["state"], "done") << end.dump(2);
+  const json exported = Result(client, "calibration.export", {{"format", "opencv"}});
+  EXPECT_EQ(exported["format"], "opencv");
+  EXPECT_EQ(exported.value("text", "").rfind("%YAML:1.0", 0), 0u) << exported.dump();
+  EXPECT_EQ(ErrorCode(client, "calibration.export", {{"format", "ros"}, {"camera_name", "a b"}}),
+            protocol::kInvalidParams);
+  EXPECT_EQ(ErrorCode(client, "calibration.export", {{"format", "xml"}}), protocol::kInvalidParams);
+  const json& c = end["result"];
+  const Eigen::Vector2d principal(c["intrinsics"]["u0"], c["intrinsics"]["v0"]);
+  auto corners = [&](const std::string& name) {
+    const json shot = Result(client, "capture", {{"path", name}});
+    auto image = calib::ReadImage(shot.value("path", ""));
+    std::vector<Eigen::Vector2d> none(54, Eigen::Vector2d::Zero());
+    if (!image.ok()) {
+      ADD_FAILURE() << shot.dump();
+      return none;
+    }
+    auto found = calib::DetectChessboard(calib::ToGrey8(*image), 9, 6);
+    EXPECT_TRUE(found.ok()) << name;
+    return found.ok() ? *found : none;
+  };
+  const calib::Chart chart{calib::Chart::Type::kChessboard, 9, 6, 0.025, {}};
+  const std::vector<Eigen::Vector2d> before = corners("before.png");
+  // Corner 0 by its pixel, from where the calibration left the head; then
+  // the opposite corner by its world point, from there.
+  for (const size_t k : {size_t{0}, size_t{53}}) {
+    const bool by_pixel = k == 0;
+    const Eigen::Vector3d world = chart.WorldPoints()[k];
+    EXPECT_GT((before[k] - principal).norm(), 140.0) << "off-centre";
+    const json r = by_pixel
+                       ? Result(client, "point", {{"pixel", {before[k].x(), before[k].y()}}})
+                       : Result(client, "point", {{"world", {world.x(), world.y(), world.z()}}});
+    ASSERT_TRUE(r.contains("predicted_error_px")) << r.dump();
+    const double sigma = r["predicted_error_px"];
+    const Eigen::Vector2d predicted(r["predicted_pixel"][0], r["predicted_pixel"][1]);
+    const Eigen::Vector2d seen = corners("after-" + std::to_string(k) + ".png")[k];
+    std::cout << (by_pixel ? "pixel" : "world") << ": at " << r["position"]["pan_deg"] << ", "
+              << r["position"]["tilt_deg"] << " deg, corner " << k << " seen "
+              << (seen - principal).norm() << " px from the principal point, "
+              << (seen - predicted).norm() << " px from where predicted (sigma " << sigma
+              << " px)\n";
+    EXPECT_GT(sigma, 0);
+    EXPECT_LT((predicted - principal).norm(), 0.2) << "one step is 0.18 px";
+    const double detections = by_pixel ? 2 : 1;
+    EXPECT_LE((seen - predicted).norm(),
+              3 * std::hypot(sigma, std::sqrt(detections) * c["rms_px"].get<double>()));
+    EXPECT_LT((seen - principal).norm(), 1.0);
+  }
+  // Beyond the tilt limit (+30 degrees): 5 m above the camera. Bad targets.
+  const json behind = client.Call("point", {{"world", {0.1, -5.0, 0.5}}});
+  EXPECT_EQ(behind["error"]["code"], protocol::kLimitExceeded) << behind.dump();
+  for (const json& bad :
+       {json{{"pixel", {1, 2, 3}}}, json{{"world", {1, 2}}},
+        json{{"pixel", {1, 2}}, {"world", {1, 2, 3}}}, json::object(),
+        json{{"pixel", {1, 2}}, {"depth_m", -1}}, json{{"world", {0, 0, 1}}, {"depth_m", 1}},
+        json{{"pixel", {"a", 2}}}, json{{"pxel", {1, 2}}}}) {
+    EXPECT_EQ(ErrorCode(client, "point", bad), protocol::kInvalidParams) << bad.dump();
+  }
 }
 
 TEST_F(DaemonTest, MovesInDegreesOrStepsAndRefusesLimits) {

@@ -71,6 +71,31 @@ TEST_F(Cli, SynthThenSolveRecoversTheGroundTruth) {
                         " --method ea --output " + (dir_ / "ea.json").string());
   ASSERT_EQ(ea.code, 0) << ea.out;
   EXPECT_TRUE(fs::exists(dir_ / "ea.json"));
+
+  // Exports (read back by their own libraries in Exports.*): to standard
+  // output, or to a file.
+  const std::string exporter =
+      Bin("pthead-calibrate") + " export " + (s / "calibration.json").string();
+  Outcome out = Sh(exporter + " --format ros --camera-name head");
+  EXPECT_EQ(out.code, 0) << out.out;
+  EXPECT_NE(out.out.find("camera_name: head"), std::string::npos) << out.out;
+  EXPECT_NE(out.out.find("distortion_model: plumb_bob"), std::string::npos) << out.out;
+  out = Sh(exporter + " --format opencv -o " + (dir_ / "cv.yaml").string());
+  EXPECT_EQ(out.code, 0) << out.out;
+  EXPECT_EQ(out.out, "wrote " + (dir_ / "cv.yaml").string() + " (opencv)\n");
+  std::ifstream cv(dir_ / "cv.yaml");
+  const std::string cv_text((std::istreambuf_iterator<char>(cv)), {});
+  EXPECT_EQ(cv_text.rfind("%YAML:1.0", 0), 0u) << cv_text;
+  out = Sh(exporter + " --format tf --parent-frame tilt --child-frame cam");
+  EXPECT_EQ(out.code, 0) << out.out;
+  EXPECT_NE(out.out.find(" tilt cam\n"), std::string::npos) << out.out;
+  out = Sh(exporter + " --format png");
+  EXPECT_EQ(out.code, 2) << out.out;
+  EXPECT_NE(out.out.find("use \"opencv\", \"ros\" or \"tf\""), std::string::npos) << out.out;
+  out = Sh(exporter + " --format tf --child-frame 'a b'");
+  EXPECT_EQ(out.code, 2) << out.out;
+  out = Sh(Bin("pthead-calibrate") + " export " + (dir_ / "none.json").string() + " --format ros");
+  EXPECT_EQ(out.code, 1) << out.out;
 }
 
 // pthead-synth renders the head its config's sim.pan_tilt builds, and
@@ -230,6 +255,34 @@ TEST_F(Cli, CtlDrivesTheDaemon) {
   r = Sh(ctl + "--json calibration show");
   EXPECT_EQ(r.code, 0) << r.out;
   EXPECT_EQ(nlohmann::json::parse(r.out)["format"], "pthead-calibration/1");
+  r = Sh(ctl + "point --pixel 700 500");
+  EXPECT_EQ(r.code, 0) << r.out;
+  EXPECT_NE(r.out.find("; the point is predicted at ("), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find(" px +- 0.0"), std::string::npos) << r.out;
+  r = Sh(ctl + "--json point --world 0.1 0.0625 0");
+  EXPECT_EQ(r.code, 0) << r.out;
+  EXPECT_TRUE(nlohmann::json::parse(r.out)["predicted_error_px"].is_number()) << r.out;
+  r = Sh(ctl + "point --world 0 -5 0.5");
+  EXPECT_EQ(r.code, 1) << r.out;
+  EXPECT_NE(r.out.find("(code -32001)"), std::string::npos) << r.out;
+  for (const char* bad : {"point", "point --pixel 1", "point --pixel 1 2 --world 1 2 3",
+                          "point --world 1 2 3 --depth 1", "point --pixel 1 2 --depth 0"}) {
+    r = Sh(ctl + bad);
+    EXPECT_EQ(r.code, 2) << bad << ": " << r.out;
+  }
+  r = Sh(ctl + "calibration export --format ros");
+  EXPECT_EQ(r.code, 0) << r.out;
+  EXPECT_NE(r.out.find("camera_name: pthead"), std::string::npos) << r.out;
+  r = Sh(ctl + "calibration export --format tf -o " + (dir_ / "tf.txt").string());
+  EXPECT_EQ(r.code, 0) << r.out;
+  EXPECT_EQ(r.out, "wrote " + (dir_ / "tf.txt").string() + " (tf)\n");
+  EXPECT_TRUE(fs::exists(dir_ / "tf.txt"));
+  EXPECT_FALSE(fs::exists(dir_ / "tf.txt.tmp"));
+  r = Sh(ctl + "calibration export --format png");
+  EXPECT_EQ(r.code, 1) << r.out;
+  EXPECT_NE(r.out.find("(code -32602)"), std::string::npos) << r.out;
+  r = Sh(ctl + "calibration export");
+  EXPECT_EQ(r.code, 2) << r.out;
   r = Sh(ctl + "--json job get 1");
   EXPECT_EQ(nlohmann::json::parse(r.out)["state"], "done");
   r = Sh(ctl + "calibrate --wait --motions '[{\"pan_deg\": 60}, {\"tilt_deg\": 5}]'");

@@ -9,8 +9,10 @@
 
 #include <Eigen/Core>
 #include <filesystem>
+#include <nlohmann/json.hpp>
 #include <optional>
 #include <string>
+#include <string_view>
 #include <vector>
 
 #include "pthead/calib/image_file.h"
@@ -71,6 +73,10 @@ struct CalibrationFile {
 
 Status WriteCalibration(const CalibrationFile& result, const std::filesystem::path& file);
 Result<CalibrationFile> ReadCalibration(const std::filesystem::path& file);
+// The same from a document already parsed (its format checked), `file`
+// naming it in errors.
+Result<CalibrationFile> CalibrationFromDocument(const nlohmann::json& document,
+                                                std::string_view file);
 // The document itself, for the protocol (calibration.get).
 std::string CalibrationToJson(const CalibrationFile& result);
 

@@ -1,10 +1,12 @@
 // Pointing a calibrated head: the pan and tilt angles at which the camera
 // images a point at its principal point (u0, v0), with the calibration's
 // intrinsics, camera_from_robot and kinematics (the camera is not at the
-// axes' crossing, so this is solved, not assumed a pure rotation).
+// axes' crossing, so this is solved, not assumed a pure rotation), and how
+// far from where it is predicted the point may really be imaged.
 #pragma once
 
 #include <Eigen/Core>
+#include <optional>
 
 #include "pthead/calib/kinematics.h"
 #include "pthead/calib/solver.h"
@@ -12,20 +14,39 @@
 
 namespace pthead::calib {
 
+// What pointing needs of a calibration result.
+struct PointingModel {
+  Calibration calibration;
+  Covariance covariance;  // empty: no predicted error
+  // View 0's pose, which ties the world frame to the base: from its angles
+  // by the kinematics where known, else as the solution used it.
+  std::optional<PanTilt> view0;
+  Rigid base_from_robot_0;
+};
+// The model of a solution (its calibration, covariance and view 0).
+PointingModel PointingModelOf(const Solution& solution);
+
+// What to point at: a pixel of the image seen from the head's current
+// position, at `depth_m` along the optical axis (default: where its ray
+// meets the chart's plane, world z = 0), or a point of the world frame.
+struct Target {
+  std::optional<Eigen::Vector2d> pixel;
+  std::optional<double> depth_m;
+  std::optional<Eigen::Vector3d> world;  // metres
+};
+
 // base_from_camera with the head at `angles`.
 Rigid BaseFromCamera(const Calibration& calibration, const PanTilt& angles);
 
-// The point seen at `pixel` with the head at `angles`, `depth_m` in front of
-// the camera (along its optical axis), in the base frame. kInvalidArgument
-// for a depth that is not positive.
-Result<Eigen::Vector3d> BasePointFromPixel(const Calibration& calibration, const PanTilt& angles,
-                                           const Eigen::Vector2d& pixel, double depth_m);
-
-// A point of the calibration's world frame in the base frame:
 // base_from_world = base_from_robot_0 * robot_from_camera * camera_0_from_world,
-// with view 0's pose as the solution used it (Solution::base_from_robot[0]).
-Eigen::Vector3d BasePointFromWorld(const Calibration& calibration, const Rigid& base_from_robot_0,
-                                   const Eigen::Vector3d& world);
+// for `calibration` (the model's, or one perturbed from it).
+Rigid BaseFromWorld(const PointingModel& model, const Calibration& calibration);
+
+// The target in the base frame, with the head at `now`, by `calibration`.
+// kInvalidArgument for a depth that is not positive, or a pixel whose ray
+// does not meet the chart's plane in front of the camera.
+Result<Eigen::Vector3d> TargetInBase(const PointingModel& model, const Calibration& calibration,
+                                     const Target& target, const PanTilt& now);
 
 // The angles at which `base_point` is imaged at (u0, v0): Newton's method on
 // the two equations x/z = 0 and y/z = 0 of the point in the camera frame,
@@ -33,5 +54,16 @@ Eigen::Vector3d BasePointFromWorld(const Calibration& calibration, const Rigid& 
 // angles image it in front of the camera (a point on the pan axis, or inside
 // the camera's offset from it).
 Result<PanTilt> AimAt(const Calibration& calibration, const Eigen::Vector3d& base_point);
+
+// Where the target is imaged with the head at `at`, and the one-sigma error
+// of that prediction from the calibration's covariance: the radial RMS,
+// sqrt(trace(J C J^T)), J the pixel's Jacobian in the covariance's
+// parameters by central differences (NaN without a covariance).
+struct Prediction {
+  Eigen::Vector2d pixel;
+  double error_px = 0;
+};
+Result<Prediction> Predict(const PointingModel& model, const Target& target, const PanTilt& now,
+                           const PanTilt& at);
 
 }  // namespace pthead::calib

@@ -17,6 +17,7 @@
 #include <Eigen/Core>
 #include <array>
 #include <cstdint>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -88,6 +89,26 @@ struct Calibration {
   Kinematics kinematics;    // the model, and its skew and offset for `axes`
 };
 
+// The covariance of the estimated parameters in the coordinates of their
+// sigmas, named (px for the intrinsics, radians and metres for the rest):
+//   ku kv u0 v0 skew k1 k2 p1 p2 k3  the intrinsics the model estimates
+//   camera_from_robot.rx .ry .rz     small rotations about the robot axes:
+//                                    R = R_estimate * Exp([rx ry rz])
+//   camera_from_robot.tx .ty .tz     added to the translation
+//   camera_from_world.rx ... .tz     the same, about the world axes
+//   axis_skew axis_offset            the `axes` kinematics (rad, m)
+// The corrections of general robot poses are left out (marginalised).
+struct Covariance {
+  std::vector<std::string> parameters;
+  Eigen::MatrixXd matrix;  // parameters.size() square
+  [[nodiscard]] bool empty() const { return parameters.empty(); }
+};
+// Every name a Covariance may use, in its order.
+const std::vector<std::string>& CovarianceParameterNames();
+// `c` moved by `delta` in the coordinates of `parameters` (as Covariance).
+Calibration Perturbed(const Calibration& c, const std::vector<std::string>& parameters,
+                      const Eigen::VectorXd& delta);
+
 // One-sigma uncertainties, from the Jacobian and the residuals. Rotations
 // are small angles about the axes of the transform's source frame (the
 // robot frame for camera_from_robot, the world frame for camera_from_world).
@@ -99,6 +120,7 @@ struct Uncertainty {
   Eigen::Vector3d camera_from_world_translation_m = Eigen::Vector3d::Zero();
   double axis_skew_deg = 0;  // `axes` kinematics only
   double axis_offset_m = 0;
+  Covariance covariance;  // the whole covariance the sigmas come from
 };
 
 struct SolveReport {
@@ -122,6 +144,7 @@ struct Solution {
   // The robot poses the solution used: as given for exact poses, corrected
   // within their prior for general ones.
   std::vector<Rigid> base_from_robot;
+  std::vector<std::optional<PanTilt>> pan_tilt;  // each view's angles, where known
   SolveReport report;
 };
 

@@ -26,6 +26,7 @@
 #include <thread>
 #include <vector>
 
+#include "pthead/calib/files.h"
 #include "pthead/daemon/config.h"
 #include "pthead/daemon/head.h"
 #include "pthead/daemon/store.h"
@@ -96,7 +97,9 @@ class Service {
   void Calibrate(const nlohmann::json& params, const std::shared_ptr<Client>&, Done done);
   void JobGet(const nlohmann::json& params, const std::shared_ptr<Client>&, Done done);
   void JobCancel(const nlohmann::json& params, const std::shared_ptr<Client>&, Done done);
+  void Point(const nlohmann::json& params, const std::shared_ptr<Client>&, Done done);
   void CalibrationGet(const nlohmann::json& params, const std::shared_ptr<Client>&, Done done);
+  void CalibrationExport(const nlohmann::json& params, const std::shared_ptr<Client>&, Done done);
   void Subscribe(const nlohmann::json& params, const std::shared_ptr<Client>&, Done done);
 
   struct StopWait {
@@ -114,6 +117,8 @@ class Service {
   void OnWorker(std::function<Result<nlohmann::json>()> work, Done done);
   void WorkerLoop();
   nlohmann::json JobJson(const Job& job) const;  // under jobs_mu_
+  // The current calibration, parsed; kNotFound naming `purpose` without one.
+  Result<calib::CalibrationFile> CurrentCalibration(const std::string& purpose) const;
   nlohmann::json PositionJson(const HeadState& state) const;
   Result<std::shared_ptr<Job>> FindJob(const nlohmann::json& params);
 

@@ -1,0 +1,154 @@
+#include "pthead/calib/exports.h"
+
+#include <yaml-cpp/yaml.h>
+
+#include <Eigen/Geometry>
+#include <cstdio>
+#include <opencv2/core.hpp>
+#include <opencv2/core/eigen.hpp>
+#include <vector>
+
+namespace pthead::calib {
+
+std::string_view ToString(ExportFormat format) {
+  switch (format) {
+    case ExportFormat::kOpenCv:
+      return "opencv";
+    case ExportFormat::kRos:
+      return "ros";
+    case ExportFormat::kTf:
+      return "tf";
+  }
+  return "opencv";
+}
+
+std::optional<ExportFormat> ParseExportFormat(std::string_view name) {
+  for (ExportFormat f : {ExportFormat::kOpenCv, ExportFormat::kRos, ExportFormat::kTf}) {
+    if (name == ToString(f)) return f;
+  }
+  return std::nullopt;
+}
+
+std::string ExportFormatNames() { return "\"opencv\", \"ros\" or \"tf\""; }
+
+namespace {
+
+// K of the pinhole model (conventions.md): u = ku x + skew y + u0.
+Eigen::Matrix3d CameraMatrix(const Intrinsics& k) {
+  Eigen::Matrix3d K;
+  K << k.ku, k.skew, k.u0, 0, k.kv, k.v0, 0, 0, 1;
+  return K;
+}
+
+std::vector<double> Distortion(const Intrinsics& k) {
+  return {k.distortion.begin(), k.distortion.end()};
+}
+
+std::string OpenCv(const CalibrationFile& c) {
+  const Solution& s = c.solution;
+  cv::FileStorage fs(".yaml", cv::FileStorage::WRITE | cv::FileStorage::MEMORY);
+  fs << "image_width" << c.image_size.width;
+  fs << "image_height" << c.image_size.height;
+  cv::Mat K, T;
+  cv::eigen2cv(CameraMatrix(s.calibration.intrinsics), K);
+  fs << "camera_matrix" << K;
+  fs << "distortion_coefficients" << cv::Mat(Distortion(s.calibration.intrinsics)).reshape(1, 1);
+  Eigen::Matrix4d camera_from_robot = Eigen::Matrix4d::Identity();
+  camera_from_robot.topLeftCorner<3, 3>() = s.calibration.camera_from_robot.R;
+  camera_from_robot.topRightCorner<3, 1>() = s.calibration.camera_from_robot.t;
+  cv::eigen2cv(camera_from_robot, T);
+  fs << "camera_from_robot" << T;
+  fs << "rms_px" << s.report.rms_px;
+  return fs.releaseAndGetString();
+}
+
+void Matrix(YAML::Emitter& out, const char* key, int rows, int cols,
+            const std::vector<double>& data) {
+  out << YAML::Key << key << YAML::Value << YAML::BeginMap;
+  out << YAML::Key << "rows" << YAML::Value << rows;
+  out << YAML::Key << "cols" << YAML::Value << cols;
+  out << YAML::Key << "data" << YAML::Value << YAML::Flow << data;
+  out << YAML::EndMap;
+}
+
+std::string Ros(const CalibrationFile& c, const ExportOptions& o) {
+  const Intrinsics& k = c.solution.calibration.intrinsics;
+  YAML::Emitter out;
+  out.SetDoublePrecision(17);
+  out << YAML::BeginMap;
+  out << YAML::Key << "image_width" << YAML::Value << c.image_size.width;
+  out << YAML::Key << "image_height" << YAML::Value << c.image_size.height;
+  out << YAML::Key << "camera_name" << YAML::Value << o.camera_name;
+  Matrix(out, "camera_matrix", 3, 3, {k.ku, k.skew, k.u0, 0, k.kv, k.v0, 0, 0, 1});
+  out << YAML::Key << "distortion_model" << YAML::Value << "plumb_bob";
+  Matrix(out, "distortion_coefficients", 1, 5, Distortion(k));
+  Matrix(out, "rectification_matrix", 3, 3, {1, 0, 0, 0, 1, 0, 0, 0, 1});
+  // Monocular and unrectified: P is K with a zero fourth column.
+  Matrix(out, "projection_matrix", 3, 4, {k.ku, k.skew, k.u0, 0, 0, k.kv, k.v0, 0, 0, 0, 1, 0});
+  out << YAML::EndMap;
+  return std::string(out.c_str()) + "\n";
+}
+
+std::string Tf(const CalibrationFile& c, const ExportOptions& o) {
+  const Rigid robot_from_camera = c.solution.calibration.camera_from_robot.Inverse();
+  const Eigen::Quaterniond q(robot_from_camera.R);
+  // URDF's rpy: fixed axes x, y, z, so R = Rz(yaw) Ry(pitch) Rx(roll).
+  const Eigen::Vector3d ypr = robot_from_camera.R.eulerAngles(2, 1, 0);
+  const Eigen::Vector3d& t = robot_from_camera.t;
+  char text[2048];
+  std::snprintf(
+      text, sizeof text,
+      "# The hand-eye transform of a pthead calibration (%s): the pose of the camera's\n"
+      "# optical frame (x right, y down, z forward) in the robot frame (the tilt\n"
+      "# platform, conventions.md), i.e. robot_from_camera.\n"
+      "# ROS 2:\n"
+      "ros2 run tf2_ros static_transform_publisher --x %.9f --y %.9f --z %.9f --qx %.12f "
+      "--qy %.12f --qz %.12f --qw %.12f --frame-id %s --child-frame-id %s\n"
+      "# ROS 1 (x y z qx qy qz qw frame_id child_frame_id):\n"
+      "rosrun tf2_ros static_transform_publisher %.9f %.9f %.9f %.12f %.12f %.12f %.12f %s %s\n"
+      "# URDF:\n"
+      "<joint name=\"%s_to_%s\" type=\"fixed\">\n"
+      "  <parent link=\"%s\"/>\n"
+      "  <child link=\"%s\"/>\n"
+      "  <origin xyz=\"%.9f %.9f %.9f\" rpy=\"%.12f %.12f %.12f\"/>\n"
+      "</joint>\n",
+      c.created.c_str(), t.x(), t.y(), t.z(), q.x(), q.y(), q.z(), q.w(), o.parent_frame.c_str(),
+      o.child_frame.c_str(), t.x(), t.y(), t.z(), q.x(), q.y(), q.z(), q.w(),
+      o.parent_frame.c_str(), o.child_frame.c_str(), o.parent_frame.c_str(), o.child_frame.c_str(),
+      o.parent_frame.c_str(), o.child_frame.c_str(), t.x(), t.y(), t.z(), ypr(2), ypr(1), ypr(0));
+  return text;
+}
+
+Status CheckName(const std::string& name, const char* what) {
+  bool ok = !name.empty() && name.size() <= 128;
+  for (char ch : name) {
+    ok = ok && ((ch >= 'a' && ch <= 'z') || (ch >= 'A' && ch <= 'Z') || (ch >= '0' && ch <= '9') ||
+                ch == '_' || ch == '/');
+  }
+  if (ok) return {};
+  return MakeError(ErrorCode::kInvalidArgument,
+                   std::string(what) + " \"" + name +
+                       "\" is not a ROS name: use 1 to 128 letters, digits, '_' and '/'");
+}
+
+}  // namespace
+
+Result<std::string> Export(const CalibrationFile& calibration, ExportFormat format,
+                           const ExportOptions& options) {
+  switch (format) {
+    case ExportFormat::kOpenCv:
+      return OpenCv(calibration);
+    case ExportFormat::kRos:
+      if (Status s = CheckName(options.camera_name, "the camera name"); !s) return s.error();
+      return Ros(calibration, options);
+    case ExportFormat::kTf:
+      for (auto [name, what] : {std::pair{&options.parent_frame, "the parent frame"},
+                                std::pair{&options.child_frame, "the child frame"}}) {
+        if (Status s = CheckName(*name, what); !s) return s.error();
+      }
+      return Tf(calibration, options);
+  }
+  return MakeError(ErrorCode::kInvalidArgument, "unknown export format");
+}
+
+}  // namespace pthead::calib
