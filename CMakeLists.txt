@@ -32,6 +32,7 @@ add_subdirectory(sim)       # simulated head implementing the driver interfaces
 add_subdirectory(daemon)    # ptheadd
 add_subdirectory(tools)     # ptheadctl, pthead-calibrate, pthead-synth
 add_subdirectory(systemd)   # units, sysusers, installed config
+include(PtheadPackage)      # the .deb (scripts/package)
 
 if(PTHEAD_BUILD_TESTS)
   enable_testing()
