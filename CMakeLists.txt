@@ -25,6 +25,7 @@ include(GNUInstallDirs)
 
 # Modules, in dependency order: each depends only on those above it.
 add_subdirectory(base)      # Result/Error vocabulary, version
+add_subdirectory(image)     # PNG, JPEG and PNM files to and from cv::Mat
 add_subdirectory(calib)     # the calibration math, detection, file formats
 add_subdirectory(protocol)  # JSON-RPC 2.0 messages
 add_subdirectory(drivers)   # hardware interfaces and real drivers

@@ -23,3 +23,19 @@ add_executable(axes_bench axes_bench.cc)
 target_link_libraries(axes_bench PRIVATE pthead::calib pthead::sim)
 pthead_warnings(axes_bench)
 set_target_properties(axes_bench PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/bench)
+
+# Whole processes, start to exit: pthead-calibrate against OpenCV alone.
+add_executable(opencv_reference opencv_reference.cc)
+target_link_libraries(opencv_reference PRIVATE Eigen3::Eigen nlohmann_json::nlohmann_json
+                                               opencv_calib3d opencv_imgproc opencv_imgcodecs)
+pthead_warnings(opencv_reference)
+set_target_properties(opencv_reference PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/bench)
+
+add_executable(startup_bench startup_bench.cc)
+target_link_libraries(startup_bench PRIVATE nlohmann_json::nlohmann_json)
+target_compile_definitions(startup_bench PRIVATE PTHEAD_BIN_DIR="${CMAKE_BINARY_DIR}/bin"
+                                                 PTHEAD_BENCH_DIR="${CMAKE_BINARY_DIR}/bench"
+                                                 PTHEAD_SOURCE_DIR="${CMAKE_SOURCE_DIR}")
+add_dependencies(startup_bench pthead-calibrate pthead-synth ptheadd ptheadctl opencv_reference)
+pthead_warnings(startup_bench)
+set_target_properties(startup_bench PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/bench)

@@ -16,6 +16,6 @@ add_library(pthead_calib
 add_library(pthead::calib ALIAS pthead_calib)
 target_include_directories(pthead_calib PUBLIC include)
 target_link_libraries(pthead_calib
-  PUBLIC pthead::base Eigen3::Eigen opencv_core nlohmann_json::nlohmann_json
-  PRIVATE Ceres::ceres yaml-cpp opencv_imgproc opencv_calib3d opencv_imgcodecs Threads::Threads)
+  PUBLIC pthead::base pthead::image Eigen3::Eigen opencv_core nlohmann_json::nlohmann_json
+  PRIVATE Ceres::ceres yaml-cpp opencv_imgproc opencv_calib3d Threads::Threads)
 pthead_warnings(pthead_calib)

@@ -6,7 +6,8 @@ add_library(pthead::daemon ALIAS pthead_daemon)
 target_include_directories(pthead_daemon PUBLIC include)
 target_link_libraries(pthead_daemon PUBLIC pthead::calib pthead::sim pthead::drivers spdlog::spdlog
                                             pthead::asio
-                                            pthead::protocol)
+                                            pthead::protocol
+                                     PRIVATE pthead::image)
 pthead_warnings(pthead_daemon)
 
 add_executable(ptheadd src/main.cc)

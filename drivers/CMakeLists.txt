@@ -6,5 +6,5 @@ add_library(pthead::drivers ALIAS pthead_drivers)
 target_include_directories(pthead_drivers PUBLIC include)
 target_link_libraries(pthead_drivers PUBLIC pthead::base opencv_core
                                      PRIVATE PkgConfig::LIBSERIAL PkgConfig::ARAVIS Threads::Threads util
-                                             opencv_imgcodecs)
+                                             pthead::image)
 pthead_warnings(pthead_drivers)

@@ -35,13 +35,14 @@ pthead_test(calib_test
        opencv_calib3d)
 target_include_directories(calib_test PRIVATE ${CMAKE_SOURCE_DIR}/calib/src)
 
+pthead_test(image_test SOURCES image/codec_test.cc LIBS pthead::image opencv_imgcodecs)
 pthead_test(protocol_test SOURCES protocol/jsonrpc_test.cc LIBS pthead::protocol)
 pthead_test(drivers_test SOURCES drivers/units_test.cc drivers/serial_ptu_test.cc
   drivers/fake_v4l2.cc drivers/v4l2_camera_test.cc drivers/ptu_reply_test.cc
   LIBS pthead::drivers pthead::sim opencv_imgcodecs)
 pthead_test(daemon_test SOURCES daemon/config_test.cc daemon/devices_test.cc daemon/head_test.cc
   daemon/service_test.cc daemon/store_test.cc
-  drivers/fake_v4l2.cc LIBS pthead::daemon)
+  drivers/fake_v4l2.cc LIBS pthead::daemon opencv_imgcodecs)
 pthead_test(tools_test SOURCES tools/cli_test.cc LIBS pthead::protocol nlohmann_json::nlohmann_json)
 add_dependencies(tools_test ptheadd ptheadctl pthead-calibrate pthead-synth pthead-sim-ptu)
 pthead_test(sim_test SOURCES sim/scene_test.cc sim/head_test.cc sim/ptu_firmware_test.cc

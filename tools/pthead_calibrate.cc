@@ -255,7 +255,7 @@ int Run(int argc, char** argv) {
 
   std::string image, chart;
   auto* detect = app.add_subcommand("detect", "Find a chessboard in an image; print JSON");
-  detect->add_option("IMAGE", image, "Image file: PNG, JPEG, PNM or BMP")->required();
+  detect->add_option("IMAGE", image, "Image file: PNG, JPEG or binary PNM")->required();
   detect->add_option("--chart", chart, "chessboard:COLSxROWS, the inner corners")->required();
   for (CLI::App* sub : {solve, detect}) {
     sub->add_option("--max-image-pixels", sa.max_image_pixels,

@@ -3,12 +3,12 @@
 #include <CLI/CLI.hpp>
 #include <filesystem>
 #include <iostream>
-#include <opencv2/imgcodecs.hpp>
 #include <optional>
 
 #include "cli_checks.h"
 #include "pthead/calib/files.h"
 #include "pthead/calib/json_io.h"
+#include "pthead/image/codec.h"
 #include "pthead/sim/config.h"
 #include "pthead/sim/scenarios.h"
 #include "pthead/version.h"
@@ -89,8 +89,10 @@ int Run(int argc, char** argv) {
       sim->render.seed = k + 1;
       auto img = sim::Render(truth.scene, camera_from_world, sim->render);
       if (!img) return fail(img.error().message);
-      if (!cv::imwrite((fs::path(out) / v.image).string(), *img)) {
-        return fail("cannot write " + (fs::path(out) / v.image).string());
+      auto png = image::EncodePng(*img, 6);
+      if (!png) return fail(png.error().message);
+      if (auto st = calib::WriteFileAtomically(fs::path(out) / v.image, *png); !st) {
+        return fail(st.error().message);
       }
     } else {
       const auto p = sim::ProjectViews(truth.scene, {truth.poses[k]}, 0.5, k + 1);

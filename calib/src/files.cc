@@ -11,7 +11,6 @@
 #include <cstring>
 #include <ctime>
 #include <future>
-#include <opencv2/imgcodecs.hpp>
 #include <optional>
 
 #include "pthead/calib/detect.h"

@@ -2,9 +2,9 @@
 
 #include <fstream>
 #include <iterator>
-#include <opencv2/imgcodecs.hpp>
 #include <string>
 
+#include "pthead/image/codec.h"
 #include "pthead/image_header.h"
 
 namespace pthead::calib {
@@ -16,7 +16,7 @@ Result<cv::Mat> ReadImage(const std::filesystem::path& path, std::int64_t max_pi
   // the decoder reads it all anyway. Its size is bounded before reading.
   std::error_code ec;
   const auto bytes = std::filesystem::file_size(path, ec);
-  // No encoding takes more than a few bytes a pixel (16-bit RGBA BMP: 8).
+  // No encoding takes more than a few bytes a pixel (16-bit RGBA PNG: 8).
   if (ec || bytes > static_cast<std::uintmax_t>(max_pixels) * 8 + 65536) {
     return MakeError(
         ErrorCode::kInvalidArgument,
@@ -41,23 +41,15 @@ Result<cv::Mat> ReadImage(const std::filesystem::path& path, std::int64_t max_pi
                          std::to_string(max_pixels) +
                          " allowed (a damaged or hostile file, or raise the limit)");
   }
-  try {
-    const cv::Mat encoded(1, static_cast<int>(data.size()), CV_8UC1,
-                          const_cast<char*>(data.data()));  // read only
-    cv::Mat image = cv::imdecode(encoded, cv::IMREAD_UNCHANGED | cv::IMREAD_ANYDEPTH);
-    if (image.empty()) {
-      return MakeError(ErrorCode::kParse, path.string() + ": cannot decode it (a damaged image?)");
-    }
-    if (image.cols != size->width || image.rows != size->height) {
-      return MakeError(ErrorCode::kParse,
-                       path.string() + ": decoded as " + std::to_string(image.cols) + "x" +
-                           std::to_string(image.rows) + ", its header says " +
-                           std::to_string(size->width) + "x" + std::to_string(size->height));
-    }
-    return image;
-  } catch (const cv::Exception& e) {
-    return MakeError(ErrorCode::kParse, path.string() + ": cannot decode it (" + e.what() + ")");
+  auto image = image::Decode(data, max_pixels);
+  if (!image) return MakeError(ErrorCode::kParse, path.string() + ": " + image.error().message);
+  if (image->cols != size->width || image->rows != size->height) {
+    return MakeError(ErrorCode::kParse,
+                     path.string() + ": decoded as " + std::to_string(image->cols) + "x" +
+                         std::to_string(image->rows) + ", its header says " +
+                         std::to_string(size->width) + "x" + std::to_string(size->height));
   }
+  return image;
 }
 
 }  // namespace pthead::calib

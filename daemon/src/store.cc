@@ -9,9 +9,10 @@
 #include <cstring>
 #include <fstream>
 #include <limits>
-#include <opencv2/imgcodecs.hpp>
 #include <string_view>
 #include <system_error>
+
+#include "pthead/image/codec.h"
 
 namespace pthead::daemon {
 
@@ -212,16 +213,10 @@ Result<fs::path> Store::SaveSession(const calib::Session& session,
 }
 
 Status Store::SaveImage(const fs::path& file, const cv::Mat& image) {
-  std::vector<std::uint8_t> png;
-  try {
-    // Level 1: a third of the time of the default for 10% more bytes.
-    if (!cv::imencode(".png", image, png, {cv::IMWRITE_PNG_COMPRESSION, 1})) {
-      return MakeError(ErrorCode::kIo, "cannot encode " + file.string() + " as PNG");
-    }
-  } catch (const cv::Exception& e) {
-    return MakeError(ErrorCode::kIo, "cannot encode " + file.string() + " as PNG: " + e.what());
-  }
-  return calib::WriteFileAtomically(file, std::string(png.begin(), png.end()));
+  // Level 1: a third of the time of the default for 10% more bytes.
+  auto png = image::EncodePng(image, 1);
+  if (!png) return MakeError(ErrorCode::kIo, file.string() + ": " + png.error().message);
+  return calib::WriteFileAtomically(file, *png);
 }
 
 Result<fs::path> Store::CapturePath(const std::string& requested) const {

@@ -1,5 +1,6 @@
 #include "pthead/drivers/v4l2_camera.h"
 
+#include "pthead/image/codec.h"
 #include "pthead/image_header.h"
 
 #include <fcntl.h>
@@ -13,7 +14,6 @@
 #include <cmath>
 #include <cstring>
 #include <ctime>
-#include <opencv2/imgcodecs.hpp>
 
 namespace pthead::drivers {
 namespace {
@@ -450,17 +450,12 @@ Result<cv::Mat> V4l2Camera::Convert(const Buffer& buffer, std::size_t used) cons
                       : "does not decode (" + size.error().message + ")"),
             0);
       }
-      cv::Mat grey;
-      try {
-        const cv::Mat encoded(1, static_cast<int>(used), CV_8UC1, const_cast<std::uint8_t*>(data));
-        grey = cv::imdecode(encoded, cv::IMREAD_GRAYSCALE);
-      } catch (const cv::Exception&) {
-        grey.release();
-      }
-      if (grey.empty() || grey.cols != width_ || grey.rows != height_) {
+      auto grey = image::DecodeJpegGrey(
+          std::string_view(reinterpret_cast<const char*>(data), static_cast<std::size_t>(used)));
+      if (!grey || grey->cols != width_ || grey->rows != height_) {
         return Fail(ErrorCode::kCamera, "delivered a JPEG frame that does not decode", 0);
       }
-      return grey;
+      return *grey;
     }
     default:
       break;
