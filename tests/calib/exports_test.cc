@@ -1,14 +1,15 @@
 // Exports read back with the library that owns each format: OpenCV's
 // FileStorage, yaml-cpp for ROS's camera_info, and the numbers of the tf
-// lines and the URDF joint.
+// lines and the URDF joint (read with a stream: std::regex trips GCC 12's
+// -Wmaybe-uninitialized under AddressSanitizer).
 #include "pthead/calib/exports.h"
 
 #include <gtest/gtest.h>
 #include <yaml-cpp/yaml.h>
 
 #include <Eigen/Geometry>
+#include <cmath>
 #include <opencv2/core.hpp>
-#include <regex>
 #include <sstream>
 
 namespace pthead::calib {
@@ -88,44 +89,57 @@ TEST(Exports, RosCameraInfoReadsBackWithYamlCpp) {
   EXPECT_FALSE(Export(c, ExportFormat::kRos, {"", "a", "b"}).ok());
 }
 
+// `n` numbers read from `text` after the first `marker` (empty when absent).
+std::vector<double> NumbersAfter(const std::string& text, const std::string& marker, int n) {
+  const size_t at = text.find(marker);
+  if (at == std::string::npos) return {};
+  std::istringstream in(text.substr(at + marker.size()));
+  std::vector<double> v(static_cast<size_t>(n));
+  for (double& x : v) in >> x;
+  return in ? v : std::vector<double>{};
+}
+
+// The value after each "--flag " of a command line.
+double Flag(const std::string& text, const std::string& flag) {
+  const auto v = NumbersAfter(text, " --" + flag + " ", 1);
+  return v.empty() ? std::nan("") : v[0];
+}
+
 // robot_from_camera: the camera's pose in the robot frame, three ways.
 TEST(Exports, TfIsTheCamerasPoseInTheRobotFrame) {
   const CalibrationFile c = Example();
   auto text = Export(c, ExportFormat::kTf, {"x", "tilt_link", "cam/optical"});
   ASSERT_TRUE(text.ok());
   const Rigid want = c.solution.calibration.camera_from_robot.Inverse();
-  std::smatch m;
-  const std::string number = "(-?[0-9.]+)";
-  std::string rx = "static_transform_publisher";
-  for (int i = 0; i < 7; ++i) rx += " " + number;
-  rx += " tilt_link cam/optical\n";
-  ASSERT_TRUE(std::regex_search(*text, m, std::regex(rx))) << *text;
-  const Eigen::Vector3d t(std::stod(m[1]), std::stod(m[2]), std::stod(m[3]));
-  const Eigen::Quaterniond q(std::stod(m[7]), std::stod(m[4]), std::stod(m[5]), std::stod(m[6]));
+  // ROS 1: x y z qx qy qz qw parent child.
+  const std::vector<double> ros1 =
+      NumbersAfter(*text, "rosrun tf2_ros static_transform_publisher ", 7);
+  ASSERT_EQ(ros1.size(), 7u) << *text;
+  EXPECT_NE(text->find(" tilt_link cam/optical\n"), std::string::npos) << *text;
+  const Eigen::Vector3d t(ros1[0], ros1[1], ros1[2]);
+  const Eigen::Quaterniond q(ros1[6], ros1[3], ros1[4], ros1[5]);
   EXPECT_LT((t - want.t).norm(), 1e-8);
   EXPECT_LT((q.toRotationMatrix() - want.R).norm(), 1e-10);
-  ASSERT_TRUE(std::regex_search(
-      *text, m,
-      std::regex("--x " + number + " --y " + number + " --z " + number + " --qx " + number +
-                 " --qy " + number + " --qz " + number + " --qw " + number +
-                 " --frame-id tilt_link --child-frame-id cam/optical")))
-      << *text;
-  EXPECT_EQ(std::stod(m[4]), q.x());
-  EXPECT_EQ(std::stod(m[7]), q.w());
-  ASSERT_TRUE(std::regex_search(
-      *text, m,
-      std::regex("<parent link=\"tilt_link\"/>\n  <child link=\"cam/optical\"/>\n  <origin xyz=\"" +
-                 number + " " + number + " " + number + "\" rpy=\"" + number + " " + number + " " +
-                 number + "\"/>")))
-      << *text;
+  // ROS 2: the same numbers by name.
+  EXPECT_EQ(Flag(*text, "x"), t.x());
+  EXPECT_EQ(Flag(*text, "z"), t.z());
+  EXPECT_EQ(Flag(*text, "qx"), q.x());
+  EXPECT_EQ(Flag(*text, "qw"), q.w());
+  EXPECT_NE(text->find("--frame-id tilt_link --child-frame-id cam/optical\n"), std::string::npos);
   // URDF: fixed axes, R = Rz(yaw) Ry(pitch) Rx(roll).
-  const Eigen::Matrix3d R = (Eigen::AngleAxisd(std::stod(m[6]), Eigen::Vector3d::UnitZ()) *
-                             Eigen::AngleAxisd(std::stod(m[5]), Eigen::Vector3d::UnitY()) *
-                             Eigen::AngleAxisd(std::stod(m[4]), Eigen::Vector3d::UnitX()))
+  EXPECT_NE(text->find("<parent link=\"tilt_link\"/>\n  <child link=\"cam/optical\"/>"),
+            std::string::npos)
+      << *text;
+  const std::vector<double> xyz = NumbersAfter(*text, "<origin xyz=\"", 3);
+  const std::vector<double> rpy = NumbersAfter(*text, "rpy=\"", 3);
+  ASSERT_EQ(xyz.size(), 3u) << *text;
+  ASSERT_EQ(rpy.size(), 3u) << *text;
+  const Eigen::Matrix3d R = (Eigen::AngleAxisd(rpy[2], Eigen::Vector3d::UnitZ()) *
+                             Eigen::AngleAxisd(rpy[1], Eigen::Vector3d::UnitY()) *
+                             Eigen::AngleAxisd(rpy[0], Eigen::Vector3d::UnitX()))
                                 .toRotationMatrix();
   EXPECT_LT((R - want.R).norm(), 1e-10);
-  EXPECT_LT((Eigen::Vector3d(std::stod(m[1]), std::stod(m[2]), std::stod(m[3])) - want.t).norm(),
-            1e-8);
+  EXPECT_LT((Eigen::Vector3d(xyz[0], xyz[1], xyz[2]) - want.t).norm(), 1e-8);
   EXPECT_FALSE(Export(c, ExportFormat::kTf, {"x", "tilt link", "cam"}).ok());
 }
 
