@@ -273,6 +273,9 @@ TEST_F(DaemonTest, PointsAtAChartCornerByItsPixelOrItsWorldPoint) {
     return found.ok() ? *found : none;
   };
   const calib::Chart chart{calib::Chart::Type::kChessboard, 9, 6, 0.025, {}};
+  // The job ends as the head gets back to the start: let its ringing die
+  // before the frame whose pixel is pointed at (`point` itself replies settled).
+  std::this_thread::sleep_for(500ms);
   const std::vector<Eigen::Vector2d> before = corners("before.png");
   // Corner 0 by its pixel, from where the calibration left the head; then
   // the opposite corner by its world point, from there.
