@@ -373,7 +373,7 @@ Status ComputeUncertainty(CalibrationProblem& cp, double variance_scale, Uncerta
   };
   // The covariance in local coordinates: rotation vectors mapped to small
   // rotations, the corrections of general poses left out.
-  const Eigen::Index core = n + 12 + (cp.axes() ? 2 : 0);
+  const Eigen::Index core = cp.num_free_core();
   Eigen::MatrixXd to_local = Eigen::MatrixXd::Identity(core, core);
   to_local.block<3, 3>(n, n) = LocalRotationJacobian(cp.camera_from_robot());
   to_local.block<3, 3>(n + 6, n + 6) = LocalRotationJacobian(cp.camera0_from_world());
@@ -381,8 +381,8 @@ Status ComputeUncertainty(CalibrationProblem& cp, double variance_scale, Uncerta
   const std::vector<std::string>& names = CovarianceParameterNames();
   out->covariance.parameters.clear();
   for (int i : free) out->covariance.parameters.push_back(names[static_cast<size_t>(i)]);
-  for (size_t i = kNumIntrinsics; i < kNumIntrinsics + 12 + (cp.axes() ? 2 : 0); ++i) {
-    out->covariance.parameters.push_back(names[i]);
+  for (Eigen::Index i = n; i < core; ++i) {  // the transforms, then the axes' skew and offset
+    out->covariance.parameters.push_back(names[static_cast<size_t>(kNumIntrinsics + i - n)]);
   }
   rigid(n, cp.camera_from_robot(), &out->camera_from_robot_rotation_deg,
         &out->camera_from_robot_translation_m);
