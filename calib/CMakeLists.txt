@@ -12,7 +12,8 @@ add_library(pthead_calib
   src/pointing.cc
   src/problem.cc
   src/rigid.cc
-  src/solver.cc)
+  src/solver.cc
+  src/verify.cc)
 add_library(pthead::calib ALIAS pthead_calib)
 target_include_directories(pthead_calib PUBLIC include)
 target_link_libraries(pthead_calib

@@ -172,7 +172,8 @@ json CalibrationDocument(const CalibrationFile& r) {
        {{"termination", s.report.termination},
         {"iterations", s.report.iterations},
         {"cost_evaluations", s.report.cost_evaluations},
-        {"solve_time_s", s.report.solve_time_s}}},
+        {"solve_time_s", s.report.solve_time_s},
+        {"image_sigma_px", s.report.image_sigma_px}}},
   };
   doc["covariance"] = covariance;
   json poses = json::array();
@@ -627,7 +628,13 @@ Result<CalibrationFile> CalibrationFromDocument(const json& j, std::string_view 
     if (auto st = json_io::OptionalNumber(sv, "solve_time_s", w, 0, 1e9, &s.report.solve_time_s);
         !st)
       return st.error();
+    if (auto st =
+            json_io::OptionalNumber(sv, "image_sigma_px", w, 0, 1e12, &s.report.image_sigma_px);
+        !st)
+      return st.error();
   }
+  // Files from before it was written: the residuals' RMS per coordinate.
+  if (s.report.image_sigma_px == 0) s.report.image_sigma_px = s.report.rms_px / std::sqrt(2.0);
   if (j.contains("base_from_robot")) {
     const std::string w = root + ".base_from_robot";
     if (!j["base_from_robot"].is_array()) {

@@ -105,7 +105,7 @@ Result<Prediction> Predict(const PointingModel& m, const Target& target, const P
   };
   auto pixel = pixel_of(m.calibration);
   if (!pixel) return pixel.error();
-  Prediction out{*pixel, std::nan("")};
+  Prediction out{*pixel, std::nan(""), {}};
   if (m.covariance.empty()) return out;
   const Covariance& cov = m.covariance;
   const auto n = static_cast<Eigen::Index>(cov.parameters.size());
@@ -121,6 +121,7 @@ Result<Prediction> Predict(const PointingModel& m, const Target& target, const P
     J.col(i) = (*plus - *minus) / (2 * h);
   }
   out.error_px = std::sqrt(std::max((J * cov.matrix * J.transpose()).trace(), 0.0));
+  out.jacobian = std::move(J);
   return out;
 }
 

@@ -671,6 +671,7 @@ Result<Solution> Refine(const Problem& problem, const Calibration& start,
   const double variance = options.image_sigma_px > 0
                               ? options.image_sigma_px * options.image_sigma_px
                               : cp->SumOfSquares() / dof;
+  s.report.image_sigma_px = std::sqrt(variance);
   double variance_scale = variance;
   if (!cp->inexact_views().empty() && options.method != Method::kClosedForm) {
     const double sigma_px = std::max(std::sqrt(variance), 1e-3);

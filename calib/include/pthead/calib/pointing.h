@@ -62,6 +62,8 @@ Result<PanTilt> AimAt(const Calibration& calibration, const Eigen::Vector3d& bas
 struct Prediction {
   Eigen::Vector2d pixel;
   double error_px = 0;
+  // d pixel / d parameter, 2 x the covariance's size (none without one).
+  Eigen::MatrixXd jacobian;
 };
 Result<Prediction> Predict(const PointingModel& model, const Target& target, const PanTilt& now,
                            const PanTilt& at);

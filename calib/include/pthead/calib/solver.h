@@ -130,6 +130,10 @@ struct SolveReport {
   double initial_rms_px = 0;
   double rms_px = 0;
   std::vector<double> per_view_rms_px;
+  // The image noise (px, one sigma on u and v) the sigmas assume: the
+  // option's image_sigma_px when given, else estimated from the residuals,
+  // sqrt(sum of squares / degrees of freedom).
+  double image_sigma_px = 0;
   double solve_time_s = 0;
   std::vector<std::string> warnings;
 };
