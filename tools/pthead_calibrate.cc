@@ -1,6 +1,7 @@
 // pthead-calibrate: the offline solver. Reads a capture session, solves the
-// calibration, writes calibration.json and prints a summary; exports a
-// calibration to other stacks' formats; or detects a chessboard in one image.
+// calibration, writes calibration.json and prints a summary; verifies a
+// calibration on another session's views; exports a calibration to other
+// stacks' formats; or detects a chessboard in one image.
 #include <CLI/CLI.hpp>
 #include <algorithm>
 #include <cstdio>
@@ -12,7 +13,9 @@
 #include "pthead/calib/detect.h"
 #include "pthead/calib/exports.h"
 #include "pthead/calib/files.h"
+#include "pthead/calib/verify.h"
 #include "pthead/version.h"
+#include "verification_text.h"
 
 namespace fs = std::filesystem;
 using namespace pthead;
@@ -164,6 +167,48 @@ int ExportTo(const ExportArgs& args) {
   return 0;
 }
 
+struct VerifyArgs {
+  std::string calibration, dir;
+  double tolerance = calib::kDefaultVerifyTolerance;
+  bool json = false;
+};
+
+int Verify(const VerifyArgs& args, std::int64_t max_image_pixels) {
+  auto file = calib::ReadCalibration(args.calibration);
+  if (!file) return Fail(file.error().message);
+  const fs::path folder(args.dir);
+  if (!fs::is_directory(folder)) return Fail(args.dir + ": not a session folder");
+  auto session = calib::ReadSession(folder / "session.json");
+  if (!session) return Fail(session.error().message);
+  auto problem = calib::BuildProblem(*session, folder, max_image_pixels);
+  if (!problem) return Fail((folder / "session.json").string() + ": " + problem.error().message);
+  std::vector<calib::VerifyView> views;
+  for (size_t k = 0; k < problem->views.size(); ++k) {
+    const calib::View& v = problem->views[k];
+    if (!v.pan_tilt) {
+      return Fail((folder / "session.json").string() + ": view " + std::to_string(k) +
+                  " has no pan and tilt (a general robot pose): only a pan-tilt head's views "
+                  "can be predicted");
+    }
+    views.push_back({*v.pan_tilt, v.world, v.image});
+  }
+  const calib::Solution& s = file->solution;
+  auto verification =
+      calib::Verify(calib::PointingModelOf(s), s.report.image_sigma_px, views, args.tolerance);
+  if (!verification) return Fail(verification.error().message);
+  nlohmann::json out = calib::ToJson(*verification);
+  out["calibration"] = file->created;
+  for (size_t k = 0; k < out["views"].size(); ++k) {
+    out["views"][k]["image"] = session->views[k].image;
+  }
+  if (args.json) {
+    std::cout << out.dump() << "\n";
+  } else {
+    tools::PrintVerification(out);
+  }
+  return tools::VerdictExit(out);
+}
+
 // "chessboard:9x6" -> 9, 6.
 bool ParseChessboard(const std::string& text, int* cols, int* rows) {
   const std::string prefix = "chessboard:";
@@ -253,11 +298,28 @@ int Run(int argc, char** argv) {
   exporter->add_option("--child-frame", ea.names.child_frame, "tf: the camera optical frame's name")
       ->capture_default_str();
 
+  VerifyArgs va;
+  auto* verify = app.add_subcommand(
+      "verify",
+      "Predict a session's views from a calibration and compare (exit 4 when worse than "
+      "expected)");
+  verify->add_option("CALIBRATION", va.calibration, "calibration.json")->required();
+  verify
+      ->add_option("SESSION_DIR", va.dir,
+                   "Capture session folder of views the calibration was not solved from")
+      ->required();
+  verify
+      ->add_option("--tolerance", va.tolerance,
+                   "The largest factor (the error against its expectation) that is still ok")
+      ->capture_default_str()
+      ->check(CLI::Range(1.0, 100.0));
+  verify->add_flag("--json", va.json, "Print the verification as JSON");
+
   std::string image, chart;
   auto* detect = app.add_subcommand("detect", "Find a chessboard in an image; print JSON");
   detect->add_option("IMAGE", image, "Image file: PNG, JPEG or binary PNM")->required();
   detect->add_option("--chart", chart, "chessboard:COLSxROWS, the inner corners")->required();
-  for (CLI::App* sub : {solve, detect}) {
+  for (CLI::App* sub : {solve, verify, detect}) {
     sub->add_option("--max-image-pixels", sa.max_image_pixels,
                     "Refuse an image whose header claims more pixels than this")
         ->capture_default_str()
@@ -272,6 +334,7 @@ int Run(int argc, char** argv) {
   }
   if (*solve) return Solve(sa);
   if (*exporter) return ExportTo(ea);
+  if (*verify) return Verify(va, sa.max_image_pixels);
   return Detect(image, chart, sa.max_image_pixels);
 }
 

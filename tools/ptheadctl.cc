@@ -28,6 +28,7 @@
 #include "cli_checks.h"
 #include "pthead/protocol/jsonrpc.h"
 #include "pthead/version.h"
+#include "verification_text.h"
 
 namespace {
 
@@ -406,8 +407,8 @@ void AddCapture(CLI::App& app, Handlers& handlers) {
 }
 
 // Follows job `id` (subscribed to jobs) to its end, with a progress bar;
-// prints its result with `print`.
-int FollowJob(Session& s, int id, const std::function<void(const json&)>& print) {
+// prints its result with `print`, which gives the exit code.
+int FollowJob(Session& s, int id, const std::function<int(const json&)>& print) {
   std::cerr << "job " << id << "\n";
   const int timeout_ms = s.TimeoutMs(true);
   for (;;) {
@@ -425,17 +426,35 @@ int FollowJob(Session& s, int id, const std::function<void(const json&)>& print)
     if (state != "done" && state != "failed" && state != "cancelled") continue;
     if (!s.raw() && ::isatty(STDERR_FILENO) != 0) std::cerr << "\n";
     if (state == "done") {
-      if (s.raw()) {
-        std::cout << e["result"].dump() << "\n";
-      } else {
-        print(e["result"]);
-      }
-      return 0;
+      if (s.raw()) std::cout << e["result"].dump() << "\n" << std::flush;
+      return print(e["result"]);
     }
     std::cerr << "ptheadctl: job " << id << " " << state << ": "
               << e["error"]["message"].get<std::string>() << "\n";
     return kExitDaemonError;
   }
+}
+
+// Starts a job with `method`. With `wait`, follows it to its end and prints
+// its result with `print` (which gives the exit code); else prints its
+// number, and how to follow it.
+int RunJob(Session& s, const std::string& method, const json& params, bool wait,
+           const std::function<int(const json&)>& print) {
+  int exit = 0;
+  if (wait) {  // subscribe first, so that no event of the job is missed
+    if (!s.Call("subscribe", {{"topics", {"job"}}}, false, &exit)) return exit;
+  }
+  auto started = s.Call(method, params, wait, &exit);
+  if (!started) return exit;
+  const int id = (*started)["job"].get<int>();
+  if (wait) return FollowJob(s, id, print);
+  if (s.raw()) {
+    std::cout << started->dump() << "\n";
+  } else {
+    PrintLine("job " + std::to_string(id) + " " + started->value("state", "") +
+              "; follow it with `ptheadctl job get " + std::to_string(id) + "`");
+  }
+  return 0;
 }
 
 void AddCalibrate(CLI::App& app, Handlers& handlers) {
@@ -464,21 +483,40 @@ void AddCalibrate(CLI::App& app, Handlers& handlers) {
     if (!o->method.empty()) params["method"] = o->method;
     if (!o->model.empty()) params["model"] = o->model;
     if (!o->kinematics.empty()) params["kinematics"] = o->kinematics;
-    int exit = 0;
-    if (o->wait) {  // subscribe first, so that no event of the job is missed
-      if (!s.Call("subscribe", {{"topics", {"job"}}}, false, &exit)) return exit;
-    }
-    auto started = s.Call("calibrate", params, o->wait, &exit);
-    if (!started) return exit;
-    const int id = (*started)["job"].get<int>();
-    if (o->wait) return FollowJob(s, id, PrintCalibration);
-    if (s.raw()) {
-      std::cout << started->dump() << "\n";
-    } else {
-      PrintLine("job " + std::to_string(id) + " " + started->value("state", "") +
-                "; follow it with `ptheadctl job get " + std::to_string(id) + "`");
-    }
-    return 0;
+    return RunJob(s, "calibrate", params, o->wait, [&s](const json& c) {
+      if (!s.raw()) PrintCalibration(c);
+      return 0;
+    });
+  };
+}
+
+void AddVerify(CLI::App& app, Handlers& handlers) {
+  auto* sub = app.add_subcommand(
+      "verify",
+      "Check the calibration on new views (a job): planned within the limits, the chart in view");
+  struct Options {
+    int views = 4;
+    std::optional<double> tolerance;
+    bool wait = false;
+  };
+  auto o = std::make_shared<Options>();
+  sub->add_option("--views", o->views, "How many views, 3 to 32")
+      ->capture_default_str()
+      ->check(CLI::Range(3, 32));
+  sub->add_option("--tolerance", o->tolerance,
+                  "The largest factor (the error against its expectation) that is still ok; "
+                  "default 1.5")
+      ->check(CLI::Range(1.0, 100.0));
+  sub->add_flag("--wait", o->wait,
+                "Wait for the job, with a progress bar, and print the verdict (exit 4 when worse "
+                "than expected)");
+  handlers[sub] = [o](Session& s) {
+    json params = {{"views", o->views}};
+    if (o->tolerance) params["tolerance"] = *o->tolerance;
+    return RunJob(s, "verify", params, o->wait, [&s](const json& v) {
+      if (!s.raw()) pthead::tools::PrintVerification(v);
+      return pthead::tools::VerdictExit(v);
+    });
   };
 }
 
@@ -579,7 +617,7 @@ void AddCalibration(CLI::App& app, Handlers& handlers) {
 }
 
 void AddJob(CLI::App& app, Handlers& handlers) {
-  auto* sub = app.add_subcommand("job", "A calibration job");
+  auto* sub = app.add_subcommand("job", "A calibration or verify job");
   sub->require_subcommand(1);
   for (const char* verb : {"get", "cancel"}) {
     const bool get = std::string(verb) == "get";
@@ -666,6 +704,7 @@ int Run(int argc, char** argv) {
   AddStopAndHome(app, handlers);
   AddCapture(app, handlers);
   AddCalibrate(app, handlers);
+  AddVerify(app, handlers);
   AddPoint(app, handlers);
   AddCalibration(app, handlers);
   AddJob(app, handlers);

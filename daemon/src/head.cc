@@ -85,6 +85,7 @@ std::string ToString(const Holder& holder) {
     case Activity::kCapture:
       return "capture";
     case Activity::kJob:
+    case Activity::kVerifyJob:
       return "job " + std::to_string(holder.job);
   }
   return "?";
@@ -164,6 +165,11 @@ void Head::Monitor() {
   }
 }
 
+drivers::StepLimits Head::Limits() const {
+  std::lock_guard lock(mu_);
+  return limits_;
+}
+
 Status Head::CheckLimits(const Steps& target) const {
   auto check = [&](const char* axis, long value, long lo, long hi, double step) -> Status {
     if (value >= lo && value <= hi) return {};
@@ -174,11 +180,7 @@ Status Head::CheckLimits(const Steps& target) const {
                   static_cast<double>(lo) * step, static_cast<double>(hi) * step);
     return MakeError(ErrorCode::kLimit, text);
   };
-  drivers::StepLimits l;
-  {
-    std::lock_guard lock(mu_);
-    l = limits_;
-  }
+  const drivers::StepLimits l = Limits();
   if (Status s = check("pan", target.pan, l.pan_min, l.pan_max, step_.pan_deg); !s) return s;
   return check("tilt", target.tilt, l.tilt_min, l.tilt_max, step_.tilt_deg);
 }

@@ -12,8 +12,13 @@ namespace fs = std::filesystem;
 using drivers::Steps;
 
 int SequenceSteps(int views) { return 2 * views - 1 + 3; }
+int VerifySteps(int views) { return 2 * views + 3; }
 
 namespace {
+
+Error Cancelled(const std::string& during) {
+  return MakeError(ErrorCode::kCancelled, "cancelled while " + during);
+}
 
 // Sleeps `ms`, waking early on a cancel; kCancelled then.
 Status SleepUnlessCancelled(int ms, const std::atomic<bool>& cancel) {
@@ -27,6 +32,130 @@ Status SleepUnlessCancelled(int ms, const std::atomic<bool>& cancel) {
 }
 
 }  // namespace
+
+struct Sequencer::Captured {
+  calib::Session session;
+  std::vector<cv::Mat> images;
+  std::vector<std::future<Result<std::vector<Eigen::Vector2d>>>> detections;
+};
+
+// A run's common ends: whatever happens, the head goes back to where it
+// started (unless the daemon is stopping); a failure or cancel stops it first.
+class Sequencer::Returner {
+ public:
+  Returner(Head& head, const Lease& lease, Steps start, const std::atomic<bool>& stay)
+      : head_(head), lease_(lease), start_(start), stay_(stay) {}
+  Error Fail(Error error) {
+    (void)head_.Stop();
+    if (!stay_) {
+      auto back = head_.Move(lease_, start_, true);
+      if (!back)
+        return error.With("and returning to the start failed too (" + back.error().message + ")");
+    }
+    return error;
+  }
+  // Sets off back to the start without waiting.
+  Status Begin() {
+    stops_ = head_.Stops();
+    if (auto back = head_.Move(lease_, start_, false); !back) {
+      return back.error().With("starting the return to the start");
+    }
+    return {};
+  }
+  // Waits until it is back; kCancelled when a stop came in between.
+  Status Arrived() {
+    auto back = head_.AwaitStopped(lease_);
+    if (!back) return back.error().With("returning to the start");
+    if (head_.Stops() != stops_) {
+      return MakeError(ErrorCode::kCancelled, "cancelled while returning to the start");
+    }
+    return {};
+  }
+
+ private:
+  Head& head_;
+  const Lease& lease_;
+  const Steps start_;
+  const std::atomic<bool>& stay_;
+  std::uint64_t stops_ = 0;
+};
+
+Status Sequencer::CaptureViews(const Lease& lease, Steps here, const std::vector<Steps>& targets,
+                               int settle_ms, int frame_timeout_ms,
+                               const std::function<void(const std::string&)>& report,
+                               const std::string& then, const std::atomic<bool>& cancel,
+                               Returner& returner, Captured& out) {
+  out.session.created = calib::NowIso8601();
+  out.session.chart = chart_;
+  out.session.pan_step_deg = head_.Resolution().pan_deg;
+  out.session.tilt_step_deg = head_.Resolution().tilt_deg;
+  const int views = static_cast<int>(targets.size());
+  for (int k = 0; k < views; ++k) {
+    const Steps& target = targets[static_cast<size_t>(k)];
+    const std::string view = "view " + std::to_string(k + 1) + " of " + std::to_string(views);
+    if (here.pan == target.pan && here.tilt == target.tilt) {
+      // The head may still ring from a move just before the run.
+      const std::int64_t since_ms =
+          (drivers::MonotonicNowNs() - head_.LastMotionEndNs()) / 1'000'000;
+      if (since_ms < settle_ms &&
+          !SleepUnlessCancelled(settle_ms - static_cast<int>(since_ms), cancel)) {
+        return Cancelled("settling at " + view);
+      }
+    } else {
+      report("moving to " + view);
+      if (cancel) return Cancelled("moving to " + view);
+      const std::uint64_t stops = head_.Stops();
+      auto moved = head_.Move(lease, target, true);
+      if (!moved) {
+        if (cancel || head_.Stops() != stops) return Cancelled("moving to " + view);
+        return moved.error().With("moving to " + view);
+      }
+      here = *moved;
+      if (!SleepUnlessCancelled(settle_ms, cancel)) return Cancelled("settling at " + view);
+    }
+    report("capturing " + view);
+    if (cancel) return Cancelled("capturing " + view);
+    const std::int64_t settled = drivers::MonotonicNowNs();
+    auto frame = head_.FrameAfter(lease, settled, std::chrono::milliseconds(frame_timeout_ms));
+    if (!frame) return frame.error().With("capturing " + view);
+    auto reached = head_.Position(lease);
+    if (!reached) return reached.error().With("reading the position at " + view);
+    if (k == 0) out.session.image_size = {frame->image.cols, frame->image.rows};
+    calib::SessionView sv;
+    sv.pan_steps = reached->pan;
+    sv.tilt_steps = reached->tilt;
+    sv.image = "view-" + std::to_string(k) + ".png";
+    out.session.views.push_back(sv);
+    out.images.push_back(frame->image);
+    // Detect while the head moves on.
+    out.detections.push_back(std::async(std::launch::async, [img = frame->image, c = chart_] {
+      LowerThisThreadsPriority();
+      return calib::DetectChessboard(calib::ToGrey8(img), c.cols, c.rows);
+    }));
+  }
+  // The return overlaps with the detection and what follows it.
+  report(then);
+  if (Status s = returner.Begin(); !s) return s;
+  if (Status s = Detected(out); !s) return s;
+  if (cancel) return Cancelled(then);
+  return {};
+}
+
+Status Sequencer::Detected(Captured& captured) {
+  const std::vector<Eigen::Vector3d> world = chart_.WorldPoints();
+  const size_t views = captured.detections.size();
+  for (size_t k = 0; k < views; ++k) {
+    auto corners = captured.detections[k].get();
+    if (!corners) {
+      return MakeError(ErrorCode::kChartNotFound,
+                       "chart not found in view " + std::to_string(k + 1) + " of " +
+                           std::to_string(views) + ": " + corners.error().message);
+    }
+    captured.session.views[k].points = *corners;
+    captured.session.views[k].world = world;
+  }
+  return {};
+}
 
 Result<SequenceResult> Sequencer::Run(const Lease& lease, const SequenceSpec& spec,
                                       const OnProgress& progress, const std::atomic<bool>& cancel,
@@ -55,120 +184,125 @@ Result<SequenceResult> Sequencer::Run(const Lease& lease, const SequenceSpec& sp
   int step = 0;
   auto report = [&](const std::string& what) { progress({++step, steps, what}); };
 
-  calib::Session session;
-  session.created = calib::NowIso8601();
-  session.chart = chart_;
-  session.pan_step_deg = head_.Resolution().pan_deg;
-  session.tilt_step_deg = head_.Resolution().tilt_deg;
-  std::vector<cv::Mat> images;
-  std::vector<std::future<Result<std::vector<Eigen::Vector2d>>>> detections;
-  SequenceResult out;
-
-  // Whatever happens, leave the head where it started (unless the daemon is
-  // stopping); a failure or cancel stops it first.
-  auto finish = [&](Error error) -> Error {
-    (void)head_.Stop();
-    for (auto& d : detections) {
-      if (d.valid()) d.wait();
-    }
-    if (!stay) {
-      auto back = head_.Move(lease, *start, true);
-      if (!back)
-        return error.With("and returning to the start failed too (" + back.error().message + ")");
-    }
-    return error;
-  };
-  auto cancelled = [&](const std::string& during) {
-    return MakeError(ErrorCode::kCancelled, "cancelled while " + during);
-  };
-
-  for (int k = 0; k < views; ++k) {
-    const Steps& target = targets[static_cast<size_t>(k)];
-    const std::string view = "view " + std::to_string(k + 1) + " of " + std::to_string(views);
-    if (k == 0) {
-      // The head may still ring from a move just before the run.
-      const std::int64_t since_ms =
-          (drivers::MonotonicNowNs() - head_.LastMotionEndNs()) / 1'000'000;
-      if (since_ms < spec.settle_ms &&
-          !SleepUnlessCancelled(spec.settle_ms - static_cast<int>(since_ms), cancel)) {
-        return finish(cancelled("settling at " + view));
-      }
-    } else {
-      report("moving to " + view);
-      if (cancel) return finish(cancelled("moving to " + view));
-      const std::uint64_t stops = head_.Stops();
-      auto moved = head_.Move(lease, target, true);
-      if (!moved) {
-        if (cancel || head_.Stops() != stops) return finish(cancelled("moving to " + view));
-        return finish(moved.error().With("moving to " + view));
-      }
-      if (!SleepUnlessCancelled(spec.settle_ms, cancel)) {
-        return finish(cancelled("settling at " + view));
-      }
-    }
-    report("capturing " + view);
-    if (cancel) return finish(cancelled("capturing " + view));
-    const std::int64_t settled = drivers::MonotonicNowNs();
-    auto frame = head_.FrameAfter(lease, settled, std::chrono::milliseconds(spec.frame_timeout_ms));
-    if (!frame) return finish(frame.error().With("capturing " + view));
-    auto reached = head_.Position(lease);
-    if (!reached) return finish(reached.error().With("reading the position at " + view));
-    if (k == 0) session.image_size = {frame->image.cols, frame->image.rows};
-    calib::SessionView sv;
-    sv.pan_steps = reached->pan;
-    sv.tilt_steps = reached->tilt;
-    sv.image = "view-" + std::to_string(k) + ".png";
-    session.views.push_back(sv);
-    images.push_back(frame->image);
-    // Detect while the head moves on.
-    detections.push_back(std::async(std::launch::async, [img = frame->image, c = chart_] {
-      LowerThisThreadsPriority();
-      return calib::DetectChessboard(calib::ToGrey8(img), c.cols, c.rows);
-    }));
+  Captured captured;
+  const calib::Session& session = captured.session;
+  Returner returner(head_, lease, *start, stay);
+  if (Status s = CaptureViews(lease, *start, targets, spec.settle_ms, spec.frame_timeout_ms, report,
+                              "solving", cancel, returner, captured);
+      !s) {
+    return returner.Fail(s.error());
   }
-
-  // The return overlaps with the solve.
-  report("solving");
-  const std::uint64_t stops_before_return = head_.Stops();
-  if (auto back = head_.Move(lease, *start, false); !back) {
-    return finish(back.error().With("starting the return to the start"));
-  }
-  const std::vector<Eigen::Vector3d> world = chart_.WorldPoints();
-  for (int k = 0; k < views; ++k) {
-    auto corners = detections[static_cast<size_t>(k)].get();
-    if (!corners) {
-      return finish(MakeError(ErrorCode::kChartNotFound,
-                              "chart not found in view " + std::to_string(k + 1) + " of " +
-                                  std::to_string(views) + ": " + corners.error().message));
-    }
-    session.views[static_cast<size_t>(k)].points = *corners;
-    session.views[static_cast<size_t>(k)].world = world;
-  }
-  if (cancel) return finish(cancelled("solving"));
   auto problem = calib::BuildProblem(session, fs::path());
-  if (!problem) return finish(problem.error().With("building the problem"));
+  if (!problem) return returner.Fail(problem.error().With("building the problem"));
   auto solution = calib::Solve(*problem, spec.solve);
   if (!solution) {
-    return finish(
+    return returner.Fail(
         MakeError(ErrorCode::kNoConvergence, "the solve failed: " + solution.error().message));
   }
 
   report("saving the session");
-  if (cancel) return finish(cancelled("saving"));
-  auto folder = store_.SaveSession(session, images);
-  if (!folder) return finish(folder.error());
+  if (cancel) return returner.Fail(Cancelled("saving"));
+  auto folder = store_.SaveSession(session, captured.images);
+  if (!folder) return returner.Fail(folder.error());
+  SequenceResult out;
   out.session = *folder;
 
   // The calibration becomes current only once the whole run has succeeded.
   report("returning to the start");
-  auto back = head_.AwaitStopped(lease);
-  if (!back) return finish(back.error().With("returning to the start"));
-  if (head_.Stops() != stops_before_return) return finish(cancelled("returning to the start"));
+  if (Status s = returner.Arrived(); !s) return returner.Fail(s.error());
   out.calibration.created = calib::NowIso8601();
   out.calibration.image_size = session.image_size;
   out.calibration.solution = *solution;
   out.calibration.session = fs::relative(*folder, store_.dir()).string();
   if (Status s = store_.SaveCalibration(out.calibration); !s) return s.error();
+  out.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  return out;
+}
+
+Result<VerifyResult> Sequencer::Verify(const Lease& lease, const VerifySpec& spec,
+                                       const calib::CalibrationFile& calibration,
+                                       const OnProgress& progress, const std::atomic<bool>& cancel,
+                                       const std::atomic<bool>& stay) {
+  const auto t0 = std::chrono::steady_clock::now();
+  if (chart_.type != calib::Chart::Type::kChessboard) {
+    return MakeError(ErrorCode::kInvalidArgument,
+                     "the daemon detects a chessboard, and the config's chart is a points chart");
+  }
+  const calib::Solution& solution = calibration.solution;
+  const calib::PointingModel model = calib::PointingModelOf(solution);
+  std::vector<calib::PanTilt> used;
+  for (const auto& a : solution.pan_tilt) {
+    if (!a) {
+      return MakeError(ErrorCode::kInvalidArgument,
+                       "the calibration has a view without pan and tilt angles (a general "
+                       "robot's): it cannot be verified on the head");
+    }
+    used.push_back(*a);
+  }
+  auto start = head_.Position(lease);
+  if (!start) return start.error().With("reading the start position");
+
+  // Plan within the limits, on whole steps.
+  const drivers::StepSize step = head_.Resolution();
+  const drivers::StepLimits limits = head_.Limits();
+  auto rad = [](long steps, double deg) {
+    return calib::DegToRad(drivers::DegreesFromSteps(steps, deg));
+  };
+  const calib::PanTiltRange range{
+      rad(limits.pan_min, step.pan_deg), rad(limits.pan_max, step.pan_deg),
+      rad(limits.tilt_min, step.tilt_deg), rad(limits.tilt_max, step.tilt_deg)};
+  calib::PlanOptions plan;
+  plan.views = spec.views;
+  auto poses = calib::PlanVerifyPoses(model, chart_, calibration.image_size, range, used, plan);
+  if (!poses) return poses.error().With("planning the views");
+  std::vector<Steps> targets;
+  for (const calib::PanTilt& p : *poses) {
+    targets.push_back(
+        head_.StepsFromDegrees(calib::RadToDeg(p.pan_rad), calib::RadToDeg(p.tilt_rad)));
+    if (Status s = head_.CheckLimits(targets.back()); !s) return s.error().With("planning");
+  }
+
+  const int steps = VerifySteps(spec.views);
+  int count = 0;
+  auto report = [&](const std::string& what) { progress({++count, steps, what}); };
+  Captured captured;
+  const calib::Session& session = captured.session;
+  Returner returner(head_, lease, *start, stay);
+  if (Status s = CaptureViews(lease, *start, targets, spec.settle_ms, spec.frame_timeout_ms, report,
+                              "verifying", cancel, returner, captured);
+      !s) {
+    return returner.Fail(s.error());
+  }
+  if (session.image_size.width != calibration.image_size.width ||
+      session.image_size.height != calibration.image_size.height) {
+    return returner.Fail(MakeError(
+        ErrorCode::kInvalidArgument,
+        "the camera delivers " + std::to_string(session.image_size.width) + "x" +
+            std::to_string(session.image_size.height) + " images, and the calibration is of " +
+            std::to_string(calibration.image_size.width) + "x" +
+            std::to_string(calibration.image_size.height) + ": calibrate again"));
+  }
+  std::vector<calib::VerifyView> views;
+  for (const calib::SessionView& v : session.views) {
+    views.push_back({*calib::PanTiltOf(session, v), v.world, v.points});
+  }
+  auto verification = calib::Verify(model, solution.report.image_sigma_px, views, spec.tolerance);
+  if (!verification) return returner.Fail(verification.error());
+
+  report("saving the session");
+  if (cancel) return returner.Fail(Cancelled("saving"));
+  VerifyResult out;
+  out.verification = *verification;
+  nlohmann::json document = calib::ToJson(*verification);
+  document["calibration"] = calibration.created;
+  auto folder = store_.SaveSession(session, captured.images,
+                                   {{"verification.json", document.dump(2) + "\n"}});
+  if (!folder) return returner.Fail(folder.error());
+  out.session = *folder;
+  for (const calib::SessionView& v : session.views) out.images.push_back(v.image);
+
+  report("returning to the start");
+  if (Status s = returner.Arrived(); !s) return returner.Fail(s.error());
   out.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   return out;
 }

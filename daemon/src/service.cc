@@ -11,6 +11,7 @@
 #include "pthead/calib/exports.h"
 #include "pthead/calib/files.h"
 #include "pthead/calib/pointing.h"
+#include "pthead/calib/verify.h"
 #include "pthead/daemon/sequencer.h"
 #include "pthead/daemon/threads.h"
 #include "pthead/version.h"
@@ -101,6 +102,8 @@ const char* StateOf(const HeadState& s) {
       return "capturing";
     case Activity::kJob:
       return "calibrating";
+    case Activity::kVerifyJob:
+      return "verifying";
   }
   return "?";
 }
@@ -141,6 +144,7 @@ Service::Service(asio::io_context& io, Config config, std::unique_ptr<Head> head
                 {"home", &Service::Home},
                 {"capture", &Service::Capture},
                 {"calibrate", &Service::Calibrate},
+                {"verify", &Service::Verify},
                 {"point", &Service::Point},
                 {"job.get", &Service::JobGet},
                 {"job.cancel", &Service::JobCancel},
@@ -334,6 +338,7 @@ json Service::PositionJson(const HeadState& s) const {
 json Service::JobJson(const Job& job) const {
   json j = {
       {"job", job.id},
+      {"kind", job.kind},
       {"state", ToString(job.state)},
       {"created", job.created},
       {"progress", job.steps == 0                 ? 0.0
@@ -594,13 +599,95 @@ void Service::Calibrate(const json& params, const std::shared_ptr<Client>&, Done
   spec.solve.model = *cm;
   spec.solve.kinematics = *km;
 
+  const std::string description = "calibration with " + std::to_string(spec.motions.size()) +
+                                  " motions, method " + method + ", model " + model +
+                                  ", kinematics " + kinematics;
+  StartJob(
+      "calibrate", SequenceSteps(static_cast<int>(spec.motions.size()) + 1), description,
+      [this, spec](const Lease& lease, const Job& job,
+                   const Sequencer::OnProgress& progress) -> Result<json> {
+        Sequencer sequencer(*head_, store_, config_.chart);
+        auto result = sequencer.Run(lease, spec, progress, job.cancel, job.stay);
+        if (!result) return result.error();
+        json doc = json::parse(calib::CalibrationToJson(result->calibration));
+        {
+          std::lock_guard lock(calibration_mu_);
+          calibration_ = doc;
+        }
+        spdlog::info("job {}: done in {:.2f} s, rms {:.3f} px, saved to {}", job.id,
+                     result->seconds, result->calibration.solution.report.rms_px,
+                     store_.CalibrationPath().string());
+        doc["session_path"] = result->session.string();
+        doc["seconds"] = result->seconds;
+        return doc;
+      },
+      std::move(done));
+}
+
+void Service::Verify(const json& params, const std::shared_ptr<Client>&, Done done) {
+  if (Status s = OnlyKnown(params, {"views", "settle_ms", "tolerance"}); !s) return done(s.error());
+  VerifySpec spec(config_.sequence);
+  if (params.contains("views")) {
+    const json& v = params["views"];
+    // A session has at least 3 views (files.md): the verify's is one too.
+    if (!v.is_number_integer() || v.get<long>() < 3 || v.get<long>() > 32) {
+      return done(BadParams("views must be an integer from 3 to 32, got " + v.dump()));
+    }
+    spec.views = v.get<int>();
+  }
+  if (params.contains("settle_ms")) {
+    const json& v = params["settle_ms"];
+    if (!v.is_number_integer() || v.get<long>() < 0 || v.get<long>() > 60000) {
+      return done(BadParams("settle_ms must be an integer from 0 to 60000, got " + v.dump()));
+    }
+    spec.settle_ms = v.get<int>();
+  }
+  auto tolerance = OptNumber(params, "tolerance");
+  if (!tolerance) return done(tolerance.error());
+  if (*tolerance) {
+    if (!(**tolerance >= 1 && **tolerance <= 100)) {
+      return done(
+          BadParams("tolerance must be a number from 1 to 100 (the factor above which a "
+                    "calibration is worse than expected)"));
+    }
+    spec.tolerance = **tolerance;
+  }
+  auto calibration = CurrentCalibration("to verify");
+  if (!calibration) return done(calibration.error());
+  StartJob(
+      "verify", VerifySteps(spec.views), "verify on " + std::to_string(spec.views) + " new views",
+      [this, spec, calibration = std::move(*calibration)](
+          const Lease& lease, const Job& job,
+          const Sequencer::OnProgress& progress) -> Result<json> {
+        Sequencer sequencer(*head_, store_, config_.chart);
+        auto result = sequencer.Verify(lease, spec, calibration, progress, job.cancel, job.stay);
+        if (!result) return result.error();
+        const calib::Verification& v = result->verification;
+        spdlog::info("job {}: {} in {:.2f} s: rms {:.3f} px against {:.3f} expected, factor {:.2f}",
+                     job.id, v.ok ? "verified" : "worse than expected", result->seconds, v.rms_px,
+                     v.expected_rms_px, v.factor);
+        json j = calib::ToJson(v);
+        for (size_t k = 0; k < j["views"].size() && k < result->images.size(); ++k) {
+          j["views"][k]["image"] = result->images[k];
+        }
+        j["calibration"] = calibration.created;
+        j["session_path"] = result->session.string();
+        j["seconds"] = result->seconds;
+        return j;
+      },
+      std::move(done));
+}
+
+void Service::StartJob(const std::string& kind, int steps, const std::string& description,
+                       JobWork work, Done done) {
   std::shared_ptr<Job> job;
   {
     std::lock_guard lock(jobs_mu_);
     job = std::make_shared<Job>();
     job->id = next_job_;
+    job->kind = kind;
   }
-  auto lease = head_->Acquire({Activity::kJob, job->id});
+  auto lease = head_->Acquire({kind == "verify" ? Activity::kVerifyJob : Activity::kJob, job->id});
   if (!lease) return done(lease.error());
   if (Status saved = store_.SaveLastJob(job->id); !saved) {
     spdlog::warn("job {}: its number may be given again after a restart: {}", job->id,
@@ -610,14 +697,13 @@ void Service::Calibrate(const json& params, const std::shared_ptr<Client>&, Done
     std::lock_guard lock(jobs_mu_);
     ++next_job_;
     job->created = calib::NowIso8601();
-    job->steps = SequenceSteps(static_cast<int>(spec.motions.size()) + 1);
+    job->steps = steps;
     job->what = "queued";
     jobs_[job->id] = job;
     while (jobs_.size() > kJobsKept) jobs_.erase(jobs_.begin());
     current_job_ = job;
   }
-  spdlog::info("job {}: calibration with {} motions, method {}, model {}, kinematics {}", job->id,
-               spec.motions.size(), method, model, kinematics);
+  spdlog::info("job {}: {}", job->id, description);
   auto shared = std::make_shared<Lease>(std::move(*lease));
   auto publish = [this, job] {
     json j;
@@ -628,32 +714,26 @@ void Service::Calibrate(const json& params, const std::shared_ptr<Client>&, Done
     asio::post(io_, [this, j] { Publish("job", j); });
   };
   OnWorker(
-      [this, shared, job, spec, publish]() mutable -> Result<json> {
+      [this, shared, job, work = std::move(work), publish]() mutable -> Result<json> {
         {
           std::lock_guard lock(jobs_mu_);
           job->state = JobState::kRunning;
         }
-        Sequencer sequencer(*head_, store_, config_.chart);
-        auto result = sequencer.Run(
-            *shared, spec,
-            [&](const Progress& p) {
-              {
-                std::lock_guard lock(jobs_mu_);
-                job->step = p.step;
-                job->what = p.what;
-              }
-              spdlog::info("job {}: step {} of {}: {}", job->id, p.step, p.steps, p.what);
-              publish();
-            },
-            job->cancel, job->stay);
+        auto result = work(*shared, *job, [&](const Progress& p) {
+          {
+            std::lock_guard lock(jobs_mu_);
+            job->step = p.step;
+            job->what = p.what;
+          }
+          spdlog::info("job {}: step {} of {}: {}", job->id, p.step, p.steps, p.what);
+          publish();
+        });
         {
           std::lock_guard lock(jobs_mu_);
           if (result) {
             job->state = JobState::kDone;
             job->what = "done";
-            job->result = json::parse(calib::CalibrationToJson(result->calibration));
-            job->result["session_path"] = result->session.string();
-            job->result["seconds"] = result->seconds;
+            job->result = std::move(*result);
           } else {
             job->state = result.error().code == ErrorCode::kCancelled ? JobState::kCancelled
                                                                       : JobState::kFailed;
@@ -661,17 +741,7 @@ void Service::Calibrate(const json& params, const std::shared_ptr<Client>&, Done
           }
           if (current_job_ == job) current_job_.reset();
         }
-        if (result) {
-          std::lock_guard lock(calibration_mu_);
-          calibration_ = job->result;
-          calibration_.erase("session_path");
-          calibration_.erase("seconds");
-          spdlog::info("job {}: done in {:.2f} s, rms {:.3f} px, saved to {}", job->id,
-                       result->seconds, result->calibration.solution.report.rms_px,
-                       store_.CalibrationPath().string());
-        } else {
-          spdlog::warn("job {}: {}", job->id, result.error().message);
-        }
+        if (!result) spdlog::warn("job {}: {}", job->id, result.error().message);
         shared.reset();  // the head is free before anyone hears the job ended
         publish();
         return json(nullptr);
@@ -680,7 +750,7 @@ void Service::Calibrate(const json& params, const std::shared_ptr<Client>&, Done
   json j;
   {
     std::lock_guard lock(jobs_mu_);
-    j = {{"job", job->id}, {"state", ToString(job->state)}};
+    j = {{"job", job->id}, {"kind", job->kind}, {"state", ToString(job->state)}};
   }
   done(j);
 }

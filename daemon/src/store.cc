@@ -184,8 +184,9 @@ Result<fs::path> Store::NewSession() const {
   return MakeError(ErrorCode::kIo, "cannot find a free session folder name for " + base);
 }
 
-Result<fs::path> Store::SaveSession(const calib::Session& session,
-                                    const std::vector<cv::Mat>& images) const {
+Result<fs::path> Store::SaveSession(
+    const calib::Session& session, const std::vector<cv::Mat>& images,
+    const std::vector<std::pair<std::string, std::string>>& files) const {
   // Reserved under its name, written whole in a hidden folder beside it,
   // then renamed over the empty reservation: a kill in the middle leaves an
   // empty reservation and a .partial folder, both removed at start-up.
@@ -200,6 +201,9 @@ Result<fs::path> Store::SaveSession(const calib::Session& session,
     saved = SaveImage(partial / session.views[k].image, images.at(k));
   }
   if (saved) saved = calib::WriteSession(session, partial / "session.json");
+  for (const auto& [name, contents] : files) {
+    if (saved) saved = calib::WriteFileAtomically(partial / name, contents);
+  }
   if (saved) {
     fs::rename(partial, *folder, ec);  // over the empty reservation
     if (ec) saved = IoError("cannot rename " + partial.string() + " to " + folder->string(), ec);

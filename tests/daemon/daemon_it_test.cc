@@ -21,6 +21,7 @@
 
 #include "daemon/daemon_harness.h"
 #include "pthead/calib/detect.h"
+#include "pthead/calib/files.h"
 #include "pthead/calib/image_file.h"
 #include "pthead/calib/problem.h"
 #include "test_support.h"
@@ -119,9 +120,11 @@ class DaemonTest : public TempDirTest {
     return c;
   }
 
-  // Runs a calibration on `client` (subscribed to jobs) and returns its last event.
-  static json RunJob(RpcClient& client, const json& params = json::object()) {
-    json started = Result(client, "calibrate", params);
+  // Runs a calibration (or another job) on `client` (subscribed to jobs) and
+  // returns its last event.
+  static json RunJob(RpcClient& client, const json& params = json::object(),
+                     const std::string& method = "calibrate") {
+    json started = Result(client, method, params);
     const int id = started.value("job", 0);
     auto end = client.WaitEvent("job", [&](const json& e) {
       return e["job"] == id &&
@@ -236,6 +239,97 @@ TEST_F(DaemonTest, CalibratesAHeadBuiltToATolerance) {
   EXPECT_EQ(bad["error"]["code"], protocol::kInvalidParams) << bad.dump();
   EXPECT_NE(bad["error"]["message"].get<std::string>().find("\"axes\" or \"ideal\""),
             std::string::npos);
+}
+
+// Verification on new views (issue 15): a good calibration verifies ok on 4
+// planned views, each seeing the whole chart, and the session is saved with
+// its verification; one solved with a wrong step size, or with the camera
+// moved on its mount since, is worse than expected.
+TEST_F(DaemonTest, VerifiesAGoodCalibrationAndFlagsAWrongStepOrAMovedCamera) {
+  json config = Config();
+  fs::path good_session;
+  {
+    TestDaemon daemon(dir_, config);
+    RpcClient client(daemon.socket());
+    EXPECT_EQ(ErrorCode(client, "verify"), protocol::kNotFound);
+    Result(client, "subscribe", {{"topics", {"job"}}});
+    const json calibrated = RunJob(client);
+    ASSERT_EQ(calibrated["state"], "done") << calibrated.dump(2);
+    good_session = calibrated["result"]["session_path"].get<std::string>();
+    for (const json& bad :
+         {json{{"views", 2}}, json{{"views", 33}}, json{{"tolerance", 0.5}}, json{{"view", 4}}}) {
+      EXPECT_EQ(ErrorCode(client, "verify", bad), protocol::kInvalidParams) << bad.dump();
+    }
+    const json end = RunJob(client, {{"views", 4}}, "verify");
+    ASSERT_EQ(end["state"], "done") << end.dump(2) << daemon.Log();
+    EXPECT_EQ(end["kind"], "verify");
+    const json& v = end["result"];
+    EXPECT_EQ(v["verdict"], "ok") << v.dump(2);
+    EXPECT_LT(v["factor"].get<double>(), 1.5);
+    EXPECT_GT(v["expected_rms_px"].get<double>(), 0);
+    ASSERT_EQ(v["views"].size(), 4u);
+    const fs::path session = v["session_path"].get<std::string>();
+    EXPECT_TRUE(fs::exists(session / "verification.json"));
+    for (const json& view : v["views"]) {
+      EXPECT_EQ(view["points"], 54);
+      EXPECT_TRUE(fs::exists(session / view["image"].get<std::string>()));
+      // Away from the calibration's views (0 to 5 degrees).
+      EXPECT_GT(
+          std::hypot(view["pan_deg"].get<double>() - 2.5, view["tilt_deg"].get<double>() - 2.5),
+          4.0)
+          << view.dump();
+    }
+    std::cout << "good: rms " << v["rms_px"] << " px, expected " << v["expected_rms_px"]
+              << ", factor " << v["factor"] << std::endl;
+    const json status = Result(client, "status");
+    EXPECT_EQ(status["pan_steps"], 0);
+    EXPECT_EQ(status["tilt_steps"], 0);
+    EXPECT_EQ(daemon.Terminate(), 0);
+  }
+  const fs::path current = dir_ / "state" / "calibration.json";
+  const fs::path good = dir_ / "good-calibration.json";
+  fs::copy_file(current, good);
+
+  // Solved from the same session as if each step were 5% larger.
+  auto session = calib::ReadSession(good_session / "session.json");
+  ASSERT_TRUE(session.ok());
+  session->pan_step_deg *= 1.05;
+  session->tilt_step_deg *= 1.05;
+  auto problem = calib::BuildProblem(*session, good_session);
+  ASSERT_TRUE(problem.ok()) << problem.error().message;
+  auto wrong = calib::Solve(*problem, {});
+  ASSERT_TRUE(wrong.ok());
+  ASSERT_TRUE(
+      calib::WriteCalibration(
+          {calib::NowIso8601(), session->image_size, *wrong, good_session.string()}, current)
+          .ok());
+  auto verify_once = [&](const json& with) {
+    TestDaemon daemon(dir_, with);
+    RpcClient client(daemon.socket());
+    Result(client, "subscribe", {{"topics", {"job"}}});
+    const json end = RunJob(client, json::object(), "verify");
+    EXPECT_EQ(end["state"], "done") << end.dump(2) << daemon.Log();
+    EXPECT_EQ(daemon.Terminate(), 0);
+    return end["result"];
+  };
+  const json stepped = verify_once(config);
+  EXPECT_EQ(stepped["verdict"], "worse_than_expected") << stepped.dump(2);
+  std::cout << "wrong step: rms " << stepped["rms_px"] << " px, factor " << stepped["factor"]
+            << std::endl;
+
+  // The good calibration, and the camera turned 0.1 degrees on its mount.
+  fs::copy_file(good, current, fs::copy_options::overwrite_existing);
+  json moved = config;
+  moved["sim"]["camera_from_robot"] = {
+      {"R",
+       {{1, 0, 0},
+        {0, std::cos(0.1 * M_PI / 180), -std::sin(0.1 * M_PI / 180)},
+        {0, std::sin(0.1 * M_PI / 180), std::cos(0.1 * M_PI / 180)}}},
+      {"t", {0.0, 0.05, -0.03}}};
+  const json knocked = verify_once(moved);
+  EXPECT_EQ(knocked["verdict"], "worse_than_expected") << knocked.dump(2);
+  std::cout << "moved camera: rms " << knocked["rms_px"] << " px, factor " << knocked["factor"]
+            << std::endl;
 }
 
 // Pointing and exports (issue 15): after `point` at a chart corner seen off-centre, by

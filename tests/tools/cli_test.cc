@@ -255,6 +255,41 @@ TEST_F(Cli, CtlDrivesTheDaemon) {
   r = Sh(ctl + "--json calibration show");
   EXPECT_EQ(r.code, 0) << r.out;
   EXPECT_EQ(nlohmann::json::parse(r.out)["format"], "pthead-calibration/1");
+  // Verify on new views, then the same offline from the session it saved.
+  r = Sh(ctl + "verify --wait");
+  EXPECT_EQ(r.code, 0) << r.out;
+  EXPECT_NE(r.out.find("100% done"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("verdict:      ok (factor "), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("view 4 "), std::string::npos) << r.out;
+  r = Sh(ctl + "--json verify --wait --views 3");
+  ASSERT_EQ(r.code, 0) << r.out;
+  // The result is the last line (the progress went to stderr before it).
+  const size_t last = r.out.rfind('\n', r.out.size() - 2);
+  const nlohmann::json verified =
+      nlohmann::json::parse(r.out.substr(last == std::string::npos ? 0 : last + 1));
+  const std::string offline = Bin("pthead-calibrate") + " verify " +
+                              (dir_ / "state" / "calibration.json").string() + " " +
+                              verified["session_path"].get<std::string>();
+  r = Sh(offline + " --json");
+  ASSERT_EQ(r.code, 0) << r.out;
+  const nlohmann::json again = nlohmann::json::parse(r.out);
+  EXPECT_NEAR(again["factor"].get<double>(), verified["factor"].get<double>(), 1e-9);
+  EXPECT_EQ(again["views"].size(), 3u);
+  // The camera 1 cm off where the calibration has it: exit 4.
+  nlohmann::json moved = nlohmann::json::parse(std::ifstream(dir_ / "state" / "calibration.json"));
+  moved["camera_from_robot"]["t"][0] = moved["camera_from_robot"]["t"][0].get<double>() + 0.01;
+  std::ofstream(dir_ / "moved.json") << moved.dump();
+  r = Sh(Bin("pthead-calibrate") + " verify " + (dir_ / "moved.json").string() + " " +
+         verified["session_path"].get<std::string>());
+  EXPECT_EQ(r.code, 4) << r.out;
+  EXPECT_NE(r.out.find("verdict:      worse than expected: factor "), std::string::npos) << r.out;
+  r = Sh(offline + " --tolerance 0.5");
+  EXPECT_EQ(r.code, 2) << r.out;
+  r = Sh(Bin("pthead-calibrate") + " verify " + (dir_ / "none.json").string() + " " +
+         verified["session_path"].get<std::string>());
+  EXPECT_EQ(r.code, 1) << r.out;
+  r = Sh(ctl + "verify --views 2");
+  EXPECT_EQ(r.code, 2) << r.out;
   r = Sh(ctl + "point --pixel 700 500");
   EXPECT_EQ(r.code, 0) << r.out;
   EXPECT_NE(r.out.find("; the point is predicted at ("), std::string::npos) << r.out;
@@ -287,7 +322,7 @@ TEST_F(Cli, CtlDrivesTheDaemon) {
   EXPECT_EQ(nlohmann::json::parse(r.out)["state"], "done");
   r = Sh(ctl + "calibrate --wait --motions '[{\"pan_deg\": 60}, {\"tilt_deg\": 5}]'");
   EXPECT_EQ(r.code, 1) << r.out;
-  EXPECT_NE(r.out.find("job 2 failed: chart not found in view 2 of 3"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("job 4 failed: chart not found in view 2 of 3"), std::string::npos) << r.out;
   r = Sh(ctl + "subscribe position --seconds 1 & sleep 0.3; " + ctl + "move --pan 1; wait");
   EXPECT_EQ(r.code, 0) << r.out;
   EXPECT_NE(r.out.find("\"topic\":\"position\""), std::string::npos) << r.out;

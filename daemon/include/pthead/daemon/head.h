@@ -19,11 +19,12 @@
 
 namespace pthead::daemon {
 
-// What holds the head (a Lease): one motion, a reset, a capture or a job.
-enum class Activity { kMove, kHome, kCapture, kJob };
+// What holds the head (a Lease): one motion, a reset, a capture or a job
+// (a calibration, or a verify run).
+enum class Activity { kMove, kHome, kCapture, kJob, kVerifyJob };
 struct Holder {
   Activity activity = Activity::kMove;
-  int job = 0;  // kJob: its number
+  int job = 0;  // kJob, kVerifyJob: its number
 };
 // "move", "home", "capture", "job 3": for messages and `busy_with`.
 std::string ToString(const Holder& holder);
@@ -57,7 +58,7 @@ class Lease {
 // Threads (who calls what):
 //   main thread:   Start, the destructor.
 //   IO thread:     Acquire, OnPosition, and the readers below.
-//   any thread:    State, Resolution, StepsFromDegrees, CheckLimits,
+//   any thread:    State, Resolution, StepsFromDegrees, CheckLimits, Limits,
 //                  LastMotionEndNs, Stops, DescribeUnit, DescribeCamera:
 //                  they never wait for the hardware.
 //   worker thread: Move, AwaitStopped, Home, FrameAfter, Position, each
@@ -89,6 +90,8 @@ class Head {
   [[nodiscard]] drivers::StepSize Resolution() const { return step_; }
   [[nodiscard]] drivers::Steps StepsFromDegrees(double pan_deg, double tilt_deg) const;
   [[nodiscard]] Status CheckLimits(const drivers::Steps& target) const;
+  // The limits CheckLimits checks against: the unit's, narrowed by the config's.
+  [[nodiscard]] drivers::StepLimits Limits() const;
 
   // These need a Lease and block. A Stop during a move ends it with kCancelled.
   Result<drivers::Steps> Move(const Lease& lease, const drivers::Steps& target, bool wait);

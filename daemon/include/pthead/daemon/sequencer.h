@@ -1,5 +1,6 @@
 // The calibration sequencer: the paper's sequence (from where the head is,
-// tilt +5 degrees, then pan +5 degrees) or any motion list. For each view:
+// tilt +5 degrees, then pan +5 degrees) or any motion list, and the verify
+// run's planned views (calib/verify.h). For each view:
 // move, wait until the unit reports the move done and the settle time has
 // passed, take a frame exposed after that instant, record the steps reached,
 // and detect the chart (while the head moves on). Then solve, save the
@@ -17,6 +18,7 @@
 
 #include "pthead/calib/files.h"
 #include "pthead/calib/solver.h"
+#include "pthead/calib/verify.h"
 #include "pthead/daemon/head.h"
 #include "pthead/daemon/store.h"
 
@@ -35,6 +37,17 @@ struct SequenceSpec {
   calib::SolveOptions solve;
 };
 
+// A verify run: `views` new positions planned from the calibration (within
+// the limits, the chart wholly in view, away from the calibration's views).
+struct VerifySpec {
+  explicit VerifySpec(const SequenceConfig& config)
+      : settle_ms(config.settle_ms), frame_timeout_ms(config.frame_timeout_ms) {}
+  int views = 4;
+  int settle_ms;
+  int frame_timeout_ms;
+  double tolerance = calib::kDefaultVerifyTolerance;
+};
+
 struct Progress {
   int step = 0;      // 1-based: the step now under way
   int steps = 0;     // of how many
@@ -45,6 +58,13 @@ struct SequenceResult {
   calib::CalibrationFile calibration;
   std::filesystem::path session;  // its folder
   double seconds = 0;             // the whole run, the return included
+};
+
+struct VerifyResult {
+  calib::Verification verification;
+  std::vector<std::string> images;  // each view's, relative to the session folder
+  std::filesystem::path session;    // its folder, verification.json in it
+  double seconds = 0;
 };
 
 // Threads: made and run on the service's worker thread; `progress` is
@@ -61,8 +81,30 @@ class Sequencer {
   Result<SequenceResult> Run(const Lease& lease, const SequenceSpec& spec,
                              const OnProgress& progress, const std::atomic<bool>& cancel,
                              const std::atomic<bool>& stay);
+  // Checks `calibration` on new views (calib/verify.h): plans them, moves to
+  // each, captures and detects, predicts, saves the session with its
+  // verification.json, and returns the head to where it started. The same
+  // failures, cancel and stay as Run.
+  Result<VerifyResult> Verify(const Lease& lease, const VerifySpec& spec,
+                              const calib::CalibrationFile& calibration, const OnProgress& progress,
+                              const std::atomic<bool>& cancel, const std::atomic<bool>& stay);
 
  private:
+  struct Captured;
+  class Returner;  // takes the head back to the start: at the end, or after a failure
+  // From `here`, moves to each target in turn (none where the head already
+  // is: the first view of a calibration), waits for the settle, captures and
+  // starts the detection (which goes on while the head moves on). Then
+  // reports the step `then`, sets off back to the start, and waits for the
+  // detections.
+  Status CaptureViews(const Lease& lease, drivers::Steps here,
+                      const std::vector<drivers::Steps>& targets, int settle_ms,
+                      int frame_timeout_ms, const std::function<void(const std::string&)>& report,
+                      const std::string& then, const std::atomic<bool>& cancel, Returner& returner,
+                      Captured& out);
+  // Waits for the detections and fills in each view's points.
+  Status Detected(Captured& captured);
+
   Head& head_;
   const Store& store_;
   calib::Chart chart_;
@@ -71,5 +113,8 @@ class Sequencer {
 // The steps of a run with `views` views: a capture for each, a move before
 // each but the first, the solve, the save and the return.
 int SequenceSteps(int views);
+// The steps of a verify run: a move and a capture for each view, the
+// verification, the save and the return.
+int VerifySteps(int views);
 
 }  // namespace pthead::daemon

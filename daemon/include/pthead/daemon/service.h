@@ -29,6 +29,7 @@
 #include "pthead/calib/files.h"
 #include "pthead/daemon/config.h"
 #include "pthead/daemon/head.h"
+#include "pthead/daemon/sequencer.h"
 #include "pthead/daemon/store.h"
 #include "pthead/protocol/jsonrpc.h"
 
@@ -76,6 +77,7 @@ class Service {
   static const char* ToString(JobState state);
   struct Job {
     int id = 0;
+    std::string kind;  // "calibrate" or "verify"
     JobState state = JobState::kQueued;
     std::string created;
     int step = 0, steps = 0;
@@ -95,6 +97,7 @@ class Service {
   void Home(const nlohmann::json& params, const std::shared_ptr<Client>&, Done done);
   void Capture(const nlohmann::json& params, const std::shared_ptr<Client>&, Done done);
   void Calibrate(const nlohmann::json& params, const std::shared_ptr<Client>&, Done done);
+  void Verify(const nlohmann::json& params, const std::shared_ptr<Client>&, Done done);
   void JobGet(const nlohmann::json& params, const std::shared_ptr<Client>&, Done done);
   void JobCancel(const nlohmann::json& params, const std::shared_ptr<Client>&, Done done);
   void Point(const nlohmann::json& params, const std::shared_ptr<Client>&, Done done);
@@ -109,6 +112,15 @@ class Service {
     Done done;  // null once answered
   };
   void ReplyWhenFree(const std::shared_ptr<StopWait>& wait);
+  // A job's work, on the worker thread with the head held: its result, or
+  // why it failed (kCancelled: cancelled).
+  using JobWork =
+      std::function<Result<nlohmann::json>(const Lease&, const Job&, const Sequencer::OnProgress&)>;
+  // Takes the head for a job (kBusy, answered now, when it is held), numbers
+  // and keeps it, answers {job, kind, state}, runs `work` on the worker and
+  // publishes each step and the end on the "job" topic.
+  void StartJob(const std::string& kind, int steps, const std::string& description, JobWork work,
+                Done done);
   // Halts the head on the halter thread, then `halted` with the outcome on
   // the IO thread. Halts asked for while one is under way share the next.
   void Halt(std::function<void(const Status&)> halted);

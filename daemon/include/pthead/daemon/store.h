@@ -3,8 +3,9 @@
 // the middle of a write, finds the previous state whole.
 //
 //   STATE_DIR/calibration.json        the current calibration
-//   STATE_DIR/sessions/<time>/        one folder per calibration run:
-//                                     session.json, view-0.png, ...
+//   STATE_DIR/sessions/<time>/        one folder per calibration or verify
+//                                     run: session.json, view-0.png, ...
+//                                     (and a verify's verification.json)
 //   STATE_DIR/captures/               frames saved by `capture`
 //   STATE_DIR/last_job                the number of the last job started
 //   STATE_DIR/ptheadd.lock            the folder's lock
@@ -14,6 +15,7 @@
 #include <memory>
 #include <opencv2/core.hpp>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "pthead/calib/files.h"
@@ -47,10 +49,12 @@ class Store {
   // overwrite it; returns where it went.
   [[nodiscard]] Result<std::filesystem::path> SetAsideCalibration() const;
   // The session, with views[k].image written from images[k] and its
-  // session.json, in a new folder named by the time; returns the folder. A
-  // failure (a full or read-only disk) leaves no part of it behind.
-  [[nodiscard]] Result<std::filesystem::path> SaveSession(const calib::Session& session,
-                                                          const std::vector<cv::Mat>& images) const;
+  // session.json (and each of `files`, name and contents), in a new folder
+  // named by the time; returns the folder. A failure (a full or read-only
+  // disk) leaves no part of it behind.
+  [[nodiscard]] Result<std::filesystem::path> SaveSession(
+      const calib::Session& session, const std::vector<cv::Mat>& images,
+      const std::vector<std::pair<std::string, std::string>>& files = {}) const;
   // A PNG written atomically.
   [[nodiscard]] static Status SaveImage(const std::filesystem::path& file, const cv::Mat& image);
   // Where a client's `capture` path points, confined to captures/: relative

@@ -1,0 +1,45 @@
+// How ptheadctl verify and pthead-calibrate verify print a verification
+// (the JSON of docs/calibration.md), and the exit code its verdict gives.
+#pragma once
+
+#include <cstdio>
+#include <nlohmann/json.hpp>
+#include <string>
+
+namespace pthead::tools {
+
+// The exit code of a verification that finds the calibration worse than expected.
+inline constexpr int kExitWorseThanExpected = 4;  // ptheadctl has 3 for no daemon
+
+inline int VerdictExit(const nlohmann::json& v) {
+  return v.value("verdict", "") == "ok" ? 0 : kExitWorseThanExpected;
+}
+
+inline void PrintVerification(const nlohmann::json& v) {
+  const double factor = v.value("factor", 0.0), tolerance = v.value("tolerance", 0.0);
+  if (v.value("verdict", "") == "ok") {
+    std::printf("verdict:      ok (factor %.2f, at most %.2f)\n", factor, tolerance);
+  } else {
+    std::printf(
+        "verdict:      worse than expected: factor %.2f, above %.2f. The camera may have moved "
+        "on its mount, or the model does not fit the head (its step size, its axes): calibrate "
+        "again\n",
+        factor, tolerance);
+  }
+  std::printf("rms:          %.3f px, expected %.3f px (image noise %.3f px a coordinate)\n",
+              v.value("rms_px", 0.0), v.value("expected_rms_px", 0.0),
+              v.value("image_sigma_px", 0.0));
+  int k = 0;
+  for (const nlohmann::json& view : v.value("views", nlohmann::json::array())) {
+    std::printf(
+        "view %-2d       pan %7.3f deg, tilt %7.3f deg: rms %.3f px (expected %.3f), max "
+        "%.3f px, %d points\n",
+        ++k, view.value("pan_deg", 0.0), view.value("tilt_deg", 0.0), view.value("rms_px", 0.0),
+        view.value("expected_rms_px", 0.0), view.value("max_px", 0.0), view.value("points", 0));
+  }
+  if (v.contains("session_path") && v["session_path"].is_string()) {
+    std::printf("session:      %s\n", v["session_path"].get<std::string>().c_str());
+  }
+}
+
+}  // namespace pthead::tools
