@@ -27,6 +27,7 @@ include(GNUInstallDirs)
 add_subdirectory(base)      # Result/Error vocabulary, version
 add_subdirectory(image)     # PNG, JPEG and PNM files to and from cv::Mat
 add_subdirectory(calib)     # the calibration math, detection, file formats
+add_subdirectory(report)    # the HTML report of a calibration or a verification
 add_subdirectory(protocol)  # JSON-RPC 2.0 messages
 add_subdirectory(drivers)   # hardware interfaces and real drivers
 add_subdirectory(sim)       # simulated head implementing the driver interfaces

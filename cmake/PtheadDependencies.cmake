@@ -41,6 +41,7 @@ pthead_find_package(JPEG libjpeg62-turbo-dev)
 pthead_find_pkgconfig(LIBSERIAL libserial libserial-dev)
 pthead_find_pkgconfig(SYSTEMD libsystemd libsystemd-dev)
 pthead_find_pkgconfig(ARAVIS aravis-0.8 "libaravis-dev libusb-1.0-0-dev")
+pthead_find_pkgconfig(CAIRO cairo libcairo2-dev)
 
 if(PTHEAD_BUILD_TESTS)
   pthead_find_package(GTest libgtest-dev)

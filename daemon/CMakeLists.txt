@@ -7,7 +7,7 @@ target_include_directories(pthead_daemon PUBLIC include)
 target_link_libraries(pthead_daemon PUBLIC pthead::calib pthead::sim pthead::drivers spdlog::spdlog
                                             pthead::asio
                                             pthead::protocol
-                                     PRIVATE pthead::image)
+                                     PRIVATE pthead::image pthead::report)
 pthead_warnings(pthead_daemon)
 
 add_executable(ptheadd src/main.cc)

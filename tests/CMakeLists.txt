@@ -36,6 +36,7 @@ pthead_test(calib_test
 target_include_directories(calib_test PRIVATE ${CMAKE_SOURCE_DIR}/calib/src)
 
 pthead_test(image_test SOURCES image/codec_test.cc LIBS pthead::image opencv_imgcodecs)
+pthead_test(report_test SOURCES report/report_test.cc LIBS pthead::report pthead::sim opencv_imgcodecs)
 pthead_test(protocol_test SOURCES protocol/jsonrpc_test.cc LIBS pthead::protocol)
 pthead_test(drivers_test SOURCES drivers/units_test.cc drivers/serial_ptu_test.cc
   drivers/fake_v4l2.cc drivers/v4l2_camera_test.cc drivers/ptu_reply_test.cc

@@ -14,6 +14,7 @@
 #include "pthead/calib/exports.h"
 #include "pthead/calib/files.h"
 #include "pthead/calib/verify.h"
+#include "pthead/report/report.h"
 #include "pthead/version.h"
 #include "verification_text.h"
 
@@ -100,8 +101,19 @@ void PrintSummary(const calib::Solution& s, size_t views, size_t points, const s
   std::printf("wrote %s\n", out.c_str());
 }
 
+// Writes `r` into `dir` and says where; false (having said why) when it fails.
+bool WriteReport(const report::Report& r, const std::string& dir) {
+  auto index = report::Write(r, dir);
+  if (!index) {
+    std::cerr << "pthead-calibrate: the report was not written: " << index.error().message << "\n";
+    return false;
+  }
+  std::cout << "report: " << index->string() << "\n";
+  return true;
+}
+
 struct SolveArgs {
-  std::string dir, output, method = "lm", model = "pinhole";
+  std::string dir, output, report, method = "lm", model = "pinhole";
   std::string kinematics;  // empty: the solver's default
   std::uint64_t seed = 1;
   calib::PosePrior pose_prior;
@@ -140,6 +152,14 @@ int Solve(const SolveArgs& args) {
   size_t points = 0;
   for (const auto& v : problem->views) points += v.world.size();
   PrintSummary(*solution, problem->views.size(), points, out.string());
+  if (!args.report.empty()) {
+    auto images = report::SessionImages(*session, folder);
+    if (!images) return Fail(images.error().message);
+    if (!WriteReport(report::CalibrationReport(file, *problem, session->chart, *images),
+                     args.report)) {
+      return kExitError;
+    }
+  }
   return 0;
 }
 
@@ -168,7 +188,7 @@ int ExportTo(const ExportArgs& args) {
 }
 
 struct VerifyArgs {
-  std::string calibration, dir;
+  std::string calibration, dir, report;
   double tolerance = calib::kDefaultVerifyTolerance;
   bool json = false;
 };
@@ -205,6 +225,15 @@ int Verify(const VerifyArgs& args, std::int64_t max_image_pixels) {
     std::cout << out.dump() << "\n";
   } else {
     tools::PrintVerification(out);
+  }
+  if (!args.report.empty()) {
+    auto images = report::SessionImages(*session, folder);
+    if (!images) return Fail(images.error().message);
+    if (!WriteReport(
+            report::VerificationReport(*verification, *file, views, session->chart, *images),
+            args.report)) {
+      return kExitError;
+    }
   }
   return tools::VerdictExit(out);
 }
@@ -264,6 +293,8 @@ int Run(int argc, char** argv) {
   solve->add_option("SESSION_DIR", sa.dir, "Capture session folder (holds session.json)")
       ->required();
   solve->add_option("-o,--output", sa.output, "Result file (default SESSION_DIR/calibration.json)");
+  solve->add_option("--report", sa.report,
+                    "Also write the report (index.html, annotated views, charts) into this folder");
   solve->add_option("--method", sa.method, "Refinement: lm (default), ea or closed-form")
       ->capture_default_str();
   solve->add_option("--model", sa.model, "Camera model: " + calib::CameraModelNames())
@@ -314,6 +345,9 @@ int Run(int argc, char** argv) {
       ->capture_default_str()
       ->check(CLI::Range(1.0, 100.0));
   verify->add_flag("--json", va.json, "Print the verification as JSON");
+  verify->add_option("--report", va.report,
+                     "Also write the report (index.html, annotated views, charts) into this "
+                     "folder");
 
   std::string image, chart;
   auto* detect = app.add_subcommand("detect", "Find a chessboard in an image; print JSON");

@@ -214,6 +214,9 @@ void PrintCalibration(const json& c) {
   if (c.contains("session") && c["session"].is_string()) {
     std::cout << "session:      " << c["session"].get<std::string>() << "\n";
   }
+  if (c.contains("report_path") && c["report_path"].is_string()) {
+    std::cout << "report:       " << c["report_path"].get<std::string>() << "\n";
+  }
 }
 
 // JSON text, or a discarded value: parse() without exceptions still throws
@@ -567,6 +570,12 @@ void AddCalibration(CLI::App& app, Handlers& handlers) {
   auto* show = sub->add_subcommand("show", "Print it");
   handlers[show] = [](Session& s) {
     return s.CallAndPrint("calibration.get", json::object(), false, PrintCalibration);
+  };
+  auto* report = sub->add_subcommand(
+      "report", "Print the path of its report's page (index.html), to open in a browser");
+  handlers[report] = [](Session& s) {
+    return s.CallAndPrint("calibration.report", json::object(), false,
+                          [](const json& r) { PrintLine(r.value("path", "")); });
   };
   auto* exporter =
       sub->add_subcommand("export", "Write it in a format other stacks read: opencv, ros or tf");

@@ -37,8 +37,11 @@ inline void PrintVerification(const nlohmann::json& v) {
         ++k, view.value("pan_deg", 0.0), view.value("tilt_deg", 0.0), view.value("rms_px", 0.0),
         view.value("expected_rms_px", 0.0), view.value("max_px", 0.0), view.value("points", 0));
   }
-  if (v.contains("session_path") && v["session_path"].is_string()) {
-    std::printf("session:      %s\n", v["session_path"].get<std::string>().c_str());
+  for (const char* key : {"session_path", "report_path"}) {
+    if (v.contains(key) && v[key].is_string()) {
+      std::printf("%-14s%s\n",
+                  key[0] == 's' ? "session:" : "report:", v[key].get<std::string>().c_str());
+    }
   }
 }
 

@@ -5,6 +5,7 @@
 
 #include "pthead/calib/detect.h"
 #include "pthead/daemon/threads.h"
+#include "pthead/report/report.h"
 
 namespace pthead::daemon {
 
@@ -29,6 +30,12 @@ Status SleepUnlessCancelled(int ms, const std::atomic<bool>& cancel) {
         std::chrono::milliseconds(5), end - std::chrono::steady_clock::now()));
   }
   return {};
+}
+
+ReportOutcome WriteReport(const report::Report& r, const fs::path& session) {
+  auto index = report::Write(r, session / "report");
+  if (!index) return {{}, "the report was not written: " + index.error().message};
+  return {*index, {}};
 }
 
 }  // namespace
@@ -206,14 +213,16 @@ Result<SequenceResult> Sequencer::Run(const Lease& lease, const SequenceSpec& sp
   if (!folder) return returner.Fail(folder.error());
   SequenceResult out;
   out.session = *folder;
-
-  // The calibration becomes current only once the whole run has succeeded.
-  report("returning to the start");
-  if (Status s = returner.Arrived(); !s) return returner.Fail(s.error());
   out.calibration.created = calib::NowIso8601();
   out.calibration.image_size = session.image_size;
   out.calibration.solution = *solution;
   out.calibration.session = fs::relative(*folder, store_.dir()).string();
+  out.report = WriteReport(
+      report::CalibrationReport(out.calibration, *problem, chart_, captured.images), *folder);
+
+  // The calibration becomes current only once the whole run has succeeded.
+  report("returning to the start");
+  if (Status s = returner.Arrived(); !s) return returner.Fail(s.error());
   if (Status s = store_.SaveCalibration(out.calibration); !s) return s.error();
   out.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   return out;
@@ -300,6 +309,9 @@ Result<VerifyResult> Sequencer::Verify(const Lease& lease, const VerifySpec& spe
   if (!folder) return returner.Fail(folder.error());
   out.session = *folder;
   for (const calib::SessionView& v : session.views) out.images.push_back(v.image);
+  out.report = WriteReport(
+      report::VerificationReport(*verification, calibration, views, chart_, captured.images),
+      *folder);
 
   report("returning to the start");
   if (Status s = returner.Arrived(); !s) return returner.Fail(s.error());

@@ -108,6 +108,16 @@ const char* StateOf(const HeadState& s) {
   return "?";
 }
 
+// A job's report_path: its index.html, or null (and a warning in the log).
+template <typename Job>
+json ReportPath(const Job& job, const ReportOutcome& report) {
+  if (report.index.empty()) {
+    spdlog::warn("job {}: {}", job.id, report.error);
+    return nullptr;
+  }
+  return report.index.string();
+}
+
 json BusyWith(const HeadState& s) { return s.busy ? json(ToString(*s.busy)) : json(nullptr); }
 
 }  // namespace
@@ -150,6 +160,7 @@ Service::Service(asio::io_context& io, Config config, std::unique_ptr<Head> head
                 {"job.cancel", &Service::JobCancel},
                 {"calibration.get", &Service::CalibrationGet},
                 {"calibration.export", &Service::CalibrationExport},
+                {"calibration.report", &Service::CalibrationReport},
                 {"subscribe", &Service::Subscribe}} {
   next_job_ = store_.LastJob() + 1;  // numbers go on across restarts
   if (auto current = store_.Current(); current) {
@@ -296,8 +307,9 @@ void Service::HandleLine(const std::shared_ptr<Client>& client, std::string_view
     return;
   }
   spdlog::debug("pid {} uid {}: {}", client->pid, client->uid, request.method);
-  static const std::set<std::string> kReadOnly = {"status", "calibration.get", "calibration.export",
-                                                  "job.get", "subscribe"};
+  static const std::set<std::string> kReadOnly = {
+      "status",  "calibration.get", "calibration.export", "calibration.report",
+      "job.get", "subscribe"};
   if (client->read_only && kReadOnly.count(request.method) == 0) {
     spdlog::warn("refused {} to pid {} uid {}: read-only group", request.method, client->pid,
                  client->uid);
@@ -618,6 +630,7 @@ void Service::Calibrate(const json& params, const std::shared_ptr<Client>&, Done
                      result->seconds, result->calibration.solution.report.rms_px,
                      store_.CalibrationPath().string());
         doc["session_path"] = result->session.string();
+        doc["report_path"] = ReportPath(job, result->report);
         doc["seconds"] = result->seconds;
         return doc;
       },
@@ -672,6 +685,7 @@ void Service::Verify(const json& params, const std::shared_ptr<Client>&, Done do
         }
         j["calibration"] = calibration.created;
         j["session_path"] = result->session.string();
+        j["report_path"] = ReportPath(job, result->report);
         j["seconds"] = result->seconds;
         return j;
       },
@@ -899,6 +913,20 @@ void Service::CalibrationExport(const json& params, const std::shared_ptr<Client
   auto text = calib::Export(*calibration, *parsed, names);
   if (!text) return done(text.error());
   done(json{{"format", std::string(calib::ToString(*parsed))}, {"text", *text}});
+}
+
+void Service::CalibrationReport(const json& params, const std::shared_ptr<Client>&, Done done) {
+  if (Status s = OnlyKnown(params, {}); !s) return done(s.error());
+  auto calibration = CurrentCalibration("to report on");
+  if (!calibration) return done(calibration.error());
+  const std::filesystem::path index = store_.dir() / calibration->session / "report" / "index.html";
+  std::error_code ec;
+  if (calibration->session.empty() || !std::filesystem::exists(index, ec)) {
+    return done(MakeError(ErrorCode::kNotFound,
+                          "the current calibration has no report (its session has none, or was "
+                          "removed): calibrate again to make one"));
+  }
+  done(json{{"path", index.string()}});
 }
 
 void Service::Subscribe(const json& params, const std::shared_ptr<Client>& client, Done done) {

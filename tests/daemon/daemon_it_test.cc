@@ -171,6 +171,7 @@ TEST_F(DaemonTest, CalibratesTheSimulatedHeadToItsGroundTruth) {
     EXPECT_TRUE(status.contains(key)) << key;
   }
   EXPECT_EQ(ErrorCode(client, "calibration.get"), protocol::kNotFound);
+  EXPECT_EQ(ErrorCode(client, "calibration.report"), protocol::kNotFound);
 
   Result(client, "subscribe", {{"topics", {"job", "position"}}});
   const json end = RunJob(client);
@@ -198,6 +199,14 @@ TEST_F(DaemonTest, CalibratesTheSimulatedHeadToItsGroundTruth) {
   EXPECT_TRUE(fs::exists(dir_ / "state" / "calibration.json"));
   const json current = Result(client, "calibration.get");
   EXPECT_EQ(current["created"], end["result"]["created"]);
+  // Its report, beside the session.
+  const fs::path report = end["result"]["report_path"].get<std::string>();
+  EXPECT_EQ(report, session / "report" / "index.html");
+  EXPECT_TRUE(fs::exists(report));
+  for (const char* file : {"view-0.png", "view-2.png", "residuals.svg", "rms.svg"}) {
+    EXPECT_TRUE(fs::exists(session / "report" / file)) << file;
+  }
+  EXPECT_EQ(Result(client, "calibration.report")["path"], report.string());
   status = Result(client, "status");
   EXPECT_EQ(status["pan_steps"], 0);
   EXPECT_EQ(status["tilt_steps"], 0);
@@ -270,6 +279,8 @@ TEST_F(DaemonTest, VerifiesAGoodCalibrationAndFlagsAWrongStepOrAMovedCamera) {
     ASSERT_EQ(v["views"].size(), 4u);
     const fs::path session = v["session_path"].get<std::string>();
     EXPECT_TRUE(fs::exists(session / "verification.json"));
+    EXPECT_EQ(v["report_path"], (session / "report" / "index.html").string());
+    EXPECT_TRUE(fs::exists(session / "report" / "view-3.png"));
     for (const json& view : v["views"]) {
       EXPECT_EQ(view["points"], 54);
       EXPECT_TRUE(fs::exists(session / view["image"].get<std::string>()));

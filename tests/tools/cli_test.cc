@@ -53,9 +53,23 @@ TEST_F(Cli, SynthThenSolveRecoversTheGroundTruth) {
   const fs::path s = dir_ / "session";
   const Outcome synth = Sh(Bin("pthead-synth") + " --config " + Config() + " --out " + s.string());
   ASSERT_EQ(synth.code, 0) << synth.out;
-  const Outcome solve = Sh(Bin("pthead-calibrate") + " solve " + s.string());
+  const Outcome solve =
+      Sh(Bin("pthead-calibrate") + " solve " + s.string() + " --report " + (s / "report").string());
   ASSERT_EQ(solve.code, 0) << solve.out;
   EXPECT_NE(solve.out.find("RMS"), std::string::npos);
+  EXPECT_NE(solve.out.find("report: " + (s / "report" / "index.html").string()), std::string::npos)
+      << solve.out;
+  for (const char* file : {"index.html", "view-0.png", "view-1.png", "view-2.png", "rms.svg"}) {
+    EXPECT_TRUE(fs::exists(s / "report" / file)) << file;
+  }
+  // A report folder that cannot be made is exit 1, with the reason.
+  std::ofstream(dir_ / "afile") << "x";
+  const Outcome unwritable =
+      Sh(Bin("pthead-calibrate") + " solve " + s.string() + " --output " +
+         (dir_ / "c.json").string() + " --report " + (dir_ / "afile" / "report").string());
+  EXPECT_EQ(unwritable.code, 1) << unwritable.out;
+  EXPECT_NE(unwritable.out.find("the report was not written: cannot create"), std::string::npos)
+      << unwritable.out;
   std::ifstream in(s / "calibration.json");
   const auto result = nlohmann::json::parse(in);
   EXPECT_EQ(result["format"], "pthead-calibration/1");
@@ -252,6 +266,10 @@ TEST_F(Cli, CtlDrivesTheDaemon) {
   EXPECT_EQ(r.code, 0) << r.out;
   EXPECT_NE(r.out.find("100% done"), std::string::npos) << r.out;
   EXPECT_NE(r.out.find("ku:"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("report:       " + (dir_ / "state").string()), std::string::npos) << r.out;
+  r = Sh(ctl + "calibration report");
+  EXPECT_EQ(r.code, 0) << r.out;
+  EXPECT_TRUE(fs::exists(r.out.substr(0, r.out.size() - 1))) << r.out;
   r = Sh(ctl + "--json calibration show");
   EXPECT_EQ(r.code, 0) << r.out;
   EXPECT_EQ(nlohmann::json::parse(r.out)["format"], "pthead-calibration/1");

@@ -54,16 +54,25 @@ struct Progress {
   std::string what;  // "moving to view 2 of 3"
 };
 
+// Where a run's report went (report/ in the session folder), or why it
+// could not be written (which fails nothing else).
+struct ReportOutcome {
+  std::filesystem::path index;  // report/index.html; empty when it failed
+  std::string error;
+};
+
 struct SequenceResult {
   calib::CalibrationFile calibration;
   std::filesystem::path session;  // its folder
-  double seconds = 0;             // the whole run, the return included
+  ReportOutcome report;
+  double seconds = 0;  // the whole run, the return included
 };
 
 struct VerifyResult {
   calib::Verification verification;
   std::vector<std::string> images;  // each view's, relative to the session folder
   std::filesystem::path session;    // its folder, verification.json in it
+  ReportOutcome report;
   double seconds = 0;
 };
 

@@ -103,6 +103,7 @@ class Service {
   void Point(const nlohmann::json& params, const std::shared_ptr<Client>&, Done done);
   void CalibrationGet(const nlohmann::json& params, const std::shared_ptr<Client>&, Done done);
   void CalibrationExport(const nlohmann::json& params, const std::shared_ptr<Client>&, Done done);
+  void CalibrationReport(const nlohmann::json& params, const std::shared_ptr<Client>&, Done done);
   void Subscribe(const nlohmann::json& params, const std::shared_ptr<Client>&, Done done);
 
   struct StopWait {

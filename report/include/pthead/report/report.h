@@ -1,0 +1,72 @@
+// The report of a calibration or a verification: a folder a user opens in a
+// browser, with no network needed.
+//
+//   DIR/index.html      the numbers (parameters with their sigmas, warnings,
+//                       the solver's summary, or the verdict) and the pictures
+//   DIR/view-K.png      each view annotated (OpenCV drawing): the corners
+//                       found, the model's projections, the residual vectors
+//                       magnified (the scale printed on the image), the
+//                       chart's axes
+//   DIR/residuals.svg   every residual of every view, coloured by view (Cairo)
+//   DIR/rms.svg         each view's RMS as a bar (Cairo)
+#pragma once
+
+#include <Eigen/Core>
+#include <filesystem>
+#include <opencv2/core.hpp>
+#include <optional>
+#include <string>
+#include <utility>
+#include <vector>
+
+#include "pthead/calib/files.h"
+#include "pthead/calib/verify.h"
+#include "pthead/result.h"
+
+namespace pthead::report {
+
+// One view as the report draws it.
+struct ReportView {
+  std::string caption;                     // "view 1: pan 0.000 deg, tilt 5.004 deg"
+  cv::Mat image;                           // the frame (8 or 16 bits); empty: a blank canvas
+  std::vector<Eigen::Vector2d> measured;   // the corners found
+  std::vector<Eigen::Vector2d> predicted;  // where the model puts them
+  // The chart's origin and the ends of its x and y axes, projected (three
+  // points), or none.
+  std::vector<Eigen::Vector2d> axes;
+  double rms_px = 0;
+  std::optional<double> expected_rms_px;  // a verification's
+};
+
+struct Report {
+  std::string title;
+  std::optional<std::string> verdict;  // a verification's sentence
+  bool verdict_ok = true;
+  // The numbers, as rows of a table: a name and its value, formatted.
+  std::vector<std::pair<std::string, std::string>> numbers;
+  std::vector<std::string> warnings;
+  calib::ImageSize image_size;
+  std::vector<ReportView> views;
+  double rms_px = 0;  // over all views
+};
+
+// The report of a calibration solved from `problem` (on `chart`), with each
+// view's image (`images[k]`, or none).
+Report CalibrationReport(const calib::CalibrationFile& calibration, const calib::Problem& problem,
+                         const calib::Chart& chart, const std::vector<cv::Mat>& images);
+// The report of `verification` of `calibration` on `views` (the ones
+// verified, in order), with their images.
+Report VerificationReport(const calib::Verification& verification,
+                          const calib::CalibrationFile& calibration,
+                          const std::vector<calib::VerifyView>& views, const calib::Chart& chart,
+                          const std::vector<cv::Mat>& images);
+
+// The images of a session read from its folder (empty where a view has none).
+Result<std::vector<cv::Mat>> SessionImages(const calib::Session& session,
+                                           const std::filesystem::path& folder);
+
+// Writes the report into `dir` (created if needed; files in it replaced,
+// each atomically); returns the path of its index.html.
+Result<std::filesystem::path> Write(const Report& report, const std::filesystem::path& dir);
+
+}  // namespace pthead::report

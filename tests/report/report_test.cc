@@ -1,0 +1,146 @@
+// The report: its files, its numbers, the drawing on its views, and the
+// page as a real browser (headless Chromium) shows it.
+#include "pthead/report/report.h"
+
+#include <gtest/gtest.h>
+
+#include <cstdlib>
+#include <fstream>
+#include <iostream>
+#include <opencv2/imgcodecs.hpp>
+#include <sstream>
+
+#include "pthead/sim/scenarios.h"
+#include "test_support.h"
+
+namespace pthead::report {
+namespace {
+
+namespace fs = std::filesystem;
+
+std::string Slurp(const fs::path& file) {
+  std::ifstream in(file, std::ios::binary);
+  std::stringstream s;
+  s << in.rdbuf();
+  return s.str();
+}
+
+class ReportTest : public pthead::test::TempDirTest {
+ protected:
+  // A solved paper's sequence with a warning to escape, and its report.
+  Report Solved() {
+    const sim::Scenario sc = sim::PaperScenario();
+    problem_ = sim::Observe(sc, 0.1, 3);
+    auto sol = calib::Solve(problem_, {});
+    EXPECT_TRUE(sol.ok());
+    file_ = {"2026-12-16T00:00:00.000Z", sc.scene.image_size, *sol, "sessions/x"};
+    file_.solution.report.warnings.push_back("a <b>bold</b> & odd warning");
+    chart_ = sc.scene.chart;
+    return CalibrationReport(file_, problem_, chart_, {});
+  }
+  calib::Problem problem_;
+  calib::CalibrationFile file_;
+  calib::Chart chart_;
+};
+
+TEST_F(ReportTest, WritesThePageTheViewsAndTheCharts) {
+  const Report r = Solved();
+  ASSERT_EQ(r.views.size(), 3u);
+  auto index = Write(r, dir_ / "report");
+  ASSERT_TRUE(index.ok()) << index.error().message;
+  EXPECT_EQ(*index, dir_ / "report" / "index.html");
+  const std::string html = Slurp(*index);
+  char ku[32];
+  std::snprintf(ku, sizeof ku, "%.3f &plusmn; %.3f", file_.solution.calibration.intrinsics.ku,
+                file_.solution.stddev.intrinsics[calib::kKu]);
+  EXPECT_NE(html.find(ku), std::string::npos) << ku;
+  EXPECT_NE(html.find("a &lt;b&gt;bold&lt;/b&gt; &amp; odd warning"), std::string::npos);
+  EXPECT_EQ(html.find("<b>bold"), std::string::npos);
+  // Nothing from the network: every src is a file beside it.
+  for (size_t at = html.find("src=\""); at != std::string::npos; at = html.find("src=\"", at + 1)) {
+    const std::string src = html.substr(at + 5, html.find('"', at + 5) - at - 5);
+    EXPECT_EQ(src.find(':'), std::string::npos) << src;
+    EXPECT_TRUE(fs::exists(dir_ / "report" / src)) << src;
+  }
+  for (const char* svg : {"residuals.svg", "rms.svg"}) {
+    const std::string text = Slurp(dir_ / "report" / svg);
+    EXPECT_NE(text.find("<svg"), std::string::npos) << svg;
+  }
+  // View 1 without its image: a grey canvas of the image's size, with a
+  // green ring around each corner found and an orange residual from each
+  // projection.
+  const cv::Mat view = cv::imread((dir_ / "report" / "view-0.png").string(), cv::IMREAD_COLOR);
+  ASSERT_EQ(view.cols, 1280);
+  ASSERT_EQ(view.rows, 960);
+  const Eigen::Vector2d corner = problem_.views[0].image[0];
+  int green = 0, orange = 0;
+  for (int dy = -8; dy <= 8; ++dy) {
+    for (int dx = -8; dx <= 8; ++dx) {
+      const cv::Vec3b p =
+          view.at<cv::Vec3b>(static_cast<int>(corner.y()) + dy, static_cast<int>(corner.x()) + dx);
+      green += p[1] > 150 && p[0] < 80 && p[2] < 80;
+      orange += p[2] > 200 && p[1] > 60 && p[1] < 180 && p[0] < 80;
+    }
+  }
+  EXPECT_GT(green, 5);
+  EXPECT_GT(orange, 2);
+  // The legend names the magnification.
+  EXPECT_EQ(view.at<cv::Vec3b>(950, 20), cv::Vec3b(0, 0, 0));
+}
+
+TEST_F(ReportTest, AVerificationShowsItsVerdictAndExpectations) {
+  (void)Solved();
+  const calib::PointingModel model = calib::PointingModelOf(file_.solution);
+  std::vector<calib::VerifyView> views;
+  for (const calib::View& v : problem_.views) views.push_back({*v.pan_tilt, v.world, v.image});
+  views[1].measured[0] += Eigen::Vector2d(30, 0);  // one corner far off
+  auto v = calib::Verify(model, file_.solution.report.image_sigma_px, views);
+  ASSERT_TRUE(v.ok());
+  ASSERT_FALSE(v->ok);
+  const Report r = VerificationReport(*v, file_, views, chart_, {});
+  ASSERT_TRUE(r.verdict.has_value());
+  EXPECT_FALSE(r.verdict_ok);
+  ASSERT_TRUE(r.views[1].expected_rms_px.has_value());
+  auto index = Write(r, dir_ / "verify");
+  ASSERT_TRUE(index.ok());
+  const std::string html = Slurp(*index);
+  EXPECT_NE(html.find("class=\"verdict bad\">worse than expected: factor "), std::string::npos);
+  EXPECT_NE(Slurp(dir_ / "verify" / "rms.svg").find("<svg"), std::string::npos);
+}
+
+// The page in a real browser: headless Chromium (scripts/bootstrap installs
+// it) renders it, views and charts included, in a few seconds.
+TEST_F(ReportTest, ChromiumRendersThePage) {
+  if (std::system("command -v chromium > /dev/null 2>&1") != 0) {
+    GTEST_SKIP() << "chromium is not installed (scripts/bootstrap installs it)";
+  }
+  auto index = Write(Solved(), dir_ / "report");
+  ASSERT_TRUE(index.ok());
+  const fs::path shot = dir_ / "shot.png";
+  const std::string command =
+      "timeout -k 5 60 chromium --headless --no-sandbox --disable-gpu --hide-scrollbars "
+      "--user-data-dir=" +
+      (dir_ / "chromium").string() + " --window-size=1400,2600 --screenshot=" + shot.string() +
+      " file://" + index->string() + " > " + (dir_ / "chromium.log").string() + " 2>&1";
+  ASSERT_EQ(std::system(command.c_str()), 0) << Slurp(dir_ / "chromium.log");
+  const cv::Mat page = cv::imread(shot.string(), cv::IMREAD_COLOR);
+  ASSERT_EQ(page.cols, 1400);
+  // The charts' bars (view 1's blue, view 2's orange) and the views' grey
+  // canvases are on the page: the images loaded.
+  int blue = 0, orange = 0, grey = 0;
+  for (int y = 0; y < page.rows; ++y) {
+    for (int x = 0; x < page.cols; ++x) {
+      const cv::Vec3b p = page.at<cv::Vec3b>(y, x);
+      blue += std::abs(p[2] - 31) < 12 && std::abs(p[1] - 119) < 12 && std::abs(p[0] - 181) < 12;
+      orange += std::abs(p[2] - 255) < 12 && std::abs(p[1] - 128) < 12 && std::abs(p[0] - 13) < 14;
+      grey += p[0] == p[1] && p[1] == p[2] && std::abs(p[0] - 96) < 3;
+    }
+  }
+  std::cout << "page pixels: " << blue << " blue, " << orange << " orange, " << grey << " grey\n";
+  EXPECT_GT(blue, 1000);
+  EXPECT_GT(orange, 1000);
+  EXPECT_GT(grey, 100000);
+}
+
+}  // namespace
+}  // namespace pthead::report
