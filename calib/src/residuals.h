@@ -14,6 +14,16 @@
 
 namespace pthead::calib::internal {
 
+// The residuals' sizes and their parameter blocks', in the layout solver.cc
+// gives the blocks (Ceres' AutoDiffCostFunction takes them as template
+// arguments): every residual below reads its blocks by these offsets.
+inline constexpr int kPixelResidual = 2;                 // u and v
+inline constexpr int kIntrinsicsBlock = kNumIntrinsics;  // camera_model.h's IntrinsicIndex
+inline constexpr int kRigidBlock = 6;       // rotation vector [0, 3), translation [3, 6)
+inline constexpr int kKinematicsBlock = 2;  // axis_skew_rad, axis_offset_m
+inline constexpr int kPosePriorResidual = kRigidBlock;  // a correction, member by member
+static_assert(kIntrinsicsBlock == kK3 + 1, "the intrinsics block ends with k3");
+
 // out = R(b) p + t(b)
 template <typename T>
 void Apply(const T* b, const T* p, T* out) {
@@ -172,7 +182,7 @@ struct PosePriorResidual {
   template <typename T>
   bool operator()(const T* correction, T* residual) const {
     for (int i = 0; i < 3; ++i) residual[i] = correction[i] * inv_rotation_rad;
-    for (int i = 3; i < 6; ++i) residual[i] = correction[i] * inv_translation_m;
+    for (int i = 3; i < kRigidBlock; ++i) residual[i] = correction[i] * inv_translation_m;
     return true;
   }
 };

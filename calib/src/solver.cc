@@ -20,12 +20,36 @@ using internal::View0Residual;
 using internal::ViewKAxesResidual;
 using internal::ViewKResidual;
 
-using Block6 = std::array<double, 6>;  // rotation vector, translation
+using internal::kIntrinsicsBlock;
+using internal::kKinematicsBlock;
+using internal::kPixelResidual;
+using internal::kPosePriorResidual;
+using internal::kRigidBlock;
 
-Block6 ToBlock(const Rigid& T) {
+using RigidBlock = std::array<double, kRigidBlock>;  // rotation vector, translation
+
+RigidBlock ToBlock(const Rigid& T) {
   const Eigen::Vector3d r = VectorFromRotation(T.R);
   return {r.x(), r.y(), r.z(), T.t.x(), T.t.y(), T.t.z()};
 }
+static_assert(kRigidBlock == 6, "ToBlock and FromBlock write and read three plus three members");
+
+// The core parameters after the free intrinsics, in this order in the
+// Jacobian's columns (FreeBlocks), the covariance and
+// CovarianceParameterNames alike.
+constexpr int kCameraFromRobotAt = 0;
+constexpr int kCameraFromWorldAt = kCameraFromRobotAt + kRigidBlock;
+constexpr int kKinematicsAt = kCameraFromWorldAt + kRigidBlock;  // `axes` only
+constexpr int kCoreAfterIntrinsics = kKinematicsAt + kKinematicsBlock;
+
+// Each LM step solves the normal equations (J^T J + lambda D) dx = -J^T r
+// by a dense Cholesky factorisation. The problems are small and dense (at
+// most 24 parameters, 6 more for each general pose: still far below
+// where sparse solvers pay), and Ceres scales J's columns to unit norm
+// (jacobi_scaling), so squaring J's condition number, which is what QR
+// avoids, loses nothing the stopping tolerances can see: the tests check
+// that LM lands where it lands from the ground truth, to 1e-6.
+constexpr ceres::LinearSolverType kLinearSolver = ceres::DENSE_NORMAL_CHOLESKY;
 
 Rigid FromBlock(const double* b) {
   return {RotationFromVector(Eigen::Vector3d(b[0], b[1], b[2])), Eigen::Vector3d(b[3], b[4], b[5])};
@@ -36,7 +60,7 @@ class CalibrationProblem {
  public:
   CalibrationProblem(const Problem& problem, const SolveOptions& options, const Calibration& start,
                      double sigma_px)
-      : corrections_(problem.views.size(), Block6{}),
+      : corrections_(problem.views.size(), RigidBlock{}),
         axes_(options.kinematics == KinematicsModel::kAxes) {
     intrinsics_ = start.intrinsics.ToArray();
     camera_from_robot_ = ToBlock(start.camera_from_robot);
@@ -57,17 +81,17 @@ class CalibrationProblem {
     model_ = options.model;
     problem_.AddParameterBlock(intrinsics_.data(), kNumIntrinsics,
                                new ceres::SubsetManifold(kNumIntrinsics, constant));
-    problem_.AddParameterBlock(camera_from_robot_.data(), 6);
-    problem_.AddParameterBlock(camera0_from_world_.data(), 6);
-    if (axes_) problem_.AddParameterBlock(kinematics_.data(), 2);
+    problem_.AddParameterBlock(camera_from_robot_.data(), kRigidBlock);
+    problem_.AddParameterBlock(camera0_from_world_.data(), kRigidBlock);
+    if (axes_) problem_.AddParameterBlock(kinematics_.data(), kKinematicsBlock);
     for (size_t k = 0; k < problem.views.size(); ++k) {
-      problem_.AddParameterBlock(corrections_[k].data(), 6);
+      problem_.AddParameterBlock(corrections_[k].data(), kRigidBlock);
       if (problem.views[k].pose_exact) {
         problem_.SetParameterBlockConstant(corrections_[k].data());
       } else {
         inexact_.push_back(k);
         problem_.AddResidualBlock(
-            new ceres::AutoDiffCostFunction<PosePriorResidual, 6, 6>(
+            new ceres::AutoDiffCostFunction<PosePriorResidual, kPosePriorResidual, kRigidBlock>(
                 new PosePriorResidual{1.0 / DegToRad(options.pose_prior.rotation_deg),
                                       1.0 / options.pose_prior.translation_m}),
             nullptr, corrections_[k].data());
@@ -81,24 +105,28 @@ class CalibrationProblem {
       const Rigid robot_k_from_robot_0 = v.base_from_robot.Inverse() * base_from_robot_0;
       for (size_t j = 0; j < v.world.size(); ++j) {
         if (k == 0) {
-          problem_.AddResidualBlock(new ceres::AutoDiffCostFunction<View0Residual, 2, 10, 6>(
+          problem_.AddResidualBlock(new ceres::AutoDiffCostFunction<View0Residual, kPixelResidual,
+                                                                    kIntrinsicsBlock, kRigidBlock>(
                                         new View0Residual{v.world[j], v.image[j], inv_sigma}),
                                     nullptr, intrinsics_.data(), camera0_from_world_.data());
         } else if (axes_) {  // every view has its angles (Refine checks)
           problem_.AddResidualBlock(
-              new ceres::AutoDiffCostFunction<ViewKAxesResidual, 2, 10, 6, 6, 2>(
+              new ceres::AutoDiffCostFunction<ViewKAxesResidual, kPixelResidual, kIntrinsicsBlock,
+                                              kRigidBlock, kRigidBlock, kKinematicsBlock>(
                   new ViewKAxesResidual{v.world[j], v.image[j], *problem.views[0].pan_tilt,
                                         *v.pan_tilt, inv_sigma}),
               nullptr, intrinsics_.data(), camera_from_robot_.data(), camera0_from_world_.data(),
               kinematics_.data());
         } else if (problem.views[0].pose_exact && v.pose_exact) {
           problem_.AddResidualBlock(
-              new ceres::AutoDiffCostFunction<ViewKResidual, 2, 10, 6, 6>(
+              new ceres::AutoDiffCostFunction<ViewKResidual, kPixelResidual, kIntrinsicsBlock,
+                                              kRigidBlock, kRigidBlock>(
                   new ViewKResidual{v.world[j], v.image[j], robot_k_from_robot_0, inv_sigma}),
               nullptr, intrinsics_.data(), camera_from_robot_.data(), camera0_from_world_.data());
         } else {
           problem_.AddResidualBlock(
-              new ceres::AutoDiffCostFunction<ViewKResidual, 2, 10, 6, 6, 6, 6>(
+              new ceres::AutoDiffCostFunction<ViewKResidual, kPixelResidual, kIntrinsicsBlock,
+                                              kRigidBlock, kRigidBlock, kRigidBlock, kRigidBlock>(
                   new ViewKResidual{v.world[j], v.image[j], robot_k_from_robot_0, inv_sigma}),
               nullptr, intrinsics_.data(), camera_from_robot_.data(), camera0_from_world_.data(),
               corrections_[0].data(), corrections_[k].data());
@@ -112,7 +140,8 @@ class CalibrationProblem {
   [[nodiscard]] size_t num_points() const { return num_points_; }
   [[nodiscard]] const std::vector<size_t>& inexact_views() const { return inexact_; }
   [[nodiscard]] int num_free_core() const {
-    return static_cast<int>(free_intrinsics_.size()) + 12 + (axes_ ? 2 : 0);
+    return static_cast<int>(free_intrinsics_.size()) +
+           (axes_ ? kCoreAfterIntrinsics : kKinematicsAt);
   }
 
   [[nodiscard]] Calibration Current() const {
@@ -204,10 +233,10 @@ class CalibrationProblem {
  private:
   ceres::Problem problem_;
   std::array<double, kNumIntrinsics> intrinsics_{};
-  Block6 camera_from_robot_{};
-  Block6 camera0_from_world_{};
-  std::vector<Block6> corrections_;
-  std::array<double, 2> kinematics_{};  // axis_skew_rad, axis_offset_m
+  RigidBlock camera_from_robot_{};
+  RigidBlock camera0_from_world_{};
+  std::vector<RigidBlock> corrections_;
+  std::array<double, kKinematicsBlock> kinematics_{};  // axis_skew_rad, axis_offset_m
   bool axes_ = false;
   std::vector<int> free_intrinsics_;
   std::vector<size_t> inexact_;
@@ -223,7 +252,7 @@ struct RefineOutcome {
 
 Result<RefineOutcome> RunLm(CalibrationProblem& cp, const SolveOptions& options) {
   ceres::Solver::Options so;
-  so.linear_solver_type = ceres::DENSE_NORMAL_CHOLESKY;  // small, dense, well scaled
+  so.linear_solver_type = kLinearSolver;
   so.max_num_iterations = options.max_iterations;
   // Tight enough that LM stops at the optimum to about 1e-9 relative: it
   // ends when a step no longer changes the cost in double precision.
@@ -375,22 +404,24 @@ Status ComputeUncertainty(CalibrationProblem& cp, double variance_scale, Uncerta
   // rotations, the corrections of general poses left out.
   const Eigen::Index core = cp.num_free_core();
   Eigen::MatrixXd to_local = Eigen::MatrixXd::Identity(core, core);
-  to_local.block<3, 3>(n, n) = LocalRotationJacobian(cp.camera_from_robot());
-  to_local.block<3, 3>(n + 6, n + 6) = LocalRotationJacobian(cp.camera0_from_world());
+  to_local.block<3, 3>(n + kCameraFromRobotAt, n + kCameraFromRobotAt) =
+      LocalRotationJacobian(cp.camera_from_robot());
+  to_local.block<3, 3>(n + kCameraFromWorldAt, n + kCameraFromWorldAt) =
+      LocalRotationJacobian(cp.camera0_from_world());
   out->covariance.matrix = to_local * cov.topLeftCorner(core, core) * to_local.transpose();
   const std::vector<std::string>& names = CovarianceParameterNames();
   out->covariance.parameters.clear();
   for (int i : free) out->covariance.parameters.push_back(names[static_cast<size_t>(i)]);
   for (Eigen::Index i = n; i < core; ++i) {  // the transforms, then the axes' skew and offset
-    out->covariance.parameters.push_back(names[static_cast<size_t>(kNumIntrinsics + i - n)]);
+    out->covariance.parameters.push_back(names[static_cast<size_t>(kIntrinsicsBlock + i - n)]);
   }
-  rigid(n, cp.camera_from_robot(), &out->camera_from_robot_rotation_deg,
+  rigid(n + kCameraFromRobotAt, cp.camera_from_robot(), &out->camera_from_robot_rotation_deg,
         &out->camera_from_robot_translation_m);
-  rigid(n + 6, cp.camera0_from_world(), &out->camera_from_world_rotation_deg,
+  rigid(n + kCameraFromWorldAt, cp.camera0_from_world(), &out->camera_from_world_rotation_deg,
         &out->camera_from_world_translation_m);
   if (cp.axes()) {
-    out->axis_skew_deg = RadToDeg(std::sqrt(cov(n + 12, n + 12)));
-    out->axis_offset_m = std::sqrt(cov(n + 13, n + 13));
+    out->axis_skew_deg = RadToDeg(std::sqrt(cov(n + kKinematicsAt, n + kKinematicsAt)));
+    out->axis_offset_m = std::sqrt(cov(n + kKinematicsAt + 1, n + kKinematicsAt + 1));
   }
   return {};
 }
@@ -400,17 +431,18 @@ Status ComputeUncertainty(CalibrationProblem& cp, double variance_scale, Uncerta
 double SingleViewRms(const Problem& problem, size_t k, const Intrinsics& intrinsics,
                      const Rigid& guess) {
   auto intr = intrinsics.ToArray();
-  Block6 pose = ToBlock(guess);
+  RigidBlock pose = ToBlock(guess);
   ceres::Problem p;
   const View& v = problem.views[k];
   for (size_t j = 0; j < v.world.size(); ++j) {
-    p.AddResidualBlock(new ceres::AutoDiffCostFunction<View0Residual, 2, 10, 6>(
+    p.AddResidualBlock(new ceres::AutoDiffCostFunction<View0Residual, kPixelResidual,
+                                                       kIntrinsicsBlock, kRigidBlock>(
                            new View0Residual{v.world[j], v.image[j], 1.0}),
                        nullptr, intr.data(), pose.data());
   }
   p.SetParameterBlockConstant(intr.data());
   ceres::Solver::Options so;
-  so.linear_solver_type = ceres::DENSE_QR;
+  so.linear_solver_type = kLinearSolver;
   so.logging_type = ceres::SILENT;
   ceres::Solver::Summary summary;
   ceres::Solve(so, &p, &summary);
@@ -419,17 +451,41 @@ double SingleViewRms(const Problem& problem, size_t k, const Intrinsics& intrins
 
 }  // namespace
 
+namespace {
+
+// Every covariance parameter's name, in the layout above: a wrong count does
+// not compile (too many) or leaves a null (too few).
+constexpr std::array<const char*, kIntrinsicsBlock + kCoreAfterIntrinsics> kParameterNames = {
+    "ku",
+    "kv",
+    "u0",
+    "v0",
+    "skew",
+    "k1",
+    "k2",
+    "p1",
+    "p2",
+    "k3",
+    "camera_from_robot.rx",
+    "camera_from_robot.ry",
+    "camera_from_robot.rz",
+    "camera_from_robot.tx",
+    "camera_from_robot.ty",
+    "camera_from_robot.tz",
+    "camera_from_world.rx",
+    "camera_from_world.ry",
+    "camera_from_world.rz",
+    "camera_from_world.tx",
+    "camera_from_world.ty",
+    "camera_from_world.tz",
+    "axis_skew",
+    "axis_offset"};
+static_assert(kParameterNames.back() != nullptr);
+
+}  // namespace
+
 const std::vector<std::string>& CovarianceParameterNames() {
-  static const std::vector<std::string> names = [] {
-    std::vector<std::string> v = {"ku", "kv", "u0", "v0", "skew", "k1", "k2", "p1", "p2", "k3"};
-    for (const char* t : {"camera_from_robot", "camera_from_world"}) {
-      for (const char* m : {"rx", "ry", "rz", "tx", "ty", "tz"})
-        v.push_back(std::string(t) + "." + m);
-    }
-    v.emplace_back("axis_skew");
-    v.emplace_back("axis_offset");
-    return v;
-  }();
+  static const std::vector<std::string> names(kParameterNames.begin(), kParameterNames.end());
   return names;
 }
 
@@ -444,14 +500,15 @@ Calibration Perturbed(const Calibration& c, const std::vector<std::string>& para
     const auto at =
         static_cast<size_t>(std::find(names.begin(), names.end(), parameters[i]) - names.begin());
     const double d = delta(static_cast<Eigen::Index>(i));
-    if (at < kNumIntrinsics) {
+    constexpr size_t kRigid = kRigidBlock, kKinematics = kIntrinsicsBlock + kKinematicsAt;
+    if (at < kIntrinsicsBlock) {
       intrinsics[at] += d;
-    } else if (at < kNumIntrinsics + 12) {
-      const size_t r = at - kNumIntrinsics;  // transform r / 6, member r % 6
-      (r % 6 < 3 ? rotation : translation)[r / 6](static_cast<Eigen::Index>(r % 3)) += d;
-    } else if (at == kNumIntrinsics + 12) {
+    } else if (at < kKinematics) {
+      const size_t r = at - kIntrinsicsBlock;  // transform r / 6, member r % 6
+      (r % kRigid < 3 ? rotation : translation)[r / kRigid](static_cast<Eigen::Index>(r % 3)) += d;
+    } else if (at == kKinematics) {
       out.kinematics.axis_skew_rad += d;
-    } else if (at == kNumIntrinsics + 13) {
+    } else if (at == kKinematics + 1) {
       out.kinematics.axis_offset_m += d;
     }
   }
