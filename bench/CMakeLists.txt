@@ -39,3 +39,8 @@ target_compile_definitions(startup_bench PRIVATE PTHEAD_BIN_DIR="${CMAKE_BINARY_
 add_dependencies(startup_bench pthead-calibrate pthead-synth ptheadd ptheadctl opencv_reference)
 pthead_warnings(startup_bench)
 set_target_properties(startup_bench PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/bench)
+
+add_executable(plan_bench plan_bench.cc)
+target_link_libraries(plan_bench PRIVATE pthead::calib pthead::sim)
+pthead_warnings(plan_bench)
+set_target_properties(plan_bench PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/bench)

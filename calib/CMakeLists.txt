@@ -9,6 +9,7 @@ add_library(pthead_calib
   src/image_file.cc
   src/json_io.cc
   src/kinematics.cc
+  src/planning.cc
   src/pointing.cc
   src/problem.cc
   src/rigid.cc

@@ -687,6 +687,66 @@ double Rms(const Calibration& c, const Problem& problem) {
   return CombinedRms(PerViewRms(c, problem), problem);
 }
 
+namespace {
+
+Status ExactPanTiltViews(const Problem& problem) {
+  for (const View& v : problem.views) {
+    if (!v.pose_exact || !v.pan_tilt) {
+      return MakeError(ErrorCode::kInvalidArgument,
+                       "a prediction needs every view's pan and tilt (exact poses)");
+    }
+  }
+  if (problem.views.empty()) return MakeError(ErrorCode::kInvalidArgument, "there are no views");
+  return {};
+}
+
+}  // namespace
+
+Result<Uncertainty> UncertaintyAt(const Problem& problem, const Calibration& at,
+                                  const SolveOptions& options, double image_sigma_px) {
+  if (Status s = ExactPanTiltViews(problem); !s) return s.error();
+  if (!(image_sigma_px > 0)) {
+    return MakeError(ErrorCode::kInvalidArgument, "the image noise must be positive");
+  }
+  CalibrationProblem cp(problem, options, at, 1.0);
+  Uncertainty u;
+  if (Status s = ComputeUncertainty(cp, image_sigma_px * image_sigma_px, &u); !s) {
+    return s.error();
+  }
+  return u;
+}
+
+Result<ViewInformation> InformationAt(const Problem& problem, const Calibration& at,
+                                      const SolveOptions& options) {
+  if (Status s = ExactPanTiltViews(problem); !s) return s.error();
+  CalibrationProblem cp(problem, options, at, 1.0);
+  ceres::Problem::EvaluateOptions eo;
+  eo.parameter_blocks = cp.FreeBlocks();
+  ceres::CRSMatrix crs;
+  cp.problem().Evaluate(eo, nullptr, nullptr, nullptr, &crs);
+  ViewInformation out;
+  const std::vector<std::string>& names = CovarianceParameterNames();
+  for (int i : FreeIntrinsics(options.model)) out.names.push_back(names[static_cast<size_t>(i)]);
+  for (int i = 0; i < (cp.axes() ? kCoreAfterIntrinsics : kKinematicsAt); ++i) {
+    out.names.push_back(names[static_cast<size_t>(kIntrinsicsBlock + i)]);
+  }
+  // The rows in the order the residuals were added: view by view, point by
+  // point, u and v.
+  int row = 0;
+  for (const View& v : problem.views) {
+    const int rows = kPixelResidual * static_cast<int>(v.world.size());
+    Eigen::MatrixXd J = Eigen::MatrixXd::Zero(rows, crs.num_cols);
+    for (int r = 0; r < rows; ++r, ++row) {
+      const auto at_row = static_cast<size_t>(row);
+      for (int k = crs.rows[at_row]; k < crs.rows[at_row + 1]; ++k) {
+        J(r, crs.cols[static_cast<size_t>(k)]) = crs.values[static_cast<size_t>(k)];
+      }
+    }
+    out.per_view.push_back(J.transpose() * J);
+  }
+  return out;
+}
+
 Result<Solution> Refine(const Problem& problem, const Calibration& start,
                         const SolveOptions& options) {
   std::string why;

@@ -11,23 +11,6 @@ namespace pthead::calib {
 
 namespace {
 
-// The chart's outline in the world frame: the corners of the points'
-// bounding rectangle, a chessboard's grown by its outer squares.
-std::vector<Eigen::Vector3d> Outline(const Chart& chart) {
-  const std::vector<Eigen::Vector3d> points = chart.WorldPoints();
-  Eigen::Vector3d lo = Eigen::Vector3d::Constant(std::numeric_limits<double>::infinity());
-  Eigen::Vector3d hi = -lo;
-  for (const Eigen::Vector3d& p : points) {
-    lo = lo.cwiseMin(p);
-    hi = hi.cwiseMax(p);
-  }
-  if (points.empty()) return {};
-  const double grow = chart.type == Chart::Type::kChessboard ? chart.square_size_m : 0.0;
-  lo.head<2>().array() -= grow;
-  hi.head<2>().array() += grow;
-  return {{lo.x(), lo.y(), 0}, {hi.x(), lo.y(), 0}, {hi.x(), hi.y(), 0}, {lo.x(), hi.y(), 0}};
-}
-
 double DistanceDeg(const PanTilt& a, const PanTilt& b) {
   return RadToDeg(std::hypot(a.pan_rad - b.pan_rad, a.tilt_rad - b.tilt_rad));
 }
@@ -38,40 +21,14 @@ Result<std::vector<PanTilt>> PlanVerifyPoses(const PointingModel& model, const C
                                              ImageSize image_size, const PanTiltRange& range,
                                              const std::vector<PanTilt>& used,
                                              const PlanOptions& options) {
-  if (options.views < 1 || !(options.grid_deg > 0)) {
-    return MakeError(ErrorCode::kInvalidArgument, "plan at least one view, on a positive grid");
-  }
-  const Calibration& c = model.calibration;
-  const Rigid base_from_world = BaseFromWorld(model, c);
-  const std::vector<Eigen::Vector3d> outline = Outline(chart);
-  const double margin =
-      options.margin * static_cast<double>(std::min(image_size.width, image_size.height));
-  const double min_cos = std::cos(DegToRad(options.max_obliquity_deg));
-  auto sees_chart = [&](const PanTilt& at) {
-    const Rigid camera_from_world = BaseFromCamera(c, at).Inverse() * base_from_world;
-    // The chart's normal against the optical axis.
-    if (std::abs(camera_from_world.R(2, 2)) < min_cos) return false;
-    for (const Eigen::Vector3d& w : outline) {
-      const Eigen::Vector3d x = camera_from_world * w;
-      if (!(x.z() > 0)) return false;
-      const Eigen::Vector2d p = Project(c.intrinsics, x);
-      if (!(p.x() >= margin && p.y() >= margin && p.x() <= image_size.width - margin &&
-            p.y() <= image_size.height - margin)) {
-        return false;
-      }
-    }
-    return true;
-  };
-
+  if (options.views < 1) return MakeError(ErrorCode::kInvalidArgument, "plan at least one view");
+  auto seeing = PosesSeeingTheChart(model, chart, image_size, range, options.constraints);
+  if (!seeing) return seeing.error();
   std::vector<PanTilt> candidates;
-  const double step = DegToRad(options.grid_deg);
-  for (double pan = range.pan_min; pan <= range.pan_max + 1e-12; pan += step) {
-    for (double tilt = range.tilt_min; tilt <= range.tilt_max + 1e-12; tilt += step) {
-      const PanTilt at{pan, tilt};
-      bool near_used = false;
-      for (const PanTilt& u : used) near_used |= DistanceDeg(at, u) < options.min_separation_deg;
-      if (!near_used && sees_chart(at)) candidates.push_back(at);
-    }
+  for (const PanTilt& at : *seeing) {
+    bool near_used = false;
+    for (const PanTilt& u : used) near_used |= DistanceDeg(at, u) < options.min_separation_deg;
+    if (!near_used) candidates.push_back(at);
   }
   if (static_cast<int>(candidates.size()) < options.views) {
     return MakeError(ErrorCode::kNotFound,

@@ -160,6 +160,24 @@ Result<Solution> Solve(const Problem& problem, const SolveOptions& options);
 Result<Solution> Refine(const Problem& problem, const Calibration& start,
                         const SolveOptions& options);
 
+// The solver's covariance at `at` rather than at a solution: what Solve
+// would report for `problem`'s views (exact pan-tilt poses) if the images
+// had noise `image_sigma_px` and the optimum were `at` (planning.h).
+Result<Uncertainty> UncertaintyAt(const Problem& problem, const Calibration& at,
+                                  const SolveOptions& options, double image_sigma_px);
+
+// Each view's Fisher information about the core parameters at `at`, for 1
+// px of noise: J_k^T J_k of the rows of view k's points, in the solver's
+// own coordinates (rotation vectors) and in the order of the Covariance's
+// `parameters`, which `names` holds. Views' information adds: the
+// information of a set of views is the sum of theirs.
+struct ViewInformation {
+  std::vector<std::string> names;
+  std::vector<Eigen::MatrixXd> per_view;
+};
+Result<ViewInformation> InformationAt(const Problem& problem, const Calibration& at,
+                                      const SolveOptions& options);
+
 // Projections of every view's chart points through a calibration, and the
 // per-view camera_from_world it implies (equations 5 to 7), with the
 // calibration's kinematics.

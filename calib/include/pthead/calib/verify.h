@@ -9,25 +9,16 @@
 #include <string>
 #include <vector>
 
+#include "pthead/calib/planning.h"
 #include "pthead/calib/pointing.h"
 #include "pthead/calib/problem.h"
 #include "pthead/result.h"
 
 namespace pthead::calib {
 
-// The angles a head may reach (radians, inclusive).
-struct PanTiltRange {
-  double pan_min = 0, pan_max = 0;
-  double tilt_min = 0, tilt_max = 0;
-};
-
 struct PlanOptions {
   int views = 4;
-  double grid_deg = 0.5;  // candidate poses on this grid over the range
-  // The chart's outline (a chessboard's outer squares) stays this fraction
-  // of the image's smaller side inside the image.
-  double margin = 0.05;
-  double max_obliquity_deg = 50;  // between the optical axis and the chart's normal
+  ViewConstraints constraints;    // where a pose counts as seeing the chart
   double min_separation_deg = 1;  // from the views the calibration used
 };
 

@@ -1,0 +1,230 @@
+#include "pthead/calib/planning.h"
+
+#include <Eigen/Dense>
+#include <algorithm>
+#include <cmath>
+#include <limits>
+
+#include "pthead/calib/camera_model.h"
+
+namespace pthead::calib {
+
+namespace {
+
+// The chart's outline in the world frame: the corners of the points'
+// bounding rectangle, a chessboard's grown by its outer squares.
+std::vector<Eigen::Vector3d> Outline(const Chart& chart) {
+  const std::vector<Eigen::Vector3d> points = chart.WorldPoints();
+  if (points.empty()) return {};
+  Eigen::Vector3d lo = points[0], hi = points[0];
+  for (const Eigen::Vector3d& p : points) {
+    lo = lo.cwiseMin(p);
+    hi = hi.cwiseMax(p);
+  }
+  const double grow = chart.type == Chart::Type::kChessboard ? chart.square_size_m : 0.0;
+  lo.head<2>().array() -= grow;
+  hi.head<2>().array() += grow;
+  return {{lo.x(), lo.y(), 0}, {hi.x(), lo.y(), 0}, {hi.x(), hi.y(), 0}, {lo.x(), hi.y(), 0}};
+}
+
+// The problem of noise-free views of the chart at `angles` (view 0 first),
+// and the estimate with its camera_from_world at view 0 of them.
+struct Synthetic {
+  Problem problem;
+  Calibration at;
+};
+
+Synthetic SyntheticViews(const PointingModel& model, const Chart& chart,
+                         const std::vector<PanTilt>& angles) {
+  const Calibration& c = model.calibration;
+  const Rigid base_from_world = BaseFromWorld(model, c);
+  Synthetic out;
+  out.at = c;
+  const std::vector<Eigen::Vector3d> world = chart.WorldPoints();
+  for (size_t k = 0; k < angles.size(); ++k) {
+    const Rigid camera_from_world = BaseFromCamera(c, angles[k]).Inverse() * base_from_world;
+    if (k == 0) out.at.camera_from_world = camera_from_world;
+    View v;
+    v.pan_tilt = angles[k];
+    v.base_from_robot = BaseFromRobot(angles[k].pan_rad, angles[k].tilt_rad);
+    v.world = world;
+    for (const Eigen::Vector3d& w : world) {
+      v.image.push_back(Project(c.intrinsics, camera_from_world * w));
+    }
+    out.problem.views.push_back(std::move(v));
+  }
+  return out;
+}
+
+// The objective's weight on each parameter (by name): 1 / unit^2.
+Eigen::VectorXd Weights(const std::vector<std::string>& names, Objective objective) {
+  Eigen::VectorXd w = Eigen::VectorXd::Zero(static_cast<Eigen::Index>(names.size()));
+  const bool intrinsics = objective != Objective::kHandEye;
+  const bool hand_eye = objective != Objective::kIntrinsics;
+  for (size_t i = 0; i < names.size(); ++i) {
+    const std::string& n = names[i];
+    const auto at = static_cast<Eigen::Index>(i);
+    if (intrinsics && (n == "ku" || n == "kv" || n == "u0" || n == "v0")) w(at) = 1.0;  // px
+    if (hand_eye && n.rfind("camera_from_robot.t", 0) == 0) w(at) = 1e6;                // mm
+    if (hand_eye && n.rfind("camera_from_robot.r", 0) == 0) w(at) = 1e6;                // mrad
+  }
+  return w;
+}
+
+// A faint prior on every parameter (1 / sigma^2, for 1 px of image noise),
+// so that views which do not yet determine everything still compare: what
+// they leave undetermined costs its prior variance. 1000 px, 1 rad, 1 m.
+Eigen::VectorXd Prior(const std::vector<std::string>& names) {
+  Eigen::VectorXd p(static_cast<Eigen::Index>(names.size()));
+  for (size_t i = 0; i < names.size(); ++i) {
+    const std::string& n = names[i];
+    const bool pixels = n == "ku" || n == "kv" || n == "u0" || n == "v0" || n == "skew";
+    p(static_cast<Eigen::Index>(i)) = pixels ? 1e-6 : 1.0;
+  }
+  return p;
+}
+
+// trace(W C), C = (information + prior)^-1, inverted with its rows and
+// columns scaled to a unit diagonal.
+double Cost(const Eigen::MatrixXd& information, const Eigen::VectorXd& prior,
+            const Eigen::VectorXd& weights) {
+  Eigen::MatrixXd I = information;
+  I.diagonal() += prior;
+  const Eigen::VectorXd d = I.diagonal().cwiseSqrt().cwiseInverse();
+  const Eigen::MatrixXd scaled = d.asDiagonal() * I * d.asDiagonal();
+  const Eigen::MatrixXd C =
+      d.asDiagonal() *
+      scaled.ldlt().solve(Eigen::MatrixXd::Identity(scaled.rows(), scaled.cols())) * d.asDiagonal();
+  return (weights.asDiagonal() * C).trace();
+}
+
+double DistanceDeg(const PanTilt& a, const PanTilt& b) {
+  return RadToDeg(std::hypot(a.pan_rad - b.pan_rad, a.tilt_rad - b.tilt_rad));
+}
+
+}  // namespace
+
+Result<std::vector<PanTilt>> PosesSeeingTheChart(const PointingModel& model, const Chart& chart,
+                                                 ImageSize image_size, const PanTiltRange& range,
+                                                 const ViewConstraints& constraints) {
+  if (!(constraints.grid_deg > 0)) {
+    return MakeError(ErrorCode::kInvalidArgument, "the grid of poses must be positive");
+  }
+  const Calibration& c = model.calibration;
+  const Rigid base_from_world = BaseFromWorld(model, c);
+  const std::vector<Eigen::Vector3d> outline = Outline(chart);
+  const double margin =
+      constraints.margin * static_cast<double>(std::min(image_size.width, image_size.height));
+  const double min_cos = std::cos(DegToRad(constraints.max_obliquity_deg));
+  auto sees_chart = [&](const PanTilt& at) {
+    const Rigid camera_from_world = BaseFromCamera(c, at).Inverse() * base_from_world;
+    // The chart's normal against the optical axis.
+    if (std::abs(camera_from_world.R(2, 2)) < min_cos) return false;
+    for (const Eigen::Vector3d& w : outline) {
+      const Eigen::Vector3d x = camera_from_world * w;
+      if (!(x.z() > 0)) return false;
+      const Eigen::Vector2d p = Project(c.intrinsics, x);
+      if (!(p.x() >= margin && p.y() >= margin && p.x() <= image_size.width - margin &&
+            p.y() <= image_size.height - margin)) {
+        return false;
+      }
+    }
+    return true;
+  };
+  std::vector<PanTilt> out;
+  const double step = DegToRad(constraints.grid_deg);
+  for (double pan = range.pan_min; pan <= range.pan_max + 1e-12; pan += step) {
+    for (double tilt = range.tilt_min; tilt <= range.tilt_max + 1e-12; tilt += step) {
+      if (sees_chart({pan, tilt})) out.push_back({pan, tilt});
+    }
+  }
+  return out;
+}
+
+std::string_view ToString(Objective objective) {
+  switch (objective) {
+    case Objective::kBalanced:
+      return "balanced";
+    case Objective::kHandEye:
+      return "hand_eye";
+    case Objective::kIntrinsics:
+      return "intrinsics";
+  }
+  return "?";
+}
+
+std::optional<Objective> ParseObjective(std::string_view name) {
+  for (Objective o : {Objective::kBalanced, Objective::kHandEye, Objective::kIntrinsics}) {
+    if (name == ToString(o)) return o;
+  }
+  return std::nullopt;
+}
+
+Result<Uncertainty> PredictUncertainty(const PointingModel& model, const Chart& chart,
+                                       const std::vector<PanTilt>& angles, double image_sigma_px,
+                                       const SolveOptions& options) {
+  const Synthetic s = SyntheticViews(model, chart, angles);
+  Calibration at = s.at;
+  at.kinematics.model = options.kinematics;
+  return UncertaintyAt(s.problem, at, options, image_sigma_px);
+}
+
+Result<MotionPlan> PlanViews(const PointingModel& model, const Chart& chart, ImageSize image_size,
+                             const PlanRequest& request) {
+  if (request.views < 2) return MakeError(ErrorCode::kInvalidArgument, "plan at least 2 views");
+  auto seeing = PosesSeeingTheChart(model, chart, image_size, request.range, request.constraints);
+  if (!seeing) return seeing.error();
+  // Candidates: the poses that see the chart, but not the start itself.
+  std::vector<PanTilt> candidates;
+  for (const PanTilt& p : *seeing) {
+    if (DistanceDeg(p, request.start) > 0.5 * request.constraints.grid_deg) {
+      candidates.push_back(p);
+    }
+  }
+  if (static_cast<int>(candidates.size()) < request.views - 1) {
+    return MakeError(ErrorCode::kNotFound,
+                     "only " + std::to_string(candidates.size()) +
+                         " poses within the limits keep the whole chart in view: plan " +
+                         std::to_string(candidates.size() + 1) +
+                         " views or fewer, or move the chart");
+  }
+  std::vector<PanTilt> all = {request.start};
+  all.insert(all.end(), candidates.begin(), candidates.end());
+  const Synthetic s = SyntheticViews(model, chart, all);
+  Calibration at = s.at;
+  at.kinematics.model = request.solve.kinematics;
+  auto info = InformationAt(s.problem, at, request.solve);
+  if (!info) return info.error();
+  const Eigen::VectorXd weights = Weights(info->names, request.objective);
+  const Eigen::VectorXd prior = Prior(info->names);
+
+  // Greedy: each step adds the candidate that leaves the least cost.
+  MotionPlan plan;
+  plan.angles = {request.start};
+  Eigen::MatrixXd sum = info->per_view[0];
+  std::vector<bool> taken(all.size(), false);
+  taken[0] = true;
+  while (static_cast<int>(plan.angles.size()) < request.views) {
+    double best = std::numeric_limits<double>::infinity();
+    size_t pick = 0;
+    for (size_t i = 1; i < all.size(); ++i) {
+      if (taken[i]) continue;
+      const double cost = Cost(sum + info->per_view[i], prior, weights);
+      if (cost < best) {
+        best = cost;
+        pick = i;
+      }
+    }
+    if (pick == 0) return MakeError(ErrorCode::kDegenerate, "no view improves the plan");
+    taken[pick] = true;
+    sum += info->per_view[pick];
+    plan.angles.push_back(all[pick]);
+  }
+  auto predicted =
+      PredictUncertainty(model, chart, plan.angles, request.image_sigma_px, request.solve);
+  if (!predicted) return predicted.error();
+  plan.predicted = *predicted;
+  return plan;
+}
+
+}  // namespace pthead::calib
