@@ -464,6 +464,7 @@ void AddCalibrate(CLI::App& app, Handlers& handlers) {
   auto* sub = app.add_subcommand("calibrate", "Run a calibration (a job)");
   struct Options {
     std::string motions, method, model, kinematics;
+    std::optional<int> frames_per_view;
     bool wait = false;
   };
   auto o = std::make_shared<Options>();
@@ -474,6 +475,9 @@ void AddCalibrate(CLI::App& app, Handlers& handlers) {
   sub->add_option("--kinematics", o->kinematics,
                   "ideal (the config's default) or axes (the tilt axis' skew and offset "
                   "estimated too)");
+  sub->add_option("--frames-per-view", o->frames_per_view,
+                  "Frames at each view, their corners averaged (default the config's, 1)")
+      ->check(CLI::Range(1, 64));
   sub->add_flag("--wait", o->wait, "Wait for the job, with a progress bar, and print its result");
   handlers[sub] = [o](Session& s) {
     json params = json::object();
@@ -486,6 +490,7 @@ void AddCalibrate(CLI::App& app, Handlers& handlers) {
     if (!o->method.empty()) params["method"] = o->method;
     if (!o->model.empty()) params["model"] = o->model;
     if (!o->kinematics.empty()) params["kinematics"] = o->kinematics;
+    if (o->frames_per_view) params["frames_per_view"] = *o->frames_per_view;
     return RunJob(s, "calibrate", params, o->wait, [&s](const json& c) {
       if (!s.raw()) PrintCalibration(c);
       return 0;

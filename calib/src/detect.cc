@@ -319,4 +319,25 @@ Result<std::vector<Eigen::Vector2d>> DetectChessboard(const cv::Mat& image, int 
   return best;
 }
 
+Result<std::vector<Eigen::Vector2d>> DetectChessboardAveraged(const std::vector<cv::Mat>& frames,
+                                                              int cols, int rows) {
+  if (frames.empty()) return MakeError(ErrorCode::kInvalidArgument, "there are no frames");
+  std::vector<Eigen::Vector2d> sum;
+  for (size_t f = 0; f < frames.size(); ++f) {
+    auto corners = DetectChessboard(ToGrey8(frames[f]), cols, rows);
+    if (!corners) {
+      if (frames.size() == 1) return corners.error();
+      return corners.error().With("frame " + std::to_string(f + 1) + " of " +
+                                  std::to_string(frames.size()));
+    }
+    if (sum.empty()) {
+      sum = *corners;
+    } else {
+      for (size_t j = 0; j < sum.size(); ++j) sum[j] += (*corners)[j];
+    }
+  }
+  for (Eigen::Vector2d& p : sum) p /= static_cast<double>(frames.size());
+  return sum;
+}
+
 }  // namespace pthead::calib

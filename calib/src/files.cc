@@ -185,6 +185,7 @@ json CalibrationDocument(const CalibrationFile& r) {
   }
   doc["pan_tilt_deg"] = angles;
   if (!r.session.empty()) doc["session"] = r.session;
+  doc["frames_per_view"] = r.frames_per_view;
   return doc;
 }
 
@@ -554,6 +555,10 @@ Result<CalibrationFile> CalibrationFromDocument(const json& j, std::string_view 
     r.created = j["created"].get<std::string>();
   if (j.contains("session") && j["session"].is_string())
     r.session = j["session"].get<std::string>();
+  if (auto st = json_io::OptionalInteger(j, "frames_per_view", root, 1, 64, &r.frames_per_view);
+      !st) {
+    return st.error();
+  }
   auto size = json_io::Member(j, "image_size", root);
   if (!size) return size.error();
   auto sz = json_io::ImageSizeFromJson(**size, root + ".image_size");

@@ -191,7 +191,7 @@ Status ReadLimits(const json& l, const std::string& w, LimitsConfig* c) {
 
 Status ReadSequence(const json& q, const std::string& w, SequenceConfig* c) {
   if (auto st = json_io::OnlyKnownMembers(
-          q, w, {"motions", "settle_ms", "frame_timeout_ms", "method", "model"});
+          q, w, {"motions", "settle_ms", "frame_timeout_ms", "frames_per_view", "method", "model"});
       !st) {
     return st;
   }
@@ -204,6 +204,10 @@ Status ReadSequence(const json& q, const std::string& w, SequenceConfig* c) {
     return st.error();
   }
   if (auto st = json_io::OptionalInteger(q, "frame_timeout_ms", w, 10, 60000, &c->frame_timeout_ms);
+      !st) {
+    return st.error();
+  }
+  if (auto st = json_io::OptionalInteger(q, "frames_per_view", w, 1, 64, &c->frames_per_view);
       !st) {
     return st.error();
   }

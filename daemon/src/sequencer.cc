@@ -88,7 +88,7 @@ class Sequencer::Returner {
 };
 
 Status Sequencer::CaptureViews(const Lease& lease, Steps here, const std::vector<Steps>& targets,
-                               int settle_ms, int frame_timeout_ms,
+                               int settle_ms, int frame_timeout_ms, int frames,
                                const std::function<void(const std::string&)>& report,
                                const std::string& then, const std::atomic<bool>& cancel,
                                Returner& returner, Captured& out) {
@@ -122,23 +122,34 @@ Status Sequencer::CaptureViews(const Lease& lease, Steps here, const std::vector
     }
     report("capturing " + view);
     if (cancel) return Cancelled("capturing " + view);
-    const std::int64_t settled = drivers::MonotonicNowNs();
-    auto frame = head_.FrameAfter(lease, settled, std::chrono::milliseconds(frame_timeout_ms));
-    if (!frame) return frame.error().With("capturing " + view);
+    // Each frame exposed after the settle, and after the one before.
+    std::int64_t after = drivers::MonotonicNowNs();
+    std::vector<cv::Mat> images;
+    for (int f = 0; f < frames; ++f) {
+      if (f > 0 && cancel) return Cancelled("capturing " + view);
+      auto frame = head_.FrameAfter(lease, after, std::chrono::milliseconds(frame_timeout_ms));
+      if (!frame) {
+        return frame.error().With("capturing " + view +
+                                  (frames > 1 ? ", frame " + std::to_string(f + 1) : ""));
+      }
+      after = frame->exposure_start_ns + 1;
+      images.push_back(frame->image);
+    }
     auto reached = head_.Position(lease);
     if (!reached) return reached.error().With("reading the position at " + view);
-    if (k == 0) out.session.image_size = {frame->image.cols, frame->image.rows};
+    if (k == 0) out.session.image_size = {images[0].cols, images[0].rows};
     calib::SessionView sv;
     sv.pan_steps = reached->pan;
     sv.tilt_steps = reached->tilt;
     sv.image = "view-" + std::to_string(k) + ".png";
     out.session.views.push_back(sv);
-    out.images.push_back(frame->image);
+    out.images.push_back(images[0]);
     // Detect while the head moves on.
-    out.detections.push_back(std::async(std::launch::async, [img = frame->image, c = chart_] {
-      LowerThisThreadsPriority();
-      return calib::DetectChessboard(calib::ToGrey8(img), c.cols, c.rows);
-    }));
+    out.detections.push_back(
+        std::async(std::launch::async, [images = std::move(images), c = chart_] {
+          LowerThisThreadsPriority();
+          return calib::DetectChessboardAveraged(images, c.cols, c.rows);
+        }));
   }
   // The return overlaps with the detection and what follows it.
   report(then);
@@ -194,8 +205,8 @@ Result<SequenceResult> Sequencer::Run(const Lease& lease, const SequenceSpec& sp
   Captured captured;
   const calib::Session& session = captured.session;
   Returner returner(head_, lease, *start, stay);
-  if (Status s = CaptureViews(lease, *start, targets, spec.settle_ms, spec.frame_timeout_ms, report,
-                              "solving", cancel, returner, captured);
+  if (Status s = CaptureViews(lease, *start, targets, spec.settle_ms, spec.frame_timeout_ms,
+                              spec.frames_per_view, report, "solving", cancel, returner, captured);
       !s) {
     return returner.Fail(s.error());
   }
@@ -217,6 +228,7 @@ Result<SequenceResult> Sequencer::Run(const Lease& lease, const SequenceSpec& sp
   out.calibration.image_size = session.image_size;
   out.calibration.solution = *solution;
   out.calibration.session = fs::relative(*folder, store_.dir()).string();
+  out.calibration.frames_per_view = spec.frames_per_view;
   out.report = WriteReport(
       report::CalibrationReport(out.calibration, *problem, chart_, captured.images), *folder);
 
@@ -277,8 +289,9 @@ Result<VerifyResult> Sequencer::Verify(const Lease& lease, const VerifySpec& spe
   Captured captured;
   const calib::Session& session = captured.session;
   Returner returner(head_, lease, *start, stay);
-  if (Status s = CaptureViews(lease, *start, targets, spec.settle_ms, spec.frame_timeout_ms, report,
-                              "verifying", cancel, returner, captured);
+  if (Status s =
+          CaptureViews(lease, *start, targets, spec.settle_ms, spec.frame_timeout_ms,
+                       spec.frames_per_view, report, "verifying", cancel, returner, captured);
       !s) {
     return returner.Fail(s.error());
   }

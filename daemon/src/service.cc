@@ -570,7 +570,9 @@ void Service::Capture(const json& params, const std::shared_ptr<Client>&, Done d
 }
 
 void Service::Calibrate(const json& params, const std::shared_ptr<Client>&, Done done) {
-  if (Status s = OnlyKnown(params, {"motions", "method", "model", "kinematics", "settle_ms"}); !s) {
+  if (Status s = OnlyKnown(
+          params, {"motions", "method", "model", "kinematics", "settle_ms", "frames_per_view"});
+      !s) {
     return done(s.error());
   }
   SequenceSpec spec(config_.sequence);
@@ -593,6 +595,13 @@ void Service::Calibrate(const json& params, const std::shared_ptr<Client>&, Done
       return done(BadParams("settle_ms must be an integer from 0 to 60000, got " + v.dump()));
     }
     spec.settle_ms = v.get<int>();
+  }
+  if (params.contains("frames_per_view")) {
+    const json& v = params["frames_per_view"];
+    if (!v.is_number_integer() || v.get<long>() < 1 || v.get<long>() > 64) {
+      return done(BadParams("frames_per_view must be an integer from 1 to 64, got " + v.dump()));
+    }
+    spec.frames_per_view = v.get<int>();
   }
   auto m = calib::ParseMethod(method);
   if (!m)
@@ -667,6 +676,7 @@ void Service::Verify(const json& params, const std::shared_ptr<Client>&, Done do
   }
   auto calibration = CurrentCalibration("to verify");
   if (!calibration) return done(calibration.error());
+  spec.frames_per_view = calibration->frames_per_view;
   StartJob(
       "verify", VerifySteps(spec.views), "verify on " + std::to_string(spec.views) + " new views",
       [this, spec, calibration = std::move(*calibration)](

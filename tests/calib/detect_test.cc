@@ -2,6 +2,8 @@
 
 #include <gtest/gtest.h>
 
+#include <iostream>
+
 #include <opencv2/imgproc.hpp>
 
 #include "pthead/sim/scenarios.h"
@@ -128,6 +130,52 @@ TEST(Detect, SquareBoardsAreOrientedToo) {
 
 // Wrong inner-corner counts, either way, are "not found" (and answered in
 // about a second: OpenCV's classic detector alone takes tens of seconds).
+// Four noisy frames of a still view: their corners averaged are nearer the
+// truth than one frame's; averaging the images first (kept at 16 bits) is
+// measured beside it (docs/calibration.md, "Averaged frames").
+TEST(Detect, AveragedFramesAreNearerTheTruth) {
+  sim::Scene scene;
+  const Rigid pose = Rigid::Identity();
+  double single = 0, corners = 0, images = 0;
+  constexpr int kGroups = 6, kFrames = 4;
+  for (int g = 0; g < kGroups; ++g) {
+    std::vector<cv::Mat> frames;
+    cv::Mat sum = cv::Mat::zeros(scene.image_size.height, scene.image_size.width, CV_32F);
+    Rendered r;
+    for (int f = 0; f < kFrames; ++f) {
+      sim::RenderOptions o;
+      o.noise_sigma = 0.02;
+      o.seed = static_cast<std::uint64_t>(100 + g * kFrames + f);
+      r = RenderView(scene, pose, o);
+      frames.push_back(r.image);
+      cv::Mat as_float;
+      r.image.convertTo(as_float, CV_32F);
+      sum += as_float;
+    }
+    auto one = DetectChessboard(frames[0], scene.chart.cols, scene.chart.rows);
+    auto averaged = DetectChessboardAveraged(frames, scene.chart.cols, scene.chart.rows);
+    cv::Mat mean16;
+    sum.convertTo(mean16, CV_16U, 256.0 / kFrames);
+    auto of_mean = DetectChessboard(mean16, scene.chart.cols, scene.chart.rows);
+    ASSERT_TRUE(one.ok() && averaged.ok() && of_mean.ok());
+    single += RmsError(*one, r.truth) / kGroups;
+    corners += RmsError(*averaged, r.truth) / kGroups;
+    images += RmsError(*of_mean, r.truth) / kGroups;
+  }
+  std::cout << "RMS error against the truth: one frame " << single << " px, " << kFrames
+            << " frames' corners averaged " << corners << " px, their images averaged " << images
+            << " px\n";
+  EXPECT_LT(corners, 0.8 * single);
+  // One frame that does not show the chart names itself.
+  std::vector<cv::Mat> with_blank = {
+      RenderView(scene, pose).image,
+      cv::Mat::zeros(scene.image_size.height, scene.image_size.width, CV_8U)};
+  auto missing = DetectChessboardAveraged(with_blank, scene.chart.cols, scene.chart.rows);
+  ASSERT_FALSE(missing.ok());
+  EXPECT_NE(missing.error().message.find("frame 2 of 2"), std::string::npos)
+      << missing.error().message;
+}
+
 TEST(Detect, WrongCountsAreNotFound) {
   sim::Scene scene;
   const cv::Mat image = RenderView(scene, Rigid::Identity()).image;

@@ -66,6 +66,8 @@ TEST_F(ConfigTest, SequenceLimitsAndServerKeys) {
   EXPECT_EQ(
       ErrorOf(std::string("{") + kChart + R"(, "sequence": {"motions": [{"tilt_deg": 5}, {}]}})"),
       "$.sequence.motions[1]: expected a motion: pan_deg or tilt_deg not 0, got an object");
+  EXPECT_EQ(ErrorOf(std::string("{") + kChart + R"(, "sequence": {"frames_per_view": 0}})"),
+            "$.sequence.frames_per_view: expected an integer from 1 to 64, got 0");
   EXPECT_EQ(ErrorOf(std::string("{") + kChart + R"(, "sequence": {"method": "newton"}})"),
             "$.sequence.method: expected \"lm\", \"ea\" or \"closed-form\", got \"newton\"");
   EXPECT_EQ(ErrorOf(std::string("{") + kChart + R"(, "calibration": {"kinematics": "real"}})"),

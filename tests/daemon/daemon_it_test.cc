@@ -343,6 +343,42 @@ TEST_F(DaemonTest, VerifiesAGoodCalibrationAndFlagsAWrongStepOrAMovedCamera) {
             << std::endl;
 }
 
+// Averaged frames (issue 16): four frames a view, their corners averaged,
+// shrink the sigmas (the sensor noise is fresh in every frame; 0.57 times
+// here, docs/calibration.md: the detector's own error in a rendered corner
+// is the same in every frame and does not average out); a verification of
+// that calibration averages as many.
+TEST_F(DaemonTest, FourFramesAViewHalveTheSigmas) {
+  TestDaemon daemon(dir_, Config());
+  RpcClient client(daemon.socket());
+  Result(client, "subscribe", {{"topics", {"job"}}});
+  EXPECT_EQ(ErrorCode(client, "calibrate", {{"frames_per_view", 0}}), protocol::kInvalidParams);
+  const json one = RunJob(client);
+  ASSERT_EQ(one["state"], "done") << one.dump(2);
+  const json four = RunJob(client, {{"frames_per_view", 4}});
+  ASSERT_EQ(four["state"], "done") << four.dump(2);
+  EXPECT_EQ(one["result"]["frames_per_view"], 1);
+  EXPECT_EQ(four["result"]["frames_per_view"], 4);
+  auto ratio = [&](const std::function<double(const json&)>& of) {
+    return of(four["result"]["stddev"]) / of(one["result"]["stddev"]);
+  };
+  const double ku = ratio([](const json& sd) { return sd["ku"].get<double>(); });
+  const double t = ratio([](const json& sd) {
+    const json& v = sd["camera_from_robot"]["translation_m"];
+    return std::hypot(v[0].get<double>(), v[1].get<double>(), v[2].get<double>());
+  });
+  std::cout << "four frames against one: sigma ku x" << ku << ", hand-eye translation x" << t
+            << "; " << one["result"]["seconds"] << " s against " << four["result"]["seconds"]
+            << " s" << std::endl;
+  for (double r : {ku, t}) {
+    EXPECT_GT(r, 0.4);  // no better than the square root of four
+    EXPECT_LT(r, 0.75);
+  }
+  const json verified = RunJob(client, json::object(), "verify");
+  ASSERT_EQ(verified["state"], "done") << verified.dump(2);
+  EXPECT_EQ(verified["result"]["verdict"], "ok") << verified["result"].dump(2);
+}
+
 // Pointing and exports (issue 15): after `point` at a chart corner seen off-centre, by
 // its pixel and by its world point, a fresh frame images that corner where
 // predicted, within 3 sigmas, and within 1 px of the principal point. The

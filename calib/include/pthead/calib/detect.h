@@ -19,6 +19,12 @@ namespace pthead::calib {
 // Fails with kChartNotFound and the reason (not found, too blurred).
 Result<std::vector<Eigen::Vector2d>> DetectChessboard(const cv::Mat& image, int cols, int rows);
 
+// The same in each of several frames of one still view, each corner the
+// mean of its positions (the frames' noise averages out; kChartNotFound
+// naming the frame where one fails).
+Result<std::vector<Eigen::Vector2d>> DetectChessboardAveraged(const std::vector<cv::Mat>& frames,
+                                                              int cols, int rows);
+
 // The image as 8-bit grey, whatever its depth and channels.
 cv::Mat ToGrey8(const cv::Mat& image);
 

@@ -69,6 +69,9 @@ struct CalibrationFile {
   ImageSize image_size;
   Solution solution;
   std::string session;  // the session folder it was solved from, if any
+  // Frames averaged at each view (their corners; sequence.frames_per_view):
+  // a verification of it averages as many.
+  int frames_per_view = 1;
 };
 
 Status WriteCalibration(const CalibrationFile& result, const std::filesystem::path& file);

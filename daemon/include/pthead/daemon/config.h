@@ -42,6 +42,7 @@ struct SequenceConfig {
   std::vector<Motion> motions = {{0, 5}, {5, 0}};  // the paper's: tilt 5, then pan 5 degrees
   int settle_ms = 200;                             // after a move, before the frame
   int frame_timeout_ms = 3000;
+  int frames_per_view = 1;  // frames at each still view, their corners averaged
   std::string method = "lm";
   std::string model = "pinhole";
 };

@@ -30,10 +30,12 @@ struct SequenceSpec {
   explicit SequenceSpec(const SequenceConfig& config)
       : motions(config.motions),
         settle_ms(config.settle_ms),
-        frame_timeout_ms(config.frame_timeout_ms) {}
+        frame_timeout_ms(config.frame_timeout_ms),
+        frames_per_view(config.frames_per_view) {}
   std::vector<Motion> motions;
   int settle_ms;
   int frame_timeout_ms;
+  int frames_per_view;
   calib::SolveOptions solve;
 };
 
@@ -45,6 +47,7 @@ struct VerifySpec {
   int views = 4;
   int settle_ms;
   int frame_timeout_ms;
+  int frames_per_view = 1;  // as the calibration verified averaged
   double tolerance = calib::kDefaultVerifyTolerance;
 };
 
@@ -103,12 +106,14 @@ class Sequencer {
   class Returner;  // takes the head back to the start: at the end, or after a failure
   // From `here`, moves to each target in turn (none where the head already
   // is: the first view of a calibration), waits for the settle, captures and
-  // starts the detection (which goes on while the head moves on). Then
+  // starts the detection (which goes on while the head moves on): `frames`
+  // frames a view, their corners averaged, the first saved. Then
   // reports the step `then`, sets off back to the start, and waits for the
   // detections.
   Status CaptureViews(const Lease& lease, drivers::Steps here,
                       const std::vector<drivers::Steps>& targets, int settle_ms,
-                      int frame_timeout_ms, const std::function<void(const std::string&)>& report,
+                      int frame_timeout_ms, int frames,
+                      const std::function<void(const std::string&)>& report,
                       const std::string& then, const std::atomic<bool>& cancel, Returner& returner,
                       Captured& out);
   // Waits for the detections and fills in each view's points.
