@@ -22,9 +22,15 @@ endfunction()
 # happens to put a block there (google/sanitizers#1322; Mudlet fixed the same
 # crash the same way). Not intercepting it loses only the leak check of
 # memory held solely in other libraries' dynamic TLS.
+#
+# LSAN_OPTIONS points LeakSanitizer at tests/lsan.supp (fontconfig's
+# process-lifetime caches), for the tests and the daemons and tools they
+# start alike.
 set(_pthead_test_environment)
 if(PTHEAD_SANITIZE MATCHES "address")
-  set(_pthead_test_environment ENVIRONMENT ASAN_OPTIONS=intercept_tls_get_addr=0)
+  set(_pthead_test_environment
+      ENVIRONMENT ASAN_OPTIONS=intercept_tls_get_addr=0
+      ENVIRONMENT_MODIFICATION LSAN_OPTIONS=set:suppressions=${CMAKE_CURRENT_SOURCE_DIR}/lsan.supp)
 endif()
 
 pthead_test(calib_test
