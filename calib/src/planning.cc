@@ -3,9 +3,11 @@
 #include <Eigen/Dense>
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <limits>
 
 #include "pthead/calib/camera_model.h"
+#include "pthead/calib/closed_form.h"
 
 namespace pthead::calib {
 
@@ -102,7 +104,99 @@ double DistanceDeg(const PanTilt& a, const PanTilt& b) {
   return RadToDeg(std::hypot(a.pan_rad - b.pan_rad, a.tilt_rad - b.tilt_rad));
 }
 
+// Seconds from `from` to `to`, reached moving up on both axes when
+// `approach_rad` > 0 (via a point below the target on each axis that comes down).
+double LegSeconds(const PanTilt& from, const PanTilt& to, const RunTiming& t) {
+  auto move = [&](const PanTilt& a, const PanTilt& b) {
+    return std::max(MoveSeconds(std::abs(b.pan_rad - a.pan_rad), t.pan),
+                    MoveSeconds(std::abs(b.tilt_rad - a.tilt_rad), t.tilt));
+  };
+  if (t.approach_rad <= 0) return move(from, to);
+  const bool pan_down = to.pan_rad < from.pan_rad;
+  const bool tilt_down = to.tilt_rad < from.tilt_rad;
+  if (!pan_down && !tilt_down) return move(from, to);
+  const PanTilt below{pan_down ? to.pan_rad - t.approach_rad : to.pan_rad,
+                      tilt_down ? to.tilt_rad - t.approach_rad : to.tilt_rad};
+  return move(from, below) + move(below, to);
+}
+
 }  // namespace
+
+double MoveSeconds(double distance_rad, const AxisDynamics& axis) {
+  const double d = std::abs(distance_rad);
+  if (d == 0) return 0;
+  const double v = axis.speed_rad_s, a = axis.accel_rad_s2;
+  // Reaches cruise speed after v/a seconds and v^2/(2a) radians, each way.
+  if (d >= v * v / a) return d / v + v / a;
+  return 2 * std::sqrt(d / a);
+}
+
+double RunSeconds(const std::vector<PanTilt>& angles, const RunTiming& timing) {
+  if (angles.empty()) return 0;
+  const double still = timing.settle_s, frames = timing.frames * timing.frame_s;
+  double s = frames;  // view 0: where the head is
+  for (size_t k = 1; k < angles.size(); ++k) {
+    s += LegSeconds(angles[k - 1], angles[k], timing) + still + frames;
+  }
+  return s + LegSeconds(angles.back(), angles.front(), timing);
+}
+
+std::vector<PanTilt> OrderForTime(std::vector<PanTilt> angles, const RunTiming& timing) {
+  if (angles.size() < 3) return angles;
+  // Nearest neighbour from view 0.
+  for (size_t k = 1; k + 1 < angles.size(); ++k) {
+    size_t best = k;
+    for (size_t i = k + 1; i < angles.size(); ++i) {
+      if (LegSeconds(angles[k - 1], angles[i], timing) <
+          LegSeconds(angles[k - 1], angles[best], timing)) {
+        best = i;
+      }
+    }
+    std::swap(angles[k], angles[best]);
+  }
+  // 2-opt on views 1..: reverse a stretch while that shortens the run (the
+  // legs are not symmetric with an approach, so each try is timed whole).
+  double seconds = RunSeconds(angles, timing);
+  for (bool better = true; better;) {
+    better = false;
+    for (size_t i = 1; i + 1 < angles.size(); ++i) {
+      for (size_t j = i + 1; j < angles.size(); ++j) {
+        std::reverse(angles.begin() + static_cast<std::ptrdiff_t>(i),
+                     angles.begin() + static_cast<std::ptrdiff_t>(j) + 1);
+        const double tried = RunSeconds(angles, timing);
+        if (tried < seconds - 1e-9) {
+          seconds = tried;
+          better = true;
+        } else {
+          std::reverse(angles.begin() + static_cast<std::ptrdiff_t>(i),
+                       angles.begin() + static_cast<std::ptrdiff_t>(j) + 1);
+        }
+      }
+    }
+  }
+  return angles;
+}
+
+Result<double> ChartMarginPx(const Chart& chart, const std::vector<Eigen::Vector2d>& corners,
+                             ImageSize image_size) {
+  const std::vector<Eigen::Vector3d> world = chart.WorldPoints();
+  if (chart.type != Chart::Type::kChessboard || corners.size() != world.size()) {
+    return MakeError(ErrorCode::kInvalidArgument,
+                     "the margin is measured on a chessboard's corners, all of them");
+  }
+  std::vector<Eigen::Vector2d> plane;
+  for (const Eigen::Vector3d& w : world) plane.push_back(w.head<2>());
+  auto H = EstimateHomography(plane, corners);
+  if (!H) return H.error();
+  double margin = std::numeric_limits<double>::infinity();
+  for (const Eigen::Vector3d& w : Outline(chart)) {
+    const Eigen::Vector3d p = *H * Eigen::Vector3d(w.x(), w.y(), 1);
+    if (!(p.z() > 0)) return -std::numeric_limits<double>::infinity();
+    const double u = p.x() / p.z(), v = p.y() / p.z();
+    margin = std::min({margin, u, v, image_size.width - u, image_size.height - v});
+  }
+  return margin;
+}
 
 Result<std::vector<PanTilt>> PosesSeeingTheChart(const PointingModel& model, const Chart& chart,
                                                  ImageSize image_size, const PanTiltRange& range,
@@ -204,21 +298,41 @@ Result<MotionPlan> PlanViews(const PointingModel& model, const Chart& chart, Ima
   Eigen::MatrixXd sum = info->per_view[0];
   std::vector<bool> taken(all.size(), false);
   taken[0] = true;
+  const bool timed = request.timing && request.max_seconds;
+  auto too_long = [&](const PanTilt& added) {
+    if (!timed) return false;
+    std::vector<PanTilt> with = plan.angles;
+    with.push_back(added);
+    return RunSeconds(OrderForTime(with, *request.timing), *request.timing) > *request.max_seconds;
+  };
   while (static_cast<int>(plan.angles.size()) < request.views) {
     double best = std::numeric_limits<double>::infinity();
     size_t pick = 0;
     for (size_t i = 1; i < all.size(); ++i) {
       if (taken[i]) continue;
       const double cost = Cost(sum + info->per_view[i], prior, weights);
+      if (cost < best && too_long(all[i])) continue;
       if (cost < best) {
         best = cost;
         pick = i;
       }
     }
+    if (pick == 0 && timed && plan.angles.size() >= 3) break;  // the time is used up
+    if (pick == 0 && timed) {
+      char seconds[32];
+      std::snprintf(seconds, sizeof seconds, "%g", *request.max_seconds);
+      return MakeError(ErrorCode::kInvalidArgument,
+                       std::string("max_seconds ") + seconds +
+                           " is too short for the 3 views a calibration needs");
+    }
     if (pick == 0) return MakeError(ErrorCode::kDegenerate, "no view improves the plan");
     taken[pick] = true;
     sum += info->per_view[pick];
     plan.angles.push_back(all[pick]);
+  }
+  if (request.timing) {
+    plan.angles = OrderForTime(plan.angles, *request.timing);
+    plan.seconds = RunSeconds(plan.angles, *request.timing);
   }
   auto predicted =
       PredictUncertainty(model, chart, plan.angles, request.image_sigma_px, request.solve);

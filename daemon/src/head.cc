@@ -46,6 +46,7 @@ Result<std::unique_ptr<Head>> Head::Start(std::unique_ptr<Devices> devices, cons
   auto at = head->unit_.Position();
   if (!at) return at.error();
   head->Publish(*at, false);
+  head->ReadSpeeds();
   head->monitor_ = std::thread([h = head.get()] { h->Monitor(); });
   head->keeper_ = std::thread([h = head.get()] { h->KeepCamera(); });
   return head;
@@ -238,8 +239,41 @@ Result<Steps> Head::Home(const Lease& /*lease*/) {
     std::lock_guard lock(mu_);
     limits_ = found;
   }
+  ReadSpeeds();
   if (Status s = StoppedDuring(stops_before, *at); !s) return s.error();
   return at;
+}
+
+void Head::ReadSpeeds() {
+  auto speeds = unit_.Speeds();
+  if (!speeds) {
+    spdlog::warn("the unit's speeds are not known ({}): plans cannot say how long they take",
+                 speeds.error().message);
+  }
+  std::lock_guard lock(mu_);
+  speeds_ = speeds ? std::optional(*speeds) : std::nullopt;
+}
+
+std::optional<drivers::PanTiltSpeeds> Head::Speeds() const {
+  std::lock_guard lock(mu_);
+  return speeds_;
+}
+
+std::optional<double> Head::FramePeriodS() const {
+  std::lock_guard lock(mu_);
+  return frame_period_s_;
+}
+
+void Head::NoteFrame(const drivers::Frame& frame) {
+  std::lock_guard lock(mu_);
+  if (last_frame_ && frame.sequence > last_frame_->sequence &&
+      frame.exposure_start_ns > last_frame_->exposure_start_ns &&
+      frame.exposure_start_ns - last_frame_->exposure_start_ns < 10'000'000'000) {
+    frame_period_s_ = 1e-9 * static_cast<double>(frame.exposure_start_ns -
+                                                  last_frame_->exposure_start_ns) /
+                      static_cast<double>(frame.sequence - last_frame_->sequence);
+  }
+  last_frame_ = drivers::Frame{cv::Mat(), frame.exposure_start_ns, frame.sequence};
 }
 
 Result<drivers::Frame> Head::FrameAfter(const Lease& /*lease*/, std::int64_t after_ns,
@@ -254,6 +288,7 @@ Result<drivers::Frame> Head::FrameAfter(const Lease& /*lease*/, std::int64_t aft
   }
   auto frame = camera->FrameAfter(after_ns, timeout);
   if (!frame && frame.error().code == ErrorCode::kDeviceGone) CameraGone(frame.error().message);
+  if (frame) NoteFrame(*frame);
   return frame;
 }
 
@@ -290,6 +325,7 @@ void Head::KeepCamera() {
         spdlog::info("the camera is back: {}", description);
         state_.camera_gone.clear();
         camera_description_ = description;
+        last_frame_.reset();  // a new stream counts its frames anew
         break;
       }
       // Not back yet: try again in a second (a failed open is quick).

@@ -507,6 +507,20 @@ Status SerialPtu::SetSpeeds(const AxisSpeed& pan, const AxisSpeed& tilt) {
   return {};
 }
 
+Result<PanTiltSpeeds> SerialPtu::Speeds() {
+  std::lock_guard lock(mu_);
+  // PS, TS, PA and TA without an argument query the target speed and the
+  // acceleration (positions/sec, positions/sec^2).
+  long v[4] = {};
+  const char* ops[4] = {"PS", "TS", "PA", "TA"};
+  for (int i = 0; i < 4; ++i) {
+    auto r = Query(ops[i]);
+    if (!r) return r.error().With("reading the speeds");
+    v[i] = *r;
+  }
+  return PanTiltSpeeds{{v[0], v[2]}, {v[1], v[3]}};
+}
+
 Status SerialPtu::Home() {
   std::lock_guard lock(mu_);
   if (auto st = Connect(); !st) return st;

@@ -171,6 +171,14 @@ Status SimPanTiltUnit::SetSpeeds(const drivers::AxisSpeed& pan, const drivers::A
   return {};
 }
 
+Result<drivers::PanTiltSpeeds> SimPanTiltUnit::Speeds() {
+  std::lock_guard lock(mu_);
+  auto axis = [](const AxisProfile& p) {
+    return drivers::AxisSpeed{std::lround(p.speed_steps_s), std::lround(p.accel_steps_s2)};
+  };
+  return drivers::PanTiltSpeeds{axis(config_.pan), axis(config_.tilt)};
+}
+
 void SimPanTiltUnit::SetProfiles(const AxisProfile& pan, const AxisProfile& tilt) {
   std::lock_guard lock(mu_);
   config_.pan = pan;

@@ -5,6 +5,7 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <iostream>
 
 #include "pthead/sim/scenarios.h"
@@ -132,6 +133,85 @@ TEST(Planning, ObjectivesAndRefusals) {
   request.views = 1;
   EXPECT_EQ(PlanViews(model, sc.scene.chart, sc.scene.image_size, request).error().code,
             ErrorCode::kInvalidArgument);
+}
+
+TEST(Planning, RunSecondsFollowTheTrapezoidalProfile) {
+  const AxisDynamics axis{DegToRad(10), DegToRad(40)};  // cruise after 0.25 s and 1.25 degrees
+  EXPECT_DOUBLE_EQ(MoveSeconds(0, axis), 0);
+  EXPECT_NEAR(MoveSeconds(DegToRad(20), axis), 2.0 + 0.25, 1e-12);  // d/v + v/a
+  EXPECT_NEAR(MoveSeconds(DegToRad(0.625), axis), 2 * std::sqrt(0.625 / 40.0), 1e-12);
+  RunTiming t{axis, {DegToRad(5), DegToRad(40)}, 0.1, 0.05, 2, 0};
+  // Pan 20 (2.25 s) with tilt 5 (1.125 s): the slower axis counts, both ways.
+  const std::vector<PanTilt> there_and_back = {{0, 0}, {DegToRad(20), DegToRad(5)}};
+  EXPECT_NEAR(RunSeconds(there_and_back, t), 0.1 + 2.25 + 0.1 + 0.1 + 2.25, 1e-12);
+  // Reached from above on pan, with an approach: down past it, then up.
+  t.approach_rad = DegToRad(1);
+  const std::vector<PanTilt> down = {{DegToRad(20), 0}, {0, 0}};
+  EXPECT_NEAR(RunSeconds(down, t),
+              0.1 + MoveSeconds(DegToRad(21), axis) + MoveSeconds(DegToRad(1), axis) + 0.1 + 0.1 +
+                  MoveSeconds(DegToRad(20), axis),
+              1e-12);
+}
+
+TEST(Planning, OrderingShortensARunAndKeepsTheStartFirst) {
+  const RunTiming t{{DegToRad(10), DegToRad(40)}, {DegToRad(10), DegToRad(40)}, 0.1, 0.03, 1, 0};
+  std::vector<PanTilt> zigzag = {{0, 0}};
+  for (int k : {3, -3, 2, -2, 1, -1}) zigzag.push_back({DegToRad(5.0 * k), 0});
+  const std::vector<PanTilt> ordered = OrderForTime(zigzag, t);
+  ASSERT_EQ(ordered.size(), zigzag.size());
+  EXPECT_EQ(ordered[0].pan_rad, 0);
+  EXPECT_LT(RunSeconds(ordered, t), 0.75 * RunSeconds(zigzag, t));
+  // The same views.
+  std::vector<double> a, b;
+  for (const PanTilt& p : ordered) a.push_back(p.pan_rad);
+  for (const PanTilt& p : zigzag) b.push_back(p.pan_rad);
+  std::sort(a.begin(), a.end());
+  std::sort(b.begin(), b.end());
+  EXPECT_EQ(a, b);
+}
+
+TEST(Planning, MaxSecondsBoundsThePlan) {
+  const sim::Scenario sc = sim::PaperScenario();
+  const PointingModel model = TrueModel(sc);
+  PlanRequest request;
+  request.views = 8;
+  request.range = kRange;
+  request.start = sc.angles[0];
+  request.constraints.grid_deg = 1;
+  request.timing = RunTiming{{DegToRad(10), DegToRad(40)}, {DegToRad(10), DegToRad(40)}, 0.2,
+                             1.0 / 30, 1, 0};
+  auto free = PlanViews(model, sc.scene.chart, sc.scene.image_size, request);
+  ASSERT_TRUE(free.ok()) << free.error().message;
+  ASSERT_TRUE(free->seconds.has_value());
+  EXPECT_EQ(free->angles.size(), 8U);
+  request.max_seconds = 0.5 * *free->seconds;
+  auto bounded = PlanViews(model, sc.scene.chart, sc.scene.image_size, request);
+  ASSERT_TRUE(bounded.ok()) << bounded.error().message;
+  EXPECT_LE(*bounded->seconds, *request.max_seconds);
+  EXPECT_GE(bounded->angles.size(), 3U);
+  std::cout << "8 views unbounded: " << *free->seconds << " s; within " << *request.max_seconds
+            << " s: " << bounded->angles.size() << " views, " << *bounded->seconds << " s\n";
+  request.max_seconds = 0.1;
+  auto none = PlanViews(model, sc.scene.chart, sc.scene.image_size, request);
+  ASSERT_FALSE(none.ok());
+  EXPECT_EQ(none.error().message, "max_seconds 0.1 is too short for the 3 views a calibration needs");
+}
+
+TEST(Planning, TheMarginIsMeasuredOnTheCapturedCorners) {
+  const sim::Scenario sc = sim::PaperScenario();
+  const Chart& chart = sc.scene.chart;
+  const std::vector<Eigen::Vector3d> world = chart.WorldPoints();
+  // Fronto-parallel, 4000 px a metre: a 25 mm square is 100 px, corner (0, 0) at (300, 150).
+  std::vector<Eigen::Vector2d> corners;
+  for (const Eigen::Vector3d& w : world) corners.emplace_back(300 + 4000 * w.x(), 150 + 4000 * w.y());
+  // The outline is one square (100 px) outside the corners: left edge at 200.
+  auto m = ChartMarginPx(chart, corners, {1280, 960});
+  ASSERT_TRUE(m.ok()) << m.error().message;
+  const double right = 1280 - (300 + 4000 * world.back().x() + 100);
+  const double bottom = 960 - (150 + 4000 * world.back().y() + 100);
+  EXPECT_NEAR(*m, std::min({200.0, 50.0, right, bottom}), 1e-4);
+  corners.pop_back();
+  EXPECT_EQ(ChartMarginPx(chart, corners, {1280, 960}).error().code, ErrorCode::kInvalidArgument);
 }
 
 }  // namespace

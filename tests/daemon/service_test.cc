@@ -79,6 +79,10 @@ class HangingUnit : public drivers::PanTiltUnit {
     gate_.Pass();
     return {};
   }
+  Result<drivers::PanTiltSpeeds> Speeds() override {
+    gate_.Pass();
+    return drivers::PanTiltSpeeds{{1000, 4000}, {1000, 4000}};
+  }
   Status Home() override {
     gate_.Pass();
     return {};

@@ -68,6 +68,13 @@ TEST_F(SerialPtuTest, SetsSpeedAndAccelerationPerAxis) {
   EXPECT_EQ(head.PanProfile().accel_steps_s2, 6000);
   EXPECT_EQ(head.TiltProfile().speed_steps_s, 1200);
   EXPECT_EQ(head.TiltProfile().accel_steps_s2, 5000);
+  // Read back through the queries (PS, TS, PA, TA without an argument).
+  auto speeds = unit.Speeds();
+  ASSERT_TRUE(speeds.ok()) << speeds.error().message;
+  EXPECT_EQ(speeds->pan.steps_per_s, 1500);
+  EXPECT_EQ(speeds->pan.steps_per_s2, 6000);
+  EXPECT_EQ(speeds->tilt.steps_per_s, 1200);
+  EXPECT_EQ(speeds->tilt.steps_per_s2, 5000);
   const Status bad = unit.SetSpeeds({0, 6000}, {1200, 5000});
   ASSERT_FALSE(bad.ok());
   EXPECT_EQ(bad.error().message, "the PTU refused PS0: Illegal Command Argument");

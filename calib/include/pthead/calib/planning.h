@@ -56,9 +56,46 @@ Result<Uncertainty> PredictUncertainty(const PointingModel& model, const Chart& 
                                        const std::vector<PanTilt>& angles, double image_sigma_px,
                                        const SolveOptions& options);
 
+// How long a run takes: each axis moves on a trapezoidal profile (both at
+// once; a move lasts as long as the slower axis), then the settle, then
+// `frames` frame periods at every view. With `approach_rad` > 0 every view
+// is reached moving up on both axes: where an axis would come down, the
+// head first goes `approach_rad` below the target (backlash, sequencer.h).
+struct AxisDynamics {
+  double speed_rad_s = 0;
+  double accel_rad_s2 = 0;
+};
+struct RunTiming {
+  AxisDynamics pan, tilt;
+  double settle_s = 0;
+  double frame_s = 0;
+  int frames = 1;
+  double approach_rad = 0;
+};
+
+// Seconds of one axis's trapezoidal move over `distance_rad`.
+double MoveSeconds(double distance_rad, const AxisDynamics& axis);
+// Seconds of a run through `angles` (view 0 where the head is: no move and
+// no settle there) and back to view 0.
+double RunSeconds(const std::vector<PanTilt>& angles, const RunTiming& timing);
+// Views 1.. reordered for a shorter run (nearest neighbour, then 2-opt);
+// view 0 stays first.
+std::vector<PanTilt> OrderForTime(std::vector<PanTilt> angles, const RunTiming& timing);
+
+// The smallest distance (px) from the outline of a chessboard seen at
+// `corners` (its outer squares, through the homography of the corners) to
+// the image's edge; negative when it reaches outside. kInvalidArgument for
+// corners that are not the chart's.
+Result<double> ChartMarginPx(const Chart& chart, const std::vector<Eigen::Vector2d>& corners,
+                             ImageSize image_size);
+
 struct PlanRequest {
   int views = 8;  // all of them, the start among them
   Objective objective = Objective::kBalanced;
+  // With both: no view is added that would make the run (RunSeconds, in
+  // the best order found) longer; the plan then has fewer views, 3 at least.
+  std::optional<RunTiming> timing;
+  std::optional<double> max_seconds;
   PanTiltRange range;
   PanTilt start;  // view 0: where the head is
   ViewConstraints constraints;
@@ -67,14 +104,17 @@ struct PlanRequest {
 };
 
 struct MotionPlan {
-  std::vector<PanTilt> angles;  // view 0 (the start) first
+  std::vector<PanTilt> angles;  // view 0 (the start) first, in the order to visit
   Uncertainty predicted;        // at request.image_sigma_px
+  std::optional<double> seconds;  // RunSeconds, with request.timing
 };
 
 // Greedy A-optimal selection: from the start, each next view the pose seen
 // from (PosesSeeingTheChart) that most reduces the objective, computed from
-// the views' Fisher information (each view's J^T J adds). kNotFound when
-// fewer poses see the chart than views are asked for.
+// the views' Fisher information (each view's J^T J adds); then ordered for
+// time (OrderForTime) when request.timing is given. kNotFound when fewer
+// poses see the chart than views are asked for; kInvalidArgument when
+// max_seconds does not allow 3 views.
 Result<MotionPlan> PlanViews(const PointingModel& model, const Chart& chart, ImageSize image_size,
                              const PlanRequest& request);
 

@@ -92,6 +92,12 @@ class Head {
   [[nodiscard]] Status CheckLimits(const drivers::Steps& target) const;
   // The limits CheckLimits checks against: the unit's, narrowed by the config's.
   [[nodiscard]] drivers::StepLimits Limits() const;
+  // The unit's speed and acceleration, as read at start and after a reset;
+  // empty when the unit did not say. Any thread.
+  [[nodiscard]] std::optional<drivers::PanTiltSpeeds> Speeds() const;
+  // The camera's frame period in seconds, measured from the frames it has
+  // delivered (two of one stream, by their sequence numbers); empty before.
+  [[nodiscard]] std::optional<double> FramePeriodS() const;
 
   // These need a Lease and block. A Stop during a move ends it with kCancelled.
   Result<drivers::Steps> Move(const Lease& lease, const drivers::Steps& target, bool wait);
@@ -126,6 +132,8 @@ class Head {
   // The camera went away (`why`): close it and have the keeper reopen it.
   void CameraGone(const std::string& why);  // needs camera_mu_
   void KeepCamera();                        // the keeper thread
+  void ReadSpeeds();
+  void NoteFrame(const drivers::Frame& frame);  // measures the frame period
 
   // The software limits within the unit's (which a reset may change).
   [[nodiscard]] drivers::StepLimits NarrowLimits(drivers::StepLimits unit) const;
@@ -140,6 +148,9 @@ class Head {
   mutable std::mutex mu_;
   std::string camera_description_;  // under mu_: a reopened camera describes itself anew
   drivers::StepLimits limits_;      // under mu_
+  std::optional<drivers::PanTiltSpeeds> speeds_;  // under mu_
+  std::optional<double> frame_period_s_;          // under mu_
+  std::optional<drivers::Frame> last_frame_;      // under mu_: its stamp and sequence only
   HeadState state_;
   PositionListener listener_;
   std::atomic<std::uint64_t> stops_{0};

@@ -40,6 +40,9 @@ struct AxisSpeed {
   long steps_per_s = 0;
   long steps_per_s2 = 0;
 };
+struct PanTiltSpeeds {
+  AxisSpeed pan, tilt;
+};
 
 // Threads: every method may be called from any thread, at once: the head's
 // worker, monitor and halter threads share a unit. A driver serialises its
@@ -68,6 +71,8 @@ class PanTiltUnit {
   virtual Status Halt() = 0;
   // Speed and acceleration for the moves that follow.
   virtual Status SetSpeeds(const AxisSpeed& pan, const AxisSpeed& tilt) = 0;
+  // The speed and acceleration moves use now, as the unit reports them.
+  virtual Result<PanTiltSpeeds> Speeds() = 0;
   // Homes the unit (a reset for the PTU); slow. Clears a fault that needs
   // a reset, and reads the limits again.
   virtual Status Home() = 0;

@@ -57,6 +57,7 @@ class SerialPtu : public PanTiltUnit {
   // PS, TS (steps a second) and PA, TA (steps a second squared), each with
   // profile_timeout_ms; kBusy while a move is under way.
   Status SetSpeeds(const AxisSpeed& pan, const AxisSpeed& tilt) override;
+  Result<PanTiltSpeeds> Speeds() override;
   Status Home() override;
   [[nodiscard]] StepSize Resolution() const override;
   [[nodiscard]] StepLimits Limits() const override;

@@ -69,6 +69,7 @@ class SimPanTiltUnit : public drivers::PanTiltUnit {
   Status Halt() override;
   Status Home() override;
   Status SetSpeeds(const drivers::AxisSpeed& pan, const drivers::AxisSpeed& tilt) override;
+  Result<drivers::PanTiltSpeeds> Speeds() override;
   [[nodiscard]] drivers::StepSize Resolution() const override { return config_.step; }
   [[nodiscard]] drivers::StepLimits Limits() const override { return config_.limits; }
   [[nodiscard]] std::string Describe() const override { return "simulated pan-tilt unit"; }
