@@ -108,36 +108,8 @@ Result<SessionView> ReadView(const json& j, const std::string& where) {
 
 json CalibrationDocument(const CalibrationFile& r) {
   const Solution& s = r.solution;
-  json stddev = nullptr;
-  if (s.has_stddev) {
-    const auto& u = s.stddev;
-    stddev = {{"ku", u.intrinsics[kKu]},
-              {"kv", u.intrinsics[kKv]},
-              {"u0", u.intrinsics[kU0]},
-              {"v0", u.intrinsics[kV0]},
-              {"skew", u.intrinsics[kSkewIdx]},
-              {"distortion",
-               {u.intrinsics[kK1], u.intrinsics[kK2], u.intrinsics[kP1], u.intrinsics[kP2],
-                u.intrinsics[kK3]}},
-              {"camera_from_robot",
-               {{"rotation_deg",
-                 {u.camera_from_robot_rotation_deg.x(), u.camera_from_robot_rotation_deg.y(),
-                  u.camera_from_robot_rotation_deg.z()}},
-                {"translation_m",
-                 {u.camera_from_robot_translation_m.x(), u.camera_from_robot_translation_m.y(),
-                  u.camera_from_robot_translation_m.z()}}}},
-              {"camera_from_world",
-               {{"rotation_deg",
-                 {u.camera_from_world_rotation_deg.x(), u.camera_from_world_rotation_deg.y(),
-                  u.camera_from_world_rotation_deg.z()}},
-                {"translation_m",
-                 {u.camera_from_world_translation_m.x(), u.camera_from_world_translation_m.y(),
-                  u.camera_from_world_translation_m.z()}}}}};
-    if (s.calibration.kinematics.model == KinematicsModel::kAxes) {
-      stddev["kinematics"] = {{"axis_skew_deg", u.axis_skew_deg},
-                              {"axis_offset_m", u.axis_offset_m}};
-    }
-  }
+  const json stddev =
+      s.has_stddev ? StddevToJson(s.stddev, s.calibration.kinematics.model) : json(nullptr);
   json covariance = nullptr;
   if (s.has_stddev && !s.stddev.covariance.empty()) {
     const Covariance& c = s.stddev.covariance;
@@ -190,6 +162,35 @@ json CalibrationDocument(const CalibrationFile& r) {
 }
 
 }  // namespace
+
+json StddevToJson(const Uncertainty& u, KinematicsModel kinematics) {
+  json stddev = {{"ku", u.intrinsics[kKu]},
+                 {"kv", u.intrinsics[kKv]},
+                 {"u0", u.intrinsics[kU0]},
+                 {"v0", u.intrinsics[kV0]},
+                 {"skew", u.intrinsics[kSkewIdx]},
+                 {"distortion",
+                  {u.intrinsics[kK1], u.intrinsics[kK2], u.intrinsics[kP1], u.intrinsics[kP2],
+                   u.intrinsics[kK3]}},
+                 {"camera_from_robot",
+                  {{"rotation_deg",
+                    {u.camera_from_robot_rotation_deg.x(), u.camera_from_robot_rotation_deg.y(),
+                     u.camera_from_robot_rotation_deg.z()}},
+                   {"translation_m",
+                    {u.camera_from_robot_translation_m.x(), u.camera_from_robot_translation_m.y(),
+                     u.camera_from_robot_translation_m.z()}}}},
+                 {"camera_from_world",
+                  {{"rotation_deg",
+                    {u.camera_from_world_rotation_deg.x(), u.camera_from_world_rotation_deg.y(),
+                     u.camera_from_world_rotation_deg.z()}},
+                   {"translation_m",
+                    {u.camera_from_world_translation_m.x(), u.camera_from_world_translation_m.y(),
+                     u.camera_from_world_translation_m.z()}}}}};
+  if (kinematics == KinematicsModel::kAxes) {
+    stddev["kinematics"] = {{"axis_skew_deg", u.axis_skew_deg}, {"axis_offset_m", u.axis_offset_m}};
+  }
+  return stddev;
+}
 
 std::optional<PanTilt> PanTiltOf(const Session& session, const SessionView& view) {
   switch (view.pose_form) {

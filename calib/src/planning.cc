@@ -134,7 +134,12 @@ double MoveSeconds(double distance_rad, const AxisDynamics& axis) {
 double RunSeconds(const std::vector<PanTilt>& angles, const RunTiming& timing) {
   if (angles.empty()) return 0;
   const double still = timing.settle_s, frames = timing.frames * timing.frame_s;
-  double s = frames;  // view 0: where the head is
+  double s = frames;  // view 0: where the head is, approached from below when asked
+  if (timing.approach_rad > 0) {
+    s += 2 * std::max(MoveSeconds(timing.approach_rad, timing.pan),
+                      MoveSeconds(timing.approach_rad, timing.tilt)) +
+         still;
+  }
   for (size_t k = 1; k < angles.size(); ++k) {
     s += LegSeconds(angles[k - 1], angles[k], timing) + still + frames;
   }

@@ -190,8 +190,10 @@ Status ReadLimits(const json& l, const std::string& w, LimitsConfig* c) {
 }
 
 Status ReadSequence(const json& q, const std::string& w, SequenceConfig* c) {
-  if (auto st = json_io::OnlyKnownMembers(
-          q, w, {"motions", "settle_ms", "frame_timeout_ms", "frames_per_view", "method", "model"});
+  if (auto st =
+          json_io::OnlyKnownMembers(q, w,
+                                    {"motions", "settle_ms", "frame_timeout_ms", "frames_per_view",
+                                     "method", "model", "approach", "approach_deg"});
       !st) {
     return st;
   }
@@ -209,6 +211,16 @@ Status ReadSequence(const json& q, const std::string& w, SequenceConfig* c) {
   }
   if (auto st = json_io::OptionalInteger(q, "frames_per_view", w, 1, 64, &c->frames_per_view);
       !st) {
+    return st.error();
+  }
+  if (q.contains("approach")) {
+    if (!q["approach"].is_boolean()) {
+      return MakeError(ErrorCode::kParse,
+                       w + ".approach: expected true or false, got " + q["approach"].dump());
+    }
+    c->approach = q["approach"].get<bool>();
+  }
+  if (auto st = json_io::OptionalNumber(q, "approach_deg", w, 0.01, 10, &c->approach_deg); !st) {
     return st.error();
   }
   if (auto st = OptionalString(q, "method", w, &c->method); !st) return st.error();

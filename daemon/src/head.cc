@@ -269,9 +269,9 @@ void Head::NoteFrame(const drivers::Frame& frame) {
   if (last_frame_ && frame.sequence > last_frame_->sequence &&
       frame.exposure_start_ns > last_frame_->exposure_start_ns &&
       frame.exposure_start_ns - last_frame_->exposure_start_ns < 10'000'000'000) {
-    frame_period_s_ = 1e-9 * static_cast<double>(frame.exposure_start_ns -
-                                                  last_frame_->exposure_start_ns) /
-                      static_cast<double>(frame.sequence - last_frame_->sequence);
+    frame_period_s_ =
+        1e-9 * static_cast<double>(frame.exposure_start_ns - last_frame_->exposure_start_ns) /
+        static_cast<double>(frame.sequence - last_frame_->sequence);
   }
   last_frame_ = drivers::Frame{cv::Mat(), frame.exposure_start_ns, frame.sequence};
 }

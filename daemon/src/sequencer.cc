@@ -1,9 +1,11 @@
 #include "pthead/daemon/sequencer.h"
 
+#include <cstdio>
 #include <future>
 #include <thread>
 
 #include "pthead/calib/detect.h"
+#include "pthead/daemon/planner.h"
 #include "pthead/daemon/threads.h"
 #include "pthead/report/report.h"
 
@@ -87,8 +89,30 @@ class Sequencer::Returner {
   std::uint64_t stops_ = 0;
 };
 
-Status Sequencer::CaptureViews(const Lease& lease, Steps here, const std::vector<Steps>& targets,
-                               int settle_ms, int frame_timeout_ms, int frames,
+drivers::Steps Sequencer::ApproachSteps(double approach_deg) const {
+  if (approach_deg <= 0) return {};
+  return head_.StepsFromDegrees(approach_deg, approach_deg);
+}
+
+Result<Steps> Sequencer::MoveTo(const Lease& lease, const Steps& here, const Steps& target,
+                                const Steps& approach) {
+  // Backlash: come up to the target on an axis that would come down (and on
+  // both at the first view, where the head is), from no lower than the limit.
+  const drivers::StepLimits limits = head_.Limits();
+  const bool first = target == here;
+  const Steps below{
+      first || target.pan < here.pan ? std::max(limits.pan_min, target.pan - approach.pan)
+                                     : target.pan,
+      first || target.tilt < here.tilt ? std::max(limits.tilt_min, target.tilt - approach.tilt)
+                                       : target.tilt};
+  if (below != target && approach != Steps{}) {
+    if (auto moved = head_.Move(lease, below, true); !moved) return moved.error();
+  }
+  if (target == here && approach == Steps{}) return target;
+  return head_.Move(lease, target, true);
+}
+
+Status Sequencer::CaptureViews(const Lease& lease, Steps here, const Shots& shots,
                                const std::function<void(const std::string&)>& report,
                                const std::string& then, const std::atomic<bool>& cancel,
                                Returner& returner, Captured& out) {
@@ -96,41 +120,43 @@ Status Sequencer::CaptureViews(const Lease& lease, Steps here, const std::vector
   out.session.chart = chart_;
   out.session.pan_step_deg = head_.Resolution().pan_deg;
   out.session.tilt_step_deg = head_.Resolution().tilt_deg;
-  const int views = static_cast<int>(targets.size());
+  const int views = static_cast<int>(shots.targets.size());
+  const bool approach = shots.approach != Steps{};
   for (int k = 0; k < views; ++k) {
-    const Steps& target = targets[static_cast<size_t>(k)];
+    const Steps& target = shots.targets[static_cast<size_t>(k)];
     const std::string view = "view " + std::to_string(k + 1) + " of " + std::to_string(views);
-    if (here.pan == target.pan && here.tilt == target.tilt) {
+    if (here == target && !approach) {
       // The head may still ring from a move just before the run.
       const std::int64_t since_ms =
           (drivers::MonotonicNowNs() - head_.LastMotionEndNs()) / 1'000'000;
-      if (since_ms < settle_ms &&
-          !SleepUnlessCancelled(settle_ms - static_cast<int>(since_ms), cancel)) {
+      if (since_ms < shots.settle_ms &&
+          !SleepUnlessCancelled(shots.settle_ms - static_cast<int>(since_ms), cancel)) {
         return Cancelled("settling at " + view);
       }
     } else {
-      report("moving to " + view);
+      if (here != target) report("moving to " + view);
       if (cancel) return Cancelled("moving to " + view);
       const std::uint64_t stops = head_.Stops();
-      auto moved = head_.Move(lease, target, true);
+      auto moved = MoveTo(lease, here, target, shots.approach);
       if (!moved) {
         if (cancel || head_.Stops() != stops) return Cancelled("moving to " + view);
         return moved.error().With("moving to " + view);
       }
       here = *moved;
-      if (!SleepUnlessCancelled(settle_ms, cancel)) return Cancelled("settling at " + view);
+      if (!SleepUnlessCancelled(shots.settle_ms, cancel)) return Cancelled("settling at " + view);
     }
     report("capturing " + view);
     if (cancel) return Cancelled("capturing " + view);
     // Each frame exposed after the settle, and after the one before.
     std::int64_t after = drivers::MonotonicNowNs();
     std::vector<cv::Mat> images;
-    for (int f = 0; f < frames; ++f) {
+    for (int f = 0; f < shots.frames; ++f) {
       if (f > 0 && cancel) return Cancelled("capturing " + view);
-      auto frame = head_.FrameAfter(lease, after, std::chrono::milliseconds(frame_timeout_ms));
+      auto frame =
+          head_.FrameAfter(lease, after, std::chrono::milliseconds(shots.frame_timeout_ms));
       if (!frame) {
         return frame.error().With("capturing " + view +
-                                  (frames > 1 ? ", frame " + std::to_string(f + 1) : ""));
+                                  (shots.frames > 1 ? ", frame " + std::to_string(f + 1) : ""));
       }
       after = frame->exposure_start_ns + 1;
       images.push_back(frame->image);
@@ -154,25 +180,48 @@ Status Sequencer::CaptureViews(const Lease& lease, Steps here, const std::vector
   // The return overlaps with the detection and what follows it.
   report(then);
   if (Status s = returner.Begin(); !s) return s;
-  if (Status s = Detected(out); !s) return s;
+  if (Status s = Detected(out, shots.min_margin_px); !s) return s;
   if (cancel) return Cancelled(then);
   return {};
 }
 
-Status Sequencer::Detected(Captured& captured) {
+Status Sequencer::Detected(Captured& captured, double min_margin_px) {
   const std::vector<Eigen::Vector3d> world = chart_.WorldPoints();
   const size_t views = captured.detections.size();
+  // Every detection is waited for, even after a failure: none outlives the run.
+  Status status;
   for (size_t k = 0; k < views; ++k) {
     auto corners = captured.detections[k].get();
+    if (!status) continue;
+    const std::string view = "view " + std::to_string(k + 1) + " of " + std::to_string(views);
     if (!corners) {
-      return MakeError(ErrorCode::kChartNotFound,
-                       "chart not found in view " + std::to_string(k + 1) + " of " +
-                           std::to_string(views) + ": " + corners.error().message);
+      status = MakeError(ErrorCode::kChartNotFound,
+                         "chart not found in " + view + ": " + corners.error().message);
+      continue;
+    }
+    if (min_margin_px > 0) {
+      auto margin = calib::ChartMarginPx(chart_, *corners, captured.session.image_size);
+      if (!margin) {
+        status = margin.error().With(view);
+        continue;
+      }
+      if (*margin < min_margin_px) {
+        char text[160];
+        std::snprintf(text, sizeof text,
+                      "the chart in %s comes within %.1f px of the image's edge, and a planned "
+                      "view keeps it %.0f px inside",
+                      view.c_str(), *margin, min_margin_px);
+        status = MakeError(ErrorCode::kDegenerate,
+                           std::string(text) +
+                               ": the estimate the plan came from is off; calibrate with the "
+                               "paper's sequence, then plan again");
+        continue;
+      }
     }
     captured.session.views[k].points = *corners;
     captured.session.views[k].world = world;
   }
-  return {};
+  return status;
 }
 
 Result<SequenceResult> Sequencer::Run(const Lease& lease, const SequenceSpec& spec,
@@ -205,8 +254,13 @@ Result<SequenceResult> Sequencer::Run(const Lease& lease, const SequenceSpec& sp
   Captured captured;
   const calib::Session& session = captured.session;
   Returner returner(head_, lease, *start, stay);
-  if (Status s = CaptureViews(lease, *start, targets, spec.settle_ms, spec.frame_timeout_ms,
-                              spec.frames_per_view, report, "solving", cancel, returner, captured);
+  const Shots shots{targets,
+                    spec.settle_ms,
+                    spec.frame_timeout_ms,
+                    spec.frames_per_view,
+                    ApproachSteps(spec.approach_deg),
+                    spec.min_margin_px};
+  if (Status s = CaptureViews(lease, *start, shots, report, "solving", cancel, returner, captured);
       !s) {
     return returner.Fail(s.error());
   }
@@ -264,14 +318,7 @@ Result<VerifyResult> Sequencer::Verify(const Lease& lease, const VerifySpec& spe
   if (!start) return start.error().With("reading the start position");
 
   // Plan within the limits, on whole steps.
-  const drivers::StepSize step = head_.Resolution();
-  const drivers::StepLimits limits = head_.Limits();
-  auto rad = [](long steps, double deg) {
-    return calib::DegToRad(drivers::DegreesFromSteps(steps, deg));
-  };
-  const calib::PanTiltRange range{
-      rad(limits.pan_min, step.pan_deg), rad(limits.pan_max, step.pan_deg),
-      rad(limits.tilt_min, step.tilt_deg), rad(limits.tilt_max, step.tilt_deg)};
+  const calib::PanTiltRange range = RangeOf(head_, spec.approach_deg);
   calib::PlanOptions plan;
   plan.views = spec.views;
   auto poses = calib::PlanVerifyPoses(model, chart_, calibration.image_size, range, used, plan);
@@ -289,9 +336,14 @@ Result<VerifyResult> Sequencer::Verify(const Lease& lease, const VerifySpec& spe
   Captured captured;
   const calib::Session& session = captured.session;
   Returner returner(head_, lease, *start, stay);
+  const Shots shots{targets,
+                    spec.settle_ms,
+                    spec.frame_timeout_ms,
+                    spec.frames_per_view,
+                    ApproachSteps(spec.approach_deg),
+                    0};
   if (Status s =
-          CaptureViews(lease, *start, targets, spec.settle_ms, spec.frame_timeout_ms,
-                       spec.frames_per_view, report, "verifying", cancel, returner, captured);
+          CaptureViews(lease, *start, shots, report, "verifying", cancel, returner, captured);
       !s) {
     return returner.Fail(s.error());
   }

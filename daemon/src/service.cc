@@ -54,6 +54,59 @@ Result<std::optional<double>> OptNumber(const json& params, const char* key) {
   return std::optional<double>(v.get<double>());
 }
 
+// An optional integer member within [lo, hi], into *out when present.
+Status IntegerIn(const json& params, const char* key, long lo, long hi, int* out) {
+  if (!params.contains(key)) return {};
+  const json& v = params[key];
+  if (!v.is_number_integer() || v.get<long>() < lo || v.get<long>() > hi) {
+    return BadParams(std::string(key) + " must be an integer from " + std::to_string(lo) + " to " +
+                     std::to_string(hi) + ", got " + v.dump());
+  }
+  *out = v.get<int>();
+  return {};
+}
+
+// calibration.plan's and a planned calibrate's parameters onto `plan`.
+Status ReadPlanParams(const json& params, PlanSpec* plan) {
+  // 3 at least: a session has at least 3 views (files.md).
+  if (Status s = IntegerIn(params, "views", 3, 16, &plan->views); !s) return s;
+  auto max_seconds = OptNumber(params, "max_seconds");
+  if (!max_seconds) return max_seconds.error();
+  if (*max_seconds) {
+    if (!(**max_seconds > 0 && **max_seconds <= 3600)) {
+      return BadParams("max_seconds must be a number of seconds above 0, at most 3600");
+    }
+    plan->max_seconds = **max_seconds;
+  }
+  if (params.contains("objective")) {
+    const json& v = params["objective"];
+    auto o = v.is_string() ? calib::ParseObjective(v.get<std::string>()) : std::nullopt;
+    if (!o) {
+      return BadParams("objective must be \"balanced\", \"hand_eye\" or \"intrinsics\", got " +
+                       v.dump());
+    }
+    plan->objective = *o;
+  }
+  auto sigma = OptNumber(params, "image_sigma_px");
+  if (!sigma) return sigma.error();
+  if (*sigma) {
+    if (!(**sigma > 0 && **sigma <= 10)) {
+      return BadParams("image_sigma_px must be a number of pixels above 0, at most 10");
+    }
+    plan->image_sigma_px = **sigma;
+  }
+  return {};
+}
+
+// Where the approach goes below a view (config.h): 0 for straight moves.
+double ApproachDeg(const SequenceConfig& config, bool planned) {
+  return config.approach.value_or(planned) ? config.approach_deg : 0.0;
+}
+
+Error Cancelled(const std::string& during) {
+  return MakeError(ErrorCode::kCancelled, "cancelled while " + during);
+}
+
 Result<std::optional<long>> OptSteps(const json& params, const char* key) {
   if (!params.contains(key)) return std::optional<long>();
   const json& v = params[key];
@@ -161,6 +214,7 @@ Service::Service(asio::io_context& io, Config config, std::unique_ptr<Head> head
                 {"calibration.get", &Service::CalibrationGet},
                 {"calibration.export", &Service::CalibrationExport},
                 {"calibration.report", &Service::CalibrationReport},
+                {"calibration.plan", &Service::CalibrationPlan},
                 {"subscribe", &Service::Subscribe}} {
   next_job_ = store_.LastJob() + 1;  // numbers go on across restarts
   if (auto current = store_.Current(); current) {
@@ -570,18 +624,28 @@ void Service::Capture(const json& params, const std::shared_ptr<Client>&, Done d
 }
 
 void Service::Calibrate(const json& params, const std::shared_ptr<Client>&, Done done) {
-  if (Status s = OnlyKnown(
-          params, {"motions", "method", "model", "kinematics", "settle_ms", "frames_per_view"});
+  if (Status s = OnlyKnown(params, {"motions", "method", "model", "kinematics", "settle_ms",
+                                    "frames_per_view", "views", "max_seconds", "objective"});
       !s) {
     return done(s.error());
   }
   SequenceSpec spec(config_.sequence);
   std::string method = config_.sequence.method, model = config_.sequence.model;
   std::string kinematics(calib::ToString(config_.calibration.kinematics));
-  if (params.contains("motions")) {
+  const bool planned = params.contains("motions") && params["motions"] == "planned";
+  if (params.contains("motions") && !planned) {
+    if (params["motions"].is_string()) {
+      return done(BadParams("motions must be a list of motions or \"planned\", got " +
+                            params["motions"].dump()));
+    }
     auto m = MotionsFromJson(params["motions"], "motions");
     if (!m) return done(BadParams(m.error().message));
     spec.motions = *m;
+  }
+  for (const char* key : {"views", "max_seconds", "objective"}) {
+    if (!planned && params.contains(key)) {
+      return done(BadParams(std::string(key) + " goes with \"motions\": \"planned\""));
+    }
   }
   for (auto [key, out] : {std::pair{"method", &method}, std::pair{"model", &model},
                           std::pair{"kinematics", &kinematics}}) {
@@ -589,19 +653,11 @@ void Service::Calibrate(const json& params, const std::shared_ptr<Client>&, Done
     if (!params[key].is_string()) return done(BadParams(std::string(key) + " must be a string"));
     *out = params[key].get<std::string>();
   }
-  if (params.contains("settle_ms")) {
-    const json& v = params["settle_ms"];
-    if (!v.is_number_integer() || v.get<long>() < 0 || v.get<long>() > 60000) {
-      return done(BadParams("settle_ms must be an integer from 0 to 60000, got " + v.dump()));
-    }
-    spec.settle_ms = v.get<int>();
+  if (Status s = IntegerIn(params, "settle_ms", 0, 60000, &spec.settle_ms); !s) {
+    return done(s.error());
   }
-  if (params.contains("frames_per_view")) {
-    const json& v = params["frames_per_view"];
-    if (!v.is_number_integer() || v.get<long>() < 1 || v.get<long>() > 64) {
-      return done(BadParams("frames_per_view must be an integer from 1 to 64, got " + v.dump()));
-    }
-    spec.frames_per_view = v.get<int>();
+  if (Status s = IntegerIn(params, "frames_per_view", 1, 64, &spec.frames_per_view); !s) {
+    return done(s.error());
   }
   auto m = calib::ParseMethod(method);
   if (!m)
@@ -619,7 +675,25 @@ void Service::Calibrate(const json& params, const std::shared_ptr<Client>&, Done
   spec.solve.method = *m;
   spec.solve.model = *cm;
   spec.solve.kinematics = *km;
+  spec.approach_deg = ApproachDeg(config_.sequence, planned);
 
+  if (planned) {
+    PlanSpec plan = PlanFor(spec);
+    if (Status s = ReadPlanParams(params, &plan); !s) return done(s.error());
+    const bool estimate = CurrentCalibration("").ok();
+    const int steps = (estimate ? 0 : SequenceSteps(3)) + 1 + SequenceSteps(plan.views);
+    StartJob(
+        "calibrate", steps,
+        "calibration on " + std::to_string(plan.views) + " planned views (objective " +
+            std::string(calib::ToString(plan.objective)) + "), method " + method + ", model " +
+            model + ", kinematics " + kinematics,
+        [this, spec, plan](const Lease& lease, const Job& job,
+                           const Sequencer::OnProgress& progress) -> Result<json> {
+          return PlannedWork(lease, job, progress, plan, spec);
+        },
+        std::move(done));
+    return;
+  }
   const std::string description = "calibration with " + std::to_string(spec.motions.size()) +
                                   " motions, method " + method + ", model " + model +
                                   ", kinematics " + kinematics;
@@ -630,18 +704,136 @@ void Service::Calibrate(const json& params, const std::shared_ptr<Client>&, Done
         Sequencer sequencer(*head_, store_, config_.chart);
         auto result = sequencer.Run(lease, spec, progress, job.cancel, job.stay);
         if (!result) return result.error();
-        json doc = json::parse(calib::CalibrationToJson(result->calibration));
-        {
-          std::lock_guard lock(calibration_mu_);
-          calibration_ = doc;
+        return Adopt(*result, job);
+      },
+      std::move(done));
+}
+
+json Service::Adopt(const SequenceResult& result, const Job& job) {
+  json doc = json::parse(calib::CalibrationToJson(result.calibration));
+  {
+    std::lock_guard lock(calibration_mu_);
+    calibration_ = doc;
+  }
+  spdlog::info("job {}: done in {:.2f} s, rms {:.3f} px, saved to {}", job.id, result.seconds,
+               result.calibration.solution.report.rms_px, store_.CalibrationPath().string());
+  doc["session_path"] = result.session.string();
+  doc["report_path"] = ReportPath(job, result.report);
+  doc["seconds"] = result.seconds;
+  return doc;
+}
+
+PlanSpec Service::PlanFor(const SequenceSpec& spec) const {
+  PlanSpec plan;
+  plan.solve = spec.solve;
+  plan.settle_ms = spec.settle_ms;
+  plan.frames = spec.frames_per_view;
+  plan.approach_deg = ApproachDeg(config_.sequence, true);
+  return plan;
+}
+
+Result<json> Service::PlannedWork(const Lease& lease, const Job& job,
+                                  const Sequencer::OnProgress& progress, const PlanSpec& plan,
+                                  const std::optional<SequenceSpec>& run) {
+  Sequencer sequencer(*head_, store_, config_.chart);
+  auto estimate = CurrentCalibration("");
+  const bool first = !estimate;
+  const int paper_views = static_cast<int>(SequenceConfig().motions.size()) + 1;
+  const int before = first ? SequenceSteps(paper_views) : 0;
+  int total = before + 1 + (run ? SequenceSteps(plan.views) : 0);
+  json estimate_json = {{"paper_sequence_run", first}};
+  if (first) {
+    // No estimate to plan from: the paper's sequence gives one (and the
+    // current calibration, should the planned run fail).
+    SequenceSpec paper = run.value_or(SequenceSpec(config_.sequence));
+    paper.motions = SequenceConfig().motions;
+    paper.solve.method = calib::Method::kLm;
+    paper.approach_deg = 0;
+    paper.min_margin_px = 0;
+    auto result = sequencer.Run(
+        lease, paper,
+        [&](const Progress& p) {
+          progress({p.step, total, "estimating: " + p.what});
+        },
+        job.cancel, job.stay);
+    if (!result) return result.error().With("running the paper's sequence for an estimate");
+    const json adopted = Adopt(*result, job);
+    estimate_json["job"] = job.id;
+    estimate_json["session_path"] = adopted["session_path"];
+    estimate_json["note"] =
+        "there was no calibration: the paper's sequence ran first for an estimate to plan from, "
+        "and is the current calibration now";
+    estimate = result->calibration;
+  }
+  progress({before + 1, total, "planning " + std::to_string(plan.views) + " views"});
+  if (job.cancel) return Cancelled("planning");
+  auto start = head_->Position(lease);
+  if (!start) return start.error().With("reading the start position");
+  auto planned = PlanOnHead(*head_, config_.chart, *estimate, *start, plan);
+  if (!planned) return planned.error();
+  json plan_json = ToJson(*planned, plan.solve.kinematics);
+  estimate_json["calibration"] = estimate->created;
+  plan_json["estimate"] = estimate_json;
+  if (!run) return plan_json;
+
+  SequenceSpec spec = *run;
+  spec.motions = planned->planned.motions;
+  // The plan keeps the chart's outline a margin inside the image; the
+  // captured image must show at least half of it (the estimate is not exact).
+  spec.min_margin_px = 0.5 * calib::ViewConstraints().margin *
+                       std::min(estimate->image_size.width, estimate->image_size.height);
+  const int views = static_cast<int>(spec.motions.size()) + 1;
+  total = before + 1 + SequenceSteps(views);
+  auto result = sequencer.Run(
+      lease, spec,
+      [&](const Progress& p) {
+        progress({before + 1 + p.step, total, p.what});
+      },
+      job.cancel, job.stay);
+  if (!result) return result.error();
+  json doc = Adopt(*result, job);
+  doc["predicted_stddev"] = plan_json["predicted_stddev"];
+  doc["predicted_seconds"] = plan_json["predicted_seconds"];
+  doc["plan"] = plan_json;
+  return doc;
+}
+
+void Service::CalibrationPlan(const json& params, const std::shared_ptr<Client>&, Done done) {
+  if (Status s = OnlyKnown(params, {"views", "max_seconds", "objective", "image_sigma_px"}); !s) {
+    return done(s.error());
+  }
+  SequenceSpec spec(config_.sequence);
+  spec.solve.model = *calib::ParseCameraModel(config_.sequence.model);
+  spec.solve.kinematics = config_.calibration.kinematics;
+  PlanSpec plan = PlanFor(spec);
+  if (Status s = ReadPlanParams(params, &plan); !s) return done(s.error());
+  auto estimate = CurrentCalibration("");
+  if (!estimate) {
+    // The answer waits for the paper's sequence, run as a job.
+    StartJob(
+        "calibrate", SequenceSteps(3) + 1, "the paper's sequence, for calibration.plan's estimate",
+        [this, plan](const Lease& lease, const Job& job, const Sequencer::OnProgress& progress)
+            -> Result<json> { return PlannedWork(lease, job, progress, plan, std::nullopt); },
+        std::move(done), true);
+    return;
+  }
+  // Nothing moves. The frame period is measured on two frames when no
+  // frame has told it yet and the head is free.
+  std::shared_ptr<Lease> lease;
+  if (!head_->FramePeriodS()) {
+    if (auto l = head_->Acquire({Activity::kCapture, 0}))
+      lease = std::make_shared<Lease>(std::move(*l));
+  }
+  OnWorker(
+      [this, plan, lease, estimate = std::move(*estimate)]() -> Result<json> {
+        for (int k = 0; lease && k < 2; ++k) {
+          if (!head_->FrameAfter(*lease, drivers::MonotonicNowNs(), std::chrono::seconds(2))) break;
         }
-        spdlog::info("job {}: done in {:.2f} s, rms {:.3f} px, saved to {}", job.id,
-                     result->seconds, result->calibration.solution.report.rms_px,
-                     store_.CalibrationPath().string());
-        doc["session_path"] = result->session.string();
-        doc["report_path"] = ReportPath(job, result->report);
-        doc["seconds"] = result->seconds;
-        return doc;
+        auto planned = PlanOnHead(*head_, config_.chart, estimate, head_->State().steps, plan);
+        if (!planned) return planned.error();
+        json j = ToJson(*planned, plan.solve.kinematics);
+        j["estimate"] = {{"paper_sequence_run", false}, {"calibration", estimate.created}};
+        return j;
       },
       std::move(done));
 }
@@ -649,21 +841,12 @@ void Service::Calibrate(const json& params, const std::shared_ptr<Client>&, Done
 void Service::Verify(const json& params, const std::shared_ptr<Client>&, Done done) {
   if (Status s = OnlyKnown(params, {"views", "settle_ms", "tolerance"}); !s) return done(s.error());
   VerifySpec spec(config_.sequence);
-  if (params.contains("views")) {
-    const json& v = params["views"];
-    // A session has at least 3 views (files.md): the verify's is one too.
-    if (!v.is_number_integer() || v.get<long>() < 3 || v.get<long>() > 32) {
-      return done(BadParams("views must be an integer from 3 to 32, got " + v.dump()));
-    }
-    spec.views = v.get<int>();
+  // A session has at least 3 views (files.md): the verify's is one too.
+  if (Status s = IntegerIn(params, "views", 3, 32, &spec.views); !s) return done(s.error());
+  if (Status s = IntegerIn(params, "settle_ms", 0, 60000, &spec.settle_ms); !s) {
+    return done(s.error());
   }
-  if (params.contains("settle_ms")) {
-    const json& v = params["settle_ms"];
-    if (!v.is_number_integer() || v.get<long>() < 0 || v.get<long>() > 60000) {
-      return done(BadParams("settle_ms must be an integer from 0 to 60000, got " + v.dump()));
-    }
-    spec.settle_ms = v.get<int>();
-  }
+  spec.approach_deg = ApproachDeg(config_.sequence, true);
   auto tolerance = OptNumber(params, "tolerance");
   if (!tolerance) return done(tolerance.error());
   if (*tolerance) {
@@ -703,7 +886,7 @@ void Service::Verify(const json& params, const std::shared_ptr<Client>&, Done do
 }
 
 void Service::StartJob(const std::string& kind, int steps, const std::string& description,
-                       JobWork work, Done done) {
+                       JobWork work, Done done, bool reply_at_end) {
   std::shared_ptr<Job> job;
   {
     std::lock_guard lock(jobs_mu_);
@@ -738,7 +921,7 @@ void Service::StartJob(const std::string& kind, int steps, const std::string& de
     asio::post(io_, [this, j] { Publish("job", j); });
   };
   OnWorker(
-      [this, shared, job, work = std::move(work), publish]() mutable -> Result<json> {
+      [this, shared, job, work = std::move(work), publish, reply_at_end]() mutable -> Result<json> {
         {
           std::lock_guard lock(jobs_mu_);
           job->state = JobState::kRunning;
@@ -747,6 +930,7 @@ void Service::StartJob(const std::string& kind, int steps, const std::string& de
           {
             std::lock_guard lock(jobs_mu_);
             job->step = p.step;
+            job->steps = p.steps;
             job->what = p.what;
           }
           spdlog::info("job {}: step {} of {}: {}", job->id, p.step, p.steps, p.what);
@@ -768,9 +952,13 @@ void Service::StartJob(const std::string& kind, int steps, const std::string& de
         if (!result) spdlog::warn("job {}: {}", job->id, result.error().message);
         shared.reset();  // the head is free before anyone hears the job ended
         publish();
-        return json(nullptr);
+        if (!reply_at_end) return json(nullptr);
+        std::lock_guard lock(jobs_mu_);
+        if (job->state == JobState::kDone) return job->result;
+        return result;
       },
-      [](Result<json>) {});
+      reply_at_end ? std::move(done) : Done([](Result<json>) {}));
+  if (reply_at_end) return;
   json j;
   {
     std::lock_guard lock(jobs_mu_);

@@ -147,9 +147,11 @@ TEST(Planning, RunSecondsFollowTheTrapezoidalProfile) {
   // Reached from above on pan, with an approach: down past it, then up.
   t.approach_rad = DegToRad(1);
   const std::vector<PanTilt> down = {{DegToRad(20), 0}, {0, 0}};
+  // View 0 is approached too: down 1 degree on both axes (tilt is the slower) and back.
+  const double first = 2 * MoveSeconds(DegToRad(1), t.tilt) + 0.1;
   EXPECT_NEAR(RunSeconds(down, t),
-              0.1 + MoveSeconds(DegToRad(21), axis) + MoveSeconds(DegToRad(1), axis) + 0.1 + 0.1 +
-                  MoveSeconds(DegToRad(20), axis),
+              first + 0.1 + MoveSeconds(DegToRad(21), axis) + MoveSeconds(DegToRad(1), axis) + 0.1 +
+                  0.1 + MoveSeconds(DegToRad(20), axis),
               1e-12);
 }
 
@@ -178,8 +180,8 @@ TEST(Planning, MaxSecondsBoundsThePlan) {
   request.range = kRange;
   request.start = sc.angles[0];
   request.constraints.grid_deg = 1;
-  request.timing = RunTiming{{DegToRad(10), DegToRad(40)}, {DegToRad(10), DegToRad(40)}, 0.2,
-                             1.0 / 30, 1, 0};
+  request.timing =
+      RunTiming{{DegToRad(10), DegToRad(40)}, {DegToRad(10), DegToRad(40)}, 0.2, 1.0 / 30, 1, 0};
   auto free = PlanViews(model, sc.scene.chart, sc.scene.image_size, request);
   ASSERT_TRUE(free.ok()) << free.error().message;
   ASSERT_TRUE(free->seconds.has_value());
@@ -194,7 +196,8 @@ TEST(Planning, MaxSecondsBoundsThePlan) {
   request.max_seconds = 0.1;
   auto none = PlanViews(model, sc.scene.chart, sc.scene.image_size, request);
   ASSERT_FALSE(none.ok());
-  EXPECT_EQ(none.error().message, "max_seconds 0.1 is too short for the 3 views a calibration needs");
+  EXPECT_EQ(none.error().message,
+            "max_seconds 0.1 is too short for the 3 views a calibration needs");
 }
 
 TEST(Planning, TheMarginIsMeasuredOnTheCapturedCorners) {
@@ -203,7 +206,8 @@ TEST(Planning, TheMarginIsMeasuredOnTheCapturedCorners) {
   const std::vector<Eigen::Vector3d> world = chart.WorldPoints();
   // Fronto-parallel, 4000 px a metre: a 25 mm square is 100 px, corner (0, 0) at (300, 150).
   std::vector<Eigen::Vector2d> corners;
-  for (const Eigen::Vector3d& w : world) corners.emplace_back(300 + 4000 * w.x(), 150 + 4000 * w.y());
+  for (const Eigen::Vector3d& w : world)
+    corners.emplace_back(300 + 4000 * w.x(), 150 + 4000 * w.y());
   // The outline is one square (100 px) outside the corners: left edge at 200.
   auto m = ChartMarginPx(chart, corners, {1280, 960});
   ASSERT_TRUE(m.ok()) << m.error().message;

@@ -379,6 +379,54 @@ TEST_F(DaemonTest, FourFramesAViewHalveTheSigmas) {
   EXPECT_EQ(verified["result"]["verdict"], "ok") << verified["result"].dump(2);
 }
 
+// Planned views (issue 16): without a calibration, calibration.plan runs the
+// paper's sequence for an estimate, then predicts both sequences; a planned
+// calibration then lands on the truth with sigmas as predicted and far
+// smaller than the paper's.
+TEST_F(DaemonTest, PlansViewsPredictsTheirAccuracyAndCalibratesOnThem) {
+  TestDaemon daemon(dir_, Config());
+  RpcClient client(daemon.socket());
+  Result(client, "subscribe", {{"topics", {"job"}}});
+  EXPECT_EQ(ErrorCode(client, "calibration.plan", {{"views", 2}}), protocol::kInvalidParams);
+  EXPECT_EQ(ErrorCode(client, "calibration.plan", {{"objective", "speed"}}),
+            protocol::kInvalidParams);
+  EXPECT_EQ(ErrorCode(client, "calibrate", {{"views", 4}}), protocol::kInvalidParams);
+  EXPECT_EQ(ErrorCode(client, "calibrate", {{"motions", "best"}}), protocol::kInvalidParams);
+
+  const json plan = Result(client, "calibration.plan", {{"views", 6}});
+  ASSERT_TRUE(plan.contains("motions")) << plan.dump(2);
+  EXPECT_EQ(plan["estimate"]["paper_sequence_run"], true);
+  EXPECT_EQ(plan["views"], 6);
+  EXPECT_EQ(plan["motions"].size(), 5u);
+  EXPECT_EQ(plan["paper"]["views"], 3);
+  EXPECT_GT(plan["predicted_seconds"].get<double>(), 0);
+  EXPECT_GT(plan["frame_period_s"].get<double>(), 0);
+  const double paper_ku = plan["paper"]["predicted_stddev"]["ku"];
+  const double planned_ku = plan["predicted_stddev"]["ku"];
+  EXPECT_LT(planned_ku, paper_ku / 10) << plan.dump(2);
+  // The paper's sequence left a calibration: the next plan starts from it.
+  EXPECT_EQ(Result(client, "status")["calibration"]["present"], true);
+  const json again = Result(client, "calibration.plan", {{"views", 6}, {"max_seconds", 600}});
+  EXPECT_EQ(again["estimate"]["paper_sequence_run"], false);
+
+  const json end = RunJob(client, {{"motions", "planned"}, {"views", 6}});
+  ASSERT_EQ(end["state"], "done") << end.dump(2);
+  const json& r = end["result"];
+  ExpectGroundTruth(r);
+  ASSERT_TRUE(r.contains("predicted_stddev"));
+  EXPECT_EQ(r["plan"]["views"], 6);
+  const double achieved_ku = r["stddev"]["ku"];
+  const double predicted_ku = r["predicted_stddev"]["ku"];
+  std::cout << "paper's sequence: sigma ku " << paper_ku
+            << " px predicted; planned 6 views: " << predicted_ku << " predicted, " << achieved_ku
+            << " reported; " << r["seconds"] << " s against " << r["predicted_seconds"]
+            << " s predicted (at the unit's speeds, which time_scale 4 quickens)" << std::endl;
+  EXPECT_NEAR(achieved_ku / predicted_ku, 1.0, 0.5);
+  const fs::path session = r["session_path"].get<std::string>();
+  EXPECT_TRUE(fs::exists(session / "view-5.png"));
+  EXPECT_EQ(daemon.Terminate(), 0);
+}
+
 // Pointing and exports (issue 15): after `point` at a chart corner seen off-centre, by
 // its pixel and by its world point, a fresh frame images that corner where
 // predicted, within 3 sigmas, and within 1 px of the principal point. The

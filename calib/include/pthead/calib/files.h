@@ -82,6 +82,8 @@ Result<CalibrationFile> CalibrationFromDocument(const nlohmann::json& document,
                                                 std::string_view file);
 // The document itself, for the protocol (calibration.get).
 std::string CalibrationToJson(const CalibrationFile& result);
+// A calibration's `stddev` member (files.md) from the sigmas.
+nlohmann::json StddevToJson(const Uncertainty& stddev, KinematicsModel kinematics);
 
 // Now as ISO 8601 UTC with milliseconds: 2026-12-13T03:04:05.123Z.
 std::string NowIso8601();

@@ -59,8 +59,9 @@ Result<Uncertainty> PredictUncertainty(const PointingModel& model, const Chart& 
 // How long a run takes: each axis moves on a trapezoidal profile (both at
 // once; a move lasts as long as the slower axis), then the settle, then
 // `frames` frame periods at every view. With `approach_rad` > 0 every view
-// is reached moving up on both axes: where an axis would come down, the
-// head first goes `approach_rad` below the target (backlash, sequencer.h).
+// is reached moving up: where an axis would come down, the head first goes
+// `approach_rad` below the target, and view 0 is left and come back to from
+// below on both axes (backlash; daemon/sequencer.h).
 struct AxisDynamics {
   double speed_rad_s = 0;
   double accel_rad_s2 = 0;
@@ -76,7 +77,7 @@ struct RunTiming {
 // Seconds of one axis's trapezoidal move over `distance_rad`.
 double MoveSeconds(double distance_rad, const AxisDynamics& axis);
 // Seconds of a run through `angles` (view 0 where the head is: no move and
-// no settle there) and back to view 0.
+// no settle there, but for its approach) and back to view 0.
 double RunSeconds(const std::vector<PanTilt>& angles, const RunTiming& timing);
 // Views 1.. reordered for a shorter run (nearest neighbour, then 2-opt);
 // view 0 stays first.
@@ -104,8 +105,8 @@ struct PlanRequest {
 };
 
 struct MotionPlan {
-  std::vector<PanTilt> angles;  // view 0 (the start) first, in the order to visit
-  Uncertainty predicted;        // at request.image_sigma_px
+  std::vector<PanTilt> angles;    // view 0 (the start) first, in the order to visit
+  Uncertainty predicted;          // at request.image_sigma_px
   std::optional<double> seconds;  // RunSeconds, with request.timing
 };
 

@@ -43,6 +43,11 @@ struct SequenceConfig {
   int settle_ms = 200;                             // after a move, before the frame
   int frame_timeout_ms = 3000;
   int frames_per_view = 1;  // frames at each still view, their corners averaged
+  // Reach every view moving up on both axes, from approach_deg below where
+  // an axis would come down, so that backlash is the same at every view.
+  // Unset: on for planned views (planned calibrations, verify), off for motions.
+  std::optional<bool> approach;
+  double approach_deg = 0.5;
   std::string method = "lm";
   std::string model = "pinhole";
 };

@@ -36,6 +36,8 @@ struct SequenceSpec {
   int settle_ms;
   int frame_timeout_ms;
   int frames_per_view;
+  double approach_deg = 0;   // 0: straight moves (config.h: sequence.approach)
+  double min_margin_px = 0;  // each view's chart this far inside the image (0: unchecked)
   calib::SolveOptions solve;
 };
 
@@ -48,6 +50,7 @@ struct VerifySpec {
   int settle_ms;
   int frame_timeout_ms;
   int frames_per_view = 1;  // as the calibration verified averaged
+  double approach_deg = 0;
   double tolerance = calib::kDefaultVerifyTolerance;
 };
 
@@ -104,20 +107,33 @@ class Sequencer {
  private:
   struct Captured;
   class Returner;  // takes the head back to the start: at the end, or after a failure
+  // How views are taken.
+  struct Shots {
+    std::vector<drivers::Steps> targets;  // view 0 first
+    int settle_ms = 0;
+    int frame_timeout_ms = 0;
+    int frames = 1;
+    drivers::Steps approach;  // steps below a target to come up from; 0: straight moves
+    double min_margin_px = 0;
+  };
   // From `here`, moves to each target in turn (none where the head already
-  // is: the first view of a calibration), waits for the settle, captures and
-  // starts the detection (which goes on while the head moves on): `frames`
-  // frames a view, their corners averaged, the first saved. Then
-  // reports the step `then`, sets off back to the start, and waits for the
-  // detections.
-  Status CaptureViews(const Lease& lease, drivers::Steps here,
-                      const std::vector<drivers::Steps>& targets, int settle_ms,
-                      int frame_timeout_ms, int frames,
+  // is: the first view of a calibration, unless it is approached), waits for
+  // the settle, captures and starts the detection (which goes on while the
+  // head moves on): `frames` frames a view, their corners averaged, the
+  // first saved. Then reports the step `then`, sets off back to the start,
+  // and waits for the detections.
+  Status CaptureViews(const Lease& lease, drivers::Steps here, const Shots& shots,
                       const std::function<void(const std::string&)>& report,
                       const std::string& then, const std::atomic<bool>& cancel, Returner& returner,
                       Captured& out);
-  // Waits for the detections and fills in each view's points.
-  Status Detected(Captured& captured);
+  // Moves to `target`, from below on each axis when `approach` says so;
+  // the steps reached.
+  Result<drivers::Steps> MoveTo(const Lease& lease, const drivers::Steps& here,
+                                const drivers::Steps& target, const drivers::Steps& approach);
+  // Waits for the detections and fills in each view's points; kDegenerate
+  // when a view's chart comes nearer the image's edge than `min_margin_px`.
+  Status Detected(Captured& captured, double min_margin_px);
+  drivers::Steps ApproachSteps(double approach_deg) const;
 
   Head& head_;
   const Store& store_;

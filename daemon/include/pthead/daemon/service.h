@@ -29,6 +29,7 @@
 #include "pthead/calib/files.h"
 #include "pthead/daemon/config.h"
 #include "pthead/daemon/head.h"
+#include "pthead/daemon/planner.h"
 #include "pthead/daemon/sequencer.h"
 #include "pthead/daemon/store.h"
 #include "pthead/protocol/jsonrpc.h"
@@ -104,6 +105,7 @@ class Service {
   void CalibrationGet(const nlohmann::json& params, const std::shared_ptr<Client>&, Done done);
   void CalibrationExport(const nlohmann::json& params, const std::shared_ptr<Client>&, Done done);
   void CalibrationReport(const nlohmann::json& params, const std::shared_ptr<Client>&, Done done);
+  void CalibrationPlan(const nlohmann::json& params, const std::shared_ptr<Client>&, Done done);
   void Subscribe(const nlohmann::json& params, const std::shared_ptr<Client>&, Done done);
 
   struct StopWait {
@@ -118,10 +120,23 @@ class Service {
   using JobWork =
       std::function<Result<nlohmann::json>(const Lease&, const Job&, const Sequencer::OnProgress&)>;
   // Takes the head for a job (kBusy, answered now, when it is held), numbers
-  // and keeps it, answers {job, kind, state}, runs `work` on the worker and
+  // and keeps it, answers {job, kind, state} (or, `reply_at_end`, the job's
+  // result or error once it is over), runs `work` on the worker and
   // publishes each step and the end on the "job" topic.
   void StartJob(const std::string& kind, int steps, const std::string& description, JobWork work,
-                Done done);
+                Done done, bool reply_at_end = false);
+  // A finished run's calibration made current: its document, with the
+  // session's and report's paths and the seconds.
+  nlohmann::json Adopt(const SequenceResult& result, const Job& job);
+  // A plan's settings for runs like `spec` (its settle, frames and solve).
+  PlanSpec PlanFor(const SequenceSpec& spec) const;
+  // A planned run's work (calibrate {"motions": "planned"}, and
+  // calibration.plan without a calibration): the estimate (the current
+  // calibration, or the paper's sequence run first), the plan, then with
+  // `run` the planned views.
+  Result<nlohmann::json> PlannedWork(const Lease& lease, const Job& job,
+                                     const Sequencer::OnProgress& progress, const PlanSpec& plan,
+                                     const std::optional<SequenceSpec>& run);
   // Halts the head on the halter thread, then `halted` with the outcome on
   // the IO thread. Halts asked for while one is under way share the next.
   void Halt(std::function<void(const Status&)> halted);

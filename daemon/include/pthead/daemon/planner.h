@@ -1,0 +1,60 @@
+// Planning a calibration's views on this head (calib/planning.h): the
+// head's reach and timing, the plan as motions the sequencer takes, and the
+// paper's sequence predicted beside it. Pure but for reading the head's
+// cached state (Head's any-thread readers): it never moves it.
+#pragma once
+
+#include <nlohmann/json.hpp>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "pthead/calib/files.h"
+#include "pthead/calib/planning.h"
+#include "pthead/daemon/head.h"
+
+namespace pthead::daemon {
+
+struct PlanSpec {
+  int views = 8;  // 3 to 16, the start among them
+  std::optional<double> max_seconds;
+  calib::Objective objective = calib::Objective::kBalanced;
+  std::optional<double> image_sigma_px;  // else the calibration's, for `frames` frames a view
+  calib::SolveOptions solve;             // the camera model and kinematics to solve with
+  int settle_ms = 200;
+  int frames = 1;
+  double approach_deg = 0;  // 0: straight moves
+};
+
+// A sequence, predicted.
+struct Prediction {
+  std::vector<Motion> motions;          // each from the view before, as `calibrate` takes them
+  std::vector<drivers::Steps> targets;  // view 0 (the start) first
+  calib::Uncertainty stddev;
+  std::optional<double>
+      seconds;  // moves, settles and frames; empty when the unit's speeds are unknown
+};
+
+struct PlanOutcome {
+  Prediction planned;
+  Prediction paper;  // the paper's sequence from the same start, straight moves
+  double image_sigma_px = 0;
+  std::optional<double> frame_period_s;  // empty: not measured yet, not counted in seconds
+  std::string calibration;               // the estimate's `created`
+};
+
+// The angles a head reaches: its limits (software and unit), raised by
+// `approach_deg` at the low ends so that every view can be approached from below.
+calib::PanTiltRange RangeOf(const Head& head, double approach_deg);
+calib::PanTilt AnglesOf(const Head& head, const drivers::Steps& steps);
+
+// Plans `spec.views` views from `start` with `estimate`'s model of the
+// camera and the chart as seen now.
+Result<PlanOutcome> PlanOnHead(const Head& head, const calib::Chart& chart,
+                               const calib::CalibrationFile& estimate, const drivers::Steps& start,
+                               const PlanSpec& spec);
+
+// calibration.plan's result (docs/protocol.md).
+nlohmann::json ToJson(const PlanOutcome& plan, calib::KinematicsModel kinematics);
+
+}  // namespace pthead::daemon

@@ -1,0 +1,147 @@
+#include "pthead/daemon/planner.h"
+
+#include <cmath>
+
+#include "pthead/calib/pointing.h"
+
+namespace pthead::daemon {
+
+using drivers::Steps;
+
+calib::PanTiltRange RangeOf(const Head& head, double approach_deg) {
+  const drivers::StepSize step = head.Resolution();
+  const drivers::StepLimits limits = head.Limits();
+  auto rad = [](long steps, double deg) {
+    return calib::DegToRad(drivers::DegreesFromSteps(steps, deg));
+  };
+  const double up = calib::DegToRad(approach_deg);
+  return {rad(limits.pan_min, step.pan_deg) + up, rad(limits.pan_max, step.pan_deg),
+          rad(limits.tilt_min, step.tilt_deg) + up, rad(limits.tilt_max, step.tilt_deg)};
+}
+
+calib::PanTilt AnglesOf(const Head& head, const Steps& steps) {
+  const drivers::StepSize step = head.Resolution();
+  return {calib::DegToRad(drivers::DegreesFromSteps(steps.pan, step.pan_deg)),
+          calib::DegToRad(drivers::DegreesFromSteps(steps.tilt, step.tilt_deg))};
+}
+
+namespace {
+
+// The run's timing from the unit's speeds (steps) and the measured frame
+// period; empty without the speeds.
+std::optional<calib::RunTiming> TimingOf(const Head& head, const PlanSpec& spec,
+                                         double approach_deg) {
+  const std::optional<drivers::PanTiltSpeeds> speeds = head.Speeds();
+  if (!speeds) return std::nullopt;
+  const drivers::StepSize step = head.Resolution();
+  auto axis = [](const drivers::AxisSpeed& a, double deg) {
+    return calib::AxisDynamics{calib::DegToRad(static_cast<double>(a.steps_per_s) * deg),
+                               calib::DegToRad(static_cast<double>(a.steps_per_s2) * deg)};
+  };
+  calib::RunTiming t;
+  t.pan = axis(speeds->pan, step.pan_deg);
+  t.tilt = axis(speeds->tilt, step.tilt_deg);
+  t.settle_s = 1e-3 * spec.settle_ms;
+  t.frame_s = head.FramePeriodS().value_or(0);
+  t.frames = spec.frames;
+  t.approach_rad = calib::DegToRad(approach_deg);
+  return t;
+}
+
+// The sequence through `angles` on whole steps: its targets and motions.
+void OnSteps(const Head& head, const std::vector<calib::PanTilt>& angles, Prediction* out) {
+  const drivers::StepSize step = head.Resolution();
+  for (const calib::PanTilt& a : angles) {
+    const Steps s = head.StepsFromDegrees(calib::RadToDeg(a.pan_rad), calib::RadToDeg(a.tilt_rad));
+    if (!out->targets.empty()) {
+      const Steps& prev = out->targets.back();
+      // Whole steps in degrees: StepsFromDegrees gives these steps back.
+      out->motions.push_back({drivers::DegreesFromSteps(s.pan - prev.pan, step.pan_deg),
+                              drivers::DegreesFromSteps(s.tilt - prev.tilt, step.tilt_deg)});
+    }
+    out->targets.push_back(s);
+  }
+}
+
+}  // namespace
+
+Result<PlanOutcome> PlanOnHead(const Head& head, const calib::Chart& chart,
+                               const calib::CalibrationFile& estimate, const Steps& start,
+                               const PlanSpec& spec) {
+  const calib::Solution& solution = estimate.solution;
+  for (const auto& a : solution.pan_tilt) {
+    if (!a) {
+      return MakeError(ErrorCode::kInvalidArgument,
+                       "the calibration has a view without pan and tilt angles (a general "
+                       "robot's): plan from a calibration made on the head");
+    }
+  }
+  PlanOutcome out;
+  out.calibration = estimate.created;
+  out.frame_period_s = head.FramePeriodS();
+  // The noise the calibration measured, for its frames a view, scaled to the plan's.
+  out.image_sigma_px = spec.image_sigma_px.value_or(
+      solution.report.image_sigma_px *
+      std::sqrt(static_cast<double>(estimate.frames_per_view) / static_cast<double>(spec.frames)));
+  if (!(out.image_sigma_px > 0)) {
+    return MakeError(ErrorCode::kInvalidArgument,
+                     "the calibration records no image noise: give image_sigma_px");
+  }
+  const calib::PointingModel model = calib::PointingModelOf(solution);
+
+  calib::PlanRequest request;
+  request.views = spec.views;
+  request.objective = spec.objective;
+  request.range = RangeOf(head, spec.approach_deg);
+  request.start = AnglesOf(head, start);
+  request.image_sigma_px = out.image_sigma_px;
+  request.solve = spec.solve;
+  request.timing = TimingOf(head, spec, spec.approach_deg);
+  request.max_seconds = spec.max_seconds;
+  if (spec.max_seconds && !request.timing) {
+    return MakeError(ErrorCode::kInvalidArgument,
+                     "max_seconds needs the unit's speeds, and the unit did not report them");
+  }
+  auto plan = calib::PlanViews(model, chart, estimate.image_size, request);
+  if (!plan) return plan.error().With("planning " + std::to_string(spec.views) + " views");
+  OnSteps(head, plan->angles, &out.planned);
+  out.planned.stddev = plan->predicted;
+  out.planned.seconds = plan->seconds;
+
+  // The paper's sequence (SequenceConfig's default) from the same start.
+  std::vector<calib::PanTilt> paper = {request.start};
+  for (const Motion& m : SequenceConfig().motions) {
+    paper.push_back({paper.back().pan_rad + calib::DegToRad(m.pan_deg),
+                     paper.back().tilt_rad + calib::DegToRad(m.tilt_deg)});
+  }
+  OnSteps(head, paper, &out.paper);
+  auto predicted =
+      calib::PredictUncertainty(model, chart, paper, out.image_sigma_px, request.solve);
+  if (!predicted) return predicted.error().With("predicting the paper's sequence");
+  out.paper.stddev = *predicted;
+  if (auto timing = TimingOf(head, spec, 0)) out.paper.seconds = calib::RunSeconds(paper, *timing);
+  return out;
+}
+
+nlohmann::json ToJson(const PlanOutcome& plan, calib::KinematicsModel kinematics) {
+  auto sequence = [&](const Prediction& p) {
+    nlohmann::json motions = nlohmann::json::array();
+    for (const Motion& m : p.motions)
+      motions.push_back({{"pan_deg", m.pan_deg}, {"tilt_deg", m.tilt_deg}});
+    nlohmann::json targets = nlohmann::json::array();
+    for (const Steps& s : p.targets) targets.push_back({s.pan, s.tilt});
+    return nlohmann::json{{"views", p.targets.size()},
+                          {"motions", motions},
+                          {"targets_steps", targets},
+                          {"predicted_stddev", calib::StddevToJson(p.stddev, kinematics)},
+                          {"predicted_seconds", p.seconds ? nlohmann::json(*p.seconds) : nullptr}};
+  };
+  nlohmann::json j = sequence(plan.planned);
+  j["paper"] = sequence(plan.paper);
+  j["image_sigma_px"] = plan.image_sigma_px;
+  j["frame_period_s"] = plan.frame_period_s ? nlohmann::json(*plan.frame_period_s) : nullptr;
+  j["calibration"] = plan.calibration;
+  return j;
+}
+
+}  // namespace pthead::daemon
