@@ -409,6 +409,64 @@ void AddCapture(CLI::App& app, Handlers& handlers) {
   };
 }
 
+// A sequence's sigmas for a table: ku, kv, u0, v0 (px), and the hand-eye
+// translation (mm, the norm of its three sigmas) and rotation (degrees).
+std::vector<double> Sigmas(const json& sd) {
+  auto norm = [](const json& v) {
+    return std::hypot(v[0].get<double>(), v[1].get<double>(), v[2].get<double>());
+  };
+  return {sd["ku"].get<double>(),
+          sd["kv"].get<double>(),
+          sd["u0"].get<double>(),
+          sd["v0"].get<double>(),
+          1e3 * norm(sd["camera_from_robot"]["translation_m"]),
+          norm(sd["camera_from_robot"]["rotation_deg"])};
+}
+
+// Columns of sigmas side by side, with the seconds (null: unknown) below.
+void PrintSigmaTable(const std::vector<std::string>& heads, const std::vector<json>& stddevs,
+                     const std::vector<json>& seconds) {
+  static const char* kRows[] = {"sigma ku (px)", "sigma kv (px)",   "sigma u0 (px)",
+                                "sigma v0 (px)", "hand-eye t (mm)", "hand-eye r (deg)"};
+  std::printf("%-18s", "");
+  for (const std::string& h : heads) std::printf("%20s", h.c_str());
+  std::printf("\n");
+  std::vector<std::vector<double>> columns;
+  for (const json& sd : stddevs) columns.push_back(Sigmas(sd));
+  for (size_t r = 0; r < 6; ++r) {
+    std::printf("%-18s", kRows[r]);
+    for (const auto& c : columns) std::printf("%20.4f", c[r]);
+    std::printf("\n");
+  }
+  std::printf("%-18s", "seconds");
+  for (const json& t : seconds) {
+    if (t.is_number()) {
+      std::printf("%20.1f", t.get<double>());
+    } else {
+      std::printf("%20s", "?");
+    }
+  }
+  std::printf("\n");
+  std::fflush(stdout);
+}
+
+// calibration.plan's answer: the paper's sequence against the plan.
+void PrintPlan(const json& p) {
+  if (p["estimate"].value("paper_sequence_run", false)) {
+    PrintLine("no calibration yet: the daemon ran the paper's sequence first, for an estimate");
+  }
+  PrintSigmaTable(
+      {"paper's sequence", "planned, " + std::to_string(p["views"].get<int>()) + " views"},
+      {p["paper"]["predicted_stddev"], p["predicted_stddev"]},
+      {p["paper"]["predicted_seconds"], p["predicted_seconds"]});
+  std::printf("predicted at %.4f px image noise, from the calibration of %s\n",
+              p["image_sigma_px"].get<double>(), p["estimate"].value("calibration", "").c_str());
+  if (p["frame_period_s"].is_null()) {
+    PrintLine("(the frame period is not known yet: the seconds leave the frames out)");
+  }
+  std::fflush(stdout);
+}
+
 // Follows job `id` (subscribed to jobs) to its end, with a progress bar;
 // prints its result with `print`, which gives the exit code.
 int FollowJob(Session& s, int id, const std::function<int(const json&)>& print) {
@@ -463,13 +521,30 @@ int RunJob(Session& s, const std::string& method, const json& params, bool wait,
 void AddCalibrate(CLI::App& app, Handlers& handlers) {
   auto* sub = app.add_subcommand("calibrate", "Run a calibration (a job)");
   struct Options {
-    std::string motions, method, model, kinematics;
-    std::optional<int> frames_per_view;
-    bool wait = false;
+    std::string motions, method, model, kinematics, objective;
+    std::optional<int> frames_per_view, views;
+    std::optional<double> max_seconds;
+    bool wait = false, planned = false;
   };
   auto o = std::make_shared<Options>();
-  sub->add_option("--motions", o->motions,
-                  "Motions as JSON, e.g. '[{\"tilt_deg\": 5}, {\"pan_deg\": 5}]'");
+  auto* motions = sub->add_option("--motions", o->motions,
+                                  "Motions as JSON, e.g. '[{\"tilt_deg\": 5}, {\"pan_deg\": 5}]'");
+  auto* planned = sub->add_flag(
+      "--planned", o->planned,
+      "Plan the views for accuracy (the paper's sequence runs first when there is no "
+      "calibration): show the predicted sigmas, calibrate, and show the achieved ones (waits)");
+  planned->excludes(motions);
+  sub->add_option("--views", o->views,
+                  "--planned: how many views, the start among them (default 8)")
+      ->check(CLI::Range(3, 16))
+      ->needs(planned);
+  sub->add_option("--objective", o->objective,
+                  "--planned: balanced (default), hand_eye or intrinsics")
+      ->needs(planned);
+  sub->add_option("--max-seconds", o->max_seconds,
+                  "--planned: fewer views where they would take longer")
+      ->check(CLI::PositiveNumber)
+      ->needs(planned);
   sub->add_option("--method", o->method, "lm (default), ea or closed-form");
   sub->add_option("--model", o->model, "pinhole (default), radial2, ...");
   sub->add_option("--kinematics", o->kinematics,
@@ -491,8 +566,32 @@ void AddCalibrate(CLI::App& app, Handlers& handlers) {
     if (!o->model.empty()) params["model"] = o->model;
     if (!o->kinematics.empty()) params["kinematics"] = o->kinematics;
     if (o->frames_per_view) params["frames_per_view"] = *o->frames_per_view;
-    return RunJob(s, "calibrate", params, o->wait, [&s](const json& c) {
-      if (!s.raw()) PrintCalibration(c);
+    if (!o->planned) {
+      return RunJob(s, "calibrate", params, o->wait, [&s](const json& c) {
+        if (!s.raw()) PrintCalibration(c);
+        return 0;
+      });
+    }
+    json plan = json::object();
+    if (o->views) plan["views"] = *o->views;
+    if (!o->objective.empty()) plan["objective"] = o->objective;
+    if (o->max_seconds) plan["max_seconds"] = *o->max_seconds;
+    int exit = 0;
+    auto predicted = s.Call("calibration.plan", plan, true, &exit);
+    if (!predicted) return exit;
+    if (s.raw()) {
+      std::cout << predicted->dump() << "\n";
+    } else {
+      PrintPlan(*predicted);
+    }
+    params.update(plan);
+    params["motions"] = "planned";
+    params["views"] = (*predicted)["views"];  // as many as fit in max_seconds
+    return RunJob(s, "calibrate", params, true, [&s](const json& c) {
+      if (s.raw()) return 0;
+      PrintCalibration(c);
+      PrintSigmaTable({"predicted", "achieved"}, {c["predicted_stddev"], c["stddev"]},
+                      {c["predicted_seconds"], c["seconds"]});
       return 0;
     });
   };
@@ -581,6 +680,33 @@ void AddCalibration(CLI::App& app, Handlers& handlers) {
   handlers[report] = [](Session& s) {
     return s.CallAndPrint("calibration.report", json::object(), false,
                           [](const json& r) { PrintLine(r.value("path", "")); });
+  };
+  auto* planner = sub->add_subcommand(
+      "plan",
+      "Predict the sigmas of a planned calibration beside the paper's sequence's (nothing moves "
+      "unless there is no calibration yet: the paper's sequence then runs first)");
+  struct PlanOptions {
+    std::optional<int> views;
+    std::string objective;
+    std::optional<double> max_seconds, image_sigma_px;
+  };
+  auto po = std::make_shared<PlanOptions>();
+  planner->add_option("--views", po->views, "How many views, the start among them (default 8)")
+      ->check(CLI::Range(3, 16));
+  planner->add_option("--objective", po->objective, "balanced (default), hand_eye or intrinsics");
+  planner->add_option("--max-seconds", po->max_seconds, "Fewer views where they would take longer")
+      ->check(CLI::PositiveNumber);
+  planner
+      ->add_option("--image-sigma", po->image_sigma_px,
+                   "Image noise, px (default: what the calibration measured)")
+      ->check(CLI::PositiveNumber);
+  handlers[planner] = [po](Session& s) {
+    json params = json::object();
+    if (po->views) params["views"] = *po->views;
+    if (!po->objective.empty()) params["objective"] = po->objective;
+    if (po->max_seconds) params["max_seconds"] = *po->max_seconds;
+    if (po->image_sigma_px) params["image_sigma_px"] = *po->image_sigma_px;
+    return s.CallAndPrint("calibration.plan", params, true, PrintPlan);
   };
   auto* exporter =
       sub->add_subcommand("export", "Write it in a format other stacks read: opencv, ros or tf");

@@ -366,6 +366,32 @@ TEST_F(Cli, CtlDrivesTheDaemon) {
 
 // What ptheadctl refuses itself (exit 2), and what it says when the daemon
 // refuses it, cannot be reached, or does not answer.
+// calibrate --planned: the prediction before the head moves (after the
+// paper's sequence, with no calibration yet), the achieved sigmas after.
+TEST_F(Cli, CtlCalibratesOnPlannedViews) {
+  nlohmann::json config = pthead::test::FastSimConfig(dir_, PTHEAD_SOURCE_DIR);
+  pthead::test::Daemon daemon(dir_, config, Bin("ptheadd"));
+  ASSERT_EQ(daemon.error(), "");
+  const std::string ctl = Bin("ptheadctl") + " --socket " + daemon.socket() + " ";
+  Outcome r = Sh(ctl + "calibrate --views 4");
+  EXPECT_EQ(r.code, 2) << r.out;  // --views needs --planned
+  r = Sh(ctl + "calibrate --planned --views 4");
+  ASSERT_EQ(r.code, 0) << r.out;
+  for (const char* text : {"no calibration yet: the daemon ran the paper's sequence first",
+                           "paper's sequence", "planned, 4 views", "sigma ku (px)",
+                           "hand-eye t (mm)", "predicted", "achieved", "100% done"}) {
+    EXPECT_NE(r.out.find(text), std::string::npos) << text << "\n" << r.out;
+  }
+  r = Sh(ctl + "--json calibration plan --views 5 --objective hand_eye");
+  ASSERT_EQ(r.code, 0) << r.out;
+  const nlohmann::json plan = nlohmann::json::parse(r.out);
+  EXPECT_EQ(plan["views"], 5);
+  EXPECT_EQ(plan["estimate"]["paper_sequence_run"], false);
+  r = Sh(ctl + "calibration plan --objective fastest");
+  EXPECT_EQ(r.code, 1) << r.out;
+  EXPECT_NE(r.out.find("objective must be"), std::string::npos) << r.out;
+}
+
 TEST_F(Cli, CtlRefusesBadCommandsAndSaysWhyTheDaemonDidNotServeIt) {
   const std::string ctl = Bin("ptheadctl") + " --socket " + (dir_ / "none.sock").string() + " ";
   Outcome r = Sh(ctl + "nosuch");
