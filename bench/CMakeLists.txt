@@ -44,3 +44,12 @@ add_executable(plan_bench plan_bench.cc)
 target_link_libraries(plan_bench PRIVATE pthead::calib pthead::sim)
 pthead_warnings(plan_bench)
 set_target_properties(plan_bench PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/bench)
+
+add_executable(planned_bench planned_bench.cc)
+target_link_libraries(planned_bench PRIVATE pthead::protocol nlohmann_json::nlohmann_json Threads::Threads)
+target_include_directories(planned_bench PRIVATE ${CMAKE_SOURCE_DIR}/tests)
+target_compile_definitions(planned_bench PRIVATE PTHEAD_BIN_DIR="${CMAKE_BINARY_DIR}/bin"
+                                                 PTHEAD_SOURCE_DIR="${CMAKE_SOURCE_DIR}")
+add_dependencies(planned_bench ptheadd)
+pthead_warnings(planned_bench)
+set_target_properties(planned_bench PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/bench)

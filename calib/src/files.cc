@@ -158,6 +158,9 @@ json CalibrationDocument(const CalibrationFile& r) {
   doc["pan_tilt_deg"] = angles;
   if (!r.session.empty()) doc["session"] = r.session;
   doc["frames_per_view"] = r.frames_per_view;
+  if (r.predicted_stddev) {
+    doc["predicted_stddev"] = StddevToJson(*r.predicted_stddev, s.calibration.kinematics.model);
+  }
   return doc;
 }
 
@@ -559,6 +562,22 @@ Result<CalibrationFile> CalibrationFromDocument(const json& j, std::string_view 
   if (auto st = json_io::OptionalInteger(j, "frames_per_view", root, 1, 64, &r.frames_per_view);
       !st) {
     return st.error();
+  }
+  if (j.contains("predicted_stddev") && !j["predicted_stddev"].is_null()) {
+    Uncertainty predicted;
+    if (auto st = StddevFromJson(j["predicted_stddev"], root + ".predicted_stddev", &predicted);
+        !st) {
+      return st.error();
+    }
+    r.predicted_stddev = predicted;
+  }
+  if (j.contains("predicted_stddev") && !j["predicted_stddev"].is_null()) {
+    Uncertainty predicted;
+    if (auto st = StddevFromJson(j["predicted_stddev"], root + ".predicted_stddev", &predicted);
+        !st) {
+      return st.error();
+    }
+    r.predicted_stddev = predicted;
   }
   auto size = json_io::Member(j, "image_size", root);
   if (!size) return size.error();

@@ -283,6 +283,7 @@ Result<SequenceResult> Sequencer::Run(const Lease& lease, const SequenceSpec& sp
   out.calibration.solution = *solution;
   out.calibration.session = fs::relative(*folder, store_.dir()).string();
   out.calibration.frames_per_view = spec.frames_per_view;
+  out.calibration.predicted_stddev = spec.predicted;
   out.report = WriteReport(
       report::CalibrationReport(out.calibration, *problem, chart_, captured.images), *folder);
 

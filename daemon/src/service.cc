@@ -769,15 +769,19 @@ Result<json> Service::PlannedWork(const Lease& lease, const Job& job,
   if (job.cancel) return Cancelled("planning");
   auto start = head_->Position(lease);
   if (!start) return start.error().With("reading the start position");
+  const auto t0 = std::chrono::steady_clock::now();
   auto planned = PlanOnHead(*head_, config_.chart, *estimate, *start, plan);
   if (!planned) return planned.error();
   json plan_json = ToJson(*planned, plan.solve.kinematics);
+  plan_json["planning_seconds"] =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   estimate_json["calibration"] = estimate->created;
   plan_json["estimate"] = estimate_json;
   if (!run) return plan_json;
 
   SequenceSpec spec = *run;
   spec.motions = planned->planned.motions;
+  spec.predicted = planned->planned.stddev;
   // The plan keeps the chart's outline a margin inside the image; the
   // captured image must show at least half of it (the estimate is not exact).
   spec.min_margin_px = 0.5 * calib::ViewConstraints().margin *
@@ -791,8 +795,7 @@ Result<json> Service::PlannedWork(const Lease& lease, const Job& job,
       },
       job.cancel, job.stay);
   if (!result) return result.error();
-  json doc = Adopt(*result, job);
-  doc["predicted_stddev"] = plan_json["predicted_stddev"];
+  json doc = Adopt(*result, job);  // with predicted_stddev
   doc["predicted_seconds"] = plan_json["predicted_seconds"];
   doc["plan"] = plan_json;
   return doc;

@@ -221,6 +221,8 @@ TEST_F(Files, CalibrationRoundTrips) {
   ASSERT_TRUE(sol.ok());
   ASSERT_EQ(sol->calibration.kinematics.model, KinematicsModel::kAxes);
   CalibrationFile out{NowIso8601(), sc.scene.image_size, *sol, "sessions/x"};
+  out.predicted_stddev = sol->stddev;  // as a planned run keeps its prediction
+  out.predicted_stddev->intrinsics[kKu] *= 0.9;
   ASSERT_TRUE(WriteCalibration(out, dir_ / "calibration.json").ok());
   auto in = ReadCalibration(dir_ / "calibration.json");
   ASSERT_TRUE(in.ok()) << in.error().message;
@@ -230,12 +232,15 @@ TEST_F(Files, CalibrationRoundTrips) {
   EXPECT_EQ(in->solution.report.per_view_rms_px, sol->report.per_view_rms_px);
   EXPECT_EQ(in->solution.stddev.intrinsics[kKu], sol->stddev.intrinsics[kKu]);
   EXPECT_EQ(in->session, "sessions/x");
+  ASSERT_TRUE(in->predicted_stddev.has_value());
+  EXPECT_EQ(in->predicted_stddev->intrinsics[kKu], 0.9 * sol->stddev.intrinsics[kKu]);
   EXPECT_EQ(in->created.size(), 24u);  // 2026-12-13T03:04:05.123Z
 
   auto doc = json_io::ReadFile((dir_ / "calibration.json").string());
   ASSERT_TRUE(doc.ok());
-  for (const char* key : {"format", "created", "image_size", "intrinsics", "camera_from_robot",
-                          "camera_from_world", "rms_px", "per_view_rms_px", "stddev", "method"}) {
+  for (const char* key :
+       {"format", "created", "image_size", "intrinsics", "camera_from_robot", "camera_from_world",
+        "rms_px", "per_view_rms_px", "stddev", "method", "predicted_stddev"}) {
     EXPECT_TRUE(doc->contains(key)) << key;
   }
   // Read back whole: every member the writer wrote, as it wrote it.

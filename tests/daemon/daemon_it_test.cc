@@ -422,9 +422,62 @@ TEST_F(DaemonTest, PlansViewsPredictsTheirAccuracyAndCalibratesOnThem) {
             << " reported; " << r["seconds"] << " s against " << r["predicted_seconds"]
             << " s predicted (at the unit's speeds, which time_scale 4 quickens)" << std::endl;
   EXPECT_NEAR(achieved_ku / predicted_ku, 1.0, 0.5);
+  // The prediction is kept in calibration.json, and read back whole.
+  EXPECT_EQ(Result(client, "calibration.get")["predicted_stddev"], r["predicted_stddev"]);
   const fs::path session = r["session_path"].get<std::string>();
   EXPECT_TRUE(fs::exists(session / "view-5.png"));
   EXPECT_EQ(daemon.Terminate(), 0);
+}
+
+// Backlash (issue 16): a geared unit loses 20 steps at each reversal. Planned
+// views approached from below on both axes calibrate to the truth; the same
+// views reached by straight moves (sequence.approach false) do not.
+TEST_F(DaemonTest, ApproachingEveryViewFromBelowCancelsBacklash) {
+  json config = Config();
+  config["sim"]["pan_tilt"] = {{"backlash_steps", 20}};
+  // The worst error of ku, kv, u0, v0 and the hand-eye translation, in sigmas.
+  auto worst_sigmas = [](const json& c) {
+    const json& in = c["intrinsics"];
+    const json& sd = c["stddev"];
+    double worst = 0;
+    const std::array<std::pair<const char*, double>, 4> k = {
+        {{"ku", 1400}, {"kv", 1400}, {"u0", 640}, {"v0", 480}}};
+    for (const auto& [key, truth] : k) {
+      worst = std::max(worst, std::abs(in[key].get<double>() - truth) / sd[key].get<double>());
+    }
+    const std::array<double, 3> t = {0.0, 0.05, -0.03};
+    for (size_t i = 0; i < 3; ++i) {
+      worst = std::max(worst, std::abs(c["camera_from_robot"]["t"][i].get<double>() - t[i]) /
+                                  sd["camera_from_robot"]["translation_m"][i].get<double>());
+    }
+    return worst;
+  };
+  double with = 0, without = 0;
+  {
+    TestDaemon daemon(dir_, config);
+    RpcClient client(daemon.socket());
+    Result(client, "subscribe", {{"topics", {"job"}}});
+    const json end = RunJob(client, {{"motions", "planned"}, {"views", 6}});
+    ASSERT_EQ(end["state"], "done") << end.dump(2);
+    ExpectGroundTruth(end["result"]);
+    with = worst_sigmas(end["result"]);
+    EXPECT_EQ(daemon.Terminate(), 0);
+  }
+  config["sequence"]["approach"] = false;
+  {
+    TestDaemon daemon(dir_, config);
+    RpcClient client(daemon.socket());
+    Result(client, "subscribe", {{"topics", {"job"}}});
+    const json end = RunJob(client, {{"motions", "planned"}, {"views", 6}});
+    ASSERT_EQ(end["state"], "done") << end.dump(2);
+    without = worst_sigmas(end["result"]);
+    EXPECT_EQ(daemon.Terminate(), 0);
+  }
+  std::cout << "backlash 20 steps, 6 planned views: the worst estimate " << with
+            << " sigmas off approached from below, " << without << " by straight moves"
+            << std::endl;
+  EXPECT_LE(with, 3);
+  EXPECT_GT(without, 3);
 }
 
 // Pointing and exports (issue 15): after `point` at a chart corner seen off-centre, by

@@ -72,6 +72,9 @@ struct CalibrationFile {
   // Frames averaged at each view (their corners; sequence.frames_per_view):
   // a verification of it averages as many.
   int frames_per_view = 1;
+  // A calibration from planned views: the sigmas predicted before the head
+  // moved (`predicted_stddev`, files.md; no covariance).
+  std::optional<Uncertainty> predicted_stddev = std::nullopt;
 };
 
 Status WriteCalibration(const CalibrationFile& result, const std::filesystem::path& file);

@@ -13,6 +13,7 @@
 #include <atomic>
 #include <filesystem>
 #include <functional>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -39,6 +40,7 @@ struct SequenceSpec {
   double approach_deg = 0;   // 0: straight moves (config.h: sequence.approach)
   double min_margin_px = 0;  // each view's chart this far inside the image (0: unchecked)
   calib::SolveOptions solve;
+  std::optional<calib::Uncertainty> predicted;  // a plan's, kept in the calibration
 };
 
 // A verify run: `views` new positions planned from the calibration (within

@@ -1,0 +1,174 @@
+// planned_bench: ptheadd on the shipped simulated head (config/sim-head.json)
+// at real speed, the paper's sequence against planned views
+// (calibrate {"motions": "planned"}). For each sequence, over RUNS runs:
+//  - honest: the spread (RMS against the ground truth) of ku, kv, u0, v0
+//    and the hand-eye translation's three members, against the mean
+//    predicted_stddev and the mean reported stddev (target: within 25%);
+//  - better: the spread of ku and of the hand-eye translation against the
+//    paper's sequence's (target: 10 times smaller for 8 views);
+//  - fast: each run's seconds against its physical minimum, the plan's
+//    predicted_seconds (moves at the unit's speed and acceleration, the
+//    settle, the frame periods) plus the solve (target: at most 1.3 times).
+// Usage: planned_bench [RUNS (default 20)] [settle: time (default) | vision]
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <filesystem>
+#include <string>
+#include <vector>
+
+#include "daemon/daemon_harness.h"
+
+namespace {
+
+using pthead::test::Daemon;
+using pthead::test::json;
+using pthead::test::RpcClient;
+namespace fs = std::filesystem;
+
+// The shipped head's truth (config/sim-head.json).
+constexpr double kTruth[7] = {1400, 1400, 640, 480, 0.0, 0.05, -0.03};
+constexpr const char* kNames[7] = {"ku", "kv", "u0", "v0", "t.x", "t.y", "t.z"};
+
+std::vector<double> Estimate(const json& c) {
+  const json& in = c["intrinsics"];
+  const json& t = c["camera_from_robot"]["t"];
+  return {in["ku"], in["kv"], in["u0"], in["v0"], t[0], t[1], t[2]};
+}
+
+std::vector<double> Sigmas(const json& sd) {
+  const json& t = sd["camera_from_robot"]["translation_m"];
+  return {sd["ku"], sd["kv"], sd["u0"], sd["v0"], t[0], t[1], t[2]};
+}
+
+struct Row {
+  std::string name;
+  int runs = 0;
+  std::vector<double> spread = std::vector<double>(7, 0.0);     // RMS error
+  std::vector<double> predicted = std::vector<double>(7, 0.0);  // mean
+  std::vector<double> reported = std::vector<double>(7, 0.0);   // mean
+  double seconds = 0, minimum = 0, worst_ratio = 0;
+};
+
+// Runs a job and waits for its end event.
+json RunJob(RpcClient& client, const json& params) {
+  const json started = client.Call("calibrate", params);
+  if (!started.contains("result")) return started;
+  const int id = started["result"]["job"];
+  auto end = client.WaitEvent(
+      "job",
+      [&](const json& e) {
+        return e["job"] == id &&
+               (e["state"] == "done" || e["state"] == "failed" || e["state"] == "cancelled");
+      },
+      std::chrono::seconds(120));
+  return end.value_or(json());
+}
+
+bool Collect(RpcClient& client, const json& params, int runs, Row* row) {
+  for (int r = 0; r < runs; ++r) {
+    const json end = RunJob(client, params);
+    if (end.value("state", "") != "done") {
+      std::fprintf(stderr, "planned_bench: %s run %d: %s\n", row->name.c_str(), r,
+                   end.dump().c_str());
+      return false;
+    }
+    const json& c = end["result"];
+    const std::vector<double> e = Estimate(c), s = Sigmas(c["stddev"]);
+    const std::vector<double> p =
+        c.contains("predicted_stddev") ? Sigmas(c["predicted_stddev"]) : std::vector<double>(7, 0);
+    for (size_t i = 0; i < 7; ++i) {
+      row->spread[i] += (e[i] - kTruth[i]) * (e[i] - kTruth[i]) / runs;
+      row->reported[i] += s[i] / runs;
+      row->predicted[i] += p[i] / runs;
+    }
+    const double seconds = c["seconds"];
+    const double solve = c["solver"]["solve_time_s"];
+    const double minimum = c.contains("predicted_seconds") && c["predicted_seconds"].is_number()
+                               ? c["predicted_seconds"].get<double>() + solve
+                               : 0;
+    row->seconds += seconds / runs;
+    row->minimum += minimum / runs;
+    if (minimum > 0) row->worst_ratio = std::max(row->worst_ratio, seconds / minimum);
+  }
+  for (double& v : row->spread) v = std::sqrt(v);
+  row->runs = runs;
+  return true;
+}
+
+void Print(const std::vector<Row>& rows) {
+  std::printf("\n%-12s %4s", "sequence", "runs");
+  for (const char* n : {"ku", "t (mm)"}) {
+    std::printf(" | %-6s pred   rep    spread", n);
+  }
+  std::printf(" | seconds  minimum  ratio (worst)\n");
+  for (const Row& r : rows) {
+    const double tp = 1e3 * std::hypot(r.predicted[4], r.predicted[5], r.predicted[6]);
+    const double tr = 1e3 * std::hypot(r.reported[4], r.reported[5], r.reported[6]);
+    const double ts = 1e3 * std::hypot(r.spread[4], r.spread[5], r.spread[6]);
+    std::printf("%-12s %4d |        %-6.3f %-6.3f %-6.3f |        %-6.3f %-6.3f %-6.3f | %7.2f",
+                r.name.c_str(), r.runs, r.predicted[0], r.reported[0], r.spread[0], tp, tr, ts,
+                r.seconds);
+    if (r.minimum > 0) {
+      std::printf("  %7.2f  %.2f (%.2f)\n", r.minimum, r.seconds / r.minimum, r.worst_ratio);
+    } else {
+      std::printf("\n");
+    }
+  }
+  std::printf("\nspread / predicted and spread / reported, each estimate:\n%-12s", "");
+  for (const char* n : kNames) std::printf(" %11s", n);
+  std::printf("\n");
+  for (const Row& r : rows) {
+    for (int which = 0; which < 2; ++which) {
+      const std::vector<double>& by = which == 0 ? r.predicted : r.reported;
+      if (by[0] == 0) continue;
+      std::printf("%-8s %-3s", r.name.c_str(), which == 0 ? "prd" : "rep");
+      for (size_t i = 0; i < 7; ++i) std::printf(" %11.2f", r.spread[i] / by[i]);
+      std::printf("\n");
+    }
+  }
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  const int runs = argc > 1 ? std::atoi(argv[1]) : 20;
+  const std::string settle = argc > 2 ? argv[2] : "time";
+  if (runs < 2 || (settle != "time" && settle != "vision")) {
+    std::fprintf(stderr, "usage: planned_bench [RUNS >= 2] [time|vision]\n");
+    return 2;
+  }
+  const fs::path dir = fs::temp_directory_path() / ("planned_bench." + std::to_string(::getpid()));
+  fs::create_directories(dir);
+  json config = pthead::test::SimConfig(dir, PTHEAD_SOURCE_DIR);
+  config["log_level"] = "warn";
+  if (settle == "vision") config["sequence"] = {{"settle", "vision"}};
+  std::vector<Row> rows;
+  {
+    Daemon daemon(dir, config, std::string(PTHEAD_BIN_DIR) + "/ptheadd");
+    if (!daemon.error().empty()) {
+      std::fprintf(stderr, "planned_bench: %s\n", daemon.error().c_str());
+      return 1;
+    }
+    RpcClient client(daemon.socket());
+    client.Call("subscribe", {{"topics", {"job"}}});
+    std::printf("planned_bench: the shipped simulated head at real speed, settle %s, %d runs\n",
+                settle.c_str(), runs);
+    Row paper{"paper"};
+    if (!Collect(client, json::object(), runs, &paper)) return 1;
+    rows.push_back(paper);
+    for (int views : {3, 8, 12}) {
+      Row planned{"planned " + std::to_string(views)};
+      const int n = views == 8 ? runs : std::max(2, runs / 4);
+      if (!Collect(client, {{"motions", "planned"}, {"views", views}}, n, &planned)) return 1;
+      rows.push_back(planned);
+    }
+    (void)daemon.Terminate();
+  }
+  Print(rows);
+  std::printf("\nku: paper / planned 8 = %.1f; t: %.1f\n", rows[0].spread[0] / rows[2].spread[0],
+              std::hypot(rows[0].spread[4], rows[0].spread[5], rows[0].spread[6]) /
+                  std::hypot(rows[2].spread[4], rows[2].spread[5], rows[2].spread[6]));
+  fs::remove_all(dir);
+  return 0;
+}
