@@ -26,13 +26,18 @@ std::string At(const std::string& where, size_t i) { return where + "[" + std::t
 Result<SessionView> ReadView(const json& j, const std::string& where) {
   if (!j.is_object()) return json_io::Invalid(where, "an object", j);
   // A misspelt member ("til_steps") would silently leave its axis at 0.
-  if (Status st = json_io::OnlyKnownMembers(
-          j, where,
-          {"pan_steps", "tilt_steps", "pan_deg", "tilt_deg", "base_from_robot", "image", "points"});
+  if (Status st = json_io::OnlyKnownMembers(j, where,
+                                            {"pan_steps", "tilt_steps", "pan_deg", "tilt_deg",
+                                             "base_from_robot", "image", "points", "settle_ms"});
       !st) {
     return st.error();
   }
   SessionView v;
+  if (j.contains("settle_ms")) {
+    auto ms = json_io::Number(j["settle_ms"], where + ".settle_ms");
+    if (!ms) return ms.error();
+    v.settle_ms = *ms;
+  }
   const bool steps = j.contains("pan_steps") || j.contains("tilt_steps");
   const bool degrees = j.contains("pan_deg") || j.contains("tilt_deg");
   const bool rigid = j.contains("base_from_robot");
@@ -299,6 +304,7 @@ Status WriteSession(const Session& s, const fs::path& session_json) {
         break;
     }
     if (!v.image.empty()) jv["image"] = v.image;
+    if (v.settle_ms) jv["settle_ms"] = *v.settle_ms;
     if (!v.world.empty()) {
       json w = json::array(), im = json::array();
       for (size_t i = 0; i < v.world.size(); ++i) {

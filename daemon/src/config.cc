@@ -190,10 +190,10 @@ Status ReadLimits(const json& l, const std::string& w, LimitsConfig* c) {
 }
 
 Status ReadSequence(const json& q, const std::string& w, SequenceConfig* c) {
-  if (auto st =
-          json_io::OnlyKnownMembers(q, w,
-                                    {"motions", "settle_ms", "frame_timeout_ms", "frames_per_view",
-                                     "method", "model", "approach", "approach_deg"});
+  if (auto st = json_io::OnlyKnownMembers(
+          q, w,
+          {"motions", "settle_ms", "frame_timeout_ms", "frames_per_view", "method", "model",
+           "approach", "approach_deg", "settle", "settle_px", "settle_max_ms"});
       !st) {
     return st;
   }
@@ -211,6 +211,17 @@ Status ReadSequence(const json& q, const std::string& w, SequenceConfig* c) {
   }
   if (auto st = json_io::OptionalInteger(q, "frames_per_view", w, 1, 64, &c->frames_per_view);
       !st) {
+    return st.error();
+  }
+  if (auto st = OptionalString(q, "settle", w, &c->settle); !st) return st.error();
+  if (c->settle != "time" && c->settle != "vision") {
+    return MakeError(ErrorCode::kParse,
+                     w + ".settle: expected \"time\" or \"vision\", got \"" + c->settle + "\"");
+  }
+  if (auto st = json_io::OptionalNumber(q, "settle_px", w, 0.001, 10, &c->settle_px); !st) {
+    return st.error();
+  }
+  if (auto st = json_io::OptionalInteger(q, "settle_max_ms", w, 0, 60000, &c->settle_max_ms); !st) {
     return st.error();
   }
   if (q.contains("approach")) {

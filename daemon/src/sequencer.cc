@@ -125,15 +125,8 @@ Status Sequencer::CaptureViews(const Lease& lease, Steps here, const Shots& shot
   for (int k = 0; k < views; ++k) {
     const Steps& target = shots.targets[static_cast<size_t>(k)];
     const std::string view = "view " + std::to_string(k + 1) + " of " + std::to_string(views);
-    if (here == target && !approach) {
-      // The head may still ring from a move just before the run.
-      const std::int64_t since_ms =
-          (drivers::MonotonicNowNs() - head_.LastMotionEndNs()) / 1'000'000;
-      if (since_ms < shots.settle_ms &&
-          !SleepUnlessCancelled(shots.settle_ms - static_cast<int>(since_ms), cancel)) {
-        return Cancelled("settling at " + view);
-      }
-    } else {
+    const bool move = here != target || approach;
+    if (move) {
       if (here != target) report("moving to " + view);
       if (cancel) return Cancelled("moving to " + view);
       const std::uint64_t stops = head_.Stops();
@@ -143,14 +136,29 @@ Status Sequencer::CaptureViews(const Lease& lease, Steps here, const Shots& shot
         return moved.error().With("moving to " + view);
       }
       here = *moved;
-      if (!SleepUnlessCancelled(shots.settle_ms, cancel)) return Cancelled("settling at " + view);
+    }
+    // Settled: the head may still ring from a move just before the run too.
+    std::vector<cv::Mat> images;
+    std::int64_t after = 0;  // each frame exposed after the settle, and after the one before
+    double settled_ms = 0;
+    if (shots.settle.vision) {
+      auto settled = SettleSeen(lease, shots, cancel, view);
+      if (!settled) return settled.error();
+      settled_ms = settled->ms;
+      after = settled->frame.exposure_start_ns + 1;
+      images.push_back(settled->frame.image);
+    } else {
+      const std::int64_t since_ms =
+          move ? 0 : (drivers::MonotonicNowNs() - head_.LastMotionEndNs()) / 1'000'000;
+      settled_ms = static_cast<double>(std::max<std::int64_t>(0, shots.settle_ms - since_ms));
+      if (!SleepUnlessCancelled(static_cast<int>(settled_ms), cancel)) {
+        return Cancelled("settling at " + view);
+      }
+      after = drivers::MonotonicNowNs();
     }
     report("capturing " + view);
     if (cancel) return Cancelled("capturing " + view);
-    // Each frame exposed after the settle, and after the one before.
-    std::int64_t after = drivers::MonotonicNowNs();
-    std::vector<cv::Mat> images;
-    for (int f = 0; f < shots.frames; ++f) {
+    for (int f = static_cast<int>(images.size()); f < shots.frames; ++f) {
       if (f > 0 && cancel) return Cancelled("capturing " + view);
       auto frame =
           head_.FrameAfter(lease, after, std::chrono::milliseconds(shots.frame_timeout_ms));
@@ -168,6 +176,7 @@ Status Sequencer::CaptureViews(const Lease& lease, Steps here, const Shots& shot
     sv.pan_steps = reached->pan;
     sv.tilt_steps = reached->tilt;
     sv.image = "view-" + std::to_string(k) + ".png";
+    sv.settle_ms = settled_ms;
     out.session.views.push_back(sv);
     out.images.push_back(images[0]);
     // Detect while the head moves on.
@@ -183,6 +192,38 @@ Status Sequencer::CaptureViews(const Lease& lease, Steps here, const Shots& shot
   if (Status s = Detected(out, shots.min_margin_px); !s) return s;
   if (cancel) return Cancelled(then);
   return {};
+}
+
+Result<Sequencer::Settled> Sequencer::SettleSeen(const Lease& lease, const Shots& shots,
+                                                 const std::atomic<bool>& cancel,
+                                                 const std::string& view) {
+  const std::int64_t moved_ns = head_.LastMotionEndNs();
+  std::int64_t after = moved_ns;
+  std::optional<std::vector<Eigen::Vector2d>> previous;
+  int still = 0;  // frames in a row that agree with the one before
+  for (;;) {
+    if (cancel) return Cancelled("settling at " + view);
+    auto frame = head_.FrameAfter(lease, after, std::chrono::milliseconds(shots.frame_timeout_ms));
+    if (!frame) return frame.error().With("settling at " + view);
+    after = frame->exposure_start_ns + 1;
+    const double ms = 1e-6 * static_cast<double>(frame->exposure_start_ns - moved_ns);
+    auto corners = calib::DetectChessboard(calib::ToGrey8(frame->image), chart_.cols, chart_.rows);
+    if (corners && previous && corners->size() == previous->size()) {
+      // A ringing head moves the whole image: the corners' mean shift (each
+      // corner's own noise, some 0.03 px, averages out of it).
+      Eigen::Vector2d shift = Eigen::Vector2d::Zero();
+      for (size_t i = 0; i < corners->size(); ++i) shift += (*corners)[i] - (*previous)[i];
+      shift /= static_cast<double>(corners->size());
+      still = shift.norm() <= shots.settle.px ? still + 1 : 0;
+      // Two pairs in a row: frames a ring's half period apart can agree by
+      // chance (12 Hz seen at 30 frames a second), three cannot.
+      if (still == 2) return Settled{std::move(*frame), ms};
+    } else {
+      still = 0;
+    }
+    if (ms >= shots.settle.max_ms) return Settled{std::move(*frame), ms};  // as settled as it gets
+    previous = corners ? std::optional(std::move(*corners)) : std::nullopt;
+  }
 }
 
 Status Sequencer::Detected(Captured& captured, double min_margin_px) {
@@ -256,6 +297,7 @@ Result<SequenceResult> Sequencer::Run(const Lease& lease, const SequenceSpec& sp
   Returner returner(head_, lease, *start, stay);
   const Shots shots{targets,
                     spec.settle_ms,
+                    spec.settle,
                     spec.frame_timeout_ms,
                     spec.frames_per_view,
                     ApproachSteps(spec.approach_deg),
@@ -339,6 +381,7 @@ Result<VerifyResult> Sequencer::Verify(const Lease& lease, const VerifySpec& spe
   Returner returner(head_, lease, *start, stay);
   const Shots shots{targets,
                     spec.settle_ms,
+                    spec.settle,
                     spec.frame_timeout_ms,
                     spec.frames_per_view,
                     ApproachSteps(spec.approach_deg),

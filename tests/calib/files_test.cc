@@ -109,7 +109,7 @@ TEST_F(Files, ErrorsNameTheFileThePathAndWhatWasExpected) {
   bad.replace(bad.find("\"tilt_steps\": 0,"), 16, "\"til_steps\": 9,");
   EXPECT_EQ(ErrorOf(bad), f + ": $.views[0].til_steps: unknown member; did you mean tilt_steps? "
                               "(known: pan_steps, tilt_steps, pan_deg, tilt_deg, base_from_robot, "
-                              "image, points)");
+                              "image, points, settle_ms)");
   bad = kGood;
   bad.replace(bad.find("[[1,0,0]"), 8, "[[2,0,0]");
   EXPECT_NE(ErrorOf(bad).find("$.views[2].base_from_robot.R: expected a rotation matrix"),

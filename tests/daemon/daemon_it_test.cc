@@ -480,6 +480,47 @@ TEST_F(DaemonTest, ApproachingEveryViewFromBelowCancelsBacklash) {
   EXPECT_GT(without, 3);
 }
 
+// The vision settle (issue 16), at real speed: on the shipped head (its ring
+// decays within 150 ms) it waits about the fixed 200 ms; on a wobbly head
+// (600 ms) it waits as long as it must, where the fixed guess captures a
+// moving chart. session.json records each view's wait.
+TEST_F(DaemonTest, TheVisionSettleWaitsAsLongAsTheHeadRings) {
+  auto run = [&](const std::string& settle, double ring_ms, std::vector<double>* waits) {
+    json config = SimConfig(dir_, PTHEAD_SOURCE_DIR);  // real speed
+    config["sequence"] = {{"settle", settle}};
+    config["sim"]["pan_tilt"] = {{"settle_ms", ring_ms}};
+    TestDaemon daemon(dir_, config);
+    RpcClient client(daemon.socket());
+    Result(client, "subscribe", {{"topics", {"job"}}});
+    const json end = RunJob(client);
+    EXPECT_EQ(end["state"], "done") << end.dump(2);
+    const fs::path session = end["result"]["session_path"].get<std::string>();
+    const json doc = json::parse(std::ifstream(session / "session.json"));
+    for (const json& v : doc["views"]) waits->push_back(v["settle_ms"]);
+    EXPECT_EQ(daemon.Terminate(), 0);
+    return end["result"]["rms_px"].get<double>();
+  };
+  std::vector<double> stiff, wobbly_time, wobbly_vision;
+  const double stiff_rms = run("vision", 150, &stiff);
+  const double time_rms = run("time", 600, &wobbly_time);
+  const double vision_rms = run("vision", 600, &wobbly_vision);
+  ASSERT_EQ(stiff.size(), 3u);
+  ASSERT_EQ(wobbly_vision.size(), 3u);
+  std::cout << "vision settle after each move: stiff head " << stiff[1] << ", " << stiff[2]
+            << " ms (rms " << stiff_rms << " px); wobbly head " << wobbly_vision[1] << ", "
+            << wobbly_vision[2] << " ms (rms " << vision_rms << " px) against the fixed "
+            << wobbly_time[1] << " ms (rms " << time_rms << " px)" << std::endl;
+  EXPECT_EQ(wobbly_time[1], 200);
+  // The stiff head's ring is below 0.05 px after some 150 ms, and three
+  // frames (67 ms) confirm it: about the fixed 200 ms (planned_bench has
+  // the means); the wobbly head's rings four times as long.
+  for (size_t k = 1; k < 3; ++k) {
+    EXPECT_GT(stiff[k], 100);
+    EXPECT_LT(stiff[k], 300);
+    EXPECT_GT(wobbly_vision[k], 300);
+  }
+}
+
 // Pointing and exports (issue 15): after `point` at a chart corner seen off-centre, by
 // its pixel and by its world point, a fresh frame images that corner where
 // predicted, within 3 sigmas, and within 1 px of the principal point. The

@@ -34,6 +34,9 @@ struct SessionView {
   std::string image;                   // relative to the session folder, or empty
   std::vector<Eigen::Vector3d> world;  // measured points, if any
   std::vector<Eigen::Vector2d> points;
+  // How long the head was left to settle after the move (session.json:
+  // settle_ms; the daemon's record, not used by the solve).
+  std::optional<double> settle_ms;
 };
 
 struct Session {

@@ -25,16 +25,28 @@
 
 namespace pthead::daemon {
 
+// How a view is left to settle after a move (config.h: sequence.settle):
+// settle_ms, or (vision) until the chart stops moving in the image.
+struct SettleSpec {
+  explicit SettleSpec(const SequenceConfig& config)
+      : vision(config.settle == "vision"), px(config.settle_px), max_ms(config.settle_max_ms) {}
+  bool vision;
+  double px;
+  int max_ms;
+};
+
 // A run: the config's sequence (SequenceConfig, where the defaults are),
 // as a calibrate request may change it.
 struct SequenceSpec {
   explicit SequenceSpec(const SequenceConfig& config)
       : motions(config.motions),
         settle_ms(config.settle_ms),
+        settle(config),
         frame_timeout_ms(config.frame_timeout_ms),
         frames_per_view(config.frames_per_view) {}
   std::vector<Motion> motions;
   int settle_ms;
+  SettleSpec settle;
   int frame_timeout_ms;
   int frames_per_view;
   double approach_deg = 0;   // 0: straight moves (config.h: sequence.approach)
@@ -47,9 +59,10 @@ struct SequenceSpec {
 // the limits, the chart wholly in view, away from the calibration's views).
 struct VerifySpec {
   explicit VerifySpec(const SequenceConfig& config)
-      : settle_ms(config.settle_ms), frame_timeout_ms(config.frame_timeout_ms) {}
+      : settle_ms(config.settle_ms), settle(config), frame_timeout_ms(config.frame_timeout_ms) {}
   int views = 4;
   int settle_ms;
+  SettleSpec settle;
   int frame_timeout_ms;
   int frames_per_view = 1;  // as the calibration verified averaged
   double approach_deg = 0;
@@ -113,6 +126,7 @@ class Sequencer {
   struct Shots {
     std::vector<drivers::Steps> targets;  // view 0 first
     int settle_ms = 0;
+    SettleSpec settle;
     int frame_timeout_ms = 0;
     int frames = 1;
     drivers::Steps approach;  // steps below a target to come up from; 0: straight moves
@@ -135,6 +149,17 @@ class Sequencer {
   // Waits for the detections and fills in each view's points; kDegenerate
   // when a view's chart comes nearer the image's edge than `min_margin_px`.
   Status Detected(Captured& captured, double min_margin_px);
+  // The vision settle: frames exposed after the last move's end until the
+  // chart's corners have moved less than `settle.px` (their mean shift)
+  // between each of three frames in a row, or `settle.max_ms` since the
+  // move. The last frame, and the milliseconds from the move's end to its
+  // exposure.
+  struct Settled {
+    drivers::Frame frame;
+    double ms = 0;
+  };
+  Result<Settled> SettleSeen(const Lease& lease, const Shots& shots,
+                             const std::atomic<bool>& cancel, const std::string& view);
   drivers::Steps ApproachSteps(double approach_deg) const;
 
   Head& head_;
