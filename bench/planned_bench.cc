@@ -3,17 +3,19 @@
 // (calibrate {"motions": "planned"}). For each sequence, over RUNS runs:
 //  - honest: the spread (RMS against the ground truth) of ku, kv, u0, v0
 //    and the hand-eye translation's three members, against the mean
-//    predicted_stddev and the mean reported stddev (target: within 25%);
+//    predicted_stddev and the mean reported stddev (target: within 25%),
+//    each run from its own seeded start within a degree of the middle;
 //  - better: the spread of ku and of the hand-eye translation against the
 //    paper's sequence's (target: 10 times smaller for 8 views);
 //  - fast: each run's seconds against its physical minimum, the plan's
 //    predicted_seconds (moves at the unit's speed and acceleration, the
 //    settle, the frame periods) plus the solve (target: at most 1.3 times).
-// Usage: planned_bench [RUNS (default 20)] [settle: time (default) | vision]
+// Usage: planned_bench [RUNS (default 20)] [time (default) | vision] [8: no 3 and 12 views]
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
 #include <filesystem>
+#include <random>
 #include <string>
 #include <vector>
 
@@ -45,6 +47,7 @@ struct Row {
   std::string name;
   int runs = 0;
   std::vector<double> spread = std::vector<double>(7, 0.0);     // RMS error
+  std::vector<double> bias = std::vector<double>(7, 0.0);       // mean error
   std::vector<double> predicted = std::vector<double>(7, 0.0);  // mean
   std::vector<double> reported = std::vector<double>(7, 0.0);   // mean
   double seconds = 0, minimum = 0, worst_ratio = 0;
@@ -67,6 +70,18 @@ json RunJob(RpcClient& client, const json& params) {
 
 bool Collect(RpcClient& client, const json& params, int runs, Row* row) {
   for (int r = 0; r < runs; ++r) {
+    // Seeded: each run starts from its own pose within a degree of the
+    // middle, so that the chart's corners fall on other pixel phases and the
+    // renderer's and detector's own error at a corner differs from run to
+    // run, as the image noise does (the same views every run would repeat it).
+    std::mt19937_64 rng(1000 + static_cast<std::uint64_t>(r));
+    std::uniform_real_distribution<double> offset(-1.0, 1.0);
+    const double pan = offset(rng), tilt = offset(rng);
+    const json moved = client.Call("move", {{"pan_deg", pan}, {"tilt_deg", tilt}});
+    if (!moved.contains("result")) {
+      std::fprintf(stderr, "planned_bench: move: %s\n", moved.dump().c_str());
+      return false;
+    }
     const json end = RunJob(client, params);
     if (end.value("state", "") != "done") {
       std::fprintf(stderr, "planned_bench: %s run %d: %s\n", row->name.c_str(), r,
@@ -79,6 +94,7 @@ bool Collect(RpcClient& client, const json& params, int runs, Row* row) {
         c.contains("predicted_stddev") ? Sigmas(c["predicted_stddev"]) : std::vector<double>(7, 0);
     for (size_t i = 0; i < 7; ++i) {
       row->spread[i] += (e[i] - kTruth[i]) * (e[i] - kTruth[i]) / runs;
+      row->bias[i] += (e[i] - kTruth[i]) / runs;
       row->reported[i] += s[i] / runs;
       row->predicted[i] += p[i] / runs;
     }
@@ -115,15 +131,19 @@ void Print(const std::vector<Row>& rows) {
       std::printf("\n");
     }
   }
-  std::printf("\nspread / predicted and spread / reported, each estimate:\n%-12s", "");
+  std::printf(
+      "\nspread / predicted, spread / reported, and the mean error / reported, each "
+      "estimate:\n%-12s",
+      "");
   for (const char* n : kNames) std::printf(" %11s", n);
   std::printf("\n");
   for (const Row& r : rows) {
-    for (int which = 0; which < 2; ++which) {
+    for (int which = 0; which < 3; ++which) {
       const std::vector<double>& by = which == 0 ? r.predicted : r.reported;
+      const std::vector<double>& of = which == 2 ? r.bias : r.spread;
       if (by[0] == 0) continue;
-      std::printf("%-8s %-3s", r.name.c_str(), which == 0 ? "prd" : "rep");
-      for (size_t i = 0; i < 7; ++i) std::printf(" %11.2f", r.spread[i] / by[i]);
+      std::printf("%-10s %-4s", r.name.c_str(), which == 0 ? "prd" : which == 1 ? "rep" : "bias");
+      for (size_t i = 0; i < 7; ++i) std::printf(" %11.2f", of[i] / by[i]);
       std::printf("\n");
     }
   }
@@ -134,8 +154,9 @@ void Print(const std::vector<Row>& rows) {
 int main(int argc, char** argv) {
   const int runs = argc > 1 ? std::atoi(argv[1]) : 20;
   const std::string settle = argc > 2 ? argv[2] : "time";
+  const bool all = argc <= 3 || std::string(argv[3]) != "8";  // "8": the paper and 8 views only
   if (runs < 2 || (settle != "time" && settle != "vision")) {
-    std::fprintf(stderr, "usage: planned_bench [RUNS >= 2] [time|vision]\n");
+    std::fprintf(stderr, "usage: planned_bench [RUNS >= 2] [time|vision] [8]\n");
     return 2;
   }
   const fs::path dir = fs::temp_directory_path() / ("planned_bench." + std::to_string(::getpid()));
@@ -158,6 +179,7 @@ int main(int argc, char** argv) {
     if (!Collect(client, json::object(), runs, &paper)) return 1;
     rows.push_back(paper);
     for (int views : {3, 8, 12}) {
+      if (!all && views != 8) continue;
       Row planned{"planned " + std::to_string(views)};
       const int n = views == 8 ? runs : std::max(2, runs / 4);
       if (!Collect(client, {{"motions", "planned"}, {"views", views}}, n, &planned)) return 1;
@@ -166,9 +188,10 @@ int main(int argc, char** argv) {
     (void)daemon.Terminate();
   }
   Print(rows);
-  std::printf("\nku: paper / planned 8 = %.1f; t: %.1f\n", rows[0].spread[0] / rows[2].spread[0],
+  const Row& eight = rows[all ? 2 : 1];
+  std::printf("\nku: paper / planned 8 = %.1f; t: %.1f\n", rows[0].spread[0] / eight.spread[0],
               std::hypot(rows[0].spread[4], rows[0].spread[5], rows[0].spread[6]) /
-                  std::hypot(rows[2].spread[4], rows[2].spread[5], rows[2].spread[6]));
+                  std::hypot(eight.spread[4], eight.spread[5], eight.spread[6]));
   fs::remove_all(dir);
   return 0;
 }

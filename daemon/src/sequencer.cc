@@ -23,17 +23,6 @@ Error Cancelled(const std::string& during) {
   return MakeError(ErrorCode::kCancelled, "cancelled while " + during);
 }
 
-// Sleeps `ms`, waking early on a cancel; kCancelled then.
-Status SleepUnlessCancelled(int ms, const std::atomic<bool>& cancel) {
-  const auto end = std::chrono::steady_clock::now() + std::chrono::milliseconds(ms);
-  while (std::chrono::steady_clock::now() < end) {
-    if (cancel) return MakeError(ErrorCode::kCancelled, "cancelled");
-    std::this_thread::sleep_for(std::min<std::chrono::steady_clock::duration>(
-        std::chrono::milliseconds(5), end - std::chrono::steady_clock::now()));
-  }
-  return {};
-}
-
 ReportOutcome WriteReport(const report::Report& r, const fs::path& session) {
   auto index = report::Write(r, session / "report");
   if (!index) return {{}, "the report was not written: " + index.error().message};
@@ -46,6 +35,40 @@ struct Sequencer::Captured {
   calib::Session session;
   std::vector<cv::Mat> images;
   std::vector<std::future<Result<std::vector<Eigen::Vector2d>>>> detections;
+};
+
+class Sequencer::Stepper {
+ public:
+  Stepper(const OnProgress& progress, int steps, const std::atomic<bool>& cancel)
+      : progress_(progress), steps_(steps), cancel_(cancel) {}
+  // Reports the next step, then checks for a cancel.
+  Status Next(const std::string& what) {
+    Report(what);
+    return Check(what);
+  }
+  // Reports the next step without the check: the return goes on after a cancel.
+  void Report(const std::string& what) { progress_({++step_, steps_, what}); }
+  // The one check: kCancelled ("cancelled while <during>") once a cancel came.
+  [[nodiscard]] Status Check(const std::string& during) const {
+    if (cancel_) return Cancelled(during);
+    return {};
+  }
+  // Sleeps `ms`, checking as it goes.
+  [[nodiscard]] Status Sleep(int ms, const std::string& during) const {
+    const auto end = std::chrono::steady_clock::now() + std::chrono::milliseconds(ms);
+    while (std::chrono::steady_clock::now() < end) {
+      if (Status s = Check(during); !s) return s;
+      std::this_thread::sleep_for(std::min<std::chrono::steady_clock::duration>(
+          std::chrono::milliseconds(5), end - std::chrono::steady_clock::now()));
+    }
+    return Check(during);
+  }
+
+ private:
+  const OnProgress& progress_;
+  const int steps_;
+  const std::atomic<bool>& cancel_;
+  int step_ = 0;
 };
 
 // A run's common ends: whatever happens, the head goes back to where it
@@ -112,10 +135,8 @@ Result<Steps> Sequencer::MoveTo(const Lease& lease, const Steps& here, const Ste
   return head_.Move(lease, target, true);
 }
 
-Status Sequencer::CaptureViews(const Lease& lease, Steps here, const Shots& shots,
-                               const std::function<void(const std::string&)>& report,
-                               const std::string& then, const std::atomic<bool>& cancel,
-                               Returner& returner, Captured& out) {
+Status Sequencer::CaptureViews(const Lease& lease, Steps here, const Shots& shots, Stepper& steps,
+                               const std::string& then, Returner& returner, Captured& out) {
   out.session.created = calib::NowIso8601();
   out.session.chart = chart_;
   out.session.pan_step_deg = head_.Resolution().pan_deg;
@@ -127,13 +148,14 @@ Status Sequencer::CaptureViews(const Lease& lease, Steps here, const Shots& shot
     const std::string view = "view " + std::to_string(k + 1) + " of " + std::to_string(views);
     const bool move = here != target || approach;
     if (move) {
-      if (here != target) report("moving to " + view);
-      if (cancel) return Cancelled("moving to " + view);
+      const std::string moving = "moving to " + view;
+      if (Status s = here != target ? steps.Next(moving) : steps.Check(moving); !s) return s;
       const std::uint64_t stops = head_.Stops();
       auto moved = MoveTo(lease, here, target, shots.approach);
       if (!moved) {
-        if (cancel || head_.Stops() != stops) return Cancelled("moving to " + view);
-        return moved.error().With("moving to " + view);
+        if (Status s = steps.Check(moving); !s) return s;
+        if (head_.Stops() != stops) return Cancelled(moving);
+        return moved.error().With(moving);
       }
       here = *moved;
     }
@@ -142,7 +164,7 @@ Status Sequencer::CaptureViews(const Lease& lease, Steps here, const Shots& shot
     std::int64_t after = 0;  // each frame exposed after the settle, and after the one before
     double settled_ms = 0;
     if (shots.settle.vision) {
-      auto settled = SettleSeen(lease, shots, cancel, view);
+      auto settled = SettleSeen(lease, shots, steps, view);
       if (!settled) return settled.error();
       settled_ms = settled->ms;
       after = settled->frame.exposure_start_ns + 1;
@@ -151,15 +173,13 @@ Status Sequencer::CaptureViews(const Lease& lease, Steps here, const Shots& shot
       const std::int64_t since_ms =
           move ? 0 : (drivers::MonotonicNowNs() - head_.LastMotionEndNs()) / 1'000'000;
       settled_ms = static_cast<double>(std::max<std::int64_t>(0, shots.settle_ms - since_ms));
-      if (!SleepUnlessCancelled(static_cast<int>(settled_ms), cancel)) {
-        return Cancelled("settling at " + view);
-      }
+      if (Status s = steps.Sleep(static_cast<int>(settled_ms), "settling at " + view); !s) return s;
       after = drivers::MonotonicNowNs();
     }
-    report("capturing " + view);
-    if (cancel) return Cancelled("capturing " + view);
+    const std::string capturing = "capturing " + view;
+    if (Status s = steps.Next(capturing); !s) return s;
     for (int f = static_cast<int>(images.size()); f < shots.frames; ++f) {
-      if (f > 0 && cancel) return Cancelled("capturing " + view);
+      if (Status s = steps.Check(capturing); !s) return s;
       auto frame =
           head_.FrameAfter(lease, after, std::chrono::milliseconds(shots.frame_timeout_ms));
       if (!frame) {
@@ -187,22 +207,20 @@ Status Sequencer::CaptureViews(const Lease& lease, Steps here, const Shots& shot
         }));
   }
   // The return overlaps with the detection and what follows it.
-  report(then);
+  steps.Report(then);
   if (Status s = returner.Begin(); !s) return s;
   if (Status s = Detected(out, shots.min_margin_px); !s) return s;
-  if (cancel) return Cancelled(then);
-  return {};
+  return steps.Check(then);
 }
 
 Result<Sequencer::Settled> Sequencer::SettleSeen(const Lease& lease, const Shots& shots,
-                                                 const std::atomic<bool>& cancel,
-                                                 const std::string& view) {
+                                                 const Stepper& steps, const std::string& view) {
   const std::int64_t moved_ns = head_.LastMotionEndNs();
   std::int64_t after = moved_ns;
   std::optional<std::vector<Eigen::Vector2d>> previous;
   int still = 0;  // frames in a row that agree with the one before
   for (;;) {
-    if (cancel) return Cancelled("settling at " + view);
+    if (Status s = steps.Check("settling at " + view); !s) return s.error();
     auto frame = head_.FrameAfter(lease, after, std::chrono::milliseconds(shots.frame_timeout_ms));
     if (!frame) return frame.error().With("settling at " + view);
     after = frame->exposure_start_ns + 1;
@@ -224,6 +242,14 @@ Result<Sequencer::Settled> Sequencer::SettleSeen(const Lease& lease, const Shots
     if (ms >= shots.settle.max_ms) return Settled{std::move(*frame), ms};  // as settled as it gets
     previous = corners ? std::optional(std::move(*corners)) : std::nullopt;
   }
+}
+
+Status Sequencer::CheckChart() const {
+  if (chart_.type != calib::Chart::Type::kChessboard) {
+    return MakeError(ErrorCode::kInvalidArgument,
+                     "the daemon detects a chessboard, and the config's chart is a points chart");
+  }
+  return {};
 }
 
 Status Sequencer::Detected(Captured& captured, double min_margin_px) {
@@ -269,10 +295,7 @@ Result<SequenceResult> Sequencer::Run(const Lease& lease, const SequenceSpec& sp
                                       const OnProgress& progress, const std::atomic<bool>& cancel,
                                       const std::atomic<bool>& stay) {
   const auto t0 = std::chrono::steady_clock::now();
-  if (chart_.type != calib::Chart::Type::kChessboard) {
-    return MakeError(ErrorCode::kInvalidArgument,
-                     "the daemon detects a chessboard, and the config's chart is a points chart");
-  }
+  if (Status s = CheckChart(); !s) return s.error();
   auto start = head_.Position(lease);
   if (!start) return start.error().With("reading the start position");
   // The targets: each motion from the view before it.
@@ -288,9 +311,7 @@ Result<SequenceResult> Sequencer::Run(const Lease& lease, const SequenceSpec& sp
       return s.error().With("view " + std::to_string(k) + " of the sequence");
     }
   }
-  const int steps = SequenceSteps(views);
-  int step = 0;
-  auto report = [&](const std::string& what) { progress({++step, steps, what}); };
+  Stepper steps(progress, SequenceSteps(views), cancel);
 
   Captured captured;
   const calib::Session& session = captured.session;
@@ -302,8 +323,7 @@ Result<SequenceResult> Sequencer::Run(const Lease& lease, const SequenceSpec& sp
                     spec.frames_per_view,
                     ApproachSteps(spec.approach_deg),
                     spec.min_margin_px};
-  if (Status s = CaptureViews(lease, *start, shots, report, "solving", cancel, returner, captured);
-      !s) {
+  if (Status s = CaptureViews(lease, *start, shots, steps, "solving", returner, captured); !s) {
     return returner.Fail(s.error());
   }
   auto problem = calib::BuildProblem(session, fs::path());
@@ -314,8 +334,7 @@ Result<SequenceResult> Sequencer::Run(const Lease& lease, const SequenceSpec& sp
         MakeError(ErrorCode::kNoConvergence, "the solve failed: " + solution.error().message));
   }
 
-  report("saving the session");
-  if (cancel) return returner.Fail(Cancelled("saving"));
+  if (Status s = steps.Next("saving the session"); !s) return returner.Fail(s.error());
   auto folder = store_.SaveSession(session, captured.images);
   if (!folder) return returner.Fail(folder.error());
   SequenceResult out;
@@ -330,7 +349,7 @@ Result<SequenceResult> Sequencer::Run(const Lease& lease, const SequenceSpec& sp
       report::CalibrationReport(out.calibration, *problem, chart_, captured.images), *folder);
 
   // The calibration becomes current only once the whole run has succeeded.
-  report("returning to the start");
+  steps.Report("returning to the start");
   if (Status s = returner.Arrived(); !s) return returner.Fail(s.error());
   if (Status s = store_.SaveCalibration(out.calibration); !s) return s.error();
   out.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
@@ -342,10 +361,7 @@ Result<VerifyResult> Sequencer::Verify(const Lease& lease, const VerifySpec& spe
                                        const OnProgress& progress, const std::atomic<bool>& cancel,
                                        const std::atomic<bool>& stay) {
   const auto t0 = std::chrono::steady_clock::now();
-  if (chart_.type != calib::Chart::Type::kChessboard) {
-    return MakeError(ErrorCode::kInvalidArgument,
-                     "the daemon detects a chessboard, and the config's chart is a points chart");
-  }
+  if (Status s = CheckChart(); !s) return s.error();
   const calib::Solution& solution = calibration.solution;
   const calib::PointingModel model = calib::PointingModelOf(solution);
   std::vector<calib::PanTilt> used;
@@ -373,9 +389,7 @@ Result<VerifyResult> Sequencer::Verify(const Lease& lease, const VerifySpec& spe
     if (Status s = head_.CheckLimits(targets.back()); !s) return s.error().With("planning");
   }
 
-  const int steps = VerifySteps(spec.views);
-  int count = 0;
-  auto report = [&](const std::string& what) { progress({++count, steps, what}); };
+  Stepper steps(progress, VerifySteps(spec.views), cancel);
   Captured captured;
   const calib::Session& session = captured.session;
   Returner returner(head_, lease, *start, stay);
@@ -386,9 +400,7 @@ Result<VerifyResult> Sequencer::Verify(const Lease& lease, const VerifySpec& spe
                     spec.frames_per_view,
                     ApproachSteps(spec.approach_deg),
                     0};
-  if (Status s =
-          CaptureViews(lease, *start, shots, report, "verifying", cancel, returner, captured);
-      !s) {
+  if (Status s = CaptureViews(lease, *start, shots, steps, "verifying", returner, captured); !s) {
     return returner.Fail(s.error());
   }
   if (session.image_size.width != calibration.image_size.width ||
@@ -407,8 +419,7 @@ Result<VerifyResult> Sequencer::Verify(const Lease& lease, const VerifySpec& spe
   auto verification = calib::Verify(model, solution.report.image_sigma_px, views, spec.tolerance);
   if (!verification) return returner.Fail(verification.error());
 
-  report("saving the session");
-  if (cancel) return returner.Fail(Cancelled("saving"));
+  if (Status s = steps.Next("saving the session"); !s) return returner.Fail(s.error());
   VerifyResult out;
   out.verification = *verification;
   nlohmann::json document = calib::ToJson(*verification);
@@ -422,7 +433,7 @@ Result<VerifyResult> Sequencer::Verify(const Lease& lease, const VerifySpec& spe
       report::VerificationReport(*verification, calibration, views, chart_, captured.images),
       *folder);
 
-  report("returning to the start");
+  steps.Report("returning to the start");
   if (Status s = returner.Arrived(); !s) return returner.Fail(s.error());
   out.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   return out;

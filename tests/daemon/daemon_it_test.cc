@@ -514,11 +514,14 @@ TEST_F(DaemonTest, TheVisionSettleWaitsAsLongAsTheHeadRings) {
   // The stiff head's ring is below 0.05 px after some 150 ms, and three
   // frames (67 ms) confirm it: about the fixed 200 ms (planned_bench has
   // the means); the wobbly head's rings four times as long.
-  for (size_t k = 1; k < 3; ++k) {
-    EXPECT_GT(stiff[k], 100);
-    EXPECT_LT(stiff[k], 300);
-    EXPECT_GT(wobbly_vision[k], 300);
-  }
+  // The two views after a move, averaged: the threshold meets a decaying
+  // oscillation, so one view's wait varies by a ring's period or more.
+  const double stiff_ms = (stiff[1] + stiff[2]) / 2;
+  const double wobbly_ms = (wobbly_vision[1] + wobbly_vision[2]) / 2;
+  EXPECT_GT(stiff_ms, 100);
+  EXPECT_LT(stiff_ms, 350);
+  EXPECT_GT(wobbly_ms, 350);
+  EXPECT_GT(wobbly_ms, 1.5 * stiff_ms);
 }
 
 // Pointing and exports (issue 15): after `point` at a chart corner seen off-centre, by

@@ -122,6 +122,9 @@ class Sequencer {
  private:
   struct Captured;
   class Returner;  // takes the head back to the start: at the end, or after a failure
+  // A run's steps, each reported in turn, and the one check for a cancel
+  // (when a step begins, and within its waits).
+  class Stepper;
   // How views are taken.
   struct Shots {
     std::vector<drivers::Steps> targets;  // view 0 first
@@ -138,10 +141,8 @@ class Sequencer {
   // head moves on): `frames` frames a view, their corners averaged, the
   // first saved. Then reports the step `then`, sets off back to the start,
   // and waits for the detections.
-  Status CaptureViews(const Lease& lease, drivers::Steps here, const Shots& shots,
-                      const std::function<void(const std::string&)>& report,
-                      const std::string& then, const std::atomic<bool>& cancel, Returner& returner,
-                      Captured& out);
+  Status CaptureViews(const Lease& lease, drivers::Steps here, const Shots& shots, Stepper& steps,
+                      const std::string& then, Returner& returner, Captured& out);
   // Moves to `target`, from below on each axis when `approach` says so;
   // the steps reached.
   Result<drivers::Steps> MoveTo(const Lease& lease, const drivers::Steps& here,
@@ -158,9 +159,11 @@ class Sequencer {
     drivers::Frame frame;
     double ms = 0;
   };
-  Result<Settled> SettleSeen(const Lease& lease, const Shots& shots,
-                             const std::atomic<bool>& cancel, const std::string& view);
+  Result<Settled> SettleSeen(const Lease& lease, const Shots& shots, const Stepper& steps,
+                             const std::string& view);
   drivers::Steps ApproachSteps(double approach_deg) const;
+  // kInvalidArgument unless the chart is a chessboard (what the daemon detects).
+  Status CheckChart() const;
 
   Head& head_;
   const Store& store_;
