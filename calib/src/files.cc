@@ -577,14 +577,6 @@ Result<CalibrationFile> CalibrationFromDocument(const json& j, std::string_view 
     }
     r.predicted_stddev = predicted;
   }
-  if (j.contains("predicted_stddev") && !j["predicted_stddev"].is_null()) {
-    Uncertainty predicted;
-    if (auto st = StddevFromJson(j["predicted_stddev"], root + ".predicted_stddev", &predicted);
-        !st) {
-      return st.error();
-    }
-    r.predicted_stddev = predicted;
-  }
   auto size = json_io::Member(j, "image_size", root);
   if (!size) return size.error();
   auto sz = json_io::ImageSizeFromJson(**size, root + ".image_size");
