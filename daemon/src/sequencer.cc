@@ -1,5 +1,6 @@
 #include "pthead/daemon/sequencer.h"
 
+#include <cmath>
 #include <cstdio>
 #include <future>
 #include <thread>
@@ -266,7 +267,7 @@ Status Sequencer::Detected(Captured& captured, double min_margin_px) {
                          "chart not found in " + view + ": " + corners.error().message);
       continue;
     }
-    if (min_margin_px > 0) {
+    if (min_margin_px > 0 && k > 0) {  // view 0 is where the head was, not planned
       auto margin = calib::ChartMarginPx(chart_, *corners, captured.session.image_size);
       if (!margin) {
         status = margin.error().With(view);
@@ -275,9 +276,10 @@ Status Sequencer::Detected(Captured& captured, double min_margin_px) {
       if (*margin < min_margin_px) {
         char text[160];
         std::snprintf(text, sizeof text,
-                      "the chart in %s comes within %.1f px of the image's edge, and a planned "
-                      "view keeps it %.0f px inside",
-                      view.c_str(), *margin, min_margin_px);
+                      "the chart in %s %s %.1f px %s the image's edge, and a planned view keeps it "
+                      "%.0f px inside",
+                      view.c_str(), *margin < 0 ? "reaches" : "comes within", std::abs(*margin),
+                      *margin < 0 ? "past" : "of", min_margin_px);
         status = MakeError(ErrorCode::kDegenerate,
                            std::string(text) +
                                ": the estimate the plan came from is off; calibrate with the "

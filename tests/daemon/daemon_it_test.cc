@@ -429,6 +429,37 @@ TEST_F(DaemonTest, PlansViewsPredictsTheirAccuracyAndCalibratesOnThem) {
   EXPECT_EQ(daemon.Terminate(), 0);
 }
 
+// A plan is only as good as its estimate: from a calibration whose focal
+// length is 8% short, the planned views near the edges put the chart
+// nearer the image's edge than the plan allows, and the job fails naming
+// the view, keeping the calibration it planned from.
+TEST_F(DaemonTest, APlannedViewWhoseChartComesTooNearTheEdgeFailsTheRun) {
+  {
+    TestDaemon daemon(dir_, Config());
+    RpcClient client(daemon.socket());
+    Result(client, "subscribe", {{"topics", {"job"}}});
+    ASSERT_EQ(RunJob(client)["state"], "done");
+    EXPECT_EQ(daemon.Terminate(), 0);
+  }
+  const fs::path file = dir_ / "state" / "calibration.json";
+  json c = json::parse(std::ifstream(file));
+  for (const char* k : {"ku", "kv"}) c["intrinsics"][k] = 0.92 * c["intrinsics"][k].get<double>();
+  std::ofstream(file) << c.dump();
+  TestDaemon daemon(dir_, Config());
+  RpcClient client(daemon.socket());
+  Result(client, "subscribe", {{"topics", {"job"}}});
+  const json end = RunJob(client, {{"motions", "planned"}, {"views", 8}});
+  ASSERT_EQ(end["state"], "failed") << end.dump(2);
+  const std::string message = end["error"]["message"];
+  std::cout << message << std::endl;
+  EXPECT_NE(message.find(" the image's edge, and a planned view keeps it 24 px inside: the "
+                         "estimate the plan came from is off"),
+            std::string::npos)
+      << message;
+  EXPECT_EQ(Result(client, "calibration.get")["created"], c["created"]);
+  EXPECT_EQ(daemon.Terminate(), 0);
+}
+
 // Backlash (issue 16): a geared unit loses 20 steps at each reversal. Planned
 // views approached from below on both axes calibrate to the truth; the same
 // views reached by straight moves (sequence.approach false) do not.

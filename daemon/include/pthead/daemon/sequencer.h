@@ -148,7 +148,8 @@ class Sequencer {
   Result<drivers::Steps> MoveTo(const Lease& lease, const drivers::Steps& here,
                                 const drivers::Steps& target, const drivers::Steps& approach);
   // Waits for the detections and fills in each view's points; kDegenerate
-  // when a view's chart comes nearer the image's edge than `min_margin_px`.
+  // when a view's chart (but view 0's, where the head was) comes nearer
+  // the image's edge than `min_margin_px`.
   Status Detected(Captured& captured, double min_margin_px);
   // The vision settle: frames exposed after the last move's end until the
   // chart's corners have moved less than `settle.px` (their mean shift)
