@@ -120,6 +120,22 @@ double LegSeconds(const PanTilt& from, const PanTilt& to, const RunTiming& t) {
   return move(from, below) + move(below, to);
 }
 
+// `tour` with `added` where it lengthens the run least (view 0 stays first).
+std::vector<PanTilt> CheapestInsertion(const std::vector<PanTilt>& tour, const PanTilt& added,
+                                       const RunTiming& timing) {
+  std::vector<PanTilt> best, tried = tour;
+  double least = std::numeric_limits<double>::infinity();
+  for (size_t i = 1; i <= tour.size(); ++i) {
+    tried.insert(tried.begin() + static_cast<std::ptrdiff_t>(i), added);
+    if (const double s = RunSeconds(tried, timing); s < least) {
+      least = s;
+      best = tried;
+    }
+    tried.erase(tried.begin() + static_cast<std::ptrdiff_t>(i));
+  }
+  return best;
+}
+
 }  // namespace
 
 double MoveSeconds(double distance_rad, const AxisDynamics& axis) {
@@ -303,12 +319,15 @@ Result<MotionPlan> PlanViews(const PointingModel& model, const Chart& chart, Ima
   Eigen::MatrixXd sum = info->per_view[0];
   std::vector<bool> taken(all.size(), false);
   taken[0] = true;
+  // With a time bound the views are kept in visiting order as they come:
+  // each candidate is timed inserted where it costs least (cheap enough to
+  // try for every candidate), and each pick reordered for time when that
+  // is shorter still, so the plan never exceeds the bound.
   const bool timed = request.timing && request.max_seconds;
   auto too_long = [&](const PanTilt& added) {
     if (!timed) return false;
-    std::vector<PanTilt> with = plan.angles;
-    with.push_back(added);
-    return RunSeconds(OrderForTime(with, *request.timing), *request.timing) > *request.max_seconds;
+    return RunSeconds(CheapestInsertion(plan.angles, added, *request.timing), *request.timing) >
+           *request.max_seconds;
   };
   while (static_cast<int>(plan.angles.size()) < request.views) {
     double best = std::numeric_limits<double>::infinity();
@@ -333,10 +352,17 @@ Result<MotionPlan> PlanViews(const PointingModel& model, const Chart& chart, Ima
     if (pick == 0) return MakeError(ErrorCode::kDegenerate, "no view improves the plan");
     taken[pick] = true;
     sum += info->per_view[pick];
-    plan.angles.push_back(all[pick]);
+    if (timed) {
+      const RunTiming& t = *request.timing;
+      plan.angles = CheapestInsertion(plan.angles, all[pick], t);
+      std::vector<PanTilt> reordered = OrderForTime(plan.angles, t);
+      if (RunSeconds(reordered, t) < RunSeconds(plan.angles, t)) plan.angles = std::move(reordered);
+    } else {
+      plan.angles.push_back(all[pick]);
+    }
   }
   if (request.timing) {
-    plan.angles = OrderForTime(plan.angles, *request.timing);
+    if (!timed) plan.angles = OrderForTime(plan.angles, *request.timing);
     plan.seconds = RunSeconds(plan.angles, *request.timing);
   }
   auto predicted =
