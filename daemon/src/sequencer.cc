@@ -216,7 +216,9 @@ Status Sequencer::CaptureViews(const Lease& lease, Steps here, const Shots& shot
 
 Result<Sequencer::Settled> Sequencer::SettleSeen(const Lease& lease, const Shots& shots,
                                                  const Stepper& steps, const std::string& view) {
+  // From the move's end, or from now at a view the head was already still at.
   const std::int64_t moved_ns = head_.LastMotionEndNs();
+  const std::int64_t from_ns = std::max(moved_ns, drivers::MonotonicNowNs());
   std::int64_t after = moved_ns;
   std::optional<std::vector<Eigen::Vector2d>> previous;
   int still = 0;  // frames in a row that agree with the one before
@@ -225,7 +227,8 @@ Result<Sequencer::Settled> Sequencer::SettleSeen(const Lease& lease, const Shots
     auto frame = head_.FrameAfter(lease, after, std::chrono::milliseconds(shots.frame_timeout_ms));
     if (!frame) return frame.error().With("settling at " + view);
     after = frame->exposure_start_ns + 1;
-    const double ms = 1e-6 * static_cast<double>(frame->exposure_start_ns - moved_ns);
+    const double ms =
+        1e-6 * static_cast<double>(std::max<std::int64_t>(0, frame->exposure_start_ns - from_ns));
     auto corners = calib::DetectChessboard(calib::ToGrey8(frame->image), chart_.cols, chart_.rows);
     if (corners && previous && corners->size() == previous->size()) {
       // A ringing head moves the whole image: the corners' mean shift (each

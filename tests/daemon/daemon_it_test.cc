@@ -542,17 +542,23 @@ TEST_F(DaemonTest, TheVisionSettleWaitsAsLongAsTheHeadRings) {
             << wobbly_vision[2] << " ms (rms " << vision_rms << " px) against the fixed "
             << wobbly_time[1] << " ms (rms " << time_rms << " px)" << std::endl;
   EXPECT_EQ(wobbly_time[1], 200);
+  // View 0: the head was still, the wait is from the run's start (the
+  // bound leaves room for slow hosts, as above).
+  EXPECT_LT(stiff[0], 5000);
   // The stiff head's ring is below 0.05 px after some 150 ms, and three
   // frames (67 ms) confirm it: about the fixed 200 ms (planned_bench has
   // the means); the wobbly head's rings four times as long.
   // The two views after a move, averaged: the threshold meets a decaying
-  // oscillation, so one view's wait varies by a ring's period or more.
+  // oscillation, so one view's wait varies by a ring's period or more. Only
+  // the lower bounds are physics: a host too slow to detect at the frame
+  // rate drops frames while it detects and waits longer (under the
+  // sanitizers the stiff head's views took 930 and 150 ms; unloaded, 150 to
+  // 280 ms: docs/calibration.md).
   const double stiff_ms = (stiff[1] + stiff[2]) / 2;
   const double wobbly_ms = (wobbly_vision[1] + wobbly_vision[2]) / 2;
   EXPECT_GT(stiff_ms, 100);
-  EXPECT_LT(stiff_ms, 350);
   EXPECT_GT(wobbly_ms, 350);
-  EXPECT_GT(wobbly_ms, 1.5 * stiff_ms);
+  EXPECT_GT(wobbly_ms, stiff_ms);
 }
 
 // Pointing and exports (issue 15): after `point` at a chart corner seen off-centre, by

@@ -154,8 +154,8 @@ class Sequencer {
   // The vision settle: frames exposed after the last move's end until the
   // chart's corners have moved less than `settle.px` (their mean shift)
   // between each of three frames in a row, or `settle.max_ms` since the
-  // move. The last frame, and the milliseconds from the move's end to its
-  // exposure.
+  // move. The last frame, and the milliseconds from the move's end (or, at
+  // a view the head was already still at, from the call) to its exposure.
   struct Settled {
     drivers::Frame frame;
     double ms = 0;
