@@ -8,21 +8,18 @@ namespace pthead::daemon {
 
 using drivers::Steps;
 
-calib::PanTiltRange RangeOf(const Head& head, double approach_deg) {
-  const drivers::StepSize step = head.Resolution();
-  const drivers::StepLimits limits = head.Limits();
-  auto rad = [](long steps, double deg) {
-    return calib::DegToRad(drivers::DegreesFromSteps(steps, deg));
-  };
-  const double up = calib::DegToRad(approach_deg);
-  return {rad(limits.pan_min, step.pan_deg) + up, rad(limits.pan_max, step.pan_deg),
-          rad(limits.tilt_min, step.tilt_deg) + up, rad(limits.tilt_max, step.tilt_deg)};
-}
-
 calib::PanTilt AnglesOf(const Head& head, const Steps& steps) {
   const drivers::StepSize step = head.Resolution();
   return {calib::DegToRad(drivers::DegreesFromSteps(steps.pan, step.pan_deg)),
           calib::DegToRad(drivers::DegreesFromSteps(steps.tilt, step.tilt_deg))};
+}
+
+calib::PanTiltRange RangeOf(const Head& head, double approach_deg) {
+  const drivers::StepLimits limits = head.Limits();
+  const calib::PanTilt lo = AnglesOf(head, {limits.pan_min, limits.tilt_min});
+  const calib::PanTilt hi = AnglesOf(head, {limits.pan_max, limits.tilt_max});
+  const double up = calib::DegToRad(approach_deg);
+  return {lo.pan_rad + up, hi.pan_rad, lo.tilt_rad + up, hi.tilt_rad};
 }
 
 namespace {
