@@ -542,7 +542,7 @@ void AddCalibrate(CLI::App& app, Handlers& handlers) {
                   "--planned: balanced (default), hand_eye or intrinsics")
       ->needs(planned);
   sub->add_option("--max-seconds", o->max_seconds,
-                  "--planned: fewer views where they would take longer")
+                  "--planned: the best plan of 3 to N views that takes at most S seconds")
       ->check(CLI::PositiveNumber)
       ->needs(planned);
   sub->add_option("--method", o->method, "lm (default), ea or closed-form");
@@ -586,7 +586,7 @@ void AddCalibrate(CLI::App& app, Handlers& handlers) {
     }
     params.update(plan);
     params["motions"] = "planned";
-    params["views"] = (*predicted)["views"];  // as many as fit in max_seconds
+    params["views"] = (*predicted)["views"];  // as many as the plan within max_seconds has
     return RunJob(s, "calibrate", params, true, [&s](const json& c) {
       if (s.raw()) return 0;
       PrintCalibration(c);
@@ -694,7 +694,9 @@ void AddCalibration(CLI::App& app, Handlers& handlers) {
   planner->add_option("--views", po->views, "How many views, the start among them (default 8)")
       ->check(CLI::Range(3, 16));
   planner->add_option("--objective", po->objective, "balanced (default), hand_eye or intrinsics");
-  planner->add_option("--max-seconds", po->max_seconds, "Fewer views where they would take longer")
+  planner
+      ->add_option("--max-seconds", po->max_seconds,
+                   "The best plan of 3 to N views that takes at most S seconds")
       ->check(CLI::PositiveNumber);
   planner
       ->add_option("--image-sigma", po->image_sigma_px,

@@ -314,53 +314,78 @@ Result<MotionPlan> PlanViews(const PointingModel& model, const Chart& chart, Ima
   const Eigen::VectorXd prior = Prior(info->names);
 
   // Greedy: each step adds the candidate that leaves the least cost.
-  MotionPlan plan;
-  plan.angles = {request.start};
-  Eigen::MatrixXd sum = info->per_view[0];
-  std::vector<bool> taken(all.size(), false);
-  taken[0] = true;
   // With a time bound the views are kept in visiting order as they come:
   // each candidate is timed inserted where it costs least (cheap enough to
   // try for every candidate), and each pick reordered for time when that
-  // is shorter still, so the plan never exceeds the bound.
+  // is shorter still, so the plan never exceeds the bound. Each pick also
+  // leaves time for the views still to come, at the least a view can add
+  // (a move of one grid step, the settle and its frames), so that the far
+  // views that reduce the cost most do not use up the time of the others.
   const bool timed = request.timing && request.max_seconds;
-  auto too_long = [&](const PanTilt& added) {
-    if (!timed) return false;
-    return RunSeconds(CheapestInsertion(plan.angles, added, *request.timing), *request.timing) >
-           *request.max_seconds;
+  struct Greedy {
+    std::vector<PanTilt> angles;
+    double cost = std::numeric_limits<double>::infinity();
   };
-  while (static_cast<int>(plan.angles.size()) < request.views) {
-    double best = std::numeric_limits<double>::infinity();
-    size_t pick = 0;
-    for (size_t i = 1; i < all.size(); ++i) {
-      if (taken[i]) continue;
-      const double cost = Cost(sum + info->per_view[i], prior, weights);
-      if (cost < best && too_long(all[i])) continue;
-      if (cost < best) {
-        best = cost;
-        pick = i;
+  auto greedy = [&](int views) -> std::optional<Greedy> {
+    Greedy g;
+    g.angles = {request.start};
+    Eigen::MatrixXd sum = info->per_view[0];
+    std::vector<bool> taken(all.size(), false);
+    taken[0] = true;
+    auto too_long = [&](const PanTilt& added) {
+      if (!timed) return false;
+      const RunTiming& t = *request.timing;
+      const double grid = DegToRad(request.constraints.grid_deg);
+      const double least_view_s = std::min(MoveSeconds(grid, t.pan), MoveSeconds(grid, t.tilt)) +
+                                  t.settle_s + t.frames * t.frame_s;
+      const auto still_to_come =
+          static_cast<double>(views) - static_cast<double>(g.angles.size()) - 1;
+      return RunSeconds(CheapestInsertion(g.angles, added, t), t) + still_to_come * least_view_s >
+             *request.max_seconds;
+    };
+    while (static_cast<int>(g.angles.size()) < views) {
+      double best = std::numeric_limits<double>::infinity();
+      size_t pick = 0;
+      for (size_t i = 1; i < all.size(); ++i) {
+        if (taken[i]) continue;
+        const double cost = Cost(sum + info->per_view[i], prior, weights);
+        if (cost < best && !too_long(all[i])) {
+          best = cost;
+          pick = i;
+        }
+      }
+      if (pick == 0) return std::nullopt;  // nothing improves the plan, or nothing fits
+      taken[pick] = true;
+      sum += info->per_view[pick];
+      g.cost = best;
+      if (timed) {
+        const RunTiming& t = *request.timing;
+        g.angles = CheapestInsertion(g.angles, all[pick], t);
+        std::vector<PanTilt> reordered = OrderForTime(g.angles, t);
+        if (RunSeconds(reordered, t) < RunSeconds(g.angles, t)) g.angles = std::move(reordered);
+      } else {
+        g.angles.push_back(all[pick]);
       }
     }
-    if (pick == 0 && timed && plan.angles.size() >= 3) break;  // the time is used up
-    if (pick == 0 && timed) {
-      char seconds[32];
-      std::snprintf(seconds, sizeof seconds, "%g", *request.max_seconds);
-      return MakeError(ErrorCode::kInvalidArgument,
-                       std::string("max_seconds ") + seconds +
-                           " is too short for the 3 views a calibration needs");
-    }
-    if (pick == 0) return MakeError(ErrorCode::kDegenerate, "no view improves the plan");
-    taken[pick] = true;
-    sum += info->per_view[pick];
-    if (timed) {
-      const RunTiming& t = *request.timing;
-      plan.angles = CheapestInsertion(plan.angles, all[pick], t);
-      std::vector<PanTilt> reordered = OrderForTime(plan.angles, t);
-      if (RunSeconds(reordered, t) < RunSeconds(plan.angles, t)) plan.angles = std::move(reordered);
-    } else {
-      plan.angles.push_back(all[pick]);
-    }
+    return g;
+  };
+  // Within a time bound, fewer views spread wide may beat more views kept
+  // near: the plan is the best of 3 to `views` views that fits.
+  std::optional<Greedy> chosen;
+  for (int n = request.views; n >= (timed ? std::min(3, request.views) : request.views); --n) {
+    std::optional<Greedy> g = greedy(n);
+    if (g && (!chosen || g->cost < chosen->cost)) chosen = std::move(g);
   }
+  if (!chosen && timed) {
+    char seconds[32];
+    std::snprintf(seconds, sizeof seconds, "%g", *request.max_seconds);
+    return MakeError(ErrorCode::kInvalidArgument,
+                     std::string("max_seconds ") + seconds +
+                         " is too short for the 3 views a calibration needs");
+  }
+  if (!chosen) return MakeError(ErrorCode::kDegenerate, "no view improves the plan");
+  MotionPlan plan;
+  plan.angles = std::move(chosen->angles);
   if (request.timing) {
     if (!timed) plan.angles = OrderForTime(plan.angles, *request.timing);
     plan.seconds = RunSeconds(plan.angles, *request.timing);

@@ -186,13 +186,22 @@ TEST(Planning, MaxSecondsBoundsThePlan) {
   ASSERT_TRUE(free.ok()) << free.error().message;
   ASSERT_TRUE(free->seconds.has_value());
   EXPECT_EQ(free->angles.size(), 8U);
-  request.max_seconds = 0.5 * *free->seconds;
-  auto bounded = PlanViews(model, sc.scene.chart, sc.scene.image_size, request);
-  ASSERT_TRUE(bounded.ok()) << bounded.error().message;
-  EXPECT_LE(*bounded->seconds, *request.max_seconds);
-  EXPECT_GE(bounded->angles.size(), 3U);
-  std::cout << "8 views unbounded: " << *free->seconds << " s; within " << *request.max_seconds
-            << " s: " << bounded->angles.size() << " views, " << *bounded->seconds << " s\n";
+  // Within half the time, and within a quarter: a greedy choice that took
+  // the far views first used the time up after them (no plan of 3 views
+  // within a quarter); each pick now leaves time for the rest, and the best
+  // of 3 to 8 views is kept.
+  for (double f : {0.5, 0.25}) {
+    request.max_seconds = f * *free->seconds;
+    auto bounded = PlanViews(model, sc.scene.chart, sc.scene.image_size, request);
+    ASSERT_TRUE(bounded.ok()) << bounded.error().message;
+    EXPECT_LE(*bounded->seconds, *request.max_seconds);
+    EXPECT_GE(bounded->angles.size(), 3U);
+    EXPECT_GT(bounded->predicted.intrinsics[0], free->predicted.intrinsics[0]);
+    std::cout << "8 views unbounded: " << *free->seconds << " s, sigma ku "
+              << free->predicted.intrinsics[0] << " px; within " << *request.max_seconds
+              << " s: " << bounded->angles.size() << " views, " << *bounded->seconds
+              << " s, sigma ku " << bounded->predicted.intrinsics[0] << " px\n";
+  }
   request.max_seconds = 0.1;
   auto none = PlanViews(model, sc.scene.chart, sc.scene.image_size, request);
   ASSERT_FALSE(none.ok());

@@ -93,8 +93,8 @@ Result<double> ChartMarginPx(const Chart& chart, const std::vector<Eigen::Vector
 struct PlanRequest {
   int views = 8;  // all of them, the start among them
   Objective objective = Objective::kBalanced;
-  // With both: no view is added that would make the run (RunSeconds, in
-  // the best order found) longer; the plan then has fewer views, 3 at least.
+  // With both: the run (RunSeconds, in the best order found) stays within
+  // max_seconds; the plan is the best of those of 3 to `views` views.
   std::optional<RunTiming> timing;
   std::optional<double> max_seconds;
   PanTiltRange range;
@@ -113,7 +113,9 @@ struct MotionPlan {
 // Greedy A-optimal selection: from the start, each next view the pose seen
 // from (PosesSeeingTheChart) that most reduces the objective, computed from
 // the views' Fisher information (each view's J^T J adds); then ordered for
-// time (OrderForTime) when request.timing is given. kNotFound when fewer
+// time (OrderForTime) when request.timing is given; within max_seconds,
+// the least cost of the greedy plans of 3 to `views` views that fit, each
+// pick leaving time for the views still to come. kNotFound when fewer
 // poses see the chart than views are asked for; kInvalidArgument when
 // max_seconds does not allow 3 views.
 Result<MotionPlan> PlanViews(const PointingModel& model, const Chart& chart, ImageSize image_size,
