@@ -33,6 +33,9 @@ double MeanAround(const cv::Mat& grey, const Eigen::Vector2d& c, double radius) 
 }
 
 constexpr double kMinSharpness = 0.06;
+// How far a tracked corner may have moved since the frame before (px): a
+// ringing head's frame-to-frame shift is a pixel or so.
+constexpr double kTrackReachPx = 3.0;
 // The grid is placed on a copy of at most this many pixels: OpenCV's
 // detectors take time and memory that grow fast with the image (on
 // 6000x6000 pixels of noise, 51 s and 7.2 GB), and a chart big enough to
@@ -169,6 +172,34 @@ std::optional<Eigen::Vector2d> RefineCorner(const cv::Mat& source, const Eigen::
   return *s + inner_offset;
 }
 
+// Sub-pixel refinement of a chessboard's corners in place: smooth over up
+// to 3 px, a fraction of a square, on the full depth of a 16-bit grey
+// image, else on the 8-bit grey. A corner whose saddle point is not found
+// within `reach` px stays as it was. Returns how many were refined.
+size_t RefineCorners(const cv::Mat& image, const cv::Mat& grey, int cols, int rows, double reach,
+                     std::vector<Eigen::Vector2d>* corners) {
+  std::vector<Eigen::Vector2d>& c = *corners;
+  double square_px = std::numeric_limits<double>::infinity();
+  for (int j = 0; j < rows; ++j) {
+    for (int i = 0; i + 1 < cols; ++i) {
+      square_px = std::min(
+          square_px,
+          (c[static_cast<size_t>(j * cols + i + 1)] - c[static_cast<size_t>(j * cols + i)]).norm());
+    }
+  }
+  const cv::Mat& source = image.depth() == CV_16U && image.channels() == 1 ? image : grey;
+  const double sigma = std::clamp(square_px / 8.0, 0.8, 3.0);
+  size_t refined_count = 0;
+  for (auto& corner : c) {
+    const auto refined = RefineCorner(source, corner, sigma);
+    if (refined && (*refined - corner).norm() < reach) {
+      corner = *refined;
+      ++refined_count;
+    }
+  }
+  return refined_count;
+}
+
 }  // namespace
 
 cv::Mat ToGrey8(const cv::Mat& image) {
@@ -300,23 +331,24 @@ Result<std::vector<Eigen::Vector2d>> DetectChessboard(const cv::Mat& image, int 
                      "the chessboard was found but its orientation could not be decided (the "
                      "square colours are unclear)");
   }
-  // Sub-pixel refinement: smooth over up to 3 px, a fraction of a square,
-  // on the full depth of a 16-bit grey image, else on the 8-bit grey.
-  double square_px = std::numeric_limits<double>::infinity();
-  for (int j = 0; j < rows; ++j) {
-    for (int i = 0; i + 1 < cols; ++i) {
-      square_px = std::min(square_px, (best[static_cast<size_t>(j * cols + i + 1)] -
-                                       best[static_cast<size_t>(j * cols + i)])
-                                          .norm());
-    }
-  }
-  const cv::Mat& source = image.depth() == CV_16U && image.channels() == 1 ? image : grey;
-  const double sigma = std::clamp(square_px / 8.0, 0.8, 3.0);
-  for (auto& corner : best) {
-    const auto refined = RefineCorner(source, corner, sigma);
-    if (refined && (*refined - corner).norm() < 1.5 / scale) corner = *refined;
-  }
+  RefineCorners(image, grey, cols, rows, 1.5 / scale, &best);
   return best;
+}
+
+Result<std::vector<Eigen::Vector2d>> TrackChessboard(const cv::Mat& image,
+                                                     const std::vector<Eigen::Vector2d>& corners,
+                                                     int cols, int rows) {
+  if (cols < 2 || rows < 2 || corners.size() != static_cast<size_t>(cols * rows)) {
+    return MakeError(ErrorCode::kInvalidArgument,
+                     "tracking needs the cols x rows corners found before");
+  }
+  if (image.empty()) return MakeError(ErrorCode::kInvalidArgument, "the image is empty");
+  std::vector<Eigen::Vector2d> tracked = corners;
+  if (RefineCorners(image, ToGrey8(image), cols, rows, kTrackReachPx, &tracked) != tracked.size()) {
+    return MakeError(ErrorCode::kChartNotFound,
+                     "the chessboard's corners are no longer where they were");
+  }
+  return tracked;
 }
 
 Result<std::vector<Eigen::Vector2d>> DetectChessboardAveraged(const std::vector<cv::Mat>& frames,

@@ -128,6 +128,32 @@ TEST(Detect, SquareBoardsAreOrientedToo) {
   }
 }
 
+// Tracking (the vision settle): corners found in one frame, followed into
+// the next one of a head that moved by up to a pixel (a ringing head's
+// frame-to-frame shift), are as near the truth as a detection there, and
+// within a hundredth of a pixel of it; a chart gone elsewhere is not
+// tracked.
+TEST(Detect, TracksCornersIntoTheNextFrame) {
+  sim::Scene scene;
+  const Rendered first = RenderView(scene, Rigid::Identity());
+  auto found = DetectChessboard(first.image, scene.chart.cols, scene.chart.rows);
+  ASSERT_TRUE(found.ok()) << found.error().message;
+  for (double pan_deg : {0.01, 0.02, 0.04}) {  // 0.24, 0.49 and 0.98 px at 1400 px a radian
+    const Rendered next = RenderView(scene, calib::BaseFromRobot(DegToRad(pan_deg), 0));
+    auto tracked = TrackChessboard(next.image, *found, scene.chart.cols, scene.chart.rows);
+    ASSERT_TRUE(tracked.ok()) << pan_deg << ": " << tracked.error().message;
+    auto detected = DetectChessboard(next.image, scene.chart.cols, scene.chart.rows);
+    ASSERT_TRUE(detected.ok());
+    EXPECT_LT(RmsError(*tracked, next.truth), 0.05) << pan_deg;
+    EXPECT_LT(RmsError(*tracked, *detected), 0.01) << pan_deg;
+  }
+  const Rendered far = RenderView(scene, calib::BaseFromRobot(DegToRad(1.0), 0));  // 24 px
+  auto lost = TrackChessboard(far.image, *found, scene.chart.cols, scene.chart.rows);
+  ASSERT_FALSE(lost.ok());
+  EXPECT_EQ(lost.error().code, ErrorCode::kChartNotFound);
+  EXPECT_EQ(TrackChessboard(far.image, {}, 9, 6).error().code, ErrorCode::kInvalidArgument);
+}
+
 // Wrong inner-corner counts, either way, are "not found" (and answered in
 // about a second: OpenCV's classic detector alone takes tens of seconds).
 // Four noisy frames of a still view: their corners averaged are nearer the

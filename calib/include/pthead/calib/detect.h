@@ -19,6 +19,15 @@ namespace pthead::calib {
 // Fails with kChartNotFound and the reason (not found, too blurred).
 Result<std::vector<Eigen::Vector2d>> DetectChessboard(const cv::Mat& image, int cols, int rows);
 
+// The corners found before (DetectChessboard) in a new frame of the same,
+// barely moved view, each refined from where it was: a fraction of a
+// millisecond where a detection takes tens (the vision settle follows a
+// ringing head this way). kChartNotFound where a corner is not within
+// 3 px of where it was: detect it anew.
+Result<std::vector<Eigen::Vector2d>> TrackChessboard(const cv::Mat& image,
+                                                     const std::vector<Eigen::Vector2d>& corners,
+                                                     int cols, int rows);
+
 // The same in each of several frames of one still view, each corner the
 // mean of its positions (the frames' noise averages out; kChartNotFound
 // naming the frame where one fails).
