@@ -11,7 +11,8 @@ pthead_warnings(render_bench)
 set_target_properties(render_bench PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/bench)
 
 add_executable(daemon_bench daemon_bench.cc)
-target_link_libraries(daemon_bench PRIVATE pthead::protocol nlohmann_json::nlohmann_json Threads::Threads)
+target_link_libraries(daemon_bench PRIVATE pthead::daemon pthead::protocol nlohmann_json::nlohmann_json
+                                           Threads::Threads)
 target_include_directories(daemon_bench PRIVATE ${CMAKE_SOURCE_DIR}/tests)
 target_compile_definitions(daemon_bench PRIVATE PTHEAD_BIN_DIR="${CMAKE_BINARY_DIR}/bin"
                                                 PTHEAD_SOURCE_DIR="${CMAKE_SOURCE_DIR}")

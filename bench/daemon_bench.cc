@@ -14,6 +14,8 @@
 #include <vector>
 
 #include "daemon/daemon_harness.h"
+#include "pthead/calib/planning.h"
+#include "pthead/daemon/config.h"
 
 namespace {
 
@@ -22,13 +24,6 @@ using pthead::test::json;
 using pthead::test::RpcClient;
 namespace fs = std::filesystem;
 using Clock = std::chrono::steady_clock;
-
-// A trapezoidal (or triangular) move of `steps` at speed v and acceleration a.
-double MoveSeconds(double steps, double v, double a) {
-  if (steps <= 0) return 0;
-  if (steps < v * v / a) return 2 * std::sqrt(steps / a);
-  return steps / v + v / a;
-}
 
 struct Latency {
   double p50_us = 0, p99_us = 0, max_us = 0, per_s = 0;
@@ -101,8 +96,10 @@ int main() {
   // The physical minimum of the default sequence from (0, 0): tilt 5, pan 5
   // (694 steps each), the return (both axes at once), a settle after each
   // move to a view, one frame period per view.
-  const double v = 2000, a = 8000, step_deg = 0.0072, settle_s = 0.2, frame_s = 1.0 / 30;
-  const double move = MoveSeconds(std::lround(5 / step_deg), v, a);
+  const double v = 2000, a = 8000, step_deg = 0.0072, frame_s = 1.0 / 30;
+  const double settle_s = 1e-3 * pthead::daemon::SequenceConfig{}.settle_ms;
+  const double move =
+      pthead::calib::MoveSeconds(std::lround(5 / step_deg), {v, a});  // in steps: any unit serves
   const double minimum = 3 * move + 2 * settle_s + 3 * frame_s;
   std::printf("daemon_bench: simulated head at real speed (%.0f steps/s, %.0f steps/s^2)\n", v, a);
   std::printf("calibration (paper's sequence, 3 views):\n");

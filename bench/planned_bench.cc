@@ -10,7 +10,14 @@
 //  - fast: each run's seconds against its physical minimum, the plan's
 //    predicted_seconds (moves at the unit's speed and acceleration, the
 //    settle, the frame periods) plus the solve (target: at most 1.3 times).
-// Usage: planned_bench [RUNS (default 20)] [time (default) | vision] [8: no 3 and 12 views]
+// Usage: planned_bench [--runs N (default 20)] [--settle time | time:MS | vision | vision:PX]
+//                      [--only8] [--geometry shipped | near | far | off]
+// --settle time:MS is a fixed settle of MS ms, vision:PX the vision settle
+// with settle_px PX (default: the config's defaults); --only8 runs the
+// paper's sequence and 8 views alone; --geometry moves the chart to 0.6 m
+// (near) or 1.6 m (far), or the camera 15 cm off the axes (off), as
+// plan_bench does. A last row plans 8 views within 3 times the paper's
+// sequence's mean time (max_seconds).
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
@@ -28,8 +35,9 @@ using pthead::test::json;
 using pthead::test::RpcClient;
 namespace fs = std::filesystem;
 
-// The shipped head's truth (config/sim-head.json).
-constexpr double kTruth[7] = {1400, 1400, 640, 480, 0.0, 0.05, -0.03};
+// The head's truth: config/sim-head.json's, camera_from_robot's
+// translation as --geometry sets it.
+double kTruth[7] = {1400, 1400, 640, 480, 0.0, 0.05, -0.03};
 constexpr const char* kNames[7] = {"ku", "kv", "u0", "v0", "t.x", "t.y", "t.z"};
 
 std::vector<double> Estimate(const json& c) {
@@ -51,6 +59,7 @@ struct Row {
   std::vector<double> predicted = std::vector<double>(7, 0.0);  // mean
   std::vector<double> reported = std::vector<double>(7, 0.0);   // mean
   double seconds = 0, minimum = 0, worst_ratio = 0;
+  double views = 0;  // mean
 };
 
 // Runs a job and waits for its end event.
@@ -71,9 +80,9 @@ json RunJob(RpcClient& client, const json& params) {
 bool Collect(RpcClient& client, const json& params, int runs, Row* row) {
   for (int r = 0; r < runs; ++r) {
     // Seeded: each run starts from its own pose within a degree of the
-    // middle, so that the chart's corners fall on other pixel phases and the
-    // renderer's and detector's own error at a corner differs from run to
-    // run, as the image noise does (the same views every run would repeat it).
+    // middle, so that the views differ from run to run as the image noise
+    // does: the same views every run would repeat whatever error is the
+    // same at a view (the corners' pixel phases, a settle's residual ring).
     std::mt19937_64 rng(1000 + static_cast<std::uint64_t>(r));
     std::uniform_real_distribution<double> offset(-1.0, 1.0);
     const double pan = offset(rng), tilt = offset(rng);
@@ -104,6 +113,8 @@ bool Collect(RpcClient& client, const json& params, int runs, Row* row) {
                                ? c["predicted_seconds"].get<double>() + solve
                                : 0;
     row->seconds += seconds / runs;
+    const size_t views = c.contains("plan") ? c["plan"]["targets_steps"].size() : 3;
+    row->views += static_cast<double>(views) / runs;
     row->minimum += minimum / runs;
     if (minimum > 0) row->worst_ratio = std::max(row->worst_ratio, seconds / minimum);
   }
@@ -117,14 +128,14 @@ void Print(const std::vector<Row>& rows) {
   for (const char* n : {"ku", "t (mm)"}) {
     std::printf(" | %-6s pred   rep    spread", n);
   }
-  std::printf(" | seconds  minimum  ratio (worst)\n");
+  std::printf(" | views | seconds  minimum  ratio (worst)\n");
   for (const Row& r : rows) {
     const double tp = 1e3 * std::hypot(r.predicted[4], r.predicted[5], r.predicted[6]);
     const double tr = 1e3 * std::hypot(r.reported[4], r.reported[5], r.reported[6]);
     const double ts = 1e3 * std::hypot(r.spread[4], r.spread[5], r.spread[6]);
-    std::printf("%-12s %4d |        %-6.3f %-6.3f %-6.3f |        %-6.3f %-6.3f %-6.3f | %7.2f",
-                r.name.c_str(), r.runs, r.predicted[0], r.reported[0], r.spread[0], tp, tr, ts,
-                r.seconds);
+    std::printf("%-12s %4d |        %-6.3f %-6.3f %-6.3f |        %-6.3f %-6.3f %-6.3f",
+                r.name.c_str(), r.runs, r.predicted[0], r.reported[0], r.spread[0], tp, tr, ts);
+    std::printf(" | %5.1f | %7.2f", r.views, r.seconds);
     if (r.minimum > 0) {
       std::printf("  %7.2f  %.2f (%.2f)\n", r.minimum, r.seconds / r.minimum, r.worst_ratio);
     } else {
@@ -152,11 +163,35 @@ void Print(const std::vector<Row>& rows) {
 }  // namespace
 
 int main(int argc, char** argv) {
-  const int runs = argc > 1 ? std::atoi(argv[1]) : 20;
-  const std::string settle = argc > 2 ? argv[2] : "time";
-  const bool all = argc <= 3 || std::string(argv[3]) != "8";  // "8": the paper and 8 views only
-  if (runs < 2 || (settle != "time" && settle != "vision")) {
-    std::fprintf(stderr, "usage: planned_bench [RUNS >= 2] [time|vision] [8]\n");
+  int runs = 20;
+  std::string settle = "time", geometry = "shipped";
+  bool all = true;
+  for (int i = 1; i < argc; ++i) {
+    const std::string a = argv[i];
+    if (a == "--runs" && i + 1 < argc) {
+      runs = std::atoi(argv[++i]);
+    } else if (a == "--settle" && i + 1 < argc) {
+      settle = argv[++i];
+    } else if (a == "--geometry" && i + 1 < argc) {
+      geometry = argv[++i];
+    } else if (a == "--only8") {
+      all = false;
+    } else {
+      runs = 0;  // usage
+    }
+  }
+  const bool fixed_ms = settle.rfind("time:", 0) == 0;
+  const bool vision_px = settle.rfind("vision:", 0) == 0;
+  const int settle_ms = fixed_ms ? std::atoi(settle.c_str() + 5) : 0;
+  const double settle_px = vision_px ? std::atof(settle.c_str() + 7) : 0;
+  const bool known_geometry =
+      geometry == "shipped" || geometry == "near" || geometry == "far" || geometry == "off";
+  if (runs < 2 || !known_geometry ||
+      (settle != "time" && settle != "vision" && !(fixed_ms && settle_ms > 0) &&
+       !(vision_px && settle_px > 0))) {
+    std::fprintf(stderr,
+                 "usage: planned_bench [--runs N >= 2] [--settle time|time:MS|vision|vision:PX] "
+                 "[--only8] [--geometry shipped|near|far|off]\n");
     return 2;
   }
   const fs::path dir = fs::temp_directory_path() / ("planned_bench." + std::to_string(::getpid()));
@@ -164,6 +199,17 @@ int main(int argc, char** argv) {
   json config = pthead::test::SimConfig(dir, PTHEAD_SOURCE_DIR);
   config["log_level"] = "warn";
   if (settle == "vision") config["sequence"] = {{"settle", "vision"}};
+  if (fixed_ms) config["sequence"] = {{"settle_ms", settle_ms}};
+  if (vision_px) config["sequence"] = {{"settle", "vision"}, {"settle_px", settle_px}};
+  json& sim = config["sim"];
+  if (geometry == "near") sim["base_from_world"]["t"] = {-0.1, -0.07, 0.6};
+  if (geometry == "far") sim["base_from_world"]["t"] = {-0.1, -0.07, 1.6};
+  if (geometry == "off") {
+    sim["camera_from_robot"]["t"] = {0.05, 0.15, -0.1};
+    kTruth[4] = 0.05;
+    kTruth[5] = 0.15;
+    kTruth[6] = -0.1;
+  }
   std::vector<Row> rows;
   {
     Daemon daemon(dir, config, std::string(PTHEAD_BIN_DIR) + "/ptheadd");
@@ -173,8 +219,8 @@ int main(int argc, char** argv) {
     }
     RpcClient client(daemon.socket());
     client.Call("subscribe", {{"topics", {"job"}}});
-    std::printf("planned_bench: the shipped simulated head at real speed, settle %s, %d runs\n",
-                settle.c_str(), runs);
+    std::printf("planned_bench: the simulated head (%s) at real speed, settle %s, %d runs\n",
+                geometry.c_str(), settle.c_str(), runs);
     Row paper{"paper"};
     if (!Collect(client, json::object(), runs, &paper)) return 1;
     rows.push_back(paper);
@@ -185,13 +231,23 @@ int main(int argc, char** argv) {
       if (!Collect(client, {{"motions", "planned"}, {"views", views}}, n, &planned)) return 1;
       rows.push_back(planned);
     }
+    const double bound = 3 * rows[0].seconds;
+    Row bounded{"8 in 3x"};
+    if (!Collect(client, {{"motions", "planned"}, {"views", 8}, {"max_seconds", bound}},
+                 std::max(2, runs / 2), &bounded)) {
+      return 1;
+    }
+    rows.push_back(bounded);
+    std::printf("8 in 3x: planned within max_seconds %.2f, 3 times the paper's mean\n", bound);
     (void)daemon.Terminate();
   }
   Print(rows);
   const Row& eight = rows[all ? 2 : 1];
+  auto t = [](const Row& r) { return std::hypot(r.spread[4], r.spread[5], r.spread[6]); };
   std::printf("\nku: paper / planned 8 = %.1f; t: %.1f\n", rows[0].spread[0] / eight.spread[0],
-              std::hypot(rows[0].spread[4], rows[0].spread[5], rows[0].spread[6]) /
-                  std::hypot(eight.spread[4], eight.spread[5], eight.spread[6]));
+              t(rows[0]) / t(eight));
+  std::printf("ku: paper / 8 in 3x = %.1f; t: %.1f\n", rows[0].spread[0] / rows.back().spread[0],
+              t(rows[0]) / t(rows.back()));
   fs::remove_all(dir);
   return 0;
 }

@@ -512,9 +512,9 @@ TEST_F(DaemonTest, ApproachingEveryViewFromBelowCancelsBacklash) {
 }
 
 // The vision settle (issue 16), at real speed: on the shipped head (its ring
-// decays within 150 ms) it waits about the fixed 200 ms; on a wobbly head
-// (600 ms) it waits as long as it must, where the fixed guess captures a
-// moving chart. session.json records each view's wait.
+// decays to 5% within 150 ms) it waits about the fixed 300 ms; on a wobbly
+// head (600 ms) it waits as long as it must, where the fixed guess captures
+// a moving chart. session.json records each view's wait.
 TEST_F(DaemonTest, TheVisionSettleWaitsAsLongAsTheHeadRings) {
   auto run = [&](const std::string& settle, double ring_ms, std::vector<double>* waits) {
     json config = SimConfig(dir_, PTHEAD_SOURCE_DIR);  // real speed
@@ -541,23 +541,25 @@ TEST_F(DaemonTest, TheVisionSettleWaitsAsLongAsTheHeadRings) {
             << " ms (rms " << stiff_rms << " px); wobbly head " << wobbly_vision[1] << ", "
             << wobbly_vision[2] << " ms (rms " << vision_rms << " px) against the fixed "
             << wobbly_time[1] << " ms (rms " << time_rms << " px)" << std::endl;
-  EXPECT_EQ(wobbly_time[1], 200);
+  EXPECT_EQ(wobbly_time[1], 300);  // the default settle_ms
   // View 0: the head was still, the wait is from the run's start (the
   // bound leaves room for slow hosts, as above).
   EXPECT_LT(stiff[0], 5000);
-  // The stiff head's ring is below 0.05 px after some 150 ms, and three
-  // frames (67 ms) confirm it: about the fixed 200 ms (planned_bench has
-  // the means); the wobbly head's rings four times as long.
+  // The ring moves the image 0.49 px at the move's end, decaying with a
+  // time constant of a third of the sim's settle_ms: the frame-to-frame
+  // shift (about twice the amplitude at 12 Hz and 30 frames a second) stays
+  // above settle_px, 0.01 px, for some 230 ms on the stiff head and 900 ms
+  // on the wobbly one, and two more frames (67 ms) confirm it
+  // (planned_bench has the means).
   // The two views after a move, averaged: the threshold meets a decaying
   // oscillation, so one view's wait varies by a ring's period or more. Only
-  // the lower bounds are physics: a host too slow to detect at the frame
-  // rate drops frames while it detects and waits longer (under the
-  // sanitizers the stiff head's views took 930 and 150 ms; unloaded, 150 to
-  // 280 ms: docs/calibration.md).
+  // the lower bounds are physics, with room for a chance agreement a period
+  // early: a host too slow to follow the chart at the frame rate drops
+  // frames and waits longer.
   const double stiff_ms = (stiff[1] + stiff[2]) / 2;
   const double wobbly_ms = (wobbly_vision[1] + wobbly_vision[2]) / 2;
-  EXPECT_GT(stiff_ms, 100);
-  EXPECT_GT(wobbly_ms, 350);
+  EXPECT_GT(stiff_ms, 150);
+  EXPECT_GT(wobbly_ms, 700);
   EXPECT_GT(wobbly_ms, stiff_ms);
 }
 

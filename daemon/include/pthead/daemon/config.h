@@ -40,12 +40,12 @@ struct Motion {
 
 struct SequenceConfig {
   std::vector<Motion> motions = {{0, 5}, {5, 0}};  // the paper's: tilt 5, then pan 5 degrees
-  int settle_ms = 200;                             // after a move, before the frame
+  int settle_ms = 300;                             // after a move, before the frame
   // "time": wait settle_ms; "vision": grab frames until the chart's corners
   // have moved less than settle_px (their mean shift) between each of three
   // frames in a row, for at most settle_max_ms.
   std::string settle = "time";
-  double settle_px = 0.05;
+  double settle_px = 0.01;
   int settle_max_ms = 2000;
   int frame_timeout_ms = 3000;
   int frames_per_view = 1;  // frames at each still view, their corners averaged

@@ -21,7 +21,7 @@ struct PlanSpec {
   calib::Objective objective = calib::Objective::kBalanced;
   std::optional<double> image_sigma_px;  // else the calibration's, for `frames` frames a view
   calib::SolveOptions solve;             // the camera model and kinematics to solve with
-  int settle_ms = 200;
+  int settle_ms = 0;  // the run's (Service::PlanFor fills these from the sequence)
   int frames = 1;
   double approach_deg = 0;  // 0: straight moves
 };
