@@ -25,10 +25,11 @@ std::string At(const std::string& where, size_t i) { return where + "[" + std::t
 
 Result<SessionView> ReadView(const json& j, const std::string& where) {
   if (!j.is_object()) return json_io::Invalid(where, "an object", j);
-  // A misspelt member ("til_steps") would silently leave its axis at 0.
-  if (Status st = json_io::OnlyKnownMembers(j, where,
-                                            {"pan_steps", "tilt_steps", "pan_deg", "tilt_deg",
-                                             "base_from_robot", "image", "points", "settle_ms"});
+  // A misspelt member ("til_steps") would silently leave its axis at 0;
+  // members of a newer writer are read without complaint (files.md).
+  if (Status st = json_io::NoMisspeltMembers(j, where,
+                                             {"pan_steps", "tilt_steps", "pan_deg", "tilt_deg",
+                                              "base_from_robot", "image", "points", "settle_ms"});
       !st) {
     return st.error();
   }

@@ -48,26 +48,31 @@ Error Invalid(std::string_view where, std::string_view expected, const nlohmann:
                                           ", got " + Describe(got));
 }
 
-std::string Nearest(std::string_view name, std::initializer_list<std::string_view> known) {
-  // Levenshtein distance, one row at a time.
-  auto distance = [](std::string_view a, std::string_view b) {
-    std::vector<size_t> row(b.size() + 1);
-    for (size_t j = 0; j <= b.size(); ++j) row[j] = j;
-    for (size_t i = 1; i <= a.size(); ++i) {
-      size_t diagonal = row[0];
-      row[0] = i;
-      for (size_t j = 1; j <= b.size(); ++j) {
-        const size_t up = row[j];
-        row[j] = std::min({row[j] + 1, row[j - 1] + 1, diagonal + (a[i - 1] == b[j - 1] ? 0 : 1)});
-        diagonal = up;
-      }
+namespace {
+
+// Levenshtein distance, one row at a time.
+size_t EditDistance(std::string_view a, std::string_view b) {
+  std::vector<size_t> row(b.size() + 1);
+  for (size_t j = 0; j <= b.size(); ++j) row[j] = j;
+  for (size_t i = 1; i <= a.size(); ++i) {
+    size_t diagonal = row[0];
+    row[0] = i;
+    for (size_t j = 1; j <= b.size(); ++j) {
+      const size_t up = row[j];
+      row[j] = std::min({row[j] + 1, row[j - 1] + 1, diagonal + (a[i - 1] == b[j - 1] ? 0 : 1)});
+      diagonal = up;
     }
-    return row[b.size()];
-  };
+  }
+  return row[b.size()];
+}
+
+}  // namespace
+
+std::string Nearest(std::string_view name, std::initializer_list<std::string_view> known) {
   std::string best;
   size_t best_distance = std::max<size_t>(2, name.size() / 3) + 1;  // near: a third of it, or 2
   for (std::string_view k : known) {
-    const size_t d = distance(name, k);
+    const size_t d = EditDistance(name, k);
     const bool prefix =
         k.size() > name.size() ? k.substr(0, name.size()) == name : name.substr(0, k.size()) == k;
     if (d < best_distance || (prefix && best.empty())) {
@@ -90,6 +95,22 @@ Status OnlyKnownMembers(const nlohmann::json& j, std::string_view where,
                      std::string(where) + "." + key + ": unknown member" +
                          (nearest.empty() ? "" : "; did you mean " + nearest + "?") +
                          " (known: " + list + ")");
+  }
+  return {};
+}
+
+Status NoMisspeltMembers(const nlohmann::json& j, std::string_view where,
+                         std::initializer_list<std::string_view> known) {
+  if (!j.is_object()) return {};
+  for (const auto& [key, value] : j.items()) {
+    if (std::find(known.begin(), known.end(), key) != known.end()) continue;
+    for (std::string_view k : known) {
+      if (key.size() > 3 && EditDistance(key, k) <= 2) {
+        return MakeError(ErrorCode::kParse, std::string(where) + "." + key +
+                                                ": unknown member; did you mean " + std::string(k) +
+                                                "?");
+      }
+    }
   }
   return {};
 }

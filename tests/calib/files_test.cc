@@ -107,9 +107,10 @@ TEST_F(Files, ErrorsNameTheFileThePathAndWhatWasExpected) {
   EXPECT_NE(ErrorOf(bad).find("$.views[1]: expected exactly one pose"), std::string::npos);
   bad = kGood;  // a misspelt member would leave its axis at 0
   bad.replace(bad.find("\"tilt_steps\": 0,"), 16, "\"til_steps\": 9,");
-  EXPECT_EQ(ErrorOf(bad), f + ": $.views[0].til_steps: unknown member; did you mean tilt_steps? "
-                              "(known: pan_steps, tilt_steps, pan_deg, tilt_deg, base_from_robot, "
-                              "image, points, settle_ms)");
+  EXPECT_EQ(ErrorOf(bad), f + ": $.views[0].til_steps: unknown member; did you mean tilt_steps?");
+  bad = kGood;  // a member of a newer writer is read without complaint (files.md)
+  bad.replace(bad.find("\"tilt_steps\": 0,"), 16, "\"tilt_steps\": 0, \"exposure_us\": 800,");
+  EXPECT_EQ(ErrorOf(bad), "(read fine)");
   bad = kGood;
   bad.replace(bad.find("[[1,0,0]"), 8, "[[2,0,0]");
   EXPECT_NE(ErrorOf(bad).find("$.views[2].base_from_robot.R: expected a rotation matrix"),

@@ -24,6 +24,12 @@ Error Invalid(std::string_view where, std::string_view expected, const nlohmann:
 // you mean tilt_deg?".
 Status OnlyKnownMembers(const nlohmann::json& j, std::string_view where,
                         std::initializer_list<std::string_view> known);
+// For the public file formats, whose readers take members they do not know
+// (../spec/files.md): kParse only for a member within two edits of a known
+// one, which is a misspelling rather than a newer writer's addition:
+// "<where>.til_steps: unknown member; did you mean tilt_steps?".
+Status NoMisspeltMembers(const nlohmann::json& j, std::string_view where,
+                         std::initializer_list<std::string_view> known);
 // The name in `known` nearest to `name` (edit distance), or empty if none is near.
 std::string Nearest(std::string_view name, std::initializer_list<std::string_view> known);
 
