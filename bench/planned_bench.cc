@@ -15,8 +15,8 @@
 // --settle time:MS is a fixed settle of MS ms, vision:PX the vision settle
 // with settle_px PX (default: the config's defaults); --only8 runs the
 // paper's sequence and 8 views alone; --geometry moves the chart to 0.6 m
-// (near) or 1.6 m (far), or the camera 15 cm off the axes (off), as
-// plan_bench does. A last row plans 8 views within 3 times the paper's
+// (near) or 1.6 m (far), or the camera 15 cm off the axes (off, the chart
+// moved with it), as plan_bench does. A last row plans 8 views within 3 times the paper's
 // sequence's mean time (max_seconds).
 #include <cmath>
 #include <cstdio>
@@ -205,7 +205,10 @@ int main(int argc, char** argv) {
   if (geometry == "near") sim["base_from_world"]["t"] = {-0.1, -0.07, 0.6};
   if (geometry == "far") sim["base_from_world"]["t"] = {-0.1, -0.07, 1.6};
   if (geometry == "off") {
+    // The chart moved with the camera, so that view 0 sees it as the
+    // shipped head does: only the lever arm of the axes differs.
     sim["camera_from_robot"]["t"] = {0.05, 0.15, -0.1};
+    sim["base_from_world"]["t"] = {-0.15, -0.17, 1.07};
     kTruth[4] = 0.05;
     kTruth[5] = 0.15;
     kTruth[6] = -0.1;
