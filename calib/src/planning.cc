@@ -326,6 +326,12 @@ Result<MotionPlan> PlanViews(const PointingModel& model, const Chart& chart, Ima
     std::vector<PanTilt> angles;
     double cost = std::numeric_limits<double>::infinity();
   };
+  const double grid = DegToRad(request.constraints.grid_deg);
+  const double least_view_s = timed ? std::min(MoveSeconds(grid, request.timing->pan),
+                                               MoveSeconds(grid, request.timing->tilt)) +
+                                          request.timing->settle_s +
+                                          request.timing->frames * request.timing->frame_s
+                                    : 0;
   auto greedy = [&](int views) -> std::optional<Greedy> {
     Greedy g;
     g.angles = {request.start};
@@ -335,9 +341,6 @@ Result<MotionPlan> PlanViews(const PointingModel& model, const Chart& chart, Ima
     auto too_long = [&](const PanTilt& added) {
       if (!timed) return false;
       const RunTiming& t = *request.timing;
-      const double grid = DegToRad(request.constraints.grid_deg);
-      const double least_view_s = std::min(MoveSeconds(grid, t.pan), MoveSeconds(grid, t.tilt)) +
-                                  t.settle_s + t.frames * t.frame_s;
       const auto still_to_come =
           static_cast<double>(views) - static_cast<double>(g.angles.size()) - 1;
       return RunSeconds(CheapestInsertion(g.angles, added, t), t) + still_to_come * least_view_s >
