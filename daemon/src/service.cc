@@ -2,14 +2,17 @@
 
 #include <spdlog/spdlog.h>
 
+#include <algorithm>
 #include <asio/post.hpp>
 #include <asio/steady_timer.hpp>
 #include <cmath>
+#include <string_view>
 #include <utility>
 
 #include "pthead/calib/detect.h"
 #include "pthead/calib/exports.h"
 #include "pthead/calib/files.h"
+#include "pthead/calib/json_io.h"
 #include "pthead/calib/pointing.h"
 #include "pthead/calib/verify.h"
 #include "pthead/daemon/sequencer.h"
@@ -30,17 +33,16 @@ Error BadParams(const std::string& message) {
 }
 
 // Refuses members a method does not know: a typo must not be ignored.
-Status OnlyKnown(const json& params, std::initializer_list<const char*> known) {
+Status OnlyKnown(const json& params, std::initializer_list<std::string_view> known) {
   for (const auto& [key, value] : params.items()) {
-    bool ok = false;
-    for (const char* k : known) ok = ok || key == k;
-    if (!ok) {
-      std::string list;
-      for (const char* k : known) list += (list.empty() ? "" : ", ") + std::string(k);
-      return BadParams(
-          "unknown parameter \"" + key + "\"" +
-          (list.empty() ? std::string("; this method takes none") : "; this method takes " + list));
-    }
+    if (std::find(known.begin(), known.end(), key) != known.end()) continue;
+    std::string list;
+    for (std::string_view k : known) list += (list.empty() ? "" : ", ") + std::string(k);
+    const std::string nearest = calib::json_io::Nearest(key, known);
+    return BadParams(
+        "unknown parameter \"" + key + "\"" +
+        (nearest.empty() ? "" : "; did you mean \"" + nearest + "\"?") +
+        (list.empty() ? std::string("; this method takes none") : "; this method takes " + list));
   }
   return {};
 }

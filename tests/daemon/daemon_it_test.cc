@@ -845,6 +845,13 @@ TEST_F(DaemonTest, EveryErrorCode) {
   EXPECT_EQ(ErrorCode(client, "no.such.method"), protocol::kMethodNotFound);
   EXPECT_EQ(ErrorCode(client, "move", {{"pan_deg", "five"}}), protocol::kInvalidParams);
   EXPECT_EQ(ErrorCode(client, "move", {{"pan_deg", 1}, {"speed", 3}}), protocol::kInvalidParams);
+  const json misspelt = client.Call("move", {{"til_deg", 1}});
+  EXPECT_EQ(misspelt["error"]["message"].get<std::string>().rfind(
+                "unknown parameter \"til_deg\"; did you mean \"tilt_deg\"?; this method takes "
+                "pan_deg, tilt_deg",
+                0),
+            0u)
+      << misspelt.dump();
   EXPECT_EQ(ErrorCode(client, "move", {{"pan_deg", 400}}), protocol::kLimitExceeded);
   EXPECT_EQ(ErrorCode(client, "job.get", {{"job", 99}}), protocol::kNotFound);
   EXPECT_EQ(ErrorCode(client, "capture", {{"path", "../../etc/x.png"}}), protocol::kInvalidParams);
