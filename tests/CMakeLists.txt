@@ -63,7 +63,7 @@ pthead_test(aravis_test SOURCES drivers/aravis_camera_test.cc
 # ptheadd end to end, on the simulated head.
 pthead_test(daemon_it_test SOURCES daemon/daemon_it_test.cc
   LIBS pthead::protocol pthead::calib nlohmann_json::nlohmann_json)
-add_dependencies(daemon_it_test ptheadd)
+add_dependencies(daemon_it_test ptheadd pthead-calibrate)
 # The systemd units, checked with systemd-analyze.
 pthead_test(systemd_test SOURCES systemd/units_test.cc LIBS)
 target_compile_definitions(systemd_test PRIVATE PTHEAD_UNIT_DIR="${CMAKE_BINARY_DIR}/systemd/test"

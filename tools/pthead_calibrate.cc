@@ -148,6 +148,12 @@ int Solve(const SolveArgs& args) {
   if (!solution) return Fail("the calibration failed: " + solution.error().message);
   const fs::path out = args.output.empty() ? folder / "calibration.json" : fs::path(args.output);
   calib::CalibrationFile file{calib::NowIso8601(), session->image_size, *solution, args.dir};
+  // The session's points average its frames; a view detected here from
+  // its image has one frame's noise.
+  const bool all_points =
+      std::all_of(session->views.begin(), session->views.end(),
+                  [](const calib::SessionView& v) { return !v.points.empty(); });
+  file.frames_per_view = all_points ? session->frames_per_view : 1;
   if (auto st = calib::WriteCalibration(file, out); !st) return Fail(st.error().message);
   size_t points = 0;
   for (const auto& v : problem->views) points += v.world.size();

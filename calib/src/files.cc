@@ -269,6 +269,10 @@ Result<Session> ReadSession(const fs::path& session_json) {
     pan_step = pan_step || pan;
     tilt_step = tilt_step || tilt;
   }
+  if (auto st = json_io::OptionalInteger(j, "frames_per_view", root, 1, 64, &s.frames_per_view);
+      !st) {
+    return st.error();
+  }
   auto views = json_io::Member(j, "views", root);
   if (!views) return views.error();
   if (!(*views)->is_array() || (*views)->size() < 3) {
@@ -320,6 +324,7 @@ Status WriteSession(const Session& s, const fs::path& session_json) {
               {"created", s.created.empty() ? NowIso8601() : s.created},
               {"chart", json_io::ToJson(s.chart)},
               {"image_size", {s.image_size.width, s.image_size.height}},
+              {"frames_per_view", s.frames_per_view},
               {"views", views}};
   if (s.pan_step_deg == s.tilt_step_deg) {
     doc["step_deg"] = s.pan_step_deg;

@@ -142,6 +142,7 @@ Status Sequencer::CaptureViews(const Lease& lease, Steps here, const Shots& shot
   out.session.chart = chart_;
   out.session.pan_step_deg = head_.Resolution().pan_deg;
   out.session.tilt_step_deg = head_.Resolution().tilt_deg;
+  out.session.frames_per_view = shots.frames;
   const int views = static_cast<int>(shots.targets.size());
   const bool approach = shots.approach != Steps{};
   for (int k = 0; k < views; ++k) {

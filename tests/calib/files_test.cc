@@ -108,6 +108,9 @@ TEST_F(Files, ErrorsNameTheFileThePathAndWhatWasExpected) {
   bad = kGood;  // a misspelt member would leave its axis at 0
   bad.replace(bad.find("\"tilt_steps\": 0,"), 16, "\"til_steps\": 9,");
   EXPECT_EQ(ErrorOf(bad), f + ": $.views[0].til_steps: unknown member; did you mean tilt_steps?");
+  bad = kGood;
+  bad.replace(bad.find("\"views\""), 7, "\"frames_per_view\": 0, \"views\"");
+  EXPECT_EQ(ErrorOf(bad), f + ": $.frames_per_view: expected an integer from 1 to 64, got 0");
   bad = kGood;  // a member of a newer writer is read without complaint (files.md)
   bad.replace(bad.find("\"tilt_steps\": 0,"), 16, "\"tilt_steps\": 0, \"exposure_us\": 800,");
   EXPECT_EQ(ErrorOf(bad), "(read fine)");
@@ -141,10 +144,12 @@ TEST_F(Files, SessionRoundTripsAndBuildsAProblemFromImages) {
     cv::imwrite((dir_ / v.image).string(), *img);
     s.views.push_back(v);
   }
+  s.frames_per_view = 4;
   ASSERT_TRUE(WriteSession(s, dir_ / "session.json").ok());
   auto back = ReadSession(dir_ / "session.json");
   ASSERT_TRUE(back.ok()) << back.error().message;
   EXPECT_EQ(back->views[2].pan_steps, 694);
+  EXPECT_EQ(back->frames_per_view, 4);
   auto problem = BuildProblem(*back, dir_);
   ASSERT_TRUE(problem.ok()) << problem.error().message;
   ASSERT_EQ(problem->views[1].image.size(), 54u);

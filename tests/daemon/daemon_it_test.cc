@@ -9,6 +9,7 @@
 #include <sys/stat.h>
 #include <sys/un.h>
 
+#include <cstdlib>
 #include <cstring>
 
 #include <algorithm>
@@ -359,6 +360,19 @@ TEST_F(DaemonTest, FourFramesAViewHalveTheSigmas) {
   ASSERT_EQ(four["state"], "done") << four.dump(2);
   EXPECT_EQ(one["result"]["frames_per_view"], 1);
   EXPECT_EQ(four["result"]["frames_per_view"], 4);
+  // The session says so, and an offline re-solve of it (its points, each
+  // the mean of four frames) keeps it, and the daemon's sigmas.
+  const fs::path session = four["result"]["session_path"].get<std::string>();
+  EXPECT_EQ(json::parse(std::ifstream(session / "session.json"))["frames_per_view"], 4);
+  const fs::path resolved = dir_ / "resolved.json";
+  ASSERT_EQ(std::system((std::string(PTHEAD_BIN_DIR) + "/pthead-calibrate solve " +
+                         session.string() + " --output " + resolved.string() + " > /dev/null")
+                            .c_str()),
+            0);
+  const json offline = json::parse(std::ifstream(resolved));
+  EXPECT_EQ(offline["frames_per_view"], 4);
+  EXPECT_NEAR(offline["stddev"]["ku"].get<double>(), four["result"]["stddev"]["ku"].get<double>(),
+              0.05 * four["result"]["stddev"]["ku"].get<double>());
   auto ratio = [&](const std::function<double(const json&)>& of) {
     return of(four["result"]["stddev"]) / of(one["result"]["stddev"]);
   };

@@ -47,6 +47,9 @@ struct Session {
   // and tilt_step_deg where they differ).
   double pan_step_deg = 0.0072;
   double tilt_step_deg = 0.0072;
+  // How many frames each view's `points` average (session.json:
+  // frames_per_view, 1 to 64; the image is the first of them).
+  int frames_per_view = 1;
   std::vector<SessionView> views;
 };
 
