@@ -568,13 +568,18 @@ TEST_F(DaemonTest, TheVisionSettleWaitsAsLongAsTheHeadRings) {
   // The two views after a move, averaged: the threshold meets a decaying
   // oscillation, so one view's wait varies by a ring's period or more. Only
   // the lower bounds are physics, with room for a chance agreement a period
-  // early: a host too slow to follow the chart at the frame rate drops
-  // frames and waits longer.
+  // early: a host that renders and delivers frames slowly (under
+  // AddressSanitizer, a few a second) waits as many frames, longer on
+  // either head (the stiff one 2290 and 1430 ms there, the wobbly 1870 and
+  // 1510 ms).
   const double stiff_ms = (stiff[1] + stiff[2]) / 2;
   const double wobbly_ms = (wobbly_vision[1] + wobbly_vision[2]) / 2;
   EXPECT_GT(stiff_ms, 150);
   EXPECT_GT(wobbly_ms, 700);
-  EXPECT_GT(wobbly_ms, stiff_ms);
+  // On the wobbly head the fixed 300 ms captures a moving chart (0.11 px of
+  // ring left), the vision settle a still one: the views fit worse (0.035
+  // against 0.025 px RMS here, and under AddressSanitizer).
+  EXPECT_GT(time_rms, vision_rms);
 }
 
 // Pointing and exports (issue 15): after `point` at a chart corner seen off-centre, by
