@@ -1595,7 +1595,9 @@ TEST_F(DaemonTest, AnUnpluggedCameraIsDeviceGoneAndStatusStillAnswers) {
 
 TEST_F(DaemonTest, ACameraPluggedBackInIsOpenedAgainAndCalibrates) {
   json config = Config();
-  config["sim"]["camera"]["faults"] = {{"unplug_after_frames", 1}, {"replug_after_ms", 1500}};
+  // Plugged back in 4 s after: after the failed job has returned the head,
+  // even on a loaded host (1.5 s was not, beside a sanitizer build).
+  config["sim"]["camera"]["faults"] = {{"unplug_after_frames", 1}, {"replug_after_ms", 4000}};
   TestDaemon daemon(dir_, config);
   RpcClient client(daemon.socket());
   Result(client, "subscribe", {{"topics", {"job"}}});
@@ -1603,7 +1605,7 @@ TEST_F(DaemonTest, ACameraPluggedBackInIsOpenedAgainAndCalibrates) {
   EXPECT_EQ(failed["error"]["code"], protocol::kDeviceGone) << failed.dump();
   EXPECT_EQ(Result(client, "status")["gone"], json::array({"camera"}));
   json status;
-  for (int i = 0; i < 50; ++i) {
+  for (int i = 0; i < 80; ++i) {
     status = Result(client, "status");
     if (status["gone"].empty()) break;
     std::this_thread::sleep_for(100ms);
