@@ -42,7 +42,7 @@ pthead_warnings(startup_bench)
 set_target_properties(startup_bench PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/bench)
 
 add_executable(plan_bench plan_bench.cc)
-target_link_libraries(plan_bench PRIVATE pthead::calib pthead::sim)
+target_link_libraries(plan_bench PRIVATE pthead::calib pthead::daemon pthead::sim)
 pthead_warnings(plan_bench)
 set_target_properties(plan_bench PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/bench)
 
