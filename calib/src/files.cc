@@ -269,7 +269,8 @@ Result<Session> ReadSession(const fs::path& session_json) {
     pan_step = pan_step || pan;
     tilt_step = tilt_step || tilt;
   }
-  if (auto st = json_io::OptionalInteger(j, "frames_per_view", root, 1, 64, &s.frames_per_view);
+  if (auto st = json_io::OptionalInteger(j, "frames_per_view", root, 1, kMaxFramesPerView,
+                                         &s.frames_per_view);
       !st) {
     return st.error();
   }
@@ -571,7 +572,8 @@ Result<CalibrationFile> CalibrationFromDocument(const json& j, std::string_view 
     r.created = j["created"].get<std::string>();
   if (j.contains("session") && j["session"].is_string())
     r.session = j["session"].get<std::string>();
-  if (auto st = json_io::OptionalInteger(j, "frames_per_view", root, 1, 64, &r.frames_per_view);
+  if (auto st = json_io::OptionalInteger(j, "frames_per_view", root, 1, kMaxFramesPerView,
+                                         &r.frames_per_view);
       !st) {
     return st.error();
   }

@@ -1,5 +1,6 @@
 #include "pthead/daemon/config.h"
 
+#include "pthead/calib/files.h"
 #include "pthead/calib/json_io.h"
 #include "pthead/calib/solver.h"
 
@@ -209,7 +210,8 @@ Status ReadSequence(const json& q, const std::string& w, SequenceConfig* c) {
       !st) {
     return st.error();
   }
-  if (auto st = json_io::OptionalInteger(q, "frames_per_view", w, 1, 64, &c->frames_per_view);
+  if (auto st = json_io::OptionalInteger(q, "frames_per_view", w, 1, calib::kMaxFramesPerView,
+                                         &c->frames_per_view);
       !st) {
     return st.error();
   }

@@ -658,7 +658,9 @@ void Service::Calibrate(const json& params, const std::shared_ptr<Client>&, Done
   if (Status s = IntegerIn(params, "settle_ms", 0, 60000, &spec.settle_ms); !s) {
     return done(s.error());
   }
-  if (Status s = IntegerIn(params, "frames_per_view", 1, 64, &spec.frames_per_view); !s) {
+  if (Status s =
+          IntegerIn(params, "frames_per_view", 1, calib::kMaxFramesPerView, &spec.frames_per_view);
+      !s) {
     return done(s.error());
   }
   auto m = calib::ParseMethod(method);

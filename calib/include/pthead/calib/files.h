@@ -39,6 +39,10 @@ struct SessionView {
   std::optional<double> settle_ms;
 };
 
+// The most frames a view may average (session.json, calibration.json, the
+// config's sequence.frames_per_view and calibrate's parameter).
+inline constexpr int kMaxFramesPerView = 64;
+
 struct Session {
   std::string created;  // ISO 8601 UTC
   Chart chart;
@@ -48,7 +52,7 @@ struct Session {
   double pan_step_deg = 0.0072;
   double tilt_step_deg = 0.0072;
   // How many frames each view's `points` average (session.json:
-  // frames_per_view, 1 to 64; the image is the first of them).
+  // frames_per_view, 1 to kMaxFramesPerView; the image is the first of them).
   int frames_per_view = 1;
   std::vector<SessionView> views;
 };
