@@ -131,7 +131,9 @@ int Solve(const SolveArgs& args) {
   }
   if (!args.kinematics.empty()) {
     auto k = calib::ParseKinematicsModel(args.kinematics);
-    if (!k) return Usage("unknown --kinematics '" + args.kinematics + "' (use axes or ideal)");
+    if (!k)
+      return Usage("unknown --kinematics '" + args.kinematics + "' (use " +
+                   calib::KinematicsModelNames() + ")");
     options.kinematics = *k;
   }
   options.method = *m;

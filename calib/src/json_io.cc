@@ -231,7 +231,7 @@ Result<Kinematics> KinematicsFromJson(const nlohmann::json& j, std::string_view 
   auto name = String(**m, Join(where, "model"));
   if (!name) return name.error();
   auto model = ParseKinematicsModel(*name);
-  if (!model) return Invalid(Join(where, "model"), "\"ideal\" or \"axes\"", **m);
+  if (!model) return Invalid(Join(where, "model"), KinematicsModelNames(), **m);
   Kinematics k{*model, 0, 0};
   if (k.model == KinematicsModel::kIdeal) return k;
   double skew_deg = 0;

@@ -15,6 +15,8 @@ std::optional<KinematicsModel> ParseKinematicsModel(std::string_view name) {
   return std::nullopt;
 }
 
+std::string KinematicsModelNames() { return "\"ideal\" or \"axes\""; }
+
 Rigid BaseFromRobot(double pan_rad, double tilt_rad) {
   return {RotationY(pan_rad) * RotationX(tilt_rad), Eigen::Vector3d::Zero()};
 }

@@ -257,8 +257,9 @@ Status ReadCalibration(const json& k, const std::string& w, CalibrationConfig* c
   if (auto st = OptionalString(k, "kinematics", w, &name); !st) return st.error();
   auto model = calib::ParseKinematicsModel(name);
   if (!model) {
-    return MakeError(ErrorCode::kParse,
-                     w + ".kinematics: expected \"axes\" or \"ideal\", got \"" + name + "\"");
+    return MakeError(
+        ErrorCode::kParse,
+        w + ".kinematics: expected " + calib::KinematicsModelNames() + ", got \"" + name + "\"");
   }
   c->kinematics = *model;
   return {};

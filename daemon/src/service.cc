@@ -674,7 +674,8 @@ void Service::Calibrate(const json& params, const std::shared_ptr<Client>&, Done
   }
   auto km = calib::ParseKinematicsModel(kinematics);
   if (!km) {
-    return done(BadParams("kinematics must be \"axes\" or \"ideal\", got \"" + kinematics + "\""));
+    return done(BadParams("kinematics must be " + calib::KinematicsModelNames() + ", got \"" +
+                          kinematics + "\""));
   }
   spec.solve.method = *m;
   spec.solve.model = *cm;

@@ -71,7 +71,7 @@ TEST_F(ConfigTest, SequenceLimitsAndServerKeys) {
   EXPECT_EQ(ErrorOf(std::string("{") + kChart + R"(, "sequence": {"method": "newton"}})"),
             "$.sequence.method: expected \"lm\", \"ea\" or \"closed-form\", got \"newton\"");
   EXPECT_EQ(ErrorOf(std::string("{") + kChart + R"(, "calibration": {"kinematics": "real"}})"),
-            "$.calibration.kinematics: expected \"axes\" or \"ideal\", got \"real\"");
+            "$.calibration.kinematics: expected \"ideal\" or \"axes\", got \"real\"");
   EXPECT_EQ(ErrorOf(std::string("{") + kChart + R"(, "server": {"max_clients": 0}})"),
             "$.server.max_clients: expected an integer from 1 to 1024, got 0");
   EXPECT_EQ(ErrorOf(std::string("{") + kChart + R"(, "pan_tilt": {"speed_deg_s": 10}})"),

@@ -247,7 +247,7 @@ TEST_F(DaemonTest, CalibratesAHeadBuiltToATolerance) {
   EXPECT_EQ(Result(client, "calibration.get")["kinematics"], c["kinematics"]);
   const json bad = client.Call("calibrate", {{"kinematics", "real"}});
   EXPECT_EQ(bad["error"]["code"], protocol::kInvalidParams) << bad.dump();
-  EXPECT_NE(bad["error"]["message"].get<std::string>().find("\"axes\" or \"ideal\""),
+  EXPECT_NE(bad["error"]["message"].get<std::string>().find("\"ideal\" or \"axes\""),
             std::string::npos);
 }
 

@@ -157,7 +157,8 @@ TEST_F(Cli, SynthOfAHeadBuiltToAToleranceAndTheKinematicsOption) {
       << ideal.out;
   const Outcome bad = Sh(Bin("pthead-calibrate") + " solve " + s.string() + " --kinematics real");
   EXPECT_EQ(bad.code, 2) << bad.out;
-  EXPECT_NE(bad.out.find("unknown --kinematics 'real' (use axes or ideal)"), std::string::npos)
+  EXPECT_NE(bad.out.find("unknown --kinematics 'real' (use \"ideal\" or \"axes\")"),
+            std::string::npos)
       << bad.out;
 }
 

@@ -11,6 +11,7 @@
 #pragma once
 
 #include <optional>
+#include <string>
 #include <string_view>
 
 #include "pthead/calib/rigid.h"
@@ -20,6 +21,8 @@ namespace pthead::calib {
 enum class KinematicsModel { kIdeal, kAxes };
 std::string_view ToString(KinematicsModel model);
 std::optional<KinematicsModel> ParseKinematicsModel(std::string_view name);
+// The models' names as an error lists them: "ideal" or "axes", quoted.
+std::string KinematicsModelNames();
 
 struct Kinematics {
   KinematicsModel model = KinematicsModel::kIdeal;
