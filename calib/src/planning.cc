@@ -221,7 +221,8 @@ Result<double> ChartMarginPx(const Chart& chart, const std::vector<Eigen::Vector
 
 Result<std::vector<PanTilt>> PosesSeeingTheChart(const PointingModel& model, const Chart& chart,
                                                  ImageSize image_size, const PanTiltRange& range,
-                                                 const ViewConstraints& constraints) {
+                                                 const ViewConstraints& constraints,
+                                                 std::optional<PanTilt> through) {
   if (!(constraints.grid_deg > 0)) {
     return MakeError(ErrorCode::kInvalidArgument, "the grid of poses must be positive");
   }
@@ -248,8 +249,14 @@ Result<std::vector<PanTilt>> PosesSeeingTheChart(const PointingModel& model, con
   };
   std::vector<PanTilt> out;
   const double step = DegToRad(constraints.grid_deg);
-  for (double pan = range.pan_min; pan <= range.pan_max + 1e-12; pan += step) {
-    for (double tilt = range.tilt_min; tilt <= range.tilt_max + 1e-12; tilt += step) {
+  // The grid's first point at or above `lo` on the line through `at`.
+  auto first = [&](double lo, double at) {
+    return at - std::floor((at - lo) / step + 1e-9) * step;
+  };
+  const double pan0 = through ? first(range.pan_min, through->pan_rad) : range.pan_min;
+  const double tilt0 = through ? first(range.tilt_min, through->tilt_rad) : range.tilt_min;
+  for (double pan = pan0; pan <= range.pan_max + 1e-12; pan += step) {
+    for (double tilt = tilt0; tilt <= range.tilt_max + 1e-12; tilt += step) {
       if (sees_chart({pan, tilt})) out.push_back({pan, tilt});
     }
   }
@@ -287,7 +294,11 @@ Result<Uncertainty> PredictUncertainty(const PointingModel& model, const Chart& 
 Result<MotionPlan> PlanViews(const PointingModel& model, const Chart& chart, ImageSize image_size,
                              const PlanRequest& request) {
   if (request.views < 2) return MakeError(ErrorCode::kInvalidArgument, "plan at least 2 views");
-  auto seeing = PosesSeeingTheChart(model, chart, image_size, request.range, request.constraints);
+  // The grid through the start: runs from different starts see the chart
+  // at different sub-pixel offsets, so that the detector's repeatable error
+  // at a pose is not the same in all of them.
+  auto seeing = PosesSeeingTheChart(model, chart, image_size, request.range, request.constraints,
+                                    request.start);
   if (!seeing) return seeing.error();
   // Candidates: the poses that see the chart, but not the start itself.
   std::vector<PanTilt> candidates;

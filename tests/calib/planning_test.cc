@@ -6,6 +6,7 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <cmath>
 #include <iostream>
 
 #include "pthead/sim/scenarios.h"
@@ -133,6 +134,50 @@ TEST(Planning, ObjectivesAndRefusals) {
   request.views = 1;
   EXPECT_EQ(PlanViews(model, sc.scene.chart, sc.scene.image_size, request).error().code,
             ErrorCode::kInvalidArgument);
+}
+
+// The candidates lie on the grid through the start, so that runs from
+// different starts image the chart at different sub-pixel offsets: the
+// detector's error at a pose repeats (docs/calibration.md), and runs that
+// revisit the same poses all share it.
+TEST(Planning, TheGridPassesThroughTheStart) {
+  const sim::Scenario sc = sim::PaperScenario();
+  const PointingModel model = TrueModel(sc);
+  ViewConstraints grid;
+  grid.grid_deg = 1;
+  const PanTilt start{DegToRad(0.3), DegToRad(-0.2)};
+  auto through =
+      PosesSeeingTheChart(model, sc.scene.chart, sc.scene.image_size, kRange, grid, start);
+  auto corner = PosesSeeingTheChart(model, sc.scene.chart, sc.scene.image_size, kRange, grid);
+  ASSERT_TRUE(through.ok() && corner.ok());
+  ASSERT_GT(through->size(), 100u);
+  // On the grid through the start, and (for the low corner's, -180 and -45
+  // degrees) through whole degrees.
+  auto off_grid = [](double rad, double at_deg) {
+    const double k = RadToDeg(rad) - at_deg;
+    return std::abs(k - std::round(k));
+  };
+  for (const PanTilt& p : *through) {
+    EXPECT_LT(off_grid(p.pan_rad, 0.3), 1e-6);
+    EXPECT_LT(off_grid(p.tilt_rad, -0.2), 1e-6);
+  }
+  for (const PanTilt& p : *corner) {
+    EXPECT_LT(off_grid(p.pan_rad, 0), 1e-6);
+    EXPECT_LT(off_grid(p.tilt_rad, 0), 1e-6);
+  }
+  PlanRequest request;
+  request.views = 4;
+  request.range = kRange;
+  request.start = start;
+  request.constraints = grid;
+  auto plan = PlanViews(model, sc.scene.chart, sc.scene.image_size, request);
+  ASSERT_TRUE(plan.ok()) << plan.error().message;
+  ASSERT_EQ(plan->angles.size(), 4u);
+  EXPECT_EQ(plan->angles[0].pan_rad, start.pan_rad);
+  for (const PanTilt& p : plan->angles) {
+    EXPECT_LT(off_grid(p.pan_rad, 0.3), 1e-6);
+    EXPECT_LT(off_grid(p.tilt_rad, -0.2), 1e-6);
+  }
 }
 
 TEST(Planning, RunSecondsFollowTheTrapezoidalProfile) {

@@ -32,11 +32,13 @@ struct ViewConstraints {
 };
 
 // The poses on the grid over `range` at which `model` predicts the whole
-// chart in view (in pan, then tilt, order). kInvalidArgument for a grid that
-// is not positive.
+// chart in view (in pan, then tilt, order). The grid passes through
+// `through` (a plan's start), else through the range's low corner.
+// kInvalidArgument for a grid that is not positive.
 Result<std::vector<PanTilt>> PosesSeeingTheChart(const PointingModel& model, const Chart& chart,
                                                  ImageSize image_size, const PanTiltRange& range,
-                                                 const ViewConstraints& constraints);
+                                                 const ViewConstraints& constraints,
+                                                 std::optional<PanTilt> through = std::nullopt);
 
 // What a plan makes small.
 enum class Objective {
