@@ -54,8 +54,7 @@ calib::RunTiming SimTiming(bool approach) {
   const sim::SimPanTiltConfig unit;
   const daemon::SequenceConfig sequence;
   auto axis = [](const sim::AxisProfile& p, double step_deg) {
-    return calib::AxisDynamics{calib::DegToRad(p.speed_steps_s * step_deg),
-                               calib::DegToRad(p.accel_steps_s2 * step_deg)};
+    return calib::AxisDynamicsOfSteps(p.speed_steps_s, p.accel_steps_s2, step_deg);
   };
   calib::RunTiming t;
   t.pan = axis(unit.pan, unit.step.pan_deg);

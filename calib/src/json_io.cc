@@ -83,20 +83,32 @@ std::string Nearest(std::string_view name, std::initializer_list<std::string_vie
   return best;
 }
 
+std::optional<UnknownMember> FirstUnknownMember(const nlohmann::json& j,
+                                                std::initializer_list<std::string_view> known) {
+  if (!j.is_object()) return std::nullopt;
+  for (const auto& [key, value] : j.items()) {
+    if (std::find(known.begin(), known.end(), key) == known.end()) {
+      return UnknownMember{key, Nearest(key, known)};
+    }
+  }
+  return std::nullopt;
+}
+
+std::string NameList(std::initializer_list<std::string_view> names) {
+  std::string list;
+  for (std::string_view k : names) list += (list.empty() ? "" : ", ") + std::string(k);
+  return list;
+}
+
 Status OnlyKnownMembers(const nlohmann::json& j, std::string_view where,
                         std::initializer_list<std::string_view> known) {
-  if (!j.is_object()) return {};
-  for (const auto& [key, value] : j.items()) {
-    if (std::find(known.begin(), known.end(), key) != known.end()) continue;
-    const std::string nearest = Nearest(key, known);
-    std::string list;
-    for (std::string_view k : known) list += (list.empty() ? "" : ", ") + std::string(k);
-    return MakeError(ErrorCode::kParse,
-                     std::string(where) + "." + key + ": unknown member" +
-                         (nearest.empty() ? "" : "; did you mean " + nearest + "?") +
-                         " (known: " + list + ")");
-  }
-  return {};
+  const std::optional<UnknownMember> unknown = FirstUnknownMember(j, known);
+  if (!unknown) return {};
+  return MakeError(
+      ErrorCode::kParse,
+      std::string(where) + "." + unknown->name + ": unknown member" +
+          (unknown->nearest.empty() ? "" : "; did you mean " + unknown->nearest + "?") +
+          " (known: " + NameList(known) + ")");
 }
 
 Status NoMisspeltMembers(const nlohmann::json& j, std::string_view where,

@@ -1,6 +1,7 @@
 #include "pthead/calib/kinematics.h"
 
 #include <Eigen/Geometry>
+#include <cmath>
 
 namespace pthead::calib {
 
@@ -16,6 +17,10 @@ std::optional<KinematicsModel> ParseKinematicsModel(std::string_view name) {
 }
 
 std::string KinematicsModelNames() { return "\"ideal\" or \"axes\""; }
+
+double DistanceDeg(const PanTilt& a, const PanTilt& b) {
+  return RadToDeg(std::hypot(a.pan_rad - b.pan_rad, a.tilt_rad - b.tilt_rad));
+}
 
 Rigid BaseFromRobot(double pan_rad, double tilt_rad) {
   return {RotationY(pan_rad) * RotationX(tilt_rad), Eigen::Vector3d::Zero()};

@@ -100,10 +100,6 @@ double Cost(const Eigen::MatrixXd& information, const Eigen::VectorXd& prior,
   return (weights.asDiagonal() * C).trace();
 }
 
-double DistanceDeg(const PanTilt& a, const PanTilt& b) {
-  return RadToDeg(std::hypot(a.pan_rad - b.pan_rad, a.tilt_rad - b.tilt_rad));
-}
-
 // Seconds from `from` to `to`, reached moving up on both axes when
 // `approach_rad` > 0 (via a point below the target on each axis that comes down).
 double LegSeconds(const PanTilt& from, const PanTilt& to, const RunTiming& t) {
@@ -137,6 +133,10 @@ std::vector<PanTilt> CheapestInsertion(const std::vector<PanTilt>& tour, const P
 }
 
 }  // namespace
+
+AxisDynamics AxisDynamicsOfSteps(double steps_per_s, double steps_per_s2, double step_deg) {
+  return {DegToRad(steps_per_s * step_deg), DegToRad(steps_per_s2 * step_deg)};
+}
 
 double MoveSeconds(double distance_rad, const AxisDynamics& axis) {
   const double d = std::abs(distance_rad);

@@ -9,14 +9,6 @@
 
 namespace pthead::calib {
 
-namespace {
-
-double DistanceDeg(const PanTilt& a, const PanTilt& b) {
-  return RadToDeg(std::hypot(a.pan_rad - b.pan_rad, a.tilt_rad - b.tilt_rad));
-}
-
-}  // namespace
-
 Result<std::vector<PanTilt>> PlanVerifyPoses(const PointingModel& model, const Chart& chart,
                                              ImageSize image_size, const PanTiltRange& range,
                                              const std::vector<PanTilt>& used,

@@ -31,9 +31,9 @@ std::optional<calib::RunTiming> TimingOf(const Head& head, const PlanSpec& spec,
   const std::optional<drivers::PanTiltSpeeds> speeds = head.Speeds();
   if (!speeds) return std::nullopt;
   const drivers::StepSize step = head.Resolution();
-  auto axis = [](const drivers::AxisSpeed& a, double deg) {
-    return calib::AxisDynamics{calib::DegToRad(static_cast<double>(a.steps_per_s) * deg),
-                               calib::DegToRad(static_cast<double>(a.steps_per_s2) * deg)};
+  auto axis = [](const drivers::AxisSpeed& a, double step_deg) {
+    return calib::AxisDynamicsOfSteps(static_cast<double>(a.steps_per_s),
+                                      static_cast<double>(a.steps_per_s2), step_deg);
   };
   calib::RunTiming t;
   t.pan = axis(speeds->pan, step.pan_deg);

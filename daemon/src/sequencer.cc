@@ -12,6 +12,10 @@
 
 namespace pthead::daemon {
 
+Error Cancelled(const std::string& during) {
+  return MakeError(ErrorCode::kCancelled, "cancelled while " + during);
+}
+
 namespace fs = std::filesystem;
 using drivers::Steps;
 
@@ -19,10 +23,6 @@ int SequenceSteps(int views) { return 2 * views - 1 + 3; }
 int VerifySteps(int views) { return 2 * views + 3; }
 
 namespace {
-
-Error Cancelled(const std::string& during) {
-  return MakeError(ErrorCode::kCancelled, "cancelled while " + during);
-}
 
 ReportOutcome WriteReport(const report::Report& r, const fs::path& session) {
   auto index = report::Write(r, session / "report");
@@ -142,9 +142,11 @@ Status Sequencer::CaptureViews(const Lease& lease, Steps here, const Shots& shot
   out.session.chart = chart_;
   out.session.pan_step_deg = head_.Resolution().pan_deg;
   out.session.tilt_step_deg = head_.Resolution().tilt_deg;
-  out.session.frames_per_view = shots.frames;
+  const CaptureSpec& capture = shots.capture;
+  out.session.frames_per_view = capture.frames_per_view;
   const int views = static_cast<int>(shots.targets.size());
-  const bool approach = shots.approach != Steps{};
+  const Steps approach_steps = ApproachSteps(capture.approach_deg);
+  const bool approach = approach_steps != Steps{};
   for (int k = 0; k < views; ++k) {
     const Steps& target = shots.targets[static_cast<size_t>(k)];
     const std::string view = "view " + std::to_string(k + 1) + " of " + std::to_string(views);
@@ -153,7 +155,7 @@ Status Sequencer::CaptureViews(const Lease& lease, Steps here, const Shots& shot
       const std::string moving = "moving to " + view;
       if (Status s = here != target ? steps.Next(moving) : steps.Check(moving); !s) return s;
       const std::uint64_t stops = head_.Stops();
-      auto moved = MoveTo(lease, here, target, shots.approach);
+      auto moved = MoveTo(lease, here, target, approach_steps);
       if (!moved) {
         if (Status s = steps.Check(moving); !s) return s;
         if (head_.Stops() != stops) return Cancelled(moving);
@@ -165,8 +167,8 @@ Status Sequencer::CaptureViews(const Lease& lease, Steps here, const Shots& shot
     std::vector<cv::Mat> images;
     std::int64_t after = 0;  // each frame exposed after the settle, and after the one before
     double settled_ms = 0;
-    if (shots.settle.vision) {
-      auto settled = SettleSeen(lease, shots, steps, view);
+    if (capture.settle.vision) {
+      auto settled = SettleSeen(lease, capture, steps, view);
       if (!settled) return settled.error();
       settled_ms = settled->ms;
       after = settled->frame.exposure_start_ns + 1;
@@ -174,19 +176,20 @@ Status Sequencer::CaptureViews(const Lease& lease, Steps here, const Shots& shot
     } else {
       const std::int64_t since_ms =
           move ? 0 : (drivers::MonotonicNowNs() - head_.LastMotionEndNs()) / 1'000'000;
-      settled_ms = static_cast<double>(std::max<std::int64_t>(0, shots.settle_ms - since_ms));
+      settled_ms = static_cast<double>(std::max<std::int64_t>(0, capture.settle_ms - since_ms));
       if (Status s = steps.Sleep(static_cast<int>(settled_ms), "settling at " + view); !s) return s;
       after = drivers::MonotonicNowNs();
     }
     const std::string capturing = "capturing " + view;
     if (Status s = steps.Next(capturing); !s) return s;
-    for (int f = static_cast<int>(images.size()); f < shots.frames; ++f) {
+    for (int f = static_cast<int>(images.size()); f < capture.frames_per_view; ++f) {
       if (Status s = steps.Check(capturing); !s) return s;
       auto frame =
-          head_.FrameAfter(lease, after, std::chrono::milliseconds(shots.frame_timeout_ms));
+          head_.FrameAfter(lease, after, std::chrono::milliseconds(capture.frame_timeout_ms));
       if (!frame) {
-        return frame.error().With("capturing " + view +
-                                  (shots.frames > 1 ? ", frame " + std::to_string(f + 1) : ""));
+        return frame.error().With(
+            "capturing " + view +
+            (capture.frames_per_view > 1 ? ", frame " + std::to_string(f + 1) : ""));
       }
       after = frame->exposure_start_ns + 1;
       images.push_back(frame->image);
@@ -215,7 +218,7 @@ Status Sequencer::CaptureViews(const Lease& lease, Steps here, const Shots& shot
   return steps.Check(then);
 }
 
-Result<Sequencer::Settled> Sequencer::SettleSeen(const Lease& lease, const Shots& shots,
+Result<Sequencer::Settled> Sequencer::SettleSeen(const Lease& lease, const CaptureSpec& capture,
                                                  const Stepper& steps, const std::string& view) {
   // From the move's end, or from now at a view the head was already still at.
   const std::int64_t moved_ns = head_.LastMotionEndNs();
@@ -225,7 +228,8 @@ Result<Sequencer::Settled> Sequencer::SettleSeen(const Lease& lease, const Shots
   int still = 0;  // frames in a row that agree with the one before
   for (;;) {
     if (Status s = steps.Check("settling at " + view); !s) return s.error();
-    auto frame = head_.FrameAfter(lease, after, std::chrono::milliseconds(shots.frame_timeout_ms));
+    auto frame =
+        head_.FrameAfter(lease, after, std::chrono::milliseconds(capture.frame_timeout_ms));
     if (!frame) return frame.error().With("settling at " + view);
     after = frame->exposure_start_ns + 1;
     const double ms =
@@ -245,14 +249,15 @@ Result<Sequencer::Settled> Sequencer::SettleSeen(const Lease& lease, const Shots
       Eigen::Vector2d shift = Eigen::Vector2d::Zero();
       for (size_t i = 0; i < corners->size(); ++i) shift += (*corners)[i] - (*previous)[i];
       shift /= static_cast<double>(corners->size());
-      still = shift.norm() <= shots.settle.px ? still + 1 : 0;
+      still = shift.norm() <= capture.settle.px ? still + 1 : 0;
       // Two pairs in a row: frames a ring's half period apart can agree by
       // chance (12 Hz seen at 30 frames a second), three cannot.
       if (still == 2) return Settled{std::move(*frame), ms};
     } else {
       still = 0;
     }
-    if (ms >= shots.settle.max_ms) return Settled{std::move(*frame), ms};  // as settled as it gets
+    if (ms >= capture.settle.max_ms)
+      return Settled{std::move(*frame), ms};  // as settled as it gets
     previous = corners ? std::optional(std::move(*corners)) : std::nullopt;
   }
 }
@@ -330,13 +335,7 @@ Result<SequenceResult> Sequencer::Run(const Lease& lease, const SequenceSpec& sp
   Captured captured;
   const calib::Session& session = captured.session;
   Returner returner(head_, lease, *start, stay);
-  const Shots shots{targets,
-                    spec.settle_ms,
-                    spec.settle,
-                    spec.frame_timeout_ms,
-                    spec.frames_per_view,
-                    ApproachSteps(spec.approach_deg),
-                    spec.min_margin_px};
+  const Shots shots{targets, spec, spec.min_margin_px};
   if (Status s = CaptureViews(lease, *start, shots, steps, "solving", returner, captured); !s) {
     return returner.Fail(s.error());
   }
@@ -407,13 +406,7 @@ Result<VerifyResult> Sequencer::Verify(const Lease& lease, const VerifySpec& spe
   Captured captured;
   const calib::Session& session = captured.session;
   Returner returner(head_, lease, *start, stay);
-  const Shots shots{targets,
-                    spec.settle_ms,
-                    spec.settle,
-                    spec.frame_timeout_ms,
-                    spec.frames_per_view,
-                    ApproachSteps(spec.approach_deg),
-                    0};
+  const Shots shots{targets, spec, 0};
   if (Status s = CaptureViews(lease, *start, shots, steps, "verifying", returner, captured); !s) {
     return returner.Fail(s.error());
   }

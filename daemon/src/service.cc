@@ -34,17 +34,13 @@ Error BadParams(const std::string& message) {
 
 // Refuses members a method does not know: a typo must not be ignored.
 Status OnlyKnown(const json& params, std::initializer_list<std::string_view> known) {
-  for (const auto& [key, value] : params.items()) {
-    if (std::find(known.begin(), known.end(), key) != known.end()) continue;
-    std::string list;
-    for (std::string_view k : known) list += (list.empty() ? "" : ", ") + std::string(k);
-    const std::string nearest = calib::json_io::Nearest(key, known);
-    return BadParams(
-        "unknown parameter \"" + key + "\"" +
-        (nearest.empty() ? "" : "; did you mean \"" + nearest + "\"?") +
-        (list.empty() ? std::string("; this method takes none") : "; this method takes " + list));
-  }
-  return {};
+  const auto unknown = calib::json_io::FirstUnknownMember(params, known);
+  if (!unknown) return {};
+  return BadParams(
+      "unknown parameter \"" + unknown->name + "\"" +
+      (unknown->nearest.empty() ? "" : "; did you mean \"" + unknown->nearest + "\"?") +
+      (known.size() == 0 ? std::string("; this method takes none")
+                         : "; this method takes " + calib::json_io::NameList(known)));
 }
 
 Result<std::optional<double>> OptNumber(const json& params, const char* key) {
@@ -103,10 +99,6 @@ Status ReadPlanParams(const json& params, PlanSpec* plan) {
 // Where the approach goes below a view (config.h): 0 for straight moves.
 double ApproachDeg(const SequenceConfig& config, bool planned) {
   return config.approach.value_or(planned) ? config.approach_deg : 0.0;
-}
-
-Error Cancelled(const std::string& during) {
-  return MakeError(ErrorCode::kCancelled, "cancelled while " + during);
 }
 
 Result<std::optional<long>> OptSteps(const json& params, const char* key) {

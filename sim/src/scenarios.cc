@@ -15,6 +15,15 @@ Scenario PanTiltScenario(std::string name, Scene scene, const SimPanTiltConfig& 
   return s;
 }
 
+calib::PanTiltRange RangeOf(const SimPanTiltConfig& unit) {
+  auto rad = [](long steps, double step_deg) {
+    return calib::DegToRad(static_cast<double>(steps) * step_deg);
+  };
+  return {rad(unit.limits.pan_min, unit.step.pan_deg), rad(unit.limits.pan_max, unit.step.pan_deg),
+          rad(unit.limits.tilt_min, unit.step.tilt_deg),
+          rad(unit.limits.tilt_max, unit.step.tilt_deg)};
+}
+
 calib::Calibration TruthOf(const Scenario& s) {
   return {s.scene.intrinsics, s.scene.camera_from_robot, s.scene.CameraFromWorld(s.poses[0]),
           s.kinematics};

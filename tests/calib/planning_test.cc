@@ -14,8 +14,6 @@
 namespace pthead::calib {
 namespace {
 
-const PanTiltRange kRange{DegToRad(-180), DegToRad(180), DegToRad(-45), DegToRad(30)};
-
 PointingModel TrueModel(const sim::Scenario& sc) {
   PointingModel m;
   m.calibration = sim::TruthOf(sc);
@@ -77,7 +75,7 @@ TEST(Planning, EightPlannedViewsBeatThePapersSequenceTenTimesAndThePredictionHol
   ASSERT_TRUE(paper.ok());
   PlanRequest request;
   request.views = 8;
-  request.range = kRange;
+  request.range = sim::RangeOf(sim::SimPanTiltConfig{});
   request.start = sc.angles[0];
   request.image_sigma_px = kSigma;
   auto plan = PlanViews(model, sc.scene.chart, sc.scene.image_size, request);
@@ -112,7 +110,7 @@ TEST(Planning, ObjectivesAndRefusals) {
   EXPECT_EQ(ParseObjective("eye"), std::nullopt);
   PlanRequest request;
   request.views = 4;
-  request.range = kRange;
+  request.range = sim::RangeOf(sim::SimPanTiltConfig{});
   request.start = sc.angles[0];
   request.constraints.grid_deg = 1;  // a quarter of the candidates: quicker
   double ku[3], t[3];
@@ -146,9 +144,10 @@ TEST(Planning, TheGridPassesThroughTheStart) {
   ViewConstraints grid;
   grid.grid_deg = 1;
   const PanTilt start{DegToRad(0.3), DegToRad(-0.2)};
-  auto through =
-      PosesSeeingTheChart(model, sc.scene.chart, sc.scene.image_size, kRange, grid, start);
-  auto corner = PosesSeeingTheChart(model, sc.scene.chart, sc.scene.image_size, kRange, grid);
+  auto through = PosesSeeingTheChart(model, sc.scene.chart, sc.scene.image_size,
+                                     sim::RangeOf(sim::SimPanTiltConfig{}), grid, start);
+  auto corner = PosesSeeingTheChart(model, sc.scene.chart, sc.scene.image_size,
+                                    sim::RangeOf(sim::SimPanTiltConfig{}), grid);
   ASSERT_TRUE(through.ok() && corner.ok());
   ASSERT_GT(through->size(), 100u);
   // On the grid through the start, and (for the low corner's, -180 and -45
@@ -167,7 +166,7 @@ TEST(Planning, TheGridPassesThroughTheStart) {
   }
   PlanRequest request;
   request.views = 4;
-  request.range = kRange;
+  request.range = sim::RangeOf(sim::SimPanTiltConfig{});
   request.start = start;
   request.constraints = grid;
   auto plan = PlanViews(model, sc.scene.chart, sc.scene.image_size, request);
@@ -222,7 +221,7 @@ TEST(Planning, MaxSecondsBoundsThePlan) {
   const PointingModel model = TrueModel(sc);
   PlanRequest request;
   request.views = 8;
-  request.range = kRange;
+  request.range = sim::RangeOf(sim::SimPanTiltConfig{});
   request.start = sc.angles[0];
   request.constraints.grid_deg = 1;
   request.timing =

@@ -14,9 +14,6 @@ namespace {
 
 constexpr double kSigmaPx = 0.1;
 
-// The simulated head's reach (docs/config.md: +-180, -45..+30 degrees).
-const PanTiltRange kRange{DegToRad(-180), DegToRad(180), DegToRad(-45), DegToRad(30)};
-
 // The checks of `scenario`'s views at `angles`, by the same head (or the
 // head `seen_by` says), with noise.
 std::vector<VerifyView> ViewsAt(const sim::Scenario& scenario, const std::vector<PanTilt>& angles,
@@ -46,8 +43,8 @@ TEST(VerifyPlan, PosesSeeTheWholeChartAreSpreadAndAvoidTheCalibrationsViews) {
   model.view0 = sc.angles[0];
   PlanOptions options;
   options.views = 6;
-  auto poses =
-      PlanVerifyPoses(model, sc.scene.chart, sc.scene.image_size, kRange, sc.angles, options);
+  auto poses = PlanVerifyPoses(model, sc.scene.chart, sc.scene.image_size,
+                               sim::RangeOf(sim::SimPanTiltConfig{}), sc.angles, options);
   ASSERT_TRUE(poses.ok()) << poses.error().message;
   ASSERT_EQ(poses->size(), 6U);
   const double margin = 0.05 * 960;
@@ -101,8 +98,8 @@ TEST(Verify, AnAccurateCalibrationMeetsItsExpectation) {
     auto sol = Solve(sim::Observe(sc, kSigmaPx, 900 + static_cast<std::uint64_t>(r)), {});
     ASSERT_TRUE(sol.ok()) << sol.error().message;
     const PointingModel model = PointingModelOf(*sol);
-    auto poses =
-        PlanVerifyPoses(model, sc.scene.chart, sc.scene.image_size, kRange, UsedAngles(*sol), {});
+    auto poses = PlanVerifyPoses(model, sc.scene.chart, sc.scene.image_size,
+                                 sim::RangeOf(sim::SimPanTiltConfig{}), UsedAngles(*sol), {});
     ASSERT_TRUE(poses.ok()) << poses.error().message;
     auto v = Verify(model, sol->report.image_sigma_px,
                     ViewsAt(sc, *poses, 7000 + static_cast<std::uint64_t>(r)));
@@ -135,8 +132,8 @@ TEST(Verify, AWrongStepSizeIsFlagged) {
   auto sol = Solve(wrong, {});
   ASSERT_TRUE(sol.ok()) << sol.error().message;
   const PointingModel model = PointingModelOf(*sol);
-  auto poses =
-      PlanVerifyPoses(model, sc.scene.chart, sc.scene.image_size, kRange, UsedAngles(*sol), {});
+  auto poses = PlanVerifyPoses(model, sc.scene.chart, sc.scene.image_size,
+                               sim::RangeOf(sim::SimPanTiltConfig{}), UsedAngles(*sol), {});
   ASSERT_TRUE(poses.ok()) << poses.error().message;
   // The unit's steps read with the same wrong size.
   std::vector<PanTilt> truly;
@@ -157,8 +154,8 @@ TEST(Verify, AMovedCameraIsFlagged) {
   auto sol = Solve(sim::Observe(sc, kSigmaPx, 8), {});
   ASSERT_TRUE(sol.ok()) << sol.error().message;
   const PointingModel model = PointingModelOf(*sol);
-  auto poses =
-      PlanVerifyPoses(model, sc.scene.chart, sc.scene.image_size, kRange, UsedAngles(*sol), {});
+  auto poses = PlanVerifyPoses(model, sc.scene.chart, sc.scene.image_size,
+                               sim::RangeOf(sim::SimPanTiltConfig{}), UsedAngles(*sol), {});
   ASSERT_TRUE(poses.ok());
   // Knocked by a tenth of a degree about x after the calibration.
   sim::Scene knocked = sc.scene;

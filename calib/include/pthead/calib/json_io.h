@@ -5,6 +5,7 @@
 
 #include <initializer_list>
 #include <nlohmann/json.hpp>
+#include <optional>
 #include <string>
 #include <string_view>
 
@@ -19,6 +20,15 @@ namespace pthead::calib::json_io {
 // Each reader takes `where`, the file and JSON path of `j` ("cfg.json: $.sim"),
 // and fails with kParse: "<where>.<member>: expected ..., got ...".
 Error Invalid(std::string_view where, std::string_view expected, const nlohmann::json& got);
+// The first member of object `j` not in `known`, and the known name nearest
+// to it (empty when none is near); nothing when all are known.
+struct UnknownMember {
+  std::string name, nearest;
+};
+std::optional<UnknownMember> FirstUnknownMember(const nlohmann::json& j,
+                                                std::initializer_list<std::string_view> known);
+// `names` joined by ", ".
+std::string NameList(std::initializer_list<std::string_view> names);
 // kParse for the first member of object `j` not in `known`, naming it, its
 // path and the nearest known name: "<where>.tlt_deg: unknown member; did
 // you mean tilt_deg?".

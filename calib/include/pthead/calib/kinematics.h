@@ -35,6 +35,8 @@ struct PanTilt {
   double pan_rad = 0;
   double tilt_rad = 0;
 };
+// The distance between two poses in the (pan, tilt) plane, in degrees.
+double DistanceDeg(const PanTilt& a, const PanTilt& b);
 
 // Ideal kinematics: base_from_robot = Ry(pan) * Rx(tilt).
 Rigid BaseFromRobot(double pan_rad, double tilt_rad);

@@ -68,6 +68,8 @@ struct AxisDynamics {
   double speed_rad_s = 0;
   double accel_rad_s2 = 0;
 };
+// An axis's dynamics from a unit's figures in steps and its step size.
+AxisDynamics AxisDynamicsOfSteps(double steps_per_s, double steps_per_s2, double step_deg);
 struct RunTiming {
   AxisDynamics pan, tilt;
   double settle_s = 0;

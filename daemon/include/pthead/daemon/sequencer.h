@@ -35,21 +35,26 @@ struct SettleSpec {
   int max_ms;
 };
 
-// A run: the config's sequence (SequenceConfig, where the defaults are),
-// as a calibrate request may change it.
-struct SequenceSpec {
-  explicit SequenceSpec(const SequenceConfig& config)
-      : motions(config.motions),
-        settle_ms(config.settle_ms),
+// How each view of a run is reached and captured: the config's sequence
+// (SequenceConfig, where the defaults are), as a request may change it.
+struct CaptureSpec {
+  explicit CaptureSpec(const SequenceConfig& config)
+      : settle_ms(config.settle_ms),
         settle(config),
         frame_timeout_ms(config.frame_timeout_ms),
         frames_per_view(config.frames_per_view) {}
-  std::vector<Motion> motions;
   int settle_ms;
   SettleSpec settle;
   int frame_timeout_ms;
   int frames_per_view;
-  double approach_deg = 0;   // 0: straight moves (config.h: sequence.approach)
+  double approach_deg = 0;  // 0: straight moves (config.h: sequence.approach)
+};
+
+// A calibration run.
+struct SequenceSpec : CaptureSpec {
+  explicit SequenceSpec(const SequenceConfig& config)
+      : CaptureSpec(config), motions(config.motions) {}
+  std::vector<Motion> motions;
   double min_margin_px = 0;  // each view's chart this far inside the image (0: unchecked)
   calib::SolveOptions solve;
   std::optional<calib::Uncertainty> predicted;  // a plan's, kept in the calibration
@@ -57,15 +62,10 @@ struct SequenceSpec {
 
 // A verify run: `views` new positions planned from the calibration (within
 // the limits, the chart wholly in view, away from the calibration's views).
-struct VerifySpec {
-  explicit VerifySpec(const SequenceConfig& config)
-      : settle_ms(config.settle_ms), settle(config), frame_timeout_ms(config.frame_timeout_ms) {}
+// frames_per_view: as the calibration verified averaged.
+struct VerifySpec : CaptureSpec {
+  explicit VerifySpec(const SequenceConfig& config) : CaptureSpec(config) {}
   int views = 4;
-  int settle_ms;
-  SettleSpec settle;
-  int frame_timeout_ms;
-  int frames_per_view = 1;  // as the calibration verified averaged
-  double approach_deg = 0;
   double tolerance = calib::kDefaultVerifyTolerance;
 };
 
@@ -128,17 +128,13 @@ class Sequencer {
   // How views are taken.
   struct Shots {
     std::vector<drivers::Steps> targets;  // view 0 first
-    int settle_ms = 0;
-    SettleSpec settle;
-    int frame_timeout_ms = 0;
-    int frames = 1;
-    drivers::Steps approach;  // steps below a target to come up from; 0: straight moves
+    const CaptureSpec& capture;
     double min_margin_px = 0;
   };
   // From `here`, moves to each target in turn (none where the head already
   // is: the first view of a calibration, unless it is approached), waits for
   // the settle, captures and starts the detection (which goes on while the
-  // head moves on): `frames` frames a view, their corners averaged, the
+  // head moves on): `frames_per_view` frames a view, their corners averaged, the
   // first saved. Then reports the step `then`, sets off back to the start,
   // and waits for the detections.
   Status CaptureViews(const Lease& lease, drivers::Steps here, const Shots& shots, Stepper& steps,
@@ -152,15 +148,15 @@ class Sequencer {
   // the image's edge than `min_margin_px`.
   Status Detected(Captured& captured, double min_margin_px);
   // The vision settle: frames exposed after the last move's end until the
-  // chart's corners have moved less than `settle.px` (their mean shift)
-  // between each of three frames in a row, or `settle.max_ms` since the
+  // chart's corners have moved less than `capture.settle.px` (their mean
+  // shift) between each of three frames in a row, or `settle.max_ms` since the
   // move. The last frame, and the milliseconds from the move's end (or, at
   // a view the head was already still at, from the call) to its exposure.
   struct Settled {
     drivers::Frame frame;
     double ms = 0;
   };
-  Result<Settled> SettleSeen(const Lease& lease, const Shots& shots, const Stepper& steps,
+  Result<Settled> SettleSeen(const Lease& lease, const CaptureSpec& capture, const Stepper& steps,
                              const std::string& view);
   drivers::Steps ApproachSteps(double approach_deg) const;
   // kInvalidArgument unless the chart is a chessboard (what the daemon detects).
@@ -177,5 +173,7 @@ int SequenceSteps(int views);
 // The steps of a verify run: a move and a capture for each view, the
 // verification, the save and the return.
 int VerifySteps(int views);
+// kCancelled: "cancelled while <during>".
+Error Cancelled(const std::string& during);
 
 }  // namespace pthead::daemon

@@ -6,6 +6,7 @@
 #include <string>
 #include <vector>
 
+#include "pthead/calib/planning.h"
 #include "pthead/calib/solver.h"
 #include "pthead/sim/pan_tilt.h"
 #include "pthead/sim/scene.h"
@@ -27,6 +28,10 @@ struct Scenario {
 // the frames of the `axes` model (ModelAxesOf).
 Scenario PanTiltScenario(std::string name, Scene scene, const SimPanTiltConfig& head,
                          const std::vector<calib::PanTilt>& angles);
+
+// The reach of `unit` (its step limits) in angles: +-180 degrees of pan and
+// -45..+30 of tilt on the shipped simulated unit.
+calib::PanTiltRange RangeOf(const SimPanTiltConfig& unit);
 
 // The ground truth as the solver estimates it: intrinsics, camera_from_robot,
 // camera_from_world of view 0 and the kinematics.
