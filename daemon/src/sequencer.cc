@@ -12,15 +12,15 @@
 
 namespace pthead::daemon {
 
-Error Cancelled(const std::string& during) {
-  return MakeError(ErrorCode::kCancelled, "cancelled while " + during);
-}
-
 namespace fs = std::filesystem;
 using drivers::Steps;
 
 int SequenceSteps(int views) { return 2 * views - 1 + 3; }
 int VerifySteps(int views) { return 2 * views + 3; }
+
+Error Cancelled(const std::string& during) {
+  return MakeError(ErrorCode::kCancelled, "cancelled while " + during);
+}
 
 namespace {
 
@@ -256,8 +256,8 @@ Result<Sequencer::Settled> Sequencer::SettleSeen(const Lease& lease, const Captu
     } else {
       still = 0;
     }
-    if (ms >= capture.settle.max_ms)
-      return Settled{std::move(*frame), ms};  // as settled as it gets
+    // As settled as it gets.
+    if (ms >= capture.settle.max_ms) return Settled{std::move(*frame), ms};
     previous = corners ? std::optional(std::move(*corners)) : std::nullopt;
   }
 }
