@@ -8,6 +8,7 @@
 #include "pthead/calib/detect.h"
 #include "pthead/daemon/planner.h"
 #include "pthead/daemon/threads.h"
+#include "pthead/image/codec.h"
 #include "pthead/report/report.h"
 
 namespace pthead::daemon {
@@ -24,6 +25,17 @@ Error Cancelled(const std::string& during) {
 
 namespace {
 
+// The views' PNGs, encoded while the head moved.
+Result<std::vector<std::string>> Encoded(std::vector<std::future<Result<std::string>>>& pngs) {
+  std::vector<std::string> out;
+  for (size_t k = 0; k < pngs.size(); ++k) {
+    auto png = pngs[k].get();
+    if (!png) return png.error().With("encoding view " + std::to_string(k + 1));
+    out.push_back(std::move(*png));
+  }
+  return out;
+}
+
 ReportOutcome WriteReport(const report::Report& r, const fs::path& session) {
   auto index = report::Write(r, session / "report");
   if (!index) return {{}, "the report was not written: " + index.error().message};
@@ -35,6 +47,7 @@ ReportOutcome WriteReport(const report::Report& r, const fs::path& session) {
 struct Sequencer::Captured {
   calib::Session session;
   std::vector<cv::Mat> images;
+  std::vector<std::future<Result<std::string>>> pngs;  // images[k] encoded
   std::vector<std::future<Result<std::vector<Eigen::Vector2d>>>> detections;
 };
 
@@ -204,7 +217,11 @@ Status Sequencer::CaptureViews(const Lease& lease, Steps here, const Shots& shot
     sv.settle_ms = settled_ms;
     out.session.views.push_back(sv);
     out.images.push_back(images[0]);
-    // Detect while the head moves on.
+    // Encode and detect while the head moves on.
+    out.pngs.push_back(std::async(std::launch::async, [image = images[0]] {
+      LowerThisThreadsPriority();
+      return image::EncodePng(image);
+    }));
     out.detections.push_back(
         std::async(std::launch::async, [images = std::move(images), c = chart_] {
           LowerThisThreadsPriority();
@@ -348,7 +365,9 @@ Result<SequenceResult> Sequencer::Run(const Lease& lease, const SequenceSpec& sp
   }
 
   if (Status s = steps.Next("saving the session"); !s) return returner.Fail(s.error());
-  auto folder = store_.SaveSession(session, captured.images);
+  auto pngs = Encoded(captured.pngs);
+  if (!pngs) return returner.Fail(pngs.error());
+  auto folder = store_.SaveSession(session, *pngs);
   if (!folder) return returner.Fail(folder.error());
   SequenceResult out;
   out.session = *folder;
@@ -431,8 +450,10 @@ Result<VerifyResult> Sequencer::Verify(const Lease& lease, const VerifySpec& spe
   out.verification = *verification;
   nlohmann::json document = calib::ToJson(*verification);
   document["calibration"] = calibration.created;
-  auto folder = store_.SaveSession(session, captured.images,
-                                   {{"verification.json", document.dump(2) + "\n"}});
+  auto pngs = Encoded(captured.pngs);
+  if (!pngs) return returner.Fail(pngs.error());
+  auto folder =
+      store_.SaveSession(session, *pngs, {{"verification.json", document.dump(2) + "\n"}});
   if (!folder) return returner.Fail(folder.error());
   out.session = *folder;
   for (const calib::SessionView& v : session.views) out.images.push_back(v.image);

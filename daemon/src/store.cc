@@ -185,7 +185,7 @@ Result<fs::path> Store::NewSession() const {
 }
 
 Result<fs::path> Store::SaveSession(
-    const calib::Session& session, const std::vector<cv::Mat>& images,
+    const calib::Session& session, const std::vector<std::string>& pngs,
     const std::vector<std::pair<std::string, std::string>>& files) const {
   // Reserved under its name, written whole in a hidden folder beside it,
   // then renamed over the empty reservation: a kill in the middle leaves an
@@ -198,7 +198,7 @@ Result<fs::path> Store::SaveSession(
   fs::create_directory(partial, ec);
   Status saved = ec ? Status(IoError("cannot create " + partial.string(), ec)) : Status();
   for (size_t k = 0; k < session.views.size() && saved; ++k) {
-    saved = SaveImage(partial / session.views[k].image, images.at(k));
+    saved = calib::WriteFileAtomically(partial / session.views[k].image, pngs.at(k));
   }
   if (saved) saved = calib::WriteSession(session, partial / "session.json");
   for (const auto& [name, contents] : files) {

@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <future>
 #include <opencv2/imgproc.hpp>
 
 #include "charts.h"
@@ -329,10 +330,19 @@ Result<fs::path> Write(const Report& report, const fs::path& dir) {
   auto write = [&](const std::string& name, const std::string& contents) {
     return calib::WriteFileAtomically(dir / name, contents);
   };
+  // Each view drawn and encoded on its own thread (some 80 ms each for a
+  // 1280x960 picture): the report is written at the end of a run, after the
+  // head's last view.
+  std::vector<std::future<Result<std::string>>> pngs;
+  for (const ReportView& view : report.views) {
+    pngs.push_back(std::async(std::launch::async, [&view, size = report.image_size] {
+      return image::EncodePng(Annotate(view, size));
+    }));
+  }
   std::string figures;
   for (size_t k = 0; k < report.views.size(); ++k) {
     const std::string name = "view-" + std::to_string(k) + ".png";
-    auto png = image::EncodePng(Annotate(report.views[k], report.image_size));
+    auto png = pngs[k].get();
     if (!png) return png.error().With("drawing " + name);
     if (Status s = write(name, *png); !s) return s.error();
     figures += "<figure><a href=\"" + name + "\"><img src=\"" + name + "\" alt=\"" +

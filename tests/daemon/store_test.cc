@@ -9,6 +9,7 @@
 #include <fstream>
 #include <optional>
 
+#include "pthead/image/codec.h"
 #include "test_support.h"
 
 namespace pthead::daemon {
@@ -64,8 +65,9 @@ TEST_F(StoreTest, ASessionIsWrittenWhole) {
   session.views.resize(2);
   session.views[0].image = "view-0.png";
   session.views[1].image = "view-1.png";
-  const std::vector<cv::Mat> images(2, cv::Mat(6, 8, CV_8UC1, cv::Scalar(7)));
-  auto folder = store->SaveSession(session, images);
+  auto png = image::EncodePng(cv::Mat(6, 8, CV_8UC1, cv::Scalar(7)));
+  ASSERT_TRUE(png.ok()) << png.error().message;
+  auto folder = store->SaveSession(session, {*png, *png});
   ASSERT_TRUE(folder.ok()) << folder.error().message;
   std::vector<std::string> names;
   for (const auto& e : fs::directory_iterator(dir_ / "sessions")) {

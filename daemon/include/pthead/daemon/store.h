@@ -48,12 +48,12 @@ class Store {
   // calibration.json.corrupt-<time>, so that the next calibration does not
   // overwrite it; returns where it went.
   [[nodiscard]] Result<std::filesystem::path> SetAsideCalibration() const;
-  // The session, with views[k].image written from images[k] and its
-  // session.json (and each of `files`, name and contents), in a new folder
-  // named by the time; returns the folder. A failure (a full or read-only
-  // disk) leaves no part of it behind.
+  // The session, with views[k].image written from pngs[k] (a PNG file's
+  // bytes, image::EncodePng) and its session.json (and each of `files`, name
+  // and contents), in a new folder named by the time; returns the folder. A
+  // failure (a full or read-only disk) leaves no part of it behind.
   [[nodiscard]] Result<std::filesystem::path> SaveSession(
-      const calib::Session& session, const std::vector<cv::Mat>& images,
+      const calib::Session& session, const std::vector<std::string>& pngs,
       const std::vector<std::pair<std::string, std::string>>& files = {}) const;
   // A PNG written atomically.
   [[nodiscard]] static Status SaveImage(const std::filesystem::path& file, const cv::Mat& image);
