@@ -35,4 +35,5 @@ add_custom_command(OUTPUT ${CMAKE_BINARY_DIR}/packaging/changelog.gz
                    DEPENDS ${CMAKE_SOURCE_DIR}/packaging/changelog)
 add_custom_target(pthead_changelog ALL DEPENDS ${CMAKE_BINARY_DIR}/packaging/changelog.gz)
 install(FILES ${CMAKE_BINARY_DIR}/packaging/changelog.gz DESTINATION ${CMAKE_INSTALL_DOCDIR})
+include(PtheadManPages)
 include(CPack)
