@@ -5,6 +5,7 @@
 #include <cstdio>
 #include <future>
 #include <opencv2/imgproc.hpp>
+#include <thread>
 
 #include "charts.h"
 #include "pthead/calib/image_file.h"
@@ -330,19 +331,23 @@ Result<fs::path> Write(const Report& report, const fs::path& dir) {
   auto write = [&](const std::string& name, const std::string& contents) {
     return calib::WriteFileAtomically(dir / name, contents);
   };
-  // Each view drawn and encoded on its own thread (some 80 ms each for a
-  // 1280x960 picture): the report is written at the end of a run, after the
-  // head's last view.
-  std::vector<std::future<Result<std::string>>> pngs;
-  for (const ReportView& view : report.views) {
-    pngs.push_back(std::async(std::launch::async, [&view, size = report.image_size] {
+  // The views drawn and encoded a few at a time, each on its own thread
+  // (some 80 ms each for a 1280x960 picture): the report is written at the
+  // end of a run, after the head's last view.
+  const size_t views = report.views.size();
+  const size_t window = std::max<size_t>(2, std::thread::hardware_concurrency());
+  std::vector<std::future<Result<std::string>>> pngs(views);
+  auto draw = [&](size_t k) {
+    pngs[k] = std::async(std::launch::async, [&view = report.views[k], size = report.image_size] {
       return image::EncodePng(Annotate(view, size));
-    }));
-  }
+    });
+  };
+  for (size_t k = 0; k < std::min(window, views); ++k) draw(k);
   std::string figures;
-  for (size_t k = 0; k < report.views.size(); ++k) {
+  for (size_t k = 0; k < views; ++k) {
     const std::string name = "view-" + std::to_string(k) + ".png";
     auto png = pngs[k].get();
+    if (k + window < views) draw(k + window);
     if (!png) return png.error().With("drawing " + name);
     if (Status s = write(name, *png); !s) return s.error();
     figures += "<figure><a href=\"" + name + "\"><img src=\"" + name + "\" alt=\"" +
