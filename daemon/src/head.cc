@@ -206,6 +206,9 @@ Result<Steps> Head::Move(const Lease& lease, const Steps& target, bool wait) {
     motion_ = false;
     return s.error();
   }
+  // A stop that came while the move was being sent halted the unit before
+  // the move began: halt it again, so that stopped means stopped.
+  if (stops_.load() != stops_before) (void)unit_.Halt();
   if (!wait) return target;
   auto at = AwaitStopped(lease);
   if (!at) return at.error();
