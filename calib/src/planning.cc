@@ -86,18 +86,30 @@ Eigen::VectorXd Prior(const std::vector<std::string>& names) {
   return p;
 }
 
-// trace(W C), C = (information + prior)^-1, inverted with its rows and
-// columns scaled to a unit diagonal.
+// trace(W C), C = (information + prior)^-1, with its rows and columns
+// scaled to a unit diagonal: with L L^T the scaled matrix, C_jj is
+// d_j^2 |L^-1 e_j|^2, needed only where W weighs.
 double Cost(const Eigen::MatrixXd& information, const Eigen::VectorXd& prior,
             const Eigen::VectorXd& weights) {
   Eigen::MatrixXd I = information;
   I.diagonal() += prior;
   const Eigen::VectorXd d = I.diagonal().cwiseSqrt().cwiseInverse();
   const Eigen::MatrixXd scaled = d.asDiagonal() * I * d.asDiagonal();
-  const Eigen::MatrixXd C =
-      d.asDiagonal() *
-      scaled.ldlt().solve(Eigen::MatrixXd::Identity(scaled.rows(), scaled.cols())) * d.asDiagonal();
-  return (weights.asDiagonal() * C).trace();
+  const Eigen::LLT<Eigen::MatrixXd> llt(scaled);
+  std::vector<Eigen::Index> weighed;
+  for (Eigen::Index j = 0; j < weights.size(); ++j) {
+    if (weights(j) != 0) weighed.push_back(j);
+  }
+  Eigen::MatrixXd E =
+      Eigen::MatrixXd::Zero(scaled.rows(), static_cast<Eigen::Index>(weighed.size()));
+  for (size_t c = 0; c < weighed.size(); ++c) E(weighed[c], static_cast<Eigen::Index>(c)) = 1;
+  llt.matrixL().solveInPlace(E);
+  double cost = 0;
+  for (size_t c = 0; c < weighed.size(); ++c) {
+    const Eigen::Index j = weighed[c];
+    cost += weights(j) * d(j) * d(j) * E.col(static_cast<Eigen::Index>(c)).squaredNorm();
+  }
+  return cost;
 }
 
 // Seconds from `from` to `to`, reached moving up on both axes when

@@ -4,10 +4,12 @@
 #include <ceres/rotation.h>
 
 #include <algorithm>
+#include <atomic>
 #include <chrono>
 #include <cmath>
 #include <memory>
 #include <random>
+#include <thread>
 
 #include "pthead/calib/closed_form.h"
 #include "residuals.h"
@@ -716,22 +718,19 @@ Result<Uncertainty> UncertaintyAt(const Problem& problem, const Calibration& at,
   return u;
 }
 
-Result<ViewInformation> InformationAt(const Problem& problem, const Calibration& at,
-                                      const SolveOptions& options) {
-  if (Status s = ExactPanTiltViews(problem); !s) return s.error();
+namespace {
+
+// J_k^T J_k of each of `problem`'s views (InformationAt).
+std::vector<Eigen::MatrixXd> PerViewInformation(const Problem& problem, const Calibration& at,
+                                                const SolveOptions& options) {
   CalibrationProblem cp(problem, options, at, 1.0);
   ceres::Problem::EvaluateOptions eo;
   eo.parameter_blocks = cp.FreeBlocks();
   ceres::CRSMatrix crs;
   cp.problem().Evaluate(eo, nullptr, nullptr, nullptr, &crs);
-  ViewInformation out;
-  const std::vector<std::string>& names = CovarianceParameterNames();
-  for (int i : FreeIntrinsics(options.model)) out.names.push_back(names[static_cast<size_t>(i)]);
-  for (int i = 0; i < (cp.axes() ? kCoreAfterIntrinsics : kKinematicsAt); ++i) {
-    out.names.push_back(names[static_cast<size_t>(kIntrinsicsBlock + i)]);
-  }
   // The rows in the order the residuals were added: view by view, point by
   // point, u and v.
+  std::vector<Eigen::MatrixXd> out;
   int row = 0;
   for (const View& v : problem.views) {
     const int rows = kPixelResidual * static_cast<int>(v.world.size());
@@ -742,8 +741,54 @@ Result<ViewInformation> InformationAt(const Problem& problem, const Calibration&
         J(r, crs.cols[static_cast<size_t>(k)]) = crs.values[static_cast<size_t>(k)];
       }
     }
-    out.per_view.push_back(J.transpose() * J);
+    out.push_back(J.transpose() * J);
   }
+  return out;
+}
+
+}  // namespace
+
+Result<ViewInformation> InformationAt(const Problem& problem, const Calibration& at,
+                                      const SolveOptions& options) {
+  if (Status s = ExactPanTiltViews(problem); !s) return s.error();
+  ViewInformation out;
+  const std::vector<std::string>& names = CovarianceParameterNames();
+  for (int i : FreeIntrinsics(options.model)) out.names.push_back(names[static_cast<size_t>(i)]);
+  const bool axes = options.kinematics == KinematicsModel::kAxes;
+  for (int i = 0; i < (axes ? kCoreAfterIntrinsics : kKinematicsAt); ++i) {
+    out.names.push_back(names[static_cast<size_t>(kIntrinsicsBlock + i)]);
+  }
+  // A planner asks about thousands of views: they are taken in chunks, each
+  // a problem of its own with view 0 first (the others' poses are relative
+  // to it), on as many threads as the host has cores. One problem of them
+  // all spent most of its time allocating its Jacobian.
+  constexpr size_t kChunk = 16;
+  const size_t views = problem.views.size();
+  out.per_view.resize(views);
+  auto chunk = [&](size_t begin) {
+    Problem part;
+    part.views.push_back(problem.views[0]);
+    const size_t end = std::min(views, begin + kChunk);
+    part.views.insert(part.views.end(), problem.views.begin() + static_cast<std::ptrdiff_t>(begin),
+                      problem.views.begin() + static_cast<std::ptrdiff_t>(end));
+    std::vector<Eigen::MatrixXd> info = PerViewInformation(part, at, options);
+    if (begin == 1) out.per_view[0] = std::move(info[0]);
+    for (size_t k = begin; k < end; ++k) out.per_view[k] = std::move(info[k - begin + 1]);
+  };
+  if (views == 1) {
+    out.per_view = PerViewInformation(problem, at, options);
+    return out;
+  }
+  std::atomic<size_t> next{1};
+  auto work = [&] {
+    for (size_t begin; (begin = next.fetch_add(kChunk)) < views;) chunk(begin);
+  };
+  const size_t threads = std::min<size_t>(std::max(1U, std::thread::hardware_concurrency()),
+                                          (views - 1 + kChunk - 1) / kChunk);
+  std::vector<std::thread> helpers;
+  for (size_t t = 1; t < threads; ++t) helpers.emplace_back(work);
+  work();
+  for (std::thread& t : helpers) t.join();
   return out;
 }
 

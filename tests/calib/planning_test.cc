@@ -63,6 +63,47 @@ TEST(Planning, ThePredictionIsTheSolversOwnCovariance) {
               0.05 * sol->stddev.camera_from_robot_translation_m.norm());
 }
 
+// A planner asks about thousands of views at once, taken in chunks on
+// several threads: each view's information is its own whatever the chunk,
+// and together they are the inverse of the solver's covariance.
+TEST(Planning, ViewsInformationAddsUpToTheSolversCovariance) {
+  std::vector<PanTilt> angles;
+  for (int k = 0; k < 41; ++k) {  // across three chunks
+    angles.push_back({DegToRad(-10 + 0.5 * k), DegToRad(k % 2 == 0 ? 3.0 : -4.0)});
+  }
+  const sim::Scenario sc =
+      sim::PanTiltScenario("many", sim::Scene{}, sim::SimPanTiltConfig{}, angles);
+  const Problem problem = sim::Observe(sc, 0, 1);
+  const Calibration truth = sim::TruthOf(sc);
+  auto info = InformationAt(problem, truth, {});
+  ASSERT_TRUE(info.ok()) << info.error().message;
+  ASSERT_EQ(info->per_view.size(), angles.size());
+  auto u = UncertaintyAt(problem, truth, {}, 1.0);
+  ASSERT_TRUE(u.ok()) << u.error().message;
+  ASSERT_EQ(u->covariance.parameters, info->names);
+  Eigen::MatrixXd sum =
+      Eigen::MatrixXd::Zero(u->covariance.matrix.rows(), u->covariance.matrix.cols());
+  for (const Eigen::MatrixXd& m : info->per_view) sum += m;
+  // The covariance's rotations are small rotations, the information's
+  // rotation vectors: the variances of the rest do not depend on that.
+  const Eigen::MatrixXd C = sum.inverse();
+  int compared = 0;
+  for (size_t i = 0; i < info->names.size(); ++i) {
+    if (info->names[i].find(".r") != std::string::npos) continue;
+    const auto at = static_cast<Eigen::Index>(i);
+    EXPECT_NEAR(C(at, at), u->covariance.matrix(at, at), 1e-6 * u->covariance.matrix(at, at))
+        << info->names[i];
+    ++compared;
+  }
+  EXPECT_GE(compared, 10);
+  // A view's information does not depend on the views beside it.
+  Problem two;
+  two.views = {problem.views[0], problem.views[37]};
+  auto alone = InformationAt(two, truth, {});
+  ASSERT_TRUE(alone.ok());
+  EXPECT_LT((alone->per_view[1] - info->per_view[37]).norm(), 1e-9 * info->per_view[37].norm());
+}
+
 // The shipped simulated head's figures (issue 16): at 0.03 px, the paper's
 // three views give sigma ku about 7.8 px and the hand-eye translation about
 // 5.6 mm; eight planned views at least ten times less of each. Over 20
