@@ -7,9 +7,10 @@
 //    each run from its own seeded start within a degree of the middle;
 //  - better: the spread of ku and of the hand-eye translation against the
 //    paper's sequence's (target: 10 times smaller for 8 views);
-//  - fast: each run's seconds against its physical minimum, the plan's
-//    predicted_seconds (moves at the unit's speed and acceleration, the
-//    settle, the frame periods) plus the solve (target: at most 1.3 times).
+//  - fast: each run's seconds (for planned views, from the planning on)
+//    against its physical minimum, the plan's motion_seconds (moves at the
+//    unit's speed and acceleration, the settle, the frames, the return)
+//    plus the solve (target: at most 1.3 times).
 // Usage: planned_bench [--runs N (default 20)] [--settle time | time:MS | vision | vision:PX]
 //                      [--only8] [--geometry shipped | near | far | off]
 // --settle time:MS is a fixed settle of MS ms, vision:PX the vision settle
@@ -109,9 +110,8 @@ bool Collect(RpcClient& client, const json& params, int runs, Row* row) {
     }
     const double seconds = c["seconds"];
     const double solve = c["solver"]["solve_time_s"];
-    const double minimum = c.contains("predicted_seconds") && c["predicted_seconds"].is_number()
-                               ? c["predicted_seconds"].get<double>() + solve
-                               : 0;
+    const json& motion = c.contains("plan") ? c["plan"]["motion_seconds"] : json();
+    const double minimum = motion.is_number() ? motion.get<double>() + solve : 0;
     row->seconds += seconds / runs;
     const size_t views = c.contains("plan") ? c["plan"]["targets_steps"].size() : 3;
     row->views += static_cast<double>(views) / runs;

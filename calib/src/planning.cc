@@ -159,9 +159,15 @@ double MoveSeconds(double distance_rad, const AxisDynamics& axis) {
   return 2 * std::sqrt(d / a);
 }
 
+double FramesSeconds(const RunTiming& timing) {
+  if (timing.frames <= 0) return 0;
+  const double first = timing.first_frame_s > 0 ? timing.first_frame_s : timing.frame_s;
+  return first + (timing.frames - 1) * timing.frame_s;
+}
+
 double RunSeconds(const std::vector<PanTilt>& angles, const RunTiming& timing) {
   if (angles.empty()) return 0;
-  const double still = timing.settle_s, frames = timing.frames * timing.frame_s;
+  const double still = timing.settle_s, frames = FramesSeconds(timing);
   double s = frames;  // view 0: where the head is, approached from below when asked
   if (timing.approach_rad > 0) {
     s += 2 * std::max(MoveSeconds(timing.approach_rad, timing.pan),
@@ -171,7 +177,8 @@ double RunSeconds(const std::vector<PanTilt>& angles, const RunTiming& timing) {
   for (size_t k = 1; k < angles.size(); ++k) {
     s += LegSeconds(angles[k - 1], angles[k], timing) + still + frames;
   }
-  return s + LegSeconds(angles.back(), angles.front(), timing);
+  return s + std::max(LegSeconds(angles.back(), angles.front(), timing),
+                      timing.finish_s_per_view * static_cast<double>(angles.size()));
 }
 
 std::vector<PanTilt> OrderForTime(std::vector<PanTilt> angles, const RunTiming& timing) {
@@ -352,8 +359,7 @@ Result<MotionPlan> PlanViews(const PointingModel& model, const Chart& chart, Ima
   const double grid = DegToRad(request.constraints.grid_deg);
   const double least_view_s = timed ? std::min(MoveSeconds(grid, request.timing->pan),
                                                MoveSeconds(grid, request.timing->tilt)) +
-                                          request.timing->settle_s +
-                                          request.timing->frames * request.timing->frame_s
+                                          request.timing->settle_s + FramesSeconds(*request.timing)
                                     : 0;
   auto greedy = [&](int views) -> std::optional<Greedy> {
     Greedy g;

@@ -267,6 +267,11 @@ std::optional<double> Head::FramePeriodS() const {
   return frame_period_s_;
 }
 
+std::optional<double> Head::FrameWaitS() const {
+  std::lock_guard lock(mu_);
+  return frame_wait_s_;
+}
+
 void Head::NoteFrame(const drivers::Frame& frame) {
   std::lock_guard lock(mu_);
   if (last_frame_ && frame.sequence > last_frame_->sequence &&
@@ -289,9 +294,18 @@ Result<drivers::Frame> Head::FrameAfter(const Lease& /*lease*/, std::int64_t aft
                      "the camera is gone (" + state_.camera_gone +
                          "); pthead opens it again as soon as it is back: check its cable");
   }
+  const std::int64_t asked_ns = drivers::MonotonicNowNs();
   auto frame = camera->FrameAfter(after_ns, timeout);
   if (!frame && frame.error().code == ErrorCode::kDeviceGone) CameraGone(frame.error().message);
-  if (frame) NoteFrame(*frame);
+  if (frame) {
+    NoteFrame(*frame);
+    // A fresh frame's wait (not one exposed before it was asked for).
+    if (after_ns >= asked_ns - 1'000'000) {
+      const double wait = 1e-9 * static_cast<double>(drivers::MonotonicNowNs() - asked_ns);
+      std::lock_guard lock(mu_);
+      frame_wait_s_ = frame_wait_s_ ? 0.8 * *frame_wait_s_ + 0.2 * wait : wait;
+    }
+  }
   return frame;
 }
 

@@ -40,9 +40,20 @@ std::optional<calib::RunTiming> TimingOf(const Head& head, const PlanSpec& spec,
   t.tilt = axis(speeds->tilt, step.tilt_deg);
   t.settle_s = 1e-3 * spec.settle_ms;
   t.frame_s = head.FramePeriodS().value_or(0);
+  t.first_frame_s = head.FrameWaitS().value_or(0);
   t.frames = spec.frames;
   t.approach_rad = calib::DegToRad(approach_deg);
+  t.finish_s_per_view = spec.finish_s_per_view;
   return t;
+}
+
+// `angles` timed with and without the finishing work.
+void Time(const std::vector<calib::PanTilt>& angles, std::optional<calib::RunTiming> timing,
+          Prediction* out) {
+  if (!timing) return;
+  out->seconds = calib::RunSeconds(angles, *timing);
+  timing->finish_s_per_view = 0;
+  out->motion_seconds = calib::RunSeconds(angles, *timing);
 }
 
 // The sequence through `angles` on whole steps: its targets and motions.
@@ -76,6 +87,8 @@ Result<PlanOutcome> PlanOnHead(const Head& head, const calib::Chart& chart,
   PlanOutcome out;
   out.calibration = estimate.created;
   out.frame_period_s = head.FramePeriodS();
+  out.frame_wait_s = head.FrameWaitS();
+  out.finish_s_per_view = spec.finish_s_per_view;
   // The noise the calibration measured, for its frames a view, scaled to the plan's.
   out.image_sigma_px = spec.image_sigma_px.value_or(
       solution.report.image_sigma_px *
@@ -103,7 +116,7 @@ Result<PlanOutcome> PlanOnHead(const Head& head, const calib::Chart& chart,
   if (!plan) return plan.error().With("planning " + std::to_string(spec.views) + " views");
   OnSteps(head, plan->angles, &out.planned);
   out.planned.stddev = plan->predicted;
-  out.planned.seconds = plan->seconds;
+  Time(plan->angles, request.timing, &out.planned);
 
   // The paper's sequence (SequenceConfig's default) from the same start.
   std::vector<calib::PanTilt> paper = {request.start};
@@ -116,7 +129,7 @@ Result<PlanOutcome> PlanOnHead(const Head& head, const calib::Chart& chart,
       calib::PredictUncertainty(model, chart, paper, out.image_sigma_px, request.solve);
   if (!predicted) return predicted.error().With("predicting the paper's sequence");
   out.paper.stddev = *predicted;
-  if (auto timing = TimingOf(head, spec, 0)) out.paper.seconds = calib::RunSeconds(paper, *timing);
+  Time(paper, TimingOf(head, spec, 0), &out.paper);
   return out;
 }
 
@@ -127,16 +140,20 @@ nlohmann::json ToJson(const PlanOutcome& plan, calib::KinematicsModel kinematics
       motions.push_back({{"pan_deg", m.pan_deg}, {"tilt_deg", m.tilt_deg}});
     nlohmann::json targets = nlohmann::json::array();
     for (const Steps& s : p.targets) targets.push_back({s.pan, s.tilt});
-    return nlohmann::json{{"views", p.targets.size()},
-                          {"motions", motions},
-                          {"targets_steps", targets},
-                          {"predicted_stddev", calib::StddevToJson(p.stddev, kinematics)},
-                          {"predicted_seconds", p.seconds ? nlohmann::json(*p.seconds) : nullptr}};
+    return nlohmann::json{
+        {"views", p.targets.size()},
+        {"motions", motions},
+        {"targets_steps", targets},
+        {"predicted_stddev", calib::StddevToJson(p.stddev, kinematics)},
+        {"predicted_seconds", p.seconds ? nlohmann::json(*p.seconds) : nullptr},
+        {"motion_seconds", p.motion_seconds ? nlohmann::json(*p.motion_seconds) : nullptr}};
   };
   nlohmann::json j = sequence(plan.planned);
   j["paper"] = sequence(plan.paper);
   j["image_sigma_px"] = plan.image_sigma_px;
   j["frame_period_s"] = plan.frame_period_s ? nlohmann::json(*plan.frame_period_s) : nullptr;
+  j["frame_wait_s"] = plan.frame_wait_s ? nlohmann::json(*plan.frame_wait_s) : nullptr;
+  j["finish_seconds_per_view"] = plan.finish_s_per_view;
   j["calibration"] = plan.calibration;
   return j;
 }

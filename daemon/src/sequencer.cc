@@ -102,6 +102,7 @@ class Sequencer::Returner {
   }
   // Sets off back to the start without waiting.
   Status Begin() {
+    begun_ = std::chrono::steady_clock::now();
     stops_ = head_.Stops();
     if (auto back = head_.Move(lease_, start_, false); !back) {
       return back.error().With("starting the return to the start");
@@ -117,6 +118,9 @@ class Sequencer::Returner {
     }
     return {};
   }
+  [[nodiscard]] double SecondsSinceBegin() const {
+    return std::chrono::duration<double>(std::chrono::steady_clock::now() - begun_).count();
+  }
 
  private:
   Head& head_;
@@ -124,6 +128,7 @@ class Sequencer::Returner {
   const Steps start_;
   const std::atomic<bool>& stay_;
   std::uint64_t stops_ = 0;
+  std::chrono::steady_clock::time_point begun_;
 };
 
 drivers::Steps Sequencer::ApproachSteps(double approach_deg) const {
@@ -380,10 +385,15 @@ Result<SequenceResult> Sequencer::Run(const Lease& lease, const SequenceSpec& sp
   out.report = WriteReport(
       report::CalibrationReport(out.calibration, *problem, chart_, captured.images), *folder);
 
+  const double processed = returner.SecondsSinceBegin();
+
   // The calibration becomes current only once the whole run has succeeded.
   steps.Report("returning to the start");
   if (Status s = returner.Arrived(); !s) return returner.Fail(s.error());
+  const auto saving = std::chrono::steady_clock::now();
   if (Status s = store_.SaveCalibration(out.calibration); !s) return s.error();
+  out.finish_seconds =
+      processed + std::chrono::duration<double>(std::chrono::steady_clock::now() - saving).count();
   out.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   return out;
 }

@@ -712,8 +712,12 @@ json Service::Adopt(const SequenceResult& result, const Job& job) {
     std::lock_guard lock(calibration_mu_);
     calibration_ = doc;
   }
-  spdlog::info("job {}: done in {:.2f} s, rms {:.3f} px, saved to {}", job.id, result.seconds,
-               result.calibration.solution.report.rms_px, store_.CalibrationPath().string());
+  const auto views = static_cast<double>(result.calibration.solution.pan_tilt.size());
+  if (views > 0) finish_s_per_view_ = result.finish_seconds / views;
+  spdlog::info(
+      "job {}: done in {:.2f} s ({:.2f} s after the last frame), rms {:.3f} px, saved to {}",
+      job.id, result.seconds, result.finish_seconds, result.calibration.solution.report.rms_px,
+      store_.CalibrationPath().string());
   doc["session_path"] = result.session.string();
   doc["report_path"] = ReportPath(job, result.report);
   doc["seconds"] = result.seconds;
@@ -727,6 +731,29 @@ PlanSpec Service::PlanFor(const SequenceSpec& spec) const {
   plan.frames = spec.frames_per_view;
   plan.approach_deg = ApproachDeg(config_.sequence, true);
   return plan;
+}
+
+Result<Service::Planned> Service::PlanNow(const calib::CalibrationFile& estimate,
+                                          const drivers::Steps& start, PlanSpec plan) {
+  const auto t0 = std::chrono::steady_clock::now();
+  plan.finish_s_per_view = finish_s_per_view_;
+  // The bound is the whole planned calibration's, its planning too: as
+  // long as the last one took (unknown before the first).
+  const double planning = planning_s_;
+  const std::optional<double> asked = plan.max_seconds;
+  if (asked) plan.max_seconds = *asked - planning;
+  auto planned = PlanOnHead(*head_, config_.chart, estimate, start, plan);
+  planning_s_ = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  if (!planned) {
+    if (!asked || planning <= 0) return planned.error();
+    char text[96];
+    std::snprintf(text, sizeof text, " (the %g s asked for, less the %.2f s planning takes)",
+                  *asked, planning);
+    return MakeError(planned.error().code, planned.error().message + text);
+  }
+  Planned out{*planned, ToJson(*planned, plan.solve.kinematics)};
+  out.json["planning_seconds"] = planning_s_.load();
+  return out;
 }
 
 Result<json> Service::PlannedWork(const Lease& lease, const Job& job,
@@ -767,19 +794,17 @@ Result<json> Service::PlannedWork(const Lease& lease, const Job& job,
   if (job.cancel) return Cancelled("planning");
   auto start = head_->Position(lease);
   if (!start) return start.error().With("reading the start position");
-  const auto t0 = std::chrono::steady_clock::now();
-  auto planned = PlanOnHead(*head_, config_.chart, *estimate, *start, plan);
-  if (!planned) return planned.error();
-  json plan_json = ToJson(*planned, plan.solve.kinematics);
-  plan_json["planning_seconds"] =
-      std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  auto planning = PlanNow(*estimate, *start, plan);
+  if (!planning) return planning.error();
+  const PlanOutcome& planned = planning->outcome;
+  json& plan_json = planning->json;
   estimate_json["calibration"] = estimate->created;
   plan_json["estimate"] = estimate_json;
   if (!run) return plan_json;
 
   SequenceSpec spec = *run;
-  spec.motions = planned->planned.motions;
-  spec.predicted = planned->planned.stddev;
+  spec.motions = planned.planned.motions;
+  spec.predicted = planned.planned.stddev;
   // The plan keeps the chart's outline a margin inside the image; the
   // captured image must show at least half of it (the estimate is not exact).
   spec.min_margin_px = 0.5 * calib::ViewConstraints().margin *
@@ -794,6 +819,8 @@ Result<json> Service::PlannedWork(const Lease& lease, const Job& job,
       job.cancel, job.stay);
   if (!result) return result.error();
   json doc = Adopt(*result, job);  // with predicted_stddev
+  // The calibration's time from the planning on, as max_seconds bounds it.
+  doc["seconds"] = plan_json["planning_seconds"].get<double>() + result->seconds;
   doc["predicted_seconds"] = plan_json["predicted_seconds"];
   doc["plan"] = plan_json;
   return doc;
@@ -830,11 +857,11 @@ void Service::CalibrationPlan(const json& params, const std::shared_ptr<Client>&
         for (int k = 0; lease && k < 2; ++k) {
           if (!head_->FrameAfter(*lease, drivers::MonotonicNowNs(), std::chrono::seconds(2))) break;
         }
-        auto planned = PlanOnHead(*head_, config_.chart, estimate, head_->State().steps, plan);
+        auto planned = PlanNow(estimate, head_->State().steps, plan);
         if (!planned) return planned.error();
-        json j = ToJson(*planned, plan.solve.kinematics);
-        j["estimate"] = {{"paper_sequence_run", false}, {"calibration", estimate.created}};
-        return j;
+        planned->json["estimate"] = {{"paper_sequence_run", false},
+                                     {"calibration", estimate.created}};
+        return planned->json;
       },
       std::move(done));
 }

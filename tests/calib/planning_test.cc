@@ -238,6 +238,17 @@ TEST(Planning, RunSecondsFollowTheTrapezoidalProfile) {
               first + 0.1 + MoveSeconds(DegToRad(21), axis) + MoveSeconds(DegToRad(1), axis) + 0.1 +
                   0.1 + MoveSeconds(DegToRad(20), axis),
               1e-12);
+  // A view's first frame may take longer than a period (exposure, delivery).
+  EXPECT_NEAR(FramesSeconds(t), 0.1, 1e-12);
+  t.first_frame_s = 0.07;
+  EXPECT_NEAR(FramesSeconds(t), 0.07 + 0.05, 1e-12);
+  t.first_frame_s = 0;
+  // The finishing work overlaps the return: the longer of the two counts.
+  t.approach_rad = 0;
+  t.finish_s_per_view = 0.5;  // 1 s for the two views, against the 2.25 s return
+  EXPECT_NEAR(RunSeconds(there_and_back, t), 0.1 + 2.25 + 0.1 + 0.1 + 2.25, 1e-12);
+  t.finish_s_per_view = 1.5;  // 3 s
+  EXPECT_NEAR(RunSeconds(there_and_back, t), 0.1 + 2.25 + 0.1 + 0.1 + 3, 1e-12);
 }
 
 TEST(Planning, OrderingShortensARunAndKeepsTheStartFirst) {

@@ -422,6 +422,10 @@ TEST_F(DaemonTest, PlansViewsPredictsTheirAccuracyAndCalibratesOnThem) {
   EXPECT_EQ(Result(client, "status")["calibration"]["present"], true);
   const json again = Result(client, "calibration.plan", {{"views", 6}, {"max_seconds", 600}});
   EXPECT_EQ(again["estimate"]["paper_sequence_run"], false);
+  // The paper's run measured its work after the last frame, for both plans.
+  EXPECT_GT(plan["finish_seconds_per_view"].get<double>(), 0);
+  EXPECT_GE(plan["predicted_seconds"].get<double>(), plan["motion_seconds"].get<double>());
+  EXPECT_GE(again["predicted_seconds"].get<double>(), again["motion_seconds"].get<double>());
 
   const json end = RunJob(client, {{"motions", "planned"}, {"views", 6}});
   ASSERT_EQ(end["state"], "done") << end.dump(2);

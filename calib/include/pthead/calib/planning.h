@@ -60,10 +60,13 @@ Result<Uncertainty> PredictUncertainty(const PointingModel& model, const Chart& 
 
 // How long a run takes: each axis moves on a trapezoidal profile (both at
 // once; a move lasts as long as the slower axis), then the settle, then
-// `frames` frame periods at every view. With `approach_rad` > 0 every view
+// `frames` frames at every view (FramesSeconds). With `approach_rad` > 0 every view
 // is reached moving up: where an axis would come down, the head first goes
 // `approach_rad` below the target, and view 0 is left and come back to from
-// below on both axes (backlash; daemon/sequencer.h).
+// below on both axes (backlash; daemon/sequencer.h). After the last frame
+// the head returns to view 0 while the run finishes its work (the last
+// detections, the solve, writing the session and its report):
+// `finish_s_per_view` seconds a view, and the run ends when both are done.
 struct AxisDynamics {
   double speed_rad_s = 0;
   double accel_rad_s2 = 0;
@@ -73,15 +76,23 @@ AxisDynamics AxisDynamicsOfSteps(double steps_per_s, double steps_per_s2, double
 struct RunTiming {
   AxisDynamics pan, tilt;
   double settle_s = 0;
-  double frame_s = 0;
+  double frame_s = 0;  // the frame period
   int frames = 1;
   double approach_rad = 0;
+  double finish_s_per_view = 0;  // 0: not counted
+  // A view's first frame, from asking for it: half a period on average,
+  // then the exposure and the delivery (0: one period, as the rest).
+  double first_frame_s = 0;
 };
+
+// The seconds of a view's frames: the first, then a period each.
+double FramesSeconds(const RunTiming& timing);
 
 // Seconds of one axis's trapezoidal move over `distance_rad`.
 double MoveSeconds(double distance_rad, const AxisDynamics& axis);
 // Seconds of a run through `angles` (view 0 where the head is: no move and
-// no settle there, but for its approach) and back to view 0.
+// no settle there, but for its approach) and back to view 0, or to the end
+// of its finishing work when that is longer.
 double RunSeconds(const std::vector<PanTilt>& angles, const RunTiming& timing);
 // Views 1.. reordered for a shorter run (nearest neighbour, then 2-opt);
 // view 0 stays first.

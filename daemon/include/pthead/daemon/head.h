@@ -98,6 +98,10 @@ class Head {
   // The camera's frame period in seconds, measured from the frames it has
   // delivered (two of one stream, by their sequence numbers); empty before.
   [[nodiscard]] std::optional<double> FramePeriodS() const;
+  // How long a fresh frame takes, from asking for one exposed from then on
+  // to having it (half a period on average, then the exposure and the
+  // delivery), averaged over the last such waits; empty before the first.
+  [[nodiscard]] std::optional<double> FrameWaitS() const;
 
   // These need a Lease and block. A Stop during a move ends it with kCancelled.
   Result<drivers::Steps> Move(const Lease& lease, const drivers::Steps& target, bool wait);
@@ -150,6 +154,7 @@ class Head {
   drivers::StepLimits limits_;      // under mu_
   std::optional<drivers::PanTiltSpeeds> speeds_;  // under mu_
   std::optional<double> frame_period_s_;          // under mu_
+  std::optional<double> frame_wait_s_;            // under mu_
   std::optional<drivers::Frame> last_frame_;      // under mu_: its stamp and sequence only
   HeadState state_;
   PositionListener listener_;

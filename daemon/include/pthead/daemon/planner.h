@@ -24,6 +24,9 @@ struct PlanSpec {
   int settle_ms = 0;  // the run's (Service::PlanFor fills these from the sequence)
   int frames = 1;
   double approach_deg = 0;  // 0: straight moves
+  // The work after the last frame, a view (calib::RunTiming): as the
+  // daemon's last run took it; 0 before the first.
+  double finish_s_per_view = 0;
 };
 
 // A sequence, predicted.
@@ -31,8 +34,10 @@ struct Prediction {
   std::vector<Motion> motions;          // each from the view before, as `calibrate` takes them
   std::vector<drivers::Steps> targets;  // view 0 (the start) first
   calib::Uncertainty stddev;
-  std::optional<double>
-      seconds;  // moves, settles and frames; empty when the unit's speeds are unknown
+  // Moves, settles, frames and the return, or the finishing work where that
+  // is longer; empty when the unit's speeds are unknown.
+  std::optional<double> seconds;
+  std::optional<double> motion_seconds;  // the same without the finishing work
 };
 
 struct PlanOutcome {
@@ -40,6 +45,8 @@ struct PlanOutcome {
   Prediction paper;  // the paper's sequence from the same start, straight moves
   double image_sigma_px = 0;
   std::optional<double> frame_period_s;  // empty: not measured yet, not counted in seconds
+  std::optional<double> frame_wait_s;    // Head::FrameWaitS, counted for a view's first frame
+  double finish_s_per_view = 0;          // PlanSpec's
   std::string calibration;               // the estimate's `created`
 };
 

@@ -87,6 +87,10 @@ struct SequenceResult {
   std::filesystem::path session;  // its folder
   ReportOutcome report;
   double seconds = 0;  // the whole run, the return included
+  // The run's work after its last frame, besides the return: from setting
+  // off back to the start until the session and its report were written,
+  // and writing calibration.json (which waits for the return).
+  double finish_seconds = 0;
 };
 
 struct VerifyResult {

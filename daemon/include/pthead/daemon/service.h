@@ -130,6 +130,15 @@ class Service {
   nlohmann::json Adopt(const SequenceResult& result, const Job& job);
   // A plan's settings for runs like `spec` (its settle, frames and solve).
   PlanSpec PlanFor(const SequenceSpec& spec) const;
+  // Plans from `estimate` at `start` (PlanOnHead), with the time the daemon
+  // last took to plan and to finish a run counted in max_seconds; the plan
+  // and calibration.plan's answer, with planning_seconds.
+  struct Planned {
+    PlanOutcome outcome;
+    nlohmann::json json;
+  };
+  Result<Planned> PlanNow(const calib::CalibrationFile& estimate, const drivers::Steps& start,
+                          PlanSpec plan);
   // A planned run's work (calibrate {"motions": "planned"}, and
   // calibration.plan without a calibration): the estimate (the current
   // calibration, or the paper's sequence run first), the plan, then with
@@ -162,6 +171,10 @@ class Service {
   nlohmann::json calibration_;
   // A calibration.json found unreadable at start-up: where it was moved and why.
   std::string calibration_set_aside_;
+  // The last calibration's work after its last frame, seconds a view
+  // (PlanSpec), and how long the last planning took.
+  std::atomic<double> finish_s_per_view_{0};
+  std::atomic<double> planning_s_{0};
 
   mutable std::mutex jobs_mu_;
   std::map<int, std::shared_ptr<Job>> jobs_;  // the last few
