@@ -99,7 +99,7 @@ Result<Lease> Head::Acquire(Holder what) {
                                            "; wait for it to finish, or stop it");
   }
   state_.busy = what;
-  return Lease(this);
+  return Lease(this, stops_.load());
 }
 
 void Head::Release() {
@@ -193,9 +193,16 @@ Status Head::StoppedDuring(std::uint64_t stops_before, const Steps& at) const {
                                               std::to_string(at.tilt) + " steps");
 }
 
+Status Head::NotStopped(const Lease& lease) const {
+  if (stops_.load() == lease.stops_seen_) return {};
+  return MakeError(ErrorCode::kCancelled,
+                   "stopped by a stop request: the head does not move again until asked anew");
+}
+
 Result<Steps> Head::Move(const Lease& lease, const Steps& target, bool wait) {
   if (Status s = CheckLimits(target); !s) return s.error();
-  const std::uint64_t stops_before = stops_.load();
+  const std::uint64_t stops_before = lease.stops_seen_;
+  if (Status s = NotStopped(lease); !s) return s.error();
   {
     std::lock_guard lock(mu_);
     motion_target_ = target;
@@ -230,8 +237,9 @@ Result<Steps> Head::AwaitStopped(const Lease& /*lease*/) {
   return MotionEnded(unit_.AwaitStopped(move_timeout_));
 }
 
-Result<Steps> Head::Home(const Lease& /*lease*/) {
-  const std::uint64_t stops_before = stops_.load();
+Result<Steps> Head::Home(const Lease& lease) {
+  const std::uint64_t stops_before = lease.stops_seen_;
+  if (Status s = NotStopped(lease); !s) return s.error();
   motion_ = true;
   Poke();
   auto at = MotionEnded(unit_.Home());
@@ -302,7 +310,7 @@ Result<drivers::Frame> Head::FrameAfter(const Lease& /*lease*/, std::int64_t aft
     // A fresh frame's wait (not one exposed before it was asked for).
     if (after_ns >= asked_ns - 1'000'000) {
       const double wait = 1e-9 * static_cast<double>(drivers::MonotonicNowNs() - asked_ns);
-      std::lock_guard lock(mu_);
+      std::lock_guard state_lock(mu_);
       frame_wait_s_ = frame_wait_s_ ? 0.8 * *frame_wait_s_ + 0.2 * wait : wait;
     }
   }
