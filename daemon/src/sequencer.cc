@@ -94,6 +94,7 @@ class Sequencer::Returner {
   Error Fail(Error error) {
     (void)head_.Stop();
     if (!stay_) {
+      head_.Resume(lease_);  // this stop's, and a cancel's
       auto back = head_.Move(lease_, start_, true);
       if (!back)
         return error.With("and returning to the start failed too (" + back.error().message + ")");

@@ -75,5 +75,49 @@ TEST(Head, AV4l2CameraThatGoesAwayIsClosedAndOpenedAgainWhenItIsBack) {
   EXPECT_EQ((*head)->DescribeCamera(), "v4l2 /dev/video7 (Fake Camera) 640x480 GREY 100 fps");
 }
 
+// A stop and a move that cross: however close the stop comes before the
+// move, the move does not start, until the lease's holder resumes.
+TEST(Head, AStopRefusesTheLeasesMovesUntilItResumes) {
+  auto c = LoadConfig(std::string(PTHEAD_SOURCE_DIR) + "/config/sim-head.json");
+  ASSERT_TRUE(c.ok()) << c.error().message;
+  c->sim.pan_tilt.time_scale = 4;
+  c->sim.camera.time_scale = 4;
+  auto devices = Devices::Open(*c);
+  ASSERT_TRUE(devices.ok()) << devices.error().message;
+  auto head = Head::Start(std::move(*devices), *c);
+  ASSERT_TRUE(head.ok()) << head.error().message;
+  drivers::Steps start;
+  {
+    auto lease = (*head)->Acquire({Activity::kMove});
+    ASSERT_TRUE(lease.ok());
+    auto here = (*head)->Position(*lease);
+    ASSERT_TRUE(here.ok());
+    // Away from where a reset ends.
+    auto away = (*head)->Move(*lease, {here->pan + 300, here->tilt + 200}, true);
+    ASSERT_TRUE(away.ok()) << away.error().message;
+    start = *away;
+    ASSERT_TRUE((*head)->Stop().ok());
+    const std::int64_t halted_ns = (*head)->LastMotionEndNs();
+    const drivers::Steps target{start.pan + 500, start.tilt};
+    auto refused = (*head)->Move(*lease, target, true);
+    ASSERT_FALSE(refused.ok());
+    EXPECT_EQ(refused.error().code, ErrorCode::kCancelled) << refused.error().message;
+    EXPECT_EQ((*head)->Home(*lease).error().code, ErrorCode::kCancelled);
+    auto still = (*head)->Position(*lease);
+    ASSERT_TRUE(still.ok());
+    EXPECT_EQ(*still, start);
+    EXPECT_EQ((*head)->LastMotionEndNs(), halted_ns);  // not begun, not even for a step
+    (*head)->Resume(*lease);
+    auto moved = (*head)->Move(*lease, target, true);
+    ASSERT_TRUE(moved.ok()) << moved.error().message;
+    EXPECT_EQ(*moved, target);
+    ASSERT_TRUE((*head)->Stop().ok());
+  }
+  // A new lease starts clean.
+  auto next = (*head)->Acquire({Activity::kMove});
+  ASSERT_TRUE(next.ok());
+  EXPECT_TRUE((*head)->Move(*next, start, true).ok());
+}
+
 }  // namespace
 }  // namespace pthead::daemon

@@ -44,15 +44,20 @@ class Head;
 // The right to move the head (and use the camera) until destroyed.
 class Lease {
  public:
-  Lease(Lease&& other) noexcept : head_(other.head_) { other.head_ = nullptr; }
+  Lease(Lease&& other) noexcept : head_(other.head_), stops_seen_(other.stops_seen_) {
+    other.head_ = nullptr;
+  }
   Lease& operator=(Lease&&) = delete;
   Lease(const Lease&) = delete;
   ~Lease();
 
  private:
   friend class Head;
-  explicit Lease(Head* head) : head_(head) {}
+  Lease(Head* head, std::uint64_t stops) : head_(head), stops_seen_(stops) {}
   Head* head_;
+  // Head::Stops when the lease was taken, or last resumed: a stop since
+  // then refuses its moves (its holder's thread only).
+  mutable std::uint64_t stops_seen_;
 };
 
 // Threads (who calls what):
@@ -103,7 +108,9 @@ class Head {
   // delivery), averaged over the last such waits; empty before the first.
   [[nodiscard]] std::optional<double> FrameWaitS() const;
 
-  // These need a Lease and block. A Stop during a move ends it with kCancelled.
+  // These need a Lease and block. A Stop during a move ends it with
+  // kCancelled, and one since the lease was taken (or resumed) refuses the
+  // move or reset: stopped stays stopped, however the stop and the move cross.
   Result<drivers::Steps> Move(const Lease& lease, const drivers::Steps& target, bool wait);
   Result<drivers::Steps> AwaitStopped(const Lease& lease);
   Result<drivers::Steps> Home(const Lease& lease);
@@ -114,6 +121,9 @@ class Head {
   // The safe-state path: halts both axes now, from any thread, whoever holds
   // the head. Operations under way end with kCancelled.
   Status Stop();
+  // The holder of `lease` has dealt with the stops so far (a failed run,
+  // about to return to its start): its moves are allowed again.
+  void Resume(const Lease& lease) const { lease.stops_seen_ = stops_.load(); }
   // When the last move ended (the unit reported it done, or the monitor saw
   // it stop), CLOCK_MONOTONIC ns; 0 before any.
   [[nodiscard]] std::int64_t LastMotionEndNs() const { return last_motion_end_ns_.load(); }
@@ -133,6 +143,8 @@ class Head {
   // A motion is over, as `how` says: its end noted, the position read and published.
   Result<drivers::Steps> MotionEnded(const Status& how);
   Status StoppedDuring(std::uint64_t stops_before, const drivers::Steps& at) const;
+  Status NotStopped(
+      const Lease& lease) const;  // kCancelled after a stop the lease has not resumed from
   // The camera went away (`why`): close it and have the keeper reopen it.
   void CameraGone(const std::string& why);  // needs camera_mu_
   void KeepCamera();                        // the keeper thread
