@@ -143,8 +143,8 @@ class Head {
   // A motion is over, as `how` says: its end noted, the position read and published.
   Result<drivers::Steps> MotionEnded(const Status& how);
   Status StoppedDuring(std::uint64_t stops_before, const drivers::Steps& at) const;
-  Status NotStopped(
-      const Lease& lease) const;  // kCancelled after a stop the lease has not resumed from
+  // kCancelled after a stop the lease has not resumed from.
+  Status NotStopped(const Lease& lease) const;
   // The camera went away (`why`): close it and have the keeper reopen it.
   void CameraGone(const std::string& why);  // needs camera_mu_
   void KeepCamera();                        // the keeper thread
