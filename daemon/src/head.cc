@@ -186,8 +186,8 @@ Status Head::CheckLimits(const Steps& target) const {
   return check("tilt", target.tilt, l.tilt_min, l.tilt_max, step_.tilt_deg);
 }
 
-Status Head::StoppedDuring(std::uint64_t stops_before, const Steps& at) const {
-  if (stops_.load() == stops_before) return {};
+Status Head::StoppedDuring(const Lease& lease, const Steps& at) const {
+  if (stops_.load() == lease.stops_seen_) return {};
   return MakeError(ErrorCode::kCancelled, "stopped by a stop request at pan " +
                                               std::to_string(at.pan) + ", tilt " +
                                               std::to_string(at.tilt) + " steps");
@@ -201,7 +201,6 @@ Status Head::NotStopped(const Lease& lease) const {
 
 Result<Steps> Head::Move(const Lease& lease, const Steps& target, bool wait) {
   if (Status s = CheckLimits(target); !s) return s.error();
-  const std::uint64_t stops_before = lease.stops_seen_;
   if (Status s = NotStopped(lease); !s) return s.error();
   {
     std::lock_guard lock(mu_);
@@ -215,12 +214,9 @@ Result<Steps> Head::Move(const Lease& lease, const Steps& target, bool wait) {
   }
   // A stop that came while the move was being sent halted the unit before
   // the move began: halt it again, so that stopped means stopped.
-  if (stops_.load() != stops_before) (void)unit_.Halt();
+  if (stops_.load() != lease.stops_seen_) (void)unit_.Halt();
   if (!wait) return target;
-  auto at = AwaitStopped(lease);
-  if (!at) return at.error();
-  if (Status s = StoppedDuring(stops_before, *at); !s) return s.error();
-  return at;
+  return AwaitStopped(lease);
 }
 
 Result<Steps> Head::MotionEnded(const Status& how) {
@@ -233,12 +229,14 @@ Result<Steps> Head::MotionEnded(const Status& how) {
   return at;
 }
 
-Result<Steps> Head::AwaitStopped(const Lease& /*lease*/) {
-  return MotionEnded(unit_.AwaitStopped(move_timeout_));
+Result<Steps> Head::AwaitStopped(const Lease& lease) {
+  auto at = MotionEnded(unit_.AwaitStopped(move_timeout_));
+  if (!at) return at.error();
+  if (Status s = StoppedDuring(lease, *at); !s) return s.error();
+  return at;
 }
 
 Result<Steps> Head::Home(const Lease& lease) {
-  const std::uint64_t stops_before = lease.stops_seen_;
   if (Status s = NotStopped(lease); !s) return s.error();
   motion_ = true;
   Poke();
@@ -251,7 +249,7 @@ Result<Steps> Head::Home(const Lease& lease) {
     limits_ = found;
   }
   ReadSpeeds();
-  if (Status s = StoppedDuring(stops_before, *at); !s) return s.error();
+  if (Status s = StoppedDuring(lease, *at); !s) return s.error();
   return at;
 }
 

@@ -104,7 +104,6 @@ class Sequencer::Returner {
   // Sets off back to the start without waiting.
   Status Begin() {
     begun_ = std::chrono::steady_clock::now();
-    stops_ = head_.Stops();
     if (auto back = head_.Move(lease_, start_, false); !back) {
       return back.error().With("starting the return to the start");
     }
@@ -114,9 +113,6 @@ class Sequencer::Returner {
   Status Arrived() {
     auto back = head_.AwaitStopped(lease_);
     if (!back) return back.error().With("returning to the start");
-    if (head_.Stops() != stops_) {
-      return MakeError(ErrorCode::kCancelled, "cancelled while returning to the start");
-    }
     return {};
   }
   [[nodiscard]] double SecondsSinceBegin() const {
@@ -128,7 +124,6 @@ class Sequencer::Returner {
   const Lease& lease_;
   const Steps start_;
   const std::atomic<bool>& stay_;
-  std::uint64_t stops_ = 0;
   std::chrono::steady_clock::time_point begun_;
 };
 
@@ -173,11 +168,9 @@ Status Sequencer::CaptureViews(const Lease& lease, Steps here, const Shots& shot
     if (move) {
       const std::string moving = "moving to " + view;
       if (Status s = here != target ? steps.Next(moving) : steps.Check(moving); !s) return s;
-      const std::uint64_t stops = head_.Stops();
       auto moved = MoveTo(lease, here, target, approach_steps);
       if (!moved) {
         if (Status s = steps.Check(moving); !s) return s;
-        if (head_.Stops() != stops) return Cancelled(moving);
         return moved.error().With(moving);
       }
       here = *moved;

@@ -119,5 +119,35 @@ TEST(Head, AStopRefusesTheLeasesMovesUntilItResumes) {
   EXPECT_TRUE((*head)->Move(*next, start, true).ok());
 }
 
+TEST(Head, AStopEndsAMoveNotWaitedForAsCancelled) {
+  auto c = LoadConfig(std::string(PTHEAD_SOURCE_DIR) + "/config/sim-head.json");
+  ASSERT_TRUE(c.ok()) << c.error().message;
+  c->sim.pan_tilt.time_scale = 4;
+  c->sim.camera.time_scale = 4;
+  auto devices = Devices::Open(*c);
+  ASSERT_TRUE(devices.ok()) << devices.error().message;
+  auto head = Head::Start(std::move(*devices), *c);
+  ASSERT_TRUE(head.ok()) << head.error().message;
+  auto lease = (*head)->Acquire({Activity::kMove});
+  ASSERT_TRUE(lease.ok());
+  auto here = (*head)->Position(*lease);
+  ASSERT_TRUE(here.ok());
+  const drivers::Steps target{here->pan + 2000, here->tilt};
+  ASSERT_TRUE((*head)->Move(*lease, target, false).ok());
+  ASSERT_TRUE((*head)->Stop().ok());
+  auto stopped = (*head)->AwaitStopped(*lease);
+  ASSERT_FALSE(stopped.ok());
+  EXPECT_EQ(stopped.error().code, ErrorCode::kCancelled) << stopped.error().message;
+  auto at = (*head)->Position(*lease);
+  ASSERT_TRUE(at.ok());
+  EXPECT_NE(*at, target);
+  // Resumed, the same two calls end where they were sent.
+  (*head)->Resume(*lease);
+  ASSERT_TRUE((*head)->Move(*lease, target, false).ok());
+  auto arrived = (*head)->AwaitStopped(*lease);
+  ASSERT_TRUE(arrived.ok()) << arrived.error().message;
+  EXPECT_EQ(*arrived, target);
+}
+
 }  // namespace
 }  // namespace pthead::daemon

@@ -108,9 +108,10 @@ class Head {
   // delivery), averaged over the last such waits; empty before the first.
   [[nodiscard]] std::optional<double> FrameWaitS() const;
 
-  // These need a Lease and block. A Stop during a move ends it with
-  // kCancelled, and one since the lease was taken (or resumed) refuses the
-  // move or reset: stopped stays stopped, however the stop and the move cross.
+  // These need a Lease and block. A Stop during a move ends it (and the
+  // AwaitStopped after a move not waited for) with kCancelled, and one since
+  // the lease was taken (or resumed) refuses the move or reset: stopped
+  // stays stopped, however the stop and the move cross.
   Result<drivers::Steps> Move(const Lease& lease, const drivers::Steps& target, bool wait);
   Result<drivers::Steps> AwaitStopped(const Lease& lease);
   Result<drivers::Steps> Home(const Lease& lease);
@@ -127,8 +128,6 @@ class Head {
   // When the last move ended (the unit reported it done, or the monitor saw
   // it stop), CLOCK_MONOTONIC ns; 0 before any.
   [[nodiscard]] std::int64_t LastMotionEndNs() const { return last_motion_end_ns_.load(); }
-  // How many times Stop was called: operations compare it to notice one.
-  [[nodiscard]] std::uint64_t Stops() const { return stops_.load(); }
 
   [[nodiscard]] std::string DescribeUnit() const { return unit_description_; }
   [[nodiscard]] std::string DescribeCamera() const;
@@ -142,7 +141,9 @@ class Head {
   void Publish(const drivers::Steps& steps, bool moving);
   // A motion is over, as `how` says: its end noted, the position read and published.
   Result<drivers::Steps> MotionEnded(const Status& how);
-  Status StoppedDuring(std::uint64_t stops_before, const drivers::Steps& at) const;
+  // kCancelled, saying where the head stopped, after a stop the lease has
+  // not resumed from.
+  Status StoppedDuring(const Lease& lease, const drivers::Steps& at) const;
   // kCancelled after a stop the lease has not resumed from.
   Status NotStopped(const Lease& lease) const;
   // The camera went away (`why`): close it and have the keeper reopen it.
