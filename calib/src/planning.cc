@@ -58,59 +58,58 @@ Synthetic SyntheticViews(const PointingModel& model, const Chart& chart,
   return out;
 }
 
-// The objective's weight on each parameter (by name): 1 / unit^2.
-Eigen::VectorXd Weights(const std::vector<std::string>& names, Objective objective) {
-  Eigen::VectorXd w = Eigen::VectorXd::Zero(static_cast<Eigen::Index>(names.size()));
-  const bool intrinsics = objective != Objective::kHandEye;
-  const bool hand_eye = objective != Objective::kIntrinsics;
-  for (size_t i = 0; i < names.size(); ++i) {
-    const std::string& n = names[i];
-    const auto at = static_cast<Eigen::Index>(i);
-    if (intrinsics && (n == "ku" || n == "kv" || n == "u0" || n == "v0")) w(at) = 1.0;  // px
-    if (hand_eye && n.rfind("camera_from_robot.t", 0) == 0) w(at) = 1e6;                // mm
-    if (hand_eye && n.rfind("camera_from_robot.r", 0) == 0) w(at) = 1e6;                // mrad
+// A plan's objective over the parameters `names`: trace(W C), with
+// C = (information + prior)^-1.
+class Cost {
+ public:
+  Cost(const std::vector<std::string>& names, Objective objective) {
+    const auto n = static_cast<Eigen::Index>(names.size());
+    prior_.resize(n);
+    const bool intrinsics = objective != Objective::kHandEye;
+    const bool hand_eye = objective != Objective::kIntrinsics;
+    for (Eigen::Index i = 0; i < n; ++i) {
+      const std::string& name = names[static_cast<size_t>(i)];
+      const bool pixels = name == "ku" || name == "kv" || name == "u0" || name == "v0";
+      // A faint prior on every parameter (1 / sigma^2, for 1 px of image
+      // noise), so that views which do not yet determine everything still
+      // compare: what they leave undetermined costs its prior variance.
+      // 1000 px, 1 rad, 1 m.
+      prior_(i) = pixels || name == "skew" ? 1e-6 : 1.0;
+      // The objective's weight: 1 / unit^2, in px, mm and mrad.
+      double weight = 0;
+      if (intrinsics && pixels) weight = 1.0;
+      if (hand_eye && name.rfind("camera_from_robot.", 0) == 0) weight = 1e6;
+      if (weight != 0) {
+        weighed_.push_back(i);
+        weights_.push_back(weight);
+      }
+    }
   }
-  return w;
-}
 
-// A faint prior on every parameter (1 / sigma^2, for 1 px of image noise),
-// so that views which do not yet determine everything still compare: what
-// they leave undetermined costs its prior variance. 1000 px, 1 rad, 1 m.
-Eigen::VectorXd Prior(const std::vector<std::string>& names) {
-  Eigen::VectorXd p(static_cast<Eigen::Index>(names.size()));
-  for (size_t i = 0; i < names.size(); ++i) {
-    const std::string& n = names[i];
-    const bool pixels = n == "ku" || n == "kv" || n == "u0" || n == "v0" || n == "skew";
-    p(static_cast<Eigen::Index>(i)) = pixels ? 1e-6 : 1.0;
+  // With its rows and columns scaled to a unit diagonal, the matrix is
+  // L L^T, and C_jj = d_j^2 |L^-1 e_j|^2, needed only where W weighs.
+  double operator()(const Eigen::MatrixXd& information) const {
+    Eigen::MatrixXd I = information;
+    I.diagonal() += prior_;
+    const Eigen::VectorXd d = I.diagonal().cwiseSqrt().cwiseInverse();
+    const Eigen::LLT<Eigen::MatrixXd> llt(d.asDiagonal() * I * d.asDiagonal());
+    const auto columns = static_cast<Eigen::Index>(weighed_.size());
+    Eigen::MatrixXd E = Eigen::MatrixXd::Zero(I.rows(), columns);
+    for (Eigen::Index c = 0; c < columns; ++c) E(weighed_[static_cast<size_t>(c)], c) = 1;
+    llt.matrixL().solveInPlace(E);
+    double cost = 0;
+    for (Eigen::Index c = 0; c < columns; ++c) {
+      const Eigen::Index j = weighed_[static_cast<size_t>(c)];
+      cost += weights_[static_cast<size_t>(c)] * d(j) * d(j) * E.col(c).squaredNorm();
+    }
+    return cost;
   }
-  return p;
-}
 
-// trace(W C), C = (information + prior)^-1, with its rows and columns
-// scaled to a unit diagonal: with L L^T the scaled matrix, C_jj is
-// d_j^2 |L^-1 e_j|^2, needed only where W weighs.
-double Cost(const Eigen::MatrixXd& information, const Eigen::VectorXd& prior,
-            const Eigen::VectorXd& weights) {
-  Eigen::MatrixXd I = information;
-  I.diagonal() += prior;
-  const Eigen::VectorXd d = I.diagonal().cwiseSqrt().cwiseInverse();
-  const Eigen::MatrixXd scaled = d.asDiagonal() * I * d.asDiagonal();
-  const Eigen::LLT<Eigen::MatrixXd> llt(scaled);
-  std::vector<Eigen::Index> weighed;
-  for (Eigen::Index j = 0; j < weights.size(); ++j) {
-    if (weights(j) != 0) weighed.push_back(j);
-  }
-  Eigen::MatrixXd E =
-      Eigen::MatrixXd::Zero(scaled.rows(), static_cast<Eigen::Index>(weighed.size()));
-  for (size_t c = 0; c < weighed.size(); ++c) E(weighed[c], static_cast<Eigen::Index>(c)) = 1;
-  llt.matrixL().solveInPlace(E);
-  double cost = 0;
-  for (size_t c = 0; c < weighed.size(); ++c) {
-    const Eigen::Index j = weighed[c];
-    cost += weights(j) * d(j) * d(j) * E.col(static_cast<Eigen::Index>(c)).squaredNorm();
-  }
-  return cost;
-}
+ private:
+  Eigen::VectorXd prior_;
+  std::vector<Eigen::Index> weighed_;  // the parameters W weighs
+  std::vector<double> weights_;        // and their weights
+};
 
 // Seconds from `from` to `to`, reached moving up on both axes when
 // `approach_rad` > 0 (via a point below the target on each axis that comes down).
@@ -340,8 +339,7 @@ Result<MotionPlan> PlanViews(const PointingModel& model, const Chart& chart, Ima
   at.kinematics.model = request.solve.kinematics;
   auto info = InformationAt(s.problem, at, request.solve);
   if (!info) return info.error();
-  const Eigen::VectorXd weights = Weights(info->names, request.objective);
-  const Eigen::VectorXd prior = Prior(info->names);
+  const Cost cost_of(info->names, request.objective);
 
   // Greedy: each step adds the candidate that leaves the least cost.
   // With a time bound the views are kept in visiting order as they come:
@@ -380,7 +378,7 @@ Result<MotionPlan> PlanViews(const PointingModel& model, const Chart& chart, Ima
       size_t pick = 0;
       for (size_t i = 1; i < all.size(); ++i) {
         if (taken[i]) continue;
-        const double cost = Cost(sum + info->per_view[i], prior, weights);
+        const double cost = cost_of(sum + info->per_view[i]);
         if (cost < best && !too_long(all[i])) {
           best = cost;
           pick = i;
