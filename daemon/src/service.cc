@@ -735,15 +735,30 @@ PlanSpec Service::PlanFor(const SequenceSpec& spec) const {
 
 Result<Service::Planned> Service::PlanNow(const calib::CalibrationFile& estimate,
                                           const drivers::Steps& start, PlanSpec plan) {
-  const auto t0 = std::chrono::steady_clock::now();
+  using Clock = std::chrono::steady_clock;
+  auto since = [](Clock::time_point t) {
+    return std::chrono::duration<double>(Clock::now() - t).count();
+  };
+  const auto t0 = Clock::now();
   plan.finish_s_per_view = finish_s_per_view_;
   // The bound is the whole planned calibration's, its planning too: as
-  // long as the last one took (unknown before the first).
-  const double planning = planning_s_;
+  // long as the last one took.
+  double planning = planning_s_;
   const std::optional<double> asked = plan.max_seconds;
   if (asked) plan.max_seconds = *asked - planning;
   auto planned = PlanOnHead(*head_, config_.chart, estimate, start, plan);
-  planning_s_ = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  planning_s_ = since(t0);
+  if (asked && planning <= 0 && planned && planned->planned.seconds &&
+      *planned->planned.seconds + planning_s_ > *asked) {
+    // The first plan since the daemon started did not know how long
+    // planning takes, and does not fit with it: again, leaving time for
+    // that plan and this one (half as long again: plans vary).
+    planning = 2.5 * planning_s_;
+    plan.max_seconds = *asked - planning;
+    const auto t1 = Clock::now();
+    planned = PlanOnHead(*head_, config_.chart, estimate, start, plan);
+    planning_s_ = since(t1);
+  }
   if (!planned) {
     if (!asked || planning <= 0) return planned.error();
     char text[96];
@@ -752,7 +767,7 @@ Result<Service::Planned> Service::PlanNow(const calib::CalibrationFile& estimate
     return MakeError(planned.error().code, planned.error().message + text);
   }
   Planned out{*planned, ToJson(*planned, plan.solve.kinematics)};
-  out.json["planning_seconds"] = planning_s_.load();
+  out.json["planning_seconds"] = since(t0);
   return out;
 }
 

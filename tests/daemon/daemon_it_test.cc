@@ -447,6 +447,38 @@ TEST_F(DaemonTest, PlansViewsPredictsTheirAccuracyAndCalibratesOnThem) {
   EXPECT_EQ(daemon.Terminate(), 0);
 }
 
+// max_seconds bounds a planned calibration, its planning too, even in the
+// first plan after a start, before the daemon knows how long planning takes.
+TEST_F(DaemonTest, TheFirstBoundedPlanAfterAStartCountsItsPlanning) {
+  const json config = Config();
+  double planning = 0, unbounded = 0;
+  {
+    TestDaemon daemon(dir_, config);
+    RpcClient client(daemon.socket());
+    Result(client, "subscribe", {{"topics", {"job"}}});
+    ASSERT_EQ(RunJob(client)["state"], "done");
+    const json plan = Result(client, "calibration.plan", {{"views", 8}});
+    planning = plan["planning_seconds"];
+    unbounded = plan["predicted_seconds"];
+    EXPECT_EQ(daemon.Terminate(), 0);
+  }
+  TestDaemon again(dir_, config);
+  RpcClient client(again.socket());
+  // Short of the unbounded plan's time, so that the plan is cut to fit
+  // (unless planning is slow, as under a sanitizer).
+  const double bound = 0.7 * unbounded + 4 * planning;
+  const json plan = Result(client, "calibration.plan", {{"views", 8}, {"max_seconds", bound}});
+  const double predicted = plan["predicted_seconds"];
+  const double took = plan["planning_seconds"];
+  std::cout << "within " << bound << " s: " << plan["views"] << " views, " << predicted
+            << " s predicted, " << took << " s planning (" << planning << " s unbounded)"
+            << std::endl;
+  // Within a quarter of a planning's time: one plan takes longer than the
+  // last by as much, on a busy machine.
+  EXPECT_LE(predicted + took, bound + 0.25 * took);
+  EXPECT_EQ(again.Terminate(), 0);
+}
+
 // A plan is only as good as its estimate: from a calibration whose focal
 // length is 8% short, the planned views near the edges put the chart
 // nearer the image's edge than the plan allows, and the job fails naming
