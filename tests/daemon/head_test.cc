@@ -25,6 +25,17 @@ Config V4l2Head() {
   return config;
 }
 
+// The head on the simulated devices, four times as fast.
+Result<std::unique_ptr<Head>> FastSimHead() {
+  auto c = LoadConfig(std::string(PTHEAD_SOURCE_DIR) + "/config/sim-head.json");
+  if (!c) return c.error();
+  c->sim.pan_tilt.time_scale = 4;
+  c->sim.camera.time_scale = 4;
+  auto devices = Devices::Open(*c);
+  if (!devices) return devices.error();
+  return Head::Start(std::move(*devices), *c);
+}
+
 // Waits up to `limit` for `done`; whether it came.
 template <typename F>
 bool Within(std::chrono::milliseconds limit, F done) {
@@ -78,13 +89,7 @@ TEST(Head, AV4l2CameraThatGoesAwayIsClosedAndOpenedAgainWhenItIsBack) {
 // A stop and a move that cross: however close the stop comes before the
 // move, the move does not start, until the lease's holder resumes.
 TEST(Head, AStopRefusesTheLeasesMovesUntilItResumes) {
-  auto c = LoadConfig(std::string(PTHEAD_SOURCE_DIR) + "/config/sim-head.json");
-  ASSERT_TRUE(c.ok()) << c.error().message;
-  c->sim.pan_tilt.time_scale = 4;
-  c->sim.camera.time_scale = 4;
-  auto devices = Devices::Open(*c);
-  ASSERT_TRUE(devices.ok()) << devices.error().message;
-  auto head = Head::Start(std::move(*devices), *c);
+  auto head = FastSimHead();
   ASSERT_TRUE(head.ok()) << head.error().message;
   drivers::Steps start;
   {
@@ -120,13 +125,7 @@ TEST(Head, AStopRefusesTheLeasesMovesUntilItResumes) {
 }
 
 TEST(Head, AStopEndsAMoveNotWaitedForAsCancelled) {
-  auto c = LoadConfig(std::string(PTHEAD_SOURCE_DIR) + "/config/sim-head.json");
-  ASSERT_TRUE(c.ok()) << c.error().message;
-  c->sim.pan_tilt.time_scale = 4;
-  c->sim.camera.time_scale = 4;
-  auto devices = Devices::Open(*c);
-  ASSERT_TRUE(devices.ok()) << devices.error().message;
-  auto head = Head::Start(std::move(*devices), *c);
+  auto head = FastSimHead();
   ASSERT_TRUE(head.ok()) << head.error().message;
   auto lease = (*head)->Acquire({Activity::kMove});
   ASSERT_TRUE(lease.ok());
