@@ -939,10 +939,6 @@ void Service::StartJob(const std::string& kind, int steps, const std::string& de
   }
   auto lease = head_->Acquire({kind == "verify" ? Activity::kVerifyJob : Activity::kJob, job->id});
   if (!lease) return done(lease.error());
-  if (Status saved = store_.SaveLastJob(job->id); !saved) {
-    spdlog::warn("job {}: its number may be given again after a restart: {}", job->id,
-                 saved.error().message);
-  }
   {
     std::lock_guard lock(jobs_mu_);
     ++next_job_;
@@ -965,6 +961,12 @@ void Service::StartJob(const std::string& kind, int steps, const std::string& de
   };
   OnWorker(
       [this, shared, job, work = std::move(work), publish, reply_at_end]() mutable -> Result<json> {
+        // Before the job writes anything under its number, and off the IO
+        // thread (the write waits for the disk).
+        if (Status saved = store_.SaveLastJob(job->id); !saved) {
+          spdlog::warn("job {}: its number may be given again after a restart: {}", job->id,
+                       saved.error().message);
+        }
         {
           std::lock_guard lock(jobs_mu_);
           job->state = JobState::kRunning;

@@ -24,8 +24,9 @@
 namespace pthead::daemon {
 
 // Threads: every method is const and may be called from any thread at
-// once (the IO thread: Current, LastJob, SaveLastJob, CapturePath; the
-// worker: SaveSession, SaveCalibration, SaveImage); what they share is the
+// once (the IO thread: Current, LastJob, CapturePath; the worker:
+// SaveLastJob, SaveSession, SaveCalibration, SaveImage, the writes that
+// wait for the disk); what they share is the
 // file system, and each write is atomic. Open runs at start-up, on main.
 class Store {
  public:
