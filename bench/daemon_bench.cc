@@ -1,21 +1,19 @@
 // daemon_bench: ptheadd on the simulated head at real speed (no time
 // scaling). Prints
-//  - a whole calibration's time against its physical minimum: the moves at
-//    the configured speed and acceleration, the settle times, one frame
-//    period per view (target: at most 1.3 times, plus the solve);
+//  - a whole calibration's time against its physical minimum, as the
+//    daemon's plan times the paper's sequence: the moves at the unit's
+//    reported speed and acceleration, the settles, the frames and the return
+//    (target: at most 1.3 times, plus the solve);
 //  - `status` latency with 32 clients connected, idle and during a
 //    calibration (target: 99th percentile within 1 ms).
 #include <algorithm>
 #include <atomic>
-#include <cmath>
 #include <cstdio>
 #include <filesystem>
 #include <thread>
 #include <vector>
 
 #include "daemon/daemon_harness.h"
-#include "pthead/calib/planning.h"
-#include "pthead/daemon/config.h"
 
 namespace {
 
@@ -93,18 +91,10 @@ int main() {
   RpcClient client(daemon.socket());
   client.Call("subscribe", {{"topics", {"job"}}});
 
-  // The physical minimum of the default sequence from (0, 0): tilt 5, pan 5
-  // (694 steps each), the return (both axes at once), a settle after each
-  // move to a view, one frame period per view.
-  const double v = 2000, a = 8000, step_deg = 0.0072, frame_s = 1.0 / 30;
-  const double settle_s = 1e-3 * pthead::daemon::SequenceConfig{}.settle_ms;
-  const double move =
-      pthead::calib::MoveSeconds(std::lround(5 / step_deg), {v, a});  // in steps: any unit serves
-  const double minimum = 3 * move + 2 * settle_s + 3 * frame_s;
-  std::printf("daemon_bench: simulated head at real speed (%.0f steps/s, %.0f steps/s^2)\n", v, a);
-  std::printf("calibration (paper's sequence, 3 views):\n");
-  std::printf("  physical minimum %.3f s (3 moves of %.3f s, 2 settles of %.1f s, 3 frames)\n",
-              minimum, move, settle_s);
+  struct Run {
+    double wall = 0, solve = 0, rms = 0;
+  };
+  std::vector<Run> runs;
   for (int run = 0; run < 3; ++run) {
     const auto t0 = Clock::now();
     const json started = client.Call("calibrate");
@@ -117,10 +107,30 @@ int main() {
       std::printf("  run %d failed: %s\n", run + 1, end ? end->dump().c_str() : "no end event");
       return 1;
     }
-    const double solve = (*end)["result"]["solver"]["solve_time_s"].get<double>();
-    std::printf("  run %d: %.3f s wall, solve %.3f s: %.2f x the minimum (+ solve), rms %.3f px\n",
-                run + 1, wall, solve, (wall - solve) / minimum,
-                (*end)["result"]["rms_px"].get<double>());
+    runs.push_back({wall, (*end)["result"]["solver"]["solve_time_s"].get<double>(),
+                    (*end)["result"]["rms_px"].get<double>()});
+  }
+  // The physical minimum of the paper's sequence from where the runs start,
+  // as the daemon times it from the unit's reported speed and acceleration,
+  // the settle and the measured frames (docs/protocol.md, calibration.plan).
+  const json plan = client.Call("calibration.plan", {{"views", 3}});
+  const json& motion = plan["result"]["paper"]["motion_seconds"];
+  if (!motion.is_number()) {
+    std::printf("  no physical minimum: %s\n", plan.dump().c_str());
+    return 1;
+  }
+  const double minimum = motion.get<double>();
+  std::printf("calibration (paper's sequence, 3 views):\n");
+  std::printf(
+      "  physical minimum %.3f s (moves, settles, frames and the return; frame period %.4f "
+      "s, first frame %.4f s)\n",
+      minimum, plan["result"]["frame_period_s"].get<double>(),
+      plan["result"]["frame_wait_s"].is_number() ? plan["result"]["frame_wait_s"].get<double>()
+                                                 : 0.0);
+  for (size_t k = 0; k < runs.size(); ++k) {
+    const Run& r = runs[k];
+    std::printf("  run %zu: %.3f s wall, solve %.3f s: %.2f x the minimum (+ solve), rms %.3f px\n",
+                k + 1, r.wall, r.solve, (r.wall - r.solve) / minimum, r.rms);
   }
 
   std::printf("status with 32 clients connected:\n");
