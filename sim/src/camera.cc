@@ -1,5 +1,6 @@
 #include "pthead/sim/camera.h"
 
+#include <algorithm>
 #include <cmath>
 #include <limits>
 #include <thread>
@@ -109,15 +110,41 @@ std::uint64_t SimCamera::NoiseSeed(std::uint64_t index, bool still) {
   return z ^ (z >> 31);
 }
 
+int SimCamera::BlurRenders(std::int64_t t0, std::int64_t t1) const {
+  const int most = std::max(1, config_.motion_samples);
+  if (most == 1) return 1;
+  // How far the chart's image travels over the exposure, followed at the
+  // most renders: the largest move of any of its points from one to the next, summed.
+  const std::vector<Eigen::Vector3d> world = scene_.chart.WorldPoints();
+  std::vector<Eigen::Vector2d> before;
+  double path_px = 0;
+  for (int i = 0; i < most; ++i) {
+    const calib::Rigid T =
+        scene_.CameraFromWorld(head_.TrueBaseFromRobot(t0 + (t1 - t0) * i / (most - 1)));
+    double step = 0;
+    for (size_t k = 0; k < world.size(); ++k) {
+      const Eigen::Vector2d uv = calib::Project(scene_.intrinsics, T * world[k]);
+      if (i > 0) step = std::max(step, (uv - before[k]).norm());
+      if (i == 0) {
+        before.push_back(uv);
+      } else {
+        before[k] = uv;
+      }
+    }
+    path_px += step;
+  }
+  return std::clamp(1 + static_cast<int>(std::ceil(path_px / kBlurStepPx)), 2, most);
+}
+
 Result<drivers::Frame> SimCamera::Develop(std::uint64_t index) {
   const std::int64_t t0 = FrameStartNs(index), t1 = t0 + ExposureNs();
   // Sharp if the head was still through the exposure, else the mean of
   // renders along the way.
   const bool still = head_.SettledAt(t0);
-  const int n = still ? 1 : std::max(1, config_.motion_samples);
+  const int n = still ? 1 : BlurRenders(t0, t1);
   RenderBuffers& b = buffers_;
   for (int i = 0; i < n; ++i) {
-    const std::int64_t t = n == 1 ? t0 : t0 + (t1 - t0) * i / (n - 1);
+    const std::int64_t t = n == 1 ? t0 : t0 + (t1 - t0) * (2 * i + 1) / (2 * n);
     if (auto st = RenderReflectance(scene_, scene_.CameraFromWorld(head_.TrueBaseFromRobot(t)),
                                     render_, &b.reflectance);
         !st) {

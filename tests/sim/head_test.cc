@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 
 #include <atomic>
+#include <iostream>
 #include <random>
 #include <thread>
 
@@ -313,6 +314,46 @@ TEST_F(SimCameraTest, FramesExposedDuringAMoveAreBlurred) {
   if (corners.ok()) {
     EXPECT_GT(Rms(*corners, Truth(scene, frame->exposure_start_ns)), 0.5);
   }
+}
+
+// A ring's blur costs few renders, and looks as the mean of many does.
+TEST_F(SimCameraTest, AFrameExposedWhileTheHeadRingsIsBlurredAsItMoves) {
+  Scene scene;
+  SimCamera camera(SimCameraConfig{}, scene, RenderOptions{}, unit_, clock_.Fn(), clock_.Sleep());
+  ASSERT_TRUE(camera.Start().ok());
+  ASSERT_TRUE(unit_.MoveTo({694, 0}).ok());
+  auto frame = camera.FrameAfter(unit_.MoveEndNs(), std::chrono::milliseconds(2000));
+  ASSERT_TRUE(frame.ok()) << frame.error().message;
+  const std::int64_t t0 = frame->exposure_start_ns, t1 = t0 + 10'000'000;
+  ASSERT_FALSE(unit_.SettledAt(t0));
+  // The exposure as the mean of 64 renders (at the middles of its 64
+  // parts), and as one at its start.
+  cv::Mat sum, one;
+  for (int i = 0; i < 64; ++i) {
+    ASSERT_TRUE(RenderReflectance(scene,
+                                  scene.CameraFromWorld(
+                                      unit_.TrueBaseFromRobot(t0 + (t1 - t0) * (2 * i + 1) / 128)),
+                                  RenderOptions{}, &one)
+                    .ok());
+    if (i == 0) {
+      sum = one.clone();
+    } else {
+      sum += one;
+    }
+  }
+  auto dense = Expose(sum / 64, RenderOptions{});
+  auto sharp = Render(scene, scene.CameraFromWorld(unit_.TrueBaseFromRobot(t0)), RenderOptions{});
+  ASSERT_TRUE(dense.ok() && sharp.ok());
+  auto seen = calib::DetectChessboard(frame->image, 9, 6);
+  auto blurred = calib::DetectChessboard(*dense, 9, 6);
+  auto still = calib::DetectChessboard(*sharp, 9, 6);
+  ASSERT_TRUE(seen.ok() && blurred.ok() && still.ok());
+  const double off = Rms(*seen, *blurred), unblurred = Rms(*still, *blurred);
+  std::cout << "exposed " << 1e-6 * static_cast<double>(t0 - unit_.MoveEndNs())
+            << " ms after the move: " << off << " px from 64 renders' mean, which is " << unblurred
+            << " px from the exposure's start" << std::endl;
+  EXPECT_LT(off, 0.01);
+  EXPECT_GT(unblurred, 3 * off);
 }
 
 TEST(SimCamera, FaultsDropFramesAndTimeOut) {

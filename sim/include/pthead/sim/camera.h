@@ -23,7 +23,7 @@ struct SimCameraConfig {
   double fps = 30;
   double exposure_ms = 10;
   int buffers = 4;          // as V4L2's queue
-  int motion_samples = 6;   // poses averaged over an exposure during motion
+  int motion_samples = 6;   // at most this many poses averaged over an exposure during motion
   double time_scale = 1.0;  // as the unit's: frame times shrink with it
   // Faults.
   int drop_every = 0;           // drop every n-th frame (0: none)
@@ -71,6 +71,14 @@ class SimCamera : public drivers::Camera {
   [[nodiscard]] std::int64_t ExposureNs() const;
   void Capture(std::int64_t now);                       // moves completed exposures into the queue
   Result<drivers::Frame> Develop(std::uint64_t index);  // under mu_
+  // The renders a moving exposure from t0 to t1 is the mean of: enough that
+  // the image moves at most kBlurStepPx from one to the next (a blur that
+  // fine is lost in the optical blur), from 2 to motion_samples. A ring's
+  // last tenths of a pixel need two or three, a move all of them; so that
+  // rendering keeps up with the frame rate while the head rings, as a real
+  // camera's delivery does.
+  [[nodiscard]] int BlurRenders(std::int64_t t0, std::int64_t t1) const;
+  static constexpr double kBlurStepPx = 0.1;
   [[nodiscard]] Error Unplugged() const;
   std::uint64_t NoiseSeed(std::uint64_t index, bool still);  // under mu_
   Result<drivers::Frame> Take(std::int64_t after_ns, std::chrono::milliseconds timeout);
