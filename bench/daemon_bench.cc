@@ -96,6 +96,9 @@ int main() {
   };
   std::vector<Run> runs;
   for (int run = 0; run < 3; ++run) {
+    // From a still head, as the minimum counts it: right after the last
+    // run's return, view 0 would wait out that move's settle.
+    std::this_thread::sleep_for(std::chrono::seconds(1));
     const auto t0 = Clock::now();
     const json started = client.Call("calibrate");
     const int id = started["result"]["job"];
