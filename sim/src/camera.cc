@@ -114,24 +114,20 @@ int SimCamera::BlurRenders(std::int64_t t0, std::int64_t t1) const {
   const int most = std::max(1, config_.motion_samples);
   if (most == 1) return 1;
   // How far the chart's image travels over the exposure, followed at the
-  // most renders: the largest move of any of its points from one to the next, summed.
+  // most renders: the largest move of any of its points from one to the
+  // next, summed.
   const std::vector<Eigen::Vector3d> world = scene_.chart.WorldPoints();
-  std::vector<Eigen::Vector2d> before;
+  std::vector<Eigen::Vector2d> before, now;
   double path_px = 0;
   for (int i = 0; i < most; ++i) {
     const calib::Rigid T =
         scene_.CameraFromWorld(head_.TrueBaseFromRobot(t0 + (t1 - t0) * i / (most - 1)));
+    now.clear();
+    for (const Eigen::Vector3d& w : world) now.push_back(calib::Project(scene_.intrinsics, T * w));
     double step = 0;
-    for (size_t k = 0; k < world.size(); ++k) {
-      const Eigen::Vector2d uv = calib::Project(scene_.intrinsics, T * world[k]);
-      if (i > 0) step = std::max(step, (uv - before[k]).norm());
-      if (i == 0) {
-        before.push_back(uv);
-      } else {
-        before[k] = uv;
-      }
-    }
+    for (size_t k = 0; k < before.size(); ++k) step = std::max(step, (now[k] - before[k]).norm());
     path_px += step;
+    std::swap(before, now);
   }
   return std::clamp(1 + static_cast<int>(std::ceil(path_px / kBlurStepPx)), 2, most);
 }
