@@ -55,8 +55,8 @@ class Lease {
   friend class Head;
   Lease(Head* head, std::uint64_t stops) : head_(head), stops_seen_(stops) {}
   Head* head_;
-  // Head::Stops when the lease was taken, or last resumed: a stop since
-  // then refuses its moves (its holder's thread only).
+  // How many stops the head had had when the lease was taken, or last
+  // resumed: a stop since then refuses its moves (its holder's thread only).
   mutable std::uint64_t stops_seen_;
 };
 
