@@ -2,6 +2,7 @@
 
 #include <Eigen/Dense>
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <cstdio>
 #include <limits>
@@ -247,23 +248,79 @@ Result<std::vector<PanTilt>> PosesSeeingTheChart(const PointingModel& model, con
   const Calibration& c = model.calibration;
   const Rigid base_from_world = BaseFromWorld(model, c);
   const std::vector<Eigen::Vector3d> outline = Outline(chart);
+  if (outline.size() != 4) return MakeError(ErrorCode::kInvalidArgument, "the chart has no points");
   const double margin =
       constraints.margin * static_cast<double>(std::min(image_size.width, image_size.height));
   const double min_cos = std::cos(DegToRad(constraints.max_obliquity_deg));
+  // The outline's pixels at `at` by calibration `k`, with its base_from_world;
+  // false where a point is not in front of the camera.
+  auto outline_at = [&](const Calibration& k, const Rigid& k_base_from_world, const PanTilt& at,
+                        std::array<Eigen::Vector2d, 4>* pixels) {
+    const Rigid camera_from_world = BaseFromCamera(k, at).Inverse() * k_base_from_world;
+    for (size_t i = 0; i < 4; ++i) {
+      const Eigen::Vector3d x = camera_from_world * outline[i];
+      if (!(x.z() > 0)) return false;
+      (*pixels)[i] = Project(k.intrinsics, x);
+    }
+    return true;
+  };
+  // Where the outline is imaged is only as sure as the estimate: the model
+  // moved a thousandth of a sigma each way along each parameter (as
+  // Predict does, pointing.h), for the outline's Jacobian at a pose.
+  struct Moved {
+    Calibration plus, minus;
+    Rigid plus_base_from_world, minus_base_from_world;
+    double two_h = 0;
+  };
+  std::vector<Moved> moved;
+  const Covariance& cov = model.covariance;
+  if (constraints.margin_sigmas > 0 && !cov.empty()) {
+    const auto n = static_cast<Eigen::Index>(cov.parameters.size());
+    for (Eigen::Index i = 0; i < n; ++i) {
+      const double h = 1e-3 * std::max(std::sqrt(cov.matrix(i, i)), 1e-12);
+      Eigen::VectorXd d = Eigen::VectorXd::Zero(n);
+      d(i) = h;
+      Moved m{Perturbed(c, cov.parameters, d), Perturbed(c, cov.parameters, -d), {}, {}, 2 * h};
+      m.plus_base_from_world = BaseFromWorld(model, m.plus);
+      m.minus_base_from_world = BaseFromWorld(model, m.minus);
+      moved.push_back(std::move(m));
+    }
+  }
+  // The largest predicted error (radial RMS, px) of the outline's points at
+  // `at`; infinite where a moved model puts one behind the camera.
+  auto outline_error = [&](const PanTilt& at) {
+    const auto n = static_cast<Eigen::Index>(moved.size());
+    std::array<Eigen::MatrixXd, 4> J;
+    for (Eigen::MatrixXd& j : J) j.resize(2, n);
+    std::array<Eigen::Vector2d, 4> plus, minus;
+    for (Eigen::Index i = 0; i < n; ++i) {
+      const Moved& m = moved[static_cast<size_t>(i)];
+      if (!outline_at(m.plus, m.plus_base_from_world, at, &plus) ||
+          !outline_at(m.minus, m.minus_base_from_world, at, &minus)) {
+        return std::numeric_limits<double>::infinity();
+      }
+      for (size_t k = 0; k < 4; ++k) J[k].col(i) = (plus[k] - minus[k]) / m.two_h;
+    }
+    double worst = 0;
+    for (const Eigen::MatrixXd& j : J) {
+      worst = std::max(worst, (j * cov.matrix * j.transpose()).trace());
+    }
+    return std::sqrt(worst);
+  };
   auto sees_chart = [&](const PanTilt& at) {
     const Rigid camera_from_world = BaseFromCamera(c, at).Inverse() * base_from_world;
     // The chart's normal against the optical axis.
     if (std::abs(camera_from_world.R(2, 2)) < min_cos) return false;
-    for (const Eigen::Vector3d& w : outline) {
-      const Eigen::Vector3d x = camera_from_world * w;
-      if (!(x.z() > 0)) return false;
-      const Eigen::Vector2d p = Project(c.intrinsics, x);
-      if (!(p.x() >= margin && p.y() >= margin && p.x() <= image_size.width - margin &&
-            p.y() <= image_size.height - margin)) {
-        return false;
-      }
+    std::array<Eigen::Vector2d, 4> pixels;
+    if (!outline_at(c, base_from_world, at, &pixels)) return false;
+    // The least distance of the outline to the image's edge.
+    double inside = std::numeric_limits<double>::infinity();
+    for (const Eigen::Vector2d& p : pixels) {
+      inside =
+          std::min({inside, p.x(), p.y(), image_size.width - p.x(), image_size.height - p.y()});
     }
-    return true;
+    if (!(inside >= margin)) return false;
+    return moved.empty() || inside >= margin + constraints.margin_sigmas * outline_error(at);
   };
   std::vector<PanTilt> out;
   const double step = DegToRad(constraints.grid_deg);

@@ -308,11 +308,12 @@ Status Sequencer::Detected(Captured& captured, double min_margin_px) {
       }
       if (*margin < min_margin_px) {
         char text[160];
-        std::snprintf(text, sizeof text,
-                      "the chart in %s %s %.1f px %s the image's edge, and a planned view keeps it "
-                      "%.0f px inside",
-                      view.c_str(), *margin < 0 ? "reaches" : "comes within", std::abs(*margin),
-                      *margin < 0 ? "past" : "of", min_margin_px);
+        std::snprintf(
+            text, sizeof text,
+            "the chart in %s %s %.1f px %s the image's edge, and a planned view must keep it "
+            "at least %.0f px inside",
+            view.c_str(), *margin < 0 ? "reaches" : "comes within", std::abs(*margin),
+            *margin < 0 ? "past" : "of", min_margin_px);
         status = MakeError(ErrorCode::kDegenerate,
                            std::string(text) +
                                ": the estimate the plan came from is off; calibrate with the "

@@ -820,8 +820,9 @@ Result<json> Service::PlannedWork(const Lease& lease, const Job& job,
   SequenceSpec spec = *run;
   spec.motions = planned.planned.motions;
   spec.predicted = planned.planned.stddev;
-  // The plan keeps the chart's outline a margin inside the image; the
-  // captured image must show at least half of it (the estimate is not exact).
+  // The plan keeps the chart's outline a margin inside the image, and more
+  // where the estimate is less sure; the captured image must show at least
+  // half of the least margin.
   spec.min_margin_px = 0.5 * calib::ViewConstraints().margin *
                        std::min(estimate->image_size.width, estimate->image_size.height);
   const int views = static_cast<int>(spec.motions.size()) + 1;

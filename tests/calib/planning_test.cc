@@ -323,5 +323,52 @@ TEST(Planning, TheMarginIsMeasuredOnTheCapturedCorners) {
   EXPECT_EQ(ChartMarginPx(chart, corners, {1280, 960}).error().code, ErrorCode::kInvalidArgument);
 }
 
+// The margin grows with the estimate's error: from a rough estimate (the
+// paper's sequence at 3 px of noise, a hundred times the shipped head's),
+// some poses kept by the fixed margin alone put the true chart nearer the
+// edge than that margin, or past it; with three sigmas of the predicted
+// error added, none does. (At the shipped noise, and at ten times it, the
+// estimate's error is too small for any pose to fall short.)
+TEST(Planning, TheMarginCoversTheEstimatesError) {
+  const sim::Scenario sc = sim::PaperScenario();
+  const Chart& chart = sc.scene.chart;
+  const Calibration truth = sim::TruthOf(sc);
+  auto rough = Solve(sim::Observe(sc, 3.0, 7), {});
+  ASSERT_TRUE(rough.ok()) << rough.error().message;
+  const PointingModel model = PointingModelOf(*rough);
+  ASSERT_FALSE(model.covariance.empty());
+  const PanTiltRange range = sim::RangeOf(sim::SimPanTiltConfig{});
+  ViewConstraints fixed;
+  fixed.grid_deg = 1;
+  fixed.margin_sigmas = 0;
+  ViewConstraints covered = fixed;
+  covered.margin_sigmas = 3;
+  auto loose = PosesSeeingTheChart(model, chart, sc.scene.image_size, range, fixed);
+  auto kept = PosesSeeingTheChart(model, chart, sc.scene.image_size, range, covered);
+  ASSERT_TRUE(loose.ok() && kept.ok());
+  ASSERT_GT(kept->size(), 50u);
+  EXPECT_LT(kept->size(), loose->size());
+  const double margin = fixed.margin * sc.scene.image_size.height;
+  // How far inside the image the true chart is at a pose.
+  const PointingModel true_model = TrueModel(sc);
+  auto true_margin = [&](const PanTilt& p) {
+    const Rigid camera_from_world =
+        BaseFromCamera(truth, p).Inverse() * BaseFromWorld(true_model, truth);
+    std::vector<Eigen::Vector2d> corners;
+    for (const Eigen::Vector3d& w : chart.WorldPoints())
+      corners.push_back(Project(truth.intrinsics, camera_from_world * w));
+    auto m = ChartMarginPx(chart, corners, sc.scene.image_size);
+    return m.ok() ? *m : -1e9;
+  };
+  int loose_short = 0, kept_short = 0;
+  for (const PanTilt& p : *loose) loose_short += true_margin(p) < margin;
+  for (const PanTilt& p : *kept) kept_short += true_margin(p) < margin;
+  std::cout << loose->size() << " poses by the margin alone, " << loose_short
+            << " of them short of it in truth; " << kept->size() << " with 3 sigmas, " << kept_short
+            << " short\n";
+  EXPECT_GT(loose_short, 10);
+  EXPECT_EQ(kept_short, 0);
+}
+
 }  // namespace
 }  // namespace pthead::calib

@@ -47,7 +47,7 @@ TEST(VerifyPlan, PosesSeeTheWholeChartAreSpreadAndAvoidTheCalibrationsViews) {
                                sim::RangeOf(sim::SimPanTiltConfig{}), sc.angles, options);
   ASSERT_TRUE(poses.ok()) << poses.error().message;
   ASSERT_EQ(poses->size(), 6U);
-  const double margin = 0.05 * 960;
+  const double margin = ViewConstraints().margin * 960;
   for (const PanTilt& p : *poses) {
     // The board's outer corners, one square beyond the inner ones.
     const Rigid camera_from_world =

@@ -502,8 +502,8 @@ TEST_F(DaemonTest, APlannedViewWhoseChartComesTooNearTheEdgeFailsTheRun) {
   ASSERT_EQ(end["state"], "failed") << end.dump(2);
   const std::string message = end["error"]["message"];
   std::cout << message << std::endl;
-  EXPECT_NE(message.find(" the image's edge, and a planned view keeps it 24 px inside: the "
-                         "estimate the plan came from is off"),
+  EXPECT_NE(message.find(" the image's edge, and a planned view must keep it at least 10 px "
+                         "inside: the estimate the plan came from is off"),
             std::string::npos)
       << message;
   EXPECT_EQ(Result(client, "calibration.get")["created"], c["created"]);

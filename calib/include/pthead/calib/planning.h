@@ -26,8 +26,11 @@ struct PanTiltRange {
 struct ViewConstraints {
   double grid_deg = 0.5;  // candidate poses on this grid over the range
   // The chart's outline (a chessboard's outer squares) stays this fraction
-  // of the image's smaller side inside the image.
-  double margin = 0.05;
+  // of the image's smaller side inside the image, and `margin_sigmas` times
+  // the predicted error of where it is imaged further in (the error from
+  // the model's covariance, as Predict gives it: none without one).
+  double margin = 0.02;
+  double margin_sigmas = 3;
   double max_obliquity_deg = 50;  // between the optical axis and the chart's normal
 };
 
