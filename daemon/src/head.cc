@@ -186,15 +186,17 @@ Status Head::CheckLimits(const Steps& target) const {
   return check("tilt", target.tilt, l.tilt_min, l.tilt_max, step_.tilt_deg);
 }
 
+bool Head::Stopped(const Lease& lease) const { return stops_.load() != lease.stops_seen_; }
+
 Status Head::StoppedDuring(const Lease& lease, const Steps& at) const {
-  if (stops_.load() == lease.stops_seen_) return {};
+  if (!Stopped(lease)) return {};
   return MakeError(ErrorCode::kCancelled, "stopped by a stop request at pan " +
                                               std::to_string(at.pan) + ", tilt " +
                                               std::to_string(at.tilt) + " steps");
 }
 
 Status Head::NotStopped(const Lease& lease) const {
-  if (stops_.load() == lease.stops_seen_) return {};
+  if (!Stopped(lease)) return {};
   return MakeError(ErrorCode::kCancelled,
                    "stopped by a stop request: the head does not move again until asked anew");
 }
@@ -214,7 +216,7 @@ Result<Steps> Head::Move(const Lease& lease, const Steps& target, bool wait) {
   }
   // A stop that came while the move was being sent halted the unit before
   // the move began: halt it again, so that stopped means stopped.
-  if (stops_.load() != lease.stops_seen_) (void)unit_.Halt();
+  if (Stopped(lease)) (void)unit_.Halt();
   if (!wait) return target;
   return AwaitStopped(lease);
 }

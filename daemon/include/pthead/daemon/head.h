@@ -141,10 +141,11 @@ class Head {
   void Publish(const drivers::Steps& steps, bool moving);
   // A motion is over, as `how` says: its end noted, the position read and published.
   Result<drivers::Steps> MotionEnded(const Status& how);
-  // kCancelled, saying where the head stopped, after a stop the lease has
-  // not resumed from.
+  // Whether a stop came that the lease has not resumed from.
+  bool Stopped(const Lease& lease) const;
+  // kCancelled, saying where the head stopped, after such a stop.
   Status StoppedDuring(const Lease& lease, const drivers::Steps& at) const;
-  // kCancelled after a stop the lease has not resumed from.
+  // kCancelled after such a stop, before a motion.
   Status NotStopped(const Lease& lease) const;
   // The camera went away (`why`): close it and have the keeper reopen it.
   void CameraGone(const std::string& why);  // needs camera_mu_
