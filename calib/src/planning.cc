@@ -366,37 +366,51 @@ Result<Uncertainty> PredictUncertainty(const PointingModel& model, const Chart& 
   return UncertaintyAt(s.problem, at, options, image_sigma_px);
 }
 
-Result<MotionPlan> PlanViews(const PointingModel& model, const Chart& chart, ImageSize image_size,
-                             const PlanRequest& request) {
-  if (request.views < 2) return MakeError(ErrorCode::kInvalidArgument, "plan at least 2 views");
+Result<PlanCandidates> FindCandidates(const PointingModel& model, const Chart& chart,
+                                      ImageSize image_size, const PlanRequest& request) {
   // The grid through the start: runs from different starts see the chart
   // at different sub-pixel offsets, so that the detector's repeatable error
   // at a pose is not the same in all of them.
   auto seeing = PosesSeeingTheChart(model, chart, image_size, request.range, request.constraints,
                                     request.start);
   if (!seeing) return seeing.error();
-  // Candidates: the poses that see the chart, but not the start itself.
-  std::vector<PanTilt> candidates;
+  // The start, then the poses that see the chart but for the start itself.
+  PlanCandidates out;
+  out.poses = {request.start};
   for (const PanTilt& p : *seeing) {
     if (DistanceDeg(p, request.start) > 0.5 * request.constraints.grid_deg) {
-      candidates.push_back(p);
+      out.poses.push_back(p);
     }
   }
-  if (static_cast<int>(candidates.size()) < request.views - 1) {
-    return MakeError(ErrorCode::kNotFound,
-                     "only " + std::to_string(candidates.size()) +
-                         " poses within the limits keep the whole chart in view: plan " +
-                         std::to_string(candidates.size() + 1) +
-                         " views or fewer, or move the chart");
-  }
-  std::vector<PanTilt> all = {request.start};
-  all.insert(all.end(), candidates.begin(), candidates.end());
-  const Synthetic s = SyntheticViews(model, chart, all);
+  const Synthetic s = SyntheticViews(model, chart, out.poses);
   Calibration at = s.at;
   at.kinematics.model = request.solve.kinematics;
   auto info = InformationAt(s.problem, at, request.solve);
   if (!info) return info.error();
-  const Cost cost_of(info->names, request.objective);
+  out.information = std::move(*info);
+  return out;
+}
+
+Result<MotionPlan> PlanViews(const PointingModel& model, const Chart& chart, ImageSize image_size,
+                             const PlanRequest& request) {
+  if (request.views < 2) return MakeError(ErrorCode::kInvalidArgument, "plan at least 2 views");
+  auto candidates = FindCandidates(model, chart, image_size, request);
+  if (!candidates) return candidates.error();
+  return PlanViews(model, chart, *candidates, request);
+}
+
+Result<MotionPlan> PlanViews(const PointingModel& model, const Chart& chart,
+                             const PlanCandidates& candidates, const PlanRequest& request) {
+  if (request.views < 2) return MakeError(ErrorCode::kInvalidArgument, "plan at least 2 views");
+  const std::vector<PanTilt>& all = candidates.poses;
+  if (static_cast<int>(all.size()) < request.views) {
+    return MakeError(ErrorCode::kNotFound,
+                     "only " + std::to_string(all.size() - 1) +
+                         " poses within the limits keep the whole chart in view: plan " +
+                         std::to_string(all.size()) + " views or fewer, or move the chart");
+  }
+  const ViewInformation& info = candidates.information;
+  const Cost cost_of(info.names, request.objective);
 
   // Greedy: each step adds the candidate that leaves the least cost.
   // With a time bound the views are kept in visiting order as they come:
@@ -419,7 +433,7 @@ Result<MotionPlan> PlanViews(const PointingModel& model, const Chart& chart, Ima
   auto greedy = [&](int views) -> std::optional<Greedy> {
     Greedy g;
     g.angles = {request.start};
-    Eigen::MatrixXd sum = info->per_view[0];
+    Eigen::MatrixXd sum = info.per_view[0];
     std::vector<bool> taken(all.size(), false);
     taken[0] = true;
     auto too_long = [&](const PanTilt& added) {
@@ -435,7 +449,7 @@ Result<MotionPlan> PlanViews(const PointingModel& model, const Chart& chart, Ima
       size_t pick = 0;
       for (size_t i = 1; i < all.size(); ++i) {
         if (taken[i]) continue;
-        const double cost = cost_of(sum + info->per_view[i]);
+        const double cost = cost_of(sum + info.per_view[i]);
         if (cost < best && !too_long(all[i])) {
           best = cost;
           pick = i;
@@ -443,7 +457,7 @@ Result<MotionPlan> PlanViews(const PointingModel& model, const Chart& chart, Ima
       }
       if (pick == 0) return std::nullopt;  // nothing improves the plan, or nothing fits
       taken[pick] = true;
-      sum += info->per_view[pick];
+      sum += info.per_view[pick];
       g.cost = best;
       if (timed) {
         const RunTiming& t = *request.timing;

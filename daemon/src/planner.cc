@@ -75,7 +75,8 @@ void OnSteps(const Head& head, const std::vector<calib::PanTilt>& angles, Predic
 
 Result<PlanOutcome> PlanOnHead(const Head& head, const calib::Chart& chart,
                                const calib::CalibrationFile& estimate, const Steps& start,
-                               const PlanSpec& spec) {
+                               const PlanSpec& spec,
+                               std::optional<calib::PlanCandidates>* candidates) {
   const calib::Solution& solution = estimate.solution;
   for (const auto& a : solution.pan_tilt) {
     if (!a) {
@@ -112,8 +113,16 @@ Result<PlanOutcome> PlanOnHead(const Head& head, const calib::Chart& chart,
     return MakeError(ErrorCode::kInvalidArgument,
                      "max_seconds needs the unit's speeds, and the unit did not report them");
   }
-  auto plan = calib::PlanViews(model, chart, estimate.image_size, request);
-  if (!plan) return plan.error().With("planning " + std::to_string(spec.views) + " views");
+  const std::string planning = "planning " + std::to_string(spec.views) + " views";
+  std::optional<calib::PlanCandidates> found;
+  std::optional<calib::PlanCandidates>& kept = candidates ? *candidates : found;
+  if (!kept) {
+    auto c = calib::FindCandidates(model, chart, estimate.image_size, request);
+    if (!c) return c.error().With(planning);
+    kept = std::move(*c);
+  }
+  auto plan = calib::PlanViews(model, chart, *kept, request);
+  if (!plan) return plan.error().With(planning);
   OnSteps(head, plan->angles, &out.planned);
   out.planned.stddev = plan->predicted;
   Time(plan->angles, request.timing, &out.planned);

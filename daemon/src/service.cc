@@ -746,18 +746,19 @@ Result<Service::Planned> Service::PlanNow(const calib::CalibrationFile& estimate
   double planning = planning_s_;
   const std::optional<double> asked = plan.max_seconds;
   if (asked) plan.max_seconds = *asked - planning;
-  auto planned = PlanOnHead(*head_, config_.chart, estimate, start, plan);
+  std::optional<calib::PlanCandidates> candidates;
+  auto planned = PlanOnHead(*head_, config_.chart, estimate, start, plan, &candidates);
   planning_s_ = since(t0);
   if (asked && planning <= 0 && planned && planned->planned.seconds &&
       *planned->planned.seconds + planning_s_ > *asked) {
     // The first plan since the daemon started did not know how long
-    // planning takes, and does not fit with it: again, leaving time for
-    // that plan and this one (half as long again: plans vary).
+    // planning takes, and does not fit with it: again, from the same
+    // candidates, leaving time for that plan and this one (no longer than
+    // it, and half as long again: plans vary). planning_s_ stays the first
+    // plan's, as long as a plan takes that finds its candidates.
     planning = 2.5 * planning_s_;
     plan.max_seconds = *asked - planning;
-    const auto t1 = Clock::now();
-    planned = PlanOnHead(*head_, config_.chart, estimate, start, plan);
-    planning_s_ = since(t1);
+    planned = PlanOnHead(*head_, config_.chart, estimate, start, plan, &candidates);
   }
   if (!planned) {
     if (!asked || planning <= 0) return planned.error();

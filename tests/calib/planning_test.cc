@@ -175,6 +175,45 @@ TEST(Planning, ObjectivesAndRefusals) {
             ErrorCode::kInvalidArgument);
 }
 
+// A plan from candidates found once is the plan made from scratch, for
+// each count of views and bound: the candidates do not depend on them.
+TEST(Planning, PlansFromCandidatesFoundOnceAreThoseMadeAnew) {
+  const sim::Scenario sc = sim::PaperScenario();
+  const PointingModel model = TrueModel(sc);
+  PlanRequest request;
+  request.range = sim::RangeOf(sim::SimPanTiltConfig{});
+  request.start = sc.angles[0];
+  request.constraints.grid_deg = 1;
+  auto candidates = FindCandidates(model, sc.scene.chart, sc.scene.image_size, request);
+  ASSERT_TRUE(candidates.ok()) << candidates.error().message;
+  ASSERT_GT(candidates->poses.size(), 100u);
+  EXPECT_EQ(candidates->poses[0].pan_rad, request.start.pan_rad);
+  EXPECT_EQ(candidates->information.per_view.size(), candidates->poses.size());
+  RunTiming timing;
+  timing.pan = timing.tilt = {DegToRad(14.4), DegToRad(28.8)};
+  timing.settle_s = 0.3;
+  timing.frame_s = 1.0 / 30;
+  for (int views : {4, 8}) {
+    for (std::optional<double> bound : {std::optional<double>(), std::optional<double>(8.0)}) {
+      request.views = views;
+      request.timing = timing;
+      request.max_seconds = bound;
+      auto anew = PlanViews(model, sc.scene.chart, sc.scene.image_size, request);
+      auto reused = PlanViews(model, sc.scene.chart, *candidates, request);
+      ASSERT_TRUE(anew.ok() && reused.ok());
+      ASSERT_EQ(reused->angles.size(), anew->angles.size());
+      for (size_t k = 0; k < anew->angles.size(); ++k) {
+        EXPECT_EQ(reused->angles[k].pan_rad, anew->angles[k].pan_rad);
+        EXPECT_EQ(reused->angles[k].tilt_rad, anew->angles[k].tilt_rad);
+      }
+      EXPECT_EQ(reused->predicted.intrinsics[kKu], anew->predicted.intrinsics[kKu]);
+    }
+  }
+  request.views = static_cast<int>(candidates->poses.size()) + 1;
+  EXPECT_EQ(PlanViews(model, sc.scene.chart, *candidates, request).error().code,
+            ErrorCode::kNotFound);
+}
+
 // The candidates lie on the grid through the start, so that runs from
 // different starts image the chart at different sub-pixel offsets: the
 // detector's error at a pose repeats (docs/calibration.md), and runs that

@@ -139,4 +139,19 @@ struct MotionPlan {
 Result<MotionPlan> PlanViews(const PointingModel& model, const Chart& chart, ImageSize image_size,
                              const PlanRequest& request);
 
+// What PlanViews chooses from: the start, then the poses that see the chart
+// (PosesSeeingTheChart on the grid through the start), and each one's
+// information at the model's estimate. They depend on the request's range,
+// start, constraints and solve options, not on its views, objective or
+// bound, so that plans which differ only in those share them.
+struct PlanCandidates {
+  std::vector<PanTilt> poses;   // the start first
+  ViewInformation information;  // of each pose, in that order
+};
+Result<PlanCandidates> FindCandidates(const PointingModel& model, const Chart& chart,
+                                      ImageSize image_size, const PlanRequest& request);
+// PlanViews from candidates found for a request like this one.
+Result<MotionPlan> PlanViews(const PointingModel& model, const Chart& chart,
+                             const PlanCandidates& candidates, const PlanRequest& request);
+
 }  // namespace pthead::calib

@@ -56,10 +56,14 @@ calib::PanTiltRange RangeOf(const Head& head, double approach_deg);
 calib::PanTilt AnglesOf(const Head& head, const drivers::Steps& steps);
 
 // Plans `spec.views` views from `start` with `estimate`'s model of the
-// camera and the chart as seen now.
+// camera and the chart as seen now. With `candidates`, the poses to choose
+// from are kept there, or taken from there when a plan from the same
+// estimate and start, with a spec that differs at most in its views, bound
+// and objective, found them before (calib::PlanCandidates).
 Result<PlanOutcome> PlanOnHead(const Head& head, const calib::Chart& chart,
                                const calib::CalibrationFile& estimate, const drivers::Steps& start,
-                               const PlanSpec& spec);
+                               const PlanSpec& spec,
+                               std::optional<calib::PlanCandidates>* candidates = nullptr);
 
 // calibration.plan's result (docs/protocol.md).
 nlohmann::json ToJson(const PlanOutcome& plan, calib::KinematicsModel kinematics);

@@ -172,7 +172,7 @@ class Service {
   // A calibration.json found unreadable at start-up: where it was moved and why.
   std::string calibration_set_aside_;
   // The last calibration's work after its last frame, seconds a view
-  // (PlanSpec), and how long the last planning took.
+  // (PlanSpec), and how long the last plan took that found its candidates.
   std::atomic<double> finish_s_per_view_{0};
   std::atomic<double> planning_s_{0};
 
