@@ -264,26 +264,19 @@ Result<std::vector<PanTilt>> PosesSeeingTheChart(const PointingModel& model, con
     }
     return true;
   };
-  // Where the outline is imaged is only as sure as the estimate: the model
-  // moved a thousandth of a sigma each way along each parameter (as
-  // Predict does, pointing.h), for the outline's Jacobian at a pose.
-  struct Moved {
-    Calibration plus, minus;
+  // Where the outline is imaged is only as sure as the estimate: its
+  // Jacobian at a pose by central differences, as Predict's (pointing.h),
+  // each moved model with its base_from_world.
+  struct Differences {
+    Moved moved;
     Rigid plus_base_from_world, minus_base_from_world;
-    double two_h = 0;
   };
-  std::vector<Moved> moved;
+  std::vector<Differences> moved;
   const Covariance& cov = model.covariance;
-  if (constraints.margin_sigmas > 0 && !cov.empty()) {
-    const auto n = static_cast<Eigen::Index>(cov.parameters.size());
-    for (Eigen::Index i = 0; i < n; ++i) {
-      const double h = 1e-3 * std::max(std::sqrt(cov.matrix(i, i)), 1e-12);
-      Eigen::VectorXd d = Eigen::VectorXd::Zero(n);
-      d(i) = h;
-      Moved m{Perturbed(c, cov.parameters, d), Perturbed(c, cov.parameters, -d), {}, {}, 2 * h};
-      m.plus_base_from_world = BaseFromWorld(model, m.plus);
-      m.minus_base_from_world = BaseFromWorld(model, m.minus);
-      moved.push_back(std::move(m));
+  if (constraints.margin_sigmas > 0) {
+    for (Moved& m : MovedAlongTheCovariance(model)) {
+      const Rigid plus = BaseFromWorld(model, m.plus), minus = BaseFromWorld(model, m.minus);
+      moved.push_back({std::move(m), plus, minus});
     }
   }
   // The largest predicted error (radial RMS, px) of the outline's points at
@@ -294,12 +287,12 @@ Result<std::vector<PanTilt>> PosesSeeingTheChart(const PointingModel& model, con
     for (Eigen::MatrixXd& j : J) j.resize(2, n);
     std::array<Eigen::Vector2d, 4> plus, minus;
     for (Eigen::Index i = 0; i < n; ++i) {
-      const Moved& m = moved[static_cast<size_t>(i)];
-      if (!outline_at(m.plus, m.plus_base_from_world, at, &plus) ||
-          !outline_at(m.minus, m.minus_base_from_world, at, &minus)) {
+      const Differences& d = moved[static_cast<size_t>(i)];
+      if (!outline_at(d.moved.plus, d.plus_base_from_world, at, &plus) ||
+          !outline_at(d.moved.minus, d.minus_base_from_world, at, &minus)) {
         return std::numeric_limits<double>::infinity();
       }
-      for (size_t k = 0; k < 4; ++k) J[k].col(i) = (plus[k] - minus[k]) / m.two_h;
+      for (size_t k = 0; k < 4; ++k) J[k].col(i) = (plus[k] - minus[k]) / d.moved.step;
     }
     double worst = 0;
     for (const Eigen::MatrixXd& j : J) {
@@ -393,7 +386,6 @@ Result<PlanCandidates> FindCandidates(const PointingModel& model, const Chart& c
 
 Result<MotionPlan> PlanViews(const PointingModel& model, const Chart& chart, ImageSize image_size,
                              const PlanRequest& request) {
-  if (request.views < 2) return MakeError(ErrorCode::kInvalidArgument, "plan at least 2 views");
   auto candidates = FindCandidates(model, chart, image_size, request);
   if (!candidates) return candidates.error();
   return PlanViews(model, chart, *candidates, request);

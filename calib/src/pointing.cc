@@ -96,6 +96,20 @@ Result<PanTilt> AimAt(const Calibration& c, const Eigen::Vector3d& base_point) {
   return unreachable();
 }
 
+std::vector<Moved> MovedAlongTheCovariance(const PointingModel& m) {
+  const Covariance& cov = m.covariance;
+  const auto n = static_cast<Eigen::Index>(cov.parameters.size());
+  std::vector<Moved> out;
+  for (Eigen::Index i = 0; i < n; ++i) {
+    const double h = 1e-3 * std::max(std::sqrt(cov.matrix(i, i)), 1e-12);
+    Eigen::VectorXd d = Eigen::VectorXd::Zero(n);
+    d(i) = h;
+    out.push_back({Perturbed(m.calibration, cov.parameters, d),
+                   Perturbed(m.calibration, cov.parameters, -d), 2 * h});
+  }
+  return out;
+}
+
 Result<Prediction> Predict(const PointingModel& m, const Target& target, const PanTilt& now,
                            const PanTilt& at) {
   auto pixel_of = [&](const Calibration& c) -> Result<Eigen::Vector2d> {
@@ -107,20 +121,18 @@ Result<Prediction> Predict(const PointingModel& m, const Target& target, const P
   if (!pixel) return pixel.error();
   Prediction out{*pixel, std::nan(""), {}};
   if (m.covariance.empty()) return out;
-  const Covariance& cov = m.covariance;
-  const auto n = static_cast<Eigen::Index>(cov.parameters.size());
+  const std::vector<Moved> moved = MovedAlongTheCovariance(m);
+  const auto n = static_cast<Eigen::Index>(moved.size());
   Eigen::MatrixXd J(2, n);
   for (Eigen::Index i = 0; i < n; ++i) {
-    // A thousandth of a sigma: well inside where the pixel is linear.
-    const double h = 1e-3 * std::max(std::sqrt(cov.matrix(i, i)), 1e-12);
-    Eigen::VectorXd d = Eigen::VectorXd::Zero(n);
-    d(i) = h;
-    auto plus = pixel_of(Perturbed(m.calibration, cov.parameters, d));
-    auto minus = pixel_of(Perturbed(m.calibration, cov.parameters, -d));
+    const Moved& d = moved[static_cast<size_t>(i)];
+    auto plus = pixel_of(d.plus);
+    auto minus = pixel_of(d.minus);
     if (!plus || !minus) return out;  // at the edge of the chart's plane: no error to give
-    J.col(i) = (*plus - *minus) / (2 * h);
+    J.col(i) = (*plus - *minus) / d.step;
   }
-  out.error_px = std::sqrt(std::max((J * cov.matrix * J.transpose()).trace(), 0.0));
+  const Eigen::MatrixXd& C = m.covariance.matrix;
+  out.error_px = std::sqrt(std::max((J * C * J.transpose()).trace(), 0.0));
   out.jacobian = std::move(J);
   return out;
 }

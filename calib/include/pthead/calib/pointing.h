@@ -7,6 +7,7 @@
 
 #include <Eigen/Core>
 #include <optional>
+#include <vector>
 
 #include "pthead/calib/kinematics.h"
 #include "pthead/calib/solver.h"
@@ -54,6 +55,16 @@ Result<Eigen::Vector3d> TargetInBase(const PointingModel& model, const Calibrati
 // angles image it in front of the camera (a point on the pan axis, or inside
 // the camera's offset from it).
 Result<PanTilt> AimAt(const Calibration& calibration, const Eigen::Vector3d& base_point);
+
+// The model's calibration moved a thousandth of a sigma each way along
+// each parameter of its covariance (in its order), well inside where a
+// pixel is linear: the central differences of a prediction's Jacobian.
+// Empty without a covariance.
+struct Moved {
+  Calibration plus, minus;
+  double step = 0;  // from minus to plus, in the parameter's units
+};
+std::vector<Moved> MovedAlongTheCovariance(const PointingModel& model);
 
 // Where the target is imaged with the head at `at`, and the one-sigma error
 // of that prediction from the calibration's covariance: the radial RMS,
