@@ -252,11 +252,10 @@ Result<std::vector<PanTilt>> PosesSeeingTheChart(const PointingModel& model, con
   const double margin =
       constraints.margin * static_cast<double>(std::min(image_size.width, image_size.height));
   const double min_cos = std::cos(DegToRad(constraints.max_obliquity_deg));
-  // The outline's pixels at `at` by calibration `k`, with its base_from_world;
-  // false where a point is not in front of the camera.
-  auto outline_at = [&](const Calibration& k, const Rigid& k_base_from_world, const PanTilt& at,
+  // The outline's pixels by calibration `k` at `camera_from_world`; false
+  // where a point is not in front of the camera.
+  auto outline_in = [&](const Calibration& k, const Rigid& camera_from_world,
                         std::array<Eigen::Vector2d, 4>* pixels) {
-    const Rigid camera_from_world = BaseFromCamera(k, at).Inverse() * k_base_from_world;
     for (size_t i = 0; i < 4; ++i) {
       const Eigen::Vector3d x = camera_from_world * outline[i];
       if (!(x.z() > 0)) return false;
@@ -288,8 +287,9 @@ Result<std::vector<PanTilt>> PosesSeeingTheChart(const PointingModel& model, con
     std::array<Eigen::Vector2d, 4> plus, minus;
     for (Eigen::Index i = 0; i < n; ++i) {
       const Differences& d = moved[static_cast<size_t>(i)];
-      if (!outline_at(d.moved.plus, d.plus_base_from_world, at, &plus) ||
-          !outline_at(d.moved.minus, d.minus_base_from_world, at, &minus)) {
+      const Calibration &p = d.moved.plus, &m = d.moved.minus;
+      if (!outline_in(p, BaseFromCamera(p, at).Inverse() * d.plus_base_from_world, &plus) ||
+          !outline_in(m, BaseFromCamera(m, at).Inverse() * d.minus_base_from_world, &minus)) {
         return std::numeric_limits<double>::infinity();
       }
       for (size_t k = 0; k < 4; ++k) J[k].col(i) = (plus[k] - minus[k]) / d.moved.step;
@@ -305,7 +305,7 @@ Result<std::vector<PanTilt>> PosesSeeingTheChart(const PointingModel& model, con
     // The chart's normal against the optical axis.
     if (std::abs(camera_from_world.R(2, 2)) < min_cos) return false;
     std::array<Eigen::Vector2d, 4> pixels;
-    if (!outline_at(c, base_from_world, at, &pixels)) return false;
+    if (!outline_in(c, camera_from_world, &pixels)) return false;
     // The least distance of the outline to the image's edge.
     double inside = std::numeric_limits<double>::infinity();
     for (const Eigen::Vector2d& p : pixels) {
