@@ -30,6 +30,12 @@ std::vector<Eigen::Vector3d> Outline(const Chart& chart) {
   return {{lo.x(), lo.y(), 0}, {hi.x(), lo.y(), 0}, {hi.x(), hi.y(), 0}, {lo.x(), hi.y(), 0}};
 }
 
+// How far `p` lies inside the image: its least distance to an edge
+// (negative outside).
+double Inside(const Eigen::Vector2d& p, ImageSize image_size) {
+  return std::min({p.x(), p.y(), image_size.width - p.x(), image_size.height - p.y()});
+}
+
 // The problem of noise-free views of the chart at `angles` (view 0 first),
 // and the estimate with its camera_from_world at view 0 of them.
 struct Synthetic {
@@ -232,8 +238,7 @@ Result<double> ChartMarginPx(const Chart& chart, const std::vector<Eigen::Vector
   for (const Eigen::Vector3d& w : Outline(chart)) {
     const Eigen::Vector3d p = *H * Eigen::Vector3d(w.x(), w.y(), 1);
     if (!(p.z() > 0)) return -std::numeric_limits<double>::infinity();
-    const double u = p.x() / p.z(), v = p.y() / p.z();
-    margin = std::min({margin, u, v, image_size.width - u, image_size.height - v});
+    margin = std::min(margin, Inside(p.hnormalized(), image_size));
   }
   return margin;
 }
@@ -308,10 +313,7 @@ Result<std::vector<PanTilt>> PosesSeeingTheChart(const PointingModel& model, con
     if (!outline_in(c, camera_from_world, &pixels)) return false;
     // The least distance of the outline to the image's edge.
     double inside = std::numeric_limits<double>::infinity();
-    for (const Eigen::Vector2d& p : pixels) {
-      inside =
-          std::min({inside, p.x(), p.y(), image_size.width - p.x(), image_size.height - p.y()});
-    }
+    for (const Eigen::Vector2d& p : pixels) inside = std::min(inside, Inside(p, image_size));
     if (!(inside >= margin)) return false;
     return moved.empty() || inside >= margin + constraints.margin_sigmas * outline_error(at);
   };
