@@ -80,33 +80,52 @@ double Sharpness(const cv::Mat& grey) {
 
 // The saddle point of the smoothed image near `c`: a chessboard corner is
 // centrally symmetric, so after a symmetric blur it is a critical point of
-// the intensity. Fits I = a + bx + cy + dx^2 + exy + fy^2 on a 5x5 window,
-// recentred until it settles. Unbiased where OpenCV's refinements lock to
-// pixels by about 0.05 px.
+// the intensity. Fits I = a + bx + cy + dx^2 + exy + fy^2 on a 9x9 window,
+// each pixel weighed by a Gaussian of kSaddleWeightPx centred on the
+// estimate (not on the nearest pixel), until it settles. Samples symmetric
+// about the corner leave the even intensity no gradient term, however
+// poorly a quadratic fits it; a window centred on the nearest pixel is
+// asymmetric by the sub-pixel phase, and the misfit shifted its saddle by
+// 0.009 to 0.010 px RMS per axis on noise-free renders, the same at every
+// frame of a pose (0.003 to 0.006 with the weights: TheRepeatableErrorIsSmall
+// in detect_test). OpenCV's refinements lock to pixels by about 0.05 px.
+constexpr int kSaddleHalf = 4;
+constexpr double kSaddleWeightPx = 1.2;
 std::optional<Eigen::Vector2d> RefineSaddle(const cv::Mat& smooth, Eigen::Vector2d c) {
-  constexpr int kHalf = 2;
-  for (int it = 0; it < 10; ++it) {
+  for (int it = 0; it < 20; ++it) {
     const int cx = static_cast<int>(std::lround(c.x())), cy = static_cast<int>(std::lround(c.y()));
-    if (cx - kHalf < 0 || cy - kHalf < 0 || cx + kHalf >= smooth.cols ||
-        cy + kHalf >= smooth.rows) {
+    if (cx - kSaddleHalf < 0 || cy - kSaddleHalf < 0 || cx + kSaddleHalf >= smooth.cols ||
+        cy + kSaddleHalf >= smooth.rows) {
       return std::nullopt;
     }
-    Eigen::Matrix<double, 25, 6> A;
-    Eigen::Matrix<double, 25, 1> b;
-    int r = 0;
-    for (int dy = -kHalf; dy <= kHalf; ++dy) {
-      for (int dx = -kHalf; dx <= kHalf; ++dx, ++r) {
-        A.row(r) << 1, dx, dy, dx * dx, dx * dy, dy * dy;
-        b(r) = smooth.at<float>(cy + dy, cx + dx);
+    // The weighted normal equations, in coordinates about the estimate;
+    // the Gaussian's weights are a row's times a column's.
+    std::array<double, 2 * kSaddleHalf + 1> wx, wy;
+    for (int d = -kSaddleHalf; d <= kSaddleHalf; ++d) {
+      const double x = cx + d - c.x(), y = cy + d - c.y();
+      constexpr double k = -0.5 / (kSaddleWeightPx * kSaddleWeightPx);
+      wx[static_cast<size_t>(d + kSaddleHalf)] = std::exp(k * x * x);
+      wy[static_cast<size_t>(d + kSaddleHalf)] = std::exp(k * y * y);
+    }
+    Eigen::Matrix<double, 6, 6> AtA = Eigen::Matrix<double, 6, 6>::Zero();
+    Eigen::Matrix<double, 6, 1> Atb = Eigen::Matrix<double, 6, 1>::Zero();
+    for (int dy = -kSaddleHalf; dy <= kSaddleHalf; ++dy) {
+      for (int dx = -kSaddleHalf; dx <= kSaddleHalf; ++dx) {
+        const double x = cx + dx - c.x(), y = cy + dy - c.y();
+        const double w =
+            wx[static_cast<size_t>(dx + kSaddleHalf)] * wy[static_cast<size_t>(dy + kSaddleHalf)];
+        Eigen::Matrix<double, 6, 1> a;
+        a << 1, x, y, x * x, x * y, y * y;
+        AtA.selfadjointView<Eigen::Lower>().rankUpdate(a, w);
+        Atb += w * smooth.at<float>(cy + dy, cx + dx) * a;
       }
     }
-    const Eigen::Matrix<double, 6, 1> p = A.colPivHouseholderQr().solve(b);
+    const Eigen::Matrix<double, 6, 1> p = AtA.selfadjointView<Eigen::Lower>().ldlt().solve(Atb);
     Eigen::Matrix2d H;
     H << 2 * p(3), p(4), p(4), 2 * p(5);
     if (H.determinant() >= 0) return std::nullopt;  // not a saddle
-    const Eigen::Vector2d next =
-        Eigen::Vector2d(cx, cy) - H.inverse() * Eigen::Vector2d(p(1), p(2));
-    const bool settled = (next - c).norm() < 1e-4;
+    const Eigen::Vector2d next = c - H.inverse() * Eigen::Vector2d(p(1), p(2));
+    const bool settled = (next - c).norm() < 1e-5;
     c = next;
     if (settled) return c;
   }
@@ -154,7 +173,7 @@ Error TooBlurred(double sharpness) {
 // saddle point there.
 std::optional<Eigen::Vector2d> RefineCorner(const cv::Mat& source, const Eigen::Vector2d& c,
                                             double sigma) {
-  const int reach = 5;  // the 5x5 fit plus how far it may move
+  const int reach = kSaddleHalf + 3;  // the fit's window plus how far it may move
   const int r = reach + static_cast<int>(std::ceil(3 * sigma)) + 1;
   const int cx = static_cast<int>(std::lround(c.x())), cy = static_cast<int>(std::lround(c.y()));
   if (cx - r < 0 || cy - r < 0 || cx + r >= source.cols || cy + r >= source.rows) {

@@ -47,6 +47,32 @@ TEST(Detect, CornersWithinFiveHundredthsOfAPixel) {
   }
 }
 
+// The refinement's own error, the same at every frame of a pose (no noise
+// to average out): noise-free views at poses a fraction of a pixel apart,
+// near and far. The saddle fit centred on the nearest pixel left 0.0091 px
+// RMS per axis here; weighed about the estimate, 0.0034.
+TEST(Detect, TheRepeatableErrorIsSmall) {
+  double sum = 0;
+  int n = 0;
+  for (double z : {0.6, 1.0, 1.6}) {
+    sim::Scene scene;
+    scene.base_from_world.t.z() = z;
+    for (double pan_deg : {-8.0, -3.013, 4.507}) {
+      for (double tilt_deg : {-6.0, 5.33}) {
+        const Rendered r =
+            RenderView(scene, calib::BaseFromRobot(DegToRad(pan_deg), DegToRad(tilt_deg)));
+        auto found = DetectChessboard(r.image, scene.chart.cols, scene.chart.rows);
+        ASSERT_TRUE(found.ok()) << found.error().message;
+        for (size_t i = 0; i < found->size(); ++i) sum += ((*found)[i] - r.truth[i]).squaredNorm();
+        n += static_cast<int>(found->size());
+      }
+    }
+  }
+  const double per_axis = std::sqrt(sum / (2.0 * n));
+  std::cout << "repeatable error: " << per_axis << " px RMS per axis\n";
+  EXPECT_LT(per_axis, 0.0075);
+}
+
 // A big sensor: the grid is placed on a reduced copy (bounded time and
 // memory), the corners refined on the full image as accurately as on a
 // small one.
