@@ -99,25 +99,23 @@ std::optional<Eigen::Vector2d> RefineSaddle(const cv::Mat& smooth, Eigen::Vector
       return std::nullopt;
     }
     // The weighted normal equations, in coordinates about the estimate;
-    // the Gaussian's weights are a row's times a column's.
-    std::array<double, 2 * kSaddleHalf + 1> wx, wy;
-    for (int d = -kSaddleHalf; d <= kSaddleHalf; ++d) {
-      const double x = cx + d - c.x(), y = cy + d - c.y();
-      constexpr double k = -0.5 / (kSaddleWeightPx * kSaddleWeightPx);
-      wx[static_cast<size_t>(d + kSaddleHalf)] = std::exp(k * x * x);
-      wy[static_cast<size_t>(d + kSaddleHalf)] = std::exp(k * y * y);
-    }
+    // the Gaussian's weights are a column's times a row's.
+    constexpr int kSide = 2 * kSaddleHalf + 1;
+    constexpr double k = -0.5 / (kSaddleWeightPx * kSaddleWeightPx);
+    const auto offsets =
+        Eigen::Array<double, kSide, 1>::LinSpaced(kSide, -kSaddleHalf, kSaddleHalf);
+    const Eigen::Array<double, kSide, 1> x = offsets + (cx - c.x()), y = offsets + (cy - c.y());
+    const Eigen::Array<double, kSide, 1> wx = (k * x.square()).exp(), wy = (k * y.square()).exp();
     Eigen::Matrix<double, 6, 6> AtA = Eigen::Matrix<double, 6, 6>::Zero();
     Eigen::Matrix<double, 6, 1> Atb = Eigen::Matrix<double, 6, 1>::Zero();
-    for (int dy = -kSaddleHalf; dy <= kSaddleHalf; ++dy) {
-      for (int dx = -kSaddleHalf; dx <= kSaddleHalf; ++dx) {
-        const double x = cx + dx - c.x(), y = cy + dy - c.y();
-        const double w =
-            wx[static_cast<size_t>(dx + kSaddleHalf)] * wy[static_cast<size_t>(dy + kSaddleHalf)];
+    for (int j = 0; j < kSide; ++j) {
+      const float* row = smooth.ptr<float>(cy - kSaddleHalf + j) + (cx - kSaddleHalf);
+      for (int i = 0; i < kSide; ++i) {
         Eigen::Matrix<double, 6, 1> a;
-        a << 1, x, y, x * x, x * y, y * y;
+        a << 1, x[i], y[j], x[i] * x[i], x[i] * y[j], y[j] * y[j];
+        const double w = wx[i] * wy[j];
         AtA.selfadjointView<Eigen::Lower>().rankUpdate(a, w);
-        Atb += w * smooth.at<float>(cy + dy, cx + dx) * a;
+        Atb += w * row[i] * a;
       }
     }
     const Eigen::Matrix<double, 6, 1> p = AtA.selfadjointView<Eigen::Lower>().ldlt().solve(Atb);

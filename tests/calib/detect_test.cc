@@ -48,8 +48,8 @@ TEST(Detect, CornersWithinFiveHundredthsOfAPixel) {
 }
 
 // The refinement's own error, the same at every frame of a pose (no noise
-// to average out): noise-free views at poses a fraction of a pixel apart,
-// near and far. The saddle fit centred on the nearest pixel left 0.0091 px
+// to average out): noise-free views near and far, at poses that put the
+// corners at all sub-pixel phases. The saddle fit centred on the nearest pixel left 0.0091 px
 // RMS per axis here; weighed about the estimate, 0.0034.
 TEST(Detect, TheRepeatableErrorIsSmall) {
   double sum = 0;
