@@ -345,9 +345,9 @@ TEST_F(DaemonTest, VerifiesAGoodCalibrationAndFlagsAWrongStepOrAMovedCamera) {
 }
 
 // Averaged frames (issue 16): four frames a view, their corners averaged,
-// shrink the sigmas (the sensor noise is fresh in every frame; 0.57 times
-// here, docs/calibration.md: the detector's own error in a rendered corner
-// is the same in every frame and does not average out); a verification of
+// shrink the sigmas (the sensor noise is fresh in every frame; 0.52 times
+// here, not 0.5, docs/calibration.md: the detector's own error in a rendered
+// corner is the same in every frame and does not average out); a verification of
 // that calibration averages as many.
 TEST_F(DaemonTest, FourFramesAViewHalveTheSigmas) {
   TestDaemon daemon(dir_, Config());
