@@ -1,5 +1,6 @@
 #include "pthead/daemon/planner.h"
 
+#include <chrono>
 #include <cmath>
 
 #include "pthead/calib/pointing.h"
@@ -38,7 +39,7 @@ std::optional<calib::RunTiming> TimingOf(const Head& head, const PlanSpec& spec,
   calib::RunTiming t;
   t.pan = axis(speeds->pan, step.pan_deg);
   t.tilt = axis(speeds->tilt, step.tilt_deg);
-  t.settle_s = 1e-3 * spec.settle_ms;
+  t.settle_s = spec.settle_s;
   t.frame_s = head.FramePeriodS().value_or(0);
   t.first_frame_s = head.FrameWaitS().value_or(0);
   t.frames = spec.frames;
@@ -90,6 +91,7 @@ Result<PlanOutcome> PlanOnHead(const Head& head, const calib::Chart& chart,
   out.frame_period_s = head.FramePeriodS();
   out.frame_wait_s = head.FrameWaitS();
   out.finish_s_per_view = spec.finish_s_per_view;
+  out.settle_s = spec.settle_s;
   // The noise the calibration measured, for its frames a view, scaled to the plan's.
   out.image_sigma_px = spec.image_sigma_px.value_or(
       solution.report.image_sigma_px *
@@ -121,6 +123,7 @@ Result<PlanOutcome> PlanOnHead(const Head& head, const calib::Chart& chart,
     if (!c) return c.error().With(planning);
     kept = std::move(*c);
   }
+  const auto chosen_from = std::chrono::steady_clock::now();
   auto plan = calib::PlanViews(model, chart, *kept, request);
   if (!plan) return plan.error().With(planning);
   OnSteps(head, plan->angles, &out.planned);
@@ -139,6 +142,8 @@ Result<PlanOutcome> PlanOnHead(const Head& head, const calib::Chart& chart,
   if (!predicted) return predicted.error().With("predicting the paper's sequence");
   out.paper.stddev = *predicted;
   Time(paper, TimingOf(head, spec, 0), &out.paper);
+  out.choosing_s =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - chosen_from).count();
   return out;
 }
 
@@ -163,6 +168,7 @@ nlohmann::json ToJson(const PlanOutcome& plan, calib::KinematicsModel kinematics
   j["frame_period_s"] = plan.frame_period_s ? nlohmann::json(*plan.frame_period_s) : nullptr;
   j["frame_wait_s"] = plan.frame_wait_s ? nlohmann::json(*plan.frame_wait_s) : nullptr;
   j["finish_seconds_per_view"] = plan.finish_s_per_view;
+  j["settle_seconds"] = plan.settle_s;
   j["calibration"] = plan.calibration;
   return j;
 }

@@ -3,6 +3,7 @@
 #include <cmath>
 #include <cstdio>
 #include <future>
+#include <numeric>
 #include <thread>
 
 #include "pthead/calib/detect.h"
@@ -49,6 +50,7 @@ struct Sequencer::Captured {
   std::vector<cv::Mat> images;
   std::vector<std::future<Result<std::string>>> pngs;  // images[k] encoded
   std::vector<std::future<Result<std::vector<Eigen::Vector2d>>>> detections;
+  std::vector<double> vision_settles_ms;  // of the views after a move
 };
 
 class Sequencer::Stepper {
@@ -183,6 +185,7 @@ Status Sequencer::CaptureViews(const Lease& lease, Steps here, const Shots& shot
       auto settled = SettleSeen(lease, capture, steps, view);
       if (!settled) return settled.error();
       settled_ms = settled->ms;
+      if (move) out.vision_settles_ms.push_back(settled_ms);
       after = settled->frame.exposure_start_ns + 1;
       images.push_back(settled->frame.image);
     } else {
@@ -377,6 +380,10 @@ Result<SequenceResult> Sequencer::Run(const Lease& lease, const SequenceSpec& sp
   out.calibration.session = fs::relative(*folder, store_.dir()).string();
   out.calibration.frames_per_view = spec.frames_per_view;
   out.calibration.predicted_stddev = spec.predicted;
+  if (const std::vector<double>& ms = captured.vision_settles_ms; !ms.empty()) {
+    out.vision_settle_ms =
+        std::accumulate(ms.begin(), ms.end(), 0.0) / static_cast<double>(ms.size());
+  }
   out.report = WriteReport(
       report::CalibrationReport(out.calibration, *problem, chart_, captured.images), *folder);
 

@@ -714,6 +714,7 @@ json Service::Adopt(const SequenceResult& result, const Job& job) {
   }
   const auto views = static_cast<double>(result.calibration.solution.pan_tilt.size());
   if (views > 0) finish_s_per_view_ = result.finish_seconds / views;
+  if (result.vision_settle_ms) vision_settle_ms_ = *result.vision_settle_ms;
   spdlog::info(
       "job {}: done in {:.2f} s ({:.2f} s after the last frame), rms {:.3f} px, saved to {}",
       job.id, result.seconds, result.finish_seconds, result.calibration.solution.report.rms_px,
@@ -727,7 +728,8 @@ json Service::Adopt(const SequenceResult& result, const Job& job) {
 PlanSpec Service::PlanFor(const SequenceSpec& spec) const {
   PlanSpec plan;
   plan.solve = spec.solve;
-  plan.settle_ms = spec.settle_ms;
+  plan.settle_s = 1e-3 * spec.settle_ms;
+  plan.vision_settle = spec.settle.vision;
   plan.frames = spec.frames_per_view;
   plan.approach_deg = ApproachDeg(config_.sequence, true);
   return plan;
@@ -741,6 +743,14 @@ Result<Service::Planned> Service::PlanNow(const calib::CalibrationFile& estimate
   };
   const auto t0 = Clock::now();
   plan.finish_s_per_view = finish_s_per_view_;
+  if (const double seen_ms = vision_settle_ms_; plan.vision_settle && seen_ms > 0) {
+    // As long as the last run's vision settle took, to its settled frame's
+    // exposure: that frame comes as a fixed settle's first frame does, but
+    // for the half period a fixed settle waits on average for an exposure
+    // to begin (Head::FrameWaitS).
+    const double half_period_s = 0.5 * head_->FramePeriodS().value_or(0);
+    plan.settle_s = std::max(0.0, 1e-3 * seen_ms - half_period_s);
+  }
   // The bound is the whole planned calibration's, its planning too: as
   // long as the last one took.
   double planning = planning_s_;
@@ -753,10 +763,10 @@ Result<Service::Planned> Service::PlanNow(const calib::CalibrationFile& estimate
       *planned->planned.seconds + planning_s_ > *asked) {
     // The first plan since the daemon started did not know how long
     // planning takes, and does not fit with it: again, from the same
-    // candidates, leaving time for that plan and this one (no longer than
-    // it, and half as long again: plans vary). planning_s_ stays the first
-    // plan's, as long as a plan takes that finds its candidates.
-    planning = 2.5 * planning_s_;
+    // candidates, leaving time for that plan and this one (its choosing
+    // alone, and half as long again: plans vary). planning_s_ stays the
+    // first plan's, as long as a plan takes that finds its candidates.
+    planning = planning_s_ + 1.5 * planned->choosing_s;
     plan.max_seconds = *asked - planning;
     planned = PlanOnHead(*head_, config_.chart, estimate, start, plan, &candidates);
   }

@@ -564,7 +564,8 @@ TEST_F(DaemonTest, ApproachingEveryViewFromBelowCancelsBacklash) {
 // The vision settle (issue 16), at real speed: on the shipped head (its ring
 // decays to 5% within 150 ms) it waits about the fixed 300 ms; on a wobbly
 // head (600 ms) it waits as long as it must, where the fixed guess captures
-// a moving chart. session.json records each view's wait.
+// a moving chart. session.json records each view's wait, and a plan
+// made after the run counts the settle as it took there.
 TEST_F(DaemonTest, TheVisionSettleWaitsAsLongAsTheHeadRings) {
   auto run = [&](const std::string& settle, double ring_ms, std::vector<double>* waits) {
     json config = SimConfig(dir_, PTHEAD_SOURCE_DIR);  // real speed
@@ -578,6 +579,13 @@ TEST_F(DaemonTest, TheVisionSettleWaitsAsLongAsTheHeadRings) {
     const fs::path session = end["result"]["session_path"].get<std::string>();
     const json doc = json::parse(std::ifstream(session / "session.json"));
     for (const json& v : doc["views"]) waits->push_back(v["settle_ms"]);
+    // The views after a move are 1 and 2; the settled frame is the view's
+    // first, which the plan counts from half a period on (frame_wait_s).
+    const json plan = Result(client, "calibration.plan", {{"views", 3}});
+    const double expected = settle == "time" ? 0.3
+                                             : 1e-3 * ((*waits)[1] + (*waits)[2]) / 2 -
+                                                   0.5 * plan["frame_period_s"].get<double>();
+    EXPECT_NEAR(plan["settle_seconds"].get<double>(), expected, 1e-9) << plan.dump();
     EXPECT_EQ(daemon.Terminate(), 0);
     return end["result"]["rms_px"].get<double>();
   };

@@ -21,7 +21,12 @@ struct PlanSpec {
   calib::Objective objective = calib::Objective::kBalanced;
   std::optional<double> image_sigma_px;  // else the calibration's, for `frames` frames a view
   calib::SolveOptions solve;             // the camera model and kinematics to solve with
-  int settle_ms = 0;  // the run's (Service::PlanFor fills these from the sequence)
+  // The run's (Service::PlanFor fills these from the sequence): each
+  // view's wait after its move, before its first frame is asked for.
+  double settle_s = 0;
+  // The run settles by vision: Service::PlanNow times its settle as the
+  // daemon's last run with the vision settle took it (settle_s until one has).
+  bool vision_settle = false;
   int frames = 1;
   double approach_deg = 0;  // 0: straight moves
   // The work after the last frame, a view (calib::RunTiming): as the
@@ -47,7 +52,10 @@ struct PlanOutcome {
   std::optional<double> frame_period_s;  // empty: not measured yet, not counted in seconds
   std::optional<double> frame_wait_s;    // Head::FrameWaitS, counted for a view's first frame
   double finish_s_per_view = 0;          // PlanSpec's
+  double settle_s = 0;                   // PlanSpec's
   std::string calibration;               // the estimate's `created`
+  // Of the seconds PlanOnHead took, those after the candidates were found.
+  double choosing_s = 0;
 };
 
 // The angles a head reaches: its limits (software and unit), raised by

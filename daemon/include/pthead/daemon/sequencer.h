@@ -91,6 +91,9 @@ struct SequenceResult {
   // off back to the start until the session and its report were written,
   // and writing calibration.json (which waits for the return).
   double finish_seconds = 0;
+  // With the vision settle, its mean over the views after a move: from the
+  // move's end to the settled frame's exposure.
+  std::optional<double> vision_settle_ms;
 };
 
 struct VerifyResult {

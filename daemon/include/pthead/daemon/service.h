@@ -175,6 +175,8 @@ class Service {
   // (PlanSpec), and how long the last plan took that found its candidates.
   std::atomic<double> finish_s_per_view_{0};
   std::atomic<double> planning_s_{0};
+  // The last run's vision settle (SequenceResult), ms; 0: none yet.
+  std::atomic<double> vision_settle_ms_{0};
 
   mutable std::mutex jobs_mu_;
   std::map<int, std::shared_ptr<Job>> jobs_;  // the last few
