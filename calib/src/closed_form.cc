@@ -316,6 +316,34 @@ Result<Rigid> HandEyeLeastSquares(const std::vector<Motion>& motions) {
   return Rigid{R, A.jacobiSvd(Eigen::ComputeThinU | Eigen::ComputeThinV).solve(b)};
 }
 
+namespace {
+
+// The RMS reprojection error (px) of an initial estimate over all views,
+// each seen through the robot's pose as equation (4) composes it: view k's
+// camera_from_world is camera_from_robot robot_k_from_robot_0
+// robot_from_camera camera_from_world of view 0.
+double InitialRmsPx(const Problem& problem, const Intrinsics& intrinsics,
+                    const Rigid& camera_from_robot, const Rigid& camera_from_world) {
+  const Rigid base_from_world =
+      problem.views[0].base_from_robot * camera_from_robot.Inverse() * camera_from_world;
+  double sum = 0;
+  size_t n = 0;
+  for (const View& v : problem.views) {
+    const Rigid camera_from_world_k =
+        camera_from_robot * v.base_from_robot.Inverse() * base_from_world;
+    for (size_t i = 0; i < v.world.size(); ++i) {
+      const Eigen::Vector3d x = camera_from_world_k * v.world[i];
+      // A point behind the camera reprojects nowhere near its corner.
+      sum += x.z() > 0 ? (Project(intrinsics, x) - v.image[i]).squaredNorm()
+                       : std::numeric_limits<double>::infinity();
+      ++n;
+    }
+  }
+  return std::sqrt(sum / static_cast<double>(std::max<size_t>(n, 1)));
+}
+
+}  // namespace
+
 Result<InitialEstimate> EstimateInitial(const Problem& problem) {
   const size_t n = problem.views.size();
   if (n < 3) {
@@ -410,10 +438,26 @@ Result<InitialEstimate> EstimateInitial(const Problem& problem) {
     motions[k - 1].camera_b_from_camera_a =
         out.per_view_camera_from_world[k] * out.per_view_camera_from_world[k - 1].Inverse();
   }
-  auto X = motions.size() == 2 ? HandEyePaper(motions) : HandEyeLeastSquares(motions);
+  out.camera_from_world = out.per_view_camera_from_world[0];
+  auto X = HandEyeLeastSquares(motions);
   if (!X) return X.error();
   out.camera_from_robot = *X;
-  out.camera_from_world = out.per_view_camera_from_world[0];
+  if (motions.size() == 2) {
+    // Equation (10)'s axis is the cross product of the axis differences
+    // kc - kg, which vanish as camera_from_robot's rotation does: for a
+    // camera mounted square to the head (R near the identity, the usual
+    // mount) the axis is then the noise's, and the angle, from the two atan
+    // terms, may come out tens of degrees wrong (with the chart at 1.6 m,
+    // 63 degrees in 1 of 300 noisy runs, where LM then ends in a false
+    // minimum). Park and Martin's rotation has no such singularity: the
+    // start is whichever of the two reprojects better.
+    auto paper = HandEyePaper(motions);
+    if (!paper) return paper.error();
+    if (InitialRmsPx(problem, out.intrinsics, *paper, out.camera_from_world) <=
+        InitialRmsPx(problem, out.intrinsics, *X, out.camera_from_world)) {
+      out.camera_from_robot = *paper;
+    }
+  }
   return out;
 }
 

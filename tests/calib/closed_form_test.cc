@@ -117,6 +117,42 @@ TEST(InitialEstimate, PlanarPaperSequenceIsNearTheTruth) {
   EXPECT_LT(RotationError(est->camera_from_robot.R, s.scene.camera_from_robot.R), DegToRad(2));
 }
 
+// Equation (10) takes its axis from the cross product of the axis
+// differences kc - kg, which vanish for a camera mounted square to the head:
+// then that axis is the noise's, and now and then the angle comes out far
+// off. Three views a planner picks for a chart at 1.6 m (its two motions'
+// axes 8 degrees apart), 300 noisy runs: equation (10) alone is 63 degrees
+// off in one, and the initial estimate, which takes Park and Martin's
+// rotation where that reprojects better, stays within 10 degrees, where LM
+// finds the truth.
+TEST(InitialEstimate, SurvivesEquationTensSingularityForASquareMount) {
+  sim::Scene scene;
+  scene.base_from_world.t = Eigen::Vector3d(-0.1, -0.07, 1.6);
+  ASSERT_LT(RotationAngle(scene.camera_from_robot.R), 1e-12);  // mounted square
+  const std::vector<PanTilt> angles = {
+      {0, 0}, {DegToRad(18), DegToRad(12.5)}, {DegToRad(-17.5), DegToRad(-16)}};
+  const Scenario s = sim::PanTiltScenario("far", scene, sim::SimPanTiltConfig{}, angles);
+  double worst_paper = 0, worst = 0;
+  for (std::uint64_t seed = 1000; seed < 1300; ++seed) {
+    const Problem p = sim::Observe(s, 0.03, seed);
+    auto est = EstimateInitial(p);
+    ASSERT_TRUE(est.ok()) << est.error().message;
+    worst = std::max(worst, RotationError(est->camera_from_robot.R, scene.camera_from_robot.R));
+    std::vector<Motion> motions(2);
+    for (size_t k = 1; k < 3; ++k) {
+      motions[k - 1].robot_b_from_robot_a =
+          p.views[k].base_from_robot.Inverse() * p.views[k - 1].base_from_robot;
+      motions[k - 1].camera_b_from_camera_a =
+          est->per_view_camera_from_world[k] * est->per_view_camera_from_world[k - 1].Inverse();
+    }
+    auto paper = HandEyePaper(motions);
+    ASSERT_TRUE(paper.ok());
+    worst_paper = std::max(worst_paper, RotationError(paper->R, scene.camera_from_robot.R));
+  }
+  EXPECT_GT(worst_paper, DegToRad(30));
+  EXPECT_LT(worst, DegToRad(10));
+}
+
 // A coplanar points chart whose plane is not z = 0 takes the planar path in
 // a frame fitted to its plane: the estimate is the one of the same board at
 // z = 0, carried into the tilted frame.

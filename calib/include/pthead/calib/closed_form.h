@@ -8,7 +8,9 @@
 //    motions (AX = XB), by axis differences and the two atan terms.
 // For planar charts, where equation (9) is singular, a homography per view
 // with the focal length fixed by the known robot rotations; for more than two
-// motions, the least-squares rotation of Park and Martin (1994).
+// motions, the least-squares rotation of Park and Martin (1994), and for two
+// that too where it reprojects better than equation (10), which is singular
+// for a camera mounted square to the robot (EstimateInitial).
 #pragma once
 
 #include <Eigen/Core>
@@ -67,7 +69,9 @@ Result<Rigid> HandEyeLeastSquares(const std::vector<Motion>& motions);
 
 // The initial estimate of the whole calibration (paper section 4): the
 // intrinsics (mean of per-view equation (9) estimates, or the planar
-// estimate), camera_from_world of view 0, and camera_from_robot.
+// estimate), camera_from_world of view 0, and camera_from_robot (from two
+// motions, equations (10) and (11) or Park and Martin's rotation, whichever
+// reprojects all views better; from more, Park and Martin's).
 struct InitialEstimate {
   Intrinsics intrinsics;
   Rigid camera_from_robot;
