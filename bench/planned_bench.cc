@@ -5,6 +5,8 @@
 //    and the hand-eye translation's three members, against the mean
 //    predicted_stddev and the mean reported stddev (target: within 25%),
 //    each run from its own seeded start within a degree of the middle;
+//    with the band a right sigma's ratio falls in 9 times in 10 for as
+//    many runs (0.74 to 1.25 for 20);
 //  - better: the spread of ku and of the hand-eye translation against the
 //    paper's sequence's (target: 10 times smaller for 8 views);
 //  - fast: each run's seconds (for planned views, from the planning on)
@@ -158,6 +160,18 @@ void Print(const std::vector<Row>& rows) {
       std::printf("\n");
     }
   }
+  // A spread over n runs is itself uncertain: n (spread / sigma)^2 is
+  // chi-square with n degrees of freedom when the sigma is right (and the
+  // estimates unbiased). Its 5% and 95% points, by Wilson and Hilferty's
+  // cube-root approximation (within 1% from 10 degrees of freedom on).
+  std::printf("\nspread / sigma when the sigma is right, 9 times in 10:");
+  for (const Row& r : rows) {
+    if (r.runs < 2) continue;
+    const double n = r.runs, c = 2 / (9 * n);
+    auto point = [&](double z) { return std::sqrt(std::pow(1 - c + z * std::sqrt(c), 3)); };
+    std::printf(" %s (%d runs) %.2f to %.2f;", r.name.c_str(), r.runs, point(-1.645), point(1.645));
+  }
+  std::printf("\n");
 }
 
 }  // namespace
