@@ -7,6 +7,8 @@
 #include <opencv2/calib3d.hpp>
 #include <opencv2/core.hpp>
 
+#include "pthead/calib/solver.h"
+
 namespace pthead::calib {
 namespace {
 
@@ -316,34 +318,6 @@ Result<Rigid> HandEyeLeastSquares(const std::vector<Motion>& motions) {
   return Rigid{R, A.jacobiSvd(Eigen::ComputeThinU | Eigen::ComputeThinV).solve(b)};
 }
 
-namespace {
-
-// The RMS reprojection error (px) of an initial estimate over all views,
-// each seen through the robot's pose as equation (4) composes it: view k's
-// camera_from_world is camera_from_robot robot_k_from_robot_0
-// robot_from_camera camera_from_world of view 0.
-double InitialRmsPx(const Problem& problem, const Intrinsics& intrinsics,
-                    const Rigid& camera_from_robot, const Rigid& camera_from_world) {
-  const Rigid base_from_world =
-      problem.views[0].base_from_robot * camera_from_robot.Inverse() * camera_from_world;
-  double sum = 0;
-  size_t n = 0;
-  for (const View& v : problem.views) {
-    const Rigid camera_from_world_k =
-        camera_from_robot * v.base_from_robot.Inverse() * base_from_world;
-    for (size_t i = 0; i < v.world.size(); ++i) {
-      const Eigen::Vector3d x = camera_from_world_k * v.world[i];
-      // A point behind the camera reprojects nowhere near its corner.
-      sum += x.z() > 0 ? (Project(intrinsics, x) - v.image[i]).squaredNorm()
-                       : std::numeric_limits<double>::infinity();
-      ++n;
-    }
-  }
-  return std::sqrt(sum / static_cast<double>(std::max<size_t>(n, 1)));
-}
-
-}  // namespace
-
 Result<InitialEstimate> EstimateInitial(const Problem& problem) {
   const size_t n = problem.views.size();
   if (n < 3) {
@@ -453,8 +427,10 @@ Result<InitialEstimate> EstimateInitial(const Problem& problem) {
     // start is whichever of the two reprojects better.
     auto paper = HandEyePaper(motions);
     if (!paper) return paper.error();
-    if (InitialRmsPx(problem, out.intrinsics, *paper, out.camera_from_world) <=
-        InitialRmsPx(problem, out.intrinsics, *X, out.camera_from_world)) {
+    auto rms = [&](const Rigid& camera_from_robot) {
+      return Rms({out.intrinsics, camera_from_robot, out.camera_from_world, {}}, problem);
+    };
+    if (rms(*paper) <= rms(*X)) {
       out.camera_from_robot = *paper;
     }
   }
