@@ -1,12 +1,13 @@
 // Planned views against the paper's sequence (calib/planning.h). For three
 // geometries (the shipped simulated head, the chart nearer and farther, the
 // camera further off the axes) and each sequence (the paper's, planned 3, 8
-// and 12 views, and 8 views planned within 3 times the paper's seconds;
-// balanced objective), prints with no pass/fail: the sigmas of ku and of the
+// and 12 views, and 8 views planned within 3 times the paper's seconds,
+// of one frame a view and of as many as the plan chooses; balanced
+// objective), prints with no pass/fail: the sigmas of ku and of the
 // hand-eye translation predicted before moving, the RMS error against the
 // ground truth achieved over seeded solves, the run's seconds on the
 // simulated unit (calib::RunSeconds: its speed and acceleration, the
-// daemon's default settle, one frame a view; the planned runs approach
+// daemon's default settle, one frame a view unless chosen; the planned runs approach
 // every view from below) and how long the planning took. With --distances,
 // instead, the paper's sigmas over planned 8's, both ways, for the chart
 // from 0.5 to 2 m in front of the head.
@@ -167,9 +168,9 @@ int main(int argc, char** argv) {
   for (const Geometry& g : Geometries()) {
     const Start s = StartOf(g.scene);
     auto row = [&](const std::string& name, const std::vector<calib::PanTilt>& angles,
-                   double seconds, double planning_ms) {
-      auto predicted = calib::PredictUncertainty(s.model, s.chart, angles, sigma, {});
-      const Achieved a = Solves(g.scene, angles, sigma, runs);
+                   double seconds, double planning_ms, double noise_px) {
+      auto predicted = calib::PredictUncertainty(s.model, s.chart, angles, noise_px, {});
+      const Achieved a = Solves(g.scene, angles, noise_px, runs);
       if (!predicted.ok()) {
         std::printf("| %s | %s | %s |\n", g.name.c_str(), name.c_str(),
                     predicted.error().message.c_str());
@@ -181,7 +182,7 @@ int main(int argc, char** argv) {
                   planning_ms);
     };
     const double paper_s = calib::RunSeconds(s.paper, SimTiming(false));
-    row("paper (3 views)", s.paper, paper_s, 0);
+    row("paper (3 views)", s.paper, paper_s, 0, sigma);
     auto planned = [&](const std::string& name, const calib::PlanRequest& request) {
       const auto t0 = std::chrono::steady_clock::now();
       auto plan = calib::PlanViews(s.model, s.chart, s.image_size, request);
@@ -192,14 +193,21 @@ int main(int argc, char** argv) {
                     plan.error().message.c_str());
         return;
       }
-      row(name + " (" + std::to_string(plan->angles.size()) + " views)", plan->angles,
-          plan->seconds.value_or(NAN), ms);
+      std::string views = std::to_string(plan->angles.size()) + " views";
+      if (plan->frames > 1) views += " of " + std::to_string(plan->frames) + " frames";
+      row(name + " (" + views + ")", plan->angles, plan->seconds.value_or(NAN), ms,
+          plan->image_sigma_px);
     };
     for (int views : {3, 8, 12})
       planned("planned " + std::to_string(views), RequestFor(s, views, sigma));
     calib::PlanRequest bounded = RequestFor(s, 8, sigma);
     bounded.max_seconds = 3 * paper_s;
     planned("8 in 3x", bounded);
+    // The frames a view chosen too, a quarter of the noise repeating in
+    // every frame (as the daemon measures it on the simulated head); the
+    // solves then draw independent noise of the averaged frames' sigma.
+    bounded.frame_noise = calib::FrameNoise{sigma * std::sqrt(1 - 0.25 * 0.25), sigma * 0.25};
+    planned("8 in 3x, frames chosen", bounded);
   }
   return 0;
 }

@@ -14,12 +14,15 @@
 //    unit's speed and acceleration, the settle, the frames, the return)
 //    plus the solve (target: at most 1.3 times).
 // Usage: planned_bench [--runs N (default 20)] [--settle time | time:MS | vision | vision:PX]
-//                      [--only8] [--geometry shipped | near | far | off]
+//                      [--only8 | --bounded] [--geometry shipped | near | far | off]
+//                      [--no-ring]
 // --settle time:MS is a fixed settle of MS ms, vision:PX the vision settle
 // with settle_px PX (default: the config's defaults); --only8 runs the
-// paper's sequence and 8 views alone; --geometry moves the chart to 0.6 m
+// paper's sequence and 8 views alone, --bounded the paper's sequence and 8
+// views within 3 times its time alone (N runs each); --geometry moves the chart to 0.6 m
 // (near) or 1.6 m (far), or the camera 15 cm off the axes (off, the chart
-// moved with it), as plan_bench does. A last row plans 8 views within 3 times the paper's
+// moved with it), as plan_bench does; --no-ring stills the head the moment
+// a move ends (no vibration after it). A last row plans 8 views within 3 times the paper's
 // sequence's mean time (max_seconds).
 #include <cmath>
 #include <cstdio>
@@ -62,7 +65,8 @@ struct Row {
   std::vector<double> predicted = std::vector<double>(7, 0.0);  // mean
   std::vector<double> reported = std::vector<double>(7, 0.0);   // mean
   double seconds = 0, minimum = 0, worst_ratio = 0;
-  double views = 0;  // mean
+  double views = 0;   // mean
+  double frames = 0;  // a view, mean
 };
 
 // Runs a job and waits for its end event.
@@ -117,6 +121,7 @@ bool Collect(RpcClient& client, const json& params, int runs, Row* row) {
     row->seconds += seconds / runs;
     const size_t views = c.contains("plan") ? c["plan"]["targets_steps"].size() : 3;
     row->views += static_cast<double>(views) / runs;
+    row->frames += c.value("frames_per_view", 1.0) / runs;
     row->minimum += minimum / runs;
     if (minimum > 0) row->worst_ratio = std::max(row->worst_ratio, seconds / minimum);
   }
@@ -130,14 +135,14 @@ void Print(const std::vector<Row>& rows) {
   for (const char* n : {"ku", "t (mm)"}) {
     std::printf(" | %-6s pred   rep    spread", n);
   }
-  std::printf(" | views | seconds  minimum  ratio (worst)\n");
+  std::printf(" | views frames | seconds  minimum  ratio (worst)\n");
   for (const Row& r : rows) {
     const double tp = 1e3 * std::hypot(r.predicted[4], r.predicted[5], r.predicted[6]);
     const double tr = 1e3 * std::hypot(r.reported[4], r.reported[5], r.reported[6]);
     const double ts = 1e3 * std::hypot(r.spread[4], r.spread[5], r.spread[6]);
     std::printf("%-12s %4d |        %-6.3f %-6.3f %-6.3f |        %-6.3f %-6.3f %-6.3f",
                 r.name.c_str(), r.runs, r.predicted[0], r.reported[0], r.spread[0], tp, tr, ts);
-    std::printf(" | %5.1f | %7.2f", r.views, r.seconds);
+    std::printf(" | %5.1f %6.1f | %7.2f", r.views, r.frames, r.seconds);
     if (r.minimum > 0) {
       std::printf("  %7.2f  %.2f (%.2f)\n", r.minimum, r.seconds / r.minimum, r.worst_ratio);
     } else {
@@ -179,7 +184,7 @@ void Print(const std::vector<Row>& rows) {
 int main(int argc, char** argv) {
   int runs = 20;
   std::string settle = "time", geometry = "shipped";
-  bool all = true;
+  bool all = true, bounded_only = false, ring = true;
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
     if (a == "--runs" && i + 1 < argc) {
@@ -190,6 +195,10 @@ int main(int argc, char** argv) {
       geometry = argv[++i];
     } else if (a == "--only8") {
       all = false;
+    } else if (a == "--bounded") {
+      bounded_only = true;
+    } else if (a == "--no-ring") {
+      ring = false;
     } else {
       runs = 0;  // usage
     }
@@ -205,7 +214,7 @@ int main(int argc, char** argv) {
        !(vision_px && settle_px > 0))) {
     std::fprintf(stderr,
                  "usage: planned_bench [--runs N >= 2] [--settle time|time:MS|vision|vision:PX] "
-                 "[--only8] [--geometry shipped|near|far|off]\n");
+                 "[--only8 | --bounded] [--geometry shipped|near|far|off] [--no-ring]\n");
     return 2;
   }
   const fs::path dir = fs::temp_directory_path() / ("planned_bench." + std::to_string(::getpid()));
@@ -216,6 +225,7 @@ int main(int argc, char** argv) {
   if (fixed_ms) config["sequence"] = {{"settle_ms", settle_ms}};
   if (vision_px) config["sequence"] = {{"settle", "vision"}, {"settle_px", settle_px}};
   json& sim = config["sim"];
+  if (!ring) sim["pan_tilt"]["settle_amplitude_deg"] = 0;
   if (geometry == "near") sim["base_from_world"]["t"] = {-0.1, -0.07, 0.6};
   if (geometry == "far") sim["base_from_world"]["t"] = {-0.1, -0.07, 1.6};
   if (geometry == "off") {
@@ -242,7 +252,7 @@ int main(int argc, char** argv) {
     if (!Collect(client, json::object(), runs, &paper)) return 1;
     rows.push_back(paper);
     for (int views : {3, 8, 12}) {
-      if (!all && views != 8) continue;
+      if ((!all && views != 8) || bounded_only) continue;
       Row planned{"planned " + std::to_string(views)};
       const int n = views == 8 ? runs : std::max(2, runs / 4);
       if (!Collect(client, {{"motions", "planned"}, {"views", views}}, n, &planned)) return 1;
@@ -251,7 +261,7 @@ int main(int argc, char** argv) {
     const double bound = 3 * rows[0].seconds;
     Row bounded{"8 in 3x"};
     if (!Collect(client, {{"motions", "planned"}, {"views", 8}, {"max_seconds", bound}},
-                 std::max(2, runs / 2), &bounded)) {
+                 bounded_only ? runs : std::max(2, runs / 2), &bounded)) {
       return 1;
     }
     rows.push_back(bounded);
@@ -259,10 +269,12 @@ int main(int argc, char** argv) {
     (void)daemon.Terminate();
   }
   Print(rows);
-  const Row& eight = rows[all ? 2 : 1];
   auto t = [](const Row& r) { return std::hypot(r.spread[4], r.spread[5], r.spread[6]); };
-  std::printf("\nku: paper / planned 8 = %.1f; t: %.1f\n", rows[0].spread[0] / eight.spread[0],
-              t(rows[0]) / t(eight));
+  if (!bounded_only) {
+    const Row& eight = rows[all ? 2 : 1];
+    std::printf("\nku: paper / planned 8 = %.1f; t: %.1f\n", rows[0].spread[0] / eight.spread[0],
+                t(rows[0]) / t(eight));
+  }
   std::printf("ku: paper / 8 in 3x = %.1f; t: %.1f\n", rows[0].spread[0] / rows.back().spread[0],
               t(rows[0]) / t(rows.back()));
   fs::remove_all(dir);

@@ -455,12 +455,23 @@ void PrintPlan(const json& p) {
   if (p["estimate"].value("paper_sequence_run", false)) {
     PrintLine("no calibration yet: the daemon ran the paper's sequence first, for an estimate");
   }
-  PrintSigmaTable(
-      {"paper's sequence", "planned, " + std::to_string(p["views"].get<int>()) + " views"},
-      {p["paper"]["predicted_stddev"], p["predicted_stddev"]},
-      {p["paper"]["predicted_seconds"], p["predicted_seconds"]});
-  std::printf("predicted at %.4f px image noise, from the calibration of %s\n",
-              p["image_sigma_px"].get<double>(), p["estimate"].value("calibration", "").c_str());
+  const int frames = p.value("frames_per_view", 1);
+  std::string planned = "planned, " + std::to_string(p["views"].get<int>()) + " views";
+  if (frames > 1) planned += " of " + std::to_string(frames) + " frames";
+  PrintSigmaTable({"paper's sequence", planned},
+                  {p["paper"]["predicted_stddev"], p["predicted_stddev"]},
+                  {p["paper"]["predicted_seconds"], p["predicted_seconds"]});
+  std::printf(
+      "predicted at %.4f px image noise a view (the paper's %.4f), from the calibration "
+      "of %s\n",
+      p["image_sigma_px"].get<double>(), p["paper"].value("image_sigma_px", 0.0),
+      p["estimate"].value("calibration", "").c_str());
+  if (const json& noise = p.value("image_noise", json()); noise.is_object()) {
+    std::printf(
+        "frames a view chosen within max_seconds: of the noise, %.4f px is fresh in every "
+        "frame and %.4f px repeats\n",
+        noise["fresh_px"].get<double>(), noise["repeating_px"].get<double>());
+  }
   if (p["frame_period_s"].is_null()) {
     PrintLine("(the frame period is not known yet: the seconds leave the frames out)");
   }
@@ -542,7 +553,8 @@ void AddCalibrate(CLI::App& app, Handlers& handlers) {
                   "--planned: balanced (default), hand_eye or intrinsics")
       ->needs(planned);
   sub->add_option("--max-seconds", o->max_seconds,
-                  "--planned: the best plan of 3 to N views that takes at most S seconds")
+                  "--planned: the best plan of 3 to N views, and of 1 to 4 frames a view "
+                  "(unless --frames-per-view), that takes at most S seconds")
       ->check(CLI::PositiveNumber)
       ->needs(planned);
   sub->add_option("--method", o->method, "lm (default), ea or closed-form");
@@ -576,6 +588,7 @@ void AddCalibrate(CLI::App& app, Handlers& handlers) {
     if (o->views) plan["views"] = *o->views;
     if (!o->objective.empty()) plan["objective"] = o->objective;
     if (o->max_seconds) plan["max_seconds"] = *o->max_seconds;
+    if (o->frames_per_view) plan["frames_per_view"] = *o->frames_per_view;
     int exit = 0;
     auto predicted = s.Call("calibration.plan", plan, true, &exit);
     if (!predicted) return exit;
@@ -689,6 +702,7 @@ void AddCalibration(CLI::App& app, Handlers& handlers) {
     std::optional<int> views;
     std::string objective;
     std::optional<double> max_seconds, image_sigma_px;
+    std::optional<int> frames_per_view;
   };
   auto po = std::make_shared<PlanOptions>();
   planner->add_option("--views", po->views, "How many views, the start among them (default 8)")
@@ -696,8 +710,14 @@ void AddCalibration(CLI::App& app, Handlers& handlers) {
   planner->add_option("--objective", po->objective, "balanced (default), hand_eye or intrinsics");
   planner
       ->add_option("--max-seconds", po->max_seconds,
-                   "The best plan of 3 to N views that takes at most S seconds")
+                   "The best plan of 3 to N views, and of 1 to 4 frames a view, that takes "
+                   "at most S seconds")
       ->check(CLI::PositiveNumber);
+  planner
+      ->add_option("--frames-per-view", po->frames_per_view,
+                   "Frames a view, their corners averaged (default: the config's; with "
+                   "--max-seconds, chosen)")
+      ->check(CLI::Range(1, 64));
   planner
       ->add_option("--image-sigma", po->image_sigma_px,
                    "Image noise, px (default: what the calibration measured)")
@@ -708,6 +728,7 @@ void AddCalibration(CLI::App& app, Handlers& handlers) {
     if (!po->objective.empty()) params["objective"] = po->objective;
     if (po->max_seconds) params["max_seconds"] = *po->max_seconds;
     if (po->image_sigma_px) params["image_sigma_px"] = *po->image_sigma_px;
+    if (po->frames_per_view) params["frames_per_view"] = *po->frames_per_view;
     return s.CallAndPrint("calibration.plan", params, true, PrintPlan);
   };
   auto* exporter =

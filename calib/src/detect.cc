@@ -389,4 +389,33 @@ Result<std::vector<Eigen::Vector2d>> DetectChessboardAveraged(const std::vector<
   return sum;
 }
 
+Result<double> FreshNoisePx(const std::vector<std::vector<Eigen::Vector2d>>& frames) {
+  const size_t n = frames.empty() ? 0 : frames[0].size();
+  bool same = frames.size() >= 2 && n >= 2;
+  for (const auto& f : frames) same = same && f.size() == n;
+  if (!same) {
+    return MakeError(ErrorCode::kInvalidArgument,
+                     "the noise between frames needs the same corners, at least 2, in at least 2 "
+                     "frames");
+  }
+  // Each frame's corners about their own mean, then each corner about its
+  // mean over the frames.
+  std::vector<std::vector<Eigen::Vector2d>> about(frames.size());
+  for (size_t f = 0; f < frames.size(); ++f) {
+    Eigen::Vector2d mean = Eigen::Vector2d::Zero();
+    for (const Eigen::Vector2d& p : frames[f]) mean += p;
+    mean /= static_cast<double>(n);
+    for (const Eigen::Vector2d& p : frames[f]) about[f].push_back(p - mean);
+  }
+  double sum = 0;
+  for (size_t i = 0; i < n; ++i) {
+    Eigen::Vector2d mean = Eigen::Vector2d::Zero();
+    for (const auto& f : about) mean += f[i];
+    mean /= static_cast<double>(frames.size());
+    for (const auto& f : about) sum += (f[i] - mean).squaredNorm();
+  }
+  // u and v, less a degree of freedom of the frames' and of the corners' each.
+  return std::sqrt(sum / (2 * static_cast<double>((frames.size() - 1) * (n - 1))));
+}
+
 }  // namespace pthead::calib

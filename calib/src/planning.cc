@@ -96,18 +96,30 @@ class Cost {
   // With its rows and columns scaled to a unit diagonal, the matrix is
   // L L^T, and C_jj = d_j^2 |L^-1 e_j|^2, needed only where W weighs.
   double operator()(const Eigen::MatrixXd& information) const {
-    Eigen::MatrixXd I = information;
-    I.diagonal() += prior_;
-    const Eigen::VectorXd d = I.diagonal().cwiseSqrt().cwiseInverse();
-    const Eigen::LLT<Eigen::MatrixXd> llt(d.asDiagonal() * I * d.asDiagonal());
+    I_ = information;
+    return OfScratch();
+  }
+  // Of scale (a + b), with no allocation once sized: the greedy choice
+  // tries thousands of these.
+  double operator()(const Eigen::MatrixXd& a, const Eigen::MatrixXd& b, double scale) const {
+    I_.noalias() = scale * (a + b);
+    return OfScratch();
+  }
+
+ private:
+  double OfScratch() const {
+    I_.diagonal() += prior_;
+    d_ = I_.diagonal().cwiseSqrt().cwiseInverse();
+    I_ = d_.asDiagonal() * I_ * d_.asDiagonal();
+    llt_.compute(I_);
     const auto columns = static_cast<Eigen::Index>(weighed_.size());
-    Eigen::MatrixXd E = Eigen::MatrixXd::Zero(I.rows(), columns);
-    for (Eigen::Index c = 0; c < columns; ++c) E(weighed_[static_cast<size_t>(c)], c) = 1;
-    llt.matrixL().solveInPlace(E);
+    E_.setZero(I_.rows(), columns);
+    for (Eigen::Index c = 0; c < columns; ++c) E_(weighed_[static_cast<size_t>(c)], c) = 1;
+    llt_.matrixL().solveInPlace(E_);
     double cost = 0;
     for (Eigen::Index c = 0; c < columns; ++c) {
       const Eigen::Index j = weighed_[static_cast<size_t>(c)];
-      cost += weights_[static_cast<size_t>(c)] * d(j) * d(j) * E.col(c).squaredNorm();
+      cost += weights_[static_cast<size_t>(c)] * d_(j) * d_(j) * E_.col(c).squaredNorm();
     }
     return cost;
   }
@@ -116,6 +128,10 @@ class Cost {
   Eigen::VectorXd prior_;
   std::vector<Eigen::Index> weighed_;  // the parameters W weighs
   std::vector<double> weights_;        // and their weights
+  // Scratch, reused from call to call.
+  mutable Eigen::MatrixXd I_, E_;
+  mutable Eigen::VectorXd d_;
+  mutable Eigen::LLT<Eigen::MatrixXd> llt_;
 };
 
 // Seconds from `from` to `to`, reached moving up on both axes when
@@ -163,6 +179,10 @@ double MoveSeconds(double distance_rad, const AxisDynamics& axis) {
   // Reaches cruise speed after v/a seconds and v^2/(2a) radians, each way.
   if (d >= v * v / a) return d / v + v / a;
   return 2 * std::sqrt(d / a);
+}
+
+double FrameNoise::At(int frames) const {
+  return std::sqrt(fresh_px * fresh_px / std::max(1, frames) + repeating_px * repeating_px);
 }
 
 double FramesSeconds(const RunTiming& timing) {
@@ -418,24 +438,29 @@ Result<MotionPlan> PlanViews(const PointingModel& model, const Chart& chart,
   struct Greedy {
     std::vector<PanTilt> angles;
     double cost = std::numeric_limits<double>::infinity();
+    int frames = 1;
   };
   const double grid = DegToRad(request.constraints.grid_deg);
-  const double least_view_s = timed ? std::min(MoveSeconds(grid, request.timing->pan),
-                                               MoveSeconds(grid, request.timing->tilt)) +
-                                          request.timing->settle_s + FramesSeconds(*request.timing)
-                                    : 0;
-  auto greedy = [&](int views) -> std::optional<Greedy> {
+  // `views` views of `frames` frames each, timed by `timing` (when the plan
+  // is bounded), each view's information `scale` times its one frame's.
+  auto greedy = [&](int views, int frames, const std::optional<RunTiming>& timing,
+                    double scale) -> std::optional<Greedy> {
+    const double least_view_s =
+        timed ? std::min(MoveSeconds(grid, timing->pan), MoveSeconds(grid, timing->tilt)) +
+                    timing->settle_s + FramesSeconds(*timing)
+              : 0;
     Greedy g;
     g.angles = {request.start};
+    g.frames = frames;
     Eigen::MatrixXd sum = info.per_view[0];
     std::vector<bool> taken(all.size(), false);
     taken[0] = true;
     auto too_long = [&](const PanTilt& added) {
       if (!timed) return false;
-      const RunTiming& t = *request.timing;
       const auto still_to_come =
           static_cast<double>(views) - static_cast<double>(g.angles.size()) - 1;
-      return RunSeconds(CheapestInsertion(g.angles, added, t), t) + still_to_come * least_view_s >
+      return RunSeconds(CheapestInsertion(g.angles, added, *timing), *timing) +
+                 still_to_come * least_view_s >
              *request.max_seconds;
     };
     while (static_cast<int>(g.angles.size()) < views) {
@@ -443,7 +468,7 @@ Result<MotionPlan> PlanViews(const PointingModel& model, const Chart& chart,
       size_t pick = 0;
       for (size_t i = 1; i < all.size(); ++i) {
         if (taken[i]) continue;
-        const double cost = cost_of(sum + info.per_view[i]);
+        const double cost = cost_of(sum, info.per_view[i], scale);
         if (cost < best && !too_long(all[i])) {
           best = cost;
           pick = i;
@@ -454,10 +479,11 @@ Result<MotionPlan> PlanViews(const PointingModel& model, const Chart& chart,
       sum += info.per_view[pick];
       g.cost = best;
       if (timed) {
-        const RunTiming& t = *request.timing;
-        g.angles = CheapestInsertion(g.angles, all[pick], t);
-        std::vector<PanTilt> reordered = OrderForTime(g.angles, t);
-        if (RunSeconds(reordered, t) < RunSeconds(g.angles, t)) g.angles = std::move(reordered);
+        g.angles = CheapestInsertion(g.angles, all[pick], *timing);
+        std::vector<PanTilt> reordered = OrderForTime(g.angles, *timing);
+        if (RunSeconds(reordered, *timing) < RunSeconds(g.angles, *timing)) {
+          g.angles = std::move(reordered);
+        }
       } else {
         g.angles.push_back(all[pick]);
       }
@@ -465,11 +491,42 @@ Result<MotionPlan> PlanViews(const PointingModel& model, const Chart& chart,
     return g;
   };
   // Within a time bound, fewer views spread wide may beat more views kept
-  // near: the plan is the best of 3 to `views` views that fits.
+  // near, and fewer views of more frames each (a frame costs a frame
+  // period, a view a move and a settle) more views of one: the plan is the
+  // best that fits, of 3 to `views` views and, with frame_noise, of 1 to
+  // max_frames frames a view.
+  const bool choose_frames = timed && request.frame_noise;
+  const int fixed_frames = request.timing ? request.timing->frames : 1;
+  const int frames_from = choose_frames ? 1 : fixed_frames;
+  const int frames_to = choose_frames ? std::max(1, request.max_frames) : fixed_frames;
+  // Over the views the cost falls, then rises (too many views crowd each
+  // other into the time, too few leave the parameters less well seen), and
+  // the best number of views falls as the frames a view rise: after the
+  // first number of frames, each next starts from the last one's best and
+  // goes down while that lowers the cost.
+  const int fewest = timed ? std::min(3, request.views) : request.views;
   std::optional<Greedy> chosen;
-  for (int n = request.views; n >= (timed ? std::min(3, request.views) : request.views); --n) {
-    std::optional<Greedy> g = greedy(n);
-    if (g && (!chosen || g->cost < chosen->cost)) chosen = std::move(g);
+  int best_views = request.views;  // of the last number of frames
+  for (int f = frames_from; f <= frames_to; ++f) {
+    std::optional<RunTiming> timing = request.timing;
+    if (timing) timing->frames = f;
+    // Costs compare at one frame's noise: information in units of its 1 / sigma^2.
+    const double scale =
+        choose_frames ? std::pow(request.frame_noise->At(1) / request.frame_noise->At(f), 2) : 1.0;
+    const bool walk = f > frames_from;
+    std::optional<double> last, least;  // this many frames': the views before's, the best
+    const int from = walk ? best_views : request.views;
+    for (int n = from; n >= fewest; --n) {
+      std::optional<Greedy> g = greedy(n, f, timing, scale);
+      if (!g) continue;
+      if (walk && last && g->cost >= *last) break;
+      last = g->cost;
+      if (!least || g->cost < *least) {
+        least = g->cost;
+        best_views = n;
+      }
+      if (!chosen || g->cost < chosen->cost) chosen = std::move(g);
+    }
   }
   if (!chosen && timed) {
     char seconds[32];
@@ -481,12 +538,16 @@ Result<MotionPlan> PlanViews(const PointingModel& model, const Chart& chart,
   if (!chosen) return MakeError(ErrorCode::kDegenerate, "no view improves the plan");
   MotionPlan plan;
   plan.angles = std::move(chosen->angles);
-  if (request.timing) {
-    if (!timed) plan.angles = OrderForTime(plan.angles, *request.timing);
-    plan.seconds = RunSeconds(plan.angles, *request.timing);
+  plan.frames = chosen->frames;
+  plan.image_sigma_px =
+      choose_frames ? request.frame_noise->At(plan.frames) : request.image_sigma_px;
+  if (std::optional<RunTiming> timing = request.timing) {
+    timing->frames = plan.frames;
+    if (!timed) plan.angles = OrderForTime(plan.angles, *timing);
+    plan.seconds = RunSeconds(plan.angles, *timing);
   }
   auto predicted =
-      PredictUncertainty(model, chart, plan.angles, request.image_sigma_px, request.solve);
+      PredictUncertainty(model, chart, plan.angles, plan.image_sigma_px, request.solve);
   if (!predicted) return predicted.error();
   plan.predicted = *predicted;
   return plan;

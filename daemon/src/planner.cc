@@ -93,12 +93,19 @@ Result<PlanOutcome> PlanOnHead(const Head& head, const calib::Chart& chart,
   out.finish_s_per_view = spec.finish_s_per_view;
   out.settle_s = spec.settle_s;
   // The noise the calibration measured, for its frames a view, scaled to the plan's.
-  out.image_sigma_px = spec.image_sigma_px.value_or(
-      solution.report.image_sigma_px *
-      std::sqrt(static_cast<double>(estimate.frames_per_view) / static_cast<double>(spec.frames)));
-  if (!(out.image_sigma_px > 0)) {
+  const auto estimate_frames = static_cast<double>(estimate.frames_per_view);
+  const double sigma_px = spec.image_sigma_px.value_or(solution.report.image_sigma_px *
+                                                       std::sqrt(estimate_frames / spec.frames));
+  if (!(sigma_px > 0)) {
     return MakeError(ErrorCode::kInvalidArgument,
                      "the calibration records no image noise: give image_sigma_px");
+  }
+  if (spec.choose_frames && spec.max_seconds && spec.fresh_sigma_px && !spec.image_sigma_px) {
+    // What averaging cannot shrink: the calibration's noise less the fresh
+    // part its frames left (none, should the fresh part measure more).
+    const double fresh = *spec.fresh_sigma_px, measured = solution.report.image_sigma_px;
+    out.frame_noise = calib::FrameNoise{
+        fresh, std::sqrt(std::max(0.0, measured * measured - fresh * fresh / estimate_frames))};
   }
   const calib::PointingModel model = calib::PointingModelOf(solution);
 
@@ -107,7 +114,8 @@ Result<PlanOutcome> PlanOnHead(const Head& head, const calib::Chart& chart,
   request.objective = spec.objective;
   request.range = RangeOf(head, spec.approach_deg);
   request.start = AnglesOf(head, start);
-  request.image_sigma_px = out.image_sigma_px;
+  request.image_sigma_px = sigma_px;
+  request.frame_noise = out.frame_noise;
   request.solve = spec.solve;
   request.timing = TimingOf(head, spec, spec.approach_deg);
   request.max_seconds = spec.max_seconds;
@@ -128,6 +136,9 @@ Result<PlanOutcome> PlanOnHead(const Head& head, const calib::Chart& chart,
   if (!plan) return plan.error().With(planning);
   OnSteps(head, plan->angles, &out.planned);
   out.planned.stddev = plan->predicted;
+  out.planned.frames_per_view = plan->frames;
+  out.planned.image_sigma_px = plan->image_sigma_px;
+  if (request.timing) request.timing->frames = plan->frames;
   Time(plan->angles, request.timing, &out.planned);
 
   // The paper's sequence (SequenceConfig's default) from the same start.
@@ -137,8 +148,11 @@ Result<PlanOutcome> PlanOnHead(const Head& head, const calib::Chart& chart,
                      paper.back().tilt_rad + calib::DegToRad(m.tilt_deg)});
   }
   OnSteps(head, paper, &out.paper);
+  // At the run's own frames a view.
+  out.paper.frames_per_view = spec.frames;
+  out.paper.image_sigma_px = out.frame_noise ? out.frame_noise->At(spec.frames) : sigma_px;
   auto predicted =
-      calib::PredictUncertainty(model, chart, paper, out.image_sigma_px, request.solve);
+      calib::PredictUncertainty(model, chart, paper, out.paper.image_sigma_px, request.solve);
   if (!predicted) return predicted.error().With("predicting the paper's sequence");
   out.paper.stddev = *predicted;
   Time(paper, TimingOf(head, spec, 0), &out.paper);
@@ -159,12 +173,17 @@ nlohmann::json ToJson(const PlanOutcome& plan, calib::KinematicsModel kinematics
         {"motions", motions},
         {"targets_steps", targets},
         {"predicted_stddev", calib::StddevToJson(p.stddev, kinematics)},
+        {"frames_per_view", p.frames_per_view},
+        {"image_sigma_px", p.image_sigma_px},
         {"predicted_seconds", p.seconds ? nlohmann::json(*p.seconds) : nullptr},
         {"motion_seconds", p.motion_seconds ? nlohmann::json(*p.motion_seconds) : nullptr}};
   };
   nlohmann::json j = sequence(plan.planned);
   j["paper"] = sequence(plan.paper);
-  j["image_sigma_px"] = plan.image_sigma_px;
+  j["image_noise"] = plan.frame_noise
+                         ? nlohmann::json{{"fresh_px", plan.frame_noise->fresh_px},
+                                          {"repeating_px", plan.frame_noise->repeating_px}}
+                         : nlohmann::json(nullptr);
   j["frame_period_s"] = plan.frame_period_s ? nlohmann::json(*plan.frame_period_s) : nullptr;
   j["frame_wait_s"] = plan.frame_wait_s ? nlohmann::json(*plan.frame_wait_s) : nullptr;
   j["finish_seconds_per_view"] = plan.finish_s_per_view;

@@ -676,6 +676,7 @@ void Service::Calibrate(const json& params, const std::shared_ptr<Client>&, Done
 
   if (planned) {
     PlanSpec plan = PlanFor(spec);
+    plan.choose_frames = !params.contains("frames_per_view");
     if (Status s = ReadPlanParams(params, &plan); !s) return done(s.error());
     const bool estimate = CurrentCalibration("").ok();
     const int steps = (estimate ? 0 : SequenceSteps(3)) + 1 + SequenceSteps(plan.views);
@@ -736,12 +737,22 @@ PlanSpec Service::PlanFor(const SequenceSpec& spec) const {
 }
 
 Result<Service::Planned> Service::PlanNow(const calib::CalibrationFile& estimate,
-                                          const drivers::Steps& start, PlanSpec plan) {
+                                          const drivers::Steps& start, PlanSpec plan,
+                                          const Lease* lease) {
   using Clock = std::chrono::steady_clock;
   auto since = [](Clock::time_point t) {
     return std::chrono::duration<double>(Clock::now() - t).count();
   };
   const auto t0 = Clock::now();
+  plan.choose_frames = plan.choose_frames && plan.max_seconds && !plan.image_sigma_px;
+  if (plan.choose_frames) {
+    if (lease) {
+      auto fresh = FreshNoisePx(*lease);
+      if (!fresh) return fresh.error().With("measuring the image noise to plan frames");
+    }
+    if (const double fresh = fresh_sigma_px_; fresh > 0) plan.fresh_sigma_px = fresh;
+  }
+  std::atomic<double>& planning_s = planning_s_[plan.fresh_sigma_px ? 1 : 0];
   plan.finish_s_per_view = finish_s_per_view_;
   if (const double seen_ms = vision_settle_ms_; plan.vision_settle && seen_ms > 0) {
     // As long as the last run's vision settle took, to its settled frame's
@@ -753,20 +764,21 @@ Result<Service::Planned> Service::PlanNow(const calib::CalibrationFile& estimate
   }
   // The bound is the whole planned calibration's, its planning too: as
   // long as the last one took.
-  double planning = planning_s_;
+  double planning = planning_s;
   const std::optional<double> asked = plan.max_seconds;
   if (asked) plan.max_seconds = *asked - planning;
   std::optional<calib::PlanCandidates> candidates;
   auto planned = PlanOnHead(*head_, config_.chart, estimate, start, plan, &candidates);
-  planning_s_ = since(t0);
+  planning_s = since(t0);
   if (asked && planning <= 0 && planned && planned->planned.seconds &&
-      *planned->planned.seconds + planning_s_ > *asked) {
-    // The first plan since the daemon started did not know how long
-    // planning takes, and does not fit with it: again, from the same
-    // candidates, leaving time for that plan and this one (its choosing
-    // alone, and half as long again: plans vary). planning_s_ stays the
-    // first plan's, as long as a plan takes that finds its candidates.
-    planning = planning_s_ + 1.5 * planned->choosing_s;
+      *planned->planned.seconds + planning_s > *asked) {
+    // The first plan of its kind (frames a view given or chosen) since the
+    // daemon started did not know how long planning takes, and does not
+    // fit with it: again, from the same candidates, leaving time for that
+    // plan and this one (its choosing alone, and half as long again: plans
+    // vary). planning_s stays the first plan's, as long as a plan takes
+    // that finds its candidates.
+    planning = planning_s + 1.5 * planned->choosing_s;
     plan.max_seconds = *asked - planning;
     planned = PlanOnHead(*head_, config_.chart, estimate, start, plan, &candidates);
   }
@@ -780,6 +792,45 @@ Result<Service::Planned> Service::PlanNow(const calib::CalibrationFile& estimate
   Planned out{*planned, ToJson(*planned, plan.solve.kinematics)};
   out.json["planning_seconds"] = since(t0);
   return out;
+}
+
+namespace {
+// Frames FreshNoisePx measures on: 4 tell the noise to some 4%, 2 to 7%.
+constexpr int kFreshNoiseFrames = 4;
+}  // namespace
+
+Result<double> Service::FreshNoisePx(const Lease& lease) {
+  if (const double known = fresh_sigma_px_; known > 0) return known;
+  const calib::Chart& chart = config_.chart;
+  if (chart.type != calib::Chart::Type::kChessboard) {
+    return MakeError(ErrorCode::kInvalidArgument,
+                     "the image noise is measured on a chessboard, and the config's chart is a "
+                     "points chart: give frames_per_view");
+  }
+  // Still: a settle after the last move, as a run waits.
+  std::int64_t after =
+      std::max(drivers::MonotonicNowNs(),
+               head_->LastMotionEndNs() + std::int64_t{1000000} * config_.sequence.settle_ms);
+  std::vector<std::vector<Eigen::Vector2d>> corners;
+  const auto timeout = std::chrono::milliseconds(config_.sequence.frame_timeout_ms);
+  for (int k = 0; k < kFreshNoiseFrames; ++k) {
+    auto frame = head_->FrameAfter(lease, after, timeout);
+    if (!frame) return frame.error();
+    after = frame->exposure_start_ns + 1;
+    auto found = corners.empty()
+                     ? calib::DetectChessboard(calib::ToGrey8(frame->image), chart.cols, chart.rows)
+                     : calib::TrackChessboard(frame->image, corners[0], chart.cols, chart.rows);
+    if (!found) {
+      return found.error().With("frame " + std::to_string(k + 1) + " of " +
+                                std::to_string(kFreshNoiseFrames));
+    }
+    corners.push_back(std::move(*found));
+  }
+  auto fresh = calib::FreshNoisePx(corners);
+  if (!fresh) return fresh.error();
+  spdlog::info("the image noise fresh in every frame: {:.4f} px", *fresh);
+  fresh_sigma_px_ = *fresh;
+  return *fresh;
 }
 
 Result<json> Service::PlannedWork(const Lease& lease, const Job& job,
@@ -820,7 +871,7 @@ Result<json> Service::PlannedWork(const Lease& lease, const Job& job,
   if (job.cancel) return Cancelled("planning");
   auto start = head_->Position(lease);
   if (!start) return start.error().With("reading the start position");
-  auto planning = PlanNow(*estimate, *start, plan);
+  auto planning = PlanNow(*estimate, *start, plan, &lease);
   if (!planning) return planning.error();
   const PlanOutcome& planned = planning->outcome;
   json& plan_json = planning->json;
@@ -830,6 +881,7 @@ Result<json> Service::PlannedWork(const Lease& lease, const Job& job,
 
   SequenceSpec spec = *run;
   spec.motions = planned.planned.motions;
+  spec.frames_per_view = planned.planned.frames_per_view;
   spec.predicted = planned.planned.stddev;
   // The plan keeps the chart's outline a margin inside the image, and more
   // where the estimate is less sure; the captured image must show at least
@@ -854,13 +906,21 @@ Result<json> Service::PlannedWork(const Lease& lease, const Job& job,
 }
 
 void Service::CalibrationPlan(const json& params, const std::shared_ptr<Client>&, Done done) {
-  if (Status s = OnlyKnown(params, {"views", "max_seconds", "objective", "image_sigma_px"}); !s) {
+  if (Status s = OnlyKnown(
+          params, {"views", "max_seconds", "objective", "image_sigma_px", "frames_per_view"});
+      !s) {
     return done(s.error());
   }
   SequenceSpec spec(config_.sequence);
   spec.solve.model = *calib::ParseCameraModel(config_.sequence.model);
   spec.solve.kinematics = config_.calibration.kinematics;
+  if (Status s =
+          IntegerIn(params, "frames_per_view", 1, calib::kMaxFramesPerView, &spec.frames_per_view);
+      !s) {
+    return done(s.error());
+  }
   PlanSpec plan = PlanFor(spec);
+  plan.choose_frames = !params.contains("frames_per_view");
   if (Status s = ReadPlanParams(params, &plan); !s) return done(s.error());
   auto estimate = CurrentCalibration("");
   if (!estimate) {
@@ -873,18 +933,20 @@ void Service::CalibrationPlan(const json& params, const std::shared_ptr<Client>&
     return;
   }
   // Nothing moves. The frame period is measured on two frames when no
-  // frame has told it yet and the head is free.
+  // frame has told it yet, and the fresh noise when the plan chooses its
+  // frames and it is not known yet, where the head is free.
+  const bool fresh = plan.choose_frames && plan.max_seconds && !plan.image_sigma_px;
   std::shared_ptr<Lease> lease;
-  if (!head_->FramePeriodS()) {
+  if (!head_->FramePeriodS() || (fresh && fresh_sigma_px_ == 0)) {
     if (auto l = head_->Acquire({Activity::kCapture, 0}))
       lease = std::make_shared<Lease>(std::move(*l));
   }
   OnWorker(
       [this, plan, lease, estimate = std::move(*estimate)]() -> Result<json> {
-        for (int k = 0; lease && k < 2; ++k) {
+        for (int k = 0; lease && !head_->FramePeriodS() && k < 2; ++k) {
           if (!head_->FrameAfter(*lease, drivers::MonotonicNowNs(), std::chrono::seconds(2))) break;
         }
-        auto planned = PlanNow(estimate, head_->State().steps, plan);
+        auto planned = PlanNow(estimate, head_->State().steps, plan, lease.get());
         if (!planned) return planned.error();
         planned->json["estimate"] = {{"paper_sequence_run", false},
                                      {"calibration", estimate.created}};

@@ -228,6 +228,55 @@ TEST(Detect, AveragedFramesAreNearerTheTruth) {
       << missing.error().message;
 }
 
+// The noise fresh in every frame, from two or from all frames of a still
+// view, is the spread of each frame's corners about their mean over many; what
+// moves all corners alike (a ringing head) does not count; what stays is
+// the error the same in every frame, which no averaging removes.
+TEST(Detect, MeasuresTheNoiseFreshInEveryFrame) {
+  sim::Scene scene;
+  constexpr int kFrames = 8;
+  std::vector<std::vector<Eigen::Vector2d>> found;
+  std::vector<Eigen::Vector2d> truth;
+  for (int f = 0; f < kFrames; ++f) {
+    sim::RenderOptions o;
+    o.noise_sigma = 0.02;
+    o.seed = static_cast<std::uint64_t>(300 + f);
+    const Rendered r = RenderView(scene, Rigid::Identity(), o);
+    auto corners = DetectChessboard(r.image, scene.chart.cols, scene.chart.rows);
+    ASSERT_TRUE(corners.ok()) << corners.error().message;
+    found.push_back(*corners);
+    truth = r.truth;
+  }
+  const size_t n = truth.size();
+  std::vector<Eigen::Vector2d> mean(n, Eigen::Vector2d::Zero());
+  for (const auto& c : found)
+    for (size_t i = 0; i < n; ++i) mean[i] += c[i] / kFrames;
+  double about_mean = 0;  // each frame's, about the frames' mean
+  for (const auto& c : found)
+    for (size_t i = 0; i < n; ++i) about_mean += (c[i] - mean[i]).squaredNorm();
+  const double fresh = std::sqrt(about_mean / (2.0 * static_cast<double>(n) * (kFrames - 1)));
+  double pairs = 0;
+  for (size_t f = 0; f + 1 < kFrames; f += 2) {
+    auto measured = FreshNoisePx({found[f], found[f + 1]});
+    ASSERT_TRUE(measured.ok());
+    pairs += *measured / (kFrames / 2);
+  }
+  auto all = FreshNoisePx(found);
+  ASSERT_TRUE(all.ok());
+  const double repeating = RmsError(mean, truth) / std::sqrt(2.0);  // per axis, and fresh / 8
+  std::cout << "fresh in every frame: " << fresh << " px (about the mean of " << kFrames << "), "
+            << pairs << " px (from pairs), " << *all << " px (from all); the mean of " << kFrames
+            << " frames " << repeating << " px off the truth (per axis)\n";
+  EXPECT_NEAR(pairs, fresh, 0.15 * fresh);
+  EXPECT_NEAR(*all, fresh, 0.05 * fresh);
+  // A shift of the whole chart is not noise.
+  std::vector<Eigen::Vector2d> shifted = found[1];
+  for (Eigen::Vector2d& p : shifted) p += Eigen::Vector2d(0.3, -0.2);
+  EXPECT_NEAR(*FreshNoisePx({found[0], shifted}), *FreshNoisePx({found[0], found[1]}), 1e-9);
+  EXPECT_EQ(FreshNoisePx({found[0], {}}).error().code, ErrorCode::kInvalidArgument);
+  EXPECT_EQ(FreshNoisePx({found[0]}).error().code, ErrorCode::kInvalidArgument);
+}
+
 TEST(Detect, WrongCountsAreNotFound) {
   sim::Scene scene;
   const cv::Mat image = RenderView(scene, Rigid::Identity()).image;

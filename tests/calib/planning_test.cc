@@ -307,9 +307,9 @@ TEST(Planning, OrderingShortensARunAndKeepsTheStartFirst) {
   EXPECT_EQ(a, b);
 }
 
-TEST(Planning, MaxSecondsBoundsThePlan) {
-  const sim::Scenario sc = sim::PaperScenario();
-  const PointingModel model = TrueModel(sc);
+// 8 views on a 1 degree grid from the paper's start, timed as a unit of
+// 10 degrees/s and 40 degrees/s^2 with a 200 ms settle, 30 frames a second.
+PlanRequest TimedRequest(const sim::Scenario& sc) {
   PlanRequest request;
   request.views = 8;
   request.range = sim::RangeOf(sim::SimPanTiltConfig{});
@@ -317,6 +317,13 @@ TEST(Planning, MaxSecondsBoundsThePlan) {
   request.constraints.grid_deg = 1;
   request.timing =
       RunTiming{{DegToRad(10), DegToRad(40)}, {DegToRad(10), DegToRad(40)}, 0.2, 1.0 / 30, 1, 0};
+  return request;
+}
+
+TEST(Planning, MaxSecondsBoundsThePlan) {
+  const sim::Scenario sc = sim::PaperScenario();
+  const PointingModel model = TrueModel(sc);
+  PlanRequest request = TimedRequest(sc);
   auto free = PlanViews(model, sc.scene.chart, sc.scene.image_size, request);
   ASSERT_TRUE(free.ok()) << free.error().message;
   ASSERT_TRUE(free->seconds.has_value());
@@ -342,6 +349,51 @@ TEST(Planning, MaxSecondsBoundsThePlan) {
   ASSERT_FALSE(none.ok());
   EXPECT_EQ(none.error().message,
             "max_seconds 0.1 is too short for the 3 views a calibration needs");
+}
+
+// Within a bound, a frame more at a view costs a frame period and a view
+// more a move and a settle: with the noise split into its fresh and
+// repeating parts, the plan weighs both and takes frames where they buy
+// more than views; where every frame repeats the last one's error, one.
+TEST(Planning, TheBoundedPlanChoosesTheFramesAView) {
+  const sim::Scenario sc = sim::PaperScenario();
+  const PointingModel model = TrueModel(sc);
+  PlanRequest request = TimedRequest(sc);
+  request.max_seconds = 7;
+  const FrameNoise noise{0.03, 0.01};
+  request.image_sigma_px = noise.At(1);
+  auto one = PlanViews(model, sc.scene.chart, sc.scene.image_size, request);
+  ASSERT_TRUE(one.ok()) << one.error().message;
+  EXPECT_EQ(one->frames, 1);
+  request.frame_noise = noise;
+  auto chosen = PlanViews(model, sc.scene.chart, sc.scene.image_size, request);
+  ASSERT_TRUE(chosen.ok()) << chosen.error().message;
+  std::cout << "within 7 s, one frame a view: " << one->angles.size() << " views, sigma ku "
+            << one->predicted.intrinsics[0] << " px; frames chosen: " << chosen->angles.size()
+            << " views of " << chosen->frames << " frames, sigma ku "
+            << chosen->predicted.intrinsics[0] << " px, " << *chosen->seconds << " s\n";
+  EXPECT_GT(chosen->frames, 1);
+  EXPECT_LE(chosen->frames, request.max_frames);
+  EXPECT_LE(*chosen->seconds, *request.max_seconds);
+  EXPECT_DOUBLE_EQ(chosen->image_sigma_px, noise.At(chosen->frames));
+  EXPECT_LT(chosen->predicted.intrinsics[0], 0.8 * one->predicted.intrinsics[0]);
+  // Timed with its frames.
+  RunTiming timing = *request.timing;
+  timing.frames = chosen->frames;
+  EXPECT_DOUBLE_EQ(*chosen->seconds, RunSeconds(chosen->angles, timing));
+  // Nothing fresh to average: frames would only cost time.
+  request.frame_noise = FrameNoise{0, 0.03};
+  auto repeating = PlanViews(model, sc.scene.chart, sc.scene.image_size, request);
+  ASSERT_TRUE(repeating.ok());
+  EXPECT_EQ(repeating->frames, 1);
+  // Unbounded, the frames are the timing's.
+  request.max_seconds.reset();
+  request.frame_noise = noise;
+  request.timing->frames = 3;
+  auto unbounded = PlanViews(model, sc.scene.chart, sc.scene.image_size, request);
+  ASSERT_TRUE(unbounded.ok());
+  EXPECT_EQ(unbounded->frames, 3);
+  EXPECT_DOUBLE_EQ(unbounded->image_sigma_px, request.image_sigma_px);
 }
 
 TEST(Planning, TheMarginIsMeasuredOnTheCapturedCorners) {

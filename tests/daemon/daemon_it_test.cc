@@ -479,6 +479,65 @@ TEST_F(DaemonTest, TheFirstBoundedPlanAfterAStartCountsItsPlanning) {
   EXPECT_EQ(again.Terminate(), 0);
 }
 
+// Within max_seconds the plan chooses the frames a view as well as the
+// views (issue 16): the noise fresh in every frame is measured on four
+// frames where the head is, the rest of the calibration's noise is taken to
+// repeat; frames_per_view in the call fixes them instead. The run takes as
+// many frames a view as planned and lands on the truth.
+TEST_F(DaemonTest, ABoundedPlanChoosesItsFramesAView) {
+  TestDaemon daemon(dir_, Config());
+  RpcClient client(daemon.socket());
+  Result(client, "subscribe", {{"topics", {"job"}}});
+  ASSERT_EQ(RunJob(client)["state"], "done");
+  const json free = Result(client, "calibration.plan", {{"views", 8}});
+  EXPECT_EQ(free["frames_per_view"], 1);
+  EXPECT_TRUE(free["image_noise"].is_null());
+  const double paper_s = free["paper"]["predicted_seconds"];
+  const double bound = 3 * paper_s + free["planning_seconds"].get<double>();
+  const json plan = Result(client, "calibration.plan", {{"views", 8}, {"max_seconds", bound}});
+  ASSERT_TRUE(plan["image_noise"].is_object()) << plan.dump(2);
+  const int frames = plan["frames_per_view"];
+  const double fresh = plan["image_noise"]["fresh_px"];
+  const double repeating = plan["image_noise"]["repeating_px"];
+  const double one = plan["paper"]["image_sigma_px"];
+  std::cout << "within " << bound << " s: " << plan["views"] << " views of " << frames
+            << " frames; noise " << one << " px a frame, " << fresh << " px of it fresh, "
+            << repeating << " px repeating" << std::endl;
+  EXPECT_GT(frames, 1);
+  EXPECT_LE(frames, 4);
+  EXPECT_EQ(plan["paper"]["frames_per_view"], 1);
+  // The rest of the calibration's noise repeats (none, should the fresh
+  // part measure as much).
+  EXPECT_GT(fresh, 0.5 * one);
+  EXPECT_LE(fresh, one);
+  EXPECT_NEAR(plan["image_sigma_px"].get<double>(),
+              std::sqrt(fresh * fresh / frames + repeating * repeating), 1e-9);
+  EXPECT_LE(plan["predicted_seconds"].get<double>() + plan["planning_seconds"].get<double>(),
+            bound + 0.25 * plan["planning_seconds"].get<double>());
+  // Fixed by the call.
+  const json fixed = Result(client, "calibration.plan",
+                            {{"views", 8}, {"max_seconds", bound}, {"frames_per_view", 1}});
+  EXPECT_EQ(fixed["frames_per_view"], 1);
+  EXPECT_TRUE(fixed["image_noise"].is_null());
+  EXPECT_LT(plan["predicted_stddev"]["ku"].get<double>(),
+            fixed["predicted_stddev"]["ku"].get<double>());
+  EXPECT_EQ(ErrorCode(client, "calibration.plan", {{"frames_per_view", 0}}),
+            protocol::kInvalidParams);
+
+  const json end = RunJob(client, {{"motions", "planned"}, {"views", 8}, {"max_seconds", bound}});
+  ASSERT_EQ(end["state"], "done") << end.dump(2);
+  const json& r = end["result"];
+  ExpectGroundTruth(r);
+  EXPECT_EQ(r["frames_per_view"], r["plan"]["frames_per_view"]);
+  EXPECT_GT(r["frames_per_view"].get<int>(), 1);
+  const fs::path session = r["session_path"].get<std::string>();
+  EXPECT_EQ(json::parse(std::ifstream(session / "session.json"))["frames_per_view"],
+            r["frames_per_view"]);
+  EXPECT_NEAR(r["stddev"]["ku"].get<double>() / r["predicted_stddev"]["ku"].get<double>(), 1.0,
+              0.5);
+  EXPECT_EQ(daemon.Terminate(), 0);
+}
+
 // A plan is only as good as its estimate: from a calibration whose focal
 // length is 8% short, the planned views near the edges put the chart
 // nearer the image's edge than the plan allows, and the job fails naming

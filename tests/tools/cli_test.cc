@@ -388,6 +388,17 @@ TEST_F(Cli, CtlCalibratesOnPlannedViews) {
   const nlohmann::json plan = nlohmann::json::parse(r.out);
   EXPECT_EQ(plan["views"], 5);
   EXPECT_EQ(plan["estimate"]["paper_sequence_run"], false);
+  // Within a bound the frames a view are chosen, unless given.
+  r = Sh(ctl + "calibration plan --views 6 --max-seconds 600");
+  ASSERT_EQ(r.code, 0) << r.out;
+  for (const char* text :
+       {"planned, 6 views of 4 frames", "frames a view chosen within max_seconds"}) {
+    EXPECT_NE(r.out.find(text), std::string::npos) << text << "\n" << r.out;
+  }
+  r = Sh(ctl + "calibration plan --views 6 --max-seconds 600 --frames-per-view 2");
+  ASSERT_EQ(r.code, 0) << r.out;
+  EXPECT_NE(r.out.find("planned, 6 views of 2 frames"), std::string::npos) << r.out;
+  EXPECT_EQ(r.out.find("chosen"), std::string::npos) << r.out;
   r = Sh(ctl + "calibration plan --objective fastest");
   EXPECT_EQ(r.code, 1) << r.out;
   EXPECT_NE(r.out.find("objective must be"), std::string::npos) << r.out;

@@ -34,6 +34,14 @@ Result<std::vector<Eigen::Vector2d>> TrackChessboard(const cv::Mat& image,
 Result<std::vector<Eigen::Vector2d>> DetectChessboardAveraged(const std::vector<cv::Mat>& frames,
                                                               int cols, int rows);
 
+// The image noise fresh in every frame (px, one sigma on u and on v), from
+// the same corners found in several frames of one still view: their spread
+// about their mean over the frames, each frame's corners taken about their
+// own mean (what moves all corners alike, a head's residual ring, is not
+// noise): sqrt(sum / (2 (frames - 1) (corners - 1))). kInvalidArgument for
+// fewer than 2 frames or 2 corners, or for frames of different counts.
+Result<double> FreshNoisePx(const std::vector<std::vector<Eigen::Vector2d>>& frames);
+
 // The image as 8-bit grey, whatever its depth and channels.
 cv::Mat ToGrey8(const cv::Mat& image);
 

@@ -108,6 +108,17 @@ std::vector<PanTilt> OrderForTime(std::vector<PanTilt> angles, const RunTiming& 
 Result<double> ChartMarginPx(const Chart& chart, const std::vector<Eigen::Vector2d>& corners,
                              ImageSize image_size);
 
+// The image noise of a view whose corners are averaged over `frames`
+// frames (daemon/sequencer.h): a part fresh in every frame (the sensor's),
+// which averaging shrinks, and a part the same in every frame of a pose
+// (the detector's error on that rendering of the corners, what the camera
+// model does not fit), which it does not.
+struct FrameNoise {
+  double fresh_px = 0;  // one frame's, one sigma on u and on v
+  double repeating_px = 0;
+  double At(int frames) const;  // sqrt(fresh^2 / frames + repeating^2)
+};
+
 struct PlanRequest {
   int views = 8;  // all of them, the start among them
   Objective objective = Objective::kBalanced;
@@ -118,14 +129,26 @@ struct PlanRequest {
   PanTiltRange range;
   PanTilt start;  // view 0: where the head is
   ViewConstraints constraints;
-  double image_sigma_px = 0.03;
+  double image_sigma_px = 0.03;  // at timing->frames frames a view
+  // With a time bound and this, the frames a view are chosen too, 1 to
+  // max_frames (the same at every view), each number at the noise this
+  // gives for it (image_sigma_px and timing->frames are then not used).
+  // Four at most by default: on the simulated head more frames left the
+  // estimates of ku, kv and t.z half as far again from the truth as their
+  // sigmas (the detector's error on a rendered view is not quite
+  // independent from corner to corner; docs/calibration.md, "Averaged
+  // frames"), and four did not.
+  std::optional<FrameNoise> frame_noise;
+  int max_frames = 4;
   SolveOptions solve;  // the camera model and the kinematics to solve with
 };
 
 struct MotionPlan {
   std::vector<PanTilt> angles;    // view 0 (the start) first, in the order to visit
-  Uncertainty predicted;          // at request.image_sigma_px
-  std::optional<double> seconds;  // RunSeconds, with request.timing
+  int frames = 1;                 // a view: timing->frames, or as chosen
+  double image_sigma_px = 0;      // at those frames
+  Uncertainty predicted;          // at image_sigma_px
+  std::optional<double> seconds;  // RunSeconds, with request.timing and those frames
 };
 
 // Greedy A-optimal selection: from the start, each next view the pose seen
@@ -133,9 +156,11 @@ struct MotionPlan {
 // the views' Fisher information (each view's J^T J adds); then ordered for
 // time (OrderForTime) when request.timing is given; within max_seconds,
 // the least cost of the greedy plans of 3 to `views` views that fit, each
-// pick leaving time for the views still to come. kNotFound when fewer
-// poses see the chart than views are asked for; kInvalidArgument when
-// max_seconds does not allow 3 views.
+// pick leaving time for the views still to come; with frame_noise, the
+// least cost of those for each number of frames a view (a view's
+// information scales with 1 / its noise^2, its time with its frames).
+// kNotFound when fewer poses see the chart than views are asked for;
+// kInvalidArgument when max_seconds does not allow 3 views.
 Result<MotionPlan> PlanViews(const PointingModel& model, const Chart& chart, ImageSize image_size,
                              const PlanRequest& request);
 

@@ -28,6 +28,12 @@ struct PlanSpec {
   // daemon's last run with the vision settle took it (settle_s until one has).
   bool vision_settle = false;
   int frames = 1;
+  // With max_seconds and the image noise fresh in every frame (one frame's,
+  // Service::FreshNoisePx), the plan chooses the frames a view instead
+  // (calib::PlanRequest::frame_noise): the calibration's noise, at its
+  // frames a view, is split into that part and the rest, which repeats.
+  bool choose_frames = false;
+  std::optional<double> fresh_sigma_px;
   double approach_deg = 0;  // 0: straight moves
   // The work after the last frame, a view (calib::RunTiming): as the
   // daemon's last run took it; 0 before the first.
@@ -38,7 +44,9 @@ struct PlanSpec {
 struct Prediction {
   std::vector<Motion> motions;          // each from the view before, as `calibrate` takes them
   std::vector<drivers::Steps> targets;  // view 0 (the start) first
-  calib::Uncertainty stddev;
+  calib::Uncertainty stddev;            // at image_sigma_px
+  int frames_per_view = 1;
+  double image_sigma_px = 0;
   // Moves, settles, frames and the return, or the finishing work where that
   // is longer; empty when the unit's speeds are unknown.
   std::optional<double> seconds;
@@ -48,7 +56,8 @@ struct Prediction {
 struct PlanOutcome {
   Prediction planned;
   Prediction paper;  // the paper's sequence from the same start, straight moves
-  double image_sigma_px = 0;
+  // The noise as split to choose the frames a view; empty when they were not chosen.
+  std::optional<calib::FrameNoise> frame_noise;
   std::optional<double> frame_period_s;  // empty: not measured yet, not counted in seconds
   std::optional<double> frame_wait_s;    // Head::FrameWaitS, counted for a view's first frame
   double finish_s_per_view = 0;          // PlanSpec's

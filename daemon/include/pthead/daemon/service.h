@@ -137,8 +137,16 @@ class Service {
     PlanOutcome outcome;
     nlohmann::json json;
   };
+  // A plan that chooses its frames a view measures the fresh noise first
+  // (FreshNoisePx) with `lease`, counted in its planning; without a lease,
+  // and no measurement kept, its frames are the spec's.
   Result<Planned> PlanNow(const calib::CalibrationFile& estimate, const drivers::Steps& start,
-                          PlanSpec plan);
+                          PlanSpec plan, const Lease* lease);
+  // The image noise fresh in every frame (calib::FreshNoisePx), for a plan
+  // that chooses its frames a view: measured once, on four frames of the
+  // chart where the head is (exposed a settle after its last move), then
+  // kept as long as the daemon runs.
+  Result<double> FreshNoisePx(const Lease& lease);
   // A planned run's work (calibrate {"motions": "planned"}, and
   // calibration.plan without a calibration): the estimate (the current
   // calibration, or the paper's sequence run first), the plan, then with
@@ -172,11 +180,13 @@ class Service {
   // A calibration.json found unreadable at start-up: where it was moved and why.
   std::string calibration_set_aside_;
   // The last calibration's work after its last frame, seconds a view
-  // (PlanSpec), and how long the last plan took that found its candidates.
+  // (PlanSpec), and how long the last plan took that found its candidates,
+  // of those with their frames a view given ([0]) and chosen ([1]).
   std::atomic<double> finish_s_per_view_{0};
-  std::atomic<double> planning_s_{0};
+  std::atomic<double> planning_s_[2] = {0, 0};
   // The last run's vision settle (SequenceResult), ms; 0: none yet.
   std::atomic<double> vision_settle_ms_{0};
+  std::atomic<double> fresh_sigma_px_{0};  // FreshNoisePx; 0: not measured yet
 
   mutable std::mutex jobs_mu_;
   std::map<int, std::shared_ptr<Job>> jobs_;  // the last few
