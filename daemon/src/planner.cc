@@ -100,7 +100,7 @@ Result<PlanOutcome> PlanOnHead(const Head& head, const calib::Chart& chart,
     return MakeError(ErrorCode::kInvalidArgument,
                      "the calibration records no image noise: give image_sigma_px");
   }
-  if (spec.choose_frames && spec.max_seconds && spec.fresh_sigma_px && !spec.image_sigma_px) {
+  if (spec.ChoosesFrames() && spec.fresh_sigma_px) {
     // What averaging cannot shrink: the calibration's noise less the fresh
     // part its frames left (none, should the fresh part measure more).
     const double fresh = *spec.fresh_sigma_px, measured = solution.report.image_sigma_px;

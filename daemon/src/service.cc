@@ -676,7 +676,7 @@ void Service::Calibrate(const json& params, const std::shared_ptr<Client>&, Done
 
   if (planned) {
     PlanSpec plan = PlanFor(spec);
-    plan.choose_frames = !params.contains("frames_per_view");
+    plan.frames_free = !params.contains("frames_per_view");
     if (Status s = ReadPlanParams(params, &plan); !s) return done(s.error());
     const bool estimate = CurrentCalibration("").ok();
     const int steps = (estimate ? 0 : SequenceSteps(3)) + 1 + SequenceSteps(plan.views);
@@ -744,8 +744,7 @@ Result<Service::Planned> Service::PlanNow(const calib::CalibrationFile& estimate
     return std::chrono::duration<double>(Clock::now() - t).count();
   };
   const auto t0 = Clock::now();
-  plan.choose_frames = plan.choose_frames && plan.max_seconds && !plan.image_sigma_px;
-  if (plan.choose_frames) {
+  if (plan.ChoosesFrames()) {
     if (lease) {
       auto fresh = FreshNoisePx(*lease);
       if (!fresh) return fresh.error().With("measuring the image noise to plan frames");
@@ -920,7 +919,7 @@ void Service::CalibrationPlan(const json& params, const std::shared_ptr<Client>&
     return done(s.error());
   }
   PlanSpec plan = PlanFor(spec);
-  plan.choose_frames = !params.contains("frames_per_view");
+  plan.frames_free = !params.contains("frames_per_view");
   if (Status s = ReadPlanParams(params, &plan); !s) return done(s.error());
   auto estimate = CurrentCalibration("");
   if (!estimate) {
@@ -935,9 +934,8 @@ void Service::CalibrationPlan(const json& params, const std::shared_ptr<Client>&
   // Nothing moves. The frame period is measured on two frames when no
   // frame has told it yet, and the fresh noise when the plan chooses its
   // frames and it is not known yet, where the head is free.
-  const bool fresh = plan.choose_frames && plan.max_seconds && !plan.image_sigma_px;
   std::shared_ptr<Lease> lease;
-  if (!head_->FramePeriodS() || (fresh && fresh_sigma_px_ == 0)) {
+  if (!head_->FramePeriodS() || (plan.ChoosesFrames() && fresh_sigma_px_ == 0)) {
     if (auto l = head_->Acquire({Activity::kCapture, 0}))
       lease = std::make_shared<Lease>(std::move(*l));
   }

@@ -28,12 +28,14 @@ struct PlanSpec {
   // daemon's last run with the vision settle took it (settle_s until one has).
   bool vision_settle = false;
   int frames = 1;
-  // With max_seconds and the image noise fresh in every frame (one frame's,
-  // Service::FreshNoisePx), the plan chooses the frames a view instead
+  // Not fixed by the request: with max_seconds and the image noise fresh
+  // in every frame (one frame's, Service::FreshNoisePx), and without
+  // image_sigma_px, the plan chooses the frames a view instead
   // (calib::PlanRequest::frame_noise): the calibration's noise, at its
   // frames a view, is split into that part and the rest, which repeats.
-  bool choose_frames = false;
+  bool frames_free = false;
   std::optional<double> fresh_sigma_px;
+  bool ChoosesFrames() const { return frames_free && max_seconds && !image_sigma_px; }
   double approach_deg = 0;  // 0: straight moves
   // The work after the last frame, a view (calib::RunTiming): as the
   // daemon's last run took it; 0 before the first.
