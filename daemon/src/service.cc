@@ -66,6 +66,8 @@ Status IntegerIn(const json& params, const char* key, long lo, long hi, int* out
 
 // calibration.plan's and a planned calibrate's parameters onto `plan`.
 Status ReadPlanParams(const json& params, PlanSpec* plan) {
+  // frames_per_view itself is read as the run's (PlanFor): given, it fixes the plan's.
+  plan->frames_free = !params.contains("frames_per_view");
   // 3 at least: a session has at least 3 views (files.md).
   if (Status s = IntegerIn(params, "views", 3, 16, &plan->views); !s) return s;
   auto max_seconds = OptNumber(params, "max_seconds");
@@ -676,7 +678,6 @@ void Service::Calibrate(const json& params, const std::shared_ptr<Client>&, Done
 
   if (planned) {
     PlanSpec plan = PlanFor(spec);
-    plan.frames_free = !params.contains("frames_per_view");
     if (Status s = ReadPlanParams(params, &plan); !s) return done(s.error());
     const bool estimate = CurrentCalibration("").ok();
     const int steps = (estimate ? 0 : SequenceSteps(3)) + 1 + SequenceSteps(plan.views);
@@ -919,7 +920,6 @@ void Service::CalibrationPlan(const json& params, const std::shared_ptr<Client>&
     return done(s.error());
   }
   PlanSpec plan = PlanFor(spec);
-  plan.frames_free = !params.contains("frames_per_view");
   if (Status s = ReadPlanParams(params, &plan); !s) return done(s.error());
   auto estimate = CurrentCalibration("");
   if (!estimate) {
