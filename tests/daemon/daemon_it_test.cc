@@ -492,8 +492,13 @@ TEST_F(DaemonTest, ABoundedPlanChoosesItsFramesAView) {
   const json free = Result(client, "calibration.plan", {{"views", 8}});
   EXPECT_EQ(free["frames_per_view"], 1);
   EXPECT_TRUE(free["image_noise"].is_null());
+  // A first plan that chooses its frames measures the noise and tells how
+  // long such planning takes (longer than with the frames given, and far
+  // longer under a sanitizer); then within 3 times the paper's time.
+  const json warm = Result(client, "calibration.plan", {{"views", 8}, {"max_seconds", 600}});
+  EXPECT_TRUE(warm["image_noise"].is_object()) << warm.dump(2);
   const double paper_s = free["paper"]["predicted_seconds"];
-  const double bound = 3 * paper_s + free["planning_seconds"].get<double>();
+  const double bound = 3 * paper_s + warm["planning_seconds"].get<double>();
   const json plan = Result(client, "calibration.plan", {{"views", 8}, {"max_seconds", bound}});
   ASSERT_TRUE(plan["image_noise"].is_object()) << plan.dump(2);
   const int frames = plan["frames_per_view"];
