@@ -368,6 +368,16 @@ Result<std::vector<Eigen::Vector2d>> TrackChessboard(const cv::Mat& image,
   return tracked;
 }
 
+Result<std::vector<Eigen::Vector2d>> FollowChessboard(const cv::Mat& image,
+                                                      const std::vector<Eigen::Vector2d>* previous,
+                                                      int cols, int rows) {
+  if (previous) {
+    auto tracked = TrackChessboard(image, *previous, cols, rows);
+    if (tracked) return tracked;
+  }
+  return DetectChessboard(ToGrey8(image), cols, rows);
+}
+
 Result<std::vector<Eigen::Vector2d>> DetectChessboardAveraged(const std::vector<cv::Mat>& frames,
                                                               int cols, int rows) {
   if (frames.empty()) return MakeError(ErrorCode::kInvalidArgument, "there are no frames");

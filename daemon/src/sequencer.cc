@@ -255,13 +255,8 @@ Result<Sequencer::Settled> Sequencer::SettleSeen(const Lease& lease, const Captu
         1e-6 * static_cast<double>(std::max<std::int64_t>(0, frame->exposure_start_ns - from_ns));
     // Followed from the frame before where it can be (a fraction of a
     // millisecond), else detected anew (tens of milliseconds: frames go by).
-    auto detect = [&] {
-      return calib::DetectChessboard(calib::ToGrey8(frame->image), chart_.cols, chart_.rows);
-    };
-    auto corners = previous
-                       ? calib::TrackChessboard(frame->image, *previous, chart_.cols, chart_.rows)
-                       : detect();
-    if (!corners && previous) corners = detect();
+    auto corners = calib::FollowChessboard(frame->image, previous ? &*previous : nullptr,
+                                           chart_.cols, chart_.rows);
     if (corners && previous && corners->size() == previous->size()) {
       // A ringing head moves the whole image: the corners' mean shift (each
       // corner's own noise, some 0.03 px, averages out of it).

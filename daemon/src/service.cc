@@ -817,9 +817,8 @@ Result<double> Service::FreshNoisePx(const Lease& lease) {
     auto frame = head_->FrameAfter(lease, after, timeout);
     if (!frame) return frame.error();
     after = frame->exposure_start_ns + 1;
-    auto found = corners.empty()
-                     ? calib::DetectChessboard(calib::ToGrey8(frame->image), chart.cols, chart.rows)
-                     : calib::TrackChessboard(frame->image, corners[0], chart.cols, chart.rows);
+    auto found = calib::FollowChessboard(frame->image, corners.empty() ? nullptr : &corners[0],
+                                         chart.cols, chart.rows);
     if (!found) {
       return found.error().With("frame " + std::to_string(k + 1) + " of " +
                                 std::to_string(kFreshNoiseFrames));

@@ -178,6 +178,13 @@ TEST(Detect, TracksCornersIntoTheNextFrame) {
   ASSERT_FALSE(lost.ok());
   EXPECT_EQ(lost.error().code, ErrorCode::kChartNotFound);
   EXPECT_EQ(TrackChessboard(far.image, {}, 9, 6).error().code, ErrorCode::kInvalidArgument);
+  // Followed where it can be, else found anew.
+  auto followed = FollowChessboard(far.image, &*found, scene.chart.cols, scene.chart.rows);
+  ASSERT_TRUE(followed.ok()) << followed.error().message;
+  EXPECT_LT(RmsError(*followed, far.truth), 0.05);
+  auto fresh = FollowChessboard(first.image, nullptr, scene.chart.cols, scene.chart.rows);
+  ASSERT_TRUE(fresh.ok());
+  EXPECT_LT(RmsError(*fresh, *found), 1e-9);
 }
 
 // Wrong inner-corner counts, either way, are "not found" (and answered in

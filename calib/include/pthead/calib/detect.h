@@ -28,6 +28,13 @@ Result<std::vector<Eigen::Vector2d>> TrackChessboard(const cv::Mat& image,
                                                      const std::vector<Eigen::Vector2d>& corners,
                                                      int cols, int rows);
 
+// The corners in a frame of a view seen before: followed from `previous`
+// (TrackChessboard) where it is given and they can be, else detected anew
+// in the frame as 8-bit grey (DetectChessboard).
+Result<std::vector<Eigen::Vector2d>> FollowChessboard(const cv::Mat& image,
+                                                      const std::vector<Eigen::Vector2d>* previous,
+                                                      int cols, int rows);
+
 // The same in each of several frames of one still view, each corner the
 // mean of its positions (the frames' noise averages out; kChartNotFound
 // naming the frame where one fails).
