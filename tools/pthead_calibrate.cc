@@ -149,7 +149,7 @@ int Solve(const SolveArgs& args) {
   auto solution = calib::Solve(*problem, options);
   if (!solution) return Fail("the calibration failed: " + solution.error().message);
   const fs::path out = args.output.empty() ? folder / "calibration.json" : fs::path(args.output);
-  calib::CalibrationFile file{calib::NowIso8601(), session->image_size, *solution, args.dir};
+  calib::CalibrationFile file{pthead::NowIso8601(), session->image_size, *solution, args.dir};
   // The session's points average its frames; a view detected here from
   // its image has one frame's noise.
   const bool all_points =
@@ -189,7 +189,7 @@ int ExportTo(const ExportArgs& args) {
     std::cout << *text;
     return 0;
   }
-  if (auto st = calib::WriteFileAtomically(args.output, *text); !st)
+  if (auto st = pthead::WriteFileAtomically(args.output, *text); !st)
     return Fail(st.error().message);
   std::cout << "wrote " << args.output << " (" << calib::ToString(*format) << ")\n";
   return 0;

@@ -91,7 +91,7 @@ int Run(int argc, char** argv) {
       if (!img) return fail(img.error().message);
       auto png = image::EncodePng(*img, 6);
       if (!png) return fail(png.error().message);
-      if (auto st = calib::WriteFileAtomically(fs::path(out) / v.image, *png); !st) {
+      if (auto st = pthead::WriteFileAtomically(fs::path(out) / v.image, *png); !st) {
         return fail(st.error().message);
       }
     } else {
@@ -110,7 +110,7 @@ int Run(int argc, char** argv) {
       {"camera_from_robot", calib::json_io::ToJson(t.camera_from_robot)},
       {"camera_from_world", calib::json_io::ToJson(t.camera_from_world)},
       {"kinematics", calib::json_io::ToJson(t.kinematics)}};
-  if (auto st = calib::WriteFileAtomically(fs::path(out) / "truth.json", truth_doc.dump(2) + "\n");
+  if (auto st = pthead::WriteFileAtomically(fs::path(out) / "truth.json", truth_doc.dump(2) + "\n");
       !st) {
     return fail(st.error().message);
   }

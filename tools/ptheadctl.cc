@@ -26,6 +26,7 @@
 #include <vector>
 
 #include "cli_checks.h"
+#include "pthead/files.h"
 #include "pthead/protocol/jsonrpc.h"
 #include "pthead/version.h"
 #include "verification_text.h"
@@ -761,18 +762,10 @@ void AddCalibration(CLI::App& app, Handlers& handlers) {
       std::cout << text;
       return 0;
     }
-    // Whole or not at all: a temporary file beside it, renamed over it.
-    const std::string tmp = o->output + ".tmp";
-    {
-      std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
-      out << text;
-      out.close();
-      if (!out || std::rename(tmp.c_str(), o->output.c_str()) != 0) {
-        std::remove(tmp.c_str());
-        std::cerr << "ptheadctl: cannot write " << o->output << ": " << std::strerror(errno)
-                  << "\n";
-        return kExitDaemonError;
-      }
+    // Whole or not at all, and only over a regular file.
+    if (pthead::Status st = pthead::WriteFileAtomically(o->output, text); !st) {
+      std::cerr << "ptheadctl: " << st.error().message << "\n";
+      return kExitDaemonError;
     }
     PrintLine("wrote " + o->output + " (" + r->value("format", "") + ")");
     return 0;

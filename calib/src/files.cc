@@ -5,6 +5,7 @@
 #include <unistd.h>
 
 #include <algorithm>
+#include <cctype>
 #include <cerrno>
 #include <chrono>
 #include <cmath>
@@ -22,6 +23,21 @@ using nlohmann::json;
 namespace {
 
 std::string At(const std::string& where, size_t i) { return where + "[" + std::to_string(i) + "]"; }
+
+// 2026-12-13T03:04:09.456Z, as NowIso8601 writes it (the fraction optional).
+bool IsIso8601(const std::string& t) {
+  static const std::string shape = "dddd-dd-ddTdd:dd:dd";
+  if (t.size() < shape.size() + 1 || t.size() > 40 || t.back() != 'Z') return false;
+  for (size_t i = 0; i < shape.size(); ++i) {
+    if (shape[i] == 'd' ? !std::isdigit(static_cast<unsigned char>(t[i])) : t[i] != shape[i])
+      return false;
+  }
+  const std::string rest = t.substr(shape.size(), t.size() - shape.size() - 1);
+  if (rest.empty()) return true;
+  return rest.size() >= 2 && rest[0] == '.' &&
+         std::all_of(rest.begin() + 1, rest.end(),
+                     [](char c) { return std::isdigit(static_cast<unsigned char>(c)) != 0; });
+}
 
 Result<SessionView> ReadView(const json& j, const std::string& where) {
   if (!j.is_object()) return json_io::Invalid(where, "an object", j);
@@ -222,8 +238,9 @@ Rigid BaseFromRobot(const Session& session, const SessionView& view) {
 namespace {
 
 // Reads a JSON document and checks its "format" member.
-Result<json> ReadDocument(const std::string& file, const char* expected_format) {
-  auto doc = json_io::ReadFile(file);
+Result<json> ReadDocument(const std::string& file, const char* expected_format,
+                          std::uint64_t max_bytes = json_io::kMaxJsonFileBytes) {
+  auto doc = json_io::ReadFile(file, max_bytes);
   if (!doc) return doc.error();
   const std::string root = file + ": $";
   auto format = json_io::Member(*doc, "format", root);
@@ -560,7 +577,7 @@ Result<Covariance> CovarianceFromJson(const json& j, const std::string& where) {
 
 Result<CalibrationFile> ReadCalibration(const fs::path& path) {
   const std::string file = path.string();
-  auto doc = ReadDocument(file, kCalibrationFormat);
+  auto doc = ReadDocument(file, kCalibrationFormat, kMaxCalibrationBytes);
   if (!doc) return doc.error();
   return CalibrationFromDocument(*doc, file);
 }
@@ -568,10 +585,23 @@ Result<CalibrationFile> ReadCalibration(const fs::path& path) {
 Result<CalibrationFile> CalibrationFromDocument(const json& j, std::string_view file) {
   const std::string root = std::string(file) + ": $";
   CalibrationFile r;
-  if (j.contains("created") && j["created"].is_string())
-    r.created = j["created"].get<std::string>();
-  if (j.contains("session") && j["session"].is_string())
-    r.session = j["session"].get<std::string>();
+  if (j.contains("created")) {
+    auto created = json_io::String(j["created"], root + ".created");
+    if (!created) return created.error();
+    if (!IsIso8601(*created)) {
+      return json_io::Invalid(root + ".created", "a UTC time as 2026-12-13T03:04:09.456Z",
+                              j["created"]);
+    }
+    r.created = *created;
+  }
+  if (j.contains("session")) {
+    auto session = json_io::String(j["session"], root + ".session");
+    if (!session) return session.error();
+    if (session->find('\0') != std::string::npos) {
+      return json_io::Invalid(root + ".session", "a folder's path", j["session"]);
+    }
+    r.session = *session;
+  }
   if (auto st = json_io::OptionalInteger(j, "frames_per_view", root, 1, kMaxFramesPerView,
                                          &r.frames_per_view);
       !st) {
@@ -599,9 +629,19 @@ Result<CalibrationFile> CalibrationFromDocument(const json& j, std::string_view 
   }
   auto rms = json_io::Member(j, "rms_px", root);
   if (!rms) return rms.error();
-  auto rv = json_io::Number(**rms, root + ".rms_px");
+  auto rv = json_io::NumberIn(**rms, root + ".rms_px", 0, kMaxRmsPx);
   if (!rv) return rv.error();
   s.report.rms_px = *rv;
+  // The principal point within an image's size of the image.
+  for (auto [value, key, extent] : {std::tuple{s.calibration.intrinsics.u0, "u0", sz->width},
+                                    std::tuple{s.calibration.intrinsics.v0, "v0", sz->height}}) {
+    if (value < -extent || value > 2.0 * extent) {
+      return MakeError(ErrorCode::kParse,
+                       root + ".intrinsics." + key + ": " + json_io::NumberText(value) +
+                           " is more than an image's size outside the image (" +
+                           std::to_string(sz->width) + "x" + std::to_string(sz->height) + ")");
+    }
+  }
   // Members pthead writes beyond the spec's are optional to a reader (an
   // outside tool may leave them out), but read back whole where present:
   // a restart never changes what calibration.get returns.
@@ -699,61 +739,6 @@ Result<CalibrationFile> CalibrationFromDocument(const json& j, std::string_view 
     s.stddev.covariance = std::move(*c);
   }
   return r;
-}
-
-std::string NowIso8601() {
-  const auto now = std::chrono::system_clock::now();
-  const auto ms =
-      std::chrono::duration_cast<std::chrono::milliseconds>(now.time_since_epoch()).count() % 1000;
-  const std::time_t t = std::chrono::system_clock::to_time_t(now);
-  std::tm tm{};
-  gmtime_r(&t, &tm);
-  char buf[40];
-  std::strftime(buf, sizeof buf, "%Y-%m-%dT%H:%M:%S", &tm);
-  char out[48];
-  std::snprintf(out, sizeof out, "%s.%03dZ", buf, static_cast<int>(ms));
-  return out;
-}
-
-Status WriteFileAtomically(const fs::path& file, const std::string& contents) {
-  auto fail = [&](const std::string& what) {
-    return MakeError(ErrorCode::kIo, "cannot write " + file.string() + ": " + what + " (" +
-                                         std::strerror(errno) + ")");
-  };
-  const fs::path dir = file.has_parent_path() ? file.parent_path() : fs::path(".");
-  std::string tmpl = (dir / ("." + file.filename().string() + ".XXXXXX")).string();
-  const int fd = mkstemp(tmpl.data());
-  if (fd < 0) return fail("cannot create a temporary file in " + dir.string());
-  size_t done = 0;
-  while (done < contents.size()) {
-    const ssize_t n = ::write(fd, contents.data() + done, contents.size() - done);
-    if (n < 0 && errno == EINTR) continue;
-    if (n <= 0) {
-      Error e = fail("write failed");
-      ::close(fd);
-      ::unlink(tmpl.c_str());
-      return e;
-    }
-    done += static_cast<size_t>(n);
-  }
-  if (::fchmod(fd, 0644) != 0 || ::fsync(fd) != 0) {
-    Error e = fail("fsync failed");
-    ::close(fd);
-    ::unlink(tmpl.c_str());
-    return e;
-  }
-  ::close(fd);
-  if (::rename(tmpl.c_str(), file.c_str()) != 0) {
-    Error e = fail("rename failed");
-    ::unlink(tmpl.c_str());
-    return e;
-  }
-  const int dfd = ::open(dir.c_str(), O_RDONLY | O_DIRECTORY | O_CLOEXEC);
-  if (dfd >= 0) {
-    ::fsync(dfd);
-    ::close(dfd);
-  }
-  return {};
 }
 
 }  // namespace pthead::calib

@@ -1,31 +1,20 @@
 #include "pthead/calib/image_file.h"
 
-#include <fstream>
-#include <iterator>
 #include <string>
 
+#include "pthead/files.h"
 #include "pthead/image/codec.h"
 #include "pthead/image_header.h"
 
 namespace pthead::calib {
 
 Result<cv::Mat> ReadImage(const std::filesystem::path& path, std::int64_t max_pixels) {
-  std::ifstream in(path, std::ios::binary);
-  if (!in) return MakeError(ErrorCode::kNotFound, path.string() + ": cannot open it");
   // The whole file: a JPEG's frame header may follow large metadata, and
-  // the decoder reads it all anyway. Its size is bounded before reading.
-  std::error_code ec;
-  const auto bytes = std::filesystem::file_size(path, ec);
-  // No encoding takes more than a few bytes a pixel (16-bit RGBA PNG: 8).
-  if (ec || bytes > static_cast<std::uintmax_t>(max_pixels) * 8 + 65536) {
-    return MakeError(
-        ErrorCode::kInvalidArgument,
-        path.string() + ": " +
-            (ec ? "cannot tell its size (" + ec.message() + ")"
-                : std::to_string(bytes) + " bytes, too large for an image of at most " +
-                      std::to_string(max_pixels) + " pixels"));
-  }
-  const std::string data((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  // the decoder reads it all anyway. No encoding takes more than a few
+  // bytes a pixel (16-bit RGBA PNG: 8).
+  auto read = ReadRegularFile(path, static_cast<std::uint64_t>(max_pixels) * 8 + 65536);
+  if (!read) return read.error();
+  const std::string& data = *read;
   auto size = pthead::ImageSizeFromHeader(data);
   if (!size) return size.error().With(path.string());
   const std::int64_t pixels = static_cast<std::int64_t>(size->width) * size->height;

@@ -3,11 +3,15 @@
 #include <algorithm>
 #include <climits>
 #include <cmath>
+#include <cstdio>
 #include <filesystem>
 #include <fstream>
 #include <sstream>
 #include <tuple>
 #include <vector>
+
+#include "pthead/files.h"
+#include "pthead/json_text.h"
 
 namespace pthead::calib::json_io {
 namespace {
@@ -149,17 +153,26 @@ Result<std::string> String(const nlohmann::json& j, std::string_view where) {
   return j.get<std::string>();
 }
 
+std::string NumberText(double v) {
+  char text[32];
+  std::snprintf(text, sizeof text, "%.15g", v);
+  return text;
+}
+
+Result<double> NumberIn(const nlohmann::json& j, std::string_view where, double lo, double hi) {
+  auto v = Number(j, where);
+  if (!v) return v.error();
+  if (*v < lo || *v > hi) {
+    return Invalid(where, "a number from " + NumberText(lo) + " to " + NumberText(hi), j);
+  }
+  return v;
+}
+
 Status OptionalNumber(const nlohmann::json& j, std::string_view key, std::string_view where,
                       double lo, double hi, double* out) {
   if (!j.is_object() || !j.contains(std::string(key))) return {};
-  const nlohmann::json& m = j[std::string(key)];
-  auto v = Number(m, Join(where, key));
+  auto v = NumberIn(j[std::string(key)], Join(where, key), lo, hi);
   if (!v) return v.error();
-  if (*v < lo || *v > hi) {
-    return Invalid(
-        Join(where, key),
-        "a number from " + nlohmann::json(lo).dump() + " to " + nlohmann::json(hi).dump(), m);
-  }
   *out = *v;
   return {};
 }
@@ -258,29 +271,29 @@ Result<Kinematics> KinematicsFromJson(const nlohmann::json& j, std::string_view 
 
 Result<Intrinsics> IntrinsicsFromJson(const nlohmann::json& j, std::string_view where) {
   Intrinsics k;
-  const std::pair<const char*, double*> required[] = {
-      {"ku", &k.ku}, {"kv", &k.kv}, {"u0", &k.u0}, {"v0", &k.v0}};
-  for (const auto& [key, out] : required) {
+  // Wide enough for any lens on any sensor, narrow enough that a hand-edited
+  // 1e308 never reaches the projection (where it overflows to inf).
+  const std::tuple<const char*, double*, double, double> required[] = {
+      {"ku", &k.ku, kMinFocalPx, kMaxFocalPx},
+      {"kv", &k.kv, kMinFocalPx, kMaxFocalPx},
+      {"u0", &k.u0, -kMaxPrincipalPointPx, kMaxPrincipalPointPx},
+      {"v0", &k.v0, -kMaxPrincipalPointPx, kMaxPrincipalPointPx}};
+  for (const auto& [key, out, lo, hi] : required) {
     auto m = Member(j, key, where);
     if (!m) return m.error();
-    auto v = Number(**m, Join(where, key));
+    auto v = NumberIn(**m, Join(where, key), lo, hi);
     if (!v) return v.error();
     *out = *v;
   }
-  if (!(k.ku > 0) || !(k.kv > 0)) {
-    return MakeError(ErrorCode::kParse, Join(where, "ku") + ": ku and kv must be positive");
-  }
-  if (j.contains("skew")) {
-    auto v = Number(j["skew"], Join(where, "skew"));
-    if (!v) return v.error();
-    k.skew = *v;
+  if (auto st = OptionalNumber(j, "skew", where, -kMaxFocalPx, kMaxFocalPx, &k.skew); !st) {
+    return st.error();
   }
   if (j.contains("distortion")) {
     const auto& d = j["distortion"];
     const std::string dwhere = Join(where, "distortion");
     if (!d.is_array() || d.size() != 5) return Invalid(dwhere, "[k1, k2, p1, p2, k3]", d);
     for (size_t i = 0; i < 5; ++i) {
-      auto v = Number(d[i], Index(dwhere, i));
+      auto v = NumberIn(d[i], Index(dwhere, i), -kMaxDistortion, kMaxDistortion);
       if (!v) return v.error();
       k.distortion[i] = *v;
     }
@@ -385,27 +398,31 @@ nlohmann::json ToJson(const Chart& chart) {
 }
 
 Result<nlohmann::json> ParseText(const std::string& text, std::string_view file) {
+  if (auto at = NulByte(text)) {
+    return MakeError(ErrorCode::kParse, std::string(file) +
+                                            ": not valid JSON (a NUL byte at byte " +
+                                            std::to_string(*at + 1) + ")");
+  }
+  nlohmann::json doc;
   try {
-    return nlohmann::json::parse(text);
+    doc = nlohmann::json::parse(text);
   } catch (const nlohmann::json::exception& e) {  // parse_error, and out_of_range for 1e400
     return MakeError(ErrorCode::kParse,
                      std::string(file) + ": not valid JSON (" +
                          std::string(e.what()).substr(std::string(e.what()).find(' ') + 1) + ")");
   }
+  // Which of two values was meant cannot be told: neither is taken.
+  if (auto twice = DuplicateMember(text)) {
+    return MakeError(ErrorCode::kParse,
+                     std::string(file) + ": " + *twice + " appears twice; keep one of them");
+  }
+  return doc;
 }
 
-Result<nlohmann::json> ReadFile(const std::string& file) {
-  std::ifstream in(file, std::ios::binary);
-  if (!in) {
-    std::error_code ec;
-    if (!std::filesystem::exists(file, ec)) {
-      return MakeError(ErrorCode::kNotFound, file + ": no such file");
-    }
-    return MakeError(ErrorCode::kIo, file + ": cannot be read (check its permissions)");
-  }
-  std::stringstream ss;
-  ss << in.rdbuf();
-  return ParseText(ss.str(), file);
+Result<nlohmann::json> ReadFile(const std::string& file, std::uint64_t max_bytes) {
+  auto text = ReadRegularFile(file, max_bytes);
+  if (!text) return text.error();
+  return ParseText(*text, file);
 }
 
 }  // namespace pthead::calib::json_io

@@ -23,11 +23,18 @@ Result<std::vector<PanTilt>> PlanVerifyPoses(const PointingModel& model, const C
     if (!near_used) candidates.push_back(at);
   }
   if (static_cast<int>(candidates.size()) < options.views) {
-    return MakeError(ErrorCode::kNotFound,
-                     "only " + std::to_string(candidates.size()) +
-                         " poses within the limits keep the whole chart in view, away from the "
-                         "calibration's own views; ask for " +
-                         std::to_string(candidates.size()) + " or fewer, or move the chart");
+    const std::string found =
+        (candidates.empty() ? std::string("no pose")
+                            : "only " + std::to_string(candidates.size()) + " poses") +
+        " within the limits keep the whole chart in view, away from the calibration's own views";
+    if (static_cast<int>(candidates.size()) < kMinVerifyViews) {
+      return MakeError(ErrorCode::kNotFound, found + ", and a verification needs " +
+                                                 std::to_string(kMinVerifyViews) +
+                                                 ": widen the limits or move the chart");
+    }
+    return MakeError(
+        ErrorCode::kNotFound,
+        found + "; ask for " + std::to_string(candidates.size()) + " or fewer, or move the chart");
   }
   // Farthest-point sampling: each pose the farthest from all chosen so far
   // (the calibration's views among them, when there are any).

@@ -1,5 +1,7 @@
 #include "pthead/daemon/planner.h"
 
+#include <cstdio>
+
 #include <chrono>
 #include <cmath>
 
@@ -15,12 +17,23 @@ calib::PanTilt AnglesOf(const Head& head, const Steps& steps) {
           calib::DegToRad(drivers::DegreesFromSteps(steps.tilt, step.tilt_deg))};
 }
 
-calib::PanTiltRange RangeOf(const Head& head, double approach_deg) {
+Result<calib::PanTiltRange> RangeOf(const Head& head, double approach_deg) {
   const drivers::StepLimits limits = head.Limits();
   const calib::PanTilt lo = AnglesOf(head, {limits.pan_min, limits.tilt_min});
   const calib::PanTilt hi = AnglesOf(head, {limits.pan_max, limits.tilt_max});
   const double up = calib::DegToRad(approach_deg);
-  return {lo.pan_rad + up, hi.pan_rad, lo.tilt_rad + up, hi.tilt_rad};
+  const calib::PanTiltRange range{lo.pan_rad + up, hi.pan_rad, lo.tilt_rad + up, hi.tilt_rad};
+  if (range.pan_min > range.pan_max || range.tilt_min > range.tilt_max) {
+    char text[320];
+    std::snprintf(text, sizeof text,
+                  "the limits (pan %.4g to %.4g, tilt %.4g to %.4g degrees) are narrower than "
+                  "the %g degrees every view is approached from below by (sequence.approach_deg): "
+                  "widen the limits or lower sequence.approach_deg",
+                  calib::RadToDeg(lo.pan_rad), calib::RadToDeg(hi.pan_rad),
+                  calib::RadToDeg(lo.tilt_rad), calib::RadToDeg(hi.tilt_rad), approach_deg);
+    return MakeError(ErrorCode::kLimit, text);
+  }
+  return range;
 }
 
 namespace {
@@ -112,7 +125,9 @@ Result<PlanOutcome> PlanOnHead(const Head& head, const calib::Chart& chart,
   calib::PlanRequest request;
   request.views = spec.views;
   request.objective = spec.objective;
-  request.range = RangeOf(head, spec.approach_deg);
+  auto range = RangeOf(head, spec.approach_deg);
+  if (!range) return range.error();
+  request.range = *range;
   request.start = AnglesOf(head, start);
   request.image_sigma_px = sigma_px;
   request.frame_noise = out.frame_noise;

@@ -154,7 +154,7 @@ Result<Steps> Sequencer::MoveTo(const Lease& lease, const Steps& here, const Ste
 
 Status Sequencer::CaptureViews(const Lease& lease, Steps here, const Shots& shots, Stepper& steps,
                                const std::string& then, Returner& returner, Captured& out) {
-  out.session.created = calib::NowIso8601();
+  out.session.created = pthead::NowIso8601();
   out.session.chart = chart_;
   out.session.pan_step_deg = head_.Resolution().pan_deg;
   out.session.tilt_step_deg = head_.Resolution().tilt_deg;
@@ -369,7 +369,7 @@ Result<SequenceResult> Sequencer::Run(const Lease& lease, const SequenceSpec& sp
   if (!folder) return returner.Fail(folder.error());
   SequenceResult out;
   out.session = *folder;
-  out.calibration.created = calib::NowIso8601();
+  out.calibration.created = pthead::NowIso8601();
   out.calibration.image_size = session.image_size;
   out.calibration.solution = *solution;
   out.calibration.session = fs::relative(*folder, store_.dir()).string();
@@ -416,10 +416,11 @@ Result<VerifyResult> Sequencer::Verify(const Lease& lease, const VerifySpec& spe
   if (!start) return start.error().With("reading the start position");
 
   // Plan within the limits, on whole steps.
-  const calib::PanTiltRange range = RangeOf(head_, spec.approach_deg);
+  auto range = RangeOf(head_, spec.approach_deg);
+  if (!range) return range.error().With("planning the views");
   calib::PlanOptions plan;
   plan.views = spec.views;
-  auto poses = calib::PlanVerifyPoses(model, chart_, calibration.image_size, range, used, plan);
+  auto poses = calib::PlanVerifyPoses(model, chart_, calibration.image_size, *range, used, plan);
   if (!poses) return poses.error().With("planning the views");
   std::vector<Steps> targets;
   for (const calib::PanTilt& p : *poses) {

@@ -85,8 +85,15 @@ class Connection : public Client, public std::enable_shared_from_this<Connection
     line += '\n';
     const size_t limit = static_cast<size_t>(server_.config_.max_queued_kib) * 1024;
     if (queued_ + line.size() > limit) {
-      spdlog::warn("client pid {} uid {} reads too slowly ({} KiB unsent): dropping it", pid, uid,
-                   queued_ / 1024);
+      if (line.size() > limit) {
+        spdlog::warn(
+            "a reply of {} KiB to client pid {} uid {} is more than server.max_queued_kib "
+            "({} KiB): dropping the client",
+            line.size() / 1024, pid, uid, limit / 1024);
+      } else {
+        spdlog::warn("client pid {} uid {} reads too slowly ({} KiB unsent): dropping it", pid, uid,
+                     queued_ / 1024);
+      }
       Close();
       return;
     }
@@ -125,10 +132,23 @@ class Connection : public Client, public std::enable_shared_from_this<Connection
       Close();
       return;
     }
-    const bool was_empty = pending_.empty();
+    if (pending_.empty()) line_begun_ = true;
     pending_.append(chunk_.data(), n);
+    ServeLines();
+  }
+
+  // Serves up to kLinesPerTurn of the whole lines received, then lets the
+  // other clients have their turn before the next ones: a client that
+  // sends thousands of lines at once (and never reads) must not keep a
+  // `stop` from another client waiting. Reads again once every whole line
+  // is served.
+  void ServeLines() {
+    if (closing_) return;
     size_t begin = 0;
-    for (size_t nl; (nl = pending_.find('\n', begin)) != std::string::npos; begin = nl + 1) {
+    int served = 0;
+    for (size_t nl;
+         served < kLinesPerTurn && (nl = pending_.find('\n', begin)) != std::string::npos;
+         begin = nl + 1, ++served) {
       if (nl - begin > protocol::kMaxLineBytes) return TooLong();
       std::string_view line(pending_.data() + begin, nl - begin);
       if (!line.empty() && line.back() == '\r') line.remove_suffix(1);
@@ -136,6 +156,11 @@ class Connection : public Client, public std::enable_shared_from_this<Connection
       if (closing_ || close_after_writes_ || heard_) return;
     }
     pending_.erase(0, begin);
+    if (begin > 0) line_begun_ = true;  // what is left began after a served line
+    if (pending_.find('\n') != std::string::npos) {
+      asio::post(socket_.get_executor(), [self = shared_from_this()] { self->ServeLines(); });
+      return;
+    }
     if (pending_.size() > protocol::kMaxLineBytes) return TooLong();
     // A line begun must be finished in time: a client sending a byte now
     // and then must not hold its slot for good.
@@ -144,9 +169,10 @@ class Connection : public Client, public std::enable_shared_from_this<Connection
     } else if (pending_.empty()) {
       ++line_epoch_;
       line_timer_.cancel();
-    } else if (was_empty || begin > 0) {
+    } else if (line_begun_) {
       ArmLineTimer();
     }
+    line_begun_ = false;
     Read();
   }
 
@@ -237,7 +263,9 @@ class Connection : public Client, public std::enable_shared_from_this<Connection
   Server& server_;
   stream_protocol::socket socket_;
   std::array<char, 65536> chunk_{};
-  std::string pending_;  // received, not yet a whole line
+  static constexpr int kLinesPerTurn = 1;
+  std::string pending_;      // received, not yet served
+  bool line_begun_ = false;  // a new line began in pending_ since the timer was last armed
   asio::steady_timer line_timer_;
   std::uint64_t line_epoch_ = 0;  // which begun line the timer is for
   std::string refused_;           // why it is over a limit; empty when served

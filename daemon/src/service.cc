@@ -28,6 +28,10 @@ namespace {
 
 constexpr size_t kJobsKept = 32;
 
+// The farthest `point` takes a pixel's depth_m: beyond it the angles no
+// longer change by a step.
+constexpr double kMaxDepthM = 1e6;
+
 Error BadParams(const std::string& message) {
   return MakeError(ErrorCode::kInvalidArgument, message);
 }
@@ -197,22 +201,23 @@ Service::Service(asio::io_context& io, Config config, std::unique_ptr<Head> head
       config_(std::move(config)),
       head_(std::move(head)),
       store_(std::move(store)),
-      handlers_{{"status", &Service::GetStatus},
-                {"move", &Service::Move},
-                {"stop", &Service::Stop},
-                {"home", &Service::Home},
-                {"capture", &Service::Capture},
-                {"calibrate", &Service::Calibrate},
-                {"verify", &Service::Verify},
-                {"point", &Service::Point},
-                {"job.get", &Service::JobGet},
-                {"job.cancel", &Service::JobCancel},
-                {"calibration.get", &Service::CalibrationGet},
-                {"calibration.export", &Service::CalibrationExport},
-                {"calibration.report", &Service::CalibrationReport},
-                {"calibration.plan", &Service::CalibrationPlan},
-                {"subscribe", &Service::Subscribe}} {
-  next_job_ = store_.LastJob() + 1;  // numbers go on across restarts
+      methods_{{"status", {&Service::GetStatus, true}},
+               {"move", {&Service::Move, false}},
+               {"stop", {&Service::Stop, false}},
+               {"home", {&Service::Home, false}},
+               {"capture", {&Service::Capture, false}},
+               {"calibrate", {&Service::Calibrate, false}},
+               {"verify", {&Service::Verify, false}},
+               {"point", {&Service::Point, false}},
+               {"job.get", {&Service::JobGet, true}},
+               {"job.cancel", {&Service::JobCancel, false}},
+               {"calibration.get", {&Service::CalibrationGet, true}},
+               {"calibration.export", {&Service::CalibrationExport, true}},
+               {"calibration.report", {&Service::CalibrationReport, true}},
+               {"calibration.plan", {&Service::CalibrationPlan, false}},
+               {"subscribe", {&Service::Subscribe, true}}} {
+  job_reserved_ = store_.LastJob();  // numbers go on across restarts
+  next_job_ = job_reserved_ + 1;
   if (auto current = store_.Current(); current) {
     calibration_ = json::parse(calib::CalibrationToJson(*current));
   } else if (current.error().code != ErrorCode::kNotFound) {
@@ -227,18 +232,13 @@ Service::Service(asio::io_context& io, Config config, std::unique_ptr<Head> head
   head_->OnPosition([this](const HeadState& state) {
     asio::post(io_, [this, state] { Publish("position", PositionJson(state)); });
   });
-  worker_ = std::thread([this] { WorkerLoop(); });
   halter_ = std::thread([this] { HalterLoop(); });
 }
 
 Service::~Service() {
   head_->OnPosition(nullptr);
-  {
-    std::lock_guard lock(work_mu_);
-    work_quit_ = true;
-  }
-  work_cv_.notify_all();
-  if (worker_.joinable()) worker_.join();
+  worker_.Join();
+  planning_.Join();
   {
     std::lock_guard lock(halt_mu_);
     halt_quit_ = true;
@@ -284,37 +284,23 @@ void Service::HalterLoop() {
   }
 }
 
-void Service::WorkerLoop() {
-  LowerThisThreadsPriority();
-  std::unique_lock lock(work_mu_);
-  for (;;) {
-    work_cv_.wait(lock, [&] { return work_quit_ || !work_.empty(); });
-    if (work_.empty()) return;  // quit, with nothing left to do
-    auto task = std::move(work_.front());
-    work_.pop_front();
-    lock.unlock();
-    task();
-    lock.lock();
-  }
+void Service::OnWorker(std::function<Result<json>()> work, Done done) {
+  On(worker_, std::move(work), std::move(done));
 }
 
-void Service::OnWorker(std::function<Result<json>()> work, Done done) {
-  {
-    std::lock_guard lock(work_mu_);
-    work_.push_back([this, work = std::move(work), done = std::move(done)]() mutable {
-      auto result = std::make_shared<Result<json>>(MakeError(ErrorCode::kInternal, ""));
-      try {
-        *result = work();
-      } catch (const std::exception& e) {
-        spdlog::error("hardware work failed inside the daemon: {}", e.what());
-        *result = MakeError(ErrorCode::kInternal, std::string("failed inside the daemon (") +
-                                                      e.what() + "); please report it");
-      }
-      work = nullptr;  // releases what it held (a Lease) before the client hears back
-      asio::post(io_, [done = std::move(done), result] { done(std::move(*result)); });
-    });
-  }
-  work_cv_.notify_one();
+void Service::On(WorkerThread& thread, std::function<Result<json>()> work, Done done) {
+  thread.Post([this, work = std::move(work), done = std::move(done)]() mutable {
+    auto result = std::make_shared<Result<json>>(MakeError(ErrorCode::kInternal, ""));
+    try {
+      *result = work();
+    } catch (const std::exception& e) {
+      spdlog::error("hardware work failed inside the daemon: {}", e.what());
+      *result = MakeError(ErrorCode::kInternal, std::string("failed inside the daemon (") +
+                                                    e.what() + "); please report it");
+    }
+    work = nullptr;  // releases what it held (a Lease) before the client hears back
+    asio::post(io_, [done = std::move(done), result] { done(std::move(*result)); });
+  });
 }
 
 void Service::Connected(const std::shared_ptr<Client>& client) { clients_.push_back(client); }
@@ -337,6 +323,14 @@ void Service::Publish(const std::string& topic, json event) {
   }
 }
 
+std::string Service::MethodNames(const std::function<bool(const Method&)>& which) const {
+  std::string names;
+  for (const auto& [name, method] : methods_) {
+    if (which(method)) names += (names.empty() ? "" : ", ") + name;
+  }
+  return names;
+}
+
 void Service::HandleLine(const std::shared_ptr<Client>& client, std::string_view line) {
   auto parsed = protocol::ParseRequest(line);
   if (auto* rejection = std::get_if<protocol::Rejection>(&parsed)) {
@@ -344,31 +338,28 @@ void Service::HandleLine(const std::shared_ptr<Client>& client, std::string_view
     return;
   }
   auto request = std::get<protocol::Request>(std::move(parsed));
-  auto it = handlers_.find(request.method);
-  if (it == handlers_.end()) {
+  auto it = methods_.find(request.method);
+  if (it == methods_.end()) {
     if (!request.notification) {
-      std::string names;
-      for (const auto& [name, h] : handlers_) names += (names.empty() ? "" : ", ") + name;
       client->Send(protocol::ErrorLine(
-          request.id,
-          {protocol::kMethodNotFound,
-           "unknown method \"" + request.method + "\"; the methods are " + names, nullptr}));
+          request.id, {protocol::kMethodNotFound,
+                       "unknown method \"" + request.method + "\"; the methods are " +
+                           MethodNames([](const Method&) { return true; }),
+                       nullptr}));
     }
     return;
   }
   spdlog::debug("pid {} uid {}: {}", client->pid, client->uid, request.method);
-  static const std::set<std::string> kReadOnly = {
-      "status",  "calibration.get", "calibration.export", "calibration.report",
-      "job.get", "subscribe"};
-  if (client->read_only && kReadOnly.count(request.method) == 0) {
+  if (client->read_only && !it->second.read_only) {
     spdlog::warn("refused {} to pid {} uid {}: read-only group", request.method, client->pid,
                  client->uid);
     if (!request.notification) {
       client->Send(protocol::ErrorLine(
-          request.id, {protocol::kForbidden,
-                       "forbidden: your group (" + config_.server.readonly_group +
-                           ") may only call status, calibration.get, job.get and subscribe",
-                       json{{"error", "forbidden"}}}));
+          request.id,
+          {protocol::kForbidden,
+           "forbidden: your group (" + config_.server.readonly_group + ") may only call " +
+               MethodNames([](const Method& m) { return m.read_only; }),
+           json{{"error", "forbidden"}}}));
     }
     return;
   }
@@ -380,7 +371,7 @@ void Service::HandleLine(const std::shared_ptr<Client>& client, std::string_view
   };
   // A bug must cost one request, never the daemon.
   try {
-    (this->*(it->second))(request.params, client, done);
+    (this->*(it->second.handler))(request.params, client, done);
   } catch (const std::exception& e) {
     spdlog::error("{} failed inside the daemon: {}", request.method, e.what());
     done(MakeError(ErrorCode::kInternal, request.method + " failed inside the daemon (" + e.what() +
@@ -398,15 +389,15 @@ json Service::PositionJson(const HeadState& s) const {
 }
 
 json Service::JobJson(const Job& job) const {
-  json j = {
-      {"job", job.id},
-      {"kind", job.kind},
-      {"state", ToString(job.state)},
-      {"created", job.created},
-      {"progress", job.steps == 0                 ? 0.0
-                   : job.state == JobState::kDone ? 1.0
-                                                  : static_cast<double>(job.step - 1) / job.steps},
-      {"step", {{"index", job.step}, {"of", job.steps}, {"what", job.what}}}};
+  json j = {{"job", job.id},
+            {"kind", job.kind},
+            {"state", ToString(job.state)},
+            {"created", job.created},
+            {"progress", job.steps == 0 ? 0.0
+                         : job.state == JobState::kDone
+                             ? 1.0
+                             : std::max(0, job.step - 1) / static_cast<double>(job.steps)},
+            {"step", {{"index", job.step}, {"of", job.steps}, {"what", job.what}}}};
   if (job.state == JobState::kDone) j["result"] = job.result;
   if (job.error) {
     j["error"] = {
@@ -606,7 +597,7 @@ void Service::Capture(const json& params, const std::shared_ptr<Client>&, Done d
                   {"height", frame->image.rows},
                   {"bit_depth", frame->image.depth() == CV_16U ? 16 : 8},
                   {"exposure_start_ns", frame->exposure_start_ns},
-                  {"timestamp", calib::NowIso8601()},
+                  {"timestamp", pthead::NowIso8601()},
                   {"chart_found", false}};
         if (config_.chart.type == calib::Chart::Type::kChessboard) {
           auto corners = calib::DetectChessboard(calib::ToGrey8(frame->image), config_.chart.cols,
@@ -938,7 +929,10 @@ void Service::CalibrationPlan(const json& params, const std::shared_ptr<Client>&
     if (auto l = head_->Acquire({Activity::kCapture, 0}))
       lease = std::make_shared<Lease>(std::move(*l));
   }
-  OnWorker(
+  // Without the head (a job holds it) nothing waits for the hardware: the
+  // plan is made at once, beside the job, from what is known.
+  On(
+      lease ? worker_ : planning_,
       [this, plan, lease, estimate = std::move(*estimate)]() -> Result<json> {
         for (int k = 0; lease && !head_->FramePeriodS() && k < 2; ++k) {
           if (!head_->FrameAfter(*lease, drivers::MonotonicNowNs(), std::chrono::seconds(2))) break;
@@ -956,7 +950,9 @@ void Service::Verify(const json& params, const std::shared_ptr<Client>&, Done do
   if (Status s = OnlyKnown(params, {"views", "settle_ms", "tolerance"}); !s) return done(s.error());
   VerifySpec spec(config_.sequence);
   // A session has at least 3 views (files.md): the verify's is one too.
-  if (Status s = IntegerIn(params, "views", 3, 32, &spec.views); !s) return done(s.error());
+  if (Status s = IntegerIn(params, "views", calib::kMinVerifyViews, 32, &spec.views); !s) {
+    return done(s.error());
+  }
   if (Status s = IntegerIn(params, "settle_ms", 0, 60000, &spec.settle_ms); !s) {
     return done(s.error());
   }
@@ -1010,10 +1006,21 @@ void Service::StartJob(const std::string& kind, int steps, const std::string& de
   }
   auto lease = head_->Acquire({kind == "verify" ? Activity::kVerifyJob : Activity::kJob, job->id});
   if (!lease) return done(lease.error());
+  // On disk before anyone hears the number, so that a kill -9 right after
+  // the reply never lets it name a second job: reserved a block at a time,
+  // one write (and its fsync) every kJobsReserved jobs on the IO thread.
+  if (job->id > job_reserved_) {
+    if (Status saved = store_.SaveLastJob(job->id + kJobsReserved - 1); saved) {
+      job_reserved_ = job->id + kJobsReserved - 1;
+    } else {
+      spdlog::warn("job {}: its number may be given again after a restart: {}", job->id,
+                   saved.error().message);
+    }
+  }
   {
     std::lock_guard lock(jobs_mu_);
     ++next_job_;
-    job->created = calib::NowIso8601();
+    job->created = pthead::NowIso8601();
     job->steps = steps;
     job->what = "queued";
     jobs_[job->id] = job;
@@ -1032,12 +1039,6 @@ void Service::StartJob(const std::string& kind, int steps, const std::string& de
   };
   OnWorker(
       [this, shared, job, work = std::move(work), publish, reply_at_end]() mutable -> Result<json> {
-        // Before the job writes anything under its number, and off the IO
-        // thread (the write waits for the disk).
-        if (Status saved = store_.SaveLastJob(job->id); !saved) {
-          spdlog::warn("job {}: its number may be given again after a restart: {}", job->id,
-                       saved.error().message);
-        }
         {
           std::lock_guard lock(jobs_mu_);
           job->state = JobState::kRunning;
@@ -1141,8 +1142,11 @@ void Service::Point(const json& params, const std::shared_ptr<Client>&, Done don
     target.pixel = Eigen::Vector2d((*pixel)(0), (*pixel)(1));
     auto depth = OptNumber(params, "depth_m");
     if (!depth) return done(depth.error());
-    if (*depth && !(**depth > 0 && **depth < 1e6)) {
-      return done(BadParams("depth_m must be a positive number of metres, along the optical axis"));
+    if (*depth && !(**depth > 0 && **depth <= kMaxDepthM)) {
+      return done(BadParams(
+          "depth_m must be a distance along the optical axis of more than 0 and at most " +
+          std::to_string(static_cast<int>(kMaxDepthM)) + " m (1000 km); got " +
+          params["depth_m"].dump()));
     }
     target.depth_m = *depth;
   } else {
@@ -1153,6 +1157,14 @@ void Service::Point(const json& params, const std::shared_ptr<Client>&, Done don
   }
   auto calibration = CurrentCalibration("to point with");
   if (!calibration) return done(calibration.error());
+  if (const calib::ImageSize size = calibration->image_size;
+      target.pixel && (target.pixel->x() < 0 || target.pixel->x() > size.width ||
+                       target.pixel->y() < 0 || target.pixel->y() > size.height)) {
+    return done(BadParams("pixel " + params["pixel"].dump() + " is outside the " +
+                          std::to_string(size.width) + "x" + std::to_string(size.height) +
+                          " image: u must be 0 to " + std::to_string(size.width) + ", v 0 to " +
+                          std::to_string(size.height)));
+  }
   auto lease = head_->Acquire({Activity::kMove});
   if (!lease) return done(lease.error());
   auto shared = std::make_shared<Lease>(std::move(*lease));

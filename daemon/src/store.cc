@@ -5,6 +5,7 @@
 #include <sys/file.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <cerrno>
 #include <cstring>
 #include <fstream>
@@ -28,7 +29,7 @@ Error IoError(const std::string& what, const std::error_code& ec) {
 
 // "2026-12-13T03:04:05.123Z" as a file name: no colons.
 std::string TimeName() {
-  std::string t = calib::NowIso8601();
+  std::string t = pthead::NowIso8601();
   for (char& c : t) {
     if (c == ':') c = '-';
   }
@@ -147,7 +148,24 @@ Result<calib::CalibrationFile> Store::Current() const {
     return MakeError(ErrorCode::kNotFound,
                      "there is no calibration yet: run one with `ptheadctl calibrate`");
   }
-  return calib::ReadCalibration(CalibrationPath());
+  auto current = calib::ReadCalibration(CalibrationPath());
+  if (!current) return current;
+  // The daemon writes both, the session as one of its own folders.
+  const std::string where = CalibrationPath().string() + ": $.";
+  if (current->created.empty() || current->session.empty()) {
+    return MakeError(ErrorCode::kParse, where + (current->created.empty() ? "created" : "session") +
+                                            ": missing (required)");
+  }
+  // Its report is served from there: a relative path stays in this folder.
+  const fs::path session(current->session);
+  if (session.is_relative() && std::find(session.begin(), session.end(), "..") != session.end()) {
+    return MakeError(
+        ErrorCode::kParse,
+        where + "session: \"" + current->session.substr(0, 80) +
+            "\" climbs out of the state folder; give a folder under it (sessions/NAME) "
+            "or an absolute path");
+  }
+  return current;
 }
 
 int Store::LastJob() const {
@@ -158,7 +176,7 @@ int Store::LastJob() const {
 }
 
 Status Store::SaveLastJob(int job) const {
-  return calib::WriteFileAtomically(dir_ / "last_job", std::to_string(job) + "\n");
+  return pthead::WriteFileAtomically(dir_ / "last_job", std::to_string(job) + "\n");
 }
 
 Result<fs::path> Store::SetAsideCalibration() const {
@@ -198,11 +216,11 @@ Result<fs::path> Store::SaveSession(
   fs::create_directory(partial, ec);
   Status saved = ec ? Status(IoError("cannot create " + partial.string(), ec)) : Status();
   for (size_t k = 0; k < session.views.size() && saved; ++k) {
-    saved = calib::WriteFileAtomically(partial / session.views[k].image, pngs.at(k));
+    saved = pthead::WriteFileAtomically(partial / session.views[k].image, pngs.at(k));
   }
   if (saved) saved = calib::WriteSession(session, partial / "session.json");
   for (const auto& [name, contents] : files) {
-    if (saved) saved = calib::WriteFileAtomically(partial / name, contents);
+    if (saved) saved = pthead::WriteFileAtomically(partial / name, contents);
   }
   if (saved) {
     fs::rename(partial, *folder, ec);  // over the empty reservation
@@ -220,7 +238,7 @@ Status Store::SaveImage(const fs::path& file, const cv::Mat& image) {
   // Level 1: a third of the time of the default for 10% more bytes.
   auto png = image::EncodePng(image, 1);
   if (!png) return MakeError(ErrorCode::kIo, file.string() + ": " + png.error().message);
-  return calib::WriteFileAtomically(file, *png);
+  return pthead::WriteFileAtomically(file, *png);
 }
 
 Result<fs::path> Store::CapturePath(const std::string& requested) const {

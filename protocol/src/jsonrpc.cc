@@ -1,5 +1,7 @@
 #include "pthead/protocol/jsonrpc.h"
 
+#include "pthead/json_text.h"
+
 namespace pthead::protocol {
 namespace {
 
@@ -102,6 +104,13 @@ std::variant<Request, Rejection> ParseRequest(std::string_view line) {
     return Rejection{nullptr,
                      {kInvalidRequest, "the request nests deeper than 64 levels", nullptr}};
   }
+  if (auto at = NulByte(line)) {
+    return Rejection{nullptr,
+                     {kParseError,
+                      "parse error: the line holds a NUL byte at byte " + std::to_string(*at + 1) +
+                          " (JSON writes one as \\u0000 inside a string)",
+                      nullptr}};
+  }
   json doc;
   try {
     doc = json::parse(line);
@@ -128,6 +137,13 @@ std::variant<Request, Rejection> ParseRequest(std::string_view line) {
       return Rejection{nullptr,
                        {kInvalidRequest, "\"id\" must be a string, a number or null", nullptr}};
     }
+  }
+  // Which of two values was meant cannot be told: the request is refused.
+  if (auto twice = DuplicateMember(line)) {
+    const bool in_params = twice->rfind("$.params.", 0) == 0;
+    return Rejection{*twice == "$.id" ? RequestId() : id,
+                     {in_params ? kInvalidParams : kInvalidRequest,
+                      "the member " + *twice + " appears twice; send it once", nullptr}};
   }
   if (!doc.contains("jsonrpc") || doc["jsonrpc"] != "2.0") {
     return Rejection{id, {kInvalidRequest, "\"jsonrpc\" must be \"2.0\"", nullptr}};

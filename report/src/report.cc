@@ -329,7 +329,7 @@ Result<fs::path> Write(const Report& report, const fs::path& dir) {
   fs::create_directories(dir, ec);
   if (ec) return MakeError(ErrorCode::kIo, "cannot create " + dir.string() + ": " + ec.message());
   auto write = [&](const std::string& name, const std::string& contents) {
-    return calib::WriteFileAtomically(dir / name, contents);
+    return pthead::WriteFileAtomically(dir / name, contents);
   };
   // The views drawn and encoded a few at a time, each on its own thread
   // (some 80 ms each for a 1280x960 picture): the report is written at the

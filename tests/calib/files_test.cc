@@ -2,6 +2,7 @@
 
 #include <gtest/gtest.h>
 
+#include <cstring>
 #include <fstream>
 #include <opencv2/imgcodecs.hpp>
 
@@ -123,6 +124,13 @@ TEST_F(Files, ErrorsNameTheFileThePathAndWhatWasExpected) {
   EXPECT_NE(ErrorOf(bad).find("$.views[0].image: expected a path relative"), std::string::npos);
   EXPECT_NE(ErrorOf(R"({"format": "pthead-session/1"})").find("$.chart: missing"),
             std::string::npos);
+  // Which of two values was meant cannot be told; nor what follows a NUL.
+  bad = kGood;
+  bad.replace(bad.find("\"tilt_steps\": 0,"), 16, "\"tilt_steps\": 0, \"tilt_steps\": 9,");
+  EXPECT_EQ(ErrorOf(bad), f + ": $.views[0].tilt_steps appears twice; keep one of them");
+  EXPECT_EQ(
+      ErrorOf(std::string(kGood) + std::string("\0{\"views\": []}", 14)),
+      f + ": not valid JSON (a NUL byte at byte " + std::to_string(std::strlen(kGood) + 1) + ")");
   auto missing = ReadSession(dir_ / "nope.json");
   ASSERT_FALSE(missing.ok());
   EXPECT_EQ(missing.error().code, ErrorCode::kNotFound);
@@ -321,6 +329,52 @@ TEST_F(Files, CalibrationRoundTrips) {
   EXPECT_NE(bad.error().message.find("$.kinematics.model: expected \"ideal\" or \"axes\""),
             std::string::npos)
       << bad.error().message;
+}
+
+// A hand-edited calibration.json with values no camera has is refused,
+// naming the member, before they reach a projection (ku 1e308 made `point`
+// predict a pixel at 1e302).
+TEST_F(Files, ACalibrationWithImpossibleValuesOrTooLargeIsRefused) {
+  const sim::Scenario sc = sim::PaperScenario();
+  auto sol = Solve(sim::Observe(sc, 0.1, 7), {});
+  ASSERT_TRUE(sol.ok());
+  const CalibrationFile good{NowIso8601(), sc.scene.image_size, *sol, "sessions/x"};
+  using nlohmann::json;
+  const json doc = json::parse(CalibrationToJson(good));
+  const std::string f = (dir_ / "c.json").string();
+  auto error_of = [&](const json& d) {
+    Write("c.json", d.dump());
+    auto r = ReadCalibration(dir_ / "c.json");
+    return r.ok() ? std::string("(read fine)") : r.error().message;
+  };
+  EXPECT_EQ(error_of(doc), "(read fine)");
+  struct Edit {
+    json::json_pointer member;
+    json value;
+    std::string expected;
+  };
+  const Edit cases[] = {
+      {json::json_pointer("/intrinsics/ku"), 1e308,
+       "$.intrinsics.ku: expected a number from 1 to 1000000"},
+      {json::json_pointer("/intrinsics/kv"), 0, "$.intrinsics.kv: expected a number from 1"},
+      {json::json_pointer("/intrinsics/u0"), 1e9, "$.intrinsics.u0: expected a number from"},
+      {json::json_pointer("/intrinsics/v0"), 5000, "$.intrinsics.v0: 5000 is more than an image's"},
+      {json::json_pointer("/intrinsics/distortion/4"), -1e300,
+       "$.intrinsics.distortion[4]: expected a number from"},
+      {json::json_pointer("/rms_px"), -1, "$.rms_px: expected a number from 0 to"},
+      {json::json_pointer("/created"), "yesterday", "$.created: expected a UTC time"},
+      {json::json_pointer("/created"), 5, "$.created: expected a string"},
+  };
+  for (const Edit& c : cases) {
+    json d = doc;
+    d[c.member] = c.value;
+    EXPECT_NE(error_of(d).find(f + ": " + c.expected), std::string::npos)
+        << c.member << ": " << error_of(d);
+  }
+  // 20 MB of padding: refused by its size before it is parsed.
+  json big = doc;
+  big["padding"] = std::string(20 << 20, 'x');
+  EXPECT_NE(error_of(big).find("more than the 1048576 allowed"), std::string::npos);
 }
 
 TEST_F(Files, AtomicWriteLeavesNoTemporaryAndFailsClearly) {

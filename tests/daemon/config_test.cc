@@ -58,7 +58,7 @@ TEST_F(ConfigTest, SequenceLimitsAndServerKeys) {
             "$.sequence.motions: expected an array of 2 to 64 motions, got an array of 1");
   EXPECT_EQ(ErrorOf(std::string("{") + kChart +
                     R"(, "sequence": {"motions": [{"pan_deg": 100}, {"tilt_deg": 5}]}})"),
-            "$.sequence.motions[0].pan_deg: expected a number from -90.0 to 90.0, got 100");
+            "$.sequence.motions[0].pan_deg: expected a number from -90 to 90, got 100");
   EXPECT_EQ(ErrorOf(std::string("{") + kChart +
                     R"(, "sequence": {"motions": [{"tilt_deg": 5}, {"tlt_deg": 5}]}})"),
             "$.sequence.motions[1].tlt_deg: unknown member; did you mean tilt_deg? (known: "

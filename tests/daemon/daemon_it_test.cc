@@ -19,6 +19,7 @@
 #include <filesystem>
 #include <fstream>
 #include <iostream>
+#include <set>
 
 #include "daemon/daemon_harness.h"
 #include "pthead/calib/detect.h"
@@ -313,7 +314,7 @@ TEST_F(DaemonTest, VerifiesAGoodCalibrationAndFlagsAWrongStepOrAMovedCamera) {
   ASSERT_TRUE(wrong.ok());
   ASSERT_TRUE(
       calib::WriteCalibration(
-          {calib::NowIso8601(), session->image_size, *wrong, good_session.string()}, current)
+          {pthead::NowIso8601(), session->image_size, *wrong, good_session.string()}, current)
           .ok());
   auto verify_once = [&](const json& with) {
     TestDaemon daemon(dir_, with);
@@ -860,7 +861,8 @@ TEST_F(DaemonTest, ARestartKeepsTheCalibration) {
   std::ifstream last(dir_ / "state" / "last_job");
   int first_job = 0;
   last >> first_job;
-  EXPECT_EQ(first_job, 1);
+  // Numbers are reserved on disk 16 at a time, before anyone hears one.
+  EXPECT_EQ(first_job, 16);
   std::ifstream in(dir_ / "state" / "calibration.json");
   const json file = json::parse(in);
   TestDaemon again(dir_, config);
@@ -874,10 +876,10 @@ TEST_F(DaemonTest, ARestartKeepsTheCalibration) {
   EXPECT_EQ(after.size(), file.size()) << after.dump();
   EXPECT_EQ(before.size(), file.size()) << before.dump();
   EXPECT_EQ(Result(client, "status")["calibration"]["present"], true);
-  // Job numbers go on: job 1 is not a new job's.
+  // Job numbers go on past the reserved ones: job 1 is not a new job's.
   EXPECT_EQ(ErrorCode(client, "job.get", {{"job", 1}}), protocol::kNotFound);
   Result(client, "subscribe", {{"topics", {"job"}}});
-  EXPECT_EQ(RunJob(client)["job"], 2);
+  EXPECT_EQ(RunJob(client)["job"], 17);
 }
 
 TEST_F(DaemonTest, CalibrateRefusesMotionsThatCannotCalibrateBeforeMoving) {
@@ -1357,6 +1359,45 @@ TEST_F(DaemonTest, AClientThatNeverReadsIsDroppedAndOthersAreServed) {
   EXPECT_EQ(Result(other, "status")["clients"], 1);
 }
 
+// 60 clients each send 64 KiB of calibration.get lines (some 15 KB of reply
+// each) and never read: a stop from another client still answers within
+// its documented second (it took up to 2.07 s when every complete line of
+// a read was served at once).
+TEST_F(DaemonTest, AStopIsServedWithinASecondThroughAFloodOfUnreadRequests) {
+  TestDaemon daemon(dir_, Config());
+  {
+    RpcClient client(daemon.socket());
+    Result(client, "subscribe", {{"topics", {"job"}}});
+    ASSERT_EQ(RunJob(client)["state"], "done");
+  }
+  std::string burst;
+  for (int i = 0; burst.size() < 65536; ++i) {
+    burst += protocol::RequestLine(i, "calibration.get", json::object()) + "\n";
+  }
+  std::vector<std::unique_ptr<RpcClient>> flood;
+  for (int k = 0; k < 60; ++k) {
+    flood.push_back(std::make_unique<RpcClient>(daemon.socket()));
+    ASSERT_TRUE(flood.back()->connected());
+  }
+  RpcClient stopper(daemon.socket());
+  ASSERT_TRUE(stopper.connected());
+  double worst_s = 0;
+  for (int round = 0; round < 3; ++round) {
+    for (auto& c : flood) {
+      ::fcntl(c->fd(), F_SETFL, O_NONBLOCK);  // what the kernel takes; the rest is dropped
+      (void)::send(c->fd(), burst.data(), burst.size(), MSG_NOSIGNAL);
+    }
+    const auto t0 = std::chrono::steady_clock::now();
+    const json r = stopper.Call("stop", json::object(), 10s);
+    const double s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    EXPECT_TRUE(r.contains("result")) << r.dump();
+    worst_s = std::max(worst_s, s);
+  }
+  std::cout << "stop through the flood: worst " << worst_s << " s" << std::endl;
+  EXPECT_LT(worst_s, 1.0);
+  EXPECT_EQ(Result(stopper, "status")["state"], "idle");
+}
+
 // What a peer with other credentials gets: the code of each call (0 for a
 // result), or -1 when it cannot connect. Forks a child that drops to `uid`
 // with `groups`; needs root.
@@ -1805,6 +1846,139 @@ TEST_F(DaemonTest, CapturePathsStayInTheCapturesFolder) {
   fs::create_directories(captures / "real");
   const json saved = Result(client, "capture", {{"path", "alias/y.png"}});
   EXPECT_TRUE(fs::exists(captures / "real" / "y.png")) << saved.dump();
+}
+
+// Reliability III (issue 34): what a careful or a hostile local user tries.
+
+// A kill -9 right after `calibrate` answered: the number it gave is on disk
+// already, and never names a second job (three in a row all got job 2).
+TEST_F(DaemonTest, AJobNumberIsNeverGivenTwiceAfterAKillNine) {
+  json config = Config();
+  std::set<int> given;
+  for (int k = 0; k < 3; ++k) {
+    TestDaemon daemon(dir_, config);
+    RpcClient client(daemon.socket());
+    const json started = Result(client, "calibrate");
+    ASSERT_TRUE(started["job"].is_number_integer()) << started.dump();
+    EXPECT_EQ(daemon.Signal(SIGKILL), 128 + SIGKILL);
+    EXPECT_TRUE(given.insert(started["job"].get<int>()).second)
+        << "job " << started["job"] << " given twice";
+  }
+  EXPECT_EQ(given.size(), 3u);
+}
+
+// A request naming a member twice, or with bytes after a NUL, is refused
+// and moves nothing.
+TEST_F(DaemonTest, AMemberGivenTwiceOrBytesAfterANulAreRefused) {
+  TestDaemon daemon(dir_, Config());
+  RpcClient client(daemon.socket());
+  ASSERT_TRUE(client.SendRaw(
+      R"({"jsonrpc":"2.0","id":1,"method":"move","params":{"pan_deg":1,"pan_deg":2}})"
+      "\n"));
+  json r = json::parse(client.ReadLine().value_or("{}"));
+  EXPECT_EQ(r["error"]["code"], protocol::kInvalidParams) << r.dump();
+  EXPECT_NE(r["error"]["message"].get<std::string>().find("$.params.pan_deg appears twice"),
+            std::string::npos)
+      << r.dump();
+  using namespace std::string_literals;
+  ASSERT_TRUE(client.SendRaw(
+      "{\"jsonrpc\":\"2.0\",\"id\":2,\"method\":\"move\",\"params\":{\"pan_deg\":3}}\0garbage\n"s));
+  r = json::parse(client.ReadLine().value_or("{}"));
+  EXPECT_EQ(r["error"]["code"], protocol::kParseError) << r.dump();
+  const json status = Result(client, "status");
+  EXPECT_EQ(status["pan_steps"], 0) << status.dump();
+}
+
+// A plan asked for while a job holds the head is made at once, beside it
+// (it waited 24 s behind a 12-view verify); `point` refuses a pixel outside
+// the image and says what depth it takes; limits narrower than the
+// approach say so, with a progress that never goes below 0.
+TEST_F(DaemonTest, PlansDuringAJobAndRefusesTargetsAndLimitsItCannotUse) {
+  json config = Config();
+  {
+    TestDaemon daemon(dir_, config);
+    RpcClient client(daemon.socket());
+    Result(client, "subscribe", {{"topics", {"job"}}});
+    ASSERT_EQ(RunJob(client)["state"], "done");
+    const json verify = Result(client, "verify", {{"views", 12}});
+    RpcClient planner(daemon.socket());
+    const json plan = Result(planner, "calibration.plan", {{"views", 4}});
+    EXPECT_TRUE(plan.contains("motions")) << plan.dump().substr(0, 400);
+    // Answered while the verify still runs.
+    const json job = Result(planner, "job.get", {{"job", verify["job"]}});
+    EXPECT_TRUE(job["state"] == "running" || job["state"] == "queued") << job.dump();
+    const json end = client
+                         .WaitEvent("job",
+                                    [&](const json& e) {
+                                      return e["job"] == verify["job"] && e["state"] != "running" &&
+                                             e["state"] != "queued";
+                                    })
+                         .value_or(json());
+    EXPECT_EQ(end["state"], "done") << end.dump();
+
+    json r = client.Call("point", {{"pixel", {1e6, 480}}});
+    EXPECT_EQ(r["error"]["code"], protocol::kInvalidParams) << r.dump();
+    EXPECT_NE(r["error"]["message"].get<std::string>().find(
+                  "is outside the 1280x960 image: u must be 0 to 1280, v 0 to 960"),
+              std::string::npos)
+        << r.dump();
+    r = client.Call("point", {{"pixel", {700, 500}}, {"depth_m", 1e9}});
+    EXPECT_NE(r["error"]["message"].get<std::string>().find("at most 1000000 m"), std::string::npos)
+        << r.dump();
+    EXPECT_EQ(Result(client, "status")["pan_steps"], 0);
+    EXPECT_EQ(daemon.Terminate(), 0);
+  }
+  config["limits"] = {{"pan_deg", {0, 0.3}}};
+  TestDaemon daemon(dir_, config);
+  RpcClient client(daemon.socket());
+  Result(client, "subscribe", {{"topics", {"job"}}});
+  const json end = RunJob(client, json::object(), "verify");
+  EXPECT_EQ(end["state"], "failed") << end.dump();
+  EXPECT_NE(end["error"]["message"].get<std::string>().find(
+                "are narrower than the 0.5 degrees every view is approached from below by"),
+            std::string::npos)
+      << end.dump();
+  for (const json& e : client.seen()) {
+    if (e.value("topic", "") == "job") {
+      EXPECT_GE(e["progress"].get<double>(), 0) << e.dump();
+    }
+  }
+}
+
+// A hand-edited calibration.json with values no calibration has is set
+// aside at start-up, as a corrupt one is, naming the member.
+TEST_F(DaemonTest, AnImpossibleCalibrationIsSetAsideNamingTheMember) {
+  json good;
+  {
+    TestDaemon daemon(dir_, Config());
+    RpcClient client(daemon.socket());
+    Result(client, "subscribe", {{"topics", {"job"}}});
+    ASSERT_EQ(RunJob(client)["state"], "done");
+    good = Result(client, "calibration.get");
+    EXPECT_EQ(daemon.Terminate(), 0);
+  }
+  const fs::path file = dir_ / "state" / "calibration.json";
+  const std::pair<json, std::string> edits[] = {
+      {{{"intrinsics", {{"ku", 1e308}}}}, "$.intrinsics.ku: expected a number from 1 to 1000000"},
+      {{{"rms_px", -1}}, "$.rms_px: expected a number from 0"},
+      {{{"created", nullptr}}, "$.created: missing"},
+      {{{"session", "../../../../etc"}}, "$.session: \"../../../../etc\" climbs out"},
+      {{{"padding", std::string(20 << 20, ' ')}}, "more than the 1048576 allowed"}};
+  for (const auto& [edit, said] : edits) {
+    json bad = good;
+    bad.merge_patch(edit);
+    for (const auto& e : fs::directory_iterator(dir_ / "state")) {
+      if (e.path().filename().string().rfind("calibration.json.corrupt-", 0) == 0) fs::remove(e);
+    }
+    std::ofstream(file) << bad.dump();
+    TestDaemon daemon(dir_, Config());
+    RpcClient client(daemon.socket());
+    const json c = Result(client, "status")["calibration"];
+    EXPECT_EQ(c["present"], false) << edit.dump().substr(0, 200);
+    EXPECT_NE(c.value("set_aside", "").find(said), std::string::npos) << c.dump().substr(0, 400);
+    EXPECT_FALSE(fs::exists(file));
+    EXPECT_EQ(ErrorCode(client, "point", {{"pixel", {700, 500}}}), protocol::kNotFound);
+  }
 }
 
 }  // namespace

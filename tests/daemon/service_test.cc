@@ -257,5 +257,22 @@ TEST_F(ServiceTest, StatusAnswersWhileAFrameHangs) {
   EXPECT_TRUE(captured->contains("result")) << captured->dump();
 }
 
+// A read-only client is told every method it may call, from the method
+// table (the list typed by hand left out calibration.export and .report).
+TEST_F(ServiceTest, AReadOnlyClientIsToldTheMethodsItMayCall) {
+  client_->read_only = true;
+  const auto refused = client_->Reply(Send("calibrate"), 2s);
+  ASSERT_TRUE(refused.has_value());
+  EXPECT_EQ((*refused)["error"]["code"], protocol::kForbidden);
+  EXPECT_NE((*refused)["error"]["message"].get<std::string>().find(
+                "may only call calibration.export, calibration.get, calibration.report, job.get, "
+                "status, subscribe"),
+            std::string::npos)
+      << refused->dump();
+  const auto allowed = client_->Reply(Send("status"), 2s);
+  ASSERT_TRUE(allowed.has_value());
+  EXPECT_TRUE(allowed->contains("result")) << allowed->dump();
+}
+
 }  // namespace
 }  // namespace pthead::daemon

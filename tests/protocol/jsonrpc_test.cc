@@ -44,6 +44,28 @@ TEST(JsonRpc, ParsesARequestWithNamedParams) {
   EXPECT_TRUE(std::get<Request>(n).params.is_object());
 }
 
+// nlohmann takes the last of two members and stops at a NUL byte; a
+// request is refused for either, naming the member or the byte.
+TEST(JsonRpc, RejectsAMemberGivenTwiceAndBytesAfterANul) {
+  const Rejection twice =
+      Rejected(R"({"jsonrpc":"2.0","id":4,"method":"move","params":{"pan_deg":1,"pan_deg":2}})");
+  EXPECT_EQ(twice.error.code, kInvalidParams);
+  EXPECT_EQ(twice.error.message, "the member $.params.pan_deg appears twice; send it once");
+  EXPECT_EQ(twice.id.text(), "4");
+  const Rejection method = Rejected(R"({"jsonrpc":"2.0","id":5,"method":"stop","method":"move"})");
+  EXPECT_EQ(method.error.code, kInvalidRequest);
+  EXPECT_NE(method.error.message.find("$.method appears twice"), std::string::npos);
+  EXPECT_TRUE(Rejected(R"({"jsonrpc":"2.0","id":1,"id":2,"method":"stop"})").id.value().is_null());
+  using namespace std::string_literals;
+  const Rejection nul = Rejected("{\"jsonrpc\":\"2.0\",\"id\":1,\"method\":\"stop\"}\0garbage"s);
+  EXPECT_EQ(nul.error.code, kParseError);
+  EXPECT_NE(nul.error.message.find("a NUL byte at byte 41"), std::string::npos)
+      << nul.error.message;
+  // The same name in two objects is fine.
+  EXPECT_TRUE(std::holds_alternative<Request>(
+      ParseRequest(R"({"jsonrpc":"2.0","id":1,"method":"m","params":{"a":{"x":1},"b":{"x":2}}})")));
+}
+
 TEST(JsonRpc, RejectsBadInputWithTheRightCodes) {
   EXPECT_EQ(Rejected("{\"jsonrpc\":").error.code, kParseError);
   EXPECT_EQ(Rejected("\xff\xfe").error.code, kParseError);

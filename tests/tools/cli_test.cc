@@ -1,5 +1,7 @@
 // The command-line tools, run as a user runs them.
 #include <gtest/gtest.h>
+#include <sys/stat.h>
+#include <sys/sysmacros.h>
 #include <sys/wait.h>
 
 #include <array>
@@ -23,6 +25,31 @@ std::string Config() { return std::string(PTHEAD_SOURCE_DIR) + "/config/sim-head
 
 class Cli : public pthead::test::TempDirTest {
  protected:
+  // What an export must never write over, made in dir_/nodes: a FIFO, a
+  // symlink to a folder and (as root) a character device like /dev/null.
+  std::vector<fs::path> Nodes() {
+    const fs::path d = dir_ / "nodes";
+    fs::create_directories(d / "folder");
+    std::vector<fs::path> nodes = {d / "fifo", d / "link"};
+    EXPECT_EQ(::mkfifo(nodes[0].c_str(), 0644), 0);
+    fs::create_directory_symlink(d / "folder", nodes[1]);
+    if (::mknod((d / "mynull").c_str(), S_IFCHR | 0666, makedev(1, 3)) == 0) {
+      nodes.push_back(d / "mynull");
+    }
+    return nodes;
+  }
+  // `command` with -o NODE for each node: refused, exit 1, the node kept.
+  void ExpectEachNodeRefused(const std::string& command) {
+    for (const fs::path& node : Nodes()) {
+      const Outcome r = Sh("timeout 20 " + command + " -o " + node.string());
+      EXPECT_EQ(r.code, 1) << command << " -o " << node << ": " << r.out;
+      EXPECT_NE(r.out.find(node.string() + ": it is a"), std::string::npos) << r.out;
+      EXPECT_NE(r.out.find("not a regular file"), std::string::npos) << r.out;
+      EXPECT_EQ(r.out.find("wrote"), std::string::npos) << r.out;
+      EXPECT_FALSE(fs::is_regular_file(fs::symlink_status(node))) << node;
+    }
+    fs::remove_all(dir_ / "nodes");
+  }
 };
 
 TEST_F(Cli, EveryToolAnswersHelpAndVersionAndRejectsBadArguments) {
@@ -100,6 +127,7 @@ TEST_F(Cli, SynthThenSolveRecoversTheGroundTruth) {
   std::ifstream cv(dir_ / "cv.yaml");
   const std::string cv_text((std::istreambuf_iterator<char>(cv)), {});
   EXPECT_EQ(cv_text.rfind("%YAML:1.0", 0), 0u) << cv_text;
+  ExpectEachNodeRefused(exporter + " --format ros");
   out = Sh(exporter + " --format tf --parent-frame tilt --child-frame cam");
   EXPECT_EQ(out.code, 0) << out.out;
   EXPECT_NE(out.out.find(" tilt cam\n"), std::string::npos) << out.out;
@@ -332,6 +360,7 @@ TEST_F(Cli, CtlDrivesTheDaemon) {
   EXPECT_EQ(r.out, "wrote " + (dir_ / "tf.txt").string() + " (tf)\n");
   EXPECT_TRUE(fs::exists(dir_ / "tf.txt"));
   EXPECT_FALSE(fs::exists(dir_ / "tf.txt.tmp"));
+  ExpectEachNodeRefused(ctl + "calibration export --format ros");
   r = Sh(ctl + "calibration export --format png");
   EXPECT_EQ(r.code, 1) << r.out;
   EXPECT_NE(r.out.find("(code -32602)"), std::string::npos) << r.out;
@@ -435,7 +464,14 @@ TEST_F(Cli, CtlRefusesBadCommandsAndSaysWhyTheDaemonDidNotServeIt) {
   }
   if (::geteuid() == 0) {
     ::chmod(daemon.socket().c_str(), 0600);
-    r = Sh("su nobody -s /bin/sh -c '" + live + "status'");
+    // The build folder may sit where nobody cannot enter (a 0700 home, a
+    // mktemp -d checkout): run a copy from the test's own folder.
+    const fs::path copy = dir_ / "ptheadctl";
+    fs::copy_file(Bin("ptheadctl"), copy, fs::copy_options::overwrite_existing);
+    fs::permissions(copy, fs::perms::owner_all | fs::perms::group_read | fs::perms::group_exec |
+                              fs::perms::others_read | fs::perms::others_exec);
+    r = Sh("su nobody -s /bin/sh -c '" + copy.string() + " --socket " + daemon.socket() +
+           " status'");
     EXPECT_EQ(r.code, 3) << r.out;
     EXPECT_NE(r.out.find("Permission denied (this user may not use ptheadd's socket"),
               std::string::npos)
@@ -471,6 +507,34 @@ TEST_F(Cli, DaemonChecksItsConfig) {
   EXPECT_NE(r.out.find("server.readonly_group: there is no group \"no-such-group-here\""),
             std::string::npos)
       << r.out;
+}
+
+// A FIFO named like an image or a session file is refused at once: no tool
+// blocks on it waiting for a writer.
+TEST_F(Cli, AFifoForAnImageOrASessionIsRefusedNotWaitedOn) {
+  const fs::path s = dir_ / "session";
+  const Outcome synth = Sh(Bin("pthead-synth") + " --config " + Config() + " --out " + s.string());
+  ASSERT_EQ(synth.code, 0) << synth.out;
+  const Outcome solved = Sh(Bin("pthead-calibrate") + " solve " + s.string());
+  ASSERT_EQ(solved.code, 0) << solved.out;
+  fs::remove(s / "view-1.png");
+  ASSERT_EQ(::mkfifo((s / "view-1.png").c_str(), 0644), 0);
+  for (const std::string& command :
+       {Bin("pthead-calibrate") + " solve " + s.string() + " -o " + (dir_ / "c.json").string(),
+        Bin("pthead-calibrate") + " detect " + (s / "view-1.png").string() +
+            " --chart chessboard:9x6",
+        Bin("pthead-calibrate") + " verify " + (s / "calibration.json").string() + " " +
+            s.string()}) {
+    const Outcome r = Sh("timeout 20 " + command);
+    EXPECT_EQ(r.code, 1) << command << ": " << r.out;
+    EXPECT_NE(r.out.find("view-1.png: it is a FIFO, not a regular file"), std::string::npos)
+        << command << ": " << r.out;
+  }
+  fs::rename(s / "session.json", dir_ / "session.json");
+  ASSERT_EQ(::mkfifo((s / "session.json").c_str(), 0644), 0);
+  const Outcome r = Sh("timeout 20 " + Bin("pthead-calibrate") + " solve " + s.string());
+  EXPECT_EQ(r.code, 1) << r.out;
+  EXPECT_NE(r.out.find("session.json: it is a FIFO"), std::string::npos) << r.out;
 }
 
 }  // namespace

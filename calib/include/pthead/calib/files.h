@@ -8,6 +8,7 @@
 #pragma once
 
 #include <Eigen/Core>
+#include <cstdint>
 #include <filesystem>
 #include <nlohmann/json.hpp>
 #include <optional>
@@ -18,12 +19,17 @@
 #include "pthead/calib/image_file.h"
 #include "pthead/calib/problem.h"
 #include "pthead/calib/solver.h"
+#include "pthead/files.h"
 #include "pthead/result.h"
 
 namespace pthead::calib {
 
 inline constexpr const char* kSessionFormat = "pthead-session/1";
 inline constexpr const char* kCalibrationFormat = "pthead-calibration/1";
+// A calibration.json is some 30 KB; a larger one is damaged or hostile.
+inline constexpr std::uint64_t kMaxCalibrationBytes = 1u << 20;
+// The largest rms_px a calibration may state.
+inline constexpr double kMaxRmsPx = 1e6;
 
 struct SessionView {
   enum class PoseForm { kSteps, kDegrees, kRigid };
@@ -97,12 +103,5 @@ Result<CalibrationFile> CalibrationFromDocument(const nlohmann::json& document,
 std::string CalibrationToJson(const CalibrationFile& result);
 // A calibration's `stddev` member (files.md) from the sigmas.
 nlohmann::json StddevToJson(const Uncertainty& stddev, KinematicsModel kinematics);
-
-// Now as ISO 8601 UTC with milliseconds: 2026-12-13T03:04:05.123Z.
-std::string NowIso8601();
-
-// Writes `contents` to `file` atomically: a temporary file in the same
-// folder, fsync, rename over the target, fsync of the folder.
-Status WriteFileAtomically(const std::filesystem::path& file, const std::string& contents);
 
 }  // namespace pthead::calib

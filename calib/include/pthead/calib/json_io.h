@@ -3,6 +3,7 @@
 // daemon's config. Readers name the bad member by its JSON path.
 #pragma once
 
+#include <cstdint>
 #include <initializer_list>
 #include <nlohmann/json.hpp>
 #include <optional>
@@ -43,6 +44,11 @@ Status NoMisspeltMembers(const nlohmann::json& j, std::string_view where,
 // The name in `known` nearest to `name` (edit distance), or empty if none is near.
 std::string Nearest(std::string_view name, std::initializer_list<std::string_view> known);
 
+// A number as a person writes it: 1, 0.25, 1e+308 (not 1.0 or 1000000.0).
+std::string NumberText(double v);
+// A finite number within [lo, hi] at j, or kParse naming `where` and the range.
+Result<double> NumberIn(const nlohmann::json& j, std::string_view where, double lo, double hi);
+
 Result<double> Number(const nlohmann::json& j, std::string_view where);
 Result<long> Integer(const nlohmann::json& j, std::string_view where);
 Result<std::string> String(const nlohmann::json& j, std::string_view where);
@@ -59,7 +65,13 @@ Result<Eigen::Vector3d> Vector3(const nlohmann::json& j, std::string_view where)
 Result<Eigen::Vector2d> Vector2(const nlohmann::json& j, std::string_view where);
 // {"R": [[...]x3], "t": [x, y, z]}, R orthonormal with det +1.
 Result<Rigid> RigidFromJson(const nlohmann::json& j, std::string_view where);
-// {"ku", "kv", "u0", "v0", optional "skew", optional "distortion": [5]}.
+// The ranges IntrinsicsFromJson takes: focal lengths (and skew) in pixels,
+// the principal point in pixels, each distortion coefficient.
+inline constexpr double kMinFocalPx = 1, kMaxFocalPx = 1e6;
+inline constexpr double kMaxPrincipalPointPx = 1e6;
+inline constexpr double kMaxDistortion = 1e6;
+// {"ku", "kv", "u0", "v0", optional "skew", optional "distortion": [5]},
+// each within the ranges above.
 Result<Intrinsics> IntrinsicsFromJson(const nlohmann::json& j, std::string_view where);
 // {"type": "chessboard", "inner_corners": [c, r], "square_size_m": s} or
 // {"type": "points", "points": [[x, y, z], ...]}.
@@ -75,9 +87,16 @@ nlohmann::json ToJson(const Intrinsics& k);
 nlohmann::json ToJson(const Chart& chart);
 nlohmann::json ToJson(const Kinematics& kinematics);
 
-// Parses text as JSON, failing with kParse naming `file` and the position.
+// Parses text as one JSON value, failing with kParse naming `file` and the
+// position; a NUL byte or a member named twice in one object fails too.
 Result<nlohmann::json> ParseText(const std::string& text, std::string_view file);
-// Reads and parses a file (kNotFound, kIo or kParse, each naming it).
-Result<nlohmann::json> ReadFile(const std::string& file);
+
+// The largest JSON file read: a config, a session of hundreds of views.
+inline constexpr std::uint64_t kMaxJsonFileBytes = 64ull << 20;
+
+// Reads and parses a regular file of at most `max_bytes` (kNotFound, kIo,
+// kInvalidArgument or kParse, each naming it).
+Result<nlohmann::json> ReadFile(const std::string& file,
+                                std::uint64_t max_bytes = kMaxJsonFileBytes);
 
 }  // namespace pthead::calib::json_io

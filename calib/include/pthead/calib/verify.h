@@ -16,6 +16,9 @@
 
 namespace pthead::calib {
 
+// A verification's views are a session too, of at least 3 (files.md).
+inline constexpr int kMinVerifyViews = 3;
+
 struct PlanOptions {
   int views = 4;
   ViewConstraints constraints;    // where a pose counts as seeing the chart

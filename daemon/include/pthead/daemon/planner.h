@@ -70,8 +70,9 @@ struct PlanOutcome {
 };
 
 // The angles a head reaches: its limits (software and unit), raised by
-// `approach_deg` at the low ends so that every view can be approached from below.
-calib::PanTiltRange RangeOf(const Head& head, double approach_deg);
+// `approach_deg` at the low ends so that every view can be approached from
+// below; kLimit, naming both, when that leaves no angle.
+Result<calib::PanTiltRange> RangeOf(const Head& head, double approach_deg);
 calib::PanTilt AnglesOf(const Head& head, const drivers::Steps& steps);
 
 // Plans `spec.views` views from `start` with `estimate`'s model of the

@@ -3,9 +3,10 @@
 //
 // Threads: everything here runs on the IO thread (the asio io_context),
 // which never waits for the hardware. The hardware work (move, home,
-// capture, calibrate) runs on one worker thread, and halts (stop, Shutdown)
-// on a halter thread of their own, so that a stop never queues behind the
-// worker; both post their replies back.
+// capture, calibrate) runs on one worker thread, a plan made while a job
+// holds the head on a planning thread, and halts (stop, Shutdown) on a
+// halter thread of their own, so that a stop never queues behind the
+// worker; each posts its replies back.
 #pragma once
 
 #include <sys/types.h>
@@ -32,6 +33,7 @@
 #include "pthead/daemon/planner.h"
 #include "pthead/daemon/sequencer.h"
 #include "pthead/daemon/store.h"
+#include "pthead/daemon/threads.h"
 #include "pthead/protocol/jsonrpc.h"
 
 namespace pthead::daemon {
@@ -158,9 +160,10 @@ class Service {
   // the IO thread. Halts asked for while one is under way share the next.
   void Halt(std::function<void(const Status&)> halted);
   void HalterLoop();
-  // Runs `work` on the worker thread, then `done` with its result on the IO thread.
+  // Runs `work` on `thread` (the worker, unless said), then `done` with its
+  // result on the IO thread.
   void OnWorker(std::function<Result<nlohmann::json>()> work, Done done);
-  void WorkerLoop();
+  void On(WorkerThread& thread, std::function<Result<nlohmann::json>()> work, Done done);
   nlohmann::json JobJson(const Job& job) const;  // under jobs_mu_
   // The current calibration, parsed; kNotFound naming `purpose` without one.
   Result<calib::CalibrationFile> CurrentCalibration(const std::string& purpose) const;
@@ -171,7 +174,15 @@ class Service {
   const Config config_;
   std::unique_ptr<Head> head_;
   const Store store_;
-  const std::map<std::string, Handler> handlers_;
+  // Each method's handler, and whether a member of server.readonly_group
+  // may call it (it changes nothing and moves nothing).
+  struct Method {
+    Handler handler;
+    bool read_only;
+  };
+  const std::map<std::string, Method> methods_;
+  // The names of the methods `which` picks, in order, comma-separated.
+  std::string MethodNames(const std::function<bool(const Method&)>& which) const;
   std::vector<std::weak_ptr<Client>> clients_;  // IO thread only
 
   // The current calibration, as calibration.json holds it (null: none).
@@ -191,13 +202,15 @@ class Service {
   mutable std::mutex jobs_mu_;
   std::map<int, std::shared_ptr<Job>> jobs_;  // the last few
   int next_job_ = 1;
+  // The highest number on disk (Store::LastJob); numbers up to it may be
+  // given without a write. IO thread only.
+  int job_reserved_ = 0;
+  static constexpr int kJobsReserved = 16;
   std::shared_ptr<Job> current_job_;
 
-  std::mutex work_mu_;
-  std::condition_variable work_cv_;
-  std::deque<std::function<void()>> work_;
-  bool work_quit_ = false;
-  std::thread worker_;
+  // The hardware work (jobs, capture), and planning that needs no hardware
+  // (a plan asked for while a job holds the head), which must not wait for it.
+  WorkerThread worker_, planning_;
 
   std::mutex halt_mu_;
   std::condition_variable halt_cv_;

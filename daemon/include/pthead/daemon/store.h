@@ -7,7 +7,8 @@
 //                                     run: session.json, view-0.png, ...
 //                                     (and a verify's verification.json)
 //   STATE_DIR/captures/               frames saved by `capture`
-//   STATE_DIR/last_job                the number of the last job started
+//   STATE_DIR/last_job                the highest job number given out or
+//                                     reserved
 //   STATE_DIR/ptheadd.lock            the folder's lock
 #pragma once
 
@@ -24,8 +25,8 @@
 namespace pthead::daemon {
 
 // Threads: every method is const and may be called from any thread at
-// once (the IO thread: Current, LastJob, CapturePath; the worker:
-// SaveLastJob, SaveSession, SaveCalibration, SaveImage, the writes that
+// once (the IO thread: Current, LastJob, SaveLastJob, CapturePath; the
+// worker: SaveSession, SaveCalibration, SaveImage, the writes that
 // wait for the disk); what they share is the
 // file system, and each write is atomic. Open runs at start-up, on main.
 class Store {
@@ -41,8 +42,9 @@ class Store {
   // kNotFound when there is none yet.
   [[nodiscard]] Result<calib::CalibrationFile> Current() const;
   [[nodiscard]] Status SaveCalibration(const calib::CalibrationFile& calibration) const;
-  // The number of the last job started (STATE_DIR/last_job), so that job
-  // numbers go on across restarts; 0 when none is stored or it cannot be read.
+  // The highest job number given out or reserved (STATE_DIR/last_job), so
+  // that job numbers go on across restarts; 0 when none is stored or it
+  // cannot be read. SaveLastJob writes it atomically, with an fsync.
   [[nodiscard]] int LastJob() const;
   [[nodiscard]] Status SaveLastJob(int job) const;
   // Moves a calibration.json that cannot be read aside, to
