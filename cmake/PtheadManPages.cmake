@@ -23,8 +23,10 @@ function(pthead_man_page target summary)
     set(subcommand_pages COMMAND sh ${CMAKE_SOURCE_DIR}/packaging/man-subcommands
                          $<TARGET_FILE:${target}> ${target} > ${subcommands})
   endif()
+  # Make creates no output folders, as Ninja does: the command makes its own.
   add_custom_command(
     OUTPUT ${page}.gz
+    COMMAND ${CMAKE_COMMAND} -E make_directory ${CMAKE_BINARY_DIR}/man
     ${subcommand_pages}
     COMMAND ${PTHEAD_HELP2MAN} --no-info --no-discard-stderr --section=1 "--name=${summary}"
             ${includes} --output=${page} $<TARGET_FILE:${target}>
