@@ -294,15 +294,18 @@ int Run(int argc, char** argv) {
       "Illingworth, BMVC 1994)",
       "pthead-calibrate"};
   app.set_version_flag("--version", std::string("pthead-calibrate ") + kVersion);
-  app.require_subcommand(1);
+  app.allow_extras();  // an unknown command is named after the parse (CommandProblem)
 
   SolveArgs sa;
   auto* solve = app.add_subcommand("solve", "Solve SESSION_DIR/session.json and write the result");
   solve->add_option("SESSION_DIR", sa.dir, "Capture session folder (holds session.json)")
       ->required();
-  solve->add_option("-o,--output", sa.output, "Result file (default SESSION_DIR/calibration.json)");
-  solve->add_option("--report", sa.report,
-                    "Also write the report (index.html, annotated views, charts) into this folder");
+  solve->add_option("-o,--output", sa.output, "Result file (default SESSION_DIR/calibration.json)")
+      ->check(tools::kNonEmpty);
+  solve
+      ->add_option("--report", sa.report,
+                   "Also write the report (index.html, annotated views, charts) into this folder")
+      ->check(tools::kNonEmpty);
   solve->add_option("--method", sa.method, "Refinement: lm (default), ea or closed-form")
       ->capture_default_str();
   solve->add_option("--model", sa.model, "Camera model: " + calib::CameraModelNames())
@@ -310,15 +313,19 @@ int Run(int argc, char** argv) {
   solve->add_option("--kinematics", sa.kinematics,
                     "Pan-tilt kinematics: ideal (the paper's; default, with a warning where the "
                     "views say otherwise) or axes (the tilt axis' skew and offset estimated)");
-  solve->add_option("--seed", sa.seed, "Seed of the evolutionary algorithm")->capture_default_str();
+  solve->add_option("--seed", sa.seed, "Seed of the evolutionary algorithm")
+      ->capture_default_str()
+      ->check(tools::kInteger);
   solve
       ->add_option("--pose-prior-deg", sa.pose_prior.rotation_deg,
                    "One-sigma rotation error of general (base_from_robot) poses")
-      ->capture_default_str();
+      ->capture_default_str()
+      ->check(tools::kPositive);
   solve
       ->add_option("--pose-prior-m", sa.pose_prior.translation_m,
                    "One-sigma translation error of general (base_from_robot) poses")
-      ->capture_default_str();
+      ->capture_default_str()
+      ->check(tools::kPositive);
 
   ExportArgs ea;
   auto* exporter = app.add_subcommand(
@@ -329,13 +336,17 @@ int Run(int argc, char** argv) {
                    "opencv (cv::FileStorage YAML), ros (camera_info YAML) or tf "
                    "(static_transform_publisher and a URDF joint)")
       ->required();
-  exporter->add_option("-o,--output", ea.output, "File to write (default: standard output)");
+  exporter->add_option("-o,--output", ea.output, "File to write (default: standard output)")
+      ->check(tools::kNonEmpty);
   exporter->add_option("--camera-name", ea.names.camera_name, "ros: camera_name")
-      ->capture_default_str();
+      ->capture_default_str()
+      ->check(tools::kNonEmpty);
   exporter->add_option("--parent-frame", ea.names.parent_frame, "tf: the robot frame's name")
-      ->capture_default_str();
+      ->capture_default_str()
+      ->check(tools::kNonEmpty);
   exporter->add_option("--child-frame", ea.names.child_frame, "tf: the camera optical frame's name")
-      ->capture_default_str();
+      ->capture_default_str()
+      ->check(tools::kNonEmpty);
 
   VerifyArgs va;
   auto* verify = app.add_subcommand(
@@ -351,11 +362,12 @@ int Run(int argc, char** argv) {
       ->add_option("--tolerance", va.tolerance,
                    "The largest factor (the error against its expectation) that is still ok")
       ->capture_default_str()
-      ->check(CLI::Range(1.0, 100.0));
+      ->check(tools::Within(1, 100));
   verify->add_flag("--json", va.json, "Print the verification as JSON");
-  verify->add_option("--report", va.report,
-                     "Also write the report (index.html, annotated views, charts) into this "
-                     "folder");
+  verify
+      ->add_option("--report", va.report,
+                   "Also write the report (index.html, annotated views, charts) into this folder")
+      ->check(tools::kNonEmpty);
 
   std::string image, chart;
   auto* detect = app.add_subcommand("detect", "Find a chessboard in an image; print JSON");
@@ -365,7 +377,7 @@ int Run(int argc, char** argv) {
     sub->add_option("--max-image-pixels", sa.max_image_pixels,
                     "Refuse an image whose header claims more pixels than this")
         ->capture_default_str()
-        ->check(CLI::Range(std::int64_t{1}, std::int64_t{1} << 31));
+        ->check(tools::kInteger & CLI::Range(std::int64_t{1}, std::int64_t{1} << 31));
   }
 
   try {
@@ -373,6 +385,9 @@ int Run(int argc, char** argv) {
   } catch (const CLI::ParseError& e) {
     const int code = app.exit(e);
     return code == 0 ? 0 : kExitUsage;
+  }
+  if (const std::string problem = tools::CommandProblem(app); !problem.empty()) {
+    return Usage(problem);
   }
   if (*solve) return Solve(sa);
   if (*exporter) return ExportTo(ea);

@@ -36,6 +36,8 @@ namespace {
 using nlohmann::json;
 using pthead::protocol::Response;
 using pthead::tools::kFinite;
+using pthead::tools::kInteger;
+using pthead::tools::kNonEmpty;
 using pthead::tools::kPositive;
 
 constexpr int kExitDaemonError = 1;
@@ -353,8 +355,10 @@ void AddMove(CLI::App& app, Handlers& handlers) {
   auto o = std::make_shared<Options>();
   sub->add_option("--pan", o->pan_deg, "Pan, degrees")->check(kFinite);
   sub->add_option("--tilt", o->tilt_deg, "Tilt, degrees")->check(kFinite);
-  sub->add_option("--pan-steps", o->pan_steps, "Pan, steps")->excludes("--pan");
-  sub->add_option("--tilt-steps", o->tilt_steps, "Tilt, steps")->excludes("--tilt");
+  sub->add_option("--pan-steps", o->pan_steps, "Pan, steps")->check(kInteger)->excludes("--pan");
+  sub->add_option("--tilt-steps", o->tilt_steps, "Tilt, steps")
+      ->check(kInteger)
+      ->excludes("--tilt");
   sub->add_flag("--relative", o->relative, "From where the head is");
   sub->add_flag("--no-wait", o->no_wait, "Return once the move has started");
   handlers[sub] = [o](Session& s) {
@@ -394,7 +398,7 @@ void AddStopAndHome(CLI::App& app, Handlers& handlers) {
 void AddCapture(CLI::App& app, Handlers& handlers) {
   auto* sub = app.add_subcommand("capture", "Save a frame as PNG under the state folder");
   auto path = std::make_shared<std::string>();
-  sub->add_option("--path", *path, "PNG path, relative to STATE_DIR/captures");
+  sub->add_option("--path", *path, "PNG path, relative to STATE_DIR/captures")->check(kNonEmpty);
   handlers[sub] = [path](Session& s) {
     json params = json::object();
     if (!path->empty()) params["path"] = *path;
@@ -548,7 +552,7 @@ void AddCalibrate(CLI::App& app, Handlers& handlers) {
   planned->excludes(motions);
   sub->add_option("--views", o->views,
                   "--planned: how many views, the start among them (default 8)")
-      ->check(CLI::Range(3, 16))
+      ->check(kInteger & CLI::Range(3, 16))
       ->needs(planned);
   sub->add_option("--objective", o->objective,
                   "--planned: balanced (default), hand_eye or intrinsics")
@@ -556,7 +560,7 @@ void AddCalibrate(CLI::App& app, Handlers& handlers) {
   sub->add_option("--max-seconds", o->max_seconds,
                   "--planned: the best plan of 3 to N views, and of 1 to 4 frames a view "
                   "(unless --frames-per-view), that takes at most S seconds")
-      ->check(CLI::PositiveNumber)
+      ->check(kPositive)
       ->needs(planned);
   sub->add_option("--method", o->method, "lm (default), ea or closed-form");
   sub->add_option("--model", o->model, "pinhole (default), radial2, ...");
@@ -565,7 +569,7 @@ void AddCalibrate(CLI::App& app, Handlers& handlers) {
                   "estimated too)");
   sub->add_option("--frames-per-view", o->frames_per_view,
                   "Frames at each view, their corners averaged (default the config's, 1)")
-      ->check(CLI::Range(1, 64));
+      ->check(kInteger & CLI::Range(1, 64));
   sub->add_flag("--wait", o->wait, "Wait for the job, with a progress bar, and print its result");
   handlers[sub] = [o](Session& s) {
     json params = json::object();
@@ -623,11 +627,11 @@ void AddVerify(CLI::App& app, Handlers& handlers) {
   auto o = std::make_shared<Options>();
   sub->add_option("--views", o->views, "How many views, 3 to 32")
       ->capture_default_str()
-      ->check(CLI::Range(3, 32));
+      ->check(kInteger & CLI::Range(3, 32));
   sub->add_option("--tolerance", o->tolerance,
                   "The largest factor (the error against its expectation) that is still ok; "
                   "default 1.5")
-      ->check(CLI::Range(1.0, 100.0));
+      ->check(pthead::tools::Within(1, 100));
   sub->add_flag("--wait", o->wait,
                 "Wait for the job, with a progress bar, and print the verdict (exit 4 when worse "
                 "than expected)");
@@ -684,7 +688,7 @@ void AddPoint(CLI::App& app, Handlers& handlers) {
 
 void AddCalibration(CLI::App& app, Handlers& handlers) {
   auto* sub = app.add_subcommand("calibration", "The current calibration");
-  sub->require_subcommand(1);
+  sub->allow_extras();  // an unknown command is named after the parse (CommandProblem)
   auto* show = sub->add_subcommand("show", "Print it");
   handlers[show] = [](Session& s) {
     return s.CallAndPrint("calibration.get", json::object(), false, PrintCalibration);
@@ -707,22 +711,22 @@ void AddCalibration(CLI::App& app, Handlers& handlers) {
   };
   auto po = std::make_shared<PlanOptions>();
   planner->add_option("--views", po->views, "How many views, the start among them (default 8)")
-      ->check(CLI::Range(3, 16));
+      ->check(kInteger & CLI::Range(3, 16));
   planner->add_option("--objective", po->objective, "balanced (default), hand_eye or intrinsics");
   planner
       ->add_option("--max-seconds", po->max_seconds,
                    "The best plan of 3 to N views, and of 1 to 4 frames a view, that takes "
                    "at most S seconds")
-      ->check(CLI::PositiveNumber);
+      ->check(kPositive);
   planner
       ->add_option("--frames-per-view", po->frames_per_view,
                    "Frames a view, their corners averaged (default: the config's; with "
                    "--max-seconds, chosen)")
-      ->check(CLI::Range(1, 64));
+      ->check(kInteger & CLI::Range(1, 64));
   planner
       ->add_option("--image-sigma", po->image_sigma_px,
                    "Image noise, px (default: what the calibration measured)")
-      ->check(CLI::PositiveNumber);
+      ->check(kPositive);
   handlers[planner] = [po](Session& s) {
     json params = json::object();
     if (po->views) params["views"] = *po->views;
@@ -743,12 +747,18 @@ void AddCalibration(CLI::App& app, Handlers& handlers) {
                    "opencv (cv::FileStorage YAML), ros (camera_info YAML) or tf "
                    "(static_transform_publisher and a URDF joint)")
       ->required();
-  exporter->add_option("-o,--output", o->output, "File to write (default: standard output)");
-  exporter->add_option("--camera-name", o->camera_name, "ros: camera_name (default pthead)");
-  exporter->add_option("--parent-frame", o->parent_frame,
-                       "tf: the robot frame's name (default pthead_robot)");
-  exporter->add_option("--child-frame", o->child_frame,
-                       "tf: the camera optical frame's name (default pthead_camera_optical)");
+  exporter->add_option("-o,--output", o->output, "File to write (default: standard output)")
+      ->check(kNonEmpty);
+  exporter->add_option("--camera-name", o->camera_name, "ros: camera_name (default pthead)")
+      ->check(kNonEmpty);
+  exporter
+      ->add_option("--parent-frame", o->parent_frame,
+                   "tf: the robot frame's name (default pthead_robot)")
+      ->check(kNonEmpty);
+  exporter
+      ->add_option("--child-frame", o->child_frame,
+                   "tf: the camera optical frame's name (default pthead_camera_optical)")
+      ->check(kNonEmpty);
   handlers[exporter] = [o](Session& s) {
     json params = {{"format", o->format}};
     if (!o->camera_name.empty()) params["camera_name"] = o->camera_name;
@@ -774,13 +784,13 @@ void AddCalibration(CLI::App& app, Handlers& handlers) {
 
 void AddJob(CLI::App& app, Handlers& handlers) {
   auto* sub = app.add_subcommand("job", "A calibration or verify job");
-  sub->require_subcommand(1);
+  sub->allow_extras();  // an unknown command is named after the parse (CommandProblem)
   for (const char* verb : {"get", "cancel"}) {
     const bool get = std::string(verb) == "get";
     auto* v = sub->add_subcommand(
         verb, get ? "Its state, progress and result" : "Cancel it (the head stops, then returns)");
     auto id = std::make_shared<int>(0);
-    v->add_option("ID", *id, "Job number")->required();
+    v->add_option("ID", *id, "Job number")->required()->check(kInteger);
     handlers[v] = [id, get](Session& s) {
       return s.CallAndPrint(get ? "job.get" : "job.cancel", {{"job", *id}}, false,
                             [](const json& r) { PrintLine(r.dump(2)); });
@@ -846,7 +856,9 @@ int Run(int argc, char** argv) {
   std::string socket = "/run/pthead/ptheadd.sock";
   bool raw = false;
   std::optional<double> timeout_s;
-  app.add_option("-s,--socket", socket, "The daemon's socket")->capture_default_str();
+  app.add_option("-s,--socket", socket, "The daemon's socket")
+      ->capture_default_str()
+      ->check(kNonEmpty);
   app.add_flag("--json", raw, "Print the raw JSON replies");
   app.add_option("--timeout", timeout_s,
                  "Seconds to wait for each answer from the daemon (default 30; 120 for move, "
@@ -874,20 +886,8 @@ int Run(int argc, char** argv) {
     const int code = app.exit(e);
     return code == 0 ? 0 : kExitUsage;
   }
-  if (app.get_subcommands().empty() || !app.remaining().empty()) {
-    std::string names;
-    for (const CLI::App* sub : app.get_subcommands({})) {
-      names += (names.empty() ? "" : ", ") + sub->get_name();
-    }
-    if (app.remaining().empty()) {
-      return Session::Usage("a command is needed; the commands are " + names + " (see --help)");
-    }
-    if (app.get_subcommands().empty()) {
-      return Session::Usage("unknown command \"" + app.remaining().front() +
-                            "\"; the commands are " + names + " (see --help)");
-    }
-    return Session::Usage("unexpected \"" + app.remaining().front() + "\" after " +
-                          app.get_subcommands().front()->get_name() + " (see --help)");
+  if (const std::string problem = pthead::tools::CommandProblem(app); !problem.empty()) {
+    return Session::Usage(problem);
   }
   // The deepest subcommand given (calibration show, job get) has the handler.
   const CLI::App* chosen = app.get_subcommands().front();

@@ -247,7 +247,8 @@ TEST_F(Cli, SolveErrorsAreOneClearSentence) {
   }
   r = Sh(Bin("pthead-calibrate") + " solve " + dir_.string() + " --pose-prior-deg -1");
   EXPECT_EQ(r.code, 2);
-  EXPECT_NE(r.out.find("the pose prior's sigmas must be positive"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("--pose-prior-deg: must be a number above 0, got -1"), std::string::npos)
+      << r.out;
   r = Sh(Bin("pthead-calibrate") + " solve " + dir_.string() + " --method newton");
   EXPECT_EQ(r.code, 2);
   EXPECT_NE(r.out.find("unknown --method 'newton'"), std::string::npos) << r.out;
@@ -507,6 +508,45 @@ TEST_F(Cli, DaemonChecksItsConfig) {
   EXPECT_NE(r.out.find("server.readonly_group: there is no group \"no-such-group-here\""),
             std::string::npos)
       << r.out;
+}
+
+// Command lines the tools read wrong before: nan sent as null, hex taken,
+// huge integers clamped, empty names dropped, unknown subcommands unnamed.
+// Each is a usage error (exit 2) naming the option, before any daemon is
+// asked (there is none at the socket: that would be exit 3).
+TEST_F(Cli, BadCommandLinesAreUsageErrorsThatNameTheOption) {
+  const std::string ctl = Bin("ptheadctl") + " --socket " + (dir_ / "none.sock").string() + " ";
+  const std::string offline = Bin("pthead-calibrate") + " ";
+  const std::pair<std::string, std::string> cases[] = {
+      {ctl + "verify --tolerance nan", "--tolerance: must be a number from 1 to 100, got nan"},
+      {ctl + "calibrate --planned --max-seconds nan", "--max-seconds: must be a number above 0"},
+      {ctl + "calibration plan --max-seconds 0", "--max-seconds: must be a number above 0, got 0"},
+      {ctl + "calibration plan --image-sigma nan", "--image-sigma: must be a number above 0"},
+      {ctl + "move --pan 0x10", "--pan: not a finite decimal number: 0x10"},
+      {ctl + "move --pan-steps 99999999999999999999",
+       "--pan-steps: not a whole number in range: 99999999999999999999"},
+      {ctl + "move --tilt-steps 0x10", "--tilt-steps: not a whole number in range: 0x10"},
+      {ctl + "calibration export --format ros --output ''", "--output: must not be empty"},
+      {ctl + "calibration export --format tf --parent-frame ''",
+       "--parent-frame: must not be empty"},
+      {ctl + "calibration nosuch",
+       "unknown command \"nosuch\" after calibration; its commands are show, report, plan, "
+       "export"},
+      {ctl + "job", "a command is needed after job; its commands are get, cancel"},
+      {offline + "nosuch",
+       "unknown command \"nosuch\"; the commands are solve, export, verify, detect"},
+      {offline + "solve " + dir_.string() + " --report ''", "--report: must not be empty"},
+      {offline + "solve " + dir_.string() + " --output ''", "--output: must not be empty"},
+      {offline + "export c.json --format tf --parent-frame ''",
+       "--parent-frame: must not be empty"},
+      {offline + "verify c.json " + dir_.string() + " --tolerance nan",
+       "--tolerance: must be a number from 1 to 100, got nan"},
+  };
+  for (const auto& [command, said] : cases) {
+    const Outcome r = Sh(command);
+    EXPECT_EQ(r.code, 2) << command << ": " << r.out;
+    EXPECT_NE(r.out.find(said), std::string::npos) << command << ": " << r.out;
+  }
 }
 
 // A FIFO named like an image or a session file is refused at once: no tool
