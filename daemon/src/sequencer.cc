@@ -37,10 +37,13 @@ Result<std::vector<std::string>> Encoded(std::vector<std::future<Result<std::str
   return out;
 }
 
-ReportOutcome WriteReport(const report::Report& r, const fs::path& session) {
-  auto index = report::Write(r, session / "report");
+// The report written into the session's `partial` folder, as Store::SaveSession
+// writes it; its index where it will be, in `folder`.
+ReportOutcome WriteReport(const report::Report& r, const fs::path& partial,
+                          const fs::path& folder) {
+  auto index = report::Write(r, partial / "report");
   if (!index) return {{}, "the report was not written: " + index.error().message};
-  return {*index, {}};
+  return {folder / "report" / "index.html", {}};
 }
 
 }  // namespace
@@ -365,22 +368,25 @@ Result<SequenceResult> Sequencer::Run(const Lease& lease, const SequenceSpec& sp
   if (Status s = steps.Next("saving the session"); !s) return returner.Fail(s.error());
   auto pngs = Encoded(captured.pngs);
   if (!pngs) return returner.Fail(pngs.error());
-  auto folder = store_.SaveSession(session, *pngs);
-  if (!folder) return returner.Fail(folder.error());
   SequenceResult out;
-  out.session = *folder;
   out.calibration.created = pthead::NowIso8601();
   out.calibration.image_size = session.image_size;
   out.calibration.solution = *solution;
-  out.calibration.session = fs::relative(*folder, store_.dir()).string();
   out.calibration.frames_per_view = spec.frames_per_view;
   out.calibration.predicted_stddev = spec.predicted;
+  auto folder =
+      store_.SaveSession(session, *pngs, {}, [&](const fs::path& partial, const fs::path& named) {
+        out.calibration.session = fs::relative(named, store_.dir()).string();
+        out.report = WriteReport(
+            report::CalibrationReport(out.calibration, *problem, chart_, captured.images), partial,
+            named);
+      });
+  if (!folder) return returner.Fail(folder.error());
+  out.session = *folder;
   if (const std::vector<double>& ms = captured.vision_settles_ms; !ms.empty()) {
     out.vision_settle_ms =
         std::accumulate(ms.begin(), ms.end(), 0.0) / static_cast<double>(ms.size());
   }
-  out.report = WriteReport(
-      report::CalibrationReport(out.calibration, *problem, chart_, captured.images), *folder);
 
   const double processed = returner.SecondsSinceBegin();
 
@@ -460,14 +466,16 @@ Result<VerifyResult> Sequencer::Verify(const Lease& lease, const VerifySpec& spe
   document["calibration"] = calibration.created;
   auto pngs = Encoded(captured.pngs);
   if (!pngs) return returner.Fail(pngs.error());
-  auto folder =
-      store_.SaveSession(session, *pngs, {{"verification.json", document.dump(2) + "\n"}});
+  auto folder = store_.SaveSession(
+      session, *pngs, {{"verification.json", document.dump(2) + "\n"}},
+      [&](const fs::path& partial, const fs::path& named) {
+        out.report = WriteReport(
+            report::VerificationReport(*verification, calibration, views, chart_, captured.images),
+            partial, named);
+      });
   if (!folder) return returner.Fail(folder.error());
   out.session = *folder;
   for (const calib::SessionView& v : session.views) out.images.push_back(v.image);
-  out.report = WriteReport(
-      report::VerificationReport(*verification, calibration, views, chart_, captured.images),
-      *folder);
 
   steps.Report("returning to the start");
   if (Status s = returner.Arrived(); !s) return returner.Fail(s.error());

@@ -109,6 +109,33 @@ class Store::Lock {
   int fd_;
 };
 
+namespace {
+
+// What a write that did not finish left in a session of an older daemon,
+// which wrote its report after the session: temporaries (.name.XXXXXX), in
+// the session and its report, and a report without its index.html (written
+// last).
+void CleanSession(const fs::path& session) {
+  std::error_code ec;
+  auto is_temporary = [](const std::string& name) {
+    return name.size() > 8 && name[0] == '.' && name[name.size() - 7] == '.';
+  };
+  for (const fs::path& d : {session, session / "report"}) {
+    for (const auto& entry : fs::directory_iterator(d, ec)) {
+      if (!is_temporary(entry.path().filename().string())) continue;
+      spdlog::info("removing {}, left by a write that did not finish", entry.path().string());
+      fs::remove(entry.path(), ec);
+    }
+  }
+  if (fs::is_directory(session / "report", ec) &&
+      !fs::exists(session / "report" / "index.html", ec)) {
+    spdlog::info("removing {}, a report that was not finished", (session / "report").string());
+    fs::remove_all(session / "report", ec);
+  }
+}
+
+}  // namespace
+
 Result<Store> Store::Open(const fs::path& state_dir) {
   std::error_code ec;
   for (const char* sub : {"sessions", "captures"}) {
@@ -136,6 +163,8 @@ Result<Store> Store::Open(const fs::path& state_dir) {
       if (temporary || partial || reservation) {
         spdlog::info("removing {}, left by a write that did not finish", entry.path().string());
         fs::remove_all(entry.path(), ec);
+      } else if (d == real / "sessions" && entry.is_directory(ec)) {
+        CleanSession(entry.path());
       }
     }
   }
@@ -204,7 +233,8 @@ Result<fs::path> Store::NewSession() const {
 
 Result<fs::path> Store::SaveSession(
     const calib::Session& session, const std::vector<std::string>& pngs,
-    const std::vector<std::pair<std::string, std::string>>& files) const {
+    const std::vector<std::pair<std::string, std::string>>& files,
+    const std::function<void(const fs::path& partial, const fs::path& folder)>& also) const {
   // Reserved under its name, written whole in a hidden folder beside it,
   // then renamed over the empty reservation: a kill in the middle leaves an
   // empty reservation and a .partial folder, both removed at start-up.
@@ -222,6 +252,7 @@ Result<fs::path> Store::SaveSession(
   for (const auto& [name, contents] : files) {
     if (saved) saved = pthead::WriteFileAtomically(partial / name, contents);
   }
+  if (saved && also) also(partial, *folder);
   if (saved) {
     fs::rename(partial, *folder, ec);  // over the empty reservation
     if (ec) saved = IoError("cannot rename " + partial.string() + " to " + folder->string(), ec);

@@ -1296,6 +1296,14 @@ TEST_F(DaemonTest, KillNineDuringARunLeavesTheCalibrationWhole) {
       EXPECT_NE(entry.path().filename().string()[0], '.')
           << "a temporary file survived: " << entry.path();
     }
+    // A session's report is written with it: whole, or not there at all.
+    for (const auto& session : fs::directory_iterator(dir_ / "state" / "sessions")) {
+      const fs::path report = session.path() / "report";
+      if (fs::exists(report)) {
+        EXPECT_TRUE(fs::exists(report / "index.html"))
+            << "after kill -9 at +" << delay_ms << " ms: a report without its index: " << report;
+      }
+    }
   }
 }
 

@@ -26,6 +26,19 @@ TEST_F(StoreTest, OpeningRemovesWhatAnUnfinishedWriteLeft) {
   std::ofstream(sessions / ".2026-12-16T07-00-00.000Z.partial" / ".view-0.png.Ab12Cd") << "x";
   fs::create_directories(sessions / "2026-12-15T07-00-00.000Z");  // a whole one
   std::ofstream(sessions / "2026-12-15T07-00-00.000Z" / "session.json") << "{}";
+  // Older daemons wrote the report after the session: a kill left an empty
+  // or unfinished report/ and temporaries inside a whole session.
+  const fs::path old = sessions / "2026-12-14T07-00-00.000Z";
+  fs::create_directories(old / "report");
+  std::ofstream(old / "session.json") << "{}";
+  std::ofstream(old / ".view-1.png.Zz99Yy") << "x";
+  std::ofstream(old / "report" / "view-0.png") << "x";
+  std::ofstream(old / "report" / ".view-1.png.Aa11Bb") << "x";
+  const fs::path done = sessions / "2026-12-13T07-00-00.000Z";
+  fs::create_directories(done / "report");
+  std::ofstream(done / "session.json") << "{}";
+  std::ofstream(done / "report" / "index.html") << "x";
+  std::ofstream(done / "report" / ".rms.svg.Cc22Dd") << "x";
   fs::create_directories(dir_ / "captures");
   std::ofstream(dir_ / "captures" / ".shot.png.Xy34Zw") << "x";
   std::ofstream(dir_ / "captures" / "shot.png") << "x";
@@ -38,9 +51,15 @@ TEST_F(StoreTest, OpeningRemovesWhatAnUnfinishedWriteLeft) {
     left.push_back(fs::relative(e.path(), dir_).string());
   }
   std::sort(left.begin(), left.end());
-  EXPECT_EQ(left, (std::vector<std::string>{"captures", "captures/shot.png", "ptheadd.lock",
-                                            "sessions", "sessions/2026-12-15T07-00-00.000Z",
-                                            "sessions/2026-12-15T07-00-00.000Z/session.json"}));
+  EXPECT_EQ(
+      left,
+      (std::vector<std::string>{
+          "captures", "captures/shot.png", "ptheadd.lock", "sessions",
+          "sessions/2026-12-13T07-00-00.000Z", "sessions/2026-12-13T07-00-00.000Z/report",
+          "sessions/2026-12-13T07-00-00.000Z/report/index.html",
+          "sessions/2026-12-13T07-00-00.000Z/session.json", "sessions/2026-12-14T07-00-00.000Z",
+          "sessions/2026-12-14T07-00-00.000Z/session.json", "sessions/2026-12-15T07-00-00.000Z",
+          "sessions/2026-12-15T07-00-00.000Z/session.json"}));
 }
 
 TEST_F(StoreTest, TheFolderIsLockedWhileAStoreHoldsIt) {

@@ -13,6 +13,7 @@
 #pragma once
 
 #include <filesystem>
+#include <functional>
 #include <memory>
 #include <opencv2/core.hpp>
 #include <string>
@@ -54,10 +55,15 @@ class Store {
   // The session, with views[k].image written from pngs[k] (a PNG file's
   // bytes, image::EncodePng) and its session.json (and each of `files`, name
   // and contents), in a new folder named by the time; returns the folder. A
-  // failure (a full or read-only disk) leaves no part of it behind.
+  // failure (a full or read-only disk) leaves no part of it behind. `also`
+  // writes what else belongs in it (the report) into `partial`, the hidden
+  // folder the session is written in, before it is renamed to `folder`: a
+  // kill in the middle leaves nothing half-written under the session's name.
   [[nodiscard]] Result<std::filesystem::path> SaveSession(
       const calib::Session& session, const std::vector<std::string>& pngs,
-      const std::vector<std::pair<std::string, std::string>>& files = {}) const;
+      const std::vector<std::pair<std::string, std::string>>& files = {},
+      const std::function<void(const std::filesystem::path& partial,
+                               const std::filesystem::path& folder)>& also = {}) const;
   // A PNG written atomically.
   [[nodiscard]] static Status SaveImage(const std::filesystem::path& file, const cv::Mat& image);
   // Where a client's `capture` path points, confined to captures/: relative
