@@ -49,10 +49,14 @@ int main(int argc, char** argv) {
       if (grey.empty() || !cv::findChessboardCorners(grey, pattern, corners)) return 1;
       cv::cornerSubPix(grey, corners, cv::Size(5, 5), cv::Size(-1, -1),
                        cv::TermCriteria(cv::TermCriteria::EPS + cv::TermCriteria::COUNT, 50, 1e-3));
+      object.push_back(grid);
     } else {
       for (const auto& p : v["points"]["image"]) corners.emplace_back(p[0], p[1]);
+      std::vector<cv::Point3f> world;  // the view's own, when it has them
+      for (const auto& p : v["points"].value("world", nlohmann::json::array()))
+        world.emplace_back(p[0], p[1], p[2]);
+      object.push_back(world.empty() ? grid : world);
     }
-    object.push_back(grid);
     image.push_back(corners);
     // base_from_robot = Ry(pan) Rx(tilt) (conventions.md, ideal axes).
     const double pan = v["pan_steps"].get<double>() * step,

@@ -2,8 +2,9 @@
 // wall and CPU time, and the shared libraries each binary loads, for
 // `pthead-calibrate --version`, `ptheadd --version`, and a whole
 // `pthead-calibrate solve` of the simulated head's three views (a session of
-// measured points, and one of images) against opencv_reference solving the
-// same session with OpenCV's calibrateCamera + calibrateHandEye.
+// measured points, and one of images) and of six views of 48 points
+// (points6), against opencv_reference solving the same session with
+// OpenCV's calibrateCamera + calibrateHandEye.
 //   startup_bench [--runs N]   (default 15; the median of N runs is printed)
 #include <sys/resource.h>
 #include <sys/wait.h>
@@ -119,13 +120,37 @@ int main(int argc, char** argv) {
       return 1;
     }
   }
+  // Six views of 48 points: the points session's three and three more from
+  // another start (pan 3, tilt 2 degrees), each view's first 48 points.
+  if (!RunOnce({bin + "/pthead-synth", "--config", (dir / "points.json").string(), "--out",
+                (dir / "points-b").string(), "--pan0", "3", "--tilt0", "2"})
+           .ok) {
+    std::cerr << "startup_bench: pthead-synth failed for the second points session\n";
+    return 1;
+  }
+  {
+    auto read = [&](const char* name) {
+      std::ifstream in(dir / name / "session.json");
+      return nlohmann::json::parse(in);
+    };
+    nlohmann::json six = read("points");
+    for (const auto& v : read("points-b")["views"]) six["views"].push_back(v);
+    for (auto& v : six["views"]) {
+      for (const char* key : {"world", "image"}) {
+        auto& list = v["points"][key];
+        list.erase(list.begin() + 48, list.end());
+      }
+    }
+    fs::create_directories(dir / "points6");
+    std::ofstream(dir / "points6" / "session.json") << six.dump();
+  }
   std::printf("median of %d runs, 2 cores\n\n", runs);
   std::printf("| %-44s | %8s | %8s | %4s |\n|---|---|---|---|\n", "process", "wall ms", "CPU ms",
               "libs");
   Row("pthead-calibrate --version", {bin + "/pthead-calibrate", "--version"}, runs);
   Row("ptheadd --version", {bin + "/ptheadd", "--version"}, runs);
   Row("ptheadctl --version", {bin + "/ptheadctl", "--version"}, runs);
-  for (const char* kind : {"points", "images"}) {
+  for (const char* kind : {"points", "points6", "images"}) {
     const std::string session = (dir / kind).string();
     Row(std::string("pthead-calibrate solve (") + kind + ")",
         {bin + "/pthead-calibrate", "solve", session, "-o", (dir / "out.json").string()}, runs);

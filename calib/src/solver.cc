@@ -7,6 +7,7 @@
 #include <atomic>
 #include <chrono>
 #include <cmath>
+#include <future>
 #include <memory>
 #include <random>
 #include <thread>
@@ -613,6 +614,56 @@ Result<Fit> FitFrom(const Problem& problem, const Calibration& start, const Solv
   return Fit{CombinedRms(PerViewRms(cp.Current(), cp.Corrected(problem)), problem), cp.Current()};
 }
 
+// The RMS the views reach with each view's camera pose free and the
+// intrinsics (the model's free ones) shared, from `start`: what the pose fit
+// compares the poses as given with. Parametrised so, each residual depends
+// on the intrinsics and its own view's pose (16 parameters, where the joint
+// problem's take 34), no pose is tied to another, and the poses are
+// eliminated (Schur): a few iterations, where corrections of the robot poses
+// under a loose prior took hundreds of ill-conditioned ones.
+Result<double> FreePoseRms(const Problem& problem, const Calibration& start,
+                           const SolveOptions& options) {
+  std::array<double, kNumIntrinsics> intrinsics = start.intrinsics.ToArray();
+  const std::vector<int> free = FreeIntrinsics(options.model);
+  std::vector<int> constant;
+  for (int i = 0; i < kNumIntrinsics; ++i) {
+    if (std::find(free.begin(), free.end(), i) == free.end()) constant.push_back(i);
+  }
+  ceres::Problem p;
+  p.AddParameterBlock(intrinsics.data(), kNumIntrinsics,
+                      new ceres::SubsetManifold(kNumIntrinsics, constant));
+  auto ordering = std::make_shared<ceres::ParameterBlockOrdering>();
+  ordering->AddElementToGroup(intrinsics.data(), 1);
+  std::vector<RigidBlock> poses(problem.views.size());
+  size_t points = 0;
+  for (size_t k = 0; k < problem.views.size(); ++k) {
+    const View& v = problem.views[k];
+    poses[k] = ToBlock(CameraFromWorld(start, problem, k));
+    p.AddParameterBlock(poses[k].data(), kRigidBlock);
+    ordering->AddElementToGroup(poses[k].data(), 0);
+    for (size_t j = 0; j < v.world.size(); ++j) {
+      p.AddResidualBlock(new ceres::AutoDiffCostFunction<View0Residual, kPixelResidual,
+                                                         kIntrinsicsBlock, kRigidBlock>(
+                             new View0Residual{v.world[j], v.image[j], 1.0}),
+                         nullptr, intrinsics.data(), poses[k].data());
+    }
+    points += v.world.size();
+  }
+  ceres::Solver::Options so;
+  so.linear_solver_type = ceres::DENSE_SCHUR;
+  so.linear_solver_ordering = ordering;
+  so.max_num_iterations = options.max_iterations;
+  so.function_tolerance = 1e-12;
+  so.logging_type = ceres::SILENT;
+  ceres::Solver::Summary summary;
+  ceres::Solve(so, &p, &summary);
+  if (summary.termination_type == ceres::FAILURE ||
+      summary.termination_type == ceres::USER_FAILURE || points == 0) {
+    return MakeError(ErrorCode::kNoConvergence, "the free-pose fit failed: " + summary.message);
+  }
+  return std::sqrt(2.0 * summary.final_cost / static_cast<double>(points));
+}
+
 // Exact (pan-tilt) poses that disagree with the images: the fit with the
 // poses as given against one with each view's pose free (a prior too loose
 // to hold it). Where the model fits, both reach the image noise (their
@@ -621,56 +672,62 @@ Result<Fit> FitFrom(const Problem& problem, const Calibration& start, const Solv
 // also solved with the axes kinematics: where that fits, or where its skew
 // or offset is more than 4 sigmas from zero, the axes are not ideal (a real
 // head's); otherwise a misfit is a wrong step size or pose convention.
-std::optional<std::string> PoseFitWarning(const Problem& problem, const Solution& s,
-                                          const SolveOptions& options) {
+//
+// The fits are independent of each other (and of the solution's covariance,
+// which the caller computes meanwhile): each on a thread of its own.
+std::optional<std::string> PoseFitWarning(const Problem& problem, const Calibration& solved,
+                                          double rms_px, const SolveOptions& options) {
   SolveOptions lm = options;
   lm.method = Method::kLm;
-  lm.kinematics = s.calibration.kinematics.model;
-  double as_given = s.report.rms_px;
-  if (options.method != Method::kLm) {
-    auto fit = FitFrom(problem, s.calibration, lm);
-    if (!fit) return std::nullopt;
-    as_given = fit->rms_px;
-  }
-  Problem free = problem;
-  for (auto& v : free.views) v.pose_exact = false;
-  SolveOptions loose = lm;
-  loose.pose_prior = {10.0, 0.1};
-  loose.kinematics = KinematicsModel::kIdeal;
-  Calibration start = s.calibration;
-  start.kinematics = {};
-  auto freed = FitFrom(free, start, loose);
-  if (!freed) return std::nullopt;
-  const auto fits = [&](double rms) { return rms <= 1.5 * freed->rms_px + 0.005; };
-  char text[768];
-
-  if (s.calibration.kinematics.model == KinematicsModel::kIdeal &&
+  lm.kinematics = solved.kinematics.model;
+  // With the axes kinematics, where the ideal ones were solved for.
+  std::future<Result<Solution>> axes_fit;
+  if (solved.kinematics.model == KinematicsModel::kIdeal &&
       std::all_of(problem.views.begin(), problem.views.end(),
                   [](const View& v) { return v.pan_tilt.has_value(); })) {
     SolveOptions ao = lm;
     ao.kinematics = KinematicsModel::kAxes;
     ao.check_pose_fit = false;
     ao.compute_stddev = true;
-    start = s.calibration;
+    Calibration start = solved;
     start.kinematics = {KinematicsModel::kAxes, 0, 0};
-    auto axes = Refine(problem, start, ao);
-    if (axes && axes->has_stddev) {
-      const Kinematics& k = axes->calibration.kinematics;
-      const Uncertainty& u = axes->stddev;
-      const bool significant = std::abs(RadToDeg(k.axis_skew_rad)) > 4 * u.axis_skew_deg ||
-                               std::abs(k.axis_offset_m) > 4 * u.axis_offset_m;
-      if (fits(axes->report.rms_px) && (significant || !fits(as_given))) {
-        std::snprintf(
-            text, sizeof text,
-            "the pan-tilt axes are not ideal: with the axes kinematics the tilt axis is skewed "
-            "%.4f +- %.4f deg and passes %.2f +- %.2f mm from the pan axis (RMS %.3f px, against "
-            "%.3f px with the ideal kinematics), and ku is %.1f px, not %.1f; solve with the axes "
-            "kinematics (kinematics \"axes\", docs/calibration.md)",
-            RadToDeg(k.axis_skew_rad), u.axis_skew_deg, k.axis_offset_m * 1000,
-            u.axis_offset_m * 1000, axes->report.rms_px, as_given, axes->calibration.intrinsics.ku,
-            s.calibration.intrinsics.ku);
-        return std::string(text);
-      }
+    axes_fit = std::async(std::launch::async,
+                          [&problem, start, ao] { return Refine(problem, start, ao); });
+  }
+  // Each view's pose free.
+  auto freed_fit = std::async(std::launch::async, [&problem, &solved, &options] {
+    return FreePoseRms(problem, solved, options);
+  });
+  double as_given = rms_px;
+  bool given_fitted = true;
+  if (options.method != Method::kLm) {
+    auto fit = FitFrom(problem, solved, lm);
+    given_fitted = fit.ok();
+    if (fit) as_given = fit->rms_px;
+  }
+  auto freed = freed_fit.get();
+  std::optional<Result<Solution>> axes;
+  if (axes_fit.valid()) axes = axes_fit.get();
+  if (!given_fitted || !freed) return std::nullopt;
+  const auto fits = [&](double rms) { return rms <= 1.5 * *freed + 0.005; };
+  char text[768];
+
+  if (axes && *axes && (*axes)->has_stddev) {
+    const Kinematics& k = (*axes)->calibration.kinematics;
+    const Uncertainty& u = (*axes)->stddev;
+    const bool significant = std::abs(RadToDeg(k.axis_skew_rad)) > 4 * u.axis_skew_deg ||
+                             std::abs(k.axis_offset_m) > 4 * u.axis_offset_m;
+    if (fits((*axes)->report.rms_px) && (significant || !fits(as_given))) {
+      std::snprintf(
+          text, sizeof text,
+          "the pan-tilt axes are not ideal: with the axes kinematics the tilt axis is skewed "
+          "%.4f +- %.4f deg and passes %.2f +- %.2f mm from the pan axis (RMS %.3f px, against "
+          "%.3f px with the ideal kinematics), and ku is %.1f px, not %.1f; solve with the axes "
+          "kinematics (kinematics \"axes\", docs/calibration.md)",
+          RadToDeg(k.axis_skew_rad), u.axis_skew_deg, k.axis_offset_m * 1000,
+          u.axis_offset_m * 1000, (*axes)->report.rms_px, as_given,
+          (*axes)->calibration.intrinsics.ku, solved.intrinsics.ku);
+      return std::string(text);
     }
   }
   if (fits(as_given)) return std::nullopt;
@@ -679,7 +736,7 @@ std::optional<std::string> PoseFitWarning(const Problem& problem, const Solution
                 "given, %.3f px with each view's pose free; check the step size (step_deg, "
                 "pan_step_deg, tilt_step_deg: the unit's resolution) and the pose convention "
                 "(docs/conventions.md)",
-                as_given, freed->rms_px);
+                as_given, *freed);
   return std::string(text);
 }
 
@@ -855,6 +912,14 @@ Result<Solution> Refine(const Problem& problem, const Calibration& start,
   s.report.per_view_rms_px = PerViewRms(s.calibration, corrected);
   s.report.rms_px = CombinedRms(s.report.per_view_rms_px, corrected);
 
+  // The pose-fit check's fits beside the covariance, on the other core.
+  std::future<std::optional<std::string>> misfit;
+  if (options.check_pose_fit && cp->inexact_views().empty()) {
+    misfit = std::async(std::launch::async,
+                        [&problem, calibration = s.calibration, rms = s.report.rms_px, &options] {
+                          return PoseFitWarning(problem, calibration, rms, options);
+                        });
+  }
   if (options.compute_stddev) {
     if (auto st = ComputeUncertainty(*cp, variance_scale, &s.stddev); st) {
       s.has_stddev = true;
@@ -883,8 +948,8 @@ Result<Solution> Refine(const Problem& problem, const Calibration& start,
                : "check the pose convention, or give general poses a larger prior)"));
     }
   }
-  if (options.check_pose_fit && cp->inexact_views().empty()) {
-    if (auto misfit = PoseFitWarning(problem, s, options)) s.report.warnings.push_back(*misfit);
+  if (misfit.valid()) {
+    if (auto warning = misfit.get()) s.report.warnings.push_back(*warning);
   }
   if (options.image_sigma_px > 0 && s.report.rms_px > 3 * options.image_sigma_px) {
     s.report.warnings.push_back("RMS " + std::to_string(s.report.rms_px) +
