@@ -44,6 +44,7 @@ target_include_directories(calib_test PRIVATE ${CMAKE_SOURCE_DIR}/calib/src)
 
 pthead_test(base_test SOURCES base/files_test.cc base/json_text_test.cc
   LIBS pthead::base nlohmann_json::nlohmann_json)
+pthead_test(docs_test SOURCES docs/links_test.cc LIBS)
 pthead_test(image_test SOURCES image/codec_test.cc LIBS pthead::image opencv_imgcodecs)
 pthead_test(report_test SOURCES report/report_test.cc LIBS pthead::report pthead::sim opencv_imgcodecs)
 pthead_test(protocol_test SOURCES protocol/jsonrpc_test.cc LIBS pthead::protocol)
