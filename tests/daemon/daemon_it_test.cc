@@ -1908,21 +1908,20 @@ TEST_F(DaemonTest, PlansDuringAJobAndRefusesTargetsAndLimitsItCannotUse) {
     RpcClient client(daemon.socket());
     Result(client, "subscribe", {{"topics", {"job"}}});
     ASSERT_EQ(RunJob(client)["state"], "done");
-    const json verify = Result(client, "verify", {{"views", 12}});
+    // A verify that waits a minute at its first view: the plan must come
+    // while it still runs, however slow planning is (a sanitizer build).
+    const json verify = Result(client, "verify", {{"views", 3}, {"settle_ms", 60000}});
     RpcClient planner(daemon.socket());
     const json plan = Result(planner, "calibration.plan", {{"views", 4}});
     EXPECT_TRUE(plan.contains("motions")) << plan.dump().substr(0, 400);
-    // Answered while the verify still runs.
     const json job = Result(planner, "job.get", {{"job", verify["job"]}});
     EXPECT_TRUE(job["state"] == "running" || job["state"] == "queued") << job.dump();
-    const json end = client
-                         .WaitEvent("job",
-                                    [&](const json& e) {
-                                      return e["job"] == verify["job"] && e["state"] != "running" &&
-                                             e["state"] != "queued";
-                                    })
-                         .value_or(json());
-    EXPECT_EQ(end["state"], "done") << end.dump();
+    Result(planner, "job.cancel", {{"job", verify["job"]}});
+    auto ended = [&](const json& e) {
+      return e["job"] == verify["job"] && e["state"] != "running" && e["state"] != "queued";
+    };
+    const json end = client.WaitEvent("job", ended).value_or(json());
+    EXPECT_EQ(end["state"], "cancelled") << end.dump();
 
     json r = client.Call("point", {{"pixel", {1e6, 480}}});
     EXPECT_EQ(r["error"]["code"], protocol::kInvalidParams) << r.dump();
