@@ -124,7 +124,7 @@ int Solve(const SolveArgs& args) {
   calib::SolveOptions options;
   options.pose_prior = args.pose_prior;
   auto m = calib::ParseMethod(args.method);
-  if (!m) return Usage("unknown --method '" + args.method + "' (use lm, ea or closed-form)");
+  if (!m) return Usage("unknown --method '" + args.method + "' (use " + calib::MethodNames() + ")");
   auto cm = calib::ParseCameraModel(args.model);
   if (!cm) {
     return Usage("unknown --model '" + args.model + "' (use " + calib::CameraModelNames() + ")");

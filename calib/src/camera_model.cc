@@ -2,31 +2,24 @@
 
 #include <cmath>
 
+#include "pthead/names.h"
+
 namespace pthead::calib {
 
-std::string_view ToString(CameraModel model) {
-  switch (model) {
-    case CameraModel::kPinhole:
-      return "pinhole";
-    case CameraModel::kSkew:
-      return "skew";
-    case CameraModel::kRadial2:
-      return "radial2";
-    case CameraModel::kOpenCV5:
-      return "opencv5";
-  }
-  return "pinhole";
-}
+namespace {
+constexpr Named<CameraModel> kCameraModels[] = {{CameraModel::kPinhole, "pinhole"},
+                                                {CameraModel::kSkew, "skew"},
+                                                {CameraModel::kRadial2, "radial2"},
+                                                {CameraModel::kOpenCV5, "opencv5"}};
+}  // namespace
+
+std::string_view ToString(CameraModel model) { return NameOf(kCameraModels, model); }
 
 std::optional<CameraModel> ParseCameraModel(std::string_view name) {
-  for (auto m :
-       {CameraModel::kPinhole, CameraModel::kSkew, CameraModel::kRadial2, CameraModel::kOpenCV5}) {
-    if (name == ToString(m)) return m;
-  }
-  return std::nullopt;
+  return ValueNamed(kCameraModels, name);
 }
 
-std::string CameraModelNames() { return "pinhole, skew, radial2, opencv5"; }
+std::string CameraModelNames() { return NamesOf(kCameraModels); }
 
 std::vector<int> FreeIntrinsics(CameraModel model) {
   std::vector<int> free = {kKu, kKv, kU0, kV0};

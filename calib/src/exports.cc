@@ -8,28 +8,22 @@
 #include <opencv2/core/eigen.hpp>
 #include <vector>
 
+#include "pthead/names.h"
+
 namespace pthead::calib {
 
-std::string_view ToString(ExportFormat format) {
-  switch (format) {
-    case ExportFormat::kOpenCv:
-      return "opencv";
-    case ExportFormat::kRos:
-      return "ros";
-    case ExportFormat::kTf:
-      return "tf";
-  }
-  return "opencv";
-}
+namespace {
+constexpr Named<ExportFormat> kExportFormats[] = {
+    {ExportFormat::kOpenCv, "opencv"}, {ExportFormat::kRos, "ros"}, {ExportFormat::kTf, "tf"}};
+}  // namespace
+
+std::string_view ToString(ExportFormat format) { return NameOf(kExportFormats, format); }
 
 std::optional<ExportFormat> ParseExportFormat(std::string_view name) {
-  for (ExportFormat f : {ExportFormat::kOpenCv, ExportFormat::kRos, ExportFormat::kTf}) {
-    if (name == ToString(f)) return f;
-  }
-  return std::nullopt;
+  return ValueNamed(kExportFormats, name);
 }
 
-std::string ExportFormatNames() { return "\"opencv\", \"ros\" or \"tf\""; }
+std::string ExportFormatNames() { return NamesOf(kExportFormats, NameList::kQuotedOr); }
 
 namespace {
 

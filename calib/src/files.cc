@@ -651,7 +651,7 @@ Result<CalibrationFile> CalibrationFromDocument(const json& j, std::string_view 
     auto m = json_io::String(j["method"], root + ".method");
     if (!m) return m.error();
     auto parsed = ParseMethod(*m);
-    if (!parsed) return json_io::Invalid(root + ".method", "lm, ea or closed-form", j["method"]);
+    if (!parsed) return json_io::Invalid(root + ".method", MethodNames(), j["method"]);
     s.method = *parsed;
   }
   if (j.contains("model")) {

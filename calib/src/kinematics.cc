@@ -3,20 +3,22 @@
 #include <Eigen/Geometry>
 #include <cmath>
 
+#include "pthead/names.h"
+
 namespace pthead::calib {
 
-std::string_view ToString(KinematicsModel model) {
-  return model == KinematicsModel::kAxes ? "axes" : "ideal";
-}
+namespace {
+constexpr Named<KinematicsModel> kKinematicsModels[] = {{KinematicsModel::kIdeal, "ideal"},
+                                                        {KinematicsModel::kAxes, "axes"}};
+}  // namespace
+
+std::string_view ToString(KinematicsModel model) { return NameOf(kKinematicsModels, model); }
 
 std::optional<KinematicsModel> ParseKinematicsModel(std::string_view name) {
-  for (auto m : {KinematicsModel::kIdeal, KinematicsModel::kAxes}) {
-    if (name == ToString(m)) return m;
-  }
-  return std::nullopt;
+  return ValueNamed(kKinematicsModels, name);
 }
 
-std::string KinematicsModelNames() { return "\"ideal\" or \"axes\""; }
+std::string KinematicsModelNames() { return NamesOf(kKinematicsModels, NameList::kQuotedOr); }
 
 double DistanceDeg(const PanTilt& a, const PanTilt& b) {
   return RadToDeg(std::hypot(a.pan_rad - b.pan_rad, a.tilt_rad - b.tilt_rad));

@@ -9,6 +9,7 @@
 
 #include "pthead/calib/camera_model.h"
 #include "pthead/calib/closed_form.h"
+#include "pthead/names.h"
 
 namespace pthead::calib {
 
@@ -353,24 +354,19 @@ Result<std::vector<PanTilt>> PosesSeeingTheChart(const PointingModel& model, con
   return out;
 }
 
-std::string_view ToString(Objective objective) {
-  switch (objective) {
-    case Objective::kBalanced:
-      return "balanced";
-    case Objective::kHandEye:
-      return "hand_eye";
-    case Objective::kIntrinsics:
-      return "intrinsics";
-  }
-  return "?";
-}
+namespace {
+constexpr Named<Objective> kObjectives[] = {{Objective::kBalanced, "balanced"},
+                                            {Objective::kHandEye, "hand_eye"},
+                                            {Objective::kIntrinsics, "intrinsics"}};
+}  // namespace
+
+std::string_view ToString(Objective objective) { return NameOf(kObjectives, objective); }
 
 std::optional<Objective> ParseObjective(std::string_view name) {
-  for (Objective o : {Objective::kBalanced, Objective::kHandEye, Objective::kIntrinsics}) {
-    if (name == ToString(o)) return o;
-  }
-  return std::nullopt;
+  return ValueNamed(kObjectives, name);
 }
+
+std::string ObjectiveNames() { return NamesOf(kObjectives, NameList::kQuotedOr); }
 
 Result<Uncertainty> PredictUncertainty(const PointingModel& model, const Chart& chart,
                                        const std::vector<PanTilt>& angles, double image_sigma_px,

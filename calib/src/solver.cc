@@ -13,6 +13,7 @@
 #include <thread>
 
 #include "pthead/calib/closed_form.h"
+#include "pthead/names.h"
 #include "residuals.h"
 
 namespace pthead::calib {
@@ -524,24 +525,16 @@ Calibration Perturbed(const Calibration& c, const std::vector<std::string>& para
   return out;
 }
 
-std::string_view ToString(Method method) {
-  switch (method) {
-    case Method::kLm:
-      return "lm";
-    case Method::kEa:
-      return "ea";
-    case Method::kClosedForm:
-      return "closed-form";
-  }
-  return "lm";
-}
+namespace {
+constexpr Named<Method> kMethods[] = {
+    {Method::kLm, "lm"}, {Method::kEa, "ea"}, {Method::kClosedForm, "closed-form"}};
+}  // namespace
 
-std::optional<Method> ParseMethod(std::string_view name) {
-  for (auto m : {Method::kLm, Method::kEa, Method::kClosedForm}) {
-    if (name == ToString(m)) return m;
-  }
-  return std::nullopt;
-}
+std::string_view ToString(Method method) { return NameOf(kMethods, method); }
+
+std::optional<Method> ParseMethod(std::string_view name) { return ValueNamed(kMethods, name); }
+
+std::string MethodNames() { return NamesOf(kMethods, NameList::kQuotedOr); }
 
 bool SolveOptions::IsValid(std::string* error) const {
   auto fail = [&](const std::string& why) {

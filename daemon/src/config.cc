@@ -236,18 +236,22 @@ Status ReadSequence(const json& q, const std::string& w, SequenceConfig* c) {
   if (auto st = json_io::OptionalNumber(q, "approach_deg", w, 0.01, 10, &c->approach_deg); !st) {
     return st.error();
   }
-  if (auto st = OptionalString(q, "method", w, &c->method); !st) return st.error();
-  if (!calib::ParseMethod(c->method)) {
-    return MakeError(ErrorCode::kParse, w +
-                                            ".method: expected \"lm\", \"ea\" or "
-                                            "\"closed-form\", got \"" +
-                                            c->method + "\"");
+  std::string method(calib::ToString(c->method));
+  if (auto st = OptionalString(q, "method", w, &method); !st) return st.error();
+  const auto parsed_method = calib::ParseMethod(method);
+  if (!parsed_method) {
+    return MakeError(ErrorCode::kParse,
+                     w + ".method: expected " + calib::MethodNames() + ", got \"" + method + "\"");
   }
-  if (auto st = OptionalString(q, "model", w, &c->model); !st) return st.error();
-  if (!calib::ParseCameraModel(c->model)) {
+  c->method = *parsed_method;
+  std::string model(calib::ToString(c->model));
+  if (auto st = OptionalString(q, "model", w, &model); !st) return st.error();
+  const auto parsed_model = calib::ParseCameraModel(model);
+  if (!parsed_model) {
     return MakeError(ErrorCode::kParse, w + ".model: expected one of " + calib::CameraModelNames() +
-                                            ", got \"" + c->model + "\"");
+                                            ", got \"" + model + "\"");
   }
+  c->model = *parsed_model;
   return {};
 }
 

@@ -86,8 +86,7 @@ Status ReadPlanParams(const json& params, PlanSpec* plan) {
     const json& v = params["objective"];
     auto o = v.is_string() ? calib::ParseObjective(v.get<std::string>()) : std::nullopt;
     if (!o) {
-      return BadParams("objective must be \"balanced\", \"hand_eye\" or \"intrinsics\", got " +
-                       v.dump());
+      return BadParams("objective must be " + calib::ObjectiveNames() + ", got " + v.dump());
     }
     plan->objective = *o;
   }
@@ -617,7 +616,8 @@ void Service::Calibrate(const json& params, const std::shared_ptr<Client>&, Done
     return done(s.error());
   }
   SequenceSpec spec(config_.sequence);
-  std::string method = config_.sequence.method, model = config_.sequence.model;
+  std::string method(calib::ToString(config_.sequence.method));
+  std::string model(calib::ToString(config_.sequence.model));
   std::string kinematics(calib::ToString(config_.calibration.kinematics));
   const bool planned = params.contains("motions") && params["motions"] == "planned";
   if (params.contains("motions") && !planned) {
@@ -650,8 +650,7 @@ void Service::Calibrate(const json& params, const std::shared_ptr<Client>&, Done
   }
   auto m = calib::ParseMethod(method);
   if (!m)
-    return done(
-        BadParams("method must be \"lm\", \"ea\" or \"closed-form\", got \"" + method + "\""));
+    return done(BadParams("method must be " + calib::MethodNames() + ", got \"" + method + "\""));
   auto cm = calib::ParseCameraModel(model);
   if (!cm) {
     return done(
@@ -902,7 +901,7 @@ void Service::CalibrationPlan(const json& params, const std::shared_ptr<Client>&
     return done(s.error());
   }
   SequenceSpec spec(config_.sequence);
-  spec.solve.model = *calib::ParseCameraModel(config_.sequence.model);
+  spec.solve.model = config_.sequence.model;
   spec.solve.kinematics = config_.calibration.kinematics;
   if (Status s =
           IntegerIn(params, "frames_per_view", 1, calib::kMaxFramesPerView, &spec.frames_per_view);

@@ -51,6 +51,8 @@ enum class Objective {
 };
 std::string_view ToString(Objective objective);
 std::optional<Objective> ParseObjective(std::string_view name);
+// "balanced", "hand_eye" or "intrinsics", for messages.
+std::string ObjectiveNames();
 
 // The uncertainty a calibration from `angles` (view 0 first) would report
 // at `model`'s estimate, with image noise `image_sigma_px`: the solver's

@@ -36,6 +36,8 @@ enum class Method {
 };
 std::string_view ToString(Method method);
 std::optional<Method> ParseMethod(std::string_view name);
+// "lm", "ea" or "closed-form", for messages.
+std::string MethodNames();
 
 // The paper's evolutionary algorithm. Mutation (equation 12) is
 //   p'(j) = p(j) + s(j) * N(0, lambda * f(p) / m)

@@ -10,6 +10,7 @@
 
 #include "pthead/calib/kinematics.h"
 #include "pthead/calib/problem.h"
+#include "pthead/calib/solver.h"
 #include "pthead/drivers/camera.h"
 #include "pthead/drivers/serial_ptu.h"
 #include "pthead/result.h"
@@ -54,8 +55,8 @@ struct SequenceConfig {
   // Unset: on for planned views (planned calibrations, verify), off for motions.
   std::optional<bool> approach;
   double approach_deg = 0.5;
-  std::string method = "lm";
-  std::string model = "pinhole";
+  calib::Method method = calib::Method::kLm;  // parsed once, at load
+  calib::CameraModel model = calib::CameraModel::kPinhole;
 };
 
 // How the solver models the head.
