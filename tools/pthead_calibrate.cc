@@ -139,7 +139,7 @@ int Solve(const SolveArgs& args) {
   options.method = *m;
   options.model = *cm;
   options.ea.seed = args.seed;
-  if (std::string why; !options.IsValid(&why)) return Usage(why);
+  if (Status valid = options.Validate(); !valid) return Usage(valid.error().message);
   const fs::path folder(args.dir);
   if (!fs::is_directory(folder)) return Fail(args.dir + ": not a session folder");
   auto session = calib::ReadSession(folder / "session.json");

@@ -248,11 +248,11 @@ void DrawProgress(const json& job) {
             << job["step"].value("what", std::string()) << "\x1b[K" << std::flush;
 }
 
-// What every subcommand talks to the daemon through: the connection (opened
-// on first use) and the global options.
-class Session {
+// The client every subcommand talks to the daemon through: the connection
+// (opened on first use) and the global options.
+class Client {
  public:
-  Session(std::string socket, bool raw, std::optional<double> timeout_s)
+  Client(std::string socket, bool raw, std::optional<double> timeout_s)
       : socket_(std::move(socket)), raw_(raw), timeout_s_(timeout_s) {}
 
   [[nodiscard]] bool raw() const { return raw_; }
@@ -332,7 +332,7 @@ class Session {
 
 // Each subcommand's handler, by the CLI11 subcommand it runs for. A handler
 // owns its options (shared with the parser) and runs once they are parsed.
-using Handler = std::function<int(Session&)>;
+using Handler = std::function<int(Client&)>;
 using Handlers = std::map<const CLI::App*, Handler>;
 
 void PrintLine(const std::string& line) { std::cout << line << "\n"; }
@@ -340,7 +340,7 @@ void PrintLine(const std::string& line) { std::cout << line << "\n"; }
 void AddStatus(CLI::App& app, Handlers& handlers) {
   auto* sub =
       app.add_subcommand("status", "Show the head, the camera, the calibration and the job");
-  handlers[sub] = [](Session& s) {
+  handlers[sub] = [](Client& s) {
     return s.CallAndPrint("status", json::object(), false, PrintStatus);
   };
 }
@@ -361,9 +361,9 @@ void AddMove(CLI::App& app, Handlers& handlers) {
       ->excludes("--tilt");
   sub->add_flag("--relative", o->relative, "From where the head is");
   sub->add_flag("--no-wait", o->no_wait, "Return once the move has started");
-  handlers[sub] = [o](Session& s) {
+  handlers[sub] = [o](Client& s) {
     if (!o->pan_deg && !o->tilt_deg && !o->pan_steps && !o->tilt_steps) {
-      return Session::Usage("move needs --pan, --tilt, --pan-steps or --tilt-steps");
+      return Client::Usage("move needs --pan, --tilt, --pan-steps or --tilt-steps");
     }
     json params = json::object();
     if (o->pan_deg) params["pan_deg"] = *o->pan_deg;
@@ -380,7 +380,7 @@ void AddMove(CLI::App& app, Handlers& handlers) {
 
 void AddStopAndHome(CLI::App& app, Handlers& handlers) {
   auto* stop = app.add_subcommand("stop", "Halt both axes now, whatever else is going on");
-  handlers[stop] = [](Session& s) {
+  handlers[stop] = [](Client& s) {
     return s.CallAndPrint("stop", json::object(), false, [](const json& r) {
       PrintLine("stopped at " + Where(r) +
                 (r.contains("busy_with")
@@ -389,7 +389,7 @@ void AddStopAndHome(CLI::App& app, Handlers& handlers) {
     });
   };
   auto* home = app.add_subcommand("home", "Home the unit");
-  handlers[home] = [](Session& s) {
+  handlers[home] = [](Client& s) {
     return s.CallAndPrint("home", json::object(), true,
                           [](const json& r) { PrintLine("homed: at " + Where(r)); });
   };
@@ -399,7 +399,7 @@ void AddCapture(CLI::App& app, Handlers& handlers) {
   auto* sub = app.add_subcommand("capture", "Save a frame as PNG under the state folder");
   auto path = std::make_shared<std::string>();
   sub->add_option("--path", *path, "PNG path, relative to STATE_DIR/captures")->check(kNonEmpty);
-  handlers[sub] = [path](Session& s) {
+  handlers[sub] = [path](Client& s) {
     json params = json::object();
     if (!path->empty()) params["path"] = *path;
     return s.CallAndPrint("capture", params, true, [](const json& r) {
@@ -485,17 +485,17 @@ void PrintPlan(const json& p) {
 
 // Follows job `id` (subscribed to jobs) to its end, with a progress bar;
 // prints its result with `print`, which gives the exit code.
-int FollowJob(Session& s, int id, const std::function<int(const json&)>& print) {
+int FollowJob(Client& s, int id, const std::function<int(const json&)>& print) {
   std::cerr << "job " << id << "\n";
   const int timeout_ms = s.TimeoutMs(true);
   for (;;) {
     json e;
     if (std::string err = s.NextEvent(&e, timeout_ms); !err.empty()) {
-      return Session::NoDaemon(err == "timeout"
-                                   ? "ptheadd sent no word of job " + std::to_string(id) + " for " +
-                                         std::to_string(timeout_ms / 1000) +
-                                         " s (is it stopped or stuck? --timeout waits longer)"
-                                   : err);
+      return Client::NoDaemon(err == "timeout"
+                                  ? "ptheadd sent no word of job " + std::to_string(id) + " for " +
+                                        std::to_string(timeout_ms / 1000) +
+                                        " s (is it stopped or stuck? --timeout waits longer)"
+                                  : err);
     }
     if (e["topic"] != "job" || e["job"] != id) continue;
     if (!s.raw()) DrawProgress(e);
@@ -515,7 +515,7 @@ int FollowJob(Session& s, int id, const std::function<int(const json&)>& print) 
 // Starts a job with `method`. With `wait`, follows it to its end and prints
 // its result with `print` (which gives the exit code); else prints its
 // number, and how to follow it.
-int RunJob(Session& s, const std::string& method, const json& params, bool wait,
+int RunJob(Client& s, const std::string& method, const json& params, bool wait,
            const std::function<int(const json&)>& print) {
   int exit = 0;
   if (wait) {  // subscribe first, so that no event of the job is missed
@@ -571,12 +571,12 @@ void AddCalibrate(CLI::App& app, Handlers& handlers) {
                   "Frames at each view, their corners averaged (default the config's, 1)")
       ->check(kInteger & CLI::Range(1, 64));
   sub->add_flag("--wait", o->wait, "Wait for the job, with a progress bar, and print its result");
-  handlers[sub] = [o](Session& s) {
+  handlers[sub] = [o](Client& s) {
     json params = json::object();
     if (!o->motions.empty()) {
       params["motions"] = ParseOrDiscard(o->motions);
       if (params["motions"].is_discarded()) {
-        return Session::Usage("--motions must be JSON, for example '[{\"tilt_deg\": 5}]'");
+        return Client::Usage("--motions must be JSON, for example '[{\"tilt_deg\": 5}]'");
       }
     }
     if (!o->method.empty()) params["method"] = o->method;
@@ -635,7 +635,7 @@ void AddVerify(CLI::App& app, Handlers& handlers) {
   sub->add_flag("--wait", o->wait,
                 "Wait for the job, with a progress bar, and print the verdict (exit 4 when worse "
                 "than expected)");
-  handlers[sub] = [o](Session& s) {
+  handlers[sub] = [o](Client& s) {
     json params = {{"views", o->views}};
     if (o->tolerance) params["tolerance"] = *o->tolerance;
     return RunJob(s, "verify", params, o->wait, [&s](const json& v) {
@@ -667,12 +667,12 @@ void AddPoint(CLI::App& app, Handlers& handlers) {
                   "meets the chart's plane)")
       ->check(kPositive)
       ->needs(pixel);
-  handlers[sub] = [o](Session& s) {
+  handlers[sub] = [o](Client& s) {
     json params = json::object();
     if (!o->pixel.empty()) params["pixel"] = o->pixel;
     if (!o->world.empty()) params["world"] = o->world;
     if (o->depth_m) params["depth_m"] = *o->depth_m;
-    if (params.empty()) return Session::Usage("point needs --pixel U V or --world X Y Z");
+    if (params.empty()) return Client::Usage("point needs --pixel U V or --world X Y Z");
     return s.CallAndPrint("point", params, true, [](const json& r) {
       std::ostringstream line;
       line << std::fixed << std::setprecision(2) << "at " << Where(r["position"])
@@ -690,12 +690,12 @@ void AddCalibration(CLI::App& app, Handlers& handlers) {
   auto* sub = app.add_subcommand("calibration", "The current calibration");
   sub->allow_extras();  // an unknown command is named after the parse (CommandProblem)
   auto* show = sub->add_subcommand("show", "Print it");
-  handlers[show] = [](Session& s) {
+  handlers[show] = [](Client& s) {
     return s.CallAndPrint("calibration.get", json::object(), false, PrintCalibration);
   };
   auto* report = sub->add_subcommand(
       "report", "Print the path of its report's page (index.html), to open in a browser");
-  handlers[report] = [](Session& s) {
+  handlers[report] = [](Client& s) {
     return s.CallAndPrint("calibration.report", json::object(), false,
                           [](const json& r) { PrintLine(r.value("path", "")); });
   };
@@ -727,7 +727,7 @@ void AddCalibration(CLI::App& app, Handlers& handlers) {
       ->add_option("--image-sigma", po->image_sigma_px,
                    "Image noise, px (default: what the calibration measured)")
       ->check(kPositive);
-  handlers[planner] = [po](Session& s) {
+  handlers[planner] = [po](Client& s) {
     json params = json::object();
     if (po->views) params["views"] = *po->views;
     if (!po->objective.empty()) params["objective"] = po->objective;
@@ -759,7 +759,7 @@ void AddCalibration(CLI::App& app, Handlers& handlers) {
       ->add_option("--child-frame", o->child_frame,
                    "tf: the camera optical frame's name (default pthead_camera_optical)")
       ->check(kNonEmpty);
-  handlers[exporter] = [o](Session& s) {
+  handlers[exporter] = [o](Client& s) {
     json params = {{"format", o->format}};
     if (!o->camera_name.empty()) params["camera_name"] = o->camera_name;
     if (!o->parent_frame.empty()) params["parent_frame"] = o->parent_frame;
@@ -791,7 +791,7 @@ void AddJob(CLI::App& app, Handlers& handlers) {
         verb, get ? "Its state, progress and result" : "Cancel it (the head stops, then returns)");
     auto id = std::make_shared<int>(0);
     v->add_option("ID", *id, "Job number")->required()->check(kInteger);
-    handlers[v] = [id, get](Session& s) {
+    handlers[v] = [id, get](Client& s) {
       return s.CallAndPrint(get ? "job.get" : "job.cancel", {{"job", *id}}, false,
                             [](const json& r) { PrintLine(r.dump(2)); });
     };
@@ -809,7 +809,7 @@ void AddSubscribe(CLI::App& app, Handlers& handlers) {
   sub->add_option("TOPICS", o->topics, "position, job, log")->capture_default_str();
   sub->add_option("--count", o->count, "Stop after this many events")->check(kPositive);
   sub->add_option("--seconds", o->seconds, "Stop after this long")->check(kPositive);
-  handlers[sub] = [o](Session& s) {
+  handlers[sub] = [o](Client& s) {
     int exit = 0;
     if (!s.Call("subscribe", {{"topics", o->topics}}, false, &exit)) return exit;
     const auto end = std::chrono::steady_clock::now() +
@@ -825,7 +825,7 @@ void AddSubscribe(CLI::App& app, Handlers& handlers) {
       json e;
       const std::string err = s.NextEvent(&e, left);
       if (err == "timeout") break;
-      if (!err.empty()) return Session::NoDaemon(err);
+      if (!err.empty()) return Client::NoDaemon(err);
       std::cout << e.dump() << std::endl;
     }
     return 0;
@@ -838,10 +838,10 @@ void AddCall(CLI::App& app, Handlers& handlers) {
   auto params_text = std::make_shared<std::string>("{}");
   sub->add_option("METHOD", *method, "Method name")->required();
   sub->add_option("PARAMS", *params_text, "Params as a JSON object")->capture_default_str();
-  handlers[sub] = [method, params_text](Session& s) {
+  handlers[sub] = [method, params_text](Client& s) {
     const json params = ParseOrDiscard(*params_text);
     if (params.is_discarded() || !params.is_object()) {
-      return Session::Usage("PARAMS must be a JSON object, for example '{\"pan_deg\": 5}'");
+      return Client::Usage("PARAMS must be a JSON object, for example '{\"pan_deg\": 5}'");
     }
     return s.CallAndPrint(*method, params, true, [](const json& r) { PrintLine(r.dump(2)); });
   };
@@ -887,12 +887,12 @@ int Run(int argc, char** argv) {
     return code == 0 ? 0 : kExitUsage;
   }
   if (const std::string problem = pthead::tools::CommandProblem(app); !problem.empty()) {
-    return Session::Usage(problem);
+    return Client::Usage(problem);
   }
   // The deepest subcommand given (calibration show, job get) has the handler.
   const CLI::App* chosen = app.get_subcommands().front();
   while (!chosen->get_subcommands().empty()) chosen = chosen->get_subcommands().front();
-  Session session(socket, raw, timeout_s);
+  Client session(socket, raw, timeout_s);
   return handlers.at(chosen)(session);
 }
 

@@ -536,11 +536,8 @@ std::optional<Method> ParseMethod(std::string_view name) { return ValueNamed(kMe
 
 std::string MethodNames() { return NamesOf(kMethods, NameList::kQuotedOr); }
 
-bool SolveOptions::IsValid(std::string* error) const {
-  auto fail = [&](const std::string& why) {
-    if (error != nullptr) *error = why;
-    return false;
-  };
+Status SolveOptions::Validate() const {
+  auto fail = [](const std::string& why) { return MakeError(ErrorCode::kInvalidArgument, why); };
   if (max_iterations < 1) return fail("max_iterations must be at least 1");
   if (ea.population < 2) return fail("the EA's population must be at least 2");
   if (!(ea.lambda > 0)) return fail("the EA's lambda must be positive");
@@ -550,7 +547,7 @@ bool SolveOptions::IsValid(std::string* error) const {
   if (!(pose_prior.rotation_deg > 0) || !(pose_prior.translation_m > 0)) {
     return fail("the pose prior's sigmas must be positive");
   }
-  return true;
+  return {};
 }
 
 Rigid RobotKFromRobot0(const Calibration& c, const Problem& problem, size_t view) {
@@ -844,8 +841,7 @@ Result<ViewInformation> InformationAt(const Problem& problem, const Calibration&
 
 Result<Solution> Refine(const Problem& problem, const Calibration& start,
                         const SolveOptions& options) {
-  std::string why;
-  if (!options.IsValid(&why)) return MakeError(ErrorCode::kInvalidArgument, why);
+  if (Status valid = options.Validate(); !valid) return valid.error();
   if (options.kinematics == KinematicsModel::kAxes) {
     for (size_t k = 0; k < problem.views.size(); ++k) {
       if (!problem.views[k].pan_tilt || !problem.views[k].pose_exact) {

@@ -17,8 +17,8 @@ namespace pthead::daemon {
 namespace fs = std::filesystem;
 using drivers::Steps;
 
-int SequenceSteps(int views) { return 2 * views - 1 + 3; }
-int VerifySteps(int views) { return 2 * views + 3; }
+int SequenceStages(int views) { return 2 * views - 1 + 3; }
+int VerifyStages(int views) { return 2 * views + 3; }
 
 Error Cancelled(const std::string& during) {
   return MakeError(ErrorCode::kCancelled, "cancelled while " + during);
@@ -56,17 +56,17 @@ struct Sequencer::Captured {
   std::vector<double> vision_settles_ms;  // of the views after a move
 };
 
-class Sequencer::Stepper {
+class Sequencer::StageCounter {
  public:
-  Stepper(const OnProgress& progress, int steps, const std::atomic<bool>& cancel)
-      : progress_(progress), steps_(steps), cancel_(cancel) {}
-  // Reports the next step, then checks for a cancel.
+  StageCounter(const OnProgress& progress, int stages, const std::atomic<bool>& cancel)
+      : progress_(progress), stages_(stages), cancel_(cancel) {}
+  // Reports the next stage, then checks for a cancel.
   Status Next(const std::string& what) {
     Report(what);
     return Check(what);
   }
-  // Reports the next step without the check: the return goes on after a cancel.
-  void Report(const std::string& what) { progress_({++step_, steps_, what}); }
+  // Reports the next stage without the check: the return goes on after a cancel.
+  void Report(const std::string& what) { progress_({++stage_, stages_, what}); }
   // The one check: kCancelled ("cancelled while <during>") once a cancel came.
   [[nodiscard]] Status Check(const std::string& during) const {
     if (cancel_) return Cancelled(during);
@@ -85,9 +85,9 @@ class Sequencer::Stepper {
 
  private:
   const OnProgress& progress_;
-  const int steps_;
+  const int stages_;
   const std::atomic<bool>& cancel_;
-  int step_ = 0;
+  int stage_ = 0;
 };
 
 // A run's common ends: whatever happens, the head goes back to where it
@@ -155,8 +155,9 @@ Result<Steps> Sequencer::MoveTo(const Lease& lease, const Steps& here, const Ste
   return head_.Move(lease, target, true);
 }
 
-Status Sequencer::CaptureViews(const Lease& lease, Steps here, const Shots& shots, Stepper& steps,
-                               const std::string& then, Returner& returner, Captured& out) {
+Status Sequencer::CaptureViews(const Lease& lease, Steps here, const Shots& shots,
+                               StageCounter& stages, const std::string& then, Returner& returner,
+                               Captured& out) {
   out.session.created = pthead::NowIso8601();
   out.session.chart = chart_;
   out.session.pan_step_deg = head_.Resolution().pan_deg;
@@ -172,10 +173,10 @@ Status Sequencer::CaptureViews(const Lease& lease, Steps here, const Shots& shot
     const bool move = here != target || approach;
     if (move) {
       const std::string moving = "moving to " + view;
-      if (Status s = here != target ? steps.Next(moving) : steps.Check(moving); !s) return s;
+      if (Status s = here != target ? stages.Next(moving) : stages.Check(moving); !s) return s;
       auto moved = MoveTo(lease, here, target, approach_steps);
       if (!moved) {
-        if (Status s = steps.Check(moving); !s) return s;
+        if (Status s = stages.Check(moving); !s) return s;
         return moved.error().With(moving);
       }
       here = *moved;
@@ -185,7 +186,7 @@ Status Sequencer::CaptureViews(const Lease& lease, Steps here, const Shots& shot
     std::int64_t after = 0;  // each frame exposed after the settle, and after the one before
     double settled_ms = 0;
     if (capture.settle.vision) {
-      auto settled = SettleSeen(lease, capture, steps, view);
+      auto settled = SettleSeen(lease, capture, stages, view);
       if (!settled) return settled.error();
       settled_ms = settled->ms;
       if (move) out.vision_settles_ms.push_back(settled_ms);
@@ -195,13 +196,14 @@ Status Sequencer::CaptureViews(const Lease& lease, Steps here, const Shots& shot
       const std::int64_t since_ms =
           move ? 0 : (drivers::MonotonicNowNs() - head_.LastMotionEndNs()) / 1'000'000;
       settled_ms = static_cast<double>(std::max<std::int64_t>(0, capture.settle_ms - since_ms));
-      if (Status s = steps.Sleep(static_cast<int>(settled_ms), "settling at " + view); !s) return s;
+      if (Status s = stages.Sleep(static_cast<int>(settled_ms), "settling at " + view); !s)
+        return s;
       after = drivers::MonotonicNowNs();
     }
     const std::string capturing = "capturing " + view;
-    if (Status s = steps.Next(capturing); !s) return s;
+    if (Status s = stages.Next(capturing); !s) return s;
     for (int f = static_cast<int>(images.size()); f < capture.frames_per_view; ++f) {
-      if (Status s = steps.Check(capturing); !s) return s;
+      if (Status s = stages.Check(capturing); !s) return s;
       auto frame =
           head_.FrameAfter(lease, after, std::chrono::milliseconds(capture.frame_timeout_ms));
       if (!frame) {
@@ -234,14 +236,15 @@ Status Sequencer::CaptureViews(const Lease& lease, Steps here, const Shots& shot
         }));
   }
   // The return overlaps with the detection and what follows it.
-  steps.Report(then);
+  stages.Report(then);
   if (Status s = returner.Begin(); !s) return s;
   if (Status s = Detected(out, shots.min_margin_px); !s) return s;
-  return steps.Check(then);
+  return stages.Check(then);
 }
 
 Result<Sequencer::Settled> Sequencer::SettleSeen(const Lease& lease, const CaptureSpec& capture,
-                                                 const Stepper& steps, const std::string& view) {
+                                                 const StageCounter& stages,
+                                                 const std::string& view) {
   // From the move's end, or from now at a view the head was already still at.
   const std::int64_t moved_ns = head_.LastMotionEndNs();
   const std::int64_t from_ns = std::max(moved_ns, drivers::MonotonicNowNs());
@@ -249,7 +252,7 @@ Result<Sequencer::Settled> Sequencer::SettleSeen(const Lease& lease, const Captu
   std::optional<std::vector<Eigen::Vector2d>> previous;
   int still = 0;  // frames in a row that agree with the one before
   for (;;) {
-    if (Status s = steps.Check("settling at " + view); !s) return s.error();
+    if (Status s = stages.Check("settling at " + view); !s) return s.error();
     auto frame =
         head_.FrameAfter(lease, after, std::chrono::milliseconds(capture.frame_timeout_ms));
     if (!frame) return frame.error().With("settling at " + view);
@@ -348,13 +351,13 @@ Result<SequenceResult> Sequencer::Run(const Lease& lease, const SequenceSpec& sp
       return s.error().With("view " + std::to_string(k) + " of the sequence");
     }
   }
-  Stepper steps(progress, SequenceSteps(views), cancel);
+  StageCounter stages(progress, SequenceStages(views), cancel);
 
   Captured captured;
   const calib::Session& session = captured.session;
   Returner returner(head_, lease, *start, stay);
   const Shots shots{targets, spec, spec.min_margin_px};
-  if (Status s = CaptureViews(lease, *start, shots, steps, "solving", returner, captured); !s) {
+  if (Status s = CaptureViews(lease, *start, shots, stages, "solving", returner, captured); !s) {
     return returner.Fail(s.error());
   }
   auto problem = calib::BuildProblem(session, fs::path());
@@ -365,7 +368,7 @@ Result<SequenceResult> Sequencer::Run(const Lease& lease, const SequenceSpec& sp
         MakeError(ErrorCode::kNoConvergence, "the solve failed: " + solution.error().message));
   }
 
-  if (Status s = steps.Next("saving the session"); !s) return returner.Fail(s.error());
+  if (Status s = stages.Next("saving the session"); !s) return returner.Fail(s.error());
   auto pngs = Encoded(captured.pngs);
   if (!pngs) return returner.Fail(pngs.error());
   SequenceResult out;
@@ -391,7 +394,7 @@ Result<SequenceResult> Sequencer::Run(const Lease& lease, const SequenceSpec& sp
   const double processed = returner.SecondsSinceBegin();
 
   // The calibration becomes current only once the whole run has succeeded.
-  steps.Report("returning to the start");
+  stages.Report("returning to the start");
   if (Status s = returner.Arrived(); !s) return returner.Fail(s.error());
   const auto saving = std::chrono::steady_clock::now();
   if (Status s = store_.SaveCalibration(out.calibration); !s) return s.error();
@@ -435,12 +438,12 @@ Result<VerifyResult> Sequencer::Verify(const Lease& lease, const VerifySpec& spe
     if (Status s = head_.CheckLimits(targets.back()); !s) return s.error().With("planning");
   }
 
-  Stepper steps(progress, VerifySteps(spec.views), cancel);
+  StageCounter stages(progress, VerifyStages(spec.views), cancel);
   Captured captured;
   const calib::Session& session = captured.session;
   Returner returner(head_, lease, *start, stay);
   const Shots shots{targets, spec, 0};
-  if (Status s = CaptureViews(lease, *start, shots, steps, "verifying", returner, captured); !s) {
+  if (Status s = CaptureViews(lease, *start, shots, stages, "verifying", returner, captured); !s) {
     return returner.Fail(s.error());
   }
   if (session.image_size.width != calibration.image_size.width ||
@@ -459,7 +462,7 @@ Result<VerifyResult> Sequencer::Verify(const Lease& lease, const VerifySpec& spe
   auto verification = calib::Verify(model, solution.report.image_sigma_px, views, spec.tolerance);
   if (!verification) return returner.Fail(verification.error());
 
-  if (Status s = steps.Next("saving the session"); !s) return returner.Fail(s.error());
+  if (Status s = stages.Next("saving the session"); !s) return returner.Fail(s.error());
   VerifyResult out;
   out.verification = *verification;
   nlohmann::json document = calib::ToJson(*verification);
@@ -477,7 +480,7 @@ Result<VerifyResult> Sequencer::Verify(const Lease& lease, const VerifySpec& spe
   out.session = *folder;
   for (const calib::SessionView& v : session.views) out.images.push_back(v.image);
 
-  steps.Report("returning to the start");
+  stages.Report("returning to the start");
   if (Status s = returner.Arrived(); !s) return returner.Fail(s.error());
   out.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   return out;

@@ -392,11 +392,11 @@ json Service::JobJson(const Job& job) const {
             {"kind", job.kind},
             {"state", ToString(job.state)},
             {"created", job.created},
-            {"progress", job.steps == 0 ? 0.0
+            {"progress", job.stages == 0 ? 0.0
                          : job.state == JobState::kDone
                              ? 1.0
-                             : std::max(0, job.step - 1) / static_cast<double>(job.steps)},
-            {"step", {{"index", job.step}, {"of", job.steps}, {"what", job.what}}}};
+                             : std::max(0, job.stage - 1) / static_cast<double>(job.stages)},
+            {"step", {{"index", job.stage}, {"of", job.stages}, {"what", job.what}}}};
   if (job.state == JobState::kDone) j["result"] = job.result;
   if (job.error) {
     j["error"] = {
@@ -670,9 +670,9 @@ void Service::Calibrate(const json& params, const std::shared_ptr<Client>&, Done
     PlanSpec plan = PlanFor(spec);
     if (Status s = ReadPlanParams(params, &plan); !s) return done(s.error());
     const bool estimate = CurrentCalibration("").ok();
-    const int steps = (estimate ? 0 : SequenceSteps(3)) + 1 + SequenceSteps(plan.views);
+    const int stages = (estimate ? 0 : SequenceStages(3)) + 1 + SequenceStages(plan.views);
     StartJob(
-        "calibrate", steps,
+        "calibrate", stages,
         "calibration on " + std::to_string(plan.views) + " planned views (objective " +
             std::string(calib::ToString(plan.objective)) + "), method " + method + ", model " +
             model + ", kinematics " + kinematics,
@@ -687,7 +687,7 @@ void Service::Calibrate(const json& params, const std::shared_ptr<Client>&, Done
                                   " motions, method " + method + ", model " + model +
                                   ", kinematics " + kinematics;
   StartJob(
-      "calibrate", SequenceSteps(static_cast<int>(spec.motions.size()) + 1), description,
+      "calibrate", SequenceStages(static_cast<int>(spec.motions.size()) + 1), description,
       [this, spec](const Lease& lease, const Job& job,
                    const Sequencer::OnProgress& progress) -> Result<json> {
         Sequencer sequencer(*head_, store_, config_.chart);
@@ -829,8 +829,8 @@ Result<json> Service::PlannedWork(const Lease& lease, const Job& job,
   auto estimate = CurrentCalibration("");
   const bool first = !estimate;
   const int paper_views = static_cast<int>(SequenceConfig().motions.size()) + 1;
-  const int before = first ? SequenceSteps(paper_views) : 0;
-  int total = before + 1 + (run ? SequenceSteps(plan.views) : 0);
+  const int before = first ? SequenceStages(paper_views) : 0;
+  int total = before + 1 + (run ? SequenceStages(plan.views) : 0);
   json estimate_json = {{"paper_sequence_run", first}};
   if (first) {
     // No estimate to plan from: the paper's sequence gives one (and the
@@ -844,7 +844,7 @@ Result<json> Service::PlannedWork(const Lease& lease, const Job& job,
     auto result = sequencer.Run(
         lease, paper,
         [&](const Progress& p) {
-          progress({p.step, total, "estimating: " + p.what});
+          progress({p.stage, total, "estimating: " + p.what});
         },
         job.cancel, job.stay);
     if (!result) return result.error().With("running the paper's sequence for an estimate");
@@ -878,11 +878,11 @@ Result<json> Service::PlannedWork(const Lease& lease, const Job& job,
   spec.min_margin_px = 0.5 * calib::ViewConstraints().margin *
                        std::min(estimate->image_size.width, estimate->image_size.height);
   const int views = static_cast<int>(spec.motions.size()) + 1;
-  total = before + 1 + SequenceSteps(views);
+  total = before + 1 + SequenceStages(views);
   auto result = sequencer.Run(
       lease, spec,
       [&](const Progress& p) {
-        progress({before + 1 + p.step, total, p.what});
+        progress({before + 1 + p.stage, total, p.what});
       },
       job.cancel, job.stay);
   if (!result) return result.error();
@@ -914,7 +914,7 @@ void Service::CalibrationPlan(const json& params, const std::shared_ptr<Client>&
   if (!estimate) {
     // The answer waits for the paper's sequence, run as a job.
     StartJob(
-        "calibrate", SequenceSteps(3) + 1, "the paper's sequence, for calibration.plan's estimate",
+        "calibrate", SequenceStages(3) + 1, "the paper's sequence, for calibration.plan's estimate",
         [this, plan](const Lease& lease, const Job& job, const Sequencer::OnProgress& progress)
             -> Result<json> { return PlannedWork(lease, job, progress, plan, std::nullopt); },
         std::move(done), true);
@@ -970,7 +970,7 @@ void Service::Verify(const json& params, const std::shared_ptr<Client>&, Done do
   if (!calibration) return done(calibration.error());
   spec.frames_per_view = calibration->frames_per_view;
   StartJob(
-      "verify", VerifySteps(spec.views), "verify on " + std::to_string(spec.views) + " new views",
+      "verify", VerifyStages(spec.views), "verify on " + std::to_string(spec.views) + " new views",
       [this, spec, calibration = std::move(*calibration)](
           const Lease& lease, const Job& job,
           const Sequencer::OnProgress& progress) -> Result<json> {
@@ -994,7 +994,7 @@ void Service::Verify(const json& params, const std::shared_ptr<Client>&, Done do
       std::move(done));
 }
 
-void Service::StartJob(const std::string& kind, int steps, const std::string& description,
+void Service::StartJob(const std::string& kind, int stages, const std::string& description,
                        JobWork work, Done done, bool reply_at_end) {
   std::shared_ptr<Job> job;
   {
@@ -1020,7 +1020,7 @@ void Service::StartJob(const std::string& kind, int steps, const std::string& de
     std::lock_guard lock(jobs_mu_);
     ++next_job_;
     job->created = pthead::NowIso8601();
-    job->steps = steps;
+    job->stages = stages;
     job->what = "queued";
     jobs_[job->id] = job;
     while (jobs_.size() > kJobsKept) jobs_.erase(jobs_.begin());
@@ -1045,11 +1045,11 @@ void Service::StartJob(const std::string& kind, int steps, const std::string& de
         auto result = work(*shared, *job, [&](const Progress& p) {
           {
             std::lock_guard lock(jobs_mu_);
-            job->step = p.step;
-            job->steps = p.steps;
+            job->stage = p.stage;
+            job->stages = p.stages;
             job->what = p.what;
           }
-          spdlog::info("job {}: step {} of {}: {}", job->id, p.step, p.steps, p.what);
+          spdlog::info("job {}: step {} of {}: {}", job->id, p.stage, p.stages, p.what);
           publish();
         });
         {

@@ -21,19 +21,17 @@ constexpr const char* kVersion =
     "Pan-Tilt Controller v3.0.4 (pthead simulation), (C)2010-2014 FLIR Commercial Systems, "
     "Inc., All Rights Reserved";
 
-// The integer argument of a command, or nullopt when there is none; "bad"
-// when it does not parse.
-std::optional<long> Argument(const std::string& arg, bool* bad) {
-  *bad = false;
-  if (arg.empty()) return std::nullopt;
+// The integer argument of a command: nullopt when there is none, an error
+// when it does not parse (the firmware answers "! Illegal Command Argument").
+Result<std::optional<long>> Argument(const std::string& arg) {
+  if (arg.empty()) return std::optional<long>();
   char* end = nullptr;
   errno = 0;
   const long v = std::strtol(arg.c_str(), &end, 10);
   if (errno != 0 || end == arg.c_str() || *end != '\0') {
-    *bad = true;
-    return std::nullopt;
+    return MakeError(ErrorCode::kParse, "not an integer: " + arg);
   }
-  return v;
+  return std::optional<long>(v);
 }
 
 }  // namespace
@@ -43,6 +41,7 @@ PtuFirmware::PtuFirmware(FirmwareConfig config)
       unit_(config.unit),
       slaved_(config.start_slaved),
       limits_(config.unit.limits) {
+  // The simulated unit's Open only marks it open: it cannot fail.
   (void)unit_.Open();
   for (char c : config.faults.pending) {
     pending_ += static_cast<char>(std::toupper(static_cast<unsigned char>(c)));
@@ -74,9 +73,8 @@ std::string PtuFirmware::Receive(std::string_view bytes) {
       std::string command;
       command.swap(pending_);
       if (command.front() == '_') {  // select a unit: no reply
-        bool bad = false;
-        const auto id = Argument(command.substr(1), &bad);
-        if (!bad && id && *id >= 0 && *id <= 127) selected_ = static_cast<int>(*id);
+        const auto id = Argument(command.substr(1));
+        if (id && *id && **id >= 0 && **id <= 127) selected_ = static_cast<int>(**id);
         if (Talks()) {
           out += held_;
           held_.clear();
@@ -111,9 +109,9 @@ std::string PtuFirmware::Ok(const std::string& verbose, const std::string& terse
 std::string PtuFirmware::Position(char axis, bool absolute, const std::string& arg) {
   const bool pan = axis == 'P';
   const char* name = pan ? "Pan" : "Tilt";
-  bool bad = false;
-  const auto value = Argument(arg, &bad);
-  if (bad) return std::string("! Illegal Command Argument") + kCrLf;
+  const auto parsed = Argument(arg);
+  if (!parsed) return std::string("! Illegal Command Argument") + kCrLf;
+  const std::optional<long> value = *parsed;
   if (!value) {
     const drivers::Steps now = *unit_.Position();
     const long p = pan ? now.pan : now.tilt;
@@ -207,9 +205,11 @@ std::string PtuFirmware::Execute(const std::string& command) {
     const int axis = op[0] == 'P' ? 0 : 1;
     const bool speed = op[1] == 'S';
     long& slot = speed ? speed_[axis] : accel_[axis];
-    bool bad = false;
-    const auto value = Argument(arg, &bad);
-    if (bad || (value && *value <= 0)) return std::string("! Illegal Command Argument") + kCrLf;
+    const auto parsed = Argument(arg);
+    if (!parsed || (*parsed && **parsed <= 0)) {
+      return std::string("! Illegal Command Argument") + kCrLf;
+    }
+    const std::optional<long> value = *parsed;
     const char* name = axis == 0 ? "Pan" : "Tilt";
     if (!value) {
       return speed ? Ok(std::string("Target ") + name + " speed is " + std::to_string(slot) +

@@ -141,14 +141,15 @@ TEST(Ea, IsSeededAndApproachesTheLmOptimum) {
 
 TEST(Options, AreValidated) {
   SolveOptions o;
-  std::string why;
-  EXPECT_TRUE(o.IsValid(&why));
+  EXPECT_TRUE(o.Validate().ok());
   o.ea.population = 1;
-  EXPECT_FALSE(o.IsValid(&why));
-  EXPECT_NE(why.find("population"), std::string::npos);
+  const Status population = o.Validate();
+  ASSERT_FALSE(population.ok());
+  EXPECT_EQ(population.error().code, ErrorCode::kInvalidArgument);
+  EXPECT_NE(population.error().message.find("population"), std::string::npos);
   o = SolveOptions{};
   o.pose_prior.translation_m = 0;
-  EXPECT_FALSE(o.IsValid(&why));
+  EXPECT_FALSE(o.Validate().ok());
   EXPECT_EQ(ParseMethod("ea"), Method::kEa);
   EXPECT_EQ(ParseMethod("closed-form"), Method::kClosedForm);
   EXPECT_FALSE(ParseMethod("gauss-newton").has_value());

@@ -80,8 +80,8 @@ struct SolveOptions {
   // are the Cramer-Rao bound.
   double image_sigma_px = 0;
 
-  // False with a sentence in *error when an option is out of range.
-  bool IsValid(std::string* error) const;
+  // kInvalidArgument with a sentence when an option is out of range.
+  [[nodiscard]] Status Validate() const;
 };
 
 struct Calibration {

@@ -70,8 +70,8 @@ struct VerifySpec : CaptureSpec {
 };
 
 struct Progress {
-  int step = 0;      // 1-based: the step now under way
-  int steps = 0;     // of how many
+  int stage = 0;     // 1-based: the stage now under way (the protocol's "step")
+  int stages = 0;    // of how many
   std::string what;  // "moving to view 2 of 3"
 };
 
@@ -113,7 +113,7 @@ class Sequencer {
       : head_(head), store_(store), chart_(std::move(chart)) {}
 
   // Runs the whole sequence under `lease`, on the service's worker thread.
-  // `cancel` is polled between and during steps; `stay` (a stop, or the
+  // `cancel` is polled between and during stages; `stay` (a stop, or the
   // daemon shutting down) skips the return to the start after a failure.
   Result<SequenceResult> Run(const Lease& lease, const SequenceSpec& spec,
                              const OnProgress& progress, const std::atomic<bool>& cancel,
@@ -129,9 +129,9 @@ class Sequencer {
  private:
   struct Captured;
   class Returner;  // takes the head back to the start: at the end, or after a failure
-  // A run's steps, each reported in turn, and the one check for a cancel
+  // A run's stages, each reported in turn, and the one check for a cancel
   // (when a step begins, and within its waits).
-  class Stepper;
+  class StageCounter;
   // How views are taken.
   struct Shots {
     std::vector<drivers::Steps> targets;  // view 0 first
@@ -144,8 +144,9 @@ class Sequencer {
   // head moves on): `frames_per_view` frames a view, their corners averaged, the
   // first saved. Then reports the step `then`, sets off back to the start,
   // and waits for the detections.
-  Status CaptureViews(const Lease& lease, drivers::Steps here, const Shots& shots, Stepper& steps,
-                      const std::string& then, Returner& returner, Captured& out);
+  Status CaptureViews(const Lease& lease, drivers::Steps here, const Shots& shots,
+                      StageCounter& stages, const std::string& then, Returner& returner,
+                      Captured& out);
   // Moves to `target`, from below on each axis when `approach` says so;
   // the steps reached.
   Result<drivers::Steps> MoveTo(const Lease& lease, const drivers::Steps& here,
@@ -163,8 +164,8 @@ class Sequencer {
     drivers::Frame frame;
     double ms = 0;
   };
-  Result<Settled> SettleSeen(const Lease& lease, const CaptureSpec& capture, const Stepper& steps,
-                             const std::string& view);
+  Result<Settled> SettleSeen(const Lease& lease, const CaptureSpec& capture,
+                             const StageCounter& stages, const std::string& view);
   drivers::Steps ApproachSteps(double approach_deg) const;
   // kInvalidArgument unless the chart is a chessboard (what the daemon detects).
   Status CheckChart() const;
@@ -174,12 +175,12 @@ class Sequencer {
   calib::Chart chart_;
 };
 
-// The steps of a run with `views` views: a capture for each, a move before
+// The stages of a run with `views` views: a capture for each, a move before
 // each but the first, the solve, the save and the return.
-int SequenceSteps(int views);
-// The steps of a verify run: a move and a capture for each view, the
+int SequenceStages(int views);
+// The stages of a verify run: a move and a capture for each view, the
 // verification, the save and the return.
-int VerifySteps(int views);
+int VerifyStages(int views);
 // kCancelled: "cancelled while <during>".
 Error Cancelled(const std::string& during);
 

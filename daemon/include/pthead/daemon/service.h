@@ -83,7 +83,7 @@ class Service {
     std::string kind;  // "calibrate" or "verify"
     JobState state = JobState::kQueued;
     std::string created;
-    int step = 0, steps = 0;
+    int stage = 0, stages = 0;  // Progress's; the protocol's "step"
     std::string what;
     nlohmann::json result;  // on done
     std::optional<protocol::RpcError> error;
@@ -125,7 +125,7 @@ class Service {
   // and keeps it, answers {job, kind, state} (or, `reply_at_end`, the job's
   // result or error once it is over), runs `work` on the worker and
   // publishes each step and the end on the "job" topic.
-  void StartJob(const std::string& kind, int steps, const std::string& description, JobWork work,
+  void StartJob(const std::string& kind, int stages, const std::string& description, JobWork work,
                 Done done, bool reply_at_end = false);
   // A finished run's calibration made current: its document, with the
   // session's and report's paths and the seconds.
