@@ -1,5 +1,6 @@
 # pthead_calib: the calibration math (pure, seeded), chessboard detection and
-# the session/result file formats. Depends on nothing of ours but base.
+# the session/result file formats. Depends on base and image (image files are
+# read into views through it).
 add_library(pthead_calib
   src/camera_model.cc
   src/closed_form.cc

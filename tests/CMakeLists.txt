@@ -56,7 +56,7 @@ pthead_test(daemon_test SOURCES daemon/config_test.cc daemon/devices_test.cc dae
   drivers/fake_v4l2.cc LIBS pthead::daemon opencv_imgcodecs)
 pthead_test(tools_test SOURCES tools/cli_test.cc LIBS pthead::protocol nlohmann_json::nlohmann_json)
 add_dependencies(tools_test ptheadd ptheadctl pthead-calibrate pthead-synth pthead-sim-ptu)
-pthead_test(sim_test SOURCES sim/scene_test.cc sim/head_test.cc sim/ptu_firmware_test.cc
+pthead_test(sim_test SOURCES sim/scene_test.cc sim/unit_and_camera_test.cc sim/ptu_firmware_test.cc
   LIBS pthead::sim)
 # Aravis's fake GigE Vision camera on 127.0.0.1: one at a time holds the
 # GVCP port, so these tests never run in parallel with each other.
