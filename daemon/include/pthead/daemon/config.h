@@ -55,6 +55,11 @@ struct SequenceConfig {
   // Unset: on for planned views (planned calibrations, verify), off for motions.
   std::optional<bool> approach;
   double approach_deg = 0.5;
+  // Where the approach goes below a view: approach_deg, or 0 for straight
+  // moves (`approach` unset: on for planned views, off for motion lists).
+  [[nodiscard]] double ApproachDegFor(bool planned) const {
+    return approach.value_or(planned) ? approach_deg : 0.0;
+  }
   calib::Method method = calib::Method::kLm;  // parsed once, at load
   calib::CameraModel model = calib::CameraModel::kPinhole;
 };
