@@ -149,7 +149,10 @@ int Solve(const SolveArgs& args) {
   auto solution = calib::Solve(*problem, options);
   if (!solution) return Fail("the calibration failed: " + solution.error().message);
   const fs::path out = args.output.empty() ? folder / "calibration.json" : fs::path(args.output);
-  calib::CalibrationFile file{pthead::NowIso8601(), session->image_size, *solution, args.dir};
+  // The session by its absolute path: the file may be moved (into a
+  // daemon's state folder, whose reader refuses a relative path that climbs).
+  calib::CalibrationFile file{pthead::NowIso8601(), session->image_size, *solution,
+                              fs::absolute(folder).lexically_normal().string()};
   // The session's points average its frames; a view detected here from
   // its image has one frame's noise.
   const bool all_points =
