@@ -26,18 +26,27 @@ pthead_warnings(axes_bench)
 set_target_properties(axes_bench PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/bench)
 
 # Whole processes, start to exit: pthead-calibrate against OpenCV alone.
+# opencv_points_reference: the same without imgcodecs (measured points only),
+# as an OpenCV-only tool of a user's would solve them: 26 libraries, not 144.
 add_executable(opencv_reference opencv_reference.cc)
 target_link_libraries(opencv_reference PRIVATE Eigen3::Eigen nlohmann_json::nlohmann_json
                                                opencv_calib3d opencv_imgproc opencv_imgcodecs)
-pthead_warnings(opencv_reference)
-set_target_properties(opencv_reference PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/bench)
+target_compile_definitions(opencv_reference PRIVATE PTHEAD_REFERENCE_READS_IMAGES)
+add_executable(opencv_points_reference opencv_reference.cc)
+target_link_libraries(opencv_points_reference PRIVATE Eigen3::Eigen nlohmann_json::nlohmann_json
+                                                      opencv_calib3d opencv_imgproc)
+foreach(reference opencv_reference opencv_points_reference)
+  pthead_warnings(${reference})
+  set_target_properties(${reference} PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/bench)
+endforeach()
 
 add_executable(startup_bench startup_bench.cc)
 target_link_libraries(startup_bench PRIVATE nlohmann_json::nlohmann_json)
 target_compile_definitions(startup_bench PRIVATE PTHEAD_BIN_DIR="${CMAKE_BINARY_DIR}/bin"
                                                  PTHEAD_BENCH_DIR="${CMAKE_BINARY_DIR}/bench"
                                                  PTHEAD_SOURCE_DIR="${CMAKE_SOURCE_DIR}")
-add_dependencies(startup_bench pthead-calibrate pthead-synth ptheadd ptheadctl opencv_reference)
+add_dependencies(startup_bench pthead-calibrate pthead-synth ptheadd ptheadctl opencv_reference
+                 opencv_points_reference)
 pthead_warnings(startup_bench)
 set_target_properties(startup_bench PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/bench)
 

@@ -11,7 +11,9 @@
 #include <nlohmann/json.hpp>
 #include <opencv2/calib3d.hpp>
 #include <opencv2/core/eigen.hpp>
+#ifdef PTHEAD_REFERENCE_READS_IMAGES
 #include <opencv2/imgcodecs.hpp>
+#endif
 #include <opencv2/imgproc.hpp>
 #include <vector>
 
@@ -43,9 +45,13 @@ int main(int argc, char** argv) {
   std::vector<cv::Mat> R_gripper2base, t_gripper2base;
   for (const auto& v : s["views"]) {
     std::vector<cv::Point2f> corners;
-    if (v.contains("image")) {
+    if (!v.contains("points")) {
+#ifdef PTHEAD_REFERENCE_READS_IMAGES
       const cv::Mat grey =
           cv::imread((dir / v["image"].get<std::string>()).string(), cv::IMREAD_GRAYSCALE);
+#else
+      const cv::Mat grey;  // opencv_points_reference: measured points only
+#endif
       if (grey.empty() || !cv::findChessboardCorners(grey, pattern, corners)) return 1;
       cv::cornerSubPix(grey, corners, cv::Size(5, 5), cv::Size(-1, -1),
                        cv::TermCriteria(cv::TermCriteria::EPS + cv::TermCriteria::COUNT, 50, 1e-3));

@@ -156,6 +156,10 @@ int main(int argc, char** argv) {
         {bin + "/pthead-calibrate", "solve", session, "-o", (dir / "out.json").string()}, runs);
     Row(std::string("opencv_reference (") + kind + ")", {bench + "/opencv_reference", session},
         runs);
+    if (std::string(kind) != "images") {
+      Row(std::string("opencv_points_reference (") + kind + ")",
+          {bench + "/opencv_points_reference", session}, runs);
+    }
   }
   fs::remove_all(dir);
   return 0;
