@@ -582,9 +582,13 @@ Result<CalibrationFile> ReadCalibration(const fs::path& path) {
   return CalibrationFromDocument(*doc, file);
 }
 
-Result<CalibrationFile> CalibrationFromDocument(const json& j, std::string_view file) {
-  const std::string root = std::string(file) + ": $";
-  CalibrationFile r;
+namespace {
+
+// The steps of CalibrationFromDocument, in the order it reads the members;
+// `root` is "FILE: $".
+
+// created, session, frames_per_view, predicted_stddev and image_size.
+Status ReadCalibrationHeader(const json& j, const std::string& root, CalibrationFile* r) {
   if (j.contains("created")) {
     auto created = json_io::String(j["created"], root + ".created");
     if (!created) return created.error();
@@ -592,7 +596,7 @@ Result<CalibrationFile> CalibrationFromDocument(const json& j, std::string_view 
       return json_io::Invalid(root + ".created", "a UTC time as 2026-12-13T03:04:09.456Z",
                               j["created"]);
     }
-    r.created = *created;
+    r->created = *created;
   }
   if (j.contains("session")) {
     auto session = json_io::String(j["session"], root + ".session");
@@ -600,66 +604,71 @@ Result<CalibrationFile> CalibrationFromDocument(const json& j, std::string_view 
     if (session->find('\0') != std::string::npos) {
       return json_io::Invalid(root + ".session", "a folder's path", j["session"]);
     }
-    r.session = *session;
+    r->session = *session;
   }
   if (auto st = json_io::OptionalInteger(j, "frames_per_view", root, 1, kMaxFramesPerView,
-                                         &r.frames_per_view);
+                                         &r->frames_per_view);
       !st) {
-    return st.error();
+    return st;
   }
   if (j.contains("predicted_stddev") && !j["predicted_stddev"].is_null()) {
     Uncertainty predicted;
     if (auto st = StddevFromJson(j["predicted_stddev"], root + ".predicted_stddev", &predicted);
         !st) {
-      return st.error();
+      return st;
     }
-    r.predicted_stddev = predicted;
+    r->predicted_stddev = predicted;
   }
   auto size = json_io::Member(j, "image_size", root);
   if (!size) return size.error();
   auto sz = json_io::ImageSizeFromJson(**size, root + ".image_size");
   if (!sz) return sz.error();
-  r.image_size = *sz;
-  Solution& s = r.solution;
-  if (auto st = CalibrationFromJson(j, root, &s.calibration); !st) return st.error();
+  r->image_size = *sz;
+  return {};
+}
+
+// The calibration itself (intrinsics, transforms, kinematics) and rms_px,
+// with the principal point within an image's size of the image.
+Status ReadCalibrationCore(const json& j, const std::string& root, ImageSize size, Solution* s) {
+  if (auto st = CalibrationFromJson(j, root, &s->calibration); !st) return st;
   if (j.contains("kinematics")) {  // absent: the ideal kinematics, as before the axes model
     auto k = json_io::KinematicsFromJson(j["kinematics"], root + ".kinematics");
     if (!k) return k.error();
-    s.calibration.kinematics = *k;
+    s->calibration.kinematics = *k;
   }
   auto rms = json_io::Member(j, "rms_px", root);
   if (!rms) return rms.error();
   auto rv = json_io::NumberIn(**rms, root + ".rms_px", 0, kMaxRmsPx);
   if (!rv) return rv.error();
-  s.report.rms_px = *rv;
-  // The principal point within an image's size of the image.
-  for (auto [value, key, extent] : {std::tuple{s.calibration.intrinsics.u0, "u0", sz->width},
-                                    std::tuple{s.calibration.intrinsics.v0, "v0", sz->height}}) {
+  s->report.rms_px = *rv;
+  for (auto [value, key, extent] : {std::tuple{s->calibration.intrinsics.u0, "u0", size.width},
+                                    std::tuple{s->calibration.intrinsics.v0, "v0", size.height}}) {
     if (value < -extent || value > 2.0 * extent) {
       return MakeError(ErrorCode::kParse,
                        root + ".intrinsics." + key + ": " + json_io::NumberText(value) +
                            " is more than an image's size outside the image (" +
-                           std::to_string(sz->width) + "x" + std::to_string(sz->height) + ")");
+                           std::to_string(size.width) + "x" + std::to_string(size.height) + ")");
     }
   }
-  // Members pthead writes beyond the spec's are optional to a reader (an
-  // outside tool may leave them out), but read back whole where present:
-  // a restart never changes what calibration.get returns.
-  if (auto st = NumberList(j, "per_view_rms_px", root, &s.report.per_view_rms_px); !st)
-    return st.error();
+  return {};
+}
+
+// per_view_rms_px, method, model, warnings and stddev.
+Status ReadCalibrationReport(const json& j, const std::string& root, Solution* s) {
+  if (auto st = NumberList(j, "per_view_rms_px", root, &s->report.per_view_rms_px); !st) return st;
   if (j.contains("method")) {
     auto m = json_io::String(j["method"], root + ".method");
     if (!m) return m.error();
     auto parsed = ParseMethod(*m);
     if (!parsed) return json_io::Invalid(root + ".method", MethodNames(), j["method"]);
-    s.method = *parsed;
+    s->method = *parsed;
   }
   if (j.contains("model")) {
     auto m = json_io::String(j["model"], root + ".model");
     if (!m) return m.error();
     auto parsed = ParseCameraModel(*m);
     if (!parsed) return json_io::Invalid(root + ".model", CameraModelNames(), j["model"]);
-    s.model = *parsed;
+    s->model = *parsed;
   }
   if (j.contains("warnings")) {
     const std::string w = root + ".warnings";
@@ -667,20 +676,28 @@ Result<CalibrationFile> CalibrationFromDocument(const json& j, std::string_view 
     for (size_t i = 0; i < j["warnings"].size(); ++i) {
       auto text = json_io::String(j["warnings"][i], At(w, i));
       if (!text) return text.error();
-      s.report.warnings.push_back(*text);
+      s->report.warnings.push_back(*text);
     }
   }
   if (j.contains("stddev") && !j["stddev"].is_null()) {
-    if (auto st = StddevFromJson(j["stddev"], root + ".stddev", &s.stddev); !st) return st.error();
-    s.has_stddev = true;
+    if (auto st = StddevFromJson(j["stddev"], root + ".stddev", &s->stddev); !st) return st;
+    s->has_stddev = true;
   }
+  return {};
+}
+
+// initial and solver; then the image noise of a file from before solver
+// had it (the residuals' RMS per coordinate).
+Status ReadCalibrationSolve(const json& j, const std::string& root, Solution* s) {
   if (j.contains("initial")) {
     const json& in = j["initial"];
     const std::string w = root + ".initial";
     if (!in.is_object()) return json_io::Invalid(w, "an object", in);
-    if (auto st = CalibrationFromJson(in, w, &s.initial); !st) return st.error();
-    if (auto st = json_io::OptionalNumber(in, "rms_px", w, 0, 1e12, &s.report.initial_rms_px); !st)
-      return st.error();
+    if (auto st = CalibrationFromJson(in, w, &s->initial); !st) return st;
+    if (auto st = json_io::OptionalNumber(in, "rms_px", w, 0, 1e12, &s->report.initial_rms_px);
+        !st) {
+      return st;
+    }
   }
   if (j.contains("solver")) {
     const json& sv = j["solver"];
@@ -689,23 +706,29 @@ Result<CalibrationFile> CalibrationFromDocument(const json& j, std::string_view 
     if (sv.contains("termination")) {
       auto t = json_io::String(sv["termination"], w + ".termination");
       if (!t) return t.error();
-      s.report.termination = *t;
+      s->report.termination = *t;
     }
-    for (auto [key, out] : {std::pair{"iterations", &s.report.iterations},
-                            std::pair{"cost_evaluations", &s.report.cost_evaluations}}) {
-      if (auto st = json_io::OptionalInteger(sv, key, w, 0, 1'000'000'000, out); !st)
-        return st.error();
+    for (auto [key, out] : {std::pair{"iterations", &s->report.iterations},
+                            std::pair{"cost_evaluations", &s->report.cost_evaluations}}) {
+      if (auto st = json_io::OptionalInteger(sv, key, w, 0, 1'000'000'000, out); !st) return st;
     }
-    if (auto st = json_io::OptionalNumber(sv, "solve_time_s", w, 0, 1e9, &s.report.solve_time_s);
-        !st)
-      return st.error();
+    if (auto st = json_io::OptionalNumber(sv, "solve_time_s", w, 0, 1e9, &s->report.solve_time_s);
+        !st) {
+      return st;
+    }
     if (auto st =
-            json_io::OptionalNumber(sv, "image_sigma_px", w, 0, 1e12, &s.report.image_sigma_px);
-        !st)
-      return st.error();
+            json_io::OptionalNumber(sv, "image_sigma_px", w, 0, 1e12, &s->report.image_sigma_px);
+        !st) {
+      return st;
+    }
   }
-  // Files from before it was written: the residuals' RMS per coordinate.
-  if (s.report.image_sigma_px == 0) s.report.image_sigma_px = s.report.rms_px / std::sqrt(2.0);
+  if (s->report.image_sigma_px == 0) s->report.image_sigma_px = s->report.rms_px / std::sqrt(2.0);
+  return {};
+}
+
+// base_from_robot, pan_tilt_deg and covariance: each view's pose, and the
+// covariance the sigmas come from.
+Status ReadCalibrationViews(const json& j, const std::string& root, Solution* s) {
   if (j.contains("base_from_robot")) {
     const std::string w = root + ".base_from_robot";
     if (!j["base_from_robot"].is_array()) {
@@ -714,7 +737,7 @@ Result<CalibrationFile> CalibrationFromDocument(const json& j, std::string_view 
     for (size_t i = 0; i < j["base_from_robot"].size(); ++i) {
       auto T = json_io::RigidFromJson(j["base_from_robot"][i], At(w, i));
       if (!T) return T.error();
-      s.base_from_robot.push_back(*T);
+      s->base_from_robot.push_back(*T);
     }
   }
   if (j.contains("pan_tilt_deg")) {
@@ -725,19 +748,36 @@ Result<CalibrationFile> CalibrationFromDocument(const json& j, std::string_view 
     for (size_t i = 0; i < j["pan_tilt_deg"].size(); ++i) {
       const json& a = j["pan_tilt_deg"][i];
       if (a.is_null()) {
-        s.pan_tilt.emplace_back();
+        s->pan_tilt.emplace_back();
         continue;
       }
       auto v = json_io::Vector2(a, At(w, i));
       if (!v) return v.error();
-      s.pan_tilt.push_back(PanTilt{DegToRad(v->x()), DegToRad(v->y())});
+      s->pan_tilt.push_back(PanTilt{DegToRad(v->x()), DegToRad(v->y())});
     }
   }
   if (j.contains("covariance") && !j["covariance"].is_null()) {
     auto c = CovarianceFromJson(j["covariance"], root + ".covariance");
     if (!c) return c.error();
-    s.stddev.covariance = std::move(*c);
+    s->stddev.covariance = std::move(*c);
   }
+  return {};
+}
+
+}  // namespace
+
+// Members pthead writes beyond the core are optional to a reader (an outside
+// tool may leave them out), but read back whole where present: a restart
+// never changes what calibration.get returns.
+Result<CalibrationFile> CalibrationFromDocument(const json& j, std::string_view file) {
+  const std::string root = std::string(file) + ": $";
+  CalibrationFile r;
+  Solution& s = r.solution;
+  if (Status st = ReadCalibrationHeader(j, root, &r); !st) return st.error();
+  if (Status st = ReadCalibrationCore(j, root, r.image_size, &s); !st) return st.error();
+  if (Status st = ReadCalibrationReport(j, root, &s); !st) return st.error();
+  if (Status st = ReadCalibrationSolve(j, root, &s); !st) return st.error();
+  if (Status st = ReadCalibrationViews(j, root, &s); !st) return st.error();
   return r;
 }
 

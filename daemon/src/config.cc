@@ -190,6 +190,27 @@ Status ReadLimits(const json& l, const std::string& w, LimitsConfig* c) {
   return {};
 }
 
+// sequence.method and sequence.model, parsed into their enums here, once.
+Status ReadSolveChoices(const json& q, const std::string& w, SequenceConfig* c) {
+  std::string method(calib::ToString(c->method));
+  if (auto st = OptionalString(q, "method", w, &method); !st) return st.error();
+  const auto parsed_method = calib::ParseMethod(method);
+  if (!parsed_method) {
+    return MakeError(ErrorCode::kParse,
+                     w + ".method: expected " + calib::MethodNames() + ", got \"" + method + "\"");
+  }
+  c->method = *parsed_method;
+  std::string model(calib::ToString(c->model));
+  if (auto st = OptionalString(q, "model", w, &model); !st) return st.error();
+  const auto parsed_model = calib::ParseCameraModel(model);
+  if (!parsed_model) {
+    return MakeError(ErrorCode::kParse, w + ".model: expected one of " + calib::CameraModelNames() +
+                                            ", got \"" + model + "\"");
+  }
+  c->model = *parsed_model;
+  return {};
+}
+
 Status ReadSequence(const json& q, const std::string& w, SequenceConfig* c) {
   if (auto st = json_io::OnlyKnownMembers(
           q, w,
@@ -236,23 +257,7 @@ Status ReadSequence(const json& q, const std::string& w, SequenceConfig* c) {
   if (auto st = json_io::OptionalNumber(q, "approach_deg", w, 0.01, 10, &c->approach_deg); !st) {
     return st.error();
   }
-  std::string method(calib::ToString(c->method));
-  if (auto st = OptionalString(q, "method", w, &method); !st) return st.error();
-  const auto parsed_method = calib::ParseMethod(method);
-  if (!parsed_method) {
-    return MakeError(ErrorCode::kParse,
-                     w + ".method: expected " + calib::MethodNames() + ", got \"" + method + "\"");
-  }
-  c->method = *parsed_method;
-  std::string model(calib::ToString(c->model));
-  if (auto st = OptionalString(q, "model", w, &model); !st) return st.error();
-  const auto parsed_model = calib::ParseCameraModel(model);
-  if (!parsed_model) {
-    return MakeError(ErrorCode::kParse, w + ".model: expected one of " + calib::CameraModelNames() +
-                                            ", got \"" + model + "\"");
-  }
-  c->model = *parsed_model;
-  return {};
+  return ReadSolveChoices(q, w, c);
 }
 
 Status ReadCalibration(const json& k, const std::string& w, CalibrationConfig* c) {

@@ -94,9 +94,9 @@ RequestId IdOf(const json& id, std::string_view line) {
 
 std::string Dump(const json& j) { return j.dump(-1, ' ', false, json::error_handler_t::replace); }
 
-}  // namespace
-
-std::variant<Request, Rejection> ParseRequest(std::string_view line) {
+// The line parsed as one JSON value, or why not: too long, too deep, a NUL
+// byte (which nlohmann takes for the end), or not JSON at all.
+std::variant<json, Rejection> ParseLine(std::string_view line) {
   if (line.size() > kMaxLineBytes) {
     return Rejection{nullptr, {kInvalidRequest, "the request is longer than 1 MiB", nullptr}};
   }
@@ -111,9 +111,8 @@ std::variant<Request, Rejection> ParseRequest(std::string_view line) {
                           " (JSON writes one as \\u0000 inside a string)",
                       nullptr}};
   }
-  json doc;
   try {
-    doc = json::parse(line);
+    return json::parse(line);
   } catch (const json::exception& e) {  // parse_error, and out_of_range for 1e400
     // nlohmann's own words name the byte and what was expected there.
     std::string why = e.what();
@@ -121,6 +120,14 @@ std::variant<Request, Rejection> ParseRequest(std::string_view line) {
     return Rejection{
         nullptr, {kParseError, "parse error: the line is not valid JSON (UTF-8): " + why, nullptr}};
   }
+}
+
+}  // namespace
+
+std::variant<Request, Rejection> ParseRequest(std::string_view line) {
+  auto parsed = ParseLine(line);
+  if (auto* rejection = std::get_if<Rejection>(&parsed)) return std::move(*rejection);
+  const json doc = std::get<json>(std::move(parsed));
   if (doc.is_array()) {
     return Rejection{
         nullptr,
