@@ -1,4 +1,4 @@
-// The public file formats of ../shared/spec/files.md: capture sessions
+// The public file formats of docs/files.md: capture sessions
 // (`session.json` in a folder) and calibration results (`calibration.json`).
 //
 // Readers reject what does not follow the format with an error naming the

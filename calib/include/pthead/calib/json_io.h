@@ -36,7 +36,7 @@ std::string NameList(std::initializer_list<std::string_view> names);
 Status OnlyKnownMembers(const nlohmann::json& j, std::string_view where,
                         std::initializer_list<std::string_view> known);
 // For the public file formats, whose readers take members they do not know
-// (../spec/files.md): kParse only for a member within two edits of a known
+// (docs/files.md): kParse only for a member within two edits of a known
 // one, which is a misspelling rather than a newer writer's addition:
 // "<where>.til_steps: unknown member; did you mean tilt_steps?".
 Status NoMisspeltMembers(const nlohmann::json& j, std::string_view where,
