@@ -5,7 +5,6 @@
 
 #include <filesystem>
 #include <fstream>
-#include <regex>
 #include <string>
 #include <vector>
 
@@ -33,14 +32,15 @@ std::string LocalTarget(const std::string& target) {
 
 TEST(Docs, EveryRelativeLinkNamesAFileOfTheRepository) {
   const fs::path root = fs::canonical(PTHEAD_SOURCE_DIR);
-  const std::regex link(R"(\]\(([^)\s]+)\))");
   int links = 0;
   for (const fs::path& page : Pages()) {
     std::ifstream in(page);
     const std::string text((std::istreambuf_iterator<char>(in)), {});
-    for (auto it = std::sregex_iterator(text.begin(), text.end(), link);
-         it != std::sregex_iterator(); ++it) {
-      const std::string target = LocalTarget((*it)[1].str());
+    // Each markdown link's target: what stands between "](" and ")".
+    for (size_t at = text.find("]("); at != std::string::npos; at = text.find("](", at + 2)) {
+      const size_t end = text.find_first_of(") \n", at + 2);
+      if (end == std::string::npos || text[end] != ')') continue;
+      const std::string target = LocalTarget(text.substr(at + 2, end - at - 2));
       if (target.empty()) continue;
       ++links;
       const fs::path resolved = (page.parent_path() / target).lexically_normal();
