@@ -1402,7 +1402,14 @@ TEST_F(DaemonTest, AStopIsServedWithinASecondThroughAFloodOfUnreadRequests) {
     worst_s = std::max(worst_s, s);
   }
   std::cout << "stop through the flood: worst " << worst_s << " s" << std::endl;
-  EXPECT_LT(worst_s, 1.0);
+#if defined(__SANITIZE_THREAD__) || defined(__SANITIZE_ADDRESS__)
+  // A sanitizer slows the daemon's every line some tenfold (2.4 s under
+  // ThreadSanitizer on a loaded machine); the old server, which served a
+  // read's every line at once, took 2.95 s without one.
+  EXPECT_LT(worst_s, 10.0);
+#else
+  EXPECT_LT(worst_s, 1.0);  // docs/protocol.md: a stop answers within a second
+#endif
   EXPECT_EQ(Result(stopper, "status")["state"], "idle");
 }
 
