@@ -401,11 +401,13 @@ Result<View> BuildView(const Session& session, size_t k, const fs::path& folder,
 
 Result<Problem> BuildProblem(const Session& session, const fs::path& folder,
                              std::int64_t max_image_pixels) {
-  // Views are independent: detect them on all cores.
+  // Views are independent: detect them on all cores. A view of measured
+  // points is built where it is, not on a thread (that costs more than it).
   std::vector<std::future<Result<View>>> views;
   for (size_t k = 0; k < session.views.size(); ++k) {
-    views.push_back(
-        std::async(std::launch::async, BuildView, std::cref(session), k, folder, max_image_pixels));
+    const bool measured = !session.views[k].world.empty();
+    views.push_back(std::async(measured ? std::launch::deferred : std::launch::async, BuildView,
+                               std::cref(session), k, folder, max_image_pixels));
   }
   Problem problem;
   problem.image_size = session.image_size;

@@ -7,6 +7,7 @@
 
 #include <Eigen/Core>
 #include <algorithm>
+#include <vector>
 
 #include "pthead/calib/camera_model.h"
 #include "pthead/calib/kinematics.h"
@@ -46,20 +47,53 @@ void ApplyConstant(const Rigid& M, const T* p, T* out) {
   }
 }
 
-// View 0 (equation 5): the point through camera_0_from_world.
+// The points of one view, each with its measured pixel, in one residual
+// block: the chain of transforms from the world to the camera is the same
+// for every point of a view, and affine in the point, so it is evaluated
+// (with its derivatives) once on the origin and the three unit vectors, and
+// each point is then o + x e_x + y e_y + z e_z: a handful of operations a
+// point, where the chain took three rotations' worth.
+struct ViewPoints {
+  std::vector<Eigen::Vector3d> world;
+  std::vector<Eigen::Vector2d> observed;
+  double inv_sigma = 1.0;
+
+  [[nodiscard]] int num_residuals() const {
+    return kPixelResidual * static_cast<int>(world.size());
+  }
+
+  // residual[2j, 2j + 1] = (project(chain(world[j])) - observed[j]) * inv_sigma
+  template <typename T, typename Chain>
+  void Project(const T* intrinsics, const Chain& chain, T* residual) const {
+    const T zero[3] = {T(0), T(0), T(0)};
+    T o[3], e[3][3];
+    chain(zero, o);
+    for (int i = 0; i < 3; ++i) {
+      T unit[3] = {T(0), T(0), T(0)};
+      unit[i] = T(1);
+      chain(unit, e[i]);
+      for (int r = 0; r < 3; ++r) e[i][r] -= o[r];
+    }
+    for (size_t j = 0; j < world.size(); ++j) {
+      const Eigen::Vector3d& w = world[j];
+      T pc[3], uv[2];
+      for (int r = 0; r < 3; ++r)
+        pc[r] = o[r] + e[0][r] * w.x() + e[1][r] * w.y() + e[2][r] * w.z();
+      ProjectPoint(intrinsics, pc, uv);
+      residual[2 * j] = (uv[0] - observed[j].x()) * inv_sigma;
+      residual[2 * j + 1] = (uv[1] - observed[j].y()) * inv_sigma;
+    }
+  }
+};
+
+// View 0 (equation 5): the points through camera_0_from_world.
 struct View0Residual {
-  Eigen::Vector3d world;
-  Eigen::Vector2d observed;
-  double inv_sigma;
+  ViewPoints points;
 
   template <typename T>
   bool operator()(const T* intrinsics, const T* camera0_from_world, T* residual) const {
-    const T pw[3] = {T(world.x()), T(world.y()), T(world.z())};
-    T pc[3], uv[2];
-    Apply(camera0_from_world, pw, pc);
-    ProjectPoint(intrinsics, pc, uv);
-    residual[0] = (uv[0] - observed.x()) * inv_sigma;
-    residual[1] = (uv[1] - observed.y()) * inv_sigma;
+    points.Project(
+        intrinsics, [&](const T* pw, T* pc) { Apply(camera0_from_world, pw, pc); }, residual);
     return true;
   }
 };
@@ -68,32 +102,40 @@ struct View0Residual {
 // * X^-1 * camera_0_from_world, where M_k = robot_k_from_base * base_from_robot_0
 // as measured and D are the pose corrections (zero for exact poses).
 struct ViewKResidual {
-  Eigen::Vector3d world;
-  Eigen::Vector2d observed;
+  ViewPoints points;
   Rigid robot_k_from_robot_0;
-  double inv_sigma;
 
   // General poses: with the corrections D_0 and D_k.
   template <typename T>
   bool operator()(const T* intrinsics, const T* camera_from_robot, const T* camera0_from_world,
                   const T* correction0, const T* correctionk, T* residual) const {
-    return Evaluate(intrinsics, camera_from_robot, camera0_from_world, correction0, correctionk,
-                    residual);
+    points.Project(
+        intrinsics,
+        [&](const T* pw, T* pc) {
+          Chain(camera_from_robot, camera0_from_world, correction0, correctionk, pw, pc);
+        },
+        residual);
+    return true;
   }
   // Exact poses (both views' from pan/tilt steps): no corrections, fewer
   // derivatives to carry.
   template <typename T>
   bool operator()(const T* intrinsics, const T* camera_from_robot, const T* camera0_from_world,
                   T* residual) const {
-    return Evaluate<T>(intrinsics, camera_from_robot, camera0_from_world, nullptr, nullptr,
-                       residual);
+    points.Project(
+        intrinsics,
+        [&](const T* pw, T* pc) {
+          Chain<T>(camera_from_robot, camera0_from_world, nullptr, nullptr, pw, pc);
+        },
+        residual);
+    return true;
   }
 
+  // A world point pw in camera k's frame.
   template <typename T>
-  bool Evaluate(const T* intrinsics, const T* camera_from_robot, const T* camera0_from_world,
-                const T* correction0, const T* correctionk, T* residual) const {
-    const T pw[3] = {T(world.x()), T(world.y()), T(world.z())};
-    T p1[3], p2[3], p3[3], p4[3], p5[3], p6[3], uv[2];
+  void Chain(const T* camera_from_robot, const T* camera0_from_world, const T* correction0,
+             const T* correctionk, const T* pw, T* out) const {
+    T p1[3], p2[3], p3[3], p4[3], p5[3];
     Apply(camera0_from_world, pw, p1);
     ApplyInverse(camera_from_robot, p1, p2);
     if (correction0 != nullptr) {
@@ -107,11 +149,7 @@ struct ViewKResidual {
     } else {
       std::copy(p4, p4 + 3, p5);
     }
-    Apply(camera_from_robot, p5, p6);
-    ProjectPoint(intrinsics, p6, uv);
-    residual[0] = (uv[0] - observed.x()) * inv_sigma;
-    residual[1] = (uv[1] - observed.y()) * inv_sigma;
-    return true;
+    Apply(camera_from_robot, p5, out);
   }
 };
 
@@ -154,23 +192,22 @@ void RobotKFromRobot0(const T* kinematics, const PanTilt& view0, const PanTilt& 
 // View k > 0 under the `axes` kinematics (equations 6, 7 with robot_k_from
 // robot_0 a function of the skew and offset): exact poses only.
 struct ViewKAxesResidual {
-  Eigen::Vector3d world;
-  Eigen::Vector2d observed;
+  ViewPoints points;
   PanTilt view0, viewk;
-  double inv_sigma;
 
   template <typename T>
   bool operator()(const T* intrinsics, const T* camera_from_robot, const T* camera0_from_world,
                   const T* kinematics, T* residual) const {
-    const T pw[3] = {T(world.x()), T(world.y()), T(world.z())};
-    T p1[3], p2[3], p3[3], p4[3], uv[2];
-    Apply(camera0_from_world, pw, p1);
-    ApplyInverse(camera_from_robot, p1, p2);
-    RobotKFromRobot0(kinematics, view0, viewk, p2, p3);
-    Apply(camera_from_robot, p3, p4);
-    ProjectPoint(intrinsics, p4, uv);
-    residual[0] = (uv[0] - observed.x()) * inv_sigma;
-    residual[1] = (uv[1] - observed.y()) * inv_sigma;
+    points.Project(
+        intrinsics,
+        [&](const T* pw, T* pc) {
+          T p1[3], p2[3], p3[3];
+          Apply(camera0_from_world, pw, p1);
+          ApplyInverse(camera_from_robot, p1, p2);
+          RobotKFromRobot0(kinematics, view0, viewk, p2, p3);
+          Apply(camera_from_robot, p3, pc);
+        },
+        residual);
     return true;
   }
 };

@@ -23,6 +23,7 @@ using internal::PosePriorResidual;
 using internal::View0Residual;
 using internal::ViewKAxesResidual;
 using internal::ViewKResidual;
+using internal::ViewPoints;
 
 using internal::kIntrinsicsBlock;
 using internal::kKinematicsBlock;
@@ -57,6 +58,16 @@ constexpr ceres::LinearSolverType kLinearSolver = ceres::DENSE_NORMAL_CHOLESKY;
 
 Rigid FromBlock(const double* b) {
   return {RotationFromVector(Eigen::Vector3d(b[0], b[1], b[2])), Eigen::Vector3d(b[3], b[4], b[5])};
+}
+
+ViewPoints PointsOf(const View& v, double inv_sigma) { return {v.world, v.image, inv_sigma}; }
+
+// A view's points through camera_from_world alone, in pixels.
+ceres::CostFunction* View0Cost(const View& v) {
+  ViewPoints points = PointsOf(v, 1.0);
+  const int n = points.num_residuals();
+  return new ceres::AutoDiffCostFunction<View0Residual, ceres::DYNAMIC, kIntrinsicsBlock,
+                                         kRigidBlock>(new View0Residual{std::move(points)}, n);
 }
 
 // The Ceres problem of one calibration, over parameter blocks it owns.
@@ -106,37 +117,38 @@ class CalibrationProblem {
     const Rigid& base_from_robot_0 = problem.views[0].base_from_robot;
     for (size_t k = 0; k < problem.views.size(); ++k) {
       const View& v = problem.views[k];
+      if (v.world.empty()) continue;
       const Rigid robot_k_from_robot_0 = v.base_from_robot.Inverse() * base_from_robot_0;
-      for (size_t j = 0; j < v.world.size(); ++j) {
-        if (k == 0) {
-          problem_.AddResidualBlock(new ceres::AutoDiffCostFunction<View0Residual, kPixelResidual,
-                                                                    kIntrinsicsBlock, kRigidBlock>(
-                                        new View0Residual{v.world[j], v.image[j], inv_sigma}),
-                                    nullptr, intrinsics_.data(), camera0_from_world_.data());
-        } else if (axes_) {  // every view has its angles (Refine checks)
-          problem_.AddResidualBlock(
-              new ceres::AutoDiffCostFunction<ViewKAxesResidual, kPixelResidual, kIntrinsicsBlock,
-                                              kRigidBlock, kRigidBlock, kKinematicsBlock>(
-                  new ViewKAxesResidual{v.world[j], v.image[j], *problem.views[0].pan_tilt,
-                                        *v.pan_tilt, inv_sigma}),
-              nullptr, intrinsics_.data(), camera_from_robot_.data(), camera0_from_world_.data(),
-              kinematics_.data());
-        } else if (problem.views[0].pose_exact && v.pose_exact) {
-          problem_.AddResidualBlock(
-              new ceres::AutoDiffCostFunction<ViewKResidual, kPixelResidual, kIntrinsicsBlock,
-                                              kRigidBlock, kRigidBlock>(
-                  new ViewKResidual{v.world[j], v.image[j], robot_k_from_robot_0, inv_sigma}),
-              nullptr, intrinsics_.data(), camera_from_robot_.data(), camera0_from_world_.data());
-        } else {
-          problem_.AddResidualBlock(
-              new ceres::AutoDiffCostFunction<ViewKResidual, kPixelResidual, kIntrinsicsBlock,
-                                              kRigidBlock, kRigidBlock, kRigidBlock, kRigidBlock>(
-                  new ViewKResidual{v.world[j], v.image[j], robot_k_from_robot_0, inv_sigma}),
-              nullptr, intrinsics_.data(), camera_from_robot_.data(), camera0_from_world_.data(),
-              corrections_[0].data(), corrections_[k].data());
-        }
-        ++num_points_;
+      ViewPoints points = PointsOf(v, inv_sigma);
+      const int n = points.num_residuals();
+      if (k == 0) {
+        problem_.AddResidualBlock(
+            new ceres::AutoDiffCostFunction<View0Residual, ceres::DYNAMIC, kIntrinsicsBlock,
+                                            kRigidBlock>(new View0Residual{std::move(points)}, n),
+            nullptr, intrinsics_.data(), camera0_from_world_.data());
+      } else if (axes_) {  // every view has its angles (Refine checks)
+        problem_.AddResidualBlock(
+            new ceres::AutoDiffCostFunction<ViewKAxesResidual, ceres::DYNAMIC, kIntrinsicsBlock,
+                                            kRigidBlock, kRigidBlock, kKinematicsBlock>(
+                new ViewKAxesResidual{std::move(points), *problem.views[0].pan_tilt, *v.pan_tilt},
+                n),
+            nullptr, intrinsics_.data(), camera_from_robot_.data(), camera0_from_world_.data(),
+            kinematics_.data());
+      } else if (problem.views[0].pose_exact && v.pose_exact) {
+        problem_.AddResidualBlock(
+            new ceres::AutoDiffCostFunction<ViewKResidual, ceres::DYNAMIC, kIntrinsicsBlock,
+                                            kRigidBlock, kRigidBlock>(
+                new ViewKResidual{std::move(points), robot_k_from_robot_0}, n),
+            nullptr, intrinsics_.data(), camera_from_robot_.data(), camera0_from_world_.data());
+      } else {
+        problem_.AddResidualBlock(
+            new ceres::AutoDiffCostFunction<ViewKResidual, ceres::DYNAMIC, kIntrinsicsBlock,
+                                            kRigidBlock, kRigidBlock, kRigidBlock, kRigidBlock>(
+                new ViewKResidual{std::move(points), robot_k_from_robot_0}, n),
+            nullptr, intrinsics_.data(), camera_from_robot_.data(), camera0_from_world_.data(),
+            corrections_[0].data(), corrections_[k].data());
       }
+      num_points_ += v.world.size();
     }
   }
 
@@ -263,7 +275,9 @@ Result<RefineOutcome> RunLm(CalibrationProblem& cp, const SolveOptions& options)
   so.function_tolerance = 1e-16;
   so.gradient_tolerance = 1e-20;
   so.parameter_tolerance = 1e-15;
-  so.num_threads = 2;  // Jacobians in parallel; the result does not depend on it
+  // One residual block a view (residuals.h): too few to share between
+  // threads, and the pose-fit check's fits run beside this one.
+  so.num_threads = 1;
   so.logging_type = ceres::SILENT;
   ceres::Solver::Summary summary;
   ceres::Solve(so, &cp.problem(), &summary);
@@ -438,12 +452,8 @@ double SingleViewRms(const Problem& problem, size_t k, const Intrinsics& intrins
   RigidBlock pose = ToBlock(guess);
   ceres::Problem p;
   const View& v = problem.views[k];
-  for (size_t j = 0; j < v.world.size(); ++j) {
-    p.AddResidualBlock(new ceres::AutoDiffCostFunction<View0Residual, kPixelResidual,
-                                                       kIntrinsicsBlock, kRigidBlock>(
-                           new View0Residual{v.world[j], v.image[j], 1.0}),
-                       nullptr, intr.data(), pose.data());
-  }
+  if (v.world.empty()) return 0.0;
+  p.AddResidualBlock(View0Cost(v), nullptr, intr.data(), pose.data());
   p.SetParameterBlockConstant(intr.data());
   ceres::Solver::Options so;
   so.linear_solver_type = kLinearSolver;
@@ -631,12 +641,8 @@ Result<double> FreePoseRms(const Problem& problem, const Calibration& start,
     poses[k] = ToBlock(CameraFromWorld(start, problem, k));
     p.AddParameterBlock(poses[k].data(), kRigidBlock);
     ordering->AddElementToGroup(poses[k].data(), 0);
-    for (size_t j = 0; j < v.world.size(); ++j) {
-      p.AddResidualBlock(new ceres::AutoDiffCostFunction<View0Residual, kPixelResidual,
-                                                         kIntrinsicsBlock, kRigidBlock>(
-                             new View0Residual{v.world[j], v.image[j], 1.0}),
-                         nullptr, intrinsics.data(), poses[k].data());
-    }
+    if (v.world.empty()) continue;
+    p.AddResidualBlock(View0Cost(v), nullptr, intrinsics.data(), poses[k].data());
     points += v.world.size();
   }
   ceres::Solver::Options so;

@@ -21,8 +21,12 @@ void ExpectJacobianMatchesNumeric(const ceres::CostFunction& cost,
 
 TEST(Residuals, ViewKJacobianMatchesNumeric) {
   const Rigid motion{RotationY(0.087) * RotationX(0.087), Eigen::Vector3d(0.001, -0.002, 0.003)};
-  ViewKResidual r{Eigen::Vector3d(0.05, 0.075, 0.0), Eigen::Vector2d(700.2, 520.9), motion, 1.0};
-  ceres::AutoDiffCostFunction<ViewKResidual, 2, 10, 6, 6, 6, 6> cost(new ViewKResidual(r));
+  ViewKResidual r{{{Eigen::Vector3d(0.05, 0.075, 0.0), Eigen::Vector3d(0.2, -0.1, 0.05)},
+                   {Eigen::Vector2d(700.2, 520.9), Eigen::Vector2d(900.0, 300.5)},
+                   1.0},
+                  motion};
+  ceres::AutoDiffCostFunction<ViewKResidual, ceres::DYNAMIC, 10, 6, 6, 6, 6> cost(
+      new ViewKResidual(r), r.points.num_residuals());
   double intr[10] = {1400, 1380, 640, 480, 0.5, -0.1, 0.03, 0.001, -0.002, 0.01};
   double cfr[6] = {0.01, -0.2, 0.03, 0.0, 0.05, -0.03};
   double c0fw[6] = {0.02, 0.01, -0.01, -0.1, -0.07, 1.0};
@@ -33,9 +37,13 @@ TEST(Residuals, ViewKJacobianMatchesNumeric) {
 }
 
 TEST(Residuals, ViewKAxesJacobianMatchesNumeric) {
-  ViewKAxesResidual r{Eigen::Vector3d(0.05, 0.075, 0.0), Eigen::Vector2d(700.2, 520.9),
-                      PanTilt{0.02, -0.05}, PanTilt{0.11, 0.04}, 1.0};
-  ceres::AutoDiffCostFunction<ViewKAxesResidual, 2, 10, 6, 6, 2> cost(new ViewKAxesResidual(r));
+  ViewKAxesResidual r{{{Eigen::Vector3d(0.05, 0.075, 0.0), Eigen::Vector3d(-0.1, 0.2, 0.03)},
+                       {Eigen::Vector2d(700.2, 520.9), Eigen::Vector2d(400.0, 810.0)},
+                       1.0},
+                      PanTilt{0.02, -0.05},
+                      PanTilt{0.11, 0.04}};
+  ceres::AutoDiffCostFunction<ViewKAxesResidual, ceres::DYNAMIC, 10, 6, 6, 2> cost(
+      new ViewKAxesResidual(r), r.points.num_residuals());
   double intr[10] = {1400, 1380, 640, 480, 0.5, -0.1, 0.03, 0.001, -0.002, 0.01};
   double cfr[6] = {0.01, -0.2, 0.03, 0.0, 0.05, -0.03};
   double c0fw[6] = {0.02, 0.01, -0.01, -0.1, -0.07, 1.0};
@@ -58,8 +66,9 @@ TEST(Residuals, RobotKFromRobot0IsTheAxesKinematics) {
 }
 
 TEST(Residuals, View0AndPriorJacobiansMatchNumeric) {
-  View0Residual r{Eigen::Vector3d(0.35, 0.3, 0.0), Eigen::Vector2d(600.0, 470.0), 2.0};
-  ceres::AutoDiffCostFunction<View0Residual, 2, 10, 6> cost(new View0Residual(r));
+  View0Residual r{{{Eigen::Vector3d(0.35, 0.3, 0.0)}, {Eigen::Vector2d(600.0, 470.0)}, 2.0}};
+  ceres::AutoDiffCostFunction<View0Residual, ceres::DYNAMIC, 10, 6> cost(new View0Residual(r),
+                                                                         r.points.num_residuals());
   double intr[10] = {1400, 1380, 640, 480, 0, -0.1, 0.03, 0, 0, 0};
   double c0fw[6] = {0.2, -0.1, 0.05, -0.1, -0.07, 1.0};
   std::vector<const double*> params = {intr, c0fw};
@@ -70,25 +79,36 @@ TEST(Residuals, View0AndPriorJacobiansMatchNumeric) {
   ExpectJacobianMatchesNumeric(prior, {d}, 1e-8);
 }
 
-// The residual is the paper's equations (5)-(7) and (8): the point through
-// the chain of transforms, projected, minus the measurement.
+// The residual is the paper's equations (5)-(7) and (8): each point through
+// the chain of transforms, projected, minus the measurement; the chain is
+// evaluated once a view, so points off the chart's plane and far from the
+// origin are projected as the whole chain would project them one by one.
 TEST(Residuals, ViewKIsTheChainOfEquationsSixAndSeven) {
   const Rigid X{RotationY(0.1), Eigen::Vector3d(0.0, 0.05, -0.03)};
   const Rigid C0{RotationX(0.05), Eigen::Vector3d(-0.1, -0.07, 1.0)};
-  const Rigid M{RotationY(0.087), Eigen::Vector3d::Zero()};
-  const Intrinsics k{1400, 1400, 640, 480, 0, {}};
-  const Eigen::Vector3d w(0.05, 0.1, 0.0);
-  const Eigen::Vector2d expected = Project(k, (X * M * X.Inverse() * C0) * w);
-  ViewKResidual r{w, expected, M, 1.0};
+  const Rigid M{RotationY(0.087), Eigen::Vector3d(0.01, 0.0, -0.02)};
+  const Intrinsics k{1400, 1400, 640, 480, 0, {-0.2, 0.05, 0.001, -0.001, 0.01}};
+  ViewPoints points;
+  points.inv_sigma = 1.0;
+  for (const Eigen::Vector3d& w :
+       {Eigen::Vector3d(0.05, 0.1, 0.0), Eigen::Vector3d(-0.2, 0.15, 0.3),
+        Eigen::Vector3d(0.4, -0.3, -0.1)}) {
+    points.world.push_back(w);
+    points.observed.push_back(Project(k, (X * M * X.Inverse() * C0) * w));
+  }
+  ViewKResidual r{points, M};
   const auto intr = k.ToArray();
   const Eigen::Vector3d xr = VectorFromRotation(X.R), cr = VectorFromRotation(C0.R);
   const double cfr[6] = {xr.x(), xr.y(), xr.z(), X.t.x(), X.t.y(), X.t.z()};
   const double c0fw[6] = {cr.x(), cr.y(), cr.z(), C0.t.x(), C0.t.y(), C0.t.z()};
   const double zero[6] = {};
-  double res[2];
+  double res[6];
   ASSERT_TRUE(r(intr.data(), cfr, c0fw, zero, zero, res));
-  EXPECT_NEAR(res[0], 0, 1e-9);
-  EXPECT_NEAR(res[1], 0, 1e-9);
+  for (double e : res) EXPECT_NEAR(e, 0, 1e-9);
+  // Off by a pixel in u at the second point: that residual alone.
+  r.points.observed[1].x() += 1.0;
+  ASSERT_TRUE(r(intr.data(), cfr, c0fw, res));
+  for (int i = 0; i < 6; ++i) EXPECT_NEAR(res[i], i == 2 ? -1.0 : 0.0, 1e-9) << i;
 }
 
 }  // namespace
