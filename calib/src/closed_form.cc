@@ -4,8 +4,6 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
-#include <opencv2/calib3d.hpp>
-#include <opencv2/core.hpp>
 
 #include "pthead/calib/solver.h"
 
@@ -146,25 +144,59 @@ Result<ViewEstimate> EstimateViewLinear(const std::vector<Eigen::Vector3d>& worl
   return out;
 }
 
+namespace {
+
+// The similarity that moves points' centroid to the origin and their mean
+// distance from it to sqrt(2) (Hartley's normalisation, which makes the DLT's
+// equations well conditioned whatever the units).
+Eigen::Matrix3d Normalising(const std::vector<Eigen::Vector2d>& points) {
+  Eigen::Vector2d centroid = Eigen::Vector2d::Zero();
+  for (const auto& p : points) centroid += p;
+  centroid /= static_cast<double>(points.size());
+  double mean = 0;
+  for (const auto& p : points) mean += (p - centroid).norm();
+  mean /= static_cast<double>(points.size());
+  const double s = mean > 0 ? std::sqrt(2.0) / mean : 1.0;
+  Eigen::Matrix3d T;
+  T << s, 0, -s * centroid.x(), 0, s, -s * centroid.y(), 0, 0, 1;
+  return T;
+}
+
+}  // namespace
+
+// The direct linear transform on normalised points: each pair gives two rows
+// of A h = 0, h the homography's nine entries, solved by the right singular
+// vector of A's smallest singular value.
 Result<Eigen::Matrix3d> EstimateHomography(const std::vector<Eigen::Vector2d>& plane,
                                            const std::vector<Eigen::Vector2d>& image) {
   if (plane.size() < 4 || plane.size() != image.size()) {
     return MakeError(ErrorCode::kDegenerate, "a homography needs at least 4 point pairs");
   }
-  std::vector<cv::Point2d> src, dst;
+  const Eigen::Matrix3d Tp = Normalising(plane), Ti = Normalising(image);
+  Eigen::MatrixXd A(2 * static_cast<Eigen::Index>(plane.size()), 9);
   for (size_t i = 0; i < plane.size(); ++i) {
-    src.emplace_back(plane[i].x(), plane[i].y());
-    dst.emplace_back(image[i].x(), image[i].y());
+    const Eigen::Vector3d x = Tp * plane[i].homogeneous();
+    const Eigen::Vector3d y = Ti * image[i].homogeneous();
+    const auto r = 2 * static_cast<Eigen::Index>(i);
+    A.row(r) << x.transpose(), 0, 0, 0, -y.x() * x.transpose();
+    A.row(r + 1) << 0, 0, 0, x.transpose(), -y.y() * x.transpose();
   }
-  const cv::Mat H = cv::findHomography(src, dst, 0);
-  if (H.empty()) {
+  const Eigen::JacobiSVD<Eigen::MatrixXd> svd(A, Eigen::ComputeFullV);
+  const Eigen::VectorXd sv = svd.singularValues();
+  // A rank below 8 (points on a line, or fewer than four in general
+  // position) leaves more than one homography.
+  if (sv(7) <= 1e-10 * sv(0)) {
     return MakeError(ErrorCode::kDegenerate, "the chart points do not determine a homography");
   }
-  Eigen::Matrix3d out;
-  for (int r = 0; r < 3; ++r) {
-    for (int c = 0; c < 3; ++c) out(r, c) = H.at<double>(r, c);
+  const Eigen::VectorXd h = svd.matrixV().col(8);
+  Eigen::Matrix3d Hn;
+  Hn << h(0), h(1), h(2), h(3), h(4), h(5), h(6), h(7), h(8);
+  Eigen::Matrix3d H = Ti.inverse() * Hn * Tp;
+  if (std::abs(H(2, 2)) < std::numeric_limits<double>::min()) {
+    return MakeError(ErrorCode::kDegenerate, "the chart points do not determine a homography");
   }
-  return out;
+  H /= H(2, 2);
+  return H;
 }
 
 Rigid PoseFromHomography(const Eigen::Matrix3d& image_from_plane, const Eigen::Matrix3d& K) {

@@ -4,8 +4,7 @@
 
 #include <Eigen/Geometry>
 #include <cstdio>
-#include <opencv2/core.hpp>
-#include <opencv2/core/eigen.hpp>
+#include <string>
 #include <vector>
 
 #include "pthead/names.h"
@@ -27,33 +26,50 @@ std::string ExportFormatNames() { return NamesOf(kExportFormats, NameList::kQuot
 
 namespace {
 
-// K of the pinhole model (conventions.md): u = ku x + skew y + u0.
-Eigen::Matrix3d CameraMatrix(const Intrinsics& k) {
-  Eigen::Matrix3d K;
-  K << k.ku, k.skew, k.u0, 0, k.kv, k.v0, 0, 0, 1;
-  return K;
-}
-
 std::vector<double> Distortion(const Intrinsics& k) {
   return {k.distortion.begin(), k.distortion.end()};
 }
 
+// A double as OpenCV's FileStorage writes one: exact (17 digits), and with a
+// decimal point or an exponent, so that it reads back as a real, not an int.
+std::string Real(double v) {
+  char text[32];
+  std::snprintf(text, sizeof text, "%.17g", v);
+  std::string out = text;
+  if (out.find_first_of(".eEn") == std::string::npos) out += ".";
+  return out;
+}
+
+// A matrix in FileStorage's YAML: the !!opencv-matrix tag, its shape, its
+// element type (d: double) and its entries row by row.
+std::string OpenCvMatrix(const char* key, int rows, int cols, const std::vector<double>& data) {
+  std::string out = std::string(key) + ": !!opencv-matrix\n   rows: " + std::to_string(rows) +
+                    "\n   cols: " + std::to_string(cols) + "\n   dt: d\n   data: [ ";
+  for (size_t i = 0; i < data.size(); ++i) out += (i > 0 ? ", " : "") + Real(data[i]);
+  return out + " ]\n";
+}
+
+// OpenCV's FileStorage YAML (what cv::FileStorage writes and reads), by hand:
+// the calibration's few members need no OpenCV in the process.
 std::string OpenCv(const CalibrationFile& c) {
   const Solution& s = c.solution;
-  cv::FileStorage fs(".yaml", cv::FileStorage::WRITE | cv::FileStorage::MEMORY);
-  fs << "image_width" << c.image_size.width;
-  fs << "image_height" << c.image_size.height;
-  cv::Mat K, T;
-  cv::eigen2cv(CameraMatrix(s.calibration.intrinsics), K);
-  fs << "camera_matrix" << K;
-  fs << "distortion_coefficients" << cv::Mat(Distortion(s.calibration.intrinsics)).reshape(1, 1);
-  Eigen::Matrix4d camera_from_robot = Eigen::Matrix4d::Identity();
-  camera_from_robot.topLeftCorner<3, 3>() = s.calibration.camera_from_robot.R;
-  camera_from_robot.topRightCorner<3, 1>() = s.calibration.camera_from_robot.t;
-  cv::eigen2cv(camera_from_robot, T);
-  fs << "camera_from_robot" << T;
-  fs << "rms_px" << s.report.rms_px;
-  return fs.releaseAndGetString();
+  const Intrinsics& k = s.calibration.intrinsics;
+  const Rigid& X = s.calibration.camera_from_robot;
+  std::string out = "%YAML:1.0\n---\n";
+  out += "image_width: " + std::to_string(c.image_size.width) + "\n";
+  out += "image_height: " + std::to_string(c.image_size.height) + "\n";
+  out += OpenCvMatrix("camera_matrix", 3, 3, {k.ku, k.skew, k.u0, 0, k.kv, k.v0, 0, 0, 1});
+  out += OpenCvMatrix("distortion_coefficients", 1, static_cast<int>(k.distortion.size()),
+                      Distortion(k));
+  std::vector<double> T;
+  for (int r = 0; r < 3; ++r) {
+    for (int col = 0; col < 3; ++col) T.push_back(X.R(r, col));
+    T.push_back(X.t(r));
+  }
+  T.insert(T.end(), {0, 0, 0, 1});
+  out += OpenCvMatrix("camera_from_robot", 4, 4, T);
+  out += "rms_px: " + Real(s.report.rms_px) + "\n";
+  return out;
 }
 
 void Matrix(YAML::Emitter& out, const char* key, int rows, int cols,

@@ -2,6 +2,8 @@
 
 #include <gtest/gtest.h>
 
+#include <random>
+
 #include "pthead/sim/scenarios.h"
 
 namespace pthead::calib {
@@ -48,6 +50,46 @@ TEST(EquationNine, RejectsCoplanarAndTooFewPoints) {
   std::vector<Eigen::Vector3d> w(p.views[0].world.begin(), p.views[0].world.begin() + 6);
   std::vector<Eigen::Vector2d> i(p.views[0].image.begin(), p.views[0].image.begin() + 6);
   EXPECT_FALSE(EstimateViewLinear(w, i).ok());
+}
+
+// The DLT recovers a homography exactly from exact points, whatever its
+// scale and units, stays within the noise of it from noisy ones, and refuses
+// points that do not determine one.
+TEST(Homography, ExactFromExactPointsAndRefusesALine) {
+  Eigen::Matrix3d truth;
+  truth << 1350.0, 40.0, 600.0, -25.0, 1420.0, 470.0, 0.08, -0.05, 1.0;
+  std::vector<Eigen::Vector2d> plane, image, noisy;
+  std::mt19937 rng(7);
+  std::normal_distribution<double> noise(0.0, 0.5);
+  for (int j = 0; j < 6; ++j) {
+    for (int i = 0; i < 9; ++i) {
+      plane.emplace_back(i * 0.025, j * 0.025);
+      image.push_back((truth * plane.back().homogeneous()).hnormalized());
+      noisy.push_back(image.back() + Eigen::Vector2d(noise(rng), noise(rng)));
+    }
+  }
+  auto exact = EstimateHomography(plane, image);
+  ASSERT_TRUE(exact.ok()) << exact.error().message;
+  EXPECT_LT((*exact - truth).norm() / truth.norm(), 1e-10);
+  auto fitted = EstimateHomography(plane, noisy);
+  ASSERT_TRUE(fitted.ok());
+  // Eight parameters from 54 pairs: the fitted mapping is off the true one
+  // by about 0.5 * sqrt(8 / 54) = 0.19 px RMS over the chart.
+  double sum = 0;
+  for (const auto& p : plane) {
+    const Eigen::Vector2d a = (*fitted * p.homogeneous()).hnormalized();
+    sum += (a - (truth * p.homogeneous()).hnormalized()).squaredNorm();
+  }
+  EXPECT_LT(std::sqrt(sum / static_cast<double>(plane.size())), 0.3);
+
+  std::vector<Eigen::Vector2d> line(plane.begin(), plane.begin() + 9);  // one row
+  std::vector<Eigen::Vector2d> line_image(image.begin(), image.begin() + 9);
+  auto degenerate = EstimateHomography(line, line_image);
+  ASSERT_FALSE(degenerate.ok());
+  EXPECT_EQ(degenerate.error().code, ErrorCode::kDegenerate);
+  EXPECT_FALSE(
+      EstimateHomography({plane.begin(), plane.begin() + 3}, {image.begin(), image.begin() + 3})
+          .ok());
 }
 
 TEST(PlanarEstimate, FocalFromRobotRotationsIsExactWithoutNoise) {
