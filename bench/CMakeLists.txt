@@ -1,6 +1,6 @@
 # Benchmarks: programs that print figures (accuracy, speed); never pass/fail.
 add_executable(calib_bench calib_bench.cc)
-target_link_libraries(calib_bench PRIVATE pthead::calib pthead::sim opencv_calib3d opencv_imgproc
+target_link_libraries(calib_bench PRIVATE pthead::calib pthead::calib_images pthead::sim opencv_calib3d opencv_imgproc
                                           opencv_imgcodecs)
 pthead_warnings(calib_bench)
 set_target_properties(calib_bench PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/bench)
@@ -21,7 +21,7 @@ pthead_warnings(daemon_bench)
 set_target_properties(daemon_bench PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/bench)
 
 add_executable(axes_bench axes_bench.cc)
-target_link_libraries(axes_bench PRIVATE pthead::calib pthead::sim)
+target_link_libraries(axes_bench PRIVATE pthead::calib_images pthead::sim)
 pthead_warnings(axes_bench)
 set_target_properties(axes_bench PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/bench)
 

@@ -14,6 +14,7 @@
 #include <string>
 
 #include "pthead/calib/files.h"
+#include "pthead/calib/images.h"
 #include "pthead/calib/solver.h"
 #include "pthead/sim/scenarios.h"
 

@@ -1,13 +1,13 @@
-# pthead_calib: the calibration math (pure, seeded), chessboard detection and
-# the session/result file formats. Depends on base and image (image files are
-# read into views through it).
+# pthead_calib: the calibration math (pure, seeded) and the session/result
+# file formats, on base alone: no OpenCV, so that a process that solves
+# measured points loads none.
+# pthead_calib_images: chessboard detection and image files (OpenCV and
+# pthead_image), and BuildProblem for sessions of images.
 add_library(pthead_calib
   src/camera_model.cc
   src/closed_form.cc
-  src/detect.cc
   src/exports.cc
   src/files.cc
-  src/image_file.cc
   src/json_io.cc
   src/kinematics.cc
   src/planning.cc
@@ -19,6 +19,13 @@ add_library(pthead_calib
 add_library(pthead::calib ALIAS pthead_calib)
 target_include_directories(pthead_calib PUBLIC include)
 target_link_libraries(pthead_calib
-  PUBLIC pthead::base pthead::image Eigen3::Eigen opencv_core nlohmann_json::nlohmann_json
-  PRIVATE Ceres::ceres yaml-cpp opencv_imgproc opencv_calib3d Threads::Threads)
+  PUBLIC pthead::base Eigen3::Eigen nlohmann_json::nlohmann_json
+  PRIVATE Ceres::ceres Threads::Threads)
 pthead_warnings(pthead_calib)
+
+add_library(pthead_calib_images src/detect.cc src/image_file.cc src/images.cc)
+add_library(pthead::calib_images ALIAS pthead_calib_images)
+target_link_libraries(pthead_calib_images
+  PUBLIC pthead::calib pthead::image opencv_core
+  PRIVATE opencv_imgproc opencv_calib3d Threads::Threads)
+pthead_warnings(pthead_calib_images)

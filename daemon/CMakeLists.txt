@@ -5,7 +5,7 @@ add_library(pthead_daemon src/config.cc src/devices.cc src/store.cc src/head.cc 
                           src/server.cc src/threads.cc)
 add_library(pthead::daemon ALIAS pthead_daemon)
 target_include_directories(pthead_daemon PUBLIC include)
-target_link_libraries(pthead_daemon PUBLIC pthead::calib pthead::sim pthead::drivers spdlog::spdlog
+target_link_libraries(pthead_daemon PUBLIC pthead::calib pthead::calib_images pthead::sim pthead::drivers spdlog::spdlog
                                             pthead::asio
                                             pthead::protocol
                                      PRIVATE pthead::image pthead::report)

@@ -38,7 +38,7 @@ pthead_test(calib_test
           calib/solver_test.cc calib/residuals_test.cc calib/detect_test.cc calib/files_test.cc
           calib/pointing_test.cc calib/exports_test.cc calib/verify_test.cc
           calib/planning_test.cc
-  LIBS pthead::calib pthead::sim Ceres::ceres yaml-cpp opencv_imgcodecs opencv_imgproc
+  LIBS pthead::calib pthead::calib_images pthead::sim Ceres::ceres yaml-cpp opencv_imgcodecs opencv_imgproc
        opencv_calib3d)
 target_include_directories(calib_test PRIVATE ${CMAKE_SOURCE_DIR}/calib/src)
 
@@ -57,15 +57,15 @@ pthead_test(daemon_test SOURCES daemon/config_test.cc daemon/devices_test.cc dae
 pthead_test(tools_test SOURCES tools/cli_test.cc LIBS pthead::protocol nlohmann_json::nlohmann_json)
 add_dependencies(tools_test ptheadd ptheadctl pthead-calibrate pthead-synth pthead-sim-ptu)
 pthead_test(sim_test SOURCES sim/scene_test.cc sim/unit_and_camera_test.cc sim/ptu_firmware_test.cc
-  LIBS pthead::sim)
+  LIBS pthead::sim pthead::calib_images)
 # Aravis's fake GigE Vision camera on 127.0.0.1: one at a time holds the
 # GVCP port, so these tests never run in parallel with each other.
 pthead_test(aravis_test SOURCES drivers/aravis_camera_test.cc
-  LIBS pthead::drivers pthead::calib pthead::daemon PkgConfig::ARAVIS opencv_imgproc
+  LIBS pthead::drivers pthead::calib_images pthead::daemon PkgConfig::ARAVIS opencv_imgproc
   PROPERTIES RESOURCE_LOCK gvcp_port)
 # ptheadd end to end, on the simulated head.
 pthead_test(daemon_it_test SOURCES daemon/daemon_it_test.cc
-  LIBS pthead::protocol pthead::calib nlohmann_json::nlohmann_json)
+  LIBS pthead::protocol pthead::calib_images nlohmann_json::nlohmann_json)
 add_dependencies(daemon_it_test ptheadd pthead-calibrate)
 # The systemd units, checked with systemd-analyze.
 pthead_test(systemd_test SOURCES systemd/units_test.cc LIBS)

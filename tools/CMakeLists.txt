@@ -1,6 +1,6 @@
 # The command-line tools. Each links only the modules it needs.
 add_executable(pthead-calibrate pthead_calibrate.cc)
-target_link_libraries(pthead-calibrate PRIVATE pthead::calib pthead::report CLI11::CLI11)
+target_link_libraries(pthead-calibrate PRIVATE pthead::calib pthead::calib_images pthead::report CLI11::CLI11)
 pthead_warnings(pthead-calibrate)
 
 add_executable(ptheadctl ptheadctl.cc)

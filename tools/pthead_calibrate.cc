@@ -13,6 +13,8 @@
 #include "pthead/calib/detect.h"
 #include "pthead/calib/exports.h"
 #include "pthead/calib/files.h"
+#include "pthead/calib/image_file.h"
+#include "pthead/calib/images.h"
 #include "pthead/calib/verify.h"
 #include "pthead/report/report.h"
 #include "pthead/version.h"

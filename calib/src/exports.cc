@@ -1,8 +1,7 @@
 #include "pthead/calib/exports.h"
 
-#include <yaml-cpp/yaml.h>
-
 #include <Eigen/Geometry>
+#include <cctype>
 #include <cstdio>
 #include <string>
 #include <vector>
@@ -72,31 +71,43 @@ std::string OpenCv(const CalibrationFile& c) {
   return out;
 }
 
-void Matrix(YAML::Emitter& out, const char* key, int rows, int cols,
-            const std::vector<double>& data) {
-  out << YAML::Key << key << YAML::Value << YAML::BeginMap;
-  out << YAML::Key << "rows" << YAML::Value << rows;
-  out << YAML::Key << "cols" << YAML::Value << cols;
-  out << YAML::Key << "data" << YAML::Value << YAML::Flow << data;
-  out << YAML::EndMap;
+// A matrix as ROS's camera_info YAML has it: rows, cols and the entries
+// row by row, each exact (17 digits).
+std::string RosMatrix(const char* key, int rows, int cols, const std::vector<double>& data) {
+  std::string out = std::string(key) + ":\n  rows: " + std::to_string(rows) +
+                    "\n  cols: " + std::to_string(cols) + "\n  data: [";
+  for (size_t i = 0; i < data.size(); ++i) out += (i > 0 ? ", " : "") + Real(data[i]);
+  return out + "]\n";
 }
 
+// A name (CheckName: letters, digits, _ and /) as a YAML string: plain, as
+// camera_calibration_parsers writes it, unless a reader would take it for a
+// number, a boolean or null (YAML 1.1's words included).
+std::string YamlName(const std::string& name) {
+  std::string lower;
+  for (char ch : name) lower += static_cast<char>(std::tolower(static_cast<unsigned char>(ch)));
+  static const char* const kWords[] = {"y",     "yes", "n",   "no",   "true",
+                                       "false", "on",  "off", "null", "~"};
+  bool plain = !name.empty() && std::isalpha(static_cast<unsigned char>(name[0])) != 0;
+  for (const char* w : kWords) plain = plain && lower != w;
+  return plain ? name : "\"" + name + "\"";
+}
+
+// ROS's camera_info YAML (camera_calibration_parsers), by hand as well.
 std::string Ros(const CalibrationFile& c, const ExportOptions& o) {
   const Intrinsics& k = c.solution.calibration.intrinsics;
-  YAML::Emitter out;
-  out.SetDoublePrecision(17);
-  out << YAML::BeginMap;
-  out << YAML::Key << "image_width" << YAML::Value << c.image_size.width;
-  out << YAML::Key << "image_height" << YAML::Value << c.image_size.height;
-  out << YAML::Key << "camera_name" << YAML::Value << o.camera_name;
-  Matrix(out, "camera_matrix", 3, 3, {k.ku, k.skew, k.u0, 0, k.kv, k.v0, 0, 0, 1});
-  out << YAML::Key << "distortion_model" << YAML::Value << "plumb_bob";
-  Matrix(out, "distortion_coefficients", 1, 5, Distortion(k));
-  Matrix(out, "rectification_matrix", 3, 3, {1, 0, 0, 0, 1, 0, 0, 0, 1});
+  std::string out;
+  out += "image_width: " + std::to_string(c.image_size.width) + "\n";
+  out += "image_height: " + std::to_string(c.image_size.height) + "\n";
+  out += "camera_name: " + YamlName(o.camera_name) + "\n";
+  out += RosMatrix("camera_matrix", 3, 3, {k.ku, k.skew, k.u0, 0, k.kv, k.v0, 0, 0, 1});
+  out += "distortion_model: plumb_bob\n";
+  out += RosMatrix("distortion_coefficients", 1, 5, Distortion(k));
+  out += RosMatrix("rectification_matrix", 3, 3, {1, 0, 0, 0, 1, 0, 0, 0, 1});
   // Monocular and unrectified: P is K with a zero fourth column.
-  Matrix(out, "projection_matrix", 3, 4, {k.ku, k.skew, k.u0, 0, 0, k.kv, k.v0, 0, 0, 0, 1, 0});
-  out << YAML::EndMap;
-  return std::string(out.c_str()) + "\n";
+  out +=
+      RosMatrix("projection_matrix", 3, 4, {k.ku, k.skew, k.u0, 0, 0, k.kv, k.v0, 0, 0, 0, 1, 0});
+  return out;
 }
 
 std::string Tf(const CalibrationFile& c, const ExportOptions& o) {

@@ -14,7 +14,6 @@
 #include <future>
 #include <optional>
 
-#include "pthead/calib/detect.h"
 #include "pthead/calib/json_io.h"
 
 namespace pthead::calib {
@@ -355,9 +354,9 @@ Status WriteSession(const Session& s, const fs::path& session_json) {
 
 namespace {
 
-// One view's points: its measured `points`, or its chart detected in its image.
+// One view's points: its measured `points`, or its chart found in its image.
 Result<View> BuildView(const Session& session, size_t k, const fs::path& folder,
-                       std::int64_t max_image_pixels) {
+                       const ChartFinder& find, std::int64_t max_image_pixels) {
   const SessionView& sv = session.views[k];
   View v;
   v.base_from_robot = BaseFromRobot(session, sv);
@@ -376,21 +375,17 @@ Result<View> BuildView(const Session& session, size_t k, const fs::path& folder,
                          ": a points chart cannot be detected in an image; give the "
                          "view's measured points");
   }
+  if (!find) {
+    return MakeError(ErrorCode::kInvalidArgument,
+                     label +
+                         ": this program does not read images; give the view's measured "
+                         "points, or solve the session with pthead-calibrate");
+  }
   std::error_code ec;
   if (!fs::exists(path, ec)) {
     return MakeError(ErrorCode::kNotFound, label + ": image file " + path.string() + " not found");
   }
-  auto read = ReadImage(path, max_image_pixels);
-  if (!read) return read.error().With(label);
-  const cv::Mat& image = *read;
-  if (image.cols != session.image_size.width || image.rows != session.image_size.height) {
-    return MakeError(ErrorCode::kInvalidArgument,
-                     label + ": the image is " + std::to_string(image.cols) + "x" +
-                         std::to_string(image.rows) + " but the session's image_size is " +
-                         std::to_string(session.image_size.width) + "x" +
-                         std::to_string(session.image_size.height));
-  }
-  auto corners = DetectChessboard(image, session.chart.cols, session.chart.rows);
+  auto corners = find(path, session, max_image_pixels);
   if (!corners) return corners.error().With(label);
   v.world = session.chart.WorldPoints();
   v.image = *corners;
@@ -400,14 +395,14 @@ Result<View> BuildView(const Session& session, size_t k, const fs::path& folder,
 }  // namespace
 
 Result<Problem> BuildProblem(const Session& session, const fs::path& folder,
-                             std::int64_t max_image_pixels) {
+                             const ChartFinder& find, std::int64_t max_image_pixels) {
   // Views are independent: detect them on all cores. A view of measured
   // points is built where it is, not on a thread (that costs more than it).
   std::vector<std::future<Result<View>>> views;
   for (size_t k = 0; k < session.views.size(); ++k) {
     const bool measured = !session.views[k].world.empty();
     views.push_back(std::async(measured ? std::launch::deferred : std::launch::async, BuildView,
-                               std::cref(session), k, folder, max_image_pixels));
+                               std::cref(session), k, folder, std::cref(find), max_image_pixels));
   }
   Problem problem;
   problem.image_size = session.image_size;

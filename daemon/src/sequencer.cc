@@ -7,6 +7,7 @@
 #include <thread>
 
 #include "pthead/calib/detect.h"
+#include "pthead/calib/images.h"
 #include "pthead/daemon/planner.h"
 #include "pthead/daemon/threads.h"
 #include "pthead/image/codec.h"

@@ -87,6 +87,16 @@ TEST(Exports, RosCameraInfoReadsBackWithYamlCpp) {
             (std::vector<double>{k.ku, k.skew, k.u0, 0, 0, k.kv, k.v0, 0, 0, 0, 1, 0}));
   EXPECT_FALSE(Export(c, ExportFormat::kRos, {"head cam", "a", "b"}).ok());
   EXPECT_FALSE(Export(c, ExportFormat::kRos, {"", "a", "b"}).ok());
+  // Names a YAML reader would take for a number, a boolean or null stay
+  // strings; others are written plain, as ROS writes them.
+  for (const char* name : {"123", "yes", "Off", "null", "0x1F", "_cam"}) {
+    auto named = Export(c, ExportFormat::kRos, {name, "a", "b"});
+    ASSERT_TRUE(named.ok()) << name;
+    const YAML::Node node = YAML::Load(*named)["camera_name"];
+    EXPECT_EQ(node.Tag(), "!") << name << " is written plain: " << *named;
+    EXPECT_EQ(node.as<std::string>(), name);
+  }
+  EXPECT_NE(text->find("camera_name: head_cam\n"), std::string::npos);
 }
 
 // `n` numbers read from `text` after the first `marker` (empty when absent).

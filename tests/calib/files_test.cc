@@ -1,4 +1,6 @@
 #include "pthead/calib/files.h"
+#include "pthead/calib/image_file.h"
+#include "pthead/calib/images.h"
 
 #include <gtest/gtest.h>
 

@@ -25,6 +25,7 @@
 #include "pthead/calib/detect.h"
 #include "pthead/calib/files.h"
 #include "pthead/calib/image_file.h"
+#include "pthead/calib/images.h"
 #include "pthead/calib/problem.h"
 #include "test_support.h"
 

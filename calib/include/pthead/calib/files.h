@@ -10,13 +10,13 @@
 #include <Eigen/Core>
 #include <cstdint>
 #include <filesystem>
+#include <functional>
 #include <nlohmann/json.hpp>
 #include <optional>
 #include <string>
 #include <string_view>
 #include <vector>
 
-#include "pthead/calib/image_file.h"
 #include "pthead/calib/problem.h"
 #include "pthead/calib/solver.h"
 #include "pthead/files.h"
@@ -25,6 +25,10 @@
 namespace pthead::calib {
 
 inline constexpr const char* kSessionFormat = "pthead-session/1";
+// The default bound on an image's pixels: above the largest machine-vision
+// sensors in use (about 25 Mpx), far below what takes the memory of a small
+// host.
+inline constexpr std::int64_t kMaxImagePixels = 40'000'000;
 inline constexpr const char* kCalibrationFormat = "pthead-calibration/1";
 // A calibration.json is some 30 KB; a larger one is damaged or hostile.
 inline constexpr std::uint64_t kMaxCalibrationBytes = 1u << 20;
@@ -73,10 +77,20 @@ std::optional<PanTilt> PanTiltOf(const Session& session, const SessionView& view
 Result<Session> ReadSession(const std::filesystem::path& session_json);
 Status WriteSession(const Session& session, const std::filesystem::path& session_json);
 
+// Finds a chessboard chart's inner corners, in the chart's order, in a view's
+// image file whose header claims at most `max_image_pixels`, and checks the
+// image's size against the session's: what a session of images needs beyond
+// its JSON. pthead/calib/images.h's FindChartInImage does it with OpenCV.
+using ChartFinder = std::function<Result<std::vector<Eigen::Vector2d>>(
+    const std::filesystem::path& image, const Session& session, std::int64_t max_image_pixels)>;
+
 // The solver's problem from a session: each view's `points`, or its chart
-// detected in its `image` (relative to `folder`, at most `max_image_pixels`
-// by its header).
+// found by `find` in its `image` (relative to `folder`). Views of images are
+// found on threads of their own. With no `find`, a view of an image is
+// refused with kInvalidArgument. (pthead/calib/images.h has the overload
+// that finds with OpenCV.)
 Result<Problem> BuildProblem(const Session& session, const std::filesystem::path& folder,
+                             const ChartFinder& find,
                              std::int64_t max_image_pixels = kMaxImagePixels);
 
 // A calibration result, as calibration.json holds it.

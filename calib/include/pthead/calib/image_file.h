@@ -5,13 +5,10 @@
 #include <filesystem>
 #include <opencv2/core.hpp>
 
+#include "pthead/calib/files.h"  // kMaxImagePixels
 #include "pthead/result.h"
 
 namespace pthead::calib {
-
-// The default bound: above the largest machine-vision sensors in use
-// (about 25 Mpx), far below what takes the memory of a small host.
-constexpr std::int64_t kMaxImagePixels = 40'000'000;
 
 // Reads and decodes an image (8 or 16 bits, as stored) whose header claims
 // at most `max_pixels`; errors name the file, and say the size and the
