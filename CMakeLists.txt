@@ -21,11 +21,17 @@ option(PTHEAD_BUILD_BENCH "Build the benchmarks under bench/" ON)
 option(PTHEAD_FUZZ "Build the libFuzzer targets under fuzz/ (clang only)" OFF)
 
 set(CMAKE_RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/bin)
+# pthead-calibrate's images module (tools/) is a shared object made of the
+# static module libraries: they are compiled position-independent.
+set(CMAKE_POSITION_INDEPENDENT_CODE ON)
 
 list(APPEND CMAKE_MODULE_PATH ${CMAKE_SOURCE_DIR}/cmake)
 include(PtheadOptions)
 include(PtheadDependencies)
 include(GNUInstallDirs)
+# Where pthead-calibrate finds its images module, from its own folder.
+file(RELATIVE_PATH PTHEAD_IMAGES_MODULE_DIR ${CMAKE_INSTALL_FULL_BINDIR}
+     ${CMAKE_INSTALL_FULL_LIBDIR}/pthead)
 
 # Modules, in dependency order: each depends only on those above it.
 add_subdirectory(base)      # Result/Error vocabulary, version

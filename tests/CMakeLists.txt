@@ -55,6 +55,8 @@ pthead_test(daemon_test SOURCES daemon/config_test.cc daemon/devices_test.cc dae
   daemon/service_test.cc daemon/store_test.cc
   drivers/fake_v4l2.cc LIBS pthead::daemon opencv_imgcodecs)
 pthead_test(tools_test SOURCES tools/cli_test.cc LIBS pthead::protocol nlohmann_json::nlohmann_json)
+target_compile_definitions(tools_test PRIVATE
+  PTHEAD_IMAGES_MODULE="${PTHEAD_IMAGES_MODULE_DIR}/pthead-calibrate-images.so")
 add_dependencies(tools_test ptheadd ptheadctl pthead-calibrate pthead-synth pthead-sim-ptu)
 pthead_test(sim_test SOURCES sim/scene_test.cc sim/unit_and_camera_test.cc sim/ptu_firmware_test.cc
   LIBS pthead::sim pthead::calib_images)

@@ -10,13 +10,10 @@
 #include <nlohmann/json.hpp>
 
 #include "cli_checks.h"
-#include "pthead/calib/detect.h"
+#include "images_module.h"
 #include "pthead/calib/exports.h"
 #include "pthead/calib/files.h"
-#include "pthead/calib/image_file.h"
-#include "pthead/calib/images.h"
 #include "pthead/calib/verify.h"
-#include "pthead/report/report.h"
 #include "pthead/version.h"
 #include "verification_text.h"
 
@@ -103,9 +100,17 @@ void PrintSummary(const calib::Solution& s, size_t views, size_t points, const s
   std::printf("wrote %s\n", out.c_str());
 }
 
-// Writes `r` into `dir` and says where; false (having said why) when it fails.
-bool WriteReport(const report::Report& r, const std::string& dir) {
-  auto index = report::Write(r, dir);
+// Finds a view's chart in its image with the images module, which is loaded
+// (once) by the first view of an image: never for a session of points.
+Result<std::vector<Eigen::Vector2d>> FindChart(const fs::path& image, const calib::Session& session,
+                                               std::int64_t max_image_pixels) {
+  auto module = tools::LoadImagesModule();
+  if (!module) return module.error();
+  return (*module)->find_chart(image, session, max_image_pixels);
+}
+
+// Says where the report was written; false (having said why) when it was not.
+bool SayReport(const Result<fs::path>& index) {
   if (!index) {
     std::cerr << "pthead-calibrate: the report was not written: " << index.error().message << "\n";
     return false;
@@ -146,7 +151,7 @@ int Solve(const SolveArgs& args) {
   if (!fs::is_directory(folder)) return Fail(args.dir + ": not a session folder");
   auto session = calib::ReadSession(folder / "session.json");
   if (!session) return Fail(session.error().message);
-  auto problem = calib::BuildProblem(*session, folder, args.max_image_pixels);
+  auto problem = calib::BuildProblem(*session, folder, FindChart, args.max_image_pixels);
   if (!problem) return Fail((folder / "session.json").string() + ": " + problem.error().message);
   auto solution = calib::Solve(*problem, options);
   if (!solution) return Fail("the calibration failed: " + solution.error().message);
@@ -166,10 +171,9 @@ int Solve(const SolveArgs& args) {
   for (const auto& v : problem->views) points += v.world.size();
   PrintSummary(*solution, problem->views.size(), points, out.string());
   if (!args.report.empty()) {
-    auto images = report::SessionImages(*session, folder);
-    if (!images) return Fail(images.error().message);
-    if (!WriteReport(report::CalibrationReport(file, *problem, session->chart, *images),
-                     args.report)) {
+    auto module = tools::LoadImagesModule();
+    if (!module) return Fail("the report was not written: " + module.error().message);
+    if (!SayReport((*module)->calibration_report(file, *problem, *session, folder, args.report))) {
       return kExitError;
     }
   }
@@ -213,7 +217,7 @@ int Verify(const VerifyArgs& args, std::int64_t max_image_pixels) {
   if (!fs::is_directory(folder)) return Fail(args.dir + ": not a session folder");
   auto session = calib::ReadSession(folder / "session.json");
   if (!session) return Fail(session.error().message);
-  auto problem = calib::BuildProblem(*session, folder, max_image_pixels);
+  auto problem = calib::BuildProblem(*session, folder, FindChart, max_image_pixels);
   if (!problem) return Fail((folder / "session.json").string() + ": " + problem.error().message);
   std::vector<calib::VerifyView> views;
   for (size_t k = 0; k < problem->views.size(); ++k) {
@@ -240,11 +244,10 @@ int Verify(const VerifyArgs& args, std::int64_t max_image_pixels) {
     tools::PrintVerification(out);
   }
   if (!args.report.empty()) {
-    auto images = report::SessionImages(*session, folder);
-    if (!images) return Fail(images.error().message);
-    if (!WriteReport(
-            report::VerificationReport(*verification, *file, views, session->chart, *images),
-            args.report)) {
+    auto module = tools::LoadImagesModule();
+    if (!module) return Fail("the report was not written: " + module.error().message);
+    if (!SayReport((*module)->verification_report(*verification, *file, views, *session, folder,
+                                                  args.report))) {
       return kExitError;
     }
   }
@@ -276,20 +279,11 @@ int Detect(const std::string& image_path, const std::string& chart, std::int64_t
         "--chart must be chessboard:COLSxROWS (inner corners), for example chessboard:9x6");
   }
   if (!fs::exists(image_path)) return Fail(image_path + ": no such file");
-  auto image = calib::ReadImage(image_path, max_pixels);
-  if (!image) return Fail(image.error().message);
-  auto corners = calib::DetectChessboard(*image, cols, rows);
-  nlohmann::json out;
-  if (corners) {
-    out["found"] = true;
-    out["points"] = nlohmann::json::array();
-    for (const auto& c : *corners) out["points"].push_back({c.x(), c.y()});
-  } else if (corners.error().code == ErrorCode::kChartNotFound) {
-    out = {{"found", false}, {"reason", corners.error().message}};
-  } else {
-    return Fail(image_path + ": " + corners.error().message);
-  }
-  std::cout << out.dump() << "\n";
+  auto module = tools::LoadImagesModule();
+  if (!module) return Fail(module.error().message);
+  auto out = (*module)->detect(image_path, cols, rows, max_pixels);
+  if (!out) return Fail(out.error().message);
+  std::cout << out->dump() << "\n";
   return 0;
 }
 

@@ -232,6 +232,70 @@ TEST_F(Cli, DetectPrintsCornersOrTheReason) {
   }
 }
 
+// pthead-calibrate links neither OpenCV nor Cairo: a session of measured
+// points is solved without them, and only images (a view of an image, a
+// report, detect) load the images module, and OpenCV with it. Without the
+// module, those say what is missing, and points still solve.
+TEST_F(Cli, CalibrateLoadsOpenCvOnlyForImages) {
+  EXPECT_EQ(Sh("readelf -d " + Bin("pthead-calibrate") + " | grep -c -E 'opencv|cairo'").out,
+            "0\n");
+  const fs::path points = dir_ / "points", images = dir_ / "images";
+  nlohmann::json config = nlohmann::json::parse(std::ifstream(Config()));
+  nlohmann::json grid = nlohmann::json::array();
+  for (int j = 0; j < 6; ++j) {
+    for (int i = 0; i < 9; ++i) grid.push_back({i * 0.025, j * 0.025, 0.0});
+  }
+  config["chart"] = {{"type", "points"}, {"points", grid}};
+  std::ofstream(dir_ / "points.json") << config.dump();
+  ASSERT_EQ(Sh(Bin("pthead-synth") + " --config " + (dir_ / "points.json").string() + " --out " +
+               points.string())
+                .code,
+            0);
+  ASSERT_EQ(Sh(Bin("pthead-synth") + " --config " + Config() + " --out " + images.string()).code,
+            0);
+  // The objects the loader maps (LD_DEBUG=files names each one).
+  auto loaded = [&](const std::string& command) {
+    const Outcome r =
+        Sh("LD_DEBUG=files " + command + " 2>&1 >/dev/null | grep -c 'file=.*opencv'");
+    return r.out != "0\n";
+  };
+  const std::string solve = Bin("pthead-calibrate") + " solve ";
+  EXPECT_FALSE(loaded(solve + points.string() + " -o " + (dir_ / "p.json").string()));
+  EXPECT_TRUE(loaded(solve + images.string() + " -o " + (dir_ / "i.json").string()));
+  EXPECT_TRUE(loaded(solve + points.string() + " -o " + (dir_ / "p.json").string() + " --report " +
+                     (dir_ / "report").string()));
+
+  // The tool alone, its module not beside it.
+  const fs::path alone = dir_ / "alone" / "bin" / "pthead-calibrate";
+  fs::create_directories(alone.parent_path());
+  fs::copy_file(Bin("pthead-calibrate"), alone);
+  const Outcome solved =
+      Sh(alone.string() + " solve " + points.string() + " -o " + (dir_ / "alone.json").string());
+  EXPECT_EQ(solved.code, 0) << solved.out;
+  EXPECT_TRUE(fs::exists(dir_ / "alone.json"));
+  for (const std::string& command :
+       {" solve " + images.string() + " -o " + (dir_ / "x.json").string(),
+        " solve " + points.string() + " -o " + (dir_ / "x.json").string() + " --report " +
+            (dir_ / "r").string(),
+        " detect " + (images / "view-0.png").string() + " --chart chessboard:9x6"}) {
+    const Outcome r = Sh(alone.string() + command);
+    EXPECT_EQ(r.code, 1) << command << ": " << r.out;
+    EXPECT_NE(r.out.find("images need pthead's images module, which did not load: "),
+              std::string::npos)
+        << r.out;
+    EXPECT_NE(r.out.find("pthead-calibrate-images.so"), std::string::npos) << r.out;
+    EXPECT_NE(r.out.find("reinstall pthead"), std::string::npos) << r.out;
+  }
+  // A module of another kind in its place is refused, not called.
+  const fs::path module = alone.parent_path() / PTHEAD_IMAGES_MODULE;
+  fs::create_directories(module.parent_path());
+  fs::copy_file("/lib/x86_64-linux-gnu/libz.so.1", module);
+  const Outcome wrong =
+      Sh(alone.string() + " solve " + images.string() + " -o " + (dir_ / "x.json").string());
+  EXPECT_EQ(wrong.code, 1) << wrong.out;
+  EXPECT_NE(wrong.out.find("is not pthead's images module"), std::string::npos) << wrong.out;
+}
+
 TEST_F(Cli, SolveErrorsAreOneClearSentence) {
   Outcome r = Sh(Bin("pthead-calibrate") + " solve " + (dir_ / "nothing").string());
   EXPECT_EQ(r.code, 1);
