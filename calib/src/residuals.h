@@ -7,6 +7,7 @@
 
 #include <Eigen/Core>
 #include <algorithm>
+#include <array>
 #include <vector>
 
 #include "pthead/calib/camera_model.h"
@@ -20,6 +21,10 @@ namespace pthead::calib::internal {
 // arguments): every residual below reads its blocks by these offsets.
 inline constexpr int kPixelResidual = 2;                 // u and v
 inline constexpr int kIntrinsicsBlock = kNumIntrinsics;  // camera_model.h's IntrinsicIndex
+// The pinhole model's intrinsics, the block's first four members: a pinhole
+// solve gives its residuals a block of these alone, so that automatic
+// differentiation carries 6 fewer derivatives through every operation.
+inline constexpr int kPinholeBlock = kV0 + 1;
 inline constexpr int kRigidBlock = 6;       // rotation vector [0, 3), translation [3, 6)
 inline constexpr int kKinematicsBlock = 2;  // axis_skew_rad, axis_offset_m
 inline constexpr int kPosePriorResidual = kRigidBlock;  // a correction, member by member
@@ -57,14 +62,22 @@ struct ViewPoints {
   std::vector<Eigen::Vector3d> world;
   std::vector<Eigen::Vector2d> observed;
   double inv_sigma = 1.0;
+  // The intrinsics past a residual's block (an N < kIntrinsicsBlock block):
+  // constants, zero where the model does not estimate them.
+  std::array<double, kIntrinsicsBlock> fixed{};
 
   [[nodiscard]] int num_residuals() const {
     return kPixelResidual * static_cast<int>(world.size());
   }
 
-  // residual[2j, 2j + 1] = (project(chain(world[j])) - observed[j]) * inv_sigma
-  template <typename T, typename Chain>
-  void Project(const T* intrinsics, const Chain& chain, T* residual) const {
+  // residual[2j, 2j + 1] = (project(chain(world[j])) - observed[j]) * inv_sigma,
+  // with the first N intrinsics from `block` and the others `fixed`.
+  template <int N, typename T, typename Chain>
+  void Project(const T* block, const Chain& chain, T* residual) const {
+    static_assert(N > kV0 && N <= kIntrinsicsBlock);
+    T intrinsics[kIntrinsicsBlock];
+    for (int i = 0; i < N; ++i) intrinsics[i] = block[i];
+    for (int i = N; i < kIntrinsicsBlock; ++i) intrinsics[i] = T(fixed[static_cast<size_t>(i)]);
     const T zero[3] = {T(0), T(0), T(0)};
     T o[3], e[3][3];
     chain(zero, o);
@@ -86,13 +99,15 @@ struct ViewPoints {
   }
 };
 
-// View 0 (equation 5): the points through camera_0_from_world.
+// View 0 (equation 5): the points through camera_0_from_world. N: the
+// intrinsics block's size (kIntrinsicsBlock, or kPinholeBlock).
+template <int N = kIntrinsicsBlock>
 struct View0Residual {
   ViewPoints points;
 
   template <typename T>
   bool operator()(const T* intrinsics, const T* camera0_from_world, T* residual) const {
-    points.Project(
+    points.Project<N>(
         intrinsics, [&](const T* pw, T* pc) { Apply(camera0_from_world, pw, pc); }, residual);
     return true;
   }
@@ -101,6 +116,7 @@ struct View0Residual {
 // View k > 0 (equations 6, 7): camera_k_from_world = X * D_k^-1 * M_k * D_0
 // * X^-1 * camera_0_from_world, where M_k = robot_k_from_base * base_from_robot_0
 // as measured and D are the pose corrections (zero for exact poses).
+template <int N = kIntrinsicsBlock>
 struct ViewKResidual {
   ViewPoints points;
   Rigid robot_k_from_robot_0;
@@ -109,7 +125,7 @@ struct ViewKResidual {
   template <typename T>
   bool operator()(const T* intrinsics, const T* camera_from_robot, const T* camera0_from_world,
                   const T* correction0, const T* correctionk, T* residual) const {
-    points.Project(
+    points.Project<N>(
         intrinsics,
         [&](const T* pw, T* pc) {
           Chain(camera_from_robot, camera0_from_world, correction0, correctionk, pw, pc);
@@ -122,7 +138,7 @@ struct ViewKResidual {
   template <typename T>
   bool operator()(const T* intrinsics, const T* camera_from_robot, const T* camera0_from_world,
                   T* residual) const {
-    points.Project(
+    points.Project<N>(
         intrinsics,
         [&](const T* pw, T* pc) {
           Chain<T>(camera_from_robot, camera0_from_world, nullptr, nullptr, pw, pc);
@@ -191,6 +207,7 @@ void RobotKFromRobot0(const T* kinematics, const PanTilt& view0, const PanTilt& 
 
 // View k > 0 under the `axes` kinematics (equations 6, 7 with robot_k_from
 // robot_0 a function of the skew and offset): exact poses only.
+template <int N = kIntrinsicsBlock>
 struct ViewKAxesResidual {
   ViewPoints points;
   PanTilt view0, viewk;
@@ -198,7 +215,7 @@ struct ViewKAxesResidual {
   template <typename T>
   bool operator()(const T* intrinsics, const T* camera_from_robot, const T* camera0_from_world,
                   const T* kinematics, T* residual) const {
-    points.Project(
+    points.Project<N>(
         intrinsics,
         [&](const T* pw, T* pc) {
           T p1[3], p2[3], p3[3];

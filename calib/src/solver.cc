@@ -7,7 +7,6 @@
 #include <atomic>
 #include <chrono>
 #include <cmath>
-#include <future>
 #include <memory>
 #include <random>
 #include <thread>
@@ -27,6 +26,7 @@ using internal::ViewPoints;
 
 using internal::kIntrinsicsBlock;
 using internal::kKinematicsBlock;
+using internal::kPinholeBlock;
 using internal::kPixelResidual;
 using internal::kPosePriorResidual;
 using internal::kRigidBlock;
@@ -60,14 +60,31 @@ Rigid FromBlock(const double* b) {
   return {RotationFromVector(Eigen::Vector3d(b[0], b[1], b[2])), Eigen::Vector3d(b[3], b[4], b[5])};
 }
 
-ViewPoints PointsOf(const View& v, double inv_sigma) { return {v.world, v.image, inv_sigma}; }
+ViewPoints PointsOf(const View& v, double inv_sigma,
+                    const std::array<double, kNumIntrinsics>& intrinsics) {
+  return {v.world, v.image, inv_sigma, intrinsics};
+}
 
-// A view's points through camera_from_world alone, in pixels.
-ceres::CostFunction* View0Cost(const View& v) {
-  ViewPoints points = PointsOf(v, 1.0);
+// The size of the intrinsics block of a model's residuals: a pinhole's
+// residuals take ku, kv, u0 and v0 alone (residuals.h's kPinholeBlock).
+int IntrinsicsBlockSize(CameraModel model) {
+  return model == CameraModel::kPinhole ? kPinholeBlock : kIntrinsicsBlock;
+}
+
+// A view's points through camera_from_world alone, in pixels, over an
+// intrinsics block of `block` members (kPinholeBlock or kIntrinsicsBlock),
+// the others held at `intrinsics`.
+ceres::CostFunction* View0Cost(const View& v, int block,
+                               const std::array<double, kNumIntrinsics>& intrinsics) {
+  ViewPoints points = PointsOf(v, 1.0, intrinsics);
   const int n = points.num_residuals();
-  return new ceres::AutoDiffCostFunction<View0Residual, ceres::DYNAMIC, kIntrinsicsBlock,
-                                         kRigidBlock>(new View0Residual{std::move(points)}, n);
+  if (block == kPinholeBlock) {
+    return new ceres::AutoDiffCostFunction<View0Residual<kPinholeBlock>, ceres::DYNAMIC,
+                                           kPinholeBlock, kRigidBlock>(
+        new View0Residual<kPinholeBlock>{std::move(points)}, n);
+  }
+  return new ceres::AutoDiffCostFunction<View0Residual<>, ceres::DYNAMIC, kIntrinsicsBlock,
+                                         kRigidBlock>(new View0Residual<>{std::move(points)}, n);
 }
 
 // The Ceres problem of one calibration, over parameter blocks it owns.
@@ -94,8 +111,12 @@ class CalibrationProblem {
     }
     free_intrinsics_ = free;
     model_ = options.model;
-    problem_.AddParameterBlock(intrinsics_.data(), kNumIntrinsics,
-                               new ceres::SubsetManifold(kNumIntrinsics, constant));
+    if (IntrinsicsBlockSize(model_) == kPinholeBlock) {
+      problem_.AddParameterBlock(intrinsics_.data(), kPinholeBlock);
+    } else {
+      problem_.AddParameterBlock(intrinsics_.data(), kNumIntrinsics,
+                                 new ceres::SubsetManifold(kNumIntrinsics, constant));
+    }
     problem_.AddParameterBlock(camera_from_robot_.data(), kRigidBlock);
     problem_.AddParameterBlock(camera0_from_world_.data(), kRigidBlock);
     if (axes_) problem_.AddParameterBlock(kinematics_.data(), kKinematicsBlock);
@@ -113,42 +134,10 @@ class CalibrationProblem {
       }
     }
 
-    const double inv_sigma = 1.0 / sigma_px;
-    const Rigid& base_from_robot_0 = problem.views[0].base_from_robot;
-    for (size_t k = 0; k < problem.views.size(); ++k) {
-      const View& v = problem.views[k];
-      if (v.world.empty()) continue;
-      const Rigid robot_k_from_robot_0 = v.base_from_robot.Inverse() * base_from_robot_0;
-      ViewPoints points = PointsOf(v, inv_sigma);
-      const int n = points.num_residuals();
-      if (k == 0) {
-        problem_.AddResidualBlock(
-            new ceres::AutoDiffCostFunction<View0Residual, ceres::DYNAMIC, kIntrinsicsBlock,
-                                            kRigidBlock>(new View0Residual{std::move(points)}, n),
-            nullptr, intrinsics_.data(), camera0_from_world_.data());
-      } else if (axes_) {  // every view has its angles (Refine checks)
-        problem_.AddResidualBlock(
-            new ceres::AutoDiffCostFunction<ViewKAxesResidual, ceres::DYNAMIC, kIntrinsicsBlock,
-                                            kRigidBlock, kRigidBlock, kKinematicsBlock>(
-                new ViewKAxesResidual{std::move(points), *problem.views[0].pan_tilt, *v.pan_tilt},
-                n),
-            nullptr, intrinsics_.data(), camera_from_robot_.data(), camera0_from_world_.data(),
-            kinematics_.data());
-      } else if (problem.views[0].pose_exact && v.pose_exact) {
-        problem_.AddResidualBlock(
-            new ceres::AutoDiffCostFunction<ViewKResidual, ceres::DYNAMIC, kIntrinsicsBlock,
-                                            kRigidBlock, kRigidBlock>(
-                new ViewKResidual{std::move(points), robot_k_from_robot_0}, n),
-            nullptr, intrinsics_.data(), camera_from_robot_.data(), camera0_from_world_.data());
-      } else {
-        problem_.AddResidualBlock(
-            new ceres::AutoDiffCostFunction<ViewKResidual, ceres::DYNAMIC, kIntrinsicsBlock,
-                                            kRigidBlock, kRigidBlock, kRigidBlock, kRigidBlock>(
-                new ViewKResidual{std::move(points), robot_k_from_robot_0}, n),
-            nullptr, intrinsics_.data(), camera_from_robot_.data(), camera0_from_world_.data(),
-            corrections_[0].data(), corrections_[k].data());
-      }
-      num_points_ += v.world.size();
+    if (IntrinsicsBlockSize(model_) == kPinholeBlock) {
+      AddViews<kPinholeBlock>(problem, 1.0 / sigma_px);
+    } else {
+      AddViews<kIntrinsicsBlock>(problem, 1.0 / sigma_px);
     }
   }
 
@@ -247,6 +236,48 @@ class CalibrationProblem {
   [[nodiscard]] bool axes() const { return axes_; }
 
  private:
+  // One residual block a view (residuals.h), over an intrinsics block of N.
+  template <int N>
+  void AddViews(const Problem& problem, double inv_sigma) {
+    const Rigid& base_from_robot_0 = problem.views[0].base_from_robot;
+    for (size_t k = 0; k < problem.views.size(); ++k) {
+      const View& v = problem.views[k];
+      if (v.world.empty()) continue;
+      const Rigid robot_k_from_robot_0 = v.base_from_robot.Inverse() * base_from_robot_0;
+      ViewPoints points = PointsOf(v, inv_sigma, intrinsics_);
+      const int n = points.num_residuals();
+      if (k == 0) {
+        problem_.AddResidualBlock(
+            new ceres::AutoDiffCostFunction<View0Residual<N>, ceres::DYNAMIC, N, kRigidBlock>(
+                new View0Residual<N>{std::move(points)}, n),
+            nullptr, intrinsics_.data(), camera0_from_world_.data());
+      } else if (axes_) {  // every view has its angles (Refine checks)
+        problem_.AddResidualBlock(
+            new ceres::AutoDiffCostFunction<ViewKAxesResidual<N>, ceres::DYNAMIC, N, kRigidBlock,
+                                            kRigidBlock, kKinematicsBlock>(
+                new ViewKAxesResidual<N>{std::move(points), *problem.views[0].pan_tilt,
+                                         *v.pan_tilt},
+                n),
+            nullptr, intrinsics_.data(), camera_from_robot_.data(), camera0_from_world_.data(),
+            kinematics_.data());
+      } else if (problem.views[0].pose_exact && v.pose_exact) {
+        problem_.AddResidualBlock(
+            new ceres::AutoDiffCostFunction<ViewKResidual<N>, ceres::DYNAMIC, N, kRigidBlock,
+                                            kRigidBlock>(
+                new ViewKResidual<N>{std::move(points), robot_k_from_robot_0}, n),
+            nullptr, intrinsics_.data(), camera_from_robot_.data(), camera0_from_world_.data());
+      } else {
+        problem_.AddResidualBlock(
+            new ceres::AutoDiffCostFunction<ViewKResidual<N>, ceres::DYNAMIC, N, kRigidBlock,
+                                            kRigidBlock, kRigidBlock, kRigidBlock>(
+                new ViewKResidual<N>{std::move(points), robot_k_from_robot_0}, n),
+            nullptr, intrinsics_.data(), camera_from_robot_.data(), camera0_from_world_.data(),
+            corrections_[0].data(), corrections_[k].data());
+      }
+      num_points_ += v.world.size();
+    }
+  }
+
   ceres::Problem problem_;
   std::array<double, kNumIntrinsics> intrinsics_{};
   RigidBlock camera_from_robot_{};
@@ -392,7 +423,15 @@ Status ComputeUncertainty(CalibrationProblem& cp, double variance_scale, Uncerta
   Eigen::VectorXd scale = J.colwise().norm().transpose();
   for (Eigen::Index i = 0; i < scale.size(); ++i) scale(i) = scale(i) > 0 ? 1.0 / scale(i) : 1.0;
   const Eigen::MatrixXd Js = J * scale.asDiagonal();
-  const Eigen::JacobiSVD<Eigen::MatrixXd> svd(Js, Eigen::ComputeThinV);
+  // The SVD of Js's n x n triangle R (Js = Q R, Q orthonormal), whose
+  // singular values and right vectors are Js's: a QR of the tall matrix and
+  // a small SVD, where Jacobi's SVD of the tall one took several times as
+  // long.
+  const Eigen::HouseholderQR<Eigen::MatrixXd> qr(Js);
+  const Eigen::Index n_cols = Js.cols();
+  const Eigen::MatrixXd R =
+      qr.matrixQR().topRows(std::min(Js.rows(), n_cols)).triangularView<Eigen::Upper>();
+  const Eigen::JacobiSVD<Eigen::MatrixXd> svd(R, Eigen::ComputeThinV);
   const Eigen::VectorXd sv = svd.singularValues();
   if (sv.size() == 0 || sv(sv.size() - 1) < 1e-9 * sv(0)) {
     return MakeError(ErrorCode::kDegenerate,
@@ -453,7 +492,8 @@ double SingleViewRms(const Problem& problem, size_t k, const Intrinsics& intrins
   ceres::Problem p;
   const View& v = problem.views[k];
   if (v.world.empty()) return 0.0;
-  p.AddResidualBlock(View0Cost(v), nullptr, intr.data(), pose.data());
+  // The intrinsics held: a block of the first four, the others constants.
+  p.AddResidualBlock(View0Cost(v, kPinholeBlock, intr), nullptr, intr.data(), pose.data());
   p.SetParameterBlockConstant(intr.data());
   ceres::Solver::Options so;
   so.linear_solver_type = kLinearSolver;
@@ -630,8 +670,13 @@ Result<double> FreePoseRms(const Problem& problem, const Calibration& start,
     if (std::find(free.begin(), free.end(), i) == free.end()) constant.push_back(i);
   }
   ceres::Problem p;
-  p.AddParameterBlock(intrinsics.data(), kNumIntrinsics,
-                      new ceres::SubsetManifold(kNumIntrinsics, constant));
+  const int block = IntrinsicsBlockSize(options.model);
+  if (block == kPinholeBlock) {
+    p.AddParameterBlock(intrinsics.data(), kPinholeBlock);
+  } else {
+    p.AddParameterBlock(intrinsics.data(), kNumIntrinsics,
+                        new ceres::SubsetManifold(kNumIntrinsics, constant));
+  }
   auto ordering = std::make_shared<ceres::ParameterBlockOrdering>();
   ordering->AddElementToGroup(intrinsics.data(), 1);
   std::vector<RigidBlock> poses(problem.views.size());
@@ -642,7 +687,8 @@ Result<double> FreePoseRms(const Problem& problem, const Calibration& start,
     p.AddParameterBlock(poses[k].data(), kRigidBlock);
     ordering->AddElementToGroup(poses[k].data(), 0);
     if (v.world.empty()) continue;
-    p.AddResidualBlock(View0Cost(v), nullptr, intrinsics.data(), poses[k].data());
+    p.AddResidualBlock(View0Cost(v, block, intrinsics), nullptr, intrinsics.data(),
+                       poses[k].data());
     points += v.world.size();
   }
   ceres::Solver::Options so;
@@ -669,15 +715,17 @@ Result<double> FreePoseRms(const Problem& problem, const Calibration& start,
 // or offset is more than 4 sigmas from zero, the axes are not ideal (a real
 // head's); otherwise a misfit is a wrong step size or pose convention.
 //
-// The fits are independent of each other (and of the solution's covariance,
-// which the caller computes meanwhile): each on a thread of its own.
+// The fits run one after the other: each takes about a millisecond, and a
+// thread of its own made them slower (a new thread's stack and allocator
+// arena cost more in page faults than the second core gives back;
+// bench/startup_bench, issue 34).
 std::optional<std::string> PoseFitWarning(const Problem& problem, const Calibration& solved,
                                           double rms_px, const SolveOptions& options) {
   SolveOptions lm = options;
   lm.method = Method::kLm;
   lm.kinematics = solved.kinematics.model;
   // With the axes kinematics, where the ideal ones were solved for.
-  std::future<Result<Solution>> axes_fit;
+  std::optional<Result<Solution>> axes;
   if (solved.kinematics.model == KinematicsModel::kIdeal &&
       std::all_of(problem.views.begin(), problem.views.end(),
                   [](const View& v) { return v.pan_tilt.has_value(); })) {
@@ -687,13 +735,10 @@ std::optional<std::string> PoseFitWarning(const Problem& problem, const Calibrat
     ao.compute_stddev = true;
     Calibration start = solved;
     start.kinematics = {KinematicsModel::kAxes, 0, 0};
-    axes_fit = std::async(std::launch::async,
-                          [&problem, start, ao] { return Refine(problem, start, ao); });
+    axes = Refine(problem, start, ao);
   }
   // Each view's pose free.
-  auto freed_fit = std::async(std::launch::async, [&problem, &solved, &options] {
-    return FreePoseRms(problem, solved, options);
-  });
+  const Result<double> freed = FreePoseRms(problem, solved, options);
   double as_given = rms_px;
   bool given_fitted = true;
   if (options.method != Method::kLm) {
@@ -701,9 +746,6 @@ std::optional<std::string> PoseFitWarning(const Problem& problem, const Calibrat
     given_fitted = fit.ok();
     if (fit) as_given = fit->rms_px;
   }
-  auto freed = freed_fit.get();
-  std::optional<Result<Solution>> axes;
-  if (axes_fit.valid()) axes = axes_fit.get();
   if (!given_fitted || !freed) return std::nullopt;
   const auto fits = [&](double rms) { return rms <= 1.5 * *freed + 0.005; };
   char text[768];
@@ -907,14 +949,6 @@ Result<Solution> Refine(const Problem& problem, const Calibration& start,
   s.report.per_view_rms_px = PerViewRms(s.calibration, corrected);
   s.report.rms_px = CombinedRms(s.report.per_view_rms_px, corrected);
 
-  // The pose-fit check's fits beside the covariance, on the other core.
-  std::future<std::optional<std::string>> misfit;
-  if (options.check_pose_fit && cp->inexact_views().empty()) {
-    misfit = std::async(std::launch::async,
-                        [&problem, calibration = s.calibration, rms = s.report.rms_px, &options] {
-                          return PoseFitWarning(problem, calibration, rms, options);
-                        });
-  }
   if (options.compute_stddev) {
     if (auto st = ComputeUncertainty(*cp, variance_scale, &s.stddev); st) {
       s.has_stddev = true;
@@ -928,7 +962,9 @@ Result<Solution> Refine(const Problem& problem, const Calibration& start,
   const size_t warned_before = s.report.warnings.size();
   // (Not for a closed-form estimate: unrefined, it fits each view worse
   // than the view fits alone whatever the poses.)
-  for (size_t k = 0; k < problem.views.size() && options.method != Method::kClosedForm; ++k) {
+  for (size_t k = 0;
+       k < problem.views.size() && options.check_pose_fit && options.method != Method::kClosedForm;
+       ++k) {
     const double joint = s.report.per_view_rms_px[k];
     if (joint <= 0.5) continue;  // cannot exceed 2 * alone + 0.5: no need to fit it alone
     const double alone = SingleViewRms(problem, k, s.calibration.intrinsics,
@@ -943,8 +979,10 @@ Result<Solution> Refine(const Problem& problem, const Calibration& start,
                : "check the pose convention, or give general poses a larger prior)"));
     }
   }
-  if (misfit.valid()) {
-    if (auto warning = misfit.get()) s.report.warnings.push_back(*warning);
+  if (options.check_pose_fit && cp->inexact_views().empty()) {
+    if (auto warning = PoseFitWarning(problem, s.calibration, s.report.rms_px, options)) {
+      s.report.warnings.push_back(*warning);
+    }
   }
   if (options.image_sigma_px > 0 && s.report.rms_px > 3 * options.image_sigma_px) {
     s.report.warnings.push_back("RMS " + std::to_string(s.report.rms_px) +

@@ -21,12 +21,12 @@ void ExpectJacobianMatchesNumeric(const ceres::CostFunction& cost,
 
 TEST(Residuals, ViewKJacobianMatchesNumeric) {
   const Rigid motion{RotationY(0.087) * RotationX(0.087), Eigen::Vector3d(0.001, -0.002, 0.003)};
-  ViewKResidual r{{{Eigen::Vector3d(0.05, 0.075, 0.0), Eigen::Vector3d(0.2, -0.1, 0.05)},
-                   {Eigen::Vector2d(700.2, 520.9), Eigen::Vector2d(900.0, 300.5)},
-                   1.0},
-                  motion};
-  ceres::AutoDiffCostFunction<ViewKResidual, ceres::DYNAMIC, 10, 6, 6, 6, 6> cost(
-      new ViewKResidual(r), r.points.num_residuals());
+  ViewKResidual<> r{{{Eigen::Vector3d(0.05, 0.075, 0.0), Eigen::Vector3d(0.2, -0.1, 0.05)},
+                     {Eigen::Vector2d(700.2, 520.9), Eigen::Vector2d(900.0, 300.5)},
+                     1.0},
+                    motion};
+  ceres::AutoDiffCostFunction<ViewKResidual<>, ceres::DYNAMIC, 10, 6, 6, 6, 6> cost(
+      new ViewKResidual<>(r), r.points.num_residuals());
   double intr[10] = {1400, 1380, 640, 480, 0.5, -0.1, 0.03, 0.001, -0.002, 0.01};
   double cfr[6] = {0.01, -0.2, 0.03, 0.0, 0.05, -0.03};
   double c0fw[6] = {0.02, 0.01, -0.01, -0.1, -0.07, 1.0};
@@ -37,13 +37,13 @@ TEST(Residuals, ViewKJacobianMatchesNumeric) {
 }
 
 TEST(Residuals, ViewKAxesJacobianMatchesNumeric) {
-  ViewKAxesResidual r{{{Eigen::Vector3d(0.05, 0.075, 0.0), Eigen::Vector3d(-0.1, 0.2, 0.03)},
-                       {Eigen::Vector2d(700.2, 520.9), Eigen::Vector2d(400.0, 810.0)},
-                       1.0},
-                      PanTilt{0.02, -0.05},
-                      PanTilt{0.11, 0.04}};
-  ceres::AutoDiffCostFunction<ViewKAxesResidual, ceres::DYNAMIC, 10, 6, 6, 2> cost(
-      new ViewKAxesResidual(r), r.points.num_residuals());
+  ViewKAxesResidual<> r{{{Eigen::Vector3d(0.05, 0.075, 0.0), Eigen::Vector3d(-0.1, 0.2, 0.03)},
+                         {Eigen::Vector2d(700.2, 520.9), Eigen::Vector2d(400.0, 810.0)},
+                         1.0},
+                        PanTilt{0.02, -0.05},
+                        PanTilt{0.11, 0.04}};
+  ceres::AutoDiffCostFunction<ViewKAxesResidual<>, ceres::DYNAMIC, 10, 6, 6, 2> cost(
+      new ViewKAxesResidual<>(r), r.points.num_residuals());
   double intr[10] = {1400, 1380, 640, 480, 0.5, -0.1, 0.03, 0.001, -0.002, 0.01};
   double cfr[6] = {0.01, -0.2, 0.03, 0.0, 0.05, -0.03};
   double c0fw[6] = {0.02, 0.01, -0.01, -0.1, -0.07, 1.0};
@@ -65,10 +65,30 @@ TEST(Residuals, RobotKFromRobot0IsTheAxesKinematics) {
   EXPECT_NEAR((Eigen::Vector3d(out[0], out[1], out[2]) - expected).norm(), 0, 1e-14);
 }
 
+// A pinhole's residuals take ku, kv, u0 and v0 alone: the same residuals as
+// the whole block's with the others held, and derivatives that match.
+TEST(Residuals, PinholeBlockIsTheWholeBlockWithTheRestHeld) {
+  const double intr[10] = {1400, 1380, 640, 480, 0.5, -0.1, 0.03, 0.001, -0.002, 0.01};
+  ViewPoints points{{Eigen::Vector3d(0.35, 0.3, 0.0), Eigen::Vector3d(-0.1, 0.05, 0.2)},
+                    {Eigen::Vector2d(600.0, 470.0), Eigen::Vector2d(500.0, 400.0)},
+                    2.0};
+  std::copy(intr, intr + 10, points.fixed.begin());
+  const double c0fw[6] = {0.2, -0.1, 0.05, -0.1, -0.07, 1.0};
+  View0Residual<kPinholeBlock> four{points};
+  View0Residual<> ten{points};
+  double a[4], b[4];
+  ASSERT_TRUE(four(intr, c0fw, a));
+  ASSERT_TRUE(ten(intr, c0fw, b));
+  for (int i = 0; i < 4; ++i) EXPECT_EQ(a[i], b[i]) << i;
+  ceres::AutoDiffCostFunction<View0Residual<kPinholeBlock>, ceres::DYNAMIC, kPinholeBlock, 6> cost(
+      new View0Residual<kPinholeBlock>(four), points.num_residuals());
+  ExpectJacobianMatchesNumeric(cost, {intr, c0fw});
+}
+
 TEST(Residuals, View0AndPriorJacobiansMatchNumeric) {
-  View0Residual r{{{Eigen::Vector3d(0.35, 0.3, 0.0)}, {Eigen::Vector2d(600.0, 470.0)}, 2.0}};
-  ceres::AutoDiffCostFunction<View0Residual, ceres::DYNAMIC, 10, 6> cost(new View0Residual(r),
-                                                                         r.points.num_residuals());
+  View0Residual<> r{{{Eigen::Vector3d(0.35, 0.3, 0.0)}, {Eigen::Vector2d(600.0, 470.0)}, 2.0}};
+  ceres::AutoDiffCostFunction<View0Residual<>, ceres::DYNAMIC, 10, 6> cost(
+      new View0Residual<>(r), r.points.num_residuals());
   double intr[10] = {1400, 1380, 640, 480, 0, -0.1, 0.03, 0, 0, 0};
   double c0fw[6] = {0.2, -0.1, 0.05, -0.1, -0.07, 1.0};
   std::vector<const double*> params = {intr, c0fw};
@@ -96,7 +116,7 @@ TEST(Residuals, ViewKIsTheChainOfEquationsSixAndSeven) {
     points.world.push_back(w);
     points.observed.push_back(Project(k, (X * M * X.Inverse() * C0) * w));
   }
-  ViewKResidual r{points, M};
+  ViewKResidual<> r{points, M};
   const auto intr = k.ToArray();
   const Eigen::Vector3d xr = VectorFromRotation(X.R), cr = VectorFromRotation(C0.R);
   const double cfr[6] = {xr.x(), xr.y(), xr.z(), X.t.x(), X.t.y(), X.t.z()};

@@ -73,7 +73,8 @@ struct SolveOptions {
   bool compute_stddev = true;
   // With exact (pan-tilt) poses, a second fit with each view's pose free,
   // to warn when the poses disagree with the images (docs/calibration.md).
-  // It costs a fit (two for ea and closed-form).
+  // It costs a fit (two for ea and closed-form), and with it each view of a
+  // joint RMS above 0.5 px is fitted alone for the same warning.
   bool check_pose_fit = true;
   // The measurement noise (px, one sigma on u and v) when it is known; 0
   // estimates it from the residuals. With it the sigmas at the ground truth
