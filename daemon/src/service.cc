@@ -122,19 +122,13 @@ Service::Service(asio::io_context& io, Config config, std::unique_ptr<Head> head
   head_->OnPosition([this](const HeadState& state) {
     asio::post(io_, [this, state] { Publish("position", PositionJson(state)); });
   });
-  halter_ = std::thread([this] { HalterLoop(); });
 }
 
 Service::~Service() {
   head_->OnPosition(nullptr);
   worker_.Join();
   planning_.Join();
-  {
-    std::lock_guard lock(halt_mu_);
-    halt_quit_ = true;
-  }
-  halt_cv_.notify_all();
-  if (halter_.joinable()) halter_.join();
+  halter_.Join();  // a halt still owed is done first
 }
 
 void Service::Shutdown() {
@@ -150,27 +144,27 @@ void Service::Shutdown() {
   });
 }
 
+// Halts asked for while a Stop runs wait for the next one, which the first
+// of them posts: one Stop serves them all.
 void Service::Halt(std::function<void(const Status&)> halted) {
+  bool first = false;
   {
     std::lock_guard lock(halt_mu_);
+    first = halt_waiters_.empty();
     halt_waiters_.push_back(std::move(halted));
   }
-  halt_cv_.notify_one();
+  if (first) halter_.Post([this] { RunHalt(); });
 }
 
-void Service::HalterLoop() {
-  std::unique_lock lock(halt_mu_);
-  for (;;) {
-    halt_cv_.wait(lock, [&] { return halt_quit_ || !halt_waiters_.empty(); });
-    if (halt_waiters_.empty()) return;  // quit, with no halt owed
-    auto waiters = std::move(halt_waiters_);
-    halt_waiters_.clear();
-    lock.unlock();
-    const Status halted = head_->Stop();
-    for (auto& waiter : waiters) {
-      asio::post(io_, [waiter = std::move(waiter), halted] { waiter(halted); });
-    }
-    lock.lock();
+void Service::RunHalt() {
+  std::vector<std::function<void(const Status&)>> waiters;
+  {
+    std::lock_guard lock(halt_mu_);
+    waiters.swap(halt_waiters_);
+  }
+  const Status halted = head_->Stop();
+  for (auto& waiter : waiters) {
+    asio::post(io_, [waiter = std::move(waiter), halted] { waiter(halted); });
   }
 }
 

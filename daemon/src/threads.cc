@@ -9,7 +9,7 @@ void LowerThisThreadsPriority() {
   (void)::setpriority(PRIO_PROCESS, static_cast<id_t>(::gettid()), 10);
 }
 
-WorkerThread::WorkerThread() : thread_([this] { Loop(); }) {}
+WorkerThread::WorkerThread(Priority priority) : thread_([this, priority] { Loop(priority); }) {}
 
 void WorkerThread::Post(std::function<void()> task) {
   {
@@ -28,8 +28,8 @@ void WorkerThread::Join() {
   if (thread_.joinable()) thread_.join();
 }
 
-void WorkerThread::Loop() {
-  LowerThisThreadsPriority();
+void WorkerThread::Loop(Priority priority) {
+  if (priority == Priority::kLowered) LowerThisThreadsPriority();
   std::unique_lock lock(mu_);
   for (;;) {
     cv_.wait(lock, [&] { return quit_ || !tasks_.empty(); });

@@ -14,7 +14,6 @@
 #include <asio/io_context.hpp>
 #include <asio/steady_timer.hpp>
 #include <atomic>
-#include <condition_variable>
 #include <deque>
 #include <functional>
 #include <map>
@@ -24,7 +23,6 @@
 #include <optional>
 #include <set>
 #include <string>
-#include <thread>
 #include <vector>
 
 #include "pthead/calib/files.h"
@@ -159,7 +157,7 @@ class Service {
   // Halts the head on the halter thread, then `halted` with the outcome on
   // the IO thread. Halts asked for while one is under way share the next.
   void Halt(std::function<void(const Status&)> halted);
-  void HalterLoop();
+  void RunHalt();  // the halter thread: one Stop for the halts waiting
   // Runs `work` on `thread` (the worker, unless said), then `done` with its
   // result on the IO thread.
   void OnWorker(std::function<Result<nlohmann::json>()> work, Done done);
@@ -212,11 +210,11 @@ class Service {
   // (a plan asked for while a job holds the head), which must not wait for it.
   WorkerThread worker_, planning_;
 
+  // The halter: a Stop for every Halt asked for since the last began, at
+  // the daemon's priority (RunHalt).
   std::mutex halt_mu_;
-  std::condition_variable halt_cv_;
   std::vector<std::function<void(const Status&)>> halt_waiters_;  // under halt_mu_
-  bool halt_quit_ = false;                                        // under halt_mu_
-  std::thread halter_;
+  WorkerThread halter_{WorkerThread::Priority::kNormal};
 };
 
 // The JSON-RPC error for an Error: its code, its message, and in `data` the

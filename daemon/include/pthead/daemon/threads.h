@@ -16,12 +16,15 @@ namespace pthead::daemon {
 void LowerThisThreadsPriority();
 
 // One thread running the tasks posted to it, one at a time and in order, at
-// the lowered priority. Threads: Post from any thread; Join (and the
-// destructor) from the thread that made it, which waits for the tasks
-// already queued to run.
+// the lowered priority (LowerThisThreadsPriority) or, for what must never
+// wait behind number crunching (the halter, which stops the motors), at the
+// daemon's own. Threads: Post from any thread; Join (and the destructor)
+// from the thread that made it, which waits for the tasks already queued to
+// run.
 class WorkerThread {
  public:
-  WorkerThread();
+  enum class Priority { kLowered, kNormal };
+  explicit WorkerThread(Priority priority = Priority::kLowered);
   ~WorkerThread() { Join(); }
   WorkerThread(const WorkerThread&) = delete;
   WorkerThread& operator=(const WorkerThread&) = delete;
@@ -31,7 +34,7 @@ class WorkerThread {
   void Join();
 
  private:
-  void Loop();
+  void Loop(Priority priority);
 
   std::mutex mu_;
   std::condition_variable cv_;
