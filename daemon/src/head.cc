@@ -47,24 +47,18 @@ Result<std::unique_ptr<Head>> Head::Start(std::unique_ptr<Devices> devices, cons
   if (!at) return at.error();
   head->Publish(*at, false);
   head->ReadSpeeds();
-  head->monitor_ = std::thread([h = head.get()] { h->Monitor(); });
-  head->keeper_ = std::thread([h = head.get()] { h->KeepCamera(); });
+  head->monitor_ =
+      std::jthread([h = head.get()](const std::stop_token& stop) { h->Monitor(stop); });
+  head->keeper_ =
+      std::jthread([h = head.get()](const std::stop_token& stop) { h->KeepCamera(stop); });
   return head;
 }
 
 Head::~Head() {
-  {
-    std::lock_guard lock(monitor_mu_);
-    quit_ = true;
+  for (std::jthread* thread : {&monitor_, &keeper_}) {
+    thread->request_stop();
+    if (thread->joinable()) thread->join();
   }
-  monitor_cv_.notify_all();
-  if (monitor_.joinable()) monitor_.join();
-  {
-    std::lock_guard lock(camera_mu_);
-    keeper_quit_ = true;
-  }
-  keeper_cv_.notify_all();
-  if (keeper_.joinable()) keeper_.join();
   // The head is left at rest: halted, and the unit's word that it stopped.
   const Status halted = unit_.Halt();
   const Status stopped = halted ? unit_.AwaitStopped(std::chrono::seconds(5)) : halted;
@@ -135,13 +129,13 @@ void Head::Publish(const Steps& steps, bool moving) {
   if (listener) listener(snapshot);
 }
 
-void Head::Monitor() {
+void Head::Monitor(const std::stop_token& stop) {
   std::unique_lock lock(monitor_mu_);
-  while (!quit_) {
+  while (!stop.stop_requested()) {
     // Fast while a move is under way, for smooth position events.
     const auto period = motion_ ? std::chrono::milliseconds(50) : std::chrono::milliseconds(500);
-    monitor_cv_.wait_for(lock, period, [&] { return quit_ || poke_; });
-    if (quit_) break;
+    monitor_cv_.wait_for(lock, stop, period, [&] { return poke_; });
+    if (stop.stop_requested()) break;
     poke_ = false;
     lock.unlock();
     auto at = unit_.Position();
@@ -326,11 +320,10 @@ void Head::CameraGone(const std::string& why) {
   keeper_cv_.notify_all();
 }
 
-void Head::KeepCamera() {
+void Head::KeepCamera(const std::stop_token& stop) {
   std::unique_lock lock(camera_mu_);
   for (;;) {
-    keeper_cv_.wait(lock, [&] { return keeper_quit_ || !State().camera_gone.empty(); });
-    if (keeper_quit_) return;
+    if (!keeper_cv_.wait(lock, stop, [&] { return !State().camera_gone.empty(); })) return;
     // Closed at once, so that the device is free for its return (a V4L2
     // node held open keeps its number), and outside the lock: closing a
     // camera that went away can take Aravis seconds.
@@ -342,7 +335,7 @@ void Head::KeepCamera() {
       const Status started = camera ? (*camera)->Start() : Status(camera.error());
       if (!started && camera) camera->reset();  // closed outside the lock too
       lock.lock();
-      if (keeper_quit_) return;
+      if (stop.stop_requested()) return;
       if (started) {
         const std::string description = (*camera)->Describe();
         devices_->SetCamera(std::move(*camera));
@@ -354,7 +347,8 @@ void Head::KeepCamera() {
         break;
       }
       // Not back yet: try again in a second (a failed open is quick).
-      if (keeper_cv_.wait_for(lock, std::chrono::seconds(1), [&] { return keeper_quit_; })) return;
+      keeper_cv_.wait_for(lock, stop, std::chrono::seconds(1), [] { return false; });
+      if (stop.stop_requested()) return;
       lock.unlock();
     }
   }

@@ -11,6 +11,7 @@
 #include <memory>
 #include <mutex>
 #include <optional>
+#include <stop_token>
 #include <string>
 #include <thread>
 
@@ -136,7 +137,7 @@ class Head {
   friend class Lease;
   Head(std::unique_ptr<Devices> devices, const Config& config);
   void Release();
-  void Monitor();
+  void Monitor(const std::stop_token& stop);
   void Poke();  // wakes the monitor now
   void Publish(const drivers::Steps& steps, bool moving);
   // A motion is over, as `how` says: its end noted, the position read and published.
@@ -148,8 +149,8 @@ class Head {
   // kCancelled after such a stop, before a motion.
   Status NotStopped(const Lease& lease) const;
   // The camera went away (`why`): close it and have the keeper reopen it.
-  void CameraGone(const std::string& why);  // needs camera_mu_
-  void KeepCamera();                        // the keeper thread
+  void CameraGone(const std::string& why);       // needs camera_mu_
+  void KeepCamera(const std::stop_token& stop);  // the keeper thread
   void ReadSpeeds();
   void NoteFrame(const drivers::Frame& frame);  // measures the frame period
 
@@ -178,17 +179,17 @@ class Head {
   drivers::Steps motion_target_;  // under mu_
   int still_ = 0;                 // under mu_: polls without a change during a move
 
+  // The monitor and the keeper end when asked to stop (std::jthread's stop
+  // token, which also wakes their waits); ~Head asks, then joins them.
   std::mutex monitor_mu_;
-  std::condition_variable monitor_cv_;
-  bool quit_ = false;
-  bool poke_ = false;
-  std::thread monitor_;
+  std::condition_variable_any monitor_cv_;
+  bool poke_ = false;  // under monitor_mu_
+  std::jthread monitor_;
 
   // The camera (devices_->camera(), null while gone) is used under camera_mu_.
   std::mutex camera_mu_;
-  std::condition_variable keeper_cv_;  // the camera went away, or keeper_quit_
-  bool keeper_quit_ = false;           // under camera_mu_
-  std::thread keeper_;
+  std::condition_variable_any keeper_cv_;  // the camera went away
+  std::jthread keeper_;
 };
 
 }  // namespace pthead::daemon
