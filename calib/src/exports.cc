@@ -39,13 +39,23 @@ std::string Real(double v) {
   return out;
 }
 
+// A matrix as a YAML map after the line `head` ("key:"): its rows and cols
+// (indented by `indent`), `extra` lines after them, and its entries row by
+// row in a flow list (`pad` inside the brackets).
+std::string YamlMatrix(const std::string& head, const std::string& indent, int rows, int cols,
+                       const std::string& extra, const std::string& pad,
+                       const std::vector<double>& data) {
+  std::string out = head + "\n" + indent + "rows: " + std::to_string(rows) + "\n" + indent +
+                    "cols: " + std::to_string(cols) + "\n" + extra + indent + "data: [" + pad;
+  for (size_t i = 0; i < data.size(); ++i) out += (i > 0 ? ", " : "") + Real(data[i]);
+  return out + pad + "]\n";
+}
+
 // A matrix in FileStorage's YAML: the !!opencv-matrix tag, its shape, its
 // element type (d: double) and its entries row by row.
 std::string OpenCvMatrix(const char* key, int rows, int cols, const std::vector<double>& data) {
-  std::string out = std::string(key) + ": !!opencv-matrix\n   rows: " + std::to_string(rows) +
-                    "\n   cols: " + std::to_string(cols) + "\n   dt: d\n   data: [ ";
-  for (size_t i = 0; i < data.size(); ++i) out += (i > 0 ? ", " : "") + Real(data[i]);
-  return out + " ]\n";
+  return YamlMatrix(std::string(key) + ": !!opencv-matrix", "   ", rows, cols, "   dt: d\n", " ",
+                    data);
 }
 
 // OpenCV's FileStorage YAML (what cv::FileStorage writes and reads), by hand:
@@ -74,10 +84,7 @@ std::string OpenCv(const CalibrationFile& c) {
 // A matrix as ROS's camera_info YAML has it: rows, cols and the entries
 // row by row, each exact (17 digits).
 std::string RosMatrix(const char* key, int rows, int cols, const std::vector<double>& data) {
-  std::string out = std::string(key) + ":\n  rows: " + std::to_string(rows) +
-                    "\n  cols: " + std::to_string(cols) + "\n  data: [";
-  for (size_t i = 0; i < data.size(); ++i) out += (i > 0 ? ", " : "") + Real(data[i]);
-  return out + "]\n";
+  return YamlMatrix(std::string(key) + ":", "  ", rows, cols, "", "", data);
 }
 
 // A name (CheckName: letters, digits, _ and /) as a YAML string: plain, as
