@@ -887,28 +887,33 @@ Result<ViewInformation> InformationAt(const Problem& problem, const Calibration&
   return out;
 }
 
-Result<Solution> Refine(const Problem& problem, const Calibration& start,
-                        const SolveOptions& options) {
-  if (Status valid = options.Validate(); !valid) return valid.error();
-  if (options.kinematics == KinematicsModel::kAxes) {
-    for (size_t k = 0; k < problem.views.size(); ++k) {
-      if (!problem.views[k].pan_tilt || !problem.views[k].pose_exact) {
-        return MakeError(ErrorCode::kInvalidArgument,
-                         "view " + std::to_string(k) +
-                             " has a general robot pose, not pan-tilt angles: the axes "
-                             "kinematics needs the angles of every view; solve with the ideal "
-                             "kinematics (--kinematics ideal)");
-      }
+namespace {
+
+// The axes kinematics needs every view's pan-tilt angles.
+Status CheckAxesViews(const Problem& problem, const SolveOptions& options) {
+  if (options.kinematics != KinematicsModel::kAxes) return {};
+  for (size_t k = 0; k < problem.views.size(); ++k) {
+    if (!problem.views[k].pan_tilt || !problem.views[k].pose_exact) {
+      return MakeError(ErrorCode::kInvalidArgument,
+                       "view " + std::to_string(k) +
+                           " has a general robot pose, not pan-tilt angles: the axes "
+                           "kinematics needs the angles of every view; solve with the ideal "
+                           "kinematics (--kinematics ideal)");
     }
   }
-  const auto t0 = std::chrono::steady_clock::now();
+  return {};
+}
 
-  Solution s;
-  s.method = options.method;
-  s.model = options.model;
-  s.initial = start;
-  s.report.initial_rms_px = Rms(start, problem);
-
+// The refinement itself (LM, EA, or none for the closed form) from `start`,
+// into s's termination, iterations and image_sigma_px: the problem at the
+// solution, and in *variance_scale what its covariance is to be scaled by.
+// The residual variance is in px^2; with pose priors the pixels are
+// reweighted by it and solved again, so that priors (in their own sigmas)
+// and pixels are combined in the right proportion.
+Result<std::unique_ptr<CalibrationProblem>> RunRefinement(const Problem& problem,
+                                                          const Calibration& start,
+                                                          const SolveOptions& options, Solution* s,
+                                                          double* variance_scale) {
   auto cp = std::make_unique<CalibrationProblem>(problem, options, start, 1.0);
   RefineOutcome outcome{"closed-form estimate, not refined", 0, 0};
   if (options.method == Method::kLm) {
@@ -918,17 +923,13 @@ Result<Solution> Refine(const Problem& problem, const Calibration& start,
   } else if (options.method == Method::kEa) {
     outcome = RunEa(*cp, options.ea);
   }
-
-  // Residual variance in px^2; with pose priors the pixels are reweighted by
-  // it and solved again, so that priors (in their own sigmas) and pixels are
-  // combined in the right proportion.
   const double m = 2.0 * static_cast<double>(cp->num_points());
   const double dof = std::max(1.0, m - cp->num_free_core());
   const double variance = options.image_sigma_px > 0
                               ? options.image_sigma_px * options.image_sigma_px
                               : cp->SumOfSquares() / dof;
-  s.report.image_sigma_px = std::sqrt(variance);
-  double variance_scale = variance;
+  s->report.image_sigma_px = std::sqrt(variance);
+  *variance_scale = variance;
   if (!cp->inexact_views().empty() && options.method != Method::kClosedForm) {
     const double sigma_px = std::max(std::sqrt(variance), 1e-3);
     cp = std::make_unique<CalibrationProblem>(problem, options, cp->Current(), sigma_px);
@@ -937,40 +938,34 @@ Result<Solution> Refine(const Problem& problem, const Calibration& start,
       if (!lm) return lm.error();
       outcome.iterations += lm->iterations;
     }
-    variance_scale = 1.0;
+    *variance_scale = 1.0;
   }
-  s.calibration = cp->Current();
-  s.report.termination = outcome.termination;
-  s.report.iterations = outcome.iterations;
-  s.report.cost_evaluations = outcome.evaluations;
-  const Problem corrected = cp->Corrected(problem);
-  for (const auto& v : corrected.views) s.base_from_robot.push_back(v.base_from_robot);
-  for (const auto& v : problem.views) s.pan_tilt.push_back(v.pan_tilt);
-  s.report.per_view_rms_px = PerViewRms(s.calibration, corrected);
-  s.report.rms_px = CombinedRms(s.report.per_view_rms_px, corrected);
+  s->report.termination = outcome.termination;
+  s->report.iterations = outcome.iterations;
+  s->report.cost_evaluations = outcome.evaluations;
+  return cp;
+}
 
-  if (options.compute_stddev) {
-    if (auto st = ComputeUncertainty(*cp, variance_scale, &s.stddev); st) {
-      s.has_stddev = true;
-    } else {
-      s.report.warnings.push_back(st.error().message);
-    }
-  }
-
+// The warnings of a solution whose model does not fit its views, into
+// s->report.warnings: each view far worse in the joint solution than alone,
+// the pose-fit check, an RMS far above the image noise given; and then that
+// the sigmas understate the errors.
+void AddMisfitWarnings(const Problem& problem, const Problem& corrected,
+                       const CalibrationProblem& cp, const SolveOptions& options, Solution* s) {
+  const size_t warned_before = s->report.warnings.size();
   // Joint RMS far above what each view reaches alone: the robot poses do not
   // agree with the images (a wrong pose convention, or inaccurate poses).
-  const size_t warned_before = s.report.warnings.size();
   // (Not for a closed-form estimate: unrefined, it fits each view worse
   // than the view fits alone whatever the poses.)
   for (size_t k = 0;
        k < problem.views.size() && options.check_pose_fit && options.method != Method::kClosedForm;
        ++k) {
-    const double joint = s.report.per_view_rms_px[k];
+    const double joint = s->report.per_view_rms_px[k];
     if (joint <= 0.5) continue;  // cannot exceed 2 * alone + 0.5: no need to fit it alone
-    const double alone = SingleViewRms(problem, k, s.calibration.intrinsics,
-                                       CameraFromWorld(s.calibration, corrected, k));
+    const double alone = SingleViewRms(problem, k, s->calibration.intrinsics,
+                                       CameraFromWorld(s->calibration, corrected, k));
     if (joint > 2.0 * alone + 0.5) {
-      s.report.warnings.push_back(
+      s->report.warnings.push_back(
           "view " + std::to_string(k) + ": RMS " + std::to_string(joint) +
           " px in the joint solution but " + std::to_string(alone) +
           " px when fitted alone; the robot poses disagree with the images (" +
@@ -979,21 +974,56 @@ Result<Solution> Refine(const Problem& problem, const Calibration& start,
                : "check the pose convention, or give general poses a larger prior)"));
     }
   }
-  if (options.check_pose_fit && cp->inexact_views().empty()) {
-    if (auto warning = PoseFitWarning(problem, s.calibration, s.report.rms_px, options)) {
-      s.report.warnings.push_back(*warning);
+  if (options.check_pose_fit && cp.inexact_views().empty()) {
+    if (auto warning = PoseFitWarning(problem, s->calibration, s->report.rms_px, options)) {
+      s->report.warnings.push_back(*warning);
     }
   }
-  if (options.image_sigma_px > 0 && s.report.rms_px > 3 * options.image_sigma_px) {
-    s.report.warnings.push_back("RMS " + std::to_string(s.report.rms_px) +
-                                " px, far above the image noise given (image_sigma_px " +
-                                std::to_string(options.image_sigma_px) +
-                                "): the model does not fit these views");
+  if (options.image_sigma_px > 0 && s->report.rms_px > 3 * options.image_sigma_px) {
+    s->report.warnings.push_back("RMS " + std::to_string(s->report.rms_px) +
+                                 " px, far above the image noise given (image_sigma_px " +
+                                 std::to_string(options.image_sigma_px) +
+                                 "): the model does not fit these views");
   }
-  if (s.report.warnings.size() > warned_before && s.has_stddev) {
-    s.report.warnings.push_back(
+  if (s->report.warnings.size() > warned_before && s->has_stddev) {
+    s->report.warnings.push_back(
         "the sigmas assume a model that fits: with the misfit above they understate the errors");
   }
+}
+
+}  // namespace
+
+// Named steps: check, refine, measure the fit, the sigmas, the warnings.
+Result<Solution> Refine(const Problem& problem, const Calibration& start,
+                        const SolveOptions& options) {
+  if (Status valid = options.Validate(); !valid) return valid.error();
+  if (Status axes = CheckAxesViews(problem, options); !axes) return axes.error();
+  const auto t0 = std::chrono::steady_clock::now();
+
+  Solution s;
+  s.method = options.method;
+  s.model = options.model;
+  s.initial = start;
+  s.report.initial_rms_px = Rms(start, problem);
+  double variance_scale = 1.0;
+  auto cp = RunRefinement(problem, start, options, &s, &variance_scale);
+  if (!cp) return cp.error();
+
+  s.calibration = (*cp)->Current();
+  const Problem corrected = (*cp)->Corrected(problem);
+  for (const auto& v : corrected.views) s.base_from_robot.push_back(v.base_from_robot);
+  for (const auto& v : problem.views) s.pan_tilt.push_back(v.pan_tilt);
+  s.report.per_view_rms_px = PerViewRms(s.calibration, corrected);
+  s.report.rms_px = CombinedRms(s.report.per_view_rms_px, corrected);
+
+  if (options.compute_stddev) {
+    if (auto st = ComputeUncertainty(**cp, variance_scale, &s.stddev); st) {
+      s.has_stddev = true;
+    } else {
+      s.report.warnings.push_back(st.error().message);
+    }
+  }
+  AddMisfitWarnings(problem, corrected, **cp, options, &s);
   if (s.calibration.intrinsics.ku <= 0 || s.calibration.intrinsics.kv <= 0) {
     return MakeError(ErrorCode::kNoConvergence,
                      "the solution has a non-positive focal length; the initial estimate was too "
