@@ -350,22 +350,14 @@ Result<Rigid> HandEyeLeastSquares(const std::vector<Motion>& motions) {
   return Rigid{R, A.jacobiSvd(Eigen::ComputeThinU | Eigen::ComputeThinV).solve(b)};
 }
 
-Result<InitialEstimate> EstimateInitial(const Problem& problem) {
-  const size_t n = problem.views.size();
-  if (n < 3) {
-    return MakeError(
-        ErrorCode::kDegenerate,
-        "the calibration needs at least 3 views (two motions); this has " + std::to_string(n));
-  }
-  std::vector<Eigen::Vector3d> all_world;
-  for (size_t k = 0; k < n; ++k) {
-    if (auto st = CheckViewData(problem.views[k], k); !st) return st.error();
-    all_world.insert(all_world.end(), problem.views[k].world.begin(), problem.views[k].world.end());
-  }
+namespace {
 
-  // Robot motions between consecutive views, and their sanity.
+// The robot's motions between consecutive views, refused where one barely
+// rotates or all turn about (nearly) one axis; a warning where all are small.
+Result<std::vector<Motion>> RobotMotions(const Problem& problem,
+                                         std::vector<std::string>* warnings) {
+  const size_t n = problem.views.size();
   std::vector<Motion> motions(n - 1);
-  InitialEstimate out;
   double largest_motion = 0;
   for (size_t k = 1; k < n; ++k) {
     motions[k - 1].robot_b_from_robot_a =
@@ -393,79 +385,116 @@ Result<InitialEstimate> EstimateInitial(const Problem& problem) {
                      "motions about two different axes (for example tilt, then pan)");
   }
   if (largest_motion < DegToRad(3.0)) {
-    out.warnings.push_back(
+    warnings->push_back(
         "the robot's motions are smaller than 3 degrees: camera_from_robot's translation is "
         "poorly determined");
   }
+  return motions;
+}
 
-  const double flatness = Flatness(all_world);
-  if (flatness > 1e-3) {
-    // Non-coplanar chart: equation (9) per view, intrinsics averaged.
-    Intrinsics mean;
-    for (size_t k = 0; k < n; ++k) {
-      auto est = EstimateViewLinear(problem.views[k].world, problem.views[k].image);
-      if (!est) return est.error().With("view " + std::to_string(k));
-      mean.ku += est->intrinsics.ku / static_cast<double>(n);
-      mean.kv += est->intrinsics.kv / static_cast<double>(n);
-      mean.u0 += est->intrinsics.u0 / static_cast<double>(n);
-      mean.v0 += est->intrinsics.v0 / static_cast<double>(n);
-      out.per_view_camera_from_world.push_back(est->camera_from_world);
-    }
-    out.intrinsics = mean;
-  } else {
-    // Planar chart: homographies, principal point at the image centre,
-    // square pixels, focal length from the robot's rotation angles.
-    const Rigid plane_from_world = PlaneFromWorld(all_world);
-    std::vector<Eigen::Matrix3d> H(n), robot_R(n);
-    for (size_t k = 0; k < n; ++k) {
-      std::vector<Eigen::Vector2d> plane;
-      for (const auto& p : problem.views[k].world)
-        plane.push_back((plane_from_world * p).head<2>());
-      auto h = EstimateHomography(plane, problem.views[k].image);
-      if (!h) return h.error().With("view " + std::to_string(k));
-      H[k] = *h;
-      robot_R[k] = problem.views[k].base_from_robot.R;
-    }
-    const Eigen::Vector2d pp(0.5 * (problem.image_size.width - 1),
-                             0.5 * (problem.image_size.height - 1));
-    auto f = EstimateFocalFromRotations(H, robot_R, pp);
-    if (!f) return f.error();
-    out.intrinsics.ku = out.intrinsics.kv = *f;
-    out.intrinsics.u0 = pp.x();
-    out.intrinsics.v0 = pp.y();
-    Eigen::Matrix3d K;
-    K << *f, 0, pp.x(), 0, *f, pp.y(), 0, 0, 1;
-    for (size_t k = 0; k < n; ++k) {
-      out.per_view_camera_from_world.push_back(PoseFromHomography(H[k], K) * plane_from_world);
-    }
+// Non-coplanar chart: equation (9) per view, the intrinsics averaged.
+Status EstimateFromSpatialChart(const Problem& problem, InitialEstimate* out) {
+  const size_t n = problem.views.size();
+  Intrinsics mean;
+  for (size_t k = 0; k < n; ++k) {
+    auto est = EstimateViewLinear(problem.views[k].world, problem.views[k].image);
+    if (!est) return est.error().With("view " + std::to_string(k));
+    mean.ku += est->intrinsics.ku / static_cast<double>(n);
+    mean.kv += est->intrinsics.kv / static_cast<double>(n);
+    mean.u0 += est->intrinsics.u0 / static_cast<double>(n);
+    mean.v0 += est->intrinsics.v0 / static_cast<double>(n);
+    out->per_view_camera_from_world.push_back(est->camera_from_world);
   }
+  out->intrinsics = mean;
+  return {};
+}
 
-  for (size_t k = 1; k < n; ++k) {
-    motions[k - 1].camera_b_from_camera_a =
-        out.per_view_camera_from_world[k] * out.per_view_camera_from_world[k - 1].Inverse();
+// Planar chart: homographies, principal point at the image centre, square
+// pixels, focal length from the robot's rotation angles.
+Status EstimateFromPlanarChart(const Problem& problem,
+                               const std::vector<Eigen::Vector3d>& all_world,
+                               InitialEstimate* out) {
+  const size_t n = problem.views.size();
+  const Rigid plane_from_world = PlaneFromWorld(all_world);
+  std::vector<Eigen::Matrix3d> H(n), robot_R(n);
+  for (size_t k = 0; k < n; ++k) {
+    std::vector<Eigen::Vector2d> plane;
+    for (const auto& p : problem.views[k].world) plane.push_back((plane_from_world * p).head<2>());
+    auto h = EstimateHomography(plane, problem.views[k].image);
+    if (!h) return h.error().With("view " + std::to_string(k));
+    H[k] = *h;
+    robot_R[k] = problem.views[k].base_from_robot.R;
   }
-  out.camera_from_world = out.per_view_camera_from_world[0];
+  const Eigen::Vector2d pp(0.5 * (problem.image_size.width - 1),
+                           0.5 * (problem.image_size.height - 1));
+  auto f = EstimateFocalFromRotations(H, robot_R, pp);
+  if (!f) return f.error();
+  out->intrinsics.ku = out->intrinsics.kv = *f;
+  out->intrinsics.u0 = pp.x();
+  out->intrinsics.v0 = pp.y();
+  Eigen::Matrix3d K;
+  K << *f, 0, pp.x(), 0, *f, pp.y(), 0, 0, 1;
+  for (size_t k = 0; k < n; ++k) {
+    out->per_view_camera_from_world.push_back(PoseFromHomography(H[k], K) * plane_from_world);
+  }
+  return {};
+}
+
+// camera_from_robot from the motions (their camera sides filled in from the
+// views' poses): least squares, or with two motions the paper's equation
+// (10) where it reprojects better.
+Result<Rigid> EstimateCameraFromRobot(const Problem& problem, const InitialEstimate& estimate,
+                                      std::vector<Motion>* motions_io) {
+  std::vector<Motion>& motions = *motions_io;
+  for (size_t k = 1; k < problem.views.size(); ++k) {
+    motions[k - 1].camera_b_from_camera_a = estimate.per_view_camera_from_world[k] *
+                                            estimate.per_view_camera_from_world[k - 1].Inverse();
+  }
   auto X = HandEyeLeastSquares(motions);
+  if (!X || motions.size() != 2) return X;
+  // Equation (10)'s axis is the cross product of the axis differences
+  // kc - kg, which vanish as camera_from_robot's rotation does: for a camera
+  // mounted square to the head (R near the identity, the usual mount) the
+  // axis is then the noise's, and the angle, from the two atan terms, may
+  // come out tens of degrees wrong (with the chart at 1.6 m, 63 degrees in 1
+  // of 300 noisy runs, where LM then ends in a false minimum). Park and
+  // Martin's rotation has no such singularity: the start is whichever of the
+  // two reprojects better.
+  auto paper = HandEyePaper(motions);
+  if (!paper) return paper.error();
+  auto rms = [&](const Rigid& camera_from_robot) {
+    return Rms({estimate.intrinsics, camera_from_robot, estimate.camera_from_world, {}}, problem);
+  };
+  return rms(*paper) <= rms(*X) ? *paper : *X;
+}
+
+}  // namespace
+
+// Named steps: the views' data, the robot's motions, the intrinsics and each
+// view's pose from the chart, then camera_from_robot.
+Result<InitialEstimate> EstimateInitial(const Problem& problem) {
+  const size_t n = problem.views.size();
+  if (n < 3) {
+    return MakeError(
+        ErrorCode::kDegenerate,
+        "the calibration needs at least 3 views (two motions); this has " + std::to_string(n));
+  }
+  std::vector<Eigen::Vector3d> all_world;
+  for (size_t k = 0; k < n; ++k) {
+    if (auto st = CheckViewData(problem.views[k], k); !st) return st.error();
+    all_world.insert(all_world.end(), problem.views[k].world.begin(), problem.views[k].world.end());
+  }
+  InitialEstimate out;
+  auto motions = RobotMotions(problem, &out.warnings);
+  if (!motions) return motions.error();
+  const Status views = Flatness(all_world) > 1e-3
+                           ? EstimateFromSpatialChart(problem, &out)
+                           : EstimateFromPlanarChart(problem, all_world, &out);
+  if (!views) return views.error();
+  out.camera_from_world = out.per_view_camera_from_world[0];
+  auto X = EstimateCameraFromRobot(problem, out, &*motions);
   if (!X) return X.error();
   out.camera_from_robot = *X;
-  if (motions.size() == 2) {
-    // Equation (10)'s axis is the cross product of the axis differences
-    // kc - kg, which vanish as camera_from_robot's rotation does: for a
-    // camera mounted square to the head (R near the identity, the usual
-    // mount) the axis is then the noise's, and the angle, from the two atan
-    // terms, may come out tens of degrees wrong (with the chart at 1.6 m,
-    // 63 degrees in 1 of 300 noisy runs, where LM then ends in a false
-    // minimum). Park and Martin's rotation has no such singularity: the
-    // start is whichever of the two reprojects better.
-    auto paper = HandEyePaper(motions);
-    if (!paper) return paper.error();
-    auto rms = [&](const Rigid& camera_from_robot) {
-      return Rms({out.intrinsics, camera_from_robot, out.camera_from_world, {}}, problem);
-    };
-    if (rms(*paper) <= rms(*X)) {
-      out.camera_from_robot = *paper;
-    }
-  }
   return out;
 }
 
