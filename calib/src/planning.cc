@@ -409,98 +409,118 @@ Result<MotionPlan> PlanViews(const PointingModel& model, const Chart& chart, Ima
   return PlanViews(model, chart, *candidates, request);
 }
 
-Result<MotionPlan> PlanViews(const PointingModel& model, const Chart& chart,
-                             const PlanCandidates& candidates, const PlanRequest& request) {
-  if (request.views < 2) return MakeError(ErrorCode::kInvalidArgument, "plan at least 2 views");
-  const std::vector<PanTilt>& all = candidates.poses;
-  if (static_cast<int>(all.size()) < request.views) {
-    return MakeError(ErrorCode::kNotFound,
-                     "only " + std::to_string(all.size() - 1) +
-                         " poses within the limits keep the whole chart in view: plan " +
-                         std::to_string(all.size()) + " views or fewer, or move the chart");
-  }
-  const ViewInformation& info = candidates.information;
-  const Cost cost_of(info.names, request.objective);
+namespace {
 
-  // Greedy: each step adds the candidate that leaves the least cost.
-  // With a time bound the views are kept in visiting order as they come:
-  // each candidate is timed inserted where it costs least (cheap enough to
-  // try for every candidate), and each pick reordered for time when that
-  // is shorter still, so the plan never exceeds the bound. Each pick also
-  // leaves time for the views still to come, at the least a view can add
-  // (a move of one grid step, the settle and its frames), so that the far
-  // views that reduce the cost most do not use up the time of the others.
-  const bool timed = request.timing && request.max_seconds;
-  struct Greedy {
-    std::vector<PanTilt> angles;
-    double cost = std::numeric_limits<double>::infinity();
-    int frames = 1;
-  };
-  const double grid = DegToRad(request.constraints.grid_deg);
+// A plan as the greedy choice makes it: the views in visiting order, the
+// cost it leaves, the frames a view.
+struct Greedy {
+  std::vector<PanTilt> angles;
+  double cost = std::numeric_limits<double>::infinity();
+  int frames = 1;
+};
+
+// Greedy: each step adds the candidate that leaves the least cost.
+// With a time bound the views are kept in visiting order as they come:
+// each candidate is timed inserted where it costs least (cheap enough to
+// try for every candidate), and each pick reordered for time when that
+// is shorter still, so the plan never exceeds the bound. Each pick also
+// leaves time for the views still to come, at the least a view can add
+// (a move of one grid step, the settle and its frames), so that the far
+// views that reduce the cost most do not use up the time of the others.
+class GreedyPicker {
+ public:
+  GreedyPicker(const PlanCandidates& candidates, const PlanRequest& request)
+      : all_(candidates.poses),
+        info_(candidates.information),
+        cost_of_(info_.names, request.objective),
+        request_(request),
+        timed_(request.timing && request.max_seconds),
+        grid_(DegToRad(request.constraints.grid_deg)) {}
+
+  [[nodiscard]] bool timed() const { return timed_; }
+
   // `views` views of `frames` frames each, timed by `timing` (when the plan
-  // is bounded), each view's information `scale` times its one frame's.
-  auto greedy = [&](int views, int frames, const std::optional<RunTiming>& timing,
-                    double scale) -> std::optional<Greedy> {
+  // is bounded), each view's information `scale` times its one frame's;
+  // none where nothing improves the plan or nothing fits the time.
+  [[nodiscard]] std::optional<Greedy> Pick(int views, int frames,
+                                           const std::optional<RunTiming>& timing,
+                                           double scale) const {
     const double least_view_s =
-        timed ? std::min(MoveSeconds(grid, timing->pan), MoveSeconds(grid, timing->tilt)) +
-                    timing->settle_s + FramesSeconds(*timing)
-              : 0;
+        timed_ ? std::min(MoveSeconds(grid_, timing->pan), MoveSeconds(grid_, timing->tilt)) +
+                     timing->settle_s + FramesSeconds(*timing)
+               : 0;
     Greedy g;
-    g.angles = {request.start};
+    g.angles = {request_.start};
     g.frames = frames;
-    Eigen::MatrixXd sum = info.per_view[0];
-    std::vector<bool> taken(all.size(), false);
+    Eigen::MatrixXd sum = info_.per_view[0];
+    std::vector<bool> taken(all_.size(), false);
     taken[0] = true;
     auto too_long = [&](const PanTilt& added) {
-      if (!timed) return false;
+      if (!timed_) return false;
       const auto still_to_come =
           static_cast<double>(views) - static_cast<double>(g.angles.size()) - 1;
       return RunSeconds(CheapestInsertion(g.angles, added, *timing), *timing) +
                  still_to_come * least_view_s >
-             *request.max_seconds;
+             *request_.max_seconds;
     };
     while (static_cast<int>(g.angles.size()) < views) {
       double best = std::numeric_limits<double>::infinity();
       size_t pick = 0;
-      for (size_t i = 1; i < all.size(); ++i) {
+      for (size_t i = 1; i < all_.size(); ++i) {
         if (taken[i]) continue;
-        const double cost = cost_of(sum, info.per_view[i], scale);
-        if (cost < best && !too_long(all[i])) {
+        const double cost = cost_of_(sum, info_.per_view[i], scale);
+        if (cost < best && !too_long(all_[i])) {
           best = cost;
           pick = i;
         }
       }
       if (pick == 0) return std::nullopt;  // nothing improves the plan, or nothing fits
       taken[pick] = true;
-      sum += info.per_view[pick];
+      sum += info_.per_view[pick];
       g.cost = best;
-      if (timed) {
-        g.angles = CheapestInsertion(g.angles, all[pick], *timing);
-        std::vector<PanTilt> reordered = OrderForTime(g.angles, *timing);
-        if (RunSeconds(reordered, *timing) < RunSeconds(g.angles, *timing)) {
-          g.angles = std::move(reordered);
-        }
-      } else {
-        g.angles.push_back(all[pick]);
-      }
+      Visit(all_[pick], timing, &g.angles);
     }
     return g;
-  };
-  // Within a time bound, fewer views spread wide may beat more views kept
-  // near, and fewer views of more frames each (a frame costs a frame
-  // period, a view a move and a settle) more views of one: the plan is the
-  // best that fits, of 3 to `views` views and, with frame_noise, of 1 to
-  // max_frames frames a view.
-  const bool choose_frames = timed && request.frame_noise;
+  }
+
+ private:
+  // Adds a view to the visiting order: where it costs least in time (and the
+  // whole reordered where that is shorter still), or at the end untimed.
+  void Visit(const PanTilt& view, const std::optional<RunTiming>& timing,
+             std::vector<PanTilt>* angles) const {
+    if (!timed_) {
+      angles->push_back(view);
+      return;
+    }
+    *angles = CheapestInsertion(*angles, view, *timing);
+    std::vector<PanTilt> reordered = OrderForTime(*angles, *timing);
+    if (RunSeconds(reordered, *timing) < RunSeconds(*angles, *timing))
+      *angles = std::move(reordered);
+  }
+
+  const std::vector<PanTilt>& all_;
+  const ViewInformation& info_;
+  const Cost cost_of_;
+  const PlanRequest& request_;
+  const bool timed_;
+  const double grid_;
+};
+
+// Within a time bound, fewer views spread wide may beat more views kept
+// near, and fewer views of more frames each (a frame costs a frame period,
+// a view a move and a settle) more views of one: the plan is the best that
+// fits, of 3 to `views` views and, with frame_noise (`choose_frames`), of 1
+// to max_frames frames a view. Over the views the cost falls, then rises
+// (too many views crowd each other into the time, too few leave the
+// parameters less well seen), and the best number of views falls as the
+// frames a view rise: after the first number of frames, each next starts
+// from the last one's best and goes down while that lowers the cost.
+std::optional<Greedy> BestPlan(const GreedyPicker& picker, const PlanRequest& request,
+                               bool choose_frames) {
   const int fixed_frames = request.timing ? request.timing->frames : 1;
   const int frames_from = choose_frames ? 1 : fixed_frames;
   const int frames_to = choose_frames ? std::max(1, request.max_frames) : fixed_frames;
-  // Over the views the cost falls, then rises (too many views crowd each
-  // other into the time, too few leave the parameters less well seen), and
-  // the best number of views falls as the frames a view rise: after the
-  // first number of frames, each next starts from the last one's best and
-  // goes down while that lowers the cost.
-  const int fewest = timed ? std::min(3, request.views) : request.views;
+  const int fewest = picker.timed() ? std::min(3, request.views) : request.views;
   std::optional<Greedy> chosen;
   int best_views = request.views;  // of the last number of frames
   for (int f = frames_from; f <= frames_to; ++f) {
@@ -513,7 +533,7 @@ Result<MotionPlan> PlanViews(const PointingModel& model, const Chart& chart,
     std::optional<double> last, least;  // this many frames': the views before's, the best
     const int from = walk ? best_views : request.views;
     for (int n = from; n >= fewest; --n) {
-      std::optional<Greedy> g = greedy(n, f, timing, scale);
+      std::optional<Greedy> g = picker.Pick(n, f, timing, scale);
       if (!g) continue;
       if (walk && last && g->cost >= *last) break;
       last = g->cost;
@@ -524,6 +544,27 @@ Result<MotionPlan> PlanViews(const PointingModel& model, const Chart& chart,
       if (!chosen || g->cost < chosen->cost) chosen = std::move(g);
     }
   }
+  return chosen;
+}
+
+}  // namespace
+
+// Named steps: the greedy picks (GreedyPicker) at each number of views and
+// frames (BestPlan), then the chosen plan's time and predicted sigmas.
+Result<MotionPlan> PlanViews(const PointingModel& model, const Chart& chart,
+                             const PlanCandidates& candidates, const PlanRequest& request) {
+  if (request.views < 2) return MakeError(ErrorCode::kInvalidArgument, "plan at least 2 views");
+  const std::vector<PanTilt>& all = candidates.poses;
+  if (static_cast<int>(all.size()) < request.views) {
+    return MakeError(ErrorCode::kNotFound,
+                     "only " + std::to_string(all.size() - 1) +
+                         " poses within the limits keep the whole chart in view: plan " +
+                         std::to_string(all.size()) + " views or fewer, or move the chart");
+  }
+  const GreedyPicker picker(candidates, request);
+  const bool timed = picker.timed();
+  const bool choose_frames = timed && request.frame_noise;
+  std::optional<Greedy> chosen = BestPlan(picker, request, choose_frames);
   if (!chosen && timed) {
     char seconds[32];
     std::snprintf(seconds, sizeof seconds, "%g", *request.max_seconds);
