@@ -287,6 +287,71 @@ int Detect(const std::string& image_path, const std::string& chart, std::int64_t
   return 0;
 }
 
+// The solve command's arguments and options, into *args.
+void AddSolveOptions(CLI::App* cmd, SolveArgs* args) {
+  cmd->add_option("SESSION_DIR", args->dir, "Capture session folder (holds session.json)")
+      ->required();
+  cmd->add_option("-o,--output", args->output, "Result file (default SESSION_DIR/calibration.json)")
+      ->check(tools::kNonEmpty);
+  cmd->add_option("--report", args->report,
+                  "Also write the report (index.html, annotated views, charts) into this folder")
+      ->check(tools::kNonEmpty);
+  cmd->add_option("--method", args->method, "Refinement: lm (default), ea or closed-form")
+      ->capture_default_str();
+  cmd->add_option("--model", args->model, "Camera model: " + calib::CameraModelNames())
+      ->capture_default_str();
+  cmd->add_option("--kinematics", args->kinematics,
+                  "Pan-tilt kinematics: ideal (the paper's; default, with a warning where the "
+                  "views say otherwise) or axes (the tilt axis' skew and offset estimated)");
+  cmd->add_option("--seed", args->seed, "Seed of the evolutionary algorithm")
+      ->capture_default_str()
+      ->check(tools::kInteger);
+  cmd->add_option("--pose-prior-deg", args->pose_prior.rotation_deg,
+                  "One-sigma rotation error of general (base_from_robot) poses")
+      ->capture_default_str()
+      ->check(tools::kPositive);
+  cmd->add_option("--pose-prior-m", args->pose_prior.translation_m,
+                  "One-sigma translation error of general (base_from_robot) poses")
+      ->capture_default_str()
+      ->check(tools::kPositive);
+}
+
+// The export command's arguments and options, into *args.
+void AddExportOptions(CLI::App* cmd, ExportArgs* args) {
+  cmd->add_option("CALIBRATION", args->calibration, "calibration.json")->required();
+  cmd->add_option("--format", args->format,
+                  "opencv (cv::FileStorage YAML), ros (camera_info YAML) or tf "
+                  "(static_transform_publisher and a URDF joint)")
+      ->required();
+  cmd->add_option("-o,--output", args->output, "File to write (default: standard output)")
+      ->check(tools::kNonEmpty);
+  cmd->add_option("--camera-name", args->names.camera_name, "ros: camera_name")
+      ->capture_default_str()
+      ->check(tools::kNonEmpty);
+  cmd->add_option("--parent-frame", args->names.parent_frame, "tf: the robot frame's name")
+      ->capture_default_str()
+      ->check(tools::kNonEmpty);
+  cmd->add_option("--child-frame", args->names.child_frame, "tf: the camera optical frame's name")
+      ->capture_default_str()
+      ->check(tools::kNonEmpty);
+}
+
+// The verify command's arguments and options, into *args.
+void AddVerifyOptions(CLI::App* cmd, VerifyArgs* args) {
+  cmd->add_option("CALIBRATION", args->calibration, "calibration.json")->required();
+  cmd->add_option("SESSION_DIR", args->dir,
+                  "Capture session folder of views the calibration was not solved from")
+      ->required();
+  cmd->add_option("--tolerance", args->tolerance,
+                  "The largest factor (the error against its expectation) that is still ok")
+      ->capture_default_str()
+      ->check(tools::Within(1, 100));
+  cmd->add_flag("--json", args->json, "Print the verification as JSON");
+  cmd->add_option("--report", args->report,
+                  "Also write the report (index.html, annotated views, charts) into this folder")
+      ->check(tools::kNonEmpty);
+}
+
 int Run(int argc, char** argv) {
   CLI::App app{
       "pthead-calibrate: solves a pan-tilt camera calibration offline (Yang and "
@@ -297,77 +362,17 @@ int Run(int argc, char** argv) {
 
   SolveArgs sa;
   auto* solve = app.add_subcommand("solve", "Solve SESSION_DIR/session.json and write the result");
-  solve->add_option("SESSION_DIR", sa.dir, "Capture session folder (holds session.json)")
-      ->required();
-  solve->add_option("-o,--output", sa.output, "Result file (default SESSION_DIR/calibration.json)")
-      ->check(tools::kNonEmpty);
-  solve
-      ->add_option("--report", sa.report,
-                   "Also write the report (index.html, annotated views, charts) into this folder")
-      ->check(tools::kNonEmpty);
-  solve->add_option("--method", sa.method, "Refinement: lm (default), ea or closed-form")
-      ->capture_default_str();
-  solve->add_option("--model", sa.model, "Camera model: " + calib::CameraModelNames())
-      ->capture_default_str();
-  solve->add_option("--kinematics", sa.kinematics,
-                    "Pan-tilt kinematics: ideal (the paper's; default, with a warning where the "
-                    "views say otherwise) or axes (the tilt axis' skew and offset estimated)");
-  solve->add_option("--seed", sa.seed, "Seed of the evolutionary algorithm")
-      ->capture_default_str()
-      ->check(tools::kInteger);
-  solve
-      ->add_option("--pose-prior-deg", sa.pose_prior.rotation_deg,
-                   "One-sigma rotation error of general (base_from_robot) poses")
-      ->capture_default_str()
-      ->check(tools::kPositive);
-  solve
-      ->add_option("--pose-prior-m", sa.pose_prior.translation_m,
-                   "One-sigma translation error of general (base_from_robot) poses")
-      ->capture_default_str()
-      ->check(tools::kPositive);
-
+  AddSolveOptions(solve, &sa);
   ExportArgs ea;
   auto* exporter = app.add_subcommand(
       "export", "Write a calibration in a format other stacks read: opencv, ros or tf");
-  exporter->add_option("CALIBRATION", ea.calibration, "calibration.json")->required();
-  exporter
-      ->add_option("--format", ea.format,
-                   "opencv (cv::FileStorage YAML), ros (camera_info YAML) or tf "
-                   "(static_transform_publisher and a URDF joint)")
-      ->required();
-  exporter->add_option("-o,--output", ea.output, "File to write (default: standard output)")
-      ->check(tools::kNonEmpty);
-  exporter->add_option("--camera-name", ea.names.camera_name, "ros: camera_name")
-      ->capture_default_str()
-      ->check(tools::kNonEmpty);
-  exporter->add_option("--parent-frame", ea.names.parent_frame, "tf: the robot frame's name")
-      ->capture_default_str()
-      ->check(tools::kNonEmpty);
-  exporter->add_option("--child-frame", ea.names.child_frame, "tf: the camera optical frame's name")
-      ->capture_default_str()
-      ->check(tools::kNonEmpty);
-
+  AddExportOptions(exporter, &ea);
   VerifyArgs va;
   auto* verify = app.add_subcommand(
       "verify",
       "Predict a session's views from a calibration and compare (exit 4 when worse than "
       "expected)");
-  verify->add_option("CALIBRATION", va.calibration, "calibration.json")->required();
-  verify
-      ->add_option("SESSION_DIR", va.dir,
-                   "Capture session folder of views the calibration was not solved from")
-      ->required();
-  verify
-      ->add_option("--tolerance", va.tolerance,
-                   "The largest factor (the error against its expectation) that is still ok")
-      ->capture_default_str()
-      ->check(tools::Within(1, 100));
-  verify->add_flag("--json", va.json, "Print the verification as JSON");
-  verify
-      ->add_option("--report", va.report,
-                   "Also write the report (index.html, annotated views, charts) into this folder")
-      ->check(tools::kNonEmpty);
-
+  AddVerifyOptions(verify, &va);
   std::string image, chart;
   auto* detect = app.add_subcommand("detect", "Find a chessboard in an image; print JSON");
   detect->add_option("IMAGE", image, "Image file: PNG, JPEG or binary PNM")->required();
