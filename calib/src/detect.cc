@@ -232,22 +232,19 @@ cv::Mat ToGrey8(const cv::Mat& image) {
   return out;
 }
 
-Result<std::vector<Eigen::Vector2d>> DetectChessboard(const cv::Mat& image, int cols, int rows) {
-  if (cols < 3 || rows < 3) {
-    return MakeError(ErrorCode::kInvalidArgument,
-                     "a chessboard needs at least 3x3 inner corners to be oriented");
-  }
-  if (image.empty()) return MakeError(ErrorCode::kInvalidArgument, "the image is empty");
-  const cv::Mat grey = ToGrey8(image);
-  // Where the grid is placed, and its scale to the full image.
+namespace {
+
+// The grey image where the grid is placed: at most kPlacePixels (scaled by
+// *scale), refused where it is nearly uniform. A flat image (a lens cap, a
+// dark room, a wall) holds no chart: say so, rather than blame focus on
+// edges that are not there.
+Result<cv::Mat> PlacementImage(const cv::Mat& grey, double* scale) {
   cv::Mat place = grey;
-  double scale = 1.0;
+  *scale = 1.0;
   if (static_cast<double>(grey.total()) > kPlacePixels) {
-    scale = std::sqrt(kPlacePixels / static_cast<double>(grey.total()));
-    cv::resize(grey, place, cv::Size(), scale, scale, cv::INTER_AREA);
+    *scale = std::sqrt(kPlacePixels / static_cast<double>(grey.total()));
+    cv::resize(grey, place, cv::Size(), *scale, *scale, cv::INTER_AREA);
   }
-  // A flat image (a lens cap, a dark room, a wall) holds no chart: say so,
-  // rather than blame focus on edges that are not there.
   cv::Scalar mean, spread;
   cv::meanStdDev(place, mean, spread);
   if (spread[0] < kMinContrast) {
@@ -258,12 +255,18 @@ Result<std::vector<Eigen::Vector2d>> DetectChessboard(const cv::Mat& image, int 
         << "in front of the camera";
     return MakeError(ErrorCode::kChartNotFound, why.str());
   }
+  return place;
+}
+
+// The grid placed in `place`, in its pixels, in the detector's order; or
+// why not (not found, too blurred, around the board or in all). The classic
+// detector finds the grid in milliseconds where the board is clean and of
+// the asked size; the SB detector, which copes with harder images but takes
+// up to a second, is the fallback. Either only places the grid: the corners
+// are refined after.
+Result<std::vector<cv::Point2f>> PlaceGrid(const cv::Mat& place, int cols, int rows) {
   std::vector<cv::Point2f> found;
   const cv::Size pattern(cols, rows);
-  // The classic detector finds the grid in milliseconds where the board is
-  // clean and of the asked size; the SB detector, which copes with harder
-  // images but takes up to a second, is the fallback.
-  // Either only places the grid: the corners are refined below.
   // A board of cols x rows inner corners has (cols+1)(rows+1) squares, half
   // of them black (rounded either way).
   const int black_squares = (cols + 1) * (rows + 1) / 2;
@@ -297,18 +300,20 @@ Result<std::vector<Eigen::Vector2d>> DetectChessboard(const cv::Mat& image, int 
   if (const double sharpness = Sharpness(place(roi)); sharpness < kMinSharpness) {
     return TooBlurred(sharpness);
   }
-  // Back to full-image pixels (pixel centres at integers in both).
-  for (cv::Point2f& p : found) {
-    p = cv::Point2f(static_cast<float>((p.x + 0.5) / scale - 0.5),
-                    static_cast<float>((p.y + 0.5) / scale - 0.5));
-  }
+  return found;
+}
 
-  // The grid as found, g(i, j) with i fastest along a row of `cols`.
+// The found grid (full-image pixels, i fastest along a row of `cols`) in
+// the chart's order (conventions.md): of the board's symmetries that keep
+// its shape and do not mirror it, those whose square (0, 0) is black, and
+// of them the one whose corner (0, 0) is nearest the image's top-left.
+Result<std::vector<Eigen::Vector2d>> OrientGrid(const cv::Mat& grey,
+                                                const std::vector<cv::Point2f>& found, int cols,
+                                                int rows) {
   auto g = [&](int i, int j) {
     const cv::Point2f& p = found[static_cast<size_t>(j * cols + i)];
     return Eigen::Vector2d(p.x, p.y);
   };
-  // Candidate orderings: the board's symmetries that keep its shape.
   using Map = std::array<int, 6>;  // i' = a + b*i + c*j, j' = d + e*i + f*j
   std::vector<Map> maps = {{0, 1, 0, 0, 0, 1},
                            {cols - 1, -1, 0, 0, 0, 1},
@@ -348,7 +353,33 @@ Result<std::vector<Eigen::Vector2d>> DetectChessboard(const cv::Mat& image, int 
                      "the chessboard was found but its orientation could not be decided (the "
                      "square colours are unclear)");
   }
-  RefineCorners(image, grey, cols, rows, 1.5 / scale, &best);
+  return best;
+}
+
+}  // namespace
+
+// Named steps: the image to place the grid in, the grid placed, back to
+// full-image pixels, oriented, refined.
+Result<std::vector<Eigen::Vector2d>> DetectChessboard(const cv::Mat& image, int cols, int rows) {
+  if (cols < 3 || rows < 3) {
+    return MakeError(ErrorCode::kInvalidArgument,
+                     "a chessboard needs at least 3x3 inner corners to be oriented");
+  }
+  if (image.empty()) return MakeError(ErrorCode::kInvalidArgument, "the image is empty");
+  const cv::Mat grey = ToGrey8(image);
+  double scale = 1.0;
+  auto place = PlacementImage(grey, &scale);
+  if (!place) return place.error();
+  auto found = PlaceGrid(*place, cols, rows);
+  if (!found) return found.error();
+  // Back to full-image pixels (pixel centres at integers in both).
+  for (cv::Point2f& p : *found) {
+    p = cv::Point2f(static_cast<float>((p.x + 0.5) / scale - 0.5),
+                    static_cast<float>((p.y + 0.5) / scale - 0.5));
+  }
+  auto best = OrientGrid(grey, *found, cols, rows);
+  if (!best) return best.error();
+  RefineCorners(image, grey, cols, rows, 1.5 / scale, &*best);
   return best;
 }
 
