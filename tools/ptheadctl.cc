@@ -686,20 +686,9 @@ void AddPoint(CLI::App& app, Handlers& handlers) {
   };
 }
 
-void AddCalibration(CLI::App& app, Handlers& handlers) {
-  auto* sub = app.add_subcommand("calibration", "The current calibration");
-  sub->allow_extras();  // an unknown command is named after the parse (CommandProblem)
-  auto* show = sub->add_subcommand("show", "Print it");
-  handlers[show] = [](Client& s) {
-    return s.CallAndPrint("calibration.get", json::object(), false, PrintCalibration);
-  };
-  auto* report = sub->add_subcommand(
-      "report", "Print the path of its report's page (index.html), to open in a browser");
-  handlers[report] = [](Client& s) {
-    return s.CallAndPrint("calibration.report", json::object(), false,
-                          [](const json& r) { PrintLine(r.value("path", "")); });
-  };
-  auto* planner = sub->add_subcommand(
+// `calibration plan`: the prediction alone (calibration.plan).
+void AddCalibrationPlan(CLI::App* parent, Handlers& handlers) {
+  auto* planner = parent->add_subcommand(
       "plan",
       "Predict the sigmas of a planned calibration beside the paper's sequence's (nothing moves "
       "unless there is no calibration yet: the paper's sequence then runs first)");
@@ -736,8 +725,13 @@ void AddCalibration(CLI::App& app, Handlers& handlers) {
     if (po->frames_per_view) params["frames_per_view"] = *po->frames_per_view;
     return s.CallAndPrint("calibration.plan", params, true, PrintPlan);
   };
+}
+
+// `calibration export`: the calibration in another stack's format, printed
+// or written whole over nothing but a regular file.
+void AddCalibrationExport(CLI::App* parent, Handlers& handlers) {
   auto* exporter =
-      sub->add_subcommand("export", "Write it in a format other stacks read: opencv, ros or tf");
+      parent->add_subcommand("export", "Write it in a format other stacks read: opencv, ros or tf");
   struct Options {
     std::string format, output, camera_name, parent_frame, child_frame;
   };
@@ -780,6 +774,23 @@ void AddCalibration(CLI::App& app, Handlers& handlers) {
     PrintLine("wrote " + o->output + " (" + r->value("format", "") + ")");
     return 0;
   };
+}
+
+void AddCalibration(CLI::App& app, Handlers& handlers) {
+  auto* sub = app.add_subcommand("calibration", "The current calibration");
+  sub->allow_extras();  // an unknown command is named after the parse (CommandProblem)
+  auto* show = sub->add_subcommand("show", "Print it");
+  handlers[show] = [](Client& s) {
+    return s.CallAndPrint("calibration.get", json::object(), false, PrintCalibration);
+  };
+  auto* report = sub->add_subcommand(
+      "report", "Print the path of its report's page (index.html), to open in a browser");
+  handlers[report] = [](Client& s) {
+    return s.CallAndPrint("calibration.report", json::object(), false,
+                          [](const json& r) { PrintLine(r.value("path", "")); });
+  };
+  AddCalibrationPlan(sub, handlers);
+  AddCalibrationExport(sub, handlers);
 }
 
 void AddJob(CLI::App& app, Handlers& handlers) {
