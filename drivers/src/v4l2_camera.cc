@@ -141,6 +141,13 @@ Result<std::unique_ptr<V4l2Camera>> V4l2Camera::Open(V4l2CameraConfig config,
 }
 
 Status V4l2Camera::Negotiate() {
+  if (Status s = ChooseFormat(); !s) return s;
+  if (Status s = SetFormat(); !s) return s;
+  if (Status s = SetFrameRate(); !s) return s;
+  return SetExposureAndGain();
+}
+
+Status V4l2Camera::ChooseFormat() {
   const CameraSettings& want = config_.settings;
   // The formats the device offers.
   std::vector<std::uint32_t> offered;
@@ -182,7 +189,11 @@ Status V4l2Camera::Negotiate() {
                   0);
     }
   }
+  return {};
+}
 
+Status V4l2Camera::SetFormat() {
+  const CameraSettings& want = config_.settings;
   v4l2_format fmt{};
   fmt.type = V4L2_BUF_TYPE_VIDEO_CAPTURE;
   if (Xioctl(VIDIOC_G_FMT, &fmt) < 0)
@@ -220,7 +231,11 @@ Status V4l2Camera::Negotiate() {
   if (fourcc_ != V4L2_PIX_FMT_MJPEG && stride_ < width_ * bytes_per_pixel) {
     stride_ = width_ * bytes_per_pixel;
   }
+  return {};
+}
 
+Status V4l2Camera::SetFrameRate() {
+  const CameraSettings& want = config_.settings;
   // Frame rate, where the device lets us choose it.
   v4l2_streamparm parm{};
   parm.type = V4L2_BUF_TYPE_VIDEO_CAPTURE;
@@ -239,7 +254,11 @@ Status V4l2Camera::Negotiate() {
     const v4l2_fract& t = parm.parm.capture.timeperframe;
     if (t.numerator > 0) fps_ = static_cast<double>(t.denominator) / t.numerator;
   }
+  return {};
+}
 
+Status V4l2Camera::SetExposureAndGain() {
+  const CameraSettings& want = config_.settings;
   v4l2_queryctrl absolute{};
   absolute.id = V4L2_CID_EXPOSURE_ABSOLUTE;
   exposure_absolute_ =

@@ -78,7 +78,13 @@ class V4l2Camera : public Camera {
   V4l2Camera(V4l2CameraConfig config, std::shared_ptr<V4l2Io> io, int fd);
   int Xioctl(unsigned long request, void* arg);  // retries EINTR
   Error Fail(ErrorCode code, const std::string& what, int err) const;
+  // The format, size, frame rate, exposure and gain of the config, in that
+  // order (each step its own function).
   Status Negotiate();
+  Status ChooseFormat();  // fourcc_: the config's, or the first readable one offered
+  Status SetFormat();     // width_, height_, stride_
+  Status SetFrameRate();  // fps_
+  Status SetExposureAndGain();
   // Sets a control after checking its range; the value the device kept.
   Result<std::int32_t> SetControl(std::uint32_t id, std::int32_t value, const char* name);
   // The exposure time now: the one set, or the device's automatic one.
