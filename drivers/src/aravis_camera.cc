@@ -250,21 +250,58 @@ Result<std::unique_ptr<AravisCamera>> AravisCamera::Open(AravisCameraConfig conf
   return self;
 }
 
-Status AravisCamera::Configure() {
-  ArvCamera* cam = h_->camera;
-  const CameraSettings& want = config_.settings;
+namespace {
+
+// An Aravis call that failed: the camera, what failed, and GError's words.
+Error Failed(const std::string& camera, const std::string& what, GError* error) {
+  return MakeError(ErrorCode::kCamera, camera + ": " + what + " (" + Take(error) + ")");
+}
+
+// Sets a control that must exist, within its bounds: `available`, `bounds`
+// and `set` are Aravis' functions for it.
+template <typename Available, typename Bounds, typename Set>
+Status SetBounded(ArvCamera* cam, const std::string& camera, const char* name, double value,
+                  Available available, Bounds bounds, Set set) {
   GError* error = nullptr;
-  auto failed = [&](const std::string& what) {
-    return MakeError(ErrorCode::kCamera, Name() + ": " + what + " (" + Take(error) + ")");
-  };
+  if (!available(cam, &error)) {
+    if (error != nullptr) g_clear_error(&error);
+    return MakeError(ErrorCode::kCamera, camera + ": has no " + std::string(name) +
+                                             " control; leave it out of the config");
+  }
+  double lo = 0, hi = 0;
+  bounds(cam, &lo, &hi, &error);
+  if (error != nullptr)
+    return Failed(camera, std::string("cannot read its ") + name + " range", error);
+  if (value < lo || value > hi) {
+    char text[128];
+    std::snprintf(text, sizeof text, "%s %g is outside its range %g..%g", name, value, lo, hi);
+    return MakeError(ErrorCode::kCamera, camera + ": " + text);
+  }
+  set(cam, value, &error);
+  if (error != nullptr) return Failed(camera, std::string("refuses ") + name, error);
+  return {};
+}
+
+}  // namespace
+
+Status AravisCamera::Configure() {
+  if (Status s = ConfigureFormat(); !s) return s;
+  if (Status s = ConfigureRegion(); !s) return s;
+  if (Status s = ConfigureControls(); !s) return s;
+  return ConfigureTrigger();
+}
+
+Status AravisCamera::ConfigureFormat() {
+  ArvCamera* cam = h_->camera;
+  GError* error = nullptr;
   const char* model = arv_camera_get_model_name(cam, &error);
-  if (error != nullptr) return failed("cannot read its model name");
+  if (error != nullptr) return Failed(Name(), "cannot read its model name", error);
   model_ = model != nullptr ? model : "";
 
-  std::string format = want.pixel_format;
+  std::string format = config_.settings.pixel_format;
   if (format.empty()) {
     const char* current = arv_camera_get_pixel_format_as_string(cam, &error);
-    if (error != nullptr) return failed("cannot read its pixel format");
+    if (error != nullptr) return Failed(Name(), "cannot read its pixel format", error);
     format = current != nullptr && FindFormat(current) != nullptr ? current : "Mono8";
   }
   const Format* f = FindFormat(format);
@@ -274,21 +311,29 @@ Status AravisCamera::Configure() {
         "pixel format \"" + format + "\" is not one pthead reads (" + kFormatNames + ")");
   }
   arv_camera_set_pixel_format_from_string(cam, format.c_str(), &error);
-  if (error != nullptr) return failed("refuses pixel format " + format);
+  if (error != nullptr) return Failed(Name(), "refuses pixel format " + format, error);
   pixel_format_ = f->pfnc;
   mono16_ = f->pfnc == ARV_PIXEL_FORMAT_MONO_16 || f->pfnc == ARV_PIXEL_FORMAT_MONO_12 ||
             f->pfnc == kMono12p;
+  return {};
+}
 
+Status AravisCamera::ConfigureRegion() {
+  ArvCamera* cam = h_->camera;
+  const CameraSettings& want = config_.settings;
+  GError* error = nullptr;
   if (want.width > 0 && want.height > 0) {
     arv_camera_set_region(cam, 0, 0, want.width, want.height, &error);
     if (error != nullptr) {
-      return failed("refuses region " + std::to_string(want.width) + "x" +
-                    std::to_string(want.height));
+      return Failed(
+          Name(),
+          "refuses region " + std::to_string(want.width) + "x" + std::to_string(want.height),
+          error);
     }
   }
   gint x = 0, y = 0;
   arv_camera_get_region(cam, &x, &y, &width_, &height_, &error);
-  if (error != nullptr) return failed("cannot read its region");
+  if (error != nullptr) return Failed(Name(), "cannot read its region", error);
   if (const std::string why = TooManyPixels(width_, height_, want); !why.empty()) {
     return MakeError(ErrorCode::kCamera, Name() + ": " + why);
   }
@@ -298,28 +343,16 @@ Status AravisCamera::Configure() {
                                              std::to_string(width_) + "x" +
                                              std::to_string(height_));
   }
+  return {};
+}
 
-  auto bounded = [&](const char* name, double value, auto available, auto bounds, auto set) {
-    if (!available(cam, &error)) {
-      if (error != nullptr) g_clear_error(&error);
-      return Status(MakeError(ErrorCode::kCamera, Name() + ": has no " + std::string(name) +
-                                                      " control; leave it out of the config"));
-    }
-    double lo = 0, hi = 0;
-    bounds(cam, &lo, &hi, &error);
-    if (error != nullptr) return Status(failed(std::string("cannot read its ") + name + " range"));
-    if (value < lo || value > hi) {
-      char text[128];
-      std::snprintf(text, sizeof text, "%s %g is outside its range %g..%g", name, value, lo, hi);
-      return Status(MakeError(ErrorCode::kCamera, Name() + ": " + text));
-    }
-    set(cam, value, &error);
-    if (error != nullptr) return Status(failed(std::string("refuses ") + name));
-    return Status();
-  };
+Status AravisCamera::ConfigureControls() {
+  ArvCamera* cam = h_->camera;
+  const CameraSettings& want = config_.settings;
   if (want.fps > 0) {
-    if (Status s = bounded("frame rate", want.fps, arv_camera_is_frame_rate_available,
-                           arv_camera_get_frame_rate_bounds, arv_camera_set_frame_rate);
+    if (Status s =
+            SetBounded(cam, Name(), "frame rate", want.fps, arv_camera_is_frame_rate_available,
+                       arv_camera_get_frame_rate_bounds, arv_camera_set_frame_rate);
         !s) {
       return s;
     }
@@ -328,8 +361,9 @@ Status AravisCamera::Configure() {
     if (arv_camera_is_exposure_auto_available(cam, nullptr)) {
       arv_camera_set_exposure_time_auto(cam, ARV_AUTO_OFF, nullptr);
     }
-    if (Status s = bounded("exposure", *want.exposure_us, arv_camera_is_exposure_time_available,
-                           arv_camera_get_exposure_time_bounds, arv_camera_set_exposure_time);
+    if (Status s = SetBounded(cam, Name(), "exposure", *want.exposure_us,
+                              arv_camera_is_exposure_time_available,
+                              arv_camera_get_exposure_time_bounds, arv_camera_set_exposure_time);
         !s) {
       return s;
     }
@@ -338,17 +372,18 @@ Status AravisCamera::Configure() {
     if (arv_camera_is_gain_auto_available(cam, nullptr)) {
       arv_camera_set_gain_auto(cam, ARV_AUTO_OFF, nullptr);
     }
-    if (Status s = bounded("gain", *want.gain, arv_camera_is_gain_available,
-                           arv_camera_get_gain_bounds, arv_camera_set_gain);
+    if (Status s = SetBounded(cam, Name(), "gain", *want.gain, arv_camera_is_gain_available,
+                              arv_camera_get_gain_bounds, arv_camera_set_gain);
         !s) {
       return s;
     }
   }
+  GError* error = nullptr;
   fps_ = arv_camera_get_frame_rate(cam, &error);
-  if (error != nullptr) return failed("cannot read its frame rate");
+  if (error != nullptr) return Failed(Name(), "cannot read its frame rate", error);
   exposure_us_ = arv_camera_get_exposure_time(cam, &error);
-  if (error != nullptr) return failed("cannot read its exposure time");
-  return ConfigureTrigger();
+  if (error != nullptr) return Failed(Name(), "cannot read its exposure time", error);
+  return {};
 }
 
 Status AravisCamera::ConfigureTrigger() {

@@ -73,7 +73,12 @@ class AravisCamera : public Camera {
  private:
   struct Handles;  // the GObjects, kept out of this header
   explicit AravisCamera(AravisCameraConfig config);
+  // The config's pixel format, region, controls and trigger, in that order
+  // (each step its own function).
   Status Configure();
+  Status ConfigureFormat();    // model_, pixel_format_, mono16_
+  Status ConfigureRegion();    // width_, height_
+  Status ConfigureControls();  // frame rate, exposure, gain; fps_, exposure_us_
   Status ConfigureTrigger();
   [[nodiscard]] std::string Statistics() const;
   [[nodiscard]] std::string Name() const;
