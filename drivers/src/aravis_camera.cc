@@ -508,6 +508,70 @@ Status AravisCamera::Stop() {
   return {};
 }
 
+Error AravisCamera::Gone() const {
+  return MakeError(ErrorCode::kDeviceGone,
+                   Name() + ": the camera stopped answering; check its cable and power");
+}
+
+bool AravisCamera::StillAnswers() {
+  GError* error = nullptr;
+  (void)arv_camera_get_frame_rate(h_->camera, &error);
+  if (error == nullptr && !lost_) return true;
+  if (error != nullptr) g_error_free(error);
+  lost_ = true;
+  return false;
+}
+
+// A software trigger exposes the frame on command: after `after_ns`, and
+// after whatever the stream still holds went back to the pool.
+Status AravisCamera::Trigger(std::int64_t after_ns, std::int64_t deadline_ns,
+                             std::chrono::milliseconds timeout, std::int64_t* triggered_ns) {
+  while (ArvBuffer* stale = arv_stream_try_pop_buffer(h_->stream)) {
+    arv_stream_push_buffer(h_->stream, stale);
+  }
+  if (const std::int64_t wait = std::min(after_ns, deadline_ns) - MonotonicNowNs(); wait > 0) {
+    std::this_thread::sleep_for(std::chrono::nanoseconds(wait));
+  }
+  if (MonotonicNowNs() < after_ns) {
+    return MakeError(ErrorCode::kTimeout, Name() + ": delivered no fresh frame within " +
+                                              std::to_string(timeout.count()) + " ms" +
+                                              Statistics());
+  }
+  *triggered_ns = MonotonicNowNs();
+  GError* error = nullptr;
+  arv_camera_software_trigger(h_->camera, &error);
+  if (error == nullptr) return {};
+  // A command that timed out already says the camera is gone.
+  const bool silent =
+      error->domain == ARV_DEVICE_ERROR &&
+      (error->code == ARV_DEVICE_ERROR_TIMEOUT || error->code == ARV_DEVICE_ERROR_TRANSFER_ERROR ||
+       error->code == ARV_DEVICE_ERROR_NOT_CONNECTED);
+  const std::string why = Take(error);
+  if (silent) lost_ = true;
+  if (silent || !StillAnswers()) return Gone();
+  return MakeError(ErrorCode::kCamera, Name() + ": refuses the software trigger (" + why + ")");
+}
+
+namespace {
+
+// A buffer's image as grey, where it has the size configured.
+Result<cv::Mat> ImageOf(ArvBuffer* buffer, int width, int height) {
+  size_t size = 0;
+  const void* data = arv_buffer_get_image_data(buffer, &size);
+  const int w = arv_buffer_get_image_width(buffer);
+  const int h = arv_buffer_get_image_height(buffer);
+  gint x_padding = 0, y_padding = 0;
+  arv_buffer_get_image_padding(buffer, &x_padding, &y_padding);
+  if (w != width || h != height) {
+    return MakeError(ErrorCode::kCamera, "delivered a " + std::to_string(w) + "x" +
+                                             std::to_string(h) + " frame, expected " +
+                                             std::to_string(width) + "x" + std::to_string(height));
+  }
+  return GreyFromGenicam(arv_buffer_get_image_pixel_format(buffer), data, size, w, h, x_padding);
+}
+
+}  // namespace
+
 Result<Frame> AravisCamera::FrameAfter(std::int64_t after_ns, std::chrono::milliseconds timeout) {
   std::lock_guard lock(mu_);
   if (!streaming_) {
@@ -516,52 +580,9 @@ Result<Frame> AravisCamera::FrameAfter(std::int64_t after_ns, std::chrono::milli
   const std::int64_t deadline = MonotonicNowNs() + timeout.count() * 1'000'000;
   const auto lead_ns = static_cast<std::int64_t>(exposure_us_ * 1000 + (fps_ > 0 ? 1e9 / fps_ : 0) +
                                                  config_.settings.latency_ms.value_or(0) * 1e6);
-  auto gone = [&] {
-    return MakeError(ErrorCode::kDeviceGone,
-                     Name() + ": the camera stopped answering; check its cable and power");
-  };
-  // Whether the camera still answers a question (a GVCP read).
-  auto answers = [&] {
-    GError* error = nullptr;
-    (void)arv_camera_get_frame_rate(h_->camera, &error);
-    if (error == nullptr && !lost_) return true;
-    if (error != nullptr) g_error_free(error);
-    lost_ = true;
-    return false;
-  };
-  // A software trigger exposes the frame on command: after `after_ns`, and
-  // after whatever the stream still holds went back to the pool.
   std::int64_t triggered_ns = 0;
-  auto trigger = [&]() -> Status {
-    while (ArvBuffer* stale = arv_stream_try_pop_buffer(h_->stream)) {
-      arv_stream_push_buffer(h_->stream, stale);
-    }
-    if (const std::int64_t wait = std::min(after_ns, deadline) - MonotonicNowNs(); wait > 0) {
-      std::this_thread::sleep_for(std::chrono::nanoseconds(wait));
-    }
-    if (MonotonicNowNs() < after_ns) {
-      return MakeError(ErrorCode::kTimeout, Name() + ": delivered no fresh frame within " +
-                                                std::to_string(timeout.count()) + " ms" +
-                                                Statistics());
-    }
-    triggered_ns = MonotonicNowNs();
-    GError* error = nullptr;
-    arv_camera_software_trigger(h_->camera, &error);
-    if (error != nullptr) {
-      // A command that timed out already says the camera is gone.
-      const bool silent =
-          error->domain == ARV_DEVICE_ERROR && (error->code == ARV_DEVICE_ERROR_TIMEOUT ||
-                                                error->code == ARV_DEVICE_ERROR_TRANSFER_ERROR ||
-                                                error->code == ARV_DEVICE_ERROR_NOT_CONNECTED);
-      const std::string why = Take(error);
-      if (silent) lost_ = true;
-      if (silent || !answers()) return Status(gone());
-      return MakeError(ErrorCode::kCamera, Name() + ": refuses the software trigger (" + why + ")");
-    }
-    return {};
-  };
   if (software_trigger_) {
-    if (Status s = trigger(); !s) return s.error();
+    if (Status s = Trigger(after_ns, deadline, timeout, &triggered_ns); !s) return s.error();
   }
   // The next buffer: from the stream when triggered; free running, the
   // newest the drain kept, taken out of its hands.
@@ -575,12 +596,12 @@ Result<Frame> AravisCamera::FrameAfter(std::int64_t after_ns, std::chrono::milli
     return std::exchange(h_->kept, nullptr);
   };
   for (;;) {
-    if (lost_) return gone();
+    if (lost_) return Gone();
     const std::int64_t left_ns = deadline - MonotonicNowNs();
     ArvBuffer* buffer = left_ns > 0 ? next(left_ns) : nullptr;
     if (buffer == nullptr) {
       if (MonotonicNowNs() < deadline) continue;
-      if (!answers()) return gone();  // silent: slow, or gone?
+      if (!StillAnswers()) return Gone();  // silent: slow, or gone?
       return MakeError(ErrorCode::kTimeout, Name() + ": delivered no fresh frame within " +
                                                 std::to_string(timeout.count()) + " ms" +
                                                 Statistics());
@@ -594,24 +615,12 @@ Result<Frame> AravisCamera::FrameAfter(std::int64_t after_ns, std::chrono::milli
     if (!ok || !fresh) {
       arv_stream_push_buffer(h_->stream, buffer);  // damaged or stale: back to the pool
       if (!ok && software_trigger_) {
-        if (Status s = trigger(); !s) return s.error();  // that frame is lost: another
+        // That frame is lost: another.
+        if (Status s = Trigger(after_ns, deadline, timeout, &triggered_ns); !s) return s.error();
       }
       continue;
     }
-    size_t size = 0;
-    const void* data = arv_buffer_get_image_data(buffer, &size);
-    const int w = arv_buffer_get_image_width(buffer);
-    const int h = arv_buffer_get_image_height(buffer);
-    gint x_padding = 0, y_padding = 0;
-    arv_buffer_get_image_padding(buffer, &x_padding, &y_padding);
-    Result<cv::Mat> image =
-        w == width_ && h == height_
-            ? GreyFromGenicam(arv_buffer_get_image_pixel_format(buffer), data, size, w, h,
-                              x_padding)
-            : Result<cv::Mat>(MakeError(
-                  ErrorCode::kCamera, "delivered a " + std::to_string(w) + "x" + std::to_string(h) +
-                                          " frame, expected " + std::to_string(width_) + "x" +
-                                          std::to_string(height_)));
+    Result<cv::Mat> image = ImageOf(buffer, width_, height_);
     const guint64 id = arv_buffer_get_frame_id(buffer);
     arv_stream_push_buffer(h_->stream, buffer);
     if (!image) return image.error().With(Name());

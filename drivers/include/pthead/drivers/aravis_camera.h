@@ -80,6 +80,13 @@ class AravisCamera : public Camera {
   Status ConfigureRegion();    // width_, height_
   Status ConfigureControls();  // frame rate, exposure, gain; fps_, exposure_us_
   Status ConfigureTrigger();
+  // FrameAfter's steps, under mu_.
+  [[nodiscard]] Error Gone() const;  // the camera stopped answering
+  bool StillAnswers();               // a GVCP read; false (and lost_) where it fails
+  // Returns what the stream holds to the pool, waits for `after_ns` (within
+  // `deadline_ns`) and triggers: *triggered_ns is when.
+  Status Trigger(std::int64_t after_ns, std::int64_t deadline_ns, std::chrono::milliseconds timeout,
+                 std::int64_t* triggered_ns);
   [[nodiscard]] std::string Statistics() const;
   [[nodiscard]] std::string Name() const;
   void Drain();  // the free-running drain thread
