@@ -146,6 +146,109 @@ void RenderDots(const Scene& scene, const Rigid& camera_from_world, const Render
   }
 }
 
+// The chessboard as one camera sees it: for each pixel, its mean
+// reflectance over the pixel's area.
+class BoardView {
+ public:
+  BoardView(const Scene& scene, const Rigid& camera_from_world, const RenderOptions& o)
+      : board_{scene.chart.cols, scene.chart.rows, o.margin_squares, scene.chart.square_size_m,
+               o.black,          o.white,          o.background},
+        k_(scene.intrinsics),
+        o_(o),
+        distorted_(scene.intrinsics.distortion != std::array<double, 5>{}),
+        corners_per_row_(scene.image_size.width + 1),
+        samples_(std::max(1, o.supersampling)) {
+    // Normalised camera coordinates to chart-plane coordinates: the inverse
+    // of [r1 r2 t], the plane z = 0 seen by the camera.
+    Eigen::Matrix3d H;
+    H.col(0) = camera_from_world.R.col(0);
+    H.col(1) = camera_from_world.R.col(1);
+    H.col(2) = camera_from_world.t;
+    G_ = H.inverse();
+  }
+
+  // Pixel corners of a row (pixel (i, j) spans i +- 0.5): normalised
+  // coordinates, chart-plane coordinates and region (-1: off the plane).
+  struct Corners {
+    std::vector<double> nx, ny, qx, qy;
+    std::vector<long> region;
+  };
+
+  // The corners above pixel row j (j - 0.5).
+  void Fill(int j, Corners* c) const {
+    const auto size = static_cast<size_t>(corners_per_row_);
+    c->nx.resize(size);
+    c->ny.resize(size);
+    c->qx.resize(size);
+    c->qy.resize(size);
+    c->region.resize(size);
+    const double v = j - 0.5;
+    for (int i = 0; i < corners_per_row_; ++i) {
+      const auto s = static_cast<size_t>(i);
+      if (distorted_) {
+        const Eigen::Vector2d n = calib::Unproject(k_, {i - 0.5, v});
+        c->nx[s] = n.x();
+        c->ny[s] = n.y();
+      } else {  // the affine inverse of equation (1), with skew
+        c->ny[s] = (v - k_.v0) / k_.kv;
+        c->nx[s] = (i - 0.5 - k_.u0 - k_.skew * c->ny[s]) / k_.ku;
+      }
+      c->region[s] = ToPlane(c->nx[s], c->ny[s], &c->qx[s], &c->qy[s])
+                         ? board_.Region(c->qx[s], c->qy[s])
+                         : -1;
+    }
+  }
+
+  // Pixel i of the row between corner rows `top` and `bottom`: one region's
+  // value where its four corners share a convex region, the background
+  // where all four are off the plane, else the mean of its samples.
+  [[nodiscard]] double Pixel(const Corners& top, const Corners& bottom, int i) const {
+    const auto c0 = static_cast<size_t>(i), c1 = c0 + 1;
+    const long r = top.region[c0];
+    if (r == top.region[c1] && r == bottom.region[c0] && r == bottom.region[c1] && r != -1) {
+      return board_.Value(top.qx[c0], top.qy[c0]);
+    }
+    if (r == -1 && top.region[c1] == -1 && bottom.region[c0] == -1 && bottom.region[c1] == -1 &&
+        !distorted_) {
+      return o_.background;
+    }
+    const int n = samples_;
+    double sum = 0;
+    for (int b = 0; b < n; ++b) {
+      for (int a = 0; a < n; ++a) {
+        const Eigen::Vector2d f = RooksSample(a, b, n);
+        const double fx = f.x(), fy = f.y();
+        const double x = (1 - fy) * ((1 - fx) * top.nx[c0] + fx * top.nx[c1]) +
+                         fy * ((1 - fx) * bottom.nx[c0] + fx * bottom.nx[c1]);
+        const double y = (1 - fy) * ((1 - fx) * top.ny[c0] + fx * top.ny[c1]) +
+                         fy * ((1 - fx) * bottom.ny[c0] + fx * bottom.ny[c1]);
+        double px, py;
+        sum += ToPlane(x, y, &px, &py) ? board_.Value(px, py) : o_.background;
+      }
+    }
+    return sum / (n * n);
+  }
+
+ private:
+  bool ToPlane(double x, double y, double* px, double* py) const {
+    const double X = G_(0, 0) * x + G_(0, 1) * y + G_(0, 2);
+    const double Y = G_(1, 0) * x + G_(1, 1) * y + G_(1, 2);
+    const double Z = G_(2, 0) * x + G_(2, 1) * y + G_(2, 2);
+    if (Z <= 0) return false;  // behind the camera
+    *px = X / Z;
+    *py = Y / Z;
+    return true;
+  }
+
+  const Chessboard board_;
+  const calib::Intrinsics& k_;
+  const RenderOptions& o_;
+  const bool distorted_;
+  const int corners_per_row_;
+  const int samples_;
+  Eigen::Matrix3d G_;
+};
+
 }  // namespace
 
 Status RenderReflectance(const Scene& scene, const Rigid& camera_from_world, const RenderOptions& o,
@@ -155,94 +258,17 @@ Status RenderReflectance(const Scene& scene, const Rigid& camera_from_world, con
     return {};
   }
   const int w = scene.image_size.width, h = scene.image_size.height;
-  const Chessboard board{
-      scene.chart.cols, scene.chart.rows, o.margin_squares, scene.chart.square_size_m,
-      o.black,          o.white,          o.background};
-  // Normalised camera coordinates to chart-plane coordinates: the inverse of
-  // [r1 r2 t], the plane z = 0 seen by the camera.
-  Eigen::Matrix3d H;
-  H.col(0) = camera_from_world.R.col(0);
-  H.col(1) = camera_from_world.R.col(1);
-  H.col(2) = camera_from_world.t;
-  const Eigen::Matrix3d G = H.inverse();
-  const bool distorted = scene.intrinsics.distortion != std::array<double, 5>{};
-  const calib::Intrinsics& k = scene.intrinsics;
-  auto to_plane = [&](double x, double y, double* px, double* py) {
-    const double X = G(0, 0) * x + G(0, 1) * y + G(0, 2);
-    const double Y = G(1, 0) * x + G(1, 1) * y + G(1, 2);
-    const double Z = G(2, 0) * x + G(2, 1) * y + G(2, 2);
-    if (Z <= 0) return false;  // behind the camera
-    *px = X / Z;
-    *py = Y / Z;
-    return true;
-  };
-
-  // Pixel corners, two rows at a time (pixel (i, j) spans i +- 0.5):
-  // normalised coordinates, chart-plane coordinates and region.
-  struct Corners {
-    std::vector<double> nx, ny, qx, qy;
-    std::vector<long> region;
-  };
-  const int gw = w + 1;
-  auto fill = [&](int j, Corners* c) {
-    c->nx.resize(static_cast<size_t>(gw));
-    c->ny.resize(c->nx.size());
-    c->qx.resize(c->nx.size());
-    c->qy.resize(c->nx.size());
-    c->region.resize(c->nx.size());
-    const double v = j - 0.5;
-    for (int i = 0; i < gw; ++i) {
-      const auto s = static_cast<size_t>(i);
-      if (distorted) {
-        const Eigen::Vector2d n = calib::Unproject(k, {i - 0.5, v});
-        c->nx[s] = n.x();
-        c->ny[s] = n.y();
-      } else {  // the affine inverse of equation (1), with skew
-        c->ny[s] = (v - k.v0) / k.kv;
-        c->nx[s] = (i - 0.5 - k.u0 - k.skew * c->ny[s]) / k.ku;
-      }
-      c->region[s] = to_plane(c->nx[s], c->ny[s], &c->qx[s], &c->qy[s])
-                         ? board.Region(c->qx[s], c->qy[s])
-                         : -1;
-    }
-  };
+  const BoardView view(scene, camera_from_world, o);
   out->create(h, w, CV_32F);
   cv::Mat& img = *out;
-  const int n = std::max(1, o.supersampling);
   // Bands of rows in parallel; each carries its own two rows of corners.
   cv::parallel_for_(cv::Range(0, h), [&](const cv::Range& rows) {
-    Corners top, bottom;
-    fill(rows.start, &top);
+    BoardView::Corners top, bottom;
+    view.Fill(rows.start, &top);
     for (int j = rows.start; j < rows.end; ++j) {
-      fill(j + 1, &bottom);
+      view.Fill(j + 1, &bottom);
       float* row = img.ptr<float>(j);
-      for (int i = 0; i < w; ++i) {
-        const auto c0 = static_cast<size_t>(i), c1 = c0 + 1;
-        const long r = top.region[c0];
-        double value;
-        if (r == top.region[c1] && r == bottom.region[c0] && r == bottom.region[c1] && r != -1) {
-          value = board.Value(top.qx[c0], top.qy[c0]);  // the pixel lies in one convex region
-        } else if (r == -1 && top.region[c1] == -1 && bottom.region[c0] == -1 &&
-                   bottom.region[c1] == -1 && !distorted) {
-          value = o.background;
-        } else {
-          double sum = 0;
-          for (int b = 0; b < n; ++b) {
-            for (int a = 0; a < n; ++a) {
-              const Eigen::Vector2d f = RooksSample(a, b, n);
-              const double fx = f.x(), fy = f.y();
-              const double x = (1 - fy) * ((1 - fx) * top.nx[c0] + fx * top.nx[c1]) +
-                               fy * ((1 - fx) * bottom.nx[c0] + fx * bottom.nx[c1]);
-              const double y = (1 - fy) * ((1 - fx) * top.ny[c0] + fx * top.ny[c1]) +
-                               fy * ((1 - fx) * bottom.ny[c0] + fx * bottom.ny[c1]);
-              double px, py;
-              sum += to_plane(x, y, &px, &py) ? board.Value(px, py) : o.background;
-            }
-          }
-          value = sum / (n * n);
-        }
-        row[i] = static_cast<float>(value);
-      }
+      for (int i = 0; i < w; ++i) row[i] = static_cast<float>(view.Pixel(top, bottom, i));
       std::swap(top, bottom);
     }
   });
