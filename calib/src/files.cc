@@ -38,6 +38,70 @@ bool IsIso8601(const std::string& t) {
                      [](char c) { return std::isdigit(static_cast<unsigned char>(c)) != 0; });
 }
 
+// A view's pose, in exactly one of its three forms (files.md).
+Status ReadViewPose(const json& j, const std::string& where, SessionView* v) {
+  const bool steps = j.contains("pan_steps") || j.contains("tilt_steps");
+  const bool degrees = j.contains("pan_deg") || j.contains("tilt_deg");
+  const bool rigid = j.contains("base_from_robot");
+  if (int(steps) + int(degrees) + int(rigid) != 1) {
+    return MakeError(ErrorCode::kParse,
+                     where +
+                         ": expected exactly one pose: pan_steps/tilt_steps, pan_deg/tilt_deg "
+                         "or base_from_robot");
+  }
+  if (steps) {
+    v->pose_form = SessionView::PoseForm::kSteps;
+    for (auto [key, out] :
+         {std::pair{"pan_steps", &v->pan_steps}, std::pair{"tilt_steps", &v->tilt_steps}}) {
+      auto m = json_io::Member(j, key, where);
+      if (!m) return m.error();
+      auto n = json_io::Integer(**m, where + "." + key);
+      if (!n) return n.error();
+      *out = *n;
+    }
+  } else if (degrees) {
+    v->pose_form = SessionView::PoseForm::kDegrees;
+    for (auto [key, out] :
+         {std::pair{"pan_deg", &v->pan_deg}, std::pair{"tilt_deg", &v->tilt_deg}}) {
+      auto m = json_io::Member(j, key, where);
+      if (!m) return m.error();
+      auto n = json_io::Number(**m, where + "." + key);
+      if (!n) return n.error();
+      *out = *n;
+    }
+  } else {
+    v->pose_form = SessionView::PoseForm::kRigid;
+    auto T = json_io::RigidFromJson(j["base_from_robot"], where + ".base_from_robot");
+    if (!T) return T.error();
+    v->base_from_robot = *T;
+  }
+  return {};
+}
+
+// A view's measured points: `world` and `image`, pair by pair.
+Status ReadViewPoints(const json& p, const std::string& pw, SessionView* v) {
+  auto world = json_io::Member(p, "world", pw);
+  if (!world) return world.error();
+  auto image = json_io::Member(p, "image", pw);
+  if (!image) return image.error();
+  if (!(*world)->is_array())
+    return json_io::Invalid(pw + ".world", "an array of [x, y, z]", **world);
+  if (!(*image)->is_array() || (*image)->size() != (*world)->size()) {
+    return json_io::Invalid(
+        pw + ".image",
+        "an array of [u, v] as long as world (" + std::to_string((*world)->size()) + ")", **image);
+  }
+  for (size_t i = 0; i < (*world)->size(); ++i) {
+    auto w = json_io::Vector3((**world)[i], At(pw + ".world", i));
+    if (!w) return w.error();
+    auto u = json_io::Vector2((**image)[i], At(pw + ".image", i));
+    if (!u) return u.error();
+    v->world.push_back(*w);
+    v->points.push_back(*u);
+  }
+  return {};
+}
+
 Result<SessionView> ReadView(const json& j, const std::string& where) {
   if (!j.is_object()) return json_io::Invalid(where, "an object", j);
   // A misspelt member ("til_steps") would silently leave its axis at 0;
@@ -54,40 +118,7 @@ Result<SessionView> ReadView(const json& j, const std::string& where) {
     if (!ms) return ms.error();
     v.settle_ms = *ms;
   }
-  const bool steps = j.contains("pan_steps") || j.contains("tilt_steps");
-  const bool degrees = j.contains("pan_deg") || j.contains("tilt_deg");
-  const bool rigid = j.contains("base_from_robot");
-  if (int(steps) + int(degrees) + int(rigid) != 1) {
-    return MakeError(ErrorCode::kParse,
-                     where +
-                         ": expected exactly one pose: pan_steps/tilt_steps, pan_deg/tilt_deg "
-                         "or base_from_robot");
-  }
-  if (steps) {
-    v.pose_form = SessionView::PoseForm::kSteps;
-    for (auto [key, out] :
-         {std::pair{"pan_steps", &v.pan_steps}, std::pair{"tilt_steps", &v.tilt_steps}}) {
-      auto m = json_io::Member(j, key, where);
-      if (!m) return m.error();
-      auto n = json_io::Integer(**m, where + "." + key);
-      if (!n) return n.error();
-      *out = *n;
-    }
-  } else if (degrees) {
-    v.pose_form = SessionView::PoseForm::kDegrees;
-    for (auto [key, out] : {std::pair{"pan_deg", &v.pan_deg}, std::pair{"tilt_deg", &v.tilt_deg}}) {
-      auto m = json_io::Member(j, key, where);
-      if (!m) return m.error();
-      auto n = json_io::Number(**m, where + "." + key);
-      if (!n) return n.error();
-      *out = *n;
-    }
-  } else {
-    v.pose_form = SessionView::PoseForm::kRigid;
-    auto T = json_io::RigidFromJson(j["base_from_robot"], where + ".base_from_robot");
-    if (!T) return T.error();
-    v.base_from_robot = *T;
-  }
+  if (Status st = ReadViewPose(j, where, &v); !st) return st.error();
   if (j.contains("image")) {
     auto image = json_io::String(j["image"], where + ".image");
     if (!image) return image.error();
@@ -98,28 +129,7 @@ Result<SessionView> ReadView(const json& j, const std::string& where) {
     v.image = *image;
   }
   if (j.contains("points")) {
-    const std::string pw = where + ".points";
-    const json& p = j["points"];
-    auto world = json_io::Member(p, "world", pw);
-    if (!world) return world.error();
-    auto image = json_io::Member(p, "image", pw);
-    if (!image) return image.error();
-    if (!(*world)->is_array())
-      return json_io::Invalid(pw + ".world", "an array of [x, y, z]", **world);
-    if (!(*image)->is_array() || (*image)->size() != (*world)->size()) {
-      return json_io::Invalid(
-          pw + ".image",
-          "an array of [u, v] as long as world (" + std::to_string((*world)->size()) + ")",
-          **image);
-    }
-    for (size_t i = 0; i < (*world)->size(); ++i) {
-      auto w = json_io::Vector3((**world)[i], At(pw + ".world", i));
-      if (!w) return w.error();
-      auto u = json_io::Vector2((**image)[i], At(pw + ".image", i));
-      if (!u) return u.error();
-      v.world.push_back(*w);
-      v.points.push_back(*u);
-    }
+    if (Status st = ReadViewPoints(j["points"], where + ".points", &v); !st) return st.error();
   }
   if (v.image.empty() && !j.contains("points")) {
     return MakeError(ErrorCode::kParse, where + ": expected an image or points (or both)");
