@@ -153,6 +153,92 @@ Status FirmwareFromJson(const nlohmann::json& j, const std::string& w, FirmwareC
   return {};
 }
 
+// sim's scene: image_size, intrinsics, camera_from_robot, base_from_world.
+Status SceneFromJson(const nlohmann::json& sim, const std::string& s, Scene* scene) {
+  if (sim.contains("image_size")) {
+    auto size = json_io::ImageSizeFromJson(sim["image_size"], s + ".image_size");
+    if (!size) return size.error();
+    scene->image_size = *size;
+  }
+  if (sim.contains("intrinsics")) {
+    if (auto st = json_io::OnlyKnownMembers(sim["intrinsics"], s + ".intrinsics",
+                                            {"ku", "kv", "u0", "v0", "skew", "distortion"});
+        !st) {
+      return st.error();
+    }
+    auto k = json_io::IntrinsicsFromJson(sim["intrinsics"], s + ".intrinsics");
+    if (!k) return k.error();
+    scene->intrinsics = *k;
+  }
+  for (auto [key, target] : {std::pair{"camera_from_robot", &scene->camera_from_robot},
+                             std::pair{"base_from_world", &scene->base_from_world}}) {
+    if (!sim.contains(key)) continue;
+    if (auto st = json_io::OnlyKnownMembers(sim[key], s + "." + key, {"R", "t"}); !st) {
+      return st.error();
+    }
+    auto T = json_io::RigidFromJson(sim[key], s + "." + key);
+    if (!T) return T.error();
+    *target = *T;
+  }
+  return {};
+}
+
+// sim.render, each member within its range.
+Status RenderFromJson(const nlohmann::json& sim, const std::string& s, RenderOptions* out) {
+  if (!sim.contains("render")) return {};
+  auto render =
+      Object(sim, "render", s,
+             {"blur_sigma_px", "noise_sigma", "dot_radius_m", "supersampling", "bit_depth"});
+  if (!render) return render.error();
+  const nlohmann::json& r = **render;
+  const std::string rw = s + ".render";
+  for (auto [key, target, lo, hi] : {std::tuple{"blur_sigma_px", &out->blur_sigma_px, 0.0, 20.0},
+                                     std::tuple{"noise_sigma", &out->noise_sigma, 0.0, 0.5},
+                                     std::tuple{"dot_radius_m", &out->dot_radius_m, 1e-4, 0.1}}) {
+    if (auto st = json_io::OptionalNumber(r, key, rw, lo, hi, target); !st) return st.error();
+  }
+  if (auto st = json_io::OptionalInteger(r, "supersampling", rw, 1, 32, &out->supersampling); !st) {
+    return st.error();
+  }
+  if (auto st = json_io::OptionalInteger(r, "bit_depth", rw, 8, 16, &out->bit_depth); !st) {
+    return st.error();
+  }
+  if (out->bit_depth != 8 && out->bit_depth != 16) {
+    return json_io::Invalid(rw + ".bit_depth", "8 or 16", r["bit_depth"]);
+  }
+  return {};
+}
+
+// sim's devices: pan_tilt, camera and firmware, on one time_scale.
+Status DevicesFromJson(const nlohmann::json& sim, const std::string& s, SimConfig* out) {
+  double time_scale = 1.0;
+  if (auto st = json_io::OptionalNumber(sim, "time_scale", s, 0.01, 1000, &time_scale); !st)
+    return st.error();
+  auto pan_tilt = Object(sim, "pan_tilt", s,
+                         {"pan", "tilt", "limits", "settle_ms", "settle_amplitude_deg",
+                          "settle_frequency_hz", "backlash_steps", "axis_skew_deg", "step_deg",
+                          "pan_step_deg", "tilt_step_deg", "tilt_axis_offset_m", "faults"});
+  if (!pan_tilt) return pan_tilt.error();
+  if (auto st = PanTiltFromJson(**pan_tilt, s + ".pan_tilt", &out->pan_tilt); !st) {
+    return st.error();
+  }
+  auto camera =
+      Object(sim, "camera", s, {"fps", "exposure_ms", "buffers", "motion_samples", "faults"});
+  if (!camera) return camera.error();
+  if (auto st = CameraFromJson(**camera, s + ".camera", &out->camera); !st) return st.error();
+  auto firmware =
+      Object(sim, "firmware", s,
+             {"reset_s", "power_up_ms", "unit_id", "profile_change_ms", "start_slaved", "faults"});
+  if (!firmware) return firmware.error();
+  if (auto st = FirmwareFromJson(**firmware, s + ".firmware", &out->firmware); !st) {
+    return st.error();
+  }
+  out->pan_tilt.time_scale = time_scale;
+  out->camera.time_scale = time_scale;
+  out->firmware.unit = out->pan_tilt;
+  return {};
+}
+
 }  // namespace
 
 Result<SimConfig> SimConfigFromJson(const nlohmann::json& config, std::string_view where) {
@@ -171,79 +257,9 @@ Result<SimConfig> SimConfigFromJson(const nlohmann::json& config, std::string_vi
   if (!sim_object) return sim_object.error();
   const nlohmann::json& sim = **sim_object;
   const std::string s = root + ".sim";
-  if (sim.contains("image_size")) {
-    auto size = json_io::ImageSizeFromJson(sim["image_size"], s + ".image_size");
-    if (!size) return size.error();
-    out.scene.image_size = *size;
-  }
-  if (sim.contains("intrinsics")) {
-    if (auto st = json_io::OnlyKnownMembers(sim["intrinsics"], s + ".intrinsics",
-                                            {"ku", "kv", "u0", "v0", "skew", "distortion"});
-        !st) {
-      return st.error();
-    }
-    auto k = json_io::IntrinsicsFromJson(sim["intrinsics"], s + ".intrinsics");
-    if (!k) return k.error();
-    out.scene.intrinsics = *k;
-  }
-  for (auto [key, target] : {std::pair{"camera_from_robot", &out.scene.camera_from_robot},
-                             std::pair{"base_from_world", &out.scene.base_from_world}}) {
-    if (!sim.contains(key)) continue;
-    if (auto st = json_io::OnlyKnownMembers(sim[key], s + "." + key, {"R", "t"}); !st) {
-      return st.error();
-    }
-    auto T = json_io::RigidFromJson(sim[key], s + "." + key);
-    if (!T) return T.error();
-    *target = *T;
-  }
-  if (sim.contains("render")) {
-    auto render =
-        Object(sim, "render", s,
-               {"blur_sigma_px", "noise_sigma", "dot_radius_m", "supersampling", "bit_depth"});
-    if (!render) return render.error();
-    const nlohmann::json& r = **render;
-    const std::string rw = s + ".render";
-    for (auto [key, target, lo, hi] :
-         {std::tuple{"blur_sigma_px", &out.render.blur_sigma_px, 0.0, 20.0},
-          std::tuple{"noise_sigma", &out.render.noise_sigma, 0.0, 0.5},
-          std::tuple{"dot_radius_m", &out.render.dot_radius_m, 1e-4, 0.1}}) {
-      if (auto st = json_io::OptionalNumber(r, key, rw, lo, hi, target); !st) return st.error();
-    }
-    if (auto st =
-            json_io::OptionalInteger(r, "supersampling", rw, 1, 32, &out.render.supersampling);
-        !st) {
-      return st.error();
-    }
-    if (auto st = json_io::OptionalInteger(r, "bit_depth", rw, 8, 16, &out.render.bit_depth); !st) {
-      return st.error();
-    }
-    if (out.render.bit_depth != 8 && out.render.bit_depth != 16) {
-      return json_io::Invalid(rw + ".bit_depth", "8 or 16", r["bit_depth"]);
-    }
-  }
-  double time_scale = 1.0;
-  if (auto st = json_io::OptionalNumber(sim, "time_scale", s, 0.01, 1000, &time_scale); !st)
-    return st.error();
-  auto pan_tilt = Object(sim, "pan_tilt", s,
-                         {"pan", "tilt", "limits", "settle_ms", "settle_amplitude_deg",
-                          "settle_frequency_hz", "backlash_steps", "axis_skew_deg", "step_deg",
-                          "pan_step_deg", "tilt_step_deg", "tilt_axis_offset_m", "faults"});
-  if (!pan_tilt) return pan_tilt.error();
-  if (auto st = PanTiltFromJson(**pan_tilt, s + ".pan_tilt", &out.pan_tilt); !st) return st.error();
-  auto camera =
-      Object(sim, "camera", s, {"fps", "exposure_ms", "buffers", "motion_samples", "faults"});
-  if (!camera) return camera.error();
-  if (auto st = CameraFromJson(**camera, s + ".camera", &out.camera); !st) return st.error();
-  auto firmware =
-      Object(sim, "firmware", s,
-             {"reset_s", "power_up_ms", "unit_id", "profile_change_ms", "start_slaved", "faults"});
-  if (!firmware) return firmware.error();
-  if (auto st = FirmwareFromJson(**firmware, s + ".firmware", &out.firmware); !st) {
-    return st.error();
-  }
-  out.pan_tilt.time_scale = time_scale;
-  out.camera.time_scale = time_scale;
-  out.firmware.unit = out.pan_tilt;
+  if (Status st = SceneFromJson(sim, s, &out.scene); !st) return st.error();
+  if (Status st = RenderFromJson(sim, s, &out.render); !st) return st.error();
+  if (Status st = DevicesFromJson(sim, s, &out); !st) return st.error();
   return out;
 }
 
