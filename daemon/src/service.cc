@@ -494,63 +494,72 @@ void Service::Capture(const json& params, const std::shared_ptr<Client>&, Done d
       std::move(done));
 }
 
+// calibrate's sequence from its params over the config's: the motions (or
+// "planned", which views, max_seconds and objective go with), method,
+// model, kinematics, settle_ms and frames_per_view.
+Result<SequenceSpec> Service::CalibrateSpec(const json& params, bool planned) const {
+  SequenceSpec spec(config_.sequence);
+  std::string method(calib::ToString(config_.sequence.method));
+  std::string model(calib::ToString(config_.sequence.model));
+  std::string kinematics(calib::ToString(config_.calibration.kinematics));
+  if (params.contains("motions") && !planned) {
+    if (params["motions"].is_string()) {
+      return BadParams("motions must be a list of motions or \"planned\", got " +
+                       params["motions"].dump());
+    }
+    auto m = MotionsFromJson(params["motions"], "motions");
+    if (!m) return BadParams(m.error().message);
+    spec.motions = *m;
+  }
+  for (const char* key : {"views", "max_seconds", "objective"}) {
+    if (!planned && params.contains(key)) {
+      return BadParams(std::string(key) + " goes with \"motions\": \"planned\"");
+    }
+  }
+  for (auto [key, out] : {std::pair{"method", &method}, std::pair{"model", &model},
+                          std::pair{"kinematics", &kinematics}}) {
+    if (!params.contains(key)) continue;
+    if (!params[key].is_string()) return BadParams(std::string(key) + " must be a string");
+    *out = params[key].get<std::string>();
+  }
+  if (Status s = IntegerIn(params, "settle_ms", 0, 60000, &spec.settle_ms); !s) return s.error();
+  if (Status s =
+          IntegerIn(params, "frames_per_view", 1, calib::kMaxFramesPerView, &spec.frames_per_view);
+      !s) {
+    return s.error();
+  }
+  auto m = calib::ParseMethod(method);
+  if (!m) return BadParams("method must be " + calib::MethodNames() + ", got \"" + method + "\"");
+  auto cm = calib::ParseCameraModel(model);
+  if (!cm) {
+    return BadParams("model must be one of " + calib::CameraModelNames() + ", got \"" + model +
+                     "\"");
+  }
+  auto km = calib::ParseKinematicsModel(kinematics);
+  if (!km) {
+    return BadParams("kinematics must be " + calib::KinematicsModelNames() + ", got \"" +
+                     kinematics + "\"");
+  }
+  spec.solve.method = *m;
+  spec.solve.model = *cm;
+  spec.solve.kinematics = *km;
+  spec.approach_deg = config_.sequence.ApproachDegFor(planned);
+  return spec;
+}
+
 void Service::Calibrate(const json& params, const std::shared_ptr<Client>&, Done done) {
   if (Status s = OnlyKnown(params, {"motions", "method", "model", "kinematics", "settle_ms",
                                     "frames_per_view", "views", "max_seconds", "objective"});
       !s) {
     return done(s.error());
   }
-  SequenceSpec spec(config_.sequence);
-  std::string method(calib::ToString(config_.sequence.method));
-  std::string model(calib::ToString(config_.sequence.model));
-  std::string kinematics(calib::ToString(config_.calibration.kinematics));
   const bool planned = params.contains("motions") && params["motions"] == "planned";
-  if (params.contains("motions") && !planned) {
-    if (params["motions"].is_string()) {
-      return done(BadParams("motions must be a list of motions or \"planned\", got " +
-                            params["motions"].dump()));
-    }
-    auto m = MotionsFromJson(params["motions"], "motions");
-    if (!m) return done(BadParams(m.error().message));
-    spec.motions = *m;
-  }
-  for (const char* key : {"views", "max_seconds", "objective"}) {
-    if (!planned && params.contains(key)) {
-      return done(BadParams(std::string(key) + " goes with \"motions\": \"planned\""));
-    }
-  }
-  for (auto [key, out] : {std::pair{"method", &method}, std::pair{"model", &model},
-                          std::pair{"kinematics", &kinematics}}) {
-    if (!params.contains(key)) continue;
-    if (!params[key].is_string()) return done(BadParams(std::string(key) + " must be a string"));
-    *out = params[key].get<std::string>();
-  }
-  if (Status s = IntegerIn(params, "settle_ms", 0, 60000, &spec.settle_ms); !s) {
-    return done(s.error());
-  }
-  if (Status s =
-          IntegerIn(params, "frames_per_view", 1, calib::kMaxFramesPerView, &spec.frames_per_view);
-      !s) {
-    return done(s.error());
-  }
-  auto m = calib::ParseMethod(method);
-  if (!m)
-    return done(BadParams("method must be " + calib::MethodNames() + ", got \"" + method + "\""));
-  auto cm = calib::ParseCameraModel(model);
-  if (!cm) {
-    return done(
-        BadParams("model must be one of " + calib::CameraModelNames() + ", got \"" + model + "\""));
-  }
-  auto km = calib::ParseKinematicsModel(kinematics);
-  if (!km) {
-    return done(BadParams("kinematics must be " + calib::KinematicsModelNames() + ", got \"" +
-                          kinematics + "\""));
-  }
-  spec.solve.method = *m;
-  spec.solve.model = *cm;
-  spec.solve.kinematics = *km;
-  spec.approach_deg = config_.sequence.ApproachDegFor(planned);
-
+  auto read = CalibrateSpec(params, planned);
+  if (!read) return done(read.error());
+  const SequenceSpec& spec = *read;
+  const std::string solving = "method " + std::string(calib::ToString(spec.solve.method)) +
+                              ", model " + std::string(calib::ToString(spec.solve.model)) +
+                              ", kinematics " + std::string(calib::ToString(spec.solve.kinematics));
   if (planned) {
     PlanSpec plan = PlanFor(spec);
     if (Status s = ReadPlanParams(params, &plan); !s) return done(s.error());
@@ -559,8 +568,7 @@ void Service::Calibrate(const json& params, const std::shared_ptr<Client>&, Done
     StartJob(
         "calibrate", stages,
         "calibration on " + std::to_string(plan.views) + " planned views (objective " +
-            std::string(calib::ToString(plan.objective)) + "), method " + method + ", model " +
-            model + ", kinematics " + kinematics,
+            std::string(calib::ToString(plan.objective)) + "), " + solving,
         [this, spec, plan](const Lease& lease, const Job& job,
                            const Sequencer::OnProgress& progress) -> Result<json> {
           return PlannedWork(lease, job, progress, plan, spec);
@@ -568,11 +576,9 @@ void Service::Calibrate(const json& params, const std::shared_ptr<Client>&, Done
         std::move(done));
     return;
   }
-  const std::string description = "calibration with " + std::to_string(spec.motions.size()) +
-                                  " motions, method " + method + ", model " + model +
-                                  ", kinematics " + kinematics;
   StartJob(
-      "calibrate", SequenceStages(static_cast<int>(spec.motions.size()) + 1), description,
+      "calibrate", SequenceStages(static_cast<int>(spec.motions.size()) + 1),
+      "calibration with " + std::to_string(spec.motions.size()) + " motions, " + solving,
       [this, spec](const Lease& lease, const Job& job,
                    const Sequencer::OnProgress& progress) -> Result<json> {
         Sequencer sequencer(*head_, store_, config_.chart);
@@ -662,27 +668,8 @@ void Service::StartJob(const std::string& kind, int stages, const std::string& d
   }
   auto lease = head_->Acquire({kind == "verify" ? Activity::kVerifyJob : Activity::kJob, job->id});
   if (!lease) return done(lease.error());
-  // On disk before anyone hears the number, so that a kill -9 right after
-  // the reply never lets it name a second job: reserved a block at a time,
-  // one write (and its fsync) every kJobsReserved jobs on the IO thread.
-  if (job->id > job_reserved_) {
-    if (Status saved = store_.SaveLastJob(job->id + kJobsReserved - 1); saved) {
-      job_reserved_ = job->id + kJobsReserved - 1;
-    } else {
-      spdlog::warn("job {}: its number may be given again after a restart: {}", job->id,
-                   saved.error().message);
-    }
-  }
-  {
-    std::lock_guard lock(jobs_mu_);
-    ++next_job_;
-    job->created = pthead::NowIso8601();
-    job->stages = stages;
-    job->what = "queued";
-    jobs_[job->id] = job;
-    while (jobs_.size() > kJobsKept) jobs_.erase(jobs_.begin());
-    current_job_ = job;
-  }
+  ReserveJobNumbers(job->id);
+  RegisterJob(job, stages);
   spdlog::info("job {}: {}", job->id, description);
   auto shared = std::make_shared<Lease>(std::move(*lease));
   auto publish = [this, job] {
@@ -709,20 +696,7 @@ void Service::StartJob(const std::string& kind, int stages, const std::string& d
           spdlog::info("job {}: step {} of {}: {}", job->id, p.stage, p.stages, p.what);
           publish();
         });
-        {
-          std::lock_guard lock(jobs_mu_);
-          if (result) {
-            job->state = JobState::kDone;
-            job->what = "done";
-            job->result = std::move(*result);
-          } else {
-            job->state = result.error().code == ErrorCode::kCancelled ? JobState::kCancelled
-                                                                      : JobState::kFailed;
-            job->error = ToRpcError(result.error());
-          }
-          if (current_job_ == job) current_job_.reset();
-        }
-        if (!result) spdlog::warn("job {}: {}", job->id, result.error().message);
+        RecordOutcome(job, &result);
         shared.reset();  // the head is free before anyone hears the job ended
         publish();
         if (!reply_at_end) return json(nullptr);
@@ -738,6 +712,47 @@ void Service::StartJob(const std::string& kind, int stages, const std::string& d
     j = {{"job", job->id}, {"kind", job->kind}, {"state", ToString(job->state)}};
   }
   done(j);
+}
+
+// On disk before anyone hears the number, so that a kill -9 right after the
+// reply never lets it name a second job: reserved a block at a time, one
+// write (and its fsync) every kJobsReserved jobs on the IO thread.
+void Service::ReserveJobNumbers(int id) {
+  if (id <= job_reserved_) return;
+  if (Status saved = store_.SaveLastJob(id + kJobsReserved - 1); saved) {
+    job_reserved_ = id + kJobsReserved - 1;
+  } else {
+    spdlog::warn("job {}: its number may be given again after a restart: {}", id,
+                 saved.error().message);
+  }
+}
+
+void Service::RegisterJob(const std::shared_ptr<Job>& job, int stages) {
+  std::lock_guard lock(jobs_mu_);
+  ++next_job_;
+  job->created = pthead::NowIso8601();
+  job->stages = stages;
+  job->what = "queued";
+  jobs_[job->id] = job;
+  while (jobs_.size() > kJobsKept) jobs_.erase(jobs_.begin());
+  current_job_ = job;
+}
+
+void Service::RecordOutcome(const std::shared_ptr<Job>& job, Result<json>* result) {
+  {
+    std::lock_guard lock(jobs_mu_);
+    if (*result) {
+      job->state = JobState::kDone;
+      job->what = "done";
+      job->result = std::move(**result);
+    } else {
+      job->state =
+          result->error().code == ErrorCode::kCancelled ? JobState::kCancelled : JobState::kFailed;
+      job->error = ToRpcError(result->error());
+    }
+    if (current_job_ == job) current_job_.reset();
+  }
+  if (!*result) spdlog::warn("job {}: {}", job->id, result->error().message);
 }
 
 Result<std::shared_ptr<Service::Job>> Service::FindJob(const json& params) {

@@ -98,6 +98,8 @@ class Service {
   void Home(const nlohmann::json& params, const std::shared_ptr<Client>&, Done done);
   void Capture(const nlohmann::json& params, const std::shared_ptr<Client>&, Done done);
   void Calibrate(const nlohmann::json& params, const std::shared_ptr<Client>&, Done done);
+  // calibrate's sequence from its params and the config.
+  Result<SequenceSpec> CalibrateSpec(const nlohmann::json& params, bool planned) const;
   void Verify(const nlohmann::json& params, const std::shared_ptr<Client>&, Done done);
   void JobGet(const nlohmann::json& params, const std::shared_ptr<Client>&, Done done);
   void JobCancel(const nlohmann::json& params, const std::shared_ptr<Client>&, Done done);
@@ -125,6 +127,12 @@ class Service {
   // publishes each step and the end on the "job" topic.
   void StartJob(const std::string& kind, int stages, const std::string& description, JobWork work,
                 Done done, bool reply_at_end = false);
+  // StartJob's steps: job numbers up to `id` on disk (IO thread); a job's
+  // entry in the registry, queued and current; its outcome recorded (the
+  // worker).
+  void ReserveJobNumbers(int id);
+  void RegisterJob(const std::shared_ptr<Job>& job, int stages);
+  void RecordOutcome(const std::shared_ptr<Job>& job, Result<nlohmann::json>* result);
   // A finished run's calibration made current: its document, with the
   // session's and report's paths and the seconds.
   nlohmann::json Adopt(const SequenceResult& result, const Job& job);
