@@ -264,6 +264,99 @@ Result<double> ChartMarginPx(const Chart& chart, const std::vector<Eigen::Vector
   return margin;
 }
 
+namespace {
+
+// Whether a pose of the head sees the whole chart (PosesSeeingTheChart):
+// square enough to the optical axis, its outline inside the image by the
+// margin and, with margin_sigmas, by that many of its predicted errors.
+class ChartVisibility {
+ public:
+  ChartVisibility(const PointingModel& model, std::vector<Eigen::Vector3d> outline,
+                  ImageSize image_size, const ViewConstraints& constraints)
+      : model_(model),
+        base_from_world_(BaseFromWorld(model, model.calibration)),
+        outline_(std::move(outline)),
+        image_size_(image_size),
+        constraints_(constraints),
+        margin_(constraints.margin *
+                static_cast<double>(std::min(image_size.width, image_size.height))),
+        min_cos_(std::cos(DegToRad(constraints.max_obliquity_deg))) {
+    if (constraints.margin_sigmas > 0) {
+      for (Moved& m : MovedAlongTheCovariance(model)) {
+        const Rigid plus = BaseFromWorld(model, m.plus), minus = BaseFromWorld(model, m.minus);
+        moved_.push_back({std::move(m), plus, minus});
+      }
+    }
+  }
+
+  [[nodiscard]] bool Sees(const PanTilt& at) const {
+    const Calibration& c = model_.calibration;
+    const Rigid camera_from_world = BaseFromCamera(c, at).Inverse() * base_from_world_;
+    // The chart's normal against the optical axis.
+    if (std::abs(camera_from_world.R(2, 2)) < min_cos_) return false;
+    std::array<Eigen::Vector2d, 4> pixels;
+    if (!OutlineIn(c, camera_from_world, &pixels)) return false;
+    // The least distance of the outline to the image's edge.
+    double inside = std::numeric_limits<double>::infinity();
+    for (const Eigen::Vector2d& p : pixels) inside = std::min(inside, Inside(p, image_size_));
+    if (!(inside >= margin_)) return false;
+    return moved_.empty() || inside >= margin_ + constraints_.margin_sigmas * OutlineError(at);
+  }
+
+ private:
+  // The outline's pixels by calibration `k` at `camera_from_world`; false
+  // where a point is not in front of the camera.
+  bool OutlineIn(const Calibration& k, const Rigid& camera_from_world,
+                 std::array<Eigen::Vector2d, 4>* pixels) const {
+    for (size_t i = 0; i < 4; ++i) {
+      const Eigen::Vector3d x = camera_from_world * outline_[i];
+      if (!(x.z() > 0)) return false;
+      (*pixels)[i] = Project(k.intrinsics, x);
+    }
+    return true;
+  }
+
+  // The largest predicted error (radial RMS, px) of the outline's points at
+  // `at`; infinite where a moved model puts one behind the camera. Where the
+  // outline is imaged is only as sure as the estimate: its Jacobian at a
+  // pose by central differences, as Predict's (pointing.h), each moved
+  // model with its base_from_world.
+  [[nodiscard]] double OutlineError(const PanTilt& at) const {
+    const auto n = static_cast<Eigen::Index>(moved_.size());
+    std::array<Eigen::MatrixXd, 4> J;
+    for (Eigen::MatrixXd& j : J) j.resize(2, n);
+    std::array<Eigen::Vector2d, 4> plus, minus;
+    for (Eigen::Index i = 0; i < n; ++i) {
+      const Differences& d = moved_[static_cast<size_t>(i)];
+      const Calibration &p = d.moved.plus, &m = d.moved.minus;
+      if (!OutlineIn(p, BaseFromCamera(p, at).Inverse() * d.plus_base_from_world, &plus) ||
+          !OutlineIn(m, BaseFromCamera(m, at).Inverse() * d.minus_base_from_world, &minus)) {
+        return std::numeric_limits<double>::infinity();
+      }
+      for (size_t k = 0; k < 4; ++k) J[k].col(i) = (plus[k] - minus[k]) / d.moved.step;
+    }
+    double worst = 0;
+    for (const Eigen::MatrixXd& j : J) {
+      worst = std::max(worst, (j * model_.covariance.matrix * j.transpose()).trace());
+    }
+    return std::sqrt(worst);
+  }
+
+  struct Differences {
+    Moved moved;
+    Rigid plus_base_from_world, minus_base_from_world;
+  };
+  const PointingModel& model_;
+  const Rigid base_from_world_;
+  const std::vector<Eigen::Vector3d> outline_;
+  const ImageSize image_size_;
+  const ViewConstraints& constraints_;
+  const double margin_, min_cos_;
+  std::vector<Differences> moved_;
+};
+
+}  // namespace
+
 Result<std::vector<PanTilt>> PosesSeeingTheChart(const PointingModel& model, const Chart& chart,
                                                  ImageSize image_size, const PanTiltRange& range,
                                                  const ViewConstraints& constraints,
@@ -271,73 +364,9 @@ Result<std::vector<PanTilt>> PosesSeeingTheChart(const PointingModel& model, con
   if (!(constraints.grid_deg > 0)) {
     return MakeError(ErrorCode::kInvalidArgument, "the grid of poses must be positive");
   }
-  const Calibration& c = model.calibration;
-  const Rigid base_from_world = BaseFromWorld(model, c);
-  const std::vector<Eigen::Vector3d> outline = Outline(chart);
+  std::vector<Eigen::Vector3d> outline = Outline(chart);
   if (outline.size() != 4) return MakeError(ErrorCode::kInvalidArgument, "the chart has no points");
-  const double margin =
-      constraints.margin * static_cast<double>(std::min(image_size.width, image_size.height));
-  const double min_cos = std::cos(DegToRad(constraints.max_obliquity_deg));
-  // The outline's pixels by calibration `k` at `camera_from_world`; false
-  // where a point is not in front of the camera.
-  auto outline_in = [&](const Calibration& k, const Rigid& camera_from_world,
-                        std::array<Eigen::Vector2d, 4>* pixels) {
-    for (size_t i = 0; i < 4; ++i) {
-      const Eigen::Vector3d x = camera_from_world * outline[i];
-      if (!(x.z() > 0)) return false;
-      (*pixels)[i] = Project(k.intrinsics, x);
-    }
-    return true;
-  };
-  // Where the outline is imaged is only as sure as the estimate: its
-  // Jacobian at a pose by central differences, as Predict's (pointing.h),
-  // each moved model with its base_from_world.
-  struct Differences {
-    Moved moved;
-    Rigid plus_base_from_world, minus_base_from_world;
-  };
-  std::vector<Differences> moved;
-  const Covariance& cov = model.covariance;
-  if (constraints.margin_sigmas > 0) {
-    for (Moved& m : MovedAlongTheCovariance(model)) {
-      const Rigid plus = BaseFromWorld(model, m.plus), minus = BaseFromWorld(model, m.minus);
-      moved.push_back({std::move(m), plus, minus});
-    }
-  }
-  // The largest predicted error (radial RMS, px) of the outline's points at
-  // `at`; infinite where a moved model puts one behind the camera.
-  auto outline_error = [&](const PanTilt& at) {
-    const auto n = static_cast<Eigen::Index>(moved.size());
-    std::array<Eigen::MatrixXd, 4> J;
-    for (Eigen::MatrixXd& j : J) j.resize(2, n);
-    std::array<Eigen::Vector2d, 4> plus, minus;
-    for (Eigen::Index i = 0; i < n; ++i) {
-      const Differences& d = moved[static_cast<size_t>(i)];
-      const Calibration &p = d.moved.plus, &m = d.moved.minus;
-      if (!outline_in(p, BaseFromCamera(p, at).Inverse() * d.plus_base_from_world, &plus) ||
-          !outline_in(m, BaseFromCamera(m, at).Inverse() * d.minus_base_from_world, &minus)) {
-        return std::numeric_limits<double>::infinity();
-      }
-      for (size_t k = 0; k < 4; ++k) J[k].col(i) = (plus[k] - minus[k]) / d.moved.step;
-    }
-    double worst = 0;
-    for (const Eigen::MatrixXd& j : J) {
-      worst = std::max(worst, (j * cov.matrix * j.transpose()).trace());
-    }
-    return std::sqrt(worst);
-  };
-  auto sees_chart = [&](const PanTilt& at) {
-    const Rigid camera_from_world = BaseFromCamera(c, at).Inverse() * base_from_world;
-    // The chart's normal against the optical axis.
-    if (std::abs(camera_from_world.R(2, 2)) < min_cos) return false;
-    std::array<Eigen::Vector2d, 4> pixels;
-    if (!outline_in(c, camera_from_world, &pixels)) return false;
-    // The least distance of the outline to the image's edge.
-    double inside = std::numeric_limits<double>::infinity();
-    for (const Eigen::Vector2d& p : pixels) inside = std::min(inside, Inside(p, image_size));
-    if (!(inside >= margin)) return false;
-    return moved.empty() || inside >= margin + constraints.margin_sigmas * outline_error(at);
-  };
+  const ChartVisibility visibility(model, std::move(outline), image_size, constraints);
   std::vector<PanTilt> out;
   const double step = DegToRad(constraints.grid_deg);
   // The grid's first point at or above `lo` on the line through `at`.
@@ -348,7 +377,7 @@ Result<std::vector<PanTilt>> PosesSeeingTheChart(const PointingModel& model, con
   const double tilt0 = through ? first(range.tilt_min, through->tilt_rad) : range.tilt_min;
   for (double pan = pan0; pan <= range.pan_max + 1e-12; pan += step) {
     for (double tilt = tilt0; tilt <= range.tilt_max + 1e-12; tilt += step) {
-      if (sees_chart({pan, tilt})) out.push_back({pan, tilt});
+      if (visibility.Sees({pan, tilt})) out.push_back({pan, tilt});
     }
   }
   return out;
