@@ -85,8 +85,54 @@ void OnSteps(const Head& head, const std::vector<calib::PanTilt>& angles, Predic
   }
 }
 
+// The image noise a plan is for: the calibration's, for its frames a view,
+// scaled to the plan's (or the spec's own); and into out->frame_noise, where
+// the plan chooses its frames, the part of it fresh in every frame.
+Result<double> PlanNoise(const calib::CalibrationFile& estimate, const PlanSpec& spec,
+                         PlanOutcome* out) {
+  const calib::Solution& solution = estimate.solution;
+  const auto estimate_frames = static_cast<double>(estimate.frames_per_view);
+  const double sigma_px = spec.image_sigma_px.value_or(solution.report.image_sigma_px *
+                                                       std::sqrt(estimate_frames / spec.frames));
+  if (!(sigma_px > 0)) {
+    return MakeError(ErrorCode::kInvalidArgument,
+                     "the calibration records no image noise: give image_sigma_px");
+  }
+  if (spec.ChoosesFrames() && spec.fresh_sigma_px) {
+    // What averaging cannot shrink: the calibration's noise less the fresh
+    // part its frames left (none, should the fresh part measure more).
+    const double fresh = *spec.fresh_sigma_px, measured = solution.report.image_sigma_px;
+    out->frame_noise = calib::FrameNoise{
+        fresh, std::sqrt(std::max(0.0, measured * measured - fresh * fresh / estimate_frames))};
+  }
+  return sigma_px;
+}
+
+// The paper's sequence (SequenceConfig's default) from the plan's start, at
+// the run's own frames a view: its predicted sigmas and time, into out->paper.
+Status PredictPaperSequence(const Head& head, const calib::Chart& chart, const PlanSpec& spec,
+                            const calib::PointingModel& model, const calib::PlanRequest& request,
+                            double sigma_px, PlanOutcome* out) {
+  std::vector<calib::PanTilt> paper = {request.start};
+  for (const Motion& m : SequenceConfig().motions) {
+    paper.push_back({paper.back().pan_rad + calib::DegToRad(m.pan_deg),
+                     paper.back().tilt_rad + calib::DegToRad(m.tilt_deg)});
+  }
+  OnSteps(head, paper, &out->paper);
+  out->paper.frames_per_view = spec.frames;
+  out->paper.image_sigma_px = out->frame_noise ? out->frame_noise->At(spec.frames) : sigma_px;
+  auto predicted =
+      calib::PredictUncertainty(model, chart, paper, out->paper.image_sigma_px, request.solve);
+  if (!predicted) return predicted.error().With("predicting the paper's sequence");
+  out->paper.stddev = *predicted;
+  Time(paper, TimingOf(head, spec, 0), &out->paper);
+  return {};
+}
+
 }  // namespace
 
+// Named steps: the noise, the request, the candidates (kept for the next
+// plan), the plan, then the paper's sequence beside it.
 Result<PlanOutcome> PlanOnHead(const Head& head, const calib::Chart& chart,
                                const calib::CalibrationFile& estimate, const Steps& start,
                                const PlanSpec& spec,
@@ -105,21 +151,8 @@ Result<PlanOutcome> PlanOnHead(const Head& head, const calib::Chart& chart,
   out.frame_wait_s = head.FrameWaitS();
   out.finish_s_per_view = spec.finish_s_per_view;
   out.settle_s = spec.settle_s;
-  // The noise the calibration measured, for its frames a view, scaled to the plan's.
-  const auto estimate_frames = static_cast<double>(estimate.frames_per_view);
-  const double sigma_px = spec.image_sigma_px.value_or(solution.report.image_sigma_px *
-                                                       std::sqrt(estimate_frames / spec.frames));
-  if (!(sigma_px > 0)) {
-    return MakeError(ErrorCode::kInvalidArgument,
-                     "the calibration records no image noise: give image_sigma_px");
-  }
-  if (spec.ChoosesFrames() && spec.fresh_sigma_px) {
-    // What averaging cannot shrink: the calibration's noise less the fresh
-    // part its frames left (none, should the fresh part measure more).
-    const double fresh = *spec.fresh_sigma_px, measured = solution.report.image_sigma_px;
-    out.frame_noise = calib::FrameNoise{
-        fresh, std::sqrt(std::max(0.0, measured * measured - fresh * fresh / estimate_frames))};
-  }
+  auto sigma_px = PlanNoise(estimate, spec, &out);
+  if (!sigma_px) return sigma_px.error();
   const calib::PointingModel model = calib::PointingModelOf(solution);
 
   calib::PlanRequest request;
@@ -129,7 +162,7 @@ Result<PlanOutcome> PlanOnHead(const Head& head, const calib::Chart& chart,
   if (!range) return range.error();
   request.range = *range;
   request.start = AnglesOf(head, start);
-  request.image_sigma_px = sigma_px;
+  request.image_sigma_px = *sigma_px;
   request.frame_noise = out.frame_noise;
   request.solve = spec.solve;
   request.timing = TimingOf(head, spec, spec.approach_deg);
@@ -155,22 +188,9 @@ Result<PlanOutcome> PlanOnHead(const Head& head, const calib::Chart& chart,
   out.planned.image_sigma_px = plan->image_sigma_px;
   if (request.timing) request.timing->frames = plan->frames;
   Time(plan->angles, request.timing, &out.planned);
-
-  // The paper's sequence (SequenceConfig's default) from the same start.
-  std::vector<calib::PanTilt> paper = {request.start};
-  for (const Motion& m : SequenceConfig().motions) {
-    paper.push_back({paper.back().pan_rad + calib::DegToRad(m.pan_deg),
-                     paper.back().tilt_rad + calib::DegToRad(m.tilt_deg)});
+  if (Status s = PredictPaperSequence(head, chart, spec, model, request, *sigma_px, &out); !s) {
+    return s.error();
   }
-  OnSteps(head, paper, &out.paper);
-  // At the run's own frames a view.
-  out.paper.frames_per_view = spec.frames;
-  out.paper.image_sigma_px = out.frame_noise ? out.frame_noise->At(spec.frames) : sigma_px;
-  auto predicted =
-      calib::PredictUncertainty(model, chart, paper, out.paper.image_sigma_px, request.solve);
-  if (!predicted) return predicted.error().With("predicting the paper's sequence");
-  out.paper.stddev = *predicted;
-  Time(paper, TimingOf(head, spec, 0), &out.paper);
   out.choosing_s =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - chosen_from).count();
   return out;
