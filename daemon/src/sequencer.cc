@@ -182,39 +182,12 @@ Status Sequencer::CaptureViews(const Lease& lease, Steps here, const Shots& shot
       }
       here = *moved;
     }
-    // Settled: the head may still ring from a move just before the run too.
-    std::vector<cv::Mat> images;
-    std::int64_t after = 0;  // each frame exposed after the settle, and after the one before
     double settled_ms = 0;
-    if (capture.settle.vision) {
-      auto settled = SettleSeen(lease, capture, stages, view);
-      if (!settled) return settled.error();
-      settled_ms = settled->ms;
-      if (move) out.vision_settles_ms.push_back(settled_ms);
-      after = settled->frame.exposure_start_ns + 1;
-      images.push_back(settled->frame.image);
-    } else {
-      const std::int64_t since_ms =
-          move ? 0 : (drivers::MonotonicNowNs() - head_.LastMotionEndNs()) / 1'000'000;
-      settled_ms = static_cast<double>(std::max<std::int64_t>(0, capture.settle_ms - since_ms));
-      if (Status s = stages.Sleep(static_cast<int>(settled_ms), "settling at " + view); !s)
-        return s;
-      after = drivers::MonotonicNowNs();
-    }
-    const std::string capturing = "capturing " + view;
-    if (Status s = stages.Next(capturing); !s) return s;
-    for (int f = static_cast<int>(images.size()); f < capture.frames_per_view; ++f) {
-      if (Status s = stages.Check(capturing); !s) return s;
-      auto frame =
-          head_.FrameAfter(lease, after, std::chrono::milliseconds(capture.frame_timeout_ms));
-      if (!frame) {
-        return frame.error().With(
-            "capturing " + view +
-            (capture.frames_per_view > 1 ? ", frame " + std::to_string(f + 1) : ""));
-      }
-      after = frame->exposure_start_ns + 1;
-      images.push_back(frame->image);
-    }
+    std::optional<double> seen_ms;
+    auto captured = SettleAndCapture(lease, capture, stages, view, move, &settled_ms, &seen_ms);
+    if (!captured) return captured.error();
+    std::vector<cv::Mat> images = std::move(*captured);
+    if (seen_ms && move) out.vision_settles_ms.push_back(*seen_ms);
     auto reached = head_.Position(lease);
     if (!reached) return reached.error().With("reading the position at " + view);
     if (k == 0) out.session.image_size = {images[0].cols, images[0].rows};
@@ -241,6 +214,45 @@ Status Sequencer::CaptureViews(const Lease& lease, Steps here, const Shots& shot
   if (Status s = returner.Begin(); !s) return s;
   if (Status s = Detected(out, shots.min_margin_px); !s) return s;
   return stages.Check(then);
+}
+
+Result<std::vector<cv::Mat>> Sequencer::SettleAndCapture(
+    const Lease& lease, const CaptureSpec& capture, StageCounter& stages, const std::string& view,
+    bool moved, double* settled_ms, std::optional<double>* vision_settle_ms) {
+  // Settled: the head may still ring from a move just before the run too.
+  std::vector<cv::Mat> images;
+  std::int64_t after = 0;  // each frame exposed after the settle, and after the one before
+  if (capture.settle.vision) {
+    auto settled = SettleSeen(lease, capture, stages, view);
+    if (!settled) return settled.error();
+    *settled_ms = settled->ms;
+    *vision_settle_ms = settled->ms;
+    after = settled->frame.exposure_start_ns + 1;
+    images.push_back(settled->frame.image);
+  } else {
+    const std::int64_t since_ms =
+        moved ? 0 : (drivers::MonotonicNowNs() - head_.LastMotionEndNs()) / 1'000'000;
+    *settled_ms = static_cast<double>(std::max<std::int64_t>(0, capture.settle_ms - since_ms));
+    if (Status s = stages.Sleep(static_cast<int>(*settled_ms), "settling at " + view); !s) {
+      return s.error();
+    }
+    after = drivers::MonotonicNowNs();
+  }
+  const std::string capturing = "capturing " + view;
+  if (Status s = stages.Next(capturing); !s) return s.error();
+  for (int f = static_cast<int>(images.size()); f < capture.frames_per_view; ++f) {
+    if (Status s = stages.Check(capturing); !s) return s.error();
+    auto frame =
+        head_.FrameAfter(lease, after, std::chrono::milliseconds(capture.frame_timeout_ms));
+    if (!frame) {
+      return frame.error().With(
+          "capturing " + view +
+          (capture.frames_per_view > 1 ? ", frame " + std::to_string(f + 1) : ""));
+    }
+    after = frame->exposure_start_ns + 1;
+    images.push_back(frame->image);
+  }
+  return images;
 }
 
 Result<Sequencer::Settled> Sequencer::SettleSeen(const Lease& lease, const CaptureSpec& capture,

@@ -166,6 +166,13 @@ class Sequencer {
   };
   Result<Settled> SettleSeen(const Lease& lease, const CaptureSpec& capture,
                              const StageCounter& stages, const std::string& view);
+  // A view's frames once the head is still (seen, or after the settle time;
+  // `moved`: the head came here for it), each exposed after the one before;
+  // *settled_ms the settle it took, *vision_settle_ms where it was seen.
+  Result<std::vector<cv::Mat>> SettleAndCapture(const Lease& lease, const CaptureSpec& capture,
+                                                StageCounter& stages, const std::string& view,
+                                                bool moved, double* settled_ms,
+                                                std::optional<double>* vision_settle_ms);
   drivers::Steps ApproachSteps(double approach_deg) const;
   // kInvalidArgument unless the chart is a chessboard (what the daemon detects).
   Status CheckChart() const;
