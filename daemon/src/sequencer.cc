@@ -417,16 +417,11 @@ Result<SequenceResult> Sequencer::Run(const Lease& lease, const SequenceSpec& sp
   return out;
 }
 
-Result<VerifyResult> Sequencer::Verify(const Lease& lease, const VerifySpec& spec,
-                                       const calib::CalibrationFile& calibration,
-                                       const OnProgress& progress, const std::atomic<bool>& cancel,
-                                       const std::atomic<bool>& stay) {
-  const auto t0 = std::chrono::steady_clock::now();
-  if (Status s = CheckChart(); !s) return s.error();
-  const calib::Solution& solution = calibration.solution;
-  const calib::PointingModel model = calib::PointingModelOf(solution);
+Result<std::vector<Steps>> Sequencer::PlanVerifyTargets(const VerifySpec& spec,
+                                                        const calib::CalibrationFile& calibration,
+                                                        const calib::PointingModel& model) {
   std::vector<calib::PanTilt> used;
-  for (const auto& a : solution.pan_tilt) {
+  for (const auto& a : calibration.solution.pan_tilt) {
     if (!a) {
       return MakeError(ErrorCode::kInvalidArgument,
                        "the calibration has a view without pan and tilt angles (a general "
@@ -434,10 +429,6 @@ Result<VerifyResult> Sequencer::Verify(const Lease& lease, const VerifySpec& spe
     }
     used.push_back(*a);
   }
-  auto start = head_.Position(lease);
-  if (!start) return start.error().With("reading the start position");
-
-  // Plan within the limits, on whole steps.
   auto range = RangeOf(head_, spec.approach_deg);
   if (!range) return range.error().With("planning the views");
   calib::PlanOptions plan;
@@ -450,12 +441,27 @@ Result<VerifyResult> Sequencer::Verify(const Lease& lease, const VerifySpec& spe
         head_.StepsFromDegrees(calib::RadToDeg(p.pan_rad), calib::RadToDeg(p.tilt_rad)));
     if (Status s = head_.CheckLimits(targets.back()); !s) return s.error().With("planning");
   }
+  return targets;
+}
+
+Result<VerifyResult> Sequencer::Verify(const Lease& lease, const VerifySpec& spec,
+                                       const calib::CalibrationFile& calibration,
+                                       const OnProgress& progress, const std::atomic<bool>& cancel,
+                                       const std::atomic<bool>& stay) {
+  const auto t0 = std::chrono::steady_clock::now();
+  if (Status s = CheckChart(); !s) return s.error();
+  const calib::Solution& solution = calibration.solution;
+  const calib::PointingModel model = calib::PointingModelOf(solution);
+  auto start = head_.Position(lease);
+  if (!start) return start.error().With("reading the start position");
+  auto targets = PlanVerifyTargets(spec, calibration, model);
+  if (!targets) return targets.error();
 
   StageCounter stages(progress, VerifyStages(spec.views), cancel);
   Captured captured;
   const calib::Session& session = captured.session;
   Returner returner(head_, lease, *start, stay);
-  const Shots shots{targets, spec, 0};
+  const Shots shots{*targets, spec, 0};
   if (Status s = CaptureViews(lease, *start, shots, stages, "verifying", returner, captured); !s) {
     return returner.Fail(s.error());
   }

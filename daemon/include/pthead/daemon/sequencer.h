@@ -164,6 +164,11 @@ class Sequencer {
     drivers::Frame frame;
     double ms = 0;
   };
+  // Verify's views: planned within the limits from the model, away from the
+  // poses the calibration used, on whole steps.
+  Result<std::vector<drivers::Steps>> PlanVerifyTargets(const VerifySpec& spec,
+                                                        const calib::CalibrationFile& calibration,
+                                                        const calib::PointingModel& model);
   Result<Settled> SettleSeen(const Lease& lease, const CaptureSpec& capture,
                              const StageCounter& stages, const std::string& view);
   // A view's frames once the head is still (seen, or after the settle time;
