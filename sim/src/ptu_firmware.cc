@@ -180,6 +180,17 @@ std::string PtuFirmware::Execute(const std::string& command) {
   if (command == "U") {
     return Ok("Unit ID is " + std::to_string(config_.unit_id), std::to_string(config_.unit_id));
   }
+  if (command == "PR" || command == "TR" || command == "PN" || command == "PX" || command == "TN" ||
+      command == "TX") {
+    return Query(command);
+  }
+  if (op == "PP" || op == "TP") return Position(op[0], true, arg);
+  if (op == "PO" || op == "TO") return Position(op[0], false, arg);
+  if (op == "PS" || op == "TS" || op == "PA" || op == "TA") return Profile(op, arg);
+  return std::string("! Illegal Command") + kCrLf;
+}
+
+std::string PtuFirmware::Query(const std::string& command) const {
   if (command == "PR" || command == "TR") {
     const drivers::StepSize& step = config_.unit.step;
     char buf[32];
@@ -189,45 +200,41 @@ std::string PtuFirmware::Execute(const std::string& command) {
         std::string(buf) + " seconds arc per " + (command == "PR" ? "Pan" : "Tilt") + " position",
         buf);
   }
-  if (command == "PN" || command == "PX" || command == "TN" || command == "TX") {
-    const auto& l = limits_;
-    const long v = command == "PN"   ? l.pan_min
-                   : command == "PX" ? l.pan_max
-                   : command == "TN" ? l.tilt_min
-                                     : l.tilt_max;
-    return Ok(std::string(command[1] == 'N' ? "Minimum " : "Maximum ") +
-                  (command[0] == 'P' ? "Pan" : "Tilt") + " position is " + std::to_string(v),
-              std::to_string(v));
+  const auto& l = limits_;
+  const long v = command == "PN"   ? l.pan_min
+                 : command == "PX" ? l.pan_max
+                 : command == "TN" ? l.tilt_min
+                                   : l.tilt_max;
+  return Ok(std::string(command[1] == 'N' ? "Minimum " : "Maximum ") +
+                (command[0] == 'P' ? "Pan" : "Tilt") + " position is " + std::to_string(v),
+            std::to_string(v));
+}
+
+std::string PtuFirmware::Profile(const std::string& op, const std::string& arg) {
+  const int axis = op[0] == 'P' ? 0 : 1;
+  const bool speed = op[1] == 'S';
+  long& slot = speed ? speed_[axis] : accel_[axis];
+  const auto parsed = Argument(arg);
+  if (!parsed || (*parsed && **parsed <= 0)) {
+    return std::string("! Illegal Command Argument") + kCrLf;
   }
-  if (op == "PP" || op == "TP") return Position(op[0], true, arg);
-  if (op == "PO" || op == "TO") return Position(op[0], false, arg);
-  if (op == "PS" || op == "TS" || op == "PA" || op == "TA") {
-    const int axis = op[0] == 'P' ? 0 : 1;
-    const bool speed = op[1] == 'S';
-    long& slot = speed ? speed_[axis] : accel_[axis];
-    const auto parsed = Argument(arg);
-    if (!parsed || (*parsed && **parsed <= 0)) {
-      return std::string("! Illegal Command Argument") + kCrLf;
-    }
-    const std::optional<long> value = *parsed;
-    const char* name = axis == 0 ? "Pan" : "Tilt";
-    if (!value) {
-      return speed ? Ok(std::string("Target ") + name + " speed is " + std::to_string(slot) +
-                            " positions/sec",
-                        std::to_string(slot))
-                   : Ok(std::string(name) + " acceleration is " + std::to_string(slot) +
-                            " positions/sec^2",
-                        std::to_string(slot));
-    }
-    slot = *value;
-    if (config_.profile_change_ms > 0) {  // the unit recomputes its ramp tables
-      std::this_thread::sleep_for(std::chrono::milliseconds(config_.profile_change_ms));
-    }
-    unit_.SetProfiles({static_cast<double>(speed_[0]), static_cast<double>(accel_[0])},
-                      {static_cast<double>(speed_[1]), static_cast<double>(accel_[1])});
-    return Ok("", "");
+  const std::optional<long> value = *parsed;
+  const char* name = axis == 0 ? "Pan" : "Tilt";
+  if (!value) {
+    return speed ? Ok(std::string("Target ") + name + " speed is " + std::to_string(slot) +
+                          " positions/sec",
+                      std::to_string(slot))
+                 : Ok(std::string(name) + " acceleration is " + std::to_string(slot) +
+                          " positions/sec^2",
+                      std::to_string(slot));
   }
-  return std::string("! Illegal Command") + kCrLf;
+  slot = *value;
+  if (config_.profile_change_ms > 0) {  // the unit recomputes its ramp tables
+    std::this_thread::sleep_for(std::chrono::milliseconds(config_.profile_change_ms));
+  }
+  unit_.SetProfiles({static_cast<double>(speed_[0]), static_cast<double>(accel_[0])},
+                    {static_cast<double>(speed_[1]), static_cast<double>(accel_[1])});
+  return Ok("", "");
 }
 
 std::string PtuFirmware::Reset() {

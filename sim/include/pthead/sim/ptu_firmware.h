@@ -65,6 +65,10 @@ class PtuFirmware {
   std::string Ok(const std::string& verbose, const std::string& terse) const;
   std::string Position(char axis, bool absolute, const std::string& arg);
   std::string Reset();
+  // PR, TR (resolution) and PN, PX, TN, TX (limits): their answer.
+  std::string Query(const std::string& command) const;
+  // PS, TS (speed) and PA, TA (acceleration): the query, or the new value.
+  std::string Profile(const std::string& op, const std::string& arg);
   // Whether the unit answers (a lone unit, or its id selected), and acts.
   [[nodiscard]] bool Talks() const;
   [[nodiscard]] bool Acts() const;
