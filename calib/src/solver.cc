@@ -307,7 +307,7 @@ Result<RefineOutcome> RunLm(CalibrationProblem& cp, const SolveOptions& options)
   so.gradient_tolerance = 1e-20;
   so.parameter_tolerance = 1e-15;
   // One residual block a view (residuals.h): too few to share between
-  // threads, and the pose-fit check's fits run beside this one.
+  // threads (a second one made the fit slower, not faster).
   so.num_threads = 1;
   so.logging_type = ceres::SILENT;
   ceres::Solver::Summary summary;
