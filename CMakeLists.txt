@@ -46,6 +46,9 @@ add_subdirectory(tools)     # ptheadctl, pthead-calibrate, pthead-synth
 add_subdirectory(systemd)   # units, sysusers, installed config
 include(PtheadPackage)      # the .deb (scripts/package)
 
+if(PTHEAD_BUILD_TESTS OR PTHEAD_BUILD_BENCH)
+  add_subdirectory(harness)  # ptheadd on the simulated head, for tests and benchmarks
+endif()
 if(PTHEAD_BUILD_TESTS)
   enable_testing()
   add_subdirectory(tests)

@@ -11,9 +11,7 @@ pthead_warnings(render_bench)
 set_target_properties(render_bench PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/bench)
 
 add_executable(daemon_bench daemon_bench.cc)
-target_link_libraries(daemon_bench PRIVATE pthead::daemon pthead::protocol nlohmann_json::nlohmann_json
-                                           Threads::Threads)
-target_include_directories(daemon_bench PRIVATE ${CMAKE_SOURCE_DIR}/tests)
+target_link_libraries(daemon_bench PRIVATE pthead::daemon pthead::harness Threads::Threads)
 target_compile_definitions(daemon_bench PRIVATE PTHEAD_BIN_DIR="${CMAKE_BINARY_DIR}/bin"
                                                 PTHEAD_SOURCE_DIR="${CMAKE_SOURCE_DIR}")
 add_dependencies(daemon_bench ptheadd)
@@ -56,8 +54,7 @@ pthead_warnings(plan_bench)
 set_target_properties(plan_bench PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/bench)
 
 add_executable(planned_bench planned_bench.cc)
-target_link_libraries(planned_bench PRIVATE pthead::protocol nlohmann_json::nlohmann_json Threads::Threads)
-target_include_directories(planned_bench PRIVATE ${CMAKE_SOURCE_DIR}/tests)
+target_link_libraries(planned_bench PRIVATE pthead::harness Threads::Threads)
 target_compile_definitions(planned_bench PRIVATE PTHEAD_BIN_DIR="${CMAKE_BINARY_DIR}/bin"
                                                  PTHEAD_SOURCE_DIR="${CMAKE_SOURCE_DIR}")
 add_dependencies(planned_bench ptheadd)

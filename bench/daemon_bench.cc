@@ -13,7 +13,7 @@
 #include <thread>
 #include <vector>
 
-#include "daemon/daemon_harness.h"
+#include "pthead/harness/daemon.h"
 
 namespace {
 

@@ -32,7 +32,7 @@
 #include <string>
 #include <vector>
 
-#include "daemon/daemon_harness.h"
+#include "pthead/harness/daemon.h"
 
 namespace {
 

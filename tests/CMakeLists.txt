@@ -42,19 +42,20 @@ pthead_test(calib_test
        opencv_calib3d)
 target_include_directories(calib_test PRIVATE ${CMAKE_SOURCE_DIR}/calib/src)
 
-pthead_test(base_test SOURCES base/files_test.cc base/json_text_test.cc
+pthead_test(base_test SOURCES base/files_test.cc base/json_io_test.cc base/json_text_test.cc
   LIBS pthead::base nlohmann_json::nlohmann_json)
 pthead_test(docs_test SOURCES docs/links_test.cc LIBS)
-pthead_test(image_test SOURCES image/codec_test.cc LIBS pthead::image opencv_imgcodecs)
+pthead_test(image_test SOURCES image/codec_test.cc image/file_test.cc
+  LIBS pthead::image opencv_imgcodecs)
 pthead_test(report_test SOURCES report/report_test.cc LIBS pthead::report pthead::sim opencv_imgcodecs)
 pthead_test(protocol_test SOURCES protocol/jsonrpc_test.cc LIBS pthead::protocol)
 pthead_test(drivers_test SOURCES drivers/units_test.cc drivers/serial_ptu_test.cc
   drivers/fake_v4l2.cc drivers/v4l2_camera_test.cc drivers/ptu_reply_test.cc
   LIBS pthead::drivers pthead::sim opencv_imgcodecs)
 pthead_test(daemon_test SOURCES daemon/config_test.cc daemon/devices_test.cc daemon/head_test.cc
-  daemon/service_test.cc daemon/store_test.cc
-  drivers/fake_v4l2.cc LIBS pthead::daemon opencv_imgcodecs)
-pthead_test(tools_test SOURCES tools/cli_test.cc LIBS pthead::protocol nlohmann_json::nlohmann_json)
+  daemon/sequencer_test.cc daemon/server_test.cc daemon/service_test.cc daemon/store_test.cc
+  drivers/fake_v4l2.cc LIBS pthead::daemon pthead::harness opencv_imgcodecs)
+pthead_test(tools_test SOURCES tools/cli_test.cc LIBS pthead::harness)
 target_compile_definitions(tools_test PRIVATE
   PTHEAD_IMAGES_MODULE="${PTHEAD_IMAGES_MODULE_DIR}/pthead-calibrate-images.so")
 add_dependencies(tools_test ptheadd ptheadctl pthead-calibrate pthead-synth pthead-sim-ptu)
@@ -67,7 +68,7 @@ pthead_test(aravis_test SOURCES drivers/aravis_camera_test.cc
   PROPERTIES RESOURCE_LOCK gvcp_port)
 # ptheadd end to end, on the simulated head.
 pthead_test(daemon_it_test SOURCES daemon/daemon_it_test.cc
-  LIBS pthead::protocol pthead::calib_images nlohmann_json::nlohmann_json)
+  LIBS pthead::harness pthead::calib_images)
 add_dependencies(daemon_it_test ptheadd pthead-calibrate)
 # The systemd units, checked with systemd-analyze.
 pthead_test(systemd_test SOURCES systemd/units_test.cc LIBS)

@@ -2,8 +2,8 @@
 #include "images_module.h"
 
 #include "pthead/calib/detect.h"
-#include "pthead/calib/image_file.h"
 #include "pthead/calib/images.h"
+#include "pthead/image/file.h"
 #include "pthead/report/report.h"
 #include "pthead/version.h"
 
@@ -34,9 +34,9 @@ Result<std::filesystem::path> VerificationReport(const calib::Verification& veri
 
 Result<nlohmann::json> Detect(const std::filesystem::path& path, int cols, int rows,
                               std::int64_t max_pixels) {
-  auto image = calib::ReadImage(path, max_pixels);
-  if (!image) return image.error();
-  auto corners = calib::DetectChessboard(*image, cols, rows);
+  auto read = image::ReadImage(path, max_pixels);
+  if (!read) return read.error();
+  auto corners = calib::DetectChessboard(*read, cols, rows);
   nlohmann::json out;
   if (corners) {
     out["found"] = true;

@@ -8,7 +8,7 @@
 #include <iostream>
 
 #include "cli_checks.h"
-#include "pthead/calib/json_io.h"
+#include "pthead/json_io.h"
 #include "pthead/sim/config.h"
 #include "pthead/sim/ptu_firmware.h"
 #include "pthead/version.h"
@@ -42,7 +42,7 @@ int Run(int argc, char** argv) {
   try {
     app.parse(argc, argv);
     if (!config_file.empty()) {
-      auto doc = pthead::calib::json_io::ReadFile(config_file);
+      auto doc = pthead::json_io::ReadFile(config_file);
       if (!doc) {
         std::cerr << "pthead-sim-ptu: " << doc.error().message << "\n";
         return 1;

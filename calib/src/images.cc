@@ -3,14 +3,14 @@
 #include <string>
 
 #include "pthead/calib/detect.h"
-#include "pthead/calib/image_file.h"
+#include "pthead/image/file.h"
 
 namespace pthead::calib {
 
 Result<std::vector<Eigen::Vector2d>> FindChartInImage(const std::filesystem::path& image,
                                                       const Session& session,
                                                       std::int64_t max_image_pixels) {
-  auto read = ReadImage(image, max_image_pixels);
+  auto read = pthead::image::ReadImage(image, max_image_pixels);
   if (!read) return read.error();
   const cv::Mat& pixels = *read;
   if (pixels.cols != session.image_size.width || pixels.rows != session.image_size.height) {

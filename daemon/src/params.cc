@@ -5,8 +5,8 @@
 #include <cmath>
 #include <string>
 
-#include "pthead/calib/json_io.h"
 #include "pthead/calib/planning.h"
+#include "pthead/json_io.h"
 
 namespace pthead::daemon {
 
@@ -18,33 +18,35 @@ Error BadParams(const std::string& message) {
 
 // Refuses members a method does not know: a typo must not be ignored.
 Status OnlyKnown(const json& params, std::initializer_list<std::string_view> known) {
-  const auto unknown = calib::json_io::FirstUnknownMember(params, known);
+  const auto unknown = json_io::FirstUnknownMember(params, known);
   if (!unknown) return {};
   return BadParams(
       "unknown parameter \"" + unknown->name + "\"" +
       (unknown->nearest.empty() ? "" : "; did you mean \"" + unknown->nearest + "\"?") +
       (known.size() == 0 ? std::string("; this method takes none")
-                         : "; this method takes " + calib::json_io::NameList(known)));
+                         : "; this method takes " + json_io::NameList(known)));
 }
+
+namespace {
+
+// json_io's errors (kParse, for files) as a request's (kInvalidArgument),
+// their message kept: "params.views: expected an integer from 3 to 16, got 20".
+Error AsBadParams(const Error& e) { return BadParams(e.message); }
+
+}  // namespace
 
 Result<std::optional<double>> OptNumber(const json& params, const char* key) {
   if (!params.contains(key)) return std::optional<double>();
-  const json& v = params[key];
-  if (!v.is_number() || !std::isfinite(v.get<double>())) {
-    return BadParams(std::string(key) + " must be a finite number, got " + v.dump());
-  }
-  return std::optional<double>(v.get<double>());
+  auto v = json_io::Number(params[key], json_io::MemberPath("params", key));
+  if (!v) return AsBadParams(v.error());
+  return std::optional<double>(*v);
 }
 
 // An optional integer member within [lo, hi], into *out when present.
 Status IntegerIn(const json& params, const char* key, long lo, long hi, int* out) {
-  if (!params.contains(key)) return {};
-  const json& v = params[key];
-  if (!v.is_number_integer() || v.get<long>() < lo || v.get<long>() > hi) {
-    return BadParams(std::string(key) + " must be an integer from " + std::to_string(lo) + " to " +
-                     std::to_string(hi) + ", got " + v.dump());
+  if (Status s = json_io::OptionalInteger(params, key, "params", lo, hi, out); !s) {
+    return AsBadParams(s.error());
   }
-  *out = v.get<int>();
   return {};
 }
 

@@ -13,7 +13,6 @@
 #include "pthead/calib/detect.h"
 #include "pthead/calib/exports.h"
 #include "pthead/calib/files.h"
-#include "pthead/calib/json_io.h"
 #include "pthead/calib/pointing.h"
 #include "pthead/calib/verify.h"
 #include "pthead/daemon/sequencer.h"

@@ -1,7 +1,7 @@
 #include "pthead/drivers/v4l2_camera.h"
 
 #include "pthead/image/codec.h"
-#include "pthead/image_header.h"
+#include "pthead/image/header.h"
 
 #include <fcntl.h>
 #include <linux/videodev2.h>
@@ -457,9 +457,9 @@ Result<cv::Mat> V4l2Camera::Convert(const Buffer& buffer, std::size_t used) cons
     case V4L2_PIX_FMT_MJPEG: {
       // Its header is checked first: a frame claiming another size is not
       // decoded (it could claim any).
-      const auto size = ImageSizeFromHeader(
+      const auto size = image::ImageSizeFromHeader(
           std::string_view(reinterpret_cast<const char*>(data), static_cast<std::size_t>(used)));
-      if (!size || *size != PixelSize{width_, height_}) {
+      if (!size || *size != image::PixelSize{width_, height_}) {
         return Fail(
             ErrorCode::kCamera,
             "delivered a JPEG frame that " +

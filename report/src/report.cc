@@ -8,9 +8,9 @@
 #include <thread>
 
 #include "charts.h"
-#include "pthead/calib/image_file.h"
 #include "pthead/calib/pointing.h"
 #include "pthead/image/codec.h"
+#include "pthead/image/file.h"
 
 namespace pthead::report {
 
@@ -317,9 +317,9 @@ Result<std::vector<cv::Mat>> SessionImages(const calib::Session& session, const 
       out.emplace_back();
       continue;
     }
-    auto image = calib::ReadImage(folder / v.image);
-    if (!image) return image.error();
-    out.push_back(*image);
+    auto read = image::ReadImage(folder / v.image, calib::kMaxImagePixels);
+    if (!read) return read.error();
+    out.push_back(*read);
   }
   return out;
 }

@@ -21,12 +21,12 @@
 #include <iostream>
 #include <set>
 
-#include "daemon/daemon_harness.h"
 #include "pthead/calib/detect.h"
 #include "pthead/calib/files.h"
-#include "pthead/calib/image_file.h"
 #include "pthead/calib/images.h"
 #include "pthead/calib/problem.h"
+#include "pthead/harness/daemon.h"
+#include "pthead/image/file.h"
 #include "test_support.h"
 
 namespace pthead::test {
@@ -716,7 +716,7 @@ TEST_F(DaemonTest, PointsAtAChartCornerByItsPixelOrItsWorldPoint) {
   const Eigen::Vector2d principal(c["intrinsics"]["u0"], c["intrinsics"]["v0"]);
   auto corners = [&](const std::string& name) {
     const json shot = Result(client, "capture", {{"path", name}});
-    auto image = calib::ReadImage(shot.value("path", ""));
+    auto image = pthead::image::ReadImage(shot.value("path", ""), calib::kMaxImagePixels);
     std::vector<Eigen::Vector2d> none(54, Eigen::Vector2d::Zero());
     if (!image.ok()) {
       ADD_FAILURE() << shot.dump();

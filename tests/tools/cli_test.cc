@@ -9,7 +9,7 @@
 #include <filesystem>
 #include <fstream>
 #include <nlohmann/json.hpp>
-#include "daemon/daemon_harness.h"
+#include "pthead/harness/daemon.h"
 #include "test_support.h"
 
 namespace {

@@ -45,9 +45,6 @@ class Server {
  private:
   friend class Connection;
 
-  // kNotFound naming the key when server.socket_group or server.readonly_group
-  // names no group on this system (what Listen would refuse).
-  Status CheckGroups(const ServerConfig& config);
   Server(asio::io_context& io, Service& service, const ServerConfig& config);
   void Accept();
   void Remove(Connection* connection);

@@ -1,7 +1,7 @@
 // An image file's width and height from its header alone, without
 // decoding: a header may claim any size (a 1 KB PNG can claim 40000x40000
 // pixels), and decoding it would take that much memory, or end in the
-// decoder's exception. Pure; for files (calib) and MJPEG frames (drivers).
+// decoder's exception. Pure and header-only; for files (file.h) and MJPEG frames (drivers).
 #pragma once
 
 #include <cctype>
@@ -11,7 +11,7 @@
 
 #include "pthead/result.h"
 
-namespace pthead {
+namespace pthead::image {
 
 struct PixelSize {
   int width = 0;
@@ -19,7 +19,7 @@ struct PixelSize {
   friend bool operator==(const PixelSize&, const PixelSize&) = default;
 };
 
-namespace image_header {
+namespace header {
 
 inline std::uint32_t BigEndian(std::string_view b, size_t at, size_t bytes) {
   std::uint32_t v = 0;
@@ -96,16 +96,16 @@ inline Result<PixelSize> Bmp(std::string_view b) {
   return PixelSize{width, height < 0 ? -height : height};
 }
 
-}  // namespace image_header
+}  // namespace header
 
 // PNG, JPEG, PNM (PGM, PPM, PBM) and BMP; kParse for another format or a
 // damaged header.
 inline Result<PixelSize> ImageSizeFromHeader(std::string_view b) {
-  if (b.size() >= 8 && b.substr(0, 8) == "\x89PNG\r\n\x1a\n") return image_header::Png(b);
-  if (b.size() >= 3 && b.substr(0, 3) == "\xff\xd8\xff") return image_header::Jpeg(b);
-  if (b.size() >= 2 && b[0] == 'P' && b[1] >= '1' && b[1] <= '6') return image_header::Pnm(b);
-  if (b.size() >= 2 && b.substr(0, 2) == "BM") return image_header::Bmp(b);
+  if (b.size() >= 8 && b.substr(0, 8) == "\x89PNG\r\n\x1a\n") return header::Png(b);
+  if (b.size() >= 3 && b.substr(0, 3) == "\xff\xd8\xff") return header::Jpeg(b);
+  if (b.size() >= 2 && b[0] == 'P' && b[1] >= '1' && b[1] <= '6') return header::Pnm(b);
+  if (b.size() >= 2 && b.substr(0, 2) == "BM") return header::Bmp(b);
   return MakeError(ErrorCode::kParse, "not a PNG, JPEG, PNM or BMP image");
 }
 
-}  // namespace pthead
+}  // namespace pthead::image

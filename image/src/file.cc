@@ -1,12 +1,12 @@
-#include "pthead/calib/image_file.h"
+#include "pthead/image/file.h"
 
 #include <string>
 
 #include "pthead/files.h"
 #include "pthead/image/codec.h"
-#include "pthead/image_header.h"
+#include "pthead/image/header.h"
 
-namespace pthead::calib {
+namespace pthead::image {
 
 Result<cv::Mat> ReadImage(const std::filesystem::path& path, std::int64_t max_pixels) {
   // The whole file: a JPEG's frame header may follow large metadata, and
@@ -15,7 +15,7 @@ Result<cv::Mat> ReadImage(const std::filesystem::path& path, std::int64_t max_pi
   auto read = ReadRegularFile(path, static_cast<std::uint64_t>(max_pixels) * 8 + 65536);
   if (!read) return read.error();
   const std::string& data = *read;
-  auto size = pthead::ImageSizeFromHeader(data);
+  auto size = ImageSizeFromHeader(data);
   if (!size) return size.error().With(path.string());
   const std::int64_t pixels = static_cast<std::int64_t>(size->width) * size->height;
   if (size->width <= 0 || size->height <= 0) {
@@ -30,7 +30,7 @@ Result<cv::Mat> ReadImage(const std::filesystem::path& path, std::int64_t max_pi
                          std::to_string(max_pixels) +
                          " allowed (a damaged or hostile file, or raise the limit)");
   }
-  auto image = image::Decode(data, max_pixels);
+  auto image = Decode(data, max_pixels);
   if (!image) return MakeError(ErrorCode::kParse, path.string() + ": " + image.error().message);
   if (image->cols != size->width || image->rows != size->height) {
     return MakeError(ErrorCode::kParse,
@@ -41,4 +41,4 @@ Result<cv::Mat> ReadImage(const std::filesystem::path& path, std::int64_t max_pi
   return image;
 }
 
-}  // namespace pthead::calib
+}  // namespace pthead::image

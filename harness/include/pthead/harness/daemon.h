@@ -1,6 +1,7 @@
 // Starts ptheadd on the simulated head in a temporary folder and talks to it
-// over its socket, as outside tools do. Used by the integration tests and by
-// bench/daemon_bench, so it reports problems as values, not test failures.
+// over its socket, as outside tools do. Used by the integration tests
+// (tests/daemon, tests/tools) and by the benchmarks (bench/daemon_bench,
+// bench/planned_bench), so it reports problems as values, not test failures.
 #pragma once
 
 #include <signal.h>
@@ -42,6 +43,8 @@ class RpcClient {
   RpcClient& operator=(const RpcClient&) = delete;
 
   [[nodiscard]] bool connected() const { return connected_; }
+  // The daemon closed the connection (ReadLine met its end).
+  [[nodiscard]] bool closed() const { return closed_; }
   int fd() const { return fd_; }
 
   bool SendRaw(const std::string& bytes) {
@@ -71,7 +74,10 @@ class RpcClient {
       if (::poll(&pfd, 1, static_cast<int>(left.count())) <= 0) continue;
       char chunk[65536];
       const ssize_t n = ::recv(fd_, chunk, sizeof chunk, 0);
-      if (n <= 0) return std::nullopt;
+      if (n <= 0) {
+        closed_ = true;
+        return std::nullopt;
+      }
       buffer_.append(chunk, static_cast<size_t>(n));
     }
   }
@@ -128,6 +134,7 @@ class RpcClient {
  private:
   int fd_ = -1;
   bool connected_ = false;
+  bool closed_ = false;
   int next_id_ = 1;
   int out_of_order_ = 0;
   std::string buffer_;
