@@ -1,5 +1,6 @@
 #include "pthead/drivers/ptu_reply.h"
 
+#include <cctype>
 #include <charconv>
 
 namespace pthead::drivers {
@@ -9,6 +10,25 @@ std::string TrimPtu(std::string s) {
   size_t start = 0;
   while (start < s.size() && s[start] == ' ') ++start;
   return s.substr(start);
+}
+
+std::string TakeLimitEvents(const std::string& line, std::string* axes) {
+  size_t at = 0;
+  while (at + 1 < line.size() && line[at] == '!' && (line[at + 1] == 'P' || line[at + 1] == 'T') &&
+         (at + 2 == line.size() || line[at + 2] == '!' || line[at + 2] == '*')) {
+    if (axes != nullptr) *axes += line[at + 1];
+    at += 2;
+  }
+  return line.substr(at);
+}
+
+bool IsPowerUpBanner(const std::string& line) {
+  return line.rfind("###", 0) == 0 || line.find("Initializing") != std::string::npos;
+}
+
+bool IsVerboseAnswer(const std::string& value) {
+  return !value.empty() && std::isalpha(static_cast<unsigned char>(value.front())) &&
+         value.find(" is ") != std::string::npos;
 }
 
 Result<std::string> ParsePtuReply(const std::string& command, const std::string& line) {

@@ -5,6 +5,7 @@
 #include <unistd.h>
 
 #include <libserial/SerialPort.h>
+#include <array>
 #include <cerrno>
 #include <cmath>
 #include <cstring>
@@ -46,6 +47,15 @@ int MsLeft(Clock::time_point deadline) {
 // (the unit echoes the command, then answers on the same line).
 bool IsEchoOffReply(const std::string& line) {
   return line == "*" || (line.size() >= 4 && line.compare(line.size() - 4, 4, "ED *") == 0);
+}
+
+// The commands that set both axes' speed and acceleration.
+std::array<std::pair<std::string, long>, 4> SpeedCommands(const AxisSpeed& pan,
+                                                          const AxisSpeed& tilt) {
+  return {{{"PS", pan.steps_per_s},
+           {"TS", tilt.steps_per_s},
+           {"PA", pan.steps_per_s2},
+           {"TA", tilt.steps_per_s2}}};
 }
 
 std::string Where(const Steps& s) {
@@ -141,18 +151,26 @@ Result<int> SerialPtu::Send(const std::string& bytes) {
   return owed;
 }
 
-bool SerialPtu::Unasked(const std::string& line, int* halts_before) {
-  if (line == "!P" || line == "!T") {
+bool SerialPtu::Unasked(std::string* line, int* halts_before, bool homing) {
+  std::string axes;
+  *line = TakeLimitEvents(*line, &axes);
+  if (!axes.empty() && !homing && fault_.empty()) {
     // With limits enforced a limit is only reached when the unit lost
-    // synchrony (manual 4.3.5): its steps no longer mean the angles.
-    if (fault_.empty()) {
-      fault_ = std::string("the PTU lost synchrony on the ") + (line == "!P" ? "pan" : "tilt") +
-               " axis (it reported " + line +
-               ": a limit hit with limits enforced); home the head (reset) before moving it again";
+    // synchrony (manual 4.3.5): its steps no longer mean the angles. (A
+    // reset's own "!T!T!P!P" are its homing, no fault.)
+    const std::string axis = axes.front() == 'P' ? "pan" : "tilt";
+    fault_ = "the PTU lost synchrony on the " + axis + " axis (it reported !" + axes.front() +
+             ": a limit hit with limits enforced); home the head (reset) before moving it again";
+  }
+  if (IsPowerUpBanner(*line)) {
+    if (!handshaking_) {  // the handshake is what follows a banner
+      power_cycled_ = true;
+      power_up_line_ = *line;
     }
     return true;
   }
-  if (line == "*" && halts_before != nullptr && *halts_before > 0) {
+  if (line->empty()) return true;  // events alone, or a blank line
+  if (*line == "*" && halts_before != nullptr && *halts_before > 0) {
     --*halts_before;  // a halt's reply, written before the command awaited
     return true;
   }
@@ -180,7 +198,8 @@ void SerialPtu::Drain(int quiet_ms) {
     } catch (const std::exception&) {
       break;  // the line is gone: the next command finds out
     }
-    (void)Unasked(TrimPtu(line), &owed);
+    line = TrimPtu(line);
+    (void)Unasked(&line, &owed, false);
   }
   suspect_ = false;
   std::lock_guard line(line_mu_);
@@ -223,6 +242,13 @@ Status SerialPtu::Connect() {
 }
 
 Status SerialPtu::Handshake() {
+  handshaking_ = true;
+  Status done = Greet();
+  handshaking_ = false;
+  return done;
+}
+
+Status SerialPtu::Greet() {
   // A lone delimiter ends whatever a previous host left half-sent, and
   // a networked unit answers only once its id is selected (manual 7.3.2).
   std::string start = " ";
@@ -358,10 +384,19 @@ Result<std::string> SerialPtu::ReadReply(const std::string& command, int timeout
   std::string line;
   const auto deadline = Clock::now() + std::chrono::milliseconds(timeout_ms);
   try {
-    do {
+    for (;;) {
       port_->ReadLine(line, '\n', static_cast<size_t>(std::max(1, MsLeft(deadline))));
       line = TrimPtu(line);
-    } while (Unasked(line, &halts_before));
+      // An echo of the command ("PP * Current Pan position is 0"): echo is
+      // on again, so the unit lost its settings with its power.
+      if (!handshaking_ && line.size() > command.size() && line.rfind(command + " ", 0) == 0) {
+        power_cycled_ = true;
+        power_up_line_.clear();
+      }
+      const bool unasked = Unasked(&line, &halts_before, command == "R");
+      if (power_cycled_) return PowerCycled(command);
+      if (!unasked) break;
+    }
   } catch (const LibSerial::ReadTimeout&) {
     // libserial reads a line that dropped as a silent one: ask the line.
     if (LineDropped()) return Gone(command, "the line dropped");
@@ -377,24 +412,87 @@ Result<std::string> SerialPtu::ReadReply(const std::string& command, int timeout
 
 Result<std::string> SerialPtu::Command(const std::string& command, int timeout_ms) {
   if (auto st = Connect(); !st) return st.error();
-  // What came unasked (a late reply, a halt's, a lost synchrony) is read
-  // first; after a timeout, until the line has been quiet for a reply's time.
-  Drain(suspect_ ? config_.reply_timeout_ms : 0);
-  auto halts_before = Send(command + " ");
-  if (!halts_before) return Gone(command, halts_before.error().message);
-  auto line = ReadReply(command, timeout_ms, *halts_before);
-  if (!line) return line.error();
-  auto reply = ParsePtuReply(command, *line);
-  if (!reply) (void)Halt();  // best effort: its reply is passed over later
-  return reply;
+  for (int attempt = 0;; ++attempt) {
+    // What came unasked (a late reply, a halt's, a lost synchrony, a
+    // banner) is read first; after a timeout, until the line has been
+    // quiet for a reply's time.
+    Drain(suspect_ ? config_.reply_timeout_ms : 0);
+    if (power_cycled_) {
+      if (Status s = Recover(); !s) return s.error();
+    }
+    auto halts_before = Send(command + " ");
+    if (!halts_before) return Gone(command, halts_before.error().message);
+    auto line = ReadReply(command, timeout_ms, *halts_before);
+    // A power cycle in the middle: the command is sent once more to the
+    // unit set up again (the reply it was owed never comes).
+    if (!line && power_cycled_ && attempt == 0) continue;
+    if (!line) return line.error();
+    auto reply = ParsePtuReply(command, *line);
+    if (!reply) (void)Halt();  // best effort: its reply is passed over later
+    return reply;
+  }
 }
 
 Result<long> SerialPtu::Query(const std::string& command) {
   auto r = Command(command, config_.reply_timeout_ms);
   if (!r) return r.error();
+  if (IsVerboseAnswer(*r)) {
+    // Verbose again without a banner seen (it came while nobody read):
+    // the unit lost its settings, and maybe its position, with its power.
+    power_cycled_ = true;
+    power_up_line_.clear();
+    r = Command(command, config_.reply_timeout_ms);
+    if (!r) return r.error();
+  }
   auto v = ParsePtuNumber(command, *r);
   if (!v) (void)Halt();  // best effort: its reply is passed over later
   return v;
+}
+
+Error SerialPtu::PowerCycled(const std::string& command) {
+  return Error{ErrorCode::kMotorFault,
+               "the PTU at " + config_.device + " powered up again during " + command};
+}
+
+Status SerialPtu::Recover() {
+  power_cycled_ = false;
+  ++power_cycles_;
+  // The rest of the power-up: the unit is done once a line ends in '*'
+  // ("Initializing...*"); the homing of reset mode RE shows as its limit
+  // events, as R's reply does.
+  std::string last = power_up_line_;
+  bool homed = last.find("!T") != std::string::npos || last.find("!P") != std::string::npos;
+  const auto deadline = Clock::now() + std::chrono::milliseconds(config_.reset_timeout_ms);
+  while (!last.empty() && last.back() != '*' && MsLeft(deadline) > 0) {
+    try {
+      port_->ReadLine(last, '\n', static_cast<size_t>(std::max(1, MsLeft(deadline))));
+    } catch (const LibSerial::ReadTimeout&) {
+      break;
+    } catch (const std::exception& e) {
+      return Gone("the power-up", e.what());
+    }
+    last = TrimPtu(last);
+    homed = homed || last.find("!T") != std::string::npos || last.find("!P") != std::string::npos;
+  }
+  power_up_line_.clear();
+  // Echo, verbose replies and the speeds are back at their power-up values:
+  // the handshake again, the speeds this driver set, the unit read again.
+  if (Status s = Handshake(); !s) return s;
+  if (speeds_) {
+    for (const auto& [op, value] : SpeedCommands(speeds_->first, speeds_->second)) {
+      if (auto r = Command(op + std::to_string(value), config_.profile_timeout_ms); !r) {
+        return r.error();
+      }
+    }
+  }
+  if (Status s = ReadUnit(); !s) return s;
+  if (!homed && fault_.empty()) {
+    // Reset mode RD: the counter restarted wherever the axes stood.
+    fault_ = "the PTU at " + config_.device +
+             " was power-cycled and did not home itself (reset mode RD): its steps no longer "
+             "mean the angles; home the head (reset) before moving it again";
+  }
+  return {};
 }
 
 Status SerialPtu::Open() {
@@ -404,12 +502,16 @@ Status SerialPtu::Open() {
 
 Result<Steps> SerialPtu::Position() {
   std::lock_guard lock(mu_);
-  auto pan = Query("PP");
-  if (!pan) return pan.error();
-  auto tilt = Query("TP");
-  if (!tilt) return tilt.error();
-  if (Status s = Faulted(); !s) return s.error();
-  return Steps{*pan, *tilt};
+  for (;;) {
+    const int cycles = power_cycles_;
+    auto pan = Query("PP");
+    if (!pan) return pan.error();
+    auto tilt = Query("TP");
+    if (!tilt) return tilt.error();
+    if (Status s = Faulted(); !s) return s.error();
+    // A power-up between the two: the pan was read before it; read again.
+    if (power_cycles_ == cycles) return Steps{*pan, *tilt};
+  }
 }
 
 Status SerialPtu::MoveTo(const Steps& target) {
@@ -498,12 +600,11 @@ Status SerialPtu::SetSpeeds(const AxisSpeed& pan, const AxisSpeed& tilt) {
                                            Where(seen[1]) +
                                            " steps): speeds and accelerations change only at rest");
   }
-  for (const auto& [op, value] :
-       {std::pair{"PS", pan.steps_per_s}, std::pair{"TS", tilt.steps_per_s},
-        std::pair{"PA", pan.steps_per_s2}, std::pair{"TA", tilt.steps_per_s2}}) {
+  for (const auto& [op, value] : SpeedCommands(pan, tilt)) {
     auto r = Command(op + std::to_string(value), config_.profile_timeout_ms);
     if (!r) return r.error();
   }
+  speeds_ = {pan, tilt};  // set again after a power cycle
   return {};
 }
 

@@ -121,15 +121,16 @@ Status FirmwareFromJson(const nlohmann::json& j, const std::string& w, FirmwareC
         std::tuple{"profile_change_ms", 0, 60000, &c->profile_change_ms}}) {
     if (auto st = json_io::OptionalInteger(j, key, w, lo, hi, out); !st) return st;
   }
-  if (j.contains("start_slaved")) {
-    if (!j["start_slaved"].is_boolean())
-      return json_io::Invalid(w + ".start_slaved", "true or false", j["start_slaved"]);
-    c->start_slaved = j["start_slaved"].get<bool>();
+  for (auto [key, out] : {std::pair{"start_slaved", &c->start_slaved},
+                          std::pair{"reset_on_power_up", &c->reset_on_power_up}}) {
+    if (!j.contains(key)) continue;
+    if (!j[key].is_boolean()) return json_io::Invalid(w + "." + key, "true or false", j[key]);
+    *out = j[key].get<bool>();
   }
-  auto faults =
-      Object(j, "faults", w,
-             {"drop_every", "corrupt_every", "delay_ms", "hang_up_after", "replug_after_ms",
-              "delay_reply", "lose_sync_at_move", "reset_narrows_steps", "pending"});
+  auto faults = Object(
+      j, "faults", w,
+      {"drop_every", "corrupt_every", "delay_ms", "hang_up_after", "replug_after_ms", "delay_reply",
+       "lose_sync_at_move", "reset_narrows_steps", "pending", "power_cycle_after", "power_off_ms"});
   if (!faults) return faults.error();
   const std::string fw = w + ".faults";
   for (auto [key, out] : {std::pair{"drop_every", &c->faults.drop_every},
@@ -139,7 +140,9 @@ Status FirmwareFromJson(const nlohmann::json& j, const std::string& w, FirmwareC
                           std::pair{"replug_after_ms", &c->faults.replug_after_ms},
                           std::pair{"delay_reply", &c->faults.delay_reply},
                           std::pair{"lose_sync_at_move", &c->faults.lose_sync_at_move},
-                          std::pair{"reset_narrows_steps", &c->faults.reset_narrows_steps}}) {
+                          std::pair{"reset_narrows_steps", &c->faults.reset_narrows_steps},
+                          std::pair{"power_cycle_after", &c->faults.power_cycle_after},
+                          std::pair{"power_off_ms", &c->faults.power_off_ms}}) {
     if (auto st = json_io::OptionalInteger(**faults, key, fw, 0, 1000000, out); !st) return st;
   }
   if ((*faults)->contains("pending")) {
@@ -226,9 +229,9 @@ Status DevicesFromJson(const nlohmann::json& sim, const std::string& s, SimConfi
       Object(sim, "camera", s, {"fps", "exposure_ms", "buffers", "motion_samples", "faults"});
   if (!camera) return camera.error();
   if (auto st = CameraFromJson(**camera, s + ".camera", &out->camera); !st) return st.error();
-  auto firmware =
-      Object(sim, "firmware", s,
-             {"reset_s", "power_up_ms", "unit_id", "profile_change_ms", "start_slaved", "faults"});
+  auto firmware = Object(sim, "firmware", s,
+                         {"reset_s", "power_up_ms", "unit_id", "profile_change_ms", "start_slaved",
+                          "reset_on_power_up", "faults"});
   if (!firmware) return firmware.error();
   if (auto st = FirmwareFromJson(**firmware, s + ".firmware", &out->firmware); !st) {
     return st.error();

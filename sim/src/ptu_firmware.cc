@@ -21,6 +21,14 @@ constexpr const char* kVersion =
     "Pan-Tilt Controller v3.0.4 (pthead simulation), (C)2010-2014 FLIR Commercial Systems, "
     "Inc., All Rights Reserved";
 
+// The unit's counter from its true steps, and back (PtuFirmware::offset_).
+drivers::Steps Counter(const drivers::Steps& true_steps, const drivers::Steps& offset) {
+  return {true_steps.pan - offset.pan, true_steps.tilt - offset.tilt};
+}
+drivers::Steps True(const drivers::Steps& counter, const drivers::Steps& offset) {
+  return {counter.pan + offset.pan, counter.tilt + offset.tilt};
+}
+
 // The integer argument of a command: nullopt when there is none, an error
 // when it does not parse (the firmware answers "! Illegal Command Argument").
 Result<std::optional<long>> Argument(const std::string& arg) {
@@ -40,7 +48,8 @@ PtuFirmware::PtuFirmware(FirmwareConfig config)
     : config_(config),
       unit_(config.unit),
       slaved_(config.start_slaved),
-      limits_(config.unit.limits) {
+      limits_(config.unit.limits),
+      reset_on_power_up_(config.reset_on_power_up) {
   // The simulated unit's Open only marks it open: it cannot fail.
   (void)unit_.Open();
   for (char c : config.faults.pending) {
@@ -80,7 +89,9 @@ std::string PtuFirmware::Receive(std::string_view bytes) {
           held_.clear();
         }
       } else if (Acts()) {
-        Say(Execute(command), &out);
+        std::string reply = Execute(command);
+        Say(events_ + reply, &out);  // limit events go out in front of a reply
+        events_.clear();
       }
     } else if (pending_.size() < 64) {
       pending_ += static_cast<char>(std::toupper(static_cast<unsigned char>(c)));
@@ -89,16 +100,14 @@ std::string PtuFirmware::Receive(std::string_view bytes) {
   return out;
 }
 
-std::string PtuFirmware::Poll() {
-  std::string out;
+void PtuFirmware::Poll() {
   const bool settled = unit_.Now() >= unit_.MoveEndNs();
   for (int axis = 0; axis < 2; ++axis) {
     if (watch_limit_[axis] && settled) {
-      Say(std::string(axis == 0 ? "!P" : "!T") + kCrLf, &out);
+      events_ += axis == 0 ? "!P" : "!T";
       watch_limit_[axis] = false;
     }
   }
-  return out;
 }
 
 std::string PtuFirmware::Ok(const std::string& verbose, const std::string& terse) const {
@@ -113,12 +122,15 @@ std::string PtuFirmware::Position(char axis, bool absolute, const std::string& a
   if (!parsed) return std::string("! Illegal Command Argument") + kCrLf;
   const std::optional<long> value = *parsed;
   if (!value) {
-    const drivers::Steps now = *unit_.Position();
+    const drivers::Steps now = Counter(*unit_.Position(), offset_);
     const long p = pan ? now.pan : now.tilt;
     return Ok(std::string("Current ") + name + " position is " + std::to_string(p),
               std::to_string(p));
   }
-  drivers::Steps target = queued_.value_or(unit_.Target());
+  // An axis that was not homed since the power came back in RD (the v3
+  // firmware's answer, as reported).
+  if (!homed_) return std::string("! Axis Error") + kCrLf;
+  drivers::Steps target = queued_.value_or(Counter(unit_.Target(), offset_));
   long& t = pan ? target.pan : target.tilt;
   t = absolute ? *value : t + *value;
   const auto& l = limits_;
@@ -133,7 +145,7 @@ std::string PtuFirmware::Position(char axis, bool absolute, const std::string& a
   }
   if (++moves_ == config_.faults.lose_sync_at_move) {
     // Lost synchrony: the axis stops halfway and the unit reports a limit.
-    const drivers::Steps now = *unit_.Position();
+    const drivers::Steps now = Counter(*unit_.Position(), offset_);
     const long from = pan ? now.pan : now.tilt;
     t = from + (t - from) / 2;
     watch_limit_[pan ? 0 : 1] = true;
@@ -142,7 +154,9 @@ std::string PtuFirmware::Position(char axis, bool absolute, const std::string& a
     queued_ = target;
     return Ok("", "");
   }
-  if (auto st = unit_.MoveTo(target); !st) return "! " + st.error().message + kCrLf;
+  if (auto st = unit_.MoveTo(True(target, offset_)); !st) {
+    return "! " + st.error().message + kCrLf;
+  }
   return Ok("", "");
 }
 
@@ -158,13 +172,16 @@ std::string PtuFirmware::Execute(const std::string& command) {
   if (command == "LD") limits_enforced_ = false;
   if (command == "I") slaved_ = false;
   if (command == "S") slaved_ = true;
+  if (command == "RE") reset_on_power_up_ = true;  // manual 4.5.1: reset on power-up, or not
+  if (command == "RD") reset_on_power_up_ = false;
   if (command == "FT" || command == "FV" || command == "ED" || command == "EE" || command == "LE" ||
-      command == "LD" || command == "CI" || command == "I" || command == "S") {
+      command == "LD" || command == "CI" || command == "I" || command == "S" || command == "RE" ||
+      command == "RD") {
     return Ok("", "");
   }
   if (command == "A") {
     if (queued_) {
-      (void)unit_.MoveTo(*queued_);
+      (void)unit_.MoveTo(True(*queued_, offset_));
       queued_.reset();
     }
     (void)unit_.AwaitStopped(std::chrono::milliseconds(600'000));
@@ -237,11 +254,47 @@ std::string PtuFirmware::Profile(const std::string& op, const std::string& arg) 
   return Ok("", "");
 }
 
-std::string PtuFirmware::Reset() {
+void PtuFirmware::Home() {
   queued_.reset();
   (void)unit_.Home();
   std::this_thread::sleep_for(
       std::chrono::duration<double>(config_.reset_s / config_.unit.time_scale));
+  offset_ = {};
+  homed_ = true;
+}
+
+std::string PtuFirmware::PowerUp() {
+  // What the unit loses with its power: the settings not saved as defaults
+  // (manual 4.5.2) come back as saved, echo and verbose replies on.
+  echo_ = verbose_ = true;
+  limits_enforced_ = true;
+  slaved_ = false;
+  queued_.reset();
+  watch_limit_[0] = watch_limit_[1] = false;
+  events_.clear();
+  pending_.clear();
+  held_.clear();
+  selected_ = 0;
+  speed_[0] = std::lround(config_.unit.pan.speed_steps_s);
+  speed_[1] = std::lround(config_.unit.tilt.speed_steps_s);
+  accel_[0] = std::lround(config_.unit.pan.accel_steps_s2);
+  accel_[1] = std::lround(config_.unit.tilt.accel_steps_s2);
+  unit_.SetProfiles({static_cast<double>(speed_[0]), static_cast<double>(accel_[0])},
+                    {static_cast<double>(speed_[1]), static_cast<double>(accel_[1])});
+  (void)unit_.Halt();  // the axes stop where the power left them
+  std::string out = std::string("### ") + kVersion + kCrLf + "Initializing...";
+  if (reset_on_power_up_) {
+    Home();
+    out += "!T!T!P!P";  // the homing's limit events, as R prints them
+  } else {
+    offset_ = *unit_.Position();  // the counter restarts where the axes stand
+    homed_ = false;
+  }
+  return out + "*" + kCrLf;
+}
+
+std::string PtuFirmware::Reset() {
+  Home();
   // The limits are found at the reset (manual 4.3.4).
   const long in = config_.faults.reset_narrows_steps;
   if (in > 0 && limits_.pan_max - limits_.pan_min > 4 * in &&
@@ -298,17 +351,27 @@ Status PtyPtu::OpenPty() {
 void PtyPtu::Serve() {
   // Powering up (once, after Start): what the host sends is lost, then the
   // banner. Its wording is the one reported from a real unit's terminal.
-  const auto powered = std::chrono::steady_clock::now() + std::chrono::milliseconds(power_up_ms_);
+  auto powered = std::chrono::steady_clock::now() + std::chrono::milliseconds(power_up_ms_);
   bool banner = power_up_ms_ > 0;
   power_up_ms_ = 0;
+  bool cycled = false;  // the power came back after a loss (PowerCycle): PowerUp is due
   while (!stop_) {
+    if (const int off = power_cycle_ms_.exchange(0); off > 0) {
+      powered = std::chrono::steady_clock::now() + std::chrono::milliseconds(off);
+      cycled = true;
+    }
     pollfd p{master_, POLLIN, 0};
     const int ready = ::poll(&p, 1, 20);
     const bool up = std::chrono::steady_clock::now() >= powered;
-    std::string out = up ? firmware_.Poll() : "";
+    if (up) firmware_.Poll();
+    std::string out;
     if (up && banner) {
       out += "Initializing...*\r\n";
       banner = false;
+    }
+    if (up && cycled) {
+      out += firmware_.PowerUp();
+      cycled = false;
     }
     if (ready > 0 && (p.revents & POLLIN)) {
       char buf[256];
@@ -336,6 +399,10 @@ void PtyPtu::Serve() {
       const ssize_t n = ::write(master_, out.data() + done, out.size() - done);
       if (n <= 0) break;
       done += static_cast<size_t>(n);
+    }
+    if (faults_.power_cycle_after > 0 && firmware_.commands() >= faults_.power_cycle_after) {
+      faults_.power_cycle_after = 0;
+      power_cycle_ms_ = std::max(1, faults_.power_off_ms);
     }
     if (faults_.hang_up_after > 0 && firmware_.commands() >= faults_.hang_up_after) {
       faults_.hang_up_after = 0;

@@ -1048,6 +1048,40 @@ TEST_F(DaemonTest, ARealisticSerialUnitMovesWhereAskedAndCalibrates) {
   }
 }
 
+// The unit loses its power in mid-session while the line stays up, in reset
+// mode RD: it keeps no position, so status says to home it and a move is
+// refused with the same words until a home; then a calibration is right.
+TEST_F(DaemonTest, AUnitPowerCycledInRdMustBeHomedAndThenCalibrates) {
+  const std::string link = (dir_ / "ptu").string();
+  json config = SerialConfig(link, 1000);
+  config["sim"]["firmware"] = {{"reset_on_power_up", false},
+                               {"faults", {{"power_cycle_after", 60}, {"power_off_ms", 200}}}};
+  TestDaemon daemon(dir_, config);
+  RpcClient client(daemon.socket());
+  // The monitor's position queries count towards the 60 commands.
+  json status;
+  const auto end = std::chrono::steady_clock::now() + 20s;
+  do {
+    std::this_thread::sleep_for(100ms);
+    status = Result(client, "status");
+  } while (!status["fault"].is_string() && std::chrono::steady_clock::now() < end);
+  ASSERT_TRUE(status["fault"].is_string()) << status.dump() << daemon.Log();
+  const std::string fault = status["fault"];
+  EXPECT_NE(fault.find("was power-cycled and did not home itself"), std::string::npos) << fault;
+  EXPECT_EQ(status["state"], "fault");
+  const json refused = client.Call("move", {{"pan_deg", 5}});
+  ASSERT_TRUE(refused.contains("error")) << refused.dump();
+  EXPECT_EQ(refused["error"]["code"], protocol::kMotorFault) << refused.dump();
+  EXPECT_NE(refused["error"]["message"].get<std::string>().find("home the head"), std::string::npos)
+      << refused.dump();
+  Result(client, "home");
+  EXPECT_TRUE(Result(client, "status")["fault"].is_null());
+  Result(client, "subscribe", {{"topics", {"job"}}});
+  const json done = RunJob(client);
+  ASSERT_EQ(done["state"], "done") << done.dump(2) << daemon.Log();
+  ExpectGroundTruth(done["result"]);
+}
+
 // stop during an 8 s reset: the unit finishes the reset first, but the
 // daemon answers at once, and status never waits for the unit.
 TEST_F(DaemonTest, StopDuringAResetAnswersAtOnceAndStatusNeverWaits) {

@@ -28,5 +28,33 @@ TEST(PtuReply, Numbers) {
   EXPECT_EQ(TrimPtu("  * 5 \r\n"), "* 5");
 }
 
+TEST(PtuReply, LimitEventsRunIntoOtherOutputAreTakenOff) {
+  std::string axes;
+  EXPECT_EQ(TakeLimitEvents("!P* 1234", &axes), "* 1234");
+  EXPECT_EQ(axes, "P");
+  axes.clear();
+  EXPECT_EQ(TakeLimitEvents("!T!T!P!P*", &axes), "*");
+  EXPECT_EQ(axes, "TTPP");
+  axes.clear();
+  EXPECT_EQ(TakeLimitEvents("!T", &axes), "");
+  EXPECT_EQ(axes, "T");
+  axes.clear();
+  // Errors are no events, nor is a word that begins with P or T.
+  for (const char* other :
+       {"! Illegal Command", "! Maximum allowable Pan position is 3090", "!Pan", "* 5", ""}) {
+    EXPECT_EQ(TakeLimitEvents(other, &axes), other);
+    EXPECT_EQ(axes, "") << other;
+  }
+}
+
+TEST(PtuReply, ABannerOrAVerboseAnswerTellsOfAPowerCycle) {
+  EXPECT_TRUE(IsPowerUpBanner("### Pan-Tilt Controller v3.0.4, (C)2010 FLIR"));
+  EXPECT_TRUE(IsPowerUpBanner("Initializing...*"));
+  EXPECT_FALSE(IsPowerUpBanner("* 0"));
+  EXPECT_TRUE(IsVerboseAnswer("Current Pan position is 0"));
+  EXPECT_FALSE(IsVerboseAnswer("0"));
+  EXPECT_FALSE(IsVerboseAnswer("Pan-Tilt Controller v3.0.4"));  // V's terse answer
+}
+
 }  // namespace
 }  // namespace pthead::drivers

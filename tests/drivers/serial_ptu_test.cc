@@ -31,6 +31,14 @@ class SerialPtuTest : public ::testing::Test {
     c.reset_timeout_ms = 5000;
     return c;
   }
+  // Opens, sets speeds of its own (not the unit's defaults) and moves away
+  // from home: what a power cycle then loses.
+  static void OpenSetSpeedsAndMove(SerialPtu& unit) {
+    ASSERT_TRUE(unit.Open().ok());
+    ASSERT_TRUE(unit.SetSpeeds({1500, 6000}, {1200, 5000}).ok());
+    ASSERT_TRUE(unit.MoveTo({500, 100}).ok());
+    ASSERT_TRUE(unit.AwaitStopped(std::chrono::milliseconds(5000)).ok());
+  }
 };
 
 TEST_F(SerialPtuTest, OpensTurnsEchoAndVerboseOffAndReadsTheUnit) {
@@ -264,6 +272,63 @@ TEST_F(SerialPtuTest, LostSynchronyIsAFaultUntilAReset) {
   ASSERT_TRUE(unit.Home().ok());
   EXPECT_EQ(*unit.Position(), (Steps{0, 0}));
   EXPECT_TRUE(unit.MoveTo({100, 0}).ok());
+}
+
+// The power goes while the line stays up (a USB-serial adapter powered by
+// the host): in reset mode RD the unit keeps no position, so every move and
+// position is refused until a reset; the speeds set are set again.
+TEST_F(SerialPtuTest, APowerCycleInRdIsAFaultUntilAResetAndTheSpeedsAreSetAgain) {
+  sim::FirmwareConfig c = Firmware();
+  c.reset_on_power_up = false;
+  auto ptu = sim::PtyPtu::Start(c, Link());
+  ASSERT_TRUE(ptu.ok());
+  SerialPtu unit(Config((*ptu)->device()));
+  OpenSetSpeedsAndMove(unit);
+  if (HasFatalFailure()) return;
+  (*ptu)->PowerCycle(200);
+  std::this_thread::sleep_for(std::chrono::milliseconds(400));
+  for (const Status& st : {Status(unit.Position().error()), unit.MoveTo({0, 0})}) {
+    ASSERT_FALSE(st.ok());
+    EXPECT_EQ(st.error().code, ErrorCode::kMotorFault);
+    EXPECT_NE(st.error().message.find("was power-cycled and did not home itself"),
+              std::string::npos)
+        << st.error().message;
+    EXPECT_NE(st.error().message.find("home the head"), std::string::npos);
+  }
+  const sim::SimPanTiltUnit& head = (*ptu)->firmware().unit();
+  EXPECT_EQ(head.PanProfile().speed_steps_s, 1500);  // set again after the power-up
+  EXPECT_EQ(head.TiltProfile().accel_steps_s2, 5000);
+  ASSERT_TRUE(unit.Home().ok());
+  EXPECT_EQ(*unit.Position(), (Steps{0, 0}));
+  EXPECT_EQ(head.Target(), (Steps{0, 0}));  // truly home, not where the counter restarted
+  ASSERT_TRUE(unit.MoveTo({100, 0}).ok());
+  ASSERT_TRUE(unit.AwaitStopped(std::chrono::milliseconds(5000)).ok());
+  EXPECT_EQ(*unit.Position(), (Steps{100, 0}));
+}
+
+// In reset mode RE the unit homes itself as it powers up: nothing to latch,
+// the handshake and the speeds are redone and the next query answers.
+TEST_F(SerialPtuTest, APowerCycleInReRecoversByItself) {
+  auto ptu = sim::PtyPtu::Start(Firmware(), Link());
+  ASSERT_TRUE(ptu.ok());
+  SerialPtu unit(Config((*ptu)->device()));
+  OpenSetSpeedsAndMove(unit);
+  if (HasFatalFailure()) return;
+  (*ptu)->PowerCycle(100);
+  // The query may meet the unit while it is off, homing, or up again.
+  const auto end = std::chrono::steady_clock::now() + std::chrono::seconds(5);
+  Result<Steps> at = unit.Position();
+  while (!at.ok() && at.error().code == ErrorCode::kTimeout &&
+         std::chrono::steady_clock::now() < end) {
+    at = unit.Position();
+  }
+  ASSERT_TRUE(at.ok()) << at.error().message;
+  EXPECT_EQ(*at, (Steps{0, 0}));
+  auto speeds = unit.Speeds();
+  ASSERT_TRUE(speeds.ok()) << speeds.error().message;
+  EXPECT_EQ(speeds->pan.steps_per_s, 1500);
+  EXPECT_EQ(speeds->tilt.steps_per_s2, 5000);
+  EXPECT_TRUE(unit.MoveTo({200, 0}).ok());
 }
 
 TEST_F(SerialPtuTest, ALateReplyIsNotTakenForTheNextCommandsAnswer) {

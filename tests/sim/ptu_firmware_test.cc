@@ -8,6 +8,7 @@
 #include <termios.h>
 #include <unistd.h>
 
+#include <cmath>
 #include <filesystem>
 #include "test_support.h"
 
@@ -77,7 +78,10 @@ TEST(PtuFirmware, LostSynchronyStopsHalfwayAndSaysSo) {
   EXPECT_EQ(fw.Receive("PP1000 "), "*\r\n");
   EXPECT_EQ(fw.unit().Target().pan, 500);
   ASSERT_TRUE(fw.unit().AwaitStopped(std::chrono::milliseconds(5000)).ok());
-  EXPECT_EQ(fw.Poll(), "!P\r\n");
+  fw.Poll();
+  // In front of the next reply, as real units run them into other output.
+  EXPECT_EQ(fw.Receive("PP "), "!P* 500\r\n");
+  EXPECT_EQ(fw.Receive("PP "), "* 500\r\n");
 }
 
 TEST(PtuFirmware, AnswersTheCommandSubset) {
@@ -104,8 +108,8 @@ TEST(PtuFirmware, LimitsInTheUnitsOwnWords) {
   EXPECT_EQ(fw.Receive("TP-1000 "), "! Minimum allowable Tilt position is -907\r\n");
   // With limits disabled the axis runs into its hard limit and says so.
   EXPECT_EQ(fw.Receive("LD PP4000 A "), "*\r\n*\r\n*\r\n");
-  EXPECT_EQ(fw.Poll(), "!P\r\n");
-  EXPECT_EQ(fw.Receive("PP "), "* Current Pan position is 3090\r\n");
+  fw.Poll();
+  EXPECT_EQ(fw.Receive("PP "), "!P* Current Pan position is 3090\r\n");
 }
 
 TEST(PtuFirmware, ResetHomesAndAnnouncesIt) {
@@ -113,6 +117,36 @@ TEST(PtuFirmware, ResetHomesAndAnnouncesIt) {
   ASSERT_EQ(fw.Receive("ED FT PP1000 A "), "ED *\r\n*\r\n*\r\n*\r\n");
   EXPECT_EQ(fw.Receive("R "), "!T!T!P!P*\r\n");
   EXPECT_EQ(fw.Receive("PP "), "* 0\r\n");
+}
+
+TEST(PtuFirmware, APowerUpInRdKeepsNoPositionAndRefusesMovesUntilAReset) {
+  FirmwareConfig c = Fast();
+  c.reset_on_power_up = false;
+  PtuFirmware fw(c);
+  ASSERT_EQ(fw.Receive("ED FT PS1500 PP1000 A "), "ED *\r\n*\r\n*\r\n*\r\n*\r\n");
+  const std::string banner = fw.PowerUp();
+  EXPECT_EQ(banner.rfind("### Pan-Tilt Controller", 0), 0u) << banner;
+  EXPECT_NE(banner.find("Initializing...*\r\n"), std::string::npos) << banner;
+  // Echo and verbose again, the counter at 0 where the axis stands, the
+  // speed as saved, and moves refused.
+  EXPECT_EQ(fw.Receive("PP "), "PP * Current Pan position is 0\r\n");
+  EXPECT_EQ(fw.Receive("ED FT PS "),
+            "ED *\r\n*\r\n* " + std::to_string(std::lround(c.unit.pan.speed_steps_s)) + "\r\n");
+  EXPECT_EQ(fw.Receive("PP100 "), "! Axis Error\r\n");
+  EXPECT_EQ(fw.unit().Target().pan, 1000);
+  EXPECT_EQ(fw.Receive("R "), "!T!T!P!P*\r\n");
+  EXPECT_EQ(fw.Receive("PP100 A PP "), "*\r\n*\r\n* 100\r\n");
+  EXPECT_EQ(fw.unit().Target().pan, 100);
+}
+
+TEST(PtuFirmware, APowerUpInReHomesAndSaysSo) {
+  PtuFirmware fw(Fast());  // RE: the factory's setting is assumed
+  ASSERT_EQ(fw.Receive("ED FT PP1000 A "), "ED *\r\n*\r\n*\r\n*\r\n");
+  const std::string banner = fw.PowerUp();
+  EXPECT_NE(banner.find("Initializing...!T!T!P!P*\r\n"), std::string::npos) << banner;
+  EXPECT_EQ(fw.Receive("ED FT PP "), "ED *\r\n*\r\n* 0\r\n");
+  EXPECT_EQ(fw.unit().Target().pan, 0);
+  EXPECT_EQ(fw.Receive("RD PP10 "), "*\r\n*\r\n");  // the mode is the host's to set
 }
 
 // The host's end of the line, as a serial driver opens it.

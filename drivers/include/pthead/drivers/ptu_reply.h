@@ -19,4 +19,20 @@ Result<long> ParsePtuNumber(const std::string& command, const std::string& value
 // `s` without leading spaces and trailing spaces, CR and LF.
 std::string TrimPtu(std::string s);
 
+// The asynchronous limit events a unit runs into its other output: "!P"
+// and "!T" tokens at the start of a line ("!P* 1234", "!T!T!P!P*", "!P"),
+// each followed by another, by '*' or by the end. Returns the rest of the
+// line and puts the axes that hit a limit ('P', 'T', in order) in *axes.
+// "! Illegal Command" and the other errors are no events.
+std::string TakeLimitEvents(const std::string& line, std::string* axes);
+
+// Whether `line` is a unit powering up: its banner ("### ..." or
+// "Initializing..."), which only a unit that lost its power prints.
+bool IsPowerUpBanner(const std::string& line);
+
+// Whether the text of a query's reply (after "* ") is a verbose one
+// ("Current Pan position is 0"), which a unit told FT gives only after it
+// lost its settings with its power.
+bool IsVerboseAnswer(const std::string& value);
+
 }  // namespace pthead::drivers

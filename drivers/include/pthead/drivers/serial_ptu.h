@@ -12,7 +12,10 @@
 // and leaves the axes halted (best effort). A hang-up is kDeviceGone, never
 // a dead daemon; the next call reopens the device. An asynchronous "!P" or
 // "!T" (a limit hit with limits enforced: the unit lost synchrony) latches a
-// kMotorFault that fails every move and position query until Home.
+// kMotorFault that fails every move and position query until Home. So
+// does a power cycle with the line up (its banner, an echo or a verbose
+// reply in mid-session) unless the unit homed itself; either way the
+// handshake and the speeds are redone.
 //
 // Threads: every method may be called from any thread. Halt never waits for
 // another call (it writes "H" on the line between the others' commands);
@@ -23,6 +26,7 @@
 #include <cstdint>
 #include <memory>
 #include <mutex>
+#include <optional>
 #include <string>
 
 #include "pthead/drivers/pan_tilt_unit.h"
@@ -74,15 +78,22 @@ class SerialPtu : public PanTiltUnit {
   // Reads whatever the unit sent unasked until the line is quiet for
   // `quiet_ms`; latches a lost synchrony. Needs mu_.
   void Drain(int quiet_ms);
-  // One line the unit sent unasked or between replies: true if it was
-  // asynchronous ("!P", "!T") or a halt's reply, and so not a reply to
-  // the command awaited. Needs mu_.
-  bool Unasked(const std::string& line, int* halts_before);
+  // One line the unit sent unasked or between replies, its leading limit
+  // events taken off (and latched as a lost synchrony, but while `homing`):
+  // true if nothing is left, or it was a halt's reply or a power-up banner
+  // (power_cycled_), and so not a reply to the command awaited. Needs mu_.
+  bool Unasked(std::string* line, int* halts_before, bool homing);
+  // After a power cycle (power_cycled_): waits for the unit to finish
+  // powering up, redoes the handshake and the speeds, reads the unit, and
+  // latches "home it" unless the unit homed itself (reset mode RE). Needs mu_.
+  Status Recover();
+  Error PowerCycled(const std::string& command);
   // Writes to the line; returns the halts written before these bytes whose
   // replies have not been read. Needs mu_; takes line_mu_.
   Result<int> Send(const std::string& bytes);
   Status Connect();    // needs mu_
-  Status Handshake();  // needs mu_: echo off, terse, confirmed
+  Status Handshake();  // needs mu_: Greet, with banners and echoes expected
+  Status Greet();      // needs mu_: echo off, terse, confirmed
   Status ReadUnit();   // needs mu_: resolution, limits, version
   // A silent unit may be a networked one (manual 7.3.2): asks every id
   // its id, and names the one that answers. Needs mu_.
@@ -101,8 +112,13 @@ class SerialPtu : public PanTiltUnit {
   std::unique_ptr<LibSerial::SerialPort> port_;
   int halt_replies_owed_ = 0;  // under line_mu_: halts written, replies not yet read
   std::atomic<std::uint64_t> halts_{0};
-  bool suspect_ = false;  // a reply timed out: it may still come, so drain first
-  std::string fault_;     // a latched lost synchrony, cleared by Home
+  bool suspect_ = false;       // a reply timed out: it may still come, so drain first
+  std::string fault_;          // a latched lost synchrony or power cycle, cleared by Home
+  bool power_cycled_ = false;  // a banner or echo seen since the handshake: Recover
+  bool handshaking_ = false;   // in Handshake, which expects both
+  std::string power_up_line_;  // the banner line seen, if any
+  int power_cycles_ = 0;       // recovered from, so far
+  std::optional<std::pair<AxisSpeed, AxisSpeed>> speeds_;  // as SetSpeeds last set them
   StepSize step_;
   StepLimits limits_;
   Steps target_;

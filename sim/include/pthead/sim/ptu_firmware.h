@@ -6,7 +6,11 @@
 // As on the real unit, echo and verbose feedback are on at power-up.
 // Commands end with a space, CR or LF; replies end with CR LF: "*" or
 // "* value" on success, "! message" on error, asynchronous "!P" / "!T" when
-// an axis hits its limit, "!T!T!P!P*" after a reset. Each axis has its own
+// an axis hits its limit, sent in front of the next reply ("!P* 1234"),
+// "!T!T!P!P*" after a reset. A power cycle with the line up (PowerCycle)
+// brings back echo, verbose replies and the saved speeds, with the banner;
+// in reset mode RE the unit homes, in RD its counter restarts where the axes
+// stand and moves answer "! Axis Error" until R. Each axis has its own
 // resolution (PR, TR); a unit in slaved mode (S) holds position commands
 // until A; a networked unit (unit_id) executes what is broadcast or sent to
 // its id and answers only while selected (_<id>). docs/drivers.md cites the
@@ -36,15 +40,18 @@ struct FirmwareFaults {
   std::string pending;          // bytes a previous host left half-sent ("PP12")
   int lose_sync_at_move = 0;    // the n-th move stops halfway and the unit says !P or !T
   int reset_narrows_steps = 0;  // each reset finds every limit this much further in
+  int power_cycle_after = 0;    // after this many commands the power goes (the line stays up)
+  int power_off_ms = 300;       // for this long: what the host sends meanwhile is lost
 };
 
 struct FirmwareConfig {
-  SimPanTiltConfig unit;      // its step sizes are the reported resolutions (PR, TR)
-  double reset_s = 1.5;       // how long R (reset and home) takes, before time_scale
-  int power_up_ms = 0;        // after Start: input ignored, then the banner
-  bool start_slaved = false;  // a previous host left it in slaved execution (S)
-  int unit_id = 0;            // its network id (0: a lone unit, always answers)
-  int profile_change_ms = 0;  // PS TS PA TA take this long to answer (ramp tables)
+  SimPanTiltConfig unit;          // its step sizes are the reported resolutions (PR, TR)
+  double reset_s = 1.5;           // how long R (reset and home) takes, before time_scale
+  int power_up_ms = 0;            // after Start: input ignored, then the banner
+  bool start_slaved = false;      // a previous host left it in slaved execution (S)
+  int unit_id = 0;                // its network id (0: a lone unit, always answers)
+  int profile_change_ms = 0;      // PS TS PA TA take this long to answer (ramp tables)
+  bool reset_on_power_up = true;  // RE (true) or RD: whether a power-up homes the axes
   FirmwareFaults faults;
 };
 
@@ -55,8 +62,12 @@ class PtuFirmware {
   // Bytes from the host; the bytes the unit sends back (echo, replies).
   // Blocks for A (await) and R (reset) as the unit does.
   std::string Receive(std::string_view bytes);
-  // Asynchronous messages that became due ("!P\r\n" on a limit hit).
-  std::string Poll();
+  // Notes the limit events that became due ("!P" when a move into a limit
+  // ends); they go out in front of the next reply, as on real units.
+  void Poll();
+  // Power back after a loss: the saved settings, and the banner to print
+  // (after the homing, in RE). Blocks for the homing.
+  std::string PowerUp();
   [[nodiscard]] int commands() const { return commands_; }
   SimPanTiltUnit& unit() { return unit_; }
 
@@ -65,6 +76,7 @@ class PtuFirmware {
   std::string Ok(const std::string& verbose, const std::string& terse) const;
   std::string Position(char axis, bool absolute, const std::string& arg);
   std::string Reset();
+  void Home();  // both axes to their home; the counter is the true position again
   // PR, TR (resolution) and PN, PX, TN, TX (limits): their answer.
   std::string Query(const std::string& command) const;
   // PS, TS (speed) and PA, TA (acceleration): the query, or the new value.
@@ -82,9 +94,15 @@ class PtuFirmware {
   long speed_[2], accel_[2];
   bool watch_limit_[2] = {false, false};
   drivers::StepLimits limits_;
-  std::optional<drivers::Steps> queued_;  // slaved mode: the target A starts
-  int selected_ = 0;                      // the network id the host selected
-  std::string held_;                      // output held while not selected
+  std::optional<drivers::Steps> queued_;  // slaved mode: the target A starts (counter)
+  // The counter is the unit's true steps less offset_: 0 after a reset, the
+  // axes' position at power-up in RD, where homed_ is false until R.
+  drivers::Steps offset_;
+  bool homed_ = true;
+  bool reset_on_power_up_;
+  std::string events_;  // limit events due, sent in front of the next reply
+  int selected_ = 0;    // the network id the host selected
+  std::string held_;    // output held while not selected
   int commands_ = 0, moves_ = 0;
 };
 
@@ -104,6 +122,9 @@ class PtyPtu {
   Status Replug();
   // The next thing the unit says comes this much later (a slow reply).
   void DelayNextReply(int ms) { delay_next_ms_ = ms; }
+  // The unit loses power for `off_ms` while the line stays up, then powers
+  // up (PtuFirmware::PowerUp). Returns at once.
+  void PowerCycle(int off_ms) { power_cycle_ms_ = off_ms; }
   PtuFirmware& firmware() { return firmware_; }
 
  private:
@@ -120,6 +141,7 @@ class PtyPtu {
   int master_ = -1;
   std::atomic<bool> stop_{false};
   std::atomic<int> delay_next_ms_{0};
+  std::atomic<int> power_cycle_ms_{0};
   std::thread thread_;
   int replies_ = 0;
 };
