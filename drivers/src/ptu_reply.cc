@@ -22,6 +22,15 @@ std::string TakeLimitEvents(const std::string& line, std::string* axes) {
   return line.substr(at);
 }
 
+std::optional<LimitMode> ParseLimitMode(const std::string& value) {
+  std::string lower;
+  for (char c : value) lower += static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
+  if (lower.find("disabled") != std::string::npos) return LimitMode::kDisabled;
+  if (lower.find("user") != std::string::npos) return LimitMode::kUser;
+  if (lower.find("enabled") != std::string::npos) return LimitMode::kFactory;
+  return std::nullopt;
+}
+
 bool IsPowerUpBanner(const std::string& line) {
   return line.rfind("###", 0) == 0 || line.find("Initializing") != std::string::npos;
 }

@@ -76,7 +76,11 @@ SerialPtu::~SerialPtu() {
 
 std::string SerialPtu::Describe() const {
   std::lock_guard lock(line_mu_);
-  return "serial PTU on " + config_.device + (version_.empty() ? "" : " (" + version_ + ")");
+  std::string notes = version_;
+  if (limit_mode_ == LimitMode::kUser)
+    notes += std::string(notes.empty() ? "" : "; ") + "user limits";
+  if (continuous_pan_) notes += std::string(notes.empty() ? "" : "; ") + "continuous pan";
+  return "serial PTU on " + config_.device + (notes.empty() ? "" : " (" + notes + ")");
 }
 
 StepSize SerialPtu::Resolution() const {
@@ -300,10 +304,31 @@ Status SerialPtu::Greet() {
                                             "ED and FT (it answered '" + *confirm + "' to PP)");
   }
   // Immediate execution (a unit left slaved queues moves until A), independent
-  // control, limits enforced, and a halt of whatever a previous host started.
-  for (const char* setup : {"I", "CI", "LE", "H"}) {
+  // control, and a halt of whatever a previous host started.
+  for (const char* setup : {"I", "CI", "H"}) {
     if (auto r = Command(setup, config_.reply_timeout_ms); !r) return r.error();
   }
+  return EnforceLimits();
+}
+
+Status SerialPtu::EnforceLimits() {
+  // A site's user limits (LU) keep a camera off its mount and cables: kept,
+  // never widened to the factory's. Limits left disabled are enforced (LE).
+  // A unit that knows no L (older firmware) is given LE, as before.
+  auto mode = Command("L", config_.reply_timeout_ms);
+  std::optional<LimitMode> m = mode ? ParseLimitMode(*mode) : std::nullopt;
+  if (!mode && mode.error().code != ErrorCode::kInvalidArgument) return mode.error();
+  if (mode && !m) {
+    return MakeError(ErrorCode::kParse, "the PTU at " + config_.device + " answered '" + *mode +
+                                            "' to L (limit mode): expected ENABLED, user or "
+                                            "DISABLED");
+  }
+  if (m == LimitMode::kUser) {
+    limit_mode_ = LimitMode::kUser;
+    return {};
+  }
+  if (auto r = Command("LE", config_.reply_timeout_ms); !r) return r.error();
+  limit_mode_ = LimitMode::kFactory;
   return {};
 }
 
@@ -363,20 +388,49 @@ Status SerialPtu::ReadUnit() {
                                               " (resolution): expected arc-seconds");
     }
   }
+  auto limits = ReadLimits(step);
+  if (!limits) return limits.error();
+  auto version = Command("V", config_.reply_timeout_ms);
+  std::lock_guard line(line_mu_);
+  step_ = step;
+  limits_ = *limits;
+  if (version) version_ = version->substr(0, version->find(','));
+  return {};
+}
+
+Result<StepLimits> SerialPtu::ReadLimits(const StepSize& step) {
+  // PN PX TN TX give the limits in force; under user limits, PNU PXU TNU
+  // TXU are read too and the narrower of each pair kept.
   StepLimits limits;
   long* out[] = {&limits.pan_min, &limits.pan_max, &limits.tilt_min, &limits.tilt_max};
   const char* queries[] = {"PN", "PX", "TN", "TX"};
+  const char* user[] = {"PNU", "PXU", "TNU", "TXU"};
   for (int i = 0; i < 4; ++i) {
     auto v = Query(queries[i]);
     if (!v) return v.error();
     *out[i] = *v;
+    if (limit_mode_ != LimitMode::kUser) continue;
+    auto u = Query(user[i]);
+    if (!u) return u.error().With("reading the user limits");
+    *out[i] = i % 2 == 0 ? std::max(*out[i], *u) : std::min(*out[i], *u);
   }
-  auto version = Command("V", config_.reply_timeout_ms);
-  std::lock_guard line(line_mu_);
-  step_ = step;
-  limits_ = limits;
-  if (version) version_ = version->substr(0, version->find(','));
-  return {};
+  // Continuous pan (PCE): the pan axis has no limits; its reach is taken as
+  // one turn, -180 to +180 degrees. A unit that knows no PC has none.
+  continuous_pan_ = false;
+  if (auto pc = Command("PC", config_.reply_timeout_ms); pc) {
+    std::string lower;
+    for (char ch : *pc) lower += static_cast<char>(std::tolower(static_cast<unsigned char>(ch)));
+    continuous_pan_ =
+        lower.find("enabled") != std::string::npos && lower.find("disabled") == std::string::npos;
+  } else if (pc.error().code != ErrorCode::kInvalidArgument) {
+    return pc.error();
+  }
+  if (continuous_pan_) {
+    const long turn = std::lround(180.0 / step.pan_deg);
+    limits.pan_min = -turn;
+    limits.pan_max = turn;
+  }
+  return limits;
 }
 
 Result<std::string> SerialPtu::ReadReply(const std::string& command, int timeout_ms,

@@ -25,6 +25,27 @@ Result<const nlohmann::json*> Object(const nlohmann::json& parent, const char* k
   return &parent[key];
 }
 
+// {"pan": [min, max], "tilt": [min, max]} in steps, either optional, onto *out.
+Status StepLimitsFromJson(const nlohmann::json& parent, const char* key, const std::string& where,
+                          drivers::StepLimits* out) {
+  auto limits = Object(parent, key, where, {"pan", "tilt"});
+  if (!limits) return limits.error();
+  const nlohmann::json& l = **limits;
+  const std::string lw = where + "." + key;
+  for (auto [axis, lo, hi] : {std::tuple{"pan", &out->pan_min, &out->pan_max},
+                              std::tuple{"tilt", &out->tilt_min, &out->tilt_max}}) {
+    if (!l.contains(axis)) continue;
+    const nlohmann::json& pair = l[axis];
+    if (!pair.is_array() || pair.size() != 2 || !pair[0].is_number_integer() ||
+        !pair[1].is_number_integer() || pair[0].get<long>() > 0 || pair[1].get<long>() < 0) {
+      return json_io::Invalid(lw + "." + axis, "[min, max] steps with min <= 0 <= max", pair);
+    }
+    *lo = pair[0].get<long>();
+    *hi = pair[1].get<long>();
+  }
+  return {};
+}
+
 Status PanTiltFromJson(const nlohmann::json& j, const std::string& w, SimPanTiltConfig* c) {
   for (auto [key, profile] : {std::pair{"pan", &c->pan}, std::pair{"tilt", &c->tilt}}) {
     auto axis = Object(j, key, w, {"speed_steps_s", "accel_steps_s2"});
@@ -39,23 +60,7 @@ Status PanTiltFromJson(const nlohmann::json& j, const std::string& w, SimPanTilt
         !st)
       return st;
   }
-  {
-    auto limits = Object(j, "limits", w, {"pan", "tilt"});
-    if (!limits) return limits.error();
-    const nlohmann::json& l = **limits;
-    const std::string lw = w + ".limits";
-    for (auto [key, lo, hi] : {std::tuple{"pan", &c->limits.pan_min, &c->limits.pan_max},
-                               std::tuple{"tilt", &c->limits.tilt_min, &c->limits.tilt_max}}) {
-      if (!l.contains(key)) continue;
-      const nlohmann::json& pair = l[key];
-      if (!pair.is_array() || pair.size() != 2 || !pair[0].is_number_integer() ||
-          !pair[1].is_number_integer() || pair[0].get<long>() > 0 || pair[1].get<long>() < 0) {
-        return json_io::Invalid(lw + "." + key, "[min, max] steps with min <= 0 <= max", pair);
-      }
-      *lo = pair[0].get<long>();
-      *hi = pair[1].get<long>();
-    }
-  }
+  if (Status st = StepLimitsFromJson(j, "limits", w, &c->limits); !st) return st;
   struct NumKey {
     const char* key;
     double lo, hi;
@@ -121,8 +126,24 @@ Status FirmwareFromJson(const nlohmann::json& j, const std::string& w, FirmwareC
         std::tuple{"profile_change_ms", 0, 60000, &c->profile_change_ms}}) {
     if (auto st = json_io::OptionalInteger(j, key, w, lo, hi, out); !st) return st;
   }
+  if (j.contains("limit_mode")) {
+    const nlohmann::json& m = j["limit_mode"];
+    auto mode =
+        m.is_string() ? ValueNamed(drivers::kLimitModeNames, m.get<std::string>()) : std::nullopt;
+    if (!mode) {
+      return json_io::Invalid(w + ".limit_mode",
+                              NamesOf(drivers::kLimitModeNames, NameList::kQuotedOr), m);
+    }
+    c->limit_mode = *mode;
+  }
+  if (j.contains("user_limits")) {
+    drivers::StepLimits user = c->unit.limits;
+    if (Status st = StepLimitsFromJson(j, "user_limits", w, &user); !st) return st;
+    c->user_limits = user;
+  }
   for (auto [key, out] : {std::pair{"start_slaved", &c->start_slaved},
-                          std::pair{"reset_on_power_up", &c->reset_on_power_up}}) {
+                          std::pair{"reset_on_power_up", &c->reset_on_power_up},
+                          std::pair{"continuous_pan", &c->continuous_pan}}) {
     if (!j.contains(key)) continue;
     if (!j[key].is_boolean()) return json_io::Invalid(w + "." + key, "true or false", j[key]);
     *out = j[key].get<bool>();
@@ -229,10 +250,12 @@ Status DevicesFromJson(const nlohmann::json& sim, const std::string& s, SimConfi
       Object(sim, "camera", s, {"fps", "exposure_ms", "buffers", "motion_samples", "faults"});
   if (!camera) return camera.error();
   if (auto st = CameraFromJson(**camera, s + ".camera", &out->camera); !st) return st.error();
-  auto firmware = Object(sim, "firmware", s,
-                         {"reset_s", "power_up_ms", "unit_id", "profile_change_ms", "start_slaved",
-                          "reset_on_power_up", "faults"});
+  auto firmware =
+      Object(sim, "firmware", s,
+             {"reset_s", "power_up_ms", "unit_id", "profile_change_ms", "start_slaved",
+              "reset_on_power_up", "limit_mode", "user_limits", "continuous_pan", "faults"});
   if (!firmware) return firmware.error();
+  out->firmware.unit = out->pan_tilt;  // user limits default to the unit's
   if (auto st = FirmwareFromJson(**firmware, s + ".firmware", &out->firmware); !st) {
     return st.error();
   }

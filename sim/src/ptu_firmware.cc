@@ -29,6 +29,17 @@ drivers::Steps True(const drivers::Steps& counter, const drivers::Steps& offset)
   return {counter.pan + offset.pan, counter.tilt + offset.tilt};
 }
 
+// The unit behind the firmware: with continuous pan its pan axis turns on
+// without end (the hard limits are the tilt's alone).
+SimPanTiltConfig UnitOf(const FirmwareConfig& config) {
+  SimPanTiltConfig unit = config.unit;
+  if (config.continuous_pan) {
+    unit.limits.pan_min = -1'000'000'000;
+    unit.limits.pan_max = 1'000'000'000;
+  }
+  return unit;
+}
+
 // The integer argument of a command: nullopt when there is none, an error
 // when it does not parse (the firmware answers "! Illegal Command Argument").
 Result<std::optional<long>> Argument(const std::string& arg) {
@@ -46,8 +57,11 @@ Result<std::optional<long>> Argument(const std::string& arg) {
 
 PtuFirmware::PtuFirmware(FirmwareConfig config)
     : config_(config),
-      unit_(config.unit),
+      unit_(UnitOf(config)),
       slaved_(config.start_slaved),
+      limit_mode_(config.limit_mode),
+      user_limits_(config.user_limits.value_or(config.unit.limits)),
+      continuous_pan_(config.continuous_pan),
       limits_(config.unit.limits),
       reset_on_power_up_(config.reset_on_power_up) {
   // The simulated unit's Open only marks it open: it cannot fail.
@@ -133,10 +147,10 @@ std::string PtuFirmware::Position(char axis, bool absolute, const std::string& a
   drivers::Steps target = queued_.value_or(Counter(unit_.Target(), offset_));
   long& t = pan ? target.pan : target.tilt;
   t = absolute ? *value : t + *value;
-  const auto& l = limits_;
+  const auto& l = limit_mode_ == drivers::LimitMode::kDisabled ? limits_ : InUse();
   const long lo = pan ? l.pan_min : l.tilt_min, hi = pan ? l.pan_max : l.tilt_max;
-  if (t > hi || t < lo) {
-    if (limits_enforced_) {
+  if ((t > hi || t < lo) && !(pan && continuous_pan_)) {
+    if (limit_mode_ != drivers::LimitMode::kDisabled) {
       return std::string("! ") + (t > hi ? "Maximum" : "Minimum") + " allowable " + name +
              " position is " + std::to_string(t > hi ? hi : lo) + kCrLf;
     }
@@ -168,15 +182,17 @@ std::string PtuFirmware::Execute(const std::string& command) {
   if (command == "FV") verbose_ = true;
   if (command == "ED") echo_ = false;
   if (command == "EE") echo_ = true;
-  if (command == "LE") limits_enforced_ = true;
-  if (command == "LD") limits_enforced_ = false;
   if (command == "I") slaved_ = false;
   if (command == "S") slaved_ = true;
   if (command == "RE") reset_on_power_up_ = true;  // manual 4.5.1: reset on power-up, or not
   if (command == "RD") reset_on_power_up_ = false;
-  if (command == "FT" || command == "FV" || command == "ED" || command == "EE" || command == "LE" ||
-      command == "LD" || command == "CI" || command == "I" || command == "S" || command == "RE" ||
-      command == "RD") {
+  if (command == "L" || command == "LE" || command == "LU" || command == "LD" ||
+      command.rfind("PNU", 0) == 0 || command.rfind("PXU", 0) == 0 ||
+      command.rfind("TNU", 0) == 0 || command.rfind("TXU", 0) == 0 || command.rfind("PC", 0) == 0) {
+    return Limits(command);
+  }
+  if (command == "FT" || command == "FV" || command == "ED" || command == "EE" || command == "CI" ||
+      command == "I" || command == "S" || command == "RE" || command == "RD") {
     return Ok("", "");
   }
   if (command == "A") {
@@ -217,7 +233,7 @@ std::string PtuFirmware::Query(const std::string& command) const {
         std::string(buf) + " seconds arc per " + (command == "PR" ? "Pan" : "Tilt") + " position",
         buf);
   }
-  const auto& l = limits_;
+  const auto& l = InUse();  // PN PX TN TX report the limits in force
   const long v = command == "PN"   ? l.pan_min
                  : command == "PX" ? l.pan_max
                  : command == "TN" ? l.tilt_min
@@ -225,6 +241,50 @@ std::string PtuFirmware::Query(const std::string& command) const {
   return Ok(std::string(command[1] == 'N' ? "Minimum " : "Maximum ") +
                 (command[0] == 'P' ? "Pan" : "Tilt") + " position is " + std::to_string(v),
             std::to_string(v));
+}
+
+const drivers::StepLimits& PtuFirmware::InUse() const {
+  return limit_mode_ == drivers::LimitMode::kUser ? user_limits_ : limits_;
+}
+
+std::string PtuFirmware::Limits(const std::string& command) {
+  using drivers::LimitMode;
+  if (command == "LE") limit_mode_ = LimitMode::kFactory;
+  if (command == "LU") limit_mode_ = LimitMode::kUser;
+  if (command == "LD") limit_mode_ = LimitMode::kDisabled;
+  if (command == "L") {
+    // The verbose words are the manual's (4.3.5) for factory limits; the
+    // user mode's wording and the terse form are assumptions.
+    switch (limit_mode_) {
+      case LimitMode::kFactory:
+        return Ok("Limit bounds are ENABLED (soft limits enabled)", "ENABLED");
+      case LimitMode::kUser:
+        return Ok("Limit bounds are USER DEFINED (user limits enabled)", "USER");
+      case LimitMode::kDisabled:
+        return Ok("Limit bounds are DISABLED", "DISABLED");
+    }
+  }
+  if (command.rfind("PC", 0) == 0) {
+    if (command == "PCE") continuous_pan_ = true;
+    if (command == "PCD") continuous_pan_ = false;
+    if (command != "PC" && command != "PCE" && command != "PCD") {
+      return std::string("! Illegal Command") + kCrLf;
+    }
+    if (command != "PC") return Ok("", "");
+    const char* state = continuous_pan_ ? "ENABLED" : "DISABLED";
+    return Ok(std::string("Continuous pan is ") + state, state);
+  }
+  if (command.size() >= 3 && command[2] == 'U') {  // PNU PXU TNU TXU
+    long* slot = command[0] == 'P'
+                     ? (command[1] == 'N' ? &user_limits_.pan_min : &user_limits_.pan_max)
+                     : (command[1] == 'N' ? &user_limits_.tilt_min : &user_limits_.tilt_max);
+    const auto parsed = Argument(command.substr(3));
+    if (!parsed) return std::string("! Illegal Command Argument") + kCrLf;
+    if (!*parsed) return Ok("User limit is " + std::to_string(*slot), std::to_string(*slot));
+    *slot = **parsed;
+    return Ok("", "");
+  }
+  return Ok("", "");
 }
 
 std::string PtuFirmware::Profile(const std::string& op, const std::string& arg) {
@@ -267,7 +327,7 @@ std::string PtuFirmware::PowerUp() {
   // What the unit loses with its power: the settings not saved as defaults
   // (manual 4.5.2) come back as saved, echo and verbose replies on.
   echo_ = verbose_ = true;
-  limits_enforced_ = true;
+  limit_mode_ = config_.limit_mode;  // saved as a default, as the host left it
   slaved_ = false;
   queued_.reset();
   watch_limit_[0] = watch_limit_[1] = false;

@@ -199,8 +199,10 @@ TEST_F(ConfigTest, SimulatedUnitCameraAndFirmwareKeys) {
                  "faults": {"stall_fraction": 0.9}},
     "camera": {"fps": 25, "exposure_ms": 8, "buffers": 3, "motion_samples": 4,
                "faults": {"drop_every": 7, "unplug_after_frames": 40}},
-    "firmware": {"reset_s": 2,
-                 "faults": {"delay_ms": 50, "hang_up_after": 9, "replug_after_ms": 300}}}})");
+    "firmware": {"reset_s": 2, "reset_on_power_up": false, "limit_mode": "user",
+                 "user_limits": {"pan": [-1000, 1000]}, "continuous_pan": true,
+                 "faults": {"delay_ms": 50, "hang_up_after": 9, "replug_after_ms": 300,
+                            "power_cycle_after": 40, "power_off_ms": 500}}}})");
   auto c = LoadConfig(f);
   fs::remove(f);
   ASSERT_TRUE(c.ok()) << c.error().message;
@@ -218,6 +220,17 @@ TEST_F(ConfigTest, SimulatedUnitCameraAndFirmwareKeys) {
   EXPECT_EQ(s.firmware.faults.hang_up_after, 9);
   EXPECT_EQ(s.firmware.faults.replug_after_ms, 300);
   EXPECT_EQ(s.firmware.unit.limits.pan_max, 3090);
+  EXPECT_FALSE(s.firmware.reset_on_power_up);
+  EXPECT_EQ(s.firmware.limit_mode, drivers::LimitMode::kUser);
+  ASSERT_TRUE(s.firmware.user_limits.has_value());
+  EXPECT_EQ(s.firmware.user_limits->pan_max, 1000);
+  EXPECT_EQ(s.firmware.user_limits->tilt_max, 1800);  // the unit's, where not given
+  EXPECT_TRUE(s.firmware.continuous_pan);
+  EXPECT_EQ(s.firmware.faults.power_cycle_after, 40);
+  EXPECT_EQ(s.firmware.faults.power_off_ms, 500);
+  EXPECT_EQ(ErrorOf(std::string("{") + kChart + R"(, "sim": {"firmware": {"limit_mode": "usr"}}})"),
+            "$.sim.firmware.limit_mode: expected \"factory\", \"user\" or \"disabled\", got a "
+            "string");
 
   EXPECT_EQ(ErrorOf(std::string("{") + kChart +
                     R"(, "sim": {"camera": {"fps": 30, "exposure_ms": 40}}})"),

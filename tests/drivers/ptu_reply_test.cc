@@ -56,5 +56,14 @@ TEST(PtuReply, ABannerOrAVerboseAnswerTellsOfAPowerCycle) {
   EXPECT_FALSE(IsVerboseAnswer("Pan-Tilt Controller v3.0.4"));  // V's terse answer
 }
 
+TEST(PtuReply, TheLimitModeInEitherFeedbackMode) {
+  EXPECT_EQ(ParseLimitMode("Limit bounds are ENABLED (soft limits enabled)"), LimitMode::kFactory);
+  EXPECT_EQ(ParseLimitMode("ENABLED"), LimitMode::kFactory);
+  EXPECT_EQ(ParseLimitMode("Limit bounds are USER DEFINED (user limits enabled)"),
+            LimitMode::kUser);
+  EXPECT_EQ(ParseLimitMode("DISABLED"), LimitMode::kDisabled);
+  EXPECT_EQ(ParseLimitMode("42"), std::nullopt);
+}
+
 }  // namespace
 }  // namespace pthead::drivers

@@ -331,6 +331,56 @@ TEST_F(SerialPtuTest, APowerCycleInReRecoversByItself) {
   EXPECT_TRUE(unit.MoveTo({200, 0}).ok());
 }
 
+// A site's user limits keep the camera off its mount: the driver keeps the
+// unit in LU and moves within them, never widening them to the factory's.
+TEST_F(SerialPtuTest, UserLimitsAreKeptAndNeverWidened) {
+  sim::FirmwareConfig c = Firmware();
+  c.limit_mode = LimitMode::kUser;
+  c.user_limits = StepLimits{-1000, 1000, -300, 300};
+  auto ptu = sim::PtyPtu::Start(c, Link());
+  ASSERT_TRUE(ptu.ok());
+  SerialPtu unit(Config((*ptu)->device()));
+  ASSERT_TRUE(unit.Open().ok());
+  EXPECT_EQ((*ptu)->firmware().limit_mode(), LimitMode::kUser);
+  const StepLimits l = unit.Limits();
+  EXPECT_EQ(l.pan_min, -1000);
+  EXPECT_EQ(l.pan_max, 1000);
+  EXPECT_EQ(l.tilt_min, -300);
+  EXPECT_EQ(l.tilt_max, 300);
+  EXPECT_NE(unit.Describe().find("user limits"), std::string::npos) << unit.Describe();
+  const Status beyond = unit.MoveTo({2000, 0});  // within the factory's 3090
+  ASSERT_FALSE(beyond.ok());
+  EXPECT_EQ(beyond.error().code, ErrorCode::kLimit) << beyond.error().message;
+  // A reset keeps them too.
+  ASSERT_TRUE(unit.Home().ok());
+  EXPECT_EQ(unit.Limits().pan_max, 1000);
+}
+
+TEST_F(SerialPtuTest, LimitsLeftDisabledAreEnforced) {
+  sim::FirmwareConfig c = Firmware();
+  c.limit_mode = LimitMode::kDisabled;
+  auto ptu = sim::PtyPtu::Start(c, Link());
+  ASSERT_TRUE(ptu.ok());
+  SerialPtu unit(Config((*ptu)->device()));
+  ASSERT_TRUE(unit.Open().ok());
+  EXPECT_EQ((*ptu)->firmware().limit_mode(), LimitMode::kFactory);
+  EXPECT_EQ(unit.MoveTo({4000, 0}).error().code, ErrorCode::kLimit);
+}
+
+// Continuous pan (PCE): no pan limits; the reach is one turn either way.
+TEST_F(SerialPtuTest, AContinuousPanUnitHasNoPanLimits) {
+  sim::FirmwareConfig c = Firmware();
+  c.continuous_pan = true;
+  auto ptu = sim::PtyPtu::Start(c, Link());
+  ASSERT_TRUE(ptu.ok());
+  SerialPtu unit(Config((*ptu)->device()));
+  ASSERT_TRUE(unit.Open().ok());
+  EXPECT_EQ(unit.Limits().pan_min, -25000);  // 180 degrees at 0.0072
+  EXPECT_EQ(unit.Limits().pan_max, 25000);
+  EXPECT_EQ(unit.Limits().tilt_max, 1800);
+  EXPECT_TRUE(unit.MoveTo({4000, 0}).ok());  // past the factory's 3090
+}
+
 TEST_F(SerialPtuTest, ALateReplyIsNotTakenForTheNextCommandsAnswer) {
   auto ptu = sim::PtyPtu::Start(Firmware(), Link());
   ASSERT_TRUE(ptu.ok());

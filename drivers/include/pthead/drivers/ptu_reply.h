@@ -2,8 +2,10 @@
 // fuzzed apart from the serial line.
 #pragma once
 
+#include <optional>
 #include <string>
 
+#include "pthead/names.h"
 #include "pthead/result.h"
 
 namespace pthead::drivers {
@@ -12,6 +14,19 @@ namespace pthead::drivers {
 // value (possibly empty); "! words" is an error in the unit's words (kLimit
 // for a limit, kInvalidArgument otherwise); anything else is kParse.
 Result<std::string> ParsePtuReply(const std::string& command, const std::string& line);
+
+// The unit's position limit mode (manual 4.3.5; user limits on v3
+// firmware): the factory limits found at reset (LE), a site's own (LU), or
+// none (LD).
+enum class LimitMode { kFactory, kUser, kDisabled };
+// Their names in the simulated firmware's config (sim.firmware.limit_mode).
+inline constexpr Named<LimitMode> kLimitModeNames[] = {{LimitMode::kFactory, "factory"},
+                                                       {LimitMode::kUser, "user"},
+                                                       {LimitMode::kDisabled, "disabled"}};
+
+// L's answer, in either feedback mode: "DISABLED" and "user" (any case) are
+// told apart from the factory limits' "ENABLED"; nullopt for anything else.
+std::optional<LimitMode> ParseLimitMode(const std::string& value);
 
 // A query's value as a whole number; kParse otherwise.
 Result<long> ParsePtuNumber(const std::string& command, const std::string& value);

@@ -4,8 +4,9 @@
 // unit has to say (a power-up banner, stale replies), selects the unit's
 // network id if it has one, turns echo and verbose feedback off (ED, FT),
 // confirms that with a query, puts the unit in immediate execution (I) and
-// independent control (CI) with limits enforced (LE), then reads each axis's
-// resolution (PR, TR) and the limits (PN PX TN TX). docs/drivers.md lists
+// independent control (CI) with limits enforced (LE) unless a site set its
+// own (LU, kept), then reads each axis's resolution (PR, TR) and the limits
+// (PN PX TN TX, and PNU PXU TNU TXU under LU; none on pan with PCE). docs/drivers.md lists
 // each real behaviour this handles and where it comes from.
 //
 // Every failure is an Error naming the command and what the unit answered,
@@ -30,6 +31,7 @@
 #include <string>
 
 #include "pthead/drivers/pan_tilt_unit.h"
+#include "pthead/drivers/ptu_reply.h"
 
 namespace LibSerial {
 class SerialPort;
@@ -91,10 +93,12 @@ class SerialPtu : public PanTiltUnit {
   // Writes to the line; returns the halts written before these bytes whose
   // replies have not been read. Needs mu_; takes line_mu_.
   Result<int> Send(const std::string& bytes);
-  Status Connect();    // needs mu_
-  Status Handshake();  // needs mu_: Greet, with banners and echoes expected
-  Status Greet();      // needs mu_: echo off, terse, confirmed
-  Status ReadUnit();   // needs mu_: resolution, limits, version
+  Status Connect();        // needs mu_
+  Status Handshake();      // needs mu_: Greet, with banners and echoes expected
+  Status Greet();          // needs mu_: echo off, terse, confirmed
+  Status ReadUnit();       // needs mu_: resolution, limits, version
+  Status EnforceLimits();  // needs mu_: the user's limits kept, else the factory's (LE)
+  Result<StepLimits> ReadLimits(const StepSize& step);  // needs mu_
   // A silent unit may be a networked one (manual 7.3.2): asks every id
   // its id, and names the one that answers. Needs mu_.
   Error Silent(const std::string& what);
@@ -124,6 +128,9 @@ class SerialPtu : public PanTiltUnit {
   Steps target_;
   std::uint64_t halts_at_move_ = 0;
   std::string version_;
+  // Written under mu_, read by Describe from any thread.
+  std::atomic<LimitMode> limit_mode_{LimitMode::kFactory};  // as EnforceLimits found it
+  std::atomic<bool> continuous_pan_{false};
 };
 
 }  // namespace pthead::drivers

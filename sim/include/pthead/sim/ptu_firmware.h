@@ -25,6 +25,7 @@
 #include <string_view>
 #include <thread>
 
+#include "pthead/drivers/ptu_reply.h"
 #include "pthead/result.h"
 #include "pthead/sim/pan_tilt.h"
 
@@ -52,6 +53,12 @@ struct FirmwareConfig {
   int unit_id = 0;                // its network id (0: a lone unit, always answers)
   int profile_change_ms = 0;      // PS TS PA TA take this long to answer (ramp tables)
   bool reset_on_power_up = true;  // RE (true) or RD: whether a power-up homes the axes
+  // The position limit mode a previous host left (L: LE, LU or LD), the
+  // user limits (PNU PXU TNU TXU; the unit's own limits when not set) and
+  // continuous pan (PCE: no pan limits at all).
+  drivers::LimitMode limit_mode = drivers::LimitMode::kFactory;
+  std::optional<drivers::StepLimits> user_limits;
+  bool continuous_pan = false;
   FirmwareFaults faults;
 };
 
@@ -69,6 +76,7 @@ class PtuFirmware {
   // (after the homing, in RE). Blocks for the homing.
   std::string PowerUp();
   [[nodiscard]] int commands() const { return commands_; }
+  [[nodiscard]] drivers::LimitMode limit_mode() const { return limit_mode_; }
   SimPanTiltUnit& unit() { return unit_; }
 
  private:
@@ -79,6 +87,10 @@ class PtuFirmware {
   void Home();  // both axes to their home; the counter is the true position again
   // PR, TR (resolution) and PN, PX, TN, TX (limits): their answer.
   std::string Query(const std::string& command) const;
+  // L, LE, LU, LD; PNU PXU TNU TXU (query or set); PC, PCE, PCD.
+  std::string Limits(const std::string& command);
+  // The limits moves are held to: the user's under LU, else the unit's.
+  [[nodiscard]] const drivers::StepLimits& InUse() const;
   // PS, TS (speed) and PA, TA (acceleration): the query, or the new value.
   std::string Profile(const std::string& op, const std::string& arg);
   // Whether the unit answers (a lone unit, or its id selected), and acts.
@@ -90,7 +102,10 @@ class PtuFirmware {
   FirmwareConfig config_;
   SimPanTiltUnit unit_;
   std::string pending_;
-  bool echo_ = true, verbose_ = true, limits_enforced_ = true, slaved_ = false;
+  bool echo_ = true, verbose_ = true, slaved_ = false;
+  drivers::LimitMode limit_mode_;
+  drivers::StepLimits user_limits_;
+  bool continuous_pan_;
   long speed_[2], accel_[2];
   bool watch_limit_[2] = {false, false};
   drivers::StepLimits limits_;
