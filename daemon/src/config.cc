@@ -81,7 +81,7 @@ Status ReadPanTilt(const json& p, const std::string& w, PanTiltConfig* c) {
   if (auto st = json_io::OnlyKnownMembers(
           p, w,
           {"driver", "device", "baud", "unit_id", "reply_timeout_ms", "profile_timeout_ms",
-           "reset_timeout_ms", "move_timeout_ms", "speed_deg_s", "accel_deg_s2"});
+           "reset_timeout_ms", "move_timeout_ms", "speed_deg_s", "accel_deg_s2", "hold_power"});
       !st) {
     return st;
   }
@@ -111,6 +111,16 @@ Status ReadPanTilt(const json& p, const std::string& w, PanTiltConfig* c) {
       if (auto st = json_io::OptionalNumber(p, key, w, 0.01, hi, &v); !st) return st.error();
       *out = v;
     }
+  }
+  if (p.contains("hold_power")) {
+    const json& h = p["hold_power"];
+    auto hold =
+        h.is_string() ? ValueNamed(drivers::kHoldSettingNames, h.get<std::string>()) : std::nullopt;
+    if (!hold) {
+      return json_io::Invalid(w + ".hold_power",
+                              NamesOf(drivers::kHoldSettingNames, NameList::kQuotedOr), h);
+    }
+    c->serial.hold_power = *hold;
   }
   if (c->speed_deg_s.has_value() != c->accel_deg_s2.has_value()) {
     return MakeError(ErrorCode::kParse,

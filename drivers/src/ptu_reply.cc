@@ -22,9 +22,26 @@ std::string TakeLimitEvents(const std::string& line, std::string* axes) {
   return line.substr(at);
 }
 
-std::optional<LimitMode> ParseLimitMode(const std::string& value) {
+namespace {
+
+std::string Lower(const std::string& s) {
   std::string lower;
-  for (char c : value) lower += static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
+  for (char c : s) lower += static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
+  return lower;
+}
+
+}  // namespace
+
+std::optional<HoldPower> ParseHoldPower(const std::string& value) {
+  const std::string lower = Lower(value);
+  if (lower.find("regular") != std::string::npos) return HoldPower::kRegular;
+  if (lower.find("low") != std::string::npos) return HoldPower::kLow;
+  if (lower.find("off") != std::string::npos) return HoldPower::kOff;
+  return std::nullopt;
+}
+
+std::optional<LimitMode> ParseLimitMode(const std::string& value) {
+  const std::string lower = Lower(value);
   if (lower.find("disabled") != std::string::npos) return LimitMode::kDisabled;
   if (lower.find("user") != std::string::npos) return LimitMode::kUser;
   if (lower.find("enabled") != std::string::npos) return LimitMode::kFactory;

@@ -308,7 +308,43 @@ Status SerialPtu::Greet() {
   for (const char* setup : {"I", "CI", "H"}) {
     if (auto r = Command(setup, config_.reply_timeout_ms); !r) return r.error();
   }
-  return EnforceLimits();
+  if (Status s = EnforceLimits(); !s) return s;
+  return SetHoldPower();
+}
+
+Status SerialPtu::SetHoldPower() {
+  // With hold power off a stepper at rest falls to a full-step detent (some
+  // 0.05 degree on a D46-17): a bias at every view. A unit that knows no
+  // PH (older firmware) is left as it is.
+  for (const char axis : {'P', 'T'}) {
+    const std::string query = std::string(1, axis) + "H";
+    auto answer = Command(query, config_.reply_timeout_ms);
+    if (!answer && answer.error().code == ErrorCode::kInvalidArgument) continue;
+    if (!answer) return answer.error();
+    const std::optional<HoldPower> now = ParseHoldPower(*answer);
+    if (!now) {
+      return MakeError(ErrorCode::kParse, "the PTU at " + config_.device + " answered '" + *answer +
+                                              "' to " + query +
+                                              " (hold power): expected REGULAR, LOW or OFF");
+    }
+    const char* name = axis == 'P' ? "pan" : "tilt";
+    if (config_.hold_power == HoldSetting::kKeep) {
+      if (*now == HoldPower::kOff) {
+        return MakeError(ErrorCode::kInvalidArgument,
+                         std::string("the PTU's ") + name + " axis has its hold power off (" +
+                             query +
+                             " answered OFF): at rest it falls to a full-step detent, a bias "
+                             "at every view; set pan_tilt.hold_power to \"regular\" or \"low\"");
+      }
+      continue;
+    }
+    const bool low = config_.hold_power == HoldSetting::kLow;
+    if (*now == (low ? HoldPower::kLow : HoldPower::kRegular)) continue;
+    if (auto r = Command(query + (low ? "L" : "R"), config_.reply_timeout_ms); !r) {
+      return r.error();
+    }
+  }
+  return {};
 }
 
 Status SerialPtu::EnforceLimits() {

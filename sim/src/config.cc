@@ -123,6 +123,7 @@ Status FirmwareFromJson(const nlohmann::json& j, const std::string& w, FirmwareC
   for (auto [key, lo, hi, out] :
        {std::tuple{"power_up_ms", 0, 600000, &c->power_up_ms},
         std::tuple{"unit_id", 0, 127, &c->unit_id},
+        std::tuple{"detent_steps", 1, 1000, &c->detent_steps},
         std::tuple{"profile_change_ms", 0, 60000, &c->profile_change_ms}}) {
     if (auto st = json_io::OptionalInteger(j, key, w, lo, hi, out); !st) return st;
   }
@@ -135,6 +136,16 @@ Status FirmwareFromJson(const nlohmann::json& j, const std::string& w, FirmwareC
                               NamesOf(drivers::kLimitModeNames, NameList::kQuotedOr), m);
     }
     c->limit_mode = *mode;
+  }
+  if (j.contains("hold_power")) {
+    const nlohmann::json& m = j["hold_power"];
+    auto hold =
+        m.is_string() ? ValueNamed(drivers::kHoldPowerNames, m.get<std::string>()) : std::nullopt;
+    if (!hold) {
+      return json_io::Invalid(w + ".hold_power",
+                              NamesOf(drivers::kHoldPowerNames, NameList::kQuotedOr), m);
+    }
+    c->hold_power = *hold;
   }
   if (j.contains("user_limits")) {
     drivers::StepLimits user = c->unit.limits;
@@ -250,10 +261,10 @@ Status DevicesFromJson(const nlohmann::json& sim, const std::string& s, SimConfi
       Object(sim, "camera", s, {"fps", "exposure_ms", "buffers", "motion_samples", "faults"});
   if (!camera) return camera.error();
   if (auto st = CameraFromJson(**camera, s + ".camera", &out->camera); !st) return st.error();
-  auto firmware =
-      Object(sim, "firmware", s,
-             {"reset_s", "power_up_ms", "unit_id", "profile_change_ms", "start_slaved",
-              "reset_on_power_up", "limit_mode", "user_limits", "continuous_pan", "faults"});
+  auto firmware = Object(sim, "firmware", s,
+                         {"reset_s", "power_up_ms", "unit_id", "profile_change_ms", "start_slaved",
+                          "reset_on_power_up", "limit_mode", "user_limits", "continuous_pan",
+                          "hold_power", "detent_steps", "faults"});
   if (!firmware) return firmware.error();
   out->firmware.unit = out->pan_tilt;  // user limits default to the unit's
   if (auto st = FirmwareFromJson(**firmware, s + ".firmware", &out->firmware); !st) {

@@ -62,6 +62,7 @@ PtuFirmware::PtuFirmware(FirmwareConfig config)
       limit_mode_(config.limit_mode),
       user_limits_(config.user_limits.value_or(config.unit.limits)),
       continuous_pan_(config.continuous_pan),
+      hold_{config.hold_power, config.hold_power},
       limits_(config.unit.limits),
       reset_on_power_up_(config.reset_on_power_up) {
   // The simulated unit's Open only marks it open: it cannot fail.
@@ -116,6 +117,7 @@ std::string PtuFirmware::Receive(std::string_view bytes) {
 
 void PtuFirmware::Poll() {
   const bool settled = unit_.Now() >= unit_.MoveEndNs();
+  if (settled) FallToDetents();
   for (int axis = 0; axis < 2; ++axis) {
     if (watch_limit_[axis] && settled) {
       events_ += axis == 0 ? "!P" : "!T";
@@ -186,6 +188,7 @@ std::string PtuFirmware::Execute(const std::string& command) {
   if (command == "S") slaved_ = true;
   if (command == "RE") reset_on_power_up_ = true;  // manual 4.5.1: reset on power-up, or not
   if (command == "RD") reset_on_power_up_ = false;
+  if (op == "PH" || op == "TH") return Hold(command);
   if (command == "L" || command == "LE" || command == "LU" || command == "LD" ||
       command.rfind("PNU", 0) == 0 || command.rfind("PXU", 0) == 0 ||
       command.rfind("TNU", 0) == 0 || command.rfind("TXU", 0) == 0 || command.rfind("PC", 0) == 0) {
@@ -241,6 +244,42 @@ std::string PtuFirmware::Query(const std::string& command) const {
   return Ok(std::string(command[1] == 'N' ? "Minimum " : "Maximum ") +
                 (command[0] == 'P' ? "Pan" : "Tilt") + " position is " + std::to_string(v),
             std::to_string(v));
+}
+
+std::string PtuFirmware::Hold(const std::string& command) {
+  using drivers::HoldPower;
+  const int axis = command[0] == 'P' ? 0 : 1;
+  if (command.size() == 2) {
+    // The words are the ones asr_flir_ptu_driver looks for; the rest of the
+    // verbose sentence is an assumption.
+    const char* word = hold_[axis] == HoldPower::kRegular ? "REGULAR"
+                       : hold_[axis] == HoldPower::kLow   ? "LOW"
+                                                          : "OFF";
+    return Ok(std::string(axis == 0 ? "Pan" : "Tilt") + " hold power mode is " + word, word);
+  }
+  const std::string set = command.substr(2);
+  if (set == "R") hold_[axis] = HoldPower::kRegular;
+  if (set == "L") hold_[axis] = HoldPower::kLow;
+  if (set == "O") hold_[axis] = HoldPower::kOff;
+  if (set != "R" && set != "L" && set != "O") return std::string("! Illegal Command") + kCrLf;
+  return Ok("", "");
+}
+
+void PtuFirmware::FallToDetents() {
+  const long d = config_.detent_steps;
+  if (d <= 1) return;
+  drivers::Steps now = *unit_.Position();
+  drivers::Steps fallen = now;
+  for (int axis = 0; axis < 2; ++axis) {
+    if (hold_[axis] != drivers::HoldPower::kOff) continue;
+    long& v = axis == 0 ? fallen.pan : fallen.tilt;
+    v = static_cast<long>(std::lround(static_cast<double>(v) / static_cast<double>(d))) * d;
+  }
+  if (fallen == now) return;
+  // The true angle moves; the counter does not know it.
+  offset_.pan += fallen.pan - now.pan;
+  offset_.tilt += fallen.tilt - now.tilt;
+  (void)unit_.MoveTo(fallen);
 }
 
 const drivers::StepLimits& PtuFirmware::InUse() const {
@@ -328,6 +367,7 @@ std::string PtuFirmware::PowerUp() {
   // (manual 4.5.2) come back as saved, echo and verbose replies on.
   echo_ = verbose_ = true;
   limit_mode_ = config_.limit_mode;  // saved as a default, as the host left it
+  hold_[0] = hold_[1] = config_.hold_power;
   slaved_ = false;
   queued_.reset();
   watch_limit_[0] = watch_limit_[1] = false;

@@ -121,6 +121,9 @@ TEST_F(ConfigTest, DefaultsApplyAndDevicesAreChecked) {
   EXPECT_EQ(c->socket, "/run/pthead/ptheadd.sock");
   EXPECT_EQ(c->pan_tilt.serial.baud, 9600);
   EXPECT_EQ(c->pan_tilt.serial.reply_timeout_ms, 1000);
+  EXPECT_EQ(c->pan_tilt.serial.hold_power, drivers::HoldSetting::kRegular);
+  EXPECT_EQ(ErrorOf(std::string("{") + kChart + R"(, "pan_tilt": {"hold_power": "off"}})"),
+            "$.pan_tilt.hold_power: expected \"regular\", \"low\" or \"keep\", got a string");
   EXPECT_EQ(c->calibration.kinematics, calib::KinematicsModel::kIdeal);
   auto g = Write(std::string("{") + kChart + R"(, "calibration": {"kinematics": "axes"}})");
   auto axes = LoadConfig(g);
@@ -201,6 +204,7 @@ TEST_F(ConfigTest, SimulatedUnitCameraAndFirmwareKeys) {
                "faults": {"drop_every": 7, "unplug_after_frames": 40}},
     "firmware": {"reset_s": 2, "reset_on_power_up": false, "limit_mode": "user",
                  "user_limits": {"pan": [-1000, 1000]}, "continuous_pan": true,
+                 "hold_power": "off", "detent_steps": 8,
                  "faults": {"delay_ms": 50, "hang_up_after": 9, "replug_after_ms": 300,
                             "power_cycle_after": 40, "power_off_ms": 500}}}})");
   auto c = LoadConfig(f);
@@ -226,6 +230,8 @@ TEST_F(ConfigTest, SimulatedUnitCameraAndFirmwareKeys) {
   EXPECT_EQ(s.firmware.user_limits->pan_max, 1000);
   EXPECT_EQ(s.firmware.user_limits->tilt_max, 1800);  // the unit's, where not given
   EXPECT_TRUE(s.firmware.continuous_pan);
+  EXPECT_EQ(s.firmware.hold_power, drivers::HoldPower::kOff);
+  EXPECT_EQ(s.firmware.detent_steps, 8);
   EXPECT_EQ(s.firmware.faults.power_cycle_after, 40);
   EXPECT_EQ(s.firmware.faults.power_off_ms, 500);
   EXPECT_EQ(ErrorOf(std::string("{") + kChart + R"(, "sim": {"firmware": {"limit_mode": "usr"}}})"),

@@ -381,6 +381,40 @@ TEST_F(SerialPtuTest, AContinuousPanUnitHasNoPanLimits) {
   EXPECT_TRUE(unit.MoveTo({4000, 0}).ok());  // past the factory's 3090
 }
 
+// Hold power left off: at rest an axis falls to a full-step detent, so the
+// steps reached are not where the head is. The driver sets regular hold.
+TEST_F(SerialPtuTest, HoldPowerLeftOffIsSetToRegularSoTheAxesStayWhereTheyStopped) {
+  sim::FirmwareConfig c = Firmware();
+  c.hold_power = HoldPower::kOff;
+  auto ptu = sim::PtyPtu::Start(c, Link());
+  ASSERT_TRUE(ptu.ok());
+  SerialPtu unit(Config((*ptu)->device()));
+  ASSERT_TRUE(unit.Open().ok());
+  EXPECT_EQ((*ptu)->firmware().hold_power(0), HoldPower::kRegular);
+  EXPECT_EQ((*ptu)->firmware().hold_power(1), HoldPower::kRegular);
+  ASSERT_TRUE(unit.MoveTo({501, -95}).ok());  // neither on a 7-step detent
+  ASSERT_TRUE(unit.AwaitStopped(std::chrono::milliseconds(5000)).ok());
+  std::this_thread::sleep_for(std::chrono::milliseconds(100));  // time to fall, were it off
+  EXPECT_EQ(*(*ptu)->firmware().unit().Position(), (Steps{501, -95}));
+  EXPECT_EQ(*unit.Position(), (Steps{501, -95}));
+}
+
+TEST_F(SerialPtuTest, HoldPowerKeptAsFoundRefusesAUnitWithItOff) {
+  sim::FirmwareConfig c = Firmware();
+  c.hold_power = HoldPower::kOff;
+  auto ptu = sim::PtyPtu::Start(c, Link());
+  ASSERT_TRUE(ptu.ok());
+  SerialPtuConfig keep = Config((*ptu)->device());
+  keep.hold_power = HoldSetting::kKeep;
+  SerialPtu unit(keep);
+  const Status opened = unit.Open();
+  ASSERT_FALSE(opened.ok());
+  EXPECT_EQ(opened.error().message,
+            "the PTU's pan axis has its hold power off (PH answered OFF): at rest it falls to a "
+            "full-step detent, a bias at every view; set pan_tilt.hold_power to \"regular\" or "
+            "\"low\"");
+}
+
 TEST_F(SerialPtuTest, ALateReplyIsNotTakenForTheNextCommandsAnswer) {
   auto ptu = sim::PtyPtu::Start(Firmware(), Link());
   ASSERT_TRUE(ptu.ok());

@@ -149,6 +149,19 @@ TEST(PtuFirmware, APowerUpInReHomesAndSaysSo) {
   EXPECT_EQ(fw.Receive("RD PP10 "), "*\r\n*\r\n");  // the mode is the host's to set
 }
 
+TEST(PtuFirmware, WithHoldPowerOffAnAxisAtRestFallsToADetent) {
+  FirmwareConfig c = Fast();
+  c.hold_power = drivers::HoldPower::kOff;
+  PtuFirmware fw(c);
+  ASSERT_EQ(fw.Receive("ED FT PH "), "ED *\r\n*\r\n* OFF\r\n");
+  EXPECT_EQ(fw.Receive("PP501 A "), "*\r\n*\r\n");
+  fw.Poll();
+  ASSERT_TRUE(fw.unit().AwaitStopped(std::chrono::milliseconds(5000)).ok());
+  EXPECT_EQ(fw.unit().Position()->pan, 504);  // the true angle, at the detent
+  EXPECT_EQ(fw.Receive("PP "), "* 501\r\n");  // the counter never knew
+  EXPECT_EQ(fw.Receive("PHR TH THL TH "), "*\r\n* OFF\r\n*\r\n* LOW\r\n");
+}
+
 // The host's end of the line, as a serial driver opens it.
 class Host {
  public:

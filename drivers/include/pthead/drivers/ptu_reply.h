@@ -28,6 +28,15 @@ inline constexpr Named<LimitMode> kLimitModeNames[] = {{LimitMode::kFactory, "fa
 // told apart from the factory limits' "ENABLED"; nullopt for anything else.
 std::optional<LimitMode> ParseLimitMode(const std::string& value);
 
+// An axis's power at rest (PH, TH; asr-ros/asr_flir_ptu_driver): regular,
+// low, or off, where a stepper falls to a full-step detent.
+enum class HoldPower { kRegular, kLow, kOff };
+inline constexpr Named<HoldPower> kHoldPowerNames[] = {
+    {HoldPower::kRegular, "regular"}, {HoldPower::kLow, "low"}, {HoldPower::kOff, "off"}};
+// PH's or TH's answer by its word (REGULAR, LOW, OFF, any case); nullopt
+// for anything else.
+std::optional<HoldPower> ParseHoldPower(const std::string& value);
+
 // A query's value as a whole number; kParse otherwise.
 Result<long> ParsePtuNumber(const std::string& command, const std::string& value);
 

@@ -39,6 +39,12 @@ class SerialPort;
 
 namespace pthead::drivers {
 
+// What the driver does with the axes' hold power at connect: sets regular
+// or low hold, or keeps what it finds, refusing a unit with hold off.
+enum class HoldSetting { kRegular, kLow, kKeep };
+inline constexpr Named<HoldSetting> kHoldSettingNames[] = {
+    {HoldSetting::kRegular, "regular"}, {HoldSetting::kLow, "low"}, {HoldSetting::kKeep, "keep"}};
+
 struct SerialPtuConfig {
   std::string device;  // /dev/ttyUSB0
   int baud = 9600;     // 9600, 19200, 38400, 57600 or 115200
@@ -46,6 +52,7 @@ struct SerialPtuConfig {
   int reply_timeout_ms = 1000;
   int profile_timeout_ms = 10000;  // PS TS PA TA: the unit recomputes its ramps
   int reset_timeout_ms = 60000;    // R homes both axes: seconds
+  HoldSetting hold_power = HoldSetting::kRegular;
 };
 
 class SerialPtu : public PanTiltUnit {
@@ -98,6 +105,7 @@ class SerialPtu : public PanTiltUnit {
   Status Greet();          // needs mu_: echo off, terse, confirmed
   Status ReadUnit();       // needs mu_: resolution, limits, version
   Status EnforceLimits();  // needs mu_: the user's limits kept, else the factory's (LE)
+  Status SetHoldPower();   // needs mu_: PH, TH as config_.hold_power says
   Result<StepLimits> ReadLimits(const StepSize& step);  // needs mu_
   // A silent unit may be a networked one (manual 7.3.2): asks every id
   // its id, and names the one that answers. Needs mu_.

@@ -59,6 +59,10 @@ struct FirmwareConfig {
   drivers::LimitMode limit_mode = drivers::LimitMode::kFactory;
   std::optional<drivers::StepLimits> user_limits;
   bool continuous_pan = false;
+  // Both axes' power at rest (PH, TH). With it off an axis at rest falls to
+  // the nearest full-step detent, every `detent_steps` positions.
+  drivers::HoldPower hold_power = drivers::HoldPower::kRegular;
+  int detent_steps = 7;
   FirmwareFaults faults;
 };
 
@@ -77,6 +81,7 @@ class PtuFirmware {
   std::string PowerUp();
   [[nodiscard]] int commands() const { return commands_; }
   [[nodiscard]] drivers::LimitMode limit_mode() const { return limit_mode_; }
+  [[nodiscard]] drivers::HoldPower hold_power(int axis) const { return hold_[axis]; }
   SimPanTiltUnit& unit() { return unit_; }
 
  private:
@@ -87,6 +92,10 @@ class PtuFirmware {
   void Home();  // both axes to their home; the counter is the true position again
   // PR, TR (resolution) and PN, PX, TN, TX (limits): their answer.
   std::string Query(const std::string& command) const;
+  // PH TH (query), PHR PHL PHO THR THL THO (set).
+  std::string Hold(const std::string& command);
+  // An axis at rest with hold power off falls to its detent.
+  void FallToDetents();
   // L, LE, LU, LD; PNU PXU TNU TXU (query or set); PC, PCE, PCD.
   std::string Limits(const std::string& command);
   // The limits moves are held to: the user's under LU, else the unit's.
@@ -106,6 +115,7 @@ class PtuFirmware {
   drivers::LimitMode limit_mode_;
   drivers::StepLimits user_limits_;
   bool continuous_pan_;
+  drivers::HoldPower hold_[2];
   long speed_[2], accel_[2];
   bool watch_limit_[2] = {false, false};
   drivers::StepLimits limits_;
