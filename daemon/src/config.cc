@@ -112,15 +112,10 @@ Status ReadPanTilt(const json& p, const std::string& w, PanTiltConfig* c) {
       *out = v;
     }
   }
-  if (p.contains("hold_power")) {
-    const json& h = p["hold_power"];
-    auto hold =
-        h.is_string() ? ValueNamed(drivers::kHoldSettingNames, h.get<std::string>()) : std::nullopt;
-    if (!hold) {
-      return json_io::Invalid(w + ".hold_power",
-                              NamesOf(drivers::kHoldSettingNames, NameList::kQuotedOr), h);
-    }
-    c->serial.hold_power = *hold;
+  if (Status st = json_io::OptionalNamed(p, "hold_power", w, drivers::kHoldSettingNames,
+                                         &c->serial.hold_power);
+      !st) {
+    return st;
   }
   if (c->speed_deg_s.has_value() != c->accel_deg_s2.has_value()) {
     return MakeError(ErrorCode::kParse,

@@ -127,25 +127,15 @@ Status FirmwareFromJson(const nlohmann::json& j, const std::string& w, FirmwareC
         std::tuple{"profile_change_ms", 0, 60000, &c->profile_change_ms}}) {
     if (auto st = json_io::OptionalInteger(j, key, w, lo, hi, out); !st) return st;
   }
-  if (j.contains("limit_mode")) {
-    const nlohmann::json& m = j["limit_mode"];
-    auto mode =
-        m.is_string() ? ValueNamed(drivers::kLimitModeNames, m.get<std::string>()) : std::nullopt;
-    if (!mode) {
-      return json_io::Invalid(w + ".limit_mode",
-                              NamesOf(drivers::kLimitModeNames, NameList::kQuotedOr), m);
-    }
-    c->limit_mode = *mode;
+  if (Status st =
+          json_io::OptionalNamed(j, "limit_mode", w, drivers::kLimitModeNames, &c->limit_mode);
+      !st) {
+    return st;
   }
-  if (j.contains("hold_power")) {
-    const nlohmann::json& m = j["hold_power"];
-    auto hold =
-        m.is_string() ? ValueNamed(drivers::kHoldPowerNames, m.get<std::string>()) : std::nullopt;
-    if (!hold) {
-      return json_io::Invalid(w + ".hold_power",
-                              NamesOf(drivers::kHoldPowerNames, NameList::kQuotedOr), m);
-    }
-    c->hold_power = *hold;
+  if (Status st =
+          json_io::OptionalNamed(j, "hold_power", w, drivers::kHoldPowerNames, &c->hold_power);
+      !st) {
+    return st;
   }
   if (j.contains("user_limits")) {
     drivers::StepLimits user = c->unit.limits;

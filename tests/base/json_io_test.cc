@@ -67,6 +67,20 @@ TEST(JsonIo, OptionalMembersAreLeftAloneWhenAbsent) {
   EXPECT_EQ(Member(json::object(), "chart", "$").error().code, ErrorCode::kParse);
 }
 
+enum class Fruit { kApple, kPear };
+constexpr Named<Fruit> kFruitNames[] = {{Fruit::kApple, "apple"}, {Fruit::kPear, "pear"}};
+
+TEST(JsonIo, ANamedMemberIsOneOfItsTablesNames) {
+  Fruit f = Fruit::kApple;
+  EXPECT_TRUE(OptionalNamed(json::object(), "fruit", "$", kFruitNames, &f));
+  EXPECT_EQ(f, Fruit::kApple);
+  EXPECT_TRUE(OptionalNamed({{"fruit", "pear"}}, "fruit", "$", kFruitNames, &f));
+  EXPECT_EQ(f, Fruit::kPear);
+  const Status s = OptionalNamed({{"fruit", "plum"}}, "fruit", "$", kFruitNames, &f);
+  ASSERT_FALSE(s);
+  EXPECT_EQ(s.error().message, "$.fruit: expected \"apple\" or \"pear\", got a string");
+}
+
 TEST(JsonIo, ParseTextRefusesWhatTheParserLetsThrough) {
   EXPECT_TRUE(ParseText(R"({"a":1})", "f.json"));
   const auto twice = ParseText(R"({"a":1,"a":2})", "f.json");

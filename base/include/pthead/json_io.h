@@ -12,6 +12,7 @@
 #include <string>
 #include <string_view>
 
+#include "pthead/names.h"
 #include "pthead/result.h"
 
 namespace pthead::json_io {
@@ -61,6 +62,19 @@ Status OptionalNumber(const nlohmann::json& j, std::string_view key, std::string
                       double lo, double hi, double* out);
 Status OptionalInteger(const nlohmann::json& j, std::string_view key, std::string_view where,
                        long lo, long hi, int* out);
+// Optional member `key` of object `j`, one of `table`'s names, into *out
+// when present: "<where>.<key>: expected "a", "b" or "c", got ...".
+template <typename E, size_t N>
+Status OptionalNamed(const nlohmann::json& j, std::string_view key, std::string_view where,
+                     const Named<E> (&table)[N], E* out) {
+  if (!j.is_object() || !j.contains(std::string(key))) return {};
+  const nlohmann::json& m = j[std::string(key)];
+  auto value = m.is_string() ? ValueNamed(table, m.get<std::string>()) : std::nullopt;
+  if (!value) return Invalid(MemberPath(where, key), NamesOf(table, NameList::kQuotedOr), m);
+  *out = *value;
+  return {};
+}
+
 // The member `key` of object `j`; kParse naming it when absent.
 Result<const nlohmann::json*> Member(const nlohmann::json& j, std::string_view key,
                                      std::string_view where);
