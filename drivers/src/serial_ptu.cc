@@ -426,6 +426,8 @@ Status SerialPtu::ReadUnit() {
   }
   auto limits = ReadLimits(step);
   if (!limits) return limits.error();
+  if (Status s = ReadSpeedLimits(); !s) return s;
+  if (auto speeds = ReadSpeeds(); !speeds) return speeds.error();
   auto version = Command("V", config_.reply_timeout_ms);
   std::lock_guard line(line_mu_);
   step_ = step;
@@ -621,23 +623,39 @@ Status SerialPtu::MoveTo(const Steps& target) {
   return {};
 }
 
+std::chrono::milliseconds SerialPtu::StallAfter() const {
+  // An axis is stalled once it has not moved for four times as long as its
+  // first step from rest takes: a ramp to one step, then a step at speed
+  // (a slow axis takes seconds a step); never less than 0.3 s.
+  double worst_s = 0;
+  for (const AxisSpeed& a : {profile_.pan, profile_.tilt}) {
+    if (a.steps_per_s <= 0) continue;
+    const double ramp =
+        a.steps_per_s2 > 0 ? std::sqrt(2.0 / static_cast<double>(a.steps_per_s2)) : 0;
+    worst_s = std::max(worst_s, ramp + 1.0 / static_cast<double>(a.steps_per_s));
+  }
+  return std::chrono::milliseconds(std::max<long>(300, std::lround(4000 * worst_s)));
+}
+
 Status SerialPtu::AwaitStopped(std::chrono::milliseconds timeout) {
   const auto deadline = Clock::now() + timeout;
   Steps last{};
-  int unchanged = 0;
+  auto moved_at = Clock::now();
   for (bool first = true;; first = false) {
     auto now = Position();
     if (!now) return now.error();
     Steps target;
     bool halted = false;
+    std::chrono::milliseconds stall_after{};
     {
       std::lock_guard lock(mu_);
       target = target_;
       halted = halts_.load() != halts_at_move_;
+      stall_after = StallAfter();
     }
     if (*now == target) return {};
-    unchanged = !first && *now == last ? unchanged + 1 : 0;
-    if (unchanged >= 5) {
+    if (first || *now != last) moved_at = Clock::now();
+    if (Clock::now() - moved_at >= stall_after) {
       if (halted) return {};  // where a halt left it
       return MakeError(ErrorCode::kMotorFault,
                        "the PTU stopped short of its target: at " + Where(*now) +
@@ -690,16 +708,23 @@ Status SerialPtu::SetSpeeds(const AxisSpeed& pan, const AxisSpeed& tilt) {
                                            Where(seen[1]) +
                                            " steps): speeds and accelerations change only at rest");
   }
+  if (Status s = CheckSpeed("pan", "PL, PU", pan.steps_per_s); !s) return s;
+  if (Status s = CheckSpeed("tilt", "TL, TU", tilt.steps_per_s); !s) return s;
   for (const auto& [op, value] : SpeedCommands(pan, tilt)) {
     auto r = Command(op + std::to_string(value), config_.profile_timeout_ms);
     if (!r) return r.error();
   }
   speeds_ = {pan, tilt};  // set again after a power cycle
+  profile_ = {pan, tilt};
   return {};
 }
 
 Result<PanTiltSpeeds> SerialPtu::Speeds() {
   std::lock_guard lock(mu_);
+  return ReadSpeeds();
+}
+
+Result<PanTiltSpeeds> SerialPtu::ReadSpeeds() {
   // PS, TS, PA and TA without an argument query the target speed and the
   // acceleration (positions/sec, positions/sec^2).
   long v[4] = {};
@@ -709,7 +734,38 @@ Result<PanTiltSpeeds> SerialPtu::Speeds() {
     if (!r) return r.error().With("reading the speeds");
     v[i] = *r;
   }
-  return PanTiltSpeeds{{v[0], v[2]}, {v[1], v[3]}};
+  profile_ = PanTiltSpeeds{{v[0], v[2]}, {v[1], v[3]}};
+  return profile_;
+}
+
+Status SerialPtu::ReadSpeedLimits() {
+  // PL..PU and TL..TU: the speeds each axis takes. A unit that knows no PL
+  // (older firmware) is left to refuse a speed itself.
+  const char* ops[4] = {"PL", "PU", "TL", "TU"};
+  long v[4] = {};
+  for (int i = 0; i < 4; ++i) {
+    auto r = Command(ops[i], config_.reply_timeout_ms);
+    if (!r && r.error().code == ErrorCode::kInvalidArgument) {
+      speed_limits_.reset();
+      return {};
+    }
+    if (!r) return r.error();
+    auto n = ParsePtuNumber(ops[i], *r);
+    if (!n) return n.error();
+    v[i] = *n;
+  }
+  speed_limits_ = {{{v[0], v[1]}, {v[2], v[3]}}};
+  return {};
+}
+
+Status SerialPtu::CheckSpeed(const char* axis, const char* ops, long speed) const {
+  if (!speed_limits_) return {};
+  const auto& [lo, hi] = (*speed_limits_)[axis[0] == 'p' ? 0 : 1];
+  if (speed >= lo && speed <= hi) return {};
+  return MakeError(ErrorCode::kInvalidArgument,
+                   std::string("the PTU's ") + axis + " axis takes speeds from " +
+                       std::to_string(lo) + " to " + std::to_string(hi) + " positions/sec (" + ops +
+                       "), not " + std::to_string(speed) + "; choose a speed within them");
 }
 
 Status SerialPtu::Home() {

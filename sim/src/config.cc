@@ -124,6 +124,8 @@ Status FirmwareFromJson(const nlohmann::json& j, const std::string& w, FirmwareC
        {std::tuple{"power_up_ms", 0, 600000, &c->power_up_ms},
         std::tuple{"unit_id", 0, 127, &c->unit_id},
         std::tuple{"detent_steps", 1, 1000, &c->detent_steps},
+        std::tuple{"min_speed_steps_s", 0, 1000000, &c->min_speed_steps_s},
+        std::tuple{"max_speed_steps_s", 1, 1000000, &c->max_speed_steps_s},
         std::tuple{"profile_change_ms", 0, 60000, &c->profile_change_ms}}) {
     if (auto st = json_io::OptionalInteger(j, key, w, lo, hi, out); !st) return st;
   }
@@ -251,10 +253,11 @@ Status DevicesFromJson(const nlohmann::json& sim, const std::string& s, SimConfi
       Object(sim, "camera", s, {"fps", "exposure_ms", "buffers", "motion_samples", "faults"});
   if (!camera) return camera.error();
   if (auto st = CameraFromJson(**camera, s + ".camera", &out->camera); !st) return st.error();
-  auto firmware = Object(sim, "firmware", s,
-                         {"reset_s", "power_up_ms", "unit_id", "profile_change_ms", "start_slaved",
-                          "reset_on_power_up", "limit_mode", "user_limits", "continuous_pan",
-                          "hold_power", "detent_steps", "faults"});
+  auto firmware =
+      Object(sim, "firmware", s,
+             {"reset_s", "power_up_ms", "unit_id", "profile_change_ms", "start_slaved",
+              "reset_on_power_up", "limit_mode", "user_limits", "continuous_pan", "hold_power",
+              "detent_steps", "min_speed_steps_s", "max_speed_steps_s", "faults"});
   if (!firmware) return firmware.error();
   out->firmware.unit = out->pan_tilt;  // user limits default to the unit's
   if (auto st = FirmwareFromJson(**firmware, s + ".firmware", &out->firmware); !st) {

@@ -223,6 +223,13 @@ std::string PtuFirmware::Execute(const std::string& command) {
   if (op == "PP" || op == "TP") return Position(op[0], true, arg);
   if (op == "PO" || op == "TO") return Position(op[0], false, arg);
   if (op == "PS" || op == "TS" || op == "PA" || op == "TA") return Profile(op, arg);
+  if (command == "PL" || command == "PU" || command == "TL" || command == "TU") {
+    const bool upper = command[1] == 'U';
+    const long v = upper ? config_.max_speed_steps_s : config_.min_speed_steps_s;
+    return Ok(std::string(upper ? "Maximum " : "Minimum ") + (command[0] == 'P' ? "Pan" : "Tilt") +
+                  " speed is " + std::to_string(v) + " positions/sec",
+              std::to_string(v));
+  }
   return std::string("! Illegal Command") + kCrLf;
 }
 
@@ -343,6 +350,14 @@ std::string PtuFirmware::Profile(const std::string& op, const std::string& arg) 
                  : Ok(std::string(name) + " acceleration is " + std::to_string(slot) +
                           " positions/sec^2",
                       std::to_string(slot));
+  }
+  if (speed && *value > config_.max_speed_steps_s) {  // the report of a real unit's words
+    return std::string("! ") + name + " speed cannot exceed " +
+           std::to_string(config_.max_speed_steps_s) + " positions/sec" + kCrLf;
+  }
+  if (speed && *value < config_.min_speed_steps_s) {
+    return std::string("! ") + name + " speed cannot be below " +
+           std::to_string(config_.min_speed_steps_s) + " positions/sec" + kCrLf;
   }
   slot = *value;
   if (config_.profile_change_ms > 0) {  // the unit recomputes its ramp tables

@@ -51,6 +51,24 @@ TEST_F(DevicesTest, SerialDriverOnTheServedFirmwareWithASimulatedCamera) {
   EXPECT_EQ(d.camera()->Describe(), "simulated camera");
 }
 
+// pan_tilt.speed_deg_s beyond what the unit takes (PU) is refused at start,
+// with the unit's range and the key to change.
+TEST_F(DevicesTest, ASpeedBeyondTheUnitsRangeIsRefusedAtStart) {
+  Config config = SimHead();
+  const std::string link = (dir_ / "ptu").string();
+  config.pan_tilt.driver = "serial";
+  config.pan_tilt.serial.device = link;
+  config.sim_serve_ptu = link;
+  config.sim.firmware.max_speed_steps_s = 1985;
+  config.pan_tilt.speed_deg_s = 18;  // 2500 positions a second at 0.0072
+  config.pan_tilt.accel_deg_s2 = 40;
+  auto devices = Devices::Open(config);
+  ASSERT_FALSE(devices.ok());
+  EXPECT_EQ(devices.error().message,
+            "pan_tilt.speed_deg_s: the PTU's pan axis takes speeds from 0 to 1985 positions/sec "
+            "(PL, PU), not 2500; choose a speed within them");
+}
+
 TEST_F(DevicesTest, AMissingCameraNamesTheDevice) {
   Config config = SimHead();
   config.camera.driver = "v4l2";

@@ -415,6 +415,43 @@ TEST_F(SerialPtuTest, HoldPowerKeptAsFoundRefusesAUnitWithItOff) {
             "\"low\"");
 }
 
+// A unit takes speeds within PL..PU only: one outside is refused before it
+// is sent, naming the unit's range.
+TEST_F(SerialPtuTest, ASpeedOutsideTheUnitsRangeIsRefusedNamingIt) {
+  sim::FirmwareConfig c = Firmware();
+  c.min_speed_steps_s = 57;
+  c.max_speed_steps_s = 1985;
+  auto ptu = sim::PtyPtu::Start(c, Link());
+  ASSERT_TRUE(ptu.ok());
+  SerialPtu unit(Config((*ptu)->device()));
+  ASSERT_TRUE(unit.Open().ok());
+  const Status fast = unit.SetSpeeds({2500, 6000}, {1000, 5000});
+  ASSERT_FALSE(fast.ok());
+  EXPECT_EQ(fast.error().code, ErrorCode::kInvalidArgument);
+  EXPECT_EQ(fast.error().message,
+            "the PTU's pan axis takes speeds from 57 to 1985 positions/sec (PL, PU), not 2500; "
+            "choose a speed within them");
+  EXPECT_NE(unit.SetSpeeds({1000, 6000}, {20, 5000}).error().message.find("tilt axis"),
+            std::string::npos);
+  EXPECT_TRUE(unit.SetSpeeds({1985, 6000}, {57, 5000}).ok());
+}
+
+// A slow axis takes a long while a step: standing still between two polls
+// is no stall.
+TEST_F(SerialPtuTest, ASlowAxisIsNotTakenForAStalledOne) {
+  sim::FirmwareConfig c = Firmware();
+  c.unit.time_scale = 1;
+  c.unit.pan = {4, 100};  // 4 steps a second
+  auto ptu = sim::PtyPtu::Start(c, Link());
+  ASSERT_TRUE(ptu.ok());
+  SerialPtu unit(Config((*ptu)->device()));
+  ASSERT_TRUE(unit.Open().ok());
+  ASSERT_TRUE(unit.MoveTo({6, 0}).ok());
+  const Status waited = unit.AwaitStopped(std::chrono::milliseconds(10000));
+  EXPECT_TRUE(waited.ok()) << waited.error().message;
+  EXPECT_EQ(*unit.Position(), (Steps{6, 0}));
+}
+
 TEST_F(SerialPtuTest, ALateReplyIsNotTakenForTheNextCommandsAnswer) {
   auto ptu = sim::PtyPtu::Start(Firmware(), Link());
   ASSERT_TRUE(ptu.ok());

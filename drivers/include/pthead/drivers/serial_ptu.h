@@ -23,6 +23,7 @@
 // the others take turns on the line, and Home holds it for the whole reset.
 #pragma once
 
+#include <array>
 #include <atomic>
 #include <cstdint>
 #include <memory>
@@ -64,11 +65,13 @@ class SerialPtu : public PanTiltUnit {
   Result<Steps> Position() override;
   Status MoveTo(const Steps& target) override;
   // Polls the positions (PP, TP) until the target is reached or the axes
-  // stop short: the unit queues commands behind A, and Halt must not wait.
+  // stop short (stand still for longer than the speeds in force allow):
+  // the unit queues commands behind A, and Halt must not wait.
   Status AwaitStopped(std::chrono::milliseconds timeout) override;
   Status Halt() override;
   // PS, TS (steps a second) and PA, TA (steps a second squared), each with
-  // profile_timeout_ms; kBusy while a move is under way.
+  // profile_timeout_ms; kBusy while a move is under way; kInvalidArgument,
+  // naming the unit's range, for a speed outside PL..PU or TL..TU.
   Status SetSpeeds(const AxisSpeed& pan, const AxisSpeed& tilt) override;
   Result<PanTiltSpeeds> Speeds() override;
   Status Home() override;
@@ -100,12 +103,19 @@ class SerialPtu : public PanTiltUnit {
   // Writes to the line; returns the halts written before these bytes whose
   // replies have not been read. Needs mu_; takes line_mu_.
   Result<int> Send(const std::string& bytes);
-  Status Connect();        // needs mu_
-  Status Handshake();      // needs mu_: Greet, with banners and echoes expected
-  Status Greet();          // needs mu_: echo off, terse, confirmed
-  Status ReadUnit();       // needs mu_: resolution, limits, version
-  Status EnforceLimits();  // needs mu_: the user's limits kept, else the factory's (LE)
-  Status SetHoldPower();   // needs mu_: PH, TH as config_.hold_power says
+  Status Connect();                    // needs mu_
+  Status Handshake();                  // needs mu_: Greet, with banners and echoes expected
+  Status Greet();                      // needs mu_: echo off, terse, confirmed
+  Status ReadUnit();                   // needs mu_: resolution, limits, version
+  Status EnforceLimits();              // needs mu_: the user's limits kept, else the factory's (LE)
+  Status SetHoldPower();               // needs mu_: PH, TH as config_.hold_power says
+  Result<PanTiltSpeeds> ReadSpeeds();  // needs mu_: PS TS PA TA, kept in profile_
+  Status ReadSpeedLimits();            // needs mu_: PL PU TL TU, when the unit has them
+  // kInvalidArgument naming the axis's range when `speed` is outside it.
+  Status CheckSpeed(const char* axis, const char* ops, long speed) const;  // needs mu_
+  // How long an axis may stand still short of its target before it counts
+  // as stalled, from the speeds in force. Needs mu_.
+  [[nodiscard]] std::chrono::milliseconds StallAfter() const;
   Result<StepLimits> ReadLimits(const StepSize& step);  // needs mu_
   // A silent unit may be a networked one (manual 7.3.2): asks every id
   // its id, and names the one that answers. Needs mu_.
@@ -131,6 +141,9 @@ class SerialPtu : public PanTiltUnit {
   std::string power_up_line_;  // the banner line seen, if any
   int power_cycles_ = 0;       // recovered from, so far
   std::optional<std::pair<AxisSpeed, AxisSpeed>> speeds_;  // as SetSpeeds last set them
+  PanTiltSpeeds profile_;                                  // the speeds in force, as read or set
+  // Each axis's [lowest, highest] speed (PL PU, TL TU), when the unit says.
+  std::optional<std::array<std::pair<long, long>, 2>> speed_limits_;
   StepSize step_;
   StepLimits limits_;
   Steps target_;

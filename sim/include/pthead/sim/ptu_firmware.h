@@ -63,6 +63,9 @@ struct FirmwareConfig {
   // the nearest full-step detent, every `detent_steps` positions.
   drivers::HoldPower hold_power = drivers::HoldPower::kRegular;
   int detent_steps = 7;
+  // The speeds each axis takes (PL..PU, TL..TU, positions a second): PS
+  // and TS outside them are refused.
+  int min_speed_steps_s = 0, max_speed_steps_s = 4000;
   FirmwareFaults faults;
 };
 
@@ -100,7 +103,8 @@ class PtuFirmware {
   std::string Limits(const std::string& command);
   // The limits moves are held to: the user's under LU, else the unit's.
   [[nodiscard]] const drivers::StepLimits& InUse() const;
-  // PS, TS (speed) and PA, TA (acceleration): the query, or the new value.
+  // PS, TS (speed) and PA, TA (acceleration): the query, or the new value;
+  // PL, PU, TL, TU: the speed limits.
   std::string Profile(const std::string& op, const std::string& arg);
   // Whether the unit answers (a lone unit, or its id selected), and acts.
   [[nodiscard]] bool Talks() const;
