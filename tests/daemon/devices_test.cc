@@ -10,8 +10,6 @@ namespace {
 
 using namespace std::chrono_literals;
 
-class DevicesTest : public test::TempDirTest {};
-
 Config SimHead() {
   auto c = LoadConfig(std::string(PTHEAD_SOURCE_DIR) + "/config/sim-head.json");
   EXPECT_TRUE(c.ok()) << c.error().message;
@@ -19,6 +17,18 @@ Config SimHead() {
   config.sim.pan_tilt.time_scale = 20;  // fast moves
   return config;
 }
+
+class DevicesTest : public test::TempDirTest {
+ protected:
+  // The serial driver on the simulated firmware served at `link`.
+  Config ServedSerialHead(const std::string& link) const {
+    Config config = SimHead();
+    config.pan_tilt.driver = "serial";
+    config.pan_tilt.serial.device = link;
+    config.sim_serve_ptu = link;
+    return config;
+  }
+};
 
 TEST_F(DevicesTest, SimulatedUnitAndCamera) {
   auto devices = Devices::Open(SimHead());
@@ -34,11 +44,8 @@ TEST_F(DevicesTest, SimulatedUnitAndCamera) {
 }
 
 TEST_F(DevicesTest, SerialDriverOnTheServedFirmwareWithASimulatedCamera) {
-  Config config = SimHead();
   const std::string link = (dir_ / "ptu").string();
-  config.pan_tilt.driver = "serial";
-  config.pan_tilt.serial.device = link;
-  config.sim_serve_ptu = link;
+  Config config = ServedSerialHead(link);
   auto devices = Devices::Open(config);
   ASSERT_TRUE(devices.ok()) << devices.error().message;
   auto& d = **devices;
@@ -54,11 +61,8 @@ TEST_F(DevicesTest, SerialDriverOnTheServedFirmwareWithASimulatedCamera) {
 // pan_tilt.speed_deg_s beyond what the unit takes (PU) is refused at start,
 // with the unit's range and the key to change.
 TEST_F(DevicesTest, ASpeedBeyondTheUnitsRangeIsRefusedAtStart) {
-  Config config = SimHead();
   const std::string link = (dir_ / "ptu").string();
-  config.pan_tilt.driver = "serial";
-  config.pan_tilt.serial.device = link;
-  config.sim_serve_ptu = link;
+  Config config = ServedSerialHead(link);
   config.sim.firmware.max_speed_steps_s = 1985;
   config.pan_tilt.speed_deg_s = 18;  // 2500 positions a second at 0.0072
   config.pan_tilt.accel_deg_s2 = 40;
