@@ -22,9 +22,14 @@ int Run(int argc, char** argv) {
       "pthead-sim-ptu"};
   app.set_version_flag("--version", std::string("pthead-sim-ptu ") + pthead::kVersion);
   std::string link = "/tmp/pthead-sim-ptu", config_file;
+  int tcp_port = -1;
   pthead::sim::FirmwareConfig c;
   app.add_option("--link", link, "Path of the symlink to the pty (the device to open)")
       ->capture_default_str();
+  app.add_option("--tcp", tcp_port,
+                 "Serve it as an Ethernet unit on this TCP port of 127.0.0.1 instead (0: a free "
+                 "one); the device is then tcp:127.0.0.1:PORT")
+      ->check(CLI::Range(0, 65535));
   app.add_option("-c,--config", config_file,
                  "Take the unit and firmware from a daemon config's sim.pan_tilt and "
                  "sim.firmware (the flags below override it)");
@@ -69,15 +74,16 @@ int Run(int argc, char** argv) {
   sigaddset(&stop, SIGINT);
   sigaddset(&stop, SIGTERM);
   pthread_sigmask(SIG_BLOCK, &stop, nullptr);
-  auto ptu = pthead::sim::PtyPtu::Start(c, link);
+  auto ptu = tcp_port >= 0 ? pthead::sim::ServedPtu::StartTcp(c, tcp_port)
+                           : pthead::sim::ServedPtu::Start(c, link);
   if (!ptu) {
     std::cerr << "pthead-sim-ptu: " << ptu.error().message << "\n";
     return 1;
   }
   std::error_code ec;
-  std::cout << "pthead-sim-ptu: serving a simulated PTU at " << link << " (-> "
-            << std::filesystem::read_symlink(link, ec).string() << "); Ctrl-C stops it"
-            << std::endl;
+  std::cout << "pthead-sim-ptu: serving a simulated PTU at " << (*ptu)->device();
+  if (tcp_port < 0) std::cout << " (-> " << std::filesystem::read_symlink(link, ec).string() << ")";
+  std::cout << "; Ctrl-C stops it" << std::endl;
   int sig = 0;
   sigwait(&stop, &sig);
   std::cout << "pthead-sim-ptu: stopped" << std::endl;

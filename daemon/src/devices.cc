@@ -11,7 +11,7 @@ namespace pthead::daemon {
 
 Result<std::unique_ptr<Devices>> Devices::Open(const Config& config,
                                                std::shared_ptr<drivers::V4l2Io> v4l2) {
-  std::unique_ptr<sim::PtyPtu> served_ptu;
+  std::unique_ptr<sim::ServedPtu> served_ptu;
   std::unique_ptr<drivers::PanTiltUnit> unit;
   const sim::SimPanTiltUnit* true_head = nullptr;  // what a simulated camera sees
   if (config.pan_tilt.driver == "sim") {
@@ -22,7 +22,11 @@ Result<std::unique_ptr<Devices>> Devices::Open(const Config& config,
     if (!config.sim_serve_ptu.empty()) {
       sim::FirmwareConfig firmware = config.sim.firmware;
       firmware.unit = config.sim.pan_tilt;
-      auto served = sim::PtyPtu::Start(firmware, config.sim_serve_ptu);
+      // "tcp:127.0.0.1:PORT": an Ethernet unit on a loopback port; else a pty.
+      const std::string& at = config.sim_serve_ptu;
+      auto served = at.rfind("tcp:127.0.0.1:", 0) == 0
+                        ? sim::ServedPtu::StartTcp(firmware, std::stoi(at.substr(14)))
+                        : sim::ServedPtu::Start(firmware, at);
       if (!served) return served.error().With("sim.serve_ptu");
       served_ptu = std::move(*served);
       true_head = &served_ptu->firmware().unit();

@@ -1,10 +1,8 @@
 #include "pthead/drivers/serial_ptu.h"
 
 #include <poll.h>
-#include <pty.h>
 #include <unistd.h>
 
-#include <libserial/SerialPort.h>
 #include <array>
 #include <cerrno>
 #include <cmath>
@@ -12,31 +10,12 @@
 #include <thread>
 
 #include "pthead/drivers/ptu_reply.h"
+#include "ptu_line.h"
 
 namespace pthead::drivers {
 namespace {
 
 using Clock = std::chrono::steady_clock;
-
-Result<LibSerial::BaudRate> Baud(int baud) {
-  switch (baud) {
-    case 9600:
-      return LibSerial::BaudRate::BAUD_9600;
-    case 19200:
-      return LibSerial::BaudRate::BAUD_19200;
-    case 38400:
-      return LibSerial::BaudRate::BAUD_38400;
-    case 57600:
-      return LibSerial::BaudRate::BAUD_57600;
-    case 115200:
-      return LibSerial::BaudRate::BAUD_115200;
-    default:
-      break;
-  }
-  return MakeError(ErrorCode::kInvalidArgument,
-                   "baud " + std::to_string(baud) +
-                       " is not one the PTU speaks (9600, 19200, 38400, 57600, 115200)");
-}
 
 int MsLeft(Clock::time_point deadline) {
   return static_cast<int>(
@@ -68,7 +47,7 @@ SerialPtu::SerialPtu(SerialPtuConfig config) : config_(std::move(config)) {}
 
 SerialPtu::~SerialPtu() {
   std::lock_guard lock(mu_);
-  if (port_) {
+  if (line_) {
     (void)SerialPtu::Halt();  // best effort
     Abandon();
   }
@@ -93,39 +72,13 @@ StepLimits SerialPtu::Limits() const {
   return limits_;
 }
 
-bool SerialPtu::LineDropped() const {
-  pollfd p{port_->GetFileDescriptor(), POLLIN, 0};
-  return ::poll(&p, 1, 0) > 0 && (p.revents & (POLLHUP | POLLERR | POLLNVAL)) != 0;
-}
+bool SerialPtu::LineDropped() const { return line_->Dropped(); }
 
 void SerialPtu::Abandon() {
   std::lock_guard line(line_mu_);
   halt_replies_owed_ = 0;
   suspect_ = false;
-  if (!port_) return;
-  // libserial 1.0's Close() throws when the line is gone (its tcsetattr
-  // fails) and leaves the port open, and its noexcept destructor then calls
-  // std::terminate. Put a live pseudo-terminal under the dead descriptor so
-  // that Close() succeeds and releases everything.
-  try {
-    port_->Close();
-  } catch (const std::exception&) {
-    int master = -1, slave = -1;
-    if (::openpty(&master, &slave, nullptr, nullptr, nullptr) == 0) {
-      ::dup2(slave, port_->GetFileDescriptor());
-      ::close(slave);
-      try {
-        port_->Close();
-      } catch (const std::exception&) {
-        // Closed as far as it goes; the descriptor is ours to drop below.
-      }
-      ::close(master);
-    }
-  }
-  if (port_->IsOpen()) {
-    (void)port_.release();  // cannot be destroyed safely: keep it, never terminate
-  }
-  port_.reset();
+  line_.reset();
 }
 
 Error SerialPtu::Gone(const std::string& command, const std::string& why) {
@@ -137,21 +90,11 @@ Error SerialPtu::Gone(const std::string& command, const std::string& why) {
 
 Result<int> SerialPtu::Send(const std::string& bytes) {
   std::lock_guard line(line_mu_);
-  if (!port_)
+  if (!line_)
     return MakeError(ErrorCode::kDeviceGone, "the PTU at " + config_.device + " is closed");
   const int owed = halt_replies_owed_;
   halt_replies_owed_ = 0;  // the reader of this command's reply passes over them
-  const int fd = port_->GetFileDescriptor();
-  size_t done = 0;
-  while (done < bytes.size()) {
-    const ssize_t n = ::write(fd, bytes.data() + done, bytes.size() - done);
-    if (n < 0 && errno == EINTR) continue;
-    if (n <= 0) {
-      return MakeError(ErrorCode::kDeviceGone,
-                       std::string("write failed: ") + std::strerror(errno));
-    }
-    done += static_cast<size_t>(n);
-  }
+  if (Status s = line_->Write(bytes); !s) return s.error();
   return owed;
 }
 
@@ -182,28 +125,22 @@ bool SerialPtu::Unasked(std::string* line, int* halts_before, bool homing) {
 }
 
 void SerialPtu::Drain(int quiet_ms) {
-  if (!port_) return;
+  if (!line_) return;
   int owed = 0;
   {
     std::lock_guard line(line_mu_);
     owed = halt_replies_owed_;
     halt_replies_owed_ = 0;
   }
-  const int fd = port_->GetFileDescriptor();
   for (;;) {
-    pollfd p{fd, POLLIN, 0};
+    pollfd p{line_->fd(), POLLIN, 0};
     if (::poll(&p, 1, quiet_ms) <= 0 || (p.revents & POLLIN) == 0) break;
     if ((p.revents & (POLLHUP | POLLERR | POLLNVAL)) != 0) break;  // gone: the command finds out
-    std::string line;
-    try {
-      port_->ReadLine(line, '\n', 50);
-    } catch (const LibSerial::ReadTimeout&) {
-      // Part of a line: dropped with the rest.
-    } catch (const std::exception&) {
-      break;  // the line is gone: the next command finds out
-    }
-    line = TrimPtu(line);
-    (void)Unasked(&line, &owed, false);
+    auto read = line_->ReadLine(50);
+    if (!read && read.error().code == ErrorCode::kDeviceGone) break;  // the command finds out
+    if (!read) continue;  // part of a line: dropped with the rest (serial) or kept (TCP)
+    std::string text = TrimPtu(*read);
+    (void)Unasked(&text, &owed, false);
   }
   suspect_ = false;
   std::lock_guard line(line_mu_);
@@ -216,30 +153,16 @@ Status SerialPtu::Faulted() const {
 }
 
 Status SerialPtu::Connect() {
-  if (port_) return {};
-  auto baud = Baud(config_.baud);
-  if (!baud) return baud.error();
-  auto port = std::make_unique<LibSerial::SerialPort>();
-  try {
-    port->Open(config_.device);
-    port->SetBaudRate(*baud);
-    port->SetCharacterSize(LibSerial::CharacterSize::CHAR_SIZE_8);
-    port->SetParity(LibSerial::Parity::PARITY_NONE);
-    port->SetStopBits(LibSerial::StopBits::STOP_BITS_1);
-    port->SetFlowControl(LibSerial::FlowControl::FLOW_CONTROL_NONE);
-    port->FlushIOBuffers();
-  } catch (const std::exception& e) {
-    return MakeError(ErrorCode::kDeviceGone,
-                     "cannot open the PTU at " + config_.device + ": " + e.what() +
-                         " (is it plugged in, and is this user in the dialout group?)");
-  }
+  if (line_) return {};
+  auto opened = PtuLine::Open(config_.device, config_.baud, config_.reply_timeout_ms);
+  if (!opened) return opened.error();
   {
     std::lock_guard line(line_mu_);
-    port_ = std::move(port);
+    line_ = std::move(*opened);
     halt_replies_owed_ = 0;
   }
   if (Status s = Handshake(); !s) {
-    if (port_) Abandon();
+    if (line_) Abandon();
     return s;
   }
   return ReadUnit();
@@ -268,17 +191,11 @@ Status SerialPtu::Greet() {
     const auto deadline = Clock::now() + std::chrono::milliseconds(config_.reply_timeout_ms);
     bool answered = false, banner = false;
     while (!answered && !banner && MsLeft(deadline) > 0) {
-      std::string line;
-      try {
-        port_->ReadLine(line, '\n', static_cast<size_t>(std::max(1, MsLeft(deadline))));
-      } catch (const LibSerial::ReadTimeout&) {
-        if (LineDropped()) return Gone("ED", "the line dropped");
-        break;
-      } catch (const std::exception& e) {
-        return Gone("ED", e.what());
-      }
+      auto read = line_->ReadLine(std::max(1, MsLeft(deadline)));
+      if (!read && read.error().code == ErrorCode::kTimeout) break;
+      if (!read) return Gone("ED", read.error().message);
       heard = true;
-      line = TrimPtu(line);
+      const std::string line = TrimPtu(*read);
       if (IsEchoOffReply(line)) {
         answered = true;
       } else if (!line.empty() && line.front() != '!' && line.front() != '*') {
@@ -385,13 +302,9 @@ Error SerialPtu::Silent(const std::string& what) {
   const auto deadline =
       Clock::now() + std::chrono::milliseconds(bytes_ms + config_.reply_timeout_ms);
   while (MsLeft(deadline) > 0) {
-    std::string line;
-    try {
-      port_->ReadLine(line, '\n', static_cast<size_t>(std::max(1, MsLeft(deadline))));
-    } catch (const std::exception&) {
-      break;
-    }
-    line = TrimPtu(line);
+    auto read = line_->ReadLine(std::max(1, MsLeft(deadline)));
+    if (!read) break;
+    const std::string line = TrimPtu(*read);
     const size_t digits = line.find_last_not_of("0123456789");
     if (line.empty() || line.front() != '*' || digits == line.size() - 1) continue;
     const std::string id = line.substr(digits + 1);
@@ -473,33 +386,27 @@ Result<StepLimits> SerialPtu::ReadLimits(const StepSize& step) {
 
 Result<std::string> SerialPtu::ReadReply(const std::string& command, int timeout_ms,
                                          int halts_before) {
-  std::string line;
   const auto deadline = Clock::now() + std::chrono::milliseconds(timeout_ms);
-  try {
-    for (;;) {
-      port_->ReadLine(line, '\n', static_cast<size_t>(std::max(1, MsLeft(deadline))));
-      line = TrimPtu(line);
-      // An echo of the command ("PP * Current Pan position is 0"): echo is
-      // on again, so the unit lost its settings with its power.
-      if (!handshaking_ && line.size() > command.size() && line.rfind(command + " ", 0) == 0) {
-        power_cycled_ = true;
-        power_up_line_.clear();
-      }
-      const bool unasked = Unasked(&line, &halts_before, command == "R");
-      if (power_cycled_) return PowerCycled(command);
-      if (!unasked) break;
+  for (;;) {
+    auto read = line_->ReadLine(std::max(1, MsLeft(deadline)));
+    if (!read && read.error().code == ErrorCode::kTimeout) {
+      suspect_ = true;  // the reply may still come: it must not pass for the next one's
+      (void)Halt();     // best effort: its reply is passed over later
+      return MakeError(ErrorCode::kTimeout, "the PTU did not answer " + command + " within " +
+                                                std::to_string(timeout_ms) + " ms");
     }
-  } catch (const LibSerial::ReadTimeout&) {
-    // libserial reads a line that dropped as a silent one: ask the line.
-    if (LineDropped()) return Gone(command, "the line dropped");
-    suspect_ = true;  // the reply may still come: it must not pass for the next one's
-    (void)Halt();     // best effort: its reply is passed over later
-    return MakeError(ErrorCode::kTimeout, "the PTU did not answer " + command + " within " +
-                                              std::to_string(timeout_ms) + " ms");
-  } catch (const std::exception& e) {
-    return Gone(command, e.what());
+    if (!read) return Gone(command, read.error().message);
+    std::string line = TrimPtu(*read);
+    // An echo of the command ("PP * Current Pan position is 0"): echo is
+    // on again, so the unit lost its settings with its power.
+    if (!handshaking_ && line.size() > command.size() && line.rfind(command + " ", 0) == 0) {
+      power_cycled_ = true;
+      power_up_line_.clear();
+    }
+    const bool unasked = Unasked(&line, &halts_before, command == "R");
+    if (power_cycled_) return PowerCycled(command);
+    if (!unasked) return line;
   }
-  return line;
 }
 
 Result<std::string> SerialPtu::Command(const std::string& command, int timeout_ms) {
@@ -556,14 +463,10 @@ Status SerialPtu::Recover() {
   bool homed = last.find("!T") != std::string::npos || last.find("!P") != std::string::npos;
   const auto deadline = Clock::now() + std::chrono::milliseconds(config_.reset_timeout_ms);
   while (!last.empty() && last.back() != '*' && MsLeft(deadline) > 0) {
-    try {
-      port_->ReadLine(last, '\n', static_cast<size_t>(std::max(1, MsLeft(deadline))));
-    } catch (const LibSerial::ReadTimeout&) {
-      break;
-    } catch (const std::exception& e) {
-      return Gone("the power-up", e.what());
-    }
-    last = TrimPtu(last);
+    auto read = line_->ReadLine(std::max(1, MsLeft(deadline)));
+    if (!read && read.error().code == ErrorCode::kTimeout) break;
+    if (!read) return Gone("the power-up", read.error().message);
+    last = TrimPtu(*read);
     homed = homed || last.find("!T") != std::string::npos || last.find("!P") != std::string::npos;
   }
   power_up_line_.clear();
@@ -677,14 +580,13 @@ Status SerialPtu::Halt() {
   // Never waits for mu_: a reset or a slow command may hold it for seconds.
   ++halts_;
   std::lock_guard line(line_mu_);
-  if (!port_) {
+  if (!line_) {
     return MakeError(ErrorCode::kDeviceGone,
                      "the PTU at " + config_.device + " is not connected: nothing to halt");
   }
-  const ssize_t n = ::write(port_->GetFileDescriptor(), "H ", 2);
-  if (n != 2) {
+  if (Status sent = line_->Write("H "); !sent) {
     return MakeError(ErrorCode::kDeviceGone, "cannot send H (halt) to the PTU at " +
-                                                 config_.device + ": " + std::strerror(errno));
+                                                 config_.device + ": " + sent.error().message);
   }
   ++halt_replies_owed_;
   return {};

@@ -1,8 +1,11 @@
 #include "pthead/sim/ptu_firmware.h"
 
 #include <fcntl.h>
+#include <netinet/in.h>
+#include <netinet/tcp.h>
 #include <poll.h>
 #include <pty.h>
+#include <sys/socket.h>
 #include <termios.h>
 #include <unistd.h>
 
@@ -420,26 +423,78 @@ std::string PtuFirmware::Reset() {
   return std::string("!T!T!P!P*") + kCrLf;
 }
 
-PtyPtu::PtyPtu(FirmwareConfig config, std::string link_path)
+ServedPtu::ServedPtu(FirmwareConfig config, std::string link_path)
     : firmware_(config),
       faults_(config.faults),
       power_up_ms_(config.power_up_ms),
       link_(std::move(link_path)) {}
 
-Result<std::unique_ptr<PtyPtu>> PtyPtu::Start(FirmwareConfig config, std::string link_path) {
-  std::unique_ptr<PtyPtu> p(new PtyPtu(config, std::move(link_path)));
+Result<std::unique_ptr<ServedPtu>> ServedPtu::Start(FirmwareConfig config, std::string link_path) {
+  std::unique_ptr<ServedPtu> p(new ServedPtu(config, std::move(link_path)));
   if (auto st = p->Open(); !st) return st.error();
   return p;
 }
 
-Status PtyPtu::Open() {
-  if (Status s = OpenPty(); !s) return s;
+Result<std::unique_ptr<ServedPtu>> ServedPtu::StartTcp(FirmwareConfig config, int port) {
+  std::unique_ptr<ServedPtu> p(new ServedPtu(config, ""));
+  p->tcp_ = true;
+  p->port_ = port;
+  if (auto st = p->Open(); !st) return st.error();
+  return p;
+}
+
+Status ServedPtu::OpenListen() {
+  const int fd = ::socket(AF_INET, SOCK_STREAM | SOCK_CLOEXEC, 0);
+  if (fd < 0) return MakeError(ErrorCode::kIo, std::string("socket: ") + std::strerror(errno));
+  const int one = 1;
+  ::setsockopt(fd, SOL_SOCKET, SO_REUSEADDR, &one, sizeof one);
+  sockaddr_in addr{};
+  addr.sin_family = AF_INET;
+  addr.sin_addr.s_addr = htonl(INADDR_LOOPBACK);  // loopback only
+  addr.sin_port = htons(static_cast<std::uint16_t>(port_));
+  socklen_t len = sizeof addr;
+  if (::bind(fd, reinterpret_cast<sockaddr*>(&addr), sizeof addr) != 0 || ::listen(fd, 1) != 0 ||
+      ::getsockname(fd, reinterpret_cast<sockaddr*>(&addr), &len) != 0) {
+    const std::string why = std::strerror(errno);
+    ::close(fd);
+    return MakeError(ErrorCode::kIo,
+                     "cannot listen on 127.0.0.1:" + std::to_string(port_) + ": " + why);
+  }
+  port_ = ntohs(addr.sin_port);
+  link_ = "tcp:127.0.0.1:" + std::to_string(port_);
+  listen_ = fd;
+  return {};
+}
+
+bool ServedPtu::Accept() {
+  if (master_ >= 0) return true;
+  pollfd p{listen_, POLLIN, 0};
+  if (::poll(&p, 1, 20) <= 0) return false;
+  master_ = ::accept4(listen_, nullptr, nullptr, SOCK_CLOEXEC);
+  if (master_ < 0) return false;
+  const int one = 1;
+  ::setsockopt(master_, IPPROTO_TCP, TCP_NODELAY, &one, sizeof one);
+  return true;
+}
+
+void ServedPtu::Write(const std::string& out) {
+  size_t done = 0;
+  while (done < out.size()) {
+    const ssize_t n = tcp_ ? ::send(master_, out.data() + done, out.size() - done, MSG_NOSIGNAL)
+                           : ::write(master_, out.data() + done, out.size() - done);
+    if (n <= 0) break;
+    done += static_cast<size_t>(n);
+  }
+}
+
+Status ServedPtu::Open() {
+  if (Status s = tcp_ ? OpenListen() : OpenPty(); !s) return s;
   stop_ = false;
   thread_ = std::thread([this] { Serve(); });
   return {};
 }
 
-Status PtyPtu::OpenPty() {
+Status ServedPtu::OpenPty() {
   int master = -1, slave = -1;
   char name[128] = {};
   if (::openpty(&master, &slave, name, nullptr, nullptr) != 0) {
@@ -463,7 +518,7 @@ Status PtyPtu::OpenPty() {
   return {};
 }
 
-void PtyPtu::Serve() {
+void ServedPtu::Serve() {
   // Powering up (once, after Start): what the host sends is lost, then the
   // banner. Its wording is the one reported from a real unit's terminal.
   auto powered = std::chrono::steady_clock::now() + std::chrono::milliseconds(power_up_ms_);
@@ -475,6 +530,7 @@ void PtyPtu::Serve() {
       powered = std::chrono::steady_clock::now() + std::chrono::milliseconds(off);
       cycled = true;
     }
+    if (tcp_ && !Accept()) continue;  // no host connected yet
     pollfd p{master_, POLLIN, 0};
     const int ready = ::poll(&p, 1, 20);
     const bool up = std::chrono::steady_clock::now() >= powered;
@@ -492,6 +548,11 @@ void PtyPtu::Serve() {
       char buf[256];
       const ssize_t n = ::read(master_, buf, sizeof buf);
       if (n > 0 && up) out += firmware_.Receive(std::string_view(buf, static_cast<size_t>(n)));
+      if (n == 0 && tcp_) {  // the host closed its connection: wait for the next
+        ::close(master_);
+        master_ = -1;
+        continue;
+      }
     } else if (ready > 0) {
       // No host has the slave open (POLLHUP): wait for one.
       std::this_thread::sleep_for(std::chrono::milliseconds(10));
@@ -509,12 +570,7 @@ void PtyPtu::Serve() {
         if (c != '\r' && c != '\n') c = static_cast<char>(c ^ 0x5a);
       }
     }
-    size_t done = 0;
-    while (done < out.size()) {
-      const ssize_t n = ::write(master_, out.data() + done, out.size() - done);
-      if (n <= 0) break;
-      done += static_cast<size_t>(n);
-    }
+    Write(out);
     if (faults_.power_cycle_after > 0 && firmware_.commands() >= faults_.power_cycle_after) {
       faults_.power_cycle_after = 0;
       power_cycle_ms_ = std::max(1, faults_.power_off_ms);
@@ -523,35 +579,45 @@ void PtyPtu::Serve() {
       faults_.hang_up_after = 0;
       ::close(master_);  // the host sees the line drop mid-conversation
       master_ = -1;
-      ::unlink(link_.c_str());
+      if (tcp_) {  // the unit is gone from the network: no more connections
+        ::close(listen_);
+        listen_ = -1;
+      } else {
+        ::unlink(link_.c_str());
+      }
       if (faults_.replug_after_ms <= 0) return;
       const auto back =
           std::chrono::steady_clock::now() + std::chrono::milliseconds(faults_.replug_after_ms);
       while (!stop_ && std::chrono::steady_clock::now() < back) {
         std::this_thread::sleep_for(std::chrono::milliseconds(10));
       }
-      if (stop_ || !OpenPty()) return;
+      if (stop_ || !(tcp_ ? OpenListen() : OpenPty())) return;
     }
   }
 }
 
-void PtyPtu::StopThread() {
+void ServedPtu::StopThread() {
   stop_ = true;
   if (thread_.joinable()) thread_.join();
 }
 
-void PtyPtu::HangUp() {
+void ServedPtu::HangUp() {
   StopThread();
   if (master_ >= 0) ::close(master_);
   master_ = -1;
-  ::unlink(link_.c_str());
+  if (tcp_) {
+    if (listen_ >= 0) ::close(listen_);
+    listen_ = -1;
+  } else {
+    ::unlink(link_.c_str());
+  }
 }
 
-Status PtyPtu::Replug() {
+Status ServedPtu::Replug() {
   HangUp();
   return Open();
 }
 
-PtyPtu::~PtyPtu() { HangUp(); }
+ServedPtu::~ServedPtu() { HangUp(); }
 
 }  // namespace pthead::sim

@@ -4,8 +4,10 @@
 
 #include <fcntl.h>
 #include <grp.h>
+#include <netinet/in.h>
 #include <sched.h>
 #include <sys/mount.h>
+#include <sys/socket.h>
 #include <sys/stat.h>
 #include <sys/un.h>
 
@@ -1046,6 +1048,32 @@ TEST_F(DaemonTest, ARealisticSerialUnitMovesWhereAskedAndCalibrates) {
     EXPECT_DOUBLE_EQ(session["pan_step_deg"].get<double>(), 0.0072);
     EXPECT_EQ(session["views"][1]["tilt_steps"], 389);
   }
+}
+
+// An Ethernet unit (PTU-E46, D48E): the firmware on a loopback TCP port and
+// pan_tilt.device "tcp:127.0.0.1:PORT"; the demo's calibration as over a pty.
+TEST_F(DaemonTest, AnEthernetUnitOverTcpCalibrates) {
+  // A free port: bound, read back and closed; the daemon's firmware takes it.
+  const int probe = ::socket(AF_INET, SOCK_STREAM, 0);
+  sockaddr_in addr{};
+  addr.sin_family = AF_INET;
+  addr.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+  socklen_t len = sizeof addr;
+  ASSERT_EQ(::bind(probe, reinterpret_cast<sockaddr*>(&addr), sizeof addr), 0);
+  ASSERT_EQ(::getsockname(probe, reinterpret_cast<sockaddr*>(&addr), &len), 0);
+  ::close(probe);
+  const std::string device = "tcp:127.0.0.1:" + std::to_string(ntohs(addr.sin_port));
+  json config = SerialConfig(device, 1000);
+  TestDaemon daemon(dir_, config);
+  RpcClient client(daemon.socket());
+  const json status = Result(client, "status");
+  EXPECT_NE(status["pan_tilt"].get<std::string>().find("serial PTU on " + device),
+            std::string::npos)
+      << status.dump();
+  Result(client, "subscribe", {{"topics", {"job"}}});
+  const json done = RunJob(client);
+  ASSERT_EQ(done["state"], "done") << done.dump(2) << daemon.Log();
+  ExpectGroundTruth(done["result"]);
 }
 
 // The unit loses its power in mid-session while the line stays up, in reset

@@ -42,7 +42,7 @@ class SerialPtuTest : public ::testing::Test {
 };
 
 TEST_F(SerialPtuTest, OpensTurnsEchoAndVerboseOffAndReadsTheUnit) {
-  auto ptu = sim::PtyPtu::Start(Firmware(), Link());
+  auto ptu = sim::ServedPtu::Start(Firmware(), Link());
   ASSERT_TRUE(ptu.ok()) << ptu.error().message;
   SerialPtu unit(Config((*ptu)->device()));
   ASSERT_TRUE(unit.Open().ok());
@@ -54,7 +54,7 @@ TEST_F(SerialPtuTest, OpensTurnsEchoAndVerboseOffAndReadsTheUnit) {
 }
 
 TEST_F(SerialPtuTest, MovesAndReportsTheStepsReached) {
-  auto ptu = sim::PtyPtu::Start(Firmware(), Link());
+  auto ptu = sim::ServedPtu::Start(Firmware(), Link());
   ASSERT_TRUE(ptu.ok());
   SerialPtu unit(Config((*ptu)->device()));
   ASSERT_TRUE(unit.Open().ok());
@@ -66,7 +66,7 @@ TEST_F(SerialPtuTest, MovesAndReportsTheStepsReached) {
 }
 
 TEST_F(SerialPtuTest, SetsSpeedAndAccelerationPerAxis) {
-  auto ptu = sim::PtyPtu::Start(Firmware(), Link());
+  auto ptu = sim::ServedPtu::Start(Firmware(), Link());
   ASSERT_TRUE(ptu.ok());
   SerialPtu unit(Config((*ptu)->device()));
   ASSERT_TRUE(unit.Open().ok());
@@ -89,7 +89,7 @@ TEST_F(SerialPtuTest, SetsSpeedAndAccelerationPerAxis) {
 }
 
 TEST_F(SerialPtuTest, LimitsComeBackInTheUnitsOwnWords) {
-  auto ptu = sim::PtyPtu::Start(Firmware(), Link());
+  auto ptu = sim::ServedPtu::Start(Firmware(), Link());
   ASSERT_TRUE(ptu.ok());
   SerialPtu unit(Config((*ptu)->device()));
   ASSERT_TRUE(unit.Open().ok());
@@ -105,7 +105,7 @@ TEST_F(SerialPtuTest, ADroppedALateAndAGarbledReplyAreErrors) {
                               const std::string& words) {
     sim::FirmwareConfig c = Firmware();
     fault(c.faults);
-    auto ptu = sim::PtyPtu::Start(c, Link() + suffix);
+    auto ptu = sim::ServedPtu::Start(c, Link() + suffix);
     ASSERT_TRUE(ptu.ok());
     SerialPtu unit(Config((*ptu)->device()));
     const Status st = unit.Open();
@@ -126,7 +126,7 @@ TEST_F(SerialPtuTest, ADroppedALateAndAGarbledReplyAreErrors) {
 TEST_F(SerialPtuTest, AHangUpMidMoveIsAnErrorAndTheUnitIsReopened) {
   sim::FirmwareConfig c = Firmware();
   c.unit.time_scale = 1;
-  auto ptu = sim::PtyPtu::Start(c, Link());
+  auto ptu = sim::ServedPtu::Start(c, Link());
   ASSERT_TRUE(ptu.ok());
   SerialPtu unit(Config((*ptu)->device()));
   ASSERT_TRUE(unit.Open().ok());
@@ -143,10 +143,47 @@ TEST_F(SerialPtuTest, AHangUpMidMoveIsAnErrorAndTheUnitIsReopened) {
   EXPECT_TRUE(unit.Halt().ok());
 }
 
+// An Ethernet unit (PTU-E46, D48E): the same protocol over TCP, the same
+// handshake, and a dropped connection is a hang-up, reconnected later.
+TEST_F(SerialPtuTest, AnEthernetUnitOverTcpMovesAndIsReconnectedAfterADrop) {
+  auto ptu = sim::ServedPtu::StartTcp(Firmware(), 0);
+  ASSERT_TRUE(ptu.ok()) << ptu.error().message;
+  ASSERT_EQ((*ptu)->device().rfind("tcp:127.0.0.1:", 0), 0u);
+  SerialPtu unit(Config((*ptu)->device()));
+  ASSERT_TRUE(unit.Open().ok());
+  EXPECT_NE(unit.Describe().find("serial PTU on tcp:127.0.0.1:"), std::string::npos);
+  EXPECT_EQ(unit.Limits().pan_max, 3090);
+  ASSERT_TRUE(unit.MoveTo({694, 100}).ok());
+  ASSERT_TRUE(unit.AwaitStopped(std::chrono::milliseconds(5000)).ok());
+  EXPECT_EQ(*unit.Position(), (Steps{694, 100}));
+  (*ptu)->HangUp();
+  const auto gone = unit.Position();
+  ASSERT_FALSE(gone.ok());
+  EXPECT_EQ(gone.error().code, ErrorCode::kDeviceGone) << gone.error().message;
+  const Status refused = unit.Open();  // nobody listens: a message that says what to check
+  ASSERT_FALSE(refused.ok());
+  EXPECT_NE(refused.error().message.find("cannot connect to the PTU at tcp:127.0.0.1:"),
+            std::string::npos)
+      << refused.error().message;
+  ASSERT_TRUE((*ptu)->Replug().ok());
+  auto back = unit.Position();
+  ASSERT_TRUE(back.ok()) << back.error().message;
+  EXPECT_EQ(*back, (Steps{694, 100}));
+}
+
+TEST_F(SerialPtuTest, ATcpDeviceThatIsNotHostAndPortIsRefused) {
+  SerialPtu unit(Config("tcp:nowhere:40x0"));
+  const Status s = unit.Open();
+  ASSERT_FALSE(s.ok());
+  EXPECT_EQ(s.error().code, ErrorCode::kInvalidArgument);
+  EXPECT_EQ(s.error().message,
+            "tcp:nowhere:40x0: expected tcp:HOST:PORT (an Ethernet PTU listens on 4000)");
+}
+
 TEST_F(SerialPtuTest, HaltFromAnotherThreadEndsAWait) {
   sim::FirmwareConfig c = Firmware();
   c.unit.time_scale = 1;  // a 1.5 s move
-  auto ptu = sim::PtyPtu::Start(c, Link());
+  auto ptu = sim::ServedPtu::Start(c, Link());
   ASSERT_TRUE(ptu.ok());
   SerialPtu unit(Config((*ptu)->device()));
   ASSERT_TRUE(unit.Open().ok());
@@ -167,7 +204,7 @@ TEST_F(SerialPtuTest, HaltFromAnotherThreadEndsAWait) {
 TEST_F(SerialPtuTest, EachAxisHasItsOwnResolution) {
   sim::FirmwareConfig c = Firmware();
   c.unit.step = {92.5714 / 3600, 46.2857 / 3600};  // Hamlib's defaults for a FLIR unit
-  auto ptu = sim::PtyPtu::Start(c, Link());
+  auto ptu = sim::ServedPtu::Start(c, Link());
   ASSERT_TRUE(ptu.ok());
   SerialPtu unit(Config((*ptu)->device()));
   ASSERT_TRUE(unit.Open().ok());
@@ -178,7 +215,7 @@ TEST_F(SerialPtuTest, EachAxisHasItsOwnResolution) {
 TEST_F(SerialPtuTest, AUnitLeftInSlavedModeIsPutInImmediateMode) {
   sim::FirmwareConfig c = Firmware();
   c.start_slaved = true;  // it would hold PP/TP until A, and report the old position
-  auto ptu = sim::PtyPtu::Start(c, Link());
+  auto ptu = sim::ServedPtu::Start(c, Link());
   ASSERT_TRUE(ptu.ok());
   SerialPtu unit(Config((*ptu)->device()));
   ASSERT_TRUE(unit.Open().ok());
@@ -191,7 +228,7 @@ TEST_F(SerialPtuTest, AUnitLeftInSlavedModeIsPutInImmediateMode) {
 TEST_F(SerialPtuTest, AMoveThatStopsShortWithoutAHaltIsAMotorFault) {
   sim::FirmwareConfig c = Firmware();
   c.unit.stall_fraction = 0.5;
-  auto ptu = sim::PtyPtu::Start(c, Link());
+  auto ptu = sim::ServedPtu::Start(c, Link());
   ASSERT_TRUE(ptu.ok());
   SerialPtu unit(Config((*ptu)->device()));
   ASSERT_TRUE(unit.Open().ok());
@@ -207,7 +244,7 @@ TEST_F(SerialPtuTest, AMoveThatStopsShortWithoutAHaltIsAMotorFault) {
 TEST_F(SerialPtuTest, APowerUpBannerIsNotTakenForTheReplyToEchoOff) {
   sim::FirmwareConfig c = Firmware();
   c.power_up_ms = 300;  // ED is lost while it powers up, then "Initializing...*"
-  auto ptu = sim::PtyPtu::Start(c, Link());
+  auto ptu = sim::ServedPtu::Start(c, Link());
   ASSERT_TRUE(ptu.ok());
   SerialPtu unit(Config((*ptu)->device()));
   const Status st = unit.Open();
@@ -220,7 +257,7 @@ TEST_F(SerialPtuTest, APowerUpBannerIsNotTakenForTheReplyToEchoOff) {
 TEST_F(SerialPtuTest, AHalfSentCommandIsEndedBeforeEchoOff) {
   sim::FirmwareConfig c = Firmware();
   c.faults.pending = "PP12";  // "ED" would become "PP12ED"
-  auto ptu = sim::PtyPtu::Start(c, Link());
+  auto ptu = sim::ServedPtu::Start(c, Link());
   ASSERT_TRUE(ptu.ok());
   SerialPtu unit(Config((*ptu)->device()));
   const Status st = unit.Open();
@@ -231,7 +268,7 @@ TEST_F(SerialPtuTest, AHalfSentCommandIsEndedBeforeEchoOff) {
 TEST_F(SerialPtuTest, ANetworkedUnitIsNamedAndCanBeSelected) {
   sim::FirmwareConfig c = Firmware();
   c.unit_id = 5;  // answers only while "_5" is selected (manual 7.3.2)
-  auto ptu = sim::PtyPtu::Start(c, Link());
+  auto ptu = sim::ServedPtu::Start(c, Link());
   ASSERT_TRUE(ptu.ok());
   {
     SerialPtu unit(Config((*ptu)->device()));
@@ -254,7 +291,7 @@ TEST_F(SerialPtuTest, ANetworkedUnitIsNamedAndCanBeSelected) {
 TEST_F(SerialPtuTest, LostSynchronyIsAFaultUntilAReset) {
   sim::FirmwareConfig c = Firmware();
   c.faults.lose_sync_at_move = 1;  // PP1000 stops halfway, then "!P"
-  auto ptu = sim::PtyPtu::Start(c, Link());
+  auto ptu = sim::ServedPtu::Start(c, Link());
   ASSERT_TRUE(ptu.ok());
   SerialPtu unit(Config((*ptu)->device()));
   ASSERT_TRUE(unit.Open().ok());
@@ -280,7 +317,7 @@ TEST_F(SerialPtuTest, LostSynchronyIsAFaultUntilAReset) {
 TEST_F(SerialPtuTest, APowerCycleInRdIsAFaultUntilAResetAndTheSpeedsAreSetAgain) {
   sim::FirmwareConfig c = Firmware();
   c.reset_on_power_up = false;
-  auto ptu = sim::PtyPtu::Start(c, Link());
+  auto ptu = sim::ServedPtu::Start(c, Link());
   ASSERT_TRUE(ptu.ok());
   SerialPtu unit(Config((*ptu)->device()));
   OpenSetSpeedsAndMove(unit);
@@ -309,7 +346,7 @@ TEST_F(SerialPtuTest, APowerCycleInRdIsAFaultUntilAResetAndTheSpeedsAreSetAgain)
 // In reset mode RE the unit homes itself as it powers up: nothing to latch,
 // the handshake and the speeds are redone and the next query answers.
 TEST_F(SerialPtuTest, APowerCycleInReRecoversByItself) {
-  auto ptu = sim::PtyPtu::Start(Firmware(), Link());
+  auto ptu = sim::ServedPtu::Start(Firmware(), Link());
   ASSERT_TRUE(ptu.ok());
   SerialPtu unit(Config((*ptu)->device()));
   OpenSetSpeedsAndMove(unit);
@@ -337,7 +374,7 @@ TEST_F(SerialPtuTest, UserLimitsAreKeptAndNeverWidened) {
   sim::FirmwareConfig c = Firmware();
   c.limit_mode = LimitMode::kUser;
   c.user_limits = StepLimits{-1000, 1000, -300, 300};
-  auto ptu = sim::PtyPtu::Start(c, Link());
+  auto ptu = sim::ServedPtu::Start(c, Link());
   ASSERT_TRUE(ptu.ok());
   SerialPtu unit(Config((*ptu)->device()));
   ASSERT_TRUE(unit.Open().ok());
@@ -359,7 +396,7 @@ TEST_F(SerialPtuTest, UserLimitsAreKeptAndNeverWidened) {
 TEST_F(SerialPtuTest, LimitsLeftDisabledAreEnforced) {
   sim::FirmwareConfig c = Firmware();
   c.limit_mode = LimitMode::kDisabled;
-  auto ptu = sim::PtyPtu::Start(c, Link());
+  auto ptu = sim::ServedPtu::Start(c, Link());
   ASSERT_TRUE(ptu.ok());
   SerialPtu unit(Config((*ptu)->device()));
   ASSERT_TRUE(unit.Open().ok());
@@ -371,7 +408,7 @@ TEST_F(SerialPtuTest, LimitsLeftDisabledAreEnforced) {
 TEST_F(SerialPtuTest, AContinuousPanUnitHasNoPanLimits) {
   sim::FirmwareConfig c = Firmware();
   c.continuous_pan = true;
-  auto ptu = sim::PtyPtu::Start(c, Link());
+  auto ptu = sim::ServedPtu::Start(c, Link());
   ASSERT_TRUE(ptu.ok());
   SerialPtu unit(Config((*ptu)->device()));
   ASSERT_TRUE(unit.Open().ok());
@@ -386,7 +423,7 @@ TEST_F(SerialPtuTest, AContinuousPanUnitHasNoPanLimits) {
 TEST_F(SerialPtuTest, HoldPowerLeftOffIsSetToRegularSoTheAxesStayWhereTheyStopped) {
   sim::FirmwareConfig c = Firmware();
   c.hold_power = HoldPower::kOff;
-  auto ptu = sim::PtyPtu::Start(c, Link());
+  auto ptu = sim::ServedPtu::Start(c, Link());
   ASSERT_TRUE(ptu.ok());
   SerialPtu unit(Config((*ptu)->device()));
   ASSERT_TRUE(unit.Open().ok());
@@ -402,7 +439,7 @@ TEST_F(SerialPtuTest, HoldPowerLeftOffIsSetToRegularSoTheAxesStayWhereTheyStoppe
 TEST_F(SerialPtuTest, HoldPowerKeptAsFoundRefusesAUnitWithItOff) {
   sim::FirmwareConfig c = Firmware();
   c.hold_power = HoldPower::kOff;
-  auto ptu = sim::PtyPtu::Start(c, Link());
+  auto ptu = sim::ServedPtu::Start(c, Link());
   ASSERT_TRUE(ptu.ok());
   SerialPtuConfig keep = Config((*ptu)->device());
   keep.hold_power = HoldSetting::kKeep;
@@ -421,7 +458,7 @@ TEST_F(SerialPtuTest, ASpeedOutsideTheUnitsRangeIsRefusedNamingIt) {
   sim::FirmwareConfig c = Firmware();
   c.min_speed_steps_s = 57;
   c.max_speed_steps_s = 1985;
-  auto ptu = sim::PtyPtu::Start(c, Link());
+  auto ptu = sim::ServedPtu::Start(c, Link());
   ASSERT_TRUE(ptu.ok());
   SerialPtu unit(Config((*ptu)->device()));
   ASSERT_TRUE(unit.Open().ok());
@@ -442,7 +479,7 @@ TEST_F(SerialPtuTest, ASlowAxisIsNotTakenForAStalledOne) {
   sim::FirmwareConfig c = Firmware();
   c.unit.time_scale = 1;
   c.unit.pan = {4, 100};  // 4 steps a second
-  auto ptu = sim::PtyPtu::Start(c, Link());
+  auto ptu = sim::ServedPtu::Start(c, Link());
   ASSERT_TRUE(ptu.ok());
   SerialPtu unit(Config((*ptu)->device()));
   ASSERT_TRUE(unit.Open().ok());
@@ -453,7 +490,7 @@ TEST_F(SerialPtuTest, ASlowAxisIsNotTakenForAStalledOne) {
 }
 
 TEST_F(SerialPtuTest, ALateReplyIsNotTakenForTheNextCommandsAnswer) {
-  auto ptu = sim::PtyPtu::Start(Firmware(), Link());
+  auto ptu = sim::ServedPtu::Start(Firmware(), Link());
   ASSERT_TRUE(ptu.ok());
   SerialPtu unit(Config((*ptu)->device()));
   ASSERT_TRUE(unit.Open().ok());
@@ -469,7 +506,7 @@ TEST_F(SerialPtuTest, ALateReplyIsNotTakenForTheNextCommandsAnswer) {
 }
 
 TEST_F(SerialPtuTest, ALateReplyIsNotTakenForAMovesAnswer) {
-  auto ptu = sim::PtyPtu::Start(Firmware(), Link());
+  auto ptu = sim::ServedPtu::Start(Firmware(), Link());
   ASSERT_TRUE(ptu.ok());
   SerialPtu unit(Config((*ptu)->device()));
   ASSERT_TRUE(unit.Open().ok());
@@ -486,7 +523,7 @@ TEST_F(SerialPtuTest, ALateReplyIsNotTakenForAMovesAnswer) {
 }
 
 TEST_F(SerialPtuTest, AStaleReplyDoesNotEndTheWaitForAReset) {
-  auto ptu = sim::PtyPtu::Start(Firmware(), Link());
+  auto ptu = sim::ServedPtu::Start(Firmware(), Link());
   ASSERT_TRUE(ptu.ok());
   SerialPtu unit(Config((*ptu)->device()));
   ASSERT_TRUE(unit.Open().ok());
@@ -499,7 +536,7 @@ TEST_F(SerialPtuTest, AStaleReplyDoesNotEndTheWaitForAReset) {
 TEST_F(SerialPtuTest, AResetFindsTheLimitsAnew) {
   sim::FirmwareConfig c = Firmware();
   c.faults.reset_narrows_steps = 10;
-  auto ptu = sim::PtyPtu::Start(c, Link());
+  auto ptu = sim::ServedPtu::Start(c, Link());
   ASSERT_TRUE(ptu.ok());
   SerialPtu unit(Config((*ptu)->device()));
   ASSERT_TRUE(unit.Open().ok());
@@ -513,7 +550,7 @@ TEST_F(SerialPtuTest, ProfileChangesGetTheirOwnTimeAndWaitForRest) {
   sim::FirmwareConfig c = Firmware();
   c.profile_change_ms = 700;  // longer than a reply's 500 ms
   c.unit.time_scale = 1;
-  auto ptu = sim::PtyPtu::Start(c, Link());
+  auto ptu = sim::ServedPtu::Start(c, Link());
   ASSERT_TRUE(ptu.ok());
   SerialPtu unit(Config((*ptu)->device()));
   ASSERT_TRUE(unit.Open().ok());
@@ -530,7 +567,7 @@ TEST_F(SerialPtuTest, ProfileChangesGetTheirOwnTimeAndWaitForRest) {
 TEST_F(SerialPtuTest, HaltDuringAResetDoesNotWait) {
   sim::FirmwareConfig c = Firmware();
   c.reset_s = 2.0 * c.unit.time_scale;  // 2 s
-  auto ptu = sim::PtyPtu::Start(c, Link());
+  auto ptu = sim::ServedPtu::Start(c, Link());
   ASSERT_TRUE(ptu.ok());
   SerialPtu unit(Config((*ptu)->device()));
   ASSERT_TRUE(unit.Open().ok());

@@ -208,13 +208,13 @@ class Host {
   int fd_ = -1;
 };
 
-class PtyPtuTest : public ::testing::Test {
+class ServedPtuTest : public ::testing::Test {
  protected:
   static std::string Link() { return pthead::test::TestPath(".link").string(); }
 };
 
-TEST_F(PtyPtuTest, ServesTheCommandSetOverAPty) {
-  auto ptu = PtyPtu::Start(Fast(), Link());
+TEST_F(ServedPtuTest, ServesTheCommandSetOverAPty) {
+  auto ptu = ServedPtu::Start(Fast(), Link());
   ASSERT_TRUE(ptu.ok()) << ptu.error().message;
   Host host((*ptu)->device());
   ASSERT_TRUE(host.ok());
@@ -224,11 +224,11 @@ TEST_F(PtyPtuTest, ServesTheCommandSetOverAPty) {
   EXPECT_EQ(host.Read(6, 3000), "*\r\n*\r\n*\r\n*\r\n* 694\r\n* -694\r\n");
 }
 
-TEST_F(PtyPtuTest, FaultsDropGarbleDelayAndHangUp) {
+TEST_F(ServedPtuTest, FaultsDropGarbleDelayAndHangUp) {
   FirmwareConfig c = Fast();
   c.faults.drop_every = 2;
   c.faults.corrupt_every = 3;
-  auto ptu = PtyPtu::Start(c, Link());
+  auto ptu = ServedPtu::Start(c, Link());
   ASSERT_TRUE(ptu.ok());
   Host host((*ptu)->device());
   host.Send("ED ");
@@ -242,7 +242,7 @@ TEST_F(PtyPtuTest, FaultsDropGarbleDelayAndHangUp) {
 
   FirmwareConfig slow = Fast();
   slow.faults.delay_ms = 300;
-  auto late = PtyPtu::Start(slow, Link() + "-late");
+  auto late = ServedPtu::Start(slow, Link() + "-late");
   ASSERT_TRUE(late.ok());
   Host h2((*late)->device());
   h2.Send("ED ");
@@ -251,7 +251,7 @@ TEST_F(PtyPtuTest, FaultsDropGarbleDelayAndHangUp) {
 
   FirmwareConfig drop = Fast();
   drop.faults.hang_up_after = 2;
-  auto gone = PtyPtu::Start(drop, Link() + "-gone");
+  auto gone = ServedPtu::Start(drop, Link() + "-gone");
   ASSERT_TRUE(gone.ok());
   Host h3((*gone)->device());
   h3.Send("ED PP1000 ");
@@ -260,10 +260,10 @@ TEST_F(PtyPtuTest, FaultsDropGarbleDelayAndHangUp) {
   EXPECT_FALSE(std::filesystem::exists((*gone)->device()));
 }
 
-TEST_F(PtyPtuTest, HangsUpMidMoveAndComesBackAtTheSamePath) {
+TEST_F(ServedPtuTest, HangsUpMidMoveAndComesBackAtTheSamePath) {
   FirmwareConfig c = Fast();
   c.unit.time_scale = 1;  // a slow move
-  auto ptu = PtyPtu::Start(c, Link());
+  auto ptu = ServedPtu::Start(c, Link());
   ASSERT_TRUE(ptu.ok());
   {
     Host host((*ptu)->device());
@@ -282,11 +282,11 @@ TEST_F(PtyPtuTest, HangsUpMidMoveAndComesBackAtTheSamePath) {
   EXPECT_GT(std::stol(reply.substr(5)), 0);
 }
 
-TEST_F(PtyPtuTest, AFaultyCableComesBackByItself) {
+TEST_F(ServedPtuTest, AFaultyCableComesBackByItself) {
   FirmwareConfig c = Fast();
   c.faults.hang_up_after = 2;
   c.faults.replug_after_ms = 200;
-  auto ptu = PtyPtu::Start(c, Link());
+  auto ptu = ServedPtu::Start(c, Link());
   ASSERT_TRUE(ptu.ok());
   {
     Host host((*ptu)->device());

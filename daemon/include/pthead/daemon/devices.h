@@ -52,7 +52,7 @@ class Devices {
  private:
   Devices() = default;
   // Destroyed bottom up: the camera borrows the simulated unit.
-  std::unique_ptr<sim::PtyPtu> firmware_;
+  std::unique_ptr<sim::ServedPtu> firmware_;
   std::unique_ptr<drivers::PanTiltUnit> pan_tilt_;
   CameraOpener open_camera_;
   std::unique_ptr<drivers::Camera> camera_;

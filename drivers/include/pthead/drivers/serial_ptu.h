@@ -1,4 +1,6 @@
-// The FLIR / Directed Perception PTU over a serial line (libserial 1.0).
+// The FLIR / Directed Perception PTU over a serial line (libserial 1.0), or
+// an Ethernet unit (PTU-E46, D48E) over TCP: the same ASCII protocol, the
+// same timeouts, and a dropped connection is a hang-up.
 //
 // Open ends any half-received command with a lone delimiter, drains what the
 // unit has to say (a power-up banner, stale replies), selects the unit's
@@ -34,11 +36,9 @@
 #include "pthead/drivers/pan_tilt_unit.h"
 #include "pthead/drivers/ptu_reply.h"
 
-namespace LibSerial {
-class SerialPort;
-}
-
 namespace pthead::drivers {
+
+class PtuLine;
 
 // What the driver does with the axes' hold power at connect: sets regular
 // or low hold, or keeps what it finds, refusing a unit with hold off.
@@ -47,8 +47,8 @@ inline constexpr Named<HoldSetting> kHoldSettingNames[] = {
     {HoldSetting::kRegular, "regular"}, {HoldSetting::kLow, "low"}, {HoldSetting::kKeep, "keep"}};
 
 struct SerialPtuConfig {
-  std::string device;  // /dev/ttyUSB0
-  int baud = 9600;     // 9600, 19200, 38400, 57600 or 115200
+  std::string device;  // /dev/ttyUSB0, or tcp:HOST:PORT for an Ethernet unit
+  int baud = 9600;     // 9600, 19200, 38400, 57600 or 115200 (serial only)
   int unit_id = 0;     // the unit's network id (manual 7.3): 0 for a unit on its own line
   int reply_timeout_ms = 1000;
   int profile_timeout_ms = 10000;  // PS TS PA TA: the unit recomputes its ramps
@@ -121,7 +121,7 @@ class SerialPtu : public PanTiltUnit {
   // its id, and names the one that answers. Needs mu_.
   Error Silent(const std::string& what);
   Status Faulted() const;                  // needs mu_: the latched fault, if any
-  [[nodiscard]] bool LineDropped() const;  // needs mu_: the line hung up (POLLHUP)
+  [[nodiscard]] bool LineDropped() const;  // needs mu_: the line hung up
   void Abandon();                          // needs mu_: drop a port whose line is gone
   Error Gone(const std::string& command, const std::string& why);  // needs mu_: abandons
 
@@ -131,8 +131,8 @@ class SerialPtu : public PanTiltUnit {
   // line_mu_: the port's existence and its writes; held only for a write,
   // never across a wait, so that Halt gets through at once.
   mutable std::mutex line_mu_;
-  std::unique_ptr<LibSerial::SerialPort> port_;
-  int halt_replies_owed_ = 0;  // under line_mu_: halts written, replies not yet read
+  std::unique_ptr<PtuLine> line_;  // the serial port or the TCP stream
+  int halt_replies_owed_ = 0;      // under line_mu_: halts written, replies not yet read
   std::atomic<std::uint64_t> halts_{0};
   bool suspect_ = false;       // a reply timed out: it may still come, so drain first
   std::string fault_;          // a latched lost synchrony or power cycle, cleared by Home

@@ -135,17 +135,22 @@ class PtuFirmware {
   int commands_ = 0, moves_ = 0;
 };
 
-// The firmware served on a pseudo-terminal by a thread. device() is a stable
-// symlink to the pty's slave, so that a hang-up and replug keep the path.
-class PtyPtu {
+// The firmware served by a thread: on a pseudo-terminal, where device() is
+// a stable symlink to the pty's slave (so that a hang-up and replug keep the
+// path), or, as an Ethernet unit, on a TCP port of 127.0.0.1, where device()
+// is "tcp:127.0.0.1:PORT" and one host at a time is served.
+class ServedPtu {
  public:
-  static Result<std::unique_ptr<PtyPtu>> Start(FirmwareConfig config, std::string link_path);
-  ~PtyPtu();
-  PtyPtu(const PtyPtu&) = delete;
-  PtyPtu& operator=(const PtyPtu&) = delete;
+  static Result<std::unique_ptr<ServedPtu>> Start(FirmwareConfig config, std::string link_path);
+  // On 127.0.0.1:`port` (0: a free one, which device() names).
+  static Result<std::unique_ptr<ServedPtu>> StartTcp(FirmwareConfig config, int port);
+  ~ServedPtu();
+  ServedPtu(const ServedPtu&) = delete;
+  ServedPtu& operator=(const ServedPtu&) = delete;
 
   [[nodiscard]] const std::string& device() const { return link_; }
-  // The cable is pulled: the master closes and the link goes.
+  // The cable is pulled: the master closes and the link goes (TCP: the
+  // connection and the listener close).
   void HangUp();
   // Plugged back in: a new pty, the link points to it. The unit keeps its state.
   Status Replug();
@@ -157,9 +162,13 @@ class PtyPtu {
   PtuFirmware& firmware() { return firmware_; }
 
  private:
-  PtyPtu(FirmwareConfig config, std::string link_path);
-  Status Open();     // a pty, the link to it, and the thread that serves it
-  Status OpenPty();  // a pty and the link to it
+  ServedPtu(FirmwareConfig config, std::string link_path);
+  Status Open();        // a pty, the link to it, and the thread that serves it
+  Status OpenPty();     // a pty and the link to it
+  Status OpenListen();  // TCP: the listening socket on port_
+  // TCP: takes a host's connection when there is none; false while none.
+  bool Accept();
+  void Write(const std::string& out);
   void Serve();
   void StopThread();
 
@@ -167,7 +176,10 @@ class PtyPtu {
   FirmwareFaults faults_;
   int power_up_ms_ = 0;
   std::string link_;
-  int master_ = -1;
+  int master_ = -1;  // the pty's master, or the TCP connection (-1: none)
+  bool tcp_ = false;
+  int listen_ = -1;  // TCP: the listening socket
+  int port_ = 0;     // TCP
   std::atomic<bool> stop_{false};
   std::atomic<int> delay_next_ms_{0};
   std::atomic<int> power_cycle_ms_{0};
