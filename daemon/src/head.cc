@@ -346,6 +346,14 @@ void Head::KeepCamera(const std::stop_token& stop) {
         last_frame_.reset();  // a new stream counts its frames anew
         break;
       }
+      if (!started && started.error().code == ErrorCode::kCamera) {
+        // Back, but it cannot stream (the USB bus lacks the bandwidth, say):
+        // status says why, once; the tries go on, as the cause may pass.
+        const std::string why = "it is back but cannot stream: " + started.error().message;
+        std::lock_guard state_lock(mu_);
+        if (state_.camera_gone != why) spdlog::warn("the camera {}", why);
+        state_.camera_gone = why;
+      }
       // Not back yet: try again in a second (a failed open is quick).
       keeper_cv_.wait_for(lock, stop, std::chrono::seconds(1), [] { return false; });
       if (stop.stop_requested()) return;

@@ -150,7 +150,8 @@ Status V4l2Camera::Negotiate() {
 Status V4l2Camera::ChooseFormat() {
   const CameraSettings& want = config_.settings;
   // The formats the device offers.
-  std::vector<std::uint32_t> offered;
+  std::vector<std::uint32_t>& offered = offered_;
+  offered.clear();
   for (std::uint32_t i = 0;; ++i) {
     v4l2_fmtdesc desc{};
     desc.index = i;
@@ -353,6 +354,36 @@ void V4l2Camera::Unmap() {
 Status V4l2Camera::Start() {
   std::lock_guard lock(mu_);
   if (streaming_) return {};
+  Status started = StartStreaming();
+  if (!started && started.error().code == ErrorCode::kCamera && bandwidth_refused_) {
+    return FallBackToMjpg(started.error());
+  }
+  return started;
+}
+
+Status V4l2Camera::FallBackToMjpg(const Error& refused) {
+  bandwidth_refused_ = false;
+  const bool offered =
+      std::find(offered_.begin(), offered_.end(), V4L2_PIX_FMT_MJPEG) != offered_.end();
+  if (!config_.settings.pixel_format.empty() || fourcc_ == V4L2_PIX_FMT_MJPEG || !offered) {
+    return refused;
+  }
+  // MJPG takes a fraction of the bus: the same size and rate, compressed.
+  v4l2_requestbuffers none{};
+  none.type = V4L2_BUF_TYPE_VIDEO_CAPTURE;
+  none.memory = V4L2_MEMORY_MMAP;
+  (void)Xioctl(VIDIOC_REQBUFS, &none);  // count 0 frees them
+  const std::uint32_t was = fourcc_;
+  fourcc_ = V4L2_PIX_FMT_MJPEG;
+  if (Status s = SetFormat(); !s) return refused;
+  if (Status s = SetFrameRate(); !s) return refused;
+  if (Status s = StartStreaming(); !s) return s;
+  notes_ += std::string(notes_.empty() ? "" : "; ") +
+            "MJPG: the USB bus lacked the bandwidth for " + FourccName(was);
+  return {};
+}
+
+Status V4l2Camera::StartStreaming() {
   v4l2_requestbuffers req{};
   req.count = static_cast<std::uint32_t>(config_.settings.buffers);
   req.type = V4L2_BUF_TYPE_VIDEO_CAPTURE;
@@ -392,6 +423,20 @@ Status V4l2Camera::Start() {
   if (Xioctl(VIDIOC_STREAMON, &type) < 0) {
     const int err = errno;
     Unmap();
+    if (err == ENOSPC) {
+      // The host controller could not reserve the isochronous bandwidth
+      // (xHCI: "Not enough bandwidth for new device state"): not a disk.
+      bandwidth_refused_ = true;
+      char rate[32];
+      std::snprintf(rate, sizeof rate, "%g", fps_);
+      return Fail(ErrorCode::kCamera,
+                  "not enough USB bandwidth for " + std::to_string(width_) + "x" +
+                      std::to_string(height_) + " " + FourccName(fourcc_) + " at " + rate +
+                      " fps (VIDIOC_STREAMON said ENOSPC, \"No space left on device\", which is "
+                      "about the USB bus, not a disk): use MJPG (camera.pixel_format), a lower "
+                      "resolution or frame rate, or another USB port, on a bus of its own",
+                  0);
+    }
     return Fail(ErrorCode::kCamera, "cannot start streaming", err);
   }
   streaming_ = true;

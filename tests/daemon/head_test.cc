@@ -86,6 +86,35 @@ TEST(Head, AV4l2CameraThatGoesAwayIsClosedAndOpenedAgainWhenItIsBack) {
   EXPECT_EQ((*head)->DescribeCamera(), "v4l2 /dev/video7 (Fake Camera) 640x480 GREY 100 fps");
 }
 
+// Plugged back into a bus without the bandwidth for the format asked for:
+// status says so in words that point at the bus, and the keeper goes on
+// trying until the bandwidth is there.
+TEST(Head, ACameraBackWithoutTheUsbBandwidthSaysSoAndIsTriedAgain) {
+  test::FakeV4l2Config c;
+  c.formats = {V4L2_PIX_FMT_YUYV, V4L2_PIX_FMT_MJPEG};
+  auto fake = std::make_shared<test::FakeV4l2>(c);
+  Config config = V4l2Head();
+  config.camera.settings.pixel_format = "YUYV";  // asked for: no fallback to MJPG
+  auto devices = Devices::Open(config, fake);
+  ASSERT_TRUE(devices.ok()) << devices.error().message;
+  auto head = Head::Start(std::move(*devices), config);
+  ASSERT_TRUE(head.ok()) << head.error().message;
+  auto lease = (*head)->Acquire({Activity::kCapture});
+  ASSERT_TRUE(lease.ok());
+  ASSERT_TRUE((*head)->FrameAfter(*lease, drivers::MonotonicNowNs(), 1s).ok());
+  fake->Unplug();
+  EXPECT_FALSE((*head)->FrameAfter(*lease, drivers::MonotonicNowNs(), 1s).ok());
+  fake->LimitBandwidthToMjpeg(true);
+  fake->Replug();
+  ASSERT_TRUE(Within(3s, [&] {
+    return (*head)->State().camera_gone.find("not enough USB bandwidth") != std::string::npos;
+  })) << (*head)->State().camera_gone;
+  EXPECT_NE((*head)->State().camera_gone.find("it is back but cannot stream"), std::string::npos);
+  fake->LimitBandwidthToMjpeg(false);
+  ASSERT_TRUE(Within(3s, [&] { return (*head)->State().camera_gone.empty(); }));
+  EXPECT_TRUE((*head)->FrameAfter(*lease, drivers::MonotonicNowNs(), 1s).ok());
+}
+
 // A stop and a move that cross: however close the stop comes before the
 // move, the move does not start, until the lease's holder resumes.
 TEST(Head, AStopRefusesTheLeasesMovesUntilItResumes) {

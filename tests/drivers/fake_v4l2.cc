@@ -81,6 +81,11 @@ void FakeV4l2::Unplug() {
   unplugged_ = true;
 }
 
+void FakeV4l2::LimitBandwidthToMjpeg(bool limited) {
+  std::lock_guard lock(mu_);
+  config_.bandwidth_for_mjpeg_only = limited;
+}
+
 void FakeV4l2::Replug() {
   std::lock_guard lock(mu_);
   unplugged_ = false;
@@ -392,6 +397,7 @@ int FakeV4l2::Ioctl(int fd, unsigned long request, void* arg) {
     }
     case VIDIOC_STREAMON:
       if (other_owner || bufs_.empty()) return Fail(EINVAL);
+      if (config_.bandwidth_for_mjpeg_only && fourcc_ != V4L2_PIX_FMT_MJPEG) return Fail(ENOSPC);
       if (!streaming_) {
         streaming_ = true;
         stream_start_ns_ = drivers::MonotonicNowNs();

@@ -44,6 +44,9 @@ struct FakeV4l2Config {
   int corrupt_jpeg_every = 0;     // every n-th MJPEG frame does not decode
   int jpeg_claims_side = 0;       // MJPEG frames' headers claim this many pixels a side
   bool multi_planar = false;      // V4L2_CAP_VIDEO_CAPTURE_MPLANE only
+  // The USB bus has bandwidth for compressed video only: STREAMON of any
+  // other format fails with ENOSPC, as xHCI's and EHCI's reservation does.
+  bool bandwidth_for_mjpeg_only = false;
 };
 
 class FakeV4l2 : public drivers::V4l2Io {
@@ -66,6 +69,8 @@ class FakeV4l2 : public drivers::V4l2Io {
   // frame count from 0.
   void Unplug();
   void Replug();
+  // From now on the bus has bandwidth for MJPG only (or again for all).
+  void LimitBandwidthToMjpeg(bool limited);
 
   int OpenFds() const;
   int Mapped() const;

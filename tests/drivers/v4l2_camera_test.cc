@@ -392,6 +392,38 @@ TEST(V4l2Camera, ReadsUyvyAndTenAndTwelveBitGrey) {
   }
 }
 
+// A USB bus without the bandwidth: STREAMON says ENOSPC, "No space left on
+// device", which sends people to their disks. The message says what it is;
+// without camera.pixel_format the driver falls back to MJPG.
+TEST(V4l2Camera, WithoutTheUsbBandwidthItSaysSoAndFallsBackToMjpg) {
+  FakeV4l2Config c;
+  c.formats = {V4L2_PIX_FMT_YUYV, V4L2_PIX_FMT_MJPEG};
+  c.bandwidth_for_mjpeg_only = true;
+  auto fake = std::make_shared<FakeV4l2>(c);
+  auto camera = OpenOrDie(fake);
+  ASSERT_TRUE(camera);
+  EXPECT_EQ(camera->PixelFormat(), "YUYV");
+  ASSERT_TRUE(camera->Start().ok());
+  EXPECT_EQ(camera->PixelFormat(), "MJPG");
+  EXPECT_NE(camera->Describe().find("MJPG: the USB bus lacked the bandwidth for YUYV"),
+            std::string::npos)
+      << camera->Describe();
+  auto frame = camera->FrameAfter(MonotonicNowNs(), 2s);
+  ASSERT_TRUE(frame.ok()) << frame.error().message;
+  EXPECT_EQ(frame->image.cols, 640);
+
+  // Asked for YUYV by name: no fallback, and the words that help.
+  auto asked = OpenOrDie(std::make_shared<FakeV4l2>(c), Settings(640, 480, "YUYV"));
+  ASSERT_TRUE(asked);
+  const Status refused = asked->Start();
+  ASSERT_FALSE(refused.ok());
+  EXPECT_EQ(refused.error().message,
+            "/dev/video7: not enough USB bandwidth for 640x480 YUYV at 100 fps (VIDIOC_STREAMON "
+            "said ENOSPC, \"No space left on device\", which is about the USB bus, not a disk): "
+            "use MJPG (camera.pixel_format), a lower resolution or frame rate, or another USB "
+            "port, on a bus of its own");
+}
+
 TEST(V4l2Camera, AMultiPlanarDeviceIsRefusedClearly) {
   FakeV4l2Config fc;
   fc.multi_planar = true;

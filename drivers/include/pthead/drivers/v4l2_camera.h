@@ -94,6 +94,12 @@ class V4l2Camera : public Camera {
                                            std::int64_t period_ns) const;
   Result<cv::Mat> Convert(const Buffer& buffer, std::size_t used) const;
   void Unmap();
+  // The buffers mapped and queued, and STREAMON; needs mu_.
+  Status StartStreaming();
+  // After STREAMON's ENOSPC (the USB bus lacks the bandwidth): MJPG in place
+  // of an uncompressed format the config did not ask for, else the error.
+  Status FallBackToMjpg(const Error& refused);
+  std::vector<std::uint32_t> offered_;  // the formats the device lists
 
   V4l2CameraConfig config_;
   std::shared_ptr<V4l2Io> io_;
@@ -109,6 +115,7 @@ class V4l2Camera : public Camera {
   std::string notes_;               // for Describe: controls the device kept otherwise
   std::mutex mu_;
   bool streaming_ = false;
+  bool bandwidth_refused_ = false;  // the last STREAMON failed with ENOSPC
   std::vector<Buffer> buffers_;
 };
 

@@ -116,10 +116,11 @@ class PtuFirmware {
   SimPanTiltUnit unit_;
   std::string pending_;
   bool echo_ = true, verbose_ = true, slaved_ = false;
-  drivers::LimitMode limit_mode_;
+  // Atomic: read by tests (limit_mode(), hold_power()) while the firmware serves.
+  std::atomic<drivers::LimitMode> limit_mode_;
   drivers::StepLimits user_limits_;
   bool continuous_pan_;
-  drivers::HoldPower hold_[2];
+  std::atomic<drivers::HoldPower> hold_[2];
   long speed_[2], accel_[2];
   bool watch_limit_[2] = {false, false};
   drivers::StepLimits limits_;
