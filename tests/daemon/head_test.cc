@@ -25,6 +25,21 @@ Config V4l2Head() {
   return config;
 }
 
+// The head on the fake V4L2 camera (and the simulated unit), a first frame taken.
+Result<std::unique_ptr<Head>> V4l2HeadStreaming(const Config& config,
+                                                const std::shared_ptr<test::FakeV4l2>& fake) {
+  auto devices = Devices::Open(config, fake);
+  if (!devices) return devices.error();
+  auto head = Head::Start(std::move(*devices), config);
+  if (!head) return head.error();
+  auto lease = (*head)->Acquire({Activity::kCapture});
+  if (!lease) return lease.error();
+  if (auto frame = (*head)->FrameAfter(*lease, drivers::MonotonicNowNs(), 1s); !frame) {
+    return frame.error();
+  }
+  return head;
+}
+
 // The head on the simulated devices, four times as fast.
 Result<std::unique_ptr<Head>> FastSimHead() {
   auto c = LoadConfig(std::string(PTHEAD_SOURCE_DIR) + "/config/sim-head.json");
@@ -50,13 +65,10 @@ bool Within(std::chrono::milliseconds limit, F done) {
 TEST(Head, AV4l2CameraThatGoesAwayIsClosedAndOpenedAgainWhenItIsBack) {
   auto fake = std::make_shared<test::FakeV4l2>(test::FakeV4l2Config{});
   const Config config = V4l2Head();
-  auto devices = Devices::Open(config, fake);
-  ASSERT_TRUE(devices.ok()) << devices.error().message;
-  auto head = Head::Start(std::move(*devices), config);
+  auto head = V4l2HeadStreaming(config, fake);
   ASSERT_TRUE(head.ok()) << head.error().message;
   auto lease = (*head)->Acquire({Activity::kCapture});
   ASSERT_TRUE(lease.ok());
-  ASSERT_TRUE((*head)->FrameAfter(*lease, drivers::MonotonicNowNs(), 1s).ok());
   EXPECT_TRUE((*head)->State().camera_gone.empty());
 
   fake->Unplug();
@@ -95,13 +107,10 @@ TEST(Head, ACameraBackWithoutTheUsbBandwidthSaysSoAndIsTriedAgain) {
   auto fake = std::make_shared<test::FakeV4l2>(c);
   Config config = V4l2Head();
   config.camera.settings.pixel_format = "YUYV";  // asked for: no fallback to MJPG
-  auto devices = Devices::Open(config, fake);
-  ASSERT_TRUE(devices.ok()) << devices.error().message;
-  auto head = Head::Start(std::move(*devices), config);
+  auto head = V4l2HeadStreaming(config, fake);
   ASSERT_TRUE(head.ok()) << head.error().message;
   auto lease = (*head)->Acquire({Activity::kCapture});
   ASSERT_TRUE(lease.ok());
-  ASSERT_TRUE((*head)->FrameAfter(*lease, drivers::MonotonicNowNs(), 1s).ok());
   fake->Unplug();
   EXPECT_FALSE((*head)->FrameAfter(*lease, drivers::MonotonicNowNs(), 1s).ok());
   fake->LimitBandwidthToMjpeg(true);
