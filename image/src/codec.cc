@@ -128,6 +128,7 @@ struct JpegError {
   jpeg_error_mgr mgr;
   std::jmp_buf jump;
   char message[JMSG_LENGTH_MAX];
+  char warning[JMSG_LENGTH_MAX];  // the first of mgr.num_warnings
 };
 
 void JpegExit(j_common_ptr cinfo) {
@@ -135,7 +136,14 @@ void JpegExit(j_common_ptr cinfo) {
   (*cinfo->err->format_message)(cinfo, e->message);
   std::longjmp(e->jump, 1);
 }
-void JpegSilence(j_common_ptr, int) {}
+// Level -1 is a warning about the data: libjpeg decodes on, and fills
+// what a truncated frame lacks with grey ("Premature end of JPEG file").
+// It is kept, so that such an image is refused; the trace levels are not.
+void JpegWarning(j_common_ptr cinfo, int level) {
+  if (level >= 0) return;
+  auto* e = reinterpret_cast<JpegError*>(cinfo->err);
+  if (cinfo->err->num_warnings++ == 0) (*cinfo->err->format_message)(cinfo, e->warning);
+}
 
 bool JpegStart(jpeg_decompress_struct* cinfo, JpegError* err, std::string_view data, bool grey,
                int* type) {
@@ -166,7 +174,7 @@ Result<cv::Mat> DecodeJpeg(std::string_view data, bool grey, std::int64_t max_pi
   JpegError err{};
   cinfo.err = jpeg_std_error(&err.mgr);
   err.mgr.error_exit = JpegExit;
-  err.mgr.emit_message = JpegSilence;
+  err.mgr.emit_message = JpegWarning;
   int type = 0;
   cv::Mat image;
   std::vector<unsigned char*> rows;
@@ -181,6 +189,10 @@ Result<cv::Mat> DecodeJpeg(std::string_view data, bool grey, std::int64_t max_pi
   jpeg_destroy_decompress(&cinfo);
   if (!bounded) return bounded.error();
   if (!ok) return Bad(std::string("a damaged JPEG (") + err.message + ")");
+  if (err.mgr.num_warnings > 0) {
+    return Bad(std::string("a truncated or damaged JPEG (") + err.warning +
+               "): its missing part would decode as grey");
+  }
   return image;
 }
 

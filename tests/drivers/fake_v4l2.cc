@@ -165,6 +165,10 @@ void FakeV4l2::Fill(Buf& b, std::uint32_t k) {
         (k + 1) % static_cast<std::uint32_t>(config_.corrupt_jpeg_every) == 0) {
       jpeg.erase(jpeg.begin(), jpeg.begin() + 64);  // its first packet lost on the bus
     }
+    if (config_.truncate_jpeg_every > 0 &&
+        (k + 1) % static_cast<std::uint32_t>(config_.truncate_jpeg_every) == 0) {
+      jpeg.resize(jpeg.size() * 2 / 3);  // its last packets lost: no EOI
+    }
     if (config_.jpeg_claims_side > 0) {  // a hostile device: the frame header lies
       for (size_t i = 0; i + 8 < jpeg.size(); ++i) {
         if (jpeg[i] == 0xff && jpeg[i + 1] == 0xc0) {  // SOF0: length, precision, height, width

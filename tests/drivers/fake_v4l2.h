@@ -42,6 +42,7 @@ struct FakeV4l2Config {
   bool exposure_absolute = true;  // else only V4L2_CID_EXPOSURE (device units)
   int exposure_step = 1;          // S_CTRL rounds to this step, as v4l2-ctrls does
   int corrupt_jpeg_every = 0;     // every n-th MJPEG frame does not decode
+  int truncate_jpeg_every = 0;    // every n-th MJPEG frame ends early (its last packets lost)
   int jpeg_claims_side = 0;       // MJPEG frames' headers claim this many pixels a side
   bool multi_planar = false;      // V4L2_CAP_VIDEO_CAPTURE_MPLANE only
   // The USB bus has bandwidth for compressed video only: STREAMON of any

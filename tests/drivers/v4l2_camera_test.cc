@@ -341,6 +341,27 @@ TEST(V4l2Camera, AFrameThatDoesNotDecodeIsDroppedAndTheWaitGoesOn) {
   EXPECT_NE(none.error().message.find("did not decode"), std::string::npos) << none.error().message;
 }
 
+// A frame whose last packets were lost decodes, but with its bottom grey:
+// libjpeg only warns ("Premature end of JPEG file"). Such a frame is dropped.
+TEST(V4l2Camera, ATruncatedJpegFrameIsDroppedNotDecodedWithAGreyBottom) {
+  FakeV4l2Config fc;
+  fc.formats = {V4L2_PIX_FMT_MJPEG};
+  fc.truncate_jpeg_every = 2;
+  auto fake = std::make_shared<FakeV4l2>(fc);
+  auto camera = OpenOrDie(fake);
+  ASSERT_TRUE(camera);
+  ASSERT_TRUE(camera->Start().ok());
+  for (int i = 0; i < 4; ++i) {
+    auto frame = camera->FrameAfter(MonotonicNowNs(), 1s);
+    ASSERT_TRUE(frame.ok()) << frame.error().message;
+    EXPECT_EQ(frame->sequence % 2, 0u) << "only whole frames";
+    // The last row is the pattern, not the decoder's grey fill.
+    const int y = frame->image.rows - 1;
+    EXPECT_NEAR(frame->image.at<std::uint8_t>(y, 5),
+                FakeV4l2::Pattern(static_cast<std::uint32_t>(frame->sequence), 5, y), 8);
+  }
+}
+
 TEST(V4l2Camera, ASizeAboveMaxPixelsIsRefused) {
   auto fake = std::make_shared<FakeV4l2>(FakeV4l2Config{});
   V4l2CameraConfig config = Settings();

@@ -91,6 +91,13 @@ TEST(Codec, DamagedFilesAreErrorsThatSaySo) {
   EXPECT_FALSE(Decode(corrupt).ok());
   const std::string jpeg = Encoded(".jpg", Noise(CV_8UC1, 7));
   EXPECT_FALSE(Decode(jpeg.substr(0, 30)).ok());
+  // Cut after its header: libjpeg decodes on with a grey bottom, and warns.
+  for (const auto& cut : {Decode(jpeg.substr(0, jpeg.size() * 2 / 3)),
+                          DecodeJpegGrey(jpeg.substr(0, jpeg.size() * 2 / 3))}) {
+    ASSERT_FALSE(cut.ok());
+    EXPECT_EQ(cut.error().message.rfind("a truncated or damaged JPEG (", 0), 0u)
+        << cut.error().message;
+  }
   EXPECT_FALSE(Decode("P5\n2 2\n255\n\x01").ok());   // ends early
   EXPECT_FALSE(Decode("P5\n2 2\n70000\n").ok());     // maxval
   EXPECT_FALSE(Decode("P5\n-2 2\n255\n0000").ok());  // width
