@@ -188,6 +188,15 @@ Status OptionalInteger(const nlohmann::json& j, std::string_view key, std::strin
   return {};
 }
 
+Status OptionalBool(const nlohmann::json& j, std::string_view key, std::string_view where,
+                    bool* out) {
+  if (!j.is_object() || !j.contains(std::string(key))) return {};
+  const nlohmann::json& m = j[std::string(key)];
+  if (!m.is_boolean()) return Invalid(MemberPath(where, key), "true or false", m);
+  *out = m.get<bool>();
+  return {};
+}
+
 Result<const nlohmann::json*> Member(const nlohmann::json& j, std::string_view key,
                                      std::string_view where) {
   if (!j.is_object()) return Invalid(where, "an object", j);

@@ -131,7 +131,7 @@ Status ReadCamera(const json& cam, const std::string& w, CameraConfig* c) {
   if (auto st = json_io::OnlyKnownMembers(
           cam, w,
           {"driver", "device", "device_id", "address", "trigger", "pixel_format", "width", "height",
-           "buffers", "max_pixels", "fps", "exposure_us", "gain", "latency_ms"});
+           "buffers", "max_pixels", "fps", "exposure_us", "exposure_auto", "gain", "latency_ms"});
       !st) {
     return st;
   }
@@ -174,6 +174,9 @@ Status ReadCamera(const json& cam, const std::string& w, CameraConfig* c) {
       if (auto st = json_io::OptionalNumber(cam, key, w, 0, hi, &v); !st) return st.error();
       *out = v;
     }
+  }
+  if (auto st = json_io::OptionalBool(cam, "exposure_auto", w, &cs.exposure_auto); !st) {
+    return st.error();
   }
   if (c->driver == "v4l2" && c->device.empty()) {
     return MakeError(ErrorCode::kParse, w + ".device: missing (required by the v4l2 driver)");

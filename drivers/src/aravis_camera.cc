@@ -193,7 +193,7 @@ std::string AravisCamera::Name() const {
 
 std::string AravisCamera::Describe() const {
   char fps[32];
-  std::snprintf(fps, sizeof fps, "%.4g", fps_);
+  std::snprintf(fps, sizeof fps, "%.4g", fps_.load());
   std::string format = "?";
   for (const Format& f : kFormats) {
     if (f.pfnc == pixel_format_) format = f.name;
@@ -357,10 +357,14 @@ Status AravisCamera::ConfigureControls() {
       return s;
     }
   }
+  // Automatic exposure changes the exposure between views (and the frame's
+  // age with it): off, as in the V4L2 driver, unless the config asks for it.
+  if (!want.exposure_auto && arv_camera_is_exposure_auto_available(cam, nullptr)) {
+    GError* error = nullptr;
+    arv_camera_set_exposure_time_auto(cam, ARV_AUTO_OFF, &error);
+    if (error != nullptr) return Failed(Name(), "cannot turn its automatic exposure off", error);
+  }
   if (want.exposure_us) {
-    if (arv_camera_is_exposure_auto_available(cam, nullptr)) {
-      arv_camera_set_exposure_time_auto(cam, ARV_AUTO_OFF, nullptr);
-    }
     if (Status s = SetBounded(cam, Name(), "exposure", *want.exposure_us,
                               arv_camera_is_exposure_time_available,
                               arv_camera_get_exposure_time_bounds, arv_camera_set_exposure_time);
@@ -378,11 +382,18 @@ Status AravisCamera::ConfigureControls() {
       return s;
     }
   }
+  return ReadExposureAndRate();
+}
+
+Status AravisCamera::ReadExposureAndRate() {
+  ArvCamera* cam = h_->camera;
   GError* error = nullptr;
-  fps_ = arv_camera_get_frame_rate(cam, &error);
+  const double fps = arv_camera_get_frame_rate(cam, &error);
   if (error != nullptr) return Failed(Name(), "cannot read its frame rate", error);
-  exposure_us_ = arv_camera_get_exposure_time(cam, &error);
+  const double exposure_us = arv_camera_get_exposure_time(cam, &error);
   if (error != nullptr) return Failed(Name(), "cannot read its exposure time", error);
+  fps_ = fps;
+  exposure_us_ = exposure_us;
   return {};
 }
 
@@ -578,6 +589,10 @@ Result<Frame> AravisCamera::FrameAfter(std::int64_t after_ns, std::chrono::milli
     return MakeError(ErrorCode::kCamera, Name() + ": is not streaming; call Start first");
   }
   const std::int64_t deadline = MonotonicNowNs() + timeout.count() * 1'000'000;
+  // Read back now: an exposure left automatic, or a rate the bandwidth
+  // limits, changes after Configure, and a frame must not pass for fresher
+  // than it is.
+  if (Status s = ReadExposureAndRate(); !s) return s.error();
   const auto lead_ns = static_cast<std::int64_t>(exposure_us_ * 1000 + (fps_ > 0 ? 1e9 / fps_ : 0) +
                                                  config_.settings.latency_ms.value_or(0) * 1e6);
   std::int64_t triggered_ns = 0;

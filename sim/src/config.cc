@@ -147,9 +147,7 @@ Status FirmwareFromJson(const nlohmann::json& j, const std::string& w, FirmwareC
   for (auto [key, out] : {std::pair{"start_slaved", &c->start_slaved},
                           std::pair{"reset_on_power_up", &c->reset_on_power_up},
                           std::pair{"continuous_pan", &c->continuous_pan}}) {
-    if (!j.contains(key)) continue;
-    if (!j[key].is_boolean()) return json_io::Invalid(w + "." + key, "true or false", j[key]);
-    *out = j[key].get<bool>();
+    if (Status st = json_io::OptionalBool(j, key, w, out); !st) return st;
   }
   auto faults = Object(
       j, "faults", w,

@@ -164,6 +164,27 @@ TEST_F(AravisCameraTest, FreeRunningDrainsTheStreamAndKeepsTheNewestFrame) {
       << none.error().message;
 }
 
+// Free running, the exposure changes after Configure (an automatic exposure
+// that raised it, here written into the fake): a frame's age is reckoned
+// with the exposure it has now, never the one read at open.
+TEST_F(AravisCameraTest, FreeRunningReckonsAFramesAgeWithTheExposureItHasNow) {
+  AravisCameraConfig c = Config();
+  c.trigger = "free";
+  auto camera = AravisCamera::Open(c);
+  ASSERT_TRUE(camera.ok()) << camera.error().message;
+  EXPECT_DOUBLE_EQ((*camera)->ExposureUs(), 2000);
+  ASSERT_TRUE((*camera)->Start().ok());
+  ASSERT_TRUE(arv_fake_camera_write_register(arv_gv_fake_camera_get_fake_camera(fake_),
+                                             ARV_FAKE_CAMERA_REGISTER_EXPOSURE_TIME_US, 15000));
+  auto frame = (*camera)->FrameAfter(0, 2s);
+  const std::int64_t now = MonotonicNowNs();
+  ASSERT_TRUE(frame.ok()) << frame.error().message;
+  EXPECT_DOUBLE_EQ((*camera)->ExposureUs(), 15000);
+  // At least the new exposure and a frame period (20 ms) before its arrival.
+  EXPECT_GE(now - frame->exposure_start_ns, 35'000'000)
+      << "taken as " << static_cast<double>(now - frame->exposure_start_ns) / 1e6 << " ms old";
+}
+
 TEST_F(AravisCameraTest, SettingErrorsNameTheSetting) {
   AravisCameraConfig c = Config();
   c.settings.exposure_us = 1e9;

@@ -62,6 +62,9 @@ Status OptionalNumber(const nlohmann::json& j, std::string_view key, std::string
                       double lo, double hi, double* out);
 Status OptionalInteger(const nlohmann::json& j, std::string_view key, std::string_view where,
                        long lo, long hi, int* out);
+// Optional member `key` of object `j`, true or false, into *out when present.
+Status OptionalBool(const nlohmann::json& j, std::string_view key, std::string_view where,
+                    bool* out);
 // Optional member `key` of object `j`, one of `table`'s names, into *out
 // when present: "<where>.<key>: expected "a", "b" or "c", got ...".
 template <typename E, size_t N>

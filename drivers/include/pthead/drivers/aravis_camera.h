@@ -66,7 +66,7 @@ class AravisCamera : public Camera {
   [[nodiscard]] int Width() const { return width_; }
   [[nodiscard]] int Height() const { return height_; }
   [[nodiscard]] double Fps() const { return fps_; }
-  [[nodiscard]] double ExposureUs() const { return exposure_us_; }
+  [[nodiscard]] double ExposureUs() const { return exposure_us_; }  // as last read back
   [[nodiscard]] bool Mono16() const { return mono16_; }
   [[nodiscard]] bool SoftwareTrigger() const { return software_trigger_; }
 
@@ -76,9 +76,10 @@ class AravisCamera : public Camera {
   // The config's pixel format, region, controls and trigger, in that order
   // (each step its own function).
   Status Configure();
-  Status ConfigureFormat();    // model_, pixel_format_, mono16_
-  Status ConfigureRegion();    // width_, height_
-  Status ConfigureControls();  // frame rate, exposure, gain; fps_, exposure_us_
+  Status ConfigureFormat();      // model_, pixel_format_, mono16_
+  Status ConfigureRegion();      // width_, height_
+  Status ConfigureControls();    // exposure auto off, frame rate, exposure, gain
+  Status ReadExposureAndRate();  // fps_, exposure_us_ as the camera has them now
   Status ConfigureTrigger();
   // FrameAfter's steps, under mu_.
   [[nodiscard]] Error Gone() const;  // the camera stopped answering
@@ -97,7 +98,8 @@ class AravisCamera : public Camera {
   std::atomic<bool> lost_{false};
   std::string model_;
   int width_ = 0, height_ = 0;
-  double fps_ = 0, exposure_us_ = 0;
+  // Read back at each frame (under mu_), read by the accessors from any thread.
+  std::atomic<double> fps_{0}, exposure_us_{0};
   bool mono16_ = false;
   std::uint32_t pixel_format_ = 0;
   bool software_trigger_ = false;

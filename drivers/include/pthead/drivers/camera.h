@@ -27,6 +27,7 @@ struct CameraSettings {
   double fps = 0;            // 0: the device's current rate
   std::string pixel_format;  // empty: the best the device offers
   std::optional<double> exposure_us;
+  bool exposure_auto = false;  // leave the device's automatic exposure on (else it is turned off)
   std::optional<double> gain;
   int buffers = 4;  // streaming buffers (V4L2) or the Aravis buffer pool
   // A size negotiated above this many pixels is refused: every frame, and
