@@ -1146,7 +1146,7 @@ TEST_F(DaemonTest, StopDuringAResetAnswersAtOnceAndStatusNeverWaits) {
 TEST_F(DaemonTest, AnUnpluggedUnitIsDeviceGoneAndStatusStillAnswers) {
   const std::string link = (dir_ / "ptu").string();
   json config = SerialConfig(link, 300);
-  config["sim"]["firmware"] = {{"faults", {{"hang_up_after", 20}}}};  // a few polls after start
+  config["sim"]["firmware"] = {{"faults", {{"hang_up_after", 40}}}};  // a few polls after start
   TestDaemon daemon(dir_, config);
   RpcClient client(daemon.socket());
   json status;

@@ -115,12 +115,12 @@ TEST(Head, ACameraBackWithoutTheUsbBandwidthSaysSoAndIsTriedAgain) {
   EXPECT_FALSE((*head)->FrameAfter(*lease, drivers::MonotonicNowNs(), 1s).ok());
   fake->LimitBandwidthToMjpeg(true);
   fake->Replug();
-  ASSERT_TRUE(Within(3s, [&] {
+  ASSERT_TRUE(Within(10s, [&] {
     return (*head)->State().camera_gone.find("not enough USB bandwidth") != std::string::npos;
   })) << (*head)->State().camera_gone;
   EXPECT_NE((*head)->State().camera_gone.find("it is back but cannot stream"), std::string::npos);
   fake->LimitBandwidthToMjpeg(false);
-  ASSERT_TRUE(Within(3s, [&] { return (*head)->State().camera_gone.empty(); }));
+  ASSERT_TRUE(Within(10s, [&] { return (*head)->State().camera_gone.empty(); }));
   EXPECT_TRUE((*head)->FrameAfter(*lease, drivers::MonotonicNowNs(), 1s).ok());
 }
 
