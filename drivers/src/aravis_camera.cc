@@ -200,7 +200,8 @@ std::string AravisCamera::Describe() const {
   }
   return "aravis " + (config_.address.empty() ? config_.device_id : config_.address) + " (" +
          model_ + ") " + std::to_string(width_) + "x" + std::to_string(height_) + " " + format +
-         " " + fps + " fps" + (software_trigger_ ? ", software trigger" : ", free running");
+         " " + fps + " fps" + (software_trigger_ ? ", software trigger" : ", free running") +
+         (leftovers_.empty() ? "" : "; reset what was left set: " + leftovers_);
 }
 
 Result<std::unique_ptr<AravisCamera>> AravisCamera::Open(AravisCameraConfig config) {
@@ -286,6 +287,7 @@ Status SetBounded(ArvCamera* cam, const std::string& camera, const char* name, d
 
 Status AravisCamera::Configure() {
   if (Status s = ConfigureFormat(); !s) return s;
+  if (Status s = ResetLeftovers(); !s) return s;
   if (Status s = ConfigureRegion(); !s) return s;
   if (Status s = ConfigureControls(); !s) return s;
   return ConfigureTrigger();
@@ -315,6 +317,47 @@ Status AravisCamera::ConfigureFormat() {
   pixel_format_ = f->pfnc;
   mono16_ = f->pfnc == ARV_PIXEL_FORMAT_MONO_16 || f->pfnc == ARV_PIXEL_FORMAT_MONO_12 ||
             f->pfnc == kMono12p;
+  return {};
+}
+
+Status AravisCamera::ResetLeftovers() {
+  // What another program may have left set: binning and decimation change
+  // the pixel a calibration measures in, a reversed image its axes, and
+  // chunk data leaves Aravis 0.8 no image in the buffer ("0x0 frame"). Each
+  // is set back to the sensor's plain image where the camera has it; what
+  // was reset is said in Describe.
+  ArvCamera* cam = h_->camera;
+  GError* error = nullptr;
+  std::vector<std::string> reset;
+  if (arv_camera_is_binning_available(cam, nullptr)) {
+    gint dx = 1, dy = 1;
+    arv_camera_get_binning(cam, &dx, &dy, &error);
+    if (error != nullptr) return Failed(Name(), "cannot read its binning", error);
+    if (dx != 1 || dy != 1) {
+      arv_camera_set_binning(cam, 1, 1, &error);
+      if (error != nullptr) return Failed(Name(), "cannot set its binning to 1x1", error);
+      reset.push_back("binning " + std::to_string(dx) + "x" + std::to_string(dy));
+    }
+  }
+  for (const char* feature : {"DecimationHorizontal", "DecimationVertical"}) {
+    if (!arv_camera_is_feature_available(cam, feature, nullptr)) continue;
+    const gint64 v = arv_camera_get_integer(cam, feature, &error);
+    if (error != nullptr) return Failed(Name(), std::string("cannot read ") + feature, error);
+    if (v == 1) continue;
+    arv_camera_set_integer(cam, feature, 1, &error);
+    if (error != nullptr) return Failed(Name(), std::string("cannot set ") + feature, error);
+    reset.push_back(std::string(feature) + " " + std::to_string(v));
+  }
+  for (const char* feature : {"ReverseX", "ReverseY", "ChunkModeActive"}) {
+    if (!arv_camera_is_feature_available(cam, feature, nullptr)) continue;
+    const gboolean on = arv_camera_get_boolean(cam, feature, &error);
+    if (error != nullptr) return Failed(Name(), std::string("cannot read ") + feature, error);
+    if (!on) continue;
+    arv_camera_set_boolean(cam, feature, FALSE, &error);
+    if (error != nullptr) return Failed(Name(), std::string("cannot turn off ") + feature, error);
+    reset.push_back(feature);
+  }
+  for (const std::string& r : reset) leftovers_ += (leftovers_.empty() ? "" : ", ") + r;
   return {};
 }
 
@@ -592,7 +635,12 @@ Result<Frame> AravisCamera::FrameAfter(std::int64_t after_ns, std::chrono::milli
   // Read back now: an exposure left automatic, or a rate the bandwidth
   // limits, changes after Configure, and a frame must not pass for fresher
   // than it is.
-  if (Status s = ReadExposureAndRate(); !s) return s.error();
+  // A camera that cannot be read has stopped answering (StillAnswers' test).
+  if (lost_) return Gone();
+  if (Status s = ReadExposureAndRate(); !s) {
+    lost_ = true;
+    return Gone();
+  }
   const auto lead_ns = static_cast<std::int64_t>(exposure_us_ * 1000 + (fps_ > 0 ? 1e9 / fps_ : 0) +
                                                  config_.settings.latency_ms.value_or(0) * 1e6);
   std::int64_t triggered_ns = 0;

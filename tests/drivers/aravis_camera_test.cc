@@ -185,6 +185,27 @@ TEST_F(AravisCameraTest, FreeRunningReckonsAFramesAgeWithTheExposureItHasNow) {
       << "taken as " << static_cast<double>(now - frame->exposure_start_ns) / 1e6 << " ms old";
 }
 
+// Binning another program left set halves the pixel a calibration measures
+// in: it is set back to 1x1 at open, and said.
+TEST_F(AravisCameraTest, BinningLeftSetByAnotherProgramIsReset) {
+  ArvFakeCamera* fake = arv_gv_fake_camera_get_fake_camera(fake_);
+  ASSERT_TRUE(arv_fake_camera_write_register(fake, ARV_FAKE_CAMERA_REGISTER_BINNING_HORIZONTAL, 2));
+  ASSERT_TRUE(arv_fake_camera_write_register(fake, ARV_FAKE_CAMERA_REGISTER_BINNING_VERTICAL, 2));
+  auto camera = AravisCamera::Open(Config());
+  ASSERT_TRUE(camera.ok()) << camera.error().message;
+  guint32 h = 0, v = 0;
+  ASSERT_TRUE(arv_fake_camera_read_register(fake, ARV_FAKE_CAMERA_REGISTER_BINNING_HORIZONTAL, &h));
+  ASSERT_TRUE(arv_fake_camera_read_register(fake, ARV_FAKE_CAMERA_REGISTER_BINNING_VERTICAL, &v));
+  EXPECT_EQ(h, 1u);
+  EXPECT_EQ(v, 1u);
+  EXPECT_NE((*camera)->Describe().find("reset what was left set: binning 2x2"), std::string::npos)
+      << (*camera)->Describe();
+  ASSERT_TRUE((*camera)->Start().ok());
+  auto frame = (*camera)->FrameAfter(MonotonicNowNs(), 2s);
+  ASSERT_TRUE(frame.ok()) << frame.error().message;
+  EXPECT_EQ(frame->image.cols, 640);
+}
+
 TEST_F(AravisCameraTest, SettingErrorsNameTheSetting) {
   AravisCameraConfig c = Config();
   c.settings.exposure_us = 1e9;

@@ -76,7 +76,10 @@ class AravisCamera : public Camera {
   // The config's pixel format, region, controls and trigger, in that order
   // (each step its own function).
   Status Configure();
-  Status ConfigureFormat();      // model_, pixel_format_, mono16_
+  Status ConfigureFormat();  // model_, pixel_format_, mono16_
+  // Binning, decimation, ReverseX/Y and chunk mode another program left
+  // set: back to the plain image, recorded in leftovers_.
+  Status ResetLeftovers();
   Status ConfigureRegion();      // width_, height_
   Status ConfigureControls();    // exposure auto off, frame rate, exposure, gain
   Status ReadExposureAndRate();  // fps_, exposure_us_ as the camera has them now
@@ -100,6 +103,7 @@ class AravisCamera : public Camera {
   int width_ = 0, height_ = 0;
   // Read back at each frame (under mu_), read by the accessors from any thread.
   std::atomic<double> fps_{0}, exposure_us_{0};
+  std::string leftovers_;  // what ResetLeftovers set back, for Describe
   bool mono16_ = false;
   std::uint32_t pixel_format_ = 0;
   bool software_trigger_ = false;
