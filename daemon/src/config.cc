@@ -131,7 +131,8 @@ Status ReadCamera(const json& cam, const std::string& w, CameraConfig* c) {
   if (auto st = json_io::OnlyKnownMembers(
           cam, w,
           {"driver", "device", "device_id", "address", "trigger", "pixel_format", "width", "height",
-           "buffers", "max_pixels", "fps", "exposure_us", "exposure_auto", "gain", "latency_ms"});
+           "buffers", "max_pixels", "fps", "exposure_us", "exposure_auto", "gain", "latency_ms",
+           "focus"});
       !st) {
     return st;
   }
@@ -177,6 +178,13 @@ Status ReadCamera(const json& cam, const std::string& w, CameraConfig* c) {
   }
   if (auto st = json_io::OptionalBool(cam, "exposure_auto", w, &cs.exposure_auto); !st) {
     return st.error();
+  }
+  if (cam.contains("focus")) {
+    int focus = 0;
+    if (auto st = json_io::OptionalInteger(cam, "focus", w, 0, 1 << 20, &focus); !st) {
+      return st.error();
+    }
+    cs.focus = focus;
   }
   if (c->driver == "v4l2" && c->device.empty()) {
     return MakeError(ErrorCode::kParse, w + ".device: missing (required by the v4l2 driver)");

@@ -144,7 +144,55 @@ Status V4l2Camera::Negotiate() {
   if (Status s = ChooseFormat(); !s) return s;
   if (Status s = SetFormat(); !s) return s;
   if (Status s = SetFrameRate(); !s) return s;
-  return SetExposureAndGain();
+  if (Status s = SetExposureAndGain(); !s) return s;
+  return FixTheLens();
+}
+
+bool V4l2Camera::HasControl(std::uint32_t id, v4l2_queryctrl* out) {
+  v4l2_queryctrl query{};
+  query.id = id;
+  if (Xioctl(VIDIOC_QUERYCTRL, &query) < 0 || (query.flags & V4L2_CTRL_FLAG_DISABLED) != 0) {
+    return false;
+  }
+  if (out != nullptr) *out = query;
+  return true;
+}
+
+Status V4l2Camera::FixTheLens() {
+  // Each of these changes the focal length or the distortion between views
+  // and sessions (docs/drivers.md): continuous autofocus off (and the focus
+  // set, or kept), digital zoom, pan and tilt back to their defaults, and
+  // automatic white balance off. Only where the device has the control.
+  std::vector<std::string> fixed;
+  if (HasControl(V4L2_CID_FOCUS_AUTO, nullptr)) {
+    if (auto s = SetControl(V4L2_CID_FOCUS_AUTO, 0, "continuous autofocus"); !s) return s.error();
+    fixed.push_back("autofocus off");
+  }
+  if (config_.settings.focus) {
+    auto kept = SetControl(V4L2_CID_FOCUS_ABSOLUTE, *config_.settings.focus, "focus");
+    if (!kept) return kept.error();
+    fixed.push_back("focus " + std::to_string(*kept));
+  }
+  for (const auto& [id, name] :
+       {std::pair<std::uint32_t, const char*>{V4L2_CID_ZOOM_ABSOLUTE, "zoom"},
+        std::pair<std::uint32_t, const char*>{V4L2_CID_PAN_ABSOLUTE, "digital pan"},
+        std::pair<std::uint32_t, const char*>{V4L2_CID_TILT_ABSOLUTE, "digital tilt"}}) {
+    v4l2_queryctrl query{};
+    if (!HasControl(id, &query)) continue;
+    v4l2_control now{};
+    now.id = id;
+    if (Xioctl(VIDIOC_G_CTRL, &now) < 0 || now.value == query.default_value) continue;
+    if (auto s = SetControl(id, query.default_value, name); !s) return s.error();
+    fixed.push_back(std::string(name) + " " + std::to_string(now.value) + " reset to " +
+                    std::to_string(query.default_value));
+  }
+  if (HasControl(V4L2_CID_AUTO_WHITE_BALANCE, nullptr)) {
+    if (auto s = SetControl(V4L2_CID_AUTO_WHITE_BALANCE, 0, "automatic white balance"); !s) {
+      return s.error();
+    }
+  }
+  for (const std::string& f : fixed) notes_ += "; " + f;
+  return {};
 }
 
 Status V4l2Camera::ChooseFormat() {

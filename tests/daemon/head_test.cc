@@ -95,7 +95,8 @@ TEST(Head, AV4l2CameraThatGoesAwayIsClosedAndOpenedAgainWhenItIsBack) {
   auto back = (*head)->FrameAfter(*lease, drivers::MonotonicNowNs(), 1s);
   ASSERT_TRUE(back.ok()) << back.error().message;
   EXPECT_EQ(back->image.size(), cv::Size(640, 480));
-  EXPECT_EQ((*head)->DescribeCamera(), "v4l2 /dev/video7 (Fake Camera) 640x480 GREY 100 fps");
+  EXPECT_EQ((*head)->DescribeCamera(),
+            "v4l2 /dev/video7 (Fake Camera) 640x480 GREY 100 fps; autofocus off");
 }
 
 // Plugged back into a bus without the bandwidth for the format asked for:

@@ -22,6 +22,57 @@ FakeV4l2::FakeV4l2(FakeV4l2Config config)
   controls_[V4L2_CID_EXPOSURE_ABSOLUTE] = 100;
   controls_[V4L2_CID_EXPOSURE] = 100;
   controls_[V4L2_CID_GAIN] = 0;
+  if (config_.has_lens_controls) {
+    controls_[V4L2_CID_FOCUS_AUTO] = 1;
+    controls_[V4L2_CID_FOCUS_ABSOLUTE] = kFocusDefault;
+    controls_[V4L2_CID_ZOOM_ABSOLUTE] = config_.zoom_left;
+    controls_[V4L2_CID_PAN_ABSOLUTE] = config_.digital_pan_left;
+    controls_[V4L2_CID_TILT_ABSOLUTE] = 0;
+    controls_[V4L2_CID_AUTO_WHITE_BALANCE] = 1;
+  }
+}
+
+bool FakeV4l2::LensControl(std::uint32_t id) const {
+  return config_.has_lens_controls &&
+         (id == V4L2_CID_FOCUS_AUTO || id == V4L2_CID_FOCUS_ABSOLUTE ||
+          id == V4L2_CID_ZOOM_ABSOLUTE || id == V4L2_CID_PAN_ABSOLUTE ||
+          id == V4L2_CID_TILT_ABSOLUTE || id == V4L2_CID_AUTO_WHITE_BALANCE);
+}
+
+v4l2_queryctrl FakeV4l2::LensRange(std::uint32_t id) {
+  v4l2_queryctrl q{};
+  q.id = id;
+  q.step = 1;
+  switch (id) {
+    case V4L2_CID_FOCUS_AUTO:
+    case V4L2_CID_AUTO_WHITE_BALANCE:
+      q.type = V4L2_CTRL_TYPE_BOOLEAN;
+      q.maximum = 1;
+      q.default_value = 1;
+      break;
+    case V4L2_CID_FOCUS_ABSOLUTE:
+      q.maximum = 255;
+      q.default_value = kFocusDefault;
+      break;
+    case V4L2_CID_ZOOM_ABSOLUTE:
+      q.minimum = 100;
+      q.maximum = 400;
+      q.default_value = 100;
+      break;
+    default:  // PAN_ABSOLUTE, TILT_ABSOLUTE: arc-seconds, as in the UVC mapping
+      q.minimum = -36000;
+      q.maximum = 36000;
+      q.step = 3600;
+      break;
+  }
+  return q;
+}
+
+double FakeV4l2::Scale() const {
+  if (!config_.has_lens_controls) return 1;
+  // A focus step moves the image's scale by 0.1%, a zoom of 2 doubles it.
+  return (1 + 0.001 * (controls_.at(V4L2_CID_FOCUS_ABSOLUTE) - kFocusDefault)) *
+         controls_.at(V4L2_CID_ZOOM_ABSOLUTE) / 100.0;
 }
 
 FakeV4l2::~FakeV4l2() = default;
@@ -155,10 +206,23 @@ void FakeV4l2::Fill(Buf& b, std::uint32_t k) {
   b.info.sequence = k;
   const int bpp = fourcc_ == V4L2_PIX_FMT_GREY ? 1 : 2;
   const int stride = width_ * bpp + config_.stride_pad;
+  if (config_.has_lens_controls && controls_[V4L2_CID_FOCUS_AUTO] != 0) {
+    // Continuous autofocus hunts: the focus, and so the scale, moves on.
+    static constexpr int kHunt[] = {0, 4, 8, 4, 0, -4, -8, -4};
+    controls_[V4L2_CID_FOCUS_ABSOLUTE] = kFocusDefault + kHunt[k % 8];
+  }
+  const double scale = Scale();
+  // The pattern as the lens images it: scaled about the image's centre.
+  auto pattern = [&](int x, int y) {
+    if (scale == 1) return Pattern(k, x, y);
+    const double cx = width_ / 2.0, cy = height_ / 2.0;
+    return Pattern(k, static_cast<int>(std::lround((x - cx) / scale + cx)),
+                   static_cast<int>(std::lround((y - cy) / scale + cy)));
+  };
   if (fourcc_ == V4L2_PIX_FMT_MJPEG) {
     cv::Mat grey(height_, width_, CV_8UC1);
     for (int y = 0; y < height_; ++y)
-      for (int x = 0; x < width_; ++x) grey.at<std::uint8_t>(y, x) = Pattern(k, x, y);
+      for (int x = 0; x < width_; ++x) grey.at<std::uint8_t>(y, x) = pattern(x, y);
     std::vector<std::uint8_t> jpeg;
     cv::imencode(".jpg", grey, jpeg, {cv::IMWRITE_JPEG_QUALITY, 95});
     if (config_.corrupt_jpeg_every > 0 &&
@@ -186,7 +250,7 @@ void FakeV4l2::Fill(Buf& b, std::uint32_t k) {
     for (int y = 0; y < height_; ++y) {
       std::uint8_t* row = b.memory.data() + static_cast<std::ptrdiff_t>(y) * stride;
       for (int x = 0; x < width_; ++x) {
-        const std::uint8_t v = Pattern(k, x, y);
+        const std::uint8_t v = pattern(x, y);
         if (fourcc_ == V4L2_PIX_FMT_GREY) {
           row[x] = v;
         } else if (fourcc_ == V4L2_PIX_FMT_Y16 || fourcc_ == V4L2_PIX_FMT_Y10 ||
@@ -324,12 +388,31 @@ int FakeV4l2::Ioctl(int fd, unsigned long request, void* arg) {
         q->maximum = 255;
         return 0;
       }
+      if (LensControl(id)) {
+        *q = LensRange(id);
+        return 0;
+      }
       return Fail(EINVAL);
     }
     case VIDIOC_S_CTRL:
     case VIDIOC_G_CTRL: {
       auto* c = static_cast<v4l2_control*>(arg);
       const bool known = ExposureControl(c->id) || (c->id == V4L2_CID_GAIN && config_.has_gain);
+      if (LensControl(c->id)) {
+        if (request == VIDIOC_G_CTRL) {
+          c->value = controls_[c->id];
+          return 0;
+        }
+        const v4l2_queryctrl range = LensRange(c->id);
+        if (c->value < range.minimum || c->value > range.maximum) return Fail(ERANGE);
+        // uvcvideo refuses a manual focus while autofocus is on (EACCES, as
+        // the control is then inactive).
+        if (c->id == V4L2_CID_FOCUS_ABSOLUTE && controls_[V4L2_CID_FOCUS_AUTO] != 0) {
+          return Fail(EACCES);
+        }
+        controls_[c->id] = c->value;
+        return 0;
+      }
       if (!known) return Fail(EINVAL);
       if (request == VIDIOC_G_CTRL) {
         c->value = controls_[c->id];

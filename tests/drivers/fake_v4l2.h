@@ -48,6 +48,14 @@ struct FakeV4l2Config {
   // The USB bus has bandwidth for compressed video only: STREAMON of any
   // other format fails with ENOSPC, as xHCI's and EHCI's reservation does.
   bool bandwidth_for_mjpeg_only = false;
+  // A webcam's lens controls, as uvcvideo maps them: continuous autofocus
+  // (on by default, as webcams ship), focus 0..255 (default 30), digital
+  // zoom 100..400 and pan and tilt, left by another program, and automatic
+  // white balance. The image scales with focus and zoom; while autofocus is
+  // on the focus hunts, a few steps each frame.
+  bool has_lens_controls = true;
+  int zoom_left = 100;       // ZOOM_ABSOLUTE as another program left it (default 100)
+  int digital_pan_left = 0;  // PAN_ABSOLUTE, arc-seconds (default 0)
 };
 
 class FakeV4l2 : public drivers::V4l2Io {
@@ -93,6 +101,10 @@ class FakeV4l2 : public drivers::V4l2Io {
   [[nodiscard]] bool Unplugged() const;   // the device is out now
   [[nodiscard]] bool Dead(int fd) const;  // `fd` was opened on a device now gone
   [[nodiscard]] bool ExposureControl(std::uint32_t id) const;
+  [[nodiscard]] bool LensControl(std::uint32_t id) const;
+  static v4l2_queryctrl LensRange(std::uint32_t id);
+  [[nodiscard]] double Scale() const;  // needs mu_: the lens's image scale now
+  static constexpr int kFocusDefault = 30;
   std::size_t FrameBytes() const;
   int Fail(int err);
 

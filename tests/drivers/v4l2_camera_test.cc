@@ -40,7 +40,8 @@ TEST(V4l2Camera, PrefersUncompressedGreyAndTheAskedSize) {
   EXPECT_EQ(camera->Width(), 640);
   EXPECT_EQ(camera->Height(), 480);
   EXPECT_EQ(camera->Fps(), 100);
-  EXPECT_EQ(camera->Describe(), "v4l2 /dev/video7 (Fake Camera) 640x480 GREY 100 fps");
+  EXPECT_EQ(camera->Describe(),
+            "v4l2 /dev/video7 (Fake Camera) 640x480 GREY 100 fps; autofocus off");
 }
 
 TEST(V4l2Camera, KeepsTheDeviceSizeWhenNoneIsAsked) {
@@ -443,6 +444,56 @@ TEST(V4l2Camera, WithoutTheUsbBandwidthItSaysSoAndFallsBackToMjpg) {
             "said ENOSPC, \"No space left on device\", which is about the USB bus, not a disk): "
             "use MJPG (camera.pixel_format), a lower resolution or frame rate, or another USB "
             "port, on a bus of its own");
+}
+
+// A webcam ships with continuous autofocus on, and digital zoom and pan
+// persist in it: each changes the image's scale between views. At open
+// autofocus and automatic white balance go off and zoom and pan go back to
+// their defaults; the scale then stays put from frame to frame.
+TEST(V4l2Camera, AutofocusGoesOffAndDigitalZoomAndPanAreReset) {
+  FakeV4l2Config c;
+  c.zoom_left = 200;
+  c.digital_pan_left = 7200;
+  auto fake = std::make_shared<FakeV4l2>(c);
+  auto camera = OpenOrDie(fake);
+  ASSERT_TRUE(camera);
+  EXPECT_EQ(fake->Control(V4L2_CID_FOCUS_AUTO), 0);
+  EXPECT_EQ(fake->Control(V4L2_CID_AUTO_WHITE_BALANCE), 0);
+  EXPECT_EQ(fake->Control(V4L2_CID_ZOOM_ABSOLUTE), 100);
+  EXPECT_EQ(fake->Control(V4L2_CID_PAN_ABSOLUTE), 0);
+  EXPECT_EQ(fake->Control(V4L2_CID_FOCUS_ABSOLUTE), 30);  // kept
+  EXPECT_NE(
+      camera->Describe().find("autofocus off; zoom 200 reset to 100; digital pan 7200 reset to 0"),
+      std::string::npos)
+      << camera->Describe();
+  ASSERT_TRUE(camera->Start().ok());
+  std::vector<cv::Mat> frames;
+  for (int i = 0; i < 3; ++i) {
+    auto frame = camera->FrameAfter(MonotonicNowNs(), 1s);
+    ASSERT_TRUE(frame.ok()) << frame.error().message;
+    // The pattern where it belongs: no zoom, no hunting focus.
+    for (const auto& [x, y] : {std::pair{3, 3}, std::pair{632, 240}, std::pair{100, 420}}) {
+      EXPECT_EQ(frame->image.at<std::uint8_t>(y, x),
+                FakeV4l2::Pattern(static_cast<std::uint32_t>(frame->sequence), x, y))
+          << x << "," << y;
+    }
+  }
+}
+
+TEST(V4l2Camera, AFocusFromTheConfigIsSetWithAutofocusOff) {
+  V4l2CameraConfig c = Settings();
+  c.settings.focus = 42;
+  auto fake = std::make_shared<FakeV4l2>(FakeV4l2Config{});
+  auto camera = OpenOrDie(fake, c);
+  ASSERT_TRUE(camera);
+  EXPECT_EQ(fake->Control(V4L2_CID_FOCUS_AUTO), 0);
+  EXPECT_EQ(fake->Control(V4L2_CID_FOCUS_ABSOLUTE), 42);
+  c.settings.focus = 300;
+  auto refused = V4l2Camera::Open(c, std::make_shared<FakeV4l2>(FakeV4l2Config{}));
+  ASSERT_FALSE(refused.ok());
+  EXPECT_NE(refused.error().message.find("focus 300 is outside its range 0..255"),
+            std::string::npos)
+      << refused.error().message;
 }
 
 TEST(V4l2Camera, AMultiPlanarDeviceIsRefusedClearly) {

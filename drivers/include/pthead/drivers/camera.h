@@ -29,6 +29,9 @@ struct CameraSettings {
   std::optional<double> exposure_us;
   bool exposure_auto = false;  // leave the device's automatic exposure on (else it is turned off)
   std::optional<double> gain;
+  // A lens the device focuses itself (a webcam's): autofocus is turned off
+  // and this focus set (V4L2 FOCUS_ABSOLUTE); unset, the focus it has is kept.
+  std::optional<int> focus;
   int buffers = 4;  // streaming buffers (V4L2) or the Aravis buffer pool
   // A size negotiated above this many pixels is refused: every frame, and
   // what detection takes, grows with it.

@@ -85,6 +85,10 @@ class V4l2Camera : public Camera {
   Status SetFormat();     // width_, height_, stride_
   Status SetFrameRate();  // fps_
   Status SetExposureAndGain();
+  // Autofocus and automatic white balance off, the focus set or kept, and
+  // digital zoom, pan and tilt back to their defaults, where the device has them.
+  Status FixTheLens();
+  bool HasControl(std::uint32_t id, v4l2_queryctrl* out);
   // Sets a control after checking its range; the value the device kept.
   Result<std::int32_t> SetControl(std::uint32_t id, std::int32_t value, const char* name);
   // The exposure time now: the one set, or the device's automatic one.
