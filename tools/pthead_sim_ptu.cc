@@ -15,6 +15,30 @@
 
 namespace {
 
+// Serves the unit on `link` (or TCP `tcp_port` when >= 0) until SIGINT or SIGTERM.
+int Serve(const pthead::sim::FirmwareConfig& c, const std::string& link, int tcp_port) {
+  // Block the stop signals before any thread starts, then wait for one.
+  sigset_t stop;
+  sigemptyset(&stop);
+  sigaddset(&stop, SIGINT);
+  sigaddset(&stop, SIGTERM);
+  pthread_sigmask(SIG_BLOCK, &stop, nullptr);
+  auto ptu = tcp_port >= 0 ? pthead::sim::ServedPtu::StartTcp(c, tcp_port)
+                           : pthead::sim::ServedPtu::Start(c, link);
+  if (!ptu) {
+    std::cerr << "pthead-sim-ptu: " << ptu.error().message << "\n";
+    return 1;
+  }
+  std::error_code ec;
+  std::cout << "pthead-sim-ptu: serving a simulated PTU at " << (*ptu)->device();
+  if (tcp_port < 0) std::cout << " (-> " << std::filesystem::read_symlink(link, ec).string() << ")";
+  std::cout << "; Ctrl-C stops it" << std::endl;
+  int sig = 0;
+  sigwait(&stop, &sig);
+  std::cout << "pthead-sim-ptu: stopped" << std::endl;
+  return 0;
+}
+
 int Run(int argc, char** argv) {
   CLI::App app{
       "pthead-sim-ptu: a simulated FLIR/Directed Perception pan-tilt unit on a "
@@ -68,26 +92,7 @@ int Run(int argc, char** argv) {
     std::cerr << "pthead-sim-ptu: --time-scale must be positive\n";
     return 2;
   }
-  // Block the stop signals before any thread starts, then wait for one.
-  sigset_t stop;
-  sigemptyset(&stop);
-  sigaddset(&stop, SIGINT);
-  sigaddset(&stop, SIGTERM);
-  pthread_sigmask(SIG_BLOCK, &stop, nullptr);
-  auto ptu = tcp_port >= 0 ? pthead::sim::ServedPtu::StartTcp(c, tcp_port)
-                           : pthead::sim::ServedPtu::Start(c, link);
-  if (!ptu) {
-    std::cerr << "pthead-sim-ptu: " << ptu.error().message << "\n";
-    return 1;
-  }
-  std::error_code ec;
-  std::cout << "pthead-sim-ptu: serving a simulated PTU at " << (*ptu)->device();
-  if (tcp_port < 0) std::cout << " (-> " << std::filesystem::read_symlink(link, ec).string() << ")";
-  std::cout << "; Ctrl-C stops it" << std::endl;
-  int sig = 0;
-  sigwait(&stop, &sig);
-  std::cout << "pthead-sim-ptu: stopped" << std::endl;
-  return 0;
+  return Serve(c, link, tcp_port);
 }
 
 }  // namespace

@@ -558,42 +558,50 @@ void ServedPtu::Serve() {
       std::this_thread::sleep_for(std::chrono::milliseconds(10));
     }
     if (out.empty()) continue;
-    ++replies_;
-    if (const int once = delay_next_ms_.exchange(0); once > 0) {
-      std::this_thread::sleep_for(std::chrono::milliseconds(once));
-    }
-    if (faults_.delay_ms > 0 && (faults_.delay_reply == 0 || replies_ == faults_.delay_reply))
-      std::this_thread::sleep_for(std::chrono::milliseconds(faults_.delay_ms));
-    if (faults_.drop_every > 0 && replies_ % faults_.drop_every == 0) continue;
-    if (faults_.corrupt_every > 0 && replies_ % faults_.corrupt_every == 0) {
-      for (char& c : out) {
-        if (c != '\r' && c != '\n') c = static_cast<char>(c ^ 0x5a);
-      }
-    }
-    Write(out);
+    if (!SendWithFaults(std::move(out))) continue;  // dropped
     if (faults_.power_cycle_after > 0 && firmware_.commands() >= faults_.power_cycle_after) {
       faults_.power_cycle_after = 0;
       power_cycle_ms_ = std::max(1, faults_.power_off_ms);
     }
-    if (faults_.hang_up_after > 0 && firmware_.commands() >= faults_.hang_up_after) {
-      faults_.hang_up_after = 0;
-      ::close(master_);  // the host sees the line drop mid-conversation
-      master_ = -1;
-      if (tcp_) {  // the unit is gone from the network: no more connections
-        ::close(listen_);
-        listen_ = -1;
-      } else {
-        ::unlink(link_.c_str());
-      }
-      if (faults_.replug_after_ms <= 0) return;
-      const auto back =
-          std::chrono::steady_clock::now() + std::chrono::milliseconds(faults_.replug_after_ms);
-      while (!stop_ && std::chrono::steady_clock::now() < back) {
-        std::this_thread::sleep_for(std::chrono::milliseconds(10));
-      }
-      if (stop_ || !(tcp_ ? OpenListen() : OpenPty())) return;
+    if (!HangUpIfDue()) return;
+  }
+}
+
+bool ServedPtu::SendWithFaults(std::string out) {
+  ++replies_;
+  if (const int once = delay_next_ms_.exchange(0); once > 0) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(once));
+  }
+  if (faults_.delay_ms > 0 && (faults_.delay_reply == 0 || replies_ == faults_.delay_reply))
+    std::this_thread::sleep_for(std::chrono::milliseconds(faults_.delay_ms));
+  if (faults_.drop_every > 0 && replies_ % faults_.drop_every == 0) return false;
+  if (faults_.corrupt_every > 0 && replies_ % faults_.corrupt_every == 0) {
+    for (char& c : out) {
+      if (c != '\r' && c != '\n') c = static_cast<char>(c ^ 0x5a);
     }
   }
+  Write(out);
+  return true;
+}
+
+bool ServedPtu::HangUpIfDue() {
+  if (faults_.hang_up_after <= 0 || firmware_.commands() < faults_.hang_up_after) return true;
+  faults_.hang_up_after = 0;
+  ::close(master_);  // the host sees the line drop mid-conversation
+  master_ = -1;
+  if (tcp_) {  // the unit is gone from the network: no more connections
+    ::close(listen_);
+    listen_ = -1;
+  } else {
+    ::unlink(link_.c_str());
+  }
+  if (faults_.replug_after_ms <= 0) return false;
+  const auto back =
+      std::chrono::steady_clock::now() + std::chrono::milliseconds(faults_.replug_after_ms);
+  while (!stop_ && std::chrono::steady_clock::now() < back) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  }
+  return !stop_ && (tcp_ ? OpenListen() : OpenPty());
 }
 
 void ServedPtu::StopThread() {

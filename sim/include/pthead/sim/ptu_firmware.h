@@ -170,6 +170,12 @@ class ServedPtu {
   // TCP: takes a host's connection when there is none; false while none.
   bool Accept();
   void Write(const std::string& out);
+  // What the unit says, through the reply faults (delay, drop, garble);
+  // false when it was dropped.
+  bool SendWithFaults(std::string out);
+  // faults.hang_up_after: the line drops, and comes back after
+  // replug_after_ms; false when it stays gone (or the thread stops).
+  bool HangUpIfDue();
   void Serve();
   void StopThread();
 
