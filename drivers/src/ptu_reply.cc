@@ -32,6 +32,11 @@ std::string Lower(const std::string& s) {
 
 }  // namespace
 
+bool IsEnabled(const std::string& value) {
+  const std::string lower = Lower(value);
+  return lower.find("enabled") != std::string::npos && lower.find("disabled") == std::string::npos;
+}
+
 std::optional<HoldPower> ParseHoldPower(const std::string& value) {
   const std::string lower = Lower(value);
   if (lower.find("regular") != std::string::npos) return HoldPower::kRegular;

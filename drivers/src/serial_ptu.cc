@@ -369,10 +369,7 @@ Result<StepLimits> SerialPtu::ReadLimits(const StepSize& step) {
   // one turn, -180 to +180 degrees. A unit that knows no PC has none.
   continuous_pan_ = false;
   if (auto pc = Command("PC", config_.reply_timeout_ms); pc) {
-    std::string lower;
-    for (char ch : *pc) lower += static_cast<char>(std::tolower(static_cast<unsigned char>(ch)));
-    continuous_pan_ =
-        lower.find("enabled") != std::string::npos && lower.find("disabled") == std::string::npos;
+    continuous_pan_ = IsEnabled(*pc);
   } else if (pc.error().code != ErrorCode::kInvalidArgument) {
     return pc.error();
   }

@@ -63,6 +63,9 @@ TEST(PtuReply, TheLimitModeInEitherFeedbackMode) {
             LimitMode::kUser);
   EXPECT_EQ(ParseLimitMode("DISABLED"), LimitMode::kDisabled);
   EXPECT_EQ(ParseLimitMode("42"), std::nullopt);
+  EXPECT_TRUE(IsEnabled("Continuous pan is ENABLED"));
+  EXPECT_FALSE(IsEnabled("DISABLED"));
+  EXPECT_FALSE(IsEnabled("* 5"));
 }
 
 }  // namespace

@@ -319,14 +319,21 @@ TEST(V4l2Camera, AUvcFrameStampedLateIsNotTakenForAFreshOne) {
   }
 }
 
+// A streaming camera on a fake MJPEG device with `fc`'s faults.
+std::unique_ptr<V4l2Camera> StreamingMjpeg(FakeV4l2Config fc) {
+  fc.formats = {V4L2_PIX_FMT_MJPEG};
+  auto camera = OpenOrDie(std::make_shared<FakeV4l2>(fc));
+  if (camera) {
+    EXPECT_TRUE(camera->Start().ok());
+  }
+  return camera;
+}
+
 TEST(V4l2Camera, AFrameThatDoesNotDecodeIsDroppedAndTheWaitGoesOn) {
   FakeV4l2Config fc;
-  fc.formats = {V4L2_PIX_FMT_MJPEG};
   fc.corrupt_jpeg_every = 2;
-  auto fake = std::make_shared<FakeV4l2>(fc);
-  auto camera = OpenOrDie(fake);
+  auto camera = StreamingMjpeg(fc);
   ASSERT_TRUE(camera);
-  ASSERT_TRUE(camera->Start().ok());
   for (int i = 0; i < 4; ++i) {
     auto frame = camera->FrameAfter(MonotonicNowNs(), 1s);
     ASSERT_TRUE(frame.ok()) << frame.error().message;
@@ -334,8 +341,8 @@ TEST(V4l2Camera, AFrameThatDoesNotDecodeIsDroppedAndTheWaitGoesOn) {
   }
   FakeV4l2Config all_bad = fc;
   all_bad.corrupt_jpeg_every = 1;
-  auto broken = OpenOrDie(std::make_shared<FakeV4l2>(all_bad));
-  ASSERT_TRUE(broken->Start().ok());
+  auto broken = StreamingMjpeg(all_bad);
+  ASSERT_TRUE(broken);
   auto none = broken->FrameAfter(0, 200ms);
   ASSERT_FALSE(none.ok());
   EXPECT_EQ(none.error().code, ErrorCode::kTimeout);
@@ -346,12 +353,9 @@ TEST(V4l2Camera, AFrameThatDoesNotDecodeIsDroppedAndTheWaitGoesOn) {
 // libjpeg only warns ("Premature end of JPEG file"). Such a frame is dropped.
 TEST(V4l2Camera, ATruncatedJpegFrameIsDroppedNotDecodedWithAGreyBottom) {
   FakeV4l2Config fc;
-  fc.formats = {V4L2_PIX_FMT_MJPEG};
   fc.truncate_jpeg_every = 2;
-  auto fake = std::make_shared<FakeV4l2>(fc);
-  auto camera = OpenOrDie(fake);
+  auto camera = StreamingMjpeg(fc);
   ASSERT_TRUE(camera);
-  ASSERT_TRUE(camera->Start().ok());
   for (int i = 0; i < 4; ++i) {
     auto frame = camera->FrameAfter(MonotonicNowNs(), 1s);
     ASSERT_TRUE(frame.ok()) << frame.error().message;

@@ -37,6 +37,10 @@ inline constexpr Named<HoldPower> kHoldPowerNames[] = {
 // for anything else.
 std::optional<HoldPower> ParseHoldPower(const std::string& value);
 
+// Whether a mode query's answer says ENABLED (not DISABLED), in any case:
+// PC's "Continuous pan is ENABLED", or the terse "ENABLED".
+bool IsEnabled(const std::string& value);
+
 // A query's value as a whole number; kParse otherwise.
 Result<long> ParsePtuNumber(const std::string& command, const std::string& value);
 
