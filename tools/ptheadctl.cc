@@ -682,6 +682,9 @@ void AddPoint(CLI::App& app, Handlers& handlers) {
         line << std::setprecision(3) << " +- " << r["predicted_error_px"].get<double>() << " px";
       }
       PrintLine(line.str());
+      for (const json& w : r.value("warnings", json::array())) {
+        if (w.is_string()) PrintLine("warning: " + w.get<std::string>());
+      }
     });
   };
 }

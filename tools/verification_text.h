@@ -37,6 +37,9 @@ inline void PrintVerification(const nlohmann::json& v) {
         ++k, view.value("pan_deg", 0.0), view.value("tilt_deg", 0.0), view.value("rms_px", 0.0),
         view.value("expected_rms_px", 0.0), view.value("max_px", 0.0), view.value("points", 0));
   }
+  for (const nlohmann::json& w : v.value("warnings", nlohmann::json::array())) {
+    if (w.is_string()) std::printf("warning:      %s\n", w.get<std::string>().c_str());
+  }
   for (const char* key : {"session_path", "report_path"}) {
     if (v.contains(key) && v[key].is_string()) {
       std::printf("%-14s%s\n",

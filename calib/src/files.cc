@@ -189,6 +189,7 @@ json CalibrationDocument(const CalibrationFile& r) {
   doc["pan_tilt_deg"] = angles;
   if (!r.session.empty()) doc["session"] = r.session;
   doc["frames_per_view"] = r.frames_per_view;
+  if (!r.lens.empty()) doc["camera"] = {{"lens", r.lens}};
   if (r.predicted_stddev) {
     doc["predicted_stddev"] = StddevToJson(*r.predicted_stddev, s.calibration.kinematics.model);
   }
@@ -594,7 +595,27 @@ namespace {
 // The steps of CalibrationFromDocument, in the order it reads the members;
 // `root` is "FILE: $".
 
-// created, session, frames_per_view, predicted_stddev and image_size.
+// camera.lens: {"focus": n, "zoom": n, "iris": n}, each optional.
+Status ReadLens(const json& j, const std::string& root, std::map<std::string, double>* lens) {
+  if (!j.contains("camera")) return {};
+  const std::string where = root + ".camera";
+  if (!j["camera"].is_object()) return json_io::Invalid(where, "an object", j["camera"]);
+  if (!j["camera"].contains("lens")) return {};
+  const json& l = j["camera"]["lens"];
+  if (!l.is_object()) return json_io::Invalid(where + ".lens", "an object", l);
+  if (auto st = json_io::NoMisspeltMembers(l, where + ".lens", {"focus", "zoom", "iris"}); !st) {
+    return st;
+  }
+  for (const char* what : {"focus", "zoom", "iris"}) {
+    if (!l.contains(what)) continue;
+    auto v = json_io::NumberIn(l[what], where + ".lens." + what, -1e9, 1e9);
+    if (!v) return v.error();
+    (*lens)[what] = *v;
+  }
+  return {};
+}
+
+// created, session, frames_per_view, camera.lens, predicted_stddev and image_size.
 Status ReadCalibrationHeader(const json& j, const std::string& root, CalibrationFile* r) {
   if (j.contains("created")) {
     auto created = json_io::String(j["created"], root + ".created");
@@ -618,6 +639,7 @@ Status ReadCalibrationHeader(const json& j, const std::string& root, Calibration
       !st) {
     return st;
   }
+  if (Status st = ReadLens(j, root, &r->lens); !st) return st;
   if (j.contains("predicted_stddev") && !j["predicted_stddev"].is_null()) {
     Uncertainty predicted;
     if (auto st = StddevFromJson(j["predicted_stddev"], root + ".predicted_stddev", &predicted);

@@ -286,16 +286,27 @@ void Head::NoteFrame(const drivers::Frame& frame) {
   last_frame_ = drivers::Frame{cv::Mat(), frame.exposure_start_ns, frame.sequence};
 }
 
+Error Head::CameraIsGone() const {
+  std::lock_guard state_lock(mu_);
+  return MakeError(ErrorCode::kDeviceGone,
+                   "the camera is gone (" + state_.camera_gone +
+                       "); pthead opens it again as soon as it is back: check its cable");
+}
+
+Result<drivers::LensState> Head::Lens(const Lease& /*lease*/) {
+  std::lock_guard lock(camera_mu_);
+  drivers::Camera* camera = devices_->camera();
+  if (camera == nullptr) return CameraIsGone();
+  auto lens = camera->Lens();
+  if (!lens && lens.error().code == ErrorCode::kDeviceGone) CameraGone(lens.error().message);
+  return lens;
+}
+
 Result<drivers::Frame> Head::FrameAfter(const Lease& /*lease*/, std::int64_t after_ns,
                                         std::chrono::milliseconds timeout) {
   std::lock_guard lock(camera_mu_);
   drivers::Camera* camera = devices_->camera();
-  if (camera == nullptr) {
-    std::lock_guard state_lock(mu_);
-    return MakeError(ErrorCode::kDeviceGone,
-                     "the camera is gone (" + state_.camera_gone +
-                         "); pthead opens it again as soon as it is back: check its cable");
-  }
+  if (camera == nullptr) return CameraIsGone();
   const std::int64_t asked_ns = drivers::MonotonicNowNs();
   auto frame = camera->FrameAfter(after_ns, timeout);
   if (!frame && frame.error().code == ErrorCode::kDeviceGone) CameraGone(frame.error().message);

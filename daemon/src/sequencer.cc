@@ -1,5 +1,6 @@
 #include "pthead/daemon/sequencer.h"
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <future>
@@ -11,6 +12,7 @@
 #include "pthead/daemon/planner.h"
 #include "pthead/daemon/threads.h"
 #include "pthead/image/codec.h"
+#include "pthead/json_io.h"
 #include "pthead/report/report.h"
 
 namespace pthead::daemon {
@@ -23,6 +25,34 @@ int VerifyStages(int views) { return 2 * views + 3; }
 
 Error Cancelled(const std::string& during) {
   return MakeError(ErrorCode::kCancelled, "cancelled while " + during);
+}
+
+std::vector<std::string> LensWarnings(const std::map<std::string, double>& calibrated,
+                                      const Result<drivers::LensState>& now) {
+  std::vector<std::string> warnings;
+  if (calibrated.empty()) return warnings;
+  if (!now) {
+    warnings.push_back("the lens could not be read to compare it with the calibration's (" +
+                       now.error().message + ")");
+    return warnings;
+  }
+  auto number = [](double v) { return json_io::NumberText(v); };
+  for (const auto& [what, then] : calibrated) {
+    const auto found = std::find_if(now->begin(), now->end(),
+                                    [&](const drivers::LensSetting& l) { return l.what == what; });
+    if (found == now->end()) {
+      warnings.push_back("the calibration was made with the lens's " + what + " at " +
+                         number(then) + ", and the camera reports no " + what +
+                         " now: if the lens was changed, calibrate again");
+    } else if (found->value != then) {
+      warnings.push_back("the lens's " + what + " (" + found->control + ") is " +
+                         number(found->value) + ", and the calibration was made at " +
+                         number(then) + ": a " + what +
+                         " changes the focal length and the distortion; set it back or "
+                         "calibrate again");
+    }
+  }
+  return warnings;
 }
 
 namespace {
@@ -380,6 +410,14 @@ Result<SequenceResult> Sequencer::Run(const Lease& lease, const SequenceSpec& sp
     return returner.Fail(
         MakeError(ErrorCode::kNoConvergence, "the solve failed: " + solution.error().message));
   }
+  // The lens as the views were taken with it, for verify and point to compare.
+  std::map<std::string, double> lens;
+  if (auto reported = head_.Lens(lease); reported) {
+    for (const drivers::LensSetting& l : *reported) lens[l.what] = l.value;
+  } else {
+    solution->report.warnings.push_back("the lens could not be read (" + reported.error().message +
+                                        "): the calibration records no camera.lens");
+  }
 
   if (Status s = stages.Next("saving the session"); !s) return returner.Fail(s.error());
   auto pngs = Encoded(captured.pngs);
@@ -390,6 +428,7 @@ Result<SequenceResult> Sequencer::Run(const Lease& lease, const SequenceSpec& sp
   out.calibration.solution = *solution;
   out.calibration.frames_per_view = spec.frames_per_view;
   out.calibration.predicted_stddev = spec.predicted;
+  out.calibration.lens = lens;
   auto folder =
       store_.SaveSession(session, *pngs, {}, [&](const fs::path& partial, const fs::path& named) {
         out.calibration.session = fs::relative(named, store_.dir()).string();
@@ -484,8 +523,10 @@ Result<VerifyResult> Sequencer::Verify(const Lease& lease, const VerifySpec& spe
   if (Status s = stages.Next("saving the session"); !s) return returner.Fail(s.error());
   VerifyResult out;
   out.verification = *verification;
+  out.warnings = LensWarnings(calibration.lens, head_.Lens(lease));
   nlohmann::json document = calib::ToJson(*verification);
   document["calibration"] = calibration.created;
+  document["warnings"] = out.warnings;
   auto pngs = Encoded(captured.pngs);
   if (!pngs) return returner.Fail(pngs.error());
   auto folder = store_.SaveSession(

@@ -648,6 +648,8 @@ void Service::Verify(const json& params, const std::shared_ptr<Client>&, Done do
           j["views"][k]["image"] = result->images[k];
         }
         j["calibration"] = calibration.created;
+        j["warnings"] = result->warnings;
+        for (const std::string& w : result->warnings) spdlog::warn("job {}: {}", job.id, w);
         j["session_path"] = result->session.string();
         j["report_path"] = ReportPath(job, result->report);
         j["seconds"] = result->seconds;
@@ -839,7 +841,7 @@ void Service::Point(const json& params, const std::shared_ptr<Client>&, Done don
   if (!lease) return done(lease.error());
   auto shared = std::make_shared<Lease>(std::move(*lease));
   OnWorker(
-      [this, shared, target,
+      [this, shared, target, lens = calibration->lens,
        model = calib::PointingModelOf(calibration->solution)]() -> Result<json> {
         const drivers::StepSize step = head_->Resolution();
         auto angles = [&](const Steps& s) {
@@ -870,7 +872,8 @@ void Service::Point(const json& params, const std::shared_ptr<Client>&, Done don
             {"predicted_pixel", {predicted->pixel.x(), predicted->pixel.y()}},
             {"predicted_error_px",
              std::isfinite(predicted->error_px) ? json(predicted->error_px) : json(nullptr)},
-            {"target_base_m", {point->x(), point->y(), point->z()}}};
+            {"target_base_m", {point->x(), point->y(), point->z()}},
+            {"warnings", LensWarnings(lens, head_->Lens(*shared))}};
       },
       std::move(done));
 }

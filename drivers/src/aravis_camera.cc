@@ -407,6 +407,12 @@ Status AravisCamera::ConfigureControls() {
     arv_camera_set_exposure_time_auto(cam, ARV_AUTO_OFF, &error);
     if (error != nullptr) return Failed(Name(), "cannot turn its automatic exposure off", error);
   }
+  // An automatic focus changes the focal length between views (docs/drivers.md).
+  if (arv_camera_is_feature_available(cam, "FocusAuto", nullptr)) {
+    GError* error = nullptr;
+    arv_camera_set_string(cam, "FocusAuto", "Off", &error);
+    if (error != nullptr) return Failed(Name(), "cannot turn its automatic focus off", error);
+  }
   if (want.exposure_us) {
     if (Status s = SetBounded(cam, Name(), "exposure", *want.exposure_us,
                               arv_camera_is_exposure_time_available,
@@ -426,6 +432,22 @@ Status AravisCamera::ConfigureControls() {
     }
   }
   return ReadExposureAndRate();
+}
+
+Result<LensState> AravisCamera::Lens() {
+  std::lock_guard lock(mu_);
+  ArvCamera* cam = h_->camera;
+  LensState lens;
+  for (const auto& [what, feature] :
+       {std::pair{"focus", "FocusStepper"}, std::pair{"zoom", "FocalLengthStepper"},
+        std::pair{"iris", "ApertureStepper"}}) {
+    if (!arv_camera_is_feature_available(cam, feature, nullptr)) continue;
+    GError* error = nullptr;
+    const gint64 value = arv_camera_get_integer(cam, feature, &error);
+    if (error != nullptr) return Failed(Name(), std::string("cannot read ") + feature, error);
+    lens.push_back({what, feature, static_cast<double>(value)});
+  }
+  return lens;
 }
 
 Status AravisCamera::ReadExposureAndRate() {

@@ -195,6 +195,25 @@ Status V4l2Camera::FixTheLens() {
   return {};
 }
 
+Result<LensState> V4l2Camera::Lens() {
+  LensState lens;
+  for (const auto& [id, what, control] : {std::tuple<std::uint32_t, const char*, const char*>{
+                                              V4L2_CID_FOCUS_ABSOLUTE, "focus", "FOCUS_ABSOLUTE"},
+                                          std::tuple<std::uint32_t, const char*, const char*>{
+                                              V4L2_CID_ZOOM_ABSOLUTE, "zoom", "ZOOM_ABSOLUTE"},
+                                          std::tuple<std::uint32_t, const char*, const char*>{
+                                              V4L2_CID_IRIS_ABSOLUTE, "iris", "IRIS_ABSOLUTE"}}) {
+    if (!HasControl(id, nullptr)) continue;
+    v4l2_control now{};
+    now.id = id;
+    if (Xioctl(VIDIOC_G_CTRL, &now) < 0) {
+      return Fail(ErrorCode::kCamera, std::string("cannot read its ") + what, errno);
+    }
+    lens.push_back({what, control, static_cast<double>(now.value)});
+  }
+  return lens;
+}
+
 Status V4l2Camera::ChooseFormat() {
   const CameraSettings& want = config_.settings;
   // The formats the device offers.

@@ -103,6 +103,15 @@ Status CameraFromJson(const nlohmann::json& j, const std::string& w, SimCameraCo
   if (auto st = json_io::OptionalInteger(j, "buffers", w, 1, 32, &c->buffers); !st) return st;
   if (auto st = json_io::OptionalInteger(j, "motion_samples", w, 1, 64, &c->motion_samples); !st)
     return st;
+  auto lens = Object(j, "lens", w, {"focus", "zoom", "iris"});
+  if (!lens) return lens.error();
+  for (const char* what : {"focus", "zoom", "iris"}) {
+    if (!(*lens)->contains(what)) continue;
+    double value = 0;
+    if (auto st = json_io::OptionalNumber(**lens, what, w + ".lens", -1e9, 1e9, &value); !st)
+      return st;
+    c->lens.push_back({what, "sim.camera.lens." + std::string(what), value});
+  }
   auto faults =
       Object(j, "faults", w,
              {"drop_every", "stop_after_frames", "unplug_after_frames", "replug_after_ms"});
@@ -247,8 +256,8 @@ Status DevicesFromJson(const nlohmann::json& sim, const std::string& s, SimConfi
   if (auto st = PanTiltFromJson(**pan_tilt, s + ".pan_tilt", &out->pan_tilt); !st) {
     return st.error();
   }
-  auto camera =
-      Object(sim, "camera", s, {"fps", "exposure_ms", "buffers", "motion_samples", "faults"});
+  auto camera = Object(sim, "camera", s,
+                       {"fps", "exposure_ms", "buffers", "motion_samples", "lens", "faults"});
   if (!camera) return camera.error();
   if (auto st = CameraFromJson(**camera, s + ".camera", &out->camera); !st) return st.error();
   auto firmware =

@@ -192,6 +192,7 @@ TEST_F(Files, CalibrationRoundTrips) {
   CalibrationFile out{NowIso8601(), sc.scene.image_size, *sol, "sessions/x"};
   out.predicted_stddev = sol->stddev;  // as a planned run keeps its prediction
   out.predicted_stddev->intrinsics[kKu] *= 0.9;
+  out.lens = {{"focus", 42}, {"zoom", 100}};
   ASSERT_TRUE(WriteCalibration(out, dir_ / "calibration.json").ok());
   auto in = ReadCalibration(dir_ / "calibration.json");
   ASSERT_TRUE(in.ok()) << in.error().message;
@@ -204,12 +205,13 @@ TEST_F(Files, CalibrationRoundTrips) {
   ASSERT_TRUE(in->predicted_stddev.has_value());
   EXPECT_EQ(in->predicted_stddev->intrinsics[kKu], 0.9 * sol->stddev.intrinsics[kKu]);
   EXPECT_EQ(in->created.size(), 24u);  // 2026-12-13T03:04:05.123Z
+  EXPECT_EQ(in->lens, out.lens);
 
   auto doc = json_io::ReadFile((dir_ / "calibration.json").string());
   ASSERT_TRUE(doc.ok());
   for (const char* key :
        {"format", "created", "image_size", "intrinsics", "camera_from_robot", "camera_from_world",
-        "rms_px", "per_view_rms_px", "stddev", "method", "predicted_stddev"}) {
+        "rms_px", "per_view_rms_px", "stddev", "method", "predicted_stddev", "camera"}) {
     EXPECT_TRUE(doc->contains(key)) << key;
   }
   // Read back whole: every member the writer wrote, as it wrote it.
@@ -319,6 +321,9 @@ TEST_F(Files, ACalibrationWithImpossibleValuesOrTooLargeIsRefused) {
       {json::json_pointer("/rms_px"), -1, "$.rms_px: expected a number from 0 to"},
       {json::json_pointer("/created"), "yesterday", "$.created: expected a UTC time"},
       {json::json_pointer("/created"), 5, "$.created: expected a string"},
+      {json::json_pointer("/camera/lens/focus"), "near", "$.camera.lens.focus: expected a number"},
+      {json::json_pointer("/camera/lens/focs"), 30, "$.camera.lens.focs: unknown member"},
+      {json::json_pointer("/camera"), 1, "$.camera: expected an object"},
   };
   for (const Edit& c : cases) {
     json d = doc;

@@ -885,6 +885,42 @@ TEST_F(DaemonTest, ARestartKeepsTheCalibration) {
   EXPECT_EQ(RunJob(client)["job"], 17);
 }
 
+// The lens the camera reports is recorded with a calibration (camera.lens);
+// after a refocus (here while the daemon was down) verify and point say so,
+// naming the control.
+TEST_F(DaemonTest, ALensRefocusedSinceTheCalibrationIsNamedByVerifyAndPoint) {
+  json config = Config();
+  config["sim"]["camera"]["lens"] = {{"focus", 30}, {"zoom", 100}};
+  {
+    TestDaemon daemon(dir_, config);
+    RpcClient client(daemon.socket());
+    Result(client, "subscribe", {{"topics", {"job"}}});
+    const json end = RunJob(client);
+    ASSERT_EQ(end["state"], "done") << end.dump(2);
+    EXPECT_EQ(end["result"]["camera"]["lens"], json({{"focus", 30}, {"zoom", 100}}));
+    const json same = RunJob(client, {{"views", 3}}, "verify");
+    ASSERT_EQ(same["state"], "done") << same.dump(2);
+    EXPECT_EQ(same["result"]["warnings"], json::array());
+    EXPECT_EQ(daemon.Terminate(), 0);
+  }
+  config["sim"]["camera"]["lens"]["focus"] = 45;
+  TestDaemon again(dir_, config);
+  RpcClient client(again.socket());
+  Result(client, "subscribe", {{"topics", {"job"}}});
+  const std::string words =
+      "the lens's focus (sim.camera.lens.focus) is 45, and the calibration was made at 30";
+  const json verified = RunJob(client, {{"views", 3}}, "verify");
+  ASSERT_EQ(verified["state"], "done") << verified.dump(2);
+  ASSERT_EQ(verified["result"]["warnings"].size(), 1u) << verified.dump(2);
+  EXPECT_NE(verified["result"]["warnings"][0].get<std::string>().find(words), std::string::npos)
+      << verified["result"]["warnings"];
+  const json c = Result(client, "calibration.get");
+  const json pointed =
+      Result(client, "point", {{"pixel", {c["intrinsics"]["u0"], c["intrinsics"]["v0"]}}});
+  ASSERT_EQ(pointed["warnings"].size(), 1u) << pointed.dump(2);
+  EXPECT_NE(pointed["warnings"][0].get<std::string>().find(words), std::string::npos);
+}
+
 TEST_F(DaemonTest, CalibrateRefusesMotionsThatCannotCalibrateBeforeMoving) {
   TestDaemon daemon(dir_, Config());
   RpcClient client(daemon.socket());

@@ -104,6 +104,7 @@ class HangingCamera : public drivers::Camera {
     gate_.Pass();
     return drivers::Frame{cv::Mat(48, 64, CV_8UC1, cv::Scalar(128)), after_ns, 1};
   }
+  Result<drivers::LensState> Lens() override { return drivers::LensState{}; }
   [[nodiscard]] std::string Describe() const override { return "hanging camera"; }
 
  private:

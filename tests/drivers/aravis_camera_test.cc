@@ -9,6 +9,8 @@
 #include <arv.h>
 #include <gtest/gtest.h>
 
+#include <cstdio>
+#include <fstream>
 #include <opencv2/imgproc.hpp>
 #include <thread>
 
@@ -61,8 +63,10 @@ class AravisCameraTest : public testing::Test {
   void SetUp() override { StartFake(); }
   void TearDown() override { StopFake(); }
 
-  void StartFake() {
-    fake_ = arv_gv_fake_camera_new("127.0.0.1", "PTHEAD01");
+  // `genicam`: the fake's GenICam file; empty: Aravis's own.
+  void StartFake(const std::string& genicam = "") {
+    fake_ = arv_gv_fake_camera_new_full("127.0.0.1", "PTHEAD01",
+                                        genicam.empty() ? nullptr : genicam.c_str());
     ASSERT_NE(fake_, nullptr);
     for (int i = 0; i < 100 && !arv_gv_fake_camera_is_running(fake_); ++i) {
       std::this_thread::sleep_for(10ms);
@@ -204,6 +208,148 @@ TEST_F(AravisCameraTest, BinningLeftSetByAnotherProgramIsReset) {
   auto frame = (*camera)->FrameAfter(MonotonicNowNs(), 2s);
   ASSERT_TRUE(frame.ok()) << frame.error().message;
   EXPECT_EQ(frame->image.cols, 640);
+}
+
+// Aravis's fake camera with features real cameras have and the fake lacks,
+// each a plain register in the fake's memory that the test sets (as
+// another program would have left it) and reads back: the GenICam SFNC's
+// ExposureAuto, DecimationHorizontal/Vertical, ReverseX/Y and
+// ChunkModeActive, and a motorised lens's FocusAuto and FocusStepper (the
+// names of Basler's optic control). The fake's image does not change with
+// them; what is tested is what the driver sets and reports.
+class AravisFeaturesTest : public AravisCameraTest {
+ protected:
+  static constexpr guint32 kExposureAuto = 0x4000, kFocusAuto = 0x4004, kFocusStepper = 0x4008,
+                           kDecimationH = 0x400c, kDecimationV = 0x4010, kReverseX = 0x4014,
+                           kReverseY = 0x4018, kChunkModeActive = 0x401c;
+  static constexpr guint32 kOff = 0, kContinuous = 2;
+
+  void SetUp() override {
+    genicam_ = testing::TempDir() + "pthead-aravis-features.xml";
+    std::ofstream(genicam_) << GenicamWithFeatures();
+    StartFake(genicam_);
+    for (guint32 r : {kDecimationH, kDecimationV}) ASSERT_TRUE(Write(r, 1));
+  }
+  void TearDown() override {
+    StopFake();
+    std::remove(genicam_.c_str());
+  }
+  bool Write(guint32 address, guint32 value) {
+    return arv_fake_camera_write_register(arv_gv_fake_camera_get_fake_camera(fake_), address,
+                                          value) == TRUE;
+  }
+  guint32 Read(guint32 address) {
+    guint32 v = 0xdeadbeef;
+    arv_fake_camera_read_register(arv_gv_fake_camera_get_fake_camera(fake_), address, &v);
+    return v;
+  }
+
+ private:
+  static std::string Register(const std::string& name, guint32 address) {
+    char text[400];
+    std::snprintf(text, sizeof text,
+                  "<IntReg Name=\"%sRegister\" NameSpace=\"Custom\"><Address>0x%x</Address>"
+                  "<Length>4</Length><AccessMode>RW</AccessMode><pPort>Device</pPort>"
+                  "<Sign>Unsigned</Sign><Endianess>BigEndian</Endianess></IntReg>\n",
+                  name.c_str(), address);
+    return text;
+  }
+  static std::string Enumeration(const std::string& name, guint32 address) {
+    return "<Enumeration Name=\"" + name +
+           "\" NameSpace=\"Standard\"><EnumEntry Name=\"Off\"><Value>0</Value></EnumEntry>"
+           "<EnumEntry Name=\"Once\"><Value>1</Value></EnumEntry>"
+           "<EnumEntry Name=\"Continuous\"><Value>2</Value></EnumEntry><pValue>" +
+           name + "Register</pValue></Enumeration>\n" + Register(name, address);
+  }
+  static std::string Boolean(const std::string& name, guint32 address) {
+    return "<Boolean Name=\"" + name + "\" NameSpace=\"Standard\"><pValue>" + name +
+           "Register</pValue><OnValue>1</OnValue><OffValue>0</OffValue></Boolean>\n" +
+           Register(name, address);
+  }
+  static std::string Integer(const std::string& name, guint32 address, int min, int max) {
+    return "<Integer Name=\"" + name + "\" NameSpace=\"Standard\"><pValue>" + name +
+           "Register</pValue><Min>" + std::to_string(min) + "</Min><Max>" + std::to_string(max) +
+           "</Max></Integer>\n" + Register(name, address);
+  }
+  // Aravis's own fake GenICam document (as the library holds it), with the
+  // features above added before its end.
+  static std::string GenicamWithFeatures() {
+    ArvFakeCamera* stock = arv_fake_camera_new("STOCK");
+    size_t size = 0;
+    const char* xml = arv_fake_camera_get_genicam_xml(stock, &size);
+    std::string doc(xml, size);
+    g_object_unref(stock);
+    const std::string added =
+        Enumeration("ExposureAuto", kExposureAuto) + Enumeration("FocusAuto", kFocusAuto) +
+        Integer("FocusStepper", kFocusStepper, 0, 10000) +
+        Integer("DecimationHorizontal", kDecimationH, 1, 8) +
+        Integer("DecimationVertical", kDecimationV, 1, 8) + Boolean("ReverseX", kReverseX) +
+        Boolean("ReverseY", kReverseY) + Boolean("ChunkModeActive", kChunkModeActive);
+    const std::size_t end = doc.rfind("</RegisterDescription>");
+    if (end != std::string::npos) doc.insert(end, added);
+    return doc;
+  }
+  std::string genicam_;
+};
+
+// Decimation, reversed axes and chunk data another program left on are set
+// back at open, and said (with chunk mode on, Aravis 0.8 finds no image).
+TEST_F(AravisFeaturesTest, DecimationReversalAndChunkModeLeftSetAreReset) {
+  ASSERT_TRUE(Write(kDecimationH, 2));
+  ASSERT_TRUE(Write(kReverseX, 1));
+  ASSERT_TRUE(Write(kReverseY, 1));
+  ASSERT_TRUE(Write(kChunkModeActive, 1));
+  auto camera = AravisCamera::Open(Config());
+  ASSERT_TRUE(camera.ok()) << camera.error().message;
+  EXPECT_EQ(Read(kDecimationH), 1u);
+  EXPECT_EQ(Read(kDecimationV), 1u);
+  EXPECT_EQ(Read(kReverseX), 0u);
+  EXPECT_EQ(Read(kReverseY), 0u);
+  EXPECT_EQ(Read(kChunkModeActive), 0u);
+  EXPECT_NE((*camera)->Describe().find(
+                "reset what was left set: DecimationHorizontal 2, ReverseX, ReverseY, "
+                "ChunkModeActive"),
+            std::string::npos)
+      << (*camera)->Describe();
+}
+
+// Automatic exposure and focus change the exposure and the focal length
+// between views: off at open; automatic exposure stays on when the config
+// asks for it (camera.exposure_auto).
+TEST_F(AravisFeaturesTest, AutomaticExposureAndFocusGoOffUnlessAskedFor) {
+  ASSERT_TRUE(Write(kExposureAuto, kContinuous));
+  ASSERT_TRUE(Write(kFocusAuto, kContinuous));
+  {
+    auto camera = AravisCamera::Open(Config());
+    ASSERT_TRUE(camera.ok()) << camera.error().message;
+    EXPECT_EQ(Read(kExposureAuto), kOff);
+    EXPECT_EQ(Read(kFocusAuto), kOff);
+  }
+  ASSERT_TRUE(Write(kExposureAuto, kContinuous));
+  AravisCameraConfig c = Config();
+  c.settings.exposure_auto = true;
+  c.settings.exposure_us.reset();
+  auto camera = AravisCamera::Open(c);
+  ASSERT_TRUE(camera.ok()) << camera.error().message;
+  EXPECT_EQ(Read(kExposureAuto), kContinuous);
+  EXPECT_EQ(Read(kFocusAuto), kOff);
+}
+
+// A motorised lens's focus is reported (and so recorded with a calibration).
+TEST_F(AravisFeaturesTest, ReportsAMotorisedLensFocus) {
+  ASSERT_TRUE(Write(kFocusStepper, 1234));
+  auto camera = AravisCamera::Open(Config());
+  ASSERT_TRUE(camera.ok()) << camera.error().message;
+  auto lens = (*camera)->Lens();
+  ASSERT_TRUE(lens.ok()) << lens.error().message;
+  ASSERT_EQ(lens->size(), 1u);
+  EXPECT_EQ((*lens)[0].what, "focus");
+  EXPECT_EQ((*lens)[0].control, "FocusStepper");
+  EXPECT_EQ((*lens)[0].value, 1234);
+  ASSERT_TRUE(Write(kFocusStepper, 1500));  // refocused
+  lens = (*camera)->Lens();
+  ASSERT_TRUE(lens.ok());
+  EXPECT_EQ((*lens)[0].value, 1500);
 }
 
 TEST_F(AravisCameraTest, SettingErrorsNameTheSetting) {

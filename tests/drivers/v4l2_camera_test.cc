@@ -484,6 +484,32 @@ TEST(V4l2Camera, AutofocusGoesOffAndDigitalZoomAndPanAreReset) {
   }
 }
 
+// The lens state a calibration records (camera.lens): the focus and zoom
+// the device reports, named by their controls; none for a fixed lens.
+TEST(V4l2Camera, ReportsTheLensItsFocusAndZoomStandAt) {
+  V4l2CameraConfig c = Settings();
+  c.settings.focus = 42;
+  auto fake = std::make_shared<FakeV4l2>(FakeV4l2Config{});
+  auto camera = OpenOrDie(fake, c);
+  ASSERT_TRUE(camera);
+  auto lens = camera->Lens();
+  ASSERT_TRUE(lens.ok()) << lens.error().message;
+  ASSERT_EQ(lens->size(), 2u);
+  EXPECT_EQ((*lens)[0].what, "focus");
+  EXPECT_EQ((*lens)[0].control, "FOCUS_ABSOLUTE");
+  EXPECT_EQ((*lens)[0].value, 42);
+  EXPECT_EQ((*lens)[1].what, "zoom");
+  EXPECT_EQ((*lens)[1].control, "ZOOM_ABSOLUTE");
+  EXPECT_EQ((*lens)[1].value, 100);
+  FakeV4l2Config fixed;
+  fixed.has_lens_controls = false;
+  auto plain = OpenOrDie(std::make_shared<FakeV4l2>(fixed));
+  ASSERT_TRUE(plain);
+  auto none = plain->Lens();
+  ASSERT_TRUE(none.ok());
+  EXPECT_TRUE(none->empty());
+}
+
 TEST(V4l2Camera, AFocusFromTheConfigIsSetWithAutofocusOff) {
   V4l2CameraConfig c = Settings();
   c.settings.focus = 42;

@@ -11,6 +11,7 @@
 #include <cstdint>
 #include <filesystem>
 #include <functional>
+#include <map>
 #include <nlohmann/json.hpp>
 #include <optional>
 #include <string>
@@ -105,6 +106,10 @@ struct CalibrationFile {
   // A calibration from planned views: the sigmas predicted before the head
   // moved (`predicted_stddev`, files.md; no covariance).
   std::optional<Uncertainty> predicted_stddev = std::nullopt;
+  // The lens settings the camera reported when its views were taken
+  // (`camera.lens`: "focus", "zoom", "iris", each in its control's units);
+  // empty where it reported none.
+  std::map<std::string, double> lens = {};
 };
 
 Status WriteCalibration(const CalibrationFile& result, const std::filesystem::path& file);

@@ -67,7 +67,7 @@ class Lease {
 //   any thread:    State, Resolution, StepsFromDegrees, CheckLimits, Limits,
 //                  LastMotionEndNs, Stops, DescribeUnit, DescribeCamera:
 //                  they never wait for the hardware.
-//   worker thread: Move, AwaitStopped, Home, FrameAfter, Position, each
+//   worker thread: Move, AwaitStopped, Home, FrameAfter, Lens, Position, each
 //                  holding the Lease; they block on the hardware.
 //   halter thread: Stop (any thread may; the service uses its halter).
 //   its own:       the monitor thread (polls the position, calls the
@@ -119,6 +119,8 @@ class Head {
   Result<drivers::Frame> FrameAfter(const Lease& lease, std::int64_t after_ns,
                                     std::chrono::milliseconds timeout);
   Result<drivers::Steps> Position(const Lease& lease);
+  // The lens settings the camera reports now (drivers::LensState).
+  Result<drivers::LensState> Lens(const Lease& lease);
 
   // The safe-state path: halts both axes now, from any thread, whoever holds
   // the head. Operations under way end with kCancelled.
@@ -150,6 +152,7 @@ class Head {
   Status NotStopped(const Lease& lease) const;
   // The camera went away (`why`): close it and have the keeper reopen it.
   void CameraGone(const std::string& why);       // needs camera_mu_
+  [[nodiscard]] Error CameraIsGone() const;      // kDeviceGone, saying why
   void KeepCamera(const std::stop_token& stop);  // the keeper thread
   void ReadSpeeds();
   void NoteFrame(const drivers::Frame& frame);  // measures the frame period

@@ -13,6 +13,7 @@
 #include <atomic>
 #include <filesystem>
 #include <functional>
+#include <map>
 #include <optional>
 #include <string>
 #include <vector>
@@ -96,10 +97,17 @@ struct SequenceResult {
   std::optional<double> vision_settle_ms;
 };
 
+// A sentence for each lens setting that is not what it was when the
+// calibration's views were taken (calibration.json camera.lens), naming the
+// camera's control; none where the calibration recorded no lens.
+std::vector<std::string> LensWarnings(const std::map<std::string, double>& calibrated,
+                                      const Result<drivers::LensState>& now);
+
 struct VerifyResult {
   calib::Verification verification;
-  std::vector<std::string> images;  // each view's, relative to the session folder
-  std::filesystem::path session;    // its folder, verification.json in it
+  std::vector<std::string> warnings;  // LensWarnings
+  std::vector<std::string> images;    // each view's, relative to the session folder
+  std::filesystem::path session;      // its folder, verification.json in it
   ReportOutcome report;
   double seconds = 0;
 };

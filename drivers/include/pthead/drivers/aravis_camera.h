@@ -61,6 +61,9 @@ class AravisCamera : public Camera {
   // On a timeout the camera is probed: one that no longer answers is
   // kDeviceGone; the message counts the stream's failures and underruns.
   Result<Frame> FrameAfter(std::int64_t after_ns, std::chrono::milliseconds timeout) override;
+  // A motorised lens's FocusStepper, FocalLengthStepper and ApertureStepper
+  // (the names Basler's optic control gives them), where the camera has them.
+  Result<LensState> Lens() override;
   [[nodiscard]] std::string Describe() const override;
 
   [[nodiscard]] int Width() const { return width_; }
@@ -81,7 +84,7 @@ class AravisCamera : public Camera {
   // set: back to the plain image, recorded in leftovers_.
   Status ResetLeftovers();
   Status ConfigureRegion();      // width_, height_
-  Status ConfigureControls();    // exposure auto off, frame rate, exposure, gain
+  Status ConfigureControls();    // exposure and focus auto off, frame rate, exposure, gain
   Status ReadExposureAndRate();  // fps_, exposure_us_ as the camera has them now
   Status ConfigureTrigger();
   // FrameAfter's steps, under mu_.

@@ -8,6 +8,7 @@
 #include <opencv2/core.hpp>
 #include <optional>
 #include <string>
+#include <vector>
 
 #include "pthead/result.h"
 
@@ -41,6 +42,19 @@ struct CameraSettings {
   std::optional<double> latency_ms;
 };
 
+// One lens setting a device reports: what it is ("focus", "zoom" or
+// "iris"), the device's control that holds it (V4L2 "FOCUS_ABSOLUTE", a
+// GenICam feature's name), and its value in that control's units.
+struct LensSetting {
+  std::string what;
+  std::string control;
+  double value = 0;
+};
+// Every lens setting a device reports (none for a fixed lens, or a device
+// that reports none): recorded with a calibration (calibration.json
+// camera.lens) and compared with it by verify and point.
+using LensState = std::vector<LensSetting>;
+
 // Why a negotiated size is refused (more than settings.max_pixels), or empty.
 inline std::string TooManyPixels(int width, int height, const CameraSettings& settings) {
   if (static_cast<std::int64_t>(width) * height <= settings.max_pixels) return "";
@@ -49,8 +63,8 @@ inline std::string TooManyPixels(int width, int height, const CameraSettings& se
          "); ask for a smaller size (camera.width, camera.height) or raise the limit";
 }
 
-// Threads: Start, Stop and FrameAfter are called one at a time (the head
-// holds its camera lock around them), from the head's worker or keeper
+// Threads: Start, Stop, FrameAfter and Lens are called one at a time (the
+// head holds its camera lock around them), from the head's worker or keeper
 // thread; Describe from any thread. A driver's own threads (Aravis's
 // free-running drain) stay inside it.
 class Camera {
@@ -66,6 +80,9 @@ class Camera {
   // (CLOCK_MONOTONIC), dropping older queued frames; kTimeout if none
   // arrives within `timeout`.
   virtual Result<Frame> FrameAfter(std::int64_t after_ns, std::chrono::milliseconds timeout) = 0;
+  // The lens settings the device reports now (LensState). Called as
+  // FrameAfter is.
+  virtual Result<LensState> Lens() = 0;
   [[nodiscard]] virtual std::string Describe() const = 0;
 };
 

@@ -63,6 +63,8 @@ class V4l2Camera : public Camera {
   // converted, one on no clock known is the moment of dequeueing. A frame is
   // never taken as fresher than it is.
   Result<Frame> FrameAfter(std::int64_t after_ns, std::chrono::milliseconds timeout) override;
+  // FOCUS_ABSOLUTE, ZOOM_ABSOLUTE and IRIS_ABSOLUTE, where the device has them.
+  Result<LensState> Lens() override;
   [[nodiscard]] std::string Describe() const override;
 
   [[nodiscard]] int Width() const { return width_; }

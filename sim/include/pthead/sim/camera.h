@@ -25,6 +25,9 @@ struct SimCameraConfig {
   int buffers = 4;          // as V4L2's queue
   int motion_samples = 6;   // at most this many poses averaged over an exposure during motion
   double time_scale = 1.0;  // as the unit's: frame times shrink with it
+  // The lens settings the camera reports (sim.camera.lens: focus, zoom,
+  // iris), as a webcam's or a motorised lens's; they do not change the image.
+  drivers::LensState lens;
   // Faults.
   int drop_every = 0;           // drop every n-th frame (0: none)
   int stop_after_frames = 0;    // deliver this many frames, then none (0: never stop)
@@ -64,6 +67,7 @@ class SimCamera : public drivers::Camera {
                                     std::chrono::milliseconds timeout) override;
   // The next queued frame, however stale: what a naive caller gets.
   Result<drivers::Frame> NextQueued(std::chrono::milliseconds timeout);
+  Result<drivers::LensState> Lens() override { return config_.lens; }
   [[nodiscard]] std::string Describe() const override { return "simulated camera"; }
 
  private:
