@@ -34,7 +34,7 @@ inline void PrintVerification(const nlohmann::json& v) {
     std::printf(
         "view %-2d       pan %7.3f deg, tilt %7.3f deg: rms %.3f px (expected %.3f), max "
         "%.3f px, %d points\n",
-        ++k, view.value("pan_deg", 0.0), view.value("tilt_deg", 0.0), view.value("rms_px", 0.0),
+        k++, view.value("pan_deg", 0.0), view.value("tilt_deg", 0.0), view.value("rms_px", 0.0),
         view.value("expected_rms_px", 0.0), view.value("max_px", 0.0), view.value("points", 0));
   }
   for (const nlohmann::json& w : v.value("warnings", nlohmann::json::array())) {

@@ -120,8 +120,8 @@ std::string Ros(const CalibrationFile& c, const ExportOptions& o) {
 std::string Tf(const CalibrationFile& c, const ExportOptions& o) {
   const Rigid robot_from_camera = c.solution.calibration.camera_from_robot.Inverse();
   const Eigen::Quaterniond q(robot_from_camera.R);
-  // URDF's rpy: fixed axes x, y, z, so R = Rz(yaw) Ry(pitch) Rx(roll).
-  const Eigen::Vector3d ypr = robot_from_camera.R.eulerAngles(2, 1, 0);
+  // URDF's rpy, in its smallest-angle form.
+  const Eigen::Vector3d rpy = RollPitchYaw(robot_from_camera.R);
   const Eigen::Vector3d& t = robot_from_camera.t;
   char text[2048];
   std::snprintf(
@@ -143,7 +143,7 @@ std::string Tf(const CalibrationFile& c, const ExportOptions& o) {
       c.created.c_str(), t.x(), t.y(), t.z(), q.x(), q.y(), q.z(), q.w(), o.parent_frame.c_str(),
       o.child_frame.c_str(), t.x(), t.y(), t.z(), q.x(), q.y(), q.z(), q.w(),
       o.parent_frame.c_str(), o.child_frame.c_str(), o.parent_frame.c_str(), o.child_frame.c_str(),
-      o.parent_frame.c_str(), o.child_frame.c_str(), t.x(), t.y(), t.z(), ypr(2), ypr(1), ypr(0));
+      o.parent_frame.c_str(), o.child_frame.c_str(), t.x(), t.y(), t.z(), rpy(0), rpy(1), rpy(2));
   return text;
 }
 

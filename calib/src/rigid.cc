@@ -41,6 +41,19 @@ double RotationAngle(const Eigen::Matrix3d& R) {
   return std::atan2(0.5 * w.norm(), 0.5 * (R.trace() - 1.0));
 }
 
+Eigen::Vector3d RollPitchYaw(const Eigen::Matrix3d& R) {
+  // R's bottom row is (-sin p, cos p sin r, cos p cos r), its first column
+  // (cos y cos p, sin y cos p, -sin p).
+  const double sin_pitch = std::clamp(-R(2, 0), -1.0, 1.0);
+  const double cos_pitch = std::hypot(R(0, 0), R(1, 0));
+  const double pitch = std::atan2(sin_pitch, cos_pitch);
+  if (cos_pitch < 1e-9) {
+    // Gimbal lock: roll 0, and the yaw from the top-left block's second column.
+    return {0.0, pitch, std::atan2(-R(0, 1), R(1, 1))};
+  }
+  return {std::atan2(R(2, 1), R(2, 2)), pitch, std::atan2(R(1, 0), R(0, 0))};
+}
+
 Eigen::Matrix3d NearestRotation(const Eigen::Matrix3d& M) {
   const Eigen::JacobiSVD<Eigen::Matrix3d> svd(M, Eigen::ComputeFullU | Eigen::ComputeFullV);
   Eigen::Matrix3d D = Eigen::Matrix3d::Identity();

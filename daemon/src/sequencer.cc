@@ -57,12 +57,19 @@ std::vector<std::string> LensWarnings(const std::map<std::string, double>& calib
 
 namespace {
 
+// "view 1 (2 of 3)": views are numbered from 0 wherever a user reads them,
+// as their files (view-1.png) and session.json's views are.
+std::string ViewName(int k, int views) {
+  return "view " + std::to_string(k) + " (" + std::to_string(k + 1) + " of " +
+         std::to_string(views) + ")";
+}
+
 // The views' PNGs, encoded while the head moved.
 Result<std::vector<std::string>> Encoded(std::vector<std::future<Result<std::string>>>& pngs) {
   std::vector<std::string> out;
   for (size_t k = 0; k < pngs.size(); ++k) {
     auto png = pngs[k].get();
-    if (!png) return png.error().With("encoding view " + std::to_string(k + 1));
+    if (!png) return png.error().With("encoding view " + std::to_string(k));
     out.push_back(std::move(*png));
   }
   return out;
@@ -200,7 +207,7 @@ Status Sequencer::CaptureViews(const Lease& lease, Steps here, const Shots& shot
   const bool approach = approach_steps != Steps{};
   for (int k = 0; k < views; ++k) {
     const Steps& target = shots.targets[static_cast<size_t>(k)];
-    const std::string view = "view " + std::to_string(k + 1) + " of " + std::to_string(views);
+    const std::string view = ViewName(static_cast<int>(k), static_cast<int>(views));
     const bool move = here != target || approach;
     if (move) {
       const std::string moving = "moving to " + view;
@@ -341,7 +348,7 @@ Status Sequencer::Detected(Captured& captured, double min_margin_px) {
   for (size_t k = 0; k < views; ++k) {
     auto corners = captured.detections[k].get();
     if (!status) continue;
-    const std::string view = "view " + std::to_string(k + 1) + " of " + std::to_string(views);
+    const std::string view = ViewName(static_cast<int>(k), static_cast<int>(views));
     if (!corners) {
       status = MakeError(ErrorCode::kChartNotFound,
                          "chart not found in " + view + ": " + corners.error().message);

@@ -7,6 +7,7 @@
 #include <poll.h>
 #include <pty.h>
 #include <sys/socket.h>
+#include <sys/stat.h>
 #include <unistd.h>
 
 #include <libserial/SerialPort.h>
@@ -202,6 +203,36 @@ Result<std::unique_ptr<PtuLine>> OpenTcp(const std::string& device, int connect_
                                                "port its TCP port, 4000 by default?)");
 }
 
+// The device's real trouble, before libserial opens it: libserial's own
+// message for a missing device is "Bad file descriptor".
+Status CheckSerialDevice(const std::string& device) {
+  struct stat st {};
+  if (::stat(device.c_str(), &st) != 0) {
+    const int err = errno;
+    if (err == ENOENT) {
+      return MakeError(ErrorCode::kDeviceGone,
+                       "cannot open the PTU at " + device +
+                           ": no such device (is its serial adapter plugged in? ls "
+                           "/dev/serial/by-id lists those that are)");
+    }
+    return MakeError(ErrorCode::kDeviceGone,
+                     "cannot open the PTU at " + device + ": " + std::strerror(err));
+  }
+  if (!S_ISCHR(st.st_mode)) {
+    return MakeError(ErrorCode::kInvalidArgument,
+                     device +
+                         " is not a serial device (not a character device): set "
+                         "pan_tilt.device to the unit's port, e.g. /dev/ttyUSB0");
+  }
+  if (::access(device.c_str(), R_OK | W_OK) != 0 && errno == EACCES) {
+    return MakeError(ErrorCode::kDeviceGone,
+                     "permission denied on " + device +
+                         ": add this user to the device's group (dialout, as `ls -l " + device +
+                         "` shows) and log in again");
+  }
+  return {};
+}
+
 }  // namespace
 
 Result<std::unique_ptr<PtuLine>> PtuLine::Open(const std::string& device, int baud,
@@ -209,6 +240,7 @@ Result<std::unique_ptr<PtuLine>> PtuLine::Open(const std::string& device, int ba
   if (device.rfind("tcp:", 0) == 0) return OpenTcp(device, connect_timeout_ms);
   auto rate = Baud(baud);
   if (!rate) return rate.error();
+  if (Status s = CheckSerialDevice(device); !s) return s.error();
   auto port = std::make_unique<LibSerial::SerialPort>();
   try {
     port->Open(device);

@@ -134,8 +134,7 @@ std::string ResidualScatterSvg(const Report& report) {
     cairo_rectangle(cr, kSize - 20, kMargin + 18.0 * static_cast<double>(k), 10, 10);
     cairo_fill(cr);
     cairo_set_source_rgb(cr, 0, 0, 0);
-    svg.Text(kSize - 4, kMargin + 18.0 * static_cast<double>(k) + 10,
-             "view " + std::to_string(k + 1));
+    svg.Text(kSize - 4, kMargin + 18.0 * static_cast<double>(k) + 10, "view " + std::to_string(k));
   }
   cairo_set_source_rgb(cr, 0, 0, 0);
   svg.Text(kSize - 20, kMargin + 18.0 * static_cast<double>(report.views.size()) + 14,
@@ -181,7 +180,7 @@ std::string RmsBarsSvg(const Report& report) {
     cairo_fill(cr);
     cairo_set_source_rgb(cr, 0, 0, 0);
     svg.Text(x + kBar / 2, y_of(v.rms_px) - 4, Format(v.rms_px), 0.5);
-    svg.Text(x + kBar / 2, y_of(0) + 16, "view " + std::to_string(k + 1), 0.5);
+    svg.Text(x + kBar / 2, y_of(0) + 16, "view " + std::to_string(k), 0.5);
     if (v.expected_rms_px) {
       expected = true;
       cairo_set_line_width(cr, 3);

@@ -259,7 +259,7 @@ Report CalibrationReport(const calib::CalibrationFile& file, const calib::Proble
     rv.predicted = ProjectAll(s.calibration.intrinsics, T, v.world);
     rv.axes = ProjectAll(s.calibration.intrinsics, T, axes);
     rv.rms_px = k < s.report.per_view_rms_px.size() ? s.report.per_view_rms_px[k] : 0;
-    rv.caption = "view " + std::to_string(k + 1) + ": " + Angles(v.pan_tilt) + "; RMS " +
+    rv.caption = "view " + std::to_string(k) + ": " + Angles(v.pan_tilt) + "; RMS " +
                  Fixed(rv.rms_px, 4) + " px, " + std::to_string(v.world.size()) + " points";
     r.views.push_back(std::move(rv));
   }
@@ -302,7 +302,7 @@ Report VerificationReport(const calib::Verification& verification,
     rv.axes = ProjectAll(c.intrinsics, T, axes);
     rv.rms_px = check.rms_px;
     rv.expected_rms_px = check.expected_rms_px;
-    rv.caption = "view " + std::to_string(k + 1) + ": " + Angles(views[k].at) + "; RMS " +
+    rv.caption = "view " + std::to_string(k) + ": " + Angles(views[k].at) + "; RMS " +
                  Fixed(check.rms_px, 4) + " px, expected " + Fixed(check.expected_rms_px, 4) +
                  " px, max " + Fixed(check.max_px, 3) + " px";
     r.views.push_back(std::move(rv));

@@ -153,6 +153,21 @@ TEST(Exports, TfIsTheCamerasPoseInTheRobotFrame) {
   EXPECT_FALSE(Export(c, ExportFormat::kTf, {"x", "tilt link", "cam"}).ok());
 }
 
+// A camera turned by a pure yaw reads as that yaw, not as an upside-down
+// camera (3.14159 -3.14159 2.64159 for -0.5 rad before).
+TEST(Exports, UrdfRpyIsTheSmallestAngleForm) {
+  CalibrationFile c = Example();
+  c.solution.calibration.camera_from_robot =
+      Rigid{RotationZ(-0.5), Eigen::Vector3d(0, 0, 0.1)}.Inverse();
+  auto text = Export(c, ExportFormat::kTf, {"x", "tilt_link", "cam"});
+  ASSERT_TRUE(text.ok());
+  const std::vector<double> rpy = NumbersAfter(*text, "rpy=\"", 3);
+  ASSERT_EQ(rpy.size(), 3u) << *text;
+  EXPECT_NEAR(rpy[0], 0, 1e-12);
+  EXPECT_NEAR(rpy[1], 0, 1e-12);
+  EXPECT_NEAR(rpy[2], -0.5, 1e-12);
+}
+
 TEST(Exports, FormatNames) {
   for (ExportFormat f : {ExportFormat::kOpenCv, ExportFormat::kRos, ExportFormat::kTf}) {
     EXPECT_EQ(ParseExportFormat(ToString(f)), f);

@@ -40,6 +40,39 @@ TEST(Rigid, NearestRotationIsOrthonormal) {
 
 // conventions.md: positive pan turns the view to the right (+x of B), and
 // positive tilt turns it up (-y of B).
+// URDF's rpy: R = Rz(yaw) Ry(pitch) Rx(roll), in the form with the smaller
+// angles (|pitch| <= 90 degrees): a pure yaw of -0.5 rad reads as one, not
+// as (pi, -pi, 2.64) as Eigen's eulerAngles(2, 1, 0) gives it.
+TEST(Rigid, RollPitchYawIsTheSmallestAngleForm) {
+  auto matrix = [](const Eigen::Vector3d& rpy) -> Eigen::Matrix3d {
+    return RotationZ(rpy(2)) * RotationY(rpy(1)) * RotationX(rpy(0));
+  };
+  const Eigen::Vector3d cases[] = {{0, 0, -0.5},  {0, 0, 3.0},  {0, 0.7, 0},    {0, -1.2, 0},
+                                   {0.4, 0, 0},   {-2.9, 0, 0}, {0.3, -0.2, 1}, {2.5, 1.4, -3},
+                                   {-1, 0.01, 2}, {0, 0, 0}};
+  for (const Eigen::Vector3d& rpy : cases) {
+    const Eigen::Vector3d got = RollPitchYaw(matrix(rpy));
+    EXPECT_TRUE(got.isApprox(rpy, 1e-12) || (got - rpy).norm() < 1e-12)
+        << rpy.transpose() << " -> " << got.transpose();
+  }
+  // Every rotation: the angles rebuild it, pitch within +-90 degrees, roll
+  // and yaw within +-180; at +-90 degrees of pitch (gimbal lock) too.
+  std::mt19937 rng(7);
+  std::uniform_real_distribution<double> angle(-kPi, kPi);
+  for (int i = 0; i < 200; ++i) {
+    const Eigen::Matrix3d R = matrix({angle(rng), angle(rng), angle(rng)});
+    const Eigen::Vector3d got = RollPitchYaw(R);
+    EXPECT_LT((matrix(got) - R).norm(), 1e-12) << i;
+    EXPECT_LE(std::abs(got(1)), kPi / 2 + 1e-12);
+  }
+  for (const double pitch : {kPi / 2, -kPi / 2}) {
+    const Eigen::Matrix3d R = matrix({0.3, pitch, -0.8});
+    const Eigen::Vector3d got = RollPitchYaw(R);
+    EXPECT_LT((matrix(got) - R).norm(), 1e-9) << got.transpose();
+    EXPECT_EQ(got(0), 0.0);
+  }
+}
+
 TEST(PanTilt, KinematicsFollowTheConventions) {
   const Eigen::Vector3d forward(0, 0, 1);
   const Eigen::Vector3d panned = BaseFromRobot(DegToRad(10), 0) * forward;

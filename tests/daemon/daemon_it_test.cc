@@ -795,7 +795,7 @@ TEST_F(DaemonTest, MovesInDegreesOrStepsAndRefusesLimits) {
 
 TEST_F(DaemonTest, BusyWhileAJobRunsAndStopAlwaysWorks) {
   json config = Config();
-  // Real time: the move to view 2 (5 degrees) outlasts the requests below
+  // Real time: the move to view 1 (5 degrees) outlasts the requests below
   // on a loaded machine, so that the stop finds it under way.
   config["sim"]["time_scale"] = 1;
   TestDaemon daemon(dir_, config);
@@ -805,7 +805,7 @@ TEST_F(DaemonTest, BusyWhileAJobRunsAndStopAlwaysWorks) {
   const json started = Result(client, "calibrate");
   const int id = started["job"];
   ASSERT_TRUE(client.WaitEvent("job", [&](const json& e) {
-    return e["step"]["what"].get<std::string>().rfind("moving to view 2", 0) == 0;
+    return e["step"]["what"].get<std::string>().rfind("moving to view 1", 0) == 0;
   }));
   EXPECT_EQ(ErrorCode(other, "move", {{"pan_deg", 1}}), protocol::kBusy);
   EXPECT_EQ(ErrorCode(other, "calibrate"), protocol::kBusy);
@@ -817,7 +817,7 @@ TEST_F(DaemonTest, BusyWhileAJobRunsAndStopAlwaysWorks) {
       "job", [&](const json& e) { return e["state"] == "cancelled"; }, 10s);
   ASSERT_TRUE(end.has_value());
   EXPECT_EQ((*end)["error"]["code"], protocol::kCancelled);
-  // Stopped means stopped: the head stays where it halted, short of view 2.
+  // Stopped means stopped: the head stays where it halted, short of view 1.
   std::this_thread::sleep_for(300ms);
   const json status = Result(other, "status");
   EXPECT_EQ(status["moving"], false);
@@ -837,7 +837,7 @@ TEST_F(DaemonTest, CancelStopsThenReturnsAndKeepsTheCalibration) {
   const json started = Result(client, "calibrate");
   ASSERT_TRUE(client.WaitEvent("job", [&](const json& e) {
     return e["job"] == started["job"] &&
-           e["step"]["what"].get<std::string>().rfind("moving to view 3", 0) == 0;
+           e["step"]["what"].get<std::string>().rfind("moving to view 2", 0) == 0;
   }));
   const json cancel = Result(client, "job.cancel", {{"job", started["job"]}});
   EXPECT_EQ(cancel["cancelling"], true);
@@ -1028,7 +1028,8 @@ TEST_F(DaemonTest, EveryErrorCode) {
   json failed = RunJob(client, {{"motions", {{{"pan_deg", 60}}, {{"tilt_deg", 5}}}}});
   EXPECT_EQ(failed["state"], "failed");
   EXPECT_EQ(failed["error"]["code"], protocol::kChartNotFound) << failed.dump();
-  EXPECT_NE(failed["error"]["message"].get<std::string>().find("view 2 of 3"), std::string::npos);
+  EXPECT_NE(failed["error"]["message"].get<std::string>().find("view 1 (2 of 3)"),
+            std::string::npos);
   EXPECT_EQ(Result(client, "status")["pan_steps"], 0);  // returned
   // Both motions about one axis: the data cannot determine the calibration.
   json degenerate = RunJob(
@@ -1750,7 +1751,7 @@ TEST_F(DaemonTest, SigtermDuringAJobHaltsAndExitsCleanly) {
   Result(client, "subscribe", {{"topics", {"job"}}});
   Result(client, "calibrate");
   ASSERT_TRUE(client.WaitEvent("job", [&](const json& e) {
-    return e["step"]["what"].get<std::string>().rfind("moving to view 2", 0) == 0;
+    return e["step"]["what"].get<std::string>().rfind("moving to view 1", 0) == 0;
   }));
   const auto t0 = std::chrono::steady_clock::now();
   EXPECT_EQ(daemon.Terminate(), 0);
@@ -1843,7 +1844,7 @@ TEST_F(DaemonTest, AnUnpluggedCameraIsDeviceGoneAndStatusStillAnswers) {
   EXPECT_EQ(failed["state"], "failed");
   EXPECT_EQ(failed["error"]["code"], protocol::kDeviceGone) << failed.dump();
   const std::string message = failed["error"]["message"];
-  EXPECT_NE(message.find("capturing view 2"), std::string::npos) << message;
+  EXPECT_NE(message.find("capturing view 1 (2 of 3)"), std::string::npos) << message;
   EXPECT_NE(message.find("unplugged"), std::string::npos) << message;
   const json status = Result(client, "status");
   EXPECT_EQ(status["pan_steps"], 0);  // returned
@@ -1889,7 +1890,7 @@ TEST_F(DaemonTest, AClientThatLeavesInTheMiddleOfAJobDoesNotStopIt) {
     Result(leaving, "subscribe", {{"topics", {"job", "position", "log"}}});
     job = Result(leaving, "calibrate")["job"];
     ASSERT_TRUE(leaving.WaitEvent("job", [](const json& e) {
-      return e["step"]["what"].get<std::string>().rfind("moving to view 2", 0) == 0;
+      return e["step"]["what"].get<std::string>().rfind("moving to view 1", 0) == 0;
     }));
   }  // gone, with events on their way to it
   RpcClient other(daemon.socket());

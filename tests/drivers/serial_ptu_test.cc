@@ -180,6 +180,27 @@ TEST_F(SerialPtuTest, ATcpDeviceThatIsNotHostAndPortIsRefused) {
             "tcp:nowhere:40x0: expected tcp:HOST:PORT (an Ethernet PTU listens on 4000)");
 }
 
+// A missing device is named as missing (libserial says "Bad file
+// descriptor"), and a file that is no serial device as such.
+TEST_F(SerialPtuTest, AMissingDeviceOrOneThatIsNoPortIsNamed) {
+  SerialPtu missing(Config("/dev/pthead-no-such-tty"));
+  Status s = missing.Open();
+  ASSERT_FALSE(s.ok());
+  EXPECT_EQ(s.error().code, ErrorCode::kDeviceGone);
+  EXPECT_EQ(s.error().message.rfind(
+                "cannot open the PTU at /dev/pthead-no-such-tty: no such device (is its serial "
+                "adapter plugged in?",
+                0),
+            0u)
+      << s.error().message;
+  SerialPtu file(Config(PTHEAD_SOURCE_DIR "/README.md"));
+  s = file.Open();
+  ASSERT_FALSE(s.ok());
+  EXPECT_EQ(s.error().code, ErrorCode::kInvalidArgument);
+  EXPECT_NE(s.error().message.find("README.md is not a serial device"), std::string::npos)
+      << s.error().message;
+}
+
 TEST_F(SerialPtuTest, HaltFromAnotherThreadEndsAWait) {
   sim::FirmwareConfig c = Firmware();
   c.unit.time_scale = 1;  // a 1.5 s move

@@ -372,7 +372,7 @@ TEST_F(Cli, CtlDrivesTheDaemon) {
   EXPECT_EQ(r.code, 0) << r.out;
   EXPECT_NE(r.out.find("100% done"), std::string::npos) << r.out;
   EXPECT_NE(r.out.find("verdict:      ok (factor "), std::string::npos) << r.out;
-  EXPECT_NE(r.out.find("view 4 "), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("view 3 "), std::string::npos) << r.out;
   r = Sh(ctl + "--json verify --wait --views 3");
   ASSERT_EQ(r.code, 0) << r.out;
   // The result is the last line (the progress went to stderr before it).
@@ -435,7 +435,8 @@ TEST_F(Cli, CtlDrivesTheDaemon) {
   EXPECT_EQ(nlohmann::json::parse(r.out)["state"], "done");
   r = Sh(ctl + "calibrate --wait --motions '[{\"pan_deg\": 60}, {\"tilt_deg\": 5}]'");
   EXPECT_EQ(r.code, 1) << r.out;
-  EXPECT_NE(r.out.find("job 4 failed: chart not found in view 2 of 3"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("job 4 failed: chart not found in view 1 (2 of 3)"), std::string::npos)
+      << r.out;
   r = Sh(ctl + "subscribe position --seconds 1 & sleep 0.3; " + ctl + "move --pan 1; wait");
   EXPECT_EQ(r.code, 0) << r.out;
   EXPECT_NE(r.out.find("\"topic\":\"position\""), std::string::npos) << r.out;

@@ -32,6 +32,13 @@ Eigen::Vector3d VectorFromRotation(const Eigen::Matrix3d& R);
 // Angle of a rotation in radians, in [0, pi].
 double RotationAngle(const Eigen::Matrix3d& R);
 
+// Roll, pitch and yaw (radians) about fixed x, y and z, as URDF's rpy and
+// ROS's tf write them: R = Rz(yaw) Ry(pitch) Rx(roll). Of the two angle
+// sets every rotation has, the one with |pitch| <= pi/2 (the smaller
+// angles: a pure yaw is a yaw, not a half turn about x and y with it); at
+// pitch +-pi/2, where only yaw - roll (or yaw + roll) is defined, roll is 0.
+Eigen::Vector3d RollPitchYaw(const Eigen::Matrix3d& R);
+
 // The nearest rotation (Frobenius norm) to an almost-orthonormal matrix.
 Eigen::Matrix3d NearestRotation(const Eigen::Matrix3d& M);
 

@@ -27,7 +27,7 @@ namespace pthead::report {
 
 // One view as the report draws it.
 struct ReportView {
-  std::string caption;                     // "view 1: pan 0.000 deg, tilt 5.004 deg"
+  std::string caption;                     // "view 0: pan 0.000 deg, tilt 5.004 deg"
   cv::Mat image;                           // the frame (8 or 16 bits); empty: a blank canvas
   std::vector<Eigen::Vector2d> measured;   // the corners found
   std::vector<Eigen::Vector2d> predicted;  // where the model puts them
