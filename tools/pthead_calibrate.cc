@@ -9,6 +9,7 @@
 #include <iostream>
 #include <nlohmann/json.hpp>
 
+#include "calibration_text.h"
 #include "cli_checks.h"
 #include "images_module.h"
 #include "pthead/calib/exports.h"
@@ -36,67 +37,18 @@ int Usage(const std::string& message) {
   return kExitUsage;
 }
 
-void PrintSummary(const calib::Solution& s, size_t views, size_t points, const std::string& out) {
-  const auto& k = s.calibration.intrinsics;
-  const auto& u = s.stddev;
+// What was solved, then the calibration as ptheadctl prints it.
+void PrintSummary(const calib::CalibrationFile& file, size_t views, size_t points,
+                  const std::string& out) {
+  const calib::Solution& s = file.solution;
   std::printf("solved %zu views, %zu points: method %s, model %s, %.3f s\n", views, points,
               std::string(calib::ToString(s.method)).c_str(),
               std::string(calib::ToString(s.model)).c_str(), s.report.solve_time_s);
-  std::printf("RMS %.3f px (per view", s.report.rms_px);
-  for (double r : s.report.per_view_rms_px) std::printf(" %.3f", r);
-  std::printf("); initial estimate %.3f px\n", s.report.initial_rms_px);
-  std::printf("%s: %d %s, %s\n", std::string(calib::ToString(s.method)).c_str(),
-              s.report.iterations, s.method == calib::Method::kEa ? "generations" : "iterations",
-              s.report.termination.c_str());
-  auto row = [&](const char* name, double v, double sd, const char* unit) {
-    if (s.has_stddev) {
-      std::printf("  %-6s %12.4f +- %.4f %s\n", name, v, sd, unit);
-    } else {
-      std::printf("  %-6s %12.4f %s\n", name, v, unit);
-    }
-  };
-  row("ku", k.ku, u.intrinsics[calib::kKu], "px");
-  row("kv", k.kv, u.intrinsics[calib::kKv], "px");
-  row("u0", k.u0, u.intrinsics[calib::kU0], "px");
-  row("v0", k.v0, u.intrinsics[calib::kV0], "px");
-  const auto free = calib::FreeIntrinsics(s.model);
-  const char* extra[] = {"", "", "", "", "skew", "k1", "k2", "p1", "p2", "k3"};
-  const double values[] = {0,
-                           0,
-                           0,
-                           0,
-                           k.skew,
-                           k.distortion[0],
-                           k.distortion[1],
-                           k.distortion[2],
-                           k.distortion[3],
-                           k.distortion[4]};
-  for (int i : free) {
-    if (i >= calib::kSkewIdx) row(extra[i], values[i], u.intrinsics[static_cast<size_t>(i)], "");
-  }
-  auto rigid = [&](const char* name, const calib::Rigid& T, const Eigen::Vector3d& sr,
-                   const Eigen::Vector3d& st) {
-    const Eigen::Vector3d r = calib::VectorFromRotation(T.R) * 180.0 / calib::kPi;
-    std::printf("  %s\n", name);
-    std::printf("    rotation vector (deg) %9.4f %9.4f %9.4f", r.x(), r.y(), r.z());
-    if (s.has_stddev) std::printf("   sigma %.4f %.4f %.4f", sr.x(), sr.y(), sr.z());
-    std::printf("\n    translation (m)       %9.5f %9.5f %9.5f", T.t.x(), T.t.y(), T.t.z());
-    if (s.has_stddev) std::printf("   sigma %.5f %.5f %.5f", st.x(), st.y(), st.z());
-    std::printf("\n");
-  };
-  rigid("camera_from_robot", s.calibration.camera_from_robot, u.camera_from_robot_rotation_deg,
-        u.camera_from_robot_translation_m);
-  rigid("camera_from_world (view 0)", s.calibration.camera_from_world,
-        u.camera_from_world_rotation_deg, u.camera_from_world_translation_m);
-  const calib::Kinematics& kin = s.calibration.kinematics;
-  if (kin.model == calib::KinematicsModel::kAxes) {
-    std::printf("  kinematics axes\n");
-    row("skew", calib::RadToDeg(kin.axis_skew_rad), u.axis_skew_deg, "deg (tilt axis)");
-    row("offset", kin.axis_offset_m, u.axis_offset_m, "m (tilt axis from pan axis)");
-  } else {
-    std::printf("  kinematics ideal\n");
-  }
-  for (const auto& w : s.report.warnings) std::printf("warning: %s\n", w.c_str());
+  std::printf("%s: %d %s, %s; initial estimate %.3f px\n",
+              std::string(calib::ToString(s.method)).c_str(), s.report.iterations,
+              s.method == calib::Method::kEa ? "generations" : "iterations",
+              s.report.termination.c_str(), s.report.initial_rms_px);
+  tools::PrintCalibrationBody(nlohmann::json::parse(calib::CalibrationToJson(file)));
   std::printf("wrote %s\n", out.c_str());
 }
 
@@ -169,7 +121,7 @@ int Solve(const SolveArgs& args) {
   if (auto st = calib::WriteCalibration(file, out); !st) return Fail(st.error().message);
   size_t points = 0;
   for (const auto& v : problem->views) points += v.world.size();
-  PrintSummary(*solution, problem->views.size(), points, out.string());
+  PrintSummary(file, problem->views.size(), points, out.string());
   if (!args.report.empty()) {
     auto module = tools::LoadImagesModule();
     if (!module) return Fail("the report was not written: " + module.error().message);

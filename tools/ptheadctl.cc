@@ -25,6 +25,7 @@
 #include <string>
 #include <vector>
 
+#include "calibration_text.h"
 #include "cli_checks.h"
 #include "pthead/files.h"
 #include "pthead/protocol/jsonrpc.h"
@@ -181,39 +182,11 @@ void PrintStatus(const json& s) {
 }
 
 void PrintCalibration(const json& c) {
-  const json& in = c["intrinsics"];
-  const json& sd = c["stddev"];
-  auto with_sigma = [&](const char* key) {
-    char text[96];
-    if (sd.is_object()) {
-      std::snprintf(text, sizeof text, "%.3f +- %.3f", in[key].get<double>(),
-                    sd[key].get<double>());
-    } else {
-      std::snprintf(text, sizeof text, "%.3f", in[key].get<double>());
-    }
-    return std::string(text);
-  };
   std::cout << "created:      " << c.value("created", "") << " (" << c.value("method", "") << ", "
             << c.value("model", "") << ")\n";
-  for (const char* k : {"ku", "kv", "u0", "v0"})
-    std::cout << k << ":           " << with_sigma(k) << " px\n";
-  std::cout << "camera_from_robot t: " << c["camera_from_robot"]["t"].dump() << " m\n";
-  std::cout << "camera_from_world t: " << c["camera_from_world"]["t"].dump() << " m\n";
-  const json k = c.value("kinematics", json::object());
-  if (k.value("model", "") == "axes") {
-    const json ks = sd.is_object() ? sd.value("kinematics", json::object()) : json::object();
-    auto value = [&](const char* key, int digits) {
-      std::ostringstream o;
-      o << std::fixed << std::setprecision(digits) << k.value(key, 0.0);
-      if (ks.contains(key)) o << " +- " << ks[key].get<double>();
-      return o.str();
-    };
-    std::cout << "kinematics:   axes, tilt axis skew " << value("axis_skew_deg", 4)
-              << " deg, offset " << value("axis_offset_m", 5) << " m\n";
-  } else {
-    std::cout << "kinematics:   ideal\n";
-  }
-  std::cout << "rms:          " << c.value("rms_px", 0.0) << " px\n";
+  std::cout.flush();
+  pthead::tools::PrintCalibrationBody(c);
+  std::fflush(stdout);
   if (c.contains("session") && c["session"].is_string()) {
     std::cout << "session:      " << c["session"].get<std::string>() << "\n";
   }
@@ -433,22 +406,26 @@ void PrintSigmaTable(const std::vector<std::string>& heads, const std::vector<js
                      const std::vector<json>& seconds) {
   static const char* kRows[] = {"sigma ku (px)", "sigma kv (px)",   "sigma u0 (px)",
                                 "sigma v0 (px)", "hand-eye t (mm)", "hand-eye r (deg)"};
+  // Each column as wide as its header and two spaces, at least 12: headers
+  // never run together.
+  std::vector<int> widths;
+  for (const std::string& h : heads) widths.push_back(std::max(12, static_cast<int>(h.size()) + 2));
   std::printf("%-18s", "");
-  for (const std::string& h : heads) std::printf("%20s", h.c_str());
+  for (size_t i = 0; i < heads.size(); ++i) std::printf("%*s", widths[i], heads[i].c_str());
   std::printf("\n");
   std::vector<std::vector<double>> columns;
   for (const json& sd : stddevs) columns.push_back(Sigmas(sd));
   for (size_t r = 0; r < 6; ++r) {
     std::printf("%-18s", kRows[r]);
-    for (const auto& c : columns) std::printf("%20.4f", c[r]);
+    for (size_t i = 0; i < columns.size(); ++i) std::printf("%*.4f", widths[i], columns[i][r]);
     std::printf("\n");
   }
   std::printf("%-18s", "seconds");
-  for (const json& t : seconds) {
-    if (t.is_number()) {
-      std::printf("%20.1f", t.get<double>());
+  for (size_t i = 0; i < seconds.size(); ++i) {
+    if (seconds[i].is_number()) {
+      std::printf("%*.1f", widths[i], seconds[i].get<double>());
     } else {
-      std::printf("%20s", "?");
+      std::printf("%*s", widths[i], "?");
     }
   }
   std::printf("\n");

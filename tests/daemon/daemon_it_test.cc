@@ -1113,6 +1113,35 @@ TEST_F(DaemonTest, AnEthernetUnitOverTcpCalibrates) {
   ExpectGroundTruth(done["result"]);
 }
 
+// The shipped config/sim-serial.json: the simulated head's truth, its unit
+// driven through the serial driver on the firmware the daemon serves itself.
+// It is config/sim-head.json but for the unit, so the two truths never part.
+TEST_F(DaemonTest, TheShippedSerialSimConfigCalibratesThroughTheSerialDriver) {
+  std::ifstream serial_in(PTHEAD_SOURCE_DIR "/config/sim-serial.json");
+  std::ifstream head_in(PTHEAD_SOURCE_DIR "/config/sim-head.json");
+  json config = json::parse(serial_in);
+  json head = json::parse(head_in);
+  EXPECT_EQ(config["sim"]["serve_ptu"], config["pan_tilt"]["device"]);
+  json same = config;
+  same["pan_tilt"] = head["pan_tilt"];
+  same["sim"].erase("serve_ptu");
+  EXPECT_EQ(same, head);
+  const std::string link = (dir_ / "ptu").string();
+  config["sim"]["serve_ptu"] = link;
+  config["pan_tilt"]["device"] = link;
+  const json fast = Config();
+  for (const char* key : {"socket", "state_dir", "sequence"}) config[key] = fast[key];
+  config["sim"]["time_scale"] = fast["sim"]["time_scale"];
+  TestDaemon daemon(dir_, config);
+  RpcClient client(daemon.socket());
+  EXPECT_NE(Result(client, "status")["pan_tilt"].get<std::string>().find("serial PTU on " + link),
+            std::string::npos);
+  Result(client, "subscribe", {{"topics", {"job"}}});
+  const json done = RunJob(client);
+  ASSERT_EQ(done["state"], "done") << done.dump(2) << daemon.Log();
+  ExpectGroundTruth(done["result"]);
+}
+
 // The unit loses its power in mid-session while the line stays up, in reset
 // mode RD: it keeps no position, so status says to home it and a move is
 // refused with the same words until a home; then a calibration is right.

@@ -83,7 +83,7 @@ TEST_F(Cli, SynthThenSolveRecoversTheGroundTruth) {
   const Outcome solve =
       Sh(Bin("pthead-calibrate") + " solve " + s.string() + " --report " + (s / "report").string());
   ASSERT_EQ(solve.code, 0) << solve.out;
-  EXPECT_NE(solve.out.find("RMS"), std::string::npos);
+  EXPECT_NE(solve.out.find("rms:          "), std::string::npos);
   EXPECT_NE(solve.out.find("report: " + (s / "report" / "index.html").string()), std::string::npos)
       << solve.out;
   for (const char* file : {"index.html", "view-0.png", "view-1.png", "view-2.png", "rms.svg"}) {
@@ -162,7 +162,7 @@ TEST_F(Cli, SynthOfAHeadBuiltToAToleranceAndTheKinematicsOption) {
 
   const Outcome solve = Sh(Bin("pthead-calibrate") + " solve " + s.string() + " --kinematics axes");
   ASSERT_EQ(solve.code, 0) << solve.out;
-  EXPECT_NE(solve.out.find("kinematics axes"), std::string::npos) << solve.out;
+  EXPECT_NE(solve.out.find("kinematics:   axes, tilt axis skew"), std::string::npos) << solve.out;
   EXPECT_EQ(solve.out.find("warning"), std::string::npos) << solve.out;
   std::ifstream in(s / "calibration.json");
   const auto result = nlohmann::json::parse(in);
@@ -180,8 +180,8 @@ TEST_F(Cli, SynthOfAHeadBuiltToAToleranceAndTheKinematicsOption) {
   const Outcome ideal = Sh(Bin("pthead-calibrate") + " solve " + s.string() + " --output " +
                            (dir_ / "ideal.json").string());
   ASSERT_EQ(ideal.code, 0) << ideal.out;
-  EXPECT_NE(ideal.out.find("kinematics ideal"), std::string::npos) << ideal.out;
-  EXPECT_NE(ideal.out.find("warning: the pan-tilt axes are not ideal"), std::string::npos)
+  EXPECT_NE(ideal.out.find("kinematics:   ideal"), std::string::npos) << ideal.out;
+  EXPECT_NE(ideal.out.find("warning:      the pan-tilt axes are not ideal"), std::string::npos)
       << ideal.out;
   const Outcome bad = Sh(Bin("pthead-calibrate") + " solve " + s.string() + " --kinematics real");
   EXPECT_EQ(bad.code, 2) << bad.out;
@@ -359,8 +359,30 @@ TEST_F(Cli, CtlDrivesTheDaemon) {
   r = Sh(ctl + "calibrate --wait");
   EXPECT_EQ(r.code, 0) << r.out;
   EXPECT_NE(r.out.find("100% done"), std::string::npos) << r.out;
-  EXPECT_NE(r.out.find("ku:"), std::string::npos) << r.out;
+  // The members pthead-calibrate prints, each rounded to its sigma.
+  for (const char* text :
+       {"\nku:           1", "camera_from_robot (hand-eye)\n  rotation (deg):   ",
+        "camera_from_world (view 0)\n  rotation (deg):   ", "  translation (m):  ",
+        "kinematics:   ideal", "rms:          0.0"}) {
+    EXPECT_NE(r.out.find(text), std::string::npos) << text << "\n" << r.out;
+  }
+  EXPECT_EQ(r.out.find("camera_from_robot t: ["), std::string::npos) << r.out;  // raw numbers
+  {
+    // ku to its sigma's second digit: "1400.8 +- 4.3", never 1400.800 +- 4.292.
+    const size_t at = r.out.find("ku:           ");
+    const std::string ku = r.out.substr(at + 14, r.out.find('\n', at) - at - 14);
+    const size_t pm = ku.find(" +- ");
+    ASSERT_NE(pm, std::string::npos) << ku;
+    const std::string value = ku.substr(0, pm), sigma = ku.substr(pm + 4);
+    const auto decimals = [](const std::string& x) {
+      return x.find('.') == std::string::npos ? 0 : x.size() - x.find('.') - 1;
+    };
+    EXPECT_EQ(decimals(value), decimals(sigma.substr(0, sigma.find(' ')))) << ku;
+    EXPECT_LE(decimals(value), 2u) << ku;
+  }
   EXPECT_NE(r.out.find("report:       " + (dir_ / "state").string()), std::string::npos) << r.out;
+  r = Sh(ctl + "calibration show");
+  EXPECT_NE(r.out.find("camera_from_robot (hand-eye)"), std::string::npos) << r.out;
   r = Sh(ctl + "calibration report");
   EXPECT_EQ(r.code, 0) << r.out;
   EXPECT_TRUE(fs::exists(r.out.substr(0, r.out.size() - 1))) << r.out;
@@ -487,7 +509,8 @@ TEST_F(Cli, CtlCalibratesOnPlannedViews) {
   r = Sh(ctl + "calibration plan --views 6 --max-seconds 600");
   ASSERT_EQ(r.code, 0) << r.out;
   for (const char* text :
-       {"planned, 6 views of 4 frames", "frames a view chosen within max_seconds"}) {
+       {"planned, 6 views of 4 frames", "frames a view chosen within max_seconds",
+        "paper's sequence  planned, 6 views of 4 frames"}) {  // headers apart
     EXPECT_NE(r.out.find(text), std::string::npos) << text << "\n" << r.out;
   }
   r = Sh(ctl + "calibration plan --views 6 --max-seconds 600 --frames-per-view 2");
