@@ -756,8 +756,45 @@ void AddCalibrationExport(CLI::App* parent, Handlers& handlers) {
   };
 }
 
+// `calibration list` and `calibration use SESSION`: the calibrations kept
+// in their sessions, and one made current again.
+void AddCalibrationHistory(CLI::App* parent, Handlers& handlers) {
+  auto* list = parent->add_subcommand(
+      "list", "The calibrations kept in their sessions, oldest first (* the current one)");
+  handlers[list] = [](Client& s) {
+    return s.CallAndPrint("calibration.list", json::object(), false, [](const json& r) {
+      const json& all = r["calibrations"];
+      if (all.empty()) PrintLine("no calibration is kept yet: run one with `ptheadctl calibrate`");
+      for (const json& c : all) {
+        std::printf("%s %s  %s, %s, %s, %zu views, rms %.4f px",
+                    c.value("current", false) ? "*" : " ", c.value("session", "").c_str(),
+                    c.value("method", "").c_str(), c.value("model", "").c_str(),
+                    c.value("kinematics", "").c_str(), c.value("views", std::size_t{0}),
+                    c.value("rms_px", 0.0));
+        if (c["verify"].is_object()) {
+          std::printf("; verified %s (factor %.2f)", c["verify"].value("verdict", "").c_str(),
+                      c["verify"].value("factor", 0.0));
+        }
+        std::printf("\n");
+      }
+      std::fflush(stdout);
+    });
+  };
+  auto* use = parent->add_subcommand(
+      "use", "Make a kept calibration the current one again (as calibration list names it)");
+  auto session = std::make_shared<std::string>();
+  use->add_option("SESSION", *session, "Its session, sessions/NAME")->required();
+  handlers[use] = [session](Client& s) {
+    return s.CallAndPrint("calibration.use", {{"session", *session}}, false, [](const json& c) {
+      PrintLine("the current calibration is " + c.value("session", "") + "'s again:");
+      PrintCalibration(c);
+    });
+  };
+}
+
 void AddCalibration(CLI::App& app, Handlers& handlers) {
-  auto* sub = app.add_subcommand("calibration", "The current calibration");
+  auto* sub =
+      app.add_subcommand("calibration", "The current calibration, and those kept before it");
   sub->allow_extras();  // an unknown command is named after the parse (CommandProblem)
   auto* show = sub->add_subcommand("show", "Print it");
   handlers[show] = [](Client& s) {
@@ -771,6 +808,7 @@ void AddCalibration(CLI::App& app, Handlers& handlers) {
   };
   AddCalibrationPlan(sub, handlers);
   AddCalibrationExport(sub, handlers);
+  AddCalibrationHistory(sub, handlers);
 }
 
 void AddJob(CLI::App& app, Handlers& handlers) {

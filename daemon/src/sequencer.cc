@@ -436,14 +436,18 @@ Result<SequenceResult> Sequencer::Run(const Lease& lease, const SequenceSpec& sp
   out.calibration.frames_per_view = spec.frames_per_view;
   out.calibration.predicted_stddev = spec.predicted;
   out.calibration.lens = lens;
+  // The session keeps its calibration (calibration.list, calibration.use).
+  Status kept;
   auto folder =
       store_.SaveSession(session, *pngs, {}, [&](const fs::path& partial, const fs::path& named) {
         out.calibration.session = fs::relative(named, store_.dir()).string();
+        kept = calib::WriteCalibration(out.calibration, partial / "calibration.json");
         out.report = WriteReport(
             report::CalibrationReport(out.calibration, *problem, chart_, captured.images), partial,
             named);
       });
   if (!folder) return returner.Fail(folder.error());
+  if (!kept) return returner.Fail(kept.error().With("keeping the calibration in its session"));
   out.session = *folder;
   if (const std::vector<double>& ms = captured.vision_settles_ms; !ms.empty()) {
     out.vision_settle_ms =

@@ -104,6 +104,8 @@ Service::Service(asio::io_context& io, Config config, std::unique_ptr<Head> head
                {"calibration.export", {&Service::CalibrationExport, true}},
                {"calibration.report", {&Service::CalibrationReport, true}},
                {"calibration.plan", {&Service::CalibrationPlan, false}},
+               {"calibration.list", {&Service::CalibrationList, true}},
+               {"calibration.use", {&Service::CalibrationUse, false}},
                {"subscribe", {&Service::Subscribe, true}}} {
   job_reserved_ = store_.LastJob();  // numbers go on across restarts
   next_job_ = job_reserved_ + 1;

@@ -9,11 +9,15 @@
 #include <cerrno>
 #include <cstring>
 #include <fstream>
+#include <iterator>
 #include <limits>
+#include <map>
+#include <optional>
 #include <string_view>
 #include <system_error>
 
 #include "pthead/image/codec.h"
+#include "pthead/json_io.h"
 
 namespace pthead::daemon {
 
@@ -195,6 +199,73 @@ Result<calib::CalibrationFile> Store::Current() const {
             "or an absolute path");
   }
   return current;
+}
+
+std::vector<Store::Kept> Store::KeptCalibrations() const {
+  std::error_code ec;
+  std::vector<fs::path> sessions;
+  for (const auto& entry : fs::directory_iterator(dir_ / "sessions", ec)) {
+    if (entry.is_directory(ec) && entry.path().filename().string()[0] != '.') {
+      sessions.push_back(entry.path());
+    }
+  }
+  std::sort(sessions.begin(), sessions.end());
+  auto read = [](const fs::path& file) -> std::optional<nlohmann::json> {
+    if (!fs::is_regular_file(file)) return std::nullopt;
+    auto doc = json_io::ReadFile(file.string());
+    if (!doc) {
+      spdlog::warn("{} is left out of the kept calibrations: {}", file.string(),
+                   doc.error().message);
+      return std::nullopt;
+    }
+    return *doc;
+  };
+  std::vector<Kept> kept;
+  std::map<std::string, nlohmann::json> last_verify;  // by the calibration's `created`
+  for (const fs::path& folder : sessions) {
+    const std::string name = "sessions/" + folder.filename().string();
+    if (auto c = read(folder / "calibration.json"); c && c->is_object()) {
+      kept.push_back({name, *c, nullptr});
+    }
+    if (auto v = read(folder / "verification.json"); v && v->is_object()) {
+      (*v)["session"] = name;
+      last_verify[v->value("calibration", "")] = *v;  // the newest wins
+    }
+  }
+  for (Kept& k : kept) {
+    const auto found = last_verify.find(k.calibration.value("created", ""));
+    if (found != last_verify.end()) k.verification = found->second;
+  }
+  return kept;
+}
+
+Result<calib::CalibrationFile> Store::KeptCalibration(const std::string& session) const {
+  const fs::path relative(session);
+  const bool plain = relative.is_relative() &&
+                     std::distance(relative.begin(), relative.end()) == 2 &&
+                     *relative.begin() == "sessions" && relative.filename() != ".." &&
+                     relative.filename() != "." && session.find('\0') == std::string::npos;
+  if (!plain) {
+    return MakeError(ErrorCode::kInvalidArgument,
+                     "session \"" + session.substr(0, 80) +
+                         "\" is not one of this daemon's sessions: give it as calibration.list "
+                         "names it (sessions/NAME)");
+  }
+  const fs::path file = dir_ / relative / "calibration.json";
+  std::error_code ec;
+  if (!fs::exists(file, ec)) {
+    return MakeError(ErrorCode::kNotFound, session +
+                                               " keeps no calibration (a verify's session, a "
+                                               "failed run's, or a name calibration.list does not "
+                                               "give)");
+  }
+  auto kept = calib::ReadCalibration(file);
+  if (!kept) return kept;
+  if (kept->created.empty()) {
+    return MakeError(ErrorCode::kParse, file.string() + ": $.created: missing (required)");
+  }
+  kept->session = relative.string();
+  return kept;
 }
 
 int Store::LastJob() const {

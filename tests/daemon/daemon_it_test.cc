@@ -921,6 +921,74 @@ TEST_F(DaemonTest, ALensRefocusedSinceTheCalibrationIsNamedByVerifyAndPoint) {
   EXPECT_NE(pointed["warnings"][0].get<std::string>().find(words), std::string::npos);
 }
 
+// Every calibration stays in its session folder; calibration.list names
+// them with their last verify, calibration.use makes an earlier one current
+// again (not while a calibration runs), and a restart keeps it all.
+TEST_F(DaemonTest, EveryCalibrationIsKeptAndAnEarlierOneCanBeUsedAgain) {
+  const json config = Config();
+  json first, second;
+  {
+    TestDaemon daemon(dir_, config);
+    RpcClient client(daemon.socket());
+    EXPECT_EQ(Result(client, "calibration.list")["calibrations"], json::array());
+    Result(client, "subscribe", {{"topics", {"job"}}});
+    first = RunJob(client)["result"];
+    ASSERT_TRUE(first.contains("created")) << first.dump();
+    ASSERT_EQ(RunJob(client, {{"views", 3}}, "verify")["state"], "done");
+    const json started = Result(client, "calibrate", {{"method", "closed-form"}});
+    // A running calibration becomes current at its end: no use meanwhile.
+    EXPECT_EQ(ErrorCode(client, "calibration.use", {{"session", first["session"]}}),
+              protocol::kBusy);
+    auto end = client.WaitEvent(
+        "job", [&](const json& e) { return e["job"] == started["job"] && e["state"] == "done"; });
+    ASSERT_TRUE(end.has_value());
+    second = (*end)["result"];
+    EXPECT_EQ(daemon.Terminate(), 0);
+  }
+  // The sessions keep them, whole.
+  for (const json& c : {first, second}) {
+    std::ifstream in(dir_ / "state" / c["session"].get<std::string>() / "calibration.json");
+    ASSERT_TRUE(in.good()) << c["session"];
+    EXPECT_EQ(json::parse(in)["created"], c["created"]);
+  }
+  TestDaemon daemon(dir_, config);
+  RpcClient client(daemon.socket());
+  json list = Result(client, "calibration.list")["calibrations"];
+  ASSERT_EQ(list.size(), 2u) << list.dump(2);
+  EXPECT_EQ(list[0]["session"], first["session"]);
+  EXPECT_EQ(list[0]["method"], "lm");
+  EXPECT_EQ(list[0]["current"], false);
+  ASSERT_TRUE(list[0]["verify"].is_object()) << list.dump(2);
+  EXPECT_EQ(list[0]["verify"]["verdict"], "ok");
+  EXPECT_GT(list[0]["verify"]["factor"].get<double>(), 0);
+  EXPECT_EQ(list[1]["method"], "closed-form");
+  EXPECT_EQ(list[1]["current"], true);
+  EXPECT_TRUE(list[1]["verify"].is_null());
+  // Back to the first: atomically, with its report, and kept over a restart.
+  const json used = Result(client, "calibration.use", {{"session", first["session"]}});
+  EXPECT_EQ(used["created"], first["created"]);
+  EXPECT_TRUE(used["report_path"].is_string()) << used.dump();
+  EXPECT_EQ(Result(client, "calibration.get")["created"], first["created"]);
+  EXPECT_NE(Result(client, "calibration.report")["path"].get<std::string>().find(
+                first["session"].get<std::string>()),
+            std::string::npos);
+  list = Result(client, "calibration.list")["calibrations"];
+  EXPECT_EQ(list[0]["current"], true);
+  EXPECT_EQ(list[1]["current"], false);
+  for (const char* bad : {"../etc", "sessions/../../x", "/tmp/x", "sessions"}) {
+    EXPECT_EQ(ErrorCode(client, "calibration.use", {{"session", bad}}), protocol::kInvalidParams)
+        << bad;
+  }
+  EXPECT_EQ(ErrorCode(client, "calibration.use", {{"session", "sessions/1999-01-01T00-00-00Z"}}),
+            protocol::kNotFound);
+  EXPECT_EQ(ErrorCode(client, "calibration.use", {{"session", list[0]["verify"]["session"]}}),
+            protocol::kNotFound);  // a verify's session keeps no calibration
+  EXPECT_EQ(daemon.Terminate(), 0);
+  TestDaemon again(dir_, config);
+  RpcClient after(again.socket());
+  EXPECT_EQ(Result(after, "calibration.get")["created"], first["created"]);
+}
+
 TEST_F(DaemonTest, CalibrateRefusesMotionsThatCannotCalibrateBeforeMoving) {
   TestDaemon daemon(dir_, Config());
   RpcClient client(daemon.socket());

@@ -383,6 +383,18 @@ TEST_F(Cli, CtlDrivesTheDaemon) {
   EXPECT_NE(r.out.find("report:       " + (dir_ / "state").string()), std::string::npos) << r.out;
   r = Sh(ctl + "calibration show");
   EXPECT_NE(r.out.find("camera_from_robot (hand-eye)"), std::string::npos) << r.out;
+  r = Sh(ctl + "calibration list");
+  EXPECT_EQ(r.code, 0) << r.out;
+  EXPECT_EQ(r.out.rfind("* sessions/", 0), 0u) << r.out;
+  EXPECT_NE(r.out.find("lm, pinhole, ideal, 3 views, rms 0.0"), std::string::npos) << r.out;
+  const std::string kept = r.out.substr(2, r.out.find(' ', 2) - 2);
+  r = Sh(ctl + "calibration use " + kept);
+  EXPECT_EQ(r.code, 0) << r.out;
+  EXPECT_EQ(r.out.rfind("the current calibration is " + kept + "'s again:\ncreated:", 0), 0u)
+      << r.out;
+  r = Sh(ctl + "calibration use sessions/none");
+  EXPECT_EQ(r.code, 1) << r.out;
+  EXPECT_NE(r.out.find("sessions/none keeps no calibration"), std::string::npos) << r.out;
   r = Sh(ctl + "calibration report");
   EXPECT_EQ(r.code, 0) << r.out;
   EXPECT_TRUE(fs::exists(r.out.substr(0, r.out.size() - 1))) << r.out;

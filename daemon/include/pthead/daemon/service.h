@@ -108,6 +108,9 @@ class Service {
   void CalibrationExport(const nlohmann::json& params, const std::shared_ptr<Client>&, Done done);
   void CalibrationReport(const nlohmann::json& params, const std::shared_ptr<Client>&, Done done);
   void CalibrationPlan(const nlohmann::json& params, const std::shared_ptr<Client>&, Done done);
+  // service_history.cc: the calibrations kept in their sessions.
+  void CalibrationList(const nlohmann::json& params, const std::shared_ptr<Client>&, Done done);
+  void CalibrationUse(const nlohmann::json& params, const std::shared_ptr<Client>&, Done done);
   void Subscribe(const nlohmann::json& params, const std::shared_ptr<Client>&, Done done);
 
   struct StopWait {

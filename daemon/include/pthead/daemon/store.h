@@ -15,6 +15,7 @@
 #include <filesystem>
 #include <functional>
 #include <memory>
+#include <nlohmann/json.hpp>
 #include <opencv2/core.hpp>
 #include <string>
 #include <utility>
@@ -43,6 +44,22 @@ class Store {
   // kNotFound when there is none yet.
   [[nodiscard]] Result<calib::CalibrationFile> Current() const;
   [[nodiscard]] Status SaveCalibration(const calib::CalibrationFile& calibration) const;
+  // A calibration kept in its session folder (sessions/NAME/calibration.json),
+  // with the last verify of it: the newest session whose
+  // verification.json names its `created`.
+  struct Kept {
+    std::string session;  // "sessions/NAME", relative to the state folder
+    nlohmann::json calibration;
+    nlohmann::json verification;  // null when never verified
+  };
+  // Every kept calibration, oldest first (the sessions' names are their
+  // times). A session whose calibration.json cannot be read is left out,
+  // and named in the log.
+  [[nodiscard]] std::vector<Kept> KeptCalibrations() const;
+  // The calibration kept in `session` ("sessions/NAME": one of this
+  // folder's own, no "..", no other folder), read whole as Current reads
+  // the current one; kNotFound when that session keeps none.
+  [[nodiscard]] Result<calib::CalibrationFile> KeptCalibration(const std::string& session) const;
   // The highest job number given out or reserved (STATE_DIR/last_job), so
   // that job numbers go on across restarts; 0 when none is stored or it
   // cannot be read. SaveLastJob writes it atomically, with an fsync.
