@@ -13,6 +13,7 @@ add_library(pthead_calib
   src/planning.cc
   src/pointing.cc
   src/problem.cc
+  src/quality.cc
   src/rigid.cc
   src/solver.cc
   src/verify.cc)

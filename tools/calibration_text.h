@@ -50,8 +50,19 @@ inline std::vector<double> RotationVectorDeg(const nlohmann::json& R) {
   return {axis[0] * deg, axis[1] * deg, axis[2] * deg};
 }
 
+// The verdict and its reasons (calibration.json `quality`), where given.
+inline void PrintQuality(const nlohmann::json& c) {
+  const nlohmann::json q = c.value("quality", nlohmann::json());
+  if (!q.is_object()) return;
+  std::printf("verdict:      %s\n", q.value("verdict", "").c_str());
+  for (const nlohmann::json& r : q.value("reasons", nlohmann::json::array())) {
+    if (r.is_string()) std::printf("              %s\n", r.get<std::string>().c_str());
+  }
+}
+
 inline void PrintCalibrationBody(const nlohmann::json& c) {
   using nlohmann::json;
+  PrintQuality(c);
   const json& in = c.at("intrinsics");
   const json sd = c.value("stddev", json());
   const bool sigmas = sd.is_object();

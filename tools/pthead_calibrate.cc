@@ -14,6 +14,7 @@
 #include "images_module.h"
 #include "pthead/calib/exports.h"
 #include "pthead/calib/files.h"
+#include "pthead/calib/quality.h"
 #include "pthead/calib/verify.h"
 #include "pthead/version.h"
 #include "verification_text.h"
@@ -118,6 +119,8 @@ int Solve(const SolveArgs& args) {
       std::all_of(session->views.begin(), session->views.end(),
                   [](const calib::SessionView& v) { return !v.points.empty(); });
   file.frames_per_view = all_points ? session->frames_per_view : 1;
+  // The verdict with the default range and thresholds (docs/calibration.md).
+  file.quality = calib::ToJson(calib::AssessQuality(*solution, session->image_size, {}));
   if (auto st = calib::WriteCalibration(file, out); !st) return Fail(st.error().message);
   size_t points = 0;
   for (const auto& v : problem->views) points += v.world.size();

@@ -766,8 +766,10 @@ void AddCalibrationHistory(CLI::App* parent, Handlers& handlers) {
       const json& all = r["calibrations"];
       if (all.empty()) PrintLine("no calibration is kept yet: run one with `ptheadctl calibrate`");
       for (const json& c : all) {
-        std::printf("%s %s  %s, %s, %s, %zu views, rms %.4f px",
+        const json verdict = c.value("verdict", json());
+        std::printf("%s %s  %s: %s, %s, %s, %zu views, rms %.4f px",
                     c.value("current", false) ? "*" : " ", c.value("session", "").c_str(),
+                    verdict.is_string() ? verdict.get<std::string>().c_str() : "no verdict",
                     c.value("method", "").c_str(), c.value("model", "").c_str(),
                     c.value("kinematics", "").c_str(), c.value("views", std::size_t{0}),
                     c.value("rms_px", 0.0));

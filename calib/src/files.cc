@@ -190,6 +190,7 @@ json CalibrationDocument(const CalibrationFile& r) {
   if (!r.session.empty()) doc["session"] = r.session;
   doc["frames_per_view"] = r.frames_per_view;
   if (!r.lens.empty()) doc["camera"] = {{"lens", r.lens}};
+  if (r.quality.is_object()) doc["quality"] = r.quality;
   if (r.predicted_stddev) {
     doc["predicted_stddev"] = StddevToJson(*r.predicted_stddev, s.calibration.kinematics.model);
   }
@@ -640,6 +641,15 @@ Status ReadCalibrationHeader(const json& j, const std::string& root, Calibration
     return st;
   }
   if (Status st = ReadLens(j, root, &r->lens); !st) return st;
+  if (j.contains("quality") && !j["quality"].is_null()) {
+    const json& q = j["quality"];
+    const json verdict = q.is_object() ? q.value("verdict", json()) : json();
+    if (verdict != "good" && verdict != "usable" && verdict != "poor") {
+      return json_io::Invalid(root + ".quality.verdict", "\"good\", \"usable\" or \"poor\"",
+                              verdict);
+    }
+    r->quality = q;
+  }
   if (j.contains("predicted_stddev") && !j["predicted_stddev"].is_null()) {
     Uncertainty predicted;
     if (auto st = StddevFromJson(j["predicted_stddev"], root + ".predicted_stddev", &predicted);

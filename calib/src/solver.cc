@@ -985,7 +985,8 @@ void AddMisfitWarnings(const Problem& problem, const Problem& corrected,
                                  std::to_string(options.image_sigma_px) +
                                  "): the model does not fit these views");
   }
-  if (s->report.warnings.size() > warned_before && s->has_stddev) {
+  s->report.misfit = s->report.warnings.size() > warned_before;
+  if (s->report.misfit && s->has_stddev) {
     s->report.warnings.push_back(
         "the sigmas assume a model that fits: with the misfit above they understate the errors");
   }

@@ -1,5 +1,7 @@
 #include "pthead/daemon/config.h"
 
+#include <tuple>
+
 #include "pthead/calib/files.h"
 #include "pthead/calib/json_io.h"
 #include "pthead/calib/solver.h"
@@ -290,6 +292,29 @@ Status ReadCalibration(const json& k, const std::string& w, CalibrationConfig* c
   return {};
 }
 
+Status ReadQuality(const json& q, const std::string& w, calib::QualityOptions* c) {
+  if (auto st = json_io::OnlyKnownMembers(
+          q, w, {"range_m", "good_px", "poor_px", "good_deg", "poor_deg"});
+      !st) {
+    return st;
+  }
+  for (auto [key, lo, hi, out] : {std::tuple{"range_m", 0.01, 1e6, &c->range_m},
+                                  std::tuple{"good_px", 1e-6, 1e6, &c->good_px},
+                                  std::tuple{"poor_px", 1e-6, 1e6, &c->poor_px},
+                                  std::tuple{"good_deg", 1e-9, 180.0, &c->good_deg},
+                                  std::tuple{"poor_deg", 1e-9, 180.0, &c->poor_deg}}) {
+    if (auto st = json_io::OptionalNumber(q, key, w, lo, hi, out); !st) return st;
+  }
+  if (c->poor_px < c->good_px || c->poor_deg < c->good_deg) {
+    return MakeError(ErrorCode::kParse, w + ": a poor threshold below its good one (poor_px " +
+                                            json_io::NumberText(c->poor_px) + ", good_px " +
+                                            json_io::NumberText(c->good_px) + "; poor_deg " +
+                                            json_io::NumberText(c->poor_deg) + ", good_deg " +
+                                            json_io::NumberText(c->good_deg) + ")");
+  }
+  return {};
+}
+
 Status ReadServer(const json& sv, const std::string& w, ServerConfig* c) {
   if (auto st = json_io::OnlyKnownMembers(
           sv, w,
@@ -348,7 +373,7 @@ Result<Config> LoadConfig(const std::string& file) {
   if (auto st = json_io::OnlyKnownMembers(
           j, root,
           {"socket", "state_dir", "log_level", "chart", "pan_tilt", "camera", "limits", "sequence",
-           "calibration", "server", "sim"});
+           "calibration", "quality", "server", "sim"});
       !st) {
     return st.error();
   }
@@ -377,6 +402,7 @@ Result<Config> LoadConfig(const std::string& file) {
                            Section(j, "limits", root, ReadLimits, &c.limits),
                            Section(j, "sequence", root, ReadSequence, &c.sequence),
                            Section(j, "calibration", root, ReadCalibration, &c.calibration),
+                           Section(j, "quality", root, ReadQuality, &c.quality),
                            Section(j, "server", root, ReadServer, &c.server)}) {
     if (!st) return st.error();
   }

@@ -436,6 +436,8 @@ Result<SequenceResult> Sequencer::Run(const Lease& lease, const SequenceSpec& sp
   out.calibration.frames_per_view = spec.frames_per_view;
   out.calibration.predicted_stddev = spec.predicted;
   out.calibration.lens = lens;
+  out.calibration.quality =
+      calib::ToJson(calib::AssessQuality(*solution, session.image_size, spec.quality));
   // The session keeps its calibration (calibration.list, calibration.use).
   Status kept;
   auto folder =

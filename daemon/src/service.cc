@@ -545,6 +545,7 @@ Result<SequenceSpec> Service::CalibrateSpec(const json& params, bool planned) co
   spec.solve.model = *cm;
   spec.solve.kinematics = *km;
   spec.approach_deg = config_.sequence.ApproachDegFor(planned);
+  spec.quality = QualityOptions();
   return spec;
 }
 
@@ -588,6 +589,17 @@ void Service::Calibrate(const json& params, const std::shared_ptr<Client>&, Done
         return Adopt(*result, job);
       },
       std::move(done));
+}
+
+calib::QualityOptions Service::QualityOptions() const {
+  calib::QualityOptions q = config_.quality;
+  const drivers::StepLimits limits = head_->Limits();
+  const drivers::StepSize step = head_->Resolution();
+  q.pan_min_deg = drivers::DegreesFromSteps(limits.pan_min, step.pan_deg);
+  q.pan_max_deg = drivers::DegreesFromSteps(limits.pan_max, step.pan_deg);
+  q.tilt_min_deg = drivers::DegreesFromSteps(limits.tilt_min, step.tilt_deg);
+  q.tilt_max_deg = drivers::DegreesFromSteps(limits.tilt_max, step.tilt_deg);
+  return q;
 }
 
 json Service::Adopt(const SequenceResult& result, const Job& job) {

@@ -30,6 +30,7 @@ void Service::CalibrationList(const json& params, const std::shared_ptr<Client>&
         {"model", c.value("model", "")},
         {"kinematics", c.value("kinematics", json::object()).value("model", "ideal")},
         {"rms_px", c.value("rms_px", json())},
+        {"verdict", c.value("quality", json::object()).value("verdict", json())},
         {"views", c.value("per_view_rms_px", json::array()).size()},
         {"current", current.is_object() && current.value("created", "") == c.value("created", "") &&
                         current.value("session", "") == k.session},

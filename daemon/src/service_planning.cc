@@ -138,6 +138,7 @@ Result<json> Service::PlannedWork(const Lease& lease, const Job& job,
     // current calibration, should the planned run fail).
     SequenceSpec paper = run.value_or(SequenceSpec(config_.sequence));
     paper.motions = SequenceConfig().motions;
+    paper.quality = QualityOptions();
     paper.solve = plan.solve;
     paper.solve.method = calib::Method::kLm;
     paper.approach_deg = 0;

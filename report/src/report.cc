@@ -216,7 +216,7 @@ void AddCalibrationNumbers(const calib::CalibrationFile& file, Report& r) {
   };
   rigid("camera_from_robot", s.calibration.camera_from_robot, u.camera_from_robot_rotation_deg,
         u.camera_from_robot_translation_m);
-  rigid("camera_from_world (view 1)", s.calibration.camera_from_world,
+  rigid("camera_from_world (view 0)", s.calibration.camera_from_world,
         u.camera_from_world_rotation_deg, u.camera_from_world_translation_m);
   if (s.calibration.kinematics.model == calib::KinematicsModel::kAxes) {
     add("tilt axis skew (deg)",
@@ -244,6 +244,17 @@ Report CalibrationReport(const calib::CalibrationFile& file, const calib::Proble
   r.image_size = file.image_size;
   r.rms_px = s.report.rms_px;
   AddCalibrationNumbers(file, r);
+  if (file.quality.is_object()) {
+    // The verdict and its reasons (docs/calibration.md, "Quality").
+    const std::string verdict = file.quality.value("verdict", "");
+    std::string text = verdict;
+    const nlohmann::json reasons = file.quality.value("reasons", nlohmann::json::array());
+    for (size_t k = 0; k < reasons.size(); ++k) {
+      if (reasons[k].is_string()) text += (k ? "; " : ": ") + reasons[k].get<std::string>();
+    }
+    r.verdict = text;
+    r.verdict_class = verdict == "good" ? "ok" : verdict == "usable" ? "usable" : "bad";
+  }
   // The poses as the solution used them (general ones corrected).
   calib::Problem used = problem;
   for (size_t k = 0; k < used.views.size() && k < s.base_from_robot.size(); ++k) {
@@ -365,15 +376,18 @@ Result<fs::path> Write(const Report& report, const fs::path& dir) {
       "table{border-collapse:collapse}td,th{padding:3px 12px;border-bottom:1px solid #ddd;"
       "text-align:left}\n"
       ".ok{background:#e3f4e3;border-left:6px solid #2a2}.bad{background:#fbe3e3;"
-      "border-left:6px solid #c22}.verdict{padding:8px 14px;font-size:1.2em}\n"
+      "border-left:6px solid #c22}.usable{background:#fdf3d8;border-left:6px solid #d90}"
+      ".verdict{padding:8px 14px;font-size:1.2em}\n"
       ".warn{color:#a40}.charts img{max-width:48%;margin-right:1%}\n"
       ".views{display:grid;grid-template-columns:repeat(auto-fill,minmax(560px,1fr));gap:16px}\n"
       "figure{margin:0}figure img{width:100%}figcaption{font-size:0.9em}\n"
       "</style>\n</head>\n<body>\n<h1>" +
       Escape(report.title) + "</h1>\n";
   if (report.verdict) {
-    html += std::string("<p class=\"verdict ") + (report.verdict_ok ? "ok" : "bad") + "\">" +
-            Escape(*report.verdict) + "</p>\n";
+    const std::string style = !report.verdict_class.empty() ? report.verdict_class
+                              : report.verdict_ok           ? "ok"
+                                                            : "bad";
+    html += "<p class=\"verdict " + style + "\">" + Escape(*report.verdict) + "</p>\n";
   }
   html += "<table>\n";
   for (const auto& [name, value] : report.numbers) {

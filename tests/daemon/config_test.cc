@@ -130,6 +130,22 @@ TEST_F(ConfigTest, DefaultsApplyAndDevicesAreChecked) {
   fs::remove(g);
   ASSERT_TRUE(axes.ok()) << axes.error().message;
   EXPECT_EQ(axes->calibration.kinematics, calib::KinematicsModel::kAxes);
+  // The verdict's range and thresholds.
+  EXPECT_EQ(c->quality.range_m, 5);
+  EXPECT_EQ(c->quality.good_px, 0.5);
+  EXPECT_EQ(c->quality.poor_px, 5);
+  auto q = Write(std::string("{") + kChart + R"(, "quality": {"range_m": 2, "poor_deg": 0.2}})");
+  auto quality = LoadConfig(q);
+  fs::remove(q);
+  ASSERT_TRUE(quality.ok()) << quality.error().message;
+  EXPECT_EQ(quality->quality.range_m, 2);
+  EXPECT_EQ(quality->quality.poor_deg, 0.2);
+  EXPECT_NE(ErrorOf(std::string("{") + kChart + R"(, "quality": {"good_px": 3, "poor_px": 1}})")
+                .find("$.quality: a poor threshold below its good one"),
+            std::string::npos);
+  EXPECT_NE(ErrorOf(std::string("{") + kChart + R"(, "quality": {"range": 3}})")
+                .find("$.quality.range: unknown member; did you mean range_m?"),
+            std::string::npos);
   EXPECT_EQ(ErrorOf(std::string("{") + kChart + R"(, "pan_tilt": {"reply_timeout_ms": 1}})"),
             "$.pan_tilt.reply_timeout_ms: expected an integer from 10 to 60000, got 1");
   EXPECT_EQ(ErrorOf(std::string("{") + kChart + R"(, "pan_tilt": {"driver": "serial"}})"),

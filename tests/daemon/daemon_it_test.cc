@@ -957,6 +957,8 @@ TEST_F(DaemonTest, EveryCalibrationIsKeptAndAnEarlierOneCanBeUsedAgain) {
   ASSERT_EQ(list.size(), 2u) << list.dump(2);
   EXPECT_EQ(list[0]["session"], first["session"]);
   EXPECT_EQ(list[0]["method"], "lm");
+  EXPECT_EQ(list[0]["verdict"], "usable");  // the paper's sequence (docs/calibration.md)
+  EXPECT_EQ(first["quality"]["verdict"], "usable");
   EXPECT_EQ(list[0]["current"], false);
   ASSERT_TRUE(list[0]["verify"].is_object()) << list.dump(2);
   EXPECT_EQ(list[0]["verify"]["verdict"], "ok");

@@ -1,6 +1,7 @@
 // The report: its files, its numbers, the drawing on its views, and the
 // page as a real browser (headless Chromium) shows it.
 #include "pthead/report/report.h"
+#include "pthead/calib/quality.h"
 
 #include <gtest/gtest.h>
 
@@ -35,6 +36,7 @@ class ReportTest : public pthead::test::TempDirTest {
     EXPECT_TRUE(sol.ok());
     file_ = {"2026-12-16T00:00:00.000Z", sc.scene.image_size, *sol, "sessions/x"};
     file_.solution.report.warnings.push_back("a <b>bold</b> & odd warning");
+    file_.quality = calib::ToJson(calib::AssessQuality(*sol, sc.scene.image_size, {}));
     chart_ = sc.scene.chart;
     return CalibrationReport(file_, problem_, chart_, {});
   }
@@ -55,6 +57,11 @@ TEST_F(ReportTest, WritesThePageTheViewsAndTheCharts) {
                 file_.solution.stddev.intrinsics[calib::kKu]);
   EXPECT_NE(html.find(ku), std::string::npos) << ku;
   EXPECT_NE(html.find("a &lt;b&gt;bold&lt;/b&gt; &amp; odd warning"), std::string::npos);
+  // The verdict, first, with its reasons (the paper's sequence at 0.1 px
+  // of noise, five times the shipped head's: poor).
+  EXPECT_NE(html.find("<p class=\"verdict bad\">poor: a point at 5 m is imaged within"),
+            std::string::npos)
+      << html.substr(0, 3000);
   EXPECT_EQ(html.find("<b>bold"), std::string::npos);
   // Nothing from the network: every src is a file beside it.
   for (size_t at = html.find("src=\""); at != std::string::npos; at = html.find("src=\"", at + 1)) {

@@ -363,7 +363,7 @@ TEST_F(Cli, CtlDrivesTheDaemon) {
   for (const char* text :
        {"\nku:           1", "camera_from_robot (hand-eye)\n  rotation (deg):   ",
         "camera_from_world (view 0)\n  rotation (deg):   ", "  translation (m):  ",
-        "kinematics:   ideal", "rms:          0.0"}) {
+        "kinematics:   ideal", "rms:          0.0", "verdict:      usable\n"}) {
     EXPECT_NE(r.out.find(text), std::string::npos) << text << "\n" << r.out;
   }
   EXPECT_EQ(r.out.find("camera_from_robot t: ["), std::string::npos) << r.out;  // raw numbers
@@ -386,7 +386,8 @@ TEST_F(Cli, CtlDrivesTheDaemon) {
   r = Sh(ctl + "calibration list");
   EXPECT_EQ(r.code, 0) << r.out;
   EXPECT_EQ(r.out.rfind("* sessions/", 0), 0u) << r.out;
-  EXPECT_NE(r.out.find("lm, pinhole, ideal, 3 views, rms 0.0"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("  usable: lm, pinhole, ideal, 3 views, rms 0.0"), std::string::npos)
+      << r.out;
   const std::string kept = r.out.substr(2, r.out.find(' ', 2) - 2);
   r = Sh(ctl + "calibration use " + kept);
   EXPECT_EQ(r.code, 0) << r.out;

@@ -110,6 +110,9 @@ struct CalibrationFile {
   // (`camera.lens`: "focus", "zoom", "iris", each in its control's units);
   // empty where it reported none.
   std::map<std::string, double> lens = {};
+  // The verdict (`quality`, quality.h's ToJson) as it was given when the
+  // calibration was made; null when it was not (another tool's file).
+  nlohmann::json quality = nullptr;
 };
 
 Status WriteCalibration(const CalibrationFile& result, const std::filesystem::path& file);

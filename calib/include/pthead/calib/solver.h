@@ -139,6 +139,9 @@ struct SolveReport {
   double image_sigma_px = 0;
   double solve_time_s = 0;
   std::vector<std::string> warnings;
+  // The model does not fit the views (the misfit warnings say how): its
+  // sigmas understate the errors.
+  bool misfit = false;
 };
 
 struct Solution {

@@ -10,6 +10,7 @@
 
 #include "pthead/calib/kinematics.h"
 #include "pthead/calib/problem.h"
+#include "pthead/calib/quality.h"
 #include "pthead/calib/solver.h"
 #include "pthead/drivers/camera.h"
 #include "pthead/drivers/serial_ptu.h"
@@ -105,6 +106,9 @@ struct Config {
   LimitsConfig limits;
   SequenceConfig sequence;
   CalibrationConfig calibration;
+  // The verdict's range and thresholds (docs/config.md, `quality`); the
+  // pan-tilt range is the unit's, narrowed by `limits`, at start.
+  calib::QualityOptions quality;
   ServerConfig server;
   sim::SimConfig sim;
   // When set, the daemon serves the simulated PTU firmware on a pty linked

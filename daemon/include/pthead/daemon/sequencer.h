@@ -19,6 +19,7 @@
 #include <vector>
 
 #include "pthead/calib/files.h"
+#include "pthead/calib/quality.h"
 #include "pthead/calib/solver.h"
 #include "pthead/calib/verify.h"
 #include "pthead/daemon/head.h"
@@ -59,6 +60,7 @@ struct SequenceSpec : CaptureSpec {
   double min_margin_px = 0;  // each view's chart this far inside the image (0: unchecked)
   calib::SolveOptions solve;
   std::optional<calib::Uncertainty> predicted;  // a plan's, kept in the calibration
+  calib::QualityOptions quality;                // the verdict's (config quality, the unit's range)
 };
 
 // A verify run: `views` new positions planned from the calibration (within

@@ -139,6 +139,8 @@ class Service {
   // A finished run's calibration made current: its document, with the
   // session's and report's paths and the seconds.
   nlohmann::json Adopt(const SequenceResult& result, const Job& job);
+  // The verdict's options: the config's, over the unit's range (Head::Limits).
+  [[nodiscard]] calib::QualityOptions QualityOptions() const;
   // A plan's settings for runs like `spec` (its settle, frames and solve).
   PlanSpec PlanFor(const SequenceSpec& spec) const;
   // Plans from `estimate` at `start` (PlanOnHead), with the time the daemon

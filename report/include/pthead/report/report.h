@@ -40,8 +40,9 @@ struct ReportView {
 
 struct Report {
   std::string title;
-  std::optional<std::string> verdict;  // a verification's sentence
+  std::optional<std::string> verdict;  // a verification's sentence, or a calibration's quality
   bool verdict_ok = true;
+  std::string verdict_class;  // "ok", "usable" or "bad"; empty: from verdict_ok
   // The numbers, as rows of a table: a name and its value, formatted.
   std::vector<std::pair<std::string, std::string>> numbers;
   std::vector<std::string> warnings;
