@@ -60,3 +60,11 @@ target_compile_definitions(planned_bench PRIVATE PTHEAD_BIN_DIR="${CMAKE_BINARY_
 add_dependencies(planned_bench ptheadd)
 pthead_warnings(planned_bench)
 set_target_properties(planned_bench PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/bench)
+
+add_executable(quality_bench quality_bench.cc)
+target_link_libraries(quality_bench PRIVATE pthead::harness Threads::Threads)
+target_compile_definitions(quality_bench PRIVATE PTHEAD_BIN_DIR="${CMAKE_BINARY_DIR}/bin"
+                                                 PTHEAD_SOURCE_DIR="${CMAKE_SOURCE_DIR}")
+add_dependencies(quality_bench ptheadd)
+pthead_warnings(quality_bench)
+set_target_properties(quality_bench PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/bench)

@@ -230,6 +230,23 @@ void AddCalibrationNumbers(const calib::CalibrationFile& file, Report& r) {
   add("solver", Escape(s.report.termination) + "; " + std::to_string(s.report.iterations) +
                     (s.method == calib::Method::kEa ? " generations" : " iterations") + ", " +
                     Fixed(s.report.solve_time_s, 3) + " s");
+  if (file.predicted_stddev && sd) {
+    // A planned run: the sigmas the plan predicted before the head moved,
+    // beside those achieved.
+    const calib::Uncertainty& p = *file.predicted_stddev;
+    auto pair = [&](double predicted, double achieved, int digits) {
+      return "predicted " + Fixed(predicted, digits) + ", achieved " + Fixed(achieved, digits);
+    };
+    for (const auto& [name, i] :
+         {std::pair{"k<sub>u</sub>", calib::kKu}, std::pair{"k<sub>v</sub>", calib::kKv},
+          std::pair{"u<sub>0</sub>", calib::kU0}, std::pair{"v<sub>0</sub>", calib::kV0}}) {
+      const auto at = static_cast<size_t>(i);
+      add(std::string("sigma of ") + name + " (px)", pair(p.intrinsics[at], u.intrinsics[at], 4));
+    }
+    add("sigma of the hand-eye translation (mm)",
+        pair(1e3 * p.camera_from_robot_translation_m.norm(),
+             1e3 * u.camera_from_robot_translation_m.norm(), 3));
+  }
   if (!file.session.empty()) add("session", Escape(file.session));
   r.warnings = s.report.warnings;
 }

@@ -57,6 +57,7 @@ TEST_F(ReportTest, WritesThePageTheViewsAndTheCharts) {
                 file_.solution.stddev.intrinsics[calib::kKu]);
   EXPECT_NE(html.find(ku), std::string::npos) << ku;
   EXPECT_NE(html.find("a &lt;b&gt;bold&lt;/b&gt; &amp; odd warning"), std::string::npos);
+  EXPECT_EQ(html.find("predicted "), std::string::npos);  // not a planned run
   // The verdict, first, with its reasons (the paper's sequence at 0.1 px
   // of noise, five times the shipped head's: poor).
   EXPECT_NE(html.find("<p class=\"verdict bad\">poor: a point at 5 m is imaged within"),
@@ -93,6 +94,25 @@ TEST_F(ReportTest, WritesThePageTheViewsAndTheCharts) {
   EXPECT_GT(orange, 2);
   // The legend names the magnification.
   EXPECT_EQ(view.at<cv::Vec3b>(950, 20), cv::Vec3b(0, 0, 0));
+}
+
+// A planned run's page shows the sigmas its plan predicted beside those
+// achieved.
+TEST_F(ReportTest, APlannedRunShowsItsPredictedSigmasBesideTheAchieved) {
+  Solved();
+  calib::Uncertainty predicted = file_.solution.stddev;
+  predicted.intrinsics[calib::kKu] = 0.1234;
+  file_.predicted_stddev = predicted;
+  const Report r = CalibrationReport(file_, problem_, chart_, {});
+  auto index = Write(r, dir_ / "report");
+  ASSERT_TRUE(index.ok());
+  const std::string html = Slurp(*index);
+  char ku[96];
+  std::snprintf(ku, sizeof ku,
+                "sigma of k<sub>u</sub> (px)</th><td>predicted 0.1234, achieved %.4f",
+                file_.solution.stddev.intrinsics[calib::kKu]);
+  EXPECT_NE(html.find(ku), std::string::npos) << ku;
+  EXPECT_NE(html.find("sigma of the hand-eye translation (mm)"), std::string::npos);
 }
 
 TEST_F(ReportTest, AVerificationShowsItsVerdictAndExpectations) {
