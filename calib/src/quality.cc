@@ -117,6 +117,24 @@ Quality AssessQuality(const Solution& solution, ImageSize size, const QualityOpt
   return q;
 }
 
+UncertaintyMap ProjectionUncertaintyMap(const Solution& solution, ImageSize size, double range_m,
+                                        int cols, int rows) {
+  UncertaintyMap map{cols, rows, range_m, {}};
+  const PointingModel model = PointingModelOf(solution);
+  if (!solution.has_stddev || model.covariance.empty()) return map;
+  const std::vector<Moved> moved = MovedAlongTheCovariance(model);
+  const Intrinsics& k = solution.calibration.intrinsics;
+  for (int r = 0; r < rows; ++r) {
+    for (int c = 0; c < cols; ++c) {
+      const Eigen::Vector2d pixel((c + 0.5) * size.width / cols, (r + 0.5) * size.height / rows);
+      const Eigen::Vector2d xy = Unproject(k, pixel);
+      map.sigma_px.push_back(ProjectionSigmaPx(model, moved, PanTilt{0, 0},
+                                               range_m * Eigen::Vector3d(xy.x(), xy.y(), 1.0)));
+    }
+  }
+  return map;
+}
+
 nlohmann::json ToJson(const Quality& q) {
   auto five = [](const std::array<double, 5>& a) {
     return nlohmann::json{{"centre", a[0]}, {"corners", {a[1], a[2], a[3], a[4]}}};

@@ -203,4 +203,75 @@ std::string RmsBarsSvg(const Report& report) {
   return svg.Finish();
 }
 
+namespace {
+
+// A colour for t in [0, 1]: dark blue, through teal and green, to yellow
+// (a perceptually ordered ramp, readable in grey too).
+Colour Ramp(double t) {
+  static constexpr Colour kStops[] = {{0.27, 0.00, 0.33},
+                                      {0.23, 0.32, 0.55},
+                                      {0.13, 0.57, 0.55},
+                                      {0.37, 0.79, 0.38},
+                                      {0.99, 0.91, 0.14}};
+  t = std::clamp(t, 0.0, 1.0) * 4;
+  const auto i = static_cast<size_t>(std::min(3.0, std::floor(t)));
+  const double f = t - static_cast<double>(i);
+  const Colour& a = kStops[i];
+  const Colour& b = kStops[i + 1];
+  return {a.r + f * (b.r - a.r), a.g + f * (b.g - a.g), a.b + f * (b.b - a.b)};
+}
+
+}  // namespace
+
+std::string UncertaintyMapSvg(const Report& report) {
+  if (!report.uncertainty || report.uncertainty->sigma_px.empty()) return "";
+  const calib::UncertaintyMap& map = *report.uncertainty;
+  constexpr double kWidth = 480, kMargin = 40, kScaleWidth = 110;
+  const double aspect = static_cast<double>(report.image_size.height) / report.image_size.width;
+  const double plot_h = kWidth * aspect;
+  Svg svg(kMargin + kWidth + kScaleWidth, 2 * kMargin + plot_h);
+  cairo_t* cr = svg.cr();
+  const auto [lo_it, hi_it] = std::minmax_element(map.sigma_px.begin(), map.sigma_px.end());
+  const double lo = *lo_it, hi = std::max(*hi_it, lo * 1.0001 + 1e-12);
+  const double cell_w = kWidth / map.cols, cell_h = plot_h / map.rows;
+  for (int r = 0; r < map.rows; ++r) {
+    for (int c = 0; c < map.cols; ++c) {
+      const double v = map.sigma_px[static_cast<size_t>(r * map.cols + c)];
+      const Colour col = Ramp((v - lo) / (hi - lo));
+      cairo_set_source_rgb(cr, col.r, col.g, col.b);
+      cairo_rectangle(cr, kMargin + c * cell_w, kMargin + r * cell_h, cell_w + 0.5, cell_h + 0.5);
+      cairo_fill(cr);
+    }
+  }
+  // Where the views' corners fell: the image the calibration saw.
+  const double sx = kWidth / report.image_size.width, sy = plot_h / report.image_size.height;
+  cairo_set_source_rgb(cr, 1, 1, 1);
+  for (const ReportView& v : report.views) {
+    for (const Eigen::Vector2d& p : v.measured) {
+      cairo_new_sub_path(cr);
+      cairo_arc(cr, kMargin + p.x() * sx, kMargin + p.y() * sy, 1.6, 0, 2 * M_PI);
+    }
+  }
+  cairo_fill(cr);
+  cairo_set_source_rgb(cr, 0, 0, 0);
+  cairo_set_line_width(cr, 1);
+  cairo_rectangle(cr, kMargin, kMargin, kWidth, plot_h);
+  cairo_stroke(cr);
+  svg.Text(kMargin, kMargin - 12,
+           "projection uncertainty at " + Format(map.range_m) +
+               " m (px, one sigma); white: the views' corners");
+  // The colour scale, its ends labelled.
+  const double x0 = kMargin + kWidth + 20;
+  for (int i = 0; i < 64; ++i) {
+    const Colour col = Ramp(1.0 - i / 63.0);
+    cairo_set_source_rgb(cr, col.r, col.g, col.b);
+    cairo_rectangle(cr, x0, kMargin + i * plot_h / 64, 18, plot_h / 64 + 0.5);
+    cairo_fill(cr);
+  }
+  cairo_set_source_rgb(cr, 0, 0, 0);
+  svg.Text(x0 + 24, kMargin + 10, Format(hi) + " px");
+  svg.Text(x0 + 24, kMargin + plot_h, Format(lo) + " px");
+  return svg.Finish();
+}
+
 }  // namespace pthead::report

@@ -20,5 +20,9 @@ std::string ResidualScatterSvg(const Report& report);
 // Each view's RMS as a bar, the overall RMS as a line, and a verification's
 // expected RMS as a mark on each bar.
 std::string RmsBarsSvg(const Report& report);
+// The projection uncertainty over the image (report.uncertainty) as a
+// colour map, with every view's corners on it (where the views covered the
+// image) and a colour scale; empty without a map.
+std::string UncertaintyMapSvg(const Report& report);
 
 }  // namespace pthead::report

@@ -272,6 +272,8 @@ Report CalibrationReport(const calib::CalibrationFile& file, const calib::Proble
     r.verdict = text;
     r.verdict_class = verdict == "good" ? "ok" : verdict == "usable" ? "usable" : "bad";
   }
+  const double range_m = file.quality.is_object() ? file.quality.value("range_m", 5.0) : 5.0;
+  r.uncertainty = calib::ProjectionUncertaintyMap(s, file.image_size, range_m);
   // The poses as the solution used them (general ones corrected).
   calib::Problem used = problem;
   for (size_t k = 0; k < used.views.size() && k < s.base_from_robot.size(); ++k) {
@@ -384,6 +386,10 @@ Result<fs::path> Write(const Report& report, const fs::path& dir) {
   }
   if (Status s = write("residuals.svg", ResidualScatterSvg(report)); !s) return s.error();
   if (Status s = write("rms.svg", RmsBarsSvg(report)); !s) return s.error();
+  const std::string map = UncertaintyMapSvg(report);
+  if (!map.empty()) {
+    if (Status s = write("uncertainty.svg", map); !s) return s.error();
+  }
 
   std::string html =
       "<!DOCTYPE html>\n<html lang=\"en\">\n<head>\n<meta charset=\"utf-8\">\n<title>" +
@@ -415,6 +421,14 @@ Result<fs::path> Write(const Report& report, const fs::path& dir) {
     html += "<h2>Warnings</h2>\n<ul class=\"warn\">\n";
     for (const std::string& w : report.warnings) html += "<li>" + Escape(w) + "</li>\n";
     html += "</ul>\n";
+  }
+  if (!map.empty()) {
+    html +=
+        "<h2>Uncertainty</h2>\n<p>How far from where this calibration puts it a point fixed to "
+        "the head's base may be imaged (one sigma, from the calibration's covariance), over the "
+        "image; the white dots are the corners the views measured, so the map shows where the "
+        "views left the image uncovered.</p>\n<div class=\"charts\"><img src=\"uncertainty.svg\" "
+        "alt=\"the projection uncertainty over the image\"></div>\n";
   }
   html +=
       "<h2>Residuals</h2>\n<div class=\"charts\"><img src=\"residuals.svg\" alt=\"every "

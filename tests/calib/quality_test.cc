@@ -55,6 +55,22 @@ TEST(Quality, ThePapersSequenceIsUsableAndEachThresholdMovesTheVerdict) {
   EXPECT_LE(AssessQuality(sol, size, near).at_range_px[1], q.at_range_px[1] * 1.0001);
 }
 
+// The report's map: the assessment's corner and centre figures, on a grid.
+TEST(Quality, TheUncertaintyMapGrowsTowardsTheCorners) {
+  const Solution sol = SolvePaper(CameraModel::kPinhole, 3);
+  const ImageSize size = sim::PaperScenario().scene.image_size;
+  const UncertaintyMap map = ProjectionUncertaintyMap(sol, size, 5, 8, 6);
+  ASSERT_EQ(map.sigma_px.size(), 48u);
+  const double corner = map.sigma_px[0], centre = map.sigma_px[3 * 8 + 4];
+  EXPECT_GT(corner, centre);
+  const Quality q = AssessQuality(sol, size, QualityOptions{});
+  EXPECT_LT(corner, q.at_range_px[1]);  // a cell's centre is inside the corner
+  EXPECT_GT(corner, q.at_range_px[0]);
+  Solution none = sol;
+  none.has_stddev = false;
+  EXPECT_TRUE(ProjectionUncertaintyMap(none, size, 5).sigma_px.empty());
+}
+
 TEST(Quality, DistortionTheViewsDoNotDetermineIsPoorAndNamed) {
   const Solution sol = SolvePaper(CameraModel::kOpenCV5, 4);
   const Quality q = AssessQuality(sol, sim::PaperScenario().scene.image_size, QualityOptions{});

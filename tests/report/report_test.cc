@@ -70,7 +70,8 @@ TEST_F(ReportTest, WritesThePageTheViewsAndTheCharts) {
     EXPECT_EQ(src.find(':'), std::string::npos) << src;
     EXPECT_TRUE(fs::exists(dir_ / "report" / src)) << src;
   }
-  for (const char* svg : {"residuals.svg", "rms.svg"}) {
+  EXPECT_NE(html.find("<h2>Uncertainty</h2>"), std::string::npos);
+  for (const char* svg : {"residuals.svg", "rms.svg", "uncertainty.svg"}) {
     const std::string text = Slurp(dir_ / "report" / svg);
     EXPECT_NE(text.find("<svg"), std::string::npos) << svg;
   }

@@ -46,7 +46,19 @@ struct Quality {
 // between.
 Quality AssessQuality(const Solution& solution, ImageSize size, const QualityOptions& options);
 
-// calibration.json's `quality` (docs/files.md) and back.
+// The one-sigma radial projection error (px) of a point fixed to the
+// head's base at `range_m` along each pixel's ray, on a cols x rows grid of
+// cell centres over the image (row-major, top row first): the report's map.
+// Empty (sigma_px empty) without a covariance.
+struct UncertaintyMap {
+  int cols = 0, rows = 0;
+  double range_m = 0;
+  std::vector<double> sigma_px;
+};
+UncertaintyMap ProjectionUncertaintyMap(const Solution& solution, ImageSize size, double range_m,
+                                        int cols = 32, int rows = 24);
+
+// calibration.json's `quality` (docs/files.md).
 nlohmann::json ToJson(const Quality& quality);
 
 }  // namespace pthead::calib

@@ -20,6 +20,7 @@
 #include <vector>
 
 #include "pthead/calib/files.h"
+#include "pthead/calib/quality.h"
 #include "pthead/calib/verify.h"
 #include "pthead/result.h"
 
@@ -49,6 +50,9 @@ struct Report {
   calib::ImageSize image_size;
   std::vector<ReportView> views;
   double rms_px = 0;  // over all views
+  // A calibration's projection uncertainty over the image (at its
+  // quality's range), drawn with the views' corners; none for a verification.
+  std::optional<calib::UncertaintyMap> uncertainty;
 };
 
 // The report of a calibration solved from `problem` (on `chart`), with each
