@@ -41,6 +41,10 @@ std::string Number(double v) {
 Quality AssessQuality(const Solution& solution, ImageSize size, const QualityOptions& o) {
   Quality q;
   q.range_m = o.range_m;
+  q.pan_min_deg = o.pan_min_deg;
+  q.pan_max_deg = o.pan_max_deg;
+  q.tilt_min_deg = o.tilt_min_deg;
+  q.tilt_max_deg = o.tilt_max_deg;
   const Calibration& c = solution.calibration;
   q.chart_distance_m = c.camera_from_world.t.norm();
   const PointingModel model = PointingModelOf(solution);
@@ -58,14 +62,8 @@ Quality AssessQuality(const Solution& solution, ImageSize size, const QualityOpt
     }
     // Pointing: a point on the optical axis at range_m, imaged at (u0, v0)
     // when aimed at, anywhere over the range (a 5 x 5 grid).
-    for (int i = 0; i < 5; ++i) {
-      for (int j = 0; j < 5; ++j) {
-        const PanTilt at{DegToRad(o.pan_min_deg + (o.pan_max_deg - o.pan_min_deg) * i / 4.0),
-                         DegToRad(o.tilt_min_deg + (o.tilt_max_deg - o.tilt_min_deg) * j / 4.0)};
-        const double px = ProjectionSigmaPx(model, moved, at, Eigen::Vector3d(0, 0, o.range_m));
-        q.pointing_deg = std::max(q.pointing_deg, RadToDeg(std::atan(px / c.intrinsics.ku)));
-      }
-    }
+    const UncertaintyMap pointing = PointingUncertaintyMap(solution, o, 5, 5);
+    q.pointing_deg = *std::max_element(pointing.sigma.begin(), pointing.sigma.end());
   }
   // Estimated parameters the views did not determine: skew and distortion.
   static const char* kNames[] = {"ku", "kv", "u0", "v0", "skew", "k1", "k2", "p1", "p2", "k3"};
@@ -128,8 +126,29 @@ UncertaintyMap ProjectionUncertaintyMap(const Solution& solution, ImageSize size
     for (int c = 0; c < cols; ++c) {
       const Eigen::Vector2d pixel((c + 0.5) * size.width / cols, (r + 0.5) * size.height / rows);
       const Eigen::Vector2d xy = Unproject(k, pixel);
-      map.sigma_px.push_back(ProjectionSigmaPx(model, moved, PanTilt{0, 0},
-                                               range_m * Eigen::Vector3d(xy.x(), xy.y(), 1.0)));
+      map.sigma.push_back(ProjectionSigmaPx(model, moved, PanTilt{0, 0},
+                                            range_m * Eigen::Vector3d(xy.x(), xy.y(), 1.0)));
+    }
+  }
+  return map;
+}
+
+UncertaintyMap PointingUncertaintyMap(const Solution& solution, const QualityOptions& o, int cols,
+                                      int rows) {
+  UncertaintyMap map{cols, rows, o.range_m, {}};
+  const PointingModel model = PointingModelOf(solution);
+  if (!solution.has_stddev || model.covariance.empty()) return map;
+  const std::vector<Moved> moved = MovedAlongTheCovariance(model);
+  const double ku = solution.calibration.intrinsics.ku;
+  for (int r = 0; r < rows; ++r) {
+    for (int c = 0; c < cols; ++c) {
+      const double pan =
+          o.pan_min_deg + (o.pan_max_deg - o.pan_min_deg) * c / std::max(1, cols - 1);
+      const double tilt =
+          o.tilt_max_deg - (o.tilt_max_deg - o.tilt_min_deg) * r / std::max(1, rows - 1);
+      const double px = ProjectionSigmaPx(model, moved, PanTilt{DegToRad(pan), DegToRad(tilt)},
+                                          Eigen::Vector3d(0, 0, o.range_m));
+      map.sigma.push_back(RadToDeg(std::atan(px / ku)));
     }
   }
   return map;
@@ -146,6 +165,8 @@ nlohmann::json ToJson(const Quality& q) {
           {"projection_px_at_chart", five(q.at_chart_px)},
           {"projection_px_at_range", five(q.at_range_px)},
           {"pointing_deg", q.pointing_deg},
+          {"pan_deg", {q.pan_min_deg, q.pan_max_deg}},
+          {"tilt_deg", {q.tilt_min_deg, q.tilt_max_deg}},
           {"undetermined", q.undetermined}};
 }
 

@@ -4,6 +4,7 @@
 #include <cairo.h>
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <cstdio>
 #include <memory>
@@ -223,44 +224,54 @@ Colour Ramp(double t) {
 
 }  // namespace
 
-std::string UncertaintyMapSvg(const Report& report) {
-  if (!report.uncertainty || report.uncertainty->sigma_px.empty()) return "";
-  const calib::UncertaintyMap& map = *report.uncertainty;
-  constexpr double kWidth = 480, kMargin = 40, kScaleWidth = 110;
-  const double aspect = static_cast<double>(report.image_size.height) / report.image_size.width;
+namespace {
+
+// A colour map of `map` (its cells over a plot `aspect` high for 1 wide),
+// with dots at `dots` (0..1 across, 0..1 down), a title and a colour scale
+// in `unit`; the plot's ends labelled with `x_ends` and `y_ends` if given.
+std::string ColourMapSvg(const calib::UncertaintyMap& map, double aspect, const std::string& title,
+                         const std::string& unit, const std::vector<Eigen::Vector2d>& dots,
+                         const std::array<std::string, 2>& x_ends,
+                         const std::array<std::string, 2>& y_ends) {
+  constexpr double kWidth = 480, kMargin = 56, kScaleWidth = 120;
   const double plot_h = kWidth * aspect;
   Svg svg(kMargin + kWidth + kScaleWidth, 2 * kMargin + plot_h);
   cairo_t* cr = svg.cr();
-  const auto [lo_it, hi_it] = std::minmax_element(map.sigma_px.begin(), map.sigma_px.end());
-  const double lo = *lo_it, hi = std::max(*hi_it, lo * 1.0001 + 1e-12);
+  // The scale from 0: a map that hardly varies shows as one colour, not
+  // as its noise stretched over the whole ramp.
+  const double lo = 0;
+  const double hi = std::max(*std::max_element(map.sigma.begin(), map.sigma.end()), 1e-12);
   const double cell_w = kWidth / map.cols, cell_h = plot_h / map.rows;
   for (int r = 0; r < map.rows; ++r) {
     for (int c = 0; c < map.cols; ++c) {
-      const double v = map.sigma_px[static_cast<size_t>(r * map.cols + c)];
+      const double v = map.sigma[static_cast<size_t>(r * map.cols + c)];
       const Colour col = Ramp((v - lo) / (hi - lo));
       cairo_set_source_rgb(cr, col.r, col.g, col.b);
       cairo_rectangle(cr, kMargin + c * cell_w, kMargin + r * cell_h, cell_w + 0.5, cell_h + 0.5);
       cairo_fill(cr);
     }
   }
-  // Where the views' corners fell: the image the calibration saw.
-  const double sx = kWidth / report.image_size.width, sy = plot_h / report.image_size.height;
-  cairo_set_source_rgb(cr, 1, 1, 1);
-  for (const ReportView& v : report.views) {
-    for (const Eigen::Vector2d& p : v.measured) {
-      cairo_new_sub_path(cr);
-      cairo_arc(cr, kMargin + p.x() * sx, kMargin + p.y() * sy, 1.6, 0, 2 * M_PI);
-    }
+  // White dots ringed in black: seen on either end of the ramp.
+  for (const Eigen::Vector2d& p : dots) {
+    cairo_new_sub_path(cr);
+    cairo_arc(cr, kMargin + p.x() * kWidth, kMargin + p.y() * plot_h, 2.2, 0, 2 * M_PI);
   }
-  cairo_fill(cr);
+  cairo_set_source_rgb(cr, 1, 1, 1);
+  cairo_fill_preserve(cr);
+  cairo_set_source_rgb(cr, 0, 0, 0);
+  cairo_set_line_width(cr, 0.6);
+  cairo_stroke(cr);
   cairo_set_source_rgb(cr, 0, 0, 0);
   cairo_set_line_width(cr, 1);
   cairo_rectangle(cr, kMargin, kMargin, kWidth, plot_h);
   cairo_stroke(cr);
-  svg.Text(kMargin, kMargin - 12,
-           "projection uncertainty at " + Format(map.range_m) +
-               " m (px, one sigma); white: the views' corners");
-  // The colour scale, its ends labelled.
+  svg.Text(kMargin, kMargin - 12, title);
+  if (!x_ends[0].empty()) {
+    svg.Text(kMargin, kMargin + plot_h + 16, x_ends[0]);
+    svg.Text(kMargin + kWidth, kMargin + plot_h + 16, x_ends[1], 1);
+    svg.Text(kMargin - 4, kMargin + 10, y_ends[0], 1);
+    svg.Text(kMargin - 4, kMargin + plot_h, y_ends[1], 1);
+  }
   const double x0 = kMargin + kWidth + 20;
   for (int i = 0; i < 64; ++i) {
     const Colour col = Ramp(1.0 - i / 63.0);
@@ -269,9 +280,41 @@ std::string UncertaintyMapSvg(const Report& report) {
     cairo_fill(cr);
   }
   cairo_set_source_rgb(cr, 0, 0, 0);
-  svg.Text(x0 + 24, kMargin + 10, Format(hi) + " px");
-  svg.Text(x0 + 24, kMargin + plot_h, Format(lo) + " px");
+  svg.Text(x0 + 24, kMargin + 10, Format(hi) + " " + unit);
+  svg.Text(x0 + 24, kMargin + plot_h, Format(lo) + " " + unit);
   return svg.Finish();
+}
+
+}  // namespace
+
+std::string UncertaintyMapSvg(const Report& report) {
+  if (!report.uncertainty || report.uncertainty->sigma.empty()) return "";
+  std::vector<Eigen::Vector2d> dots;
+  for (const ReportView& v : report.views) {
+    for (const Eigen::Vector2d& p : v.measured) {
+      dots.emplace_back(p.x() / report.image_size.width, p.y() / report.image_size.height);
+    }
+  }
+  return ColourMapSvg(*report.uncertainty,
+                      static_cast<double>(report.image_size.height) / report.image_size.width,
+                      "projection sigma at " + Format(report.uncertainty->range_m) +
+                          " m (px); white: the views' corners",
+                      "px", dots, {"", ""}, {"", ""});
+}
+
+std::string PointingMapSvg(const Report& report) {
+  if (!report.pointing || report.pointing->map.sigma.empty()) return "";
+  const PointingMap& p = *report.pointing;
+  std::vector<Eigen::Vector2d> dots;
+  for (const Eigen::Vector2d& v : p.views_deg) {
+    dots.emplace_back((v.x() - p.pan_deg[0]) / (p.pan_deg[1] - p.pan_deg[0]),
+                      (p.tilt_deg[1] - v.y()) / (p.tilt_deg[1] - p.tilt_deg[0]));
+  }
+  return ColourMapSvg(
+      p.map, 0.6,
+      "pointing sigma at " + Format(p.map.range_m) + " m (deg) over pan and tilt; white: the views",
+      "deg", dots, {"pan " + Format(p.pan_deg[0]), Format(p.pan_deg[1]) + " deg"},
+      {"tilt " + Format(p.tilt_deg[1]), Format(p.tilt_deg[0])});
 }
 
 }  // namespace pthead::report

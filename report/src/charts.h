@@ -24,5 +24,8 @@ std::string RmsBarsSvg(const Report& report);
 // colour map, with every view's corners on it (where the views covered the
 // image) and a colour scale; empty without a map.
 std::string UncertaintyMapSvg(const Report& report);
+// The pointing uncertainty over the pan-tilt range (report.pointing), with
+// the views' angles on it; empty without a map.
+std::string PointingMapSvg(const Report& report);
 
 }  // namespace pthead::report

@@ -274,6 +274,25 @@ Report CalibrationReport(const calib::CalibrationFile& file, const calib::Proble
   }
   const double range_m = file.quality.is_object() ? file.quality.value("range_m", 5.0) : 5.0;
   r.uncertainty = calib::ProjectionUncertaintyMap(s, file.image_size, range_m);
+  if (file.quality.is_object() && file.quality.contains("pan_deg") &&
+      file.quality.contains("tilt_deg")) {
+    calib::QualityOptions o;
+    o.range_m = range_m;
+    o.pan_min_deg = file.quality["pan_deg"][0];
+    o.pan_max_deg = file.quality["pan_deg"][1];
+    o.tilt_min_deg = file.quality["tilt_deg"][0];
+    o.tilt_max_deg = file.quality["tilt_deg"][1];
+    if (o.pan_max_deg > o.pan_min_deg && o.tilt_max_deg > o.tilt_min_deg) {
+      PointingMap p;
+      p.map = calib::PointingUncertaintyMap(s, o);
+      p.pan_deg = {o.pan_min_deg, o.pan_max_deg};
+      p.tilt_deg = {o.tilt_min_deg, o.tilt_max_deg};
+      for (const auto& a : s.pan_tilt) {
+        if (a) p.views_deg.emplace_back(calib::RadToDeg(a->pan_rad), calib::RadToDeg(a->tilt_rad));
+      }
+      r.pointing = p;
+    }
+  }
   // The poses as the solution used them (general ones corrected).
   calib::Problem used = problem;
   for (size_t k = 0; k < used.views.size() && k < s.base_from_robot.size(); ++k) {
@@ -390,6 +409,10 @@ Result<fs::path> Write(const Report& report, const fs::path& dir) {
   if (!map.empty()) {
     if (Status s = write("uncertainty.svg", map); !s) return s.error();
   }
+  const std::string pointing = PointingMapSvg(report);
+  if (!pointing.empty()) {
+    if (Status s = write("pointing.svg", pointing); !s) return s.error();
+  }
 
   std::string html =
       "<!DOCTYPE html>\n<html lang=\"en\">\n<head>\n<meta charset=\"utf-8\">\n<title>" +
@@ -427,8 +450,14 @@ Result<fs::path> Write(const Report& report, const fs::path& dir) {
         "<h2>Uncertainty</h2>\n<p>How far from where this calibration puts it a point fixed to "
         "the head's base may be imaged (one sigma, from the calibration's covariance), over the "
         "image; the white dots are the corners the views measured, so the map shows where the "
-        "views left the image uncovered.</p>\n<div class=\"charts\"><img src=\"uncertainty.svg\" "
-        "alt=\"the projection uncertainty over the image\"></div>\n";
+        "views left the image uncovered. Beside it, how far off the head may point at a point at "
+        "that range, over the unit's pan and tilt range, with the views' angles.</p>\n<div "
+        "class=\"charts\"><img src=\"uncertainty.svg\" "
+        "alt=\"the projection uncertainty over the image\">" +
+        (pointing.empty() ? std::string()
+                          : "<img src=\"pointing.svg\" alt=\"the pointing uncertainty over the "
+                            "pan-tilt range\">") +
+        "</div>\n";
   }
   html +=
       "<h2>Residuals</h2>\n<div class=\"charts\"><img src=\"residuals.svg\" alt=\"every "

@@ -60,15 +60,19 @@ TEST(Quality, TheUncertaintyMapGrowsTowardsTheCorners) {
   const Solution sol = SolvePaper(CameraModel::kPinhole, 3);
   const ImageSize size = sim::PaperScenario().scene.image_size;
   const UncertaintyMap map = ProjectionUncertaintyMap(sol, size, 5, 8, 6);
-  ASSERT_EQ(map.sigma_px.size(), 48u);
-  const double corner = map.sigma_px[0], centre = map.sigma_px[3 * 8 + 4];
+  ASSERT_EQ(map.sigma.size(), 48u);
+  const double corner = map.sigma[0], centre = map.sigma[3 * 8 + 4];
   EXPECT_GT(corner, centre);
   const Quality q = AssessQuality(sol, size, QualityOptions{});
   EXPECT_LT(corner, q.at_range_px[1]);  // a cell's centre is inside the corner
   EXPECT_GT(corner, q.at_range_px[0]);
+  // Pointing: the assessment's figure is the largest of its 5 x 5 grid.
+  const UncertaintyMap pointing = PointingUncertaintyMap(sol, QualityOptions{}, 5, 5);
+  ASSERT_EQ(pointing.sigma.size(), 25u);
+  EXPECT_DOUBLE_EQ(*std::max_element(pointing.sigma.begin(), pointing.sigma.end()), q.pointing_deg);
   Solution none = sol;
   none.has_stddev = false;
-  EXPECT_TRUE(ProjectionUncertaintyMap(none, size, 5).sigma_px.empty());
+  EXPECT_TRUE(ProjectionUncertaintyMap(none, size, 5).sigma.empty());
 }
 
 TEST(Quality, DistortionTheViewsDoNotDetermineIsPoorAndNamed) {

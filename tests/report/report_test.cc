@@ -71,7 +71,7 @@ TEST_F(ReportTest, WritesThePageTheViewsAndTheCharts) {
     EXPECT_TRUE(fs::exists(dir_ / "report" / src)) << src;
   }
   EXPECT_NE(html.find("<h2>Uncertainty</h2>"), std::string::npos);
-  for (const char* svg : {"residuals.svg", "rms.svg", "uncertainty.svg"}) {
+  for (const char* svg : {"residuals.svg", "rms.svg", "uncertainty.svg", "pointing.svg"}) {
     const std::string text = Slurp(dir_ / "report" / svg);
     EXPECT_NE(text.find("<svg"), std::string::npos) << svg;
   }

@@ -35,8 +35,9 @@ struct Quality {
   // base, imaged at the centre and at the corners (top left, top right,
   // bottom left, bottom right), at the chart's distance and at range_m.
   std::array<double, 5> at_chart_px{}, at_range_px{};
-  double pointing_deg = 0;                // the largest over the range, at range_m
-  std::vector<std::string> undetermined;  // "k3 0.75 +- 0.91"
+  double pointing_deg = 0;  // the largest over the range, at range_m
+  double pan_min_deg = 0, pan_max_deg = 0, tilt_min_deg = 0, tilt_max_deg = 0;  // that range
+  std::vector<std::string> undetermined;                                        // "k3 0.75 +- 0.91"
 };
 
 // The verdict of `solution` on images of `size`: poor without a
@@ -49,14 +50,19 @@ Quality AssessQuality(const Solution& solution, ImageSize size, const QualityOpt
 // The one-sigma radial projection error (px) of a point fixed to the
 // head's base at `range_m` along each pixel's ray, on a cols x rows grid of
 // cell centres over the image (row-major, top row first): the report's map.
-// Empty (sigma_px empty) without a covariance.
+// Empty (no sigma) without a covariance.
 struct UncertaintyMap {
   int cols = 0, rows = 0;
   double range_m = 0;
-  std::vector<double> sigma_px;
+  std::vector<double> sigma;  // px (projection) or degrees (pointing)
 };
 UncertaintyMap ProjectionUncertaintyMap(const Solution& solution, ImageSize size, double range_m,
                                         int cols = 32, int rows = 24);
+// The one-sigma pointing error (degrees) at range_m, as AssessQuality
+// takes it, on a cols x rows grid over the options' pan (columns, from
+// pan_min_deg) and tilt (rows, from tilt_max_deg down) range.
+UncertaintyMap PointingUncertaintyMap(const Solution& solution, const QualityOptions& options,
+                                      int cols = 25, int rows = 15);
 
 // calibration.json's `quality` (docs/files.md).
 nlohmann::json ToJson(const Quality& quality);

@@ -12,6 +12,7 @@
 #pragma once
 
 #include <Eigen/Core>
+#include <array>
 #include <filesystem>
 #include <opencv2/core.hpp>
 #include <optional>
@@ -39,6 +40,12 @@ struct ReportView {
   std::optional<double> expected_rms_px;  // a verification's
 };
 
+struct PointingMap {
+  calib::UncertaintyMap map;  // degrees, columns over pan, rows from the highest tilt down
+  std::array<double, 2> pan_deg{}, tilt_deg{};  // the range: min, max
+  std::vector<Eigen::Vector2d> views_deg;       // each view's pan and tilt
+};
+
 struct Report {
   std::string title;
   std::optional<std::string> verdict;  // a verification's sentence, or a calibration's quality
@@ -53,6 +60,8 @@ struct Report {
   // A calibration's projection uncertainty over the image (at its
   // quality's range), drawn with the views' corners; none for a verification.
   std::optional<calib::UncertaintyMap> uncertainty;
+  // And its pointing uncertainty over the unit's range, with each view's angles.
+  std::optional<PointingMap> pointing;
 };
 
 // The report of a calibration solved from `problem` (on `chart`), with each
