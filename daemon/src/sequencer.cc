@@ -381,6 +381,25 @@ Status Sequencer::Detected(Captured& captured, double min_margin_px) {
   return status;
 }
 
+calib::CalibrationFile Sequencer::Calibration(const Lease& lease, const SequenceSpec& spec,
+                                              calib::ImageSize size, calib::Solution solution) {
+  calib::CalibrationFile c;
+  // The lens as the views were taken with it, for verify and point to compare.
+  if (auto reported = head_.Lens(lease); reported) {
+    for (const drivers::LensSetting& l : *reported) c.lens[l.what] = l.value;
+  } else {
+    solution.report.warnings.push_back("the lens could not be read (" + reported.error().message +
+                                       "): the calibration records no camera.lens");
+  }
+  c.created = pthead::NowIso8601();
+  c.image_size = size;
+  c.frames_per_view = spec.frames_per_view;
+  c.predicted_stddev = spec.predicted;
+  c.quality = calib::ToJson(calib::AssessQuality(solution, size, spec.quality));
+  c.solution = std::move(solution);
+  return c;
+}
+
 Result<SequenceResult> Sequencer::Run(const Lease& lease, const SequenceSpec& spec,
                                       const OnProgress& progress, const std::atomic<bool>& cancel,
                                       const std::atomic<bool>& stay) {
@@ -417,27 +436,11 @@ Result<SequenceResult> Sequencer::Run(const Lease& lease, const SequenceSpec& sp
     return returner.Fail(
         MakeError(ErrorCode::kNoConvergence, "the solve failed: " + solution.error().message));
   }
-  // The lens as the views were taken with it, for verify and point to compare.
-  std::map<std::string, double> lens;
-  if (auto reported = head_.Lens(lease); reported) {
-    for (const drivers::LensSetting& l : *reported) lens[l.what] = l.value;
-  } else {
-    solution->report.warnings.push_back("the lens could not be read (" + reported.error().message +
-                                        "): the calibration records no camera.lens");
-  }
-
   if (Status s = stages.Next("saving the session"); !s) return returner.Fail(s.error());
   auto pngs = Encoded(captured.pngs);
   if (!pngs) return returner.Fail(pngs.error());
   SequenceResult out;
-  out.calibration.created = pthead::NowIso8601();
-  out.calibration.image_size = session.image_size;
-  out.calibration.solution = *solution;
-  out.calibration.frames_per_view = spec.frames_per_view;
-  out.calibration.predicted_stddev = spec.predicted;
-  out.calibration.lens = lens;
-  out.calibration.quality =
-      calib::ToJson(calib::AssessQuality(*solution, session.image_size, spec.quality));
+  out.calibration = Calibration(lease, spec, session.image_size, std::move(*solution));
   // The session keeps its calibration (calibration.list, calibration.use).
   Status kept;
   auto folder =

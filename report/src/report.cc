@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <functional>
 #include <future>
 #include <opencv2/imgproc.hpp>
 #include <thread>
@@ -373,16 +374,15 @@ Result<std::vector<cv::Mat>> SessionImages(const calib::Session& session, const 
   return out;
 }
 
-Result<fs::path> Write(const Report& report, const fs::path& dir) {
-  std::error_code ec;
-  fs::create_directories(dir, ec);
-  if (ec) return MakeError(ErrorCode::kIo, "cannot create " + dir.string() + ": " + ec.message());
-  auto write = [&](const std::string& name, const std::string& contents) {
-    return pthead::WriteFileAtomically(dir / name, contents);
-  };
-  // The views drawn and encoded a few at a time, each on its own thread
-  // (some 80 ms each for a 1280x960 picture): the report is written at the
-  // end of a run, after the head's last view.
+namespace {
+
+using WriteFile = std::function<Status(const std::string& name, const std::string& contents)>;
+
+// The views drawn and encoded a few at a time, each on its own thread
+// (some 80 ms each for a 1280x960 picture: the report is written at the
+// end of a run, after the head's last view), written as view-K.png; their
+// <figure> elements.
+Result<std::string> WriteViews(const Report& report, const WriteFile& write) {
   const size_t views = report.views.size();
   const size_t window = std::max<size_t>(2, std::thread::hardware_concurrency());
   std::vector<std::future<Result<std::string>>> pngs(views);
@@ -403,17 +403,11 @@ Result<fs::path> Write(const Report& report, const fs::path& dir) {
                Escape(report.views[k].caption) + "\"></a><figcaption>" +
                Escape(report.views[k].caption) + "</figcaption></figure>\n";
   }
-  if (Status s = write("residuals.svg", ResidualScatterSvg(report)); !s) return s.error();
-  if (Status s = write("rms.svg", RmsBarsSvg(report)); !s) return s.error();
-  const std::string map = UncertaintyMapSvg(report);
-  if (!map.empty()) {
-    if (Status s = write("uncertainty.svg", map); !s) return s.error();
-  }
-  const std::string pointing = PointingMapSvg(report);
-  if (!pointing.empty()) {
-    if (Status s = write("pointing.svg", pointing); !s) return s.error();
-  }
+  return figures;
+}
 
+// The page's head, its title, the verdict, the numbers and the warnings.
+std::string PageTop(const Report& report) {
   std::string html =
       "<!DOCTYPE html>\n<html lang=\"en\">\n<head>\n<meta charset=\"utf-8\">\n<title>" +
       Escape(report.title) +
@@ -445,27 +439,52 @@ Result<fs::path> Write(const Report& report, const fs::path& dir) {
     for (const std::string& w : report.warnings) html += "<li>" + Escape(w) + "</li>\n";
     html += "</ul>\n";
   }
-  if (!map.empty()) {
-    html +=
-        "<h2>Uncertainty</h2>\n<p>How far from where this calibration puts it a point fixed to "
-        "the head's base may be imaged (one sigma, from the calibration's covariance), over the "
-        "image; the white dots are the corners the views measured, so the map shows where the "
-        "views left the image uncovered. Beside it, how far off the head may point at a point at "
-        "that range, over the unit's pan and tilt range, with the views' angles.</p>\n<div "
-        "class=\"charts\"><img src=\"uncertainty.svg\" "
-        "alt=\"the projection uncertainty over the image\">" +
-        (pointing.empty() ? std::string()
-                          : "<img src=\"pointing.svg\" alt=\"the pointing uncertainty over the "
-                            "pan-tilt range\">") +
-        "</div>\n";
+  return html;
+}
+
+// The maps' section (uncertainty.svg, and pointing.svg with `pointing`).
+std::string MapsSection(bool pointing) {
+  return "<h2>Uncertainty</h2>\n<p>How far from where this calibration puts it a point fixed to "
+         "the head's base may be imaged (one sigma, from the calibration's covariance), over the "
+         "image; the white dots are the corners the views measured, so the map shows where the "
+         "views left the image uncovered. Beside it, how far off the head may point at a point "
+         "at that range, over the unit's pan and tilt range, with the views' angles.</p>\n<div "
+         "class=\"charts\"><img src=\"uncertainty.svg\" alt=\"the projection uncertainty over "
+         "the image\">" +
+         std::string(pointing ? "<img src=\"pointing.svg\" alt=\"the pointing uncertainty over "
+                                "the pan-tilt range\">"
+                              : "") +
+         "</div>\n";
+}
+
+}  // namespace
+
+Result<fs::path> Write(const Report& report, const fs::path& dir) {
+  std::error_code ec;
+  fs::create_directories(dir, ec);
+  if (ec) return MakeError(ErrorCode::kIo, "cannot create " + dir.string() + ": " + ec.message());
+  const WriteFile write = [&](const std::string& name, const std::string& contents) {
+    return pthead::WriteFileAtomically(dir / name, contents);
+  };
+  auto figures = WriteViews(report, write);
+  if (!figures) return figures.error();
+  const std::string map = UncertaintyMapSvg(report), pointing = PointingMapSvg(report);
+  for (const auto& [name, svg] :
+       {std::pair{"residuals.svg", ResidualScatterSvg(report)},
+        std::pair{"rms.svg", RmsBarsSvg(report)}, std::pair{"uncertainty.svg", map},
+        std::pair{"pointing.svg", pointing}}) {
+    if (svg.empty()) continue;
+    if (Status s = write(name, svg); !s) return s.error();
   }
+  std::string html = PageTop(report);
+  if (!map.empty()) html += MapsSection(!pointing.empty());
   html +=
       "<h2>Residuals</h2>\n<div class=\"charts\"><img src=\"residuals.svg\" alt=\"every "
       "residual\"><img src=\"rms.svg\" alt=\"each view's RMS\"></div>\n"
       "<h2>Views</h2>\n<p>Green rings: the corners found. Red crosses: where the model puts "
       "them. Orange: each residual, magnified as each image says. Blue and magenta: the "
       "chart's x and y axes.</p>\n<div class=\"views\">\n" +
-      figures + "</div>\n</body>\n</html>\n";
+      *figures + "</div>\n</body>\n</html>\n";
   if (Status s = write("index.html", html); !s) return s.error();
   return dir / "index.html";
 }
