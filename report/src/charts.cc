@@ -144,9 +144,11 @@ std::string ResidualScatterSvg(const Report& report) {
 }
 
 std::string RmsBarsSvg(const Report& report) {
-  constexpr double kHeight = 300, kTop = 30, kBottom = 50, kLeft = 60, kBar = 44, kGap = 20;
+  // As tall and at least as wide as the scatter beside it, so that the
+  // page shows both at one scale, their plots level.
+  constexpr double kHeight = 440, kTop = 56, kBottom = 56, kLeft = 60, kBar = 44, kGap = 20;
   const double n = static_cast<double>(report.views.size());
-  const double width = kLeft + n * (kBar + kGap) + 150;
+  const double width = std::max(560.0, kLeft + n * (kBar + kGap) + 150);
   double top = report.rms_px;
   for (const ReportView& v : report.views) {
     top = std::max({top, v.rms_px, v.expected_rms_px.value_or(0.0)});
@@ -180,7 +182,9 @@ std::string RmsBarsSvg(const Report& report) {
     cairo_rectangle(cr, x, y_of(v.rms_px), kBar, y_of(0) - y_of(v.rms_px));
     cairo_fill(cr);
     cairo_set_source_rgb(cr, 0, 0, 0);
-    svg.Text(x + kBar / 2, y_of(v.rms_px) - 4, Format(v.rms_px), 0.5);
+    // The value above the bar and above its expected mark, never under it.
+    const double label_y = std::min(y_of(v.rms_px), y_of(v.expected_rms_px.value_or(0.0)));
+    svg.Text(x + kBar / 2, label_y - 6, Format(v.rms_px), 0.5);
     svg.Text(x + kBar / 2, y_of(0) + 16, "view " + std::to_string(k), 0.5);
     if (v.expected_rms_px) {
       expected = true;

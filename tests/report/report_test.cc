@@ -71,6 +71,14 @@ TEST_F(ReportTest, WritesThePageTheViewsAndTheCharts) {
     EXPECT_TRUE(fs::exists(dir_ / "report" / src)) << src;
   }
   EXPECT_NE(html.find("<h2>Uncertainty</h2>"), std::string::npos);
+  // The bars as tall as the scatter beside them: level, at one scale.
+  auto height_of = [&](const char* svg) {
+    const std::string text = Slurp(dir_ / "report" / svg);
+    const size_t at = text.find(" height=\"");
+    return at == std::string::npos ? std::string() : text.substr(at, text.find('"', at + 9) - at);
+  };
+  EXPECT_EQ(height_of("rms.svg"), height_of("residuals.svg"));
+  EXPECT_FALSE(height_of("rms.svg").empty());
   for (const char* svg : {"residuals.svg", "rms.svg", "uncertainty.svg", "pointing.svg"}) {
     const std::string text = Slurp(dir_ / "report" / svg);
     EXPECT_NE(text.find("<svg"), std::string::npos) << svg;
