@@ -37,7 +37,9 @@ std::vector<std::string> LensWarnings(const std::map<std::string, double>& calib
     return warnings;
   }
   auto number = [](double v) { return json_io::NumberText(v); };
-  for (const auto& [what, then] : calibrated) {
+  for (const auto& entry : calibrated) {
+    const std::string& what = entry.first;
+    const double then = entry.second;
     const auto found = std::find_if(now->begin(), now->end(),
                                     [&](const drivers::LensSetting& l) { return l.what == what; });
     if (found == now->end()) {
