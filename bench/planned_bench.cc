@@ -69,21 +69,6 @@ struct Row {
   double frames = 0;  // a view, mean
 };
 
-// Runs a job and waits for its end event.
-json RunJob(RpcClient& client, const json& params) {
-  const json started = client.Call("calibrate", params);
-  if (!started.contains("result")) return started;
-  const int id = started["result"]["job"];
-  auto end = client.WaitEvent(
-      "job",
-      [&](const json& e) {
-        return e["job"] == id &&
-               (e["state"] == "done" || e["state"] == "failed" || e["state"] == "cancelled");
-      },
-      std::chrono::seconds(120));
-  return end.value_or(json());
-}
-
 bool Collect(RpcClient& client, const json& params, int runs, Row* row) {
   for (int r = 0; r < runs; ++r) {
     // Seeded: each run starts from its own pose within a degree of the
@@ -98,7 +83,7 @@ bool Collect(RpcClient& client, const json& params, int runs, Row* row) {
       std::fprintf(stderr, "planned_bench: move: %s\n", moved.dump().c_str());
       return false;
     }
-    const json end = RunJob(client, params);
+    const json end = pthead::test::RunJobToEnd(client, params, std::chrono::seconds(120));
     if (end.value("state", "") != "done") {
       std::fprintf(stderr, "planned_bench: %s run %d: %s\n", row->name.c_str(), r,
                    end.dump().c_str());

@@ -33,20 +33,6 @@ struct Row {
   int runs = 0;
 };
 
-json RunJob(RpcClient& client, const json& params) {
-  const json started = client.Call("calibrate", params);
-  if (!started.contains("result")) return started;
-  const int id = started["result"]["job"];
-  auto end = client.WaitEvent(
-      "job",
-      [&](const json& e) {
-        return e["job"] == id &&
-               (e["state"] == "done" || e["state"] == "failed" || e["state"] == "cancelled");
-      },
-      std::chrono::seconds(300));
-  return end.value_or(json());
-}
-
 bool Collect(RpcClient& client, const json& params, int runs, Row* row) {
   for (int r = 0; r < runs; ++r) {
     std::mt19937_64 rng(2000 + static_cast<std::uint64_t>(r));
@@ -55,7 +41,7 @@ bool Collect(RpcClient& client, const json& params, int runs, Row* row) {
     if (!client.Call("move", {{"pan_deg", pan}, {"tilt_deg", tilt}}).contains("result")) {
       return false;
     }
-    const json end = RunJob(client, params);
+    const json end = pthead::test::RunJobToEnd(client, params, std::chrono::seconds(300));
     if (end.value("state", "") != "done") {
       std::fprintf(stderr, "quality_bench: %s run %d: %s\n", row->name.c_str(), r,
                    end.dump().c_str());

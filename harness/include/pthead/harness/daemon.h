@@ -141,6 +141,25 @@ class RpcClient {
   std::vector<json> events_, seen_;
 };
 
+// Starts a job (`method`: calibrate unless said) on `client`, subscribed to
+// the job topic, and waits for it to end: its last event, the call's reply
+// where the job was refused, or null when it did not end within `timeout`.
+inline json RunJobToEnd(RpcClient& client, const json& params,
+                        std::chrono::milliseconds timeout = std::chrono::seconds(120),
+                        const std::string& method = "calibrate") {
+  const json started = client.Call(method, params);
+  if (!started.contains("result")) return started;
+  const int id = started["result"]["job"];
+  auto end = client.WaitEvent(
+      "job",
+      [&](const json& e) {
+        return e["job"] == id &&
+               (e["state"] == "done" || e["state"] == "failed" || e["state"] == "cancelled");
+      },
+      timeout);
+  return end.value_or(json());
+}
+
 // The shipped simulated head's config, in `dir`.
 inline json SimConfig(const std::filesystem::path& dir, const std::string& source_dir) {
   std::ifstream in(source_dir + "/config/sim-head.json");
