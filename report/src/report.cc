@@ -5,6 +5,7 @@
 #include <cstdio>
 #include <functional>
 #include <future>
+#include <limits>
 #include <opencv2/imgproc.hpp>
 #include <thread>
 
@@ -117,6 +118,53 @@ cv::Mat Canvas(const cv::Mat& image, calib::ImageSize size) {
   return out;
 }
 
+// The legend: the magnification and a bar of a round number of pixels, in
+// a black box at the image's corner that covers the fewest of the view's
+// points (bottom left when none does).
+void DrawLegend(cv::Mat& img, const ReportView& v, double magnification, double unit) {
+  const int thick = static_cast<int>(std::lround(unit));
+  const double bar_px = NiceFloor(120 * unit / magnification);
+  const int bar = static_cast<int>(std::lround(bar_px * magnification));
+  char text[160];
+  std::snprintf(text, sizeof text, "residuals x%g; bar: %g px", magnification, bar_px);
+  int baseline = 0;
+  const cv::Size words =
+      cv::getTextSize(text, cv::FONT_HERSHEY_SIMPLEX, 0.7 * unit, thick, &baseline);
+  const int margin = static_cast<int>(12 * unit);
+  const int width = std::max(words.width, bar) + 12;
+  const int height = words.height + static_cast<int>(24 * unit) + baseline + 6;
+  // Bottom left, bottom right, top left, top right.
+  const int bottom = img.rows - static_cast<int>(16 * unit) + baseline + 6 - height;
+  const cv::Point corners[] = {{margin - 6, bottom},
+                               {img.cols - margin - width, bottom},
+                               {margin - 6, margin},
+                               {img.cols - margin - width, margin}};
+  cv::Rect box(corners[0], cv::Size(width, height));
+  size_t fewest = std::numeric_limits<size_t>::max();
+  for (const cv::Point& c : corners) {
+    const cv::Rect candidate(c, cv::Size(width, height));
+    const cv::Rect around(c - cv::Point(margin, margin),
+                          cv::Size(width + 2 * margin, height + 2 * margin));
+    size_t covered = 0;
+    for (const auto* points : {&v.measured, &v.predicted}) {
+      for (const Eigen::Vector2d& p : *points) {
+        covered += around.contains(cv::Point(static_cast<int>(p.x()), static_cast<int>(p.y())));
+      }
+    }
+    if (covered < fewest) {
+      fewest = covered;
+      box = candidate;
+    }
+  }
+  cv::rectangle(img, box, cv::Scalar(0, 0, 0), cv::FILLED);
+  const int x0 = box.x + 6, y0 = box.y + box.height - baseline - 6;
+  const int bar_y = y0 - words.height - static_cast<int>(12 * unit);
+  cv::line(img, cv::Point(x0, bar_y), cv::Point(x0 + bar, bar_y), cv::Scalar(0, 120, 255),
+           3 * thick);
+  cv::putText(img, text, cv::Point(x0, y0), cv::FONT_HERSHEY_SIMPLEX, 0.7 * unit,
+              cv::Scalar(255, 255, 255), thick, cv::LINE_AA);
+}
+
 // The annotated view: corners found (green rings), the model's projections
 // (red crosses), residuals from each projection magnified (orange), the
 // chart's axes (x blue, y magenta), and the magnification with a scale bar.
@@ -165,23 +213,7 @@ cv::Mat Annotate(const ReportView& v, calib::ImageSize size) {
                2 * thick, cv::LINE_AA, kShift);
     }
   }
-  // The legend: the magnification and a bar of a round number of pixels.
-  const double bar_px = NiceFloor(120 * unit / magnification);
-  const int bar = static_cast<int>(std::lround(bar_px * magnification));
-  char text[160];
-  std::snprintf(text, sizeof text, "residuals x%g; bar: %g px", magnification, bar_px);
-  const int x0 = static_cast<int>(12 * unit), y0 = img.rows - static_cast<int>(16 * unit);
-  int baseline = 0;
-  const cv::Size box =
-      cv::getTextSize(text, cv::FONT_HERSHEY_SIMPLEX, 0.7 * unit, thick, &baseline);
-  cv::rectangle(img, cv::Point(x0 - 6, y0 - box.height - static_cast<int>(24 * unit)),
-                cv::Point(x0 + std::max(box.width, bar) + 6, y0 + baseline + 6),
-                cv::Scalar(0, 0, 0), cv::FILLED);
-  cv::line(img, cv::Point(x0, y0 - box.height - static_cast<int>(12 * unit)),
-           cv::Point(x0 + bar, y0 - box.height - static_cast<int>(12 * unit)),
-           cv::Scalar(0, 120, 255), 3 * thick);
-  cv::putText(img, text, cv::Point(x0, y0), cv::FONT_HERSHEY_SIMPLEX, 0.7 * unit,
-              cv::Scalar(255, 255, 255), thick, cv::LINE_AA);
+  DrawLegend(img, v, magnification, unit);
   return img;
 }
 
@@ -269,6 +301,13 @@ Report CalibrationReport(const calib::CalibrationFile& file, const calib::Proble
     const nlohmann::json reasons = file.quality.value("reasons", nlohmann::json::array());
     for (size_t k = 0; k < reasons.size(); ++k) {
       if (reasons[k].is_string()) text += (k ? "; " : ": ") + reasons[k].get<std::string>();
+    }
+    if (const nlohmann::json& h = file.halves; h.is_object() && h.contains("factor")) {
+      char halves[160];
+      std::snprintf(halves, sizeof halves,
+                    ". Its halves (the even and the odd views, solved apart): %s, factor %.2f",
+                    h.value("verdict", "").c_str(), h.value("factor", 0.0));
+      text += halves;
     }
     r.verdict = text;
     r.verdict_class = verdict == "good" ? "ok" : verdict == "usable" ? "usable" : "bad";

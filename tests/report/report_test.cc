@@ -5,6 +5,8 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
+#include <array>
 #include <cstdlib>
 #include <fstream>
 #include <iostream>
@@ -24,6 +26,40 @@ std::string Slurp(const fs::path& file) {
   std::stringstream s;
   s << in.rdbuf();
   return s.str();
+}
+
+// Pixels of `page` within a few levels of the maps' colour ramp (charts.cc:
+// dark blue, teal, green, yellow), counted for its lower and upper half.
+std::array<int, 2> RampPixels(const cv::Mat& page) {
+  static constexpr double kStops[5][3] = {{0.27, 0.00, 0.33},
+                                          {0.23, 0.32, 0.55},
+                                          {0.13, 0.57, 0.55},
+                                          {0.37, 0.79, 0.38},
+                                          {0.99, 0.91, 0.14}};
+  std::vector<cv::Vec3d> lut;  // RGB, 0..255, t = index / 200
+  for (int i = 0; i <= 200; ++i) {
+    const double t = 4.0 * i / 200;
+    const int k = std::min(3, static_cast<int>(t));
+    const double f = t - k;
+    cv::Vec3d c;
+    for (int j = 0; j < 3; ++j) c[j] = 255 * (kStops[k][j] + f * (kStops[k + 1][j] - kStops[k][j]));
+    lut.push_back(c);
+  }
+  std::array<int, 2> counts{0, 0};
+  for (int y = 0; y < page.rows; ++y) {
+    for (int x = 0; x < page.cols; ++x) {
+      const cv::Vec3b p = page.at<cv::Vec3b>(y, x);
+      const cv::Vec3d rgb(p[2], p[1], p[0]);
+      if (std::max({rgb[0], rgb[1], rgb[2]}) - std::min({rgb[0], rgb[1], rgb[2]}) < 40) continue;
+      for (size_t i = 0; i < lut.size(); ++i) {
+        if (cv::norm(rgb - lut[i]) < 6) {
+          ++counts[i < 100 ? 0 : 1];
+          break;
+        }
+      }
+    }
+  }
+  return counts;
 }
 
 class ReportTest : public pthead::test::TempDirTest {
@@ -144,6 +180,46 @@ TEST_F(ReportTest, AVerificationShowsItsVerdictAndExpectations) {
   EXPECT_NE(Slurp(dir_ / "verify" / "rms.svg").find("<svg"), std::string::npos);
 }
 
+// The magnification's legend keeps off the chart: in the bottom left
+// corner unless the view's points are there, then in another.
+TEST_F(ReportTest, TheLegendTakesACornerTheChartLeavesFree) {
+  auto black = [](const cv::Mat& img, const cv::Rect& r) {
+    int n = 0;
+    for (int y = r.y; y < r.y + r.height; ++y) {
+      for (int x = r.x; x < r.x + r.width; ++x) n += img.at<cv::Vec3b>(y, x) == cv::Vec3b(0, 0, 0);
+    }
+    return n;
+  };
+  const cv::Rect bottom_left(14, 440, 120, 20), bottom_right(500, 440, 120, 20);
+  for (const bool chart_bottom_left : {false, true}) {
+    Report r;
+    r.title = "legend";
+    r.image_size = {640, 480};
+    ReportView v;
+    v.caption = "view 0";
+    for (int i = 0; i < 9; ++i) {
+      for (int j = 0; j < 6; ++j) {
+        const Eigen::Vector2d p = chart_bottom_left ? Eigen::Vector2d(20 + 20 * i, 360 + 20 * j)
+                                                    : Eigen::Vector2d(240 + 20 * i, 190 + 20 * j);
+        v.measured.push_back(p);
+        v.predicted.push_back(p + Eigen::Vector2d(0.1, -0.1));
+      }
+    }
+    r.views.push_back(v);
+    const fs::path dir = dir_ / (chart_bottom_left ? "moved" : "centred");
+    ASSERT_TRUE(Write(r, dir).ok());
+    const cv::Mat img = cv::imread((dir / "view-0.png").string(), cv::IMREAD_COLOR);
+    ASSERT_EQ(img.cols, 640);
+    if (chart_bottom_left) {
+      EXPECT_LT(black(img, bottom_left), 100);
+      EXPECT_GT(black(img, bottom_right), 1000);
+    } else {
+      EXPECT_GT(black(img, bottom_left), 1000);
+      EXPECT_LT(black(img, bottom_right), 100);
+    }
+  }
+}
+
 // The page in a real browser: headless Chromium (scripts/bootstrap installs
 // it) renders it, views and charts included, in a few seconds.
 TEST_F(ReportTest, ChromiumRendersThePage) {
@@ -176,6 +252,14 @@ TEST_F(ReportTest, ChromiumRendersThePage) {
   EXPECT_GT(blue, 1000);
   EXPECT_GT(orange, 1000);
   EXPECT_GT(grey, 100000);
+  // The uncertainty maps: cells in the colours of their ramp (dark blue,
+  // teal, green, yellow), from its lower half and from its upper half.
+  const auto ramp = RampPixels(page);
+  std::cout << "map pixels: " << ramp[0] << " in the ramp's lower half, " << ramp[1]
+            << " in its upper half\n";
+  EXPECT_GT(ramp[0], 5000);
+  EXPECT_GT(ramp[1], 5000);
+  EXPECT_GT(ramp[0] + ramp[1], 100000);  // two maps of some 500 x 375
 }
 
 }  // namespace
