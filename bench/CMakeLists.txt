@@ -68,3 +68,12 @@ target_compile_definitions(quality_bench PRIVATE PTHEAD_BIN_DIR="${CMAKE_BINARY_
 add_dependencies(quality_bench ptheadd)
 pthead_warnings(quality_bench)
 set_target_properties(quality_bench PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/bench)
+
+add_executable(compare_bench compare_bench.cc)
+target_link_libraries(compare_bench PRIVATE pthead::calib pthead::sim pthead::harness
+                                            Threads::Threads)
+target_compile_definitions(compare_bench PRIVATE PTHEAD_BIN_DIR="${CMAKE_BINARY_DIR}/bin"
+                                                 PTHEAD_SOURCE_DIR="${CMAKE_SOURCE_DIR}")
+add_dependencies(compare_bench ptheadd)
+pthead_warnings(compare_bench)
+set_target_properties(compare_bench PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/bench)

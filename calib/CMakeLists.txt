@@ -6,6 +6,7 @@
 add_library(pthead_calib
   src/camera_model.cc
   src/closed_form.cc
+  src/compare.cc
   src/exports.cc
   src/files.cc
   src/json_io.cc

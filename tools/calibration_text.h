@@ -58,6 +58,20 @@ inline void PrintQuality(const nlohmann::json& c) {
   for (const nlohmann::json& r : q.value("reasons", nlohmann::json::array())) {
     if (r.is_string()) std::printf("              %s\n", r.get<std::string>().c_str());
   }
+  // A planned calibration's halves, compared (calibration.json `halves`).
+  const nlohmann::json h = c.value("halves", nlohmann::json());
+  if (!h.is_object()) return;
+  const std::string verdict = h.value("verdict", "");
+  if (verdict == "not compared") {
+    const nlohmann::json why = h.value("reasons", nlohmann::json::array());
+    std::printf("halves:       not compared: %s\n",
+                !why.empty() && why[0].is_string() ? why[0].get<std::string>().c_str() : "");
+    return;
+  }
+  std::printf(
+      "halves:       %s: the even and the odd views solved apart differ by a factor of "
+      "%.2f against their sigmas (at most %.2f)\n",
+      verdict.c_str(), h.value("factor", 0.0), h.value("max_factor", 0.0));
 }
 
 inline void PrintCalibrationBody(const nlohmann::json& c) {

@@ -1,7 +1,8 @@
 // pthead-calibrate: the offline solver. Reads a capture session, solves the
 // calibration, writes calibration.json and prints a summary; verifies a
-// calibration on another session's views; exports a calibration to other
-// stacks' formats; or detects a chessboard in one image.
+// calibration on another session's views; compares two calibrations;
+// exports a calibration to other stacks' formats; or detects a chessboard in
+// one image.
 #include <CLI/CLI.hpp>
 #include <algorithm>
 #include <cstdio>
@@ -11,7 +12,9 @@
 
 #include "calibration_text.h"
 #include "cli_checks.h"
+#include "comparison_text.h"
 #include "images_module.h"
+#include "pthead/calib/compare.h"
 #include "pthead/calib/exports.h"
 #include "pthead/calib/files.h"
 #include "pthead/calib/quality.h"
@@ -209,6 +212,47 @@ int Verify(const VerifyArgs& args, std::int64_t max_image_pixels) {
   return tools::VerdictExit(out);
 }
 
+struct CompareArgs {
+  std::string a, b;
+  double range_m = 0;  // 0: the first calibration's quality.range_m
+  double max_factor = calib::CompareOptions{}.max_factor;
+  bool json = false;
+};
+
+int Compare(const CompareArgs& args) {
+  auto a = calib::ReadCalibration(args.a);
+  if (!a) return Fail(a.error().message);
+  auto b = calib::ReadCalibration(args.b);
+  if (!b) return Fail(b.error().message);
+  calib::CompareOptions options = calib::CompareOptionsOf(*a);
+  if (args.range_m > 0) options.range_m = args.range_m;
+  options.max_factor = args.max_factor;
+  auto comparison = calib::CompareCalibrations(*a, *b, options);
+  if (!comparison) return Fail(comparison.error().message);
+  const nlohmann::json out = calib::ToJson(*comparison);
+  if (args.json) {
+    std::cout << out.dump() << "\n";
+  } else {
+    tools::PrintComparison(out, args.a, args.b);
+  }
+  return tools::ComparisonExit(out);
+}
+
+void AddCompareOptions(CLI::App* cmd, CompareArgs* args) {
+  cmd->add_option("A", args->a, "The first calibration.json")->required();
+  cmd->add_option("B", args->b, "The second calibration.json, of the same head and camera")
+      ->required();
+  cmd->add_option("--range", args->range_m,
+                  "Metres from the camera at which projections are compared (default: the "
+                  "first calibration's quality.range_m, else 5)")
+      ->check(tools::Within(1e-3, 1e6));
+  cmd->add_option("--max-factor", args->max_factor,
+                  "The largest factor (the difference against its prediction) still consistent")
+      ->capture_default_str()
+      ->check(tools::Within(1, 100));
+  cmd->add_flag("--json", args->json, "Print the comparison as JSON");
+}
+
 // "chessboard:9x6" -> 9, 6.
 bool ParseChessboard(const std::string& text, int* cols, int* rows) {
   const std::string prefix = "chessboard:";
@@ -328,6 +372,12 @@ int Run(int argc, char** argv) {
       "Predict a session's views from a calibration and compare (exit 4 when worse than "
       "expected)");
   AddVerifyOptions(verify, &va);
+  CompareArgs ca;
+  auto* compare = app.add_subcommand(
+      "compare",
+      "Compare two calibrations of one head against the difference their sigmas predict (exit "
+      "4 when inconsistent)");
+  AddCompareOptions(compare, &ca);
   std::string image, chart;
   auto* detect = app.add_subcommand("detect", "Find a chessboard in an image; print JSON");
   detect->add_option("IMAGE", image, "Image file: PNG, JPEG or binary PNM")->required();
@@ -351,6 +401,7 @@ int Run(int argc, char** argv) {
   if (*solve) return Solve(sa);
   if (*exporter) return ExportTo(ea);
   if (*verify) return Verify(va, sa.max_image_pixels);
+  if (*compare) return Compare(ca);
   return Detect(image, chart, sa.max_image_pixels);
 }
 

@@ -27,6 +27,7 @@
 
 #include "calibration_text.h"
 #include "cli_checks.h"
+#include "comparison_text.h"
 #include "pthead/files.h"
 #include "pthead/protocol/jsonrpc.h"
 #include "pthead/version.h"
@@ -794,6 +795,49 @@ void AddCalibrationHistory(CLI::App* parent, Handlers& handlers) {
   };
 }
 
+// `calibration compare A [B]`: two calibrations (B the current one unless
+// given) against the difference their sigmas predict; exit 4 when they
+// disagree.
+void AddCalibrationCompare(CLI::App* parent, Handlers& handlers) {
+  auto* sub = parent->add_subcommand(
+      "compare",
+      "Compare a kept calibration with another or the current one (exit 4 when inconsistent)");
+  struct Options {
+    std::string a, b = "current";
+    std::optional<double> range_m, max_factor;
+  };
+  auto o = std::make_shared<Options>();
+  sub->add_option("A", o->a, "A kept calibration's session, sessions/NAME")->required();
+  sub->add_option("B", o->b, "Another, or current")->capture_default_str();
+  sub->add_option("--range", o->range_m,
+                  "Metres at which projections are compared (default: quality.range_m)")
+      ->check(pthead::tools::Within(1e-3, 1e6));
+  sub->add_option("--max-factor", o->max_factor,
+                  "The largest factor (the difference against its prediction) still consistent; "
+                  "default 2")
+      ->check(pthead::tools::Within(1, 100));
+  handlers[sub] = [o](Client& s) {
+    json params = {{"a", o->a}, {"b", o->b}};
+    if (o->range_m) params["range_m"] = *o->range_m;
+    if (o->max_factor) params["max_factor"] = *o->max_factor;
+    int exit = 0;
+    auto r = s.Call("calibration.compare", params, true, &exit);
+    if (!r) return exit;
+    if (s.raw()) {
+      std::cout << r->dump() << "\n";
+    } else {
+      auto name = [](const json& c) {
+        const std::string session = c.value("session", "");
+        return (session.empty() ? std::string("(no session)") : session) + " of " +
+               c.value("created", "");
+      };
+      pthead::tools::PrintComparison(*r, name((*r)["a"]), name((*r)["b"]));
+      std::fflush(stdout);
+    }
+    return pthead::tools::ComparisonExit(*r);
+  };
+}
+
 void AddCalibration(CLI::App& app, Handlers& handlers) {
   auto* sub =
       app.add_subcommand("calibration", "The current calibration, and those kept before it");
@@ -811,6 +855,7 @@ void AddCalibration(CLI::App& app, Handlers& handlers) {
   AddCalibrationPlan(sub, handlers);
   AddCalibrationExport(sub, handlers);
   AddCalibrationHistory(sub, handlers);
+  AddCalibrationCompare(sub, handlers);
 }
 
 void AddJob(CLI::App& app, Handlers& handlers) {

@@ -191,6 +191,7 @@ json CalibrationDocument(const CalibrationFile& r) {
   doc["frames_per_view"] = r.frames_per_view;
   if (!r.lens.empty()) doc["camera"] = {{"lens", r.lens}};
   if (r.quality.is_object()) doc["quality"] = r.quality;
+  if (r.halves.is_object()) doc["halves"] = r.halves;
   if (r.predicted_stddev) {
     doc["predicted_stddev"] = StddevToJson(*r.predicted_stddev, s.calibration.kinematics.model);
   }
@@ -649,6 +650,15 @@ Status ReadCalibrationHeader(const json& j, const std::string& root, Calibration
                               verdict);
     }
     r->quality = q;
+  }
+  if (j.contains("halves") && !j["halves"].is_null()) {
+    const json& h = j["halves"];
+    const json verdict = h.is_object() ? h.value("verdict", json()) : json();
+    if (verdict != "consistent" && verdict != "inconsistent" && verdict != "not compared") {
+      return json_io::Invalid(root + ".halves.verdict",
+                              "\"consistent\", \"inconsistent\" or \"not compared\"", verdict);
+    }
+    r->halves = h;
   }
   if (j.contains("predicted_stddev") && !j["predicted_stddev"].is_null()) {
     Uncertainty predicted;

@@ -7,6 +7,7 @@
 #include <numeric>
 #include <thread>
 
+#include "pthead/calib/compare.h"
 #include "pthead/calib/detect.h"
 #include "pthead/calib/images.h"
 #include "pthead/daemon/planner.h"
@@ -384,7 +385,9 @@ Status Sequencer::Detected(Captured& captured, double min_margin_px) {
 }
 
 calib::CalibrationFile Sequencer::Calibration(const Lease& lease, const SequenceSpec& spec,
-                                              calib::ImageSize size, calib::Solution solution) {
+                                              const calib::Problem& problem,
+                                              calib::Solution solution) {
+  const calib::ImageSize size = problem.image_size;
   calib::CalibrationFile c;
   // The lens as the views were taken with it, for verify and point to compare.
   if (auto reported = head_.Lens(lease); reported) {
@@ -397,7 +400,14 @@ calib::CalibrationFile Sequencer::Calibration(const Lease& lease, const Sequence
   c.image_size = size;
   c.frames_per_view = spec.frames_per_view;
   c.predicted_stddev = spec.predicted;
-  c.quality = calib::ToJson(calib::AssessQuality(solution, size, spec.quality));
+  calib::Quality quality = calib::AssessQuality(solution, size, spec.quality);
+  // Planned views, 6 or more: cross-validated on their halves.
+  if (spec.predicted && problem.views.size() >= 6) {
+    auto halves = calib::CompareHalves(problem, spec.solve, calib::CompareOptionsOf(spec.quality));
+    if (halves) calib::WithHalves(*halves, &quality);
+    c.halves = calib::HalvesToJson(halves);
+  }
+  c.quality = calib::ToJson(quality);
   c.solution = std::move(solution);
   return c;
 }
@@ -442,7 +452,7 @@ Result<SequenceResult> Sequencer::Run(const Lease& lease, const SequenceSpec& sp
   auto pngs = Encoded(captured.pngs);
   if (!pngs) return returner.Fail(pngs.error());
   SequenceResult out;
-  out.calibration = Calibration(lease, spec, session.image_size, std::move(*solution));
+  out.calibration = Calibration(lease, spec, *problem, std::move(*solution));
   // The session keeps its calibration (calibration.list, calibration.use).
   Status kept;
   auto folder =

@@ -106,6 +106,7 @@ Service::Service(asio::io_context& io, Config config, std::unique_ptr<Head> head
                {"calibration.plan", {&Service::CalibrationPlan, false}},
                {"calibration.list", {&Service::CalibrationList, true}},
                {"calibration.use", {&Service::CalibrationUse, false}},
+               {"calibration.compare", {&Service::CalibrationCompare, true}},
                {"subscribe", {&Service::Subscribe, true}}} {
   job_reserved_ = store_.LastJob();  // numbers go on across restarts
   next_job_ = job_reserved_ + 1;

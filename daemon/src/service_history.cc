@@ -1,10 +1,13 @@
-// The calibrations kept in their sessions: calibration.list and
-// calibration.use (docs/protocol.md).
+// The calibrations kept in their sessions: calibration.list,
+// calibration.use and calibration.compare (docs/protocol.md). Reading and
+// comparing them is done on the planning thread, never on the IO thread.
 #include <spdlog/spdlog.h>
 
+#include <cstdio>
 #include <filesystem>
 
 #include "params.h"
+#include "pthead/calib/compare.h"
 #include "pthead/calib/files.h"
 #include "pthead/daemon/service.h"
 
@@ -12,8 +15,33 @@ namespace pthead::daemon {
 
 using nlohmann::json;
 
+namespace {
+
+// An optional number within [lo, hi] (in `units`), into *out when present.
+Status NumberIn(const json& params, const char* key, double lo, double hi, const char* units,
+                double* out) {
+  auto v = OptNumber(params, key);
+  if (!v) return v.error();
+  if (!*v) return {};
+  if (!(**v >= lo && **v <= hi)) {
+    char text[160];
+    std::snprintf(text, sizeof text, "%s must be from %g to %g%s%s", key, lo, hi, *units ? " " : "",
+                  units);
+    return BadParams(text);
+  }
+  *out = **v;
+  return {};
+}
+
+}  // namespace
+
 void Service::CalibrationList(const json& params, const std::shared_ptr<Client>&, Done done) {
   if (Status s = OnlyKnown(params, {}); !s) return done(s.error());
+  On(
+      planning_, [this]() -> Result<json> { return KeptList(); }, std::move(done));
+}
+
+json Service::KeptList() const {
   json current;
   {
     std::lock_guard lock(calibration_mu_);
@@ -43,7 +71,49 @@ void Service::CalibrationList(const json& params, const std::shared_ptr<Client>&
     }
     list.push_back(entry);
   }
-  done(json{{"calibrations", list}});
+  return json{{"calibrations", list}};
+}
+
+Result<calib::CalibrationFile> Service::Named(const json& params, const char* key) const {
+  const json& name = params.contains(key) ? params[key] : json("current");
+  if (!name.is_string()) {
+    return BadParams(std::string(key) +
+                     ": give a kept calibration's session, as calibration.list names it "
+                     "(sessions/NAME), or \"current\"");
+  }
+  if (name == "current") return CurrentCalibration("to compare");
+  return store_.KeptCalibration(name.get<std::string>());
+}
+
+void Service::CalibrationCompare(const json& params, const std::shared_ptr<Client>&, Done done) {
+  if (Status s = OnlyKnown(params, {"a", "b", "range_m", "max_factor"}); !s) return done(s.error());
+  if (!params.contains("a")) {
+    return done(BadParams(
+        "a: give the session of a kept calibration to compare, as calibration.list names it "
+        "(sessions/NAME); b is the current calibration unless given"));
+  }
+  calib::CompareOptions options = calib::CompareOptionsOf(QualityOptions());
+  if (Status s = NumberIn(params, "range_m", 1e-3, 1e6, "metres", &options.range_m); !s) {
+    return done(s.error());
+  }
+  if (Status s = NumberIn(params, "max_factor", 1, 100, "", &options.max_factor); !s) {
+    return done(s.error());
+  }
+  On(
+      planning_,
+      [this, params, options]() -> Result<json> {
+        auto a = Named(params, "a");
+        if (!a) return a.error().With("a");
+        auto b = Named(params, "b");
+        if (!b) return b.error().With("b");
+        auto comparison = calib::CompareCalibrations(*a, *b, options);
+        if (!comparison) return comparison.error();
+        json out = calib::ToJson(*comparison);
+        out["a"] = {{"session", a->session}, {"created", a->created}};
+        out["b"] = {{"session", b->session}, {"created", b->created}};
+        return out;
+      },
+      std::move(done));
 }
 
 void Service::CalibrationUse(const json& params, const std::shared_ptr<Client>&, Done done) {

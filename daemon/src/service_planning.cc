@@ -85,6 +85,49 @@ Result<Service::Planned> Service::PlanNow(const calib::CalibrationFile& estimate
   return out;
 }
 
+std::string Service::PlanKey(const calib::CalibrationFile& estimate, const drivers::Steps& start,
+                             const PlanSpec& plan) {
+  json key = {estimate.created,
+              estimate.session,
+              start.pan,
+              start.tilt,
+              plan.max_seconds ? json(*plan.max_seconds) : json(),
+              static_cast<int>(plan.objective),
+              plan.image_sigma_px ? json(*plan.image_sigma_px) : json(),
+              calib::ToString(plan.solve.model),
+              calib::ToString(plan.solve.kinematics),
+              plan.settle_s,
+              plan.vision_settle,
+              plan.frames,
+              plan.frames_free,
+              plan.approach_deg};
+  return key.dump();
+}
+
+void Service::KeepAnswered(const calib::CalibrationFile& estimate, const drivers::Steps& start,
+                           const PlanSpec& plan, const Planned& planned) {
+  std::lock_guard lock(answered_mu_);
+  answered_ = AnsweredPlan{PlanKey(estimate, start, plan), plan.views,
+                           std::chrono::steady_clock::now(), planned};
+}
+
+std::optional<Service::Planned> Service::TakeAnswered(const calib::CalibrationFile& estimate,
+                                                      const drivers::Steps& start,
+                                                      const PlanSpec& plan) {
+  std::lock_guard lock(answered_mu_);
+  std::optional<AnsweredPlan> a = std::move(answered_);
+  answered_.reset();
+  if (!a) return std::nullopt;
+  const double age =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - a->at).count();
+  const int answered_views = static_cast<int>(a->planned.outcome.planned.motions.size()) + 1;
+  if (age > kAnsweredPlanS || a->key != PlanKey(estimate, start, plan) ||
+      (plan.views != a->views && plan.views != answered_views)) {
+    return std::nullopt;
+  }
+  return std::move(a->planned);
+}
+
 namespace {
 // Frames FreshNoisePx measures on: 4 tell the noise to some 4%, 2 to 7%.
 constexpr int kFreshNoiseFrames = 4;
@@ -162,8 +205,13 @@ Result<json> Service::PlannedWork(const Lease& lease, const Job& job,
   if (job.cancel) return Cancelled("planning");
   auto start = head_->Position(lease);
   if (!start) return start.error().With("reading the start position");
-  auto planning = PlanNow(*estimate, *start, plan, &lease);
+  // The plan calibration.plan just showed, where this run follows it.
+  std::optional<Planned> shown = run ? TakeAnswered(*estimate, *start, plan) : std::nullopt;
+  if (shown) spdlog::info("running the plan calibration.plan answered");
+  auto planning =
+      shown ? Result<Planned>(std::move(*shown)) : PlanNow(*estimate, *start, plan, &lease);
   if (!planning) return planning.error();
+  if (!run) KeepAnswered(*estimate, *start, plan, *planning);
   const PlanOutcome& planned = planning->outcome;
   json& plan_json = planning->json;
   estimate_json["calibration"] = estimate->created;
@@ -238,8 +286,10 @@ void Service::CalibrationPlan(const json& params, const std::shared_ptr<Client>&
         for (int k = 0; lease && !head_->FramePeriodS() && k < 2; ++k) {
           if (!head_->FrameAfter(*lease, drivers::MonotonicNowNs(), std::chrono::seconds(2))) break;
         }
-        auto planned = PlanNow(estimate, head_->State().steps, plan, lease.get());
+        const drivers::Steps start = head_->State().steps;
+        auto planned = PlanNow(estimate, start, plan, lease.get());
         if (!planned) return planned.error();
+        KeepAnswered(estimate, start, plan, *planned);
         planned->json["estimate"] = {{"paper_sequence_run", false},
                                      {"calibration", estimate.created}};
         return planned->json;

@@ -444,8 +444,15 @@ TEST_F(DaemonTest, PlansViewsPredictsTheirAccuracyAndCalibratesOnThem) {
             << " reported; " << r["seconds"] << " s against " << r["predicted_seconds"]
             << " s predicted (at the unit's speeds, which time_scale 4 quickens)" << std::endl;
   EXPECT_NEAR(achieved_ku / predicted_ku, 1.0, 0.5);
+  // Its halves (views 0, 2, 4 and 1, 3, 5) solved apart agree.
+  ASSERT_TRUE(r["halves"].is_object()) << r.dump(2);
+  EXPECT_EQ(r["halves"]["verdict"], "consistent") << r["halves"].dump(2);
+  EXPECT_GT(r["halves"]["factor"].get<double>(), 0);
+  EXPECT_EQ(r["halves"]["views"], "even and odd");
+  EXPECT_FALSE(r["halves"]["projection"].contains("difference"));
   // The prediction is kept in calibration.json, and read back whole.
   EXPECT_EQ(Result(client, "calibration.get")["predicted_stddev"], r["predicted_stddev"]);
+  EXPECT_EQ(Result(client, "calibration.get")["halves"], r["halves"]);
   const fs::path session = r["session_path"].get<std::string>();
   EXPECT_TRUE(fs::exists(session / "view-5.png"));
   EXPECT_EQ(daemon.Terminate(), 0);
@@ -533,10 +540,16 @@ TEST_F(DaemonTest, ABoundedPlanChoosesItsFramesAView) {
   EXPECT_EQ(ErrorCode(client, "calibration.plan", {{"frames_per_view", 0}}),
             protocol::kInvalidParams);
 
+  // The run that follows a plan from the same start runs the plan shown,
+  // not another made with a budget less the time planning took.
+  const json shown = Result(client, "calibration.plan", {{"views", 8}, {"max_seconds", bound}});
   const json end = RunJob(client, {{"motions", "planned"}, {"views", 8}, {"max_seconds", bound}});
   ASSERT_EQ(end["state"], "done") << end.dump(2);
   const json& r = end["result"];
   ExpectGroundTruth(r);
+  EXPECT_EQ(r["predicted_stddev"], shown["predicted_stddev"]);
+  EXPECT_EQ(r["predicted_seconds"], shown["predicted_seconds"]);
+  EXPECT_EQ(r["frames_per_view"], shown["frames_per_view"]);
   EXPECT_EQ(r["frames_per_view"], r["plan"]["frames_per_view"]);
   EXPECT_GT(r["frames_per_view"].get<int>(), 1);
   const fs::path session = r["session_path"].get<std::string>();
@@ -989,6 +1002,58 @@ TEST_F(DaemonTest, EveryCalibrationIsKeptAndAnEarlierOneCanBeUsedAgain) {
   TestDaemon again(dir_, config);
   RpcClient after(again.socket());
   EXPECT_EQ(Result(after, "calibration.get")["created"], first["created"]);
+}
+
+// calibration.compare: two calibrations of one head agree within their
+// sigmas; after the camera is turned a degree on its mount, the next one
+// does not, and says so in its pointing. B is the current one by default.
+TEST_F(DaemonTest, CalibrationsOfOneHeadCompareConsistentAndAMovedCameraDoesNot) {
+  json config = Config();
+  json first, second, moved;
+  {
+    TestDaemon daemon(dir_, config);
+    RpcClient client(daemon.socket());
+    Result(client, "subscribe", {{"topics", {"job"}}});
+    EXPECT_EQ(ErrorCode(client, "calibration.compare", {{"a", "current"}}), protocol::kNotFound);
+    first = RunJob(client)["result"];
+    Result(client, "move", {{"pan_deg", 1.0}, {"tilt_deg", -0.5}});
+    second = RunJob(client)["result"];
+    ASSERT_TRUE(first.contains("session") && second.contains("session"));
+    const json c = Result(client, "calibration.compare", {{"a", first["session"]}});
+    EXPECT_EQ(c["b"]["session"], second["session"]);
+    EXPECT_EQ(c["verdict"], "consistent") << c["reasons"].dump(2);
+    EXPECT_LT(c["factor"].get<double>(), 2.0);
+    EXPECT_GT(c["factor"].get<double>(), 0.0);
+    EXPECT_EQ(c["projection"]["difference"].size(), 16u * 12u);
+    EXPECT_EQ(c["range_m"], 5.0);
+    const json near = Result(client, "calibration.compare",
+                             {{"a", first["session"]}, {"b", second["session"]}, {"range_m", 2}});
+    EXPECT_EQ(near["range_m"], 2.0);
+    EXPECT_EQ(ErrorCode(client, "calibration.compare", json::object()), protocol::kInvalidParams);
+    EXPECT_EQ(ErrorCode(client, "calibration.compare", {{"a", first["session"]}, {"range_m", 0}}),
+              protocol::kInvalidParams);
+    EXPECT_EQ(ErrorCode(client, "calibration.compare", {{"a", first["session"]}, {"c", 1}}),
+              protocol::kInvalidParams);
+    EXPECT_EQ(ErrorCode(client, "calibration.compare", {{"a", "sessions/1999-01-01T00-00-00Z"}}),
+              protocol::kNotFound);
+    EXPECT_EQ(daemon.Terminate(), 0);
+  }
+  // Knocked: the camera turned a degree about its vertical axis.
+  const double a = 1.0 * 3.14159265358979 / 180;
+  config["sim"]["camera_from_robot"]["R"] = {
+      {std::cos(a), 0, std::sin(a)}, {0, 1, 0}, {-std::sin(a), 0, std::cos(a)}};
+  TestDaemon daemon(dir_, config);
+  RpcClient client(daemon.socket());
+  Result(client, "subscribe", {{"topics", {"job"}}});
+  moved = RunJob(client)["result"];
+  const json c = Result(client, "calibration.compare", {{"a", first["session"]}});
+  EXPECT_EQ(c["verdict"], "inconsistent") << c.dump(2);
+  EXPECT_GT(c["pointing"]["factor"].get<double>(), 3.0) << c["reasons"].dump(2);
+  EXPECT_NEAR(std::hypot(c["fitted_rotation_deg"][0].get<double>(),
+                         c["fitted_rotation_deg"][1].get<double>(),
+                         c["fitted_rotation_deg"][2].get<double>()),
+              1.0, 0.2);
+  EXPECT_EQ(daemon.Terminate(), 0);
 }
 
 TEST_F(DaemonTest, CalibrateRefusesMotionsThatCannotCalibrateBeforeMoving) {

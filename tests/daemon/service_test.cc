@@ -266,8 +266,8 @@ TEST_F(ServiceTest, AReadOnlyClientIsToldTheMethodsItMayCall) {
   ASSERT_TRUE(refused.has_value());
   EXPECT_EQ((*refused)["error"]["code"], protocol::kForbidden);
   EXPECT_NE((*refused)["error"]["message"].get<std::string>().find(
-                "may only call calibration.export, calibration.get, calibration.list, "
-                "calibration.report, job.get, "
+                "may only call calibration.compare, calibration.export, calibration.get, "
+                "calibration.list, calibration.report, job.get, "
                 "status, subscribe"),
             std::string::npos)
       << refused->dump();

@@ -5,6 +5,7 @@
 #include <sys/wait.h>
 
 #include <array>
+#include <cmath>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
@@ -138,6 +139,57 @@ TEST_F(Cli, SynthThenSolveRecoversTheGroundTruth) {
   EXPECT_EQ(out.code, 2) << out.out;
   out = Sh(Bin("pthead-calibrate") + " export " + (dir_ / "none.json").string() + " --format ros");
   EXPECT_EQ(out.code, 1) << out.out;
+}
+
+// pthead-calibrate compare: two calibrations of one head are consistent;
+// one of the camera turned a degree on its mount is not (exit 4); files
+// that cannot be compared are exit 1 with the reason.
+TEST_F(Cli, CompareTellsCalibrationsThatAgreeFromAMovedCamera) {
+  auto calibrate = [&](const std::string& name, const std::string& config,
+                       const std::string& start) {
+    const fs::path s = dir_ / name;
+    const Outcome synth =
+        Sh(Bin("pthead-synth") + " --config " + config + " --out " + s.string() + start);
+    EXPECT_EQ(synth.code, 0) << synth.out;
+    const Outcome solve = Sh(Bin("pthead-calibrate") + " solve " + s.string());
+    EXPECT_EQ(solve.code, 0) << solve.out;
+    return (s / "calibration.json").string();
+  };
+  const std::string a = calibrate("a", Config(), " --pan0 1 --tilt0 0.5");
+  const std::string b = calibrate("b", Config(), " --pan0 -1 --tilt0 -0.3");
+  std::ifstream in(Config());
+  nlohmann::json turned = nlohmann::json::parse(in);
+  const double r = 1.0 * 3.14159265358979 / 180;
+  turned["sim"]["camera_from_robot"]["R"] = {
+      {std::cos(r), 0, std::sin(r)}, {0, 1, 0}, {-std::sin(r), 0, std::cos(r)}};
+  std::ofstream(dir_ / "turned.json") << turned.dump();
+  const std::string c = calibrate("c", (dir_ / "turned.json").string(), "");
+  const std::string compare = Bin("pthead-calibrate") + " compare ";
+  Outcome out = Sh(compare + a + " " + b);
+  EXPECT_EQ(out.code, 0) << out.out;
+  EXPECT_NE(out.out.find("verdict:      consistent (factor "), std::string::npos) << out.out;
+  EXPECT_NE(out.out.find("projection:   a point at 5 m"), std::string::npos) << out.out;
+  out = Sh(compare + a + " " + c + " --json");
+  EXPECT_EQ(out.code, 4) << out.out;
+  const nlohmann::json j = nlohmann::json::parse(out.out);
+  EXPECT_EQ(j["verdict"], "inconsistent");
+  EXPECT_GT(j["pointing"]["factor"].get<double>(), 3.0) << out.out;
+  EXPECT_GT(j["factor"].get<double>(), 2.0) << out.out;
+  out = Sh(compare + a + " " + c);
+  EXPECT_EQ(out.code, 4) << out.out;
+  EXPECT_NE(out.out.find("verdict:      inconsistent: factor "), std::string::npos) << out.out;
+  // Another image size; a file that is not there.
+  nlohmann::json small = nlohmann::json::parse(std::ifstream(b));
+  small["image_size"] = {640, 480};
+  std::ofstream(dir_ / "small.json") << small.dump();
+  out = Sh(compare + a + " " + (dir_ / "small.json").string());
+  EXPECT_EQ(out.code, 1) << out.out;
+  EXPECT_NE(out.out.find("images of different sizes (1280x960 and 640x480)"), std::string::npos)
+      << out.out;
+  out = Sh(compare + a + " " + (dir_ / "none.json").string());
+  EXPECT_EQ(out.code, 1) << out.out;
+  out = Sh(compare + a + " " + b + " --max-factor 0.5");
+  EXPECT_EQ(out.code, 2) << out.out;
 }
 
 // pthead-synth renders the head its config's sim.pan_tilt builds, and
@@ -393,6 +445,13 @@ TEST_F(Cli, CtlDrivesTheDaemon) {
   EXPECT_EQ(r.code, 0) << r.out;
   EXPECT_EQ(r.out.rfind("the current calibration is " + kept + "'s again:\ncreated:", 0), 0u)
       << r.out;
+  // The one calibration against itself (the current one): no difference.
+  r = Sh(ctl + "calibration compare " + kept);
+  EXPECT_EQ(r.code, 0) << r.out;
+  EXPECT_NE(r.out.find("verdict:      consistent (factor 0.00"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("compared:     " + kept + " of "), std::string::npos) << r.out;
+  r = Sh(ctl + "calibration compare " + kept + " --range 0");
+  EXPECT_EQ(r.code, 2) << r.out;
   r = Sh(ctl + "calibration use sessions/none");
   EXPECT_EQ(r.code, 1) << r.out;
   EXPECT_NE(r.out.find("sessions/none keeps no calibration"), std::string::npos) << r.out;
@@ -635,7 +694,7 @@ TEST_F(Cli, BadCommandLinesAreUsageErrorsThatNameTheOption) {
        "export"},
       {ctl + "job", "a command is needed after job; its commands are get, cancel"},
       {offline + "nosuch",
-       "unknown command \"nosuch\"; the commands are solve, export, verify, detect"},
+       "unknown command \"nosuch\"; the commands are solve, export, verify, compare, detect"},
       {offline + "solve " + dir_.string() + " --report ''", "--report: must not be empty"},
       {offline + "solve " + dir_.string() + " --output ''", "--output: must not be empty"},
       {offline + "export c.json --format tf --parent-frame ''",

@@ -113,6 +113,9 @@ struct CalibrationFile {
   // The verdict (`quality`, quality.h's ToJson) as it was given when the
   // calibration was made; null when it was not (another tool's file).
   nlohmann::json quality = nullptr;
+  // A planned calibration of 6 views or more: its halves compared
+  // (`halves`, compare.h's HalvesToJson); null when they were not.
+  nlohmann::json halves = nullptr;
 };
 
 Status WriteCalibration(const CalibrationFile& result, const std::filesystem::path& file);

@@ -139,9 +139,10 @@ class Sequencer {
  private:
   // A run's calibration from its solution: the lens as the views were taken
   // with it (a warning where it cannot be read), the verdict, the spec's
-  // frames and prediction; created now.
+  // frames and prediction, and for planned views (6 or more) the halves
+  // compared; created now.
   calib::CalibrationFile Calibration(const Lease& lease, const SequenceSpec& spec,
-                                     calib::ImageSize size, calib::Solution solution);
+                                     const calib::Problem& problem, calib::Solution solution);
   struct Captured;
   class Returner;  // takes the head back to the start: at the end, or after a failure
   // A run's stages, each reported in turn, and the one check for a cancel

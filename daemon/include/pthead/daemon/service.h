@@ -111,6 +111,7 @@ class Service {
   // service_history.cc: the calibrations kept in their sessions.
   void CalibrationList(const nlohmann::json& params, const std::shared_ptr<Client>&, Done done);
   void CalibrationUse(const nlohmann::json& params, const std::shared_ptr<Client>&, Done done);
+  void CalibrationCompare(const nlohmann::json& params, const std::shared_ptr<Client>&, Done done);
   void Subscribe(const nlohmann::json& params, const std::shared_ptr<Client>&, Done done);
 
   struct StopWait {
@@ -178,6 +179,10 @@ class Service {
   nlohmann::json JobJson(const Job& job) const;  // under jobs_mu_
   // The current calibration, parsed; kNotFound naming `purpose` without one.
   Result<calib::CalibrationFile> CurrentCalibration(const std::string& purpose) const;
+  // calibration.list's answer, and the calibration params[key] names (a
+  // kept session, or "current", the default).
+  nlohmann::json KeptList() const;
+  Result<calib::CalibrationFile> Named(const nlohmann::json& params, const char* key) const;
   nlohmann::json PositionJson(const HeadState& state) const;
   Result<std::shared_ptr<Job>> FindJob(const nlohmann::json& params);
 
@@ -209,6 +214,25 @@ class Service {
   // The last run's vision settle (SequenceResult), ms; 0: none yet.
   std::atomic<double> vision_settle_ms_{0};
   std::atomic<double> fresh_sigma_px_{0};  // FreshNoisePx; 0: not measured yet
+  // The last plan calibration.plan answered, for the planned calibration
+  // that follows it from the same estimate, start and settings to run the
+  // plan the client was shown (not plan again, with a budget that moved by
+  // the time planning takes). Taken once, within kAnsweredPlanS.
+  struct AnsweredPlan {
+    std::string key;  // PlanKey
+    int views = 0;    // asked for; the plan's own count matches too
+    std::chrono::steady_clock::time_point at;
+    Planned planned;
+  };
+  static constexpr double kAnsweredPlanS = 120;
+  std::mutex answered_mu_;
+  std::optional<AnsweredPlan> answered_;  // under answered_mu_
+  static std::string PlanKey(const calib::CalibrationFile& estimate, const drivers::Steps& start,
+                             const PlanSpec& plan);
+  void KeepAnswered(const calib::CalibrationFile& estimate, const drivers::Steps& start,
+                    const PlanSpec& plan, const Planned& planned);
+  std::optional<Planned> TakeAnswered(const calib::CalibrationFile& estimate,
+                                      const drivers::Steps& start, const PlanSpec& plan);
 
   mutable std::mutex jobs_mu_;
   std::map<int, std::shared_ptr<Job>> jobs_;  // the last few
