@@ -43,7 +43,7 @@ inline void PrintComparison(const nlohmann::json& c, const std::string& a, const
        "%s              %.4f px RMS, at most %.4f px; predicted %.4f px: factor %.2f (%d dof)\n");
   const nlohmann::json pan = c.value("pan_deg", nlohmann::json::array({0, 0}));
   const nlohmann::json tilt = c.value("tilt_deg", nlohmann::json::array({0, 0}));
-  std::printf("pointing:     pan %g..%g deg, tilt %g..%g deg\n", pan[0].get<double>(),
+  std::printf("pointing:     pan %.1f..%.1f deg, tilt %.1f..%.1f deg\n", pan[0].get<double>(),
               pan[1].get<double>(), tilt[0].get<double>(), tilt[1].get<double>());
   part(
       "", c["pointing"],

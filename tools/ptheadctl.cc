@@ -826,12 +826,14 @@ void AddCalibrationCompare(CLI::App* parent, Handlers& handlers) {
     if (s.raw()) {
       std::cout << r->dump() << "\n";
     } else {
-      auto name = [](const json& c) {
+      // Its session, or when it has none (one made offline), its date.
+      auto name = [&](const json& c, const std::string& asked) {
         const std::string session = c.value("session", "");
-        return (session.empty() ? std::string("(no session)") : session) + " of " +
-               c.value("created", "");
+        std::string text = session.empty() ? "made " + c.value("created", "") : session;
+        if (asked == "current") text += " (the current one)";
+        return text;
       };
-      pthead::tools::PrintComparison(*r, name((*r)["a"]), name((*r)["b"]));
+      pthead::tools::PrintComparison(*r, name((*r)["a"], o->a), name((*r)["b"], o->b));
       std::fflush(stdout);
     }
     return pthead::tools::ComparisonExit(*r);

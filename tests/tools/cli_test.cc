@@ -449,7 +449,10 @@ TEST_F(Cli, CtlDrivesTheDaemon) {
   r = Sh(ctl + "calibration compare " + kept);
   EXPECT_EQ(r.code, 0) << r.out;
   EXPECT_NE(r.out.find("verdict:      consistent (factor 0.00"), std::string::npos) << r.out;
-  EXPECT_NE(r.out.find("compared:     " + kept + " of "), std::string::npos) << r.out;
+  EXPECT_NE(
+      r.out.find("compared:     " + kept + "\n              " + kept + " (the current one)\n"),
+      std::string::npos)
+      << r.out;
   r = Sh(ctl + "calibration compare " + kept + " --range 0");
   EXPECT_EQ(r.code, 2) << r.out;
   r = Sh(ctl + "calibration use sessions/none");
