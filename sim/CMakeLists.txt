@@ -7,7 +7,8 @@ add_library(pthead_sim
   src/pan_tilt.cc
   src/ptu_firmware.cc
   src/scenarios.cc
-  src/scene.cc)
+  src/scene.cc
+  src/surroundings.cc)
 add_library(pthead::sim ALIAS pthead_sim)
 target_include_directories(pthead_sim PUBLIC include)
 target_link_libraries(pthead_sim PUBLIC pthead::calib pthead::drivers opencv_core Threads::Threads

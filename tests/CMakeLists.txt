@@ -60,7 +60,8 @@ target_compile_definitions(tools_test PRIVATE
   PTHEAD_IMAGES_MODULE="${PTHEAD_IMAGES_MODULE_DIR}/pthead-calibrate-images.so")
 add_dependencies(tools_test ptheadd ptheadctl pthead-calibrate pthead-synth pthead-sim-ptu)
 pthead_test(sim_test SOURCES sim/scene_test.cc sim/unit_and_camera_test.cc sim/ptu_firmware_test.cc
-  LIBS pthead::sim pthead::calib_images)
+                            sim/surroundings_test.cc
+  LIBS pthead::sim pthead::calib_images opencv_features2d)
 # Aravis's fake GigE Vision camera on 127.0.0.1: one at a time holds the
 # GVCP port, so these tests never run in parallel with each other.
 pthead_test(aravis_test SOURCES drivers/aravis_camera_test.cc

@@ -132,6 +132,16 @@ int SimCamera::BlurRenders(std::int64_t t0, std::int64_t t1) const {
   return std::clamp(1 + static_cast<int>(std::ceil(path_px / kBlurStepPx)), 2, most);
 }
 
+Status SimCamera::RenderAt(std::int64_t t, cv::Mat* out) const {
+  const calib::Rigid camera_from_world = scene_.CameraFromWorld(head_.TrueBaseFromRobot(t));
+  if (!config_.surroundings) return RenderReflectance(scene_, camera_from_world, render_, out);
+  // What has moved in the surroundings has moved for the simulation's time.
+  const double time_s = 1e-9 * static_cast<double>(t) * config_.time_scale;
+  return RenderSurroundings(*config_.surroundings, scene_.intrinsics, scene_.image_size,
+                            camera_from_world * scene_.base_from_world.Inverse(), time_s, render_,
+                            out);
+}
+
 Result<drivers::Frame> SimCamera::Develop(std::uint64_t index) {
   const std::int64_t t0 = FrameStartNs(index), t1 = t0 + ExposureNs();
   // Sharp if the head was still through the exposure, else the mean of
@@ -141,11 +151,7 @@ Result<drivers::Frame> SimCamera::Develop(std::uint64_t index) {
   RenderBuffers& b = buffers_;
   for (int i = 0; i < n; ++i) {
     const std::int64_t t = n == 1 ? t0 : t0 + (t1 - t0) * (2 * i + 1) / (2 * n);
-    if (auto st = RenderReflectance(scene_, scene_.CameraFromWorld(head_.TrueBaseFromRobot(t)),
-                                    render_, &b.reflectance);
-        !st) {
-      return st.error();
-    }
+    if (auto st = RenderAt(t, &b.reflectance); !st) return st.error();
     if (i == 0) {
       b.reflectance.copyTo(b.sum);
     } else {

@@ -1,8 +1,10 @@
 #include "pthead/sim/config.h"
 
+#include <optional>
 #include <tuple>
 
 #include "pthead/calib/json_io.h"
+#include "pthead/names.h"
 
 namespace pthead::sim {
 
@@ -217,6 +219,33 @@ Status SceneFromJson(const nlohmann::json& sim, const std::string& s, Scene* sce
   return {};
 }
 
+// sim.scene: the surroundings the camera sees instead of the chart.
+Status SurroundingsFromJson(const nlohmann::json& sim, const std::string& s,
+                            std::optional<Surroundings>* out) {
+  if (!sim.contains("scene")) return {};
+  auto scene = Object(sim, "scene", s, {"surroundings", "texture", "seed", "moving_fraction"});
+  if (!scene) return scene.error();
+  const nlohmann::json& j = **scene;
+  const std::string w = s + ".scene";
+  enum class Kind { kNear, kFar };
+  static constexpr pthead::Named<Kind> kKinds[] = {{Kind::kNear, "near"}, {Kind::kFar, "far"}};
+  static constexpr pthead::Named<Texture> kTextures[] = {{Texture::kDetailed, "detailed"},
+                                                         {Texture::kBlank, "blank"},
+                                                         {Texture::kRepetitive, "repetitive"}};
+  Kind kind = Kind::kNear;
+  Texture texture = Texture::kDetailed;
+  int seed = 1;
+  double moving = 0;
+  if (auto st = json_io::OptionalNamed(j, "surroundings", w, kKinds, &kind); !st) return st;
+  if (auto st = json_io::OptionalNamed(j, "texture", w, kTextures, &texture); !st) return st;
+  if (auto st = json_io::OptionalInteger(j, "seed", w, 0, 1000000000, &seed); !st) return st;
+  if (auto st = json_io::OptionalNumber(j, "moving_fraction", w, 0, 1, &moving); !st) return st;
+  const auto seeded = static_cast<std::uint64_t>(seed);
+  *out = kind == Kind::kNear ? NearSurroundings(seeded, moving) : FarSurroundings(seeded, moving);
+  (*out)->texture = texture;
+  return {};
+}
+
 // sim.render, each member within its range.
 Status RenderFromJson(const nlohmann::json& sim, const std::string& s, RenderOptions* out) {
   if (!sim.contains("render")) return {};
@@ -288,15 +317,17 @@ Result<SimConfig> SimConfigFromJson(const nlohmann::json& config, std::string_vi
     out.scene.chart = *chart;
   }
   if (!config.contains("sim")) return out;
-  auto sim_object = Object(config, "sim", root,
-                           {"image_size", "intrinsics", "camera_from_robot", "base_from_world",
-                            "render", "time_scale", "pan_tilt", "camera", "firmware", "serve_ptu"});
+  auto sim_object =
+      Object(config, "sim", root,
+             {"image_size", "intrinsics", "camera_from_robot", "base_from_world", "render",
+              "time_scale", "pan_tilt", "camera", "firmware", "serve_ptu", "scene"});
   if (!sim_object) return sim_object.error();
   const nlohmann::json& sim = **sim_object;
   const std::string s = root + ".sim";
   if (Status st = SceneFromJson(sim, s, &out.scene); !st) return st.error();
   if (Status st = RenderFromJson(sim, s, &out.render); !st) return st.error();
   if (Status st = DevicesFromJson(sim, s, &out); !st) return st.error();
+  if (Status st = SurroundingsFromJson(sim, s, &out.camera.surroundings); !st) return st.error();
   return out;
 }
 

@@ -15,6 +15,10 @@
 
 namespace pthead::sim {
 
+Eigen::Vector2d RooksSample(int a, int b, int n) {
+  return {(a + (b + 0.5) / n) / n, (b + (a + 0.5) / n) / n};
+}
+
 #ifdef PTHEAD_TSAN
 // OpenCV's parallel_for_ runs on Debian's TBB, which is not instrumented:
 // ThreadSanitizer cannot see its synchronisation and reports races inside
@@ -104,13 +108,6 @@ struct Chessboard {
 }  // namespace
 
 namespace {
-
-// Sample (a, b) of an n-rooks lattice over a pixel, as offsets in [0, 1):
-// n*n samples with n*n distinct x and y offsets, so that edges along the
-// pixel grid resolve to 1/n^2 too (a regular grid resolves them to 1/n).
-Eigen::Vector2d RooksSample(int a, int b, int n) {
-  return {(a + (b + 0.5) / n) / n, (b + (a + 0.5) / n) / n};
-}
 
 // A points chart: each point a dark disc of dot_radius_m on a white chart,
 // drawn as the circle it projects to (supersampled).

@@ -1,5 +1,6 @@
-// The simulated camera: renders the chart from the simulated head's true
-// pose, and streams like a V4L2 camera. Frames are exposed at a fixed rate
+// The simulated camera: renders the chart (or, with sim.scene, the head's
+// surroundings) from the simulated head's true pose, and streams like a
+// V4L2 camera. Frames are exposed at a fixed rate
 // into a small queue of buffers; while all buffers are full, new frames are
 // dropped, so the queue holds stale frames until they are taken. A frame
 // exposed while the head moves or rings is motion-blurred. Frames are
@@ -12,10 +13,12 @@
 #include <map>
 #include <memory>
 #include <mutex>
+#include <optional>
 
 #include "pthead/drivers/camera.h"
 #include "pthead/sim/pan_tilt.h"
 #include "pthead/sim/scene.h"
+#include "pthead/sim/surroundings.h"
 
 namespace pthead::sim {
 
@@ -28,6 +31,8 @@ struct SimCameraConfig {
   // The lens settings the camera reports (sim.camera.lens: focus, zoom,
   // iris), as a webcam's or a motorised lens's; they do not change the image.
   drivers::LensState lens;
+  // sim.scene: textured surroundings seen instead of the chart.
+  std::optional<Surroundings> surroundings;
   // Faults.
   int drop_every = 0;           // drop every n-th frame (0: none)
   int stop_after_frames = 0;    // deliver this many frames, then none (0: never stop)
@@ -75,6 +80,8 @@ class SimCamera : public drivers::Camera {
   [[nodiscard]] std::int64_t ExposureNs() const;
   void Capture(std::int64_t now);                       // moves completed exposures into the queue
   Result<drivers::Frame> Develop(std::uint64_t index);  // under mu_
+  // The reflectance at time t: the chart, or the surroundings.
+  Status RenderAt(std::int64_t t, cv::Mat* out) const;
   // The renders a moving exposure from t0 to t1 is the mean of: enough that
   // the image moves at most kBlurStepPx from one to the next (a blur that
   // fine is lost in the optical blur), from 2 to motion_samples. A ring's

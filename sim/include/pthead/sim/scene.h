@@ -46,6 +46,11 @@ std::vector<calib::PanTilt> PaperAngles(double pan0_deg, double tilt0_deg, doubl
 std::vector<calib::Rigid> PaperSequence(double pan0_deg, double tilt0_deg, double motion_deg,
                                         double step_deg);
 
+// Sample (a, b) of an n-rooks lattice over a pixel, as offsets in [0, 1):
+// n*n samples with n*n distinct x and y offsets, so that edges along the
+// pixel grid resolve to 1/n^2 too (a regular grid resolves them to 1/n).
+Eigen::Vector2d RooksSample(int a, int b, int n);
+
 struct RenderOptions {
   int supersampling = 8;                              // samples per pixel side on edges
   double blur_sigma_px = 0.5;                         // optical blur (Gaussian), 0 for none
