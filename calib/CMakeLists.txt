@@ -1,8 +1,8 @@
 # pthead_calib: the calibration math (pure, seeded) and the session/result
 # file formats, on base alone: no OpenCV, so that a process that solves
 # measured points loads none.
-# pthead_calib_images: chessboard detection (OpenCV) and sessions of image
-# files (pthead_image): BuildProblem for sessions of images.
+# pthead_calib_images: chessboard detection and scene features (OpenCV) and
+# sessions of image files (pthead_image): BuildProblem for sessions of images.
 add_library(pthead_calib
   src/camera_model.cc
   src/closed_form.cc
@@ -25,9 +25,9 @@ target_link_libraries(pthead_calib
   PRIVATE Ceres::ceres Threads::Threads)
 pthead_warnings(pthead_calib)
 
-add_library(pthead_calib_images src/detect.cc src/images.cc)
+add_library(pthead_calib_images src/detect.cc src/features.cc src/images.cc)
 add_library(pthead::calib_images ALIAS pthead_calib_images)
 target_link_libraries(pthead_calib_images
   PUBLIC pthead::calib pthead::image opencv_core
-  PRIVATE opencv_imgproc opencv_calib3d Threads::Threads)
+  PRIVATE opencv_imgproc opencv_calib3d opencv_features2d Threads::Threads)
 pthead_warnings(pthead_calib_images)

@@ -1,0 +1,73 @@
+// Features of a static scene seen from several head positions, and tracks
+// of them across the views (issue 38: calibration without a chart).
+//
+// Each view's features are SIFT keypoints (OpenCV's features2d), kept
+// spread over the image, at sub-pixel positions. Two views are matched
+// guided by where the head's motion predicts a feature goes: the pure
+// rotation between them through the nominal intrinsics (the camera is off
+// the axes, so the views are not related by a homography; the guide's
+// radius allows for the parallax and the intrinsics' error), with Lowe's
+// ratio test, then gated by a homography fitted robustly with a tolerance
+// for parallax. Tracks join the matches across every pair of views that
+// overlap; a track that would see one view twice is dropped.
+#pragma once
+
+#include <Eigen/Core>
+#include <functional>
+#include <opencv2/core.hpp>
+#include <vector>
+
+#include "pthead/calib/camera_model.h"
+#include "pthead/result.h"
+
+namespace pthead::calib {
+
+struct FeatureOptions {
+  int max_features = 1500;  // a view's, the strongest in each cell of a grid
+  int grid_cols = 8, grid_rows = 6;
+  // Matching.
+  double guide_radius_px = 40;  // around the predicted position
+  double ratio = 0.8;           // Lowe's ratio test
+  double gate_px = 12;          // the homography gate's tolerance (parallax)
+};
+
+struct ViewFeatures {
+  std::vector<Eigen::Vector2d> points;  // pixels
+  cv::Mat descriptors;                  // a row each, CV_32F
+};
+
+// The features of an 8- or 16-bit grey image. kInvalidArgument for an
+// empty image.
+Result<ViewFeatures> DetectFeatures(const cv::Mat& image, const FeatureOptions& options);
+
+// A match: feature `a` of the first view and `b` of the second.
+struct FeatureMatch {
+  int a = 0, b = 0;
+};
+
+// Matches of two views' features. `b_from_a` maps a pixel of the first
+// view to where the head's motion predicts it in the second (the guide).
+std::vector<FeatureMatch> MatchFeatures(
+    const ViewFeatures& first, const ViewFeatures& second,
+    const std::function<Eigen::Vector2d(const Eigen::Vector2d&)>& b_from_a,
+    const FeatureOptions& options);
+
+// The guide for a pure rotation: pixel q of a camera turned by
+// second_from_first, through `intrinsics` (distortion included).
+Eigen::Vector2d RotatedPixel(const Intrinsics& intrinsics, const Eigen::Matrix3d& second_from_first,
+                             const Eigen::Vector2d& q);
+
+struct Track {
+  struct Seen {
+    int view = 0;
+    Eigen::Vector2d pixel;
+  };
+  std::vector<Seen> seen;  // by view, each view at most once
+};
+
+// Tracks from every pair's matches (`pairs[k]` the views of matches[k]).
+std::vector<Track> JoinTracks(const std::vector<ViewFeatures>& views,
+                              const std::vector<std::pair<int, int>>& pairs,
+                              const std::vector<std::vector<FeatureMatch>>& matches);
+
+}  // namespace pthead::calib

@@ -1,0 +1,133 @@
+// Scene features (features.h) on the simulated head's surroundings: found
+// spread over each view, matched between views guided by the head's
+// rotation, at positions that agree with the true geometry to a fraction of
+// a pixel, and joined into tracks across a grid of views.
+#include "pthead/calib/features.h"
+
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <cmath>
+#include <iostream>
+
+#include "pthead/calib/rigid.h"
+#include "pthead/sim/surroundings.h"
+
+namespace pthead::calib {
+namespace {
+
+const ImageSize kSize{640, 480};
+const Intrinsics kTrue{700, 700, 320, 240, 0, {}};
+const Rigid kCameraFromRobot{Eigen::Matrix3d::Identity(), Eigen::Vector3d(0, 0.05, -0.03)};
+
+Rigid CameraFromBase(double pan_deg, double tilt_deg) {
+  return kCameraFromRobot * BaseFromRobot(DegToRad(pan_deg), DegToRad(tilt_deg)).Inverse();
+}
+
+struct Grid {
+  std::vector<Rigid> camera_from_base;
+  std::vector<ViewFeatures> features;
+};
+
+// A 3 x 3 grid of views 6 degrees apart of `scene`, and their features.
+Grid Views(const sim::Surroundings& scene) {
+  Grid g;
+  sim::RenderOptions o;
+  o.supersampling = 2;
+  o.noise_sigma = 0.01;
+  for (int t = -1; t <= 1; ++t) {
+    for (int p = -1; p <= 1; ++p) {
+      g.camera_from_base.push_back(CameraFromBase(6.0 * p, 6.0 * t));
+      cv::Mat reflectance;
+      EXPECT_TRUE(sim::RenderSurroundings(scene, kTrue, kSize, g.camera_from_base.back(), 0, o,
+                                          &reflectance)
+                      .ok());
+      o.seed += 1;
+      auto image = sim::Expose(reflectance, o);
+      EXPECT_TRUE(image.ok());
+      auto f = DetectFeatures(*image, FeatureOptions{});
+      EXPECT_TRUE(f.ok());
+      g.features.push_back(std::move(*f));
+    }
+  }
+  return g;
+}
+
+TEST(Features, MatchedAcrossTheHeadsTurnsAtTheTruePositionsAndJoinedIntoTracks) {
+  const sim::Surroundings scene = sim::NearSurroundings(5);
+  const Grid g = Views(scene);
+  for (const ViewFeatures& f : g.features) {
+    EXPECT_GT(f.points.size(), 500u);
+    EXPECT_EQ(f.descriptors.rows, static_cast<int>(f.points.size()));
+  }
+  // The guide: the rotation the head made, through intrinsics 2% off.
+  Intrinsics nominal = kTrue;
+  nominal.ku *= 1.02;
+  nominal.kv *= 1.02;
+  std::vector<std::pair<int, int>> pairs;
+  std::vector<std::vector<FeatureMatch>> matches;
+  std::vector<double> errors;
+  for (int a = 0; a < 9; ++a) {
+    for (int b = a + 1; b < 9; ++b) {
+      const Rigid b_from_a = g.camera_from_base[static_cast<size_t>(b)] *
+                             g.camera_from_base[static_cast<size_t>(a)].Inverse();
+      auto guide = [&](const Eigen::Vector2d& q) { return RotatedPixel(nominal, b_from_a.R, q); };
+      pairs.emplace_back(a, b);
+      matches.push_back(MatchFeatures(g.features[static_cast<size_t>(a)],
+                                      g.features[static_cast<size_t>(b)], guide, FeatureOptions{}));
+      // Each match against the truth: view a's ray to the surface it meets,
+      // imaged in view b.
+      const Rigid base_from_a = g.camera_from_base[static_cast<size_t>(a)].Inverse();
+      for (const FeatureMatch& m : matches.back()) {
+        const Eigen::Vector2d qa =
+            g.features[static_cast<size_t>(a)].points[static_cast<size_t>(m.a)];
+        const Eigen::Vector2d xy = Unproject(kTrue, qa);
+        const Eigen::Vector3d ray =
+            (base_from_a.R * Eigen::Vector3d(xy.x(), xy.y(), 1)).normalized();
+        auto hit = sim::Trace(scene, base_from_a.t, ray);
+        if (!hit) continue;
+        const Eigen::Vector3d point = base_from_a.t + hit->distance * ray;
+        const Eigen::Vector2d expected =
+            Project(kTrue, g.camera_from_base[static_cast<size_t>(b)] * point);
+        errors.push_back(
+            (g.features[static_cast<size_t>(b)].points[static_cast<size_t>(m.b)] - expected)
+                .norm());
+      }
+    }
+  }
+  ASSERT_GT(errors.size(), 2000u);
+  std::sort(errors.begin(), errors.end());
+  const double median = errors[errors.size() / 2];
+  const double p95 = errors[errors.size() * 95 / 100];
+  const auto wrong = std::count_if(errors.begin(), errors.end(), [](double e) { return e > 3; });
+  double ss = 0;
+  size_t n = 0;
+  for (double e : errors) {
+    if (e > 3) continue;
+    ss += e * e;
+    ++n;
+  }
+  std::cout << errors.size() << " matches: position error median " << median << " px, 95% " << p95
+            << " px, RMS of those within 3 px " << std::sqrt(ss / static_cast<double>(n)) << " px; "
+            << wrong << " more than 3 px off" << std::endl;
+  EXPECT_LT(median, 0.3);
+  EXPECT_LT(static_cast<double>(wrong), 0.02 * static_cast<double>(errors.size()));
+  // Tracks: features seen in three views and more.
+  const std::vector<Track> tracks = JoinTracks(g.features, pairs, matches);
+  const auto long_tracks = std::count_if(tracks.begin(), tracks.end(),
+                                         [](const Track& t) { return t.seen.size() >= 3; });
+  std::cout << tracks.size() << " tracks, " << long_tracks << " of 3 views or more" << std::endl;
+  EXPECT_GT(long_tracks, 300);
+  for (const Track& t : tracks) {
+    for (size_t k = 1; k < t.seen.size(); ++k) ASSERT_LT(t.seen[k - 1].view, t.seen[k].view);
+  }
+}
+
+TEST(Features, AnEmptyOrColourImageIsRefused) {
+  EXPECT_EQ(DetectFeatures(cv::Mat(), FeatureOptions{}).error().code, ErrorCode::kInvalidArgument);
+  EXPECT_EQ(DetectFeatures(cv::Mat(10, 10, CV_8UC3), FeatureOptions{}).error().code,
+            ErrorCode::kInvalidArgument);
+}
+
+}  // namespace
+}  // namespace pthead::calib
