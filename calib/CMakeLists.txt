@@ -16,6 +16,7 @@ add_library(pthead_calib
   src/problem.cc
   src/quality.cc
   src/rigid.cc
+  src/scene_solver.cc
   src/solver.cc
   src/verify.cc)
 add_library(pthead::calib ALIAS pthead_calib)

@@ -1,0 +1,67 @@
+// Calibration without a chart (issue 38, in progress): the intrinsics and
+// the camera's mounting from the head's own rotations over a static scene.
+//
+// Unknowns: ku, kv, u0, v0 (the pinhole model; distortion held at the
+// start's), camera_from_robot's rotation, the direction of the camera's
+// offset from the axes (its length is held: images cannot tell it, since
+// the scene and the offset scale together), a correction of each view's
+// pan and tilt with a prior of the encoder's sigma, and each scene point as
+// a bearing and an inverse depth in the first view that sees it:
+//
+//   X_anchor = (x, y, 1) / rho,                       camera frame of view a
+//   X_k = camera_from_robot * robot_from_base(k) * base_from_robot(a)
+//         * robot_from_camera * X_anchor               (the ideal kinematics)
+//
+// so that points at any depth, infinity included (rho = 0), are modelled
+// without assuming the camera turns about its own centre. The cost is the
+// sum of the Huber-weighted pixel residuals of every observation, plus the
+// angle priors; Ceres' Schur complement eliminates the points.
+#pragma once
+
+#include <Eigen/Core>
+#include <vector>
+
+#include "pthead/calib/camera_model.h"
+#include "pthead/calib/kinematics.h"
+#include "pthead/calib/problem.h"
+#include "pthead/calib/rigid.h"
+#include "pthead/result.h"
+
+namespace pthead::calib {
+
+struct SceneObservation {
+  int view = 0;
+  Eigen::Vector2d pixel;
+};
+
+struct SceneProblem {
+  ImageSize image_size;
+  std::vector<PanTilt> angles;  // each view's, as its steps say
+  // Each scene point's observations, by view (its first is its anchor).
+  std::vector<std::vector<SceneObservation>> tracks;
+};
+
+struct SceneSolveOptions {
+  Intrinsics start;         // the nominal or current intrinsics
+  Rigid camera_from_robot;  // the start: its rotation, and its offset's direction
+  double offset_m = 0.058;  // the offset's length, held
+  double encoder_sigma_rad = DegToRad(0.0072);  // one step
+  double huber_px = 1.0;                        // the robust loss' scale
+  double start_depth_m = 3;                     // every point's start
+  int max_iterations = 200;
+};
+
+struct SceneSolution {
+  Intrinsics intrinsics;
+  Rigid camera_from_robot;
+  std::vector<PanTilt> corrections;  // each view's, added to its angles
+  double rms_px = 0;                 // of the observations within 3 huber_px
+  int observations = 0, points = 0, iterations = 0;
+  std::string termination;
+};
+
+// kInvalidArgument for a track that names a view out of range, or fewer
+// than 3 views; kDegenerate for fewer than 20 points seen twice.
+Result<SceneSolution> SolveScene(const SceneProblem& problem, const SceneSolveOptions& options);
+
+}  // namespace pthead::calib

@@ -1,0 +1,232 @@
+#include "pthead/calib/scene_solver.h"
+
+#include <ceres/ceres.h>
+#include <ceres/rotation.h>
+#include <ceres/sphere_manifold.h>
+
+#include <algorithm>
+#include <array>
+#include <cmath>
+#include <memory>
+
+namespace pthead::calib {
+
+namespace {
+
+constexpr int kK = 4;  // ku, kv, u0, v0
+
+// out = Rx(angle) p, Ry(angle) p (rigid.h's RotationX, RotationY).
+template <typename T>
+void TurnX(const T& angle, const T* p, T* out) {
+  using std::cos, std::sin;
+  const T c = cos(angle), s = sin(angle);
+  out[0] = p[0];
+  out[1] = c * p[1] - s * p[2];
+  out[2] = s * p[1] + c * p[2];
+}
+template <typename T>
+void TurnY(const T& angle, const T* p, T* out) {
+  using std::cos, std::sin;
+  const T c = cos(angle), s = sin(angle);
+  out[0] = c * p[0] + s * p[2];
+  out[1] = p[1];
+  out[2] = -s * p[0] + c * p[2];
+}
+
+// Pixel residual of a point in the camera frame, the pinhole intrinsics
+// from `k` and the distortion held.
+struct Pixel {
+  Eigen::Vector2d observed;
+  std::array<double, kNumIntrinsics> held{};
+
+  template <typename T>
+  bool Residual(const T* k, const T* x_camera, T* residual) const {
+    if (!(x_camera[2] > T(0))) return false;
+    T intrinsics[kNumIntrinsics];
+    for (int i = 0; i < kNumIntrinsics; ++i) {
+      intrinsics[i] = i < kK ? k[i] : T(held[static_cast<size_t>(i)]);
+    }
+    T uv[2];
+    ProjectPoint(intrinsics, x_camera, uv);
+    residual[0] = uv[0] - observed.x();
+    residual[1] = uv[1] - observed.y();
+    return true;
+  }
+};
+
+// The anchor view's own observation of its point: (x, y, 1) projected.
+struct AnchorResidual {
+  Pixel pixel;
+  template <typename T>
+  bool operator()(const T* k, const T* point, T* residual) const {
+    const T x[3] = {point[0], point[1], T(1)};
+    return pixel.Residual(k, x, residual);
+  }
+};
+
+// Another view's observation: the anchor's point through the head's
+// motion, in homogeneous coordinates (the inverse depth as the scale).
+struct ViewResidual {
+  Pixel pixel;
+  PanTilt anchor, view;
+  double offset_m;
+
+  template <typename T>
+  bool operator()(const T* k, const T* rotation, const T* direction, const T* anchor_correction,
+                  const T* view_correction, const T* point, T* residual) const {
+    const T pc[3] = {point[0], point[1], T(1)};
+    const T rho = point[2];
+    const T c[3] = {T(offset_m) * direction[0], T(offset_m) * direction[1],
+                    T(offset_m) * direction[2]};
+    // robot_from_camera: R^T p + c, scaled by rho.
+    const T minus[3] = {-rotation[0], -rotation[1], -rotation[2]};
+    T pr[3];
+    ceres::AngleAxisRotatePoint(minus, pc, pr);
+    for (int i = 0; i < 3; ++i) pr[i] += c[i] * rho;
+    // base_from_robot(a) = Ry(pan) Rx(tilt); robot_from_base(k) its inverse.
+    T t1[3], base[3], t2[3], rk[3];
+    TurnX(T(anchor.tilt_rad) + anchor_correction[1], pr, t1);
+    TurnY(T(anchor.pan_rad) + anchor_correction[0], t1, base);
+    TurnY(-(T(view.pan_rad) + view_correction[0]), base, t2);
+    TurnX(-(T(view.tilt_rad) + view_correction[1]), t2, rk);
+    // camera_from_robot: R (p - c).
+    const T q[3] = {rk[0] - c[0] * rho, rk[1] - c[1] * rho, rk[2] - c[2] * rho};
+    T xk[3];
+    ceres::AngleAxisRotatePoint(rotation, q, xk);
+    return pixel.Residual(k, xk, residual);
+  }
+};
+
+struct AnglePrior {
+  double inv_sigma;
+  template <typename T>
+  bool operator()(const T* correction, T* residual) const {
+    residual[0] = correction[0] * inv_sigma;
+    residual[1] = correction[1] * inv_sigma;
+    return true;
+  }
+};
+
+Status Check(const SceneProblem& p) {
+  if (p.angles.size() < 3) {
+    return MakeError(ErrorCode::kInvalidArgument, "a scene calibration needs 3 views or more");
+  }
+  int seen_twice = 0;
+  for (const auto& track : p.tracks) {
+    for (const SceneObservation& o : track) {
+      if (o.view < 0 || static_cast<size_t>(o.view) >= p.angles.size()) {
+        return MakeError(ErrorCode::kInvalidArgument, "a track names view " +
+                                                          std::to_string(o.view) + " of " +
+                                                          std::to_string(p.angles.size()));
+      }
+    }
+    for (size_t i = 1; i < track.size(); ++i) {
+      for (size_t j = 0; j < i; ++j) {
+        if (track[i].view == track[j].view) {
+          return MakeError(ErrorCode::kInvalidArgument,
+                           "a track sees view " + std::to_string(track[i].view) + " twice");
+        }
+      }
+    }
+    seen_twice += track.size() >= 2;
+  }
+  if (seen_twice < 20) {
+    return MakeError(ErrorCode::kDegenerate,
+                     std::to_string(seen_twice) +
+                         " scene points are seen in two views or more, and at least 20 are "
+                         "needed: point the head at a textured, static scene");
+  }
+  return {};
+}
+
+}  // namespace
+
+Result<SceneSolution> SolveScene(const SceneProblem& p, const SceneSolveOptions& o) {
+  if (Status s = Check(p); !s) return s.error();
+  std::array<double, kNumIntrinsics> start = o.start.ToArray();
+  std::array<double, kK> k{start[kKu], start[kKv], start[kU0], start[kV0]};
+  Eigen::Vector3d rotation = VectorFromRotation(o.camera_from_robot.R);
+  Eigen::Vector3d direction = -(o.camera_from_robot.R.transpose() * o.camera_from_robot.t);
+  direction = direction.norm() > 0 ? direction.normalized() : Eigen::Vector3d(0, -1, 0);
+  std::vector<std::array<double, 2>> corrections(p.angles.size(), {0, 0});
+  std::vector<std::array<double, 3>> points;
+
+  ceres::Problem problem;
+  ceres::LossFunction* loss = new ceres::HuberLoss(o.huber_px);  // owned by the problem
+  int observations = 0;
+  std::vector<ceres::ResidualBlockId> pixels;
+  points.reserve(p.tracks.size());
+  for (const auto& track : p.tracks) {
+    if (track.size() < 2) continue;
+    const SceneObservation& anchor = track.front();
+    const Eigen::Vector2d xy = Unproject(o.start, anchor.pixel);
+    points.push_back({xy.x(), xy.y(), 1.0 / o.start_depth_m});
+    double* point = points.back().data();
+    for (const SceneObservation& obs : track) {
+      Pixel pixel{obs.pixel, start};
+      ++observations;
+      if (&obs == &anchor) {
+        pixels.push_back(problem.AddResidualBlock(
+            new ceres::AutoDiffCostFunction<AnchorResidual, 2, kK, 3>(new AnchorResidual{pixel}),
+            loss, k.data(), point));
+        continue;
+      }
+      auto* cost = new ceres::AutoDiffCostFunction<ViewResidual, 2, kK, 3, 3, 2, 2, 3>(
+          new ViewResidual{pixel, p.angles[static_cast<size_t>(anchor.view)],
+                           p.angles[static_cast<size_t>(obs.view)], o.offset_m});
+      pixels.push_back(
+          problem.AddResidualBlock(cost, loss, k.data(), rotation.data(), direction.data(),
+                                   corrections[static_cast<size_t>(anchor.view)].data(),
+                                   corrections[static_cast<size_t>(obs.view)].data(), point));
+    }
+  }
+  problem.SetManifold(direction.data(), new ceres::SphereManifold<3>());
+  for (auto& c : corrections) {
+    if (!problem.HasParameterBlock(c.data())) continue;
+    problem.AddResidualBlock(new ceres::AutoDiffCostFunction<AnglePrior, 2, 2>(
+                                 new AnglePrior{1.0 / std::max(o.encoder_sigma_rad, 1e-9)}),
+                             nullptr, c.data());
+  }
+  ceres::Solver::Options options;
+  options.linear_solver_type = ceres::SPARSE_SCHUR;
+  options.max_num_iterations = o.max_iterations;
+  options.num_threads = 2;
+  options.function_tolerance = 1e-10;
+  ceres::Solver::Summary summary;
+  ceres::Solve(options, &problem, &summary);
+  if (!summary.IsSolutionUsable()) {
+    return MakeError(ErrorCode::kNoConvergence, "the scene solve failed: " + summary.message);
+  }
+
+  SceneSolution out;
+  out.intrinsics = o.start;
+  out.intrinsics.ku = k[0];
+  out.intrinsics.kv = k[1];
+  out.intrinsics.u0 = k[2];
+  out.intrinsics.v0 = k[3];
+  out.camera_from_robot.R = RotationFromVector(rotation);
+  out.camera_from_robot.t = -(out.camera_from_robot.R * (o.offset_m * direction));
+  for (const auto& c : corrections) out.corrections.push_back({c[0], c[1]});
+  out.observations = observations;
+  out.points = static_cast<int>(points.size());
+  out.iterations = static_cast<int>(summary.iterations.size());
+  out.termination = summary.message;
+  // The RMS of the residuals the loss took as inliers.
+  ceres::Problem::EvaluateOptions evaluate;
+  evaluate.apply_loss_function = false;
+  evaluate.residual_blocks = pixels;
+  std::vector<double> residuals;
+  problem.Evaluate(evaluate, nullptr, &residuals, nullptr, nullptr);
+  double ss = 0;
+  int n = 0;
+  for (size_t i = 0; i + 1 < residuals.size(); i += 2) {
+    const double r2 = residuals[i] * residuals[i] + residuals[i + 1] * residuals[i + 1];
+    if (r2 > 9 * o.huber_px * o.huber_px) continue;
+    ss += r2;
+    ++n;
+  }
+  out.rms_px = n > 0 ? std::sqrt(ss / n) : 0;
+  return out;
+}
+
+}  // namespace pthead::calib

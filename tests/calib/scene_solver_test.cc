@@ -1,0 +1,122 @@
+// The scene solver (scene_solver.h) on scene points of the simulated head's
+// surroundings, imaged exactly with noise over a 5 x 5 grid of views over
+// +-20 degrees: it finds the intrinsics and the camera's mounting from a
+// start 2% and half a degree off, at 1 to 3 m where a camera turning about
+// its own centre would be biased by pixels.
+#include "pthead/calib/scene_solver.h"
+
+#include <gtest/gtest.h>
+
+#include <iostream>
+#include <random>
+
+#include "pthead/sim/surroundings.h"
+
+namespace pthead::calib {
+namespace {
+
+const ImageSize kSceneSize{1280, 960};
+const Intrinsics kSceneTruth{1400, 1400, 640, 480, 0, {}};
+
+struct Truth {
+  Rigid camera_from_robot;
+  SceneProblem problem;
+};
+
+// Points where the middle view's and the corner views' rays meet the scene,
+// each imaged in every view it falls in, with noise of sigma_px.
+Truth Observed(const sim::Surroundings& scene, double sigma_px, std::uint64_t seed) {
+  Truth t;
+  t.camera_from_robot = {RotationFromVector(Eigen::Vector3d(DegToRad(0.3), DegToRad(-0.4), 0.0)),
+                         Eigen::Vector3d(0.0, 0.05, -0.03)};
+  t.problem.image_size = kSceneSize;
+  std::vector<Rigid> camera_from_base;
+  for (int r = -2; r <= 2; ++r) {
+    for (int c = -2; c <= 2; ++c) {
+      const PanTilt a{DegToRad(10.0 * c), DegToRad(10.0 * r)};
+      t.problem.angles.push_back(a);
+      camera_from_base.push_back(t.camera_from_robot *
+                                 BaseFromRobot(a.pan_rad, a.tilt_rad).Inverse());
+    }
+  }
+  std::mt19937_64 rng(seed);
+  std::uniform_real_distribution<double> u(0, kSceneSize.width), v(0, kSceneSize.height);
+  std::normal_distribution<double> noise(0, sigma_px);
+  for (size_t from : {size_t{12}, size_t{0}, size_t{4}, size_t{20}, size_t{24}}) {
+    const Rigid base_from_camera = camera_from_base[from].Inverse();
+    for (int n = 0; n < 150; ++n) {
+      const Eigen::Vector2d xy = Unproject(kSceneTruth, {u(rng), v(rng)});
+      const Eigen::Vector3d ray =
+          (base_from_camera.R * Eigen::Vector3d(xy.x(), xy.y(), 1)).normalized();
+      auto hit = sim::Trace(scene, base_from_camera.t, ray);
+      if (!hit) continue;
+      const Eigen::Vector3d point = base_from_camera.t + hit->distance * ray;
+      std::vector<SceneObservation> track;
+      for (size_t k = 0; k < camera_from_base.size(); ++k) {
+        const Eigen::Vector3d x = camera_from_base[k] * point;
+        if (x.z() <= 0) continue;
+        const Eigen::Vector2d q = Project(kSceneTruth, x) + Eigen::Vector2d(noise(rng), noise(rng));
+        if (q.x() < 0 || q.y() < 0 || q.x() > kSceneSize.width || q.y() > kSceneSize.height)
+          continue;
+        track.push_back({static_cast<int>(k), q});
+      }
+      if (track.size() >= 2) t.problem.tracks.push_back(track);
+    }
+  }
+  return t;
+}
+
+TEST(SceneSolver, FindsTheIntrinsicsAndTheMountingNearAndFar) {
+  for (const bool far : {false, true}) {
+    const sim::Surroundings scene = far ? sim::FarSurroundings(1) : sim::NearSurroundings(1);
+    const Truth t = Observed(scene, 0.3, far ? 2 : 1);
+    SceneSolveOptions o;
+    o.start = kSceneTruth;
+    o.start.ku *= 1.02;
+    o.start.kv *= 0.98;
+    o.start.u0 += 10;
+    o.start.v0 -= 10;
+    o.camera_from_robot = {Eigen::Matrix3d::Identity(), t.camera_from_robot.t};
+    o.offset_m = t.camera_from_robot.t.norm();
+    o.start_depth_m = far ? 10 : 2;
+    auto s = SolveScene(t.problem, o);
+    ASSERT_TRUE(s.ok()) << s.error().message;
+    const double mount_deg =
+        RadToDeg(RotationAngle(s->camera_from_robot.R * t.camera_from_robot.R.transpose()));
+    std::cout << (far ? "far" : "near") << ": " << s->points << " points, " << s->observations
+              << " observations, rms " << s->rms_px << " px, " << s->iterations
+              << " iterations; ku " << s->intrinsics.ku << " kv " << s->intrinsics.kv << " u0 "
+              << s->intrinsics.u0 << " v0 " << s->intrinsics.v0 << "; mounting off by " << mount_deg
+              << " deg" << std::endl;
+    EXPECT_NEAR(s->intrinsics.ku, kSceneTruth.ku, 1.0);
+    EXPECT_NEAR(s->intrinsics.kv, kSceneTruth.kv, 1.0);
+    EXPECT_NEAR(s->intrinsics.u0, kSceneTruth.u0, 1.0);
+    EXPECT_NEAR(s->intrinsics.v0, kSceneTruth.v0, 1.0);
+    EXPECT_LT(mount_deg, 0.03);
+    EXPECT_NEAR(s->rms_px, 0.3 * std::sqrt(2.0), 0.1);
+    // The offset's direction, its length held.
+    EXPECT_LT((s->camera_from_robot.t - t.camera_from_robot.t).norm(), 0.01);
+  }
+}
+
+TEST(SceneSolver, RefusesTooFewPointsOrViewsWithTheReason) {
+  const Truth t = Observed(sim::NearSurroundings(1), 0.3, 3);
+  SceneProblem few = t.problem;
+  few.tracks.resize(5);
+  SceneSolveOptions o;
+  o.start = kSceneTruth;
+  auto s = SolveScene(few, o);
+  ASSERT_FALSE(s.ok());
+  EXPECT_EQ(s.error().code, ErrorCode::kDegenerate);
+  EXPECT_NE(s.error().message.find("point the head at a textured, static scene"),
+            std::string::npos);
+  SceneProblem two = t.problem;
+  two.angles.resize(2);
+  EXPECT_EQ(SolveScene(two, o).error().code, ErrorCode::kInvalidArgument);
+  SceneProblem twice = t.problem;
+  twice.tracks[0].push_back(twice.tracks[0].front());
+  EXPECT_EQ(SolveScene(twice, o).error().code, ErrorCode::kInvalidArgument);
+}
+
+}  // namespace
+}  // namespace pthead::calib
