@@ -77,3 +77,8 @@ target_compile_definitions(compare_bench PRIVATE PTHEAD_BIN_DIR="${CMAKE_BINARY_
 add_dependencies(compare_bench ptheadd)
 pthead_warnings(compare_bench)
 set_target_properties(compare_bench PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/bench)
+
+add_executable(scene_bench scene_bench.cc)
+target_link_libraries(scene_bench PRIVATE pthead::calib pthead::calib_images pthead::sim)
+pthead_warnings(scene_bench)
+set_target_properties(scene_bench PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/bench)

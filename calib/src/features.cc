@@ -18,7 +18,17 @@ Result<ViewFeatures> DetectFeatures(const cv::Mat& image, const FeatureOptions& 
   if (grey.depth() != CV_8U) {
     return MakeError(ErrorCode::kInvalidArgument, "give an 8- or 16-bit grey image");
   }
+  // OpenCV's SIFT doubles the image for its first octave by a linear
+  // interpolation that puts every keypoint a quarter of a pixel right and
+  // down of where it is (opencv/opencv#23123): 4.8 added a precise doubling;
+  // before it, the quarter is taken off here.
+#if CV_VERSION_MAJOR > 4 || (CV_VERSION_MAJOR == 4 && CV_VERSION_MINOR >= 8)
+  auto sift = cv::SIFT::create(0, 3, 0.04, 10, 1.6, true);
+  constexpr double kShiftPx = 0;
+#else
   auto sift = cv::SIFT::create();
+  constexpr double kShiftPx = 0.25;
+#endif
   std::vector<cv::KeyPoint> all;
   sift->detect(grey, all);
   // The strongest of each cell, so that the features spread over the image.
@@ -42,7 +52,7 @@ Result<ViewFeatures> DetectFeatures(const cv::Mat& image, const FeatureOptions& 
   }
   ViewFeatures out;
   sift->compute(grey, kept, out.descriptors);
-  for (const cv::KeyPoint& k : kept) out.points.emplace_back(k.pt.x, k.pt.y);
+  for (const cv::KeyPoint& k : kept) out.points.emplace_back(k.pt.x - kShiftPx, k.pt.y - kShiftPx);
   return out;
 }
 

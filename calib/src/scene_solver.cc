@@ -139,6 +139,48 @@ Status Check(const SceneProblem& p) {
   return {};
 }
 
+// The covariance of the camera blocks (the first `camera` columns of the
+// Jacobian), the points' blocks of 3 columns each after them eliminated:
+// S = Hcc - sum_j Hcp_j Hpp_j^-1 Hpc_j, covariance S^-1. Rows before
+// `pixel_rows` are pixels, divided by sigma_px; the rest are whitened priors.
+Eigen::MatrixXd CameraCovariance(const ceres::CRSMatrix& J, int camera, int pixel_rows,
+                                 double sigma_px) {
+  const int points = (J.num_cols - camera) / 3;
+  Eigen::MatrixXd Hcc = Eigen::MatrixXd::Zero(camera, camera);
+  std::vector<Eigen::Matrix3d> Hpp(static_cast<size_t>(points), Eigen::Matrix3d::Zero());
+  std::vector<Eigen::MatrixXd> Hcp(static_cast<size_t>(points));
+  for (int r = 0; r < J.num_rows; ++r) {
+    const double w = r < pixel_rows ? 1.0 / sigma_px : 1.0;
+    std::vector<std::pair<int, double>> jc;
+    Eigen::Vector3d jp = Eigen::Vector3d::Zero();
+    int point = -1;
+    for (int e = J.rows[static_cast<size_t>(r)]; e < J.rows[static_cast<size_t>(r) + 1]; ++e) {
+      const int c = J.cols[static_cast<size_t>(e)];
+      const double v = w * J.values[static_cast<size_t>(e)];
+      if (c < camera) {
+        jc.emplace_back(c, v);
+      } else {
+        point = (c - camera) / 3;
+        jp((c - camera) % 3) = v;
+      }
+    }
+    for (const auto& [a, va] : jc) {
+      for (const auto& [b, vb] : jc) Hcc(a, b) += va * vb;
+    }
+    if (point < 0) continue;
+    auto& hcp = Hcp[static_cast<size_t>(point)];
+    if (hcp.size() == 0) hcp = Eigen::MatrixXd::Zero(camera, 3);
+    for (const auto& [a, va] : jc) hcp.row(a) += va * jp.transpose();
+    Hpp[static_cast<size_t>(point)] += jp * jp.transpose();
+  }
+  Eigen::MatrixXd S = Hcc;
+  for (size_t j = 0; j < Hpp.size(); ++j) {
+    if (Hcp[j].size() == 0) continue;
+    S -= Hcp[j] * Hpp[j].ldlt().solve(Hcp[j].transpose());
+  }
+  return S.ldlt().solve(Eigen::MatrixXd::Identity(camera, camera));
+}
+
 }  // namespace
 
 Result<SceneSolution> SolveScene(const SceneProblem& p, const SceneSolveOptions& o) {
@@ -226,6 +268,38 @@ Result<SceneSolution> SolveScene(const SceneProblem& p, const SceneSolveOptions&
     ++n;
   }
   out.rms_px = n > 0 ? std::sqrt(ss / n) : 0;
+  // Sigmas: the camera blocks first (k, the rotation, the direction's two
+  // tangent dimensions, the corrections), then the points.
+  std::vector<double*> blocks = {k.data(), rotation.data(), direction.data()};
+  for (auto& c : corrections) {
+    if (problem.HasParameterBlock(c.data())) blocks.push_back(c.data());
+  }
+  int camera = 0;
+  for (double* b : blocks) camera += problem.ParameterBlockTangentSize(b);
+  for (auto& point : points) blocks.push_back(point.data());
+  std::vector<ceres::ResidualBlockId> rows = pixels;
+  for (auto& c : corrections) {  // then the angle priors
+    if (!problem.HasParameterBlock(c.data())) continue;
+    std::vector<ceres::ResidualBlockId> on;
+    problem.GetResidualBlocksForParameterBlock(c.data(), &on);
+    for (ceres::ResidualBlockId id : on) {
+      if (problem.GetCostFunctionForResidualBlock(id)->num_residuals() == 2 &&
+          problem.GetCostFunctionForResidualBlock(id)->parameter_block_sizes().size() == 1) {
+        rows.push_back(id);
+      }
+    }
+  }
+  ceres::Problem::EvaluateOptions weighted;
+  weighted.parameter_blocks = blocks;
+  weighted.residual_blocks = rows;
+  weighted.apply_loss_function = true;
+  ceres::CRSMatrix jacobian;
+  problem.Evaluate(weighted, nullptr, nullptr, nullptr, &jacobian);
+  const double sigma_px = std::max(out.rms_px / std::sqrt(2.0), 1e-6);
+  const Eigen::MatrixXd cov =
+      CameraCovariance(jacobian, camera, 2 * static_cast<int>(pixels.size()), sigma_px);
+  for (int i = 0; i < 4; ++i) out.sigma_intrinsics[static_cast<size_t>(i)] = std::sqrt(cov(i, i));
+  for (int i = 0; i < 3; ++i) out.sigma_rotation_deg(i) = RadToDeg(std::sqrt(cov(4 + i, 4 + i)));
   return out;
 }
 

@@ -87,7 +87,17 @@ TEST(SceneSolver, FindsTheIntrinsicsAndTheMountingNearAndFar) {
               << " observations, rms " << s->rms_px << " px, " << s->iterations
               << " iterations; ku " << s->intrinsics.ku << " kv " << s->intrinsics.kv << " u0 "
               << s->intrinsics.u0 << " v0 " << s->intrinsics.v0 << "; mounting off by " << mount_deg
-              << " deg" << std::endl;
+              << " deg; sigmas " << s->sigma_intrinsics[0] << " " << s->sigma_intrinsics[1] << " "
+              << s->sigma_intrinsics[2] << " " << s->sigma_intrinsics[3] << " px, rotation "
+              << s->sigma_rotation_deg.transpose() << " deg" << std::endl;
+    // The errors within 4 of their sigmas.
+    const double errors[4] = {s->intrinsics.ku - kSceneTruth.ku, s->intrinsics.kv - kSceneTruth.kv,
+                              s->intrinsics.u0 - kSceneTruth.u0, s->intrinsics.v0 - kSceneTruth.v0};
+    for (size_t i = 0; i < 4; ++i) {
+      EXPECT_GT(s->sigma_intrinsics[i], 0.01) << i;
+      EXPECT_LT(s->sigma_intrinsics[i], 1.0) << i;
+      EXPECT_LT(std::abs(errors[i]), 4 * s->sigma_intrinsics[i]) << i;
+    }
     EXPECT_NEAR(s->intrinsics.ku, kSceneTruth.ku, 1.0);
     EXPECT_NEAR(s->intrinsics.kv, kSceneTruth.kv, 1.0);
     EXPECT_NEAR(s->intrinsics.u0, kSceneTruth.u0, 1.0);

@@ -2,7 +2,8 @@
 // of them across the views (issue 38: calibration without a chart).
 //
 // Each view's features are SIFT keypoints (OpenCV's features2d), kept
-// spread over the image, at sub-pixel positions. Two views are matched
+// spread over the image, at sub-pixel positions (less the quarter pixel
+// OpenCV before 4.8 puts them off by). Two views are matched
 // guided by where the head's motion predicts a feature goes: the pure
 // rotation between them through the nominal intrinsics (the camera is off
 // the axes, so the views are not related by a homography; the guide's

@@ -15,10 +15,13 @@
 // so that points at any depth, infinity included (rho = 0), are modelled
 // without assuming the camera turns about its own centre. The cost is the
 // sum of the Huber-weighted pixel residuals of every observation, plus the
-// angle priors; Ceres' Schur complement eliminates the points.
+// angle priors; Ceres' Schur complement eliminates the points, and the
+// sigmas are taken from the same complement.
 #pragma once
 
 #include <Eigen/Core>
+#include <array>
+#include <string>
 #include <vector>
 
 #include "pthead/calib/camera_model.h"
@@ -56,6 +59,12 @@ struct SceneSolution {
   Rigid camera_from_robot;
   std::vector<PanTilt> corrections;  // each view's, added to its angles
   double rms_px = 0;                 // of the observations within 3 huber_px
+  // One-sigma uncertainties, the points marginalised (the Schur complement
+  // of the robustly weighted Jacobian), for noise of rms_px / sqrt(2) a
+  // coordinate: ku, kv, u0, v0 (px), and camera_from_robot's rotation
+  // vector (degrees).
+  std::array<double, 4> sigma_intrinsics{};
+  Eigen::Vector3d sigma_rotation_deg = Eigen::Vector3d::Zero();
   int observations = 0, points = 0, iterations = 0;
   std::string termination;
 };
