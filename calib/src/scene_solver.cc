@@ -181,54 +181,110 @@ Eigen::MatrixXd CameraCovariance(const ceres::CRSMatrix& J, int camera, int pixe
   return S.ldlt().solve(Eigen::MatrixXd::Identity(camera, camera));
 }
 
-}  // namespace
-
-Result<SceneSolution> SolveScene(const SceneProblem& p, const SceneSolveOptions& o) {
-  if (Status s = Check(p); !s) return s.error();
-  std::array<double, kNumIntrinsics> start = o.start.ToArray();
-  std::array<double, kK> k{start[kKu], start[kKv], start[kU0], start[kV0]};
-  Eigen::Vector3d rotation = VectorFromRotation(o.camera_from_robot.R);
-  Eigen::Vector3d direction = -(o.camera_from_robot.R.transpose() * o.camera_from_robot.t);
-  direction = direction.norm() > 0 ? direction.normalized() : Eigen::Vector3d(0, -1, 0);
-  std::vector<std::array<double, 2>> corrections(p.angles.size(), {0, 0});
+// The unknowns (their addresses are Ceres' parameter blocks: they stay put)
+// and the residual blocks of the pixels and of the angle priors.
+struct Blocks {
+  std::array<double, kNumIntrinsics> start{};  // the distortion held
+  std::array<double, kK> k{};
+  Eigen::Vector3d rotation, direction;
+  std::vector<std::array<double, 2>> corrections;
   std::vector<std::array<double, 3>> points;
+  std::vector<ceres::ResidualBlockId> pixels, priors;
+};
 
-  ceres::Problem problem;
+void AddResiduals(const SceneProblem& p, const SceneSolveOptions& o, Blocks& b,
+                  ceres::Problem& problem) {
   ceres::LossFunction* loss = new ceres::HuberLoss(o.huber_px);  // owned by the problem
-  int observations = 0;
-  std::vector<ceres::ResidualBlockId> pixels;
-  points.reserve(p.tracks.size());
+  b.points.reserve(p.tracks.size());
   for (const auto& track : p.tracks) {
     if (track.size() < 2) continue;
     const SceneObservation& anchor = track.front();
     const Eigen::Vector2d xy = Unproject(o.start, anchor.pixel);
-    points.push_back({xy.x(), xy.y(), 1.0 / o.start_depth_m});
-    double* point = points.back().data();
-    for (const SceneObservation& obs : track) {
-      Pixel pixel{obs.pixel, start};
-      ++observations;
-      if (&obs == &anchor) {
-        pixels.push_back(problem.AddResidualBlock(
-            new ceres::AutoDiffCostFunction<AnchorResidual, 2, kK, 3>(new AnchorResidual{pixel}),
-            loss, k.data(), point));
-        continue;
-      }
+    b.points.push_back({xy.x(), xy.y(), 1.0 / o.start_depth_m});
+    double* point = b.points.back().data();
+    b.pixels.push_back(
+        problem.AddResidualBlock(new ceres::AutoDiffCostFunction<AnchorResidual, 2, kK, 3>(
+                                     new AnchorResidual{{anchor.pixel, b.start}}),
+                                 loss, b.k.data(), point));
+    for (size_t n = 1; n < track.size(); ++n) {
+      const SceneObservation& obs = track[n];
       auto* cost = new ceres::AutoDiffCostFunction<ViewResidual, 2, kK, 3, 3, 2, 2, 3>(
-          new ViewResidual{pixel, p.angles[static_cast<size_t>(anchor.view)],
-                           p.angles[static_cast<size_t>(obs.view)], o.offset_m});
-      pixels.push_back(
-          problem.AddResidualBlock(cost, loss, k.data(), rotation.data(), direction.data(),
-                                   corrections[static_cast<size_t>(anchor.view)].data(),
-                                   corrections[static_cast<size_t>(obs.view)].data(), point));
+          new ViewResidual{{obs.pixel, b.start},
+                           p.angles[static_cast<size_t>(anchor.view)],
+                           p.angles[static_cast<size_t>(obs.view)],
+                           o.offset_m});
+      b.pixels.push_back(
+          problem.AddResidualBlock(cost, loss, b.k.data(), b.rotation.data(), b.direction.data(),
+                                   b.corrections[static_cast<size_t>(anchor.view)].data(),
+                                   b.corrections[static_cast<size_t>(obs.view)].data(), point));
     }
   }
-  problem.SetManifold(direction.data(), new ceres::SphereManifold<3>());
-  for (auto& c : corrections) {
+  problem.SetManifold(b.direction.data(), new ceres::SphereManifold<3>());
+  for (auto& c : b.corrections) {
     if (!problem.HasParameterBlock(c.data())) continue;
-    problem.AddResidualBlock(new ceres::AutoDiffCostFunction<AnglePrior, 2, 2>(
-                                 new AnglePrior{1.0 / std::max(o.encoder_sigma_rad, 1e-9)}),
-                             nullptr, c.data());
+    b.priors.push_back(
+        problem.AddResidualBlock(new ceres::AutoDiffCostFunction<AnglePrior, 2, 2>(
+                                     new AnglePrior{1.0 / std::max(o.encoder_sigma_rad, 1e-9)}),
+                                 nullptr, c.data()));
   }
+}
+
+// The RMS of the pixel residuals the loss took as inliers (within 3 huber).
+double InlierRms(ceres::Problem& problem, const Blocks& b, double huber_px) {
+  ceres::Problem::EvaluateOptions evaluate;
+  evaluate.apply_loss_function = false;
+  evaluate.residual_blocks = b.pixels;
+  std::vector<double> residuals;
+  problem.Evaluate(evaluate, nullptr, &residuals, nullptr, nullptr);
+  double ss = 0;
+  int n = 0;
+  for (size_t i = 0; i + 1 < residuals.size(); i += 2) {
+    const double r2 = residuals[i] * residuals[i] + residuals[i + 1] * residuals[i + 1];
+    if (r2 > 9 * huber_px * huber_px) continue;
+    ss += r2;
+    ++n;
+  }
+  return n > 0 ? std::sqrt(ss / n) : 0;
+}
+
+// The sigmas into *out: the camera blocks first (k, the rotation, the
+// direction's two tangent dimensions, the corrections), then the points.
+void Sigmas(ceres::Problem& problem, Blocks& b, SceneSolution* out) {
+  std::vector<double*> blocks = {b.k.data(), b.rotation.data(), b.direction.data()};
+  for (auto& c : b.corrections) {
+    if (problem.HasParameterBlock(c.data())) blocks.push_back(c.data());
+  }
+  int camera = 0;
+  for (double* block : blocks) camera += problem.ParameterBlockTangentSize(block);
+  for (auto& point : b.points) blocks.push_back(point.data());
+  std::vector<ceres::ResidualBlockId> rows = b.pixels;
+  rows.insert(rows.end(), b.priors.begin(), b.priors.end());
+  ceres::Problem::EvaluateOptions weighted;
+  weighted.parameter_blocks = blocks;
+  weighted.residual_blocks = rows;
+  weighted.apply_loss_function = true;
+  ceres::CRSMatrix jacobian;
+  problem.Evaluate(weighted, nullptr, nullptr, nullptr, &jacobian);
+  const double sigma_px = std::max(out->rms_px / std::sqrt(2.0), 1e-6);
+  const Eigen::MatrixXd cov =
+      CameraCovariance(jacobian, camera, 2 * static_cast<int>(b.pixels.size()), sigma_px);
+  for (int i = 0; i < 4; ++i) out->sigma_intrinsics[static_cast<size_t>(i)] = std::sqrt(cov(i, i));
+  for (int i = 0; i < 3; ++i) out->sigma_rotation_deg(i) = RadToDeg(std::sqrt(cov(4 + i, 4 + i)));
+}
+
+}  // namespace
+
+Result<SceneSolution> SolveScene(const SceneProblem& p, const SceneSolveOptions& o) {
+  if (Status s = Check(p); !s) return s.error();
+  Blocks b;
+  b.start = o.start.ToArray();
+  b.k = {b.start[kKu], b.start[kKv], b.start[kU0], b.start[kV0]};
+  b.rotation = VectorFromRotation(o.camera_from_robot.R);
+  b.direction = -(o.camera_from_robot.R.transpose() * o.camera_from_robot.t);
+  b.direction = b.direction.norm() > 0 ? b.direction.normalized() : Eigen::Vector3d(0, -1, 0);
+  b.corrections.assign(p.angles.size(), {0, 0});
+  ceres::Problem problem;
+  AddResiduals(p, o, b, problem);
   ceres::Solver::Options options;
   options.linear_solver_type = ceres::SPARSE_SCHUR;
   options.max_num_iterations = o.max_iterations;
@@ -239,67 +295,21 @@ Result<SceneSolution> SolveScene(const SceneProblem& p, const SceneSolveOptions&
   if (!summary.IsSolutionUsable()) {
     return MakeError(ErrorCode::kNoConvergence, "the scene solve failed: " + summary.message);
   }
-
   SceneSolution out;
   out.intrinsics = o.start;
-  out.intrinsics.ku = k[0];
-  out.intrinsics.kv = k[1];
-  out.intrinsics.u0 = k[2];
-  out.intrinsics.v0 = k[3];
-  out.camera_from_robot.R = RotationFromVector(rotation);
-  out.camera_from_robot.t = -(out.camera_from_robot.R * (o.offset_m * direction));
-  for (const auto& c : corrections) out.corrections.push_back({c[0], c[1]});
-  out.observations = observations;
-  out.points = static_cast<int>(points.size());
+  out.intrinsics.ku = b.k[0];
+  out.intrinsics.kv = b.k[1];
+  out.intrinsics.u0 = b.k[2];
+  out.intrinsics.v0 = b.k[3];
+  out.camera_from_robot.R = RotationFromVector(b.rotation);
+  out.camera_from_robot.t = -(out.camera_from_robot.R * (o.offset_m * b.direction));
+  for (const auto& c : b.corrections) out.corrections.push_back({c[0], c[1]});
+  out.observations = static_cast<int>(b.pixels.size());
+  out.points = static_cast<int>(b.points.size());
   out.iterations = static_cast<int>(summary.iterations.size());
   out.termination = summary.message;
-  // The RMS of the residuals the loss took as inliers.
-  ceres::Problem::EvaluateOptions evaluate;
-  evaluate.apply_loss_function = false;
-  evaluate.residual_blocks = pixels;
-  std::vector<double> residuals;
-  problem.Evaluate(evaluate, nullptr, &residuals, nullptr, nullptr);
-  double ss = 0;
-  int n = 0;
-  for (size_t i = 0; i + 1 < residuals.size(); i += 2) {
-    const double r2 = residuals[i] * residuals[i] + residuals[i + 1] * residuals[i + 1];
-    if (r2 > 9 * o.huber_px * o.huber_px) continue;
-    ss += r2;
-    ++n;
-  }
-  out.rms_px = n > 0 ? std::sqrt(ss / n) : 0;
-  // Sigmas: the camera blocks first (k, the rotation, the direction's two
-  // tangent dimensions, the corrections), then the points.
-  std::vector<double*> blocks = {k.data(), rotation.data(), direction.data()};
-  for (auto& c : corrections) {
-    if (problem.HasParameterBlock(c.data())) blocks.push_back(c.data());
-  }
-  int camera = 0;
-  for (double* b : blocks) camera += problem.ParameterBlockTangentSize(b);
-  for (auto& point : points) blocks.push_back(point.data());
-  std::vector<ceres::ResidualBlockId> rows = pixels;
-  for (auto& c : corrections) {  // then the angle priors
-    if (!problem.HasParameterBlock(c.data())) continue;
-    std::vector<ceres::ResidualBlockId> on;
-    problem.GetResidualBlocksForParameterBlock(c.data(), &on);
-    for (ceres::ResidualBlockId id : on) {
-      if (problem.GetCostFunctionForResidualBlock(id)->num_residuals() == 2 &&
-          problem.GetCostFunctionForResidualBlock(id)->parameter_block_sizes().size() == 1) {
-        rows.push_back(id);
-      }
-    }
-  }
-  ceres::Problem::EvaluateOptions weighted;
-  weighted.parameter_blocks = blocks;
-  weighted.residual_blocks = rows;
-  weighted.apply_loss_function = true;
-  ceres::CRSMatrix jacobian;
-  problem.Evaluate(weighted, nullptr, nullptr, nullptr, &jacobian);
-  const double sigma_px = std::max(out.rms_px / std::sqrt(2.0), 1e-6);
-  const Eigen::MatrixXd cov =
-      CameraCovariance(jacobian, camera, 2 * static_cast<int>(pixels.size()), sigma_px);
-  for (int i = 0; i < 4; ++i) out.sigma_intrinsics[static_cast<size_t>(i)] = std::sqrt(cov(i, i));
-  for (int i = 0; i < 3; ++i) out.sigma_rotation_deg(i) = RadToDeg(std::sqrt(cov(4 + i, 4 + i)));
+  out.rms_px = InlierRms(problem, b, o.huber_px);
+  Sigmas(problem, b, &out);
   return out;
 }
 
