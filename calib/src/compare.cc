@@ -26,20 +26,16 @@ using Stacked = std::function<Result<Eigen::VectorXd>(const Calibration&, const 
 Result<Eigen::MatrixXd> JacobianAlong(const Stacked& f, const Solution& a, const Solution& b,
                                       bool first, Eigen::Index size) {
   const Solution& moved = first ? a : b;
-  const Covariance& cov = moved.stddev.covariance;
-  const auto n = static_cast<Eigen::Index>(cov.parameters.size());
-  Eigen::MatrixXd J(size, n);
-  for (Eigen::Index i = 0; i < n; ++i) {
-    const double h = 0.1 * std::max(std::sqrt(cov.matrix(i, i)), 1e-12);
-    Eigen::VectorXd step = Eigen::VectorXd::Zero(n);
-    step(i) = h;
-    const Calibration plus = Perturbed(moved.calibration, cov.parameters, step);
-    const Calibration minus = Perturbed(moved.calibration, cov.parameters, -step);
-    auto fp = first ? f(plus, b.calibration) : f(a.calibration, plus);
-    auto fm = first ? f(minus, b.calibration) : f(a.calibration, minus);
+  const std::vector<Moved> along =
+      MovedAlongTheCovariance(moved.calibration, moved.stddev.covariance, 0.1);
+  Eigen::MatrixXd J(size, static_cast<Eigen::Index>(along.size()));
+  for (Eigen::Index i = 0; i < J.cols(); ++i) {
+    const Moved& m = along[static_cast<size_t>(i)];
+    auto fp = first ? f(m.plus, b.calibration) : f(a.calibration, m.plus);
+    auto fm = first ? f(m.minus, b.calibration) : f(a.calibration, m.minus);
     if (!fp) return fp.error();
     if (!fm) return fm.error();
-    J.col(i) = (*fp - *fm) / (2 * h);
+    J.col(i) = (*fp - *fm) / m.step;
   }
   return J;
 }
@@ -155,12 +151,7 @@ Eigen::MatrixXd RotationJacobian(const Calibration& a, const Calibration& b,
 // (P = I - G (G^T G)^-1 G^T takes out what a rotation explains).
 Result<Part> ProjectionPart(const Solution& a, const Solution& b, ImageSize size,
                             const CompareOptions& o, Eigen::Vector3d& rotation) {
-  std::vector<Eigen::Vector2d> pixels;
-  for (int r = 0; r < o.rows; ++r) {
-    for (int c = 0; c < o.cols; ++c) {
-      pixels.emplace_back((c + 0.5) * size.width / o.cols, (r + 0.5) * size.height / o.rows);
-    }
-  }
+  const std::vector<Eigen::Vector2d> pixels = CellCentres(size, o.cols, o.rows);
   const Calibration& ca = a.calibration;
   const Calibration& cb = b.calibration;
   rotation.setZero();
@@ -186,16 +177,12 @@ Result<Part> ProjectionPart(const Solution& a, const Solution& b, ImageSize size
 
 // The pointing part: the angles B aims at A's points, less A's (degrees).
 Result<Part> PointingPart(const Solution& a, const Solution& b, const CompareOptions& o) {
-  std::vector<PanTilt> grid;
-  for (int r = 0; r < o.tilt_rows; ++r) {
-    for (int c = 0; c < o.pan_cols; ++c) {
-      const double pan =
-          o.pan_min_deg + (o.pan_max_deg - o.pan_min_deg) * c / std::max(1, o.pan_cols - 1);
-      const double tilt =
-          o.tilt_max_deg - (o.tilt_max_deg - o.tilt_min_deg) * r / std::max(1, o.tilt_rows - 1);
-      grid.push_back({DegToRad(pan), DegToRad(tilt)});
-    }
-  }
+  QualityOptions span;
+  span.pan_min_deg = o.pan_min_deg;
+  span.pan_max_deg = o.pan_max_deg;
+  span.tilt_min_deg = o.tilt_min_deg;
+  span.tilt_max_deg = o.tilt_max_deg;
+  const std::vector<PanTilt> grid = PanTiltGrid(span, o.pan_cols, o.tilt_rows);
   const Stacked f = [&](const Calibration& x, const Calibration& y) -> Result<Eigen::VectorXd> {
     Eigen::VectorXd d(2 * static_cast<Eigen::Index>(grid.size()));
     for (size_t i = 0; i < grid.size(); ++i) {
@@ -359,24 +346,7 @@ CompareOptions CompareOptionsOf(const QualityOptions& q) {
 }
 
 CompareOptions CompareOptionsOf(const CalibrationFile& file) {
-  CompareOptions o;
-  const nlohmann::json& q = file.quality;
-  if (!q.is_object()) return o;
-  const double range = q.value("range_m", 0.0);
-  if (range > 0) o.range_m = range;
-  auto span = [&](const char* key, double& lo, double& hi) {
-    const auto it = q.find(key);
-    if (it == q.end() || !it->is_array() || it->size() != 2) return;
-    if (!(*it)[0].is_number() || !(*it)[1].is_number()) return;
-    const double a = (*it)[0], b = (*it)[1];
-    if (a < b) {
-      lo = a;
-      hi = b;
-    }
-  };
-  span("pan_deg", o.pan_min_deg, o.pan_max_deg);
-  span("tilt_deg", o.tilt_min_deg, o.tilt_max_deg);
-  return o;
+  return CompareOptionsOf(QualityOptionsOf(file.quality));
 }
 
 nlohmann::json ToJson(const Comparison& c) {

@@ -96,18 +96,21 @@ Result<PanTilt> AimAt(const Calibration& c, const Eigen::Vector3d& base_point) {
   return unreachable();
 }
 
-std::vector<Moved> MovedAlongTheCovariance(const PointingModel& m) {
-  const Covariance& cov = m.covariance;
+std::vector<Moved> MovedAlongTheCovariance(const Calibration& c, const Covariance& cov,
+                                           double fraction) {
   const auto n = static_cast<Eigen::Index>(cov.parameters.size());
   std::vector<Moved> out;
   for (Eigen::Index i = 0; i < n; ++i) {
-    const double h = 1e-3 * std::max(std::sqrt(cov.matrix(i, i)), 1e-12);
+    const double h = fraction * std::max(std::sqrt(cov.matrix(i, i)), 1e-12);
     Eigen::VectorXd d = Eigen::VectorXd::Zero(n);
     d(i) = h;
-    out.push_back({Perturbed(m.calibration, cov.parameters, d),
-                   Perturbed(m.calibration, cov.parameters, -d), 2 * h});
+    out.push_back({Perturbed(c, cov.parameters, d), Perturbed(c, cov.parameters, -d), 2 * h});
   }
   return out;
+}
+
+std::vector<Moved> MovedAlongTheCovariance(const PointingModel& m) {
+  return MovedAlongTheCovariance(m.calibration, m.covariance);
 }
 
 Result<Prediction> Predict(const PointingModel& m, const Target& target, const PanTilt& now,

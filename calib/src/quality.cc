@@ -115,6 +115,30 @@ Quality AssessQuality(const Solution& solution, ImageSize size, const QualityOpt
   return q;
 }
 
+std::vector<Eigen::Vector2d> CellCentres(ImageSize size, int cols, int rows) {
+  std::vector<Eigen::Vector2d> out;
+  for (int r = 0; r < rows; ++r) {
+    for (int c = 0; c < cols; ++c) {
+      out.emplace_back((c + 0.5) * size.width / cols, (r + 0.5) * size.height / rows);
+    }
+  }
+  return out;
+}
+
+std::vector<PanTilt> PanTiltGrid(const QualityOptions& o, int cols, int rows) {
+  std::vector<PanTilt> out;
+  for (int r = 0; r < rows; ++r) {
+    for (int c = 0; c < cols; ++c) {
+      const double pan =
+          o.pan_min_deg + (o.pan_max_deg - o.pan_min_deg) * c / std::max(1, cols - 1);
+      const double tilt =
+          o.tilt_max_deg - (o.tilt_max_deg - o.tilt_min_deg) * r / std::max(1, rows - 1);
+      out.push_back({DegToRad(pan), DegToRad(tilt)});
+    }
+  }
+  return out;
+}
+
 UncertaintyMap ProjectionUncertaintyMap(const Solution& solution, ImageSize size, double range_m,
                                         int cols, int rows) {
   UncertaintyMap map{cols, rows, range_m, {}};
@@ -122,13 +146,10 @@ UncertaintyMap ProjectionUncertaintyMap(const Solution& solution, ImageSize size
   if (!solution.has_stddev || model.covariance.empty()) return map;
   const std::vector<Moved> moved = MovedAlongTheCovariance(model);
   const Intrinsics& k = solution.calibration.intrinsics;
-  for (int r = 0; r < rows; ++r) {
-    for (int c = 0; c < cols; ++c) {
-      const Eigen::Vector2d pixel((c + 0.5) * size.width / cols, (r + 0.5) * size.height / rows);
-      const Eigen::Vector2d xy = Unproject(k, pixel);
-      map.sigma.push_back(ProjectionSigmaPx(model, moved, PanTilt{0, 0},
-                                            range_m * Eigen::Vector3d(xy.x(), xy.y(), 1.0)));
-    }
+  for (const Eigen::Vector2d& pixel : CellCentres(size, cols, rows)) {
+    const Eigen::Vector2d xy = Unproject(k, pixel);
+    map.sigma.push_back(ProjectionSigmaPx(model, moved, PanTilt{0, 0},
+                                          range_m * Eigen::Vector3d(xy.x(), xy.y(), 1.0)));
   }
   return map;
 }
@@ -140,16 +161,9 @@ UncertaintyMap PointingUncertaintyMap(const Solution& solution, const QualityOpt
   if (!solution.has_stddev || model.covariance.empty()) return map;
   const std::vector<Moved> moved = MovedAlongTheCovariance(model);
   const double ku = solution.calibration.intrinsics.ku;
-  for (int r = 0; r < rows; ++r) {
-    for (int c = 0; c < cols; ++c) {
-      const double pan =
-          o.pan_min_deg + (o.pan_max_deg - o.pan_min_deg) * c / std::max(1, cols - 1);
-      const double tilt =
-          o.tilt_max_deg - (o.tilt_max_deg - o.tilt_min_deg) * r / std::max(1, rows - 1);
-      const double px = ProjectionSigmaPx(model, moved, PanTilt{DegToRad(pan), DegToRad(tilt)},
-                                          Eigen::Vector3d(0, 0, o.range_m));
-      map.sigma.push_back(RadToDeg(std::atan(px / ku)));
-    }
+  for (const PanTilt& at : PanTiltGrid(o, cols, rows)) {
+    const double px = ProjectionSigmaPx(model, moved, at, Eigen::Vector3d(0, 0, o.range_m));
+    map.sigma.push_back(RadToDeg(std::atan(px / ku)));
   }
   return map;
 }
@@ -168,6 +182,30 @@ nlohmann::json ToJson(const Quality& q) {
           {"pan_deg", {q.pan_min_deg, q.pan_max_deg}},
           {"tilt_deg", {q.tilt_min_deg, q.tilt_max_deg}},
           {"undetermined", q.undetermined}};
+}
+
+QualityOptions QualityOptionsOf(const nlohmann::json& q, bool* has_spans) {
+  QualityOptions o;
+  if (has_spans) *has_spans = false;
+  if (!q.is_object()) return o;
+  if (const auto it = q.find("range_m");
+      it != q.end() && it->is_number() && it->get<double>() > 0) {
+    o.range_m = *it;
+  }
+  auto span = [&](const char* key, double& lo, double& hi) {
+    const auto it = q.find(key);
+    if (it == q.end() || !it->is_array() || it->size() != 2) return false;
+    if (!(*it)[0].is_number() || !(*it)[1].is_number()) return false;
+    const double a = (*it)[0], b = (*it)[1];
+    if (!(a < b)) return false;
+    lo = a;
+    hi = b;
+    return true;
+  };
+  const bool pan = span("pan_deg", o.pan_min_deg, o.pan_max_deg);
+  const bool tilt = span("tilt_deg", o.tilt_min_deg, o.tilt_max_deg);
+  if (has_spans) *has_spans = pan && tilt;
+  return o;
 }
 
 }  // namespace pthead::calib

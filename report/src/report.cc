@@ -312,26 +312,18 @@ Report CalibrationReport(const calib::CalibrationFile& file, const calib::Proble
     r.verdict = text;
     r.verdict_class = verdict == "good" ? "ok" : verdict == "usable" ? "usable" : "bad";
   }
-  const double range_m = file.quality.is_object() ? file.quality.value("range_m", 5.0) : 5.0;
-  r.uncertainty = calib::ProjectionUncertaintyMap(s, file.image_size, range_m);
-  if (file.quality.is_object() && file.quality.contains("pan_deg") &&
-      file.quality.contains("tilt_deg")) {
-    calib::QualityOptions o;
-    o.range_m = range_m;
-    o.pan_min_deg = file.quality["pan_deg"][0];
-    o.pan_max_deg = file.quality["pan_deg"][1];
-    o.tilt_min_deg = file.quality["tilt_deg"][0];
-    o.tilt_max_deg = file.quality["tilt_deg"][1];
-    if (o.pan_max_deg > o.pan_min_deg && o.tilt_max_deg > o.tilt_min_deg) {
-      PointingMap p;
-      p.map = calib::PointingUncertaintyMap(s, o);
-      p.pan_deg = {o.pan_min_deg, o.pan_max_deg};
-      p.tilt_deg = {o.tilt_min_deg, o.tilt_max_deg};
-      for (const auto& a : s.pan_tilt) {
-        if (a) p.views_deg.emplace_back(calib::RadToDeg(a->pan_rad), calib::RadToDeg(a->tilt_rad));
-      }
-      r.pointing = p;
+  bool has_spans = false;
+  const calib::QualityOptions o = calib::QualityOptionsOf(file.quality, &has_spans);
+  r.uncertainty = calib::ProjectionUncertaintyMap(s, file.image_size, o.range_m);
+  if (has_spans) {
+    PointingMap p;
+    p.map = calib::PointingUncertaintyMap(s, o);
+    p.pan_deg = {o.pan_min_deg, o.pan_max_deg};
+    p.tilt_deg = {o.tilt_min_deg, o.tilt_max_deg};
+    for (const auto& a : s.pan_tilt) {
+      if (a) p.views_deg.emplace_back(calib::RadToDeg(a->pan_rad), calib::RadToDeg(a->tilt_rad));
     }
+    r.pointing = p;
   }
   // The poses as the solution used them (general ones corrected).
   calib::Problem used = problem;

@@ -102,5 +102,23 @@ TEST(Quality, AModelThatDoesNotFitIsPoor) {
   EXPECT_TRUE(Says(q, "the model does not fit the views")) << ::testing::PrintToString(q.reasons);
 }
 
+TEST(Quality, TheRecordedOptionsAreReadBackAndMalformedOnesFallBack) {
+  bool spans = false;
+  QualityOptions o = QualityOptionsOf(
+      ToJson(AssessQuality(SolvePaper(CameraModel::kPinhole, 3), {1280, 960}, QualityOptions{12})),
+      &spans);
+  EXPECT_TRUE(spans);
+  EXPECT_EQ(o.range_m, 12);
+  EXPECT_EQ(o.pan_min_deg, QualityOptions{}.pan_min_deg);
+  o = QualityOptionsOf({{"range_m", -1}, {"pan_deg", {10, -10}}, {"tilt_deg", {"a", 2}}}, &spans);
+  EXPECT_FALSE(spans);
+  EXPECT_EQ(o.range_m, QualityOptions{}.range_m);
+  EXPECT_EQ(o.pan_max_deg, QualityOptions{}.pan_max_deg);
+  o = QualityOptionsOf({{"pan_deg", {-5, 5}}}, &spans);
+  EXPECT_FALSE(spans);  // tilt missing
+  EXPECT_EQ(o.pan_max_deg, 5);
+  EXPECT_EQ(QualityOptionsOf(nullptr).range_m, QualityOptions{}.range_m);
+}
+
 }  // namespace
 }  // namespace pthead::calib

@@ -56,14 +56,16 @@ Result<Eigen::Vector3d> TargetInBase(const PointingModel& model, const Calibrati
 // the camera's offset from it).
 Result<PanTilt> AimAt(const Calibration& calibration, const Eigen::Vector3d& base_point);
 
-// The model's calibration moved a thousandth of a sigma each way along
-// each parameter of its covariance (in its order), well inside where a
-// pixel is linear: the central differences of a prediction's Jacobian.
-// Empty without a covariance.
+// The calibration moved `fraction` of a sigma each way along each
+// parameter of its covariance (in its order): the central differences of a
+// prediction's Jacobian. The default thousandth is well inside where a
+// pixel is linear. Empty without a covariance.
 struct Moved {
   Calibration plus, minus;
   double step = 0;  // from minus to plus, in the parameter's units
 };
+std::vector<Moved> MovedAlongTheCovariance(const Calibration& calibration,
+                                           const Covariance& covariance, double fraction = 1e-3);
 std::vector<Moved> MovedAlongTheCovariance(const PointingModel& model);
 
 // Where the target is imaged with the head at `at`, and the one-sigma error

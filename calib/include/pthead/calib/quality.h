@@ -47,6 +47,13 @@ struct Quality {
 // between.
 Quality AssessQuality(const Solution& solution, ImageSize size, const QualityOptions& options);
 
+// The centres of a cols x rows grid of cells over an image of `size`
+// (row-major, top row first), and a cols x rows grid over the options' pan
+// (columns, from pan_min_deg) and tilt (rows, from tilt_max_deg down)
+// range, ends included: where maps and comparisons are evaluated.
+std::vector<Eigen::Vector2d> CellCentres(ImageSize size, int cols, int rows);
+std::vector<PanTilt> PanTiltGrid(const QualityOptions& options, int cols, int rows);
+
 // The one-sigma radial projection error (px) of a point fixed to the
 // head's base at `range_m` along each pixel's ray, on a cols x rows grid of
 // cell centres over the image (row-major, top row first): the report's map.
@@ -66,5 +73,11 @@ UncertaintyMap PointingUncertaintyMap(const Solution& solution, const QualityOpt
 
 // calibration.json's `quality` (docs/files.md).
 nlohmann::json ToJson(const Quality& quality);
+
+// The options a calibration.json `quality` member was assessed with: its
+// range_m, pan_deg and tilt_deg, each where present and valid (a positive
+// range, spans [lo, hi] with lo < hi), else the defaults. *has_spans, when
+// given, says whether both spans were recorded.
+QualityOptions QualityOptionsOf(const nlohmann::json& quality, bool* has_spans = nullptr);
 
 }  // namespace pthead::calib
