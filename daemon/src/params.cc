@@ -3,6 +3,7 @@
 #include "params.h"
 
 #include <cmath>
+#include <cstdio>
 #include <string>
 
 #include "pthead/calib/planning.h"
@@ -47,6 +48,21 @@ Status IntegerIn(const json& params, const char* key, long lo, long hi, int* out
   if (Status s = json_io::OptionalInteger(params, key, "params", lo, hi, out); !s) {
     return AsBadParams(s.error());
   }
+  return {};
+}
+
+Status NumberIn(const json& params, const char* key, double lo, double hi, const char* units,
+                double* out) {
+  auto v = OptNumber(params, key);
+  if (!v) return v.error();
+  if (!*v) return {};
+  if (!(**v >= lo && **v <= hi)) {
+    char text[160];
+    std::snprintf(text, sizeof text, "%s must be from %g to %g%s%s", key, lo, hi, *units ? " " : "",
+                  units);
+    return BadParams(text);
+  }
+  *out = **v;
   return {};
 }
 

@@ -28,6 +28,11 @@ Result<std::optional<double>> OptNumber(const nlohmann::json& params, const char
 // An optional integer member within [lo, hi], into *out when present.
 Status IntegerIn(const nlohmann::json& params, const char* key, long lo, long hi, int* out);
 
+// An optional number within [lo, hi] (in `units`, "" for none), into *out
+// when present.
+Status NumberIn(const nlohmann::json& params, const char* key, double lo, double hi,
+                const char* units, double* out);
+
 // An optional whole number of steps, within +-1e9.
 Result<std::optional<long>> OptSteps(const nlohmann::json& params, const char* key);
 

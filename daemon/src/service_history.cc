@@ -3,7 +3,6 @@
 // comparing them is done on the planning thread, never on the IO thread.
 #include <spdlog/spdlog.h>
 
-#include <cstdio>
 #include <filesystem>
 
 #include "params.h"
@@ -14,26 +13,6 @@
 namespace pthead::daemon {
 
 using nlohmann::json;
-
-namespace {
-
-// An optional number within [lo, hi] (in `units`), into *out when present.
-Status NumberIn(const json& params, const char* key, double lo, double hi, const char* units,
-                double* out) {
-  auto v = OptNumber(params, key);
-  if (!v) return v.error();
-  if (!*v) return {};
-  if (!(**v >= lo && **v <= hi)) {
-    char text[160];
-    std::snprintf(text, sizeof text, "%s must be from %g to %g%s%s", key, lo, hi, *units ? " " : "",
-                  units);
-    return BadParams(text);
-  }
-  *out = **v;
-  return {};
-}
-
-}  // namespace
 
 void Service::CalibrationList(const json& params, const std::shared_ptr<Client>&, Done done) {
   if (Status s = OnlyKnown(params, {}); !s) return done(s.error());
