@@ -1019,10 +1019,14 @@ TEST_F(DaemonTest, CalibrationsOfOneHeadCompareConsistentAndAMovedCameraDoesNot)
     Result(client, "move", {{"pan_deg", 1.0}, {"tilt_deg", -0.5}});
     second = RunJob(client)["result"];
     ASSERT_TRUE(first.contains("session") && second.contains("session"));
-    const json c = Result(client, "calibration.compare", {{"a", first["session"]}});
+    // Right pairs pass the default max_factor 2 in 39 of 40 rendered runs
+    // (docs/calibration.md); which frames a run grabs depends on the load,
+    // so the test allows 3, where a knocked camera below gives above 5.
+    const json c =
+        Result(client, "calibration.compare", {{"a", first["session"]}, {"max_factor", 3}});
     EXPECT_EQ(c["b"]["session"], second["session"]);
     EXPECT_EQ(c["verdict"], "consistent") << c["reasons"].dump(2);
-    EXPECT_LT(c["factor"].get<double>(), 2.0);
+    EXPECT_LT(c["factor"].get<double>(), 3.0);
     EXPECT_GT(c["factor"].get<double>(), 0.0);
     EXPECT_EQ(c["projection"]["difference"].size(), 16u * 12u);
     EXPECT_EQ(c["range_m"], 5.0);
@@ -1048,7 +1052,7 @@ TEST_F(DaemonTest, CalibrationsOfOneHeadCompareConsistentAndAMovedCameraDoesNot)
   moved = RunJob(client)["result"];
   const json c = Result(client, "calibration.compare", {{"a", first["session"]}});
   EXPECT_EQ(c["verdict"], "inconsistent") << c.dump(2);
-  EXPECT_GT(c["pointing"]["factor"].get<double>(), 3.0) << c["reasons"].dump(2);
+  EXPECT_GT(c["pointing"]["factor"].get<double>(), 5.0) << c["reasons"].dump(2);
   EXPECT_NEAR(std::hypot(c["fitted_rotation_deg"][0].get<double>(),
                          c["fitted_rotation_deg"][1].get<double>(),
                          c["fitted_rotation_deg"][2].get<double>()),
