@@ -2,7 +2,7 @@
 // head's surroundings (docs/calibration.md, "Scene solver"): a 5 x 5 grid
 // of views 10 degrees apart (+-20) rendered at 1280 x 960 (ku 1400, the
 // shipped head's 5.8 cm offset, the mounting turned 0.5 degree), SIFT
-// features matched between every pair of views within 20 degrees guided by
+// features matched between every two views that overlap, guided by
 // the rotation through intrinsics 2% off, joined into tracks and solved
 // from that start. Prints, for the near and the far surroundings and SEEDS
 // seeds each, the features, tracks and errors of ku, kv, u0, v0 and the
@@ -16,8 +16,7 @@
 #include <string>
 #include <vector>
 
-#include "pthead/calib/features.h"
-#include "pthead/calib/scene_solver.h"
+#include "pthead/calib/scene.h"
 #include "pthead/sim/surroundings.h"
 
 namespace {
@@ -44,68 +43,51 @@ Run Calibrate(const sim::Surroundings& scene, std::uint64_t seed, double start_d
       calib::RotationFromVector(Eigen::Vector3d(calib::DegToRad(0.3), calib::DegToRad(-0.4), 0)),
       Eigen::Vector3d(0.0, 0.05, -0.03)};
   Run run;
-  calib::SceneProblem problem;
-  problem.image_size = size;
-  std::vector<calib::ViewFeatures> features;
-  std::vector<calib::Rigid> camera_from_base;
+  std::vector<cv::Mat> images;
+  std::vector<calib::PanTilt> angles;
   sim::RenderOptions o;
   o.supersampling = 2;
   o.noise_sigma = 0.01;
   o.seed = seed * 100;
+  auto t0 = Clock::now();
   for (int r = -2; r <= 2; ++r) {
     for (int c = -2; c <= 2; ++c) {
       const calib::PanTilt a{calib::DegToRad(10.0 * c), calib::DegToRad(10.0 * r)};
-      problem.angles.push_back(a);
-      camera_from_base.push_back(camera_from_robot *
-                                 calib::BaseFromRobot(a.pan_rad, a.tilt_rad).Inverse());
-      auto t0 = Clock::now();
+      angles.push_back(a);
       cv::Mat reflectance;
-      if (!sim::RenderSurroundings(scene, truth, size, camera_from_base.back(), 0, o, &reflectance))
+      if (!sim::RenderSurroundings(
+              scene, truth, size,
+              camera_from_robot * calib::BaseFromRobot(a.pan_rad, a.tilt_rad).Inverse(), 0, o,
+              &reflectance))
         return run;
       ++o.seed;
       auto image = sim::Expose(reflectance, o);
       if (!image) return run;
-      run.render_s += Since(t0);
-      t0 = Clock::now();
-      auto f = calib::DetectFeatures(*image, calib::FeatureOptions{});
-      if (!f) return run;
-      run.features += static_cast<double>(f->points.size()) / 25;
-      features.push_back(std::move(*f));
-      run.features_s += Since(t0);
+      images.push_back(*image);
     }
   }
-  calib::Intrinsics nominal = truth;
-  nominal.ku *= 1.02;
-  nominal.kv *= 1.02;
-  auto t0 = Clock::now();
-  std::vector<std::pair<int, int>> pairs;
-  std::vector<std::vector<calib::FeatureMatch>> matches;
-  for (int a = 0; a < 25; ++a) {
-    for (int b = a + 1; b < 25; ++b) {
-      if (std::abs(a % 5 - b % 5) > 2 || std::abs(a / 5 - b / 5) > 2) continue;
-      const calib::Rigid b_from_a = camera_from_base[static_cast<size_t>(b)] *
-                                    camera_from_base[static_cast<size_t>(a)].Inverse();
-      pairs.emplace_back(a, b);
-      matches.push_back(calib::MatchFeatures(
-          features[static_cast<size_t>(a)], features[static_cast<size_t>(b)],
-          [&](const Eigen::Vector2d& q) { return calib::RotatedPixel(nominal, b_from_a.R, q); },
-          calib::FeatureOptions{}));
-    }
-  }
-  for (const calib::Track& t : calib::JoinTracks(features, pairs, matches)) {
-    std::vector<calib::SceneObservation> track;
-    for (const auto& s : t.seen) track.push_back({s.view, s.pixel});
-    problem.tracks.push_back(std::move(track));
-  }
-  run.tracks = static_cast<double>(problem.tracks.size());
-  run.match_s = Since(t0);
-  calib::SceneSolveOptions so;
-  so.start = nominal;
-  so.camera_from_robot = {Eigen::Matrix3d::Identity(), camera_from_robot.t};
-  so.offset_m = camera_from_robot.t.norm();
-  so.start_depth_m = start_depth_m;
+  run.render_s = Since(t0);
+  calib::SceneOptions so;
+  so.solve.start = truth;
+  so.solve.start.ku *= 1.02;
+  so.solve.start.kv *= 1.02;
+  so.solve.camera_from_robot = {Eigen::Matrix3d::Identity(), camera_from_robot.t};
+  so.solve.offset_m = camera_from_robot.t.norm();
+  so.solve.start_depth_m = start_depth_m;
   t0 = Clock::now();
-  auto s = calib::SolveScene(problem, so);
+  auto features = calib::SceneFeatures(images, so, size);
+  if (!features) {
+    std::fprintf(stderr, "scene_bench: %s\n", features.error().message.c_str());
+    return run;
+  }
+  for (const auto& f : *features) run.features += static_cast<double>(f.points.size()) / 25;
+  run.features_s = Since(t0);
+  t0 = Clock::now();
+  const calib::MatchedScene matched = calib::SceneTracks(*features, angles, size, so);
+  run.tracks = static_cast<double>(matched.problem.tracks.size());
+  run.match_s = Since(t0);
+  t0 = Clock::now();
+  auto s = calib::SolveScene(matched.problem, so.solve);
   run.solve_s = Since(t0);
   if (!s) {
     std::fprintf(stderr, "scene_bench: %s\n", s.error().message.c_str());

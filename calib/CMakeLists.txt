@@ -26,7 +26,7 @@ target_link_libraries(pthead_calib
   PRIVATE Ceres::ceres Threads::Threads)
 pthead_warnings(pthead_calib)
 
-add_library(pthead_calib_images src/detect.cc src/features.cc src/images.cc)
+add_library(pthead_calib_images src/detect.cc src/features.cc src/images.cc src/scene.cc)
 add_library(pthead::calib_images ALIAS pthead_calib_images)
 target_link_libraries(pthead_calib_images
   PUBLIC pthead::calib pthead::image opencv_core

@@ -19,7 +19,9 @@ install(FILES ${CMAKE_CURRENT_BINARY_DIR}/install/ptheadd.service
         DESTINATION ${PTHEAD_SYSTEMD_UNIT_DIR})
 install(FILES pthead.sysusers DESTINATION lib/sysusers.d RENAME pthead.conf)
 install(FILES ${CMAKE_SOURCE_DIR}/config/ptheadd.json DESTINATION ${CMAKE_INSTALL_FULL_SYSCONFDIR}/pthead)
-install(FILES ${CMAKE_SOURCE_DIR}/config/sim-head.json ${CMAKE_SOURCE_DIR}/config/sim-serial.json DESTINATION ${CMAKE_INSTALL_DATADIR}/pthead)
+install(FILES ${CMAKE_SOURCE_DIR}/config/sim-head.json ${CMAKE_SOURCE_DIR}/config/sim-serial.json
+              ${CMAKE_SOURCE_DIR}/config/sim-scene-near.json ${CMAKE_SOURCE_DIR}/config/sim-scene-far.json
+        DESTINATION ${CMAKE_INSTALL_DATADIR}/pthead)
 # The units' Documentation= names the installed docs.
 install(DIRECTORY ${CMAKE_SOURCE_DIR}/docs/ DESTINATION ${CMAKE_INSTALL_DOCDIR} FILES_MATCHING
         PATTERN "*.md")

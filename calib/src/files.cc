@@ -195,6 +195,13 @@ json CalibrationDocument(const CalibrationFile& r) {
   if (r.predicted_stddev) {
     doc["predicted_stddev"] = StddevToJson(*r.predicted_stddev, s.calibration.kinematics.model);
   }
+  if (r.target == CalibrationFile::Target::kScene) {
+    doc["target"] = "scene";
+    doc["camera_from_world"] = nullptr;
+    doc["initial"]["camera_from_world"] = nullptr;
+    doc["stddev"].erase("camera_from_world");
+    doc["scene"] = r.scene.is_object() ? r.scene : json::object();
+  }
   return doc;
 }
 
@@ -318,6 +325,20 @@ Result<Session> ReadSession(const fs::path& session_json) {
     }
     s.views.push_back(std::move(*v));
   }
+  if (j.contains("target")) {
+    if (j["target"] != "chart" && j["target"] != "scene") {
+      return json_io::Invalid(root + ".target", "\"chart\" or \"scene\"", j["target"]);
+    }
+    if (j["target"] == "scene") s.target = Session::Target::kScene;
+  }
+  for (size_t i = 0; i < s.views.size() && s.target == Session::Target::kScene; ++i) {
+    const SessionView& v = s.views[i];
+    if (v.image.empty() || v.pose_form == SessionView::PoseForm::kRigid) {
+      return MakeError(ErrorCode::kParse, At(root + ".views", i) +
+                                              ": a scene's view needs an image and its pan and "
+                                              "tilt (steps or degrees)");
+    }
+  }
   return s;
 }
 
@@ -356,6 +377,7 @@ Status WriteSession(const Session& s, const fs::path& session_json) {
               {"image_size", {s.image_size.width, s.image_size.height}},
               {"frames_per_view", s.frames_per_view},
               {"views", views}};
+  if (s.target == Session::Target::kScene) doc["target"] = "scene";
   if (s.pan_step_deg == s.tilt_step_deg) {
     doc["step_deg"] = s.pan_step_deg;
   } else {
@@ -409,6 +431,11 @@ Result<View> BuildView(const Session& session, size_t k, const fs::path& folder,
 
 Result<Problem> BuildProblem(const Session& session, const fs::path& folder,
                              const ChartFinder& find, std::int64_t max_image_pixels) {
+  if (session.target == Session::Target::kScene) {
+    return MakeError(ErrorCode::kInvalidArgument,
+                     "a scene's session has no chart to solve for: solve it as a scene "
+                     "(pthead-calibrate solve takes either)");
+  }
   // Views are independent: detect them on all cores. A view of measured
   // points is built where it is, not on a thread (that costs more than it).
   std::vector<std::future<Result<View>>> views;
@@ -467,8 +494,9 @@ Status RigidSigmasFromJson(const json& j, const std::string& where, Eigen::Vecto
 }
 
 // The intrinsics, camera_from_robot and camera_from_world members of `j`:
-// the solution's, or the initial estimate's.
-Status CalibrationFromJson(const json& j, const std::string& where, Calibration* c) {
+// the solution's, or the initial estimate's. Without a `world` (a scene's
+// calibration), camera_from_world is null, and the identity.
+Status CalibrationFromJson(const json& j, const std::string& where, bool world, Calibration* c) {
   auto intrinsics = json_io::Member(j, "intrinsics", where);
   if (!intrinsics) return intrinsics.error();
   auto k = json_io::IntrinsicsFromJson(**intrinsics, where + ".intrinsics");
@@ -478,6 +506,14 @@ Status CalibrationFromJson(const json& j, const std::string& where, Calibration*
                           std::pair{"camera_from_world", &c->camera_from_world}}) {
     auto m = json_io::Member(j, key, where);
     if (!m) return m.error();
+    if (out == &c->camera_from_world && !world) {
+      if (!(*m)->is_null()) {
+        return json_io::Invalid(where + "." + key, "null (a scene's calibration has no world)",
+                                **m);
+      }
+      *out = Rigid{};
+      continue;
+    }
     auto T = json_io::RigidFromJson(**m, where + "." + key);
     if (!T) return T.error();
     *out = *T;
@@ -660,6 +696,18 @@ Status ReadCalibrationHeader(const json& j, const std::string& root, Calibration
     }
     r->halves = h;
   }
+  if (j.contains("target")) {
+    if (j["target"] != "chart" && j["target"] != "scene") {
+      return json_io::Invalid(root + ".target", "\"chart\" or \"scene\"", j["target"]);
+    }
+    if (j["target"] == "scene") {
+      r->target = CalibrationFile::Target::kScene;
+      auto scene = json_io::Member(j, "scene", root);
+      if (!scene) return scene.error();
+      if (!(*scene)->is_object()) return json_io::Invalid(root + ".scene", "an object", **scene);
+      r->scene = **scene;
+    }
+  }
   if (j.contains("predicted_stddev") && !j["predicted_stddev"].is_null()) {
     Uncertainty predicted;
     if (auto st = StddevFromJson(j["predicted_stddev"], root + ".predicted_stddev", &predicted);
@@ -678,8 +726,9 @@ Status ReadCalibrationHeader(const json& j, const std::string& root, Calibration
 
 // The calibration itself (intrinsics, transforms, kinematics) and rms_px,
 // with the principal point within an image's size of the image.
-Status ReadCalibrationCore(const json& j, const std::string& root, ImageSize size, Solution* s) {
-  if (auto st = CalibrationFromJson(j, root, &s->calibration); !st) return st;
+Status ReadCalibrationCore(const json& j, const std::string& root, ImageSize size, bool world,
+                           Solution* s) {
+  if (auto st = CalibrationFromJson(j, root, world, &s->calibration); !st) return st;
   if (j.contains("kinematics")) {  // absent: the ideal kinematics, as before the axes model
     auto k = json_io::KinematicsFromJson(j["kinematics"], root + ".kinematics");
     if (!k) return k.error();
@@ -737,12 +786,12 @@ Status ReadCalibrationReport(const json& j, const std::string& root, Solution* s
 
 // initial and solver; then the image noise of a file from before solver
 // had it (the residuals' RMS per coordinate).
-Status ReadCalibrationSolve(const json& j, const std::string& root, Solution* s) {
+Status ReadCalibrationSolve(const json& j, const std::string& root, bool world, Solution* s) {
   if (j.contains("initial")) {
     const json& in = j["initial"];
     const std::string w = root + ".initial";
     if (!in.is_object()) return json_io::Invalid(w, "an object", in);
-    if (auto st = CalibrationFromJson(in, w, &s->initial); !st) return st;
+    if (auto st = CalibrationFromJson(in, w, world, &s->initial); !st) return st;
     if (auto st = json_io::OptionalNumber(in, "rms_px", w, 0, 1e12, &s->report.initial_rms_px);
         !st) {
       return st;
@@ -823,9 +872,10 @@ Result<CalibrationFile> CalibrationFromDocument(const json& j, std::string_view 
   CalibrationFile r;
   Solution& s = r.solution;
   if (Status st = ReadCalibrationHeader(j, root, &r); !st) return st.error();
-  if (Status st = ReadCalibrationCore(j, root, r.image_size, &s); !st) return st.error();
+  const bool world = r.target == CalibrationFile::Target::kChart;
+  if (Status st = ReadCalibrationCore(j, root, r.image_size, world, &s); !st) return st.error();
   if (Status st = ReadCalibrationReport(j, root, &s); !st) return st.error();
-  if (Status st = ReadCalibrationSolve(j, root, &s); !st) return st.error();
+  if (Status st = ReadCalibrationSolve(j, root, world, &s); !st) return st.error();
   if (Status st = ReadCalibrationViews(j, root, &s); !st) return st.error();
   return r;
 }

@@ -57,7 +57,9 @@ Quality AssessQuality(const Solution& solution, ImageSize size, const QualityOpt
     for (size_t k = 0; k < 5; ++k) {
       const Eigen::Vector2d xy = Unproject(c.intrinsics, pixels[k]);
       const Eigen::Vector3d ray(xy.x(), xy.y(), 1.0);
-      q.at_chart_px[k] = ProjectionSigmaPx(model, moved, straight, q.chart_distance_m * ray);
+      if (q.chart_distance_m > 0) {  // none for a scene's calibration
+        q.at_chart_px[k] = ProjectionSigmaPx(model, moved, straight, q.chart_distance_m * ray);
+      }
       q.at_range_px[k] = ProjectionSigmaPx(model, moved, straight, o.range_m * ray);
     }
     // Pointing: a point on the optical axis at range_m, imaged at (u0, v0)
@@ -172,16 +174,19 @@ nlohmann::json ToJson(const Quality& q) {
   auto five = [](const std::array<double, 5>& a) {
     return nlohmann::json{{"centre", a[0]}, {"corners", {a[1], a[2], a[3], a[4]}}};
   };
-  return {{"verdict", q.verdict},
-          {"reasons", q.reasons},
-          {"range_m", q.range_m},
-          {"chart_distance_m", q.chart_distance_m},
-          {"projection_px_at_chart", five(q.at_chart_px)},
-          {"projection_px_at_range", five(q.at_range_px)},
-          {"pointing_deg", q.pointing_deg},
-          {"pan_deg", {q.pan_min_deg, q.pan_max_deg}},
-          {"tilt_deg", {q.tilt_min_deg, q.tilt_max_deg}},
-          {"undetermined", q.undetermined}};
+  nlohmann::json j = {{"verdict", q.verdict},
+                      {"reasons", q.reasons},
+                      {"range_m", q.range_m},
+                      {"projection_px_at_range", five(q.at_range_px)},
+                      {"pointing_deg", q.pointing_deg},
+                      {"pan_deg", {q.pan_min_deg, q.pan_max_deg}},
+                      {"tilt_deg", {q.tilt_min_deg, q.tilt_max_deg}},
+                      {"undetermined", q.undetermined}};
+  if (q.chart_distance_m > 0) {  // a chart's calibration
+    j["chart_distance_m"] = q.chart_distance_m;
+    j["projection_px_at_chart"] = five(q.at_chart_px);
+  }
+  return j;
 }
 
 QualityOptions QualityOptionsOf(const nlohmann::json& q, bool* has_spans) {

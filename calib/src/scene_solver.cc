@@ -229,8 +229,9 @@ void AddResiduals(const SceneProblem& p, const SceneSolveOptions& o, Blocks& b,
   }
 }
 
-// The RMS of the pixel residuals the loss took as inliers (within 3 huber).
-double InlierRms(ceres::Problem& problem, const Blocks& b, double huber_px) {
+// The RMS of the pixel residuals the loss took as inliers (within 3
+// huber), and how many they are.
+double InlierRms(ceres::Problem& problem, const Blocks& b, double huber_px, int* inliers) {
   ceres::Problem::EvaluateOptions evaluate;
   evaluate.apply_loss_function = false;
   evaluate.residual_blocks = b.pixels;
@@ -244,12 +245,49 @@ double InlierRms(ceres::Problem& problem, const Blocks& b, double huber_px) {
     ss += r2;
     ++n;
   }
+  *inliers = n;
   return n > 0 ? std::sqrt(ss / n) : 0;
+}
+
+Eigen::Matrix3d Hat(const Eigen::Vector3d& v) {
+  Eigen::Matrix3d m;
+  m << 0, -v.z(), v.y(), v.z(), 0, -v.x(), -v.y(), v.x(), 0;
+  return m;
+}
+
+// SO(3)'s right Jacobian: Exp(a + d) = Exp(a) Exp(Jr(a) d) to first order.
+Eigen::Matrix3d RightJacobian(const Eigen::Vector3d& a) {
+  const double theta = a.norm();
+  const Eigen::Matrix3d K = Hat(a);
+  if (theta < 1e-8) return Eigen::Matrix3d::Identity() - 0.5 * K;
+  return Eigen::Matrix3d::Identity() - (1 - std::cos(theta)) / (theta * theta) * K +
+         (theta - std::sin(theta)) / (theta * theta * theta) * K * K;
+}
+
+// The covariance of the solver's first 9 camera coordinates (k, the
+// rotation vector, the direction's tangent) in the chart solver's: the
+// rotation as R Exp(r), and the translation t = -R L d moved by both:
+// dt = R [L d]x dr - R L P dd, P the sphere's tangent basis at d.
+Covariance InChartCoordinates(const Eigen::MatrixXd& cov, const Blocks& b, double offset_m) {
+  Eigen::Matrix<double, 10, 9> M = Eigen::Matrix<double, 10, 9>::Zero();
+  M.topLeftCorner<4, 4>().setIdentity();
+  const Eigen::Matrix3d Jr = RightJacobian(b.rotation);
+  M.block<3, 3>(4, 4) = Jr;
+  const Eigen::Matrix3d R = RotationFromVector(b.rotation);
+  const Eigen::Vector3d v = offset_m * b.direction;
+  Eigen::Matrix<double, 3, 2, Eigen::RowMajor> P;
+  ceres::SphereManifold<3>().PlusJacobian(b.direction.data(), P.data());
+  M.block<3, 3>(7, 4) = R * Hat(v) * Jr;
+  M.block<3, 2>(7, 7) = -offset_m * R * P;
+  return {{"ku", "kv", "u0", "v0", "camera_from_robot.rx", "camera_from_robot.ry",
+           "camera_from_robot.rz", "camera_from_robot.tx", "camera_from_robot.ty",
+           "camera_from_robot.tz"},
+          M * cov.topLeftCorner<9, 9>() * M.transpose()};
 }
 
 // The sigmas into *out: the camera blocks first (k, the rotation, the
 // direction's two tangent dimensions, the corrections), then the points.
-void Sigmas(ceres::Problem& problem, Blocks& b, SceneSolution* out) {
+void Sigmas(ceres::Problem& problem, Blocks& b, double offset_m, SceneSolution* out) {
   std::vector<double*> blocks = {b.k.data(), b.rotation.data(), b.direction.data()};
   for (auto& c : b.corrections) {
     if (problem.HasParameterBlock(c.data())) blocks.push_back(c.data());
@@ -268,8 +306,10 @@ void Sigmas(ceres::Problem& problem, Blocks& b, SceneSolution* out) {
   const double sigma_px = std::max(out->rms_px / std::sqrt(2.0), 1e-6);
   const Eigen::MatrixXd cov =
       CameraCovariance(jacobian, camera, 2 * static_cast<int>(b.pixels.size()), sigma_px);
-  for (int i = 0; i < 4; ++i) out->sigma_intrinsics[static_cast<size_t>(i)] = std::sqrt(cov(i, i));
-  for (int i = 0; i < 3; ++i) out->sigma_rotation_deg(i) = RadToDeg(std::sqrt(cov(4 + i, 4 + i)));
+  out->covariance = InChartCoordinates(cov, b, offset_m);
+  const Eigen::MatrixXd& c = out->covariance.matrix;
+  for (int i = 0; i < 4; ++i) out->sigma_intrinsics[static_cast<size_t>(i)] = std::sqrt(c(i, i));
+  for (int i = 0; i < 3; ++i) out->sigma_rotation_deg(i) = RadToDeg(std::sqrt(c(4 + i, 4 + i)));
 }
 
 }  // namespace
@@ -290,6 +330,7 @@ Result<SceneSolution> SolveScene(const SceneProblem& p, const SceneSolveOptions&
   options.max_num_iterations = o.max_iterations;
   options.num_threads = 2;
   options.function_tolerance = 1e-10;
+  options.logging_type = ceres::SILENT;
   ceres::Solver::Summary summary;
   ceres::Solve(options, &problem, &summary);
   if (!summary.IsSolutionUsable()) {
@@ -308,8 +349,9 @@ Result<SceneSolution> SolveScene(const SceneProblem& p, const SceneSolveOptions&
   out.points = static_cast<int>(b.points.size());
   out.iterations = static_cast<int>(summary.iterations.size());
   out.termination = summary.message;
-  out.rms_px = InlierRms(problem, b, o.huber_px);
-  Sigmas(problem, b, &out);
+  out.solve_time_s = summary.total_time_in_seconds;
+  out.rms_px = InlierRms(problem, b, o.huber_px, &out.inliers);
+  Sigmas(problem, b, o.offset_m, &out);
   return out;
 }
 

@@ -83,7 +83,8 @@ Status ReadPanTilt(const json& p, const std::string& w, PanTiltConfig* c) {
   if (auto st = json_io::OnlyKnownMembers(
           p, w,
           {"driver", "device", "baud", "unit_id", "reply_timeout_ms", "profile_timeout_ms",
-           "reset_timeout_ms", "move_timeout_ms", "speed_deg_s", "accel_deg_s2", "hold_power"});
+           "reset_timeout_ms", "move_timeout_ms", "speed_deg_s", "accel_deg_s2", "hold_power",
+           "encoder_sigma_steps"});
       !st) {
     return st;
   }
@@ -113,6 +114,11 @@ Status ReadPanTilt(const json& p, const std::string& w, PanTiltConfig* c) {
       if (auto st = json_io::OptionalNumber(p, key, w, 0.01, hi, &v); !st) return st.error();
       *out = v;
     }
+  }
+  if (auto st =
+          json_io::OptionalNumber(p, "encoder_sigma_steps", w, 0.01, 1000, &c->encoder_sigma_steps);
+      !st) {
+    return st.error();
   }
   if (Status st = json_io::OptionalNamed(p, "hold_power", w, drivers::kHoldSettingNames,
                                          &c->serial.hold_power);
@@ -279,7 +285,29 @@ Status ReadSequence(const json& q, const std::string& w, SequenceConfig* c) {
 }
 
 Status ReadCalibration(const json& k, const std::string& w, CalibrationConfig* c) {
-  if (auto st = json_io::OnlyKnownMembers(k, w, {"kinematics"}); !st) return st;
+  if (auto st = json_io::OnlyKnownMembers(k, w, {"kinematics", "scene"}); !st) return st;
+  if (k.contains("scene")) {
+    const json& scene = k["scene"];
+    const std::string sw = w + ".scene";
+    if (!scene.is_object()) return json_io::Invalid(sw, "an object", scene);
+    if (auto st = json_io::OnlyKnownMembers(scene, sw, {"focal_px", "offset_m"}); !st) return st;
+    if (scene.contains("focal_px")) {
+      double f = 0;
+      if (auto st = json_io::OptionalNumber(scene, "focal_px", sw, 1, 1e6, &f); !st) return st;
+      c->scene_focal_px = f;
+    }
+    if (scene.contains("offset_m")) {
+      auto v = json_io::Vector3(scene["offset_m"], sw + ".offset_m");
+      if (!v) return v.error();
+      if (!(v->norm() > 1e-4 && v->norm() < 1)) {
+        return json_io::Invalid(sw + ".offset_m",
+                                "[x, y, z] metres, the camera's centre in the robot frame, "
+                                "0.1 mm to 1 m from where the axes cross",
+                                scene["offset_m"]);
+      }
+      c->scene_offset_m = *v;
+    }
+  }
   std::string name(calib::ToString(c->kinematics));
   if (auto st = OptionalString(k, "kinematics", w, &name); !st) return st.error();
   auto model = calib::ParseKinematicsModel(name);

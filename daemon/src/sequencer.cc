@@ -5,11 +5,13 @@
 #include <cstdio>
 #include <future>
 #include <numeric>
+#include <opencv2/imgproc.hpp>
 #include <thread>
 
 #include "pthead/calib/compare.h"
 #include "pthead/calib/detect.h"
 #include "pthead/calib/images.h"
+#include "pthead/calib/kinematics.h"
 #include "pthead/daemon/planner.h"
 #include "pthead/daemon/threads.h"
 #include "pthead/image/codec.h"
@@ -87,6 +89,16 @@ ReportOutcome WriteReport(const report::Report& r, const fs::path& partial,
   return {folder / "report" / "index.html", {}};
 }
 
+// The mean of a view's frames, in the first's type.
+cv::Mat MeanImage(const std::vector<cv::Mat>& images) {
+  if (images.size() == 1) return images[0];
+  cv::Mat sum = cv::Mat::zeros(images[0].size(), CV_64FC(images[0].channels()));
+  for (const cv::Mat& image : images) cv::accumulate(image, sum);
+  cv::Mat mean;
+  sum.convertTo(mean, images[0].type(), 1.0 / static_cast<double>(images.size()));
+  return mean;
+}
+
 }  // namespace
 
 struct Sequencer::Captured {
@@ -94,7 +106,8 @@ struct Sequencer::Captured {
   std::vector<cv::Mat> images;
   std::vector<std::future<Result<std::string>>> pngs;  // images[k] encoded
   std::vector<std::future<Result<std::vector<Eigen::Vector2d>>>> detections;
-  std::vector<double> vision_settles_ms;  // of the views after a move
+  std::vector<std::future<Result<calib::ViewFeatures>>> features;  // a scene's
+  std::vector<double> vision_settles_ms;                           // of the views after a move
 };
 
 class Sequencer::StageCounter {
@@ -243,6 +256,13 @@ Status Sequencer::CaptureViews(const Lease& lease, Steps here, const Shots& shot
       LowerThisThreadsPriority();
       return image::EncodePng(image);
     }));
+    if (!shots.chart) {
+      out.features.push_back(std::async(std::launch::async, [images = std::move(images)] {
+        LowerThisThreadsPriority();
+        return calib::DetectFeatures(MeanImage(images), calib::FeatureOptions{});
+      }));
+      continue;
+    }
     out.detections.push_back(
         std::async(std::launch::async, [images = std::move(images), c = chart_] {
           LowerThisThreadsPriority();
@@ -252,6 +272,7 @@ Status Sequencer::CaptureViews(const Lease& lease, Steps here, const Shots& shot
   // The return overlaps with the detection and what follows it.
   stages.Report(then);
   if (Status s = returner.Begin(); !s) return s;
+  if (!shots.chart) return stages.Check(then);
   if (Status s = Detected(out, shots.min_margin_px); !s) return s;
   return stages.Check(then);
 }
@@ -470,9 +491,13 @@ Result<SequenceResult> Sequencer::Run(const Lease& lease, const SequenceSpec& sp
     out.vision_settle_ms =
         std::accumulate(ms.begin(), ms.end(), 0.0) / static_cast<double>(ms.size());
   }
+  return MakeCurrent(returner, stages, t0, std::move(out));
+}
 
+Result<SequenceResult> Sequencer::MakeCurrent(Returner& returner, StageCounter& stages,
+                                              std::chrono::steady_clock::time_point t0,
+                                              SequenceResult out) {
   const double processed = returner.SecondsSinceBegin();
-
   // The calibration becomes current only once the whole run has succeeded.
   stages.Report("returning to the start");
   if (Status s = returner.Arrived(); !s) return returner.Fail(s.error());
@@ -572,6 +597,119 @@ Result<VerifyResult> Sequencer::Verify(const Lease& lease, const VerifySpec& spe
   if (Status s = returner.Arrived(); !s) return returner.Fail(s.error());
   out.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   return out;
+}
+
+Result<std::vector<Steps>> Sequencer::SceneTargets(const SceneSpec& spec,
+                                                   const Steps& start) const {
+  std::vector<Steps> targets;
+  for (int r = 0; r < spec.rows; ++r) {
+    for (int i = 0; i < spec.cols; ++i) {
+      const int c = r % 2 == 0 ? i : spec.cols - 1 - i;  // each row the other way
+      auto along = [](int k, int n, double span) {
+        return n > 1 ? span * (2.0 * k / (n - 1) - 1) : 0.0;
+      };
+      const Steps d = head_.StepsFromDegrees(along(c, spec.cols, spec.span_pan_deg),
+                                             along(r, spec.rows, spec.span_tilt_deg));
+      const Steps target{start.pan + d.pan, start.tilt + d.tilt};
+      if (Status s = head_.CheckLimits(target); !s) {
+        return s.error().With(
+            "view " + std::to_string(targets.size()) + " of the scene's grid, " + "+-" +
+            json_io::NumberText(spec.span_pan_deg) + " deg of pan and +-" +
+            json_io::NumberText(spec.span_tilt_deg) +
+            " deg of tilt around where the head is: narrow span_deg, or move the head "
+            "nearer the middle of its range");
+      }
+      targets.push_back(target);
+    }
+  }
+  return targets;
+}
+
+calib::CalibrationFile Sequencer::SceneCalibration(const Lease& lease, const SceneSpec& spec,
+                                                   const calib::SceneCalibration& scene,
+                                                   const std::vector<calib::PanTilt>& angles) {
+  calib::CalibrationFile c;
+  calib::Solution solution = calib::SolutionOfScene(scene, angles);
+  if (auto reported = head_.Lens(lease); reported) {
+    for (const drivers::LensSetting& l : *reported) c.lens[l.what] = l.value;
+  } else {
+    solution.report.warnings.push_back("the lens could not be read (" + reported.error().message +
+                                       "): the calibration records no camera.lens");
+  }
+  c.created = pthead::NowIso8601();
+  c.frames_per_view = spec.frames_per_view;
+  c.target = calib::CalibrationFile::Target::kScene;
+  c.scene = calib::ToJson(scene);
+  c.scene["offset_from"] = spec.offset_from;
+  c.scene["grid"] = {spec.cols, spec.rows};
+  c.scene["span_deg"] = {spec.span_pan_deg, spec.span_tilt_deg};
+  c.solution = std::move(solution);
+  return c;
+}
+
+Result<SequenceResult> Sequencer::RunScene(const Lease& lease, const SceneSpec& spec,
+                                           const OnProgress& progress,
+                                           const std::atomic<bool>& cancel,
+                                           const std::atomic<bool>& stay) {
+  const auto t0 = std::chrono::steady_clock::now();
+  auto start = head_.Position(lease);
+  if (!start) return start.error().With("reading the start position");
+  auto targets = SceneTargets(spec, *start);
+  if (!targets) return targets.error();
+  const int views = static_cast<int>(targets->size());
+  StageCounter stages(progress, VerifyStages(views), cancel);
+  Captured captured;
+  captured.session.target = calib::Session::Target::kScene;
+  const calib::Session& session = captured.session;
+  Returner returner(head_, lease, *start, stay);
+  const Shots shots{*targets, spec, 0, false};
+  const std::string solving = "finding the scene's features and solving";
+  if (Status s = CaptureViews(lease, *start, shots, stages, solving, returner, captured); !s) {
+    for (auto& f : captured.features) f.wait();
+    return returner.Fail(s.error());
+  }
+  // Every detection is waited for, even after a failure: none outlives the run.
+  std::vector<calib::ViewFeatures> features;
+  Status found;
+  for (size_t k = 0; k < captured.features.size(); ++k) {
+    auto f = captured.features[k].get();
+    if (!found) continue;
+    if (!f) {
+      found = f.error().With("finding the features of view " + std::to_string(k));
+      continue;
+    }
+    found = calib::CheckSceneFeatures(*f, static_cast<int>(k), session.image_size, spec.scene);
+    features.push_back(std::move(*f));
+  }
+  if (!found) return returner.Fail(found.error());
+  std::vector<calib::PanTilt> angles;
+  for (const calib::SessionView& v : session.views) angles.push_back(*calib::PanTiltOf(session, v));
+  calib::SceneOptions options = spec.scene;
+  if (spec.principal_at_centre) {
+    options.solve.start.u0 = session.image_size.width / 2.0;
+    options.solve.start.v0 = session.image_size.height / 2.0;
+  }
+  auto scene = calib::CalibrateScene(features, angles, session.image_size, options);
+  if (!scene) return returner.Fail(scene.error());
+  if (Status s = stages.Next("saving the session"); !s) return returner.Fail(s.error());
+  auto pngs = Encoded(captured.pngs);
+  if (!pngs) return returner.Fail(pngs.error());
+  SequenceResult out;
+  out.calibration = SceneCalibration(lease, spec, *scene, angles);
+  out.calibration.image_size = session.image_size;
+  out.calibration.quality = calib::ToJson(
+      calib::AssessQuality(out.calibration.solution, session.image_size, spec.quality));
+  out.report.error = "a scene calibration has no report yet";
+  Status kept;
+  auto folder =
+      store_.SaveSession(session, *pngs, {}, [&](const fs::path& partial, const fs::path& named) {
+        out.calibration.session = fs::relative(named, store_.dir()).string();
+        kept = calib::WriteCalibration(out.calibration, partial / "calibration.json");
+      });
+  if (!folder) return returner.Fail(folder.error());
+  if (!kept) return returner.Fail(kept.error().With("keeping the calibration in its session"));
+  out.session = *folder;
+  return MakeCurrent(returner, stages, t0, std::move(out));
 }
 
 }  // namespace pthead::daemon

@@ -551,8 +551,16 @@ Result<SequenceSpec> Service::CalibrateSpec(const json& params, bool planned) co
 }
 
 void Service::Calibrate(const json& params, const std::shared_ptr<Client>&, Done done) {
-  if (Status s = OnlyKnown(params, {"motions", "method", "model", "kinematics", "settle_ms",
-                                    "frames_per_view", "views", "max_seconds", "objective"});
+  if (params.contains("target")) {
+    if (params["target"] == "scene") return CalibrateScene(params, std::move(done));
+    if (params["target"] != "chart") {
+      return done(BadParams("target must be \"chart\" (the default) or \"scene\", got " +
+                            params["target"].dump()));
+    }
+  }
+  if (Status s =
+          OnlyKnown(params, {"target", "motions", "method", "model", "kinematics", "settle_ms",
+                             "frames_per_view", "views", "max_seconds", "objective"});
       !s) {
     return done(s.error());
   }
@@ -566,7 +574,7 @@ void Service::Calibrate(const json& params, const std::shared_ptr<Client>&, Done
   if (planned) {
     PlanSpec plan = PlanFor(spec);
     if (Status s = ReadPlanParams(params, &plan); !s) return done(s.error());
-    const bool estimate = CurrentCalibration("").ok();
+    const bool estimate = CurrentChartCalibration("").ok();
     const int stages = (estimate ? 0 : SequenceStages(3)) + 1 + SequenceStages(plan.views);
     StartJob(
         "calibrate", stages,
@@ -643,7 +651,7 @@ void Service::Verify(const json& params, const std::shared_ptr<Client>&, Done do
     }
     spec.tolerance = **tolerance;
   }
-  auto calibration = CurrentCalibration("to verify");
+  auto calibration = CurrentChartCalibration("to verify");
   if (!calibration) return done(calibration.error());
   spec.frames_per_view = calibration->frames_per_view;
   StartJob(
@@ -842,8 +850,15 @@ void Service::Point(const json& params, const std::shared_ptr<Client>&, Done don
     if (!world) return done(world.error());
     target.world = Eigen::Vector3d((*world)(0), (*world)(1), (*world)(2));
   }
-  auto calibration = CurrentCalibration("to point with");
+  auto calibration = target.world ? CurrentChartCalibration("to point at a world point with")
+                                  : CurrentCalibration("to point with");
   if (!calibration) return done(calibration.error());
+  // A scene's calibration has no chart plane: a pixel without a depth is
+  // aimed at as far as a depth may be (1000 km: at infinity, to 1e-7 rad).
+  if (calibration->target == calib::CalibrationFile::Target::kScene && target.pixel &&
+      !target.depth_m) {
+    target.depth_m = kMaxDepthM;
+  }
   if (const calib::ImageSize size = calibration->image_size;
       target.pixel && (target.pixel->x() < 0 || target.pixel->x() > size.width ||
                        target.pixel->y() < 0 || target.pixel->y() > size.height)) {

@@ -170,7 +170,7 @@ Result<json> Service::PlannedWork(const Lease& lease, const Job& job,
                                   const Sequencer::OnProgress& progress, const PlanSpec& plan,
                                   const std::optional<SequenceSpec>& run) {
   Sequencer sequencer(*head_, store_, config_.chart);
-  auto estimate = CurrentCalibration("");
+  auto estimate = CurrentChartCalibration("");
   const bool first = !estimate;
   const int paper_views = static_cast<int>(SequenceConfig().motions.size()) + 1;
   const int before = first ? SequenceStages(paper_views) : 0;
@@ -260,7 +260,7 @@ void Service::CalibrationPlan(const json& params, const std::shared_ptr<Client>&
   }
   PlanSpec plan = PlanFor(spec);
   if (Status s = ReadPlanParams(params, &plan); !s) return done(s.error());
-  auto estimate = CurrentCalibration("");
+  auto estimate = CurrentChartCalibration("");
   if (!estimate) {
     // The answer waits for the paper's sequence, run as a job.
     StartJob(

@@ -1281,6 +1281,102 @@ TEST_F(DaemonTest, TheShippedSerialSimConfigCalibratesThroughTheSerialDriver) {
   ExpectGroundTruth(done["result"]);
 }
 
+// The shipped config/sim-scene-{near,far}.json are config/sim-head.json (the
+// truth) with the scene in view and the drawings' start for the solve.
+TEST_F(DaemonTest, TheShippedSceneConfigsAreTheSimulatedHeadInASceneWithItsDrawings) {
+  std::ifstream head_in(PTHEAD_SOURCE_DIR "/config/sim-head.json");
+  const json head = json::parse(head_in);
+  for (const char* kind : {"near", "far"}) {
+    std::ifstream in(std::string(PTHEAD_SOURCE_DIR "/config/sim-scene-") + kind + ".json");
+    json config = json::parse(in);
+    EXPECT_EQ(config["sim"]["scene"]["surroundings"], kind);
+    EXPECT_TRUE(config["calibration"]["scene"].contains("focal_px")) << kind;
+    EXPECT_TRUE(config["calibration"]["scene"].contains("offset_m")) << kind;
+    config["sim"].erase("scene");
+    config.erase("calibration");
+    EXPECT_EQ(config, head) << kind;
+  }
+}
+
+// calibrate {"target": "scene"}: no chart in view, the head calibrates on
+// its surroundings from the config's drawings; the result is a calibration
+// with no world frame that point aims with at a pixel, not a world point,
+// and that verify and planning do not take for a chart's.
+TEST_F(DaemonTest, CalibratesOnTheSceneItSeesWithoutAChart) {
+  json config = Config();
+  config["sim"]["image_size"] = {640, 480};
+  config["sim"]["intrinsics"] = {{"ku", 700}, {"kv", 700}, {"u0", 320}, {"v0", 240}};
+  config["sim"]["render"]["supersampling"] = 2;
+  config["sim"]["scene"] = {{"surroundings", "near"}, {"seed", 4}};
+  config["calibration"]["scene"] = {{"focal_px", 690}, {"offset_m", {0.0, -0.05, 0.03}}};
+  TestDaemon daemon(dir_, config);
+  RpcClient client(daemon.socket());
+  Result(client, "subscribe", {{"topics", {"job"}}});
+  // Refused before the head moves.
+  const std::pair<json, std::string> bad[] = {
+      {{{"target", "wall"}}, "target must be \"chart\" (the default) or \"scene\""},
+      {{{"target", "scene"}, {"grid", {1, 5}}}, "grid must be [pan, tilt]"},
+      {{{"target", "scene"}, {"span_deg", {20}}}, "span_deg must be [pan, tilt]"},
+      {{{"target", "scene"}, {"model", "opencv5"}}, "model must be \"pinhole\""},
+      {{{"target", "scene"}, {"motions", "planned"}}, "unknown parameter \"motions\""}};
+  for (const auto& [params, words] : bad) {
+    const json r = client.Call("calibrate", params);
+    ASSERT_TRUE(r.contains("error")) << r.dump();
+    EXPECT_EQ(r["error"]["code"], protocol::kInvalidParams) << r.dump();
+    EXPECT_NE(r["error"]["message"].get<std::string>().find(words), std::string::npos) << r.dump();
+  }
+  // A span beyond the unit's limits fails in the job, naming the fix.
+  const json wide = RunJob(client, {{"target", "scene"}, {"span_deg", {20, 80}}});
+  EXPECT_EQ(wide["state"], "failed") << wide.dump();
+  EXPECT_NE(wide.dump().find("narrow span_deg"), std::string::npos) << wide.dump();
+
+  const json done = RunJob(client, {{"target", "scene"}, {"grid", {4, 4}}, {"span_deg", {12, 12}}});
+  ASSERT_EQ(done["state"], "done") << done.dump(2) << daemon.Log();
+  const json& c = done["result"];
+  EXPECT_EQ(c["target"], "scene");
+  EXPECT_TRUE(c["camera_from_world"].is_null());
+  EXPECT_NEAR(c["intrinsics"]["ku"].get<double>(), 700, 1.0);
+  EXPECT_NEAR(c["intrinsics"]["kv"].get<double>(), 700, 1.0);
+  EXPECT_NEAR(c["intrinsics"]["u0"].get<double>(), 320, 1.0);
+  EXPECT_NEAR(c["intrinsics"]["v0"].get<double>(), 240, 1.0);
+  EXPECT_GT(c["stddev"]["ku"].get<double>(), 0);
+  EXPECT_GT(c["solver"]["solve_time_s"].get<double>(), 0);
+  const json& scene = c["scene"];
+  EXPECT_EQ(scene["views"], 16);
+  EXPECT_GT(scene["tracks"].get<int>(), 500);
+  EXPECT_GT(scene["inlier_share"].get<double>(), 0.9);
+  EXPECT_NEAR(scene["offset_m"].get<double>(), std::hypot(0.05, 0.03), 1e-9);
+  EXPECT_EQ(scene["offset_from"], "the config (calibration.scene.offset_m)");
+  EXPECT_EQ(scene["grid"], json({4, 4}));
+  EXPECT_FALSE(c["quality"].contains("projection_px_at_chart")) << c["quality"].dump();
+  EXPECT_EQ(Result(client, "status")["pan_steps"], 0);  // back where it began
+
+  // point: a pixel at a depth or at infinity; not a world point.
+  const json aimed = Result(client, "point", {{"pixel", {500, 100}}});
+  // At infinity: the pixel's ray as far as a depth may be (1000 km).
+  EXPECT_GT(Eigen::Vector3d(aimed["target_base_m"][0], aimed["target_base_m"][1],
+                            aimed["target_base_m"][2])
+                .norm(),
+            9e5)
+      << aimed.dump();
+  EXPECT_LT(aimed["predicted_error_px"].get<double>(), 1.0) << aimed.dump();
+  EXPECT_TRUE(Result(client, "point", {{"pixel", {320, 240}}, {"depth_m", 2}}).is_object());
+  const json world = client.Call("point", {{"world", {0, 0, 1}}});
+  ASSERT_TRUE(world.contains("error")) << world.dump();
+  EXPECT_NE(world["error"]["message"].get<std::string>().find("the current one is a scene's"),
+            std::string::npos)
+      << world.dump();
+  EXPECT_EQ(ErrorCode(client, "verify"), protocol::kNotFound);
+  // Read back whole after a restart.
+  EXPECT_EQ(daemon.Terminate(), 0);
+  TestDaemon again(dir_, config);
+  RpcClient after(again.socket());
+  const json got = Result(after, "calibration.get");
+  EXPECT_EQ(got["target"], "scene");
+  EXPECT_EQ(got["scene"], scene);
+  EXPECT_EQ(got["intrinsics"], c["intrinsics"]);
+}
+
 // The unit loses its power in mid-session while the line stays up, in reset
 // mode RD: it keeps no position, so status says to home it and a move is
 // refused with the same words until a home; then a calibration is right.

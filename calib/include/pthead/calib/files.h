@@ -66,6 +66,11 @@ struct Session {
   // frames_per_view, 1 to kMaxFramesPerView; the image is the first of them).
   int frames_per_view = 1;
   std::vector<SessionView> views;
+  // What its views saw (session.json `target`): the chart, or (a scene
+  // calibration's) the scene around the head, each view an image at its
+  // pan-tilt angles and no points; `chart` is then the config's, unused.
+  enum class Target { kChart, kScene };
+  Target target = Target::kChart;
 };
 
 // The robot pose of a view per conventions.md's ideal kinematics (or as
@@ -116,6 +121,12 @@ struct CalibrationFile {
   // A planned calibration of 6 views or more: its halves compared
   // (`halves`, compare.h's HalvesToJson); null when they were not.
   nlohmann::json halves = nullptr;
+  // What it was calibrated on (`target`): a chart, or the scene the head
+  // sees (scene.h), which gives no camera_from_world (written null; the
+  // solution's is the identity then) and a `scene` member with its counts.
+  enum class Target { kChart, kScene };
+  Target target = Target::kChart;
+  nlohmann::json scene = nullptr;
 };
 
 Status WriteCalibration(const CalibrationFile& result, const std::filesystem::path& file);

@@ -28,6 +28,7 @@
 #include "pthead/calib/kinematics.h"
 #include "pthead/calib/problem.h"
 #include "pthead/calib/rigid.h"
+#include "pthead/calib/solver.h"
 #include "pthead/result.h"
 
 namespace pthead::calib {
@@ -65,7 +66,13 @@ struct SceneSolution {
   // vector (degrees).
   std::array<double, 4> sigma_intrinsics{};
   Eigen::Vector3d sigma_rotation_deg = Eigen::Vector3d::Zero();
+  // Their covariance, in the chart solver's coordinates (solver.h's
+  // Covariance): ku kv u0 v0, camera_from_robot.rx .ry .rz (R = R_estimate
+  // * Exp(r)) and .tx .ty .tz (the offset's direction, its length held).
+  Covariance covariance;
   int observations = 0, points = 0, iterations = 0;
+  int inliers = 0;  // observations within 3 huber_px
+  double solve_time_s = 0;
   std::string termination;
 };
 

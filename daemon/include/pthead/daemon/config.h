@@ -26,6 +26,9 @@ struct PanTiltConfig {
   // Applied to both axes at start-up when given; else the unit's own.
   std::optional<double> speed_deg_s;
   std::optional<double> accel_deg_s2;
+  // The encoders' one-sigma error, in steps: the prior of a scene
+  // calibration's per-view angle corrections.
+  double encoder_sigma_steps = 1;
 };
 
 // Software limits inside the unit's own, in degrees: [min, max].
@@ -71,6 +74,12 @@ struct CalibrationConfig {
   // the views say otherwise); "axes": the tilt axis' skew and offset
   // estimated too (conventions.md, docs/calibration.md).
   calib::KinematicsModel kinematics = calib::KinematicsModel::kIdeal;
+  // A scene calibration's start where no chart calibration is current
+  // (docs/config.md, `calibration.scene`): the lens' focal length in pixels
+  // and the camera's centre in the robot frame, from the drawings. The
+  // offset's length is held by the solve.
+  std::optional<double> scene_focal_px;
+  std::optional<Eigen::Vector3d> scene_offset_m;
 };
 
 struct ServerConfig {

@@ -11,6 +11,7 @@
 #pragma once
 
 #include <atomic>
+#include <chrono>
 #include <filesystem>
 #include <functional>
 #include <map>
@@ -20,6 +21,7 @@
 
 #include "pthead/calib/files.h"
 #include "pthead/calib/quality.h"
+#include "pthead/calib/scene.h"
 #include "pthead/calib/solver.h"
 #include "pthead/calib/verify.h"
 #include "pthead/daemon/head.h"
@@ -70,6 +72,20 @@ struct VerifySpec : CaptureSpec {
   explicit VerifySpec(const SequenceConfig& config) : CaptureSpec(config) {}
   int views = 4;
   double tolerance = calib::kDefaultVerifyTolerance;
+};
+
+// A scene calibration (calib/scene.h): a cols x rows grid of views over
+// +-span around where the head is, each reached from one side; the scene's
+// start (the current calibration's, or the config's) and where its
+// offset's length came from.
+struct SceneSpec : CaptureSpec {
+  explicit SceneSpec(const SequenceConfig& config) : CaptureSpec(config) {}
+  int cols = 5, rows = 5;
+  double span_pan_deg = 20, span_tilt_deg = 20;
+  calib::SceneOptions scene;
+  bool principal_at_centre = false;  // the start's (u0, v0): the first image's centre
+  std::string offset_from;
+  calib::QualityOptions quality;
 };
 
 struct Progress {
@@ -128,6 +144,15 @@ class Sequencer {
   Result<SequenceResult> Run(const Lease& lease, const SequenceSpec& spec,
                              const OnProgress& progress, const std::atomic<bool>& cancel,
                              const std::atomic<bool>& stay);
+  // Calibrates on the scene the head sees (calib/scene.h): moves over the
+  // spec's grid, captures each view (its frames averaged), finds its
+  // features while the head moves on, solves, saves the session and the
+  // calibration (`target` scene), and returns the head to where it started.
+  // The refusals of calib::CalibrateScene, and the same failures, cancel and
+  // stay as Run.
+  Result<SequenceResult> RunScene(const Lease& lease, const SceneSpec& spec,
+                                  const OnProgress& progress, const std::atomic<bool>& cancel,
+                                  const std::atomic<bool>& stay);
   // Checks `calibration` on new views (calib/verify.h): plans them, moves to
   // each, captures and detects, predicts, saves the session with its
   // verification.json, and returns the head to where it started. The same
@@ -153,6 +178,9 @@ class Sequencer {
     std::vector<drivers::Steps> targets;  // view 0 first
     const CaptureSpec& capture;
     double min_margin_px = 0;
+    // The chart's corners found in each view, or (a scene) its features
+    // found in the mean of its frames, left for the caller to wait for.
+    bool chart = true;
   };
   // From `here`, moves to each target in turn (none where the head already
   // is: the first view of a calibration, unless it is approached), waits for
@@ -180,6 +208,18 @@ class Sequencer {
     drivers::Frame frame;
     double ms = 0;
   };
+  // A run's end once its session is saved: back to the start, then `out`
+  // made the current calibration; its seconds counted from t0.
+  Result<SequenceResult> MakeCurrent(Returner& returner, StageCounter& stages,
+                                     std::chrono::steady_clock::time_point t0, SequenceResult out);
+  // A scene's grid around `start`, row by row, each row the other way
+  // from the one before; kLimit naming the view beyond the limits.
+  Result<std::vector<drivers::Steps>> SceneTargets(const SceneSpec& spec,
+                                                   const drivers::Steps& start) const;
+  // A scene's calibration from its solution, as Calibration does a chart's.
+  calib::CalibrationFile SceneCalibration(const Lease& lease, const SceneSpec& spec,
+                                          const calib::SceneCalibration& scene,
+                                          const std::vector<calib::PanTilt>& angles);
   // Verify's views: planned within the limits from the model, away from the
   // poses the calibration used, on whole steps.
   Result<std::vector<drivers::Steps>> PlanVerifyTargets(const VerifySpec& spec,

@@ -100,6 +100,9 @@ class Service {
   void Calibrate(const nlohmann::json& params, const std::shared_ptr<Client>&, Done done);
   // calibrate's sequence from its params and the config.
   Result<SequenceSpec> CalibrateSpec(const nlohmann::json& params, bool planned) const;
+  // calibrate {"target": "scene"} (service_scene.cc), and its spec.
+  void CalibrateScene(const nlohmann::json& params, Done done);
+  Result<SceneSpec> SceneCalibrateSpec(const nlohmann::json& params) const;
   void Verify(const nlohmann::json& params, const std::shared_ptr<Client>&, Done done);
   void JobGet(const nlohmann::json& params, const std::shared_ptr<Client>&, Done done);
   void JobCancel(const nlohmann::json& params, const std::shared_ptr<Client>&, Done done);
@@ -179,6 +182,9 @@ class Service {
   nlohmann::json JobJson(const Job& job) const;  // under jobs_mu_
   // The current calibration, parsed; kNotFound naming `purpose` without one.
   Result<calib::CalibrationFile> CurrentCalibration(const std::string& purpose) const;
+  // The same, kNotFound too when the current one is a scene's (no world
+  // frame): for what needs the chart's (verify, planning, a world point).
+  Result<calib::CalibrationFile> CurrentChartCalibration(const std::string& purpose) const;
   // calibration.list's answer, and the calibration params[key] names (a
   // kept session, or "current", the default).
   nlohmann::json KeptList() const;

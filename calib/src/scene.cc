@@ -1,0 +1,239 @@
+#include "pthead/calib/scene.h"
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <limits>
+
+#include "pthead/calib/kinematics.h"
+
+namespace pthead::calib {
+
+namespace {
+
+std::string Percent(double share) {
+  char text[32];
+  std::snprintf(text, sizeof text, "%.0f%%", 100 * share);
+  return text;
+}
+
+// The share of a 4 x 3 grid of cells over the image that hold a feature.
+double CellsShare(const ViewFeatures& f, ImageSize size) {
+  constexpr int kCols = 4, kRows = 3;
+  std::array<bool, kCols * kRows> hit{};
+  for (const Eigen::Vector2d& p : f.points) {
+    const int c = std::clamp(static_cast<int>(p.x() * kCols / size.width), 0, kCols - 1);
+    const int r = std::clamp(static_cast<int>(p.y() * kRows / size.height), 0, kRows - 1);
+    hit[static_cast<size_t>(r * kCols + c)] = true;
+  }
+  return static_cast<double>(std::count(hit.begin(), hit.end(), true)) / (kCols * kRows);
+}
+
+// Of (up to) 400 matches sampled evenly over the pairs, the share that
+// would pass the ratio test without the guide: the match nearer than
+// `ratio` times the second view's nearest other feature (its twin). A
+// repetitive texture's features all have twins: only the guide tells them
+// apart, and a guide off by a period matches them wrong.
+double DistinctShare(const std::vector<ViewFeatures>& views,
+                     const std::vector<std::pair<int, int>>& pairs,
+                     const std::vector<std::vector<FeatureMatch>>& matches, double ratio) {
+  size_t total = 0;
+  for (const auto& m : matches) total += m.size();
+  if (total == 0) return 0;
+  const size_t every = std::max<size_t>(1, total / 400);
+  size_t index = 0, sampled = 0, distinct = 0;
+  for (size_t p = 0; p < pairs.size(); ++p) {
+    const cv::Mat& da = views[static_cast<size_t>(pairs[p].first)].descriptors;
+    const cv::Mat& db = views[static_cast<size_t>(pairs[p].second)].descriptors;
+    for (const FeatureMatch& m : matches[p]) {
+      if (index++ % every != 0) continue;
+      const cv::Mat b = db.row(m.b);
+      const double d = cv::norm(da.row(m.a), b);
+      double twin = std::numeric_limits<double>::infinity();
+      for (int j = 0; j < db.rows; ++j) {
+        if (j != m.b) twin = std::min(twin, cv::norm(db.row(j), b));
+      }
+      ++sampled;
+      distinct += d < ratio * twin;
+    }
+  }
+  return static_cast<double>(distinct) / static_cast<double>(sampled);
+}
+
+Rigid CameraFromBase(const Rigid& camera_from_robot, const PanTilt& a) {
+  return camera_from_robot * BaseFromRobot(a.pan_rad, a.tilt_rad).Inverse();
+}
+
+}  // namespace
+
+Status CheckSceneFeatures(const ViewFeatures& f, int view, ImageSize size, const SceneOptions& o) {
+  const auto n = static_cast<int>(f.points.size());
+  const double cells = CellsShare(f, size);
+  if (n >= o.min_features && cells >= o.min_cells_share) return {};
+  return MakeError(ErrorCode::kDegenerate,
+                   "view " + std::to_string(view) + " has " + std::to_string(n) +
+                       " features, over " + Percent(cells) + " of the image, and at least " +
+                       std::to_string(o.min_features) + " spread over " +
+                       Percent(o.min_cells_share) +
+                       " of it are needed: point the head at a textured, static scene");
+}
+
+Result<std::vector<ViewFeatures>> SceneFeatures(const std::vector<cv::Mat>& images,
+                                                const SceneOptions& o, ImageSize size) {
+  std::vector<ViewFeatures> out;
+  for (size_t k = 0; k < images.size(); ++k) {
+    auto f = DetectFeatures(images[k], o.features);
+    if (!f) return f.error().With("view " + std::to_string(k));
+    if (Status s = CheckSceneFeatures(*f, static_cast<int>(k), size, o); !s) return s.error();
+    out.push_back(std::move(*f));
+  }
+  return out;
+}
+
+MatchedScene SceneTracks(const std::vector<ViewFeatures>& views, const std::vector<PanTilt>& angles,
+                         ImageSize size, const SceneOptions& o) {
+  const Intrinsics& k = o.solve.start;
+  const Eigen::Vector2d centre(size.width / 2.0, size.height / 2.0);
+  auto inside = [&](const Eigen::Vector2d& p) {
+    return p.allFinite() && p.x() >= 0 && p.y() >= 0 && p.x() < size.width && p.y() < size.height;
+  };
+  std::vector<std::pair<int, int>> pairs;
+  std::vector<std::vector<FeatureMatch>> matches;
+  const auto n = static_cast<int>(views.size());
+  for (int a = 0; a < n; ++a) {
+    const Rigid camera_a =
+        CameraFromBase(o.solve.camera_from_robot, angles[static_cast<size_t>(a)]);
+    for (int b = a + 1; b < n; ++b) {
+      const Rigid b_from_a =
+          CameraFromBase(o.solve.camera_from_robot, angles[static_cast<size_t>(b)]) *
+          camera_a.Inverse();
+      const Eigen::Matrix3d& R = b_from_a.R;
+      // Overlapping: each view's centre inside the other's image.
+      if (!inside(RotatedPixel(k, R, centre)) || !inside(RotatedPixel(k, R.transpose(), centre))) {
+        continue;
+      }
+      pairs.emplace_back(a, b);
+      matches.push_back(MatchFeatures(
+          views[static_cast<size_t>(a)], views[static_cast<size_t>(b)],
+          [&](const Eigen::Vector2d& q) { return RotatedPixel(k, R, q); }, o.features));
+    }
+  }
+  MatchedScene out;
+  SceneProblem& problem = out.problem;
+  problem.image_size = size;
+  problem.angles = angles;
+  out.distinct_share = DistinctShare(views, pairs, matches, o.features.ratio);
+  for (const Track& t : JoinTracks(views, pairs, matches)) {
+    std::vector<SceneObservation> track;
+    for (const auto& s : t.seen) track.push_back({s.view, s.pixel});
+    problem.tracks.push_back(std::move(track));
+  }
+  return out;
+}
+
+Result<SceneCalibration> CalibrateScene(const std::vector<cv::Mat>& images,
+                                        const std::vector<PanTilt>& angles, const SceneOptions& o) {
+  if (images.size() != angles.size() || images.size() < 3) {
+    return MakeError(ErrorCode::kInvalidArgument,
+                     "a scene calibration needs 3 views or more, each with its angles");
+  }
+  const ImageSize size{images[0].cols, images[0].rows};
+  auto features = SceneFeatures(images, o, size);
+  if (!features) return features.error();
+  return CalibrateScene(*features, angles, size, o);
+}
+
+Result<SceneCalibration> CalibrateScene(const std::vector<ViewFeatures>& features,
+                                        const std::vector<PanTilt>& angles, ImageSize size,
+                                        const SceneOptions& o) {
+  if (features.size() != angles.size() || features.size() < 3) {
+    return MakeError(ErrorCode::kInvalidArgument,
+                     "a scene calibration needs 3 views or more, each with its angles");
+  }
+  SceneCalibration out;
+  out.views = static_cast<int>(features.size());
+  out.fewest_features = o.features.max_features;
+  double sum = 0;
+  for (const ViewFeatures& f : features) {
+    sum += static_cast<double>(f.points.size());
+    out.fewest_features = std::min(out.fewest_features, static_cast<int>(f.points.size()));
+  }
+  out.features_per_view = sum / out.views;
+  const MatchedScene matched = SceneTracks(features, angles, size, o);
+  const SceneProblem& problem = matched.problem;
+  out.tracks = static_cast<int>(problem.tracks.size());
+  out.distinct_share = matched.distinct_share;
+  if (out.tracks < o.min_tracks || out.distinct_share < o.min_distinct_share) {
+    return MakeError(ErrorCode::kDegenerate,
+                     std::to_string(out.tracks) + " scene points were matched between views (of " +
+                         std::to_string(static_cast<int>(out.features_per_view)) +
+                         " features a view), " + Percent(out.distinct_share) +
+                         " of them unlike any other feature; at least " +
+                         std::to_string(o.min_tracks) + " and " + Percent(o.min_distinct_share) +
+                         " are needed: a repetitive texture (tiles, a printed pattern) cannot "
+                         "be told apart; point the head at a varied, static scene");
+  }
+  auto solved = SolveScene(problem, o.solve);
+  if (!solved) return solved.error();
+  out.solution = std::move(*solved);
+  out.offset_m = o.solve.offset_m;
+  const int observations = std::max(1, out.solution.observations);
+  out.inlier_share = static_cast<double>(out.solution.inliers) / observations;
+  if (1 - out.inlier_share > o.max_outlier_share) {
+    return MakeError(ErrorCode::kDegenerate,
+                     Percent(1 - out.inlier_share) +
+                         " of the matches moved between views, and at most " +
+                         Percent(o.max_outlier_share) +
+                         " may: is something in the scene moving? Calibrate on a static scene");
+  }
+  return out;
+}
+
+Solution SolutionOfScene(const SceneCalibration& scene, const std::vector<PanTilt>& angles) {
+  const SceneSolution& s = scene.solution;
+  Solution out;
+  out.method = Method::kLm;
+  out.calibration.intrinsics = s.intrinsics;
+  out.calibration.camera_from_robot = s.camera_from_robot;
+  out.initial = out.calibration;
+  for (size_t k = 0; k < angles.size(); ++k) {
+    PanTilt a = angles[k];
+    if (k < s.corrections.size()) {
+      a.pan_rad += s.corrections[k].pan_rad;
+      a.tilt_rad += s.corrections[k].tilt_rad;
+    }
+    out.pan_tilt.emplace_back(a);
+    out.base_from_robot.push_back(BaseFromRobot(a.pan_rad, a.tilt_rad));
+  }
+  out.stddev.covariance = s.covariance;
+  const Eigen::MatrixXd& c = s.covariance.matrix;
+  if (c.rows() == 10) {
+    for (int i = 0; i < 4; ++i) out.stddev.intrinsics[static_cast<size_t>(i)] = std::sqrt(c(i, i));
+    for (int i = 0; i < 3; ++i) {
+      out.stddev.camera_from_robot_rotation_deg(i) = RadToDeg(std::sqrt(c(4 + i, 4 + i)));
+      out.stddev.camera_from_robot_translation_m(i) = std::sqrt(c(7 + i, 7 + i));
+    }
+    out.has_stddev = true;
+  }
+  out.report.termination = s.termination;
+  out.report.iterations = s.iterations;
+  out.report.solve_time_s = s.solve_time_s;
+  out.report.rms_px = s.rms_px;
+  out.report.image_sigma_px = s.rms_px / std::sqrt(2.0);
+  return out;
+}
+
+nlohmann::json ToJson(const SceneCalibration& s) {
+  return {{"views", s.views},
+          {"tracks", s.tracks},
+          {"points", s.solution.points},
+          {"observations", s.solution.observations},
+          {"features_per_view", s.features_per_view},
+          {"fewest_features", s.fewest_features},
+          {"inlier_share", s.inlier_share},
+          {"distinct_share", s.distinct_share},
+          {"offset_m", s.offset_m},
+          {"offset_from", s.offset_from}};
+}
+
+}  // namespace pthead::calib

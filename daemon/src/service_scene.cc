@@ -1,0 +1,140 @@
+// calibrate {"target": "scene"} (docs/protocol.md): a calibration on the
+// scene the head sees, without a chart; and the chart calibration the
+// methods that need a world frame (verify, planning, point at a world
+// point) take.
+#include <spdlog/spdlog.h>
+
+#include "params.h"
+#include "pthead/calib/scene.h"
+#include "pthead/daemon/service.h"
+#include "pthead/json_io.h"
+
+namespace pthead::daemon {
+
+using nlohmann::json;
+
+Result<calib::CalibrationFile> Service::CurrentChartCalibration(const std::string& purpose) const {
+  auto current = CurrentCalibration(purpose);
+  if (!current) return current;
+  if (current->target == calib::CalibrationFile::Target::kScene) {
+    return MakeError(ErrorCode::kNotFound,
+                     "there is no chart calibration " + purpose +
+                         ": the current one is a scene's, which has no world frame; run one "
+                         "with `ptheadctl calibrate`");
+  }
+  return current;
+}
+
+namespace {
+
+// [a, b] at params[key] into *a, *b when present: `what` says what they
+// must be, each within [lo, hi].
+Status PairIn(const json& params, const char* key, double lo, double hi, bool integers,
+              const std::string& what, double* a, double* b) {
+  if (!params.contains(key)) return {};
+  const json& v = params[key];
+  auto fits = [&](const json& x) {
+    if (!x.is_number()) return false;
+    const double d = x.get<double>();
+    return d >= lo && d <= hi && (!integers || d == std::floor(d));
+  };
+  if (!v.is_array() || v.size() != 2 || !fits(v[0]) || !fits(v[1])) {
+    return BadParams(std::string(key) + " must be " + what + ", got " + v.dump());
+  }
+  *a = v[0].get<double>();
+  *b = v[1].get<double>();
+  return {};
+}
+
+}  // namespace
+
+Result<SceneSpec> Service::SceneCalibrateSpec(const json& params) const {
+  if (Status s = OnlyKnown(params,
+                           {"target", "grid", "span_deg", "frames_per_view", "model", "settle_ms"});
+      !s) {
+    return s.error();
+  }
+  SceneSpec spec(config_.sequence);
+  double cols = spec.cols, rows = spec.rows;
+  if (Status s =
+          PairIn(params, "grid", 2, 9, true,
+                 "[pan, tilt], the views along each axis, whole numbers from 2 to 9", &cols, &rows);
+      !s) {
+    return s.error();
+  }
+  spec.cols = static_cast<int>(cols);
+  spec.rows = static_cast<int>(rows);
+  if (Status s = PairIn(params, "span_deg", 1, 90, false,
+                        "[pan, tilt], degrees each way from where the head is, 1 to 90",
+                        &spec.span_pan_deg, &spec.span_tilt_deg);
+      !s) {
+    return s.error();
+  }
+  if (Status s = IntegerIn(params, "settle_ms", 0, 60000, &spec.settle_ms); !s) return s.error();
+  if (Status s =
+          IntegerIn(params, "frames_per_view", 1, calib::kMaxFramesPerView, &spec.frames_per_view);
+      !s) {
+    return s.error();
+  }
+  if (params.contains("model") && params["model"] != "pinhole") {
+    return BadParams(
+        "model must be \"pinhole\" for a scene calibration: its solver holds the lens' "
+        "distortion at the start's, got " +
+        params["model"].dump());
+  }
+  spec.approach_deg = config_.sequence.approach_deg;
+  spec.quality = QualityOptions();
+  // The start: the current calibration's, else the config's drawings.
+  calib::SceneSolveOptions& solve = spec.scene.solve;
+  const drivers::StepSize step = head_->Resolution();
+  solve.encoder_sigma_rad =
+      calib::DegToRad(config_.pan_tilt.encoder_sigma_steps * std::max(step.pan_deg, step.tilt_deg));
+  auto current = CurrentCalibration("");
+  if (current) {
+    solve.start = current->solution.calibration.intrinsics;
+    solve.camera_from_robot = current->solution.calibration.camera_from_robot;
+    const bool scene = current->target == calib::CalibrationFile::Target::kScene;
+    solve.offset_m = scene ? current->scene.value("offset_m", solve.camera_from_robot.t.norm())
+                           : solve.camera_from_robot.t.norm();
+    spec.offset_from = scene ? current->scene.value("offset_from", "")
+                             : "the chart calibration of " + current->created;
+    return spec;
+  }
+  const CalibrationConfig& c = config_.calibration;
+  if (!c.scene_focal_px || !c.scene_offset_m) {
+    return MakeError(ErrorCode::kNotFound,
+                     "a scene calibration starts from the current calibration, and there is "
+                     "none: calibrate on the chart once, or give calibration.scene.focal_px and "
+                     "offset_m in the config (from the lens' and the mount's drawings)");
+  }
+  // The principal point at the image's centre, once a frame says where.
+  solve.start = calib::Intrinsics{*c.scene_focal_px, *c.scene_focal_px, 0, 0, 0, {}};
+  spec.principal_at_centre = true;
+  // The camera's centre c in the robot frame: camera_from_robot = [I | -c].
+  solve.camera_from_robot = {Eigen::Matrix3d::Identity(), -*c.scene_offset_m};
+  solve.offset_m = c.scene_offset_m->norm();
+  spec.offset_from = "the config (calibration.scene.offset_m)";
+  return spec;
+}
+
+void Service::CalibrateScene(const json& params, Done done) {
+  auto read = SceneCalibrateSpec(params);
+  if (!read) return done(read.error());
+  const SceneSpec& spec = *read;
+  const int views = spec.cols * spec.rows;
+  StartJob(
+      "calibrate", VerifyStages(views),
+      "calibration on the scene, " + std::to_string(spec.cols) + " x " + std::to_string(spec.rows) +
+          " views over +-" + json_io::NumberText(spec.span_pan_deg) + " deg of pan and +-" +
+          json_io::NumberText(spec.span_tilt_deg) + " deg of tilt",
+      [this, spec](const Lease& lease, const Job& job,
+                   const Sequencer::OnProgress& progress) -> Result<json> {
+        Sequencer sequencer(*head_, store_, config_.chart);
+        auto result = sequencer.RunScene(lease, spec, progress, job.cancel, job.stay);
+        if (!result) return result.error();
+        return Adopt(*result, job);
+      },
+      std::move(done));
+}
+
+}  // namespace pthead::daemon
