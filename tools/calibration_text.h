@@ -74,9 +74,27 @@ inline void PrintQuality(const nlohmann::json& c) {
       verdict.c_str(), h.value("factor", 0.0), h.value("max_factor", 0.0));
 }
 
+// A scene calibration's counts (calibration.json `scene`), where given.
+inline void PrintScene(const nlohmann::json& c) {
+  const nlohmann::json s = c.value("scene", nlohmann::json());
+  if (!s.is_object()) return;
+  const nlohmann::json grid = s.value("grid", nlohmann::json::array());
+  const nlohmann::json span = s.value("span_deg", nlohmann::json::array());
+  std::printf("scene:        %d views", s.value("views", 0));
+  if (grid.size() == 2 && span.size() == 2) {
+    std::printf(" (%d x %d over +-%g deg of pan and +-%g of tilt)", grid[0].get<int>(),
+                grid[1].get<int>(), span[0].get<double>(), span[1].get<double>());
+  }
+  std::printf(", %d tracks, %.0f features a view, %.1f%% inliers\n", s.value("tracks", 0),
+              s.value("features_per_view", 0.0), 100 * s.value("inlier_share", 0.0));
+  std::printf("              the offset's length %.4f m held, from %s\n", s.value("offset_m", 0.0),
+              s.value("offset_from", "").c_str());
+}
+
 inline void PrintCalibrationBody(const nlohmann::json& c) {
   using nlohmann::json;
   PrintQuality(c);
+  PrintScene(c);
   const json& in = c.at("intrinsics");
   const json sd = c.value("stddev", json());
   const bool sigmas = sd.is_object();
@@ -84,7 +102,7 @@ inline void PrintCalibrationBody(const nlohmann::json& c) {
     return sigmas && sd.contains(key) && sd[key].is_number() ? sd[key].get<double>() : 0.0;
   };
   std::printf("rms:          %.4f px", c.value("rms_px", 0.0));
-  if (c.contains("per_view_rms_px")) {
+  if (c.contains("per_view_rms_px") && !c["per_view_rms_px"].empty()) {
     std::printf(" (per view");
     for (const json& r : c["per_view_rms_px"]) std::printf(" %.4f", r.get<double>());
     std::printf(")");
@@ -111,6 +129,10 @@ inline void PrintCalibrationBody(const nlohmann::json& c) {
   }
   auto transform = [&](const char* name, const char* label) {
     const json& T = c.at(name);
+    if (T.is_null()) {  // a scene's calibration has no world
+      std::printf("%s\n  none: calibrated on the scene, without a chart\n", label);
+      return;
+    }
     const json ts = sigmas ? sd.value(name, json()) : json();
     const std::vector<double> r = RotationVectorDeg(T.at("R"));
     std::printf("%s\n  rotation (deg):   ", label);

@@ -3,6 +3,7 @@
 
 #include "pthead/calib/detect.h"
 #include "pthead/calib/images.h"
+#include "pthead/calib/scene.h"
 #include "pthead/image/file.h"
 #include "pthead/report/report.h"
 #include "pthead/version.h"
@@ -58,6 +59,7 @@ pthead_calibrate_images_module() {
   static const pthead::tools::ImagesModule module{
       pthead::tools::kImagesModuleVersion, pthead::kVersion,
       pthead::calib::FindChartInImage,     pthead::tools::CalibrationReport,
-      pthead::tools::VerificationReport,   pthead::tools::Detect};
+      pthead::tools::VerificationReport,   pthead::tools::Detect,
+      pthead::calib::CalibrateSceneSession};
   return &module;
 }

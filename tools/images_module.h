@@ -13,6 +13,7 @@
 #include <vector>
 
 #include "pthead/calib/files.h"
+#include "pthead/calib/scene_result.h"
 #include "pthead/calib/verify.h"
 #include "pthead/result.h"
 
@@ -20,7 +21,7 @@ namespace pthead::tools {
 
 // The module's entry, which the tool checks before it calls anything: a
 // module of another build is refused, not called.
-inline constexpr int kImagesModuleVersion = 1;
+inline constexpr int kImagesModuleVersion = 2;
 inline constexpr const char* kImagesModuleEntry = "pthead_calibrate_images_module";
 
 struct ImagesModule {
@@ -44,6 +45,10 @@ struct ImagesModule {
   // "reason": ...}; an error where the image cannot be read.
   std::function<Result<nlohmann::json>(const std::filesystem::path&, int, int, std::int64_t)>
       detect;
+  // A scene session's calibration (calib::CalibrateSceneSession).
+  std::function<Result<calib::SceneCalibration>(const calib::Session&, const std::filesystem::path&,
+                                                std::int64_t)>
+      calibrate_scene;
 };
 
 // The module beside the tool (PTHEAD_IMAGES_MODULE, relative to the tool's

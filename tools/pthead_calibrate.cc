@@ -18,6 +18,7 @@
 #include "pthead/calib/exports.h"
 #include "pthead/calib/files.h"
 #include "pthead/calib/quality.h"
+#include "pthead/calib/scene_result.h"
 #include "pthead/calib/verify.h"
 #include "pthead/version.h"
 #include "verification_text.h"
@@ -83,6 +84,34 @@ struct SolveArgs {
   std::int64_t max_image_pixels = calib::kMaxImagePixels;
 };
 
+// A scene's session (session.json `target` scene): solved on its images
+// from its scene.start, as the daemon did (docs/calibration.md,
+// "Calibrating on the scene"), into calibration.json with `target` scene.
+int SolveScene(const SolveArgs& args, const calib::Session& session, const fs::path& folder) {
+  if (args.method != "lm" || args.model != "pinhole" || !args.kinematics.empty() ||
+      !args.report.empty()) {
+    return Usage(
+        "a scene's session is solved with the pinhole model by Levenberg-Marquardt, the ideal "
+        "kinematics and no report: drop --method, --model, --kinematics and --report");
+  }
+  auto module = tools::LoadImagesModule();
+  if (!module) return Fail(module.error().message);
+  auto scene = (*module)->calibrate_scene(session, folder, args.max_image_pixels);
+  if (!scene) return Fail((folder / "session.json").string() + ": " + scene.error().message);
+  const fs::path out = args.output.empty() ? folder / "calibration.json" : fs::path(args.output);
+  calib::CalibrationFile file{pthead::NowIso8601(), session.image_size,
+                              calib::SolutionOfScene(*scene, calib::SceneAngles(session)),
+                              fs::absolute(folder).lexically_normal().string()};
+  file.frames_per_view = 1;  // the views' saved images, one frame each
+  file.target = calib::CalibrationFile::Target::kScene;
+  file.scene = calib::ToJson(*scene);
+  file.quality = calib::ToJson(calib::AssessQuality(file.solution, session.image_size, {}));
+  if (auto st = calib::WriteCalibration(file, out); !st) return Fail(st.error().message);
+  PrintSummary(file, session.views.size(), static_cast<size_t>(scene->solution.points),
+               out.string());
+  return 0;
+}
+
 int Solve(const SolveArgs& args) {
   calib::SolveOptions options;
   options.pose_prior = args.pose_prior;
@@ -107,6 +136,7 @@ int Solve(const SolveArgs& args) {
   if (!fs::is_directory(folder)) return Fail(args.dir + ": not a session folder");
   auto session = calib::ReadSession(folder / "session.json");
   if (!session) return Fail(session.error().message);
+  if (session->target == calib::Session::Target::kScene) return SolveScene(args, *session, folder);
   auto problem = calib::BuildProblem(*session, folder, FindChart, args.max_image_pixels);
   if (!problem) return Fail((folder / "session.json").string() + ": " + problem.error().message);
   auto solution = calib::Solve(*problem, options);

@@ -518,7 +518,9 @@ void AddCalibrate(CLI::App& app, Handlers& handlers) {
     std::string motions, method, model, kinematics, objective;
     std::optional<int> frames_per_view, views;
     std::optional<double> max_seconds;
-    bool wait = false, planned = false;
+    bool wait = false, planned = false, scene = false;
+    std::vector<int> grid;
+    std::vector<double> span;
   };
   auto o = std::make_shared<Options>();
   auto* motions = sub->add_option("--motions", o->motions,
@@ -528,6 +530,22 @@ void AddCalibrate(CLI::App& app, Handlers& handlers) {
       "Plan the views for accuracy (the paper's sequence runs first when there is no "
       "calibration): show the predicted sigmas, calibrate, and show the achieved ones (waits)");
   planned->excludes(motions);
+  auto* scene = sub->add_flag(
+      "--scene", o->scene,
+      "Calibrate on the scene the head sees, without a chart: a grid of views around where "
+      "the head is (docs/calibration.md, \"Calibrating on the scene\")");
+  scene->excludes(motions)->excludes(planned);
+  sub->add_option("--grid", o->grid, "--scene: views along pan and tilt, e.g. 5,5 (the default)")
+      ->expected(2)
+      ->delimiter(',')
+      ->check(CLI::Range(2, 9))
+      ->needs(scene);
+  sub->add_option("--span", o->span,
+                  "--scene: degrees each way from where the head is, pan,tilt (default 20,20)")
+      ->expected(2)
+      ->delimiter(',')
+      ->check(CLI::Range(1.0, 90.0))
+      ->needs(scene);
   sub->add_option("--views", o->views,
                   "--planned: how many views, the start among them (default 8)")
       ->check(kInteger & CLI::Range(3, 16))
@@ -561,6 +579,11 @@ void AddCalibrate(CLI::App& app, Handlers& handlers) {
     if (!o->model.empty()) params["model"] = o->model;
     if (!o->kinematics.empty()) params["kinematics"] = o->kinematics;
     if (o->frames_per_view) params["frames_per_view"] = *o->frames_per_view;
+    if (o->scene) {
+      params["target"] = "scene";
+      if (!o->grid.empty()) params["grid"] = o->grid;
+      if (!o->span.empty()) params["span_deg"] = o->span;
+    }
     if (!o->planned) {
       return RunJob(s, "calibrate", params, o->wait, [&s](const json& c) {
         if (!s.raw()) PrintCalibration(c);

@@ -272,6 +272,48 @@ Result<json> ReadDocument(const std::string& file, const char* expected_format,
 
 }  // namespace
 
+namespace {
+
+// A scene session's scene.start: its intrinsics, camera_from_robot, the
+// offset's length (0.1 mm to 1 m) and where that came from.
+Status ReadSceneStart(const json& j, const std::string& root, Session* s) {
+  auto scene = json_io::Member(j, "scene", root);
+  if (!scene) return scene.error();
+  auto start = json_io::Member(**scene, "start", root + ".scene");
+  if (!start) return start.error();
+  const std::string w = root + ".scene.start";
+  Session::SceneStart out;
+  auto intrinsics = json_io::Member(**start, "intrinsics", w);
+  if (!intrinsics) return intrinsics.error();
+  auto k = json_io::IntrinsicsFromJson(**intrinsics, w + ".intrinsics");
+  if (!k) return k.error();
+  out.intrinsics = *k;
+  auto mount = json_io::Member(**start, "camera_from_robot", w);
+  if (!mount) return mount.error();
+  auto T = json_io::RigidFromJson(**mount, w + ".camera_from_robot");
+  if (!T) return T.error();
+  out.camera_from_robot = *T;
+  auto length = json_io::Member(**start, "offset_m", w);
+  if (!length) return length.error();
+  auto L = json_io::NumberIn(**length, w + ".offset_m", 1e-4, 1);
+  if (!L) return L.error();
+  out.offset_m = *L;
+  if (auto st = json_io::OptionalNumber(**start, "encoder_sigma_deg", w, 1e-6, 10,
+                                        &out.encoder_sigma_deg);
+      !st) {
+    return st;
+  }
+  if ((*start)->contains("offset_from")) {
+    auto from = json_io::String((**start)["offset_from"], w + ".offset_from");
+    if (!from) return from.error();
+    out.offset_from = *from;
+  }
+  s->scene_start = out;
+  return {};
+}
+
+}  // namespace
+
 Result<Session> ReadSession(const fs::path& session_json) {
   const std::string file = session_json.string();
   auto doc = ReadDocument(file, kSessionFormat);
@@ -331,6 +373,9 @@ Result<Session> ReadSession(const fs::path& session_json) {
     }
     if (j["target"] == "scene") s.target = Session::Target::kScene;
   }
+  if (s.target == Session::Target::kScene) {
+    if (Status st = ReadSceneStart(j, root, &s); !st) return st.error();
+  }
   for (size_t i = 0; i < s.views.size() && s.target == Session::Target::kScene; ++i) {
     const SessionView& v = s.views[i];
     if (v.image.empty() || v.pose_form == SessionView::PoseForm::kRigid) {
@@ -377,7 +422,18 @@ Status WriteSession(const Session& s, const fs::path& session_json) {
               {"image_size", {s.image_size.width, s.image_size.height}},
               {"frames_per_view", s.frames_per_view},
               {"views", views}};
-  if (s.target == Session::Target::kScene) doc["target"] = "scene";
+  if (s.target == Session::Target::kScene) {
+    doc["target"] = "scene";
+    if (s.scene_start) {
+      const Session::SceneStart& start = *s.scene_start;
+      doc["scene"] = {{"start",
+                       {{"intrinsics", json_io::ToJson(start.intrinsics)},
+                        {"camera_from_robot", json_io::ToJson(start.camera_from_robot)},
+                        {"offset_m", start.offset_m},
+                        {"offset_from", start.offset_from},
+                        {"encoder_sigma_deg", start.encoder_sigma_deg}}}};
+    }
+  }
   if (s.pan_step_deg == s.tilt_step_deg) {
     doc["step_deg"] = s.pan_step_deg;
   } else {

@@ -5,7 +5,9 @@
 #include <cstdio>
 #include <limits>
 
+#include "pthead/calib/detect.h"
 #include "pthead/calib/kinematics.h"
+#include "pthead/image/file.h"
 
 namespace pthead::calib {
 
@@ -189,51 +191,28 @@ Result<SceneCalibration> CalibrateScene(const std::vector<ViewFeatures>& feature
   return out;
 }
 
-Solution SolutionOfScene(const SceneCalibration& scene, const std::vector<PanTilt>& angles) {
-  const SceneSolution& s = scene.solution;
-  Solution out;
-  out.method = Method::kLm;
-  out.calibration.intrinsics = s.intrinsics;
-  out.calibration.camera_from_robot = s.camera_from_robot;
-  out.initial = out.calibration;
-  for (size_t k = 0; k < angles.size(); ++k) {
-    PanTilt a = angles[k];
-    if (k < s.corrections.size()) {
-      a.pan_rad += s.corrections[k].pan_rad;
-      a.tilt_rad += s.corrections[k].tilt_rad;
-    }
-    out.pan_tilt.emplace_back(a);
-    out.base_from_robot.push_back(BaseFromRobot(a.pan_rad, a.tilt_rad));
+Result<SceneCalibration> CalibrateSceneSession(const Session& session,
+                                               const std::filesystem::path& folder,
+                                               std::int64_t max_image_pixels) {
+  if (session.target != Session::Target::kScene || !session.scene_start) {
+    return MakeError(ErrorCode::kInvalidArgument,
+                     "not a scene's session: it needs \"target\": \"scene\" and scene.start");
   }
-  out.stddev.covariance = s.covariance;
-  const Eigen::MatrixXd& c = s.covariance.matrix;
-  if (c.rows() == 10) {
-    for (int i = 0; i < 4; ++i) out.stddev.intrinsics[static_cast<size_t>(i)] = std::sqrt(c(i, i));
-    for (int i = 0; i < 3; ++i) {
-      out.stddev.camera_from_robot_rotation_deg(i) = RadToDeg(std::sqrt(c(4 + i, 4 + i)));
-      out.stddev.camera_from_robot_translation_m(i) = std::sqrt(c(7 + i, 7 + i));
-    }
-    out.has_stddev = true;
+  std::vector<cv::Mat> images;
+  for (const SessionView& v : session.views) {
+    auto image = image::ReadImage(folder / v.image, max_image_pixels);
+    if (!image) return image.error();
+    images.push_back(ToGrey8(*image));
   }
-  out.report.termination = s.termination;
-  out.report.iterations = s.iterations;
-  out.report.solve_time_s = s.solve_time_s;
-  out.report.rms_px = s.rms_px;
-  out.report.image_sigma_px = s.rms_px / std::sqrt(2.0);
+  const Session::SceneStart& start = *session.scene_start;
+  SceneOptions o;
+  o.solve.start = start.intrinsics;
+  o.solve.camera_from_robot = start.camera_from_robot;
+  o.solve.offset_m = start.offset_m;
+  o.solve.encoder_sigma_rad = DegToRad(start.encoder_sigma_deg);
+  auto out = CalibrateScene(images, SceneAngles(session), o);
+  if (out) out->offset_from = start.offset_from;
   return out;
-}
-
-nlohmann::json ToJson(const SceneCalibration& s) {
-  return {{"views", s.views},
-          {"tracks", s.tracks},
-          {"points", s.solution.points},
-          {"observations", s.solution.observations},
-          {"features_per_view", s.features_per_view},
-          {"fewest_features", s.fewest_features},
-          {"inlier_share", s.inlier_share},
-          {"distinct_share", s.distinct_share},
-          {"offset_m", s.offset_m},
-          {"offset_from", s.offset_from}};
 }
 
 }  // namespace pthead::calib

@@ -640,7 +640,6 @@ calib::CalibrationFile Sequencer::SceneCalibration(const Lease& lease, const Sce
   c.frames_per_view = spec.frames_per_view;
   c.target = calib::CalibrationFile::Target::kScene;
   c.scene = calib::ToJson(scene);
-  c.scene["offset_from"] = spec.offset_from;
   c.scene["grid"] = {spec.cols, spec.rows};
   c.scene["span_deg"] = {spec.span_pan_deg, spec.span_tilt_deg};
   c.solution = std::move(solution);
@@ -689,8 +688,12 @@ Result<SequenceResult> Sequencer::RunScene(const Lease& lease, const SceneSpec& 
     options.solve.start.u0 = session.image_size.width / 2.0;
     options.solve.start.v0 = session.image_size.height / 2.0;
   }
+  captured.session.scene_start = calib::Session::SceneStart{
+      options.solve.start, options.solve.camera_from_robot, options.solve.offset_m,
+      spec.offset_from, calib::RadToDeg(options.solve.encoder_sigma_rad)};
   auto scene = calib::CalibrateScene(features, angles, session.image_size, options);
   if (!scene) return returner.Fail(scene.error());
+  scene->offset_from = spec.offset_from;
   if (Status s = stages.Next("saving the session"); !s) return returner.Fail(s.error());
   auto pngs = Encoded(captured.pngs);
   if (!pngs) return returner.Fail(pngs.error());

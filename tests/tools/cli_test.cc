@@ -597,6 +597,50 @@ TEST_F(Cli, CtlCalibratesOnPlannedViews) {
   EXPECT_NE(r.out.find("objective must be"), std::string::npos) << r.out;
 }
 
+// ptheadctl calibrate --scene on a head with no chart in view, then
+// pthead-calibrate solve of its session: the same calibration offline.
+TEST_F(Cli, CtlCalibratesOnTheSceneAndSolveDoesTheSameOffline) {
+  nlohmann::json config = pthead::test::FastSimConfig(dir_, PTHEAD_SOURCE_DIR);
+  config["sim"]["image_size"] = {640, 480};
+  config["sim"]["intrinsics"] = {{"ku", 700}, {"kv", 700}, {"u0", 320}, {"v0", 240}};
+  config["sim"]["render"]["supersampling"] = 2;
+  config["sim"]["scene"] = {{"surroundings", "near"}, {"seed", 2}};
+  config["calibration"]["scene"] = {{"focal_px", 710}, {"offset_m", {0.0, -0.05, 0.03}}};
+  pthead::test::Daemon daemon(dir_, config, Bin("ptheadd"));
+  ASSERT_EQ(daemon.error(), "");
+  const std::string ctl = Bin("ptheadctl") + " --socket " + daemon.socket() + " ";
+  Outcome r = Sh(ctl + "calibrate --grid 3,3");
+  EXPECT_EQ(r.code, 2) << r.out;  // --grid needs --scene
+  r = Sh(ctl + "calibrate --scene --grid 3,3 --span 10,8 --wait");
+  ASSERT_EQ(r.code, 0) << r.out;
+  for (const char* text :
+       {"scene:        9 views (3 x 3 over +-10 deg of pan and +-8 of tilt)",
+        "the offset's length 0.0583 m held, from the config (calibration.scene.offset_m)",
+        "camera_from_world (view 0)\n  none: calibrated on the scene, without a chart",
+        "100% done"}) {
+    EXPECT_NE(r.out.find(text), std::string::npos) << text << "\n" << r.out;
+  }
+  const nlohmann::json online = nlohmann::json::parse(Sh(ctl + "--json calibration show").out);
+  ASSERT_EQ(online["target"], "scene") << online.dump();
+  const fs::path session = dir_ / "state" / online["session"].get<std::string>();
+  const fs::path offline = dir_ / "offline.json";
+  r = Sh(Bin("pthead-calibrate") + " solve " + session.string() + " -o " + offline.string());
+  ASSERT_EQ(r.code, 0) << r.out;
+  EXPECT_NE(r.out.find("scene:        9 views,"), std::string::npos) << r.out;
+  const nlohmann::json solved = nlohmann::json::parse(std::ifstream(offline));
+  EXPECT_EQ(solved["target"], "scene");
+  EXPECT_EQ(solved["scene"]["tracks"], online["scene"]["tracks"]);
+  for (const char* k : {"ku", "kv", "u0", "v0"}) {
+    EXPECT_NEAR(solved["intrinsics"][k].get<double>(), online["intrinsics"][k].get<double>(), 1e-6)
+        << k;
+  }
+  r = Sh(Bin("pthead-calibrate") + " solve " + session.string() + " --model opencv5 -o " +
+         offline.string());
+  EXPECT_EQ(r.code, 2) << r.out;
+  EXPECT_NE(r.out.find("a scene's session is solved with the pinhole model"), std::string::npos)
+      << r.out;
+}
+
 TEST_F(Cli, CtlRefusesBadCommandsAndSaysWhyTheDaemonDidNotServeIt) {
   const std::string ctl = Bin("ptheadctl") + " --socket " + (dir_ / "none.sock").string() + " ";
   Outcome r = Sh(ctl + "nosuch");

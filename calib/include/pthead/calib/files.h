@@ -71,6 +71,16 @@ struct Session {
   // pan-tilt angles and no points; `chart` is then the config's, unused.
   enum class Target { kChart, kScene };
   Target target = Target::kChart;
+  // A scene's session: where its solve starts (session.json `scene.start`),
+  // so that it solves offline as it did in the daemon.
+  struct SceneStart {
+    Intrinsics intrinsics;
+    Rigid camera_from_robot;
+    double offset_m = 0;                // the offset's length, held
+    std::string offset_from;            // where that length came from
+    double encoder_sigma_deg = 0.0072;  // the angle corrections' prior
+  };
+  std::optional<SceneStart> scene_start;
 };
 
 // The robot pose of a view per conventions.md's ideal kinematics (or as

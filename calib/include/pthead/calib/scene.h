@@ -7,12 +7,16 @@
 // between views.
 #pragma once
 
+#include <cstdint>
+#include <filesystem>
 #include <nlohmann/json.hpp>
 #include <opencv2/core.hpp>
 #include <string>
 #include <vector>
 
 #include "pthead/calib/features.h"
+#include "pthead/calib/files.h"
+#include "pthead/calib/scene_result.h"
 #include "pthead/calib/scene_solver.h"
 #include "pthead/calib/solver.h"
 
@@ -33,20 +37,6 @@ struct SceneOptions {
   // Refused when more than this share of the observations is left outside
   // 3 huber_px of where the solution puts them.
   double max_outlier_share = 0.3;
-};
-
-// What the scene gave: the solution and its counts (calibration.json's
-// `scene`, docs/files.md).
-struct SceneCalibration {
-  SceneSolution solution;
-  int views = 0;
-  int tracks = 0;                // points seen in two views or more
-  double features_per_view = 0;  // the mean
-  int fewest_features = 0;       // the view with the fewest
-  double inlier_share = 0;       // of the observations
-  double distinct_share = 0;     // of the matches, unlike any other feature
-  double offset_m = 0;           // the offset's length, held
-  std::string offset_from;       // where it came from ("chart calibration", "config")
 };
 
 // kDegenerate, naming view `view` and the fix, when its features are too
@@ -81,12 +71,12 @@ Result<SceneCalibration> CalibrateScene(const std::vector<ViewFeatures>& feature
                                         const std::vector<PanTilt>& angles, ImageSize size,
                                         const SceneOptions& options);
 
-// The calibration as the chart solver's Solution (calibration.json's
-// intrinsics, camera_from_robot, stddev with its covariance; view 0's pose
-// for pointing): camera_from_world is not known.
-Solution SolutionOfScene(const SceneCalibration& scene, const std::vector<PanTilt>& angles);
-
-// calibration.json's `scene` member.
-nlohmann::json ToJson(const SceneCalibration& scene);
+// A scene session's (files.h: target scene) calibration: each view's
+// image read from `folder` (at most max_image_pixels; colour turned grey),
+// solved from the session's scene.start as the daemon did.
+// kInvalidArgument for a chart's session or one without its start.
+Result<SceneCalibration> CalibrateSceneSession(const Session& session,
+                                               const std::filesystem::path& folder,
+                                               std::int64_t max_image_pixels);
 
 }  // namespace pthead::calib
