@@ -7,6 +7,7 @@
 #include <algorithm>
 #include <array>
 #include <cmath>
+#include <cstdio>
 #include <memory>
 
 namespace pthead::calib {
@@ -312,6 +313,38 @@ void Sigmas(ceres::Problem& problem, Blocks& b, double offset_m, SceneSolution* 
   for (int i = 0; i < 3; ++i) out->sigma_rotation_deg(i) = RadToDeg(std::sqrt(c(4 + i, 4 + i)));
 }
 
+// The stopping rule: what is asked for is the camera, not the points. Far
+// points' inverse depths creep along a flat valley for a hundred
+// iterations that move ku by less than a thousandth of a pixel; the solve
+// stops once three iterations in a row have moved ku, kv, u0 and v0 by at
+// most `px` and the mounting's rotation by at most `rad`.
+class CameraSettled : public ceres::IterationCallback {
+ public:
+  CameraSettled(const Blocks& b, double px, double rad)
+      : b_(b), px_(px), rad_(rad), k_(b.k), rotation_(b.rotation) {}
+  ceres::CallbackReturnType operator()(const ceres::IterationSummary& s) override {
+    if (!s.step_is_successful) return ceres::SOLVER_CONTINUE;
+    double dk = 0;
+    for (size_t i = 0; i < b_.k.size(); ++i) dk = std::max(dk, std::abs(b_.k[i] - k_[i]));
+    const double dr = (b_.rotation - rotation_).norm();
+    k_ = b_.k;
+    rotation_ = b_.rotation;
+    still_ = dk <= px_ && dr <= rad_ ? still_ + 1 : 0;
+    if (still_ < 3) return ceres::SOLVER_CONTINUE;
+    settled_ = true;
+    return ceres::SOLVER_TERMINATE_SUCCESSFULLY;
+  }
+  [[nodiscard]] bool settled() const { return settled_; }
+
+ private:
+  const Blocks& b_;
+  const double px_, rad_;
+  std::array<double, kK> k_;
+  Eigen::Vector3d rotation_;
+  int still_ = 0;
+  bool settled_ = false;
+};
+
 }  // namespace
 
 Result<SceneSolution> SolveScene(const SceneProblem& p, const SceneSolveOptions& o) {
@@ -331,6 +364,9 @@ Result<SceneSolution> SolveScene(const SceneProblem& p, const SceneSolveOptions&
   options.num_threads = 2;
   options.function_tolerance = 1e-10;
   options.logging_type = ceres::SILENT;
+  CameraSettled settled(b, o.settled_px, o.settled_rad);
+  options.callbacks.push_back(&settled);
+  options.update_state_every_iteration = true;
   ceres::Solver::Summary summary;
   ceres::Solve(options, &problem, &summary);
   if (!summary.IsSolutionUsable()) {
@@ -348,7 +384,16 @@ Result<SceneSolution> SolveScene(const SceneProblem& p, const SceneSolveOptions&
   out.observations = static_cast<int>(b.pixels.size());
   out.points = static_cast<int>(b.points.size());
   out.iterations = static_cast<int>(summary.iterations.size());
-  out.termination = summary.message;
+  if (settled.settled()) {
+    char text[160];
+    std::snprintf(text, sizeof text,
+                  "the camera settled: three iterations in a row moved ku, kv, u0 and v0 by at "
+                  "most %g px and the mounting by at most %g rad",
+                  o.settled_px, o.settled_rad);
+    out.termination = text;
+  } else {
+    out.termination = summary.message;
+  }
   out.solve_time_s = summary.total_time_in_seconds;
   out.rms_px = InlierRms(problem, b, o.huber_px, &out.inliers);
   Sigmas(problem, b, o.offset_m, &out);

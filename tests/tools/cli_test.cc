@@ -141,6 +141,42 @@ TEST_F(Cli, SynthThenSolveRecoversTheGroundTruth) {
   EXPECT_EQ(out.code, 1) << out.out;
 }
 
+// pthead-synth of a config with sim.scene: a grid session of the scene and
+// its truth (no world); pthead-calibrate solve lands near that truth.
+TEST_F(Cli, SynthOfASceneThenSolveRecoversTheGroundTruth) {
+  std::ifstream in(PTHEAD_SOURCE_DIR "/config/sim-scene-far.json");
+  nlohmann::json config = nlohmann::json::parse(in);
+  config["sim"]["image_size"] = {640, 480};
+  config["sim"]["intrinsics"] = {{"ku", 700}, {"kv", 700}, {"u0", 320}, {"v0", 240}};
+  config["calibration"]["scene"]["focal_px"] = 690;
+  std::ofstream(dir_ / "scene.json") << config.dump();
+  const fs::path s = dir_ / "scene";
+  const std::string synth =
+      Bin("pthead-synth") + " --config " + (dir_ / "scene.json").string() + " --out " + s.string();
+  Outcome r = Sh(synth + " --grid 4,4 --span 12,12");
+  ASSERT_EQ(r.code, 0) << r.out;
+  EXPECT_NE(r.out.find("(16 views of the scene) and truth.json"), std::string::npos) << r.out;
+  const nlohmann::json session = nlohmann::json::parse(std::ifstream(s / "session.json"));
+  EXPECT_EQ(session["target"], "scene");
+  EXPECT_EQ(session["scene"]["start"]["intrinsics"]["ku"], 690);
+  const nlohmann::json truth = nlohmann::json::parse(std::ifstream(s / "truth.json"));
+  EXPECT_TRUE(truth["camera_from_world"].is_null());
+  r = Sh(Bin("pthead-calibrate") + " solve " + s.string());
+  ASSERT_EQ(r.code, 0) << r.out;
+  const nlohmann::json result = nlohmann::json::parse(std::ifstream(s / "calibration.json"));
+  EXPECT_EQ(result["target"], "scene");
+  for (const char* k : {"ku", "kv", "u0", "v0"}) {
+    EXPECT_NEAR(result["intrinsics"][k].get<double>(), truth["intrinsics"][k].get<double>(), 1.0)
+        << k;
+  }
+  // Without the drawings there is nothing to start from.
+  config["calibration"].erase("scene");
+  std::ofstream(dir_ / "scene.json") << config.dump();
+  r = Sh(synth + " --grid 3,3");
+  EXPECT_EQ(r.code, 1) << r.out;
+  EXPECT_NE(r.out.find("calibration.scene.focal_px and offset_m"), std::string::npos) << r.out;
+}
+
 // pthead-calibrate compare: two calibrations of one head are consistent;
 // one of the camera turned a degree on its mount is not (exit 4); files
 // that cannot be compared are exit 1 with the reason.

@@ -53,6 +53,10 @@ struct SceneSolveOptions {
   double huber_px = 1.0;                        // the robust loss' scale
   double start_depth_m = 3;                     // every point's start
   int max_iterations = 200;
+  // The stopping rule: three iterations in a row that move ku, kv, u0 and
+  // v0 by at most settled_px and the mounting by at most settled_rad.
+  double settled_px = 1e-3;
+  double settled_rad = 1e-7;
 };
 
 struct SceneSolution {
