@@ -82,3 +82,8 @@ add_executable(scene_bench scene_bench.cc)
 target_link_libraries(scene_bench PRIVATE pthead::calib pthead::calib_images pthead::sim)
 pthead_warnings(scene_bench)
 set_target_properties(scene_bench PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/bench)
+
+add_executable(scene_check_bench scene_check_bench.cc)
+target_link_libraries(scene_check_bench PRIVATE pthead::calib pthead::calib_images pthead::sim)
+pthead_warnings(scene_check_bench)
+set_target_properties(scene_check_bench PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/bench)

@@ -16,6 +16,7 @@ add_library(pthead_calib
   src/problem.cc
   src/quality.cc
   src/rigid.cc
+  src/scene_check.cc
   src/scene_result.cc
   src/scene_solver.cc
   src/solver.cc

@@ -1,7 +1,7 @@
 # pthead_daemon: the daemon's own code (config, devices, head, sequencer,
 # service, server); ptheadd.
 add_library(pthead_daemon src/config.cc src/devices.cc src/store.cc src/head.cc src/params.cc
-                          src/planner.cc src/sequencer.cc src/service.cc src/service_history.cc src/service_scene.cc
+                          src/planner.cc src/sequencer.cc src/sequencer_scene.cc src/service.cc src/service_history.cc src/service_scene.cc
                           src/service_planning.cc src/server.cc src/threads.cc)
 add_library(pthead::daemon ALIAS pthead_daemon)
 target_include_directories(pthead_daemon PUBLIC include)

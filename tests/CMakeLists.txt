@@ -38,7 +38,7 @@ pthead_test(calib_test
           calib/solver_test.cc calib/quality_test.cc calib/compare_test.cc calib/residuals_test.cc calib/detect_test.cc calib/files_test.cc
           calib/pointing_test.cc calib/exports_test.cc calib/verify_test.cc
           calib/planning_test.cc calib/features_test.cc calib/scene_solver_test.cc
-          calib/scene_test.cc
+          calib/scene_test.cc calib/scene_check_test.cc
   LIBS pthead::calib pthead::calib_images pthead::sim Ceres::ceres yaml-cpp opencv_imgcodecs opencv_imgproc
        opencv_calib3d)
 target_include_directories(calib_test PRIVATE ${CMAKE_SOURCE_DIR}/calib/src)

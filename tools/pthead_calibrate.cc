@@ -49,10 +49,14 @@ void PrintSummary(const calib::CalibrationFile& file, size_t views, size_t point
   std::printf("solved %zu views, %zu points: method %s, model %s, %.3f s\n", views, points,
               std::string(calib::ToString(s.method)).c_str(),
               std::string(calib::ToString(s.model)).c_str(), s.report.solve_time_s);
-  std::printf("%s: %d %s, %s; initial estimate %.3f px\n",
-              std::string(calib::ToString(s.method)).c_str(), s.report.iterations,
+  std::printf("%s: %d %s, %s", std::string(calib::ToString(s.method)).c_str(), s.report.iterations,
               s.method == calib::Method::kEa ? "generations" : "iterations",
-              s.report.termination.c_str(), s.report.initial_rms_px);
+              s.report.termination.c_str());
+  // A scene's solve starts from the nominal intrinsics, not an estimate.
+  if (file.target == calib::CalibrationFile::Target::kChart) {
+    std::printf("; initial estimate %.3f px", s.report.initial_rms_px);
+  }
+  std::printf("\n");
   tools::PrintCalibrationBody(nlohmann::json::parse(calib::CalibrationToJson(file)));
   std::printf("wrote %s\n", out.c_str());
 }

@@ -512,52 +512,84 @@ int RunJob(Client& s, const std::string& method, const json& params, bool wait,
   return 0;
 }
 
-void AddCalibrate(CLI::App& app, Handlers& handlers) {
-  auto* sub = app.add_subcommand("calibrate", "Run a calibration (a job)");
-  struct Options {
-    std::string motions, method, model, kinematics, objective;
-    std::optional<int> frames_per_view, views;
-    std::optional<double> max_seconds;
-    bool wait = false, planned = false, scene = false;
-    std::vector<int> grid;
-    std::vector<double> span;
-  };
-  auto o = std::make_shared<Options>();
-  auto* motions = sub->add_option("--motions", o->motions,
+struct CalibrateOptions {
+  std::string motions, method, model, kinematics, objective;
+  std::optional<int> frames_per_view, views;
+  std::optional<double> max_seconds;
+  bool wait = false, planned = false, scene = false;
+  std::vector<int> grid;
+  std::vector<double> span;
+};
+
+// The --planned and --scene options of `calibrate`, each needing its flag.
+void AddCalibrateKindOptions(CLI::App* sub, CalibrateOptions& o) {
+  auto* motions = sub->add_option("--motions", o.motions,
                                   "Motions as JSON, e.g. '[{\"tilt_deg\": 5}, {\"pan_deg\": 5}]'");
   auto* planned = sub->add_flag(
-      "--planned", o->planned,
+      "--planned", o.planned,
       "Plan the views for accuracy (the paper's sequence runs first when there is no "
       "calibration): show the predicted sigmas, calibrate, and show the achieved ones (waits)");
   planned->excludes(motions);
   auto* scene = sub->add_flag(
-      "--scene", o->scene,
+      "--scene", o.scene,
       "Calibrate on the scene the head sees, without a chart: a grid of views around where "
       "the head is (docs/calibration.md, \"Calibrating on the scene\")");
   scene->excludes(motions)->excludes(planned);
-  sub->add_option("--grid", o->grid, "--scene: views along pan and tilt, e.g. 5,5 (the default)")
+  sub->add_option("--grid", o.grid, "--scene: views along pan and tilt, e.g. 5,5 (the default)")
       ->expected(2)
       ->delimiter(',')
       ->check(CLI::Range(2, 9))
       ->needs(scene);
-  sub->add_option("--span", o->span,
+  sub->add_option("--span", o.span,
                   "--scene: degrees each way from where the head is, pan,tilt (default 20,20)")
       ->expected(2)
       ->delimiter(',')
       ->check(CLI::Range(1.0, 90.0))
       ->needs(scene);
-  sub->add_option("--views", o->views,
-                  "--planned: how many views, the start among them (default 8)")
+  sub->add_option("--views", o.views, "--planned: how many views, the start among them (default 8)")
       ->check(kInteger & CLI::Range(3, 16))
       ->needs(planned);
-  sub->add_option("--objective", o->objective,
+  sub->add_option("--objective", o.objective,
                   "--planned: balanced (default), hand_eye or intrinsics")
       ->needs(planned);
-  sub->add_option("--max-seconds", o->max_seconds,
+  sub->add_option("--max-seconds", o.max_seconds,
                   "--planned: the best plan of 3 to N views, and of 1 to 4 frames a view "
                   "(unless --frames-per-view), that takes at most S seconds")
       ->check(kPositive)
       ->needs(planned);
+}
+
+// A planned calibration: the plan's predicted sigmas first, then the job and the achieved ones.
+int RunPlannedCalibrate(Client& s, const CalibrateOptions& o, json params) {
+  json plan = json::object();
+  if (o.views) plan["views"] = *o.views;
+  if (!o.objective.empty()) plan["objective"] = o.objective;
+  if (o.max_seconds) plan["max_seconds"] = *o.max_seconds;
+  if (o.frames_per_view) plan["frames_per_view"] = *o.frames_per_view;
+  int exit = 0;
+  auto predicted = s.Call("calibration.plan", plan, true, &exit);
+  if (!predicted) return exit;
+  if (s.raw()) {
+    std::cout << predicted->dump() << "\n";
+  } else {
+    PrintPlan(*predicted);
+  }
+  params.update(plan);
+  params["motions"] = "planned";
+  params["views"] = (*predicted)["views"];  // as many as the plan within max_seconds has
+  return RunJob(s, "calibrate", params, true, [&s](const json& c) {
+    if (s.raw()) return 0;
+    PrintCalibration(c);
+    PrintSigmaTable({"predicted", "achieved"}, {c["predicted_stddev"], c["stddev"]},
+                    {c["predicted_seconds"], c["seconds"]});
+    return 0;
+  });
+}
+
+void AddCalibrate(CLI::App& app, Handlers& handlers) {
+  auto* sub = app.add_subcommand("calibrate", "Run a calibration (a job)");
+  auto o = std::make_shared<CalibrateOptions>();
+  AddCalibrateKindOptions(sub, *o);
   sub->add_option("--method", o->method, "lm (default), ea or closed-form");
   sub->add_option("--model", o->model, "pinhole (default), radial2, ...");
   sub->add_option("--kinematics", o->kinematics,
@@ -584,33 +616,9 @@ void AddCalibrate(CLI::App& app, Handlers& handlers) {
       if (!o->grid.empty()) params["grid"] = o->grid;
       if (!o->span.empty()) params["span_deg"] = o->span;
     }
-    if (!o->planned) {
-      return RunJob(s, "calibrate", params, o->wait, [&s](const json& c) {
-        if (!s.raw()) PrintCalibration(c);
-        return 0;
-      });
-    }
-    json plan = json::object();
-    if (o->views) plan["views"] = *o->views;
-    if (!o->objective.empty()) plan["objective"] = o->objective;
-    if (o->max_seconds) plan["max_seconds"] = *o->max_seconds;
-    if (o->frames_per_view) plan["frames_per_view"] = *o->frames_per_view;
-    int exit = 0;
-    auto predicted = s.Call("calibration.plan", plan, true, &exit);
-    if (!predicted) return exit;
-    if (s.raw()) {
-      std::cout << predicted->dump() << "\n";
-    } else {
-      PrintPlan(*predicted);
-    }
-    params.update(plan);
-    params["motions"] = "planned";
-    params["views"] = (*predicted)["views"];  // as many as the plan within max_seconds has
-    return RunJob(s, "calibrate", params, true, [&s](const json& c) {
-      if (s.raw()) return 0;
-      PrintCalibration(c);
-      PrintSigmaTable({"predicted", "achieved"}, {c["predicted_stddev"], c["stddev"]},
-                      {c["predicted_seconds"], c["seconds"]});
+    if (o->planned) return RunPlannedCalibrate(s, *o, params);
+    return RunJob(s, "calibrate", params, o->wait, [&s](const json& c) {
+      if (!s.raw()) PrintCalibration(c);
       return 0;
     });
   };
@@ -619,28 +627,64 @@ void AddCalibrate(CLI::App& app, Handlers& handlers) {
 void AddVerify(CLI::App& app, Handlers& handlers) {
   auto* sub = app.add_subcommand(
       "verify",
-      "Check the calibration on new views (a job): planned within the limits, the chart in view");
+      "Check the calibration on new views (a job): planned within the limits, the chart in view; "
+      "or, with --scene, on the scene the head sees");
   struct Options {
     int views = 4;
     std::optional<double> tolerance;
-    bool wait = false;
+    bool wait = false, scene = false, reference = false;
+    std::vector<int> grid;
+    std::vector<double> span;
   };
   auto o = std::make_shared<Options>();
-  sub->add_option("--views", o->views, "How many views, 3 to 32")
-      ->capture_default_str()
-      ->check(kInteger & CLI::Range(3, 32));
+  auto* views = sub->add_option("--views", o->views, "How many views, 3 to 32")
+                    ->capture_default_str()
+                    ->check(kInteger & CLI::Range(3, 32));
+  auto* scene = sub->add_flag(
+      "--scene", o->scene,
+      "Without a chart: the first check after a calibration records the scene as its reference; "
+      "later ones say whether the camera changed since (docs/calibration.md)");
+  scene->excludes(views);
+  sub->add_flag("--reference", o->reference,
+                "--scene: record a new reference, even where the calibration has one")
+      ->needs(scene);
+  sub->add_option("--grid", o->grid, "--scene: a new reference's poses along pan and tilt (2,2)")
+      ->expected(2)
+      ->delimiter(',')
+      ->check(CLI::Range(2, 9))
+      ->needs(scene);
+  sub->add_option("--span", o->span,
+                  "--scene: a new reference's degrees each way from where the head is (10,10)")
+      ->expected(2)
+      ->delimiter(',')
+      ->check(CLI::Range(1.0, 90.0))
+      ->needs(scene);
   sub->add_option("--tolerance", o->tolerance,
                   "The largest factor (the error against its expectation) that is still ok; "
                   "default 1.5")
       ->check(pthead::tools::Within(1, 100));
   sub->add_flag("--wait", o->wait,
                 "Wait for the job, with a progress bar, and print the verdict (exit 4 when worse "
-                "than expected)");
+                "than expected, or changed)");
   handlers[sub] = [o](Client& s) {
-    json params = {{"views", o->views}};
+    json params = json::object();
+    if (o->scene) {
+      params["target"] = "scene";
+      if (o->reference) params["reference"] = true;
+      if (!o->grid.empty()) params["grid"] = o->grid;
+      if (!o->span.empty()) params["span_deg"] = o->span;
+    } else {
+      params["views"] = o->views;
+    }
     if (o->tolerance) params["tolerance"] = *o->tolerance;
-    return RunJob(s, "verify", params, o->wait, [&s](const json& v) {
-      if (!s.raw()) pthead::tools::PrintVerification(v);
+    return RunJob(s, "verify", params, o->wait, [&s, scene = o->scene](const json& v) {
+      if (!s.raw()) {
+        if (scene) {
+          pthead::tools::PrintSceneCheck(v);
+        } else {
+          pthead::tools::PrintVerification(v);
+        }
+      }
       return pthead::tools::VerdictExit(v);
     });
   };
@@ -780,8 +824,29 @@ void AddCalibrationExport(CLI::App* parent, Handlers& handlers) {
   };
 }
 
-// `calibration list` and `calibration use SESSION`: the calibrations kept
-// in their sessions, and one made current again.
+// calibration.history: a line a check.
+void PrintHistory(const json& r) {
+  const json& checks = r["checks"];
+  PrintLine("the calibration of " + r.value("calibration", "") + ": " +
+            std::to_string(checks.size()) + (checks.size() == 1 ? " check" : " checks"));
+  for (const json& c : checks) {
+    std::printf("  %s  %-5s %-9s", c.value("session", "").c_str(), c.value("target", "").c_str(),
+                c.value("verdict", "").c_str());
+    if (c["factor"].is_number()) std::printf(" factor %.2f", c["factor"].get<double>());
+    if (c.contains("change")) {
+      const json& d = c["change"];
+      std::printf(", change factor %.2f: ku %+.2f px, camera turned %.4f deg",
+                  c.value("change_factor", 0.0), d["ku"][0].get<double>(),
+                  d.value("camera_turn_angle_deg", 0.0));
+    }
+    std::printf("\n");
+  }
+  std::fflush(stdout);
+}
+
+// `calibration list`, `calibration history [SESSION]` and `calibration use
+// SESSION`: the calibrations kept in their sessions, a calibration's checks,
+// and one made current again.
 void AddCalibrationHistory(CLI::App* parent, Handlers& handlers) {
   auto* list = parent->add_subcommand(
       "list", "The calibrations kept in their sessions, oldest first (* the current one)");
@@ -805,6 +870,14 @@ void AddCalibrationHistory(CLI::App* parent, Handlers& handlers) {
       }
       std::fflush(stdout);
     });
+  };
+  auto* history = parent->add_subcommand(
+      "history", "The checks of a calibration (verify, and verify --scene), oldest first");
+  auto which = std::make_shared<std::string>("current");
+  history->add_option("SESSION", *which, "A kept calibration's session, sessions/NAME, or current")
+      ->capture_default_str();
+  handlers[history] = [which](Client& s) {
+    return s.CallAndPrint("calibration.history", {{"calibration", *which}}, false, PrintHistory);
   };
   auto* use = parent->add_subcommand(
       "use", "Make a kept calibration the current one again (as calibration list names it)");

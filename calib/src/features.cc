@@ -10,6 +10,13 @@
 
 namespace pthead::calib {
 
+namespace {
+
+// Keypoints closer than this are one point's.
+constexpr float kTwinPx = 0.5F;
+
+}  // namespace
+
 Result<ViewFeatures> DetectFeatures(const cv::Mat& image, const FeatureOptions& o) {
   if (image.empty()) return MakeError(ErrorCode::kInvalidArgument, "the image is empty");
   cv::Mat grey = image;
@@ -44,11 +51,22 @@ Result<ViewFeatures> DetectFeatures(const cv::Mat& image, const FeatureOptions& 
         0, o.grid_rows - 1);
     cell[static_cast<size_t>(cy * o.grid_cols + cx)].push_back(k);
   }
+  // SIFT gives a point two or more keypoints where its gradients have two
+  // strong orientations: one position, one error. Kept twice, its error
+  // would count twice, and the sigmas would come out too small; the
+  // strongest is kept.
   std::vector<cv::KeyPoint> kept;
   for (std::vector<cv::KeyPoint>& c : cell) {
     std::sort(c.begin(), c.end(),
               [](const cv::KeyPoint& a, const cv::KeyPoint& b) { return a.response > b.response; });
-    kept.insert(kept.end(), c.begin(), c.begin() + static_cast<long>(std::min(per_cell, c.size())));
+    const size_t first = kept.size();
+    for (const cv::KeyPoint& k : c) {
+      if (kept.size() - first >= per_cell) break;
+      const bool twin = std::any_of(
+          kept.begin() + static_cast<long>(first), kept.end(),
+          [&](const cv::KeyPoint& other) { return cv::norm(other.pt - k.pt) < kTwinPx; });
+      if (!twin) kept.push_back(k);
+    }
   }
   ViewFeatures out;
   sift->compute(grey, kept, out.descriptors);

@@ -191,6 +191,32 @@ Result<SceneCalibration> CalibrateScene(const std::vector<ViewFeatures>& feature
   return out;
 }
 
+double StillShare(const ViewFeatures& before, const ViewFeatures& after,
+                  const FeatureOptions& options) {
+  if (before.points.empty()) return 0;
+  const std::vector<FeatureMatch> matches = MatchFeatures(
+      before, after, [](const Eigen::Vector2d& q) { return q; }, options);
+  if (matches.empty()) return 0;
+  // Less the median shift: a head that came back to the pose from the
+  // other side stands a backlash away, and moves the whole image.
+  std::vector<double> dx, dy;
+  for (const FeatureMatch& m : matches) {
+    const Eigen::Vector2d d =
+        after.points[static_cast<size_t>(m.b)] - before.points[static_cast<size_t>(m.a)];
+    dx.push_back(d.x());
+    dy.push_back(d.y());
+  }
+  auto median = [](std::vector<double> v) {
+    std::nth_element(v.begin(), v.begin() + static_cast<std::ptrdiff_t>(v.size() / 2), v.end());
+    return v[v.size() / 2];
+  };
+  const Eigen::Vector2d shift(median(dx), median(dy));
+  size_t still = 0;
+  for (size_t i = 0; i < dx.size(); ++i)
+    still += (Eigen::Vector2d(dx[i], dy[i]) - shift).norm() <= 1.0;
+  return static_cast<double>(still) / static_cast<double>(before.points.size());
+}
+
 Result<SceneCalibration> CalibrateSceneSession(const Session& session,
                                                const std::filesystem::path& folder,
                                                std::int64_t max_image_pixels) {

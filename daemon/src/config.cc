@@ -84,7 +84,7 @@ Status ReadPanTilt(const json& p, const std::string& w, PanTiltConfig* c) {
           p, w,
           {"driver", "device", "baud", "unit_id", "reply_timeout_ms", "profile_timeout_ms",
            "reset_timeout_ms", "move_timeout_ms", "speed_deg_s", "accel_deg_s2", "hold_power",
-           "encoder_sigma_steps"});
+           "encoder_sigma_steps", "repeat_sigma_steps"});
       !st) {
     return st;
   }
@@ -115,10 +115,9 @@ Status ReadPanTilt(const json& p, const std::string& w, PanTiltConfig* c) {
       *out = v;
     }
   }
-  if (auto st =
-          json_io::OptionalNumber(p, "encoder_sigma_steps", w, 0.01, 1000, &c->encoder_sigma_steps);
-      !st) {
-    return st.error();
+  for (auto [key, out] : {std::pair{"encoder_sigma_steps", &c->encoder_sigma_steps},
+                          std::pair{"repeat_sigma_steps", &c->repeat_sigma_steps}}) {
+    if (auto st = json_io::OptionalNumber(p, key, w, 0.01, 1000, out); !st) return st.error();
   }
   if (Status st = json_io::OptionalNamed(p, "hold_power", w, drivers::kHoldSettingNames,
                                          &c->serial.hold_power);

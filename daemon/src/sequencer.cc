@@ -17,6 +17,7 @@
 #include "pthead/image/codec.h"
 #include "pthead/json_io.h"
 #include "pthead/report/report.h"
+#include "sequencer_parts.h"
 
 namespace pthead::daemon {
 
@@ -60,7 +61,11 @@ std::vector<std::string> LensWarnings(const std::map<std::string, double>& calib
   return warnings;
 }
 
-namespace {
+}  // namespace pthead::daemon
+
+namespace pthead::daemon::sequencer_parts {
+
+namespace fs = std::filesystem;
 
 // "view 1 (2 of 3)": views are numbered from 0 wherever a user reads them,
 // as their files (view-1.png) and session.json's views are.
@@ -99,92 +104,26 @@ cv::Mat MeanImage(const std::vector<cv::Mat>& images) {
   return mean;
 }
 
-}  // namespace
+}  // namespace pthead::daemon::sequencer_parts
 
-struct Sequencer::Captured {
-  calib::Session session;
-  std::vector<cv::Mat> images;
-  std::vector<std::future<Result<std::string>>> pngs;  // images[k] encoded
-  std::vector<std::future<Result<std::vector<Eigen::Vector2d>>>> detections;
-  std::vector<std::future<Result<calib::ViewFeatures>>> features;  // a scene's
-  std::vector<double> vision_settles_ms;                           // of the views after a move
-};
+namespace pthead::daemon {
 
-class Sequencer::StageCounter {
- public:
-  StageCounter(const OnProgress& progress, int stages, const std::atomic<bool>& cancel)
-      : progress_(progress), stages_(stages), cancel_(cancel) {}
-  // Reports the next stage, then checks for a cancel.
-  Status Next(const std::string& what) {
-    Report(what);
-    return Check(what);
-  }
-  // Reports the next stage without the check: the return goes on after a cancel.
-  void Report(const std::string& what) { progress_({++stage_, stages_, what}); }
-  // The one check: kCancelled ("cancelled while <during>") once a cancel came.
-  [[nodiscard]] Status Check(const std::string& during) const {
-    if (cancel_) return Cancelled(during);
-    return {};
-  }
-  // Sleeps `ms`, checking as it goes.
-  [[nodiscard]] Status Sleep(int ms, const std::string& during) const {
-    const auto end = std::chrono::steady_clock::now() + std::chrono::milliseconds(ms);
-    while (std::chrono::steady_clock::now() < end) {
-      if (Status s = Check(during); !s) return s;
-      std::this_thread::sleep_for(std::min<std::chrono::steady_clock::duration>(
-          std::chrono::milliseconds(5), end - std::chrono::steady_clock::now()));
-    }
-    return Check(during);
-  }
+using sequencer_parts::Encoded;
+using sequencer_parts::MeanImage;
+using sequencer_parts::ViewName;
+using sequencer_parts::WriteReport;
 
- private:
-  const OnProgress& progress_;
-  const int stages_;
-  const std::atomic<bool>& cancel_;
-  int stage_ = 0;
-};
-
-// A run's common ends: whatever happens, the head goes back to where it
-// started (unless the daemon is stopping); a failure or cancel stops it first.
-class Sequencer::Returner {
- public:
-  Returner(Head& head, const Lease& lease, Steps start, const std::atomic<bool>& stay)
-      : head_(head), lease_(lease), start_(start), stay_(stay) {}
-  Error Fail(Error error) {
-    (void)head_.Stop();
-    if (!stay_) {
-      head_.Resume(lease_);  // this stop's, and a cancel's
-      auto back = head_.Move(lease_, start_, true);
-      if (!back)
-        return error.With("and returning to the start failed too (" + back.error().message + ")");
-    }
-    return error;
+std::map<std::string, double> Sequencer::LensNow(const Lease& lease,
+                                                 std::vector<std::string>* warnings) {
+  std::map<std::string, double> lens;
+  if (auto reported = head_.Lens(lease); reported) {
+    for (const drivers::LensSetting& l : *reported) lens[l.what] = l.value;
+  } else {
+    warnings->push_back("the lens could not be read (" + reported.error().message +
+                        "): the calibration records no camera.lens");
   }
-  // Sets off back to the start without waiting.
-  Status Begin() {
-    begun_ = std::chrono::steady_clock::now();
-    if (auto back = head_.Move(lease_, start_, false); !back) {
-      return back.error().With("starting the return to the start");
-    }
-    return {};
-  }
-  // Waits until it is back; kCancelled when a stop came in between.
-  Status Arrived() {
-    auto back = head_.AwaitStopped(lease_);
-    if (!back) return back.error().With("returning to the start");
-    return {};
-  }
-  [[nodiscard]] double SecondsSinceBegin() const {
-    return std::chrono::duration<double>(std::chrono::steady_clock::now() - begun_).count();
-  }
-
- private:
-  Head& head_;
-  const Lease& lease_;
-  const Steps start_;
-  const std::atomic<bool>& stay_;
-  std::chrono::steady_clock::time_point begun_;
-};
+  return lens;
+}
 
 drivers::Steps Sequencer::ApproachSteps(double approach_deg) const {
   if (approach_deg <= 0) return {};
@@ -411,12 +350,7 @@ calib::CalibrationFile Sequencer::Calibration(const Lease& lease, const Sequence
   const calib::ImageSize size = problem.image_size;
   calib::CalibrationFile c;
   // The lens as the views were taken with it, for verify and point to compare.
-  if (auto reported = head_.Lens(lease); reported) {
-    for (const drivers::LensSetting& l : *reported) c.lens[l.what] = l.value;
-  } else {
-    solution.report.warnings.push_back("the lens could not be read (" + reported.error().message +
-                                       "): the calibration records no camera.lens");
-  }
+  c.lens = LensNow(lease, &solution.report.warnings);
   c.created = pthead::NowIso8601();
   c.image_size = size;
   c.frames_per_view = spec.frames_per_view;
@@ -597,122 +531,6 @@ Result<VerifyResult> Sequencer::Verify(const Lease& lease, const VerifySpec& spe
   if (Status s = returner.Arrived(); !s) return returner.Fail(s.error());
   out.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   return out;
-}
-
-Result<std::vector<Steps>> Sequencer::SceneTargets(const SceneSpec& spec,
-                                                   const Steps& start) const {
-  std::vector<Steps> targets;
-  for (int r = 0; r < spec.rows; ++r) {
-    for (int i = 0; i < spec.cols; ++i) {
-      const int c = r % 2 == 0 ? i : spec.cols - 1 - i;  // each row the other way
-      auto along = [](int k, int n, double span) {
-        return n > 1 ? span * (2.0 * k / (n - 1) - 1) : 0.0;
-      };
-      const Steps d = head_.StepsFromDegrees(along(c, spec.cols, spec.span_pan_deg),
-                                             along(r, spec.rows, spec.span_tilt_deg));
-      const Steps target{start.pan + d.pan, start.tilt + d.tilt};
-      if (Status s = head_.CheckLimits(target); !s) {
-        return s.error().With(
-            "view " + std::to_string(targets.size()) + " of the scene's grid, " + "+-" +
-            json_io::NumberText(spec.span_pan_deg) + " deg of pan and +-" +
-            json_io::NumberText(spec.span_tilt_deg) +
-            " deg of tilt around where the head is: narrow span_deg, or move the head "
-            "nearer the middle of its range");
-      }
-      targets.push_back(target);
-    }
-  }
-  return targets;
-}
-
-calib::CalibrationFile Sequencer::SceneCalibration(const Lease& lease, const SceneSpec& spec,
-                                                   const calib::SceneCalibration& scene,
-                                                   const std::vector<calib::PanTilt>& angles) {
-  calib::CalibrationFile c;
-  calib::Solution solution = calib::SolutionOfScene(scene, angles);
-  if (auto reported = head_.Lens(lease); reported) {
-    for (const drivers::LensSetting& l : *reported) c.lens[l.what] = l.value;
-  } else {
-    solution.report.warnings.push_back("the lens could not be read (" + reported.error().message +
-                                       "): the calibration records no camera.lens");
-  }
-  c.created = pthead::NowIso8601();
-  c.frames_per_view = spec.frames_per_view;
-  c.target = calib::CalibrationFile::Target::kScene;
-  c.scene = calib::ToJson(scene);
-  c.scene["grid"] = {spec.cols, spec.rows};
-  c.scene["span_deg"] = {spec.span_pan_deg, spec.span_tilt_deg};
-  c.solution = std::move(solution);
-  return c;
-}
-
-Result<SequenceResult> Sequencer::RunScene(const Lease& lease, const SceneSpec& spec,
-                                           const OnProgress& progress,
-                                           const std::atomic<bool>& cancel,
-                                           const std::atomic<bool>& stay) {
-  const auto t0 = std::chrono::steady_clock::now();
-  auto start = head_.Position(lease);
-  if (!start) return start.error().With("reading the start position");
-  auto targets = SceneTargets(spec, *start);
-  if (!targets) return targets.error();
-  const int views = static_cast<int>(targets->size());
-  StageCounter stages(progress, VerifyStages(views), cancel);
-  Captured captured;
-  captured.session.target = calib::Session::Target::kScene;
-  const calib::Session& session = captured.session;
-  Returner returner(head_, lease, *start, stay);
-  const Shots shots{*targets, spec, 0, false};
-  const std::string solving = "finding the scene's features and solving";
-  if (Status s = CaptureViews(lease, *start, shots, stages, solving, returner, captured); !s) {
-    for (auto& f : captured.features) f.wait();
-    return returner.Fail(s.error());
-  }
-  // Every detection is waited for, even after a failure: none outlives the run.
-  std::vector<calib::ViewFeatures> features;
-  Status found;
-  for (size_t k = 0; k < captured.features.size(); ++k) {
-    auto f = captured.features[k].get();
-    if (!found) continue;
-    if (!f) {
-      found = f.error().With("finding the features of view " + std::to_string(k));
-      continue;
-    }
-    found = calib::CheckSceneFeatures(*f, static_cast<int>(k), session.image_size, spec.scene);
-    features.push_back(std::move(*f));
-  }
-  if (!found) return returner.Fail(found.error());
-  std::vector<calib::PanTilt> angles;
-  for (const calib::SessionView& v : session.views) angles.push_back(*calib::PanTiltOf(session, v));
-  calib::SceneOptions options = spec.scene;
-  if (spec.principal_at_centre) {
-    options.solve.start.u0 = session.image_size.width / 2.0;
-    options.solve.start.v0 = session.image_size.height / 2.0;
-  }
-  captured.session.scene_start = calib::Session::SceneStart{
-      options.solve.start, options.solve.camera_from_robot, options.solve.offset_m,
-      spec.offset_from, calib::RadToDeg(options.solve.encoder_sigma_rad)};
-  auto scene = calib::CalibrateScene(features, angles, session.image_size, options);
-  if (!scene) return returner.Fail(scene.error());
-  scene->offset_from = spec.offset_from;
-  if (Status s = stages.Next("saving the session"); !s) return returner.Fail(s.error());
-  auto pngs = Encoded(captured.pngs);
-  if (!pngs) return returner.Fail(pngs.error());
-  SequenceResult out;
-  out.calibration = SceneCalibration(lease, spec, *scene, angles);
-  out.calibration.image_size = session.image_size;
-  out.calibration.quality = calib::ToJson(
-      calib::AssessQuality(out.calibration.solution, session.image_size, spec.quality));
-  out.report.error = "a scene calibration has no report yet";
-  Status kept;
-  auto folder =
-      store_.SaveSession(session, *pngs, {}, [&](const fs::path& partial, const fs::path& named) {
-        out.calibration.session = fs::relative(named, store_.dir()).string();
-        kept = calib::WriteCalibration(out.calibration, partial / "calibration.json");
-      });
-  if (!folder) return returner.Fail(folder.error());
-  if (!kept) return returner.Fail(kept.error().With("keeping the calibration in its session"));
-  out.session = *folder;
-  return MakeCurrent(returner, stages, t0, std::move(out));
 }
 
 }  // namespace pthead::daemon

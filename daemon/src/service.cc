@@ -62,6 +62,36 @@ json ReportPath(const Job& job, const ReportOutcome& report) {
 
 json BusyWith(const HeadState& s) { return s.busy ? json(ToString(*s.busy)) : json(nullptr); }
 
+// What `point` aims at: a pixel (with an optional depth) or a world point.
+Result<calib::Target> PointTarget(const json& params) {
+  if (params.contains("pixel") == params.contains("world")) {
+    return BadParams(
+        "give either pixel [u, v] (seen from where the head is) or world [x, y, z] (metres, in "
+        "the calibration's world frame)");
+  }
+  calib::Target target;
+  if (params.contains("pixel")) {
+    auto pixel = Numbers(params, "pixel", 2, 1e6, "[u, v], two finite numbers of pixels");
+    if (!pixel) return pixel.error();
+    target.pixel = Eigen::Vector2d((*pixel)(0), (*pixel)(1));
+    auto depth = OptNumber(params, "depth_m");
+    if (!depth) return depth.error();
+    if (*depth && !(**depth > 0 && **depth <= kMaxDepthM)) {
+      return BadParams(
+          "depth_m must be a distance along the optical axis of more than 0 and at most " +
+          std::to_string(static_cast<int>(kMaxDepthM)) + " m (1000 km); got " +
+          params["depth_m"].dump());
+    }
+    target.depth_m = *depth;
+  } else {
+    if (params.contains("depth_m")) return BadParams("depth_m goes with pixel, not world");
+    auto world = Numbers(params, "world", 3, 1e6, "[x, y, z], three finite numbers of metres");
+    if (!world) return world.error();
+    target.world = Eigen::Vector3d((*world)(0), (*world)(1), (*world)(2));
+  }
+  return target;
+}
+
 }  // namespace
 
 const char* Service::ToString(JobState state) {
@@ -107,6 +137,7 @@ Service::Service(asio::io_context& io, Config config, std::unique_ptr<Head> head
                {"calibration.list", {&Service::CalibrationList, true}},
                {"calibration.use", {&Service::CalibrationUse, false}},
                {"calibration.compare", {&Service::CalibrationCompare, true}},
+               {"calibration.history", {&Service::CalibrationHistory, true}},
                {"subscribe", {&Service::Subscribe, true}}} {
   job_reserved_ = store_.LastJob();  // numbers go on across restarts
   next_job_ = job_reserved_ + 1;
@@ -631,7 +662,16 @@ json Service::Adopt(const SequenceResult& result, const Job& job) {
 }
 
 void Service::Verify(const json& params, const std::shared_ptr<Client>&, Done done) {
-  if (Status s = OnlyKnown(params, {"views", "settle_ms", "tolerance"}); !s) return done(s.error());
+  if (params.contains("target")) {
+    if (params["target"] == "scene") return VerifyScene(params, std::move(done));
+    if (params["target"] != "chart") {
+      return done(BadParams("target must be \"chart\" (the default) or \"scene\", got " +
+                            params["target"].dump()));
+    }
+  }
+  if (Status s = OnlyKnown(params, {"target", "views", "settle_ms", "tolerance"}); !s) {
+    return done(s.error());
+  }
   VerifySpec spec(config_.sequence);
   // A session has at least 3 views (files.md): the verify's is one too.
   if (Status s = IntegerIn(params, "views", calib::kMinVerifyViews, 32, &spec.views); !s) {
@@ -825,31 +865,9 @@ Result<calib::CalibrationFile> Service::CurrentCalibration(const std::string& pu
 
 void Service::Point(const json& params, const std::shared_ptr<Client>&, Done done) {
   if (Status s = OnlyKnown(params, {"pixel", "depth_m", "world"}); !s) return done(s.error());
-  if (params.contains("pixel") == params.contains("world")) {
-    return done(BadParams(
-        "give either pixel [u, v] (seen from where the head is) or world [x, y, z] (metres, in "
-        "the calibration's world frame)"));
-  }
-  calib::Target target;
-  if (params.contains("pixel")) {
-    auto pixel = Numbers(params, "pixel", 2, 1e6, "[u, v], two finite numbers of pixels");
-    if (!pixel) return done(pixel.error());
-    target.pixel = Eigen::Vector2d((*pixel)(0), (*pixel)(1));
-    auto depth = OptNumber(params, "depth_m");
-    if (!depth) return done(depth.error());
-    if (*depth && !(**depth > 0 && **depth <= kMaxDepthM)) {
-      return done(BadParams(
-          "depth_m must be a distance along the optical axis of more than 0 and at most " +
-          std::to_string(static_cast<int>(kMaxDepthM)) + " m (1000 km); got " +
-          params["depth_m"].dump()));
-    }
-    target.depth_m = *depth;
-  } else {
-    if (params.contains("depth_m")) return done(BadParams("depth_m goes with pixel, not world"));
-    auto world = Numbers(params, "world", 3, 1e6, "[x, y, z], three finite numbers of metres");
-    if (!world) return done(world.error());
-    target.world = Eigen::Vector3d((*world)(0), (*world)(1), (*world)(2));
-  }
+  auto parsed = PointTarget(params);
+  if (!parsed) return done(parsed.error());
+  calib::Target target = *parsed;
   auto calibration = target.world ? CurrentChartCalibration("to point at a world point with")
                                   : CurrentCalibration("to point with");
   if (!calibration) return done(calibration.error());

@@ -1,5 +1,6 @@
 // The calibrations kept in their sessions: calibration.list,
-// calibration.use and calibration.compare (docs/protocol.md). Reading and
+// calibration.use, calibration.compare and calibration.history
+// (docs/protocol.md). Reading and
 // comparing them is done on the planning thread, never on the IO thread.
 #include <spdlog/spdlog.h>
 
@@ -32,7 +33,7 @@ json Service::KeptList() const {
     json entry = {
         {"session", k.session},
         {"created", c.value("created", "")},
-        {"target", "chart"},
+        {"target", c.value("target", "chart")},
         {"method", c.value("method", "")},
         {"model", c.value("model", "")},
         {"kinematics", c.value("kinematics", json::object()).value("model", "ideal")},
@@ -53,14 +54,15 @@ json Service::KeptList() const {
   return json{{"calibrations", list}};
 }
 
-Result<calib::CalibrationFile> Service::Named(const json& params, const char* key) const {
+Result<calib::CalibrationFile> Service::Named(const json& params, const char* key,
+                                              const std::string& purpose) const {
   const json& name = params.contains(key) ? params[key] : json("current");
   if (!name.is_string()) {
     return BadParams(std::string(key) +
                      ": give a kept calibration's session, as calibration.list names it "
                      "(sessions/NAME), or \"current\"");
   }
-  if (name == "current") return CurrentCalibration("to compare");
+  if (name == "current") return CurrentCalibration(purpose);
   return store_.KeptCalibration(name.get<std::string>());
 }
 
@@ -128,6 +130,31 @@ void Service::CalibrationUse(const json& params, const std::shared_ptr<Client>&,
   std::error_code ec;
   doc["report_path"] = std::filesystem::exists(index, ec) ? json(index.string()) : json(nullptr);
   done(doc);
+}
+
+void Service::CalibrationHistory(const json& params, const std::shared_ptr<Client>&, Done done) {
+  if (Status s = OnlyKnown(params, {"calibration"}); !s) return done(s.error());
+  On(
+      planning_,
+      [this, params]() -> Result<json> {
+        auto c = Named(params, "calibration", "with a history");
+        if (!c) return c.error();
+        json checks = json::array();
+        for (const json& v : store_.VerificationsOf(c->created)) {
+          json check = {{"session", v.value("session", "")},
+                        {"target", v.value("target", "chart")},
+                        {"verdict", v.value("verdict", "")},
+                        {"factor", v.value("factor", json())}};
+          for (const char* key : {"change_factor", "change"}) {
+            if (v.contains(key)) check[key] = v[key];
+          }
+          checks.push_back(check);
+        }
+        return json{{"calibration", c->created},
+                    {"session", c->session.empty() ? json(nullptr) : json(c->session)},
+                    {"checks", checks}};
+      },
+      std::move(done));
 }
 
 }  // namespace pthead::daemon

@@ -11,6 +11,7 @@
 
 namespace pthead::daemon {
 
+namespace fs = std::filesystem;
 using nlohmann::json;
 
 Result<calib::CalibrationFile> Service::CurrentChartCalibration(const std::string& purpose) const {
@@ -46,6 +47,22 @@ Status PairIn(const json& params, const char* key, double lo, double hi, bool in
   return {};
 }
 
+// The grid and span_deg of a scene's calibration or check, when given.
+Status GridIn(const json& params, SceneGrid* grid) {
+  double cols = grid->cols, rows = grid->rows;
+  if (Status s =
+          PairIn(params, "grid", 2, 9, true,
+                 "[pan, tilt], the views along each axis, whole numbers from 2 to 9", &cols, &rows);
+      !s) {
+    return s;
+  }
+  grid->cols = static_cast<int>(cols);
+  grid->rows = static_cast<int>(rows);
+  return PairIn(params, "span_deg", 1, 90, false,
+                "[pan, tilt], degrees each way from where the head is, 1 to 90",
+                &grid->span_pan_deg, &grid->span_tilt_deg);
+}
+
 }  // namespace
 
 Result<SceneSpec> Service::SceneCalibrateSpec(const json& params) const {
@@ -55,21 +72,7 @@ Result<SceneSpec> Service::SceneCalibrateSpec(const json& params) const {
     return s.error();
   }
   SceneSpec spec(config_.sequence);
-  double cols = spec.cols, rows = spec.rows;
-  if (Status s =
-          PairIn(params, "grid", 2, 9, true,
-                 "[pan, tilt], the views along each axis, whole numbers from 2 to 9", &cols, &rows);
-      !s) {
-    return s.error();
-  }
-  spec.cols = static_cast<int>(cols);
-  spec.rows = static_cast<int>(rows);
-  if (Status s = PairIn(params, "span_deg", 1, 90, false,
-                        "[pan, tilt], degrees each way from where the head is, 1 to 90",
-                        &spec.span_pan_deg, &spec.span_tilt_deg);
-      !s) {
-    return s.error();
-  }
+  if (Status s = GridIn(params, &spec.grid); !s) return s.error();
   if (Status s = IntegerIn(params, "settle_ms", 0, 60000, &spec.settle_ms); !s) return s.error();
   if (Status s =
           IntegerIn(params, "frames_per_view", 1, calib::kMaxFramesPerView, &spec.frames_per_view);
@@ -121,18 +124,87 @@ void Service::CalibrateScene(const json& params, Done done) {
   auto read = SceneCalibrateSpec(params);
   if (!read) return done(read.error());
   const SceneSpec& spec = *read;
-  const int views = spec.cols * spec.rows;
+  const SceneGrid& grid = spec.grid;
+  const int views = grid.cols * grid.rows;
   StartJob(
-      "calibrate", VerifyStages(views),
-      "calibration on the scene, " + std::to_string(spec.cols) + " x " + std::to_string(spec.rows) +
-          " views over +-" + json_io::NumberText(spec.span_pan_deg) + " deg of pan and +-" +
-          json_io::NumberText(spec.span_tilt_deg) + " deg of tilt",
+      "calibrate", VerifyStages(views) + 1,
+      "calibration on the scene, " + std::to_string(grid.cols) + " x " + std::to_string(grid.rows) +
+          " views over +-" + json_io::NumberText(grid.span_pan_deg) + " deg of pan and +-" +
+          json_io::NumberText(grid.span_tilt_deg) + " deg of tilt",
       [this, spec](const Lease& lease, const Job& job,
                    const Sequencer::OnProgress& progress) -> Result<json> {
         Sequencer sequencer(*head_, store_, config_.chart);
         auto result = sequencer.RunScene(lease, spec, progress, job.cancel, job.stay);
         if (!result) return result.error();
         return Adopt(*result, job);
+      },
+      std::move(done));
+}
+
+fs::path Service::SceneReference(const std::string& created) const {
+  const std::vector<json> verifies = store_.VerificationsOf(created);
+  for (auto v = verifies.rbegin(); v != verifies.rend(); ++v) {
+    if (v->value("target", "") == "scene" && v->value("verdict", "") == "reference") {
+      return store_.dir() / v->value("session", "");
+    }
+  }
+  return {};
+}
+
+void Service::VerifyScene(const json& params, Done done) {
+  if (Status s =
+          OnlyKnown(params, {"target", "reference", "grid", "span_deg", "tolerance", "settle_ms"});
+      !s) {
+    return done(s.error());
+  }
+  SceneVerifySpec spec(config_.sequence);
+  auto record = OptBool(params, "reference", false);
+  if (!record) return done(record.error());
+  if (Status s = GridIn(params, &spec.grid); !s) return done(s.error());
+  if (Status s = IntegerIn(params, "settle_ms", 0, 60000, &spec.settle_ms); !s) {
+    return done(s.error());
+  }
+  if (Status s = NumberIn(params, "tolerance", 1, 100, "", &spec.check.tolerance); !s) {
+    return done(s.error());
+  }
+  spec.approach_deg = config_.sequence.ApproachDegFor(true);
+  const drivers::StepSize step = head_->Resolution();
+  spec.check.repeat_sigma_rad =
+      calib::DegToRad(config_.pan_tilt.repeat_sigma_steps * std::max(step.pan_deg, step.tilt_deg));
+  auto calibration = CurrentCalibration("to check");
+  if (!calibration) return done(calibration.error());
+  spec.frames_per_view = calibration->frames_per_view;
+  StartJob(
+      "verify", VerifyStages(spec.grid.cols * spec.grid.rows), "check on the scene",
+      [this, spec, record = *record, calibration = std::move(*calibration)](
+          const Lease& lease, const Job& job,
+          const Sequencer::OnProgress& progress) mutable -> Result<json> {
+        if (!record) spec.reference = SceneReference(calibration.created);
+        Sequencer sequencer(*head_, store_, config_.chart);
+        auto result =
+            sequencer.VerifyScene(lease, spec, calibration, progress, job.cancel, job.stay);
+        if (!result) return result.error();
+        json j = {{"verdict", "reference"}};
+        if (result->check) {
+          const calib::SceneCheck& c = *result->check;
+          spdlog::info("job {}: the scene {} in {:.2f} s: factor {:.2f}, change factor {:.2f}",
+                       job.id, c.ok ? "is as the calibration predicts" : "changed", result->seconds,
+                       c.factor, c.change_factor);
+          j = calib::ToJson(c);
+          j["reference"] = fs::relative(spec.reference, store_.dir()).string();
+        } else {
+          spdlog::info("job {}: recorded the scene's reference of the calibration of {}", job.id,
+                       calibration.created);
+        }
+        j["target"] = "scene";
+        j["calibration"] = calibration.created;
+        j["features"] = result->features;
+        j["warnings"] = result->warnings;
+        for (const std::string& w : result->warnings) spdlog::warn("job {}: {}", job.id, w);
+        j["session_path"] = result->session.string();
+        j["report_path"] = nullptr;
+        j["seconds"] = result->seconds;
+        return j;
       },
       std::move(done));
 }

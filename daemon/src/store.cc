@@ -201,15 +201,26 @@ Result<calib::CalibrationFile> Store::Current() const {
   return current;
 }
 
-std::vector<Store::Kept> Store::KeptCalibrations() const {
+namespace {
+
+// The session folders, oldest first (their names are their times), but the
+// hidden ones an unfinished write leaves.
+std::vector<fs::path> SessionFolders(const fs::path& dir) {
   std::error_code ec;
   std::vector<fs::path> sessions;
-  for (const auto& entry : fs::directory_iterator(dir_ / "sessions", ec)) {
+  for (const auto& entry : fs::directory_iterator(dir / "sessions", ec)) {
     if (entry.is_directory(ec) && entry.path().filename().string()[0] != '.') {
       sessions.push_back(entry.path());
     }
   }
   std::sort(sessions.begin(), sessions.end());
+  return sessions;
+}
+
+}  // namespace
+
+std::vector<Store::Kept> Store::KeptCalibrations() const {
+  const std::vector<fs::path> sessions = SessionFolders(dir_);
   auto read = [](const fs::path& file) -> std::optional<nlohmann::json> {
     if (!fs::is_regular_file(file)) return std::nullopt;
     auto doc = json_io::ReadFile(file.string());
@@ -221,22 +232,40 @@ std::vector<Store::Kept> Store::KeptCalibrations() const {
     return *doc;
   };
   std::vector<Kept> kept;
-  std::map<std::string, nlohmann::json> last_verify;  // by the calibration's `created`
+  // By the calibration's `created`, oldest first.
+  std::map<std::string, std::vector<nlohmann::json>> verifies;
   for (const fs::path& folder : sessions) {
     const std::string name = "sessions/" + folder.filename().string();
     if (auto c = read(folder / "calibration.json"); c && c->is_object()) {
-      kept.push_back({name, *c, nullptr});
+      kept.push_back({name, *c, nullptr, {}});
     }
     if (auto v = read(folder / "verification.json"); v && v->is_object()) {
       (*v)["session"] = name;
-      last_verify[v->value("calibration", "")] = *v;  // the newest wins
+      verifies[v->value("calibration", "")].push_back(*v);
     }
   }
   for (Kept& k : kept) {
-    const auto found = last_verify.find(k.calibration.value("created", ""));
-    if (found != last_verify.end()) k.verification = found->second;
+    const auto found = verifies.find(k.calibration.value("created", ""));
+    if (found == verifies.end()) continue;
+    k.verifications = found->second;
+    k.verification = found->second.back();
   }
   return kept;
+}
+
+std::vector<nlohmann::json> Store::VerificationsOf(const std::string& created) const {
+  std::vector<nlohmann::json> out;
+  std::error_code ec;
+  const std::vector<fs::path> sessions = SessionFolders(dir_);
+  for (const fs::path& folder : sessions) {
+    const fs::path file = folder / "verification.json";
+    if (!fs::is_regular_file(file, ec)) continue;
+    auto v = json_io::ReadFile(file.string());
+    if (!v || !v->is_object() || v->value("calibration", "") != created) continue;
+    (*v)["session"] = "sessions/" + folder.filename().string();
+    out.push_back(std::move(*v));
+  }
+  return out;
 }
 
 Result<calib::CalibrationFile> Store::KeptCalibration(const std::string& session) const {

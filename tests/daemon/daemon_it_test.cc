@@ -125,6 +125,18 @@ class DaemonTest : public TempDirTest {
     return c;
   }
 
+  // The simulated head at 640 x 480 (ku 700) in the near surroundings,
+  // with the drawings' start for a scene calibration.
+  json SceneConfig() {
+    json config = Config();
+    config["sim"]["image_size"] = {640, 480};
+    config["sim"]["intrinsics"] = {{"ku", 700}, {"kv", 700}, {"u0", 320}, {"v0", 240}};
+    config["sim"]["render"]["supersampling"] = 2;
+    config["sim"]["scene"] = {{"surroundings", "near"}, {"seed", 4}};
+    config["calibration"]["scene"] = {{"focal_px", 690}, {"offset_m", {0.0, -0.05, 0.03}}};
+    return config;
+  }
+
   // Runs a calibration (or another job) on `client` (subscribed to jobs) and
   // returns its last event.
   static json RunJob(RpcClient& client, const json& params = json::object(),
@@ -1303,12 +1315,7 @@ TEST_F(DaemonTest, TheShippedSceneConfigsAreTheSimulatedHeadInASceneWithItsDrawi
 // with no world frame that point aims with at a pixel, not a world point,
 // and that verify and planning do not take for a chart's.
 TEST_F(DaemonTest, CalibratesOnTheSceneItSeesWithoutAChart) {
-  json config = Config();
-  config["sim"]["image_size"] = {640, 480};
-  config["sim"]["intrinsics"] = {{"ku", 700}, {"kv", 700}, {"u0", 320}, {"v0", 240}};
-  config["sim"]["render"]["supersampling"] = 2;
-  config["sim"]["scene"] = {{"surroundings", "near"}, {"seed", 4}};
-  config["calibration"]["scene"] = {{"focal_px", 690}, {"offset_m", {0.0, -0.05, 0.03}}};
+  json config = SceneConfig();
   TestDaemon daemon(dir_, config);
   RpcClient client(daemon.socket());
   Result(client, "subscribe", {{"topics", {"job"}}});
@@ -1348,6 +1355,7 @@ TEST_F(DaemonTest, CalibratesOnTheSceneItSeesWithoutAChart) {
   EXPECT_NEAR(scene["offset_m"].get<double>(), std::hypot(0.05, 0.03), 1e-9);
   EXPECT_EQ(scene["offset_from"], "the config (calibration.scene.offset_m)");
   EXPECT_EQ(scene["grid"], json({4, 4}));
+  EXPECT_LT(scene["moved_share"].get<double>(), 0.05);
   EXPECT_FALSE(c["quality"].contains("projection_px_at_chart")) << c["quality"].dump();
   EXPECT_EQ(Result(client, "status")["pan_steps"], 0);  // back where it began
 
@@ -1375,6 +1383,103 @@ TEST_F(DaemonTest, CalibratesOnTheSceneItSeesWithoutAChart) {
   EXPECT_EQ(got["target"], "scene");
   EXPECT_EQ(got["scene"], scene);
   EXPECT_EQ(got["intrinsics"], c["intrinsics"]);
+}
+
+// The check without a chart: the first verify {"target": "scene"} after a
+// calibration records its reference; the next says ok; after a restart
+// with the camera turned 0.05 degree on its mount, or refocused (ku and kv
+// 0.5% more), it says changed and by how much.
+TEST_F(DaemonTest, TheSceneCheckTellsACameraTurnedOnItsMountOrRefocused) {
+  json config = SceneConfig();
+  json check_params = {{"target", "scene"}};
+  {
+    TestDaemon daemon(dir_, config);
+    RpcClient client(daemon.socket());
+    Result(client, "subscribe", {{"topics", {"job"}}});
+    EXPECT_EQ(ErrorCode(client, "verify", check_params), protocol::kNotFound);  // no calibration
+    const json calibrated =
+        RunJob(client, {{"target", "scene"}, {"grid", {4, 4}}, {"span_deg", {12, 12}}});
+    ASSERT_EQ(calibrated["state"], "done") << calibrated.dump(2) << daemon.Log();
+    const json bad = client.Call("verify", {{"target", "scene"}, {"views", 4}});
+    EXPECT_NE(bad["error"]["message"].get<std::string>().find("unknown parameter \"views\""),
+              std::string::npos)
+        << bad.dump();
+    const json reference = RunJob(client, check_params, "verify");
+    ASSERT_EQ(reference["state"], "done") << reference.dump(2) << daemon.Log();
+    EXPECT_EQ(reference["result"]["verdict"], "reference") << reference.dump();
+    EXPECT_EQ(reference["result"]["features"].size(), 4u);
+    const json same = RunJob(client, check_params, "verify");
+    ASSERT_EQ(same["state"], "done") << same.dump(2) << daemon.Log();
+    const json& r = same["result"];
+    EXPECT_EQ(r["verdict"], "ok") << r.dump(2);
+    EXPECT_NEAR(r["factor"].get<double>(), 1.0, 0.2) << r.dump(2);
+    EXPECT_LT(r["change"]["camera_turn_angle_deg"].get<double>(), 0.01) << r.dump(2);
+    EXPECT_EQ(
+        r["reference"],
+        "sessions/" + std::filesystem::path(reference["result"]["session_path"].get<std::string>())
+                          .filename()
+                          .string());
+    EXPECT_EQ(Result(client, "status")["pan_steps"], 0);  // back where it began
+    EXPECT_EQ(daemon.Terminate(), 0);
+  }
+  // Bumped while off: turned 0.05 degree about the camera's x axis (its
+  // centre where it was).
+  const double a = calib::DegToRad(0.05);
+  json bumped = config;
+  bumped["sim"]["camera_from_robot"] = {
+      {"R", {{1, 0, 0}, {0, std::cos(a), -std::sin(a)}, {0, std::sin(a), std::cos(a)}}},
+      {"t",
+       {0.0, 0.05 * std::cos(a) + 0.03 * std::sin(a), 0.05 * std::sin(a) - 0.03 * std::cos(a)}}};
+  // A check by a daemon started anew on `head`: its result and the calibration.
+  auto check_on = [&](const json& head) {
+    TestDaemon daemon(dir_, head);
+    RpcClient client(daemon.socket());
+    Result(client, "subscribe", {{"topics", {"job"}}});
+    const json end = RunJob(client, check_params, "verify");
+    EXPECT_EQ(end["state"], "done") << end.dump(2) << daemon.Log();
+    json out = {{"check", end.value("result", json::object())},
+                {"calibration", Result(client, "calibration.get")}};
+    EXPECT_EQ(daemon.Terminate(), 0);
+    return out;
+  };
+  const json turned = check_on(bumped)["check"];
+  EXPECT_EQ(turned["verdict"], "changed") << turned.dump(2);
+  const json& turn = turned["change"]["camera_turn_deg"];
+  ExpectWithin3Sigma("the turn about x", turn[0][0], 0.05, turn[0][1]);
+  ExpectWithin3Sigma("the turn about y", turn[1][0], 0, turn[1][1]);
+  // Refocused: ku and kv 0.5% more.
+  json refocused = config;
+  refocused["sim"]["intrinsics"]["ku"] = 703.5;
+  refocused["sim"]["intrinsics"]["kv"] = 703.5;
+  const json got = check_on(refocused);
+  const json& r = got["check"];
+  EXPECT_EQ(r["verdict"], "changed") << r.dump(2);
+  const json& calibration = got["calibration"];
+  const double ku = calibration["intrinsics"]["ku"];
+  // The change's sigma is the features' noise alone (0.005 px); their
+  // positions on a magnified render also move by a little less than the
+  // magnification (the blur is the sensor's, not the scene's): 1 to 2%.
+  EXPECT_NEAR(r["change"]["ku"][0].get<double>(), 0.005 * ku, 0.1) << r.dump(2);
+  EXPECT_NEAR(r["change"]["kv"][0].get<double>(),
+              0.005 * calibration["intrinsics"]["kv"].get<double>(), 0.1)
+      << r.dump(2);
+}
+
+// A scene where a fifth of the surfaces slides sideways: nearly every match
+// still fits the solve (the motion looks like parallax), but the features
+// seen at the start before the run are gone at the return, and the job
+// fails saying so, the calibration left as it was.
+TEST_F(DaemonTest, ASceneCalibrationRefusesAMovingScene) {
+  json config = SceneConfig();
+  config["sim"]["scene"]["moving_fraction"] = 0.2;
+  TestDaemon daemon(dir_, config);
+  RpcClient client(daemon.socket());
+  Result(client, "subscribe", {{"topics", {"job"}}});
+  const json end = RunJob(client, {{"target", "scene"}, {"grid", {3, 3}}, {"span_deg", {8, 8}}});
+  EXPECT_EQ(end["state"], "failed") << end.dump();
+  EXPECT_NE(end.dump().find("is something in the scene moving?"), std::string::npos) << end.dump();
+  EXPECT_EQ(ErrorCode(client, "calibration.get"), protocol::kNotFound);
+  EXPECT_EQ(Result(client, "status")["pan_steps"], 0);
 }
 
 // The unit loses its power in mid-session while the line stays up, in reset

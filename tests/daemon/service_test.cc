@@ -267,6 +267,7 @@ TEST_F(ServiceTest, AReadOnlyClientIsToldTheMethodsItMayCall) {
   EXPECT_EQ((*refused)["error"]["code"], protocol::kForbidden);
   EXPECT_NE((*refused)["error"]["message"].get<std::string>().find(
                 "may only call calibration.compare, calibration.export, calibration.get, "
+                "calibration.history, "
                 "calibration.list, calibration.report, job.get, "
                 "status, subscribe"),
             std::string::npos)

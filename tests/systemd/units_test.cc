@@ -17,7 +17,8 @@ const std::string kUnits = PTHEAD_UNIT_DIR;
 TEST(SystemdUnits, VerifyPrintsNothing) {
   const Outcome r =
       Sh("cd " + kUnits +
-         " && SYSTEMD_LOG_COLOR=0 systemd-analyze verify ./ptheadd.socket ./ptheadd.service");
+         " && SYSTEMD_LOG_COLOR=0 systemd-analyze verify ./ptheadd.socket ./ptheadd.service "
+         "./pthead-check.service ./pthead-check.timer");
   EXPECT_EQ(r.out, "");
   EXPECT_EQ(r.code, 0);
 }

@@ -675,6 +675,26 @@ TEST_F(Cli, CtlCalibratesOnTheSceneAndSolveDoesTheSameOffline) {
   EXPECT_EQ(r.code, 2) << r.out;
   EXPECT_NE(r.out.find("a scene's session is solved with the pinhole model"), std::string::npos)
       << r.out;
+
+  // The check without a chart: a reference, then a check; both in the history.
+  r = Sh(ctl + "verify --scene --views 4");
+  EXPECT_EQ(r.code, 2) << r.out;  // --views is the chart's
+  r = Sh(ctl + "verify --scene --span 6,6 --wait");
+  ASSERT_EQ(r.code, 0) << r.out;
+  EXPECT_NE(r.out.find("verdict:      reference recorded: the scene at 4 poses"), std::string::npos)
+      << r.out;
+  r = Sh(ctl + "verify --scene --wait");
+  ASSERT_EQ(r.code, 0) << r.out;
+  for (const char* text : {"verdict:      ok (factor ", "change ku     ", "camera turn   x "}) {
+    EXPECT_NE(r.out.find(text), std::string::npos) << text << "\n" << r.out;
+  }
+  r = Sh(ctl + "calibration history");
+  ASSERT_EQ(r.code, 0) << r.out;
+  EXPECT_NE(r.out.find(": 2 checks"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("scene reference"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("scene ok        factor "), std::string::npos) << r.out;
+  r = Sh(ctl + "calibration list");
+  EXPECT_NE(r.out.find("; verified ok (factor"), std::string::npos) << r.out;
 }
 
 TEST_F(Cli, CtlRefusesBadCommandsAndSaysWhyTheDaemonDidNotServeIt) {

@@ -71,6 +71,14 @@ Result<SceneCalibration> CalibrateScene(const std::vector<ViewFeatures>& feature
                                         const std::vector<PanTilt>& angles, ImageSize size,
                                         const SceneOptions& options);
 
+// The share of the features of `before` found again within 1 px of where
+// they were in `after`, an image from the same pose (less the matches'
+// median shift: a backlash). A static scene's are
+// found as often as the images' noise lets them (two frames in a row say
+// how often); where something moved between the two, they are not.
+double StillShare(const ViewFeatures& before, const ViewFeatures& after,
+                  const FeatureOptions& options);
+
 // A scene session's (files.h: target scene) calibration: each view's
 // image read from `folder` (at most max_image_pixels; colour turned grey),
 // solved from the session's scene.start as the daemon did.

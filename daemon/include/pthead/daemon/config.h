@@ -29,6 +29,10 @@ struct PanTiltConfig {
   // The encoders' one-sigma error, in steps: the prior of a scene
   // calibration's per-view angle corrections.
   double encoder_sigma_steps = 1;
+  // How far from where it was the head comes back to a pose revisited from
+  // the same side, one sigma in steps: the prior of a scene check's per-pose
+  // angle errors (verify {"target": "scene"}).
+  double repeat_sigma_steps = 0.25;
 };
 
 // Software limits inside the unit's own, in degrees: [min, max].

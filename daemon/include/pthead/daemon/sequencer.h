@@ -22,6 +22,7 @@
 #include "pthead/calib/files.h"
 #include "pthead/calib/quality.h"
 #include "pthead/calib/scene.h"
+#include "pthead/calib/scene_check.h"
 #include "pthead/calib/solver.h"
 #include "pthead/calib/verify.h"
 #include "pthead/daemon/head.h"
@@ -74,18 +75,40 @@ struct VerifySpec : CaptureSpec {
   double tolerance = calib::kDefaultVerifyTolerance;
 };
 
-// A scene calibration (calib/scene.h): a cols x rows grid of views over
-// +-span around where the head is, each reached from one side; the scene's
-// start (the current calibration's, or the config's) and where its
-// offset's length came from.
-struct SceneSpec : CaptureSpec {
-  explicit SceneSpec(const SequenceConfig& config) : CaptureSpec(config) {}
+// A cols x rows grid of views over +-span around where the head is.
+struct SceneGrid {
   int cols = 5, rows = 5;
   double span_pan_deg = 20, span_tilt_deg = 20;
+};
+
+// A scene calibration (calib/scene.h): a grid of views, each reached from
+// one side; the scene's start (the current calibration's, or the config's)
+// and where its offset's length came from.
+struct SceneSpec : CaptureSpec {
+  explicit SceneSpec(const SequenceConfig& config) : CaptureSpec(config) {}
+  SceneGrid grid;
   calib::SceneOptions scene;
+  // Refused when more of the features seen at the start before the run
+  // are gone from where they were at the return (something moved).
+  double max_moved_share = 0.1;
   bool principal_at_centre = false;  // the start's (u0, v0): the first image's centre
   std::string offset_from;
   calib::QualityOptions quality;
+};
+
+// A check without a chart (calib/scene_check.h) of a calibration: the
+// scene at its reference's poses (`reference`, the reference's session
+// folder, whose views say where) compared with what the reference saw
+// there; or, with no reference, one recorded: the scene at a grid around
+// where the head is. Each view reached from one side.
+struct SceneVerifySpec : CaptureSpec {
+  explicit SceneVerifySpec(const SequenceConfig& config) : CaptureSpec(config) {
+    grid = {2, 2, 10, 10};
+  }
+  std::filesystem::path reference;  // empty: record one
+  SceneGrid grid;                   // a new reference's
+  calib::SceneOptions scene;        // its features, and how many a view needs
+  calib::SceneCheckOptions check;
 };
 
 struct Progress {
@@ -130,6 +153,14 @@ struct VerifyResult {
   double seconds = 0;
 };
 
+struct SceneVerifyResult {
+  std::optional<calib::SceneCheck> check;  // none when the run recorded a reference
+  std::vector<int> features;               // per view
+  std::vector<std::string> warnings;       // LensWarnings
+  std::filesystem::path session;           // its folder, verification.json in it
+  double seconds = 0;
+};
+
 // Threads: made and run on the service's worker thread; `progress` is
 // called on it too. `cancel` and `stay` are set from the IO thread.
 class Sequencer {
@@ -153,6 +184,15 @@ class Sequencer {
   Result<SequenceResult> RunScene(const Lease& lease, const SceneSpec& spec,
                                   const OnProgress& progress, const std::atomic<bool>& cancel,
                                   const std::atomic<bool>& stay);
+  // Checks `calibration` without a chart (calib/scene_check.h), or records
+  // its reference: moves to each pose, captures, finds the features,
+  // matches them with the reference's (found again in its images), fits
+  // the change, saves the session with its verification.json, and returns
+  // the head to where it started. The same failures, cancel and stay as Run.
+  Result<SceneVerifyResult> VerifyScene(const Lease& lease, const SceneVerifySpec& spec,
+                                        const calib::CalibrationFile& calibration,
+                                        const OnProgress& progress, const std::atomic<bool>& cancel,
+                                        const std::atomic<bool>& stay);
   // Checks `calibration` on new views (calib/verify.h): plans them, moves to
   // each, captures and detects, predicts, saves the session with its
   // verification.json, and returns the head to where it started. The same
@@ -214,8 +254,24 @@ class Sequencer {
                                      std::chrono::steady_clock::time_point t0, SequenceResult out);
   // A scene's grid around `start`, row by row, each row the other way
   // from the one before; kLimit naming the view beyond the limits.
-  Result<std::vector<drivers::Steps>> SceneTargets(const SceneSpec& spec,
+  Result<std::vector<drivers::Steps>> SceneTargets(const SceneGrid& grid,
                                                    const drivers::Steps& start) const;
+  // A scene check's poses: its reference's (read into *reference), or a
+  // new reference's grid around `start`.
+  Result<std::vector<drivers::Steps>> SceneVerifyTargets(const SceneVerifySpec& spec,
+                                                         const drivers::Steps& start,
+                                                         std::optional<calib::Session>* reference);
+  // The features of `n` frames in a row, each exposed after `after_ns`
+  // and after the one before: where the head is, for the scene's check
+  // that nothing moved.
+  Result<std::vector<calib::ViewFeatures>> FramesFeatures(const Lease& lease,
+                                                          const CaptureSpec& capture, int n,
+                                                          std::int64_t after_ns);
+  // Once back at the start: the share of the features seen there before
+  // the run (`before`, two frames in a row) that moved by the return,
+  // against how many two frames in a row find again.
+  Result<double> MovedShare(const Lease& lease, const SceneSpec& spec,
+                            const std::vector<calib::ViewFeatures>& before, StageCounter& stages);
   // A scene's calibration from its solution, as Calibration does a chart's.
   calib::CalibrationFile SceneCalibration(const Lease& lease, const SceneSpec& spec,
                                           const calib::SceneCalibration& scene,
@@ -235,6 +291,9 @@ class Sequencer {
                                                 bool moved, double* settled_ms,
                                                 std::optional<double>* vision_settle_ms);
   drivers::Steps ApproachSteps(double approach_deg) const;
+  // The lens' settings the camera reports (calibration.json camera.lens);
+  // none, and a warning, when it cannot be read.
+  std::map<std::string, double> LensNow(const Lease& lease, std::vector<std::string>* warnings);
   // kInvalidArgument unless the chart is a chessboard (what the daemon detects).
   Status CheckChart() const;
 

@@ -104,6 +104,11 @@ class Service {
   void CalibrateScene(const nlohmann::json& params, Done done);
   Result<SceneSpec> SceneCalibrateSpec(const nlohmann::json& params) const;
   void Verify(const nlohmann::json& params, const std::shared_ptr<Client>&, Done done);
+  // verify {"target": "scene"} (service_scene.cc), and the session folder of
+  // the newest scene reference of the calibration created at `created`:
+  // empty when it has none.
+  void VerifyScene(const nlohmann::json& params, Done done);
+  std::filesystem::path SceneReference(const std::string& created) const;
   void JobGet(const nlohmann::json& params, const std::shared_ptr<Client>&, Done done);
   void JobCancel(const nlohmann::json& params, const std::shared_ptr<Client>&, Done done);
   void Point(const nlohmann::json& params, const std::shared_ptr<Client>&, Done done);
@@ -115,6 +120,7 @@ class Service {
   void CalibrationList(const nlohmann::json& params, const std::shared_ptr<Client>&, Done done);
   void CalibrationUse(const nlohmann::json& params, const std::shared_ptr<Client>&, Done done);
   void CalibrationCompare(const nlohmann::json& params, const std::shared_ptr<Client>&, Done done);
+  void CalibrationHistory(const nlohmann::json& params, const std::shared_ptr<Client>&, Done done);
   void Subscribe(const nlohmann::json& params, const std::shared_ptr<Client>&, Done done);
 
   struct StopWait {
@@ -188,7 +194,8 @@ class Service {
   // calibration.list's answer, and the calibration params[key] names (a
   // kept session, or "current", the default).
   nlohmann::json KeptList() const;
-  Result<calib::CalibrationFile> Named(const nlohmann::json& params, const char* key) const;
+  Result<calib::CalibrationFile> Named(const nlohmann::json& params, const char* key,
+                                       const std::string& purpose = "to compare") const;
   nlohmann::json PositionJson(const HeadState& state) const;
   Result<std::shared_ptr<Job>> FindJob(const nlohmann::json& params);
 

@@ -45,17 +45,24 @@ class Store {
   [[nodiscard]] Result<calib::CalibrationFile> Current() const;
   [[nodiscard]] Status SaveCalibration(const calib::CalibrationFile& calibration) const;
   // A calibration kept in its session folder (sessions/NAME/calibration.json),
-  // with the last verify of it: the newest session whose
-  // verification.json names its `created`.
+  // with its verifies: the sessions whose verification.json names its
+  // `created`.
   struct Kept {
     std::string session;  // "sessions/NAME", relative to the state folder
     nlohmann::json calibration;
     nlohmann::json verification;  // null when never verified
+    // Every verification.json naming it, oldest first, each with its
+    // "session": the chart's verify and the scene's checks and references.
+    std::vector<nlohmann::json> verifications;
   };
   // Every kept calibration, oldest first (the sessions' names are their
   // times). A session whose calibration.json cannot be read is left out,
   // and named in the log.
   [[nodiscard]] std::vector<Kept> KeptCalibrations() const;
+  // Every verification.json naming the calibration created at `created`,
+  // oldest first, each with its "session", whether or not the calibration
+  // is kept in a session.
+  [[nodiscard]] std::vector<nlohmann::json> VerificationsOf(const std::string& created) const;
   // The calibration kept in `session` ("sessions/NAME": one of this
   // folder's own, no "..", no other folder), read whole as Current reads
   // the current one; kNotFound when that session keeps none.

@@ -1,0 +1,306 @@
+// The sequencer's scene runs (sequencer.h): a calibration on the scene the
+// head sees, and the check of a calibration without a chart.
+#include <algorithm>
+#include <cstdio>
+#include <future>
+
+#include "pthead/calib/detect.h"
+#include "pthead/calib/features.h"
+#include "pthead/calib/scene_check.h"
+#include "pthead/daemon/sequencer.h"
+#include "pthead/image/file.h"
+#include "pthead/json_io.h"
+#include "sequencer_parts.h"
+
+namespace pthead::daemon {
+
+namespace fs = std::filesystem;
+using drivers::Steps;
+using sequencer_parts::Encoded;
+
+namespace {
+
+// The largest reference image read back (a 40 MP camera's).
+constexpr std::int64_t kMaxReferencePixels = 40'000'000;
+
+// Every view's features, each waited for (none outlives the run), each
+// checked as a scene's view must be.
+Result<std::vector<calib::ViewFeatures>> WaitForFeatures(
+    std::vector<std::future<Result<calib::ViewFeatures>>>& futures, calib::ImageSize size,
+    const calib::SceneOptions& options) {
+  std::vector<calib::ViewFeatures> features;
+  Status found;
+  for (size_t k = 0; k < futures.size(); ++k) {
+    auto f = futures[k].get();
+    if (!found) continue;
+    if (!f) {
+      found = f.error().With("finding the features of view " + std::to_string(k));
+      continue;
+    }
+    found = calib::CheckSceneFeatures(*f, static_cast<int>(k), size, options);
+    features.push_back(std::move(*f));
+  }
+  if (!found) return found.error();
+  return features;
+}
+
+// The check's poses: each view's features matched with those found again
+// in the reference's image of the same pose, where the head's return
+// predicts them (the same pixel).
+Result<std::vector<calib::SceneCheckPose>> MatchedWithReference(
+    const calib::Session& reference, const fs::path& folder, const calib::Session& now,
+    const std::vector<calib::ViewFeatures>& features, const calib::FeatureOptions& options) {
+  std::vector<calib::SceneCheckPose> poses;
+  for (size_t k = 0; k < now.views.size(); ++k) {
+    auto image = image::ReadImage(folder / reference.views[k].image, kMaxReferencePixels);
+    if (!image) return image.error().With("reading the reference's view " + std::to_string(k));
+    auto seen = calib::DetectFeatures(calib::ToGrey8(*image), options);
+    if (!seen) return seen.error().With("finding the reference's features");
+    calib::SceneCheckPose pose{*calib::PanTiltOf(now, now.views[k]), {}, {}};
+    for (const calib::FeatureMatch& m : calib::MatchFeatures(
+             *seen, features[k], [](const Eigen::Vector2d& q) { return q; }, options)) {
+      pose.reference.push_back(seen->points[static_cast<size_t>(m.a)]);
+      pose.now.push_back(features[k].points[static_cast<size_t>(m.b)]);
+    }
+    poses.push_back(std::move(pose));
+  }
+  return poses;
+}
+
+}  // namespace
+
+Result<std::vector<Steps>> Sequencer::SceneTargets(const SceneGrid& grid,
+                                                   const Steps& start) const {
+  std::vector<Steps> targets;
+  for (int r = 0; r < grid.rows; ++r) {
+    for (int i = 0; i < grid.cols; ++i) {
+      const int c = r % 2 == 0 ? i : grid.cols - 1 - i;  // each row the other way
+      auto along = [](int k, int n, double span) {
+        return n > 1 ? span * (2.0 * k / (n - 1) - 1) : 0.0;
+      };
+      const Steps d = head_.StepsFromDegrees(along(c, grid.cols, grid.span_pan_deg),
+                                             along(r, grid.rows, grid.span_tilt_deg));
+      const Steps target{start.pan + d.pan, start.tilt + d.tilt};
+      if (Status s = head_.CheckLimits(target); !s) {
+        return s.error().With(
+            "view " + std::to_string(targets.size()) + " of the scene's grid, " + "+-" +
+            json_io::NumberText(grid.span_pan_deg) + " deg of pan and +-" +
+            json_io::NumberText(grid.span_tilt_deg) +
+            " deg of tilt around where the head is: narrow span_deg, or move the head "
+            "nearer the middle of its range");
+      }
+      targets.push_back(target);
+    }
+  }
+  return targets;
+}
+
+Result<std::vector<calib::ViewFeatures>> Sequencer::FramesFeatures(const Lease& lease,
+                                                                   const CaptureSpec& capture,
+                                                                   int n, std::int64_t after_ns) {
+  std::vector<calib::ViewFeatures> out;
+  for (int k = 0; k < n; ++k) {
+    auto frame =
+        head_.FrameAfter(lease, after_ns, std::chrono::milliseconds(capture.frame_timeout_ms));
+    if (!frame) return frame.error();
+    after_ns = frame->exposure_start_ns + 1;
+    auto f = calib::DetectFeatures(calib::ToGrey8(frame->image), calib::FeatureOptions{});
+    if (!f) return f.error();
+    out.push_back(std::move(*f));
+  }
+  return out;
+}
+
+Result<double> Sequencer::MovedShare(const Lease& lease, const SceneSpec& spec,
+                                     const std::vector<calib::ViewFeatures>& before,
+                                     StageCounter& stages) {
+  const std::string checking = "checking that the scene stood still";
+  if (Status s = stages.Next(checking); !s) return s.error();
+  if (auto back = head_.AwaitStopped(lease); !back) return back.error().With(checking);
+  if (Status s = stages.Sleep(spec.settle_ms, checking); !s) return s.error();
+  auto after = FramesFeatures(lease, spec, 1, drivers::MonotonicNowNs());
+  if (!after) return after.error().With(checking);
+  const calib::FeatureOptions& o = spec.scene.features;
+  const double baseline = calib::StillShare(before[0], before[1], o);
+  const double again = calib::StillShare(before[0], (*after)[0], o);
+  const double moved = baseline > 0 ? std::max(0.0, 1 - again / baseline) : 0.0;
+  if (moved > spec.max_moved_share) {
+    char text[320];
+    std::snprintf(text, sizeof text,
+                  "%.0f%% of the features seen at the start before the run were gone from "
+                  "where they were at the return, and at most %.0f%% may be: is something in "
+                  "the scene moving? Calibrate on a static scene",
+                  100 * moved, 100 * spec.max_moved_share);
+    return MakeError(ErrorCode::kDegenerate, text);
+  }
+  return moved;
+}
+
+calib::CalibrationFile Sequencer::SceneCalibration(const Lease& lease, const SceneSpec& spec,
+                                                   const calib::SceneCalibration& scene,
+                                                   const std::vector<calib::PanTilt>& angles) {
+  calib::CalibrationFile c;
+  calib::Solution solution = calib::SolutionOfScene(scene, angles);
+  c.lens = LensNow(lease, &solution.report.warnings);
+  c.created = pthead::NowIso8601();
+  c.frames_per_view = spec.frames_per_view;
+  c.target = calib::CalibrationFile::Target::kScene;
+  c.scene = calib::ToJson(scene);
+  c.scene["grid"] = {spec.grid.cols, spec.grid.rows};
+  c.scene["span_deg"] = {spec.grid.span_pan_deg, spec.grid.span_tilt_deg};
+  c.solution = std::move(solution);
+  return c;
+}
+
+Result<SequenceResult> Sequencer::RunScene(const Lease& lease, const SceneSpec& spec,
+                                           const OnProgress& progress,
+                                           const std::atomic<bool>& cancel,
+                                           const std::atomic<bool>& stay) {
+  const auto t0 = std::chrono::steady_clock::now();
+  auto start = head_.Position(lease);
+  if (!start) return start.error().With("reading the start position");
+  auto targets = SceneTargets(spec.grid, *start);
+  if (!targets) return targets.error();
+  const int views = static_cast<int>(targets->size());
+  StageCounter stages(progress, VerifyStages(views) + 1, cancel);
+  Captured captured;
+  captured.session.target = calib::Session::Target::kScene;
+  const calib::Session& session = captured.session;
+  Returner returner(head_, lease, *start, stay);
+  // The start as it is before the run, to tell a moving scene by at the return.
+  auto before = FramesFeatures(lease, spec, 2, head_.LastMotionEndNs());
+  if (!before) return before.error().With("looking at the scene before the run");
+  const Shots shots{*targets, spec, 0, false};
+  const std::string solving = "finding the scene's features and solving";
+  if (Status s = CaptureViews(lease, *start, shots, stages, solving, returner, captured); !s) {
+    for (auto& f : captured.features) f.wait();
+    return returner.Fail(s.error());
+  }
+  auto features = WaitForFeatures(captured.features, session.image_size, spec.scene);
+  if (!features) return returner.Fail(features.error());
+  std::vector<calib::PanTilt> angles;
+  for (const calib::SessionView& v : session.views) angles.push_back(*calib::PanTiltOf(session, v));
+  calib::SceneOptions options = spec.scene;
+  if (spec.principal_at_centre) {
+    options.solve.start.u0 = session.image_size.width / 2.0;
+    options.solve.start.v0 = session.image_size.height / 2.0;
+  }
+  captured.session.scene_start = calib::Session::SceneStart{
+      options.solve.start, options.solve.camera_from_robot, options.solve.offset_m,
+      spec.offset_from, calib::RadToDeg(options.solve.encoder_sigma_rad)};
+  auto scene = calib::CalibrateScene(*features, angles, session.image_size, options);
+  if (!scene) return returner.Fail(scene.error());
+  scene->offset_from = spec.offset_from;
+  auto moved = MovedShare(lease, spec, *before, stages);
+  if (!moved) return returner.Fail(moved.error());
+  if (Status s = stages.Next("saving the session"); !s) return returner.Fail(s.error());
+  auto pngs = Encoded(captured.pngs);
+  if (!pngs) return returner.Fail(pngs.error());
+  SequenceResult out;
+  out.calibration = SceneCalibration(lease, spec, *scene, angles);
+  out.calibration.scene["moved_share"] = *moved;
+  out.calibration.image_size = session.image_size;
+  out.calibration.quality = calib::ToJson(
+      calib::AssessQuality(out.calibration.solution, session.image_size, spec.quality));
+  out.report.error = "a scene calibration has no report yet";
+  Status kept;
+  auto folder =
+      store_.SaveSession(session, *pngs, {}, [&](const fs::path& partial, const fs::path& named) {
+        out.calibration.session = fs::relative(named, store_.dir()).string();
+        kept = calib::WriteCalibration(out.calibration, partial / "calibration.json");
+      });
+  if (!folder) return returner.Fail(folder.error());
+  if (!kept) return returner.Fail(kept.error().With("keeping the calibration in its session"));
+  out.session = *folder;
+  return MakeCurrent(returner, stages, t0, std::move(out));
+}
+
+Result<std::vector<Steps>> Sequencer::SceneVerifyTargets(const SceneVerifySpec& spec,
+                                                         const Steps& start,
+                                                         std::optional<calib::Session>* reference) {
+  if (spec.reference.empty()) return SceneTargets(spec.grid, start);
+  auto read = calib::ReadSession(spec.reference / "session.json");
+  if (!read) return read.error().With("reading the scene's reference");
+  std::vector<Steps> targets;
+  for (const calib::SessionView& v : read->views) {
+    const Steps target{v.pan_steps, v.tilt_steps};
+    if (Status s = head_.CheckLimits(target); !s) {
+      return s.error().With("the reference's view " + std::to_string(targets.size()) +
+                            ": the limits changed since it was recorded; record a new one "
+                            "with verify {\"target\": \"scene\", \"reference\": true}");
+    }
+    targets.push_back(target);
+  }
+  *reference = std::move(*read);
+  return targets;
+}
+
+Result<SceneVerifyResult> Sequencer::VerifyScene(const Lease& lease, const SceneVerifySpec& spec,
+                                                 const calib::CalibrationFile& calibration,
+                                                 const OnProgress& progress,
+                                                 const std::atomic<bool>& cancel,
+                                                 const std::atomic<bool>& stay) {
+  const auto t0 = std::chrono::steady_clock::now();
+  auto start = head_.Position(lease);
+  if (!start) return start.error().With("reading the start position");
+  std::optional<calib::Session> reference;
+  auto targets = SceneVerifyTargets(spec, *start, &reference);
+  if (!targets) return targets.error();
+  StageCounter stages(progress, VerifyStages(static_cast<int>(targets->size())), cancel);
+  Captured captured;
+  captured.session.target = calib::Session::Target::kScene;
+  const calib::Session& session = captured.session;
+  Returner returner(head_, lease, *start, stay);
+  const Shots shots{*targets, spec, 0, false};
+  const std::string then =
+      reference ? "comparing the scene with its reference" : "finding the scene's features";
+  if (Status s = CaptureViews(lease, *start, shots, stages, then, returner, captured); !s) {
+    for (auto& f : captured.features) f.wait();
+    return returner.Fail(s.error());
+  }
+  auto features = WaitForFeatures(captured.features, session.image_size, spec.scene);
+  if (!features) return returner.Fail(features.error());
+  if (session.image_size.width != calibration.image_size.width ||
+      session.image_size.height != calibration.image_size.height) {
+    return returner.Fail(MakeError(ErrorCode::kInvalidArgument,
+                                   "the camera delivers images of another size than the "
+                                   "calibration's: calibrate again"));
+  }
+  SceneVerifyResult out;
+  for (const calib::ViewFeatures& f : *features) {
+    out.features.push_back(static_cast<int>(f.points.size()));
+  }
+  nlohmann::json document = {{"verdict", "reference"}};
+  if (reference) {
+    auto poses =
+        MatchedWithReference(*reference, spec.reference, session, *features, spec.scene.features);
+    if (!poses) return returner.Fail(poses.error());
+    auto check = calib::CheckScene(calibration.solution.calibration, *poses, spec.check);
+    if (!check) return returner.Fail(check.error());
+    out.check = *check;
+    document = calib::ToJson(*check);
+    document["reference"] = fs::relative(spec.reference, store_.dir()).string();
+  }
+  if (Status s = stages.Next("saving the session"); !s) return returner.Fail(s.error());
+  out.warnings = LensWarnings(calibration.lens, head_.Lens(lease));
+  document["target"] = "scene";
+  document["calibration"] = calibration.created;
+  document["features"] = out.features;
+  document["warnings"] = out.warnings;
+  const calib::Calibration& c = calibration.solution.calibration;
+  captured.session.scene_start = calib::Session::SceneStart{
+      c.intrinsics, c.camera_from_robot, c.camera_from_robot.t.norm(),
+      "the calibration of " + calibration.created, head_.Resolution().pan_deg};
+  auto pngs = Encoded(captured.pngs);
+  if (!pngs) return returner.Fail(pngs.error());
+  auto folder =
+      store_.SaveSession(session, *pngs, {{"verification.json", document.dump(2) + "\n"}});
+  if (!folder) return returner.Fail(folder.error());
+  out.session = *folder;
+  stages.Report("returning to the start");
+  if (Status s = returner.Arrived(); !s) return returner.Fail(s.error());
+  out.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  return out;
+}
+
+}  // namespace pthead::daemon
