@@ -79,7 +79,8 @@ pthead_warnings(compare_bench)
 set_target_properties(compare_bench PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/bench)
 
 add_executable(scene_bench scene_bench.cc)
-target_link_libraries(scene_bench PRIVATE pthead::calib pthead::calib_images pthead::sim)
+target_link_libraries(scene_bench PRIVATE pthead::calib pthead::calib_images pthead::sim
+                                          opencv_features2d opencv_stitching)
 pthead_warnings(scene_bench)
 set_target_properties(scene_bench PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/bench)
 

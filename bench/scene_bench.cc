@@ -6,7 +6,10 @@
 // the rotation through intrinsics 2% off, joined into tracks and solved
 // from that start. Prints, for the near and the far surroundings and SEEDS
 // seeds each, the features, tracks and errors of ku, kv, u0, v0 and the
-// mounting, and the seconds each stage took.
+// mounting, and the seconds each stage took; and, on the same images,
+// OpenCV's rotation-only estimate of the focal length (its stitching
+// pipeline, which takes the camera to turn about its own centre), with
+// the RMS of both errors over the seeds.
 // Usage: scene_bench [--seeds N (default 3)]
 #include <array>
 #include <chrono>
@@ -15,6 +18,12 @@
 #include <cstdlib>
 #include <string>
 #include <vector>
+
+#include <algorithm>
+#include <limits>
+#include <opencv2/features2d.hpp>
+#include <opencv2/stitching/detail/matchers.hpp>
+#include <opencv2/stitching/detail/motion_estimators.hpp>
 
 #include "pthead/calib/scene.h"
 #include "pthead/sim/surroundings.h"
@@ -29,12 +38,49 @@ double Since(Clock::time_point t) {
 }
 
 struct Run {
+  double opencv_f = 0;  // OpenCV's rotation-only focal length's error
   double features = 0, tracks = 0, ku = 0, kv = 0, u0 = 0, v0 = 0, mount_deg = 0, rms = 0;
   std::array<double, 4> sigma{};
   double render_s = 0, features_s = 0, match_s = 0, solve_s = 0;
   int iterations = 0;
   bool ok = false;
 };
+
+// OpenCV's rotation-only estimate on the same images, as its stitching
+// pipeline makes it (samples/cpp/stitching_detailed.cpp): SIFT features,
+// BestOf2NearestMatcher (0.65 for SIFT), HomographyBasedEstimator, then
+// BundleAdjusterRay (a focal length and a rotation a view; the principal
+// point held at the image's centre, here the truth). The views' median
+// focal length, or NaN when it fails.
+double RotationOnlyFocal(const std::vector<cv::Mat>& images) {
+  const double failed = std::numeric_limits<double>::quiet_NaN();
+  auto sift = cv::SIFT::create(1500);
+  std::vector<cv::detail::ImageFeatures> features(images.size());
+  for (size_t i = 0; i < images.size(); ++i) {
+    cv::detail::computeImageFeatures(sift, images[i], features[i]);
+    features[i].img_idx = static_cast<int>(i);
+  }
+  std::vector<cv::detail::MatchesInfo> pairwise;
+  cv::detail::BestOf2NearestMatcher matcher(false, 0.65F);
+  matcher(features, pairwise);
+  matcher.collectGarbage();
+  cv::detail::HomographyBasedEstimator estimator;
+  std::vector<cv::detail::CameraParams> cameras;
+  if (!estimator(features, pairwise, cameras)) return failed;
+  for (cv::detail::CameraParams& c : cameras) {
+    cv::Mat r;
+    c.R.convertTo(r, CV_32F);
+    c.R = r;
+  }
+  cv::detail::BundleAdjusterRay adjuster;
+  adjuster.setConfThresh(1.0);
+  if (!adjuster(features, pairwise, cameras)) return failed;
+  std::vector<double> focals;
+  for (const cv::detail::CameraParams& c : cameras) focals.push_back(c.focal);
+  std::nth_element(focals.begin(), focals.begin() + static_cast<long>(focals.size() / 2),
+                   focals.end());
+  return focals[focals.size() / 2];
+}
 
 Run Calibrate(const sim::Surroundings& scene, std::uint64_t seed, double start_depth_m) {
   const calib::ImageSize size{1280, 960};
@@ -102,6 +148,7 @@ Run Calibrate(const sim::Surroundings& scene, std::uint64_t seed, double start_d
   run.rms = s->rms_px;
   run.iterations = s->iterations;
   run.sigma = s->sigma_intrinsics;
+  run.opencv_f = RotationOnlyFocal(images) - truth.ku;
   run.ok = true;
   return run;
 }
@@ -123,9 +170,11 @@ int main(int argc, char** argv) {
     std::fprintf(stderr, "usage: scene_bench [--seeds N >= 1]\n");
     return 2;
   }
-  std::printf("%-5s %4s | %8s %6s | %7s %7s %7s %7s | %-23s | %9s | %6s | %s\n", "scene", "seed",
-              "features", "tracks", "ku err", "kv err", "u0 err", "v0 err", "sigma ku kv u0 v0",
-              "mount deg", "rms", "seconds: render, features, match, solve (iterations)");
+  std::printf("%-5s %4s | %8s %6s | %7s %7s %7s %7s | %-23s | %9s | %6s | %9s | %s\n", "scene",
+              "seed", "features", "tracks", "ku err", "kv err", "u0 err", "v0 err",
+              "sigma ku kv u0 v0", "mount deg", "rms", "OpenCV f",
+              "seconds: render, features, match, solve (iterations)");
+  std::array<double, 2> ku2{}, opencv2{};
   for (const bool far : {false, true}) {
     for (int seed = 1; seed <= seeds; ++seed) {
       const auto useed = static_cast<std::uint64_t>(seed);
@@ -135,13 +184,22 @@ int main(int argc, char** argv) {
       if (!r.ok) return 1;
       std::printf(
           "%-5s %4d | %8.0f %6.0f | %7.3f %7.3f %7.3f %7.3f | %5.3f %5.3f %5.3f %5.3f | "
-          "%9.4f | %6.3f | %.1f, %.1f, "
+          "%9.4f | %6.3f | %9.3f | %.1f, %.1f, "
           "%.1f, %.1f (%d)\n",
           far ? "far" : "near", seed, r.features, r.tracks, r.ku, r.kv, r.u0, r.v0, r.sigma[0],
-          r.sigma[1], r.sigma[2], r.sigma[3], r.mount_deg, r.rms, r.render_s, r.features_s,
-          r.match_s, r.solve_s, r.iterations);
+          r.sigma[1], r.sigma[2], r.sigma[3], r.mount_deg, r.rms, r.opencv_f, r.render_s,
+          r.features_s, r.match_s, r.solve_s, r.iterations);
       std::fflush(stdout);
+      ku2[far] += r.ku * r.ku / seeds;
+      opencv2[far] += r.opencv_f * r.opencv_f / seeds;
     }
+  }
+  for (const bool far : {false, true}) {
+    std::printf(
+        "%s: RMS error of ku %.3f px, of OpenCV's rotation-only focal length %.3f px (%.0f "
+        "times)\n",
+        far ? "far" : "near", std::sqrt(ku2[far]), std::sqrt(opencv2[far]),
+        std::sqrt(opencv2[far] / ku2[far]));
   }
   return 0;
 }

@@ -95,8 +95,9 @@ int SolveScene(const SolveArgs& args, const calib::Session& session, const fs::p
   if (args.method != "lm" || args.model != "pinhole" || !args.kinematics.empty() ||
       !args.report.empty()) {
     return Usage(
-        "a scene's session is solved with the pinhole model by Levenberg-Marquardt, the ideal "
-        "kinematics and no report: drop --method, --model, --kinematics and --report");
+        "a scene's session is solved with the pinhole model by Levenberg-Marquardt, the "
+        "kinematics its scene.start names and no report: drop --method, --model, --kinematics "
+        "and --report");
   }
   auto module = tools::LoadImagesModule();
   if (!module) return Fail(module.error().message);

@@ -308,6 +308,11 @@ Status ReadSceneStart(const json& j, const std::string& root, Session* s) {
     if (!from) return from.error();
     out.offset_from = *from;
   }
+  if ((*start)->contains("kinematics")) {
+    auto km = json_io::KinematicsFromJson((**start)["kinematics"], w + ".kinematics");
+    if (!km) return km.error();
+    out.kinematics = *km;
+  }
   s->scene_start = out;
   return {};
 }
@@ -431,7 +436,8 @@ Status WriteSession(const Session& s, const fs::path& session_json) {
                         {"camera_from_robot", json_io::ToJson(start.camera_from_robot)},
                         {"offset_m", start.offset_m},
                         {"offset_from", start.offset_from},
-                        {"encoder_sigma_deg", start.encoder_sigma_deg}}}};
+                        {"encoder_sigma_deg", start.encoder_sigma_deg},
+                        {"kinematics", json_io::ToJson(start.kinematics)}}}};
     }
   }
   if (s.pan_step_deg == s.tilt_step_deg) {

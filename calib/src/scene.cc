@@ -236,6 +236,7 @@ Result<SceneCalibration> CalibrateSceneSession(const Session& session,
   o.solve.camera_from_robot = start.camera_from_robot;
   o.solve.offset_m = start.offset_m;
   o.solve.encoder_sigma_rad = DegToRad(start.encoder_sigma_deg);
+  o.solve.kinematics = start.kinematics;
   auto out = CalibrateScene(images, SceneAngles(session), o);
   if (out) out->offset_from = start.offset_from;
   return out;

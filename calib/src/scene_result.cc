@@ -12,6 +12,7 @@ Solution SolutionOfScene(const SceneCalibration& scene, const std::vector<PanTil
   out.method = Method::kLm;
   out.calibration.intrinsics = s.intrinsics;
   out.calibration.camera_from_robot = s.camera_from_robot;
+  out.calibration.kinematics = s.kinematics;
   out.initial = out.calibration;
   for (size_t k = 0; k < angles.size(); ++k) {
     PanTilt a = angles[k];
@@ -20,15 +21,19 @@ Solution SolutionOfScene(const SceneCalibration& scene, const std::vector<PanTil
       a.tilt_rad += s.corrections[k].tilt_rad;
     }
     out.pan_tilt.emplace_back(a);
-    out.base_from_robot.push_back(BaseFromRobot(a.pan_rad, a.tilt_rad));
+    out.base_from_robot.push_back(BaseFromRobot(a, s.kinematics));
   }
   out.stddev.covariance = s.covariance;
   const Eigen::MatrixXd& c = s.covariance.matrix;
-  if (c.rows() == 10) {
+  if (c.rows() >= 10) {
     for (int i = 0; i < 4; ++i) out.stddev.intrinsics[static_cast<size_t>(i)] = std::sqrt(c(i, i));
     for (int i = 0; i < 3; ++i) {
       out.stddev.camera_from_robot_rotation_deg(i) = RadToDeg(std::sqrt(c(4 + i, 4 + i)));
       out.stddev.camera_from_robot_translation_m(i) = std::sqrt(c(7 + i, 7 + i));
+    }
+    if (c.rows() == 12) {
+      out.stddev.axis_skew_deg = RadToDeg(std::sqrt(c(10, 10)));
+      out.stddev.axis_offset_m = std::sqrt(c(11, 11));
     }
     out.has_stddev = true;
   }

@@ -16,15 +16,7 @@ namespace {
 
 constexpr int kK = 4;  // ku, kv, u0, v0
 
-// out = Rx(angle) p, Ry(angle) p (rigid.h's RotationX, RotationY).
-template <typename T>
-void TurnX(const T& angle, const T* p, T* out) {
-  using std::cos, std::sin;
-  const T c = cos(angle), s = sin(angle);
-  out[0] = p[0];
-  out[1] = c * p[1] - s * p[2];
-  out[2] = s * p[1] + c * p[2];
-}
+// out = Ry(angle) p (rigid.h's RotationY).
 template <typename T>
 void TurnY(const T& angle, const T* p, T* out) {
   using std::cos, std::sin;
@@ -65,6 +57,32 @@ struct AnchorResidual {
   }
 };
 
+// base_from_robot at (pan, tilt) of a point p scaled by rho (kinematics.h):
+// Ry(pan) (d + Exp(tilt a) (p - d)), a = Rz(skew) x, d = (0, 0, offset)
+// (the ideal kinematics: skew and offset 0); `inverse`: robot_from_base.
+template <typename T>
+void BaseFromRobotScaled(const T& pan, const T& tilt, const T* axes, const T& rho, bool inverse,
+                         const T* p, T* out) {
+  using std::cos, std::sin;
+  const T a[3] = {cos(axes[0]), sin(axes[0]), T(0)};
+  const T d = axes[1] * rho;
+  if (!inverse) {
+    const T shifted[3] = {p[0], p[1], p[2] - d};
+    const T turn[3] = {tilt * a[0], tilt * a[1], tilt * a[2]};
+    T tilted[3];
+    ceres::AngleAxisRotatePoint(turn, shifted, tilted);
+    tilted[2] += d;
+    TurnY(pan, tilted, out);
+    return;
+  }
+  T panned[3];
+  TurnY(-pan, p, panned);
+  panned[2] -= d;
+  const T turn[3] = {-tilt * a[0], -tilt * a[1], -tilt * a[2]};
+  ceres::AngleAxisRotatePoint(turn, panned, out);
+  out[2] += d;
+}
+
 // Another view's observation: the anchor's point through the head's
 // motion, in homogeneous coordinates (the inverse depth as the scale).
 struct ViewResidual {
@@ -73,8 +91,9 @@ struct ViewResidual {
   double offset_m;
 
   template <typename T>
-  bool operator()(const T* k, const T* rotation, const T* direction, const T* anchor_correction,
-                  const T* view_correction, const T* point, T* residual) const {
+  bool operator()(const T* k, const T* rotation, const T* direction, const T* axes,
+                  const T* anchor_correction, const T* view_correction, const T* point,
+                  T* residual) const {
     const T pc[3] = {point[0], point[1], T(1)};
     const T rho = point[2];
     const T c[3] = {T(offset_m) * direction[0], T(offset_m) * direction[1],
@@ -84,12 +103,12 @@ struct ViewResidual {
     T pr[3];
     ceres::AngleAxisRotatePoint(minus, pc, pr);
     for (int i = 0; i < 3; ++i) pr[i] += c[i] * rho;
-    // base_from_robot(a) = Ry(pan) Rx(tilt); robot_from_base(k) its inverse.
-    T t1[3], base[3], t2[3], rk[3];
-    TurnX(T(anchor.tilt_rad) + anchor_correction[1], pr, t1);
-    TurnY(T(anchor.pan_rad) + anchor_correction[0], t1, base);
-    TurnY(-(T(view.pan_rad) + view_correction[0]), base, t2);
-    TurnX(-(T(view.tilt_rad) + view_correction[1]), t2, rk);
+    // base_from_robot(a), then robot_from_base(k).
+    T base[3], rk[3];
+    BaseFromRobotScaled(T(anchor.pan_rad) + anchor_correction[0],
+                        T(anchor.tilt_rad) + anchor_correction[1], axes, rho, false, pr, base);
+    BaseFromRobotScaled(T(view.pan_rad) + view_correction[0], T(view.tilt_rad) + view_correction[1],
+                        axes, rho, true, base, rk);
     // camera_from_robot: R (p - c).
     const T q[3] = {rk[0] - c[0] * rho, rk[1] - c[1] * rho, rk[2] - c[2] * rho};
     T xk[3];
@@ -188,6 +207,8 @@ struct Blocks {
   std::array<double, kNumIntrinsics> start{};  // the distortion held
   std::array<double, kK> k{};
   Eigen::Vector3d rotation, direction;
+  std::array<double, 2> axes{};  // the tilt axis' skew (rad) and offset (m); held for ideal
+  bool axes_free = false;
   std::vector<std::array<double, 2>> corrections;
   std::vector<std::array<double, 3>> points;
   std::vector<ceres::ResidualBlockId> pixels, priors;
@@ -209,18 +230,21 @@ void AddResiduals(const SceneProblem& p, const SceneSolveOptions& o, Blocks& b,
                                  loss, b.k.data(), point));
     for (size_t n = 1; n < track.size(); ++n) {
       const SceneObservation& obs = track[n];
-      auto* cost = new ceres::AutoDiffCostFunction<ViewResidual, 2, kK, 3, 3, 2, 2, 3>(
+      auto* cost = new ceres::AutoDiffCostFunction<ViewResidual, 2, kK, 3, 3, 2, 2, 2, 3>(
           new ViewResidual{{obs.pixel, b.start},
                            p.angles[static_cast<size_t>(anchor.view)],
                            p.angles[static_cast<size_t>(obs.view)],
                            o.offset_m});
-      b.pixels.push_back(
-          problem.AddResidualBlock(cost, loss, b.k.data(), b.rotation.data(), b.direction.data(),
-                                   b.corrections[static_cast<size_t>(anchor.view)].data(),
-                                   b.corrections[static_cast<size_t>(obs.view)].data(), point));
+      b.pixels.push_back(problem.AddResidualBlock(
+          cost, loss, b.k.data(), b.rotation.data(), b.direction.data(), b.axes.data(),
+          b.corrections[static_cast<size_t>(anchor.view)].data(),
+          b.corrections[static_cast<size_t>(obs.view)].data(), point));
     }
   }
   problem.SetManifold(b.direction.data(), new ceres::SphereManifold<3>());
+  if (!b.axes_free && problem.HasParameterBlock(b.axes.data())) {
+    problem.SetParameterBlockConstant(b.axes.data());
+  }
   for (auto& c : b.corrections) {
     if (!problem.HasParameterBlock(c.data())) continue;
     b.priors.push_back(
@@ -265,12 +289,14 @@ Eigen::Matrix3d RightJacobian(const Eigen::Vector3d& a) {
          (theta - std::sin(theta)) / (theta * theta * theta) * K * K;
 }
 
-// The covariance of the solver's first 9 camera coordinates (k, the
-// rotation vector, the direction's tangent) in the chart solver's: the
-// rotation as R Exp(r), and the translation t = -R L d moved by both:
-// dt = R [L d]x dr - R L P dd, P the sphere's tangent basis at d.
+// The covariance of the solver's first camera coordinates (k, the rotation
+// vector, the direction's tangent, and the axes' skew and offset when
+// free) in the chart solver's: the rotation as R Exp(r), and the
+// translation t = -R L d moved by both: dt = R [L d]x dr - R L P dd, P the
+// sphere's tangent basis at d; the axes as they are.
 Covariance InChartCoordinates(const Eigen::MatrixXd& cov, const Blocks& b, double offset_m) {
-  Eigen::Matrix<double, 10, 9> M = Eigen::Matrix<double, 10, 9>::Zero();
+  const int axes = b.axes_free ? 2 : 0;
+  Eigen::MatrixXd M = Eigen::MatrixXd::Zero(10 + axes, 9 + axes);
   M.topLeftCorner<4, 4>().setIdentity();
   const Eigen::Matrix3d Jr = RightJacobian(b.rotation);
   M.block<3, 3>(4, 4) = Jr;
@@ -280,16 +306,29 @@ Covariance InChartCoordinates(const Eigen::MatrixXd& cov, const Blocks& b, doubl
   ceres::SphereManifold<3>().PlusJacobian(b.direction.data(), P.data());
   M.block<3, 3>(7, 4) = R * Hat(v) * Jr;
   M.block<3, 2>(7, 7) = -offset_m * R * P;
-  return {{"ku", "kv", "u0", "v0", "camera_from_robot.rx", "camera_from_robot.ry",
-           "camera_from_robot.rz", "camera_from_robot.tx", "camera_from_robot.ty",
-           "camera_from_robot.tz"},
-          M * cov.topLeftCorner<9, 9>() * M.transpose()};
+  std::vector<std::string> names = {"ku",
+                                    "kv",
+                                    "u0",
+                                    "v0",
+                                    "camera_from_robot.rx",
+                                    "camera_from_robot.ry",
+                                    "camera_from_robot.rz",
+                                    "camera_from_robot.tx",
+                                    "camera_from_robot.ty",
+                                    "camera_from_robot.tz"};
+  if (b.axes_free) {
+    M.bottomRightCorner<2, 2>().setIdentity();
+    names.insert(names.end(), {"axis_skew", "axis_offset"});
+  }
+  const Eigen::MatrixXd c = cov.topLeftCorner(9 + axes, 9 + axes);
+  return {names, M * c * M.transpose()};
 }
 
 // The sigmas into *out: the camera blocks first (k, the rotation, the
 // direction's two tangent dimensions, the corrections), then the points.
 void Sigmas(ceres::Problem& problem, Blocks& b, double offset_m, SceneSolution* out) {
   std::vector<double*> blocks = {b.k.data(), b.rotation.data(), b.direction.data()};
+  if (b.axes_free) blocks.push_back(b.axes.data());
   for (auto& c : b.corrections) {
     if (problem.HasParameterBlock(c.data())) blocks.push_back(c.data());
   }
@@ -356,6 +395,8 @@ Result<SceneSolution> SolveScene(const SceneProblem& p, const SceneSolveOptions&
   b.direction = -(o.camera_from_robot.R.transpose() * o.camera_from_robot.t);
   b.direction = b.direction.norm() > 0 ? b.direction.normalized() : Eigen::Vector3d(0, -1, 0);
   b.corrections.assign(p.angles.size(), {0, 0});
+  b.axes_free = o.kinematics.model == KinematicsModel::kAxes;
+  b.axes = {o.kinematics.axis_skew_rad, o.kinematics.axis_offset_m};
   ceres::Problem problem;
   AddResiduals(p, o, b, problem);
   ceres::Solver::Options options;
@@ -381,6 +422,7 @@ Result<SceneSolution> SolveScene(const SceneProblem& p, const SceneSolveOptions&
   out.camera_from_robot.R = RotationFromVector(b.rotation);
   out.camera_from_robot.t = -(out.camera_from_robot.R * (o.offset_m * b.direction));
   for (const auto& c : b.corrections) out.corrections.push_back({c[0], c[1]});
+  out.kinematics = {o.kinematics.model, b.axes[0], b.axes[1]};
   out.observations = static_cast<int>(b.pixels.size());
   out.points = static_cast<int>(b.points.size());
   out.iterations = static_cast<int>(summary.iterations.size());

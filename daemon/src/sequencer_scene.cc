@@ -185,9 +185,13 @@ Result<SequenceResult> Sequencer::RunScene(const Lease& lease, const SceneSpec& 
     options.solve.start.u0 = session.image_size.width / 2.0;
     options.solve.start.v0 = session.image_size.height / 2.0;
   }
-  captured.session.scene_start = calib::Session::SceneStart{
-      options.solve.start, options.solve.camera_from_robot, options.solve.offset_m,
-      spec.offset_from, calib::RadToDeg(options.solve.encoder_sigma_rad)};
+  captured.session.scene_start =
+      calib::Session::SceneStart{options.solve.start,
+                                 options.solve.camera_from_robot,
+                                 options.solve.offset_m,
+                                 spec.offset_from,
+                                 calib::RadToDeg(options.solve.encoder_sigma_rad),
+                                 options.solve.kinematics};
   auto scene = calib::CalibrateScene(*features, angles, session.image_size, options);
   if (!scene) return returner.Fail(scene.error());
   scene->offset_from = spec.offset_from;
@@ -288,9 +292,13 @@ Result<SceneVerifyResult> Sequencer::VerifyScene(const Lease& lease, const Scene
   document["features"] = out.features;
   document["warnings"] = out.warnings;
   const calib::Calibration& c = calibration.solution.calibration;
-  captured.session.scene_start = calib::Session::SceneStart{
-      c.intrinsics, c.camera_from_robot, c.camera_from_robot.t.norm(),
-      "the calibration of " + calibration.created, head_.Resolution().pan_deg};
+  captured.session.scene_start =
+      calib::Session::SceneStart{c.intrinsics,
+                                 c.camera_from_robot,
+                                 c.camera_from_robot.t.norm(),
+                                 "the calibration of " + calibration.created,
+                                 head_.Resolution().pan_deg,
+                                 c.kinematics};
   auto pngs = Encoded(captured.pngs);
   if (!pngs) return returner.Fail(pngs.error());
   auto folder =

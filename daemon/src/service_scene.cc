@@ -66,8 +66,8 @@ Status GridIn(const json& params, SceneGrid* grid) {
 }  // namespace
 
 Result<SceneSpec> Service::SceneCalibrateSpec(const json& params) const {
-  if (Status s = OnlyKnown(params,
-                           {"target", "grid", "span_deg", "frames_per_view", "model", "settle_ms"});
+  if (Status s = OnlyKnown(params, {"target", "grid", "span_deg", "frames_per_view", "model",
+                                    "kinematics", "settle_ms"});
       !s) {
     return s.error();
   }
@@ -89,6 +89,17 @@ Result<SceneSpec> Service::SceneCalibrateSpec(const json& params) const {
   spec.quality = QualityOptions();
   // The start: the current calibration's, else the config's drawings.
   calib::SceneSolveOptions& solve = spec.scene.solve;
+  std::string kinematics(calib::ToString(config_.calibration.kinematics));
+  if (params.contains("kinematics")) {
+    if (!params["kinematics"].is_string()) return BadParams("kinematics must be a string");
+    kinematics = params["kinematics"].get<std::string>();
+  }
+  auto km = calib::ParseKinematicsModel(kinematics);
+  if (!km) {
+    return BadParams("kinematics must be " + calib::KinematicsModelNames() + ", got \"" +
+                     kinematics + "\"");
+  }
+  solve.kinematics.model = *km;
   const drivers::StepSize step = head_->Resolution();
   solve.encoder_sigma_rad =
       calib::DegToRad(config_.pan_tilt.encoder_sigma_steps * std::max(step.pan_deg, step.tilt_deg));
@@ -96,6 +107,12 @@ Result<SceneSpec> Service::SceneCalibrateSpec(const json& params) const {
   if (current) {
     solve.start = current->solution.calibration.intrinsics;
     solve.camera_from_robot = current->solution.calibration.camera_from_robot;
+    if (*km == calib::KinematicsModel::kAxes) {
+      // The current axes where it has them, else ideal ones to start from.
+      const calib::Kinematics& k = current->solution.calibration.kinematics;
+      solve.kinematics.axis_skew_rad = k.axis_skew_rad;
+      solve.kinematics.axis_offset_m = k.axis_offset_m;
+    }
     const bool scene = current->target == calib::CalibrationFile::Target::kScene;
     solve.offset_m = scene ? current->scene.value("offset_m", solve.camera_from_robot.t.norm())
                            : solve.camera_from_robot.t.norm();

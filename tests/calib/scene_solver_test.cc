@@ -24,8 +24,10 @@ struct Truth {
 };
 
 // Points where the middle view's and the corner views' rays meet the scene,
-// each imaged in every view it falls in, with noise of sigma_px.
-Truth Observed(const sim::Surroundings& scene, double sigma_px, std::uint64_t seed) {
+// each imaged in every view it falls in, with noise of sigma_px, on a head
+// of `kinematics`.
+Truth Observed(const sim::Surroundings& scene, double sigma_px, std::uint64_t seed,
+               const Kinematics& kinematics = {}) {
   Truth t;
   t.camera_from_robot = {RotationFromVector(Eigen::Vector3d(DegToRad(0.3), DegToRad(-0.4), 0.0)),
                          Eigen::Vector3d(0.0, 0.05, -0.03)};
@@ -35,8 +37,7 @@ Truth Observed(const sim::Surroundings& scene, double sigma_px, std::uint64_t se
     for (int c = -2; c <= 2; ++c) {
       const PanTilt a{DegToRad(10.0 * c), DegToRad(10.0 * r)};
       t.problem.angles.push_back(a);
-      camera_from_base.push_back(t.camera_from_robot *
-                                 BaseFromRobot(a.pan_rad, a.tilt_rad).Inverse());
+      camera_from_base.push_back(t.camera_from_robot * BaseFromRobot(a, kinematics).Inverse());
     }
   }
   std::mt19937_64 rng(seed);
@@ -106,6 +107,46 @@ TEST(SceneSolver, FindsTheIntrinsicsAndTheMountingNearAndFar) {
     EXPECT_NEAR(s->rms_px, 0.3 * std::sqrt(2.0), 0.1);
     // The offset's direction, its length held.
     EXPECT_LT((s->camera_from_robot.t - t.camera_from_robot.t).norm(), 0.01);
+  }
+}
+
+// A head built to a tolerance: the tilt axis skewed 0.1 degree and 3 mm
+// off the pan axis. The ideal kinematics takes the skew into the
+// intrinsics; `axes` finds it within 3 sigmas, and the intrinsics with it.
+TEST(SceneSolver, FindsASkewedTiltAxisWithTheAxesKinematics) {
+  const Kinematics truth{KinematicsModel::kAxes, DegToRad(0.1), 0.003};
+  const Truth t = Observed(sim::NearSurroundings(1), 0.3, 1, truth);
+  SceneSolveOptions o;
+  o.start = kSceneTruth;
+  o.start.ku *= 1.02;
+  o.start.kv *= 0.98;
+  o.camera_from_robot = {Eigen::Matrix3d::Identity(), t.camera_from_robot.t};
+  o.offset_m = t.camera_from_robot.t.norm();
+  o.start_depth_m = 2;
+  auto ideal = SolveScene(t.problem, o);
+  ASSERT_TRUE(ideal.ok()) << ideal.error().message;
+  o.kinematics.model = KinematicsModel::kAxes;
+  auto axes = SolveScene(t.problem, o);
+  ASSERT_TRUE(axes.ok()) << axes.error().message;
+  ASSERT_EQ(axes->covariance.matrix.rows(), 12);
+  EXPECT_EQ(axes->covariance.parameters.back(), "axis_offset");
+  const double skew_sigma = std::sqrt(axes->covariance.matrix(10, 10));
+  const double offset_sigma = std::sqrt(axes->covariance.matrix(11, 11));
+  std::cout << "ideal: ku " << ideal->intrinsics.ku << " kv " << ideal->intrinsics.kv << " u0 "
+            << ideal->intrinsics.u0 << " v0 " << ideal->intrinsics.v0 << ", rms " << ideal->rms_px
+            << "; axes: ku " << axes->intrinsics.ku << " kv " << axes->intrinsics.kv << " u0 "
+            << axes->intrinsics.u0 << " v0 " << axes->intrinsics.v0 << ", rms " << axes->rms_px
+            << ", skew " << RadToDeg(axes->kinematics.axis_skew_rad) << " +- "
+            << RadToDeg(skew_sigma) << " deg, offset " << axes->kinematics.axis_offset_m << " +- "
+            << offset_sigma << " m" << std::endl;
+  EXPECT_NEAR(axes->kinematics.axis_skew_rad, truth.axis_skew_rad, 3 * skew_sigma);
+  EXPECT_NEAR(axes->kinematics.axis_offset_m, truth.axis_offset_m, 3 * offset_sigma);
+  const double errors[4] = {
+      axes->intrinsics.ku - kSceneTruth.ku, axes->intrinsics.kv - kSceneTruth.kv,
+      axes->intrinsics.u0 - kSceneTruth.u0, axes->intrinsics.v0 - kSceneTruth.v0};
+  for (size_t i = 0; i < 4; ++i) {
+    EXPECT_LT(std::abs(errors[i]), 4 * axes->sigma_intrinsics[i]) << i;
+    EXPECT_LT(std::abs(errors[i]), 0.5) << i;
   }
 }
 

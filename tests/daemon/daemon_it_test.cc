@@ -1385,6 +1385,35 @@ TEST_F(DaemonTest, CalibratesOnTheSceneItSeesWithoutAChart) {
   EXPECT_EQ(got["intrinsics"], c["intrinsics"]);
 }
 
+// A head built to a tolerance (the tilt axis skewed 0.1 degree, 3 mm off
+// the pan axis), calibrated on the scene with the axes kinematics: the skew
+// within 3 sigmas, the intrinsics within a pixel.
+TEST_F(DaemonTest, CalibratesASkewedHeadOnTheSceneWithTheAxesKinematics) {
+  json config = SceneConfig();
+  config["sim"]["pan_tilt"] = {{"axis_skew_deg", 0.1}, {"tilt_axis_offset_m", {0, 0, 0.003}}};
+  TestDaemon daemon(dir_, config);
+  RpcClient client(daemon.socket());
+  Result(client, "subscribe", {{"topics", {"job"}}});
+  const json bad = client.Call("calibrate", {{"target", "scene"}, {"kinematics", "bent"}});
+  EXPECT_EQ(bad["error"]["code"], protocol::kInvalidParams) << bad.dump();
+  const json end = RunJob(
+      client,
+      {{"target", "scene"}, {"grid", {4, 4}}, {"span_deg", {12, 12}}, {"kinematics", "axes"}});
+  ASSERT_EQ(end["state"], "done") << end.dump(2) << daemon.Log();
+  const json& c = end["result"];
+  ASSERT_EQ(c["kinematics"]["model"], "axes") << c.dump();
+  ExpectWithin3Sigma("axis_skew_deg", c["kinematics"]["axis_skew_deg"], 0.1,
+                     c["stddev"]["kinematics"]["axis_skew_deg"]);
+  for (const char* k : {"ku", "kv"}) EXPECT_NEAR(c["intrinsics"][k].get<double>(), 700, 1.0) << k;
+  EXPECT_NEAR(c["intrinsics"]["u0"].get<double>(), 320, 1.0);
+  EXPECT_NEAR(c["intrinsics"]["v0"].get<double>(), 240, 1.0);
+  std::cout << "axes on the scene: skew " << c["kinematics"]["axis_skew_deg"] << " +- "
+            << c["stddev"]["kinematics"]["axis_skew_deg"] << " deg, offset "
+            << c["kinematics"]["axis_offset_m"] << " +- "
+            << c["stddev"]["kinematics"]["axis_offset_m"] << " m; " << c["intrinsics"].dump()
+            << std::endl;
+}
+
 // The check without a chart: the first verify {"target": "scene"} after a
 // calibration records its reference; the next says ok; after a restart
 // with the camera turned 0.05 degree on its mount, or refocused (ku and kv

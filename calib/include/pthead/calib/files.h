@@ -79,6 +79,7 @@ struct Session {
     double offset_m = 0;                // the offset's length, held
     std::string offset_from;            // where that length came from
     double encoder_sigma_deg = 0.0072;  // the angle corrections' prior
+    Kinematics kinematics;              // ideal, or axes from these values (optional)
   };
   std::optional<SceneStart> scene_start;
 };

@@ -10,7 +10,10 @@
 //
 //   X_anchor = (x, y, 1) / rho,                       camera frame of view a
 //   X_k = camera_from_robot * robot_from_base(k) * base_from_robot(a)
-//         * robot_from_camera * X_anchor               (the ideal kinematics)
+//         * robot_from_camera * X_anchor
+//
+// with base_from_robot of the ideal or the `axes` kinematics (kinematics.h:
+// the tilt axis' skew and offset estimated too)
 //
 // so that points at any depth, infinity included (rho = 0), are modelled
 // without assuming the camera turns about its own centre. The cost is the
@@ -49,6 +52,9 @@ struct SceneSolveOptions {
   Intrinsics start;         // the nominal or current intrinsics
   Rigid camera_from_robot;  // the start: its rotation, and its offset's direction
   double offset_m = 0.058;  // the offset's length, held
+  // `ideal`, or `axes`: the tilt axis' skew and offset estimated too, from
+  // these values.
+  Kinematics kinematics;
   double encoder_sigma_rad = DegToRad(0.0072);  // one step
   double huber_px = 1.0;                        // the robust loss' scale
   double start_depth_m = 3;                     // every point's start
@@ -63,6 +69,7 @@ struct SceneSolution {
   Intrinsics intrinsics;
   Rigid camera_from_robot;
   std::vector<PanTilt> corrections;  // each view's, added to its angles
+  Kinematics kinematics;             // the start's model, its skew and offset estimated for axes
   double rms_px = 0;                 // of the observations within 3 huber_px
   // One-sigma uncertainties, the points marginalised (the Schur complement
   // of the robustly weighted Jacobian), for noise of rms_px / sqrt(2) a
@@ -72,7 +79,8 @@ struct SceneSolution {
   Eigen::Vector3d sigma_rotation_deg = Eigen::Vector3d::Zero();
   // Their covariance, in the chart solver's coordinates (solver.h's
   // Covariance): ku kv u0 v0, camera_from_robot.rx .ry .rz (R = R_estimate
-  // * Exp(r)) and .tx .ty .tz (the offset's direction, its length held).
+  // * Exp(r)) and .tx .ty .tz (the offset's direction, its length held);
+  // then, for the axes kinematics, axis_skew (rad) and axis_offset (m).
   Covariance covariance;
   int observations = 0, points = 0, iterations = 0;
   int inliers = 0;  // observations within 3 huber_px
