@@ -17,6 +17,7 @@ namespace pthead::daemon {
 namespace fs = std::filesystem;
 using drivers::Steps;
 using sequencer_parts::Encoded;
+using sequencer_parts::WriteReport;
 
 namespace {
 
@@ -42,6 +43,24 @@ Result<std::vector<calib::ViewFeatures>> WaitForFeatures(
   }
   if (!found) return found.error();
   return features;
+}
+
+// A line each for the checks of a calibration before this one (their
+// verification.json): its session, and what it found.
+std::vector<std::pair<std::string, std::string>> CheckHistory(
+    const std::vector<nlohmann::json>& verifications) {
+  std::vector<std::pair<std::string, std::string>> out;
+  for (const nlohmann::json& v : verifications) {
+    std::string what = v.value("target", "chart") + ": " + v.value("verdict", "");
+    if (v.contains("factor") && v["factor"].is_number()) {
+      what += ", factor " + json_io::NumberText(v["factor"].get<double>());
+    }
+    if (v.contains("change_factor") && v["change_factor"].is_number()) {
+      what += ", change factor " + json_io::NumberText(v["change_factor"].get<double>());
+    }
+    out.emplace_back(v.value("session", ""), what);
+  }
+  return out;
 }
 
 // The check's poses: each view's features matched with those found again
@@ -206,12 +225,16 @@ Result<SequenceResult> Sequencer::RunScene(const Lease& lease, const SceneSpec& 
   out.calibration.image_size = session.image_size;
   out.calibration.quality = calib::ToJson(
       calib::AssessQuality(out.calibration.solution, session.image_size, spec.quality));
-  out.report.error = "a scene calibration has no report yet";
+  std::vector<std::vector<Eigen::Vector2d>> points;
+  for (const calib::ViewFeatures& f : *features) points.push_back(f.points);
   Status kept;
   auto folder =
       store_.SaveSession(session, *pngs, {}, [&](const fs::path& partial, const fs::path& named) {
         out.calibration.session = fs::relative(named, store_.dir()).string();
         kept = calib::WriteCalibration(out.calibration, partial / "calibration.json");
+        out.report = WriteReport(
+            report::SceneCalibrationReport(out.calibration, angles, points, captured.images),
+            partial, named);
       });
   if (!folder) return returner.Fail(folder.error());
   if (!kept) return returner.Fail(kept.error().With("keeping the calibration in its session"));
@@ -275,11 +298,13 @@ Result<SceneVerifyResult> Sequencer::VerifyScene(const Lease& lease, const Scene
     out.features.push_back(static_cast<int>(f.points.size()));
   }
   nlohmann::json document = {{"verdict", "reference"}};
+  std::vector<calib::SceneCheckPose> poses;
   if (reference) {
-    auto poses =
+    auto matched =
         MatchedWithReference(*reference, spec.reference, session, *features, spec.scene.features);
-    if (!poses) return returner.Fail(poses.error());
-    auto check = calib::CheckScene(calibration.solution.calibration, *poses, spec.check);
+    if (!matched) return returner.Fail(matched.error());
+    poses = std::move(*matched);
+    auto check = calib::CheckScene(calibration.solution.calibration, poses, spec.check);
     if (!check) return returner.Fail(check.error());
     out.check = *check;
     document = calib::ToJson(*check);
@@ -301,8 +326,15 @@ Result<SceneVerifyResult> Sequencer::VerifyScene(const Lease& lease, const Scene
                                  c.kinematics};
   auto pngs = Encoded(captured.pngs);
   if (!pngs) return returner.Fail(pngs.error());
-  auto folder =
-      store_.SaveSession(session, *pngs, {{"verification.json", document.dump(2) + "\n"}});
+  const auto history = CheckHistory(store_.VerificationsOf(calibration.created));
+  auto folder = store_.SaveSession(
+      session, *pngs, {{"verification.json", document.dump(2) + "\n"}},
+      [&](const fs::path& partial, const fs::path& named) {
+        if (!out.check) return;  // a reference has no report
+        out.report = WriteReport(
+            report::SceneCheckReport(*out.check, calibration, poses, captured.images, history),
+            partial, named);
+      });
   if (!folder) return returner.Fail(folder.error());
   out.session = *folder;
   stages.Report("returning to the start");

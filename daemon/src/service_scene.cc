@@ -219,7 +219,12 @@ void Service::VerifyScene(const json& params, Done done) {
         j["warnings"] = result->warnings;
         for (const std::string& w : result->warnings) spdlog::warn("job {}: {}", job.id, w);
         j["session_path"] = result->session.string();
-        j["report_path"] = nullptr;
+        j["report_path"] = nullptr;  // a reference has none
+        if (result->check && result->report.index.empty()) {
+          spdlog::warn("job {}: {}", job.id, result->report.error);
+        } else if (result->check) {
+          j["report_path"] = result->report.index.string();
+        }
         j["seconds"] = result->seconds;
         return j;
       },

@@ -249,16 +249,20 @@ void AddCalibrationNumbers(const calib::CalibrationFile& file, Report& r) {
   };
   rigid("camera_from_robot", s.calibration.camera_from_robot, u.camera_from_robot_rotation_deg,
         u.camera_from_robot_translation_m);
-  rigid("camera_from_world (view 0)", s.calibration.camera_from_world,
-        u.camera_from_world_rotation_deg, u.camera_from_world_translation_m);
+  const bool scene = file.target == calib::CalibrationFile::Target::kScene;
+  if (!scene) {
+    rigid("camera_from_world (view 0)", s.calibration.camera_from_world,
+          u.camera_from_world_rotation_deg, u.camera_from_world_translation_m);
+  }
   if (s.calibration.kinematics.model == calib::KinematicsModel::kAxes) {
     add("tilt axis skew (deg)",
         WithSigma(calib::RadToDeg(s.calibration.kinematics.axis_skew_rad), u.axis_skew_deg, 4, sd));
     add("tilt axis offset (m)",
         WithSigma(s.calibration.kinematics.axis_offset_m, u.axis_offset_m, 5, sd));
   }
-  add("RMS (px)",
-      Fixed(s.report.rms_px, 4) + " (initial estimate " + Fixed(s.report.initial_rms_px, 4) + ")");
+  add("RMS (px)", scene ? Fixed(s.report.rms_px, 4) + " (the inliers')"
+                        : Fixed(s.report.rms_px, 4) + " (initial estimate " +
+                              Fixed(s.report.initial_rms_px, 4) + ")");
   add("image noise (px, a coordinate)", Fixed(s.report.image_sigma_px, 4));
   add("solver", Escape(s.report.termination) + "; " + std::to_string(s.report.iterations) +
                     (s.method == calib::Method::kEa ? " generations" : " iterations") + ", " +
@@ -284,16 +288,10 @@ void AddCalibrationNumbers(const calib::CalibrationFile& file, Report& r) {
   r.warnings = s.report.warnings;
 }
 
-}  // namespace
-
-Report CalibrationReport(const calib::CalibrationFile& file, const calib::Problem& problem,
-                         const calib::Chart& chart, const std::vector<cv::Mat>& images) {
+// A calibration's verdict (its quality and the reasons), and its projection
+// and pointing uncertainty maps.
+void AddQualityAndMaps(const calib::CalibrationFile& file, Report& r) {
   const calib::Solution& s = file.solution;
-  Report r;
-  r.title = "Calibration of " + file.created;
-  r.image_size = file.image_size;
-  r.rms_px = s.report.rms_px;
-  AddCalibrationNumbers(file, r);
   if (file.quality.is_object()) {
     // The verdict and its reasons (docs/calibration.md, "Quality").
     const std::string verdict = file.quality.value("verdict", "");
@@ -325,6 +323,19 @@ Report CalibrationReport(const calib::CalibrationFile& file, const calib::Proble
     }
     r.pointing = p;
   }
+}
+
+}  // namespace
+
+Report CalibrationReport(const calib::CalibrationFile& file, const calib::Problem& problem,
+                         const calib::Chart& chart, const std::vector<cv::Mat>& images) {
+  const calib::Solution& s = file.solution;
+  Report r;
+  r.title = "Calibration of " + file.created;
+  r.image_size = file.image_size;
+  r.rms_px = s.report.rms_px;
+  AddCalibrationNumbers(file, r);
+  AddQualityAndMaps(file, r);
   // The poses as the solution used them (general ones corrected).
   calib::Problem used = problem;
   for (size_t k = 0; k < used.views.size() && k < s.base_from_robot.size(); ++k) {
@@ -386,6 +397,100 @@ Report VerificationReport(const calib::Verification& verification,
     rv.caption = "view " + std::to_string(k) + ": " + Angles(views[k].at) + "; RMS " +
                  Fixed(check.rms_px, 4) + " px, expected " + Fixed(check.expected_rms_px, 4) +
                  " px, max " + Fixed(check.max_px, 3) + " px";
+    r.views.push_back(std::move(rv));
+  }
+  return r;
+}
+
+Report SceneCalibrationReport(const calib::CalibrationFile& file,
+                              const std::vector<calib::PanTilt>& angles,
+                              const std::vector<std::vector<Eigen::Vector2d>>& features,
+                              const std::vector<cv::Mat>& images) {
+  Report r;
+  r.title = "Calibration on the scene of " + file.created;
+  r.image_size = file.image_size;
+  r.rms_px = file.solution.report.rms_px;
+  AddCalibrationNumbers(file, r);
+  const nlohmann::json& scene = file.scene;
+  auto number = [&](const char* key) {
+    const nlohmann::json v = scene.value(key, nlohmann::json());
+    return v.is_number() ? v.get<double>() : 0.0;
+  };
+  r.numbers.emplace_back("views, tracks, points",
+                         std::to_string(static_cast<int>(number("views"))) + ", " +
+                             std::to_string(static_cast<int>(number("tracks"))) + ", " +
+                             std::to_string(static_cast<int>(number("points"))));
+  r.numbers.emplace_back(
+      "features a view (the fewest)",
+      Fixed(number("features_per_view"), 0) + " (" + Fixed(number("fewest_features"), 0) + ")");
+  r.numbers.emplace_back("inliers, distinct matches",
+                         Fixed(100 * number("inlier_share"), 1) + "%, " +
+                             Fixed(100 * number("distinct_share"), 1) + "%");
+  if (scene.contains("moved_share")) {
+    r.numbers.emplace_back("moved at the start (its features gone at the return)",
+                           Fixed(100 * number("moved_share"), 1) + "%");
+  }
+  r.numbers.emplace_back(
+      "the offset's length (m), held",
+      Fixed(number("offset_m"), 4) + ", from " + Escape(scene.value("offset_from", "")));
+  AddQualityAndMaps(file, r);
+  for (size_t k = 0; k < angles.size(); ++k) {
+    ReportView rv;
+    rv.image = k < images.size() ? images[k] : cv::Mat();
+    if (k < features.size()) rv.measured = rv.predicted = features[k];
+    rv.caption = "view " + std::to_string(k) + ": " + Angles(angles[k]) + "; " +
+                 std::to_string(rv.measured.size()) + " features";
+    r.views.push_back(std::move(rv));
+  }
+  return r;
+}
+
+Report SceneCheckReport(const calib::SceneCheck& check, const calib::CalibrationFile& file,
+                        const std::vector<calib::SceneCheckPose>& poses,
+                        const std::vector<cv::Mat>& images,
+                        const std::vector<std::pair<std::string, std::string>>& history) {
+  Report r;
+  r.title = "Check on the scene of the calibration of " + file.created;
+  r.image_size = file.image_size;
+  r.rms_px = check.rms_px;
+  r.verdict_ok = check.ok;
+  const std::string factors =
+      "factor " + Fixed(check.factor, 2) + ", change factor " + Fixed(check.change_factor, 2);
+  r.verdict = check.ok ? "ok: " + factors + ", at most " + Fixed(check.tolerance, 2)
+                       : "changed: " + factors + ", above " + Fixed(check.tolerance, 2) +
+                             ". The camera turned on its mount or the lens was refocused: "
+                             "calibrate again.";
+  const calib::SceneChangeVector& d = check.change;
+  const calib::SceneChangeVector& sd = check.sigma;
+  r.numbers = {
+      {"factor (nothing changed)", Fixed(check.factor, 3)},
+      {"change factor", Fixed(check.change_factor, 3)},
+      {"noise of a difference (px, a coordinate)", Fixed(check.sigma_px, 4)},
+      {"change of k<sub>u</sub> (px)", WithSigma(d(0), sd(0), 3, true)},
+      {"change of k<sub>v</sub> (px)", WithSigma(d(1), sd(1), 3, true)},
+      {"change of u<sub>0</sub> (px)", WithSigma(d(2), sd(2), 3, true)},
+      {"change of v<sub>0</sub> (px)", WithSigma(d(3), sd(3), 3, true)},
+      {"the camera's turn about its x, y, z (deg)",
+       Triple(d.tail<3>() * 180.0 / calib::kPi, sd.tail<3>() * 180.0 / calib::kPi, 4, true)},
+      {"calibration", Escape(file.created)}};
+  for (const auto& [session, what] : history) {
+    r.numbers.emplace_back("check " + Escape(session), Escape(what));
+  }
+  for (size_t k = 0; k < poses.size(); ++k) {
+    ReportView rv;
+    rv.image = k < images.size() ? images[k] : cv::Mat();
+    rv.measured = poses[k].now;
+    rv.predicted = poses[k].reference;  // where the reference saw them
+    double ss = 0;
+    for (size_t j = 0; j < rv.measured.size(); ++j) {
+      ss += (rv.measured[j] - rv.predicted[j]).squaredNorm();
+    }
+    rv.rms_px = rv.measured.empty() ? 0 : std::sqrt(ss / static_cast<double>(rv.measured.size()));
+    const int inliers = k < check.inliers.size() ? check.inliers[k] : 0;
+    rv.caption = "pose " + std::to_string(k) + ": " + Angles(poses[k].at) + "; " +
+                 std::to_string(rv.measured.size()) + " features found again, " +
+                 std::to_string(inliers) + " fit; moved " + Fixed(rv.rms_px, 3) +
+                 " px RMS from where the reference saw them";
     r.views.push_back(std::move(rv));
   }
   return r;

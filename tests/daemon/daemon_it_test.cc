@@ -21,6 +21,7 @@
 #include <filesystem>
 #include <fstream>
 #include <iostream>
+#include <iterator>
 #include <set>
 
 #include "pthead/calib/detect.h"
@@ -45,6 +46,12 @@ json Result(RpcClient& client, const std::string& method, const json& params = j
 }
 
 // The error code of a call that must fail.
+// A file's whole text ("" when it cannot be read).
+std::string ReadText(const std::filesystem::path& file) {
+  std::ifstream in(file);
+  return {std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>()};
+}
+
 int ErrorCode(RpcClient& client, const std::string& method, const json& params = json::object()) {
   json r = client.Call(method, params);
   EXPECT_TRUE(r.contains("error")) << method << ": " << r.dump();
@@ -1357,6 +1364,14 @@ TEST_F(DaemonTest, CalibratesOnTheSceneItSeesWithoutAChart) {
   EXPECT_EQ(scene["grid"], json({4, 4}));
   EXPECT_LT(scene["moved_share"].get<double>(), 0.05);
   EXPECT_FALSE(c["quality"].contains("projection_px_at_chart")) << c["quality"].dump();
+  // Its report: the numbers, the scene's, and each view with its features.
+  ASSERT_TRUE(c["report_path"].is_string()) << c.dump();
+  const std::string page = ReadText(c["report_path"].get<std::string>());
+  for (const char* text :
+       {"Calibration on the scene of", "features a view (the fewest)", "view 15: ", " features"}) {
+    EXPECT_NE(page.find(text), std::string::npos) << text;
+  }
+  EXPECT_EQ(page.find("camera_from_world"), std::string::npos);
   EXPECT_EQ(Result(client, "status")["pan_steps"], 0);  // back where it began
 
   // point: a pixel at a depth or at infinity; not a world point.
@@ -1449,6 +1464,14 @@ TEST_F(DaemonTest, TheSceneCheckTellsACameraTurnedOnItsMountOrRefocused) {
                           .filename()
                           .string());
     EXPECT_EQ(Result(client, "status")["pan_steps"], 0);  // back where it began
+    // The check's report, with the reference before it in the history.
+    EXPECT_TRUE(reference["result"]["report_path"].is_null()) << reference.dump();
+    ASSERT_TRUE(r["report_path"].is_string()) << r.dump();
+    const std::string page = ReadText(r["report_path"].get<std::string>());
+    for (const char* text : {"Check on the scene of the calibration of", "change factor",
+                             "scene: reference", "pose 3: ", " features found again, "}) {
+      EXPECT_NE(page.find(text), std::string::npos) << text;
+    }
     EXPECT_EQ(daemon.Terminate(), 0);
   }
   // Bumped while off: turned 0.05 degree about the camera's x axis (its

@@ -158,6 +158,7 @@ struct SceneVerifyResult {
   std::vector<int> features;               // per view
   std::vector<std::string> warnings;       // LensWarnings
   std::filesystem::path session;           // its folder, verification.json in it
+  ReportOutcome report;                    // a check's (a reference has none)
   double seconds = 0;
 };
 

@@ -22,6 +22,7 @@
 
 #include "pthead/calib/files.h"
 #include "pthead/calib/quality.h"
+#include "pthead/calib/scene_check.h"
 #include "pthead/calib/verify.h"
 #include "pthead/result.h"
 
@@ -74,6 +75,22 @@ Report VerificationReport(const calib::Verification& verification,
                           const calib::CalibrationFile& calibration,
                           const std::vector<calib::VerifyView>& views, const calib::Chart& chart,
                           const std::vector<cv::Mat>& images);
+
+// The report of a calibration on the scene (its target scene): the
+// numbers, the scene's, the verdict and the maps, and each view at
+// `angles` with its features.
+Report SceneCalibrationReport(const calib::CalibrationFile& calibration,
+                              const std::vector<calib::PanTilt>& angles,
+                              const std::vector<std::vector<Eigen::Vector2d>>& features,
+                              const std::vector<cv::Mat>& images);
+// The report of a check on the scene (calib/scene_check.h) of `calibration`:
+// the verdict, the estimated change, the checks before it (`history`: a
+// session and what it found, oldest first), and each pose's features where
+// they are now against where the reference saw them.
+Report SceneCheckReport(const calib::SceneCheck& check, const calib::CalibrationFile& calibration,
+                        const std::vector<calib::SceneCheckPose>& poses,
+                        const std::vector<cv::Mat>& images,
+                        const std::vector<std::pair<std::string, std::string>>& history);
 
 // The images of a session read from its folder (empty where a view has none).
 Result<std::vector<cv::Mat>> SessionImages(const calib::Session& session,
