@@ -45,9 +45,10 @@ Eigen::Vector2d Predicted(const Intrinsics& k0, const PoseData& p, const Eigen::
   return Project(k, dr * ei * ray);
 }
 
-class Fit {
+class ChangeFit {
  public:
-  Fit(const Calibration& calibration, std::vector<PoseData>& poses, const SceneCheckOptions& o)
+  ChangeFit(const Calibration& calibration, std::vector<PoseData>& poses,
+            const SceneCheckOptions& o)
       : k0_(calibration.intrinsics),
         poses_(poses),
         options_(o),
@@ -171,7 +172,7 @@ double Median(std::vector<double> v) {
 }
 
 // A robust sigma of the coordinates of every match's residual (1.4826 MAD).
-double RobustSigma(const Fit& fit, size_t poses) {
+double RobustSigma(const ChangeFit& fit, size_t poses) {
   std::vector<double> abs;
   for (size_t i = 0; i < poses; ++i) {
     for (const Eigen::Vector2d& r : fit.Residuals(i)) {
@@ -231,7 +232,7 @@ Result<SceneCheck> CheckScene(const Calibration& calibration,
                               const SceneCheckOptions& options) {
   auto data = PosesData(calibration, poses, options);
   if (!data) return data.error();
-  Fit fit(calibration, *data, options);
+  ChangeFit fit(calibration, *data, options);
   // The noise from every match, then the outliers left out, three times.
   double sigma = RobustSigma(fit, data->size());
   for (int round = 0; round < 3; ++round) {

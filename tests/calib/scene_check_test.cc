@@ -22,7 +22,7 @@ Calibration CheckedHead() {
   return c;
 }
 
-struct Truth {
+struct CheckTruth {
   Intrinsics now;                 // the intrinsics at the check
   Eigen::Vector3d turn{0, 0, 0};  // the camera's turn about its own axes (rad)
   double noise_px = 0.1;          // a feature's, per coordinate, in each image
@@ -32,7 +32,8 @@ struct Truth {
 // Four poses of 300 features each, seen by the calibration's camera at the
 // reference and by `truth`'s at the check (each pose revisited within a
 // quarter step on each axis).
-std::vector<SceneCheckPose> Poses(const Calibration& c, const Truth& truth, std::uint64_t seed) {
+std::vector<SceneCheckPose> CheckPoses(const Calibration& c, const CheckTruth& truth,
+                                       std::uint64_t seed) {
   std::mt19937_64 rng(seed);
   std::uniform_real_distribution<double> u(40, 1240), v(40, 920), unit(0, 1), away(3, 20);
   std::normal_distribution<double> noise(0, truth.noise_px), repeat(0, DegToRad(0.0018));
@@ -59,7 +60,7 @@ TEST(SceneCheck, SaysOkWhenNothingChanged) {
   const Calibration c = CheckedHead();
   int ok = 0;
   for (std::uint64_t seed = 1; seed <= 20; ++seed) {
-    auto check = CheckScene(c, Poses(c, {c.intrinsics}, seed));
+    auto check = CheckScene(c, CheckPoses(c, {c.intrinsics}, seed));
     ASSERT_TRUE(check) << check.error().message;
     EXPECT_NEAR(check->factor, 1.0, 0.1) << seed;
     EXPECT_NEAR(check->sigma_px, 0.1 * std::sqrt(2.0), 0.02) << seed;
@@ -76,10 +77,10 @@ TEST(SceneCheck, FindsTheCameraTurnedOnItsMount) {
   std::mt19937_64 rng(5);
   std::normal_distribution<double> n(0, 1);
   for (std::uint64_t seed = 1; seed <= 10; ++seed) {
-    Truth truth{c.intrinsics};
+    CheckTruth truth{c.intrinsics};
     const Eigen::Vector3d axis = Eigen::Vector3d(n(rng), n(rng), n(rng)).normalized();
     truth.turn = DegToRad(0.05) * axis;
-    auto check = CheckScene(c, Poses(c, truth, seed));
+    auto check = CheckScene(c, CheckPoses(c, truth, seed));
     ASSERT_TRUE(check) << check.error().message;
     EXPECT_FALSE(check->ok) << seed;
     EXPECT_GT(check->change_factor, 5) << seed;
@@ -92,10 +93,10 @@ TEST(SceneCheck, FindsTheCameraTurnedOnItsMount) {
 TEST(SceneCheck, FindsARefocus) {
   const Calibration c = CheckedHead();
   for (std::uint64_t seed = 1; seed <= 10; ++seed) {
-    Truth truth{c.intrinsics};
+    CheckTruth truth{c.intrinsics};
     truth.now.ku *= 1.005;
     truth.now.kv *= 1.005;
-    auto check = CheckScene(c, Poses(c, truth, seed));
+    auto check = CheckScene(c, CheckPoses(c, truth, seed));
     ASSERT_TRUE(check) << check.error().message;
     EXPECT_FALSE(check->ok) << seed;
     EXPECT_NEAR(check->change(0), 7.0, 4 * check->sigma(0)) << seed;
@@ -106,11 +107,11 @@ TEST(SceneCheck, FindsARefocus) {
 
 TEST(SceneCheck, LeavesOutWhatMovedInTheScene) {
   const Calibration c = CheckedHead();
-  Truth truth{c.intrinsics};
+  CheckTruth truth{c.intrinsics};
   truth.moved_share = 0.2;
   int ok = 0;
   for (std::uint64_t seed = 1; seed <= 10; ++seed) {
-    auto check = CheckScene(c, Poses(c, truth, seed));
+    auto check = CheckScene(c, CheckPoses(c, truth, seed));
     ASSERT_TRUE(check) << check.error().message;
     ok += check->ok ? 1 : 0;
     for (size_t i = 0; i < check->inliers.size(); ++i) {
@@ -122,7 +123,7 @@ TEST(SceneCheck, LeavesOutWhatMovedInTheScene) {
 
 TEST(SceneCheck, RefusesPosesWithTooFewMatches) {
   const Calibration c = CheckedHead();
-  std::vector<SceneCheckPose> poses = Poses(c, {c.intrinsics}, 1);
+  std::vector<SceneCheckPose> poses = CheckPoses(c, {c.intrinsics}, 1);
   poses[2].reference.resize(10);
   poses[2].now.resize(10);
   auto check = CheckScene(c, poses);
