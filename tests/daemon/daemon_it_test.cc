@@ -145,17 +145,28 @@ class DaemonTest : public TempDirTest {
   }
 
   // Runs a calibration (or another job) on `client` (subscribed to jobs) and
-  // returns its last event.
+  // returns its last event, waiting at most `wait` for it.
   static json RunJob(RpcClient& client, const json& params = json::object(),
-                     const std::string& method = "calibrate") {
+                     const std::string& method = "calibrate",
+                     std::chrono::milliseconds wait = std::chrono::seconds(60)) {
     json started = Result(client, method, params);
     const int id = started.value("job", 0);
-    auto end = client.WaitEvent("job", [&](const json& e) {
-      return e["job"] == id &&
-             (e["state"] == "done" || e["state"] == "failed" || e["state"] == "cancelled");
-    });
+    auto end = client.WaitEvent(
+        "job",
+        [&](const json& e) {
+          return e["job"] == id &&
+                 (e["state"] == "done" || e["state"] == "failed" || e["state"] == "cancelled");
+        },
+        wait);
     EXPECT_TRUE(end.has_value()) << "no end event for job " << id;
     return end.value_or(json());
+  }
+  // A scene job's wait: its SIFT features and solve take some 30 s here and
+  // minutes under AddressSanitizer (one minute was not enough there).
+  static constexpr std::chrono::minutes kSceneJobWait{8};
+  static json RunSceneJob(RpcClient& client, const json& params,
+                          const std::string& method = "calibrate") {
+    return RunJob(client, params, method, kSceneJobWait);
   }
 
   // |estimate - truth| within three reported sigmas.
@@ -1340,11 +1351,12 @@ TEST_F(DaemonTest, CalibratesOnTheSceneItSeesWithoutAChart) {
     EXPECT_NE(r["error"]["message"].get<std::string>().find(words), std::string::npos) << r.dump();
   }
   // A span beyond the unit's limits fails in the job, naming the fix.
-  const json wide = RunJob(client, {{"target", "scene"}, {"span_deg", {20, 80}}});
+  const json wide = RunSceneJob(client, {{"target", "scene"}, {"span_deg", {20, 80}}});
   EXPECT_EQ(wide["state"], "failed") << wide.dump();
   EXPECT_NE(wide.dump().find("narrow span_deg"), std::string::npos) << wide.dump();
 
-  const json done = RunJob(client, {{"target", "scene"}, {"grid", {4, 4}}, {"span_deg", {12, 12}}});
+  const json done =
+      RunSceneJob(client, {{"target", "scene"}, {"grid", {4, 4}}, {"span_deg", {12, 12}}});
   ASSERT_EQ(done["state"], "done") << done.dump(2) << daemon.Log();
   const json& c = done["result"];
   EXPECT_EQ(c["target"], "scene");
@@ -1411,7 +1423,7 @@ TEST_F(DaemonTest, CalibratesASkewedHeadOnTheSceneWithTheAxesKinematics) {
   Result(client, "subscribe", {{"topics", {"job"}}});
   const json bad = client.Call("calibrate", {{"target", "scene"}, {"kinematics", "bent"}});
   EXPECT_EQ(bad["error"]["code"], protocol::kInvalidParams) << bad.dump();
-  const json end = RunJob(
+  const json end = RunSceneJob(
       client,
       {{"target", "scene"}, {"grid", {4, 4}}, {"span_deg", {12, 12}}, {"kinematics", "axes"}});
   ASSERT_EQ(end["state"], "done") << end.dump(2) << daemon.Log();
@@ -1442,17 +1454,17 @@ TEST_F(DaemonTest, TheSceneCheckTellsACameraTurnedOnItsMountOrRefocused) {
     Result(client, "subscribe", {{"topics", {"job"}}});
     EXPECT_EQ(ErrorCode(client, "verify", check_params), protocol::kNotFound);  // no calibration
     const json calibrated =
-        RunJob(client, {{"target", "scene"}, {"grid", {4, 4}}, {"span_deg", {12, 12}}});
+        RunSceneJob(client, {{"target", "scene"}, {"grid", {4, 4}}, {"span_deg", {12, 12}}});
     ASSERT_EQ(calibrated["state"], "done") << calibrated.dump(2) << daemon.Log();
     const json bad = client.Call("verify", {{"target", "scene"}, {"views", 4}});
     EXPECT_NE(bad["error"]["message"].get<std::string>().find("unknown parameter \"views\""),
               std::string::npos)
         << bad.dump();
-    const json reference = RunJob(client, check_params, "verify");
+    const json reference = RunSceneJob(client, check_params, "verify");
     ASSERT_EQ(reference["state"], "done") << reference.dump(2) << daemon.Log();
     EXPECT_EQ(reference["result"]["verdict"], "reference") << reference.dump();
     EXPECT_EQ(reference["result"]["features"].size(), 4u);
-    const json same = RunJob(client, check_params, "verify");
+    const json same = RunSceneJob(client, check_params, "verify");
     ASSERT_EQ(same["state"], "done") << same.dump(2) << daemon.Log();
     const json& r = same["result"];
     EXPECT_EQ(r["verdict"], "ok") << r.dump(2);
@@ -1487,7 +1499,7 @@ TEST_F(DaemonTest, TheSceneCheckTellsACameraTurnedOnItsMountOrRefocused) {
     TestDaemon daemon(dir_, head);
     RpcClient client(daemon.socket());
     Result(client, "subscribe", {{"topics", {"job"}}});
-    const json end = RunJob(client, check_params, "verify");
+    const json end = RunSceneJob(client, check_params, "verify");
     EXPECT_EQ(end["state"], "done") << end.dump(2) << daemon.Log();
     json out = {{"check", end.value("result", json::object())},
                 {"calibration", Result(client, "calibration.get")}};
@@ -1527,7 +1539,8 @@ TEST_F(DaemonTest, ASceneCalibrationRefusesAMovingScene) {
   TestDaemon daemon(dir_, config);
   RpcClient client(daemon.socket());
   Result(client, "subscribe", {{"topics", {"job"}}});
-  const json end = RunJob(client, {{"target", "scene"}, {"grid", {3, 3}}, {"span_deg", {8, 8}}});
+  const json end =
+      RunSceneJob(client, {{"target", "scene"}, {"grid", {3, 3}}, {"span_deg", {8, 8}}});
   EXPECT_EQ(end["state"], "failed") << end.dump();
   EXPECT_NE(end.dump().find("is something in the scene moving?"), std::string::npos) << end.dump();
   EXPECT_EQ(ErrorCode(client, "calibration.get"), protocol::kNotFound);
