@@ -104,12 +104,30 @@ cv::Mat MeanImage(const std::vector<cv::Mat>& images) {
   return mean;
 }
 
+Status SaveCalibrationSession(
+    const Store& store, const calib::Session& session, const std::vector<std::string>& pngs,
+    const std::function<report::Report(const calib::CalibrationFile&)>& report,
+    SequenceResult& out) {
+  Status kept;
+  auto folder =
+      store.SaveSession(session, pngs, {}, [&](const fs::path& partial, const fs::path& named) {
+        out.calibration.session = fs::relative(named, store.dir()).string();
+        kept = calib::WriteCalibration(out.calibration, partial / "calibration.json");
+        out.report = WriteReport(report(out.calibration), partial, named);
+      });
+  if (!folder) return folder.error();
+  if (!kept) return kept.error().With("keeping the calibration in its session");
+  out.session = *folder;
+  return {};
+}
+
 }  // namespace pthead::daemon::sequencer_parts
 
 namespace pthead::daemon {
 
 using sequencer_parts::Encoded;
 using sequencer_parts::MeanImage;
+using sequencer_parts::SaveCalibrationSession;
 using sequencer_parts::ViewName;
 using sequencer_parts::WriteReport;
 
@@ -408,19 +426,15 @@ Result<SequenceResult> Sequencer::Run(const Lease& lease, const SequenceSpec& sp
   if (!pngs) return returner.Fail(pngs.error());
   SequenceResult out;
   out.calibration = Calibration(lease, spec, *problem, std::move(*solution));
-  // The session keeps its calibration (calibration.list, calibration.use).
-  Status kept;
-  auto folder =
-      store_.SaveSession(session, *pngs, {}, [&](const fs::path& partial, const fs::path& named) {
-        out.calibration.session = fs::relative(named, store_.dir()).string();
-        kept = calib::WriteCalibration(out.calibration, partial / "calibration.json");
-        out.report = WriteReport(
-            report::CalibrationReport(out.calibration, *problem, chart_, captured.images), partial,
-            named);
-      });
-  if (!folder) return returner.Fail(folder.error());
-  if (!kept) return returner.Fail(kept.error().With("keeping the calibration in its session"));
-  out.session = *folder;
+  if (Status s = SaveCalibrationSession(
+          store_, session, *pngs,
+          [&](const calib::CalibrationFile& c) {
+            return report::CalibrationReport(c, *problem, chart_, captured.images);
+          },
+          out);
+      !s) {
+    return returner.Fail(s.error());
+  }
   if (const std::vector<double>& ms = captured.vision_settles_ms; !ms.empty()) {
     out.vision_settle_ms =
         std::accumulate(ms.begin(), ms.end(), 0.0) / static_cast<double>(ms.size());

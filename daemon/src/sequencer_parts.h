@@ -5,6 +5,7 @@
 
 #include <chrono>
 #include <filesystem>
+#include <functional>
 #include <future>
 #include <string>
 #include <thread>
@@ -29,6 +30,15 @@ ReportOutcome WriteReport(const report::Report& r, const std::filesystem::path& 
 
 // The mean of a view's frames, in the first's type.
 cv::Mat MeanImage(const std::vector<cv::Mat>& images);
+
+// Saves a run's session with its calibration and report inside it (as
+// calibration.list and calibration.use find them): sets out.calibration's
+// session, out.report and out.session. `report` is drawn once the
+// calibration knows its session.
+Status SaveCalibrationSession(
+    const Store& store, const calib::Session& session, const std::vector<std::string>& pngs,
+    const std::function<report::Report(const calib::CalibrationFile&)>& report,
+    SequenceResult& out);
 
 }  // namespace pthead::daemon::sequencer_parts
 

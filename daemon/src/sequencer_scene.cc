@@ -227,18 +227,15 @@ Result<SequenceResult> Sequencer::RunScene(const Lease& lease, const SceneSpec& 
       calib::AssessQuality(out.calibration.solution, session.image_size, spec.quality));
   std::vector<std::vector<Eigen::Vector2d>> points;
   for (const calib::ViewFeatures& f : *features) points.push_back(f.points);
-  Status kept;
-  auto folder =
-      store_.SaveSession(session, *pngs, {}, [&](const fs::path& partial, const fs::path& named) {
-        out.calibration.session = fs::relative(named, store_.dir()).string();
-        kept = calib::WriteCalibration(out.calibration, partial / "calibration.json");
-        out.report = WriteReport(
-            report::SceneCalibrationReport(out.calibration, angles, points, captured.images),
-            partial, named);
-      });
-  if (!folder) return returner.Fail(folder.error());
-  if (!kept) return returner.Fail(kept.error().With("keeping the calibration in its session"));
-  out.session = *folder;
+  if (Status s = sequencer_parts::SaveCalibrationSession(
+          store_, session, *pngs,
+          [&](const calib::CalibrationFile& c) {
+            return report::SceneCalibrationReport(c, angles, points, captured.images);
+          },
+          out);
+      !s) {
+    return returner.Fail(s.error());
+  }
   return MakeCurrent(returner, stages, t0, std::move(out));
 }
 
