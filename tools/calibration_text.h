@@ -89,6 +89,10 @@ inline void PrintScene(const nlohmann::json& c) {
               s.value("features_per_view", 0.0), 100 * s.value("inlier_share", 0.0));
   std::printf("              the offset's length %.4f m held, from %s\n", s.value("offset_m", 0.0),
               s.value("offset_from", "").c_str());
+  if (s.contains("reference") && s["reference"].is_string()) {
+    std::printf("              the checks' reference: %s (verify --scene compares with it)\n",
+                s["reference"].get<std::string>().c_str());
+  }
 }
 
 inline void PrintCalibrationBody(const nlohmann::json& c) {

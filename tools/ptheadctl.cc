@@ -642,8 +642,9 @@ void AddVerify(CLI::App& app, Handlers& handlers) {
                     ->check(kInteger & CLI::Range(3, 32));
   auto* scene = sub->add_flag(
       "--scene", o->scene,
-      "Without a chart: the first check after a calibration records the scene as its reference; "
-      "later ones say whether the camera changed since (docs/calibration.md)");
+      "Without a chart: say whether the camera changed since the calibration's reference (a "
+      "scene calibration's own views; after a chart's, the first check records it) "
+      "(docs/calibration.md)");
   scene->excludes(views);
   sub->add_flag("--reference", o->reference,
                 "--scene: record a new reference, even where the calibration has one")

@@ -1,6 +1,7 @@
 // The sequencer's scene runs (sequencer.h): a calibration on the scene the
 // head sees, and the check of a calibration without a chart.
 #include <algorithm>
+#include <cmath>
 #include <cstdio>
 #include <future>
 
@@ -171,6 +172,45 @@ calib::CalibrationFile Sequencer::SceneCalibration(const Lease& lease, const Sce
   return c;
 }
 
+Result<fs::path> Sequencer::SaveSceneReference(const calib::Session& session,
+                                               const std::vector<std::string>& pngs,
+                                               const std::vector<calib::ViewFeatures>& features,
+                                               const std::string& created,
+                                               const Steps& start) const {
+  const SceneGrid& grid = kSceneReferenceGrid;
+  std::vector<size_t> chosen;
+  for (const double tilt : {-grid.span_tilt_deg, grid.span_tilt_deg}) {
+    for (const double pan : {-grid.span_pan_deg, grid.span_pan_deg}) {
+      const Steps d = head_.StepsFromDegrees(pan, tilt);
+      auto off = [&](const calib::SessionView& v) {
+        return std::hypot(static_cast<double>(v.pan_steps - start.pan - d.pan),
+                          static_cast<double>(v.tilt_steps - start.tilt - d.tilt));
+      };
+      size_t best = 0;
+      for (size_t k = 1; k < session.views.size(); ++k) {
+        if (off(session.views[k]) < off(session.views[best])) best = k;
+      }
+      if (std::find(chosen.begin(), chosen.end(), best) == chosen.end()) chosen.push_back(best);
+    }
+  }
+  calib::Session reference = session;
+  reference.views.clear();
+  std::vector<std::string> images;
+  nlohmann::json counts = nlohmann::json::array();
+  for (const size_t k : chosen) {
+    reference.views.push_back(session.views[k]);
+    images.push_back(pngs.at(k));
+    counts.push_back(features.at(k).points.size());
+  }
+  const nlohmann::json document = {{"verdict", "reference"},
+                                   {"target", "scene"},
+                                   {"calibration", created},
+                                   {"features", counts},
+                                   {"warnings", nlohmann::json::array()},
+                                   {"from", "the calibration's own views"}};
+  return store_.SaveSession(reference, images, {{"verification.json", document.dump(2) + "\n"}});
+}
+
 Result<SequenceResult> Sequencer::RunScene(const Lease& lease, const SceneSpec& spec,
                                            const OnProgress& progress,
                                            const std::atomic<bool>& cancel,
@@ -227,6 +267,10 @@ Result<SequenceResult> Sequencer::RunScene(const Lease& lease, const SceneSpec& 
       calib::AssessQuality(out.calibration.solution, session.image_size, spec.quality));
   std::vector<std::vector<Eigen::Vector2d>> points;
   for (const calib::ViewFeatures& f : *features) points.push_back(f.points);
+  // Its checks' first reference, so that the first check already checks.
+  auto reference = SaveSceneReference(session, *pngs, *features, out.calibration.created, *start);
+  if (!reference) return returner.Fail(reference.error().With("saving the scene's reference"));
+  out.calibration.scene["reference"] = fs::relative(*reference, store_.dir()).string();
   if (Status s = sequencer_parts::SaveCalibrationSession(
           store_, session, *pngs,
           [&](const calib::CalibrationFile& c) {

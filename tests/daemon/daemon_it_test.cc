@@ -1441,10 +1441,11 @@ TEST_F(DaemonTest, CalibratesASkewedHeadOnTheSceneWithTheAxesKinematics) {
             << std::endl;
 }
 
-// The check without a chart: the first verify {"target": "scene"} after a
-// calibration records its reference; the next says ok; after a restart
-// with the camera turned 0.05 degree on its mount, or refocused (ku and kv
-// 0.5% more), it says changed and by how much.
+// The check without a chart: a scene calibration records its checks'
+// first reference from its own views, so the first verify {"target":
+// "scene"} after it already says ok; after a restart with the camera turned
+// 0.05 degree on its mount, or refocused (ku and kv 0.5% more), it says
+// changed and by how much.
 TEST_F(DaemonTest, TheSceneCheckTellsACameraTurnedOnItsMountOrRefocused) {
   json config = SceneConfig();
   json check_params = {{"target", "scene"}};
@@ -1456,28 +1457,25 @@ TEST_F(DaemonTest, TheSceneCheckTellsACameraTurnedOnItsMountOrRefocused) {
     const json calibrated =
         RunSceneJob(client, {{"target", "scene"}, {"grid", {4, 4}}, {"span_deg", {12, 12}}});
     ASSERT_EQ(calibrated["state"], "done") << calibrated.dump(2) << daemon.Log();
+    const json first = calibrated["result"]["scene"]["reference"];
+    ASSERT_TRUE(first.is_string()) << calibrated.dump();
+    const json recorded =
+        json::parse(ReadText(dir_ / "state" / first.get<std::string>() / "verification.json"));
+    EXPECT_EQ(recorded["verdict"], "reference") << recorded.dump();
+    EXPECT_EQ(recorded["features"].size(), 4u) << recorded.dump();
     const json bad = client.Call("verify", {{"target", "scene"}, {"views", 4}});
     EXPECT_NE(bad["error"]["message"].get<std::string>().find("unknown parameter \"views\""),
               std::string::npos)
         << bad.dump();
-    const json reference = RunSceneJob(client, check_params, "verify");
-    ASSERT_EQ(reference["state"], "done") << reference.dump(2) << daemon.Log();
-    EXPECT_EQ(reference["result"]["verdict"], "reference") << reference.dump();
-    EXPECT_EQ(reference["result"]["features"].size(), 4u);
     const json same = RunSceneJob(client, check_params, "verify");
     ASSERT_EQ(same["state"], "done") << same.dump(2) << daemon.Log();
     const json& r = same["result"];
     EXPECT_EQ(r["verdict"], "ok") << r.dump(2);
     EXPECT_NEAR(r["factor"].get<double>(), 1.0, 0.2) << r.dump(2);
     EXPECT_LT(r["change"]["camera_turn_angle_deg"].get<double>(), 0.01) << r.dump(2);
-    EXPECT_EQ(
-        r["reference"],
-        "sessions/" + std::filesystem::path(reference["result"]["session_path"].get<std::string>())
-                          .filename()
-                          .string());
+    EXPECT_EQ(r["reference"], first);
     EXPECT_EQ(Result(client, "status")["pan_steps"], 0);  // back where it began
     // The check's report, with the reference before it in the history.
-    EXPECT_TRUE(reference["result"]["report_path"].is_null()) << reference.dump();
     ASSERT_TRUE(r["report_path"].is_string()) << r.dump();
     const std::string page = ReadText(r["report_path"].get<std::string>());
     for (const char* text : {"Check on the scene of the calibration of", "change factor",

@@ -652,6 +652,7 @@ TEST_F(Cli, CtlCalibratesOnTheSceneAndSolveDoesTheSameOffline) {
   for (const char* text :
        {"scene:        9 views (3 x 3 over +-10 deg of pan and +-8 of tilt)",
         "the offset's length 0.0583 m held, from the config (calibration.scene.offset_m)",
+        "the checks' reference: sessions/",
         "camera_from_world (view 0)\n  none: calibrated on the scene, without a chart",
         "100% done"}) {
     EXPECT_NE(r.out.find(text), std::string::npos) << text << "\n" << r.out;
@@ -676,10 +677,12 @@ TEST_F(Cli, CtlCalibratesOnTheSceneAndSolveDoesTheSameOffline) {
   EXPECT_NE(r.out.find("a scene's session is solved with the pinhole model"), std::string::npos)
       << r.out;
 
-  // The check without a chart: a reference, then a check; both in the history.
+  // The check without a chart: the calibration recorded its first
+  // reference from its own views; a new reference, then a check; all three
+  // in the history.
   r = Sh(ctl + "verify --scene --views 4");
   EXPECT_EQ(r.code, 2) << r.out;  // --views is the chart's
-  r = Sh(ctl + "verify --scene --span 6,6 --wait");
+  r = Sh(ctl + "verify --scene --reference --span 6,6 --wait");
   ASSERT_EQ(r.code, 0) << r.out;
   EXPECT_NE(r.out.find("verdict:      reference recorded: the scene at 4 poses"), std::string::npos)
       << r.out;
@@ -690,7 +693,7 @@ TEST_F(Cli, CtlCalibratesOnTheSceneAndSolveDoesTheSameOffline) {
   }
   r = Sh(ctl + "calibration history");
   ASSERT_EQ(r.code, 0) << r.out;
-  EXPECT_NE(r.out.find(": 2 checks"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find(": 3 checks"), std::string::npos) << r.out;
   EXPECT_NE(r.out.find("scene reference"), std::string::npos) << r.out;
   EXPECT_NE(r.out.find("scene ok        factor "), std::string::npos) << r.out;
   r = Sh(ctl + "calibration list");

@@ -101,9 +101,12 @@ struct SceneSpec : CaptureSpec {
 // folder, whose views say where) compared with what the reference saw
 // there; or, with no reference, one recorded: the scene at a grid around
 // where the head is. Each view reached from one side.
+// The poses a scene check revisits by default: a 2 x 2 grid over +-10 deg.
+inline constexpr SceneGrid kSceneReferenceGrid{2, 2, 10, 10};
+
 struct SceneVerifySpec : CaptureSpec {
   explicit SceneVerifySpec(const SequenceConfig& config) : CaptureSpec(config) {
-    grid = {2, 2, 10, 10};
+    grid = kSceneReferenceGrid;
   }
   std::filesystem::path reference;  // empty: record one
   SceneGrid grid;                   // a new reference's
@@ -273,6 +276,15 @@ class Sequencer {
   // against how many two frames in a row find again.
   Result<double> MovedShare(const Lease& lease, const SceneSpec& spec,
                             const std::vector<calib::ViewFeatures>& before, StageCounter& stages);
+  // A scene calibration's first reference for its checks, from its own
+  // views: of them, the nearest to each pose of kSceneReferenceGrid around
+  // `start`, saved as verify {"target": "scene"} saves one it records.
+  // Its folder.
+  Result<std::filesystem::path> SaveSceneReference(const calib::Session& session,
+                                                   const std::vector<std::string>& pngs,
+                                                   const std::vector<calib::ViewFeatures>& features,
+                                                   const std::string& created,
+                                                   const drivers::Steps& start) const;
   // A scene's calibration from its solution, as Calibration does a chart's.
   calib::CalibrationFile SceneCalibration(const Lease& lease, const SceneSpec& spec,
                                           const calib::SceneCalibration& scene,
