@@ -4,12 +4,16 @@
 //    daemon's plan times the paper's sequence: the moves at the unit's
 //    reported speed and acceleration, the settles, the frames and the return
 //    (target: at most 1.3 times, plus the solve);
+//  - the same for a 25-view calibration on the scene (config/sim-scene-near.json:
+//    5 x 5 views over +-20 degrees, no chart), against the minimum the daemon
+//    reports for its run (minimum_seconds);
 //  - `status` latency with 32 clients connected, idle and during a
 //    calibration (target: 99th percentile within 1 ms).
 #include <algorithm>
 #include <atomic>
 #include <cstdio>
 #include <filesystem>
+#include <fstream>
 #include <thread>
 #include <vector>
 
@@ -73,6 +77,44 @@ Latency StatusLatency(const std::string& socket, int clients, double seconds, do
 void PrintLatency(const char* what, const Latency& l) {
   std::printf("  %-30s %7zu replies, %8.0f/s, p50 %6.0f us, p99 %6.0f us, max %6.0f us\n", what,
               l.n, l.per_s, l.p50_us, l.p99_us, l.max_us);
+}
+
+// A scene calibration at real speed on the shipped near scene, in `dir`:
+// its time against its physical minimum. 0 when it ran.
+int SceneRun(const fs::path& dir) {
+  fs::create_directories(dir);
+  std::ifstream in(std::string(PTHEAD_SOURCE_DIR) + "/config/sim-scene-near.json");
+  json config = json::parse(in);
+  config["socket"] = (dir / "ptheadd.sock").string();
+  config["state_dir"] = (dir / "state").string();
+  config["log_level"] = "warn";
+  Daemon daemon(dir, config, std::string(PTHEAD_BIN_DIR) + "/ptheadd");
+  if (!daemon.error().empty()) {
+    std::fprintf(stderr, "daemon_bench: %s\n", daemon.error().c_str());
+    return 1;
+  }
+  RpcClient client(daemon.socket());
+  client.Call("subscribe", {{"topics", {"job"}}});
+  std::this_thread::sleep_for(std::chrono::seconds(1));  // from a still head
+  const auto t0 = Clock::now();
+  const json end =
+      pthead::test::RunJobToEnd(client, {{"target", "scene"}}, std::chrono::minutes(10));
+  const double wall = std::chrono::duration<double>(Clock::now() - t0).count();
+  if (end.value("state", "") != "done") {
+    std::printf("  the scene run failed: %s\n", end.dump().c_str());
+    return 1;
+  }
+  const json& r = end["result"];
+  const double minimum = r.value("minimum_seconds", 0.0);
+  const double solve = r["solver"]["solve_time_s"].get<double>();
+  std::printf("calibration on the scene (near, 5 x 5 views over +-20 deg, 1280 x 960):\n");
+  std::printf(
+      "  physical minimum %.3f s (two frames at the start, the moves from below, settles, "
+      "frames, the return and a frame there)\n",
+      minimum);
+  std::printf("  %.3f s wall (job %.3f s), solve %.3f s: %.2f x the minimum (+ solve)\n", wall,
+              r["seconds"].get<double>(), solve, minimum > 0 ? (wall - solve) / minimum : 0.0);
+  return daemon.Terminate();
 }
 
 }  // namespace
@@ -150,7 +192,8 @@ int main() {
   std::this_thread::sleep_for(std::chrono::milliseconds(100));
   PrintLatency("calibrating, each at 20 Hz", StatusLatency(daemon.socket(), 32, 2.0, 20));
   job.join();
-  const int code = daemon.Terminate();
+  int code = daemon.Terminate();
+  if (code == 0) code = SceneRun(dir / "scene");
   fs::remove_all(dir);
   return code;
 }

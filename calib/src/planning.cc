@@ -135,8 +135,8 @@ class Cost {
   mutable Eigen::LLT<Eigen::MatrixXd> llt_;
 };
 
-// Seconds from `from` to `to`, reached moving up on both axes when
-// `approach_rad` > 0 (via a point below the target on each axis that comes down).
+}  // namespace
+
 double LegSeconds(const PanTilt& from, const PanTilt& to, const RunTiming& t) {
   auto move = [&](const PanTilt& a, const PanTilt& b) {
     return std::max(MoveSeconds(std::abs(b.pan_rad - a.pan_rad), t.pan),
@@ -150,6 +150,8 @@ double LegSeconds(const PanTilt& from, const PanTilt& to, const RunTiming& t) {
                       tilt_down ? to.tilt_rad - t.approach_rad : to.tilt_rad};
   return move(from, below) + move(below, to);
 }
+
+namespace {
 
 // `tour` with `added` where it lengthens the run least (view 0 stays first).
 std::vector<PanTilt> CheapestInsertion(const std::vector<PanTilt>& tour, const PanTilt& added,

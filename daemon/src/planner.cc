@@ -61,6 +61,33 @@ std::optional<calib::RunTiming> TimingOf(const Head& head, const PlanSpec& spec,
   return t;
 }
 
+}  // namespace
+
+std::optional<double> SceneRunSeconds(const Head& head, const Steps& start,
+                                      const std::vector<Steps>& targets, double settle_s,
+                                      int frames, double approach_deg) {
+  PlanSpec spec;
+  spec.settle_s = settle_s;
+  spec.frames = frames;
+  std::optional<calib::RunTiming> t = TimingOf(head, spec, approach_deg);
+  if (!t) return std::nullopt;
+  calib::RunTiming one = *t;
+  one.frames = 2;
+  double s = calib::FramesSeconds(one);  // the start before the run
+  calib::PanTilt at = AnglesOf(head, start);
+  for (const Steps& target : targets) {
+    const calib::PanTilt next = AnglesOf(head, target);
+    s += calib::LegSeconds(at, next, *t) + settle_s + calib::FramesSeconds(*t);
+    at = next;
+  }
+  one.frames = 1;
+  one.approach_rad = 0;
+  return s + calib::LegSeconds(at, AnglesOf(head, start), one) + settle_s +
+         calib::FramesSeconds(one);
+}
+
+namespace {
+
 // `angles` timed with and without the finishing work.
 void Time(const std::vector<calib::PanTilt>& angles, std::optional<calib::RunTiming> timing,
           Prediction* out) {

@@ -8,6 +8,7 @@
 #include "pthead/calib/detect.h"
 #include "pthead/calib/features.h"
 #include "pthead/calib/scene_check.h"
+#include "pthead/daemon/planner.h"
 #include "pthead/daemon/sequencer.h"
 #include "pthead/image/file.h"
 #include "pthead/json_io.h"
@@ -260,6 +261,8 @@ Result<SequenceResult> Sequencer::RunScene(const Lease& lease, const SceneSpec& 
   auto pngs = Encoded(captured.pngs);
   if (!pngs) return returner.Fail(pngs.error());
   SequenceResult out;
+  out.minimum_seconds = SceneRunSeconds(head_, *start, *targets, spec.settle_ms / 1000.0,
+                                        spec.frames_per_view, spec.approach_deg);
   out.calibration = SceneCalibration(lease, spec, *scene, angles);
   out.calibration.scene["moved_share"] = *moved;
   out.calibration.image_size = session.image_size;

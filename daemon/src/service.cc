@@ -658,6 +658,7 @@ json Service::Adopt(const SequenceResult& result, const Job& job) {
   doc["session_path"] = result.session.string();
   doc["report_path"] = ReportPath(job, result.report);
   doc["seconds"] = result.seconds;
+  if (result.minimum_seconds) doc["minimum_seconds"] = *result.minimum_seconds;
   return doc;
 }
 

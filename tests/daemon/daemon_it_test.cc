@@ -1367,6 +1367,8 @@ TEST_F(DaemonTest, CalibratesOnTheSceneItSeesWithoutAChart) {
   EXPECT_NEAR(c["intrinsics"]["v0"].get<double>(), 240, 1.0);
   EXPECT_GT(c["stddev"]["ku"].get<double>(), 0);
   EXPECT_GT(c["solver"]["solve_time_s"].get<double>(), 0);
+  // The run's physical minimum from the unit's speeds (daemon_bench times it).
+  EXPECT_GT(c["minimum_seconds"].get<double>(), 0) << c.dump();
   const json& scene = c["scene"];
   EXPECT_EQ(scene["views"], 16);
   EXPECT_GT(scene["tracks"].get<int>(), 500);

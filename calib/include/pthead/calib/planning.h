@@ -95,6 +95,10 @@ double FramesSeconds(const RunTiming& timing);
 
 // Seconds of one axis's trapezoidal move over `distance_rad`.
 double MoveSeconds(double distance_rad, const AxisDynamics& axis);
+// Seconds from `from` to `to`, both axes at once, reached moving up on both
+// when `approach_rad` > 0 (via a point below the target on each axis that
+// comes down).
+double LegSeconds(const PanTilt& from, const PanTilt& to, const RunTiming& t);
 // Seconds of a run through `angles` (view 0 where the head is: no move and
 // no settle there, but for its approach) and back to view 0, or to the end
 // of its finishing work when that is longer.

@@ -85,6 +85,16 @@ Result<PlanOutcome> PlanOnHead(const Head& head, const calib::Chart& chart,
                                const PlanSpec& spec,
                                std::optional<calib::PlanCandidates>* candidates = nullptr);
 
+// The physical minimum of a scene calibration's run (Sequencer::RunScene)
+// from `start`: two frames there; `targets` in order, each reached moving
+// up (`approach_deg`), settled `settle_s` and seen in `frames` frames; the
+// straight return, its settle and a frame. The moves at the unit's reported
+// speed and acceleration (calib::RunSeconds), the frames at the camera's
+// measured period; none without the speeds.
+std::optional<double> SceneRunSeconds(const Head& head, const drivers::Steps& start,
+                                      const std::vector<drivers::Steps>& targets, double settle_s,
+                                      int frames, double approach_deg);
+
 // calibration.plan's result (docs/protocol.md).
 nlohmann::json ToJson(const PlanOutcome& plan, calib::KinematicsModel kinematics);
 

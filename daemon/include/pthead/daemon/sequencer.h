@@ -139,6 +139,9 @@ struct SequenceResult {
   // With the vision settle, its mean over the views after a move: from the
   // move's end to the settled frame's exposure.
   std::optional<double> vision_settle_ms;
+  // A scene run's physical minimum (SceneRunSeconds), where the unit
+  // reports its speeds.
+  std::optional<double> minimum_seconds;
 };
 
 // A sentence for each lens setting that is not what it was when the
