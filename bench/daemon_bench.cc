@@ -13,7 +13,7 @@
 #include <atomic>
 #include <cstdio>
 #include <filesystem>
-#include <fstream>
+#include <memory>
 #include <thread>
 #include <vector>
 
@@ -79,21 +79,24 @@ void PrintLatency(const char* what, const Latency& l) {
               l.n, l.per_s, l.p50_us, l.p99_us, l.max_us);
 }
 
+// ptheadd on the shipped config `file`, in `dir`, quiet; null, saying
+// why, when it did not start.
+std::unique_ptr<Daemon> Started(const fs::path& dir, const std::string& file) {
+  fs::create_directories(dir);
+  json config = pthead::test::SimConfig(dir, PTHEAD_SOURCE_DIR, file);
+  config["log_level"] = "warn";
+  auto daemon = std::make_unique<Daemon>(dir, config, std::string(PTHEAD_BIN_DIR) + "/ptheadd");
+  if (daemon->error().empty()) return daemon;
+  std::fprintf(stderr, "daemon_bench: %s\n", daemon->error().c_str());
+  return nullptr;
+}
+
 // A scene calibration at real speed on the shipped near scene, in `dir`:
 // its time against its physical minimum. 0 when it ran.
 int SceneRun(const fs::path& dir) {
-  fs::create_directories(dir);
-  std::ifstream in(std::string(PTHEAD_SOURCE_DIR) + "/config/sim-scene-near.json");
-  json config = json::parse(in);
-  config["socket"] = (dir / "ptheadd.sock").string();
-  config["state_dir"] = (dir / "state").string();
-  config["log_level"] = "warn";
-  Daemon daemon(dir, config, std::string(PTHEAD_BIN_DIR) + "/ptheadd");
-  if (!daemon.error().empty()) {
-    std::fprintf(stderr, "daemon_bench: %s\n", daemon.error().c_str());
-    return 1;
-  }
-  RpcClient client(daemon.socket());
+  const std::unique_ptr<Daemon> daemon = Started(dir, "sim-scene-near.json");
+  if (!daemon) return 1;
+  RpcClient client(daemon->socket());
   client.Call("subscribe", {{"topics", {"job"}}});
   std::this_thread::sleep_for(std::chrono::seconds(1));  // from a still head
   const auto t0 = Clock::now();
@@ -114,7 +117,7 @@ int SceneRun(const fs::path& dir) {
       minimum);
   std::printf("  %.3f s wall (job %.3f s), solve %.3f s: %.2f x the minimum (+ solve)\n", wall,
               r["seconds"].get<double>(), solve, minimum > 0 ? (wall - solve) / minimum : 0.0);
-  return daemon.Terminate();
+  return daemon->Terminate();
 }
 
 }  // namespace
@@ -122,14 +125,9 @@ int SceneRun(const fs::path& dir) {
 int main() {
   const fs::path dir =
       fs::temp_directory_path() / ("pthead-daemon-bench-" + std::to_string(::getpid()));
-  fs::create_directories(dir);
-  json config = pthead::test::SimConfig(dir, PTHEAD_SOURCE_DIR);
-  config["log_level"] = "warn";
-  Daemon daemon(dir, config, std::string(PTHEAD_BIN_DIR) + "/ptheadd");
-  if (!daemon.error().empty()) {
-    std::fprintf(stderr, "daemon_bench: %s\n", daemon.error().c_str());
-    return 1;
-  }
+  const std::unique_ptr<Daemon> head = Started(dir, "sim-head.json");
+  if (!head) return 1;
+  Daemon& daemon = *head;
   RpcClient client(daemon.socket());
   client.Call("subscribe", {{"topics", {"job"}}});
 

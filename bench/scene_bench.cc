@@ -10,7 +10,9 @@
 // OpenCV's rotation-only estimate of the focal length (its stitching
 // pipeline, which takes the camera to turn about its own centre), with
 // the RMS of both errors over the seeds.
-// Usage: scene_bench [--seeds N (default 3)]
+// Last, for each surroundings, the RMS over the seeds of each error against
+// the RMS of its reported sigma (honest: their ratio within 25% of 1).
+// Usage: scene_bench [--seeds N (default 3)] [--scene near|far (default both)]
 #include <array>
 #include <chrono>
 #include <cmath>
@@ -157,25 +159,32 @@ Run Calibrate(const sim::Surroundings& scene, std::uint64_t seed, double start_d
 
 int main(int argc, char** argv) {
   int seeds = 3;
+  std::vector<bool> scenes = {false, true};  // far?
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
-    if (a == "--seeds" && i + 1 < argc) {
+    const std::string next = i + 1 < argc ? argv[i + 1] : "";
+    if (a == "--seeds" && !next.empty()) {
       seeds = std::atoi(argv[++i]);
+    } else if (a == "--scene" && (next == "near" || next == "far")) {
+      scenes = {next == "far"};
+      ++i;
     } else {
       seeds = 0;
       break;
     }
   }
   if (seeds < 1) {
-    std::fprintf(stderr, "usage: scene_bench [--seeds N >= 1]\n");
+    std::fprintf(stderr, "usage: scene_bench [--seeds N >= 1] [--scene near|far]\n");
     return 2;
   }
   std::printf("%-5s %4s | %8s %6s | %7s %7s %7s %7s | %-23s | %9s | %6s | %9s | %s\n", "scene",
               "seed", "features", "tracks", "ku err", "kv err", "u0 err", "v0 err",
               "sigma ku kv u0 v0", "mount deg", "rms", "OpenCV f",
               "seconds: render, features, match, solve (iterations)");
-  std::array<double, 2> ku2{}, opencv2{};
-  for (const bool far : {false, true}) {
+  std::array<double, 2> ku2{}, opencv2{}, mount2{};
+  // The squared errors and sigmas of ku, kv, u0, v0, summed over the seeds.
+  std::array<std::array<double, 4>, 2> error2{}, sigma2{};
+  for (const bool far : scenes) {
     for (int seed = 1; seed <= seeds; ++seed) {
       const auto useed = static_cast<std::uint64_t>(seed);
       const sim::Surroundings scene =
@@ -192,9 +201,24 @@ int main(int argc, char** argv) {
       std::fflush(stdout);
       ku2[far] += r.ku * r.ku / seeds;
       opencv2[far] += r.opencv_f * r.opencv_f / seeds;
+      mount2[far] += r.mount_deg * r.mount_deg / seeds;
+      const std::array<double, 4> errors = {r.ku, r.kv, r.u0, r.v0};
+      for (size_t k = 0; k < 4; ++k) {
+        error2[far][k] += errors[k] * errors[k] / seeds;
+        sigma2[far][k] += r.sigma[k] * r.sigma[k] / seeds;
+      }
     }
   }
-  for (const bool far : {false, true}) {
+  for (const bool far : scenes) {
+    std::printf("%s, %d seeds: RMS error (RMS sigma, ratio):", far ? "far" : "near", seeds);
+    const char* names[] = {"ku", "kv", "u0", "v0"};
+    for (size_t k = 0; k < 4; ++k) {
+      std::printf(" %s %.3f (%.3f, %.2f)", names[k], std::sqrt(error2[far][k]),
+                  std::sqrt(sigma2[far][k]), std::sqrt(error2[far][k] / sigma2[far][k]));
+    }
+    std::printf("; the mounting %.4f deg\n", std::sqrt(mount2[far]));
+  }
+  for (const bool far : scenes) {
     std::printf(
         "%s: RMS error of ku %.3f px, of OpenCV's rotation-only focal length %.3f px (%.0f "
         "times)\n",

@@ -160,9 +160,10 @@ inline json RunJobToEnd(RpcClient& client, const json& params,
   return end.value_or(json());
 }
 
-// The shipped simulated head's config, in `dir`.
-inline json SimConfig(const std::filesystem::path& dir, const std::string& source_dir) {
-  std::ifstream in(source_dir + "/config/sim-head.json");
+// The shipped simulated head's config (or another of config/), in `dir`.
+inline json SimConfig(const std::filesystem::path& dir, const std::string& source_dir,
+                      const std::string& file = "sim-head.json") {
+  std::ifstream in(source_dir + "/config/" + file);
   json c = json::parse(in);
   c["socket"] = (dir / "ptheadd.sock").string();
   c["state_dir"] = (dir / "state").string();
