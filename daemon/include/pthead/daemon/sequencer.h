@@ -96,14 +96,14 @@ struct SceneSpec : CaptureSpec {
   calib::QualityOptions quality;
 };
 
+// The poses a scene check revisits by default: a 2 x 2 grid over +-10 deg.
+inline constexpr SceneGrid kSceneReferenceGrid{2, 2, 10, 10};
+
 // A check without a chart (calib/scene_check.h) of a calibration: the
 // scene at its reference's poses (`reference`, the reference's session
 // folder, whose views say where) compared with what the reference saw
 // there; or, with no reference, one recorded: the scene at a grid around
 // where the head is. Each view reached from one side.
-// The poses a scene check revisits by default: a 2 x 2 grid over +-10 deg.
-inline constexpr SceneGrid kSceneReferenceGrid{2, 2, 10, 10};
-
 struct SceneVerifySpec : CaptureSpec {
   explicit SceneVerifySpec(const SequenceConfig& config) : CaptureSpec(config) {
     grid = kSceneReferenceGrid;
