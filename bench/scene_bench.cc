@@ -11,13 +11,20 @@
 // pipeline, which takes the camera to turn about its own centre), with
 // the RMS of both errors over the seeds.
 // Last, for each surroundings, the RMS over the seeds of each error against
-// the RMS of its reported sigma (honest: their ratio within 25% of 1).
+// the RMS of its reported sigma (honest: their ratio within 25% of 1), and
+// its mean error.
+// With --encoder-steps S, each view's true pan and tilt are off the angles
+// its steps say by N(0, S steps) each (a real unit's error), and the solve's
+// encoder prior says S; by default S is 0, as on the simulated unit, whose
+// angles are its steps, and the prior says a hundredth of a step.
 // Usage: scene_bench [--seeds N (default 3)] [--scene near|far (default both)]
+//                    [--encoder-steps S (default 0)]
 #include <array>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
+#include <random>
 #include <string>
 #include <vector>
 
@@ -84,7 +91,10 @@ double RotationOnlyFocal(const std::vector<cv::Mat>& images) {
   return focals[focals.size() / 2];
 }
 
-Run Calibrate(const sim::Surroundings& scene, std::uint64_t seed, double start_depth_m) {
+constexpr double kStepDeg = 0.0072;
+
+Run Calibrate(const sim::Surroundings& scene, std::uint64_t seed, double start_depth_m,
+              double encoder_steps) {
   const calib::ImageSize size{1280, 960};
   const calib::Intrinsics truth{1400, 1400, 640, 480, 0, {}};
   const calib::Rigid camera_from_robot{
@@ -97,16 +107,18 @@ Run Calibrate(const sim::Surroundings& scene, std::uint64_t seed, double start_d
   o.supersampling = 2;
   o.noise_sigma = 0.01;
   o.seed = seed * 100;
+  std::mt19937_64 rng(seed);
+  std::normal_distribution<double> angle_error(0, calib::DegToRad(encoder_steps * kStepDeg));
   auto t0 = Clock::now();
   for (int r = -2; r <= 2; ++r) {
     for (int c = -2; c <= 2; ++c) {
       const calib::PanTilt a{calib::DegToRad(10.0 * c), calib::DegToRad(10.0 * r)};
       angles.push_back(a);
+      const double pan = a.pan_rad + angle_error(rng), tilt = a.tilt_rad + angle_error(rng);
       cv::Mat reflectance;
-      if (!sim::RenderSurroundings(
-              scene, truth, size,
-              camera_from_robot * calib::BaseFromRobot(a.pan_rad, a.tilt_rad).Inverse(), 0, o,
-              &reflectance))
+      if (!sim::RenderSurroundings(scene, truth, size,
+                                   camera_from_robot * calib::BaseFromRobot(pan, tilt).Inverse(), 0,
+                                   o, &reflectance))
         return run;
       ++o.seed;
       auto image = sim::Expose(reflectance, o);
@@ -122,6 +134,7 @@ Run Calibrate(const sim::Surroundings& scene, std::uint64_t seed, double start_d
   so.solve.camera_from_robot = {Eigen::Matrix3d::Identity(), camera_from_robot.t};
   so.solve.offset_m = camera_from_robot.t.norm();
   so.solve.start_depth_m = start_depth_m;
+  so.solve.encoder_sigma_rad = calib::DegToRad(std::max(encoder_steps, 0.01) * kStepDeg);
   t0 = Clock::now();
   auto features = calib::SceneFeatures(images, so, size);
   if (!features) {
@@ -159,6 +172,7 @@ Run Calibrate(const sim::Surroundings& scene, std::uint64_t seed, double start_d
 
 int main(int argc, char** argv) {
   int seeds = 3;
+  double encoder_steps = 0;
   std::vector<bool> scenes = {false, true};  // far?
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
@@ -168,13 +182,18 @@ int main(int argc, char** argv) {
     } else if (a == "--scene" && (next == "near" || next == "far")) {
       scenes = {next == "far"};
       ++i;
+    } else if (a == "--encoder-steps" && !next.empty()) {
+      encoder_steps = std::atof(argv[++i]);
+      if (encoder_steps < 0) seeds = 0;
     } else {
       seeds = 0;
       break;
     }
   }
   if (seeds < 1) {
-    std::fprintf(stderr, "usage: scene_bench [--seeds N >= 1] [--scene near|far]\n");
+    std::fprintf(stderr,
+                 "usage: scene_bench [--seeds N >= 1] [--scene near|far] [--encoder-steps S >= "
+                 "0]\n");
     return 2;
   }
   std::printf("%-5s %4s | %8s %6s | %7s %7s %7s %7s | %-23s | %9s | %6s | %9s | %s\n", "scene",
@@ -183,13 +202,13 @@ int main(int argc, char** argv) {
               "seconds: render, features, match, solve (iterations)");
   std::array<double, 2> ku2{}, opencv2{}, mount2{};
   // The squared errors and sigmas of ku, kv, u0, v0, summed over the seeds.
-  std::array<std::array<double, 4>, 2> error2{}, sigma2{};
+  std::array<std::array<double, 4>, 2> error2{}, sigma2{}, mean{};
   for (const bool far : scenes) {
     for (int seed = 1; seed <= seeds; ++seed) {
       const auto useed = static_cast<std::uint64_t>(seed);
       const sim::Surroundings scene =
           far ? sim::FarSurroundings(useed) : sim::NearSurroundings(useed);
-      const Run r = Calibrate(scene, useed, far ? 10 : 2);
+      const Run r = Calibrate(scene, useed, far ? 10 : 2, encoder_steps);
       if (!r.ok) return 1;
       std::printf(
           "%-5s %4d | %8.0f %6.0f | %7.3f %7.3f %7.3f %7.3f | %5.3f %5.3f %5.3f %5.3f | "
@@ -205,16 +224,19 @@ int main(int argc, char** argv) {
       const std::array<double, 4> errors = {r.ku, r.kv, r.u0, r.v0};
       for (size_t k = 0; k < 4; ++k) {
         error2[far][k] += errors[k] * errors[k] / seeds;
+        mean[far][k] += errors[k] / seeds;
         sigma2[far][k] += r.sigma[k] * r.sigma[k] / seeds;
       }
     }
   }
   for (const bool far : scenes) {
-    std::printf("%s, %d seeds: RMS error (RMS sigma, ratio):", far ? "far" : "near", seeds);
+    std::printf("%s, %d seeds, %g encoder steps: RMS error (RMS sigma, ratio; mean error):",
+                far ? "far" : "near", seeds, encoder_steps);
     const char* names[] = {"ku", "kv", "u0", "v0"};
     for (size_t k = 0; k < 4; ++k) {
-      std::printf(" %s %.3f (%.3f, %.2f)", names[k], std::sqrt(error2[far][k]),
-                  std::sqrt(sigma2[far][k]), std::sqrt(error2[far][k] / sigma2[far][k]));
+      std::printf(" %s %.3f (%.3f, %.2f; %+.3f)", names[k], std::sqrt(error2[far][k]),
+                  std::sqrt(sigma2[far][k]), std::sqrt(error2[far][k] / sigma2[far][k]),
+                  mean[far][k]);
     }
     std::printf("; the mounting %.4f deg\n", std::sqrt(mount2[far]));
   }

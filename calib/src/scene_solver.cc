@@ -117,12 +117,17 @@ struct ViewResidual {
   }
 };
 
+// A view's angle correction against its prior, in pixels: the pixel
+// residuals are in pixels, so the prior is weighed as (correction /
+// encoder sigma) * the feature's sigma, which `*px_per_sigma` holds (the
+// solve sets it from its own residuals, see SolveScene).
 struct AnglePrior {
   double inv_sigma;
+  const double* px_per_sigma;
   template <typename T>
   bool operator()(const T* correction, T* residual) const {
-    residual[0] = correction[0] * inv_sigma;
-    residual[1] = correction[1] * inv_sigma;
+    residual[0] = correction[0] * (inv_sigma * *px_per_sigma);
+    residual[1] = correction[1] * (inv_sigma * *px_per_sigma);
     return true;
   }
 };
@@ -160,23 +165,42 @@ Status Check(const SceneProblem& p) {
 }
 
 // The covariance of the camera blocks (the first `camera` columns of the
-// Jacobian), the points' blocks of 3 columns each after them eliminated:
-// S = Hcc - sum_j Hcp_j Hpp_j^-1 Hpc_j, covariance S^-1. Rows before
-// `pixel_rows` are pixels, divided by sigma_px; the rest are whitened priors.
-Eigen::MatrixXd CameraCovariance(const ceres::CRSMatrix& J, int camera, int pixel_rows,
-                                 double sigma_px) {
+// Jacobian `J` at the residuals `r`, both as the solve weighed them), the
+// points' blocks of 3 columns each after them eliminated. Rows before
+// `pixel_rows` are pixels; the rest are priors whose residuals have, at
+// the truth, the variance `prior_variance`.
+//
+// A feature's position error is not independent from view to view: the
+// same patch seen in many views errs alike, so a model of independent
+// pixel noise makes the sigmas too small. Each track is therefore taken as
+// one sample (a cluster-robust "sandwich" covariance), with no noise level
+// assumed:
+//   S = Hcc - sum_j Hcp_j Hpp_j^-1 Hpc_j               (the Schur complement)
+//   g_j = gc_j - Hcp_j Hpp_j^-1 gp_j     (track j's score, its point eliminated)
+//   covariance = S^-1 (sum_j g_j g_j^T + prior_variance Hprior) S^-1
+// gc_j and gp_j are J^T r over track j's rows in the camera's and in the
+// point's columns; Hprior is the priors' rows' J^T J (the last term is
+// their score's variance when the truth is drawn from them).
+Eigen::MatrixXd CameraCovariance(const ceres::CRSMatrix& J, const std::vector<double>& r,
+                                 int camera, int pixel_rows, double prior_variance) {
   const int points = (J.num_cols - camera) / 3;
   Eigen::MatrixXd Hcc = Eigen::MatrixXd::Zero(camera, camera);
-  std::vector<Eigen::Matrix3d> Hpp(static_cast<size_t>(points), Eigen::Matrix3d::Zero());
-  std::vector<Eigen::MatrixXd> Hcp(static_cast<size_t>(points));
-  for (int r = 0; r < J.num_rows; ++r) {
-    const double w = r < pixel_rows ? 1.0 / sigma_px : 1.0;
+  Eigen::MatrixXd meat = Eigen::MatrixXd::Zero(camera, camera);
+  struct Track {
+    Eigen::Matrix3d Hpp = Eigen::Matrix3d::Zero();
+    Eigen::MatrixXd Hcp;
+    Eigen::VectorXd gc;
+    Eigen::Vector3d gp = Eigen::Vector3d::Zero();
+  };
+  std::vector<Track> tracks(static_cast<size_t>(points));
+  for (int row = 0; row < J.num_rows; ++row) {
+    const double residual = r[static_cast<size_t>(row)];
     std::vector<std::pair<int, double>> jc;
     Eigen::Vector3d jp = Eigen::Vector3d::Zero();
     int point = -1;
-    for (int e = J.rows[static_cast<size_t>(r)]; e < J.rows[static_cast<size_t>(r) + 1]; ++e) {
+    for (int e = J.rows[static_cast<size_t>(row)]; e < J.rows[static_cast<size_t>(row) + 1]; ++e) {
       const int c = J.cols[static_cast<size_t>(e)];
-      const double v = w * J.values[static_cast<size_t>(e)];
+      const double v = J.values[static_cast<size_t>(e)];
       if (c < camera) {
         jc.emplace_back(c, v);
       } else {
@@ -185,20 +209,34 @@ Eigen::MatrixXd CameraCovariance(const ceres::CRSMatrix& J, int camera, int pixe
       }
     }
     for (const auto& [a, va] : jc) {
-      for (const auto& [b, vb] : jc) Hcc(a, b) += va * vb;
+      for (const auto& [b, vb] : jc) {
+        Hcc(a, b) += va * vb;
+        if (row >= pixel_rows) meat(a, b) += prior_variance * va * vb;
+      }
     }
     if (point < 0) continue;
-    auto& hcp = Hcp[static_cast<size_t>(point)];
-    if (hcp.size() == 0) hcp = Eigen::MatrixXd::Zero(camera, 3);
-    for (const auto& [a, va] : jc) hcp.row(a) += va * jp.transpose();
-    Hpp[static_cast<size_t>(point)] += jp * jp.transpose();
+    Track& t = tracks[static_cast<size_t>(point)];
+    if (t.Hcp.size() == 0) {
+      t.Hcp = Eigen::MatrixXd::Zero(camera, 3);
+      t.gc = Eigen::VectorXd::Zero(camera);
+    }
+    for (const auto& [a, va] : jc) {
+      t.Hcp.row(a) += va * jp.transpose();
+      t.gc(a) += va * residual;
+    }
+    t.Hpp += jp * jp.transpose();
+    t.gp += jp * residual;
   }
   Eigen::MatrixXd S = Hcc;
-  for (size_t j = 0; j < Hpp.size(); ++j) {
-    if (Hcp[j].size() == 0) continue;
-    S -= Hcp[j] * Hpp[j].ldlt().solve(Hcp[j].transpose());
+  for (const Track& t : tracks) {
+    if (t.Hcp.size() == 0) continue;
+    const auto Hpp = t.Hpp.ldlt();
+    S -= t.Hcp * Hpp.solve(t.Hcp.transpose());
+    const Eigen::VectorXd g = t.gc - t.Hcp * Hpp.solve(t.gp);
+    meat += g * g.transpose();
   }
-  return S.ldlt().solve(Eigen::MatrixXd::Identity(camera, camera));
+  const Eigen::MatrixXd S_inverse = S.ldlt().solve(Eigen::MatrixXd::Identity(camera, camera));
+  return S_inverse * meat * S_inverse;
 }
 
 // The unknowns (their addresses are Ceres' parameter blocks: they stay put)
@@ -212,6 +250,7 @@ struct Blocks {
   std::vector<std::array<double, 2>> corrections;
   std::vector<std::array<double, 3>> points;
   std::vector<ceres::ResidualBlockId> pixels, priors;
+  double feature_sigma_px = 0.2;  // a coordinate's, weighing the angle priors
 };
 
 void AddResiduals(const SceneProblem& p, const SceneSolveOptions& o, Blocks& b,
@@ -247,10 +286,10 @@ void AddResiduals(const SceneProblem& p, const SceneSolveOptions& o, Blocks& b,
   }
   for (auto& c : b.corrections) {
     if (!problem.HasParameterBlock(c.data())) continue;
-    b.priors.push_back(
-        problem.AddResidualBlock(new ceres::AutoDiffCostFunction<AnglePrior, 2, 2>(
-                                     new AnglePrior{1.0 / std::max(o.encoder_sigma_rad, 1e-9)}),
-                                 nullptr, c.data()));
+    b.priors.push_back(problem.AddResidualBlock(
+        new ceres::AutoDiffCostFunction<AnglePrior, 2, 2>(
+            new AnglePrior{1.0 / std::max(o.encoder_sigma_rad, 1e-9), &b.feature_sigma_px}),
+        nullptr, c.data()));
   }
 }
 
@@ -342,10 +381,11 @@ void Sigmas(ceres::Problem& problem, Blocks& b, double offset_m, SceneSolution* 
   weighted.residual_blocks = rows;
   weighted.apply_loss_function = true;
   ceres::CRSMatrix jacobian;
-  problem.Evaluate(weighted, nullptr, nullptr, nullptr, &jacobian);
-  const double sigma_px = std::max(out->rms_px / std::sqrt(2.0), 1e-6);
+  std::vector<double> residuals;
+  problem.Evaluate(weighted, nullptr, &residuals, nullptr, &jacobian);
   const Eigen::MatrixXd cov =
-      CameraCovariance(jacobian, camera, 2 * static_cast<int>(b.pixels.size()), sigma_px);
+      CameraCovariance(jacobian, residuals, camera, 2 * static_cast<int>(b.pixels.size()),
+                       b.feature_sigma_px * b.feature_sigma_px);
   out->covariance = InChartCoordinates(cov, b, offset_m);
   const Eigen::MatrixXd& c = out->covariance.matrix;
   for (int i = 0; i < 4; ++i) out->sigma_intrinsics[static_cast<size_t>(i)] = std::sqrt(c(i, i));
@@ -384,6 +424,67 @@ class CameraSettled : public ceres::IterationCallback {
   bool settled_ = false;
 };
 
+// The camera blocks' tangent size: the unknowns besides the points.
+int CameraSize(ceres::Problem& problem, Blocks& b) {
+  int size = 0;
+  for (double* block : {b.k.data(), b.rotation.data(), b.direction.data(), b.axes.data()}) {
+    if (problem.HasParameterBlock(block) && !problem.IsParameterBlockConstant(block)) {
+      size += problem.ParameterBlockTangentSize(block);
+    }
+  }
+  for (auto& c : b.corrections) size += problem.HasParameterBlock(c.data()) ? 2 : 0;
+  return size;
+}
+
+// A coordinate's noise from the inliers' residuals, counting the unknowns
+// they fit (3 a point, and the camera's): rms^2 n / (2 n - 3 points - camera),
+// n the inliers.
+double FeatureSigma(double rms_px, int inliers, int points, int camera) {
+  const double dof = 2.0 * inliers - 3.0 * points - camera;
+  if (dof <= 0) return rms_px / std::sqrt(2.0);
+  return rms_px * std::sqrt(inliers / dof);
+}
+
+// Solves, then weighs the angle priors by the feature noise the residuals
+// show and solves again from there when it differs from the weight used
+// by more than a fifth.
+ceres::Solver::Summary Solve(ceres::Problem& problem, Blocks& b, const SceneSolveOptions& o,
+                             SceneSolution* out) {
+  ceres::Solver::Options options;
+  options.linear_solver_type = ceres::SPARSE_SCHUR;
+  options.max_num_iterations = o.max_iterations;
+  options.num_threads = 2;
+  options.function_tolerance = 1e-10;
+  options.logging_type = ceres::SILENT;
+  options.update_state_every_iteration = true;
+  b.feature_sigma_px = o.feature_sigma_px;
+  ceres::Solver::Summary summary;
+  for (int pass = 0; pass < 2; ++pass) {
+    CameraSettled settled(b, o.settled_px, o.settled_rad);
+    options.callbacks = {&settled};
+    ceres::Solve(options, &problem, &summary);
+    out->iterations += static_cast<int>(summary.iterations.size());
+    out->solve_time_s += summary.total_time_in_seconds;
+    if (!summary.IsSolutionUsable()) return summary;
+    out->termination = summary.message;
+    if (settled.settled()) {
+      char text[160];
+      std::snprintf(text, sizeof text,
+                    "the camera settled: three iterations in a row moved ku, kv, u0 and v0 by at "
+                    "most %g px and the mounting by at most %g rad",
+                    o.settled_px, o.settled_rad);
+      out->termination = text;
+    }
+    out->rms_px = InlierRms(problem, b, o.huber_px, &out->inliers);
+    const double sigma = FeatureSigma(out->rms_px, out->inliers, static_cast<int>(b.points.size()),
+                                      CameraSize(problem, b));
+    if (std::abs(sigma / b.feature_sigma_px - 1) <= 0.2) break;
+    b.feature_sigma_px = sigma;
+  }
+  out->feature_sigma_px = b.feature_sigma_px;
+  return summary;
+}
+
 }  // namespace
 
 Result<SceneSolution> SolveScene(const SceneProblem& p, const SceneSolveOptions& o) {
@@ -399,21 +500,11 @@ Result<SceneSolution> SolveScene(const SceneProblem& p, const SceneSolveOptions&
   b.axes = {o.kinematics.axis_skew_rad, o.kinematics.axis_offset_m};
   ceres::Problem problem;
   AddResiduals(p, o, b, problem);
-  ceres::Solver::Options options;
-  options.linear_solver_type = ceres::SPARSE_SCHUR;
-  options.max_num_iterations = o.max_iterations;
-  options.num_threads = 2;
-  options.function_tolerance = 1e-10;
-  options.logging_type = ceres::SILENT;
-  CameraSettled settled(b, o.settled_px, o.settled_rad);
-  options.callbacks.push_back(&settled);
-  options.update_state_every_iteration = true;
-  ceres::Solver::Summary summary;
-  ceres::Solve(options, &problem, &summary);
+  SceneSolution out;
+  const ceres::Solver::Summary summary = Solve(problem, b, o, &out);
   if (!summary.IsSolutionUsable()) {
     return MakeError(ErrorCode::kNoConvergence, "the scene solve failed: " + summary.message);
   }
-  SceneSolution out;
   out.intrinsics = o.start;
   out.intrinsics.ku = b.k[0];
   out.intrinsics.kv = b.k[1];
@@ -425,19 +516,6 @@ Result<SceneSolution> SolveScene(const SceneProblem& p, const SceneSolveOptions&
   out.kinematics = {o.kinematics.model, b.axes[0], b.axes[1]};
   out.observations = static_cast<int>(b.pixels.size());
   out.points = static_cast<int>(b.points.size());
-  out.iterations = static_cast<int>(summary.iterations.size());
-  if (settled.settled()) {
-    char text[160];
-    std::snprintf(text, sizeof text,
-                  "the camera settled: three iterations in a row moved ku, kv, u0 and v0 by at "
-                  "most %g px and the mounting by at most %g rad",
-                  o.settled_px, o.settled_rad);
-    out.termination = text;
-  } else {
-    out.termination = summary.message;
-  }
-  out.solve_time_s = summary.total_time_in_seconds;
-  out.rms_px = InlierRms(problem, b, o.huber_px, &out.inliers);
   Sigmas(problem, b, o.offset_m, &out);
   return out;
 }

@@ -25,24 +25,32 @@ struct Truth {
 
 // Points where the middle view's and the corner views' rays meet the scene,
 // each imaged in every view it falls in, with noise of sigma_px, on a head
-// of `kinematics`.
+// of `kinematics`; with track_sigma_px, each track's observations share
+// one more error, e_pan pan / 20 deg + e_tilt tilt / 20 deg, each e of that
+// sigma: a feature detector errs alike on the same patch, more as the
+// rotation's warp of it grows away from the middle view, and a point's
+// own unknowns cannot take that up; with angle_sigma_rad, each view is
+// taken that far (one sigma, each axis) from the angles its steps say.
 Truth Observed(const sim::Surroundings& scene, double sigma_px, std::uint64_t seed,
-               const Kinematics& kinematics = {}) {
+               const Kinematics& kinematics = {}, double track_sigma_px = 0,
+               double angle_sigma_rad = 0) {
   Truth t;
   t.camera_from_robot = {RotationFromVector(Eigen::Vector3d(DegToRad(0.3), DegToRad(-0.4), 0.0)),
                          Eigen::Vector3d(0.0, 0.05, -0.03)};
   t.problem.image_size = kSceneSize;
   std::vector<Rigid> camera_from_base;
+  std::mt19937_64 rng(seed);
+  std::normal_distribution<double> angle_error(0, angle_sigma_rad);
   for (int r = -2; r <= 2; ++r) {
     for (int c = -2; c <= 2; ++c) {
       const PanTilt a{DegToRad(10.0 * c), DegToRad(10.0 * r)};
       t.problem.angles.push_back(a);
-      camera_from_base.push_back(t.camera_from_robot * BaseFromRobot(a, kinematics).Inverse());
+      const PanTilt truth{a.pan_rad + angle_error(rng), a.tilt_rad + angle_error(rng)};
+      camera_from_base.push_back(t.camera_from_robot * BaseFromRobot(truth, kinematics).Inverse());
     }
   }
-  std::mt19937_64 rng(seed);
   std::uniform_real_distribution<double> u(0, kSceneSize.width), v(0, kSceneSize.height);
-  std::normal_distribution<double> noise(0, sigma_px);
+  std::normal_distribution<double> noise(0, sigma_px), shared(0, track_sigma_px);
   for (size_t from : {size_t{12}, size_t{0}, size_t{4}, size_t{20}, size_t{24}}) {
     const Rigid base_from_camera = camera_from_base[from].Inverse();
     for (int n = 0; n < 150; ++n) {
@@ -53,10 +61,14 @@ Truth Observed(const sim::Surroundings& scene, double sigma_px, std::uint64_t se
       if (!hit) continue;
       const Eigen::Vector3d point = base_from_camera.t + hit->distance * ray;
       std::vector<SceneObservation> track;
+      const Eigen::Vector2d by_pan(shared(rng), shared(rng)), by_tilt(shared(rng), shared(rng));
       for (size_t k = 0; k < camera_from_base.size(); ++k) {
         const Eigen::Vector3d x = camera_from_base[k] * point;
         if (x.z() <= 0) continue;
-        const Eigen::Vector2d q = Project(kSceneTruth, x) + Eigen::Vector2d(noise(rng), noise(rng));
+        const Eigen::Vector2d q =
+            Project(kSceneTruth, x) + Eigen::Vector2d(noise(rng), noise(rng)) +
+            (by_pan * t.problem.angles[k].pan_rad + by_tilt * t.problem.angles[k].tilt_rad) /
+                DegToRad(20);
         if (q.x() < 0 || q.y() < 0 || q.x() > kSceneSize.width || q.y() > kSceneSize.height)
           continue;
         track.push_back({static_cast<int>(k), q});
@@ -107,6 +119,43 @@ TEST(SceneSolver, FindsTheIntrinsicsAndTheMountingNearAndFar) {
     EXPECT_NEAR(s->rms_px, 0.3 * std::sqrt(2.0), 0.1);
     // The offset's direction, its length held.
     EXPECT_LT((s->camera_from_robot.t - t.camera_from_robot.t).norm(), 0.01);
+  }
+}
+
+// Honest sigmas: over seeds, the errors of ku, kv, u0 and v0 divided by
+// their sigmas have an RMS near 1, with independent noise and with noise
+// that each track's observations share (a model of independent pixel
+// noise at the residuals' sigma gives 2 sigmas there: see
+// CameraCovariance), and with the angles off as the encoder's prior says.
+TEST(SceneSolver, ItsSigmasMatchTheSpreadOverSeedsWhenTheErrorsFollowTheTrack) {
+  for (const double track_sigma_px : {0.0, 0.3}) {
+    double z2 = 0;
+    int n = 0;
+    for (std::uint64_t seed = 1; seed <= 6; ++seed) {
+      const SceneSolveOptions defaults;
+      const Truth t = Observed(sim::FarSurroundings(seed), 0.1, seed, {}, track_sigma_px,
+                               defaults.encoder_sigma_rad);
+      SceneSolveOptions o;
+      o.start = kSceneTruth;
+      o.camera_from_robot = {Eigen::Matrix3d::Identity(), t.camera_from_robot.t};
+      o.offset_m = t.camera_from_robot.t.norm();
+      o.start_depth_m = 10;
+      auto s = SolveScene(t.problem, o);
+      ASSERT_TRUE(s.ok()) << s.error().message;
+      const double errors[4] = {
+          s->intrinsics.ku - kSceneTruth.ku, s->intrinsics.kv - kSceneTruth.kv,
+          s->intrinsics.u0 - kSceneTruth.u0, s->intrinsics.v0 - kSceneTruth.v0};
+      for (size_t i = 0; i < 4; ++i) {
+        const double z = errors[i] / s->sigma_intrinsics[i];
+        z2 += z * z;
+        ++n;
+      }
+    }
+    const double rms_z = std::sqrt(z2 / n);
+    std::cout << "track sigma " << track_sigma_px << " px: the errors' RMS " << rms_z
+              << " sigmas over " << n << std::endl;
+    EXPECT_GT(rms_z, 0.6) << track_sigma_px;
+    EXPECT_LT(rms_z, 1.5) << track_sigma_px;
   }
 }
 

@@ -1312,7 +1312,9 @@ TEST_F(DaemonTest, TheShippedSerialSimConfigCalibratesThroughTheSerialDriver) {
 }
 
 // The shipped config/sim-scene-{near,far}.json are config/sim-head.json (the
-// truth) with the scene in view and the drawings' start for the solve.
+// truth) with the scene in view, the drawings' start for the solve, and the
+// encoder's prior a hundredth of a step: the simulated unit's angles are
+// its steps.
 TEST_F(DaemonTest, TheShippedSceneConfigsAreTheSimulatedHeadInASceneWithItsDrawings) {
   std::ifstream head_in(PTHEAD_SOURCE_DIR "/config/sim-head.json");
   const json head = json::parse(head_in);
@@ -1322,6 +1324,8 @@ TEST_F(DaemonTest, TheShippedSceneConfigsAreTheSimulatedHeadInASceneWithItsDrawi
     EXPECT_EQ(config["sim"]["scene"]["surroundings"], kind);
     EXPECT_TRUE(config["calibration"]["scene"].contains("focal_px")) << kind;
     EXPECT_TRUE(config["calibration"]["scene"].contains("offset_m")) << kind;
+    EXPECT_EQ(config["pan_tilt"]["encoder_sigma_steps"], 0.01) << kind;
+    config["pan_tilt"].erase("encoder_sigma_steps");
     config["sim"].erase("scene");
     config.erase("calibration");
     EXPECT_EQ(config, head) << kind;

@@ -19,7 +19,8 @@
 // without assuming the camera turns about its own centre. The cost is the
 // sum of the Huber-weighted pixel residuals of every observation, plus the
 // angle priors; Ceres' Schur complement eliminates the points, and the
-// sigmas are taken from the same complement.
+// sigmas are taken from the same complement, each track's residuals one
+// sample of the noise (scene_solver.cc's CameraCovariance).
 #pragma once
 
 #include <Eigen/Core>
@@ -57,7 +58,11 @@ struct SceneSolveOptions {
   Kinematics kinematics;
   double encoder_sigma_rad = DegToRad(0.0072);  // one step
   double huber_px = 1.0;                        // the robust loss' scale
-  double start_depth_m = 3;                     // every point's start
+  // A feature position's sigma a coordinate, weighing the angle priors
+  // against the pixels; the solve measures it and solves again when its
+  // residuals say otherwise (SceneSolution::feature_sigma_px).
+  double feature_sigma_px = 0.2;
+  double start_depth_m = 3;  // every point's start
   int max_iterations = 200;
   // The stopping rule: three iterations in a row that move ku, kv, u0 and
   // v0 by at most settled_px and the mounting by at most settled_rad.
@@ -71,10 +76,14 @@ struct SceneSolution {
   std::vector<PanTilt> corrections;  // each view's, added to its angles
   Kinematics kinematics;             // the start's model, its skew and offset estimated for axes
   double rms_px = 0;                 // of the observations within 3 huber_px
+  // The feature sigma the angle priors were weighed with: the inliers'
+  // noise a coordinate, the unknowns they fit counted.
+  double feature_sigma_px = 0;
   // One-sigma uncertainties, the points marginalised (the Schur complement
-  // of the robustly weighted Jacobian), for noise of rms_px / sqrt(2) a
-  // coordinate: ku, kv, u0, v0 (px), and camera_from_robot's rotation
-  // vector (degrees).
+  // of the robustly weighted Jacobian), from the residuals each track
+  // shows (a sandwich covariance, so errors a track's observations share
+  // are counted) and the angle priors: ku, kv, u0, v0 (px), and
+  // camera_from_robot's rotation vector (degrees).
   std::array<double, 4> sigma_intrinsics{};
   Eigen::Vector3d sigma_rotation_deg = Eigen::Vector3d::Zero();
   // Their covariance, in the chart solver's coordinates (solver.h's
