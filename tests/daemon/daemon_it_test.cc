@@ -145,21 +145,16 @@ class DaemonTest : public TempDirTest {
   }
 
   // Runs a calibration (or another job) on `client` (subscribed to jobs) and
-  // returns its last event, waiting at most `wait` for it.
+  // returns its last event, waiting at most `wait` for it. A job's end event
+  // has a `state` (a failed one an `error` too); a refused call's reply has
+  // only the `error`.
   static json RunJob(RpcClient& client, const json& params = json::object(),
                      const std::string& method = "calibrate",
                      std::chrono::milliseconds wait = std::chrono::seconds(60)) {
-    json started = Result(client, method, params);
-    const int id = started.value("job", 0);
-    auto end = client.WaitEvent(
-        "job",
-        [&](const json& e) {
-          return e["job"] == id &&
-                 (e["state"] == "done" || e["state"] == "failed" || e["state"] == "cancelled");
-        },
-        wait);
-    EXPECT_TRUE(end.has_value()) << "no end event for job " << id;
-    return end.value_or(json());
+    const json end = pthead::test::RunJobToEnd(client, params, wait, method);
+    EXPECT_TRUE(end.contains("state"))
+        << method << " " << params.dump() << " was refused or did not end: " << end.dump();
+    return end;
   }
   // A scene job's wait: its SIFT features and solve take some 30 s here and
   // minutes under AddressSanitizer (one minute was not enough there).
