@@ -120,7 +120,7 @@ struct ViewResidual {
 // A view's angle correction against its prior, in pixels: the pixel
 // residuals are in pixels, so the prior is weighed as (correction /
 // encoder sigma) * the feature's sigma, which `*px_per_sigma` holds (the
-// solve sets it from its own residuals, see SolveScene).
+// solve sets it from its own residuals, see Solve).
 struct AnglePrior {
   double inv_sigma;
   const double* px_per_sigma;
@@ -250,7 +250,7 @@ struct Blocks {
   std::vector<std::array<double, 2>> corrections;
   std::vector<std::array<double, 3>> points;
   std::vector<ceres::ResidualBlockId> pixels, priors;
-  double feature_sigma_px = 0.2;  // a coordinate's, weighing the angle priors
+  double feature_sigma_px = 0;  // a coordinate's, weighing the angle priors (Solve sets it)
 };
 
 void AddResiduals(const SceneProblem& p, const SceneSolveOptions& o, Blocks& b,
@@ -363,16 +363,29 @@ Covariance InChartCoordinates(const Eigen::MatrixXd& cov, const Blocks& b, doubl
   return {names, M * c * M.transpose()};
 }
 
-// The sigmas into *out: the camera blocks first (k, the rotation, the
-// direction's two tangent dimensions, the corrections), then the points.
-void Sigmas(ceres::Problem& problem, Blocks& b, double offset_m, SceneSolution* out) {
+// The unknowns besides the points: k, the rotation, the direction, the
+// axes when free, and the corrections of the views that have any.
+std::vector<double*> CameraBlocks(ceres::Problem& problem, Blocks& b) {
   std::vector<double*> blocks = {b.k.data(), b.rotation.data(), b.direction.data()};
   if (b.axes_free) blocks.push_back(b.axes.data());
   for (auto& c : b.corrections) {
     if (problem.HasParameterBlock(c.data())) blocks.push_back(c.data());
   }
-  int camera = 0;
-  for (double* block : blocks) camera += problem.ParameterBlockTangentSize(block);
+  return blocks;
+}
+
+// Their tangent size.
+int CameraSize(ceres::Problem& problem, Blocks& b) {
+  int size = 0;
+  for (double* block : CameraBlocks(problem, b)) size += problem.ParameterBlockTangentSize(block);
+  return size;
+}
+
+// The sigmas into *out: the camera blocks first (k, the rotation, the
+// direction's two tangent dimensions, the corrections), then the points.
+void Sigmas(ceres::Problem& problem, Blocks& b, double offset_m, SceneSolution* out) {
+  std::vector<double*> blocks = CameraBlocks(problem, b);
+  const int camera = CameraSize(problem, b);
   for (auto& point : b.points) blocks.push_back(point.data());
   std::vector<ceres::ResidualBlockId> rows = b.pixels;
   rows.insert(rows.end(), b.priors.begin(), b.priors.end());
@@ -424,18 +437,6 @@ class CameraSettled : public ceres::IterationCallback {
   bool settled_ = false;
 };
 
-// The camera blocks' tangent size: the unknowns besides the points.
-int CameraSize(ceres::Problem& problem, Blocks& b) {
-  int size = 0;
-  for (double* block : {b.k.data(), b.rotation.data(), b.direction.data(), b.axes.data()}) {
-    if (problem.HasParameterBlock(block) && !problem.IsParameterBlockConstant(block)) {
-      size += problem.ParameterBlockTangentSize(block);
-    }
-  }
-  for (auto& c : b.corrections) size += problem.HasParameterBlock(c.data()) ? 2 : 0;
-  return size;
-}
-
 // A coordinate's noise from the inliers' residuals, counting the unknowns
 // they fit (3 a point, and the camera's): rms^2 n / (2 n - 3 points - camera),
 // n the inliers.
@@ -478,7 +479,7 @@ ceres::Solver::Summary Solve(ceres::Problem& problem, Blocks& b, const SceneSolv
     out->rms_px = InlierRms(problem, b, o.huber_px, &out->inliers);
     const double sigma = FeatureSigma(out->rms_px, out->inliers, static_cast<int>(b.points.size()),
                                       CameraSize(problem, b));
-    if (std::abs(sigma / b.feature_sigma_px - 1) <= 0.2) break;
+    if (pass == 1 || std::abs(sigma / b.feature_sigma_px - 1) <= 0.2) break;
     b.feature_sigma_px = sigma;
   }
   out->feature_sigma_px = b.feature_sigma_px;
