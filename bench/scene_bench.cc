@@ -17,8 +17,11 @@
 // its steps say by N(0, S steps) each (a real unit's error), and the solve's
 // encoder prior says S; by default S is 0, as on the simulated unit, whose
 // angles are its steps, and the prior says a hundredth of a step.
+// With --exact-features, each track's observations are replaced by where
+// the truth images the point its first view's feature sees (that ray traced
+// to the surface it meets): the solve's errors without the features'.
 // Usage: scene_bench [--seeds N (default 3)] [--scene near|far (default both)]
-//                    [--encoder-steps S (default 0)]
+//                    [--encoder-steps S (default 0)] [--exact-features]
 #include <array>
 #include <chrono>
 #include <cmath>
@@ -93,8 +96,31 @@ double RotationOnlyFocal(const std::vector<cv::Mat>& images) {
 
 constexpr double kStepDeg = 0.0072;
 
+// Each track's observations moved to where `truth` images, from each view's
+// camera_from_base, the point its anchor's ray meets in `scene`; a track
+// whose ray meets nothing is dropped.
+void MakeExact(const sim::Surroundings& scene, const calib::Intrinsics& truth,
+               const std::vector<calib::Rigid>& camera_from_base, calib::SceneProblem* problem) {
+  std::vector<std::vector<calib::SceneObservation>> exact;
+  for (const auto& track : problem->tracks) {
+    const calib::Rigid base_from_anchor =
+        camera_from_base[static_cast<size_t>(track.front().view)].Inverse();
+    const Eigen::Vector2d xy = calib::Unproject(truth, track.front().pixel);
+    const Eigen::Vector3d ray =
+        (base_from_anchor.R * Eigen::Vector3d(xy.x(), xy.y(), 1)).normalized();
+    const auto hit = sim::Trace(scene, base_from_anchor.t, ray);
+    if (!hit) continue;
+    const Eigen::Vector3d point = base_from_anchor.t + hit->distance * ray;
+    exact.push_back(track);
+    for (calib::SceneObservation& o : exact.back()) {
+      o.pixel = calib::Project(truth, camera_from_base[static_cast<size_t>(o.view)] * point);
+    }
+  }
+  problem->tracks = std::move(exact);
+}
+
 Run Calibrate(const sim::Surroundings& scene, std::uint64_t seed, double start_depth_m,
-              double encoder_steps) {
+              double encoder_steps, bool exact_features) {
   const calib::ImageSize size{1280, 960};
   const calib::Intrinsics truth{1400, 1400, 640, 480, 0, {}};
   const calib::Rigid camera_from_robot{
@@ -103,6 +129,7 @@ Run Calibrate(const sim::Surroundings& scene, std::uint64_t seed, double start_d
   Run run;
   std::vector<cv::Mat> images;
   std::vector<calib::PanTilt> angles;
+  std::vector<calib::Rigid> camera_from_base;
   sim::RenderOptions o;
   o.supersampling = 2;
   o.noise_sigma = 0.01;
@@ -115,10 +142,9 @@ Run Calibrate(const sim::Surroundings& scene, std::uint64_t seed, double start_d
       const calib::PanTilt a{calib::DegToRad(10.0 * c), calib::DegToRad(10.0 * r)};
       angles.push_back(a);
       const double pan = a.pan_rad + angle_error(rng), tilt = a.tilt_rad + angle_error(rng);
+      camera_from_base.push_back(camera_from_robot * calib::BaseFromRobot(pan, tilt).Inverse());
       cv::Mat reflectance;
-      if (!sim::RenderSurroundings(scene, truth, size,
-                                   camera_from_robot * calib::BaseFromRobot(pan, tilt).Inverse(), 0,
-                                   o, &reflectance))
+      if (!sim::RenderSurroundings(scene, truth, size, camera_from_base.back(), 0, o, &reflectance))
         return run;
       ++o.seed;
       auto image = sim::Expose(reflectance, o);
@@ -144,7 +170,8 @@ Run Calibrate(const sim::Surroundings& scene, std::uint64_t seed, double start_d
   for (const auto& f : *features) run.features += static_cast<double>(f.points.size()) / 25;
   run.features_s = Since(t0);
   t0 = Clock::now();
-  const calib::MatchedScene matched = calib::SceneTracks(*features, angles, size, so);
+  calib::MatchedScene matched = calib::SceneTracks(*features, angles, size, so);
+  if (exact_features) MakeExact(scene, truth, camera_from_base, &matched.problem);
   run.tracks = static_cast<double>(matched.problem.tracks.size());
   run.match_s = Since(t0);
   t0 = Clock::now();
@@ -173,6 +200,7 @@ Run Calibrate(const sim::Surroundings& scene, std::uint64_t seed, double start_d
 int main(int argc, char** argv) {
   int seeds = 3;
   double encoder_steps = 0;
+  bool exact_features = false;
   std::vector<bool> scenes = {false, true};  // far?
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
@@ -185,6 +213,8 @@ int main(int argc, char** argv) {
     } else if (a == "--encoder-steps" && !next.empty()) {
       encoder_steps = std::atof(argv[++i]);
       if (encoder_steps < 0) seeds = 0;
+    } else if (a == "--exact-features") {
+      exact_features = true;
     } else {
       seeds = 0;
       break;
@@ -193,7 +223,7 @@ int main(int argc, char** argv) {
   if (seeds < 1) {
     std::fprintf(stderr,
                  "usage: scene_bench [--seeds N >= 1] [--scene near|far] [--encoder-steps S >= "
-                 "0]\n");
+                 "0] [--exact-features]\n");
     return 2;
   }
   std::printf("%-5s %4s | %8s %6s | %7s %7s %7s %7s | %-23s | %9s | %6s | %9s | %s\n", "scene",
@@ -208,7 +238,7 @@ int main(int argc, char** argv) {
       const auto useed = static_cast<std::uint64_t>(seed);
       const sim::Surroundings scene =
           far ? sim::FarSurroundings(useed) : sim::NearSurroundings(useed);
-      const Run r = Calibrate(scene, useed, far ? 10 : 2, encoder_steps);
+      const Run r = Calibrate(scene, useed, far ? 10 : 2, encoder_steps, exact_features);
       if (!r.ok) return 1;
       std::printf(
           "%-5s %4d | %8.0f %6.0f | %7.3f %7.3f %7.3f %7.3f | %5.3f %5.3f %5.3f %5.3f | "

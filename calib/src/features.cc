@@ -1,12 +1,17 @@
 #include "pthead/calib/features.h"
 
+#include <Eigen/Cholesky>
 #include <algorithm>
+#include <array>
 #include <cmath>
+#include <cstdint>
 #include <limits>
 #include <map>
 #include <numeric>
 #include <opencv2/calib3d.hpp>
+#include <opencv2/core.hpp>
 #include <opencv2/features2d.hpp>
+#include <optional>
 
 namespace pthead::calib {
 
@@ -14,6 +19,133 @@ namespace {
 
 // Keypoints closer than this are one point's.
 constexpr float kTwinPx = 0.5F;
+
+// Gauss-Newton's iterations registering a patch, and the step below which
+// it has converged.
+constexpr int kRefineIterations = 20;
+constexpr double kConvergedPx = 1e-3;
+
+// The anchor's patch: (2r + 1)^2 pixels of `image` (8-bit) around the
+// whole pixel `centre`, each less their mean (CV_32F); empty when it is not
+// inside the image or has no texture.
+cv::Mat AnchorPatch(const cv::Mat& image, const cv::Point& centre, int r) {
+  const cv::Rect box(centre.x - r, centre.y - r, 2 * r + 1, 2 * r + 1);
+  if ((box & cv::Rect(0, 0, image.cols, image.rows)) != box) return {};
+  cv::Mat patch;
+  image(box).convertTo(patch, CV_32F);
+  patch -= cv::mean(patch);
+  if (cv::norm(patch) < 1e-3 * patch.rows) return {};
+  return patch;
+}
+
+// Keys' cubic convolution kernel (a = -0.5) and its derivative at t.
+double Keys(double t) {
+  t = std::abs(t);
+  if (t <= 1) return (1.5 * t - 2.5) * t * t + 1;
+  if (t < 2) return ((-0.5 * t + 2.5) * t - 4) * t + 2;
+  return 0;
+}
+double KeysSlope(double t) {
+  const double sign = t < 0 ? -1 : 1;
+  t = std::abs(t);
+  if (t <= 1) return sign * (4.5 * t - 5) * t;
+  if (t < 2) return sign * ((-1.5 * t + 5) * t - 4);
+  return 0;
+}
+
+// `image` (8-bit) bicubically interpolated at (x, y), and its gradient,
+// at the exact position (OpenCV's warps round it to 1/32 of a pixel, which
+// is more than the error sought here). The caller keeps (x, y) two pixels
+// inside the image.
+double Sample(const cv::Mat& image, double x, double y, Eigen::Vector2d* gradient) {
+  const int ix = static_cast<int>(std::floor(x)), iy = static_cast<int>(std::floor(y));
+  std::array<double, 4> wx{}, wy{}, dx{}, dy{};
+  for (int k = 0; k < 4; ++k) {
+    wx[static_cast<size_t>(k)] = Keys(x - (ix - 1 + k));
+    dx[static_cast<size_t>(k)] = KeysSlope(x - (ix - 1 + k));
+    wy[static_cast<size_t>(k)] = Keys(y - (iy - 1 + k));
+    dy[static_cast<size_t>(k)] = KeysSlope(y - (iy - 1 + k));
+  }
+  double value = 0, gx = 0, gy = 0;
+  for (int j = 0; j < 4; ++j) {
+    const std::uint8_t* row = image.ptr<std::uint8_t>(iy - 1 + j) + (ix - 1);
+    double along = 0, slope = 0;
+    for (int i = 0; i < 4; ++i) {
+      along += wx[static_cast<size_t>(i)] * row[i];
+      slope += dx[static_cast<size_t>(i)] * row[i];
+    }
+    value += wy[static_cast<size_t>(j)] * along;
+    gx += wy[static_cast<size_t>(j)] * slope;
+    gy += dy[static_cast<size_t>(j)] * along;
+  }
+  *gradient = {gx, gy};
+  return value;
+}
+
+// Where in `image` (8-bit) the anchor's `patch` is, warped by the affine
+// map `A` (the anchor's pixels to these), from `p` on: Lucas and Kanade's
+// registration, with a gain and an offset of brightness. The patch's
+// centre pixel is `centre_minus_anchor` from the anchor's feature. Its
+// position, or nothing when it leaves the image, does not converge, or
+// correlates less than `min_correlation`.
+std::optional<Eigen::Vector2d> Register(const cv::Mat& image, const cv::Mat& patch,
+                                        const Eigen::Vector2d& centre_minus_anchor,
+                                        const Eigen::Matrix2d& A, Eigen::Vector2d p,
+                                        double min_correlation) {
+  const int r = patch.rows / 2;
+  // The patch's corners' reach from p, to keep every sample inside.
+  const Eigen::Vector2d reach =
+      (A * centre_minus_anchor).cwiseAbs() + A.cwiseAbs() * Eigen::Vector2d::Constant(r);
+  double gain = 1, offset = 0;
+  std::vector<double> values(static_cast<size_t>(patch.total()));
+  bool converged = false;
+  for (int it = 0; it < kRefineIterations && !converged; ++it) {
+    if ((p - reach).minCoeff() < 2 || p.x() + reach.x() > image.cols - 3 ||
+        p.y() + reach.y() > image.rows - 3) {
+      return std::nullopt;
+    }
+    Eigen::Matrix4d H = Eigen::Matrix4d::Zero();
+    Eigen::Vector4d g = Eigen::Vector4d::Zero();
+    size_t n = 0;
+    for (int v = -r; v <= r; ++v) {
+      const float* tmpl = patch.ptr<float>(v + r);
+      for (int u = -r; u <= r; ++u, ++n) {
+        const Eigen::Vector2d q = p + A * (centre_minus_anchor + Eigen::Vector2d(u, v));
+        Eigen::Vector2d grad;
+        const double value = Sample(image, q.x(), q.y(), &grad);
+        values[n] = value;
+        const Eigen::Vector4d j(gain * grad.x(), gain * grad.y(), value, 1);
+        H += j * j.transpose();
+        g += j * (gain * value + offset - tmpl[u + r]);
+      }
+    }
+    const Eigen::Vector4d step = H.ldlt().solve(-g);
+    if (!step.allFinite()) return std::nullopt;
+    p += step.head<2>();
+    gain += step[2];
+    offset += step[3];
+    converged = step.head<2>().norm() < kConvergedPx;
+  }
+  if (!converged) return std::nullopt;
+  // The normalised correlation of the last samples with the patch.
+  const cv::Mat sampled = cv::Mat(patch.rows, patch.cols, CV_64F, values.data()).clone();
+  cv::Mat centred = sampled - cv::mean(sampled);
+  cv::Mat tmpl;
+  patch.convertTo(tmpl, CV_64F);
+  const double correlation = centred.dot(tmpl) / (cv::norm(centred) * cv::norm(tmpl) + 1e-12);
+  if (!(correlation >= min_correlation)) return std::nullopt;
+  return p;
+}
+
+// The local affine map of `b_from_a` at q (central differences a pixel wide).
+Eigen::Matrix2d LocalAffine(const ViewGuide& b_from_a, int a, int b, const Eigen::Vector2d& q) {
+  Eigen::Matrix2d A;
+  A.col(0) = 0.5 * (b_from_a(a, b, q + Eigen::Vector2d::UnitX()) -
+                    b_from_a(a, b, q - Eigen::Vector2d::UnitX()));
+  A.col(1) = 0.5 * (b_from_a(a, b, q + Eigen::Vector2d::UnitY()) -
+                    b_from_a(a, b, q - Eigen::Vector2d::UnitY()));
+  return A;
+}
 
 }  // namespace
 
@@ -70,6 +202,7 @@ Result<ViewFeatures> DetectFeatures(const cv::Mat& image, const FeatureOptions& 
   }
   ViewFeatures out;
   sift->compute(grey, kept, out.descriptors);
+  out.image = grey.data == image.data ? grey.clone() : grey;
   for (const cv::KeyPoint& k : kept) out.points.emplace_back(k.pt.x - kShiftPx, k.pt.y - kShiftPx);
   return out;
 }
@@ -183,6 +316,43 @@ std::vector<Track> JoinTracks(const std::vector<ViewFeatures>& views,
     if (!twice) out.push_back(std::move(track));
   }
   return out;
+}
+
+std::vector<Track> RefineTracks(const std::vector<ViewFeatures>& views, std::vector<Track> tracks,
+                                const ViewGuide& b_from_a, const FeatureOptions& o) {
+  if (o.refine_radius_px <= 0) return tracks;
+  auto image = [&](int view) -> const cv::Mat& { return views[static_cast<size_t>(view)].image; };
+  cv::parallel_for_(cv::Range(0, static_cast<int>(tracks.size())), [&](const cv::Range& range) {
+    for (int k = range.start; k < range.end; ++k) {
+      Track& track = tracks[static_cast<size_t>(k)];
+      const int a = track.seen.front().view;
+      const Eigen::Vector2d anchor = track.seen.front().pixel;
+      const cv::Mat& image_a = image(a);
+      if (image_a.empty()) continue;
+      const cv::Point centre(static_cast<int>(std::lround(anchor.x())),
+                             static_cast<int>(std::lround(anchor.y())));
+      const cv::Mat patch = AnchorPatch(image_a, centre, o.refine_radius_px);
+      std::vector<Track::Seen> kept = {track.seen.front()};
+      for (size_t i = 1; i < track.seen.size() && !patch.empty(); ++i) {
+        const Track::Seen& s = track.seen[i];
+        const cv::Mat& image_b = image(s.view);
+        if (image_b.empty()) {
+          kept.push_back(s);
+          continue;
+        }
+        const Eigen::Matrix2d A = LocalAffine(b_from_a, a, s.view, anchor);
+        if (!A.allFinite() || std::abs(A.determinant()) < 1e-3) continue;
+        const auto p = Register(image_b, patch, Eigen::Vector2d(centre.x, centre.y) - anchor, A,
+                                s.pixel, o.refine_min_correlation);
+        if (p && (*p - s.pixel).norm() <= o.refine_max_shift_px) kept.push_back({s.view, *p});
+      }
+      if (!patch.empty()) track.seen = std::move(kept);
+    }
+  });
+  tracks.erase(std::remove_if(tracks.begin(), tracks.end(),
+                              [](const Track& t) { return t.seen.size() < 2; }),
+               tracks.end());
+  return tracks;
 }
 
 }  // namespace pthead::calib

@@ -125,7 +125,13 @@ MatchedScene SceneTracks(const std::vector<ViewFeatures>& views, const std::vect
   problem.image_size = size;
   problem.angles = angles;
   out.distinct_share = DistinctShare(views, pairs, matches, o.features.ratio);
-  for (const Track& t : JoinTracks(views, pairs, matches)) {
+  auto guide = [&](int a, int b, const Eigen::Vector2d& q) {
+    const Rigid b_from_a =
+        CameraFromBase(o.solve.camera_from_robot, angles[static_cast<size_t>(b)]) *
+        CameraFromBase(o.solve.camera_from_robot, angles[static_cast<size_t>(a)]).Inverse();
+    return RotatedPixel(k, b_from_a.R, q);
+  };
+  for (const Track& t : RefineTracks(views, JoinTracks(views, pairs, matches), guide, o.features)) {
     std::vector<SceneObservation> track;
     for (const auto& s : t.seen) track.push_back({s.view, s.pixel});
     problem.tracks.push_back(std::move(track));

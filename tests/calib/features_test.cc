@@ -123,6 +123,75 @@ TEST(Features, MatchedAcrossTheHeadsTurnsAtTheTruePositionsAndJoinedIntoTracks) 
   }
 }
 
+// The RMS of each observation's error against the truth (its anchor's ray
+// traced to the surface it meets, imaged in its view), of those within
+// 3 px (the rest are wrong matches, for the robust loss).
+struct TrackErrors {
+  double rms_px = 0;
+  size_t observations = 0;
+};
+TrackErrors ErrorsOf(const std::vector<Track>& tracks, const Grid& g,
+                     const sim::Surroundings& scene) {
+  double ss = 0;
+  TrackErrors out;
+  for (const Track& t : tracks) {
+    const Rigid base_from_a = g.camera_from_base[static_cast<size_t>(t.seen[0].view)].Inverse();
+    const Eigen::Vector2d xy = Unproject(kTrue, t.seen[0].pixel);
+    const Eigen::Vector3d ray = (base_from_a.R * Eigen::Vector3d(xy.x(), xy.y(), 1)).normalized();
+    auto hit = sim::Trace(scene, base_from_a.t, ray);
+    if (!hit) continue;
+    const Eigen::Vector3d point = base_from_a.t + hit->distance * ray;
+    for (size_t k = 1; k < t.seen.size(); ++k) {
+      const Eigen::Vector2d expected =
+          Project(kTrue, g.camera_from_base[static_cast<size_t>(t.seen[k].view)] * point);
+      const Eigen::Vector2d e = t.seen[k].pixel - expected;
+      if (e.norm() > 3) continue;
+      ss += e.squaredNorm();
+      ++out.observations;
+    }
+  }
+  out.rms_px = std::sqrt(ss / static_cast<double>(std::max<size_t>(1, out.observations)));
+  return out;
+}
+
+TEST(Features, RefinedTracksAgreeWithTheTruthBetterThanSiftsPositions) {
+  const sim::Surroundings scene = sim::FarSurroundings(3);
+  const Grid g = Views(scene);
+  std::vector<std::pair<int, int>> pairs;
+  std::vector<std::vector<FeatureMatch>> matches;
+  Intrinsics nominal = kTrue;
+  nominal.ku *= 1.02;
+  nominal.kv *= 1.02;
+  auto guide = [&](int a, int b, const Eigen::Vector2d& q) {
+    const Rigid b_from_a = g.camera_from_base[static_cast<size_t>(b)] *
+                           g.camera_from_base[static_cast<size_t>(a)].Inverse();
+    return RotatedPixel(nominal, b_from_a.R, q);
+  };
+  for (int a = 0; a < 9; ++a) {
+    for (int b = a + 1; b < 9; ++b) {
+      pairs.emplace_back(a, b);
+      matches.push_back(MatchFeatures(
+          g.features[static_cast<size_t>(a)], g.features[static_cast<size_t>(b)],
+          [&](const Eigen::Vector2d& q) { return guide(a, b, q); }, FeatureOptions{}));
+    }
+  }
+  const std::vector<Track> sift = JoinTracks(g.features, pairs, matches);
+  const std::vector<Track> refined = RefineTracks(g.features, sift, guide, FeatureOptions{});
+  const TrackErrors before = ErrorsOf(sift, g, scene), after = ErrorsOf(refined, g, scene);
+  std::cout << "SIFT: " << before.observations << " observations, RMS error " << before.rms_px
+            << " px; refined: " << after.observations << " observations, RMS error " << after.rms_px
+            << " px" << std::endl;
+  EXPECT_GT(static_cast<double>(after.observations),
+            0.9 * static_cast<double>(before.observations));
+  EXPECT_LT(after.rms_px, 0.4 * before.rms_px);
+  // Off, or without the images, nothing moves.
+  FeatureOptions off;
+  off.refine_radius_px = 0;
+  const std::vector<Track> same = RefineTracks(g.features, sift, guide, off);
+  ASSERT_EQ(same.size(), sift.size());
+  EXPECT_EQ(same[0].seen[1].pixel, sift[0].seen[1].pixel);
+}
+
 TEST(Features, AnEmptyOrColourImageIsRefused) {
   EXPECT_EQ(DetectFeatures(cv::Mat(), FeatureOptions{}).error().code, ErrorCode::kInvalidArgument);
   EXPECT_EQ(DetectFeatures(cv::Mat(10, 10, CV_8UC3), FeatureOptions{}).error().code,

@@ -10,7 +10,9 @@
 // radius allows for the parallax and the intrinsics' error), with Lowe's
 // ratio test, then gated by a homography fitted robustly with a tolerance
 // for parallax. Tracks join the matches across every pair of views that
-// overlap; a track that would see one view twice is dropped.
+// overlap; a track that would see one view twice is dropped. Last, each
+// track's positions are refined by registering its first view's patch into
+// its other views (RefineTracks).
 #pragma once
 
 #include <Eigen/Core>
@@ -30,11 +32,18 @@ struct FeatureOptions {
   double guide_radius_px = 40;  // around the predicted position
   double ratio = 0.8;           // Lowe's ratio test
   double gate_px = 12;          // the homography gate's tolerance (parallax)
+  // Refining a track (RefineTracks): the patch's half-width (0: not
+  // refined), the least normalised correlation a view's patch must have
+  // with the anchor's, and the farthest it may move from SIFT's position.
+  int refine_radius_px = 7;
+  double refine_min_correlation = 0.8;
+  double refine_max_shift_px = 2;
 };
 
 struct ViewFeatures {
   std::vector<Eigen::Vector2d> points;  // pixels
   cv::Mat descriptors;                  // a row each, CV_32F
+  cv::Mat image;                        // the 8-bit grey image they were found in
 };
 
 // The features of an 8- or 16-bit grey image. kInvalidArgument for an
@@ -70,5 +79,21 @@ struct Track {
 std::vector<Track> JoinTracks(const std::vector<ViewFeatures>& views,
                               const std::vector<std::pair<int, int>>& pairs,
                               const std::vector<std::vector<FeatureMatch>>& matches);
+
+// Each track's positions made consistent with its first view's (the
+// anchor): SIFT places a point where its blob's extremum is, and that moves
+// with the view's projective warp (on the far scenes it biased ku and kv by
+// about +0.08 px; docs/calibration.md, "Scene features").
+// So the patch around the anchor's feature is registered into every other
+// view of the track: warped by the local affine map that `b_from_a` (the
+// guide, view a's pixel to view b's) predicts there, its position in view b
+// and a gain and an offset of brightness found by Gauss-Newton on the
+// bicubically sampled image. A view whose patch correlates less than
+// refine_min_correlation, or lands farther than refine_max_shift_px from
+// SIFT's position, leaves the track; a track left with one view is
+// dropped. Views without their image are left as SIFT placed them.
+using ViewGuide = std::function<Eigen::Vector2d(int a, int b, const Eigen::Vector2d&)>;
+std::vector<Track> RefineTracks(const std::vector<ViewFeatures>& views, std::vector<Track> tracks,
+                                const ViewGuide& b_from_a, const FeatureOptions& options);
 
 }  // namespace pthead::calib
