@@ -1,6 +1,7 @@
 #include "pthead/calib/features.h"
 
 #include <Eigen/Cholesky>
+#include <Eigen/LU>
 #include <algorithm>
 #include <array>
 #include <cmath>
