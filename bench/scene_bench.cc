@@ -20,8 +20,12 @@
 // With --exact-features, each track's observations are replaced by where
 // the truth images the point its first view's feature sees (that ray traced
 // to the surface it meets): the solve's errors without the features'.
+// With --moving SHARE, that share of the surfaces slides sideways (at the
+// scene's 5 cm/s), the views taken 3 s apart. --misfit-rounds N sets how
+// many times the solve drops the tracks that misfit (0: none dropped).
 // Usage: scene_bench [--seeds N (default 3)] [--scene near|far (default both)]
 //                    [--encoder-steps S (default 0)] [--exact-features]
+//                    [--moving SHARE (default 0)] [--misfit-rounds N (default 3)]
 #include <array>
 #include <chrono>
 #include <cmath>
@@ -55,6 +59,7 @@ struct Run {
   std::array<double, 4> sigma{};
   double render_s = 0, features_s = 0, match_s = 0, solve_s = 0;
   int iterations = 0;
+  int misfits = 0;  // tracks the solve dropped as misfits
   bool ok = false;
 };
 
@@ -103,24 +108,31 @@ void MakeExact(const sim::Surroundings& scene, const calib::Intrinsics& truth,
                const std::vector<calib::Rigid>& camera_from_base, calib::SceneProblem* problem) {
   std::vector<std::vector<calib::SceneObservation>> exact;
   for (const auto& track : problem->tracks) {
-    const calib::Rigid base_from_anchor =
-        camera_from_base[static_cast<size_t>(track.front().view)].Inverse();
-    const Eigen::Vector2d xy = calib::Unproject(truth, track.front().pixel);
-    const Eigen::Vector3d ray =
-        (base_from_anchor.R * Eigen::Vector3d(xy.x(), xy.y(), 1)).normalized();
-    const auto hit = sim::Trace(scene, base_from_anchor.t, ray);
-    if (!hit) continue;
-    const Eigen::Vector3d point = base_from_anchor.t + hit->distance * ray;
+    const auto point =
+        sim::SeenPoint(scene, truth, camera_from_base[static_cast<size_t>(track.front().view)],
+                       track.front().pixel);
+    if (!point) continue;
     exact.push_back(track);
     for (calib::SceneObservation& o : exact.back()) {
-      o.pixel = calib::Project(truth, camera_from_base[static_cast<size_t>(o.view)] * point);
+      o.pixel = calib::Project(truth, camera_from_base[static_cast<size_t>(o.view)] * *point);
     }
   }
   problem->tracks = std::move(exact);
 }
 
+struct Options {
+  int seeds = 3;
+  double encoder_steps = 0;
+  bool exact_features = false;
+  double moving = 0;  // the share of the surfaces that slides, views kViewSeconds apart
+  int misfit_rounds = calib::SceneSolveOptions{}.misfit_rounds;
+};
+
+// About what a 25-view calibration on the shipped head takes a view.
+constexpr double kViewSeconds = 3;
+
 Run Calibrate(const sim::Surroundings& scene, std::uint64_t seed, double start_depth_m,
-              double encoder_steps, bool exact_features) {
+              const Options& opt) {
   const calib::ImageSize size{1280, 960};
   const calib::Intrinsics truth{1400, 1400, 640, 480, 0, {}};
   const calib::Rigid camera_from_robot{
@@ -135,7 +147,7 @@ Run Calibrate(const sim::Surroundings& scene, std::uint64_t seed, double start_d
   o.noise_sigma = 0.01;
   o.seed = seed * 100;
   std::mt19937_64 rng(seed);
-  std::normal_distribution<double> angle_error(0, calib::DegToRad(encoder_steps * kStepDeg));
+  std::normal_distribution<double> angle_error(0, calib::DegToRad(opt.encoder_steps * kStepDeg));
   auto t0 = Clock::now();
   for (int r = -2; r <= 2; ++r) {
     for (int c = -2; c <= 2; ++c) {
@@ -144,8 +156,11 @@ Run Calibrate(const sim::Surroundings& scene, std::uint64_t seed, double start_d
       const double pan = a.pan_rad + angle_error(rng), tilt = a.tilt_rad + angle_error(rng);
       camera_from_base.push_back(camera_from_robot * calib::BaseFromRobot(pan, tilt).Inverse());
       cv::Mat reflectance;
-      if (!sim::RenderSurroundings(scene, truth, size, camera_from_base.back(), 0, o, &reflectance))
+      const double time_s = kViewSeconds * static_cast<double>(images.size());
+      if (!sim::RenderSurroundings(scene, truth, size, camera_from_base.back(), time_s, o,
+                                   &reflectance)) {
         return run;
+      }
       ++o.seed;
       auto image = sim::Expose(reflectance, o);
       if (!image) return run;
@@ -160,7 +175,8 @@ Run Calibrate(const sim::Surroundings& scene, std::uint64_t seed, double start_d
   so.solve.camera_from_robot = {Eigen::Matrix3d::Identity(), camera_from_robot.t};
   so.solve.offset_m = camera_from_robot.t.norm();
   so.solve.start_depth_m = start_depth_m;
-  so.solve.encoder_sigma_rad = calib::DegToRad(std::max(encoder_steps, 0.01) * kStepDeg);
+  so.solve.encoder_sigma_rad = calib::DegToRad(std::max(opt.encoder_steps, 0.01) * kStepDeg);
+  so.solve.misfit_rounds = opt.misfit_rounds;
   t0 = Clock::now();
   auto features = calib::SceneFeatures(images, so, size);
   if (!features) {
@@ -171,7 +187,7 @@ Run Calibrate(const sim::Surroundings& scene, std::uint64_t seed, double start_d
   run.features_s = Since(t0);
   t0 = Clock::now();
   calib::MatchedScene matched = calib::SceneTracks(*features, angles, size, so);
-  if (exact_features) MakeExact(scene, truth, camera_from_base, &matched.problem);
+  if (opt.exact_features) MakeExact(scene, truth, camera_from_base, &matched.problem);
   run.tracks = static_cast<double>(matched.problem.tracks.size());
   run.match_s = Since(t0);
   t0 = Clock::now();
@@ -189,6 +205,7 @@ Run Calibrate(const sim::Surroundings& scene, std::uint64_t seed, double start_d
       calib::RotationAngle(s->camera_from_robot.R * camera_from_robot.R.transpose()));
   run.rms = s->rms_px;
   run.iterations = s->iterations;
+  run.misfits = s->misfit_tracks;
   run.sigma = s->sigma_intrinsics;
   run.opencv_f = RotationOnlyFocal(images) - truth.ku;
   run.ok = true;
@@ -198,70 +215,74 @@ Run Calibrate(const sim::Surroundings& scene, std::uint64_t seed, double start_d
 }  // namespace
 
 int main(int argc, char** argv) {
-  int seeds = 3;
-  double encoder_steps = 0;
-  bool exact_features = false;
+  Options opt;
   std::vector<bool> scenes = {false, true};  // far?
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
     const std::string next = i + 1 < argc ? argv[i + 1] : "";
     if (a == "--seeds" && !next.empty()) {
-      seeds = std::atoi(argv[++i]);
+      opt.seeds = std::atoi(argv[++i]);
     } else if (a == "--scene" && (next == "near" || next == "far")) {
       scenes = {next == "far"};
       ++i;
     } else if (a == "--encoder-steps" && !next.empty()) {
-      encoder_steps = std::atof(argv[++i]);
-      if (encoder_steps < 0) seeds = 0;
+      opt.encoder_steps = std::atof(argv[++i]);
+      if (opt.encoder_steps < 0) opt.seeds = 0;
     } else if (a == "--exact-features") {
-      exact_features = true;
+      opt.exact_features = true;
+    } else if (a == "--misfit-rounds" && !next.empty()) {
+      opt.misfit_rounds = std::atoi(argv[++i]);
+      if (opt.misfit_rounds < 0) opt.seeds = 0;
+    } else if (a == "--moving" && !next.empty()) {
+      opt.moving = std::atof(argv[++i]);
+      if (opt.moving < 0 || opt.moving > 1) opt.seeds = 0;
     } else {
-      seeds = 0;
+      opt.seeds = 0;
       break;
     }
   }
-  if (seeds < 1) {
+  if (opt.seeds < 1) {
     std::fprintf(stderr,
                  "usage: scene_bench [--seeds N >= 1] [--scene near|far] [--encoder-steps S >= "
-                 "0] [--exact-features]\n");
+                 "0] [--exact-features] [--moving SHARE 0..1] [--misfit-rounds N >= 0]\n");
     return 2;
   }
-  std::printf("%-5s %4s | %8s %6s | %7s %7s %7s %7s | %-23s | %9s | %6s | %9s | %s\n", "scene",
-              "seed", "features", "tracks", "ku err", "kv err", "u0 err", "v0 err",
+  std::printf("%-5s %4s | %8s %6s %7s | %7s %7s %7s %7s | %-23s | %9s | %6s | %9s | %s\n", "scene",
+              "seed", "features", "tracks", "misfits", "ku err", "kv err", "u0 err", "v0 err",
               "sigma ku kv u0 v0", "mount deg", "rms", "OpenCV f",
               "seconds: render, features, match, solve (iterations)");
   std::array<double, 2> ku2{}, opencv2{}, mount2{};
   // The squared errors and sigmas of ku, kv, u0, v0, summed over the seeds.
   std::array<std::array<double, 4>, 2> error2{}, sigma2{}, mean{};
   for (const bool far : scenes) {
-    for (int seed = 1; seed <= seeds; ++seed) {
+    for (int seed = 1; seed <= opt.seeds; ++seed) {
       const auto useed = static_cast<std::uint64_t>(seed);
       const sim::Surroundings scene =
-          far ? sim::FarSurroundings(useed) : sim::NearSurroundings(useed);
-      const Run r = Calibrate(scene, useed, far ? 10 : 2, encoder_steps, exact_features);
+          far ? sim::FarSurroundings(useed, opt.moving) : sim::NearSurroundings(useed, opt.moving);
+      const Run r = Calibrate(scene, useed, far ? 10 : 2, opt);
       if (!r.ok) return 1;
       std::printf(
-          "%-5s %4d | %8.0f %6.0f | %7.3f %7.3f %7.3f %7.3f | %5.3f %5.3f %5.3f %5.3f | "
+          "%-5s %4d | %8.0f %6.0f %7d | %7.3f %7.3f %7.3f %7.3f | %5.3f %5.3f %5.3f %5.3f | "
           "%9.4f | %6.3f | %9.3f | %.1f, %.1f, "
           "%.1f, %.1f (%d)\n",
-          far ? "far" : "near", seed, r.features, r.tracks, r.ku, r.kv, r.u0, r.v0, r.sigma[0],
-          r.sigma[1], r.sigma[2], r.sigma[3], r.mount_deg, r.rms, r.opencv_f, r.render_s,
-          r.features_s, r.match_s, r.solve_s, r.iterations);
+          far ? "far" : "near", seed, r.features, r.tracks, r.misfits, r.ku, r.kv, r.u0, r.v0,
+          r.sigma[0], r.sigma[1], r.sigma[2], r.sigma[3], r.mount_deg, r.rms, r.opencv_f,
+          r.render_s, r.features_s, r.match_s, r.solve_s, r.iterations);
       std::fflush(stdout);
-      ku2[far] += r.ku * r.ku / seeds;
-      opencv2[far] += r.opencv_f * r.opencv_f / seeds;
-      mount2[far] += r.mount_deg * r.mount_deg / seeds;
+      ku2[far] += r.ku * r.ku / opt.seeds;
+      opencv2[far] += r.opencv_f * r.opencv_f / opt.seeds;
+      mount2[far] += r.mount_deg * r.mount_deg / opt.seeds;
       const std::array<double, 4> errors = {r.ku, r.kv, r.u0, r.v0};
       for (size_t k = 0; k < 4; ++k) {
-        error2[far][k] += errors[k] * errors[k] / seeds;
-        mean[far][k] += errors[k] / seeds;
-        sigma2[far][k] += r.sigma[k] * r.sigma[k] / seeds;
+        error2[far][k] += errors[k] * errors[k] / opt.seeds;
+        mean[far][k] += errors[k] / opt.seeds;
+        sigma2[far][k] += r.sigma[k] * r.sigma[k] / opt.seeds;
       }
     }
   }
   for (const bool far : scenes) {
     std::printf("%s, %d seeds, %g encoder steps: RMS error (RMS sigma, ratio; mean error):",
-                far ? "far" : "near", seeds, encoder_steps);
+                far ? "far" : "near", opt.seeds, opt.encoder_steps);
     const char* names[] = {"ku", "kv", "u0", "v0"};
     for (size_t k = 0; k < 4; ++k) {
       std::printf(" %s %.3f (%.3f, %.2f; %+.3f)", names[k], std::sqrt(error2[far][k]),

@@ -208,6 +208,10 @@ Result<ViewFeatures> DetectFeatures(const cv::Mat& image, const FeatureOptions& 
   return out;
 }
 
+void DropImages(std::vector<ViewFeatures>& views) {
+  for (ViewFeatures& v : views) v.image.release();
+}
+
 Eigen::Vector2d RotatedPixel(const Intrinsics& k, const Eigen::Matrix3d& second_from_first,
                              const Eigen::Vector2d& q) {
   const Eigen::Vector2d xy = Unproject(k, q);
@@ -333,8 +337,9 @@ std::vector<Track> RefineTracks(const std::vector<ViewFeatures>& views, std::vec
       const cv::Point centre(static_cast<int>(std::lround(anchor.x())),
                              static_cast<int>(std::lround(anchor.y())));
       const cv::Mat patch = AnchorPatch(image_a, centre, o.refine_radius_px);
+      if (patch.empty()) continue;
       std::vector<Track::Seen> kept = {track.seen.front()};
-      for (size_t i = 1; i < track.seen.size() && !patch.empty(); ++i) {
+      for (size_t i = 1; i < track.seen.size(); ++i) {
         const Track::Seen& s = track.seen[i];
         const cv::Mat& image_b = image(s.view);
         if (image_b.empty()) {
@@ -347,7 +352,7 @@ std::vector<Track> RefineTracks(const std::vector<ViewFeatures>& views, std::vec
                                 s.pixel, o.refine_min_correlation);
         if (p && (*p - s.pixel).norm() <= o.refine_max_shift_px) kept.push_back({s.view, *p});
       }
-      if (!patch.empty()) track.seen = std::move(kept);
+      track.seen = std::move(kept);
     }
   });
   tracks.erase(std::remove_if(tracks.begin(), tracks.end(),

@@ -102,14 +102,18 @@ MatchedScene SceneTracks(const std::vector<ViewFeatures>& views, const std::vect
   std::vector<std::pair<int, int>> pairs;
   std::vector<std::vector<FeatureMatch>> matches;
   const auto n = static_cast<int>(views.size());
+  // Each view's camera rotation from the base, from its angles (computed once).
+  std::vector<Eigen::Matrix3d> camera_from_base;
+  for (const PanTilt& pt : angles) {
+    camera_from_base.push_back(CameraFromBase(o.solve.camera_from_robot, pt).R);
+  }
+  auto b_from_a = [&](int a, int b) -> Eigen::Matrix3d {
+    return camera_from_base[static_cast<size_t>(b)] *
+           camera_from_base[static_cast<size_t>(a)].transpose();
+  };
   for (int a = 0; a < n; ++a) {
-    const Rigid camera_a =
-        CameraFromBase(o.solve.camera_from_robot, angles[static_cast<size_t>(a)]);
     for (int b = a + 1; b < n; ++b) {
-      const Rigid b_from_a =
-          CameraFromBase(o.solve.camera_from_robot, angles[static_cast<size_t>(b)]) *
-          camera_a.Inverse();
-      const Eigen::Matrix3d& R = b_from_a.R;
+      const Eigen::Matrix3d R = b_from_a(a, b);
       // Overlapping: each view's centre inside the other's image.
       if (!inside(RotatedPixel(k, R, centre)) || !inside(RotatedPixel(k, R.transpose(), centre))) {
         continue;
@@ -126,10 +130,7 @@ MatchedScene SceneTracks(const std::vector<ViewFeatures>& views, const std::vect
   problem.angles = angles;
   out.distinct_share = DistinctShare(views, pairs, matches, o.features.ratio);
   auto guide = [&](int a, int b, const Eigen::Vector2d& q) {
-    const Rigid b_from_a =
-        CameraFromBase(o.solve.camera_from_robot, angles[static_cast<size_t>(b)]) *
-        CameraFromBase(o.solve.camera_from_robot, angles[static_cast<size_t>(a)]).Inverse();
-    return RotatedPixel(k, b_from_a.R, q);
+    return RotatedPixel(k, b_from_a(a, b), q);
   };
   for (const Track& t : RefineTracks(views, JoinTracks(views, pairs, matches), guide, o.features)) {
     std::vector<SceneObservation> track;
@@ -185,7 +186,9 @@ Result<SceneCalibration> CalibrateScene(const std::vector<ViewFeatures>& feature
   if (!solved) return solved.error();
   out.solution = std::move(*solved);
   out.offset_m = o.solve.offset_m;
-  const int observations = std::max(1, out.solution.observations);
+  // The tracks dropped as misfits count as outliers.
+  const int observations =
+      std::max(1, out.solution.observations + out.solution.misfit_observations);
   out.inlier_share = static_cast<double>(out.solution.inliers) / observations;
   if (1 - out.inlier_share > o.max_outlier_share) {
     return MakeError(ErrorCode::kDegenerate,

@@ -50,6 +50,7 @@ nlohmann::json ToJson(const SceneCalibration& s) {
           {"tracks", s.tracks},
           {"points", s.solution.points},
           {"observations", s.solution.observations},
+          {"misfit_tracks", s.solution.misfit_tracks},
           {"features_per_view", s.features_per_view},
           {"fewest_features", s.fewest_features},
           {"inlier_share", s.inlier_share},

@@ -250,6 +250,9 @@ struct Blocks {
   std::vector<std::array<double, 2>> corrections;
   std::vector<std::array<double, 3>> points;
   std::vector<ceres::ResidualBlockId> pixels, priors;
+  // Each point's pixel blocks; emptied when its track is dropped as a misfit.
+  std::vector<std::vector<ceres::ResidualBlockId>> tracks;
+  int live_points = 0;
   double feature_sigma_px = 0;  // a coordinate's, weighing the angle priors (Solve sets it)
 };
 
@@ -263,7 +266,8 @@ void AddResiduals(const SceneProblem& p, const SceneSolveOptions& o, Blocks& b,
     const Eigen::Vector2d xy = Unproject(o.start, anchor.pixel);
     b.points.push_back({xy.x(), xy.y(), 1.0 / o.start_depth_m});
     double* point = b.points.back().data();
-    b.pixels.push_back(
+    std::vector<ceres::ResidualBlockId>& rows = b.tracks.emplace_back();
+    rows.push_back(
         problem.AddResidualBlock(new ceres::AutoDiffCostFunction<AnchorResidual, 2, kK, 3>(
                                      new AnchorResidual{{anchor.pixel, b.start}}),
                                  loss, b.k.data(), point));
@@ -274,12 +278,14 @@ void AddResiduals(const SceneProblem& p, const SceneSolveOptions& o, Blocks& b,
                            p.angles[static_cast<size_t>(anchor.view)],
                            p.angles[static_cast<size_t>(obs.view)],
                            o.offset_m});
-      b.pixels.push_back(problem.AddResidualBlock(
+      rows.push_back(problem.AddResidualBlock(
           cost, loss, b.k.data(), b.rotation.data(), b.direction.data(), b.axes.data(),
           b.corrections[static_cast<size_t>(anchor.view)].data(),
           b.corrections[static_cast<size_t>(obs.view)].data(), point));
     }
+    b.pixels.insert(b.pixels.end(), rows.begin(), rows.end());
   }
+  b.live_points = static_cast<int>(b.points.size());
   problem.SetManifold(b.direction.data(), new ceres::SphereManifold<3>());
   if (!b.axes_free && problem.HasParameterBlock(b.axes.data())) {
     problem.SetParameterBlockConstant(b.axes.data());
@@ -386,7 +392,9 @@ int CameraSize(ceres::Problem& problem, Blocks& b) {
 void Sigmas(ceres::Problem& problem, Blocks& b, double offset_m, SceneSolution* out) {
   std::vector<double*> blocks = CameraBlocks(problem, b);
   const int camera = CameraSize(problem, b);
-  for (auto& point : b.points) blocks.push_back(point.data());
+  for (auto& point : b.points) {
+    if (problem.HasParameterBlock(point.data())) blocks.push_back(point.data());
+  }
   std::vector<ceres::ResidualBlockId> rows = b.pixels;
   rows.insert(rows.end(), b.priors.begin(), b.priors.end());
   ceres::Problem::EvaluateOptions weighted;
@@ -458,7 +466,7 @@ ceres::Solver::Summary Solve(ceres::Problem& problem, Blocks& b, const SceneSolv
   options.function_tolerance = 1e-10;
   options.logging_type = ceres::SILENT;
   options.update_state_every_iteration = true;
-  b.feature_sigma_px = o.feature_sigma_px;
+  if (b.feature_sigma_px <= 0) b.feature_sigma_px = o.feature_sigma_px;  // kept between rounds
   ceres::Solver::Summary summary;
   for (int pass = 0; pass < 2; ++pass) {
     CameraSettled settled(b, o.settled_px, o.settled_rad);
@@ -477,13 +485,59 @@ ceres::Solver::Summary Solve(ceres::Problem& problem, Blocks& b, const SceneSolv
       out->termination = text;
     }
     out->rms_px = InlierRms(problem, b, o.huber_px, &out->inliers);
-    const double sigma = FeatureSigma(out->rms_px, out->inliers, static_cast<int>(b.points.size()),
-                                      CameraSize(problem, b));
+    const double sigma =
+        FeatureSigma(out->rms_px, out->inliers, b.live_points, CameraSize(problem, b));
     if (pass == 1 || std::abs(sigma / b.feature_sigma_px - 1) <= 0.2) break;
     b.feature_sigma_px = sigma;
   }
   out->feature_sigma_px = b.feature_sigma_px;
   return summary;
+}
+
+// The chi-square a track of `dof` degrees of freedom exceeds with
+// probability about 1e-4 (Wilson and Hilferty's cube-root approximation).
+double ChiSquareLimit(int dof) {
+  constexpr double kZ = 3.72;  // the normal's upper 1e-4 point
+  const double c = 2.0 / (9.0 * dof);
+  return dof * std::pow(1 - c + kZ * std::sqrt(c), 3);
+}
+
+// Drops the tracks whose residuals, whitened by the feature sigma, are
+// more than a static point's could be: a point on something that moved
+// between views fits each view within the robust loss' scale, but its
+// track as a whole does not. Their residual blocks leave the problem (their
+// points leave it too). Returns how many went, and adds their
+// observations to *observations.
+int DropMisfitTracks(ceres::Problem& problem, Blocks& b, int* observations) {
+  ceres::Problem::EvaluateOptions evaluate;
+  evaluate.apply_loss_function = false;
+  evaluate.residual_blocks = b.pixels;
+  std::vector<double> residuals;
+  problem.Evaluate(evaluate, nullptr, &residuals, nullptr, nullptr);
+  const double variance = b.feature_sigma_px * b.feature_sigma_px;
+  size_t row = 0;
+  int dropped = 0;
+  std::vector<ceres::ResidualBlockId> kept;
+  for (size_t j = 0; j < b.tracks.size(); ++j) {
+    std::vector<ceres::ResidualBlockId>& track = b.tracks[j];
+    if (track.empty()) continue;
+    double chi2 = 0;
+    for (size_t i = 0; i < 2 * track.size(); ++i, ++row) chi2 += residuals[row] * residuals[row];
+    chi2 /= variance;
+    const int dof = 2 * static_cast<int>(track.size()) - 3;
+    if (dof > 0 && chi2 > ChiSquareLimit(dof)) {
+      for (ceres::ResidualBlockId id : track) problem.RemoveResidualBlock(id);
+      problem.RemoveParameterBlock(b.points[j].data());
+      *observations += static_cast<int>(track.size());
+      track.clear();
+      ++dropped;
+      continue;
+    }
+    kept.insert(kept.end(), track.begin(), track.end());
+  }
+  b.pixels = std::move(kept);
+  b.live_points -= dropped;
+  return dropped;
 }
 
 }  // namespace
@@ -499,12 +553,22 @@ Result<SceneSolution> SolveScene(const SceneProblem& p, const SceneSolveOptions&
   b.corrections.assign(p.angles.size(), {0, 0});
   b.axes_free = o.kinematics.model == KinematicsModel::kAxes;
   b.axes = {o.kinematics.axis_skew_rad, o.kinematics.axis_offset_m};
-  ceres::Problem problem;
+  ceres::Problem::Options problem_options;
+  problem_options.enable_fast_removal = true;  // misfit tracks leave it
+  ceres::Problem problem(problem_options);
   AddResiduals(p, o, b, problem);
   SceneSolution out;
-  const ceres::Solver::Summary summary = Solve(problem, b, o, &out);
-  if (!summary.IsSolutionUsable()) {
-    return MakeError(ErrorCode::kNoConvergence, "the scene solve failed: " + summary.message);
+  // Solved, then solved again without the tracks that misfit (a few rounds:
+  // once the moving points' pull is gone, more of them stand out).
+  for (int round = 0;; ++round) {
+    const ceres::Solver::Summary summary = Solve(problem, b, o, &out);
+    if (!summary.IsSolutionUsable()) {
+      return MakeError(ErrorCode::kNoConvergence, "the scene solve failed: " + summary.message);
+    }
+    if (round == o.misfit_rounds) break;
+    const int dropped = DropMisfitTracks(problem, b, &out.misfit_observations);
+    out.misfit_tracks += dropped;
+    if (dropped == 0) break;
   }
   out.intrinsics = o.start;
   out.intrinsics.ku = b.k[0];
@@ -516,7 +580,7 @@ Result<SceneSolution> SolveScene(const SceneProblem& p, const SceneSolveOptions&
   for (const auto& c : b.corrections) out.corrections.push_back({c[0], c[1]});
   out.kinematics = {o.kinematics.model, b.axes[0], b.axes[1]};
   out.observations = static_cast<int>(b.pixels.size());
-  out.points = static_cast<int>(b.points.size());
+  out.points = b.live_points;
   Sigmas(problem, b, o.offset_m, &out);
   return out;
 }

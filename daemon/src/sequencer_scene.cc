@@ -27,10 +27,11 @@ namespace {
 constexpr std::int64_t kMaxReferencePixels = 40'000'000;
 
 // Every view's features, each waited for (none outlives the run), each
-// checked as a scene's view must be.
+// checked as a scene's view must be; their images kept only to refine the
+// tracks of a calibration (a check matches points, never refines them).
 Result<std::vector<calib::ViewFeatures>> WaitForFeatures(
     std::vector<std::future<Result<calib::ViewFeatures>>>& futures, calib::ImageSize size,
-    const calib::SceneOptions& options) {
+    const calib::SceneOptions& options, bool keep_images) {
   std::vector<calib::ViewFeatures> features;
   Status found;
   for (size_t k = 0; k < futures.size(); ++k) {
@@ -41,6 +42,7 @@ Result<std::vector<calib::ViewFeatures>> WaitForFeatures(
       continue;
     }
     found = calib::CheckSceneFeatures(*f, static_cast<int>(k), size, options);
+    if (!keep_images) f->image.release();
     features.push_back(std::move(*f));
   }
   if (!found) return found.error();
@@ -127,6 +129,7 @@ Result<std::vector<calib::ViewFeatures>> Sequencer::FramesFeatures(const Lease& 
     after_ns = frame->exposure_start_ns + 1;
     auto f = calib::DetectFeatures(calib::ToGrey8(frame->image), calib::FeatureOptions{});
     if (!f) return f.error();
+    f->image.release();  // only matched, never refined
     out.push_back(std::move(*f));
   }
   return out;
@@ -236,7 +239,7 @@ Result<SequenceResult> Sequencer::RunScene(const Lease& lease, const SceneSpec& 
     for (auto& f : captured.features) f.wait();
     return returner.Fail(s.error());
   }
-  auto features = WaitForFeatures(captured.features, session.image_size, spec.scene);
+  auto features = WaitForFeatures(captured.features, session.image_size, spec.scene, true);
   if (!features) return returner.Fail(features.error());
   std::vector<calib::PanTilt> angles;
   for (const calib::SessionView& v : session.views) angles.push_back(*calib::PanTiltOf(session, v));
@@ -254,6 +257,7 @@ Result<SequenceResult> Sequencer::RunScene(const Lease& lease, const SceneSpec& 
                                  options.solve.kinematics};
   auto scene = calib::CalibrateScene(*features, angles, session.image_size, options);
   if (!scene) return returner.Fail(scene.error());
+  calib::DropImages(*features);  // refined and solved: only the points are needed now
   scene->offset_from = spec.offset_from;
   auto moved = MovedShare(lease, spec, *before, stages);
   if (!moved) return returner.Fail(moved.error());
@@ -329,7 +333,7 @@ Result<SceneVerifyResult> Sequencer::VerifyScene(const Lease& lease, const Scene
     for (auto& f : captured.features) f.wait();
     return returner.Fail(s.error());
   }
-  auto features = WaitForFeatures(captured.features, session.image_size, spec.scene);
+  auto features = WaitForFeatures(captured.features, session.image_size, spec.scene, false);
   if (!features) return returner.Fail(features.error());
   if (session.image_size.width != calibration.image_size.width ||
       session.image_size.height != calibration.image_size.height) {

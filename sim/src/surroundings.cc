@@ -125,6 +125,17 @@ std::optional<Hit> Trace(const Surroundings& scene, const Vector3d& origin,
   return nearest;
 }
 
+std::optional<Vector3d> SeenPoint(const Surroundings& scene, const calib::Intrinsics& intrinsics,
+                                  const calib::Rigid& camera_from_base,
+                                  const Eigen::Vector2d& pixel) {
+  const calib::Rigid base_from_camera = camera_from_base.Inverse();
+  const Eigen::Vector2d xy = calib::Unproject(intrinsics, pixel);
+  const Vector3d ray = (base_from_camera.R * Vector3d(xy.x(), xy.y(), 1)).normalized();
+  const auto hit = Trace(scene, base_from_camera.t, ray);
+  if (!hit) return std::nullopt;
+  return Vector3d(base_from_camera.t + hit->distance * ray);
+}
+
 double Albedo(const Surroundings& scene, size_t surface, double s, double t, double time_s) {
   if (scene.surfaces[surface].moves) s += time_s * scene.moving_speed_m_s;
   switch (scene.texture) {

@@ -77,18 +77,13 @@ TEST(Features, MatchedAcrossTheHeadsTurnsAtTheTruePositionsAndJoinedIntoTracks) 
                                       g.features[static_cast<size_t>(b)], guide, FeatureOptions{}));
       // Each match against the truth: view a's ray to the surface it meets,
       // imaged in view b.
-      const Rigid base_from_a = g.camera_from_base[static_cast<size_t>(a)].Inverse();
       for (const FeatureMatch& m : matches.back()) {
-        const Eigen::Vector2d qa =
-            g.features[static_cast<size_t>(a)].points[static_cast<size_t>(m.a)];
-        const Eigen::Vector2d xy = Unproject(kTrue, qa);
-        const Eigen::Vector3d ray =
-            (base_from_a.R * Eigen::Vector3d(xy.x(), xy.y(), 1)).normalized();
-        auto hit = sim::Trace(scene, base_from_a.t, ray);
-        if (!hit) continue;
-        const Eigen::Vector3d point = base_from_a.t + hit->distance * ray;
+        const auto point =
+            sim::SeenPoint(scene, kTrue, g.camera_from_base[static_cast<size_t>(a)],
+                           g.features[static_cast<size_t>(a)].points[static_cast<size_t>(m.a)]);
+        if (!point) continue;
         const Eigen::Vector2d expected =
-            Project(kTrue, g.camera_from_base[static_cast<size_t>(b)] * point);
+            Project(kTrue, g.camera_from_base[static_cast<size_t>(b)] * *point);
         errors.push_back(
             (g.features[static_cast<size_t>(b)].points[static_cast<size_t>(m.b)] - expected)
                 .norm());
@@ -135,15 +130,12 @@ TrackErrors ErrorsOf(const std::vector<Track>& tracks, const Grid& g,
   double ss = 0;
   TrackErrors out;
   for (const Track& t : tracks) {
-    const Rigid base_from_a = g.camera_from_base[static_cast<size_t>(t.seen[0].view)].Inverse();
-    const Eigen::Vector2d xy = Unproject(kTrue, t.seen[0].pixel);
-    const Eigen::Vector3d ray = (base_from_a.R * Eigen::Vector3d(xy.x(), xy.y(), 1)).normalized();
-    auto hit = sim::Trace(scene, base_from_a.t, ray);
-    if (!hit) continue;
-    const Eigen::Vector3d point = base_from_a.t + hit->distance * ray;
+    const auto point = sim::SeenPoint(
+        scene, kTrue, g.camera_from_base[static_cast<size_t>(t.seen[0].view)], t.seen[0].pixel);
+    if (!point) continue;
     for (size_t k = 1; k < t.seen.size(); ++k) {
       const Eigen::Vector2d expected =
-          Project(kTrue, g.camera_from_base[static_cast<size_t>(t.seen[k].view)] * point);
+          Project(kTrue, g.camera_from_base[static_cast<size_t>(t.seen[k].view)] * *point);
       const Eigen::Vector2d e = t.seen[k].pixel - expected;
       if (e.norm() > 3) continue;
       ss += e.squaredNorm();

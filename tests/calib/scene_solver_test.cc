@@ -7,6 +7,7 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <iostream>
 #include <random>
 
@@ -52,14 +53,11 @@ Truth Observed(const sim::Surroundings& scene, double sigma_px, std::uint64_t se
   std::uniform_real_distribution<double> u(0, kSceneSize.width), v(0, kSceneSize.height);
   std::normal_distribution<double> noise(0, sigma_px), shared(0, track_sigma_px);
   for (size_t from : {size_t{12}, size_t{0}, size_t{4}, size_t{20}, size_t{24}}) {
-    const Rigid base_from_camera = camera_from_base[from].Inverse();
     for (int n = 0; n < 150; ++n) {
-      const Eigen::Vector2d xy = Unproject(kSceneTruth, {u(rng), v(rng)});
-      const Eigen::Vector3d ray =
-          (base_from_camera.R * Eigen::Vector3d(xy.x(), xy.y(), 1)).normalized();
-      auto hit = sim::Trace(scene, base_from_camera.t, ray);
-      if (!hit) continue;
-      const Eigen::Vector3d point = base_from_camera.t + hit->distance * ray;
+      const Eigen::Vector2d pixel{u(rng), v(rng)};  // braced: u first
+      const auto seen = sim::SeenPoint(scene, kSceneTruth, camera_from_base[from], pixel);
+      if (!seen) continue;
+      const Eigen::Vector3d& point = *seen;
       std::vector<SceneObservation> track;
       const Eigen::Vector2d by_pan(shared(rng), shared(rng)), by_tilt(shared(rng), shared(rng));
       for (size_t k = 0; k < camera_from_base.size(); ++k) {
@@ -77,6 +75,20 @@ Truth Observed(const sim::Surroundings& scene, double sigma_px, std::uint64_t se
     }
   }
   return t;
+}
+
+// The solve's start: the truth's intrinsics with ku and kv scaled, the
+// mounting's rotation not known (the identity), the offset's length known,
+// every point at depth_m.
+SceneSolveOptions StartFrom(const Truth& t, double ku_scale, double kv_scale, double depth_m) {
+  SceneSolveOptions o;
+  o.start = kSceneTruth;
+  o.start.ku *= ku_scale;
+  o.start.kv *= kv_scale;
+  o.camera_from_robot = {Eigen::Matrix3d::Identity(), t.camera_from_robot.t};
+  o.offset_m = t.camera_from_robot.t.norm();
+  o.start_depth_m = depth_m;
+  return o;
 }
 
 TEST(SceneSolver, FindsTheIntrinsicsAndTheMountingNearAndFar) {
@@ -165,13 +177,7 @@ TEST(SceneSolver, ItsSigmasMatchTheSpreadOverSeedsWhenTheErrorsFollowTheTrack) {
 TEST(SceneSolver, FindsASkewedTiltAxisWithTheAxesKinematics) {
   const Kinematics truth{KinematicsModel::kAxes, DegToRad(0.1), 0.003};
   const Truth t = Observed(sim::NearSurroundings(1), 0.3, 1, truth);
-  SceneSolveOptions o;
-  o.start = kSceneTruth;
-  o.start.ku *= 1.02;
-  o.start.kv *= 0.98;
-  o.camera_from_robot = {Eigen::Matrix3d::Identity(), t.camera_from_robot.t};
-  o.offset_m = t.camera_from_robot.t.norm();
-  o.start_depth_m = 2;
+  SceneSolveOptions o = StartFrom(t, 1.02, 0.98, 2);
   auto ideal = SolveScene(t.problem, o);
   ASSERT_TRUE(ideal.ok()) << ideal.error().message;
   o.kinematics.model = KinematicsModel::kAxes;
@@ -197,6 +203,52 @@ TEST(SceneSolver, FindsASkewedTiltAxisWithTheAxesKinematics) {
     EXPECT_LT(std::abs(errors[i]), 4 * axes->sigma_intrinsics[i]) << i;
     EXPECT_LT(std::abs(errors[i]), 0.5) << i;
   }
+}
+
+// A fifth of the points slide sideways, 0.25 px a view in the order the
+// views are taken: each view's observation of them fits within the robust
+// loss' scale (a track within a row looks like parallax), but their tracks
+// as a whole do not. Kept, they pull ku by 4.7 sigmas; dropped as misfits,
+// ku, kv, u0 and v0 land within 3 sigmas (1.5), and few static tracks go
+// with them (none went with every point standing still).
+TEST(SceneSolver, DropsTheTracksOfPointsThatMoveBetweenViews) {
+  constexpr double kSlidePx = 0.25;
+  Truth t = Observed(sim::NearSurroundings(2), 0.1, 2);
+  std::mt19937_64 rng(11);
+  std::bernoulli_distribution moves(0.2);
+  std::vector<bool> moved;
+  for (auto& track : t.problem.tracks) {
+    moved.push_back(moves(rng));
+    if (!moved.back()) continue;
+    for (SceneObservation& o : track) o.pixel.x() += kSlidePx * o.view;
+  }
+  const SceneSolveOptions o = StartFrom(t, 1.02, 1.02, 2);
+  auto worst_z = [](const SceneSolution& s) {
+    const double errors[4] = {s.intrinsics.ku - kSceneTruth.ku, s.intrinsics.kv - kSceneTruth.kv,
+                              s.intrinsics.u0 - kSceneTruth.u0, s.intrinsics.v0 - kSceneTruth.v0};
+    double z = 0;
+    for (size_t i = 0; i < 4; ++i) z = std::max(z, std::abs(errors[i]) / s.sigma_intrinsics[i]);
+    return z;
+  };
+  SceneSolveOptions kept = o;
+  kept.misfit_rounds = 0;
+  auto with_them = SolveScene(t.problem, kept);
+  ASSERT_TRUE(with_them.ok()) << with_them.error().message;
+  EXPECT_EQ(with_them->misfit_tracks, 0);
+  auto s = SolveScene(t.problem, o);
+  ASSERT_TRUE(s.ok()) << s.error().message;
+  const auto moving = static_cast<int>(std::count(moved.begin(), moved.end(), true));
+  const int tracks = static_cast<int>(moved.size());
+  std::cout << moving << " of " << tracks << " tracks moving; kept, ku is off by "
+            << with_them->intrinsics.ku - kSceneTruth.ku << " px (" << worst_z(*with_them)
+            << " sigmas at worst); " << s->misfit_tracks << " dropped, ku off by "
+            << s->intrinsics.ku - kSceneTruth.ku << " px (" << worst_z(*s) << " sigmas at worst)"
+            << std::endl;
+  EXPECT_GT(worst_z(*with_them), 4);
+  EXPECT_LT(worst_z(*s), 3);
+  EXPECT_GT(s->misfit_tracks, 0.8 * moving);
+  EXPECT_LT(s->misfit_tracks, moving + 0.02 * (tracks - moving));
+  EXPECT_EQ(s->points, tracks - s->misfit_tracks);
 }
 
 TEST(SceneSolver, RefusesTooFewPointsOrViewsWithTheReason) {

@@ -6,6 +6,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <iostream>
 
 #include "pthead/calib/rigid.h"
 #include "pthead/sim/surroundings.h"
@@ -80,7 +81,8 @@ TEST(Scene, CalibratesOnRenderedViewsOfTheNearSurroundings) {
   EXPECT_LT(RadToDeg(RotationAngle(x.camera_from_robot.R * kMount.R.transpose())), 0.05);
   EXPECT_EQ(s->views, 16);
   EXPECT_GT(s->tracks, 1000);
-  EXPECT_GT(s->inlier_share, 0.95);
+  // The tracks the solve dropped as misfits count as outliers (11%).
+  EXPECT_GT(s->inlier_share, 0.85);
   EXPECT_GT(s->distinct_share, 0.8);
   EXPECT_GT(s->fewest_features, 300);
   // The covariance, in the chart solver's coordinates: its sigmas are the
@@ -127,6 +129,7 @@ TEST(Scene, AMovingSceneIsRefusedForItsOutliers) {
   const SceneViews v = RenderGrid(sim::NearSurroundings(3, 1.0), 3, 3, 8);
   auto s = CalibrateScene(v.images, v.angles, SceneStart());
   EXPECT_TRUE(Says(s, "moving")) << (s.ok() ? "solved" : s.error().message);
+  if (!s.ok()) std::cout << s.error().message << std::endl;
 }
 
 TEST(Scene, TooFewViewsAreRefused) {

@@ -1371,7 +1371,9 @@ TEST_F(DaemonTest, CalibratesOnTheSceneItSeesWithoutAChart) {
   const json& scene = c["scene"];
   EXPECT_EQ(scene["views"], 16);
   EXPECT_GT(scene["tracks"].get<int>(), 500);
-  EXPECT_GT(scene["inlier_share"].get<double>(), 0.9);
+  // The tracks the solve dropped as misfits count as outliers (about 10%).
+  EXPECT_GT(scene["inlier_share"].get<double>(), 0.85) << scene.dump();
+  EXPECT_GT(scene["misfit_tracks"].get<int>(), 0) << scene.dump();
   EXPECT_NEAR(scene["offset_m"].get<double>(), std::hypot(0.05, 0.03), 1e-9);
   EXPECT_EQ(scene["offset_from"], "the config (calibration.scene.offset_m)");
   EXPECT_EQ(scene["grid"], json({4, 4}));

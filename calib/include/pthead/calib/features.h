@@ -50,6 +50,10 @@ struct ViewFeatures {
 // empty image.
 Result<ViewFeatures> DetectFeatures(const cv::Mat& image, const FeatureOptions& options);
 
+// Releases each view's image, once its tracks are refined: a 40 MP camera's
+// 25 views hold about 1 GB.
+void DropImages(std::vector<ViewFeatures>& views);
+
 // A match: feature `a` of the first view and `b` of the second.
 struct FeatureMatch {
   int a = 0, b = 0;

@@ -63,6 +63,10 @@ struct SceneSolveOptions {
   // residuals say otherwise (SceneSolution::feature_sigma_px).
   double feature_sigma_px = 0.2;
   double start_depth_m = 3;  // every point's start
+  // After the solve, the tracks whose whitened residuals exceed what a
+  // static point's would with probability 1e-4 are dropped and the rest
+  // solved again, up to this many times (0: none dropped).
+  int misfit_rounds = 3;
   int max_iterations = 200;
   // The stopping rule: three iterations in a row that move ku, kv, u0 and
   // v0 by at most settled_px and the mounting by at most settled_rad.
@@ -91,7 +95,10 @@ struct SceneSolution {
   // * Exp(r)) and .tx .ty .tz (the offset's direction, its length held);
   // then, for the axes kinematics, axis_skew (rad) and axis_offset (m).
   Covariance covariance;
-  int observations = 0, points = 0, iterations = 0;
+  int observations = 0, points = 0, iterations = 0;  // those of the tracks kept
+  // Dropped: the tracks whose points misfit as a whole (moved?), and their
+  // observations.
+  int misfit_tracks = 0, misfit_observations = 0;
   int inliers = 0;  // observations within 3 huber_px
   double solve_time_s = 0;
   std::string termination;

@@ -61,6 +61,14 @@ struct Hit {
 std::optional<Hit> Trace(const Surroundings& scene, const Eigen::Vector3d& origin,
                          const Eigen::Vector3d& direction);
 
+// The point (base frame) that `pixel` of a camera at `camera_from_base`
+// sees through `intrinsics` (distortion included): the truth a feature's
+// position is measured against. Nullopt where its ray meets nothing.
+std::optional<Eigen::Vector3d> SeenPoint(const Surroundings& scene,
+                                         const calib::Intrinsics& intrinsics,
+                                         const calib::Rigid& camera_from_base,
+                                         const Eigen::Vector2d& pixel);
+
 // The reflectance (0.1 to 0.9) of a surface at (s, t), `time_s` seconds
 // into the simulation (what moves has moved moving_speed_m_s * time_s).
 double Albedo(const Surroundings& scene, size_t surface, double s, double t, double time_s);
