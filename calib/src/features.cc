@@ -203,7 +203,7 @@ Result<ViewFeatures> DetectFeatures(const cv::Mat& image, const FeatureOptions& 
   }
   ViewFeatures out;
   sift->compute(grey, kept, out.descriptors);
-  out.image = grey.data == image.data ? grey.clone() : grey;
+  if (o.refine_radius_px > 0) out.image = grey.data == image.data ? grey.clone() : grey;
   for (const cv::KeyPoint& k : kept) out.points.emplace_back(k.pt.x - kShiftPx, k.pt.y - kShiftPx);
   return out;
 }

@@ -240,7 +240,7 @@ Eigen::MatrixXd CameraCovariance(const ceres::CRSMatrix& J, const std::vector<do
 }
 
 // The unknowns (their addresses are Ceres' parameter blocks: they stay put)
-// and the residual blocks of the pixels and of the angle priors.
+// and the residual blocks of the angle priors and of each track's pixels.
 struct Blocks {
   std::array<double, kNumIntrinsics> start{};  // the distortion held
   std::array<double, kK> k{};
@@ -249,10 +249,9 @@ struct Blocks {
   bool axes_free = false;
   std::vector<std::array<double, 2>> corrections;
   std::vector<std::array<double, 3>> points;
-  std::vector<ceres::ResidualBlockId> pixels, priors;
+  std::vector<ceres::ResidualBlockId> priors;
   // Each point's pixel blocks; emptied when its track is dropped as a misfit.
   std::vector<std::vector<ceres::ResidualBlockId>> tracks;
-  int live_points = 0;
   double feature_sigma_px = 0;  // a coordinate's, weighing the angle priors (Solve sets it)
 };
 
@@ -283,9 +282,7 @@ void AddResiduals(const SceneProblem& p, const SceneSolveOptions& o, Blocks& b,
           b.corrections[static_cast<size_t>(anchor.view)].data(),
           b.corrections[static_cast<size_t>(obs.view)].data(), point));
     }
-    b.pixels.insert(b.pixels.end(), rows.begin(), rows.end());
   }
-  b.live_points = static_cast<int>(b.points.size());
   problem.SetManifold(b.direction.data(), new ceres::SphereManifold<3>());
   if (!b.axes_free && problem.HasParameterBlock(b.axes.data())) {
     problem.SetParameterBlockConstant(b.axes.data());
@@ -299,14 +296,32 @@ void AddResiduals(const SceneProblem& p, const SceneSolveOptions& o, Blocks& b,
   }
 }
 
-// The RMS of the pixel residuals the loss took as inliers (within 3
-// huber), and how many they are.
-double InlierRms(ceres::Problem& problem, const Blocks& b, double huber_px, int* inliers) {
+// The pixel blocks of the tracks still in the problem, track by track.
+std::vector<ceres::ResidualBlockId> PixelBlocks(const Blocks& b) {
+  std::vector<ceres::ResidualBlockId> out;
+  for (const auto& track : b.tracks) out.insert(out.end(), track.begin(), track.end());
+  return out;
+}
+
+// How many points are still in the problem.
+int LivePoints(const Blocks& b) {
+  return static_cast<int>(
+      std::count_if(b.tracks.begin(), b.tracks.end(), [](const auto& t) { return !t.empty(); }));
+}
+
+// The pixel residuals without the loss, in PixelBlocks' order.
+std::vector<double> PixelResiduals(ceres::Problem& problem, const Blocks& b) {
   ceres::Problem::EvaluateOptions evaluate;
   evaluate.apply_loss_function = false;
-  evaluate.residual_blocks = b.pixels;
+  evaluate.residual_blocks = PixelBlocks(b);
   std::vector<double> residuals;
   problem.Evaluate(evaluate, nullptr, &residuals, nullptr, nullptr);
+  return residuals;
+}
+
+// The RMS of the pixel residuals the loss took as inliers (within 3
+// huber), and how many they are.
+double InlierRms(const std::vector<double>& residuals, double huber_px, int* inliers) {
   double ss = 0;
   int n = 0;
   for (size_t i = 0; i + 1 < residuals.size(); i += 2) {
@@ -395,7 +410,8 @@ void Sigmas(ceres::Problem& problem, Blocks& b, double offset_m, SceneSolution* 
   for (auto& point : b.points) {
     if (problem.HasParameterBlock(point.data())) blocks.push_back(point.data());
   }
-  std::vector<ceres::ResidualBlockId> rows = b.pixels;
+  std::vector<ceres::ResidualBlockId> rows = PixelBlocks(b);
+  const int pixel_rows = 2 * static_cast<int>(rows.size());
   rows.insert(rows.end(), b.priors.begin(), b.priors.end());
   ceres::Problem::EvaluateOptions weighted;
   weighted.parameter_blocks = blocks;
@@ -404,9 +420,8 @@ void Sigmas(ceres::Problem& problem, Blocks& b, double offset_m, SceneSolution* 
   ceres::CRSMatrix jacobian;
   std::vector<double> residuals;
   problem.Evaluate(weighted, nullptr, &residuals, nullptr, &jacobian);
-  const Eigen::MatrixXd cov =
-      CameraCovariance(jacobian, residuals, camera, 2 * static_cast<int>(b.pixels.size()),
-                       b.feature_sigma_px * b.feature_sigma_px);
+  const Eigen::MatrixXd cov = CameraCovariance(jacobian, residuals, camera, pixel_rows,
+                                               b.feature_sigma_px * b.feature_sigma_px);
   out->covariance = InChartCoordinates(cov, b, offset_m);
   const Eigen::MatrixXd& c = out->covariance.matrix;
   for (int i = 0; i < 4; ++i) out->sigma_intrinsics[static_cast<size_t>(i)] = std::sqrt(c(i, i));
@@ -456,9 +471,9 @@ double FeatureSigma(double rms_px, int inliers, int points, int camera) {
 
 // Solves, then weighs the angle priors by the feature noise the residuals
 // show and solves again from there when it differs from the weight used
-// by more than a fifth.
+// by more than a fifth. The pixel residuals it ends with go into *residuals.
 ceres::Solver::Summary Solve(ceres::Problem& problem, Blocks& b, const SceneSolveOptions& o,
-                             SceneSolution* out) {
+                             SceneSolution* out, std::vector<double>* residuals) {
   ceres::Solver::Options options;
   options.linear_solver_type = ceres::SPARSE_SCHUR;
   options.max_num_iterations = o.max_iterations;
@@ -484,9 +499,10 @@ ceres::Solver::Summary Solve(ceres::Problem& problem, Blocks& b, const SceneSolv
                     o.settled_px, o.settled_rad);
       out->termination = text;
     }
-    out->rms_px = InlierRms(problem, b, o.huber_px, &out->inliers);
+    *residuals = PixelResiduals(problem, b);
+    out->rms_px = InlierRms(*residuals, o.huber_px, &out->inliers);
     const double sigma =
-        FeatureSigma(out->rms_px, out->inliers, b.live_points, CameraSize(problem, b));
+        FeatureSigma(out->rms_px, out->inliers, LivePoints(b), CameraSize(problem, b));
     if (pass == 1 || std::abs(sigma / b.feature_sigma_px - 1) <= 0.2) break;
     b.feature_sigma_px = sigma;
   }
@@ -505,19 +521,15 @@ double ChiSquareLimit(int dof) {
 // Drops the tracks whose residuals, whitened by the feature sigma, are
 // more than a static point's could be: a point on something that moved
 // between views fits each view within the robust loss' scale, but its
-// track as a whole does not. Their residual blocks leave the problem (their
-// points leave it too). Returns how many went, and adds their
-// observations to *observations.
-int DropMisfitTracks(ceres::Problem& problem, Blocks& b, int* observations) {
-  ceres::Problem::EvaluateOptions evaluate;
-  evaluate.apply_loss_function = false;
-  evaluate.residual_blocks = b.pixels;
-  std::vector<double> residuals;
-  problem.Evaluate(evaluate, nullptr, &residuals, nullptr, nullptr);
+// track as a whole does not. `residuals` are the pixel residuals, in
+// PixelBlocks' order. Their residual blocks leave the problem (their points
+// leave it too). Returns how many went, and adds their observations to
+// *observations.
+int DropMisfitTracks(ceres::Problem& problem, Blocks& b, const std::vector<double>& residuals,
+                     int* observations) {
   const double variance = b.feature_sigma_px * b.feature_sigma_px;
   size_t row = 0;
   int dropped = 0;
-  std::vector<ceres::ResidualBlockId> kept;
   for (size_t j = 0; j < b.tracks.size(); ++j) {
     std::vector<ceres::ResidualBlockId>& track = b.tracks[j];
     if (track.empty()) continue;
@@ -531,12 +543,8 @@ int DropMisfitTracks(ceres::Problem& problem, Blocks& b, int* observations) {
       *observations += static_cast<int>(track.size());
       track.clear();
       ++dropped;
-      continue;
     }
-    kept.insert(kept.end(), track.begin(), track.end());
   }
-  b.pixels = std::move(kept);
-  b.live_points -= dropped;
   return dropped;
 }
 
@@ -560,13 +568,14 @@ Result<SceneSolution> SolveScene(const SceneProblem& p, const SceneSolveOptions&
   SceneSolution out;
   // Solved, then solved again without the tracks that misfit (a few rounds:
   // once the moving points' pull is gone, more of them stand out).
+  std::vector<double> residuals;
   for (int round = 0;; ++round) {
-    const ceres::Solver::Summary summary = Solve(problem, b, o, &out);
+    const ceres::Solver::Summary summary = Solve(problem, b, o, &out, &residuals);
     if (!summary.IsSolutionUsable()) {
       return MakeError(ErrorCode::kNoConvergence, "the scene solve failed: " + summary.message);
     }
     if (round == o.misfit_rounds) break;
-    const int dropped = DropMisfitTracks(problem, b, &out.misfit_observations);
+    const int dropped = DropMisfitTracks(problem, b, residuals, &out.misfit_observations);
     out.misfit_tracks += dropped;
     if (dropped == 0) break;
   }
@@ -579,8 +588,8 @@ Result<SceneSolution> SolveScene(const SceneProblem& p, const SceneSolveOptions&
   out.camera_from_robot.t = -(out.camera_from_robot.R * (o.offset_m * b.direction));
   for (const auto& c : b.corrections) out.corrections.push_back({c[0], c[1]});
   out.kinematics = {o.kinematics.model, b.axes[0], b.axes[1]};
-  out.observations = static_cast<int>(b.pixels.size());
-  out.points = b.live_points;
+  out.observations = static_cast<int>(PixelBlocks(b).size());
+  out.points = LivePoints(b);
   Sigmas(problem, b, o.offset_m, &out);
   return out;
 }

@@ -213,11 +213,12 @@ Status Sequencer::CaptureViews(const Lease& lease, Steps here, const Shots& shot
       LowerThisThreadsPriority();
       return image::EncodePng(image);
     }));
-    if (!shots.chart) {
-      out.features.push_back(std::async(std::launch::async, [images = std::move(images)] {
-        LowerThisThreadsPriority();
-        return calib::DetectFeatures(MeanImage(images), calib::FeatureOptions{});
-      }));
+    if (shots.features) {
+      out.features.push_back(
+          std::async(std::launch::async, [images = std::move(images), o = *shots.features] {
+            LowerThisThreadsPriority();
+            return calib::DetectFeatures(MeanImage(images), o);
+          }));
       continue;
     }
     out.detections.push_back(
@@ -229,7 +230,7 @@ Status Sequencer::CaptureViews(const Lease& lease, Steps here, const Shots& shot
   // The return overlaps with the detection and what follows it.
   stages.Report(then);
   if (Status s = returner.Begin(); !s) return s;
-  if (!shots.chart) return stages.Check(then);
+  if (shots.features) return stages.Check(then);
   if (Status s = Detected(out, shots.min_margin_px); !s) return s;
   return stages.Check(then);
 }
@@ -410,7 +411,7 @@ Result<SequenceResult> Sequencer::Run(const Lease& lease, const SequenceSpec& sp
   Captured captured;
   const calib::Session& session = captured.session;
   Returner returner(head_, lease, *start, stay);
-  const Shots shots{targets, spec, spec.min_margin_px};
+  const Shots shots{targets, spec, spec.min_margin_px, std::nullopt};  // the chart
   if (Status s = CaptureViews(lease, *start, shots, stages, "solving", returner, captured); !s) {
     return returner.Fail(s.error());
   }
@@ -501,7 +502,7 @@ Result<VerifyResult> Sequencer::Verify(const Lease& lease, const VerifySpec& spe
   Captured captured;
   const calib::Session& session = captured.session;
   Returner returner(head_, lease, *start, stay);
-  const Shots shots{*targets, spec, 0};
+  const Shots shots{*targets, spec, 0, std::nullopt};  // the chart
   if (Status s = CaptureViews(lease, *start, shots, stages, "verifying", returner, captured); !s) {
     return returner.Fail(s.error());
   }

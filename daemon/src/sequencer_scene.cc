@@ -26,12 +26,18 @@ namespace {
 // The largest reference image read back (a 40 MP camera's).
 constexpr std::int64_t kMaxReferencePixels = 40'000'000;
 
+// The options for features that are only matched, never refined (a
+// check's, the moved-share test's): DetectFeatures keeps no image for them.
+calib::FeatureOptions MatchedOnly(calib::FeatureOptions o) {
+  o.refine_radius_px = 0;
+  return o;
+}
+
 // Every view's features, each waited for (none outlives the run), each
-// checked as a scene's view must be; their images kept only to refine the
-// tracks of a calibration (a check matches points, never refines them).
+// checked as a scene's view must be.
 Result<std::vector<calib::ViewFeatures>> WaitForFeatures(
     std::vector<std::future<Result<calib::ViewFeatures>>>& futures, calib::ImageSize size,
-    const calib::SceneOptions& options, bool keep_images) {
+    const calib::SceneOptions& options) {
   std::vector<calib::ViewFeatures> features;
   Status found;
   for (size_t k = 0; k < futures.size(); ++k) {
@@ -42,7 +48,6 @@ Result<std::vector<calib::ViewFeatures>> WaitForFeatures(
       continue;
     }
     found = calib::CheckSceneFeatures(*f, static_cast<int>(k), size, options);
-    if (!keep_images) f->image.release();
     features.push_back(std::move(*f));
   }
   if (!found) return found.error();
@@ -77,7 +82,7 @@ Result<std::vector<calib::SceneCheckPose>> MatchedWithReference(
   for (size_t k = 0; k < now.views.size(); ++k) {
     auto image = image::ReadImage(folder / reference.views[k].image, kMaxReferencePixels);
     if (!image) return image.error().With("reading the reference's view " + std::to_string(k));
-    auto seen = calib::DetectFeatures(calib::ToGrey8(*image), options);
+    auto seen = calib::DetectFeatures(calib::ToGrey8(*image), MatchedOnly(options));
     if (!seen) return seen.error().With("finding the reference's features");
     calib::SceneCheckPose pose{*calib::PanTiltOf(now, now.views[k]), {}, {}};
     for (const calib::FeatureMatch& m : calib::MatchFeatures(
@@ -119,17 +124,16 @@ Result<std::vector<Steps>> Sequencer::SceneTargets(const SceneGrid& grid,
 }
 
 Result<std::vector<calib::ViewFeatures>> Sequencer::FramesFeatures(const Lease& lease,
-                                                                   const CaptureSpec& capture,
-                                                                   int n, std::int64_t after_ns) {
+                                                                   const SceneSpec& spec, int n,
+                                                                   std::int64_t after_ns) {
   std::vector<calib::ViewFeatures> out;
   for (int k = 0; k < n; ++k) {
     auto frame =
-        head_.FrameAfter(lease, after_ns, std::chrono::milliseconds(capture.frame_timeout_ms));
+        head_.FrameAfter(lease, after_ns, std::chrono::milliseconds(spec.frame_timeout_ms));
     if (!frame) return frame.error();
     after_ns = frame->exposure_start_ns + 1;
-    auto f = calib::DetectFeatures(calib::ToGrey8(frame->image), calib::FeatureOptions{});
+    auto f = calib::DetectFeatures(calib::ToGrey8(frame->image), MatchedOnly(spec.scene.features));
     if (!f) return f.error();
-    f->image.release();  // only matched, never refined
     out.push_back(std::move(*f));
   }
   return out;
@@ -233,13 +237,13 @@ Result<SequenceResult> Sequencer::RunScene(const Lease& lease, const SceneSpec& 
   // The start as it is before the run, to tell a moving scene by at the return.
   auto before = FramesFeatures(lease, spec, 2, head_.LastMotionEndNs());
   if (!before) return before.error().With("looking at the scene before the run");
-  const Shots shots{*targets, spec, 0, false};
+  const Shots shots{*targets, spec, 0, spec.scene.features};
   const std::string solving = "finding the scene's features and solving";
   if (Status s = CaptureViews(lease, *start, shots, stages, solving, returner, captured); !s) {
     for (auto& f : captured.features) f.wait();
     return returner.Fail(s.error());
   }
-  auto features = WaitForFeatures(captured.features, session.image_size, spec.scene, true);
+  auto features = WaitForFeatures(captured.features, session.image_size, spec.scene);
   if (!features) return returner.Fail(features.error());
   std::vector<calib::PanTilt> angles;
   for (const calib::SessionView& v : session.views) angles.push_back(*calib::PanTiltOf(session, v));
@@ -326,14 +330,14 @@ Result<SceneVerifyResult> Sequencer::VerifyScene(const Lease& lease, const Scene
   captured.session.target = calib::Session::Target::kScene;
   const calib::Session& session = captured.session;
   Returner returner(head_, lease, *start, stay);
-  const Shots shots{*targets, spec, 0, false};
+  const Shots shots{*targets, spec, 0, MatchedOnly(spec.scene.features)};
   const std::string then =
       reference ? "comparing the scene with its reference" : "finding the scene's features";
   if (Status s = CaptureViews(lease, *start, shots, stages, then, returner, captured); !s) {
     for (auto& f : captured.features) f.wait();
     return returner.Fail(s.error());
   }
-  auto features = WaitForFeatures(captured.features, session.image_size, spec.scene, false);
+  auto features = WaitForFeatures(captured.features, session.image_size, spec.scene);
   if (!features) return returner.Fail(features.error());
   if (session.image_size.width != calibration.image_size.width ||
       session.image_size.height != calibration.image_size.height) {

@@ -9,6 +9,7 @@
 #include <algorithm>
 #include <cmath>
 #include <iostream>
+#include <opencv2/imgproc.hpp>
 
 #include "pthead/calib/rigid.h"
 #include "pthead/sim/surroundings.h"
@@ -182,6 +183,27 @@ TEST(Features, RefinedTracksAgreeWithTheTruthBetterThanSiftsPositions) {
   const std::vector<Track> same = RefineTracks(g.features, sift, guide, off);
   ASSERT_EQ(same.size(), sift.size());
   EXPECT_EQ(same[0].seen[1].pixel, sift[0].seen[1].pixel);
+  std::vector<ViewFeatures> dropped = g.features;
+  DropImages(dropped);
+  const std::vector<Track> unrefined = RefineTracks(dropped, sift, guide, FeatureOptions{});
+  ASSERT_EQ(unrefined.size(), sift.size());
+  EXPECT_EQ(unrefined[0].seen[1].pixel, sift[0].seen[1].pixel);
+}
+
+TEST(Features, KeepTheirImageOnlyWhenTheirTracksAreToBeRefined) {
+  cv::Mat image(240, 320, CV_8U);
+  cv::RNG(7).fill(image, cv::RNG::UNIFORM, 0, 256);
+  cv::GaussianBlur(image, image, cv::Size(0, 0), 2);
+  auto kept = DetectFeatures(image, FeatureOptions{});
+  ASSERT_TRUE(kept.ok());
+  EXPECT_FALSE(kept->points.empty());
+  EXPECT_EQ(kept->image.size(), image.size());
+  FeatureOptions matched_only;
+  matched_only.refine_radius_px = 0;
+  auto bare = DetectFeatures(image, matched_only);
+  ASSERT_TRUE(bare.ok());
+  EXPECT_EQ(bare->points.size(), kept->points.size());
+  EXPECT_TRUE(bare->image.empty());
 }
 
 TEST(Features, AnEmptyOrColourImageIsRefused) {

@@ -43,10 +43,11 @@ struct FeatureOptions {
 struct ViewFeatures {
   std::vector<Eigen::Vector2d> points;  // pixels
   cv::Mat descriptors;                  // a row each, CV_32F
-  cv::Mat image;                        // the 8-bit grey image they were found in
+  cv::Mat image;  // the 8-bit grey image they were found in, to refine tracks in
 };
 
-// The features of an 8- or 16-bit grey image. kInvalidArgument for an
+// The features of an 8- or 16-bit grey image; the image is kept only when
+// the options refine tracks (refine_radius_px > 0). kInvalidArgument for an
 // empty image.
 Result<ViewFeatures> DetectFeatures(const cv::Mat& image, const FeatureOptions& options);
 

@@ -225,9 +225,10 @@ class Sequencer {
     std::vector<drivers::Steps> targets;  // view 0 first
     const CaptureSpec& capture;
     double min_margin_px = 0;
-    // The chart's corners found in each view, or (a scene) its features
-    // found in the mean of its frames, left for the caller to wait for.
-    bool chart = true;
+    // The chart's corners found in each view, or, given these options (a
+    // scene), its features found in the mean of its frames, left for the
+    // caller to wait for.
+    std::optional<calib::FeatureOptions> features;
   };
   // From `here`, moves to each target in turn (none where the head already
   // is: the first view of a calibration, unless it is approached), waits for
@@ -271,9 +272,8 @@ class Sequencer {
   // The features of `n` frames in a row, each exposed after `after_ns`
   // and after the one before: where the head is, for the scene's check
   // that nothing moved.
-  Result<std::vector<calib::ViewFeatures>> FramesFeatures(const Lease& lease,
-                                                          const CaptureSpec& capture, int n,
-                                                          std::int64_t after_ns);
+  Result<std::vector<calib::ViewFeatures>> FramesFeatures(const Lease& lease, const SceneSpec& spec,
+                                                          int n, std::int64_t after_ns);
   // Once back at the start: the share of the features seen there before
   // the run (`before`, two frames in a row) that moved by the return,
   // against how many two frames in a row find again.
