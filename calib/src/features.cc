@@ -83,20 +83,18 @@ double Sample(const cv::Mat& image, double x, double y, Eigen::Vector2d* gradien
   return value;
 }
 
-// Where in `image` (8-bit) the anchor's `patch` is, warped by the affine
-// map `A` (the anchor's pixels to these), from `p` on: Lucas and Kanade's
-// registration, with a gain and an offset of brightness. The patch's
-// centre pixel is `centre_minus_anchor` from the anchor's feature. Its
-// position, or nothing when it leaves the image, does not converge, or
+// Where in `image` (8-bit) the anchor's `patch` is, from `p` on: Lucas
+// and Kanade's registration, with a gain and an offset of brightness. The
+// patch's pixels, row by row, are `warp` from the anchor's feature (at p).
+// Its position, or nothing when it leaves the image, does not converge, or
 // correlates less than `min_correlation`.
 std::optional<Eigen::Vector2d> Register(const cv::Mat& image, const cv::Mat& patch,
-                                        const Eigen::Vector2d& centre_minus_anchor,
-                                        const Eigen::Matrix2d& A, Eigen::Vector2d p,
+                                        const std::vector<Eigen::Vector2d>& warp, Eigen::Vector2d p,
                                         double min_correlation) {
   const int r = patch.rows / 2;
-  // The patch's corners' reach from p, to keep every sample inside.
-  const Eigen::Vector2d reach =
-      (A * centre_minus_anchor).cwiseAbs() + A.cwiseAbs() * Eigen::Vector2d::Constant(r);
+  // The patch's farthest pixels' reach from p, to keep every sample inside.
+  Eigen::Vector2d reach = Eigen::Vector2d::Zero();
+  for (const Eigen::Vector2d& w : warp) reach = reach.cwiseMax(w.cwiseAbs());
   double gain = 1, offset = 0;
   std::vector<double> values(static_cast<size_t>(patch.total()));
   bool converged = false;
@@ -111,7 +109,7 @@ std::optional<Eigen::Vector2d> Register(const cv::Mat& image, const cv::Mat& pat
     for (int v = -r; v <= r; ++v) {
       const float* tmpl = patch.ptr<float>(v + r);
       for (int u = -r; u <= r; ++u, ++n) {
-        const Eigen::Vector2d q = p + A * (centre_minus_anchor + Eigen::Vector2d(u, v));
+        const Eigen::Vector2d q = p + warp[n];
         Eigen::Vector2d grad;
         const double value = Sample(image, q.x(), q.y(), &grad);
         values[n] = value;
@@ -138,14 +136,34 @@ std::optional<Eigen::Vector2d> Register(const cv::Mat& image, const cv::Mat& pat
   return p;
 }
 
-// The local affine map of `b_from_a` at q (central differences a pixel wide).
-Eigen::Matrix2d LocalAffine(const ViewGuide& b_from_a, int a, int b, const Eigen::Vector2d& q) {
+// Where `b_from_a` takes each pixel of the anchor's patch (around the
+// whole pixel `centre`, radius r, row by row) in view b, from where it
+// takes the anchor's feature: the guide's own map, not its tangent. An
+// affine map leaves out the warp's curvature, which moves a registered
+// patch by about r^2 times it, and the same way all over the image: on the
+// near scene it stretched the tracks by 1e-5 at r = 7 and ku by +0.011 px.
+// Empty when the map is undefined there or folds the patch.
+std::vector<Eigen::Vector2d> PatchWarp(const ViewGuide& b_from_a, int a, int b,
+                                       const Eigen::Vector2d& anchor, const cv::Point& centre,
+                                       int r) {
+  const Eigen::Vector2d at = b_from_a(a, b, anchor);
+  std::vector<Eigen::Vector2d> warp;
+  warp.reserve(static_cast<size_t>((2 * r + 1) * (2 * r + 1)));
+  for (int v = -r; v <= r; ++v) {
+    for (int u = -r; u <= r; ++u) {
+      warp.push_back(b_from_a(a, b, Eigen::Vector2d(centre.x + u, centre.y + v)) - at);
+      if (!warp.back().allFinite()) return {};
+    }
+  }
+  // Its tangent at the centre, from the pixels either side.
+  const auto pixel = [&](int u, int v) {
+    return warp[static_cast<size_t>((v + r) * (2 * r + 1) + u + r)];
+  };
   Eigen::Matrix2d A;
-  A.col(0) = 0.5 * (b_from_a(a, b, q + Eigen::Vector2d::UnitX()) -
-                    b_from_a(a, b, q - Eigen::Vector2d::UnitX()));
-  A.col(1) = 0.5 * (b_from_a(a, b, q + Eigen::Vector2d::UnitY()) -
-                    b_from_a(a, b, q - Eigen::Vector2d::UnitY()));
-  return A;
+  A.col(0) = 0.5 * (pixel(1, 0) - pixel(-1, 0));
+  A.col(1) = 0.5 * (pixel(0, 1) - pixel(0, -1));
+  if (std::abs(A.determinant()) < 1e-3) return {};
+  return warp;
 }
 
 }  // namespace
@@ -346,10 +364,10 @@ std::vector<Track> RefineTracks(const std::vector<ViewFeatures>& views, std::vec
           kept.push_back(s);
           continue;
         }
-        const Eigen::Matrix2d A = LocalAffine(b_from_a, a, s.view, anchor);
-        if (!A.allFinite() || std::abs(A.determinant()) < 1e-3) continue;
-        const auto p = Register(image_b, patch, Eigen::Vector2d(centre.x, centre.y) - anchor, A,
-                                s.pixel, o.refine_min_correlation);
+        const std::vector<Eigen::Vector2d> warp =
+            PatchWarp(b_from_a, a, s.view, anchor, centre, o.refine_radius_px);
+        if (warp.empty()) continue;
+        const auto p = Register(image_b, patch, warp, s.pixel, o.refine_min_correlation);
         if (p && (*p - s.pixel).norm() <= o.refine_max_shift_px) kept.push_back({s.view, *p});
       }
       track.seen = std::move(kept);

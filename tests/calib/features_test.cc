@@ -8,6 +8,8 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdint>
+#include <functional>
 #include <iostream>
 #include <opencv2/imgproc.hpp>
 
@@ -188,6 +190,91 @@ TEST(Features, RefinedTracksAgreeWithTheTruthBetterThanSiftsPositions) {
   const std::vector<Track> unrefined = RefineTracks(dropped, sift, guide, FeatureOptions{});
   ASSERT_EQ(unrefined.size(), sift.size());
   EXPECT_EQ(unrefined[0].seen[1].pixel, sift[0].seen[1].pixel);
+}
+
+// A smooth texture: Gaussian blobs, 2.5 to 5 px wide, from a seed.
+struct Blobs {
+  std::vector<Eigen::Vector3d> blobs;  // x, y, width
+  std::vector<double> heights;
+  explicit Blobs(int n, unsigned seed) {
+    cv::RNG rng(seed);
+    for (int k = 0; k < n; ++k) {
+      blobs.emplace_back(rng.uniform(-40.0, 440.0), rng.uniform(-40.0, 440.0),
+                         rng.uniform(2.5, 5.0));
+      heights.push_back(rng.uniform(-60.0, 60.0));
+    }
+  }
+  [[nodiscard]] double operator()(const Eigen::Vector2d& q) const {
+    double v = 128;
+    for (size_t k = 0; k < blobs.size(); ++k) {
+      const double d2 = (q - blobs[k].head<2>()).squaredNorm();
+      const double w = blobs[k].z();
+      if (d2 < 36 * w * w) v += heights[k] * std::exp(-d2 / (2 * w * w));
+    }
+    return v;
+  }
+};
+
+// A 400 x 400 8-bit view of the texture: each pixel q shows it at a_of(q).
+cv::Mat Imaged(const Blobs& texture, const std::function<Eigen::Vector2d(Eigen::Vector2d)>& a_of) {
+  cv::Mat image(400, 400, CV_8U);
+  for (int y = 0; y < image.rows; ++y) {
+    for (int x = 0; x < image.cols; ++x) {
+      image.at<std::uint8_t>(y, x) = cv::saturate_cast<std::uint8_t>(texture(a_of({x, y})));
+    }
+  }
+  return image;
+}
+
+TEST(Features, RefinementFollowsTheGuidesCurvedWarpNotJustItsTangent) {
+  // A camera (f 300 px) turned 25 degrees about y and 10 about x: view b is
+  // view a's homography, strongly curved over a patch. Registered with its
+  // tangent alone, the patch lands 0.04 px off on average, the same way
+  // across the image (the curvature times the patch's second moment);
+  // with the whole map, 0.001.
+  const Eigen::Matrix3d K = (Eigen::Matrix3d() << 300, 0, 200, 0, 300, 200, 0, 0, 1).finished();
+  const Eigen::Matrix3d R = (Eigen::AngleAxisd(DegToRad(25), Eigen::Vector3d::UnitY()) *
+                             Eigen::AngleAxisd(DegToRad(10), Eigen::Vector3d::UnitX()))
+                                .toRotationMatrix();
+  const Eigen::Matrix3d H = K * R * K.inverse(), Hinv = H.inverse();
+  auto apply = [](const Eigen::Matrix3d& M, const Eigen::Vector2d& q) {
+    return Eigen::Vector2d((M * q.homogeneous()).hnormalized());
+  };
+  const ViewGuide guide = [&](int a, int, const Eigen::Vector2d& q) {
+    return apply(a == 0 ? H : Hinv, q);
+  };
+  const Blobs texture(4000, 11);
+  std::vector<ViewFeatures> views(2);
+  views[1].image = Imaged(texture, [&](Eigen::Vector2d q) { return apply(Hinv, q); });
+  auto found =
+      DetectFeatures(Imaged(texture, [](Eigen::Vector2d q) { return q; }), FeatureOptions{});
+  ASSERT_TRUE(found.ok());
+  views[0] = std::move(*found);
+  std::vector<Track> tracks;
+  for (const Eigen::Vector2d& q : views[0].points) {
+    const Eigen::Vector2d b = apply(H, q);
+    const auto outside = [](const Eigen::Vector2d& p) {
+      return (p.array() < 30).any() || (p.array() > 370).any();
+    };
+    if (outside(q) || outside(b)) continue;
+    tracks.push_back({{{0, q}, {1, b + Eigen::Vector2d(0.3, -0.2)}}});
+  }
+  ASSERT_GT(tracks.size(), 100u);
+  const std::vector<Track> refined = RefineTracks(views, tracks, guide, FeatureOptions{});
+  ASSERT_GT(refined.size(), tracks.size() * 9 / 10);
+  Eigen::Vector2d mean = Eigen::Vector2d::Zero();
+  double ss = 0;
+  for (const Track& t : refined) {
+    const Eigen::Vector2d error = t.seen[1].pixel - apply(H, t.seen[0].pixel);
+    mean += error;
+    ss += error.squaredNorm();
+  }
+  const auto n = static_cast<double>(refined.size());
+  mean /= n;
+  std::cout << refined.size() << " of " << tracks.size() << " tracks refined: mean error ("
+            << mean.transpose() << ") px, RMS " << std::sqrt(ss / n) << " px" << std::endl;
+  EXPECT_LT(mean.norm(), 0.005);
+  EXPECT_LT(std::sqrt(ss / n), 0.02);
 }
 
 TEST(Features, KeepTheirImageOnlyWhenTheirTracksAreToBeRefined) {

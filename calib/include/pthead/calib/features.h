@@ -90,8 +90,8 @@ std::vector<Track> JoinTracks(const std::vector<ViewFeatures>& views,
 // with the view's projective warp (on the far scenes it biased ku and kv by
 // about +0.08 px; docs/calibration.md, "Scene features").
 // So the patch around the anchor's feature is registered into every other
-// view of the track: warped by the local affine map that `b_from_a` (the
-// guide, view a's pixel to view b's) predicts there, its position in view b
+// view of the track: each of its pixels warped where `b_from_a` (the
+// guide, view a's pixel to view b's) takes it, its position in view b
 // and a gain and an offset of brightness found by Gauss-Newton on the
 // bicubically sampled image. A view whose patch correlates less than
 // refine_min_correlation, or lands farther than refine_max_shift_px from
