@@ -141,7 +141,8 @@ std::optional<Eigen::Vector2d> Register(const cv::Mat& image, const cv::Mat& pat
 // takes the anchor's feature: the guide's own map, not its tangent. An
 // affine map leaves out the warp's curvature, which moves a registered
 // patch by about r^2 times it, and the same way all over the image: on the
-// near scene it stretched the tracks by 1e-5 at r = 7 and ku by +0.011 px.
+// near scene it stretched the tracks by 1e-5 at r = 7 and put ku's error
+// on seed 1 at +0.014 px, where the whole map gives +0.006.
 // Empty when the map is undefined there or folds the patch.
 std::vector<Eigen::Vector2d> PatchWarp(const ViewGuide& b_from_a, int a, int b,
                                        const Eigen::Vector2d& anchor, const cv::Point& centre,
